@@ -1,0 +1,168 @@
+"""The project's one frames module.
+
+Conventions, everywhere: inertial frame NED (z down), body frame FRD, Euler angles ZYX
+(eta = [phi, theta, psi]: roll, pitch, yaw), quaternions scalar-first [w, x, y, z] rotating body
+vectors into the inertial frame (v_ned = R(q) v_frd), SI units and radians. MAVLink's scaled
+integers (degE7, mm, cm/s, ...) are converted in glmav.mav only.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+WGS84_A_M = 6378137.0
+EARTH_RADIUS_M = 6371000.0  # mean radius, as PX4's map projection uses (CONSTANTS_RADIUS_OF_EARTH)
+
+
+def skew(v) -> np.ndarray:
+    """Skew-symmetric matrix with skew(a) @ b == a x b (paper Eq. 19, and Eq. 21 for e3)."""
+    x, y, z = v
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def rotation_matrix(eta) -> np.ndarray:
+    """R_eta, body FRD -> inertial NED, Euler ZYX (paper Eq. 2)."""
+    ph, th, ps = eta
+    cf, sf = math.cos(ph), math.sin(ph)
+    ct, st = math.cos(th), math.sin(th)
+    cp, sp = math.cos(ps), math.sin(ps)
+    return np.array(
+        [
+            [ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp],
+            [ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp],
+            [-st, sf * ct, cf * ct],
+        ]
+    )
+
+
+def euler_rate_matrix(eta) -> np.ndarray:
+    """Q_eta with eta_dot = Q_eta omega, omega in FRD (paper Eq. 3-4). Singular at cos(theta)=0."""
+    ph, th = eta[0], eta[1]
+    cf, sf = math.cos(ph), math.sin(ph)
+    ct, tt = math.cos(th), math.tan(th)
+    return np.array(
+        [[1.0, sf * tt, cf * tt], [0.0, cf, -sf], [0.0, sf / ct, cf / ct]]
+    )
+
+
+def euler_rate_matrix_dot(eta, eta_dot) -> np.ndarray:
+    """d/dt Q_eta along eta_dot (used by Eq. 26, 34 and 46; ERRATA item 5 gives its last row)."""
+    ph, th = eta[0], eta[1]
+    dph, dth = eta_dot[0], eta_dot[1]
+    cf, sf = math.cos(ph), math.sin(ph)
+    ct, st = math.cos(th), math.sin(th)
+    tt = st / ct
+    sec2 = 1.0 / (ct * ct)
+    return np.array(
+        [
+            [0.0, cf * dph * tt + sf * sec2 * dth, -sf * dph * tt + cf * sec2 * dth],
+            [0.0, -sf * dph, -cf * dph],
+            [
+                0.0,
+                (cf * dph * ct + sf * st * dth) * sec2,
+                (-sf * dph * ct + cf * st * dth) * sec2,
+            ],
+        ]
+    )
+
+
+def wrap_pi(angle: float) -> float:
+    """Wrap an angle to (-pi, pi] (ERRATA item 8, Eq. 22)."""
+    a = math.fmod(angle + math.pi, 2.0 * math.pi)
+    if a <= 0.0:
+        a += 2.0 * math.pi
+    return a - math.pi
+
+
+def quat_from_euler(eta) -> np.ndarray:
+    """Quaternion [w, x, y, z] of Euler ZYX angles (same rotation as Eq. 2)."""
+    ph, th, ps = (0.5 * a for a in eta)
+    cf, sf = math.cos(ph), math.sin(ph)
+    ct, st = math.cos(th), math.sin(th)
+    cp, sp = math.cos(ps), math.sin(ps)
+    return np.array(
+        [
+            cf * ct * cp + sf * st * sp,
+            sf * ct * cp - cf * st * sp,
+            cf * st * cp + sf * ct * sp,
+            cf * ct * sp - sf * st * cp,
+        ]
+    )
+
+
+def euler_from_quat(q) -> np.ndarray:
+    """Euler ZYX angles [phi, theta, psi] of quaternion [w, x, y, z]; psi in (-pi, pi]."""
+    w, x, y, z = q
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    sth = 2.0 * (w * y - z * x)
+    sth = 1.0 if sth > 1.0 else (-1.0 if sth < -1.0 else sth)
+    return np.array(
+        [
+            math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+            math.asin(sth),
+            math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
+        ]
+    )
+
+
+def quat_to_rotmat(q) -> np.ndarray:
+    """Rotation matrix body -> inertial of a (not necessarily unit) quaternion [w, x, y, z]."""
+    w, x, y, z = q
+    n = w * w + x * x + y * y + z * z
+    s = 2.0 / n
+    return np.array(
+        [
+            [1.0 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
+            [s * (x * y + w * z), 1.0 - s * (x * x + z * z), s * (y * z - w * x)],
+            [s * (x * z - w * y), s * (y * z + w * x), 1.0 - s * (x * x + y * y)],
+        ]
+    )
+
+
+def quat_multiply(a, b) -> np.ndarray:
+    """Hamilton product a * b of quaternions [w, x, y, z]."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ]
+    )
+
+
+# --- geodetic <-> local NED (PX4's azimuthal-equidistant map projection around home) ----------
+
+
+def geodetic_to_ned(lat_rad: float, lon_rad: float, alt_m: float, home) -> np.ndarray:
+    """Local NED position (m) of a geodetic point relative to ``home = (lat, lon, alt)``."""
+    lat0, lon0, alt0 = home
+    sl, cl = math.sin(lat_rad), math.cos(lat_rad)
+    sl0, cl0 = math.sin(lat0), math.cos(lat0)
+    cdl = math.cos(lon_rad - lon0)
+    arg = max(-1.0, min(1.0, sl0 * sl + cl0 * cl * cdl))
+    c = math.acos(arg)
+    k = c / math.sin(c) if c > 1e-12 else 1.0
+    n = k * (cl0 * sl - sl0 * cl * cdl) * EARTH_RADIUS_M
+    e = k * cl * math.sin(lon_rad - lon0) * EARTH_RADIUS_M
+    return np.array([n, e, alt0 - alt_m])
+
+
+def ned_to_geodetic(ned, home) -> tuple[float, float, float]:
+    """Geodetic (lat rad, lon rad, alt m AMSL) of a local NED point relative to ``home``."""
+    lat0, lon0, alt0 = home
+    xr, yr = ned[0] / EARTH_RADIUS_M, ned[1] / EARTH_RADIUS_M
+    c = math.hypot(xr, yr)
+    sl0, cl0 = math.sin(lat0), math.cos(lat0)
+    if c > 1e-12:
+        sc, cc = math.sin(c), math.cos(c)
+        lat = math.asin(cc * sl0 + xr * sc * cl0 / c)
+        lon = lon0 + math.atan2(yr * sc, c * cl0 * cc - xr * sl0 * sc)
+    else:
+        lat, lon = lat0, lon0
+    return lat, lon, alt0 - ned[2]
