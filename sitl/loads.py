@@ -1,0 +1,109 @@
+"""External load sources: the F_ext (inertial NED, N) and M_ext (body FRD, N m) of paper Eq. 1.
+
+Every source satisfies :class:`LoadSource`: ``force_moment(t) -> (F_ned, M_frd)``, a pure function
+of simulated time ``t`` (s) returning two 3-tuples of plain floats. The simulator calls it once per
+1 ms step, so implementations precompute everything they can and allocate no numpy arrays.
+
+Loads are deterministic; a source that needs randomness would take a ``numpy.random.Generator`` at
+construction (see ``sitl.wind.KaimalTurbulence``), never draw inside ``force_moment``.
+
+Implementations: :class:`NoLoads` (paper §4.1), :class:`ConstantLoads`, :class:`SineLoads`
+(paper §4.2, Eq. 47). The paper's Eq. 47 numbers live in ``sitl/scenarios/scenario2.toml``; note
+that Eq. 47 gives the moment in mN m, so its bias 1.5 is 1.5e-3 N m in the file.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+Vec3 = tuple[float, float, float]
+_ZERO: Vec3 = (0.0, 0.0, 0.0)
+
+
+@runtime_checkable
+class LoadSource(Protocol):
+    """A source of external loads, held constant over one simulator step."""
+
+    def force_moment(self, t: float) -> tuple[Vec3, Vec3]:
+        """(F_ext in inertial NED [N], M_ext in body FRD [N m]) at simulated time ``t`` [s]."""
+        ...
+
+
+def _vec3(v, name: str) -> Vec3:
+    if len(v) != 3:
+        raise ValueError(f"{name}: expected 3 components, got {len(v)}")
+    out = (float(v[0]), float(v[1]), float(v[2]))
+    if not all(math.isfinite(c) for c in out):
+        raise ValueError(f"{name}: components must be finite, got {out}")
+    return out
+
+
+def sine_loads_eq47(t: float, force_bias_N: Vec3, force_amplitude_N: Vec3,
+                    moment_bias_Nm: Vec3, moment_amplitude_Nm: Vec3, omega_rad_s: float,
+                    phase_rad: float = 0.0) -> tuple[Vec3, Vec3]:
+    """Paper Eq. 47, per axis ``b + a sin(w t + phase)`` for F_ext (N) and M_ext (N m).
+
+    Eq. 47 uses b = 1 N, a = 0.2 N on every axis of F_ext and b = 1.5 mN m, a = 0.3 mN m on every
+    axis of M_ext, w = 0.5 rad/s, no phase. One ``math.sin`` serves all six axes.
+    """
+    s = math.sin(omega_rad_s * t + phase_rad)
+    fb, fa, mb, ma = force_bias_N, force_amplitude_N, moment_bias_Nm, moment_amplitude_Nm
+    return (
+        (fb[0] + fa[0] * s, fb[1] + fa[1] * s, fb[2] + fa[2] * s),
+        (mb[0] + ma[0] * s, mb[1] + ma[1] * s, mb[2] + ma[2] * s),
+    )
+
+
+@dataclass(frozen=True)
+class NoLoads:
+    """F_ext = M_ext = 0 (paper §4.1, Scenario 1)."""
+
+    def force_moment(self, t: float) -> tuple[Vec3, Vec3]:
+        return _ZERO, _ZERO
+
+
+@dataclass(frozen=True)
+class ConstantLoads:
+    """Constant F_ext (NED, N) and M_ext (FRD, N m)."""
+
+    force_ned_N: Vec3
+    moment_frd_Nm: Vec3
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "force_ned_N", _vec3(self.force_ned_N, "force_ned_N"))
+        object.__setattr__(self, "moment_frd_Nm", _vec3(self.moment_frd_Nm, "moment_frd_Nm"))
+
+    def force_moment(self, t: float) -> tuple[Vec3, Vec3]:
+        return self.force_ned_N, self.moment_frd_Nm
+
+
+@dataclass(frozen=True)
+class SineLoads:
+    """Per-axis ``bias + amplitude * sin(omega t + phase)`` for F_ext and M_ext (paper Eq. 47).
+
+    One angular frequency and phase are shared by all six axes, as in Eq. 47; evaluated by
+    :func:`sine_loads_eq47`.
+    """
+
+    force_bias_N: Vec3
+    force_amplitude_N: Vec3
+    moment_bias_Nm: Vec3
+    moment_amplitude_Nm: Vec3
+    omega_rad_s: float
+    phase_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("force_bias_N", "force_amplitude_N", "moment_bias_Nm",
+                     "moment_amplitude_Nm"):
+            object.__setattr__(self, name, _vec3(getattr(self, name), name))
+        for name in ("omega_rad_s", "phase_rad"):
+            value = float(getattr(self, name))
+            if not math.isfinite(value):
+                raise ValueError(f"{name}: must be finite, got {value!r}")
+            object.__setattr__(self, name, value)
+
+    def force_moment(self, t: float) -> tuple[Vec3, Vec3]:
+        return sine_loads_eq47(t, self.force_bias_N, self.force_amplitude_N, self.moment_bias_Nm,
+                               self.moment_amplitude_Nm, self.omega_rad_s, self.phase_rad)

@@ -1,0 +1,279 @@
+"""Wind sources: the inertial wind velocity V_w (NED, m/s) that enters the drag of Eq. 6-7.
+
+Every source satisfies :class:`WindSource`: ``wind_ned(t, p_ned) -> (n, e, d)``, a pure function of
+simulated time ``t`` (s) and vehicle position ``p_ned`` (m), returning a 3-tuple of plain floats
+(the model rotates it into FRD for Eq. 6). Random sources draw everything at construction from a
+``numpy.random.Generator`` passed in; ``wind_ned`` itself never draws and allocates no arrays.
+
+Conventions (all sources):
+
+- ``direction_rad`` is the azimuth the air moves TOWARD, clockwise from north (NED heading):
+  direction 0 blows toward north, V_w = speed * (cos dir, sin dir, 0). This is *not* the
+  meteorological "wind from" angle (which is direction + pi).
+- Turbulence components (IEC 61400-1): u longitudinal (along the mean direction), v lateral
+  (horizontal, to the LEFT of u, so that u, v, w is right-handed), w vertical positive UP. In NED:
+  u -> (cos dir, sin dir, 0), v -> (sin dir, -cos dir, 0), w -> (0, 0, -1), i.e. an updraft
+  w > 0 has a negative NED down component.
+
+Implementations: :class:`NoWind`, :class:`ConstantWind`, :class:`KaimalTurbulence` (IEC 61400-1
+ed. 3 Kaimal spectra, inverse-FFT synthesis, paper §4.4), :class:`Gust` (discrete "1 - cos"
+gust) and :class:`SumWind` (adds sources, e.g. turbulence + gust).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+Vec3 = tuple[float, float, float]
+_ZERO: Vec3 = (0.0, 0.0, 0.0)
+
+
+@runtime_checkable
+class WindSource(Protocol):
+    """A source of inertial wind velocity."""
+
+    def wind_ned(self, t: float, p_ned) -> Vec3:
+        """Wind velocity (NED, m/s) at simulated time ``t`` (s) and position ``p_ned`` (m)."""
+        ...
+
+
+def _finite(value, name: str) -> float:
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name}: must be finite, got {value!r}")
+    return v
+
+
+def _axes_ned(direction_rad: float) -> tuple[Vec3, Vec3, Vec3]:
+    """Unit vectors (NED) of the IEC u (longitudinal), v (lateral, left), w (up) axes."""
+    c, s = math.cos(direction_rad), math.sin(direction_rad)
+    return (c, s, 0.0), (s, -c, 0.0), (0.0, 0.0, -1.0)
+
+
+@dataclass(frozen=True)
+class NoWind:
+    """Still air."""
+
+    def wind_ned(self, t: float, p_ned) -> Vec3:
+        return _ZERO
+
+
+@dataclass(frozen=True)
+class ConstantWind:
+    """Steady horizontal wind of ``speed_m_s`` toward ``direction_rad`` (see module doc), plus an
+    optional vertical component ``up_m_s`` (positive up, so NED d = -up_m_s)."""
+
+    speed_m_s: float
+    direction_rad: float
+    up_m_s: float = 0.0
+    _v: Vec3 = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        speed = _finite(self.speed_m_s, "speed_m_s")
+        if speed < 0.0:
+            raise ValueError(f"speed_m_s: must be >= 0, got {speed!r}")
+        d = _finite(self.direction_rad, "direction_rad")
+        up = _finite(self.up_m_s, "up_m_s")
+        object.__setattr__(self, "_v", (speed * math.cos(d), speed * math.sin(d), -up))
+
+    def wind_ned(self, t: float, p_ned) -> Vec3:
+        return self._v
+
+
+# --- Kaimal turbulence (IEC 61400-1 ed. 3) ---------------------------------------------------
+
+
+def iec_kaimal_parameters(mean_speed_m_s: float, intensity: float,
+                          hub_height_m: float) -> tuple[Vec3, Vec3]:
+    """Standard deviations sigma_k (m/s) and integral scales L_k (m) of IEC 61400-1 ed. 3.
+
+    sigma1 = I V_hub (§6.3, with I the turbulence intensity), sigma2 = 0.8 sigma1,
+    sigma3 = 0.5 sigma1; Lambda1 = 0.7 z for z <= 60 m else 42 m (§6.3, Eq. 5);
+    L = (8.1, 2.7, 0.66) Lambda1 (Annex B, Kaimal model, Table B.1).
+    For V = 20 m/s, I = 0.12, z = 100 m (ERRATA): sigma = (2.4, 1.92, 1.2),
+    L = (340.2, 113.4, 27.72).
+    """
+    s1 = intensity * mean_speed_m_s
+    lam1 = 0.7 * hub_height_m if hub_height_m <= 60.0 else 42.0
+    return (s1, 0.8 * s1, 0.5 * s1), (8.1 * lam1, 2.7 * lam1, 0.66 * lam1)
+
+
+def kaimal_psd(f_hz, sigma_m_s: float, length_m: float, mean_speed_m_s: float):
+    """One-sided Kaimal spectrum (IEC 61400-1 ed. 3, Annex B, Kaimal model), in (m/s)^2/Hz:
+
+    S_k(f) = 4 sigma_k^2 L_k / V / (1 + 6 f L_k / V)^(5/3).  Its integral over f in [0, inf) is
+    sigma_k^2. Accepts a float or an array of frequencies.
+    """
+    lv = length_m / mean_speed_m_s
+    return 4.0 * sigma_m_s**2 * lv / (1.0 + 6.0 * np.asarray(f_hz) * lv) ** (5.0 / 3.0)
+
+
+def kaimal_series(mean_speed_m_s: float, intensity: float, hub_height_m: float,
+                  rng: np.random.Generator, duration_s: float, dt_s: float,
+                  scale_to_sigma: bool = True) -> np.ndarray:
+    """Zero-mean turbulence (u, v, w) of shape (3, N) on the grid t_n = n dt, N = duration/dt.
+
+    Synthesis by inverse FFT with random phases (deterministic amplitudes): on the frequencies
+    f_j = j / (N dt), j = 1 .. N/2 - 1, component k is
+    sum_j sqrt(2 S_k(f_j) df) cos(2 pi f_j t + phi_kj), phi_kj ~ U[0, 2 pi) from ``rng``; no DC and
+    no Nyquist term. The series is periodic with period N dt. A finite record misses the
+    spectrum's content below 1/(N dt) and above the Nyquist frequency (for L1 / V = 17 s and a
+    1200 s record about 6 % of sigma1^2), so with ``scale_to_sigma`` (the default) each component
+    is scaled so that its variance over one period is exactly sigma_k^2, which is what the IEC
+    intensity specifies; the spectral level rises by the same small factor.
+    """
+    n = int(round(duration_s / dt_s))
+    if n < 8:
+        raise ValueError(f"duration_s / dt_s: need at least 8 samples, got {n}")
+    n += n % 2
+    sigmas, lengths = iec_kaimal_parameters(mean_speed_m_s, intensity, hub_height_m)
+    df = 1.0 / (n * dt_s)
+    f = np.arange(n // 2 + 1) * df
+    out = np.empty((3, n))
+    for k in range(3):
+        amp = np.zeros(n // 2 + 1)
+        amp[1:-1] = np.sqrt(2.0 * kaimal_psd(f[1:-1], sigmas[k], lengths[k], mean_speed_m_s) * df)
+        if scale_to_sigma and sigmas[k] > 0.0:
+            amp *= sigmas[k] / math.sqrt(0.5 * float(np.sum(amp**2)))
+        phases = rng.uniform(0.0, 2.0 * math.pi, size=amp.size)
+        out[k] = np.fft.irfft(0.5 * n * amp * np.exp(1j * phases), n=n)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class KaimalTurbulence:
+    """Mean wind plus IEC Kaimal turbulence (paper §4.4: V = 20 m/s, I = 12 %).
+
+    The (u, v, w) series of :func:`kaimal_series` is drawn once at construction from ``rng``,
+    rotated into NED (module doc) and sampled by linear interpolation in time, periodically past
+    the series' end. With ``frozen_turbulence`` (Taylor's hypothesis) the field is advected with
+    the mean wind: the sample time is t - (p . u_hat) / V, so a vehicle moving downwind sees the
+    turbulence more slowly. The mean height profile is not modelled (the wind is the hub-height
+    wind at every altitude).
+    """
+
+    mean_speed_m_s: float
+    intensity: float
+    hub_height_m: float
+    direction_rad: float
+    rng: np.random.Generator = field(repr=False)
+    series_duration_s: float = 1200.0
+    sample_dt_s: float = 0.02
+    frozen_turbulence: bool = True
+    scale_to_sigma: bool = True
+    series_uvw: np.ndarray = field(init=False, repr=False)
+    _n: list = field(init=False, repr=False)
+    _adv: Vec3 = field(init=False, repr=False)
+    _e: list = field(init=False, repr=False)
+    _d: list = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        v = _finite(self.mean_speed_m_s, "mean_speed_m_s")
+        if v <= 0.0:
+            raise ValueError(f"mean_speed_m_s: must be > 0, got {v!r}")
+        if not _finite(self.intensity, "intensity") >= 0.0:
+            raise ValueError(f"intensity: must be >= 0, got {self.intensity!r}")
+        if not _finite(self.hub_height_m, "hub_height_m") > 0.0:
+            raise ValueError(f"hub_height_m: must be > 0, got {self.hub_height_m!r}")
+        if not _finite(self.sample_dt_s, "sample_dt_s") > 0.0:
+            raise ValueError(f"sample_dt_s: must be > 0, got {self.sample_dt_s!r}")
+        if not _finite(self.series_duration_s, "series_duration_s") > 0.0:
+            raise ValueError(f"series_duration_s: must be > 0, got {self.series_duration_s!r}")
+        uvw = kaimal_series(v, self.intensity, self.hub_height_m, self.rng,
+                            self.series_duration_s, self.sample_dt_s, self.scale_to_sigma)
+        ax_u, ax_v, ax_w = (np.array(a) for a in _axes_ned(_finite(self.direction_rad,
+                                                                     "direction_rad")))
+        ned = (v + uvw[0])[None, :] * ax_u[:, None] + uvw[1] * ax_v[:, None] \
+            + uvw[2] * ax_w[:, None]
+        object.__setattr__(self, "series_uvw", uvw)
+        k = 1.0 / v if self.frozen_turbulence else 0.0
+        object.__setattr__(self, "_adv", (k * float(ax_u[0]), k * float(ax_u[1]), 0.0))
+        # Python lists: indexing a list is several times faster than indexing an ndarray.
+        object.__setattr__(self, "_n", ned[0].tolist())
+        object.__setattr__(self, "_e", ned[1].tolist())
+        object.__setattr__(self, "_d", ned[2].tolist())
+
+    @property
+    def period_s(self) -> float:
+        """The series' period, after which the wind repeats."""
+        return len(self._n) * self.sample_dt_s
+
+    def wind_ned(self, t: float, p_ned) -> Vec3:
+        adv = self._adv
+        x = (t - p_ned[0] * adv[0] - p_ned[1] * adv[1]) / self.sample_dt_s
+        i = math.floor(x)
+        a = x - i
+        n = len(self._n)
+        i %= n
+        j = i + 1 if i + 1 < n else 0
+        sn, se, sd = self._n, self._e, self._d
+        return (sn[i] + a * (sn[j] - sn[i]), se[i] + a * (se[j] - se[i]),
+                sd[i] + a * (sd[j] - sd[i]))
+
+
+# --- discrete gust and sums -------------------------------------------------------------------
+
+
+def one_minus_cos_gust(t: float, amplitude_m_s: float, start_s: float, duration_s: float) -> float:
+    """Discrete "1 - cos" gust magnitude (m/s): A/2 (1 - cos(2 pi (t - t0) / T)) on
+    [t0, t0 + T], 0 elsewhere; it peaks at A when t = t0 + T/2.
+
+    This is the classic discrete gust (MIL-F-8785C, CS-25.341) written in time. IEC 61400-1's own
+    extreme operating gust (EOG) is a different, "Mexican hat" shape and is not modelled here.
+    """
+    tau = t - start_s
+    if tau <= 0.0 or tau >= duration_s:
+        return 0.0
+    return 0.5 * amplitude_m_s * (1.0 - math.cos(2.0 * math.pi * tau / duration_s))
+
+
+@dataclass(frozen=True)
+class Gust:
+    """A "1 - cos" gust (:func:`one_minus_cos_gust`) toward azimuth ``direction_rad`` (module
+    doc), tilted ``elevation_rad`` above the horizontal (positive = upward air)."""
+
+    amplitude_m_s: float
+    start_s: float
+    duration_s: float
+    direction_rad: float
+    elevation_rad: float = 0.0
+    _axis: Vec3 = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        for name in ("amplitude_m_s", "start_s", "duration_s", "direction_rad", "elevation_rad"):
+            _finite(getattr(self, name), name)
+        if not self.duration_s > 0.0:
+            raise ValueError(f"duration_s: must be > 0, got {self.duration_s!r}")
+        d, el = self.direction_rad, self.elevation_rad
+        object.__setattr__(self, "_axis", (math.cos(el) * math.cos(d), math.cos(el) * math.sin(d),
+                                           -math.sin(el)))
+
+    def wind_ned(self, t: float, p_ned) -> Vec3:
+        g = one_minus_cos_gust(t, self.amplitude_m_s, self.start_s, self.duration_s)
+        if g == 0.0:
+            return _ZERO
+        a = self._axis
+        return (g * a[0], g * a[1], g * a[2])
+
+
+@dataclass(frozen=True)
+class SumWind:
+    """The sum of several wind sources (e.g. Kaimal turbulence + a gust)."""
+
+    sources: tuple
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "sources", tuple(self.sources))
+
+    def wind_ned(self, t: float, p_ned) -> Vec3:
+        n = e = d = 0.0
+        for src in self.sources:
+            a, b, c = src.wind_ned(t, p_ned)
+            n += a
+            e += b
+            d += c
+        return (n, e, d)
