@@ -1,0 +1,236 @@
+"""Sensor models: the paper's measurement noise (§4.3) and IMU / mag / baro / GPS synthesis.
+
+All functions are pure: they take the truth, a configuration and a ``numpy.random.Generator``
+and return plain NamedTuples of floats in SI units (radians, m, m/s, m/s^2, rad/s) except where a
+field name says otherwise (``_hPa``, ``_degC``, ``_gauss``: the sensor's native units, still no
+MAVLink scaling, which is ``glmav.mav``'s job).
+
+(a) :class:`MeasurementNoise` — the paper's "3 % white noise" on p, v, eta, omega, defined as
+
+    std_k = relative_level * max(|x_k - x_ref_k|, floor_k)
+
+per component, with x_ref the scenario's reference origin for the position (so 3 % of a 100 m
+altitude is not 3 m of noise: it is 3 % of the distance from where the reference trajectory is
+anchored) and x_ref = 0 for v, eta and omega. The floors (one per quantity, from the scenario
+file) keep the noise from vanishing near x_ref. The noise is Gaussian, zero mean, independent
+per component and per call; the noisy yaw is wrapped to (-pi, pi].
+
+(b) :func:`imu_sample`, :func:`magnetometer_sample`, :func:`barometer_sample` (ISA standard
+atmosphere), :func:`gps_fix` (azimuthal-equidistant projection of ``glmav.frames``) build the
+HIL_SENSOR / HIL_GPS contents from the model's truth. Noise levels are :class:`SensorNoise`
+(the scenario's optional ``[sensors]`` table; documented defaults).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from glmav.frames import ned_to_geodetic, quat_to_rotmat, wrap_pi
+from glmav.signals import Measurement
+
+Vec3 = tuple[float, float, float]
+
+# --- (a) the paper's relative measurement noise ----------------------------------------------
+
+
+@dataclass(frozen=True)
+class MeasurementNoise:
+    """Relative white noise on the measured p, v, eta, omega (module doc gives the definition)."""
+
+    relative_level: float  # 0.03 = the paper's 3 %
+    position_floor_m: float
+    velocity_floor_m_s: float
+    euler_floor_rad: float
+    omega_floor_rad_s: float
+    position_ref_ned_m: Vec3 = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        for name in ("relative_level", "position_floor_m", "velocity_floor_m_s",
+                     "euler_floor_rad", "omega_floor_rad_s"):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{name}: must be finite and >= 0, got {v!r}")
+        ref = tuple(float(c) for c in self.position_ref_ned_m)
+        if len(ref) != 3:
+            raise ValueError("position_ref_ned_m: expected 3 components")
+        object.__setattr__(self, "position_ref_ned_m", ref)
+
+    def std(self, m: Measurement) -> tuple[Vec3, Vec3, Vec3, Vec3]:
+        """Per-component noise standard deviations (p, v, eta, omega) for measurement ``m``."""
+        k = self.relative_level
+        ref = self.position_ref_ned_m
+        fp, fv = self.position_floor_m, self.velocity_floor_m_s
+        fe, fw = self.euler_floor_rad, self.omega_floor_rad_s
+        p, v, e, w = m.p_ned_m, m.v_ned_m_s, m.eta_rad, m.omega_frd_rad_s
+        return (
+            tuple(k * max(abs(p[i] - ref[i]), fp) for i in range(3)),
+            tuple(k * max(abs(v[i]), fv) for i in range(3)),
+            tuple(k * max(abs(e[i]), fe) for i in range(3)),
+            tuple(k * max(abs(w[i]), fw) for i in range(3)),
+        )
+
+    def corrupt(self, measurement: Measurement, rng: np.random.Generator) -> Measurement:
+        """``measurement`` plus one draw of the noise (12 standard normals from ``rng``).
+
+        With ``relative_level == 0`` the measurement is returned unchanged and ``rng`` is not used.
+        """
+        if self.relative_level == 0.0:
+            return measurement
+        z = rng.standard_normal(12).tolist()
+        sp, sv, se, sw = self.std(measurement)
+        p, v, e, w = (measurement.p_ned_m, measurement.v_ned_m_s, measurement.eta_rad,
+                      measurement.omega_frd_rad_s)
+        return Measurement(
+            measurement.t_s,
+            (p[0] + sp[0] * z[0], p[1] + sp[1] * z[1], p[2] + sp[2] * z[2]),
+            (v[0] + sv[0] * z[3], v[1] + sv[1] * z[4], v[2] + sv[2] * z[5]),
+            (e[0] + se[0] * z[6], e[1] + se[1] * z[7], wrap_pi(e[2] + se[2] * z[8])),
+            (w[0] + sw[0] * z[9], w[1] + sw[1] * z[10], w[2] + sw[2] * z[11]),
+        )
+
+
+# --- (b) sensor synthesis for HIL messages ----------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """White-noise levels and biases of the synthetic sensors (scenario ``[sensors]`` table).
+
+    Defaults are typical of a small-drone MEMS IMU sampled at 250 Hz to 1 kHz, a MEMS barometer
+    (1.2 Pa is about 0.1 m) and a consumer GNSS receiver; GPS noise is white (no random walk).
+    """
+
+    accel_noise_std_m_s2: float = 0.03
+    gyro_noise_std_rad_s: float = 0.003
+    accel_bias_m_s2: Vec3 = (0.0, 0.0, 0.0)
+    gyro_bias_rad_s: Vec3 = (0.0, 0.0, 0.0)
+    mag_noise_std_gauss: float = 0.005
+    baro_noise_std_Pa: float = 1.2
+    gps_horizontal_std_m: float = 0.5
+    gps_vertical_std_m: float = 1.0
+    gps_velocity_std_m_s: float = 0.05
+    gps_satellites: int = 10
+
+    def validate(self) -> None:
+        """Standard deviations must be >= 0 (the config loader adds the file name)."""
+        for name in ("accel_noise_std_m_s2", "gyro_noise_std_rad_s", "mag_noise_std_gauss",
+                     "baro_noise_std_Pa", "gps_horizontal_std_m", "gps_vertical_std_m",
+                     "gps_velocity_std_m_s"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"key {name!r}: must be >= 0, got {getattr(self, name)!r}")
+        if self.gps_satellites < 0:
+            raise ValueError(f"key 'gps_satellites': must be >= 0, got {self.gps_satellites!r}")
+
+
+class ImuSample(NamedTuple):
+    accel_frd_m_s2: Vec3  # specific force (a - g) in FRD: about (0, 0, -g) at rest, level
+    gyro_frd_rad_s: Vec3
+
+
+class MagSample(NamedTuple):
+    field_frd_gauss: Vec3
+
+
+class BaroSample(NamedTuple):
+    pressure_hPa: float
+    pressure_altitude_m: float  # ISA altitude of the measured pressure
+    temperature_degC: float
+
+
+class GpsFix(NamedTuple):
+    lat_rad: float
+    lon_rad: float
+    alt_m: float  # AMSL
+    vel_ned_m_s: Vec3
+    eph_m: float  # horizontal position standard deviation
+    epv_m: float  # vertical position standard deviation
+    fix_type: int  # 3 = 3D fix
+    satellites_visible: int
+
+
+def imu_sample(specific_force_frd, omega_frd, rng: np.random.Generator,
+               noise: SensorNoise) -> ImuSample:
+    """Accelerometer = specific force (FRD, computed by the model) + bias + white noise;
+    gyro = omega (FRD) + bias + white noise. Draws 6 standard normals."""
+    z = rng.standard_normal(6).tolist()
+    sa, sg = noise.accel_noise_std_m_s2, noise.gyro_noise_std_rad_s
+    ba, bg = noise.accel_bias_m_s2, noise.gyro_bias_rad_s
+    f, w = specific_force_frd, omega_frd
+    return ImuSample(
+        tuple(float(f[i]) + ba[i] + sa * z[i] for i in range(3)),
+        tuple(float(w[i]) + bg[i] + sg * z[3 + i] for i in range(3)),
+    )
+
+
+def mag_field_frd(q_wxyz, field_ned_gauss) -> Vec3:
+    """The Earth field seen in the body frame: R(q)^T m_ned (q rotates FRD into NED)."""
+    b = quat_to_rotmat(q_wxyz).T @ np.asarray(field_ned_gauss, dtype=float)
+    return (float(b[0]), float(b[1]), float(b[2]))
+
+
+def magnetometer_sample(q_wxyz, field_ned_gauss, rng: np.random.Generator,
+                        noise: SensorNoise) -> MagSample:
+    """Magnetometer = R^T m_ned + white noise (gauss). Draws 3 standard normals."""
+    b = mag_field_frd(q_wxyz, field_ned_gauss)
+    z = rng.standard_normal(3).tolist()
+    s = noise.mag_noise_std_gauss
+    return MagSample((b[0] + s * z[0], b[1] + s * z[1], b[2] + s * z[2]))
+
+
+# ISA (ICAO Doc 7488 / ISO 2533) constants: physical constants, not tunable parameters.
+ISA_P0_PA = 101325.0
+ISA_T0_K = 288.15
+ISA_LAPSE_K_PER_M = 0.0065
+ISA_TROPOPAUSE_M = 11000.0
+ISA_G0_M_S2 = 9.80665
+ISA_R_J_KG_K = 287.05287
+_ISA_EXP = ISA_G0_M_S2 / (ISA_R_J_KG_K * ISA_LAPSE_K_PER_M)  # 5.25588
+_T11 = ISA_T0_K - ISA_LAPSE_K_PER_M * ISA_TROPOPAUSE_M
+_P11 = ISA_P0_PA * (_T11 / ISA_T0_K) ** _ISA_EXP
+
+
+def isa_atmosphere(altitude_m: float) -> tuple[float, float]:
+    """ISA static pressure (Pa) and temperature (K) at geopotential altitude ``altitude_m``.
+
+    Troposphere (h <= 11 km): T = T0 - L h, p = p0 (T / T0)^(g0 / (R L)); isothermal above (to
+    20 km). 1013.25 hPa at 0 m, 898.76 hPa at 1000 m.
+    """
+    if altitude_m <= ISA_TROPOPAUSE_M:
+        t = ISA_T0_K - ISA_LAPSE_K_PER_M * altitude_m
+        return ISA_P0_PA * (t / ISA_T0_K) ** _ISA_EXP, t
+    return _P11 * math.exp(-ISA_G0_M_S2 * (altitude_m - ISA_TROPOPAUSE_M)
+                           / (ISA_R_J_KG_K * _T11)), _T11
+
+
+def isa_pressure_altitude(pressure_Pa: float) -> float:
+    """Inverse of :func:`isa_atmosphere`'s pressure: the ISA altitude (m) of a static pressure."""
+    if pressure_Pa >= _P11:
+        ratio = (pressure_Pa / ISA_P0_PA) ** (1.0 / _ISA_EXP)
+        return (ISA_T0_K / ISA_LAPSE_K_PER_M) * (1.0 - ratio)
+    return ISA_TROPOPAUSE_M - ISA_R_J_KG_K * _T11 / ISA_G0_M_S2 * math.log(pressure_Pa / _P11)
+
+
+def barometer_sample(z_ned_m: float, home_alt_m: float, rng: np.random.Generator,
+                     noise: SensorNoise) -> BaroSample:
+    """Barometer at altitude home_alt - z (AMSL): ISA pressure + white noise, the pressure
+    altitude of the noisy pressure, and the ISA temperature. Draws 1 standard normal."""
+    p, t = isa_atmosphere(home_alt_m - z_ned_m)
+    p += noise.baro_noise_std_Pa * float(rng.standard_normal())
+    return BaroSample(p / 100.0, isa_pressure_altitude(p), t - 273.15)
+
+
+def gps_fix(p_ned, v_ned, home_geodetic, rng: np.random.Generator, noise: SensorNoise) -> GpsFix:
+    """A 3D GPS fix of the true NED position and velocity, ``home_geodetic = (lat rad, lon rad,
+    alt m AMSL)``: white noise is added in NED (horizontal, vertical, velocity stds) and the
+    position projected with ``glmav.frames.ned_to_geodetic``. eph / epv report the configured
+    standard deviations. Draws 6 standard normals."""
+    z = rng.standard_normal(6).tolist()
+    sh, sv, sw = noise.gps_horizontal_std_m, noise.gps_vertical_std_m, noise.gps_velocity_std_m_s
+    noisy = (float(p_ned[0]) + sh * z[0], float(p_ned[1]) + sh * z[1], float(p_ned[2]) + sv * z[2])
+    lat, lon, alt = ned_to_geodetic(noisy, home_geodetic)
+    vel = (float(v_ned[0]) + sw * z[3], float(v_ned[1]) + sw * z[4], float(v_ned[2]) + sw * z[5])
+    return GpsFix(lat, lon, alt, vel, sh, sv, 3, noise.gps_satellites)
