@@ -1,0 +1,397 @@
+"""Lean MAVLink framing for the hot sim-link: frame encode/decode, a fault-counting stream parser.
+
+Wire formats (https://mavlink.io/en/guide/serialization.html):
+
+* MAVLink 2: ``0xFD len incompat compat seq sysid compid msgid(3, LE) payload[len] crc(2, LE)
+  [signature(13) if incompat & 0x01]``; trailing zero bytes of the payload are truncated on
+  sending (at least one byte is kept) and zero-extended on receiving.
+* MAVLink 1: ``0xFE len seq sysid compid msgid payload[len] crc(2, LE)``.
+
+The checksum is CRC-16/MCRF4XX over everything after the magic byte up to the end of the payload,
+followed by the message's ``crc_extra`` byte (:mod:`glmav.mav.crc`). ``crc_extra`` and the payload
+lengths come from pymavlink's ``common`` dialect at import time (:data:`REGISTRY`); nothing is
+hard-coded. The minimum (MAVLink 1 / base) length of a message is found by recomputing its
+``crc_extra`` over a growing prefix of its wire-ordered fields (``crc_extra`` covers the base
+fields only, not the MAVLink 2 extensions).
+
+:class:`StreamParser` never raises on any input. Accounting (checked by the tests):
+``counters.bytes_received == counters.bytes_ok + counters.bytes_discarded + parser.buffered``.
+Rejections resynchronise by discarding only the magic byte of the rejected candidate and
+scanning on, so a valid frame that follows garbage, a corrupted frame or a frame cut short is
+always recovered. Signed frames (incompat flag 0x01) are accepted with their 13-byte signature
+skipped, not verified (no key on the sim-link).
+
+Limitation (inherent to streaming): when a candidate header announces more bytes than have
+arrived, the parser waits for them; frames inside that window come out once the bytes arrive
+(or on :meth:`StreamParser.flush` at the end of a stream). A frame cut short in mid-stream is
+therefore counted as a ``crc_errors`` (its checksum is read from the next frame's bytes) and as
+``truncated`` only when the stream ends inside it.
+"""
+
+from __future__ import annotations
+
+import re
+import struct
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from pymavlink.dialects.v20 import common as _dialect
+
+from glmav.mav.crc import _TABLE, crc16, crc16_table
+
+MAGIC_V2 = 0xFD
+MAGIC_V1 = 0xFE
+IFLAG_SIGNED = 0x01
+SIGNATURE_LEN = 13
+HEADER_LEN_V2 = 10
+HEADER_LEN_V1 = 6
+
+_HDR_V2 = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+_MAGIC_RE = re.compile(b"[\xfd\xfe]")
+
+
+class Frame(NamedTuple):
+    """One checked MAVLink frame. ``payload`` is the wire payload (possibly truncated)."""
+
+    msgid: int
+    sysid: int
+    compid: int
+    seq: int
+    payload: bytes
+
+
+class MessageInfo(NamedTuple):
+    """What the codec knows of a message id."""
+
+    name: str
+    crc_extra: int
+    min_len: int  # base fields only (the MAVLink 1 length)
+    max_len: int  # with the MAVLink 2 extension fields
+
+
+_TYPE_SIZES = {
+    "char": 1, "int8_t": 1, "uint8_t": 1, "int16_t": 2, "uint16_t": 2, "int32_t": 4,
+    "uint32_t": 4, "float": 4, "int64_t": 8, "uint64_t": 8, "double": 8,
+    "uint8_t_mavlink_version": 1,
+}
+
+
+def _base_length(cls) -> int:
+    """Payload length of the base (non-extension) fields of pymavlink message class ``cls``.
+
+    mavgen's crc_extra is the folded CRC of ``"NAME "`` and, per base field in wire order,
+    ``"type name "`` (+ the array length byte). The base is the shortest prefix of the
+    wire-ordered fields that holds the same fields as the declaration-ordered prefix (extensions
+    keep their declaration order at the end of both) and reproduces ``cls.crc_extra``. Falls back
+    to the full length if none does (the tests check every message against the dialect's XML).
+    """
+    types_by_name = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))
+    arrays_by_name = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))  # wire order
+    crc = crc16_table(cls.msgname.encode() + b" ")
+    size = 0
+    base = cls.unpacker.size
+    for k, name in enumerate(cls.ordered_fieldnames, start=1):
+        tp = types_by_name[name]
+        if tp == "uint8_t_mavlink_version":
+            tp = "uint8_t"
+        alen = arrays_by_name[name]
+        crc = crc16_table(f"{tp} {name} ".encode(), crc)
+        if alen:
+            crc = crc16_table(bytes((alen,)), crc)
+        size += _TYPE_SIZES[tp] * max(alen, 1)
+        same_fields = set(cls.ordered_fieldnames[:k]) == set(cls.fieldnames[:k])
+        if same_fields and ((crc & 0xFF) ^ (crc >> 8)) == cls.crc_extra:
+            base = size
+    return base
+
+
+def _build_registry() -> dict[int, MessageInfo]:
+    reg = {}
+    for msgid, cls in _dialect.mavlink_map.items():
+        reg[msgid] = MessageInfo(cls.msgname, cls.crc_extra, _base_length(cls), cls.unpacker.size)
+    return reg
+
+
+#: msgid -> MessageInfo for every message of pymavlink's common dialect.
+REGISTRY: dict[int, MessageInfo] = _build_registry()
+
+
+def msgid_of(name: str) -> int:
+    """Message id of a message name ("HIL_SENSOR" -> 107), from the dialect."""
+    return getattr(_dialect, "MAVLINK_MSG_ID_" + name)
+
+
+# --- errors of the one-shot decoder -------------------------------------------------------------
+
+
+class FrameError(ValueError):
+    """A buffer is not one valid frame; ``counter`` names the StreamParser counter it maps to."""
+
+    counter = "bytes_discarded"
+
+
+class BadMagicError(FrameError):
+    counter = "bytes_discarded"
+
+
+class BadFlagsError(FrameError):
+    counter = "bad_flags"
+
+
+class UnknownMsgIdError(FrameError):
+    counter = "unknown_msgid"
+
+
+class BadLengthError(FrameError):
+    counter = "bad_length"
+
+
+class TruncatedError(FrameError):
+    counter = "truncated"
+
+
+class CrcError(FrameError):
+    counter = "crc_errors"
+
+
+# --- encode -------------------------------------------------------------------------------------
+
+
+def encode_frame(
+    msgid: int, payload: bytes, seq: int = 0, sysid: int = 1, compid: int = 1
+) -> bytes:
+    """A complete MAVLink 2 frame (unsigned, flags 0) of ``payload`` (the full, untruncated wire
+    payload); trailing zeros are truncated as MAVLink 2 requires, keeping at least one byte.
+    ``seq`` wraps modulo 256. Raises KeyError for a msgid not in :data:`REGISTRY`."""
+    crc_extra = REGISTRY[msgid].crc_extra
+    p = payload.rstrip(b"\x00") or payload[:1]
+    body = _HDR_V2.pack(
+        MAGIC_V2, len(p), 0, 0, seq & 0xFF, sysid, compid, msgid & 0xFFFF, msgid >> 16
+    ) + p
+    crc = crc16(body[1:])
+    crc = (crc >> 8) ^ _TABLE[(crc ^ crc_extra) & 0xFF]
+    return body + _CRC.pack(crc)
+
+
+class FrameEncoder:
+    """Encoder for one message id with the crc_extra and header prefix bound once (hot path)."""
+
+    __slots__ = ("msgid", "_extra", "_lo", "_hi")
+
+    def __init__(self, msgid: int):
+        self.msgid = msgid
+        self._extra = REGISTRY[msgid].crc_extra
+        self._lo = msgid & 0xFFFF
+        self._hi = msgid >> 16
+
+    def __call__(self, payload: bytes, seq: int, sysid: int, compid: int) -> bytes:
+        """Same bytes as :func:`encode_frame` for this msgid."""
+        p = payload.rstrip(b"\x00") or payload[:1]
+        body = _HDR_V2.pack(MAGIC_V2, len(p), 0, 0, seq & 0xFF, sysid, compid, self._lo, self._hi)
+        body += p
+        crc = crc16(body[1:])
+        return body + _CRC.pack((crc >> 8) ^ _TABLE[(crc ^ self._extra) & 0xFF])
+
+
+# --- one-shot decode ----------------------------------------------------------------------------
+
+
+def decode_frame(buf: bytes, registry: dict[int, MessageInfo] | None = None) -> Frame:
+    """Decode exactly one MAVLink 1 or 2 frame filling ``buf``; raises a :class:`FrameError`."""
+    reg = REGISTRY if registry is None else registry
+    if len(buf) < 1 or buf[0] not in (MAGIC_V1, MAGIC_V2):
+        raise BadMagicError("no MAVLink magic byte at offset 0")
+    v2 = buf[0] == MAGIC_V2
+    hlen = HEADER_LEN_V2 if v2 else HEADER_LEN_V1
+    if len(buf) < hlen:
+        raise TruncatedError(f"{len(buf)} bytes, a header needs {hlen}")
+    plen = buf[1]
+    if v2:
+        incompat = buf[2]
+        if incompat & ~IFLAG_SIGNED:
+            raise BadFlagsError(f"unknown incompat flags 0x{incompat:02x}")
+        seq, sysid, compid = buf[4], buf[5], buf[6]
+        msgid = buf[7] | (buf[8] << 8) | (buf[9] << 16)
+        total = hlen + plen + 2 + (SIGNATURE_LEN if incompat else 0)
+    else:
+        seq, sysid, compid, msgid = buf[2], buf[3], buf[4], buf[5]
+        total = hlen + plen + 2
+    info = reg.get(msgid)
+    if info is None:
+        raise UnknownMsgIdError(f"msgid {msgid} not in the registry")
+    if not _length_ok(v2, plen, info):
+        raise BadLengthError(f"{info.name}: payload length {plen} out of range")
+    if len(buf) < total:
+        raise TruncatedError(f"{info.name}: {len(buf)} bytes of {total}")
+    if len(buf) > total:
+        raise BadLengthError(f"{info.name}: {len(buf) - total} trailing bytes after the frame")
+    end = hlen + plen
+    crc = crc16(bytes(buf[1:end]))
+    crc = (crc >> 8) ^ _TABLE[(crc ^ info.crc_extra) & 0xFF]
+    if crc != (buf[end] | (buf[end + 1] << 8)):
+        raise CrcError(f"{info.name}: checksum mismatch")
+    return Frame(msgid, sysid, compid, seq, bytes(buf[hlen:end]))
+
+
+def _length_ok(v2: bool, plen: int, info: MessageInfo) -> bool:
+    if v2:
+        return 1 <= plen <= info.max_len
+    return info.min_len <= plen <= info.max_len
+
+
+# --- stream parser ------------------------------------------------------------------------------
+
+
+@dataclass
+class ParserCounters:
+    """What a StreamParser saw. Rejection counters count candidate frames, not bytes."""
+
+    bytes_received: int = 0
+    bytes_ok: int = 0  # bytes inside accepted frames
+    bytes_discarded: int = 0  # garbage and the magic bytes of rejected candidates
+    frames_ok: int = 0
+    crc_errors: int = 0
+    bad_length: int = 0  # length byte out of range for the message id
+    truncated: int = 0  # incomplete candidate dropped by flush() at the end of a stream
+    unknown_msgid: int = 0
+    bad_flags: int = 0  # MAVLink 2 incompat flags other than 0x01 (signed)
+    signed_frames: int = 0  # accepted frames that carried a (skipped) signature
+
+    @property
+    def dropped(self) -> int:
+        """All rejected candidates."""
+        return (
+            self.crc_errors + self.bad_length + self.truncated + self.unknown_msgid
+            + self.bad_flags
+        )
+
+
+class StreamParser:
+    """Incremental MAVLink 1/2 parser: ``feed(data) -> list[Frame]``; never raises."""
+
+    def __init__(self, registry: dict[int, MessageInfo] | None = None):
+        self.registry = REGISTRY if registry is None else registry
+        self.counters = ParserCounters()
+        self._buf = bytearray()
+
+    @property
+    def buffered(self) -> int:
+        """Bytes held back waiting for the rest of a candidate frame."""
+        return len(self._buf)
+
+    def feed(self, data: bytes) -> list[Frame]:
+        """Append ``data`` and return every complete valid frame, in stream order."""
+        self.counters.bytes_received += len(data)
+        if self._buf:
+            self._buf += data
+        else:
+            self._buf = bytearray(data)
+        return self._scan(final=False)
+
+    def flush(self) -> list[Frame]:
+        """End of stream: drop incomplete candidates (``truncated``) and return the valid frames
+        found behind them. The parser is empty afterwards and can be fed again."""
+        return self._scan(final=True)
+
+    def _scan(self, final: bool) -> list[Frame]:
+        buf = self._buf
+        n = len(buf)
+        c = self.counters
+        reg = self.registry
+        out: list[Frame] = []
+        pos = 0
+        while pos < n:
+            b0 = buf[pos]
+            if b0 != MAGIC_V2 and b0 != MAGIC_V1:
+                m = _MAGIC_RE.search(buf, pos)
+                nxt = n if m is None else m.start()
+                c.bytes_discarded += nxt - pos
+                pos = nxt
+                continue
+            avail = n - pos
+            if b0 == MAGIC_V2:
+                if avail < HEADER_LEN_V2:
+                    if final:
+                        c.truncated += 1
+                        c.bytes_discarded += 1
+                        pos += 1
+                        continue
+                    break
+                plen = buf[pos + 1]
+                incompat = buf[pos + 2]
+                if incompat & ~IFLAG_SIGNED:
+                    c.bad_flags += 1
+                    c.bytes_discarded += 1
+                    pos += 1
+                    continue
+                msgid = buf[pos + 7] | (buf[pos + 8] << 8) | (buf[pos + 9] << 16)
+                info = reg.get(msgid)
+                if info is None:
+                    c.unknown_msgid += 1
+                    c.bytes_discarded += 1
+                    pos += 1
+                    continue
+                if plen == 0 or plen > info.max_len:
+                    c.bad_length += 1
+                    c.bytes_discarded += 1
+                    pos += 1
+                    continue
+                hlen = HEADER_LEN_V2
+                total = HEADER_LEN_V2 + 2 + plen + (SIGNATURE_LEN if incompat else 0)
+            else:
+                if avail < HEADER_LEN_V1:
+                    if final:
+                        c.truncated += 1
+                        c.bytes_discarded += 1
+                        pos += 1
+                        continue
+                    break
+                plen = buf[pos + 1]
+                msgid = buf[pos + 5]
+                info = reg.get(msgid)
+                if info is None:
+                    c.unknown_msgid += 1
+                    c.bytes_discarded += 1
+                    pos += 1
+                    continue
+                if plen < info.min_len or plen > info.max_len:
+                    c.bad_length += 1
+                    c.bytes_discarded += 1
+                    pos += 1
+                    continue
+                hlen = HEADER_LEN_V1
+                total = HEADER_LEN_V1 + 2 + plen
+                incompat = 0
+            if avail < total:
+                if final:
+                    c.truncated += 1
+                    c.bytes_discarded += 1
+                    pos += 1
+                    continue
+                break
+            end = pos + hlen + plen
+            crc = crc16(buf[pos + 1:end])
+            crc = (crc >> 8) ^ _TABLE[(crc ^ info.crc_extra) & 0xFF]
+            if crc != (buf[end] | (buf[end + 1] << 8)):
+                c.crc_errors += 1
+                c.bytes_discarded += 1
+                pos += 1
+                continue
+            if hlen == HEADER_LEN_V2:
+                frame = Frame(msgid, buf[pos + 5], buf[pos + 6], buf[pos + 4],
+                              bytes(buf[pos + HEADER_LEN_V2:end]))
+                if incompat:
+                    c.signed_frames += 1
+            else:
+                frame = Frame(msgid, buf[pos + 3], buf[pos + 4], buf[pos + 2],
+                              bytes(buf[pos + HEADER_LEN_V1:end]))
+            out.append(frame)
+            c.frames_ok += 1
+            c.bytes_ok += total
+            pos += total
+        if pos >= n:
+            self._buf = bytearray()
+        elif pos:
+            del buf[:pos]
+        return out
