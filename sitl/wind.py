@@ -121,10 +121,10 @@ def kaimal_series(mean_speed_m_s: float, intensity: float, hub_height_m: float,
     f_j = j / (N dt), j = 1 .. N/2 - 1, component k is
     sum_j sqrt(2 S_k(f_j) df) cos(2 pi f_j t + phi_kj), phi_kj ~ U[0, 2 pi) from ``rng``; no DC and
     no Nyquist term. The series is periodic with period N dt. A finite record misses the
-    spectrum's content below 1/(N dt) and above the Nyquist frequency (for L1 / V = 17 s and a
-    1200 s record about 6 % of sigma1^2), so with ``scale_to_sigma`` (the default) each component
-    is scaled so that its variance over one period is exactly sigma_k^2, which is what the IEC
-    intensity specifies; the spectral level rises by the same small factor.
+    spectrum's content below 1/(N dt) and above the Nyquist frequency (for V = 20 m/s, z = 100 m,
+    a 1200 s record at 50 Hz: 2-3 % of each sigma_k^2), so with ``scale_to_sigma`` (the default)
+    each component is scaled so that its variance over one period is exactly sigma_k^2, which is
+    what the IEC intensity specifies; the spectral level rises by the same small factor.
     """
     n = int(round(duration_s / dt_s))
     if n < 8:
