@@ -188,30 +188,35 @@ ISA_LAPSE_K_PER_M = 0.0065
 ISA_TROPOPAUSE_M = 11000.0
 ISA_G0_M_S2 = 9.80665
 ISA_R_J_KG_K = 287.05287
+ISA_EARTH_RADIUS_M = 6356766.0  # r0 of the geopotential altitude (US Standard Atmosphere 1976)
 _ISA_EXP = ISA_G0_M_S2 / (ISA_R_J_KG_K * ISA_LAPSE_K_PER_M)  # 5.25588
 _T11 = ISA_T0_K - ISA_LAPSE_K_PER_M * ISA_TROPOPAUSE_M
 _P11 = ISA_P0_PA * (_T11 / ISA_T0_K) ** _ISA_EXP
 
 
 def isa_atmosphere(altitude_m: float) -> tuple[float, float]:
-    """ISA static pressure (Pa) and temperature (K) at geopotential altitude ``altitude_m``.
+    """ISA static pressure (Pa) and temperature (K) at geometric altitude ``altitude_m`` (AMSL).
 
-    Troposphere (h <= 11 km): T = T0 - L h, p = p0 (T / T0)^(g0 / (R L)); isothermal above (to
-    20 km). 1013.25 hPa at 0 m, 898.76 hPa at 1000 m.
+    The geometric altitude z is converted to geopotential H = r0 z / (r0 + z); troposphere
+    (H <= 11 km): T = T0 - L H, p = p0 (T / T0)^(g0 / (R L)); isothermal above (valid to 20 km).
+    1013.25 hPa at 0 m, 898.76 hPa at 1000 m.
     """
-    if altitude_m <= ISA_TROPOPAUSE_M:
-        t = ISA_T0_K - ISA_LAPSE_K_PER_M * altitude_m
+    h = ISA_EARTH_RADIUS_M * altitude_m / (ISA_EARTH_RADIUS_M + altitude_m)
+    if h <= ISA_TROPOPAUSE_M:
+        t = ISA_T0_K - ISA_LAPSE_K_PER_M * h
         return ISA_P0_PA * (t / ISA_T0_K) ** _ISA_EXP, t
-    return _P11 * math.exp(-ISA_G0_M_S2 * (altitude_m - ISA_TROPOPAUSE_M)
-                           / (ISA_R_J_KG_K * _T11)), _T11
+    return _P11 * math.exp(-ISA_G0_M_S2 * (h - ISA_TROPOPAUSE_M) / (ISA_R_J_KG_K * _T11)), _T11
 
 
 def isa_pressure_altitude(pressure_Pa: float) -> float:
-    """Inverse of :func:`isa_atmosphere`'s pressure: the ISA altitude (m) of a static pressure."""
+    """Inverse of :func:`isa_atmosphere`'s pressure: the geometric ISA altitude (m) of a static
+    pressure."""
     if pressure_Pa >= _P11:
         ratio = (pressure_Pa / ISA_P0_PA) ** (1.0 / _ISA_EXP)
-        return (ISA_T0_K / ISA_LAPSE_K_PER_M) * (1.0 - ratio)
-    return ISA_TROPOPAUSE_M - ISA_R_J_KG_K * _T11 / ISA_G0_M_S2 * math.log(pressure_Pa / _P11)
+        h = (ISA_T0_K / ISA_LAPSE_K_PER_M) * (1.0 - ratio)
+    else:
+        h = ISA_TROPOPAUSE_M - ISA_R_J_KG_K * _T11 / ISA_G0_M_S2 * math.log(pressure_Pa / _P11)
+    return ISA_EARTH_RADIUS_M * h / (ISA_EARTH_RADIUS_M - h)
 
 
 def barometer_sample(z_ned_m: float, home_alt_m: float, rng: np.random.Generator,
