@@ -76,35 +76,31 @@ def wrap_pi(angle: float) -> float:
     return a - math.pi
 
 
-def quat_from_euler(eta) -> np.ndarray:
-    """Quaternion [w, x, y, z] of Euler ZYX angles (same rotation as Eq. 2)."""
+def quat_from_euler(eta) -> tuple[float, float, float, float]:
+    """Quaternion (w, x, y, z) of Euler ZYX angles (same rotation as Eq. 2); plain floats."""
     ph, th, ps = (0.5 * a for a in eta)
     cf, sf = math.cos(ph), math.sin(ph)
     ct, st = math.cos(th), math.sin(th)
     cp, sp = math.cos(ps), math.sin(ps)
-    return np.array(
-        [
-            cf * ct * cp + sf * st * sp,
-            sf * ct * cp - cf * st * sp,
-            cf * st * cp + sf * ct * sp,
-            cf * ct * sp - sf * st * cp,
-        ]
+    return (
+        cf * ct * cp + sf * st * sp,
+        sf * ct * cp - cf * st * sp,
+        cf * st * cp + sf * ct * sp,
+        cf * ct * sp - sf * st * cp,
     )
 
 
-def euler_from_quat(q) -> np.ndarray:
-    """Euler ZYX angles [phi, theta, psi] of quaternion [w, x, y, z]; psi in (-pi, pi]."""
+def euler_from_quat(q) -> tuple[float, float, float]:
+    """Euler ZYX angles (phi, theta, psi) of quaternion [w, x, y, z]; psi in (-pi, pi]."""
     w, x, y, z = q
     n = math.sqrt(w * w + x * x + y * y + z * z)
     w, x, y, z = w / n, x / n, y / n, z / n
     sth = 2.0 * (w * y - z * x)
     sth = 1.0 if sth > 1.0 else (-1.0 if sth < -1.0 else sth)
-    return np.array(
-        [
-            math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
-            math.asin(sth),
-            math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
-        ]
+    return (
+        math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+        math.asin(sth),
+        math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
     )
 
 

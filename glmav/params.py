@@ -73,8 +73,8 @@ class VehicleParams:
                 f"key 'sigma_efficiency': must lie in [0.8, 1], got {self.sigma_efficiency!r}")
         for name in ("alpha_N_s2_per_rad2", "beta_N_s2_per_rad2"):
             if not getattr(self, name) < 0.0:
-                raise ValueError(
-                    f"key {name!r}: must be < 0 (NED: thrust points up), got {getattr(self, name)!r}")
+                value = getattr(self, name)
+                raise ValueError(f"key {name!r}: must be < 0 (NED: thrust up), got {value!r}")
         if self.omega1_min_rad_s >= self.omega1_max_rad_s:
             raise ValueError("key 'omega1_min_rad_s': must be below omega1_max_rad_s")
         if self.omega2_min_rad_s >= self.omega2_max_rad_s:

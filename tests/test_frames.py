@@ -11,7 +11,8 @@ from glmav import frames
 
 
 def random_eta(rng):
-    return np.array([rng.uniform(-1.4, 1.4), rng.uniform(-1.4, 1.4), rng.uniform(-math.pi, math.pi)])
+    return np.array([rng.uniform(-1.4, 1.4), rng.uniform(-1.4, 1.4),
+                     rng.uniform(-math.pi, math.pi)])
 
 
 @pytest.mark.parametrize("seed", range(20))
@@ -49,7 +50,7 @@ def test_euler_rate_matrix_matches_numerical_derivative(seed):
 
     def eta_at(t):
         rot = r0 @ Rotation.from_rotvec(omega * t).as_matrix()  # body-frame rate
-        return frames.euler_from_quat(Rotation.from_matrix(rot).as_quat()[[3, 0, 1, 2]])
+        return np.array(frames.euler_from_quat(Rotation.from_matrix(rot).as_quat()[[3, 0, 1, 2]]))
 
     d = (eta_at(h) - eta_at(-h)) / (2 * h)
     d[2] = frames.wrap_pi(d[2] * 2 * h) / (2 * h)
@@ -62,7 +63,8 @@ def test_euler_rate_matrix_dot_matches_finite_difference(seed):
     eta = random_eta(rng) * 0.8
     eta_dot = rng.normal(size=3)
     h = 1e-6
-    num = (frames.euler_rate_matrix(eta + h * eta_dot) - frames.euler_rate_matrix(eta - h * eta_dot)) / (2 * h)
+    num = (frames.euler_rate_matrix(eta + h * eta_dot)
+           - frames.euler_rate_matrix(eta - h * eta_dot)) / (2 * h)
     assert_allclose(frames.euler_rate_matrix_dot(eta, eta_dot), num, rtol=1e-6, atol=1e-6)
 
 
@@ -71,8 +73,9 @@ def test_skew_is_cross_product():
     assert_allclose(frames.skew(a) @ b, np.cross(a, b), atol=1e-15)
 
 
-@pytest.mark.parametrize("angle,expected", [(math.pi, math.pi), (-math.pi, math.pi), (3 * math.pi, math.pi),
-                                            (0.1, 0.1), (2 * math.pi + 0.1, 0.1), (-0.1 - 4 * math.pi, -0.1)])
+@pytest.mark.parametrize("angle,expected", [
+    (math.pi, math.pi), (-math.pi, math.pi), (3 * math.pi, math.pi),
+    (0.1, 0.1), (2 * math.pi + 0.1, 0.1), (-0.1 - 4 * math.pi, -0.1)])
 def test_wrap_pi(angle, expected):
     assert frames.wrap_pi(angle) == pytest.approx(expected, abs=1e-12)
 

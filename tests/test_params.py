@@ -37,7 +37,8 @@ def _base_text():
     [
         (lambda t: re.sub(r"(?m)^mass_kg.*\n", "", t), "mass_kg", "missing"),
         (lambda t: t + "\nmass_typo_kg = 1.0\n", "mass_typo_kg", "unknown key"),
-        (lambda t: re.sub(r"(?m)^mass_kg.*$", 'mass_kg = "heavy"', t), "mass_kg", "expected a number"),
+        (lambda t: re.sub(r"(?m)^mass_kg.*$", 'mass_kg = "heavy"', t), "mass_kg",
+         "expected a number"),
         (lambda t: re.sub(r"(?m)^mass_kg.*$", "mass_kg = 0.0", t), "mass_kg", "must be > 0"),
         (lambda t: re.sub(r"(?m)^mass_kg.*$", "mass_kg = -1.0", t), "mass_kg", "must be > 0"),
         (lambda t: re.sub(r"(?m)^sigma_efficiency.*$", "sigma_efficiency = 0.5", t),
