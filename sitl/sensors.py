@@ -29,7 +29,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from glmav.frames import ned_to_geodetic, quat_to_rotmat, wrap_pi
+from glmav.frames import ned_to_geodetic, wrap_pi
 from glmav.signals import Measurement
 
 Vec3 = tuple[float, float, float]
@@ -81,15 +81,27 @@ class MeasurementNoise:
         if self.relative_level == 0.0:
             return measurement
         z = rng.standard_normal(12).tolist()
-        sp, sv, se, sw = self.std(measurement)
+        k = self.relative_level
+        r0, r1, r2 = self.position_ref_ned_m
+        fp, fv = self.position_floor_m, self.velocity_floor_m_s
+        fe, fw = self.euler_floor_rad, self.omega_floor_rad_s
         p, v, e, w = (measurement.p_ned_m, measurement.v_ned_m_s, measurement.eta_rad,
                       measurement.omega_frd_rad_s)
+        # the std() formula, unrolled: this runs at the controller rate (1 kHz)
         return Measurement(
             measurement.t_s,
-            (p[0] + sp[0] * z[0], p[1] + sp[1] * z[1], p[2] + sp[2] * z[2]),
-            (v[0] + sv[0] * z[3], v[1] + sv[1] * z[4], v[2] + sv[2] * z[5]),
-            (e[0] + se[0] * z[6], e[1] + se[1] * z[7], wrap_pi(e[2] + se[2] * z[8])),
-            (w[0] + sw[0] * z[9], w[1] + sw[1] * z[10], w[2] + sw[2] * z[11]),
+            (p[0] + k * max(abs(p[0] - r0), fp) * z[0],
+             p[1] + k * max(abs(p[1] - r1), fp) * z[1],
+             p[2] + k * max(abs(p[2] - r2), fp) * z[2]),
+            (v[0] + k * max(abs(v[0]), fv) * z[3],
+             v[1] + k * max(abs(v[1]), fv) * z[4],
+             v[2] + k * max(abs(v[2]), fv) * z[5]),
+            (e[0] + k * max(abs(e[0]), fe) * z[6],
+             e[1] + k * max(abs(e[1]), fe) * z[7],
+             wrap_pi(e[2] + k * max(abs(e[2]), fe) * z[8])),
+            (w[0] + k * max(abs(w[0]), fw) * z[9],
+             w[1] + k * max(abs(w[1]), fw) * z[10],
+             w[2] + k * max(abs(w[2]), fw) * z[11]),
         )
 
 
@@ -161,15 +173,27 @@ def imu_sample(specific_force_frd, omega_frd, rng: np.random.Generator,
     ba, bg = noise.accel_bias_m_s2, noise.gyro_bias_rad_s
     f, w = specific_force_frd, omega_frd
     return ImuSample(
-        tuple(float(f[i]) + ba[i] + sa * z[i] for i in range(3)),
-        tuple(float(w[i]) + bg[i] + sg * z[3 + i] for i in range(3)),
+        (float(f[0]) + ba[0] + sa * z[0], float(f[1]) + ba[1] + sa * z[1],
+         float(f[2]) + ba[2] + sa * z[2]),
+        (float(w[0]) + bg[0] + sg * z[3], float(w[1]) + bg[1] + sg * z[4],
+         float(w[2]) + bg[2] + sg * z[5]),
     )
 
 
 def mag_field_frd(q_wxyz, field_ned_gauss) -> Vec3:
-    """The Earth field seen in the body frame: R(q)^T m_ned (q rotates FRD into NED)."""
-    b = quat_to_rotmat(q_wxyz).T @ np.asarray(field_ned_gauss, dtype=float)
-    return (float(b[0]), float(b[1]), float(b[2]))
+    """The Earth field seen in the body frame: R(q)^T m_ned (q rotates FRD into NED).
+
+    R(q) is ``glmav.frames.quat_to_rotmat`` (q need not be unit); its transpose is applied
+    element by element here to avoid numpy allocations at the sensor rate.
+    """
+    w, x, y, z = (float(c) for c in q_wxyz)
+    mn, me, md = (float(c) for c in field_ned_gauss)
+    s = 2.0 / (w * w + x * x + y * y + z * z)
+    return (
+        (1.0 - s * (y * y + z * z)) * mn + s * (x * y + w * z) * me + s * (x * z - w * y) * md,
+        s * (x * y - w * z) * mn + (1.0 - s * (x * x + z * z)) * me + s * (y * z + w * x) * md,
+        s * (x * z + w * y) * mn + s * (y * z - w * x) * me + (1.0 - s * (x * x + y * y)) * md,
+    )
 
 
 def magnetometer_sample(q_wxyz, field_ned_gauss, rng: np.random.Generator,

@@ -7,7 +7,13 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from glmav.frames import EARTH_RADIUS_M, geodetic_to_ned, quat_from_euler, rotation_matrix
+from glmav.frames import (
+    EARTH_RADIUS_M,
+    geodetic_to_ned,
+    quat_from_euler,
+    quat_to_rotmat,
+    rotation_matrix,
+)
 from glmav.signals import Measurement
 from sitl.sensors import (
     MeasurementNoise,
@@ -130,6 +136,14 @@ def test_magnetometer_norm_is_rotation_invariant(seed):
     assert_allclose(np.linalg.norm(b), np.linalg.norm(field), rtol=1e-13)
     # the rotation is R^T: mapping back with R restores the NED field
     assert_allclose(rotation_matrix(eta) @ np.array(b), field, atol=1e-14)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_magnetometer_matches_frames_for_non_unit_quaternions(seed):
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=4) * 3.0
+    field = rng.normal(size=3)
+    assert_allclose(mag_field_frd(q, field), quat_to_rotmat(q).T @ field, atol=1e-14)
 
 
 @pytest.mark.parametrize("psi,expected", [(0.0, (1.0, 0.0, 0.5)), (math.pi / 2, (0.0, -1.0, 0.5)),
