@@ -36,8 +36,6 @@ from sitl.model import (
 from sitl.scenario import Scenario, build_sources
 
 DEFAULT_DT_S = 0.001
-# Earth field at the default home (approx. WGS84/WMM, gauss, NED); documented default.
-DEFAULT_MAG_FIELD_NED_GAUSS = (0.21, 0.015, 0.43)
 
 
 class Truth(NamedTuple):
@@ -139,7 +137,7 @@ class SimCore:
                                      fix.eph_m, fix.epv_m, fix.fix_type, fix.satellites_visible),
                 self._next_seq(), self.sysid))
         imu = sensors.imu_sample(f_sp, x[10:13], self.rng_sensors, noise)
-        mag = sensors.magnetometer_sample(x[6:10], DEFAULT_MAG_FIELD_NED_GAUSS,
+        mag = sensors.magnetometer_sample(x[6:10], self.scenario.home.mag_field_ned_gauss,
                                           self.rng_sensors, noise)
         baro = sensors.barometer_sample(x[2], self.home[2], self.rng_sensors, noise)
         msg = hil.hil_sensor_from_si(t, imu.accel_frd_m_s2, imu.gyro_frd_rad_s,

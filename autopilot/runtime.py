@@ -1,0 +1,134 @@
+"""The autopilot core: sim-link frames in, one actuator frame out per HIL_SENSOR. No I/O.
+
+``AutopilotCore.handle(frames)`` takes the frames of one simulator step (HIL_STATE_QUATERNION,
+maybe HIL_GPS, then HIL_SENSOR), runs observer + controller at the control rate on the measured
+state and returns the HIL_ACTUATOR_CONTROLS frame that answers the HIL_SENSOR (time_usec echoed,
+lockstep flag set). Its clock is the simulator's time_usec, so a lockstep run is deterministic.
+
+Flight logic (what reference to follow, whether the motors run) is delegated to a ``Flight``
+object (``autopilot.flight``); the core only turns measurements into actuator commands and keeps
+the counters that the GCS surface reports.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Protocol
+
+from autopilot.controller import Controller, ControllerOutput, ControllerState
+from autopilot.gains import Gains
+from glmav.mav import hil
+from glmav.mav.codec import Frame
+from glmav.params import VehicleParams
+from glmav.signals import ActuatorCommand, Measurement, Reference
+
+STOPPED = ActuatorCommand(0.0, 0.0, 0.0, 0.0)
+
+
+class FlightLogic(Protocol):
+    """What the core asks the flight logic at every control step."""
+
+    def armed(self) -> bool: ...
+
+    def reference(self, meas: Measurement) -> Reference | None:
+        """The reference to track now, or None when the motors must be stopped."""
+        ...
+
+    def after_control(self, meas: Measurement, out: ControllerOutput | None) -> None:
+        """Hook after each step (land detection, failsafes)."""
+        ...
+
+
+class LinkCounters(NamedTuple):
+    sensor_msgs: int
+    state_msgs: int
+    rejected: int  # HIL messages dropped for NaN/inf or a bad payload
+    out_of_order: int  # sensor timestamps not increasing
+    rate_mismatch: int  # sensor period differs from the control period
+
+
+class AutopilotCore:
+    """One vehicle's control pipeline (see module doc)."""
+
+    def __init__(self, vehicle: VehicleParams, gains: Gains, flight: FlightLogic, home, *,
+                 sysid: int = 1, compid: int = 1, rate_hz: float | None = None):
+        self.vehicle = vehicle
+        self.controller = Controller(vehicle, gains, rate_hz)
+        self.flight = flight
+        self.home = home
+        self.sysid, self.compid = sysid, compid
+        self.meas: Measurement | None = None
+        self.cstate: ControllerState | None = None
+        self.output: ControllerOutput | None = None
+        self.reference: Reference | None = None
+        self.command = STOPPED
+        self.last_sensor_usec: int | None = None
+        self._seq = 0
+        self._n = {"sensor": 0, "state": 0, "rejected": 0, "order": 0, "rate": 0}
+        self._period_us = round(1e6 / self.controller.rate_hz)
+
+    # --- counters ----------------------------------------------------------------------------
+    def counters(self) -> LinkCounters:
+        n = self._n
+        return LinkCounters(n["sensor"], n["state"], n["rejected"], n["order"], n["rate"])
+
+    # --- control -----------------------------------------------------------------------------
+    def control(self, meas: Measurement) -> ActuatorCommand:
+        """One control period on a measurement: reference from the flight logic, controller,
+        allocation. Stopped motors when the flight logic says so (controller reset)."""
+        ref = self.flight.reference(meas) if self.flight.armed() else None
+        self.reference = ref
+        if ref is None:
+            self.cstate = None
+            self.output = None
+            self.command = STOPPED
+            self.flight.after_control(meas, None)
+            return STOPPED
+        if self.cstate is None:
+            self.cstate = self.controller.initial_state(meas, ref)
+        self.cstate, self.output = self.controller.update(self.cstate, meas, ref)
+        self.command = self.output.command
+        self.flight.after_control(meas, self.output)
+        return self.command
+
+    # --- sim link ----------------------------------------------------------------------------
+    def _next_seq(self) -> int:
+        s = self._seq
+        self._seq = (s + 1) & 0xFF
+        return s
+
+    def handle(self, frames: list[Frame]) -> bytes:
+        """Process sim-link frames; returns the bytes to send back (possibly empty)."""
+        out = []
+        for f in frames:
+            if f.msgid == hil.MSG_ID_HIL_STATE_QUATERNION:
+                try:
+                    msg = hil.decode_hil_state_quaternion(f.payload)
+                except hil.HilDecodeError:
+                    self._n["rejected"] += 1
+                    continue
+                self._n["state"] += 1
+                self.meas = hil.measurement_from_hil_state(msg, self.home)
+            elif f.msgid == hil.MSG_ID_HIL_SENSOR:
+                try:
+                    msg = hil.decode_hil_sensor(f.payload)
+                except hil.HilDecodeError:
+                    self._n["rejected"] += 1
+                    continue
+                out.append(self.on_sensor(msg.time_usec))
+        return b"".join(out)
+
+    def on_sensor(self, time_usec: int) -> bytes:
+        """Answer one HIL_SENSOR: exactly one HIL_ACTUATOR_CONTROLS with its time_usec."""
+        self._n["sensor"] += 1
+        last = self.last_sensor_usec
+        fresh = last is None or time_usec > last
+        if not fresh:
+            self._n["order"] += 1
+        elif last is not None and time_usec - last != self._period_us:
+            self._n["rate"] += 1
+        if fresh and self.meas is not None:
+            self.last_sensor_usec = time_usec
+            self.control(self.meas)
+        controls = hil.controls_from_actuators(self.command, self.vehicle)
+        msg = hil.hil_actuator_controls(time_usec, controls, self.flight.armed())
+        return hil.encode_hil_actuator_controls(msg, self._next_seq(), self.sysid, self.compid)
