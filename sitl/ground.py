@@ -3,7 +3,8 @@
 The ground is the plane z = ``ground_z`` (NED, z down; default 0 = home). After each RK4 step, if
 the vehicle is at or below the plane (z >= ground_z), the model evaluates the net vertical force
 on the *resting* vehicle (z = ground_z, v = 0, omega = 0, roll and pitch levelled, yaw kept, same
-rotor speeds, command and environment):
+rotor speeds, command and environment; x, y and yaw are those at touchdown, i.e. of the stepped
+state, or of the state before the step if that was already on the plane):
 
 - it does not point up (net NED-z force >= 0): the vehicle rests in exactly that state and
   ``on_ground`` is True. The ground reaction is whatever holds it still (infinite friction: no
@@ -62,7 +63,10 @@ def step(t: float, x: Sequence[float], u: ActuatorCommand,
     xn = _rk4(x, c, pre, dt)
     if xn[2] < ground_z:
         return StepResult(xn, False)
-    rest = resting_state(xn, ground_z)
+    # A vehicle already on the plane stays where it was (x, y, yaw): lateral forces and yaw
+    # moments must not make it creep across the ground one RK4 step at a time.
+    base = x if x[2] >= ground_z else xn
+    rest = resting_state(base, ground_z)[:13] + xn[13:15]
     if _stage(rest, c, pre)[5] < 0.0:  # net force on the resting vehicle points up: lift-off
         xl = list(xn)
         xl[2] = float(ground_z)
