@@ -1,0 +1,151 @@
+"""Reference prefilter: raw or step setpoints -> a smooth reference with four derivatives.
+
+Offboard setpoints (SET_POSITION_TARGET streams) jump; the controller needs p_d .. p_d^(4) and
+psi_d, psi_d', psi_d''. Per channel (N, E, D, psi) the filter is a cascade
+
+    position law    v_t = e/|e| * min(v_max, k_p |e|, sqrt(2 a_b |e|)) + v_ff + (4/lambda) a_ff
+    rate limiter    u' = r,   r = sat_{a_max}((v_t - u)/dt),   |u| <= v_max      (u = v command)
+    smoother        v = H4(s) u,   H4 = lambda^4 / (s + lambda)^4,   p' = v
+
+(position channels share one vector norm for v_max and a_max; yaw uses its own limits and the
+wrapped error e = wrap(psi_sp - psi) in (-pi, pi]). The smoother's states are v, a, j, s, so
+p, v, a, j, s = p_d .. p_d^(4) are one chain of integrators: each is exactly the integral of the
+next (the step is the exact discretisation with r held over dt, i.e. u piecewise linear).
+
+Limits hold by construction: H4's impulse response h is >= 0 with unit integral, so
+|v| = |h * u| <= max |u| <= v_max and |a| = |h * r| <= max |r| <= a_max, in continuous time,
+from rest. The higher derivatives are bounded too: |jerk| <= a_max int |h'| = 0.448 lambda a_max
+and |snap| <= a_max int |h''| = 0.375 lambda^2 a_max (int |h'| = 2 max h = 9 e^-3 lambda).
+
+Gains from one bandwidth omega (rad/s): k_p = omega / 2.4 and lambda = 12 k_p = 5 omega put the
+linear closed loop s (s + lambda)^4 + k_p lambda^4 at a well damped dominant pair (zeta 0.99)
+near -omega; the braking law uses a_b = a_max / 2 to leave room for the smoother's lag (mean
+delay 4 / lambda), which keeps the overshoot of a large step small.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import scipy.linalg
+
+from glmav.frames import wrap_pi
+from glmav.signals import Reference, Vec3
+
+KP_PER_BANDWIDTH = 1.0 / 2.4
+LAMBDA_PER_KP = 12.0
+BRAKE_FRACTION = 0.5
+
+
+class PrefilterState(NamedTuple):
+    """Rows p, v, a, j, s, u (v command); columns N, E, D (m ...) and psi (rad ...)."""
+
+    z: tuple[tuple[float, float, float, float], ...]
+
+
+@functools.lru_cache(maxsize=32)
+def _discretise(lam: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH discretisation (Phi, Gamma) of [p, v, a, j, s, u]' with input r = u'."""
+    a = np.zeros((6, 6))
+    a[0, 1] = a[1, 2] = a[2, 3] = a[3, 4] = 1.0
+    a[4, :] = [0.0, -lam**4, -4.0 * lam**3, -6.0 * lam**2, -4.0 * lam, lam**4]
+    b = np.zeros(6)
+    b[5] = 1.0
+    aug = np.zeros((7, 7))
+    aug[:6, :6] = a * dt
+    aug[:6, 6] = b * dt
+    e = scipy.linalg.expm(aug)
+    return e[:6, :6], e[:6, 6]
+
+
+def _saturate(vec: np.ndarray, limit: float) -> np.ndarray:
+    n = float(np.linalg.norm(vec))
+    return vec * (limit / n) if n > limit else vec
+
+
+def _target_rate(err: np.ndarray, k_p: float, v_max: float, a_brake: float) -> np.ndarray:
+    """Position law: speed min(v_max, k_p |e|, sqrt(2 a_b |e|)) along e."""
+    n = float(np.linalg.norm(err))
+    if n == 0.0:
+        return np.zeros_like(err)
+    return err * (min(v_max, k_p * n, math.sqrt(2.0 * a_brake * n)) / n)
+
+
+@dataclass(frozen=True)
+class Prefilter:
+    """Saturated 5th-order reference model (see module doc); parameters in SI units."""
+
+    max_speed_m_s: float
+    max_accel_m_s2: float
+    bandwidth_rad_s: float = 1.0
+    max_yaw_rate_rad_s: float = 1.0
+    max_yaw_accel_rad_s2: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in ("max_speed_m_s", "max_accel_m_s2", "bandwidth_rad_s",
+                     "max_yaw_rate_rad_s", "max_yaw_accel_rad_s2"):
+            val = getattr(self, name)
+            if not (math.isfinite(val) and val > 0.0):
+                raise ValueError(f"{name} must be finite and > 0, got {val!r}")
+
+    @property
+    def k_p(self) -> float:
+        return KP_PER_BANDWIDTH * self.bandwidth_rad_s
+
+    @property
+    def smoother_pole_rad_s(self) -> float:
+        return LAMBDA_PER_KP * self.k_p
+
+    def initial_state(self, p: Vec3, psi: float) -> PrefilterState:
+        """At rest at p (NED, m) with yaw psi (rad)."""
+        rows = [[float(p[0]), float(p[1]), float(p[2]), float(psi)]] + [[0.0] * 4] * 5
+        return PrefilterState(tuple(tuple(r) for r in rows))
+
+    def reference(self, state: PrefilterState) -> Reference:
+        """The reference a state stands for (psi wrapped to (-pi, pi])."""
+        z = state.z
+        p = tuple((z[k][0], z[k][1], z[k][2]) for k in range(5))
+        return Reference(p, (wrap_pi(z[0][3]), z[1][3], z[2][3]))
+
+    def update(
+        self,
+        state: PrefilterState,
+        setpoint_p: Vec3,
+        setpoint_psi: float,
+        dt: float,
+        feedforward_v: Vec3 | None = None,
+        feedforward_a: Vec3 | None = None,
+    ) -> tuple[PrefilterState, Reference]:
+        """Advance by dt (s) toward the setpoint; returns the new state and its reference."""
+        if not dt > 0.0:
+            raise ValueError(f"dt must be > 0, got {dt!r}")
+        lam = self.smoother_pole_rad_s
+        z = np.array(state.z)
+        # position channels: vector limits
+        err = np.asarray(setpoint_p, dtype=float) - z[0, :3]
+        v_t = _target_rate(err, self.k_p, self.max_speed_m_s,
+                           BRAKE_FRACTION * self.max_accel_m_s2)
+        if feedforward_v is not None:
+            v_t = v_t + np.asarray(feedforward_v, dtype=float)
+        if feedforward_a is not None:
+            v_t = v_t + (4.0 / lam) * np.asarray(feedforward_a, dtype=float)
+        v_t = _saturate(v_t, self.max_speed_m_s)
+        u = z[5, :3]
+        u_new = _saturate(u + dt * _saturate((v_t - u) / dt, self.max_accel_m_s2),
+                          self.max_speed_m_s)
+        # yaw channel: scalar limits on the wrapped error
+        e_psi = np.array([wrap_pi(float(setpoint_psi) - z[0, 3])])
+        w_t = _target_rate(e_psi, self.k_p, self.max_yaw_rate_rad_s,
+                           BRAKE_FRACTION * self.max_yaw_accel_rad_s2)
+        w = z[5, 3:]
+        w_new = _saturate(w + dt * _saturate((w_t - w) / dt, self.max_yaw_accel_rad_s2),
+                          self.max_yaw_rate_rad_s)
+        rate = np.concatenate([u_new - u, w_new - w]) / dt
+        phi, gamma = _discretise(lam, float(dt))
+        z_new = phi @ z + np.outer(gamma, rate)
+        new = PrefilterState(tuple(tuple(float(x) for x in row) for row in z_new))
+        return new, self.reference(new)
