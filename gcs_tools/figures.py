@@ -5,8 +5,10 @@ display). Every function writes one PNG and returns its path. Arrays are SI and 
 plotted as ``-z``; swashplate angles in degrees; rotor speeds in rad/s. Measured signals are
 solid, references and actuator limits dashed.
 
-``limits`` is any object with ``omega1_min_rad_s``, ``omega1_max_rad_s``, ``omega2_min_rad_s``,
-``omega2_max_rad_s`` and ``delta_max_rad`` attributes (e.g. ``glmav.params.VehicleParams``).
+``limits`` is either any object with ``omega1_min_rad_s``, ``omega1_max_rad_s``,
+``omega2_min_rad_s``, ``omega2_max_rad_s`` and ``delta_max_rad`` attributes (e.g.
+``glmav.params.VehicleParams``) or a mapping ``{"omega1": (lo, hi), "omega2": (lo, hi),
+"delta": (lo, hi)}`` in rad/s and rad.
 """
 
 from __future__ import annotations
@@ -63,26 +65,33 @@ def plot_states(path, t, p, p_d, psi, psi_d, *, title: str | None = None) -> Pat
     return _save(fig, path)
 
 
+def limit_pairs(limits) -> dict[str, tuple[float, float]]:
+    """``{"omega1": (lo, hi), "omega2": (lo, hi), "delta": (lo, hi)}`` from either form."""
+    if isinstance(limits, Mapping):
+        return {k: (float(limits[k][0]), float(limits[k][1]))
+                for k in ("omega1", "omega2", "delta")}
+    d = float(limits.delta_max_rad)
+    return {"omega1": (limits.omega1_min_rad_s, limits.omega1_max_rad_s),
+            "omega2": (limits.omega2_min_rad_s, limits.omega2_max_rad_s), "delta": (-d, d)}
+
+
 def plot_inputs(path, t, omega1, omega2, delta_cx, delta_cy, *, limits=None,
                 title: str | None = None) -> Path:
     """Fig. 3b style: delta_cx, delta_cy (deg), Omega1, Omega2 (rad/s); limits dashed."""
     t = np.asarray(t, float)
     fig, ax = _grid(2, 2, title)
-    dmax = None if limits is None else np.degrees(limits.delta_max_rad)
+    lim = None if limits is None else limit_pairs(limits)
+    dlim = None if lim is None else tuple(np.degrees(lim["delta"]))
     rows = [
-        (np.degrees(np.asarray(delta_cx, float)), "delta_cx [deg]",
-         None if dmax is None else (-dmax, dmax)),
-        (np.degrees(np.asarray(delta_cy, float)), "delta_cy [deg]",
-         None if dmax is None else (-dmax, dmax)),
-        (np.asarray(omega1, float), "Omega1 [rad/s]",
-         None if limits is None else (limits.omega1_min_rad_s, limits.omega1_max_rad_s)),
-        (np.asarray(omega2, float), "Omega2 [rad/s]",
-         None if limits is None else (limits.omega2_min_rad_s, limits.omega2_max_rad_s)),
+        (np.degrees(np.asarray(delta_cx, float)), "delta_cx [deg]", dlim),
+        (np.degrees(np.asarray(delta_cy, float)), "delta_cy [deg]", dlim),
+        (np.asarray(omega1, float), "Omega1 [rad/s]", None if lim is None else lim["omega1"]),
+        (np.asarray(omega2, float), "Omega2 [rad/s]", None if lim is None else lim["omega2"]),
     ]
-    for a, (y, label, lim) in zip(ax, rows, strict=True):
+    for a, (y, label, band) in zip(ax, rows, strict=True):
         a.plot(t, y)
-        if lim is not None:
-            for v in lim:
+        if band is not None:
+            for v in band:
                 a.axhline(v, **_LIM_STYLE)
         a.set_ylabel(label)
         a.grid(True, alpha=0.3)

@@ -115,3 +115,18 @@ def test_main(log, tmp_path, capsys):
     assert main([str(tmp_path / "nope.tlog")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no such log file" in err
+
+
+def test_input_limits_either_form(tmp_path):
+    from gcs_tools.figures import limit_pairs, plot_inputs
+    from glmav.params import load_vehicle
+
+    v = load_vehicle(nominal=True)
+    as_map = {"omega1": (v.omega1_min_rad_s, v.omega1_max_rad_s),
+              "omega2": (v.omega2_min_rad_s, v.omega2_max_rad_s),
+              "delta": (-v.delta_max_rad, v.delta_max_rad)}
+    assert limit_pairs(v) == limit_pairs(as_map)
+    t = np.linspace(0.0, 1.0, 11)
+    for k, lim in enumerate((v, as_map, None)):
+        p = plot_inputs(tmp_path / f"i{k}.png", t, t, t, t, t, limits=lim)
+        assert p.read_bytes()[:4] == b"\x89PNG"
