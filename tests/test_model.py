@@ -126,7 +126,7 @@ ASYM = dataclasses.replace(P, jyy_kg_m2=2.0e-3)  # a triaxial body for non-trivi
 
 def inertial_angular_momentum(x, params):
     j = np.array([params.jxx_kg_m2, params.jyy_kg_m2, params.jzz_kg_m2])
-    return frames.quat_to_rotmat(x[6:10]) @ (j * np.asarray(x[10:13]))
+    return np.asarray(frames.quat_to_rotmat(x[6:10])) @ (j * np.asarray(x[10:13]))
 
 
 @pytest.mark.parametrize("params", [P, ASYM], ids=["table1", "triaxial"])
@@ -197,7 +197,7 @@ def test_drag_in_wind_without_downwash(psi, wind):
     params = dataclasses.replace(P, downwash_model="none")
     x = m.initial_state((0, 0, -50.0), (0, 0, 0), (0.0, 0.0, psi), (0, 0, 0), params)
     xdot = m.derivative(0.0, x, m.hover_command(params), params, m.Environment(wind_ned=wind))
-    r = frames.rotation_matrix((0.0, 0.0, psi))
+    r = np.asarray(frames.rotation_matrix((0.0, 0.0, psi)))
     expected = r @ body_drag(r.T @ np.asarray(wind), params) / params.mass_kg
     assert_allclose(xdot[3:6], expected, rtol=1e-12, atol=1e-15)
     # C_x = C_y in Table 1: the force on a level vehicle is along the wind, magnitude k |w|^2 / m
@@ -269,7 +269,7 @@ def test_energy_rate_equals_power_of_non_gravitational_forces(params, seed):
     thrust = m.rotor_thrust(o1, o2, BUSY_U[2], BUSY_U[3], params)
     gamma = m.total_moment(m.rotor_moments(o1, o2, BUSY_U[2], BUSY_U[3], params),
                            BUSY_ENV.moment_frd)
-    r = frames.quat_to_rotmat(x[6:10])
+    r = np.asarray(frames.quat_to_rotmat(x[6:10]))
     v_r = m.downwash_velocity(thrust[2], params)
     v_air = m.air_velocity(v_r, r.T @ np.asarray(x[3:6]), r.T @ np.asarray(BUSY_ENV.wind_ned))
     f_w = np.asarray(m.aerodynamic_force(v_air, params)) - m.aerodynamic_force(v_r, params)
@@ -286,7 +286,8 @@ def test_quaternion_kinematics_match_eq3(seed):
     fd = (np.asarray(m.euler(tuple(np.asarray(x) + h * xdot)))
           - m.euler(tuple(np.asarray(x) - h * xdot))) / (2 * h)
     eta = m.euler(x)
-    assert_allclose(fd, frames.euler_rate_matrix(eta) @ np.asarray(x[10:13]), rtol=1e-6, atol=1e-8)
+    q_eta = np.asarray(frames.euler_rate_matrix(eta))
+    assert_allclose(fd, q_eta @ np.asarray(x[10:13]), rtol=1e-6, atol=1e-8)
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -345,9 +346,10 @@ def test_specific_force_in_hover_free_fall_and_under_loads(eta):
     assert_allclose(m.specific_force_frd(xs, stop, params), (0.0, 0.0, 0.0), atol=1e-15)
     f = np.array([0.3, -0.5, 1.0])
     sf = m.specific_force_frd(xs, stop, params, m.Environment(force_ned=tuple(f)))
-    assert_allclose(sf, frames.rotation_matrix(eta).T @ f / params.mass_kg, atol=1e-14)
+    r = np.asarray(frames.rotation_matrix(eta))
+    assert_allclose(sf, r.T @ f / params.mass_kg, atol=1e-14)
     on_ground = m.specific_force_frd(x, stop, P, on_ground=True)
-    assert_allclose(on_ground, -G * frames.rotation_matrix(eta).T @ [0.0, 0.0, 1.0], atol=1e-14)
+    assert_allclose(on_ground, -G * r.T @ [0.0, 0.0, 1.0], atol=1e-14)
 
 
 @pytest.mark.parametrize("eta", [(0.0, 0.0, 0.0), (0.3, -0.4, 2.0), (-1.0, 1.2, -3.0)])

@@ -149,4 +149,4 @@ def test_resting_state_levels_roll_and_pitch(eta):
     assert_allclose(m.euler(r), (0.0, 0.0, eta[2]), atol=1e-14)
     assert_allclose(np.linalg.norm(r[6:10]), 1.0, atol=1e-16)
     assert_allclose(r[10:], (0.0, 0.0, 0.0) + x[13:], rtol=0, atol=0)
-    assert_allclose(frames.quat_to_rotmat(r[6:10])[2], (0.0, 0.0, 1.0), atol=1e-16)
+    assert_allclose(np.asarray(frames.quat_to_rotmat(r[6:10]))[2], (0.0, 0.0, 1.0), atol=1e-16)
