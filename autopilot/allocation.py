@@ -144,8 +144,13 @@ class Allocator:
         return (s * a * self._w1hi + s * b * k * self._w2hi,
                 s * a * self._w1lo + s * b * k * self._w2lo)
 
-    def _relax(self, tz: float, en: float, k: float) -> tuple[float, float, bool, bool]:
-        """Steps 1-2 of the rule: (W1, W2, thrust clamped, yaw relaxed) for vertical factor k."""
+    def _relax(self, tz: float, en: float, k: float, w2_roll: float
+               ) -> tuple[float, float, bool, bool]:
+        """Steps 1-2 of the rule: (W1, W2, thrust clamped, yaw relaxed) for vertical factor k.
+
+        ``w2_roll`` is the smallest W2 that still gives the requested L, M within delta_max:
+        relaxing N never takes W2 below it (roll/pitch before yaw) unless thrust requires it.
+        """
         s, a, bk, g1, g2 = self._s, self._a, self._b * k, self._g1, self._g2
         lo, hi = self.thrust_range(k)
         sat_t = False
@@ -159,6 +164,7 @@ class Allocator:
         w2b = min(self._w2hi, (self._w1lo - c0) / c1)
         if w2a > w2b:  # numerically empty: take the midpoint
             w2a = w2b = 0.5 * (w2a + w2b)
+        w2a = min(max(w2a, w2_roll), w2b)
         # N = g1 (c0 + c1 W2) + g2 W2 = n0 + n1 W2
         n0, n1 = g1 * c0, g1 * c1 + g2
         w2 = (en - n0) / n1
@@ -221,8 +227,12 @@ class Allocator:
             return Allocation(cmd, (tz, el, em, en), Saturation(False, False, False, False))
         k = math.cos(dcx) * math.cos(dcy) if (self.exact and w1 >= 0.0) else 1.0
         sat_t = sat_n = sat_d = False
-        for _ in range(2 if self.exact else 1):
-            w1, w2, sat_t, sat_n = self._relax(tz, en, k)
+        if self.exact:
+            w2_roll = max(abs(el), abs(em) / math.cos(dm)) / (self._d * abs(self._b) * self._sdmax)
+        else:
+            w2_roll = max(abs(el), abs(em)) / (self._d * abs(self._b) * dm)
+        for _ in range(4 if self.exact else 1):
+            w1, w2, sat_t, sat_n = self._relax(tz, en, k, w2_roll)
             dcx, dcy, sat_d = self._angles(el, em, w2)
             if self.exact:
                 k = math.cos(dcx) * math.cos(dcy)
