@@ -288,3 +288,12 @@ def test_parser_waits_for_a_split_header():
     p = codec.StreamParser()
     assert p.feed(att[:3]) == [] and p.buffered == 3
     assert p.feed(att[3:]) == [codec.decode_frame(att)]
+
+
+@pytest.mark.parametrize("kind", [bytes, bytearray, memoryview])
+def test_feed_accepts_bytes_like(kind):
+    att, hb = _frame_bytes(1), _frame_bytes(0)
+    p = codec.StreamParser()
+    got = p.feed(kind(att + hb[:4])) + p.feed(kind(hb[4:]))
+    assert got == [codec.decode_frame(att), codec.decode_frame(hb)]
+    assert all(type(f.payload) is bytes for f in got)

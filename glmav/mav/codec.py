@@ -281,21 +281,21 @@ class StreamParser:
         return len(self._buf)
 
     def feed(self, data: bytes) -> list[Frame]:
-        """Append ``data`` and return every complete valid frame, in stream order."""
+        """Append ``data`` (any bytes-like object) and return every complete valid frame, in
+        stream order."""
         self.counters.bytes_received += len(data)
         if self._buf:
             self._buf += data
-        else:
-            self._buf = bytearray(data)
-        return self._scan(final=False)
+            return self._scan(self._buf, final=False)
+        # nothing held back: scan the caller's bytes without copying them into the buffer
+        return self._scan(data if type(data) is bytes else bytes(data), final=False)
 
     def flush(self) -> list[Frame]:
         """End of stream: drop incomplete candidates (``truncated``) and return the valid frames
         found behind them. The parser is empty afterwards and can be fed again."""
-        return self._scan(final=True)
+        return self._scan(self._buf, final=True)
 
-    def _scan(self, final: bool) -> list[Frame]:
-        buf = self._buf
+    def _scan(self, buf: bytes | bytearray, final: bool) -> list[Frame]:
         n = len(buf)
         c = self.counters
         reg = self.registry
@@ -391,7 +391,11 @@ class StreamParser:
             c.bytes_ok += total
             pos += total
         if pos >= n:
-            self._buf = bytearray()
-        elif pos:
-            del buf[:pos]
+            if self._buf:
+                self._buf = bytearray()
+        elif buf is self._buf:
+            if pos:
+                del buf[:pos]
+        else:
+            self._buf = bytearray(buf[pos:])
         return out

@@ -199,51 +199,67 @@ def encode_hil_actuator_controls(msg: HilActuatorControls, seq: int = 0, sysid: 
 
 def _fit(payload: bytes, size: int, name: str) -> bytes:
     n = len(payload)
-    if n == size:
-        return payload
     if n < size:
         return bytes(payload) + bytes(size - n)
     raise HilDecodeError(f"{name}: payload of {n} bytes, at most {size}")
 
 
-def _check_finite(vals: tuple, lo: int, hi: int, names: tuple[str, ...], name: str) -> None:
-    # the sum of finite float32 values cannot overflow a double: one test for the common case
-    if not math.isfinite(sum(vals[lo:hi])):
-        for i in range(lo, hi):
-            if not math.isfinite(vals[i]):
-                raise NonFiniteError(name, names[i - lo])
+def _non_finite(vals: tuple, lo: int, names: tuple[str, ...], name: str) -> NonFiniteError:
+    for i, field in enumerate(names, start=lo):
+        if not math.isfinite(vals[i]):
+            return NonFiniteError(name, field)
+    raise AssertionError("unreachable: a non-finite sum needs a non-finite term")
 
 
 _SENSOR_FLOATS = HilSensor._fields[1:14]
 _STATE_FLOATS = ("attitude_quaternion[0]", "attitude_quaternion[1]", "attitude_quaternion[2]",
                  "attitude_quaternion[3]", "rollspeed", "pitchspeed", "yawspeed")
 _ACT_FLOATS = tuple(f"controls[{i}]" for i in range(16))
+_SIZE_SENSOR, _SIZE_GPS, _SIZE_STATE, _SIZE_ACT = (
+    _S_SENSOR.size, _S_GPS.size, _S_STATE.size, _S_ACT.size)
+_isfinite = math.isfinite
+_new = tuple.__new__
+
+# The finiteness test is one sum per message: the sum of finite float32 values (< 3.4e38 each)
+# cannot overflow a double, and any NaN or inf term makes the sum NaN or inf.
 
 
 def decode_hil_sensor(payload: bytes) -> HilSensor:
     """HIL_SENSOR from a (possibly truncated) payload; NonFiniteError on NaN / inf."""
-    v = _S_SENSOR.unpack(_fit(payload, _S_SENSOR.size, "HIL_SENSOR"))
-    _check_finite(v, 1, 14, _SENSOR_FLOATS, "HIL_SENSOR")
-    return HilSensor._make(v)
+    if len(payload) != _SIZE_SENSOR:
+        payload = _fit(payload, _SIZE_SENSOR, "HIL_SENSOR")
+    v = _S_SENSOR.unpack(payload)
+    if not _isfinite(sum(v[1:14])):
+        raise _non_finite(v, 1, _SENSOR_FLOATS, "HIL_SENSOR")
+    return _new(HilSensor, v)
 
 
 def decode_hil_gps(payload: bytes) -> HilGps:
     """HIL_GPS from a (possibly truncated) payload (no float fields)."""
-    return HilGps._make(_S_GPS.unpack(_fit(payload, _S_GPS.size, "HIL_GPS")))
+    if len(payload) != _SIZE_GPS:
+        payload = _fit(payload, _SIZE_GPS, "HIL_GPS")
+    return _new(HilGps, _S_GPS.unpack(payload))
 
 
 def decode_hil_state_quaternion(payload: bytes) -> HilStateQuaternion:
     """HIL_STATE_QUATERNION from a (possibly truncated) payload; NonFiniteError on NaN / inf."""
-    v = _S_STATE.unpack(_fit(payload, _S_STATE.size, "HIL_STATE_QUATERNION"))
-    _check_finite(v, 1, 8, _STATE_FLOATS, "HIL_STATE_QUATERNION")
+    if len(payload) != _SIZE_STATE:
+        payload = _fit(payload, _SIZE_STATE, "HIL_STATE_QUATERNION")
+    v = _S_STATE.unpack(payload)
+    if not _isfinite(sum(v[1:8])):
+        raise _non_finite(v, 1, _STATE_FLOATS, "HIL_STATE_QUATERNION")
     return HilStateQuaternion(v[0], v[1:5], *v[5:])
 
 
 def decode_hil_actuator_controls(payload: bytes) -> HilActuatorControls:
     """HIL_ACTUATOR_CONTROLS from a (possibly truncated) payload; NonFiniteError on NaN / inf."""
-    v = _S_ACT.unpack(_fit(payload, _S_ACT.size, "HIL_ACTUATOR_CONTROLS"))
-    _check_finite(v, 2, 18, _ACT_FLOATS, "HIL_ACTUATOR_CONTROLS")
-    return HilActuatorControls(v[0], v[1], v[2:18], v[18])
+    if len(payload) != _SIZE_ACT:
+        payload = _fit(payload, _SIZE_ACT, "HIL_ACTUATOR_CONTROLS")
+    v = _S_ACT.unpack(payload)
+    controls = v[2:18]
+    if not _isfinite(sum(controls)):
+        raise _non_finite(v, 2, _ACT_FLOATS, "HIL_ACTUATOR_CONTROLS")
+    return HilActuatorControls(v[0], v[1], controls, v[18])
 
 
 #: msgid -> decoder of the payload, for dispatching StreamParser frames.

@@ -1,0 +1,134 @@
+"""Sim-link codec speed: glmav.mav (struct layouts + crc_hqx CRC) vs pymavlink's generic path.
+
+Prints microseconds per call (best of several repeats, so the figure is the machine's, not the
+neighbours' load):
+
+* encode: ours ``encode_*(msg, seq, sysid, compid)`` from the wire NamedTuple; pymavlink
+  ``MAVLink.<msg>_encode(...).pack(mav)``.
+* decode: ours ``StreamParser.feed(frame)`` + ``decode_*(payload)``; pymavlink ``parse_char``
+  (whole frame at once) and ``parse_buffer``, both returning the message object.
+* CRC of 100 bytes: ours (crc_hqx over bit-reversed bytes), the table loop, pymavlink's x25crc
+  (fastcrc when installed) and x25crc_slow.
+
+Run: ``.venv/bin/python bench/bench_codec.py [--number N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import timeit
+
+from pymavlink.dialects.v20 import common as c
+from pymavlink.generator.mavcrc import x25crc, x25crc_slow
+
+from glmav.mav import codec, crc, hil
+
+
+def _best_us(fn, number: int, repeat: int = 5) -> float:
+    return min(timeit.repeat(fn, number=number, repeat=repeat)) / number * 1e6
+
+
+def _cases():
+    sensor = hil.hil_sensor_from_si(12.345, (0.1, -0.2, -9.8), (0.01, 0.02, -0.03),
+                                    (0.21, 0.01, 0.42), 1001.3, 0.0, 110.2, 14.6,
+                                    hil.FIELDS_ACCEL | hil.FIELDS_GYRO | hil.FIELDS_BARO)
+    home = (0.8278, 0.1491, 488.0)
+    gps = hil.hil_gps_from_fix(12.345, 0.82781, 0.14912, 588.1, (1.2, -0.4, 0.1), 0.8, 1.2, 3, 11)
+    state = hil.hil_state_from_truth(12.345, (10.0, -5.0, -100.0), (1.2, -0.4, 0.1),
+                                     (0.99, 0.01, -0.02, 0.1), (0.1, -0.2, 0.3),
+                                     (0.1, 0.2, -9.8), home)
+    act = hil.hil_actuator_controls(12345000, (0.5, 0.52, 0.01, -0.02), armed=True)
+    return [
+        ("HIL_SENSOR", sensor, hil.encode_hil_sensor, hil.decode_hil_sensor,
+         lambda m, mav: mav.hil_sensor_encode(*m)),
+        ("HIL_GPS", gps, hil.encode_hil_gps, hil.decode_hil_gps,
+         lambda m, mav: mav.hil_gps_encode(**m._asdict())),
+        ("HIL_STATE_QUATERNION", state, hil.encode_hil_state_quaternion,
+         hil.decode_hil_state_quaternion,
+         lambda m, mav: mav.hil_state_quaternion_encode(
+             m.time_usec, list(m.attitude_quaternion), *m[2:])),
+        ("HIL_ACTUATOR_CONTROLS", act, hil.encode_hil_actuator_controls,
+         hil.decode_hil_actuator_controls,
+         lambda m, mav: mav.hil_actuator_controls_encode(m.time_usec, list(m.controls), m.mode,
+                                                         m.flags)),
+    ]
+
+
+def _lockstep_row(n: int) -> None:
+    """One lockstep step of codec work on both sides: the simulator encodes HIL_SENSOR and
+    HIL_STATE_QUATERNION and decodes HIL_ACTUATOR_CONTROLS; the autopilot the reverse."""
+    (s_name, sensor, enc_s, dec_s, pm_s), _, (_, state, enc_q, dec_q, pm_q), \
+        (_, act, enc_a, dec_a, pm_a) = _cases()
+    sim_rx, ap_rx = codec.StreamParser(), codec.StreamParser()
+
+    def ours():
+        down = enc_s(sensor, 1, 1, 1) + enc_q(state, 2, 1, 1)
+        fs = ap_rx.feed(down)
+        dec_s(fs[0].payload)
+        dec_q(fs[1].payload)
+        (fa,) = sim_rx.feed(enc_a(act, 3, 1, 1))
+        dec_a(fa.payload)
+
+    mav_sim = c.MAVLink(None, srcSystem=1, srcComponent=1)
+    mav_ap = c.MAVLink(None, srcSystem=1, srcComponent=1)
+
+    def theirs():
+        down = pm_s(sensor, mav_sim).pack(mav_sim) + pm_q(state, mav_sim).pack(mav_sim)
+        mav_ap.parse_buffer(down)
+        mav_sim.parse_buffer(pm_a(act, mav_ap).pack(mav_ap))
+
+    o, t = _best_us(ours, n // 2), _best_us(theirs, n // 2)
+    print(f"one lockstep step, both sides (2 encodes + 2 decodes down, 1 + 1 up): "
+          f"ours {o:.1f} us, pymavlink {t:.1f} us ({t / o:.1f}x); at 1 kHz the codec takes "
+          f"{o / 10:.2f} % vs {t / 10:.2f} % of real time")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--number", type=int, default=20000, help="calls per timing repeat")
+    n = ap.parse_args().number
+
+    mav = c.MAVLink(None, srcSystem=1, srcComponent=1)
+    mav.seq = 5  # pack() does not advance it
+    rows = []
+    for name, msg, encode, decode, pm_encode in _cases():
+        frame = encode(msg, 5, 1, 1)
+        assert frame == pm_encode(msg, mav).pack(mav)  # the same bytes
+        parser = codec.StreamParser()
+        feed = parser.feed
+
+        def ours_decode(frame=frame, feed=feed, decode=decode):
+            return decode(feed(frame)[0].payload)
+
+        rx = c.MAVLink(None)
+        rows.append((
+            name, len(frame),
+            _best_us(lambda m=msg, e=encode: e(m, 5, 1, 1), n),
+            _best_us(lambda m=msg, e=pm_encode: e(m, mav).pack(mav), n),
+            _best_us(ours_decode, n),
+            _best_us(lambda f=frame, rx=rx: rx.parse_char(f), n),
+            _best_us(lambda f=frame, rx=rx: rx.parse_buffer(f), n),
+        ))
+        assert parser.counters.frames_ok > 0 and parser.counters.dropped == 0
+
+    print(f"{'message':<22} {'bytes':>5} {'enc ours':>9} {'enc pymav':>10} {'x':>5} "
+          f"{'dec ours':>9} {'parse_char':>11} {'parse_buf':>10} {'x':>5}   (us per call)")
+    for name, size, eo, ep, do, dc, db in rows:
+        print(f"{name:<22} {size:>5} {eo:>9.2f} {ep:>10.2f} {ep / eo:>5.1f} "
+              f"{do:>9.2f} {dc:>11.2f} {db:>10.2f} {min(dc, db) / do:>5.1f}")
+
+    print()
+    _lockstep_row(n)
+
+    data = os.urandom(100)
+    print()
+    print(f"CRC-16/MCRF4XX of 100 bytes (us): ours {_best_us(lambda: crc.crc16(data), n):.2f}"
+          f" (fast path: {crc.FAST_PATH}), table loop "
+          f"{_best_us(lambda: crc.crc16_table(data), n // 10):.2f}, pymavlink x25crc "
+          f"{_best_us(lambda: x25crc(data).crc, n):.2f}, x25crc_slow "
+          f"{_best_us(lambda: x25crc_slow(data).crc, n // 10):.2f}")
+
+
+if __name__ == "__main__":
+    main()
