@@ -13,20 +13,30 @@ from glmav.signals import Measurement, Reference
 
 
 class TrajectoryFlight:
-    """Armed from the start (airborne scenarios) and tracking ``trajectory`` in simulated time."""
+    """Armed from the start (airborne scenarios) and tracking ``trajectory`` in simulated time.
+
+    Safe state after a sim-link loss: hold the last measured position and heading."""
 
     def __init__(self, trajectory: Trajectory, armed: bool = True):
         self.trajectory = trajectory
         self._armed = armed
+        self._last: Measurement | None = None
+        self._hold: Reference | None = None
 
     def armed(self) -> bool:
         return self._armed
 
     def reference(self, meas: Measurement) -> Reference | None:
+        if self._hold is not None:
+            return self._hold
         return self.trajectory.sample(meas.t_s)
 
     def after_control(self, meas, out) -> None:
-        return None
+        self._last = meas
+
+    def on_sim_link_lost(self) -> None:
+        if self._last is not None and self._hold is None:
+            self._hold = Reference.hold(self._last.p_ned_m, self._last.eta_rad[2])
 
 
 def scenario_trajectory(scenario) -> Trajectory:

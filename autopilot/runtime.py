@@ -37,6 +37,10 @@ class FlightLogic(Protocol):
         """Hook after each step (land detection, failsafes)."""
         ...
 
+    def on_sim_link_lost(self) -> None:
+        """The sim link went silent or dropped: go to the safe state."""
+        ...
+
 
 class LinkCounters(NamedTuple):
     sensor_msgs: int
@@ -89,6 +93,10 @@ class AutopilotCore:
         self.command = self.output.command
         self.flight.after_control(meas, self.output)
         return self.command
+
+    def sim_link_lost(self) -> None:
+        """Failsafe entry: the flight logic takes its safe state (hold or land)."""
+        self.flight.on_sim_link_lost()
 
     # --- sim link ----------------------------------------------------------------------------
     def _next_seq(self) -> int:

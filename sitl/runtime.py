@@ -36,6 +36,7 @@ from sitl.model import (
 from sitl.scenario import Scenario, build_sources
 
 DEFAULT_DT_S = 0.001
+SENSOR_FIELDS = hil.FIELDS_ACCEL | hil.FIELDS_GYRO | hil.FIELDS_MAG | hil.FIELDS_BARO
 
 
 class Truth(NamedTuple):
@@ -142,7 +143,8 @@ class SimCore:
         baro = sensors.barometer_sample(x[2], self.home[2], self.rng_sensors, noise)
         msg = hil.hil_sensor_from_si(t, imu.accel_frd_m_s2, imu.gyro_frd_rad_s,
                                      mag.field_frd_gauss, baro.pressure_hPa, 0.0,
-                                     baro.pressure_altitude_m, baro.temperature_degC)
+                                     baro.pressure_altitude_m, baro.temperature_degC,
+                                     SENSOR_FIELDS)
         out.append(hil.encode_hil_sensor(msg, self._next_seq(), self.sysid))
         return b"".join(out)
 

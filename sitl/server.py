@@ -1,0 +1,251 @@
+"""``glmav-sitl``: the simulator process, PX4 simulator_mavlink contract on TCP 4560 + i.
+
+It listens, and for each step sends HIL_STATE_QUATERNION (the measured state), HIL_GPS (10 Hz)
+and HIL_SENSOR; then it waits for the HIL_ACTUATOR_CONTROLS (lockstep flag) that echoes the
+step's time_usec before stepping the physics (``sitl.runtime.SimCore``). Until the first actuator
+message arrives it holds time at 0 for a grace period, then freewheels at real-time pace with the
+initial command, as PX4's simulators do. A missing reply is waited for ``--actuator-timeout``
+seconds of wall time, then reported; ``--on-timeout hold`` keeps flying the last command at
+real-time pace until the autopilot answers again, ``stop`` ends the run (exit 3). Never a silent
+hang. Malformed frames are dropped and counted by the stream parser.
+
+    glmav-sitl --scenario scenario2 --speed 0 --duration 40 --truth-log truth.npz
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from glmav.config import ConfigError
+from glmav.mav import hil
+from glmav.mav.codec import StreamParser
+from glmav.mav.links import SIM_TCP_PORT, LinkClosed, TcpServer, TcpStream
+from glmav.params import load_vehicle
+from sitl.runtime import SimCore
+from sitl.scenario import load_scenario
+
+FREEWHEEL_GRACE_S = 0.5
+
+
+class Stop(Exception):
+    """A signal or the configured timeout policy ends the run."""
+
+
+def log(msg: str) -> None:
+    print(f"glmav-sitl: {msg}", file=sys.stderr, flush=True)
+
+
+class Pacer:
+    """Paces simulated time to ``speed`` x wall time (speed 0: as fast as possible)."""
+
+    def __init__(self, speed: float):
+        self.speed = speed
+        self.reset(0.0)
+
+    def reset(self, t_sim: float) -> None:
+        self.t0_sim, self.t0_wall = t_sim, time.perf_counter()
+
+    def wait(self, t_sim: float, speed: float | None = None) -> None:
+        s = self.speed if speed is None else speed
+        if s <= 0.0:
+            return
+        ahead = (t_sim - self.t0_sim) / s - (time.perf_counter() - self.t0_wall)
+        if ahead > 0.0005:
+            time.sleep(ahead)
+
+
+class SimServer:
+    """The lockstep loop over one TCP connection at a time (see module doc)."""
+
+    def __init__(self, core: SimCore, server: TcpServer, *, speed: float, duration_s: float,
+                 actuator_timeout_s: float, on_timeout: str):
+        self.core, self.server = core, server
+        self.pacer = Pacer(speed)
+        self.duration_s = duration_s
+        self.timeout_s = actuator_timeout_s
+        self.on_timeout = on_timeout
+        self.parser = StreamParser()
+        self.rows: list[tuple] = []
+        self.lockstep_steps = 0
+        self.freewheel_steps = 0
+        self.timeouts = 0
+
+    def record(self) -> None:
+        c = self.core
+        self.rows.append((c.t_s, *c.x, *c.u, float(c.on_ground)))
+
+    def done(self) -> bool:
+        return self.core.t_s >= self.duration_s - 1e-12
+
+    def _actuator_for(self, data: bytes, want_usec: int | None) -> bool:
+        """Apply the newest actuator message in ``data``; True if it answers ``want_usec``
+        (any time when ``want_usec`` is None)."""
+        hit = False
+        for f in self.parser.feed(data):
+            if f.msgid != hil.MSG_ID_HIL_ACTUATOR_CONTROLS:
+                continue
+            try:
+                msg = hil.decode_hil_actuator_controls(f.payload)
+            except hil.HilDecodeError:
+                continue
+            if want_usec is None or msg.time_usec == want_usec:
+                self.core.apply_controls(msg.controls)
+                hit = True
+        return hit
+
+    def step(self) -> None:
+        self.record()
+        self.core.step()
+
+    def run_connection(self, stream: TcpStream) -> None:
+        """Serve one autopilot until the run ends (returns) or the link drops (LinkClosed)."""
+        core = self.core
+        self.parser = StreamParser()
+        lockstep = False
+        wait_from = time.perf_counter()
+        stream.send(core.sensor_frames())
+        while not self.done():
+            want = core.time_usec
+            got = False
+            deadline = time.perf_counter() + (self.timeout_s if lockstep else 0.0)
+            while True:
+                data = stream.recv()
+                if data and self._actuator_for(data, want if lockstep else None):
+                    got = True
+                    break
+                remaining = deadline - time.perf_counter()
+                if not lockstep:
+                    if time.perf_counter() - wait_from < FREEWHEEL_GRACE_S and core.k == 0:
+                        stream.wait(0.01)
+                        continue
+                    break  # freewheel: one paced step without waiting
+                if remaining <= 0.0:
+                    break
+                stream.wait(remaining)
+            if got:
+                if not lockstep:
+                    log(f"lockstep on at t = {core.t_s:.3f} s")
+                    lockstep = True
+                    self.pacer.reset(core.t_s)
+                self.lockstep_steps += 1
+                self.step()
+                self.pacer.wait(core.t_s)
+            elif lockstep:
+                self.timeouts += 1
+                log(f"no HIL_ACTUATOR_CONTROLS for {self.timeout_s:.2f} s at t = {core.t_s:.3f} s")
+                if self.on_timeout == "stop":
+                    raise Stop("actuator timeout")
+                log("holding the last command at real-time pace until the autopilot answers")
+                lockstep = False
+                self.pacer.reset(core.t_s)
+                wait_from = 0.0
+                continue
+            else:
+                if core.k == 0 and self.freewheel_steps == 0:
+                    log("no actuator message yet: freewheeling at real-time pace")
+                    self.pacer.reset(core.t_s)
+                self.freewheel_steps += 1
+                self.step()
+                self.pacer.wait(core.t_s, speed=1.0)
+            stream.send(core.sensor_frames())
+        self.record()
+
+    def serve(self) -> None:
+        """Accept autopilots until the simulated duration is reached."""
+        addr = f"tcp {self.server.host}:{self.server.port}"
+        log(f"listening on {addr}, waiting for the autopilot")
+        while not self.done():
+            stream = self.server.accept(timeout=0.5)
+            if stream is None:
+                continue
+            log(f"autopilot connected at t = {self.core.t_s:.3f} s")
+            try:
+                self.run_connection(stream)
+            except LinkClosed as exc:
+                log(f"autopilot link lost at t = {self.core.t_s:.3f} s ({exc}); waiting")
+            finally:
+                stream.close()
+
+    def save_truth(self, path: Path) -> None:
+        a = np.array(self.rows) if self.rows else np.zeros((0, 21))
+        np.savez(path, t=a[:, 0], x=a[:, 1:16], u=a[:, 16:20], on_ground=a[:, 20])
+
+
+def _handle_signal(signum, frame):
+    raise Stop(signal.Signals(signum).name)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="glmav-sitl", description=__doc__.split("\n")[0])
+    ap.add_argument("--scenario", default="scenario1", help="scenario name or TOML file")
+    ap.add_argument("--vehicle", type=Path, default=None, help="true vehicle TOML")
+    ap.add_argument("--speed", type=float, default=0.0,
+                    help="0 = as fast as possible (default), 1 = real time")
+    ap.add_argument("--duration", type=float, default=None, help="seconds (default: scenario)")
+    ap.add_argument("--seed", type=int, default=None, help="override the scenario seed")
+    ap.add_argument("--instance", type=int, default=0, help="vehicle index i: port 4560 + i")
+    ap.add_argument("--host", default="127.0.0.1")
+    ap.add_argument("--port", type=int, default=None, help="TCP port (default 4560 + i)")
+    ap.add_argument("--dt", type=float, default=0.001, help="physics step, s")
+    ap.add_argument("--actuator-timeout", type=float, default=0.5, help="wall seconds")
+    ap.add_argument("--on-timeout", choices=("hold", "stop"), default="hold")
+    ap.add_argument("--truth-log", type=Path, default=None, help="write ground truth (.npz)")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        scenario = load_scenario(args.scenario)
+        if args.seed is not None:
+            if args.seed < 0:
+                raise ConfigError(f"--seed: must be >= 0, got {args.seed}")
+            scenario = dataclasses.replace(scenario, seed=args.seed)
+        for name in ("speed", "actuator_timeout"):
+            if not getattr(args, name) >= 0.0:
+                raise ConfigError(f"--{name.replace('_', '-')}: must be >= 0")
+        if not 0 < args.dt <= 0.01:
+            raise ConfigError(f"--dt: must be in (0, 0.01] s, got {args.dt}")
+        if args.duration is not None and not args.duration > 0:
+            raise ConfigError(f"--duration: must be > 0, got {args.duration}")
+        if not 0 <= args.instance < 100:
+            raise ConfigError(f"--instance: must be in [0, 100), got {args.instance}")
+        vehicle = load_vehicle(args.vehicle)
+        core = SimCore(scenario, vehicle, dt_s=args.dt, sysid=1 + args.instance)
+        port = SIM_TCP_PORT + args.instance if args.port is None else args.port
+        server = TcpServer(args.host, port).open()
+    except (ConfigError, ValueError, OSError) as exc:
+        log(str(exc))
+        return 2
+    duration = scenario.duration_s if args.duration is None else args.duration
+    sim = SimServer(core, server, speed=args.speed, duration_s=duration,
+                    actuator_timeout_s=args.actuator_timeout, on_timeout=args.on_timeout)
+    signal.signal(signal.SIGTERM, _handle_signal)
+    signal.signal(signal.SIGINT, _handle_signal)
+    code = 0
+    wall0 = time.perf_counter()
+    try:
+        sim.serve()
+    except Stop as exc:
+        log(f"stopped: {exc}")
+        code = 3 if str(exc) == "actuator timeout" else 0
+    finally:
+        server.close()
+        if args.truth_log is not None:
+            sim.save_truth(args.truth_log)
+        wall = time.perf_counter() - wall0
+        log(f"t = {core.t_s:.3f} s simulated in {wall:.2f} s wall; lockstep steps "
+            f"{sim.lockstep_steps}, freewheel {sim.freewheel_steps}, timeouts {sim.timeouts}, "
+            f"dropped frames {sim.parser.counters.dropped}")
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
