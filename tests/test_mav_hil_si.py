@@ -202,7 +202,7 @@ def test_controls_from_actuators_clips_and_reports(cmd, mask):
     assert -1.0 <= controls[2] <= 1.0 and -1.0 <= controls[3] <= 1.0
 
 
-@pytest.mark.parametrize("armed, mode", [(True, 128 | 32), (False, 32)])
+@pytest.mark.parametrize("armed, mode", [(True, 128 | 1), (False, 1)])  # as PX4 sends it
 def test_actuator_controls_message(armed, mode):
     msg = hil.hil_actuator_controls(987654321, (0.25, 0.5), armed)
     assert (msg.time_usec, msg.flags, msg.mode) == (987654321, 1, mode)

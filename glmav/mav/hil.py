@@ -38,7 +38,8 @@ simulator and nominal on the autopilot, as a real ESC / servo chain would):
 Out-of-range values are clipped (NaN becomes 0: motor stopped, servo centred) and reported as a
 bitmask (bit i = channel i clipped) by the ``*_checked`` variants. The rotor minimum speeds are
 the allocation's business, not the wire's. HIL_ACTUATOR_CONTROLS ``flags`` = 1 (lockstep) and
-``mode`` = MAV_MODE_FLAG bits: HIL_ENABLED (32), plus SAFETY_ARMED (128) when armed.
+``mode`` = MAV_MODE_FLAG bits as PX4's simulator_mavlink sends them: CUSTOM_MODE_ENABLED (1),
+plus SAFETY_ARMED (128) when armed; a receiver looks at the armed bit only.
 """
 
 from __future__ import annotations
@@ -62,30 +63,29 @@ G0_M_S2 = 9.80665  # standard gravity: the definition of MAVLink's mG unit
 UINT16_UNKNOWN = 65535
 
 MODE_FLAG_SAFETY_ARMED = _dialect.MAV_MODE_FLAG_SAFETY_ARMED
-MODE_FLAG_HIL_ENABLED = _dialect.MAV_MODE_FLAG_HIL_ENABLED
+MODE_FLAG_CUSTOM_MODE_ENABLED = _dialect.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 FLAG_LOCKSTEP = _dialect.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
 
+
+def _bits(*names: str) -> int:
+    return sum(getattr(_dialect, "HIL_SENSOR_UPDATED_" + n) for n in names)
+
+
 #: HIL_SENSOR fields_updated groups (bits from the dialect's HIL_SENSOR_UPDATED_FLAGS)
-FIELDS_ACCEL = (_dialect.HIL_SENSOR_UPDATED_XACC | _dialect.HIL_SENSOR_UPDATED_YACC
-                | _dialect.HIL_SENSOR_UPDATED_ZACC)
-FIELDS_GYRO = (_dialect.HIL_SENSOR_UPDATED_XGYRO | _dialect.HIL_SENSOR_UPDATED_YGYRO
-               | _dialect.HIL_SENSOR_UPDATED_ZGYRO)
-FIELDS_MAG = (_dialect.HIL_SENSOR_UPDATED_XMAG | _dialect.HIL_SENSOR_UPDATED_YMAG
-              | _dialect.HIL_SENSOR_UPDATED_ZMAG)
-FIELDS_BARO = (_dialect.HIL_SENSOR_UPDATED_ABS_PRESSURE | _dialect.HIL_SENSOR_UPDATED_PRESSURE_ALT
-               | _dialect.HIL_SENSOR_UPDATED_TEMPERATURE)
-FIELDS_DIFF_PRESSURE = _dialect.HIL_SENSOR_UPDATED_DIFF_PRESSURE
-FIELDS_RESET = _dialect.HIL_SENSOR_UPDATED_RESET
+FIELDS_ACCEL = _bits("XACC", "YACC", "ZACC")
+FIELDS_GYRO = _bits("XGYRO", "YGYRO", "ZGYRO")
+FIELDS_MAG = _bits("XMAG", "YMAG", "ZMAG")
+FIELDS_BARO = _bits("ABS_PRESSURE", "PRESSURE_ALT", "TEMPERATURE")
+FIELDS_DIFF_PRESSURE = _bits("DIFF_PRESSURE")
+FIELDS_RESET = _bits("RESET")
 
 _S_SENSOR = struct.Struct("<QfffffffffffffIB")
 _S_GPS = struct.Struct("<QiiiHHHhhhHBBBH")
 _S_STATE = struct.Struct("<Q4ffffiiihhhHHhhh")
 _S_ACT = struct.Struct("<QQ16fB")
 
-_ENC_SENSOR = FrameEncoder(MSG_ID_HIL_SENSOR)
-_ENC_GPS = FrameEncoder(MSG_ID_HIL_GPS)
-_ENC_STATE = FrameEncoder(MSG_ID_HIL_STATE_QUATERNION)
-_ENC_ACT = FrameEncoder(MSG_ID_HIL_ACTUATOR_CONTROLS)
+_ENC_SENSOR, _ENC_GPS, _ENC_STATE, _ENC_ACT = (FrameEncoder(i) for i in (
+    MSG_ID_HIL_SENSOR, MSG_ID_HIL_GPS, MSG_ID_HIL_STATE_QUATERNION, MSG_ID_HIL_ACTUATOR_CONTROLS))
 
 
 class HilDecodeError(ValueError):
@@ -284,16 +284,9 @@ def _sat(v: float, lo: int, hi: int) -> int:
     return lo if r < lo else (hi if r > hi else r)
 
 
-def _i16(v: float) -> int:
-    return _sat(v, -32768, 32767)
-
-
-def _degE7(angle_rad: float) -> int:
-    return round(math.degrees(angle_rad) * 1e7)
-
-
-def _rad_from_degE7(v: int) -> float:
-    return math.radians(v * 1e-7)
+_i16 = lambda v: _sat(v, -32768, 32767)
+_degE7 = lambda angle_rad: round(math.degrees(angle_rad) * 1e7)
+_rad_from_degE7 = lambda v: math.radians(v * 1e-7)
 
 
 # --- HIL_STATE_QUATERNION <-> truth / Measurement -----------------------------------------------
@@ -415,11 +408,8 @@ def hil_gps_from_fix(t_s: float, lat_rad: float, lon_rad: float, alt_m: float, v
     cog = UINT16_UNKNOWN if vel == 0 else round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100.0)
     if cog == 36000:
         cog = 0
-    if yaw_rad is None:
-        yaw = 0
-    else:
-        yaw = round(math.degrees(yaw_rad) % 360.0 * 100.0)
-        yaw = 36000 if yaw in (0, 36000) else yaw
+    # 0 means "unknown" on the wire, so north is 36000 (as is anything rounding up to 360 deg)
+    yaw = 0 if yaw_rad is None else round(math.degrees(yaw_rad) % 360.0 * 100.0) or 36000
     return HilGps(
         usec_from_s(t_s), _degE7(lat_rad), _degE7(lon_rad), round(alt_m * 1000.0),
         _cm_u16(eph_m), _cm_u16(epv_m), vel, _i16(vn * 100.0), _i16(ve * 100.0), _i16(vd * 100.0),
@@ -489,12 +479,13 @@ def actuators_from_controls(controls, params) -> ActuatorCommand:
 def hil_actuator_controls(time_usec: int, controls, armed: bool,
                           extra_mode_flags: int = 0) -> HilActuatorControls:
     """The lockstep answer: ``time_usec`` echoed from the HIL_SENSOR being answered, flags =
-    lockstep, mode = HIL_ENABLED | SAFETY_ARMED if armed | ``extra_mode_flags``; fewer than 16
+    lockstep, mode = CUSTOM_MODE_ENABLED | SAFETY_ARMED if armed | ``extra_mode_flags`` (as
+    PX4 sends it); fewer than 16
     controls are zero-padded."""
     c = tuple(float(x) for x in controls)
     if len(c) > 16:
         raise ValueError(f"HIL_ACTUATOR_CONTROLS carries 16 controls, got {len(c)}")
-    mode = MODE_FLAG_HIL_ENABLED | extra_mode_flags
+    mode = MODE_FLAG_CUSTOM_MODE_ENABLED | extra_mode_flags
     if armed:
         mode |= MODE_FLAG_SAFETY_ARMED
     return HilActuatorControls(int(time_usec), FLAG_LOCKSTEP, c + (0.0,) * (16 - len(c)), mode)
