@@ -133,7 +133,8 @@ def test_gps_course_over_ground(vel, cog):
 
 @pytest.mark.parametrize(
     "yaw, wire, back", [(None, 0, None), (0.0, 36000, 0.0), (-math.pi / 2, 27000, -math.pi / 2),
-                        (math.pi / 2, 9000, math.pi / 2), (2 * math.pi, 36000, 0.0)],
+                        (math.pi / 2, 9000, math.pi / 2), (2 * math.pi, 36000, 0.0),
+                        (-1e-7, 36000, 0.0)],  # rounds up to 360 deg: north, not "unknown"
 )
 def test_gps_yaw_encoding(yaw, wire, back):
     msg = hil.hil_gps_from_fix(0.0, 0.0, 0.0, 0.0, (0, 0, 0), None, None, 3, 8, yaw_rad=yaw)
