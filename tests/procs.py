@@ -1,0 +1,68 @@
+"""Helpers for tests that start the real processes on loopback."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def free_port(kind: int = socket.SOCK_STREAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Proc:
+    """A child process whose stderr lines are collected with arrival times."""
+
+    def __init__(self, module: str, *args: str):
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.p = subprocess.Popen([sys.executable, "-m", module, *args], cwd=ROOT, env=env,
+                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.lines: list[tuple[float, str]] = []
+        self._t = threading.Thread(target=self._read, daemon=True)
+        self._t.start()
+
+    def _read(self) -> None:
+        assert self.p.stdout is not None
+        for line in self.p.stdout:
+            self.lines.append((time.monotonic(), line.rstrip("\n")))
+
+    def text(self) -> str:
+        return "\n".join(line for _, line in self.lines)
+
+    def wait_for(self, fragment: str, timeout: float) -> float | None:
+        """Arrival time of the first line containing ``fragment``, waiting up to ``timeout``."""
+        end = time.monotonic() + timeout
+        while True:
+            for t, line in list(self.lines):
+                if fragment in line:
+                    return t
+            if time.monotonic() > end or (self.p.poll() is not None and not self._t.is_alive()):
+                return None
+            time.sleep(0.01)
+
+    def wait(self, timeout: float) -> int:
+        rc = self.p.wait(timeout)
+        self._t.join(timeout=2)
+        return rc
+
+    def kill(self) -> None:
+        if self.p.poll() is None:
+            self.p.kill()
+            self.p.wait(5)
+
+    def terminate(self) -> None:
+        if self.p.poll() is None:
+            self.p.terminate()
+            try:
+                self.p.wait(5)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
