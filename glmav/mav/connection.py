@@ -8,7 +8,9 @@
 ``udpin:HOST:PORT``         bind HOST:PORT and answer whoever talks
 ``zenoh:[?OPTIONS]``        zenoh; options ``mode=peer|client|router``, ``connect=EP[,EP]``,
                             ``listen=EP[,EP]``, ``config=FILE.json5``, ``sysid=N`` (1-255),
-                            ``telemetry=0|1``, ``queue=N``; EP like ``tcp/127.0.0.1:7447``.
+                            ``telemetry=0|1``, ``queue=N`` (receive queue, samples),
+                            ``session=NAME`` (a separate session in this process);
+                            EP like ``tcp/127.0.0.1:7447``.
                             Repeated ``connect`` / ``listen`` add endpoints.
 ==========================  =============================================================
 
@@ -75,7 +77,7 @@ def _zenoh_options(rest: str, spec: str) -> ZenohOptions:
     connect: list[str] = []
     listen: list[str] = []
     sysid: int | None = None
-    telemetry, queue = False, DEFAULT_QUEUE_LEN
+    telemetry, queue, session = False, DEFAULT_QUEUE_LEN, ""
     for part in filter(None, query.split("&")):
         if "=" not in part:
             raise ValueError(f"{spec!r}: option {part!r} needs a value (KEY=VALUE)")
@@ -108,13 +110,17 @@ def _zenoh_options(rest: str, spec: str) -> ZenohOptions:
             telemetry = value in ("1", "true")
         elif key == "queue":
             queue = _int_option(key, value, 1, 10**7, spec)
+        elif key == "session":
+            if not re.fullmatch(r"[A-Za-z0-9_.\-]+", value):
+                raise ValueError(f"{spec!r}: bad session={value!r} (letters, digits, _ . -)")
+            session = value
         else:
             raise ValueError(f"{spec!r}: unknown zenoh option {key!r}")
     if mode == "client" and listen:
         raise ValueError(f"{spec!r}: a client does not listen (drop listen= or use mode=peer)")
     return ZenohOptions(mode=mode, connect=tuple(connect), listen=tuple(listen),
                         config_file=config_file, sysid=sysid, telemetry=telemetry,
-                        queue_len=queue)
+                        queue_len=queue, session=session)
 
 
 def parse_connection(spec: str) -> ConnectionSpec:
@@ -209,10 +215,10 @@ def open_link(spec: str | ConnectionSpec, role: str = "gcs", *, connect_timeout:
     """An opened link for ``spec``. Every link has ``send(bytes)``, ``recv()`` (never blocks),
     ``wait(timeout) -> bool`` and ``close()``.
 
-    ``role`` matters for zenoh only: ``vehicle`` (publish out, receive in), ``gcs`` (receive the out key of
-    ``sysid``, or of every vehicle when the string has no ``sysid``; send to the in keys), ``sitl`` and
-    ``autopilot-sim`` (the two ends of the sim link). ``tcp:`` raises ConnectionRefusedError when
-    nobody listens.
+    ``role`` matters for zenoh only: ``vehicle`` (publish out, receive in), ``gcs`` (receive
+    the out key of ``sysid``, or of every vehicle when the string has no ``sysid``; send to the
+    in keys), ``sitl`` and ``autopilot-sim`` (the two ends of the sim link). ``tcp:`` raises
+    ConnectionRefusedError when nobody listens.
     """
     if role not in ZENOH_ROLES:
         raise ValueError(f"unknown role {role!r} (one of {', '.join(ZENOH_ROLES)})")

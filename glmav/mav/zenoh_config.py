@@ -56,10 +56,11 @@ class ZenohOptions:
     sysid: int | None = None  # None: not given (vehicle roles use 1, the GCS role all)
     telemetry: bool = False
     queue_len: int = DEFAULT_QUEUE_LEN
+    session: str = ""  # links with different names get different sessions in one process
 
     def session_key(self) -> tuple:
-        """What identifies the session these options need (sysid and queue do not)."""
-        return (self.mode, self.connect, self.listen, self.config_file)
+        """What identifies the session these options need (sysid, telemetry, queue do not)."""
+        return (self.mode, self.connect, self.listen, self.config_file, self.session)
 
 
 def check_endpoint(endpoint: str) -> str:
