@@ -69,13 +69,14 @@ def _end_order(degree: int) -> int:
     return 4 if degree >= 9 else 3
 
 
-def solve_min_snap(
+def min_snap_constraints(
     durations_s: Sequence[float],
     values: np.ndarray,
     velocities: Sequence[np.ndarray | None],
     degree: int = 9,
-) -> np.ndarray:
-    """Coefficients (segments, channels, degree + 1) in tau of the min-snap polynomial.
+) -> tuple[np.ndarray, np.ndarray]:
+    """Equality constraints A x = b on the stacked tau-coefficients x (segments * (degree+1),
+    channels) of the min-snap problem (see module doc); rows are equilibrated.
 
     ``values`` is (segments + 1, channels): the waypoint values; ``velocities[m]`` fixes the
     velocity (channels,) at interior waypoint m, or is None. Rest at both ends.
@@ -133,14 +134,42 @@ def solve_min_snap(
     row_scale = 1.0 / np.max(np.abs(a_mat), axis=1)  # equilibrate: entries grow like j!/(j-k)!
     a_mat *= row_scale[:, None]
     b_mat *= row_scale[:, None]
+    return a_mat, b_mat
+
+
+def snap_cost(durations_s: Sequence[float], x: np.ndarray, degree: int) -> float:
+    """Total snap cost sum_i int |p^(4)|^2 dt of stacked tau-coefficients x (all channels)."""
+    n_c = degree + 1
+    h = snap_cost_matrix(degree)
+    return float(sum(np.einsum("jc,jk,kc->", x[i * n_c:(i + 1) * n_c], h,
+                               x[i * n_c:(i + 1) * n_c]) / d**7
+                     for i, d in enumerate(durations_s)))
+
+
+def solve_min_snap(
+    durations_s: Sequence[float],
+    values: np.ndarray,
+    velocities: Sequence[np.ndarray | None],
+    degree: int = 9,
+) -> np.ndarray:
+    """Coefficients (segments, channels, degree + 1) in tau of the min-snap polynomial.
+
+    Arguments as :func:`min_snap_constraints`; solved by the null-space method: x = x_p + Z y
+    meets A x = b exactly and y minimises the (positive definite on Z) snap cost.
+    """
+    a_mat, b_mat = min_snap_constraints(durations_s, values, velocities, degree)
+    dur = np.asarray(durations_s, dtype=float)
+    n_seg, n_ch = len(dur), b_mat.shape[1]
+    n_c = degree + 1
     t_ref = float(np.mean(dur))
     q = scipy.linalg.block_diag(*[snap_cost_matrix(degree) * (t_ref / d) ** 7 for d in dur])
-    # null-space method: x = x_p + Z y satisfies A x = b exactly; minimise the cost over y
     x = np.linalg.lstsq(a_mat, b_mat, rcond=None)[0]
     z = scipy.linalg.null_space(a_mat)
-    if z.shape[1]:
-        qz = z.T @ q @ z
-        x = x - z @ np.linalg.solve(qz, z.T @ q @ x)
+    qz = scipy.linalg.lu_factor(z.T @ q @ z) if z.shape[1] else None
+    for _ in range(3):  # iterative refinement of feasibility, then of optimality on Z
+        x = x + np.linalg.lstsq(a_mat, b_mat - a_mat @ x, rcond=None)[0]
+        if qz is not None:
+            x = x - z @ scipy.linalg.lu_solve(qz, z.T @ (q @ x))
     resid = np.max(np.abs(a_mat @ x - b_mat), initial=0.0)
     if resid > 1e-9 * max(1.0, float(np.max(np.abs(b_mat), initial=0.0))):
         raise ValueError(f"min-snap constraints are inconsistent (residual {resid:.3g})")
