@@ -76,6 +76,7 @@ class SimServer:
         self.lockstep_steps = 0
         self.freewheel_steps = 0
         self.timeouts = 0
+        self.latencies_s: list[float] = []  # sensor batch sent -> its actuator reply applied
 
     def record(self) -> None:
         c = self.core
@@ -111,6 +112,7 @@ class SimServer:
         lockstep = False
         wait_from = time.perf_counter()
         stream.send(core.sensor_frames())
+        t_sent = time.perf_counter()
         while not self.done():
             want = core.time_usec
             got = False
@@ -130,6 +132,8 @@ class SimServer:
                     break
                 stream.wait(remaining)
             if got:
+                if lockstep:
+                    self.latencies_s.append(time.perf_counter() - t_sent)
                 if not lockstep:
                     log(f"lockstep on at t = {core.t_s:.3f} s")
                     lockstep = True
@@ -155,6 +159,7 @@ class SimServer:
                 self.step()
                 self.pacer.wait(core.t_s, speed=1.0)
             stream.send(core.sensor_frames())
+            t_sent = time.perf_counter()
         self.record()
 
     def serve(self) -> None:
@@ -244,6 +249,11 @@ def main(argv: list[str] | None = None) -> int:
         log(f"t = {core.t_s:.3f} s simulated in {wall:.2f} s wall; lockstep steps "
             f"{sim.lockstep_steps}, freewheel {sim.freewheel_steps}, timeouts {sim.timeouts}, "
             f"dropped frames {sim.parser.counters.dropped}")
+        if sim.latencies_s:
+            lat = np.array(sim.latencies_s) * 1e6
+            log(f"sensor->actuator latency median {np.median(lat):.0f} us, "
+                f"p99 {np.percentile(lat, 99):.0f} us over {lat.size} steps; "
+                f"real-time factor {core.t_s / wall:.2f}")
     return code
 
 
