@@ -1,0 +1,63 @@
+"""Controller + observer + allocation update time (us, median and p99) for the presets.
+
+Runs each preset in closed loop on the Eq. 13 test plant (Scenario 2 loads, lateral thrust) and
+times only ``Controller.update``. Prints a table; speed targets live here, not in unit tests.
+Target: <= 40 us median.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from autopilot.allocation import forward_exact  # noqa: E402
+from autopilot.controller import Controller  # noqa: E402
+from autopilot.gains import load_gains, min_stable_rate_hz  # noqa: E402
+from glmav.params import load_vehicle  # noqa: E402
+from glmav.signals import Reference  # noqa: E402
+from tests.plant_eq13 import derivative, hover_state, measure, rk4, scenario2_loads  # noqa: E402
+
+N_STEPS = 5000
+
+
+def bench(name: str) -> tuple[float, float, float]:
+    vp = load_vehicle(nominal=True)
+    gains = load_gains(name)
+    c = Controller(vp, gains)
+    ref = Reference.hold((0.0, 0.0, -100.0))
+    x = hover_state()
+    st = c.initial_state(measure(0.0, x), ref)
+    times = np.empty(N_STEPS)
+    clock = time.perf_counter_ns
+    d = vp.rotor2_offset_d_m
+    for k in range(N_STEPS):
+        t = k * c.dt
+        m = measure(t, x)
+        t0 = clock()
+        st, out = c.update(st, m, ref)
+        times[k] = clock() - t0
+        tz, el, em, en = forward_exact(vp, out.command)
+
+        def f(ts, xs, tz=tz, tau=(el, em, en), lat=(-em / d, el / d)):
+            fe, me = scenario2_loads(ts)
+            return derivative(xs, tz, tau, fe, me, vp, lat)
+
+        x = rk4(f, t, x, c.dt)
+    us = times[100:] / 1e3
+    return float(np.median(us)), float(np.percentile(us, 99)), min_stable_rate_hz(vp, gains)
+
+
+def main() -> None:
+    print(f"{'preset':<8} {'median_us':>10} {'p99_us':>8} {'min_rate_Hz':>12}")
+    for name in ("paper", "robust"):
+        med, p99, rate = bench(name)
+        print(f"{name:<8} {med:>10.1f} {p99:>8.1f} {rate:>12.0f}")
+
+
+if __name__ == "__main__":
+    main()
