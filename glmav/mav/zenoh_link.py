@@ -126,16 +126,18 @@ def split_concatenated(data: bytes) -> list[bytes]:
 
 
 class TelemetryEncoder:
-    """Raw frame -> (MSG_NAME, JSON text) via pymavlink's decoder, for dashboards."""
+    """Raw frame -> (MSG_NAME, JSON text) via pymavlink's decoder, for dashboards; None for
+    anything that is not one valid frame of a known message (pymavlink alone would return
+    UNKNOWN_* messages for some and raise IndexError on others)."""
 
     def __init__(self):
         self._mav = _dialect.MAVLink(None)
-        self._mav.robust_parsing = True
 
     def __call__(self, frame: bytes) -> tuple[str, str] | None:
         try:
+            codec.decode_frame(frame)
             msg = self._mav.decode(bytearray(frame))
-        except _dialect.MAVError:
+        except (codec.FrameError, _dialect.MAVError):
             return None
         d = msg.to_dict()
         return d["mavpackettype"], json.dumps(d, default=_json_default)
