@@ -3,10 +3,10 @@ see them unchanged.
 
     glmav-gcs bridge [--zenoh 'zenoh:?...'] [--udp 14550] [--udp 14540] [--host 127.0.0.1]
 
-For each UDP remote port the bridge binds an ephemeral UDP port on ``--host`` and behaves like the
-autopilot's GCS link: every frame from ``glmav/*/mavlink/out`` goes to HOST:PORT and to whoever
-talks back. Datagrams received on UDP are split into frames, checked, and each frame is published
-to ``glmav/<target_system>/mavlink/in`` (to every vehicle seen so far when the message has no
+For each UDP remote port the bridge binds an ephemeral UDP port on ``--host``; every frame from
+``glmav/*/mavlink/out`` goes to HOST:PORT and to everyone who has talked to that port.
+Datagrams received on UDP are split into frames, checked, and each frame is published to
+``glmav/<target_system>/mavlink/in`` (to every vehicle seen so far when the message has no
 target_system or targets 0). Zenoh samples and datagrams that are not MAVLink are dropped and
 counted, never fatal.
 
@@ -78,6 +78,12 @@ def route_frames(
     return out, lost
 
 
+def _udp_targets(u: UdpLink) -> list[tuple[str, int]]:
+    """The remote and whoever talked to ``u`` (UdpLink.send alone stops at the talkers)."""
+    out = [u.default_remote] if u.default_remote is not None else []
+    return out + [a for a in u.peers if a != u.default_remote]
+
+
 class Bridge:
     """One zenoh GCS link and one UDP link per remote port."""
 
@@ -121,7 +127,8 @@ class Bridge:
         for sample in self.zlink.recv_samples():
             for raw in valid_frames(sample.payload, self._zparser):
                 for u in self.udp:
-                    u.send(raw)
+                    for addr in _udp_targets(u):
+                        u.send_to(raw, addr)
                 self.stats.zenoh_frames += 1
                 moved += 1
         for u in self.udp:
