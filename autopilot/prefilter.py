@@ -48,31 +48,38 @@ class PrefilterState(NamedTuple):
 
 
 @functools.lru_cache(maxsize=32)
-def _discretise(lam: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact ZOH discretisation (Phi, Gamma) of [p, v, a, j, s, u]' with input r = u'."""
+def _discretise(lam: float, dt: float) -> tuple[tuple[float, ...], ...]:
+    """Exact ZOH discretisation of [p, v, a, j, s, u]' with input r = u': rows (Phi_i, Gamma_i)."""
     a = np.zeros((6, 6))
     a[0, 1] = a[1, 2] = a[2, 3] = a[3, 4] = 1.0
     a[4, :] = [0.0, -lam**4, -4.0 * lam**3, -6.0 * lam**2, -4.0 * lam, lam**4]
-    b = np.zeros(6)
-    b[5] = 1.0
     aug = np.zeros((7, 7))
     aug[:6, :6] = a * dt
-    aug[:6, 6] = b * dt
+    aug[5, 6] = dt  # B = e_u
     e = scipy.linalg.expm(aug)
-    return e[:6, :6], e[:6, 6]
+    return tuple(tuple(float(v) for v in row) for row in e[:6, :])
 
 
-def _saturate(vec: np.ndarray, limit: float) -> np.ndarray:
-    n = float(np.linalg.norm(vec))
-    return vec * (limit / n) if n > limit else vec
-
-
-def _target_rate(err: np.ndarray, k_p: float, v_max: float, a_brake: float) -> np.ndarray:
+def _target_rate(err: list[float], k_p: float, v_max: float, a_brake: float) -> list[float]:
     """Position law: speed min(v_max, k_p |e|, sqrt(2 a_b |e|)) along e."""
-    n = float(np.linalg.norm(err))
+    n = math.sqrt(sum(x * x for x in err))
     if n == 0.0:
-        return np.zeros_like(err)
-    return err * (min(v_max, k_p * n, math.sqrt(2.0 * a_brake * n)) / n)
+        return [0.0] * len(err)
+    g = min(v_max, k_p * n, math.sqrt(2.0 * a_brake * n)) / n
+    return [g * x for x in err]
+
+
+def _saturate(vec: list[float], limit: float) -> list[float]:
+    n = math.sqrt(sum(x * x for x in vec))
+    return [x * (limit / n) for x in vec] if n > limit else vec
+
+
+def _rate_limited(u: list[float], target: list[float], dt: float, a_max: float,
+                  v_max: float) -> list[float]:
+    """Next command: step toward target at most a_max dt, then projected into |u| <= v_max
+    (projection onto a ball holding u is non-expansive, so the step stays <= a_max dt)."""
+    step = _saturate([(t - x) / dt for t, x in zip(target, u, strict=True)], a_max)
+    return _saturate([x + dt * r for x, r in zip(u, step, strict=True)], v_max)
 
 
 @dataclass(frozen=True)
@@ -124,28 +131,29 @@ class Prefilter:
         if not dt > 0.0:
             raise ValueError(f"dt must be > 0, got {dt!r}")
         lam = self.smoother_pole_rad_s
-        z = np.array(state.z)
+        z = state.z
         # position channels: vector limits
-        err = np.asarray(setpoint_p, dtype=float) - z[0, :3]
+        err = [float(setpoint_p[i]) - z[0][i] for i in range(3)]
         v_t = _target_rate(err, self.k_p, self.max_speed_m_s,
                            BRAKE_FRACTION * self.max_accel_m_s2)
         if feedforward_v is not None:
-            v_t = v_t + np.asarray(feedforward_v, dtype=float)
+            v_t = [a + float(b) for a, b in zip(v_t, feedforward_v, strict=True)]
         if feedforward_a is not None:
-            v_t = v_t + (4.0 / lam) * np.asarray(feedforward_a, dtype=float)
+            v_t = [a + 4.0 / lam * float(b) for a, b in zip(v_t, feedforward_a, strict=True)]
         v_t = _saturate(v_t, self.max_speed_m_s)
-        u = z[5, :3]
-        u_new = _saturate(u + dt * _saturate((v_t - u) / dt, self.max_accel_m_s2),
-                          self.max_speed_m_s)
+        u = [z[5][0], z[5][1], z[5][2]]
+        u_new = _rate_limited(u, v_t, dt, self.max_accel_m_s2, self.max_speed_m_s)
         # yaw channel: scalar limits on the wrapped error
-        e_psi = np.array([wrap_pi(float(setpoint_psi) - z[0, 3])])
-        w_t = _target_rate(e_psi, self.k_p, self.max_yaw_rate_rad_s,
-                           BRAKE_FRACTION * self.max_yaw_accel_rad_s2)
-        w = z[5, 3:]
-        w_new = _saturate(w + dt * _saturate((w_t - w) / dt, self.max_yaw_accel_rad_s2),
-                          self.max_yaw_rate_rad_s)
-        rate = np.concatenate([u_new - u, w_new - w]) / dt
-        phi, gamma = _discretise(lam, float(dt))
-        z_new = phi @ z + np.outer(gamma, rate)
-        new = PrefilterState(tuple(tuple(float(x) for x in row) for row in z_new))
+        w_t = _target_rate([wrap_pi(float(setpoint_psi) - z[0][3])], self.k_p,
+                           self.max_yaw_rate_rad_s, BRAKE_FRACTION * self.max_yaw_accel_rad_s2)
+        w_new = _rate_limited([z[5][3]], w_t, dt, self.max_yaw_accel_rad_s2,
+                              self.max_yaw_rate_rad_s)
+        rate = [(a - b) / dt for a, b in zip(u_new + w_new, u + [z[5][3]], strict=True)]
+        rows = _discretise(lam, float(dt))
+        cols = []
+        for (x0, x1, x2, x3, x4, x5), r in zip(zip(*z, strict=True), rate, strict=True):
+            cols.append([f0 * x0 + f1 * x1 + f2 * x2 + f3 * x3 + f4 * x4 + f5 * x5 + g * r
+                         for f0, f1, f2, f3, f4, f5, g in rows])
+        z_new = tuple(zip(*cols, strict=True))
+        new = PrefilterState(z_new)
         return new, self.reference(new)
