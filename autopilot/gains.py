@@ -61,7 +61,9 @@ class Gains:
     # --- options ----------------------------------------------------------------------------
     feedback: Literal["output", "state"] = "output"  # Eq. 45-46 or Eq. 33-34
     robust_fn: Literal["tanh", "sgn"] = "tanh"
-    theta_p_bound: Literal["elementwise", "scalar"] = "elementwise"  # ERRATA 2
+    # ERRATA 2: "elementwise" bounds loads with |M_ext,i| <= M_bar per component (row sums);
+    # "scalar" bounds the L1 ball |M_ext|_1 <= M_bar of Assumption 1 (can be smaller)
+    theta_p_bound: Literal["elementwise", "scalar"] = "elementwise"
     allocation: Literal["exact", "small_angle"] = "exact"  # ERRATA Eq. 14
     rate_hz: float = 1000.0  # control rate; checked at start-up (Controller)
     # --- singularity guard (Eq. 35) and safe command -----------------------------------------

@@ -218,3 +218,27 @@ def test_rate_check_agrees_with_simulation(monkeypatch):
     # 1 kHz converges; 500 Hz (rejected by the check) does not: it limit-cycles in yaw
     assert _yaw_residual(1000.0, monkeypatch) < 1e-2
     assert _yaw_residual(500.0, monkeypatch) > 1e-2
+
+
+# --- presets -----------------------------------------------------------------------------------
+
+
+def test_paper_preset_has_the_published_gains():
+    g = PAPER
+    assert (g.cp_per_s, g.kp0_per_s3, g.kp1_per_s2, g.kp2_per_s, g.cpsi_per_s, g.kpsi0_per_s,
+            g.f2bar_N_per_s2, g.mbar_Nm, g.epsp_m_s3, g.epspsi_rad_s, g.h1_per_s, g.h2_per_s2,
+            g.h3_per_s3) == (2.5, 1.5, 2.5, 2.5, 2.5, 2.5, 5e2, 6e-3, 2e2, 2e-2, 50, 500, 5000)
+    assert (g.feedback, g.robust_fn, g.extended) == ("output", "tanh", False)
+    assert all(len(f.name) <= 16 for f in dataclasses.fields(g))
+
+
+@pytest.mark.parametrize("extra, match", [("bogus = 1.0\n", "unknown key"),
+                                          ("h4_per_s4 = 1e9\n", "Hurwitz"),
+                                          ("robust_fn = \"sign\"\n", "robust_fn")])
+def test_preset_loading_is_strict(tmp_path, extra, match):
+    from autopilot.gains import preset_path
+    from glmav.config import ConfigError
+    p = tmp_path / "bad.toml"
+    p.write_text(preset_path("paper").read_text().replace('robust_fn = "tanh"\n', "") + extra)
+    with pytest.raises(ConfigError, match=match):
+        load_gains(p)
