@@ -29,7 +29,8 @@ from itertools import pairwise
 from typing import NamedTuple
 
 import numpy as np
-import scipy.linalg
+import scipy.sparse
+import scipy.sparse.linalg
 
 from glmav.frames import wrap_pi
 from glmav.signals import Reference, Vec3
@@ -74,9 +75,9 @@ def min_snap_constraints(
     values: np.ndarray,
     velocities: Sequence[np.ndarray | None],
     degree: int = 9,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[scipy.sparse.csr_matrix, np.ndarray]:
     """Equality constraints A x = b on the stacked tau-coefficients x (segments * (degree+1),
-    channels) of the min-snap problem (see module doc); rows are equilibrated.
+    channels) of the min-snap problem (see module doc); A is sparse (CSR), rows equilibrated.
 
     ``values`` is (segments + 1, channels): the waypoint values; ``velocities[m]`` fixes the
     velocity (channels,) at interior waypoint m, or is None. Rest at both ends.
@@ -94,18 +95,25 @@ def min_snap_constraints(
         raise ValueError("the first and last waypoints are at rest; do not fix their velocity")
     n_c = degree + 1
     n_ch = values.shape[1]
-    rows: list[np.ndarray] = []
+    ri: list[int] = []
+    ci: list[int] = []
+    vals: list[float] = []
     rhs: list[np.ndarray] = []
     zero = np.zeros(n_ch)
 
     def add(seg: int, k: int, tau: float, scale: float, value: np.ndarray,
             seg2: int | None = None, tau2: float = 0.0, scale2: float = 1.0) -> None:
-        row = np.zeros(n_seg * n_c)
-        row[seg * n_c:(seg + 1) * n_c] = _deriv_row(degree, k, tau) * scale
+        row = len(rhs)
+        entries = [(seg, _deriv_row(degree, k, tau) * scale)]
         if seg2 is not None:
-            row[seg2 * n_c:(seg2 + 1) * n_c] -= _deriv_row(degree, k, tau2) * scale2
-        rows.append(row)
-        rhs.append(value)
+            entries.append((seg2, -_deriv_row(degree, k, tau2) * scale2))
+        norm = max(float(np.max(np.abs(e))) for _, e in entries)  # equilibrate the row
+        for sg, e in entries:
+            for j in np.flatnonzero(e):
+                ri.append(row)
+                ci.append(sg * n_c + int(j))
+                vals.append(float(e[j]) / norm)
+        rhs.append(np.asarray(value, dtype=float) / norm)
 
     e = _end_order(degree)
     add(0, 0, 0.0, 1.0, values[0])
@@ -129,11 +137,8 @@ def min_snap_constraints(
             top = min(CONTINUITY_ORDER, degree - 2)
         for k in range(first, top + 1):
             add(a, k, 1.0, (ts / dur[a]) ** k, zero, b, 0.0, (ts / dur[b]) ** k)
-    a_mat = np.array(rows)
+    a_mat = scipy.sparse.csr_matrix((vals, (ri, ci)), shape=(len(rhs), n_seg * n_c))
     b_mat = np.array(rhs)
-    row_scale = 1.0 / np.max(np.abs(a_mat), axis=1)  # equilibrate: entries grow like j!/(j-k)!
-    a_mat *= row_scale[:, None]
-    b_mat *= row_scale[:, None]
     return a_mat, b_mat
 
 
@@ -154,22 +159,29 @@ def solve_min_snap(
 ) -> np.ndarray:
     """Coefficients (segments, channels, degree + 1) in tau of the min-snap polynomial.
 
-    Arguments as :func:`min_snap_constraints`; solved by the null-space method: x = x_p + Z y
-    meets A x = b exactly and y minimises the (positive definite on Z) snap cost.
+    Arguments as :func:`min_snap_constraints`; solved through the sparse KKT system
+    [[Q, A^T], [A, 0]] (Q: block-diagonal snap cost), with iterative refinement.
     """
     a_mat, b_mat = min_snap_constraints(durations_s, values, velocities, degree)
     dur = np.asarray(durations_s, dtype=float)
     n_seg, n_ch = len(dur), b_mat.shape[1]
     n_c = degree + 1
+    n_x = n_seg * n_c
+    h = snap_cost_matrix(degree)
     t_ref = float(np.mean(dur))
-    q = scipy.linalg.block_diag(*[snap_cost_matrix(degree) * (t_ref / d) ** 7 for d in dur])
-    x = np.linalg.lstsq(a_mat, b_mat, rcond=None)[0]
-    z = scipy.linalg.null_space(a_mat)
-    qz = scipy.linalg.lu_factor(z.T @ q @ z) if z.shape[1] else None
-    for _ in range(3):  # iterative refinement of feasibility, then of optimality on Z
-        x = x + np.linalg.lstsq(a_mat, b_mat - a_mat @ x, rcond=None)[0]
-        if qz is not None:
-            x = x - z @ scipy.linalg.lu_solve(qz, z.T @ (q @ x))
+    q = scipy.sparse.block_diag([h * (t_ref / d) ** 7 for d in dur], format="csc")
+    q = q / abs(q).max()  # balance against the equilibrated constraint rows
+    a_sp = a_mat.tocsc()
+    kkt = scipy.sparse.bmat([[q, a_sp.T], [a_sp, None]], format="csc")
+    try:
+        lu = scipy.sparse.linalg.splu(kkt)  # block-banded: linear in the number of segments
+    except RuntimeError as exc:  # singular: constraints dependent or contradictory
+        raise ValueError(f"min-snap problem is singular: {exc}") from None
+    rhs = np.vstack([np.zeros((n_x, n_ch)), b_mat])
+    sol = lu.solve(rhs)
+    for _ in range(3):  # iterative refinement against the rounding of the ill-scaled basis
+        sol = sol + lu.solve(rhs - kkt @ sol)
+    x = sol[:n_x]
     resid = np.max(np.abs(a_mat @ x - b_mat), initial=0.0)
     if resid > 1e-9 * max(1.0, float(np.max(np.abs(b_mat), initial=0.0))):
         raise ValueError(f"min-snap constraints are inconsistent (residual {resid:.3g})")

@@ -124,6 +124,7 @@ def test_perturbations_that_keep_the_constraints_cost_more(case, seed, degree):
     rng = np.random.default_rng(seed)
     dur, vals, vel = _stack(CASES[case])
     a, b = min_snap_constraints(dur, vals, vel, degree)
+    a = a.toarray()
     x = solve_min_snap(dur, vals, vel, degree).transpose(0, 2, 1).reshape(-1, 3)
     z = scipy.linalg.null_space(a)
     assert z.shape[1] > 0
