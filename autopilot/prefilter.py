@@ -127,9 +127,13 @@ class Prefilter:
         feedforward_v: Vec3 | None = None,
         feedforward_a: Vec3 | None = None,
     ) -> tuple[PrefilterState, Reference]:
-        """Advance by dt (s) toward the setpoint; returns the new state and its reference."""
+        """Advance by dt (s, rounded to whole ns) toward the setpoint; returns the new state and
+        its reference. Setpoint and feedforward are those received at the start of the step."""
+        # whole nanoseconds: differences of float times jitter in their last bits, and the
+        # exact discretisation is cached per dt
+        dt = round(float(dt) * 1e9) * 1e-9
         if not dt > 0.0:
-            raise ValueError(f"dt must be > 0, got {dt!r}")
+            raise ValueError(f"dt must be >= 1 ns, got {dt!r}")
         lam = self.smoother_pole_rad_s
         z = state.z
         # position channels: vector limits
@@ -149,7 +153,7 @@ class Prefilter:
         w_new = _rate_limited([z[5][3]], w_t, dt, self.max_yaw_accel_rad_s2,
                               self.max_yaw_rate_rad_s)
         rate = [(a - b) / dt for a, b in zip(u_new + w_new, u + [z[5][3]], strict=True)]
-        rows = _discretise(lam, float(dt))
+        rows = _discretise(lam, dt)
         cols = []
         for (x0, x1, x2, x3, x4, x5), r in zip(zip(*z, strict=True), rate, strict=True):
             cols.append([f0 * x0 + f1 * x1 + f2 * x2 + f3 * x3 + f4 * x4 + f5 * x5 + g * r
