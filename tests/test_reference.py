@@ -281,3 +281,10 @@ def test_registry_altitude_field_sets_the_height():
     tr = build_trajectory("circle", P0, 0.0, altitude_m=30.0)
     assert tr.sample(7.0).p[0][2] == -30.0
     assert trajectory_fields("helix")["climb_rate_m_s"] == 0.5
+
+
+def test_zero_ramp_starts_at_full_speed_as_documented():
+    c = Circle((0.0, 0.0, -10.0), 2.0, 8.0, ramp_s=0.0, start_s=1.0)
+    assert_allclose(np.array(c.sample(1.0).p[1:]), 0.0, atol=0)  # at rest up to the start
+    assert_allclose(np.linalg.norm(c.sample(1.0 + 1e-9).p[1]), 2.0 * 2 * math.pi / 8.0,
+                    rtol=1e-9)  # then the velocity steps to r w

@@ -228,3 +228,15 @@ def test_waypoint_trajectory_errors(kwargs, msg):
     args = {"cruise_speed_m_s": 1.0, "hold_s": 0.0, **kwargs}
     with pytest.raises(ValueError, match=msg):
         waypoint_trajectory(0.0, (0, 0, 0), 0.0, MISSION, **args)
+
+
+@pytest.mark.parametrize("dpsi", [1.0, -2.5, 3.0])
+def test_waypoint_trajectory_turn_on_the_spot_is_yaw_rate_limited(dpsi):
+    """No distance, only a turn: the yaw rate is the binding limit and is met exactly."""
+    rate = 0.4
+    tr = waypoint_trajectory(0.0, (1.0, 1.0, -5.0), 0.0, [((1.0, 1.0, -5.0), dpsi)], 1.0, 0.0,
+                             max_yaw_rate_rad_s=rate)
+    v, a, r = _peaks(tr, dt=0.002)
+    assert v == 0.0 and a == 0.0
+    assert_allclose(r, rate, rtol=1e-4)
+    assert_allclose(tr.sample(tr.start_s + tr.duration_s).psi[0], wrap_pi(dpsi), atol=1e-12)
