@@ -10,9 +10,9 @@ HOLD       PX4 AUTO_LOITER: hold the position where the mode was entered (throug
            starting from the current reference, so it brakes smoothly). Armed on the ground,
            HOLD *idles*: reference None, motors stopped, until TAKEOFF (or OFFBOARD/MISSION);
            after ``disarm_preflight_s`` idling it auto-disarms (PX4 COM_DISARM_PRFLT).
-TAKEOFF    climb vertically at ``takeoff_speed_m_s`` to an altitude above home, then HOLD there.
+TAKEOFF    climb vertically at ``climb_speed_m_s`` to an altitude above home, then HOLD there.
 LAND       descend at ``land_speed_m_s`` at the current N, E; landed when below
-           ``land_detect_alt_m`` with |v| < ``land_detect_speed_m_s`` for ``land_detect_time_s``
+           ``land_alt_m`` with |v| < ``land_v_m_s`` for ``land_t_s``
            -> ON_GROUND -> auto-disarm (in every mode, PX4 COM_DISARM_LAND).
 OFFBOARD   SET_POSITION_TARGET_LOCAL_NED setpoints through the Prefilter: position (per axis;
            an ignored axis holds the filter's position) + velocity/accel feed-forward, yaw or
@@ -110,10 +110,10 @@ class FlightManager:
         config.validate()
         self.config = c = config
         kw = dict(max_accel_m_s2=c.max_accel_m_s2, bandwidth_rad_s=c.bandwidth_rad_s,
-                  max_yaw_rate_rad_s=c.max_yaw_rate_rad_s,
-                  max_yaw_accel_rad_s2=c.max_yaw_acc_rad_s2)
+                  max_yaw_rate_rad_s=c.yaw_rate_rad_s,
+                  max_yaw_accel_rad_s2=c.yaw_acc_rad_s2)
         self._pf_main = Prefilter(c.max_speed_m_s, **kw)
-        self._pf_climb = Prefilter(c.takeoff_speed_m_s, **kw)
+        self._pf_climb = Prefilter(c.climb_speed_m_s, **kw)
         self._pf_land = Prefilter(c.land_speed_m_s, **kw)
         self._pf = self._prefilters()[self._pf_kind]
 
@@ -143,7 +143,7 @@ class FlightManager:
         return self.meas.t_s if self.meas is not None else 0.0
 
     def _near_ground(self) -> bool:
-        return self.meas is not None and -self.meas.p_ned_m[2] < self.config.land_detect_alt_m
+        return self.meas is not None and -self.meas.p_ned_m[2] < self.config.land_alt_m
 
     # --- ground-station inputs ----------------------------------------------------------------
     def gcs_heartbeat(self, t_s: float) -> None:
@@ -338,9 +338,9 @@ class FlightManager:
                 goal = (goal[0], goal[1], p0[2])
         yaw = step.yaw_rad if math.isfinite(step.yaw_rad) else None
         c = self.config
-        self._leg = waypoint_trajectory(t, p0, psi0, [(goal, yaw)], c.mission_speed_m_s, 0.0,
+        self._leg = waypoint_trajectory(t, p0, psi0, [(goal, yaw)], c.wp_speed_m_s, 0.0,
                                         max_accel_m_s2=c.max_accel_m_s2,
-                                        max_yaw_rate_rad_s=c.max_yaw_rate_rad_s)
+                                        max_yaw_rate_rad_s=c.yaw_rate_rad_s)
         self._leg_goal = goal
         self._leg_phase = "fly"
         self._hold_until = None
@@ -513,8 +513,8 @@ class FlightManager:
     def _update_landed(self, meas: Measurement) -> None:
         c = self.config
         t = meas.t_s
-        near = -meas.p_ned_m[2] < c.land_detect_alt_m
-        slow = math.sqrt(sum(v * v for v in meas.v_ned_m_s)) < c.land_detect_v_m_s
+        near = -meas.p_ned_m[2] < c.land_alt_m
+        slow = math.sqrt(sum(v * v for v in meas.v_ned_m_s)) < c.land_v_m_s
         if not self._armed:
             self.landed = Landed.ON_GROUND if near else Landed.IN_AIR
             self._detect_since = None
@@ -529,7 +529,7 @@ class FlightManager:
         if near and slow:
             if self._detect_since is None:
                 self._detect_since = t
-            elif t - self._detect_since >= c.land_detect_t_s:
+            elif t - self._detect_since >= c.land_t_s:
                 self._detect_since = None
                 self.landed = Landed.ON_GROUND
                 self._event(t, INFO, "Landing detected")

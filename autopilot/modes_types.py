@@ -56,17 +56,17 @@ class FlightConfig:
     MAVLink parameter id). Defaults are the documented design values."""
 
     takeoff_alt_m: float = 2.5  # default takeoff altitude above home (NaN altitude)
-    takeoff_speed_m_s: float = 1.0
+    climb_speed_m_s: float = 1.0
     land_speed_m_s: float = 0.5
-    land_detect_alt_m: float = 0.3  # "near ground": altitude above home below this
-    land_detect_v_m_s: float = 0.2
-    land_detect_t_s: float = 1.0
+    land_alt_m: float = 0.3  # "near ground": altitude above home below this
+    land_v_m_s: float = 0.2
+    land_t_s: float = 1.0
     max_speed_m_s: float = 2.0  # HOLD / OFFBOARD prefilter
     max_accel_m_s2: float = 1.0
     bandwidth_rad_s: float = 1.0
-    max_yaw_rate_rad_s: float = 0.5
-    max_yaw_acc_rad_s2: float = 1.0
-    mission_speed_m_s: float = 1.0
+    yaw_rate_rad_s: float = 0.5
+    yaw_acc_rad_s2: float = 1.0
+    wp_speed_m_s: float = 1.0
     accept_radius_m: float = 0.5  # default acceptance radius (items with 0)
     offboard_loss_s: float = 0.5  # setpoint age that ends OFFBOARD
     offboard_land_s: float = 5.0  # then HOLD this long before LAND
@@ -81,13 +81,13 @@ class FlightConfig:
             v = getattr(self, f.name)
             if not math.isfinite(v) or v < 0.0:
                 raise ValueError(f"key {f.name!r}: must be finite and >= 0, got {v!r}")
-        for name in ("takeoff_alt_m", "takeoff_speed_m_s", "land_speed_m_s", "land_detect_alt_m",
-                     "land_detect_v_m_s", "max_speed_m_s", "max_accel_m_s2", "bandwidth_rad_s",
-                     "max_yaw_rate_rad_s", "max_yaw_acc_rad_s2", "mission_speed_m_s",
+        for name in ("takeoff_alt_m", "climb_speed_m_s", "land_speed_m_s", "land_alt_m",
+                     "land_v_m_s", "max_speed_m_s", "max_accel_m_s2", "bandwidth_rad_s",
+                     "yaw_rate_rad_s", "yaw_acc_rad_s2", "wp_speed_m_s",
                      "accept_radius_m", "offboard_loss_s", "fence_radius_m", "fence_max_alt_m"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"key {name!r}: must be > 0, got {getattr(self, name)!r}")
-        for name in ("takeoff_speed_m_s", "land_speed_m_s", "max_speed_m_s", "mission_speed_m_s"):
+        for name in ("climb_speed_m_s", "land_speed_m_s", "max_speed_m_s", "wp_speed_m_s"):
             if getattr(self, name) > 20.0:
                 raise ValueError(f"key {name!r}: must be <= 20 m/s, got {getattr(self, name)!r}")
         if self.takeoff_alt_m > self.fence_max_alt_m:
