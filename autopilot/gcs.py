@@ -49,7 +49,8 @@ SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | M.MAV_SYS_STATUS_SENSOR_3D_MAG | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
            | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_AHRS)
 CONTROLS = (M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-            | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+            | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+            | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
             | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
 PREARM = M.MAV_SYS_STATUS_PREARM_CHECK
 SIGNING_EPOCH_UNIX_S = 1420070400  # 2015-01-01T00:00:00Z, the MAVLink signing epoch
@@ -249,11 +250,14 @@ class GcsSurface:
             out.append(self.statustext(ev.severity, ev.text))
             if ev.reached_seq is not None:
                 out.append(self.pack(M.MAVLink_mission_item_reached_message(ev.reached_seq)))
-        cur = self._mission_current_state()
-        if cur != self._last_current:
-            self._last_current = cur
-            out.append(self.pack(M.MAVLink_mission_current_message(*cur)))
         return out
+
+    def _mission_current_changed(self) -> list[bytes]:
+        cur = self._mission_current_state()
+        if cur == self._last_current:
+            return []
+        self._last_current = cur
+        return [self.pack(M.MAVLink_mission_current_message(*cur))]
 
     def _mission_current_state(self) -> tuple[int, int, int, int]:
         fm = self.fm
@@ -357,6 +361,7 @@ class GcsSurface:
             self._snapshot = snapshot
             out = self.mission.tick(t)
             out += self._drain_events(t)
+            out += self._mission_current_changed()
             for mid in self.streams.due(t):
                 out.extend(self._encode(mid, snapshot, t) or [])
             return out

@@ -7,11 +7,11 @@ import math
 
 import pytest
 from numpy.testing import assert_allclose
-from tests.test_gcs_common import fly, meas, step
 
 from autopilot.modes import FlightManager
 from autopilot.modes_types import FlightConfig, Landed, MissionStep, Mode
 from autopilot.reference import Hover, paper_trajectory
+from tests.test_gcs_common import fly, meas, step
 
 
 def grounded(config=None):
