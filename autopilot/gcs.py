@@ -105,6 +105,7 @@ class GcsSurface:
         self._parsers: dict = {}
         self._t = 0.0
         self._sp_warned = False
+        self._text_id = 0
         self._last_current: tuple | None = None
         self._snapshot: tm.Snapshot | None = None
 
@@ -116,8 +117,16 @@ class GcsSurface:
         return msg.pack(self.mav)
 
     def statustext(self, severity: int, text: str) -> bytes:
-        raw = text.encode("ascii", "replace")[:50]
-        return self.pack(M.MAVLink_statustext_message(severity, raw))
+        """STATUSTEXT frames; a text over 50 chars goes in MAVLink 2 chunks (id, chunk_seq)."""
+        raw = text.encode("ascii", "replace")[:500]
+        if len(raw) <= 50:
+            return self.pack(M.MAVLink_statustext_message(severity, raw))
+        self._text_id = self._text_id % 65535 + 1
+        chunks = [raw[k:k + 50] for k in range(0, len(raw), 50)]
+        if len(chunks[-1]) == 50:
+            chunks.append(b"")  # the last chunk carries the terminating NUL
+        return b"".join(self.pack(M.MAVLink_statustext_message(severity, c, self._text_id, k))
+                        for k, c in enumerate(chunks))
 
     def _set_time(self, t_s: float) -> None:
         if isinstance(t_s, (int, float)) and math.isfinite(t_s):

@@ -52,6 +52,10 @@ def _fields(cls, exclude=()) -> list[str]:
     return [n for n, tp in hints.items() if tp in ("float", float) and n not in exclude]
 
 
+def _reason(exc: Exception, field: str) -> str:
+    return str(exc).replace(f"key {field!r}: ", "")
+
+
 class ParamSet:
     """Current gains and flight limits behind the MAVLink parameter protocol (see module doc).
 
@@ -105,14 +109,14 @@ class ParamSet:
             except UnstableRateError as exc:
                 return False, f"{name}: unstable at {self.rate_hz:g} Hz ({exc})"
             except ValueError as exc:
-                return False, f"{name}: {exc}"
+                return False, f"{name}: {_reason(exc, field)}"
             self.gains = new
         else:
             new = dataclasses.replace(self.flight, **{field: value})
             try:
                 new.validate()
             except ValueError as exc:
-                return False, f"{name}: {exc}"
+                return False, f"{name}: {_reason(exc, field)}"
             self.flight = new
         if self.store is not None:
             self.store.save(self.gains, self.flight, self.base_gains, self.base_flight)
