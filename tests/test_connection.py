@@ -39,6 +39,7 @@ Z = ZenohOptions
     ("zenoh:?listen=tcp/127.0.0.1:9&listen=udp/127.0.0.1:10&telemetry=1&queue=16&session=a.b",
      cn.ConnectionSpec("zenoh", zenoh=Z(listen=("tcp/127.0.0.1:9", "udp/127.0.0.1:10"),
                                         telemetry=True, queue_len=16, session="a.b"))),
+    ("zenoh:?lowlatency=0", cn.ConnectionSpec("zenoh", zenoh=Z(lowlatency=False))),
     ("zenoh:?mode=router&listen=tcp/[::1]:7447",
      cn.ConnectionSpec("zenoh", zenoh=Z(mode="router", listen=("tcp/[::1]:7447",)))),
 ])
@@ -72,6 +73,7 @@ def test_parse_golden(spec, expected):
     ("zenoh:?sysid", "option 'sysid' needs a value"),
     ("zenoh:?config=/nonexistent/z.json5", "config file '/nonexistent/z.json5' not found"),
     ("zenoh:?session=a/b", "bad session='a/b'"),
+    ("zenoh:?lowlatency=2", "bad lowlatency='2'"),
     ("zenoh:?mode=client&listen=tcp/127.0.0.1:1", "a client does not listen"),
 ])
 def test_parse_errors_are_one_line_and_name_the_bad_part(spec, fragment):
@@ -106,6 +108,14 @@ def test_default_config_is_loopback_without_multicast(opts, connect, listen):
     assert json.loads(cfg.get_json("listen/endpoints")) == listen
     for ep in connect + listen:
         assert ep.startswith("tcp/127.0.0.1:")
+    assert json.loads(cfg.get_json("transport/unicast/lowlatency")) is True
+    assert json.loads(cfg.get_json("transport/unicast/qos/enabled")) is False
+
+
+def test_lowlatency_off_keeps_zenoh_transport_defaults():
+    cfg = build_config(Z(lowlatency=False))
+    assert json.loads(cfg.get_json("transport/unicast/lowlatency")) is False
+    assert json.loads(cfg.get_json("transport/unicast/qos/enabled")) is True
 
 
 def _heartbeat(sysid=1) -> bytes:

@@ -50,8 +50,10 @@ def _send_until_received(sender, data, receiver, timeout=TIMEOUT):
     while time.monotonic() < end:
         sender.send(data)
         if receiver.wait(0.02):
-            time.sleep(0.05)
-            return receiver.recv_samples()
+            got = receiver.recv_samples()
+            while receiver.wait(0.1):  # until the probes still in flight are in
+                got += receiver.recv_samples()
+            return got
     return []
 
 
@@ -280,6 +282,19 @@ def test_links_share_one_session_per_options_and_open_lazily():
     assert open_sessions() == before + 1
     links[2].close()
     assert open_sessions() == before
+
+
+def test_fileno_is_readable_when_samples_wait(vehicle_and_gcs):
+    import select
+
+    v, g = vehicle_and_gcs
+    assert _send_until_received(v, _heartbeat(3), g)
+    fd = g.fileno()
+    assert select.select([fd], [], [], 0.0)[0] == []
+    v.send(_heartbeat(3, seq=1))
+    assert select.select([fd], [], [], TIMEOUT)[0] == [fd]
+    assert [codec.decode_frame(s.payload).seq for s in g.recv_samples()] == [1]
+    assert select.select([fd], [], [], 0.0)[0] == []  # drained with the queue
 
 
 @pytest.mark.parametrize("timeout", [0.0, 0.05, 0.2])

@@ -9,7 +9,8 @@
 ``zenoh:[?OPTIONS]``        zenoh; options ``mode=peer|client|router``, ``connect=EP[,EP]``,
                             ``listen=EP[,EP]``, ``config=FILE.json5``, ``sysid=N`` (1-255),
                             ``telemetry=0|1``, ``queue=N`` (receive queue, samples),
-                            ``session=NAME`` (a separate session in this process);
+                            ``session=NAME`` (a separate session in this process),
+                            ``lowlatency=0|1`` (zenoh's low-latency transport, default 1);
                             EP like ``tcp/127.0.0.1:7447``.
                             Repeated ``connect`` / ``listen`` add endpoints.
 ==========================  =============================================================
@@ -77,7 +78,7 @@ def _zenoh_options(rest: str, spec: str) -> ZenohOptions:
     connect: list[str] = []
     listen: list[str] = []
     sysid: int | None = None
-    telemetry, queue, session = False, DEFAULT_QUEUE_LEN, ""
+    telemetry, queue, session, lowlatency = False, DEFAULT_QUEUE_LEN, "", True
     for part in filter(None, query.split("&")):
         if "=" not in part:
             raise ValueError(f"{spec!r}: option {part!r} needs a value (KEY=VALUE)")
@@ -110,6 +111,10 @@ def _zenoh_options(rest: str, spec: str) -> ZenohOptions:
             telemetry = value in ("1", "true")
         elif key == "queue":
             queue = _int_option(key, value, 1, 10**7, spec)
+        elif key == "lowlatency":
+            if value not in ("0", "1", "true", "false"):
+                raise ValueError(f"{spec!r}: bad lowlatency={value!r} (0 or 1)")
+            lowlatency = value in ("1", "true")
         elif key == "session":
             if not re.fullmatch(r"[A-Za-z0-9_.\-]+", value):
                 raise ValueError(f"{spec!r}: bad session={value!r} (letters, digits, _ . -)")
@@ -120,7 +125,7 @@ def _zenoh_options(rest: str, spec: str) -> ZenohOptions:
         raise ValueError(f"{spec!r}: a client does not listen (drop listen= or use mode=peer)")
     return ZenohOptions(mode=mode, connect=tuple(connect), listen=tuple(listen),
                         config_file=config_file, sysid=sysid, telemetry=telemetry,
-                        queue_len=queue, session=session)
+                        queue_len=queue, session=session, lowlatency=lowlatency)
 
 
 def parse_connection(spec: str) -> ConnectionSpec:

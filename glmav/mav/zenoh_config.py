@@ -16,8 +16,12 @@ listens on an ephemeral loopback port, and connects to the rendezvous. Gossip sc
 each peer the others' ephemeral endpoints, so the peers end up fully meshed and do not depend on
 the first process staying alive. Explicit ``connect=`` / ``listen=`` replace these defaults.
 
-A zenoh JSON5 file given as ``config`` is used as is; explicit mode / connect / listen options are
-applied on top of it.
+Default sessions use zenoh's low-latency unicast transport (QoS off); every session of the
+project does, and the other end of a link must agree (``lowlatency=0`` for a stock zenohd or
+another zenoh application with default transport settings).
+
+A zenoh JSON5 file given as ``config`` is used as is (transport included); explicit mode /
+connect / listen options are applied on top of it.
 
 One session per process and configuration: :func:`acquire_session` opens it on first use and
 counts users; :func:`release_session` closes it with the last one.
@@ -57,10 +61,12 @@ class ZenohOptions:
     telemetry: bool = False
     queue_len: int = DEFAULT_QUEUE_LEN
     session: str = ""  # links with different names get different sessions in one process
+    lowlatency: bool = True  # zenoh's low-latency unicast transport (QoS off); both ends agree
 
     def session_key(self) -> tuple:
         """What identifies the session these options need (sysid, telemetry, queue do not)."""
-        return (self.mode, self.connect, self.listen, self.config_file, self.session)
+        return (self.mode, self.connect, self.listen, self.config_file, self.session,
+                self.lowlatency)
 
 
 def check_endpoint(endpoint: str) -> str:
@@ -110,6 +116,10 @@ def build_config(opts: ZenohOptions) -> zenoh.Config:
             "gossip": {"enabled": True},
         },
     }
+    if opts.lowlatency:
+        # ~35 us instead of ~160 us per round trip on loopback (bench/bench_zenoh.py); it must
+        # match on both ends of a link, and turns zenoh's priorities (QoS) off
+        doc["transport"] = {"unicast": {"lowlatency": True, "qos": {"enabled": False}}}
     if best_effort:
         # the rendezvous port may already be taken by another peer or a router: not an error
         doc["listen"]["exit_on_failure"] = False

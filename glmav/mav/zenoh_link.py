@@ -20,7 +20,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import select
 import struct
 import threading
 from collections import deque
@@ -186,7 +185,9 @@ class ZenohLink:
         self._tele_pubs: dict[str, zenoh.Publisher] = {}
         self._queue: deque[ZenohSample] = deque()
         self._lock = threading.Lock()
+        self._cond = threading.Condition(self._lock)
         self._signalled = False
+        self._fd_used = False  # the self-pipe is written only once fileno() has been asked for
         self._rfd = self._wfd = -1
 
     # -- lifecycle --
@@ -205,7 +206,8 @@ class ZenohLink:
         if self.pub_key is not None:
             self._pub = self._publisher(self.pub_key, ENCODING_MAVLINK)
         if self.sub_key is not None:
-            self._sub = self.session.declare_subscriber(self.sub_key, self._on_sample)
+            self._sub = self.session.declare_subscriber(
+                self.sub_key, zenoh.handlers.Callback(self._on_sample, indirect=False))
         if self.telemetry_sysid is not None:
             self._tele = TelemetryEncoder()
         return self
@@ -259,7 +261,8 @@ class ZenohLink:
                 self.stats.dropped_queue += 1
             q.append(item)
             self.stats.samples_received += 1
-            if not self._signalled:
+            self._cond.notify()
+            if self._fd_used and not self._signalled:
                 self._signalled = True
                 try:
                     os.write(self._wfd, b"\x00")
@@ -295,18 +298,21 @@ class ZenohLink:
 
     def fileno(self) -> int:
         """Readable when samples are waiting (for select next to sockets)."""
+        with self._lock:
+            if not self._fd_used and self._wfd >= 0:
+                self._fd_used = True
+                if self._queue and not self._signalled:
+                    self._signalled = True
+                    os.write(self._wfd, b"\x00")
         return self._rfd
 
     def wait(self, timeout: float) -> bool:
-        """Block until a sample is waiting or ``timeout`` s pass; True when one is."""
-        with self._lock:
-            if self._queue:
-                return True
-            fd = self._rfd
-        if fd < 0:
-            return False
-        r, _, _ = select.select([fd], [], [], max(timeout, 0.0))
-        return bool(r) or self.pending() > 0
+        """Block until a sample is waiting or ``timeout`` s pass; True when one is. (A condition
+        variable: ~2x faster wake-up than select on the self-pipe, bench/bench_zenoh.py.)"""
+        with self._cond:
+            if not self._queue and self._wfd >= 0:
+                self._cond.wait(max(timeout, 0.0))
+            return bool(self._queue)
 
     # -- send --
 
