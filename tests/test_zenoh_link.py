@@ -267,6 +267,16 @@ def test_sim_link_keeps_one_step_per_sample():
         ap.close()
 
 
+@pytest.mark.parametrize("low_a, low_b", [(True, False), (False, True), (False, False)])
+def test_lowlatency_and_standard_transports_interoperate(low_a, low_b):
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    a = ZenohOptions(listen=(ep,), session="a", lowlatency=low_a)
+    b = ZenohOptions(connect=(ep,), session="b", lowlatency=low_b)
+    with zl.vehicle_link(a, sysid=3) as v, zl.gcs_link(b) as g:
+        samples = _send_until_received(v, _heartbeat(3), g)
+        assert samples and samples[0].payload == _heartbeat(3)
+
+
 def test_links_share_one_session_per_options_and_open_lazily():
     ep = f"tcp/127.0.0.1:{free_port()}"
     opts = ZenohOptions(listen=(ep,), session="shared")

@@ -16,9 +16,10 @@ listens on an ephemeral loopback port, and connects to the rendezvous. Gossip sc
 each peer the others' ephemeral endpoints, so the peers end up fully meshed and do not depend on
 the first process staying alive. Explicit ``connect=`` / ``listen=`` replace these defaults.
 
-Default sessions use zenoh's low-latency unicast transport (QoS off); every session of the
-project does, and the other end of a link must agree (``lowlatency=0`` for a stock zenohd or
-another zenoh application with default transport settings).
+Default sessions use zenoh's low-latency unicast transport (QoS off): a shorter round trip on
+loopback (bench/bench_zenoh.py). A session with zenoh's standard transport (a stock zenohd, or
+``lowlatency=0``) still connects and exchanges samples with it (tested); ``lowlatency=0`` keeps
+zenoh's defaults, priorities included.
 
 A zenoh JSON5 file given as ``config`` is used as is (transport included); explicit mode /
 connect / listen options are applied on top of it.
@@ -61,7 +62,7 @@ class ZenohOptions:
     telemetry: bool = False
     queue_len: int = DEFAULT_QUEUE_LEN
     session: str = ""  # links with different names get different sessions in one process
-    lowlatency: bool = True  # zenoh's low-latency unicast transport (QoS off); both ends agree
+    lowlatency: bool = True  # zenoh's low-latency unicast transport (QoS off)
 
     def session_key(self) -> tuple:
         """What identifies the session these options need (sysid, telemetry, queue do not)."""
@@ -117,8 +118,7 @@ def build_config(opts: ZenohOptions) -> zenoh.Config:
         },
     }
     if opts.lowlatency:
-        # ~35 us instead of ~160 us per round trip on loopback (bench/bench_zenoh.py); it must
-        # match on both ends of a link, and turns zenoh's priorities (QoS) off
+        # shorter loopback round trips (bench/bench_zenoh.py); turns zenoh's priorities off
         doc["transport"] = {"unicast": {"lowlatency": True, "qos": {"enabled": False}}}
     if best_effort:
         # the rendezvous port may already be taken by another peer or a router: not an error
