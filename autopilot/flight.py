@@ -38,6 +38,9 @@ class TrajectoryFlight:
         if self._last is not None and self._hold is None:
             self._hold = Reference.hold(self._last.p_ned_m, self._last.eta_rad[2])
 
+    def on_sim_link_restored(self) -> None:
+        return None  # keep holding: the trajectory's time has moved on
+
 
 def scenario_trajectory(scenario) -> Trajectory:
     """The trajectory named by a scenario's [reference] table (sitl.scenario.ReferenceConfig)."""

@@ -149,6 +149,13 @@ class FlightManager:
     def gcs_heartbeat(self, t_s: float) -> None:
         self._gcs_t = float(t_s)
 
+    def on_sim_link_lost(self) -> None:
+        """FlightLogic hook (autopilot.runtime): the sim link went silent or dropped."""
+        self.set_link_healthy(False)
+
+    def on_sim_link_restored(self) -> None:
+        self.set_link_healthy(True)
+
     def set_link_healthy(self, healthy: bool, t_s: float | None = None) -> None:
         """Sim-link state from the server; a loss while armed in the air -> LAND."""
         was = self.link_healthy

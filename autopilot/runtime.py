@@ -41,6 +41,10 @@ class FlightLogic(Protocol):
         """The sim link went silent or dropped: go to the safe state."""
         ...
 
+    def on_sim_link_restored(self) -> None:
+        """The sim link is back."""
+        ...
+
 
 class LinkCounters(NamedTuple):
     sensor_msgs: int
@@ -97,6 +101,9 @@ class AutopilotCore:
     def sim_link_lost(self) -> None:
         """Failsafe entry: the flight logic takes its safe state (hold or land)."""
         self.flight.on_sim_link_lost()
+
+    def sim_link_restored(self) -> None:
+        self.flight.on_sim_link_restored()
 
     # --- sim link ----------------------------------------------------------------------------
     def _next_seq(self) -> int:

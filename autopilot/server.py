@@ -14,14 +14,21 @@ autopilot reconnects when the simulator returns.
 from __future__ import annotations
 
 import argparse
+import datetime as _dt
 import select
 import signal
 import sys
 import time
 from pathlib import Path
 
-from autopilot.flight import TrajectoryFlight, scenario_trajectory
+from autopilot.controller import Controller
+from autopilot.flight import scenario_trajectory
 from autopilot.gains import load_gains
+from autopilot.gcs import GcsSurface, SigningConfig, load_signing_key
+from autopilot.gcs_links import GcsLinks
+from autopilot.gcs_params import ParamSet
+from autopilot.modes import FlightManager
+from autopilot.param_store import ParamStore
 from autopilot.runtime import AutopilotCore
 from glmav.config import ConfigError
 from glmav.mav.codec import StreamParser
@@ -54,8 +61,6 @@ class SimLinkClient:
     def event(self, text: str) -> None:
         log(text)
         self.events.append(text)
-        if self.gcs is not None:
-            self.gcs.event(text)
 
     def _connect(self) -> TcpStream:
         announced = False
@@ -113,6 +118,7 @@ class SimLinkClient:
                     last_rx = now
                     if silent:
                         self.event("sim link back")
+                        core.sim_link_restored()
                         silent = False
                     if self.gcs is not None:
                         self.gcs.tick_sim(core)
@@ -144,7 +150,43 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--link-timeout", type=float, default=0.5, help="sim-link silence, wall s")
     ap.add_argument("--once", action="store_true",
                     help="exit when the simulator closes the link instead of reconnecting")
+    ap.add_argument("--gcs-host", default="127.0.0.1",
+                    help="bind address of the ground-station links (loopback by default)")
+    ap.add_argument("--gcs-remote", default="127.0.0.1",
+                    help="where telemetry goes before anyone talks back")
+    ap.add_argument("--no-gcs", action="store_true", help="no ground-station links")
+    ap.add_argument("--signing-key", type=Path, default=None,
+                    help="32-byte MAVLink 2 signing key: unsigned GCS messages are ignored")
     return ap
+
+
+def _signing_timestamp_now() -> int:
+    """MAVLink signing timestamp (10 us units since 2015-01-01 UTC), taken once at start."""
+    epoch = _dt.datetime(2015, 1, 1, tzinfo=_dt.timezone.utc)
+    return int((_dt.datetime.now(_dt.timezone.utc) - epoch).total_seconds() * 1e5)
+
+
+def build_gcs(args, core: AutopilotCore, fm: FlightManager, gains, vehicle) -> GcsLinks:
+    """The GCS surface and its links; a gain change rebuilds the controller in place."""
+    store = ParamStore(args.params) if args.params is not None else None
+
+    def on_change(name, value, new_gains, flight):
+        observer_dims = core.controller.gains.extended == new_gains.extended
+        core.controller = Controller(vehicle, new_gains, core.controller.rate_hz)
+        if not observer_dims:
+            core.cstate = None  # re-initialised from the next measurement
+        log(f"parameter {name} = {value:g}: controller rebuilt")
+
+    params = ParamSet(gains, fm.config, vehicle, store=store, on_change=on_change,
+                      base_gains=args.base_gains, base_flight=args.base_flight)
+    signing = None
+    if args.signing_key is not None:
+        signing = SigningConfig(load_signing_key(args.signing_key),
+                                timestamp0=_signing_timestamp_now())
+    surface = GcsSurface(fm, params, core.home, sysid=core.sysid, compid=core.compid,
+                         signing=signing)
+    return GcsLinks(surface, core, instance=args.instance, bind_host=args.gcs_host,
+                    remote_host=args.gcs_remote)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -158,21 +200,33 @@ def main(argv: list[str] | None = None) -> int:
         if not args.link_timeout > 0:
             raise ConfigError(f"--link-timeout: must be > 0, got {args.link_timeout}")
         airborne = scenario.initial.mode == "airborne"
-        flight = TrajectoryFlight(scenario_trajectory(scenario), armed=airborne)
-        core = AutopilotCore(vehicle, gains, flight, scenario.home.geodetic_rad(),
+        fm = FlightManager(trajectory=scenario_trajectory(scenario), airborne_start=airborne)
+        args.base_gains, args.base_flight = gains, fm.config
+        if args.params is not None:
+            gains, flight_cfg = ParamStore(args.params).load(gains, fm.config)
+            fm.set_config(flight_cfg)
+        core = AutopilotCore(vehicle, gains, fm, scenario.home.geodetic_rad(),
                              sysid=1 + args.instance)
-    except (ConfigError, ValueError) as exc:
+        gcs = None if args.no_gcs else build_gcs(args, core, fm, gains, vehicle).open()
+    except (ConfigError, ValueError, OSError) as exc:
         log(str(exc))
         return 2
     port = SIM_TCP_PORT + args.instance if args.sim_port is None else args.sim_port
     client = SimLinkClient(core, args.sim_host, port, link_timeout_s=args.link_timeout,
-                           once=args.once)
+                           gcs=gcs, once=args.once)
+    if gcs is not None:
+        i = args.instance
+        log(f"ground stations: udp {args.gcs_remote}:{14550 + i}, scripts: udp "
+            f"{args.gcs_remote}:{14540 + i}")
     signal.signal(signal.SIGTERM, _handle_signal)
     signal.signal(signal.SIGINT, _handle_signal)
     try:
         client.run()
     except Stop as exc:
         log(f"stopped: {exc}")
+    finally:
+        if gcs is not None:
+            gcs.close()
     c = core.counters()
     log(f"sensor messages {c.sensor_msgs}, rejected {c.rejected}, out of order "
         f"{c.out_of_order}, rate mismatches {c.rate_mismatch}, "

@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from autopilot.flight import TrajectoryFlight, scenario_trajectory
+from autopilot.flight import scenario_trajectory
 from autopilot.gains import Gains, load_gains
+from autopilot.modes import FlightManager
 from autopilot.runtime import AutopilotCore
 from gcs_tools.figures import tracking_figures
 from gcs_tools.metrics import tracking_metrics, write_metrics_json
@@ -62,7 +63,7 @@ def make_cores(scenario: Scenario, gains: Gains, vehicle_true: VehicleParams,
     """The two cores of a scenario, as the two processes build them."""
     sim = SimCore(scenario, vehicle_true, dt_s=dt_s)
     airborne = scenario.initial.mode == "airborne"
-    flight = TrajectoryFlight(scenario_trajectory(scenario), armed=airborne)
+    flight = FlightManager(trajectory=scenario_trajectory(scenario), airborne_start=airborne)
     ap = AutopilotCore(vehicle_nominal, gains, flight, scenario.home.geodetic_rad(),
                        rate_hz=1.0 / dt_s)
     return sim, ap

@@ -96,13 +96,25 @@ def supervise(services: list[Service], poll_s: float = 0.1) -> tuple[int, str]:
         return 0, "interrupted"
 
 
+def limit_violations(metrics: dict, limits: dict[str, float]) -> list[str]:
+    """The ``KEY<=VALUE`` bounds a metrics dict breaks (NaN breaks any bound)."""
+    bad = []
+    for key, bound in limits.items():
+        v = metrics.get(key)
+        if v is None or not v <= bound:
+            bad.append(f"{key} = {v} > {bound}")
+    return bad
+
+
 def review_run(run_dir: Path, limits: dict[str, float]):
     """Review the run's log; exit code 1 when a --limit is violated."""
     from gcs_tools.review import review
+    from glmav.params import load_vehicle
 
-    res = review(run_dir / "flight.tlog", run_dir, write_json=True, limits=limits or None)
-    ok = all(m.get("limits_ok", True) for m in res.metrics.values())
-    return (0 if ok else 1), res
+    res = review(run_dir / "flight.tlog", run_dir, write_json=True,
+                 limits=load_vehicle(nominal=True))
+    bad = {i: limit_violations(m, limits) for i, m in res.metrics.items()}
+    return (0 if not any(bad.values()) else 1), res, bad
 
 
 def parse_limits(items: list[str]) -> dict[str, float]:
@@ -167,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"glmav-stack: see {log}", file=sys.stderr)
         return code
     if args.review and not args.no_log:
-        rc, res = review_run(run_dir, limits)
+        rc, res, bad = review_run(run_dir, limits)
         keys = ("rms_position_error_m", "max_position_error_m", "settling_time_5pct_s",
                 "rms_yaw_error_rad", "max_tilt_rad", "saturation_fraction", "duration_s")
         ids = sorted(res.metrics)
@@ -176,9 +188,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{k:<24}" + "".join(f"{res.metrics[i].get(k, float('nan')):>12.4g}"
                                         for i in ids))
         for i in ids:
-            bad = res.metrics[i].get("limit_violations")
-            if bad:
-                print(f"sysid {i}: limits violated: {bad}", file=sys.stderr)
+            if bad[i]:
+                print(f"glmav-stack: sysid {i} fails: {'; '.join(bad[i])}", file=sys.stderr)
         print(f"report: {res.html}")
         return rc
     return 0
