@@ -57,6 +57,7 @@ class SimLinkClient:
         self.parser = StreamParser()
         self.events: list[str] = []
         self.connections = 0
+        self.spin_s = 0.0
 
     def event(self, text: str) -> None:
         log(text)
@@ -105,12 +106,17 @@ class SimLinkClient:
         fds = [stream.sock, *gcs_fds]
         last_rx = time.monotonic()
         silent = False
+        data = b""
         while True:
-            r, _, _ = select.select(fds, [], [], 0.1)
+            if self.spin_s > 0.0:  # the next step's frames usually follow within microseconds
+                data = stream.recv_spin(self.spin_s)
+            r = [stream.sock] if data else select.select(fds, [], [], 0.1)[0]
             now = time.monotonic()
             if stream.sock in r:
-                data = stream.recv()
+                if not data:
+                    data = stream.recv()
                 frames = self.parser.feed(data)
+                data = b""
                 if frames:
                     reply = core.handle(frames)
                     if reply:
@@ -155,6 +161,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--gcs-remote", default="127.0.0.1",
                     help="where telemetry goes before anyone talks back")
     ap.add_argument("--no-gcs", action="store_true", help="no ground-station links")
+    ap.add_argument("--spin-us", type=float, default=0.0,
+                    help="poll for the next sim frames this long before blocking")
     ap.add_argument("--signing-key", type=Path, default=None,
                     help="32-byte MAVLink 2 signing key: unsigned GCS messages are ignored")
     return ap
@@ -214,6 +222,7 @@ def main(argv: list[str] | None = None) -> int:
     port = SIM_TCP_PORT + args.instance if args.sim_port is None else args.sim_port
     client = SimLinkClient(core, args.sim_host, port, link_timeout_s=args.link_timeout,
                            gcs=gcs, once=args.once)
+    client.spin_s = max(0.0, args.spin_us) * 1e-6
     if gcs is not None:
         i = args.instance
         log(f"ground stations: udp {args.gcs_remote}:{14550 + i}, scripts: udp "

@@ -32,15 +32,17 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def lockstep(scenario: str, seconds: float, preset: str) -> dict:
+def lockstep(scenario: str, seconds: float, preset: str, spin_us: float = 0.0) -> dict:
     port = free_port()
     py = sys.executable
     sim = subprocess.Popen([py, "-m", "sitl.server", "--scenario", scenario, "--duration",
-                            str(seconds), "--port", str(port)], cwd=ROOT,
+                            str(seconds), "--port", str(port), "--spin-us", str(spin_us)],
+                           cwd=ROOT,
                            stderr=subprocess.PIPE, text=True)
     time.sleep(1.0)
     ap = subprocess.Popen([py, "-m", "autopilot.server", "--scenario", scenario, "--preset",
-                           preset, "--sim-port", str(port), "--once"], cwd=ROOT,
+                           preset, "--sim-port", str(port), "--once", "--spin-us",
+                           str(spin_us)], cwd=ROOT,
                           stderr=subprocess.DEVNULL)
     _, err = sim.communicate(timeout=600)
     ap.wait(timeout=30)
@@ -62,12 +64,14 @@ def main() -> int:
     for label, wire in (("in-process, direct", False), ("in-process, MAVLink frames", True)):
         rec = run_closed_loop(sc, gains, duration_s=args.seconds, wire=wire)
         rows.append((label, args.seconds / rec.wall_s, float("nan"), float("nan")))
-    r = lockstep(args.scenario, args.seconds, args.preset)
-    rows.append(("two processes, TCP lockstep", r["rtf"], r["median_us"], r["p99_us"]))
+    for spin in (0.0, 1000.0):
+        r = lockstep(args.scenario, args.seconds, args.preset, spin)
+        label = "two processes, TCP lockstep" + (f", spin {spin:.0f} us" if spin else "")
+        rows.append((label, r["rtf"], r["median_us"], r["p99_us"]))
     print(f"\n{args.scenario} / {args.preset}, {args.seconds:g} s simulated at 1 kHz")
-    print(f"{'loop':<30} {'x real time':>12} {'latency median us':>18} {'p99 us':>8}")
+    print(f"{'loop':<42} {'x real time':>12} {'latency median us':>18} {'p99 us':>8}")
     for label, rtf, med, p99 in rows:
-        print(f"{label:<30} {rtf:>12.2f} {med:>18.0f} {p99:>8.0f}")
+        print(f"{label:<42} {rtf:>12.2f} {med:>18.0f} {p99:>8.0f}")
     return 0
 
 

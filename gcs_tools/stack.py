@@ -51,17 +51,22 @@ class Service:
             self._log = None
 
 
+SPIN_US = 1000  # one vehicle as fast as possible: poll the sim link instead of sleeping
+
+
 def plan_services(args, run_dir: Path) -> list[Service]:
     py = sys.executable
     out: list[Service] = []
+    spin = ["--spin-us", str(SPIN_US)] if args.speed == 0 and args.vehicles == 1 else []
     for i in range(args.vehicles):
         sim = [py, "-m", "sitl.server", "--scenario", args.scenario, "--instance", str(i),
                "--speed", str(args.speed), "--truth-log", str(run_dir / f"truth-{i}.npz")]
         if args.duration is not None:
             sim += ["--duration", str(args.duration)]
+        sim += spin
         out.append(Service(f"sitl-{i}", sim, run_dir / f"sitl-{i}.log"))
         ap = [py, "-m", "autopilot.server", "--scenario", args.scenario, "--preset", args.preset,
-              "--instance", str(i), "--once"]
+              "--instance", str(i), "--once", *spin]
         out.append(Service(f"autopilot-{i}", ap, run_dir / f"autopilot-{i}.log"))
     if not args.no_log:
         lg = [py, "-m", "gcs_tools.logger", "--out", str(run_dir / "flight.tlog")]

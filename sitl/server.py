@@ -71,6 +71,7 @@ class SimServer:
         self.duration_s = duration_s
         self.timeout_s = actuator_timeout_s
         self.on_timeout = on_timeout
+        self.spin_s = 0.0
         self.parser = StreamParser()
         self.rows: list[tuple] = []
         self.lockstep_steps = 0
@@ -118,7 +119,7 @@ class SimServer:
             got = False
             deadline = time.perf_counter() + (self.timeout_s if lockstep else 0.0)
             while True:
-                data = stream.recv()
+                data = stream.recv_spin(self.spin_s if lockstep else 0.0)
                 if data and self._actuator_for(data, want if lockstep else None):
                     got = True
                     break
@@ -202,6 +203,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--actuator-timeout", type=float, default=0.5, help="wall seconds")
     ap.add_argument("--on-timeout", choices=("hold", "stop"), default="hold")
     ap.add_argument("--truth-log", type=Path, default=None, help="write ground truth (.npz)")
+    ap.add_argument("--spin-us", type=float, default=0.0,
+                    help="poll for the actuator reply this long before blocking (lockstep speed)")
     return ap
 
 
@@ -232,6 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     duration = scenario.duration_s if args.duration is None else args.duration
     sim = SimServer(core, server, speed=args.speed, duration_s=duration,
                     actuator_timeout_s=args.actuator_timeout, on_timeout=args.on_timeout)
+    sim.spin_s = max(0.0, args.spin_us) * 1e-6
     signal.signal(signal.SIGTERM, _handle_signal)
     signal.signal(signal.SIGINT, _handle_signal)
     code = 0

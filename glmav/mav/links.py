@@ -13,6 +13,7 @@ from __future__ import annotations
 import errno
 import select
 import socket
+import time
 
 SIM_TCP_PORT = 4560
 GCS_REMOTE_PORT = 14550
@@ -90,6 +91,18 @@ class TcpStream:
         """Block until readable or timeout; True when readable."""
         r, _, _ = select.select([self.sock], [], [], timeout)
         return bool(r)
+
+    def recv_spin(self, spin_s: float) -> bytes:
+        """recv(), polling without sleeping for up to ``spin_s`` s first: in a lockstep
+        ping-pong the answer comes within tens of microseconds, and a blocking wait adds the
+        scheduler's wake-up latency (~90 us measured here) to every step."""
+        data = self.recv()
+        if data or spin_s <= 0.0:
+            return data
+        end = time.perf_counter() + spin_s
+        while not data and time.perf_counter() < end:
+            data = self.recv()
+        return data
 
     def close(self) -> None:
         try:
