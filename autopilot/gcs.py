@@ -39,6 +39,7 @@ from autopilot.gcs_mission import MissionProtocol
 from autopilot.gcs_params import ParamProtocol, ParamSet
 from autopilot.modes import FlightManager
 from autopilot.modes_types import Landed, Mode
+from glmav.mav.units import boot_ms
 
 M = mavlink2
 CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
@@ -335,7 +336,7 @@ class GcsSurface:
         elif mid == M.MAVLINK_MSG_ID_MISSION_CURRENT:
             msgs = [M.MAVLink_mission_current_message(*self._mission_current_state())]
         elif mid == M.MAVLINK_MSG_ID_NAMED_VALUE_INT:
-            c, ms = self.counters, tm.wire_ms(t_s)
+            c, ms = self.counters, boot_ms(t_s)
             msgs = [M.MAVLink_named_value_int_message(ms, n.encode(), min(c[k], 2**31 - 1))
                     for n, k in (("SIG_REJ", "signature_rejects"), ("BAD_MSG", "bad_messages"),
                                  ("SP_DROP", "setpoints_dropped"))]

@@ -33,8 +33,8 @@ from typing import NamedTuple
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.modes_types import Mode
-from autopilot.telemetry import rad_from_degE7
 from glmav.frames import geodetic_to_ned
+from glmav.mav.units import rad_from_degE7
 
 M = mavlink2
 FORCE_MAGIC = 21196

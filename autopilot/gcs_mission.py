@@ -28,9 +28,9 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.modes import FlightManager
 from autopilot.modes_types import MissionStep
-from autopilot.telemetry import rad_from_degE7
 from gcs_tools.plan import LOCAL_SCALE, MAX_ITEMS, PlanError, make_item
 from glmav.frames import geodetic_to_ned
+from glmav.mav.units import rad_from_degE7
 
 M = mavlink2
 RETRY_S = 0.25

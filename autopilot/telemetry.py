@@ -24,6 +24,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from autopilot.controller import ControllerOutput
 from autopilot.runtime import LinkCounters
 from glmav.frames import ned_to_geodetic, quat_from_euler
+from glmav.mav.units import boot_ms, boot_us, degE7, saturate_finite
 from glmav.signals import ActuatorCommand, Measurement, Reference
 
 M = mavlink2
@@ -67,59 +68,34 @@ class Snapshot(NamedTuple):
                    getattr(fm, "mode", None), int(getattr(fm, "landed", 0)), core.counters())
 
 
-# --- wire units ---------------------------------------------------------------------------------
-
-
-def wire_degE7(rad: float) -> int:
-    return int(round(math.degrees(rad) * 1e7))
-
-
-def wire_ms(t_s: float) -> int:
-    return max(0, min(int(t_s * 1e3), 2**32 - 1))
-
-
-def wire_us(t_s: float) -> int:
-    return max(0, int(t_s * 1e6))
-
-
-def wire_clip(v: float, lo: int, hi: int) -> int:
-    if not math.isfinite(v):
-        return 0
-    return max(lo, min(hi, int(round(v))))
-
-
-def rad_from_degE7(v: int) -> float:
-    return math.radians(v * 1e-7)
-
-
 # --- encoders -----------------------------------------------------------------------------------
 
 
 def attitude(s: Snapshot):
     m = s.meas
-    return M.MAVLink_attitude_message(wire_ms(s.t_s), *m.eta_rad, *m.omega_frd_rad_s)
+    return M.MAVLink_attitude_message(boot_ms(s.t_s), *m.eta_rad, *m.omega_frd_rad_s)
 
 
 def attitude_quaternion(s: Snapshot):
     m = s.meas
-    return M.MAVLink_attitude_quaternion_message(wire_ms(s.t_s), *quat_from_euler(m.eta_rad),
+    return M.MAVLink_attitude_quaternion_message(boot_ms(s.t_s), *quat_from_euler(m.eta_rad),
                                                  *m.omega_frd_rad_s)
 
 
 def local_position(s: Snapshot):
     m = s.meas
-    return M.MAVLink_local_position_ned_message(wire_ms(s.t_s), *m.p_ned_m, *m.v_ned_m_s)
+    return M.MAVLink_local_position_ned_message(boot_ms(s.t_s), *m.p_ned_m, *m.v_ned_m_s)
 
 
 def global_position(s: Snapshot, home):
     m = s.meas
     lat, lon, alt = ned_to_geodetic(m.p_ned_m, home)
     v = m.v_ned_m_s
-    hdg = wire_clip(math.degrees(m.eta_rad[2]) % 360.0 * 100.0, 0, 35999)
+    hdg = saturate_finite(math.degrees(m.eta_rad[2]) % 360.0 * 100.0, 0, 35999)
     return M.MAVLink_global_position_int_message(
-        wire_ms(s.t_s), wire_degE7(lat), wire_degE7(lon), wire_clip(alt * 1e3, -2**31, 2**31 - 1),
-        wire_clip(-m.p_ned_m[2] * 1e3, -2**31, 2**31 - 1),
-        *(wire_clip(c * 100.0, -32768, 32767) for c in v), hdg)
+        boot_ms(s.t_s), degE7(lat), degE7(lon), saturate_finite(alt * 1e3, -2**31, 2**31 - 1),
+        saturate_finite(-m.p_ned_m[2] * 1e3, -2**31, 2**31 - 1),
+        *(saturate_finite(c * 100.0, -32768, 32767) for c in v), hdg)
 
 
 def position_target(s: Snapshot):
@@ -127,13 +103,13 @@ def position_target(s: Snapshot):
     p, v, a = r.p[0], r.p[1], r.p[2]
     mask = 0  # nothing ignored: position, velocity, acceleration, yaw and yaw rate are set
     return M.MAVLink_position_target_local_ned_message(
-        wire_ms(s.t_s), M.MAV_FRAME_LOCAL_NED, mask, *p, *v, *a, r.psi[0], r.psi[1])
+        boot_ms(s.t_s), M.MAV_FRAME_LOCAL_NED, mask, *p, *v, *a, r.psi[0], r.psi[1])
 
 
 def actuator_outputs(s: Snapshot):
     c = s.command
     values = [c.omega1_rad_s, c.omega2_rad_s, c.delta_cx_rad, c.delta_cy_rad] + [0.0] * 28
-    return M.MAVLink_actuator_output_status_message(wire_us(s.t_s), 4, values)
+    return M.MAVLink_actuator_output_status_message(boot_us(s.t_s), 4, values)
 
 
 def named_floats(s: Snapshot) -> list:
@@ -143,15 +119,15 @@ def named_floats(s: Snapshot) -> list:
             ("RPZ", o.r_p[2]), ("RPSI", o.r_psi), ("PHX", o.phi_p_hat[0]),
             ("PHY", o.phi_p_hat[1]), ("PHZ", o.phi_p_hat[2]), ("PHPSI", o.phi_psi_hat),
             ("D2X", o.delta_p2_hat[0]), ("D2Y", o.delta_p2_hat[1]), ("D2Z", o.delta_p2_hat[2])]
-    ms = wire_ms(s.t_s)
+    ms = boot_ms(s.t_s)
     return [M.MAVLink_named_value_float_message(ms, n.encode(), float(v)) for n, v in vals]
 
 
 def home_position(home, t_s: float):
     lat, lon, alt = home
-    return M.MAVLink_home_position_message(wire_degE7(lat), wire_degE7(lon),
+    return M.MAVLink_home_position_message(degE7(lat), degE7(lon),
                                            int(round(alt * 1e3)), 0.0, 0.0, 0.0,
-                                           [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, wire_us(t_s))
+                                           [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, boot_us(t_s))
 
 
 class Streams:

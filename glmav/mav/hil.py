@@ -52,6 +52,7 @@ from pymavlink.dialects.v20 import common as _dialect
 
 from glmav.frames import euler_from_quat, geodetic_to_ned, ned_to_geodetic, wrap_pi
 from glmav.mav.codec import FrameEncoder, msgid_of
+from glmav.mav.units import degE7, rad_from_degE7, saturate, usec_from_s
 from glmav.signals import ActuatorCommand, Measurement, Vec3
 
 MSG_ID_HIL_SENSOR = msgid_of("HIL_SENSOR")
@@ -274,19 +275,7 @@ DECODERS = {
 # --- scalar conversions -------------------------------------------------------------------------
 
 
-def usec_from_s(t_s: float) -> int:
-    """Simulated time in s -> MAVLink time_usec (rounded to the nearest microsecond)."""
-    return round(t_s * 1e6)
-
-
-def _sat(v: float, lo: int, hi: int) -> int:
-    r = round(v)
-    return lo if r < lo else (hi if r > hi else r)
-
-
-_i16 = lambda v: _sat(v, -32768, 32767)
-_degE7 = lambda angle_rad: round(math.degrees(angle_rad) * 1e7)
-_rad_from_degE7 = lambda v: math.radians(v * 1e-7)
+_i16 = lambda v: saturate(v, -32768, 32767)
 
 
 # --- HIL_STATE_QUATERNION <-> truth / Measurement -----------------------------------------------
@@ -299,12 +288,12 @@ def hil_state_from_truth(t_s: float, p_ned, v_ned, q_wxyz, omega_frd, accel_frd,
     the specific force); ``airspeed_m_s`` fills ind/true airspeed."""
     lat, lon, alt = ned_to_geodetic(p_ned, home)
     k = 1000.0 / G0_M_S2
-    air = _sat(airspeed_m_s * 100.0, 0, 65535)
+    air = saturate(airspeed_m_s * 100.0, 0, 65535)
     return HilStateQuaternion(
         usec_from_s(t_s),
         (float(q_wxyz[0]), float(q_wxyz[1]), float(q_wxyz[2]), float(q_wxyz[3])),
         float(omega_frd[0]), float(omega_frd[1]), float(omega_frd[2]),
-        _degE7(lat), _degE7(lon), round(alt * 1000.0),
+        degE7(lat), degE7(lon), round(alt * 1000.0),
         _i16(v_ned[0] * 100.0), _i16(v_ned[1] * 100.0), _i16(v_ned[2] * 100.0),
         air, air,
         _i16(accel_frd[0] * k), _i16(accel_frd[1] * k), _i16(accel_frd[2] * k),
@@ -314,7 +303,7 @@ def hil_state_from_truth(t_s: float, p_ned, v_ned, q_wxyz, omega_frd, accel_frd,
 def measurement_from_hil_state(msg: HilStateQuaternion, home) -> Measurement:
     """glmav.signals.Measurement of a HIL_STATE_QUATERNION: p via geodetic_to_ned around
     ``home``, eta via frames.euler_from_quat; within the quantisation of the module doc."""
-    p = geodetic_to_ned(_rad_from_degE7(msg.lat), _rad_from_degE7(msg.lon), msg.alt * 1e-3, home)
+    p = geodetic_to_ned(rad_from_degE7(msg.lat), rad_from_degE7(msg.lon), msg.alt * 1e-3, home)
     eta = euler_from_quat(msg.attitude_quaternion)
     return Measurement(
         msg.time_usec * 1e-6,
@@ -394,7 +383,7 @@ class GpsReading(NamedTuple):
 def _cm_u16(v_m: float | None) -> int:
     if v_m is None or not math.isfinite(v_m):
         return UINT16_UNKNOWN
-    return _sat(v_m * 100.0, 0, UINT16_UNKNOWN - 1)
+    return saturate(v_m * 100.0, 0, UINT16_UNKNOWN - 1)
 
 
 def hil_gps_from_fix(t_s: float, lat_rad: float, lon_rad: float, alt_m: float, vel_ned_m_s,
@@ -404,23 +393,23 @@ def hil_gps_from_fix(t_s: float, lat_rad: float, lon_rad: float, alt_m: float, v
     """HIL_GPS of a GPS fix (the field order of sitl.sensors.GpsFix: ``hil_gps_from_fix(t, *fix)``).
     cog is the course of the NED velocity (65535 when the ground speed rounds to 0)."""
     vn, ve, vd = (float(x) for x in vel_ned_m_s)
-    vel = _sat(math.hypot(vn, ve) * 100.0, 0, UINT16_UNKNOWN - 1)
+    vel = saturate(math.hypot(vn, ve) * 100.0, 0, UINT16_UNKNOWN - 1)
     cog = UINT16_UNKNOWN if vel == 0 else round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100.0)
     if cog == 36000:
         cog = 0
     # 0 means "unknown" on the wire, so north is 36000 (as is anything rounding up to 360 deg)
     yaw = 0 if yaw_rad is None else round(math.degrees(yaw_rad) % 360.0 * 100.0) or 36000
     return HilGps(
-        usec_from_s(t_s), _degE7(lat_rad), _degE7(lon_rad), round(alt_m * 1000.0),
+        usec_from_s(t_s), degE7(lat_rad), degE7(lon_rad), round(alt_m * 1000.0),
         _cm_u16(eph_m), _cm_u16(epv_m), vel, _i16(vn * 100.0), _i16(ve * 100.0), _i16(vd * 100.0),
-        cog, int(fix_type), _sat(satellites_visible, 0, 255), int(gps_id), yaw,
+        cog, int(fix_type), saturate(satellites_visible, 0, 255), int(gps_id), yaw,
     )
 
 
 def gps_reading_from_hil_gps(msg: HilGps) -> GpsReading:
     """The reverse of :func:`hil_gps_from_fix` (within the quantisation of the module doc)."""
     return GpsReading(
-        msg.time_usec * 1e-6, _rad_from_degE7(msg.lat), _rad_from_degE7(msg.lon), msg.alt * 1e-3,
+        msg.time_usec * 1e-6, rad_from_degE7(msg.lat), rad_from_degE7(msg.lon), msg.alt * 1e-3,
         (msg.vn * 0.01, msg.ve * 0.01, msg.vd * 0.01),
         None if msg.eph == UINT16_UNKNOWN else msg.eph * 0.01,
         None if msg.epv == UINT16_UNKNOWN else msg.epv * 0.01,
