@@ -24,7 +24,7 @@ MISSION    items one after the other, each leg a rest-to-rest min-snap curve
            hold time -> event with ``reached_seq``. NAV_TAKEOFF climbs at the current N, E;
            NAV_LAND flies to its N, E (NaN = current) then lands as LAND. Started on the ground
            the current item must be a NAV_TAKEOFF. After the last item (not a LAND) -> HOLD.
-TRAJECTORY the paper's airborne scenario (TrajectoryFlight): armed from the start, tracking the
+TRAJECTORY the paper's airborne scenario: armed from the start, tracking the
            trajectory in simulated time.
 ========== =====================================================================================
 

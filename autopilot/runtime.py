@@ -5,9 +5,9 @@ maybe HIL_GPS, then HIL_SENSOR), runs observer + controller at the control rate 
 state and returns the HIL_ACTUATOR_CONTROLS frame that answers the HIL_SENSOR (time_usec echoed,
 lockstep flag set). Its clock is the simulator's time_usec, so a lockstep run is deterministic.
 
-Flight logic (what reference to follow, whether the motors run) is delegated to a ``Flight``
-object (``autopilot.flight``); the core only turns measurements into actuator commands and keeps
-the counters that the GCS surface reports.
+Flight logic (what reference to follow, whether the motors run) is delegated to a
+``FlightLogic`` object (``autopilot.modes.FlightManager``); the core only turns measurements
+into actuator commands and keeps the counters that the GCS surface reports.
 """
 
 from __future__ import annotations

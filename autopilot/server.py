@@ -32,7 +32,14 @@ from autopilot.param_store import ParamStore
 from autopilot.runtime import AutopilotCore
 from glmav.config import ConfigError
 from glmav.mav.codec import StreamParser
-from glmav.mav.links import SIM_TCP_PORT, LinkClosed, TcpStream, tcp_connect
+from glmav.mav.links import (
+    API_REMOTE_PORT,
+    GCS_REMOTE_PORT,
+    SIM_TCP_PORT,
+    LinkClosed,
+    TcpStream,
+    tcp_connect,
+)
 from glmav.params import load_vehicle
 from sitl.scenario import load_scenario
 
@@ -55,13 +62,8 @@ class SimLinkClient:
         self.gcs = gcs
         self.once = once
         self.parser = StreamParser()
-        self.events: list[str] = []
         self.connections = 0
         self.spin_s = 0.0
-
-    def event(self, text: str) -> None:
-        log(text)
-        self.events.append(text)
 
     def _connect(self) -> TcpStream:
         announced = False
@@ -93,7 +95,7 @@ class SimLinkClient:
             try:
                 self._serve(stream)
             except LinkClosed as exc:
-                self.event(f"sim link lost ({exc}): safe state, reconnecting")
+                log(f"sim link lost ({exc}): safe state, reconnecting")
                 self.core.sim_link_lost()
             finally:
                 stream.close()
@@ -123,7 +125,7 @@ class SimLinkClient:
                         stream.send(reply)
                     last_rx = now
                     if silent:
-                        self.event("sim link back")
+                        log("sim link back")
                         core.sim_link_restored()
                         silent = False
                     if self.gcs is not None:
@@ -132,7 +134,7 @@ class SimLinkClient:
                 self.gcs.poll_wall(now)
             if not silent and now - last_rx > self.link_timeout_s:
                 silent = True
-                self.event(f"sim link silent for {self.link_timeout_s:.1f} s: safe state")
+                log(f"sim link silent for {self.link_timeout_s:.1f} s: safe state")
                 core.sim_link_lost()
             if silent and self.gcs is not None:
                 self.gcs.tick_wall(now)
@@ -225,8 +227,8 @@ def main(argv: list[str] | None = None) -> int:
     client.spin_s = max(0.0, args.spin_us) * 1e-6
     if gcs is not None:
         i = args.instance
-        log(f"ground stations: udp {args.gcs_remote}:{14550 + i}, scripts: udp "
-            f"{args.gcs_remote}:{14540 + i}")
+        log(f"ground stations: udp {args.gcs_remote}:{GCS_REMOTE_PORT + i}, scripts: udp "
+            f"{args.gcs_remote}:{API_REMOTE_PORT + i}")
     signal.signal(signal.SIGTERM, _handle_signal)
     signal.signal(signal.SIGINT, _handle_signal)
     try:

@@ -26,6 +26,7 @@ from autopilot.runtime import AutopilotCore
 from gcs_tools.figures import tracking_figures
 from gcs_tools.metrics import tracking_metrics, write_metrics_json
 from glmav.config import ConfigError
+from glmav.frames import euler_from_quat
 from glmav.mav import hil
 from glmav.mav.codec import StreamParser
 from glmav.params import VehicleParams, load_vehicle
@@ -86,9 +87,8 @@ def run_closed_loop(scenario: Scenario, gains: Gains, *, duration_s: float | Non
     report_every = max(1, n // 20)
     wall0 = time.perf_counter()
     for k in range(n):
-        env = sim.environment()
         if wire:
-            reply = ap.handle(to_ap.feed(sim.sensor_frames(env)))
+            reply = ap.handle(to_ap.feed(sim.sensor_frames()))
             for f in to_sim.feed(reply):
                 if f.msgid == hil.MSG_ID_HIL_ACTUATOR_CONTROLS:
                     sim.apply_controls(hil.decode_hil_actuator_controls(f.payload).controls)
@@ -102,18 +102,12 @@ def run_closed_loop(scenario: Scenario, gains: Gains, *, duration_s: float | Non
                 float(out is not None and out.singular),
                 out.t_z_N if out is not None else 0.0))
         if k + 1 < n:
-            sim.step(env)
+            sim.step()
         if progress is not None and (k % report_every == 0 or k == n - 1):
             progress(sim.t_s, dur)
     wall = time.perf_counter() - wall0
     a = np.array(rows)
-    q = a[:, 7:11]
-    w, qx, qy, qz = q.T
-    eta = np.column_stack([
-        np.arctan2(2 * (w * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy)),
-        np.arcsin(np.clip(2 * (w * qy - qz * qx), -1.0, 1.0)),
-        np.arctan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz)),
-    ])
+    eta = np.array([euler_from_quat(q) for q in a[:, 7:11]])
     return FlightRecord(a[:, 0], a[:, 1:4], a[:, 4:7], eta, a[:, 11:14], a[:, 14], a[:, 15:19],
                         a[:, 19], a[:, 20], a[:, 21], wall)
 

@@ -84,6 +84,8 @@ class SimCore:
                                                                           / sensor_rate_hz))
         self._seq = 0
         self.actuator_clips = 0
+        self._env_k = -1
+        self._env = Environment()
 
     # --- time and truth ------------------------------------------------------------------------
     @property
@@ -102,10 +104,13 @@ class SimCore:
                      (x[10], x[11], x[12]), (x[13], x[14]), self.on_ground)
 
     def environment(self) -> Environment:
-        t, x = self.t_s, self.x
-        f, m = self.sources.loads.force_moment(t)
-        w = self.sources.wind.wind_ned(t, (x[0], x[1], x[2]))
-        return Environment(tuple(f), tuple(m), tuple(w))
+        """Loads and wind at the current step, held over it (evaluated once per step)."""
+        if self._env_k != self.k:
+            t, x = self.t_s, self.x
+            f, m = self.sources.loads.force_moment(t)
+            w = self.sources.wind.wind_ned(t, (x[0], x[1], x[2]))
+            self._env, self._env_k = Environment(tuple(f), tuple(m), tuple(w)), self.k
+        return self._env
 
     # --- what the autopilot sees ----------------------------------------------------------------
     def measurement(self) -> Measurement:
@@ -119,10 +124,10 @@ class SimCore:
         self._seq = (s + 1) & 0xFF
         return s
 
-    def sensor_frames(self, env: Environment | None = None) -> bytes:
+    def sensor_frames(self) -> bytes:
         """The frames of the current step: HIL_STATE_QUATERNION (measured state), HIL_GPS (at
         its rate) and, last, HIL_SENSOR, which the autopilot answers."""
-        env = self.environment() if env is None else env
+        env = self.environment()
         x, t = self.x, self.t_s
         meas = self.measurement()
         f_sp = specific_force_frd(x, self.u, self.c, env, self.on_ground)
@@ -157,10 +162,10 @@ class SimCore:
         self.u = cmd
         return cmd
 
-    def step(self, env: Environment | None = None) -> None:
+    def step(self) -> None:
         """Advance one step with the held actuator command and environment."""
-        env = self.environment() if env is None else env
-        res = ground.step(self.t_s, self.x, self.u, self.c, env, self.dt_s, self.ground_z)
+        res = ground.step(self.t_s, self.x, self.u, self.c, self.environment(), self.dt_s,
+                          self.ground_z)
         self.x, self.on_ground = res.x, res.on_ground
         self.k += 1
 
