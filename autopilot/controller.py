@@ -18,30 +18,20 @@ from typing import NamedTuple
 from autopilot.allocation import Allocator, Saturation
 from autopilot.gains import Gains, UnstableRateError, check_rate
 from autopilot.observer import ZohObserver
-from glmav.frames import wrap_pi
+from glmav.frames import rotation_rows, wrap_pi
 from glmav.params import VehicleParams
 from glmav.signals import ActuatorCommand, Measurement, Reference, Vec3
 
 __all__ = [
     "Controller", "ControllerOutput", "ControllerState", "LawResult", "UnstableRateError",
     "chi_eq37", "det_c_eq35", "filtered_error_eq16", "filtered_yaw_error_eq23", "robust_eq43",
-    "rotation_eq2", "snap_drift_eq20", "solve_eq33", "theta_p_errata2", "theta_psi_errata3",
+    "rotation_rows", "snap_drift_eq20", "solve_eq33", "theta_p_errata2", "theta_psi_errata3",
     "tracking_errors_eq15_18", "x1_eq34_46", "x2_eq34_46", "yaw_chi_eq26", "yaw_drift_eq26",
     "yaw_errors_eq22_25",
 ]
 
 
 # --- paper equations, plain floats -------------------------------------------------------------
-
-
-def rotation_eq2(phi: float, theta: float, psi: float) -> tuple[float, ...]:
-    """R_eta of Eq. 2 as a row-major 9-tuple (same matrix as glmav.frames.rotation_matrix)."""
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    return (ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp,
-            ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp,
-            -st, sf * ct, cf * ct)
 
 
 def tracking_errors_eq15_18(p: Vec3, v: Vec3, tz: float, tzd: float, rot: tuple[float, ...],
@@ -306,7 +296,7 @@ class Controller:
     def _model_observer_state(self, tz: float, tzd: float, meas: Measurement, ref: Reference
                               ) -> tuple[tuple[float, ...], tuple[float, float]]:
         """Observer states consistent with the model (F_ext = 0, no disturbance)."""
-        rot = rotation_eq2(*meas.eta_rad)
+        rot = rotation_rows(*meas.eta_rad)
         _, d1, d2, d3 = tracking_errors_eq15_18(meas.p_ned_m, meas.v_ned_m_s, tz, tzd, rot,
                                                 meas.omega_frd_rad_s, ref.p, self._m, self._g)
         obs: list[float] = []
@@ -338,7 +328,7 @@ class Controller:
         kp0, kp1, kp2 = self._kp
         eta, w = meas.eta_rad, meas.omega_frd_rad_s
         phi, theta = eta[0], eta[1]
-        rot = rotation_eq2(phi, theta, eta[2])
+        rot = rotation_rows(phi, theta, eta[2])
         d0, d1, d2, d3 = tracking_errors_eq15_18(meas.p_ned_m, meas.v_ned_m_s, tz, tzd, rot, w,
                                                  ref.p, m, self._g)
         phi_hat = _ZERO3

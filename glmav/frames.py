@@ -22,19 +22,20 @@ def skew(v) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
+def rotation_rows(phi: float, theta: float, psi: float) -> tuple[float, ...]:
+    """R_eta, body FRD -> inertial NED, Euler ZYX (paper Eq. 2), as a row-major 9-tuple of
+    plain floats (hot paths); :func:`rotation_matrix` is the same as a numpy array."""
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    return (ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp,
+            ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp,
+            -st, sf * ct, cf * ct)
+
+
 def rotation_matrix(eta) -> np.ndarray:
-    """R_eta, body FRD -> inertial NED, Euler ZYX (paper Eq. 2)."""
-    ph, th, ps = eta
-    cf, sf = math.cos(ph), math.sin(ph)
-    ct, st = math.cos(th), math.sin(th)
-    cp, sp = math.cos(ps), math.sin(ps)
-    return np.array(
-        [
-            [ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp],
-            [ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp],
-            [-st, sf * ct, cf * ct],
-        ]
-    )
+    """R_eta, body FRD -> inertial NED, Euler ZYX (paper Eq. 2; see :func:`rotation_rows`)."""
+    return np.array(rotation_rows(eta[0], eta[1], eta[2])).reshape(3, 3)
 
 
 def euler_rate_matrix(eta) -> np.ndarray:
@@ -104,18 +105,21 @@ def euler_from_quat(q) -> tuple[float, float, float]:
     )
 
 
+def quat_rotation_rows(w: float, x: float, y: float, z: float) -> tuple[float, ...]:
+    """Row-major rotation body -> inertial of a (not necessarily unit) quaternion, as plain
+    floats (hot paths); :func:`quat_to_rotmat` is the same as a numpy array."""
+    s = 2.0 / (w * w + x * x + y * y + z * z)
+    xx, yy, zz = s * x * x, s * y * y, s * z * z
+    xy, xz, yz = s * x * y, s * x * z, s * y * z
+    wx, wy, wz = s * w * x, s * w * y, s * w * z
+    return (1.0 - yy - zz, xy - wz, xz + wy,
+            xy + wz, 1.0 - xx - zz, yz - wx,
+            xz - wy, yz + wx, 1.0 - xx - yy)
+
+
 def quat_to_rotmat(q) -> np.ndarray:
     """Rotation matrix body -> inertial of a (not necessarily unit) quaternion [w, x, y, z]."""
-    w, x, y, z = q
-    n = w * w + x * x + y * y + z * z
-    s = 2.0 / n
-    return np.array(
-        [
-            [1.0 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
-            [s * (x * y + w * z), 1.0 - s * (x * x + z * z), s * (y * z - w * x)],
-            [s * (x * z - w * y), s * (y * z + w * x), 1.0 - s * (x * x + y * y)],
-        ]
-    )
+    return np.array(quat_rotation_rows(q[0], q[1], q[2], q[3])).reshape(3, 3)
 
 
 def quat_multiply(a, b) -> np.ndarray:

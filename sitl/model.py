@@ -250,18 +250,6 @@ def total_moment(tau: Vec3, m_ext: Vec3) -> Vec3:
 # --- integration ------------------------------------------------------------------------------
 
 
-def _rotation(w: float, x: float, y: float, z: float) -> tuple[float, ...]:
-    """Row-major R(q), body -> NED, of a not necessarily unit quaternion (= frames.quat_to_rotmat,
-    as plain floats for the hot path)."""
-    s = 2.0 / (w * w + x * x + y * y + z * z)
-    xx, yy, zz = s * x * x, s * y * y, s * z * z
-    xy, xz, yz = s * x * y, s * x * z, s * y * z
-    wx, wy, wz = s * w * x, s * w * y, s * w * z
-    return (1.0 - yy - zz, xy - wz, xz + wy,
-            xy + wz, 1.0 - xx - zz, yz - wx,
-            xz - wy, yz + wx, 1.0 - xx - yy)
-
-
 def _prepare(u: ActuatorCommand, c: ModelConstants, env: Environment) -> tuple:
     """Everything constant over the four RK4 stages of one step."""
     o1, o2, dx, dy = clip_command(u, c)
@@ -295,7 +283,7 @@ def _stage(x: Sequence[float], c: ModelConstants, pre: tuple) -> tuple[float, ..
         f_wr = aerodynamic_force(v_r, c)
         do1 = (cmd1 - o1) * c.inv_tau
         do2 = (cmd2 - o2) * c.inv_tau
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(qw, qx, qy, qz)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = frames.quat_rotation_rows(qw, qx, qy, qz)
     v_b = (r00 * vx + r10 * vy + r20 * vz, r01 * vx + r11 * vy + r21 * vz,
            r02 * vx + r12 * vy + r22 * vz)
     if wind is None:
@@ -383,7 +371,7 @@ def specific_force_frd(x: Sequence[float], u: ActuatorCommand,
     (T + f_ext) / m = R^T (a - g e3). On the ground the reaction cancels everything: -g R^T e3,
     [0, 0, -g] when level."""
     c = model_constants(params)
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(x[6], x[7], x[8], x[9])
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = frames.quat_rotation_rows(x[6], x[7], x[8], x[9])
     if on_ground:
         ax = ay = az = 0.0
     else:

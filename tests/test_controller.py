@@ -44,9 +44,8 @@ def c_matrix(tz, eta):
 
 
 @pytest.mark.parametrize("eta, w, tz, tzd", STATES)
-def test_rotation_and_drifts_match_frames(eta, w, tz, tzd):
+def test_drifts_match_frames(eta, w, tz, tzd):
     r = frames.rotation_matrix(eta)
-    assert_allclose(ctl.rotation_eq2(*eta), r.ravel(), atol=1e-15)
     w_ = np.array(w)
     wt = frames.skew(w_)
     jwj = np.linalg.inv(JM) @ np.cross(w_, JM @ w_)
@@ -62,7 +61,7 @@ def test_rotation_and_drifts_match_frames(eta, w, tz, tzd):
 def test_solve_eq33_and_det_eq35_match_numpy(eta, w, tz, tzd):
     c = c_matrix(tz, eta)
     x = np.array([0.3, -1.2, 2.0, 0.7])
-    tau, tzdd = ctl.solve_eq33(tuple(x[:3]), x[3], tz, ctl.rotation_eq2(*eta), eta[0], eta[1],
+    tau, tzdd = ctl.solve_eq33(tuple(x[:3]), x[3], tz, frames.rotation_rows(*eta), eta[0], eta[1],
                                *J, M)
     assert_allclose(np.r_[tau, tzdd], np.linalg.solve(c, x), rtol=1e-10)
     assert_allclose(ctl.det_c_eq35(tz, eta[0], eta[1], M, *J), np.linalg.det(c), rtol=1e-10)
@@ -88,7 +87,7 @@ def test_eq18_20_26_37_by_finite_differences(eta, w, tz, tzd):
 
     def errs(state):
         xs, a, ad = state
-        rot = ctl.rotation_eq2(*xs[6:9])
+        rot = frames.rotation_rows(*xs[6:9])
         d = ctl.tracking_errors_eq15_18(xs[0:3], xs[3:6], a, ad, rot, xs[9:12], ZERO_REF.p, M, G)
         return np.array(d[2]), np.array(d[3]), ctl.yaw_errors_eq22_25(xs[6:9], xs[9:12],
                                                                      ZERO_REF.psi)[1]
@@ -98,7 +97,7 @@ def test_eq18_20_26_37_by_finite_differences(eta, w, tz, tzd):
     am, bm, cm = errs(_back(x, tz, tzd, tzdd, tau, m_ext, h))
     _, b0, _ = errs((x, tz, tzd))
     assert_allclose((ap - am) / (2 * h), b0, rtol=1e-7, atol=1e-8)
-    rot = ctl.rotation_eq2(*eta)
+    rot = frames.rotation_rows(*eta)
     drift = ctl.snap_drift_eq20(tz, tzd, rot, w, *J, M)
     chi = np.array(ctl.chi_eq37(tzdd, tau, tz, rot, drift, (0, 0, 0), J[0], J[1], M))
     r = frames.rotation_matrix(eta)
@@ -129,7 +128,7 @@ def test_theta_bounds_dominate_phi(eta, w, tz, tzd):
     # vertex of that box. The scalar bound (|T_z| M_bar/min(Jxx, Jyy) + F2_bar)/m bounds the
     # L1 ball |M_ext|_1 <= M_bar of Assumption 1 (it can be below the box bound, by up to sqrt 2).
     mbar, f2bar = 6e-3, 5e2
-    rot = ctl.rotation_eq2(*eta)
+    rot = frames.rotation_rows(*eta)
     th = np.array(ctl.theta_p_errata2(tz, rot, mbar, f2bar, M, J[0], J[1], False))
     ths = np.array(ctl.theta_p_errata2(tz, rot, mbar, f2bar, M, J[0], J[1], True))
     thpsi = ctl.theta_psi_errata3(eta[0], eta[1], mbar, J[1], J[2])
