@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import math
 
-from autopilot.minsnap import waypoint_trajectory
+from autopilot.modes_mission import MissionLogic
 from autopilot.modes_types import (
     CRITICAL,
     EMERGENCY,
@@ -67,7 +67,8 @@ from glmav.signals import Measurement, Reference
 __all__ = ["EMERGENCY", "CRITICAL", "WARNING", "NOTICE", "INFO", "Event", "FlightConfig",
            "FlightManager", "Landed", "MissionStep", "Mode", "Result", "load_flight_config"]
 
-class FlightManager:
+
+class FlightManager(MissionLogic):
     """Modes, arming, failsafes and missions over the FlightLogic contract (see module doc).
 
     ``FlightManager(config, trajectory=None, airborne_start=False)``: with a trajectory and
@@ -98,12 +99,7 @@ class FlightManager:
         self._gcs_failsafe = False
         self._detect_since: float | None = None
         self._idle_since: float | None = None
-        self.mission: list[MissionStep] = []
-        self.mission_current = 0
-        self.mission_done = False
-        self._leg: Trajectory | None = None
-        self._leg_phase = ""  # "fly", "hold", "land"
-        self._hold_until: float | None = None
+        self._init_mission()
 
     # --- configuration and small queries ------------------------------------------------------
     def set_config(self, config: FlightConfig) -> None:
@@ -291,104 +287,6 @@ class FlightManager:
                 return Result(False, "setpoint outside geofence", True)
         self._sp = (float(t_s), p, v, a, yaw, yaw_rate)
         return Result(True)
-
-    # --- missions -----------------------------------------------------------------------------
-    def set_mission(self, steps: list[MissionStep], t_s: float | None = None) -> Result:
-        t = self._now(t_s)
-        for k, s in enumerate(steps):
-            probe = tuple(0.0 if math.isnan(c) else c for c in s.p_ned_m)
-            if not self.in_fence(probe):
-                return self._deny(t, f"Mission item {k} outside geofence", bad_param=True)
-        self.mission = list(steps)
-        self.mission_current = 0
-        self.mission_done = False
-        if self.mode == Mode.MISSION:
-            self._enter(Mode.HOLD, t)
-            self._event(t, WARNING, "Mission changed: holding")
-        return Result(True)
-
-    def clear_mission(self, t_s: float | None = None) -> None:
-        self.set_mission([], t_s)
-
-    def _mission_ok(self) -> Result:
-        if not self.mission:
-            return refused("no mission")
-        if self.mission_current >= len(self.mission):
-            return refused("mission complete")
-        grounded = self.landed in (Landed.ON_GROUND, Landed.UNDEFINED) or not self._armed
-        if grounded and self.mission[self.mission_current].command != "TAKEOFF":
-            return refused("first item must be a takeoff")
-        return Result(True)
-
-    def start_mission(self, t_s: float | None = None, first: int = 0) -> Result:
-        """MISSION_START: run the mission from item ``first``."""
-        t = self._now(t_s)
-        if not 0 <= first < max(len(self.mission), 1):
-            return self._deny(t, f"Mission start: bad item {first}", bad_param=True)
-        self.mission_current = first
-        self.mission_done = False
-        return self.set_mode(Mode.MISSION, t)
-
-    def _mission_begin(self, t: float) -> None:
-        """Build the leg of the current item from the current reference (at rest)."""
-        if not self._armed or self.meas is None:
-            return
-        step = self.mission[self.mission_current]
-        ref = self.last_reference or Reference.hold(self.meas.p_ned_m, self.meas.eta_rad[2])
-        p0, psi0 = ref.p[0], ref.psi[0]
-        if step.command == "TAKEOFF":
-            goal = (p0[0], p0[1], step.p_ned_m[2])
-        else:
-            goal = tuple(g if math.isfinite(g) else c for g, c in zip(
-                step.p_ned_m, p0, strict=True))
-            if step.command == "LAND":
-                goal = (goal[0], goal[1], p0[2])
-        yaw = step.yaw_rad if math.isfinite(step.yaw_rad) else None
-        c = self.config
-        self._leg = waypoint_trajectory(t, p0, psi0, [(goal, yaw)], c.wp_speed_m_s, 0.0,
-                                        max_accel_m_s2=c.max_accel_m_s2,
-                                        max_yaw_rate_rad_s=c.yaw_rate_rad_s)
-        self._leg_goal = goal
-        self._leg_phase = "fly"
-        self._hold_until = None
-        if step.command == "TAKEOFF" and self.landed != Landed.IN_AIR:
-            self.landed = Landed.TAKEOFF
-        self._event(t, INFO, f"Mission item {self.mission_current}: {step.command}")
-
-    def _mission_progress(self, meas: Measurement) -> None:
-        if self._leg is None or self.mission_current >= len(self.mission):
-            return
-        t = meas.t_s
-        step = self.mission[self.mission_current]
-        accept = step.acceptance_radius_m or self.config.accept_radius_m
-        end = self._leg.start_s + self._leg.duration_s
-        if self._leg_phase == "fly" and t >= end:
-            g, p = self._leg_goal, meas.p_ned_m
-            err = abs(p[2] - g[2]) if step.command == "TAKEOFF" else math.dist(p, g)
-            if step.command == "LAND":
-                self._leg_phase = "land"
-                self._start_prefilter(t, "land", ((g[0], g[1], 1.0), self._leg.sample(t).psi[0]))
-                self.landed = Landed.LANDING
-            elif err <= accept:
-                self._leg_phase = "hold"
-                self._hold_until = t + step.hold_s
-                if step.command == "TAKEOFF":
-                    self.landed = Landed.IN_AIR
-        if self._leg_phase == "hold" and t >= self._hold_until:
-            self._item_reached(t)
-
-    def _item_reached(self, t: float) -> None:
-        seq = self.mission_current
-        self._event(t, INFO, f"Mission item {seq} reached", reached=seq)
-        self.mission_current += 1
-        if self.mission_current >= len(self.mission):
-            self.mission_done = True
-            self._leg = None
-            self._event(t, INFO, "Mission finished")
-            if self._armed:
-                self._enter(Mode.HOLD, t)
-        else:
-            self._mission_begin(t)
 
     # --- transitions --------------------------------------------------------------------------
     def _start_prefilter(self, t: float, kind: str, target) -> None:
