@@ -205,8 +205,8 @@ def main(argv: list[str] | None = None) -> int:
         scenario = load_scenario(args.scenario)
         gains = load_gains(args.preset)
         vehicle = load_vehicle(args.vehicle, nominal=True)
-        if not 0 <= args.instance < 100:
-            raise ConfigError(f"--instance: must be in [0, 100), got {args.instance}")
+        if not 0 <= args.instance <= 254:  # system id 1 + i must fit a byte
+            raise ConfigError(f"--instance: must be in [0, 254], got {args.instance}")
         if not args.link_timeout > 0:
             raise ConfigError(f"--link-timeout: must be > 0, got {args.link_timeout}")
         airborne = scenario.initial.mode == "airborne"
