@@ -1,0 +1,53 @@
+"""Process placement for the lockstep pair: CPU affinity and a frozen garbage collector.
+
+Why pin: in lockstep the simulator and the autopilot never run at the same time, one waits
+while the other computes. On separate CPUs every hand-over wakes an idle CPU (an inter-processor
+interrupt; on a virtual machine an exit to the hypervisor), which costs more than the control
+step itself. Pinned to the same CPU, the hand-over is an ordinary context switch on a CPU that
+is already awake. With several vehicles, pair i goes to CPU ``i mod n``
+(:func:`cpu_for_instance`). Busy-polling (``--spin-us``) and same-CPU pinning exclude each
+other: a process spinning on the CPU its peer needs only delays the peer.
+
+Why freeze: after start-up the interpreter holds the objects of numpy, scipy and pymavlink;
+:func:`gc.freeze` moves them out of the collector's reach, so that a full collection during the
+flight only walks what the flight allocated.
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+
+
+def available_cpus() -> list[int]:
+    """The CPUs this process may run on, sorted (all of them where affinity is unknown)."""
+    try:
+        return sorted(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return list(range(os.cpu_count() or 1))
+
+
+def cpu_for_instance(instance: int, cpus: list[int] | None = None) -> int:
+    """The CPU of vehicle ``instance``'s lockstep pair: the instances go round the CPUs."""
+    pool = available_cpus() if cpus is None else cpus
+    if not pool:
+        raise ValueError("no CPU available")
+    return pool[instance % len(pool)]
+
+
+def pin_to_cpu(cpu: int) -> None:
+    """Run this process on ``cpu`` only; ValueError with a one-line reason if it cannot."""
+    if not hasattr(os, "sched_setaffinity"):
+        raise ValueError("--cpu needs Linux (os.sched_setaffinity)")
+    allowed = available_cpus()
+    if cpu not in allowed:
+        raise ValueError(f"--cpu {cpu}: not one of this process's CPUs {allowed}")
+    os.sched_setaffinity(0, {cpu})
+
+
+def settle_for_lockstep(cpu: int | None) -> None:
+    """Start-up done: pin to ``cpu`` (None: leave placement to the scheduler), freeze the GC."""
+    if cpu is not None:
+        pin_to_cpu(cpu)
+    gc.collect()
+    gc.freeze()
