@@ -18,9 +18,11 @@ MISSION_ITEM_REACHED        vehicle clock
 Time is the vehicle's boot clock (``time_boot_ms``, ``time_usec``), not the log stamps, so
 lockstep SITL running faster or slower than real time reviews correctly; the series' ``t_s`` is
 zero at the first position sample that has a reference on both sides. Every vehicle (system id)
-that sent LOCAL_POSITION_NED is reviewed unless ``sysid`` picks one. Output in ``out_dir``:
-``report.html`` (PNGs referenced beside it), ``sys{N}_*.png``; with ``write_json``
-``metrics.json`` (one vehicle) or ``metrics_sys{N}.json`` (several); with ``write_csv``
+that sent LOCAL_POSITION_NED is reviewed unless ``sysid`` picks one. A rotated log (``LOG``,
+``LOG.1``, ... as ``glmav-gcs log --rotate-mb/--rotate-s`` writes it) is read whole. Output
+in ``out_dir``: ``report.html`` (PNGs referenced beside it), ``sys{N}_*.png``; with
+``write_json`` ``metrics.json`` (one vehicle) or ``metrics_sys{N}.json`` (several); with
+``write_csv``
 ``series_sys{N}.csv``. Payloads are decoded column-wise with pymavlink's message layouts.
 """
 
@@ -40,7 +42,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_tools.figures import tracking_figures
 from gcs_tools.metrics import tracking_metrics, write_metrics_json
-from gcs_tools.tlog import TlogReport, read_tlog
+from gcs_tools.tlog import TlogReport, read_tlog_set
 from glmav.config import ConfigError
 from glmav.params import load_vehicle
 
@@ -281,7 +283,7 @@ def review(log_path, out_dir, *, sysid: int | None = None, after_s: float = 10.0
     log_path = Path(log_path)
     if not log_path.is_file():
         raise ReviewError(f"{log_path}: no such log file")
-    records, report = read_tlog(log_path)
+    records, report = read_tlog_set(log_path)
     groups: dict[int, dict[int, list[bytes]]] = defaultdict(lambda: defaultdict(list))
     for r in records:
         groups[r.sysid][r.msgid].append(r.payload)
@@ -325,7 +327,8 @@ def write_synthetic_log(path, *, duration_s: float = 60.0, rate_hz: float = 50.0
                         sysids=(1,), offset_m=(0.03, 0.0, 0.0), e0_m: float = 1.0,
                         tau_s: float = 0.5, yaw_offset_rad: float = 0.05,
                         tilt_rad=(0.1, 0.2), sat_window_s=(20.0, 30.0),
-                        start_us: int = 1_700_000_000_000_000, overwrite: bool = False) -> dict:
+                        start_us: int = 1_700_000_000_000_000, overwrite: bool = False,
+                        rotate_bytes: int | None = None) -> dict:
     """A known flight for tests and benchmarks, encoded with pymavlink, written as a tlog.
 
     Reference: x_d = 0.5 t, y_d = 2 sin(0.3 t), z_d = -10 - 0.1 t (m), psi_d = 0.4 t (wraps).
@@ -339,7 +342,7 @@ def write_synthetic_log(path, *, duration_s: float = 60.0, rate_hz: float = 50.0
     n = int(round(duration_s * rate_hz)) + 1
     dt_us = 1e6 / rate_hz
     boot_ms0 = 5000
-    with TlogWriter(path, overwrite=overwrite) as w:
+    with TlogWriter(path, rotate_bytes=rotate_bytes, overwrite=overwrite) as w:
         links = {s: mavlink.MAVLink(None, srcSystem=s, srcComponent=1) for s in sysids}
         for k in range(n):
             t = k / rate_hz
@@ -382,7 +385,8 @@ def write_synthetic_log(path, *, duration_s: float = 60.0, rate_hz: float = 50.0
 def main(argv=None) -> int:
     """``glmav-gcs review LOG [-o DIR] [--sysid N] [--after S] [--csv] [--json]``."""
     ap = argparse.ArgumentParser(prog="glmav-gcs review", description=__doc__.splitlines()[0])
-    ap.add_argument("log", type=Path, help=".tlog file")
+    ap.add_argument("log", type=Path,
+                    help=".tlog file (its rotated segments LOG.1, LOG.2, ... are read too)")
     ap.add_argument("-o", "--out", type=Path, default=None,
                     help="output directory (default: LOG without suffix + '_review')")
     ap.add_argument("--sysid", type=int, default=None, help="review only this system id")

@@ -333,6 +333,24 @@ def read_tlog(path: str | Path) -> tuple[list[TlogRecord], TlogReport]:
     return records, report
 
 
+def read_tlog_set(path: str | Path) -> tuple[list[TlogRecord], TlogReport]:
+    """:func:`read_tlog` over every segment of a rotated log (``path``, ``path.1``, ...), in
+    order; one report for the set (its path names the number of segments). A log that was never
+    rotated reads as itself."""
+    segments = tlog_segments(path)
+    if len(segments) <= 1:
+        return read_tlog(path)
+    records: list[TlogRecord] = []
+    total = TlogReport(path=f"{path} (+{len(segments) - 1} rotated segments)")
+    for seg in segments:
+        recs, rep = read_tlog(seg)
+        records.extend(recs)
+        for name in ("bytes_total", "records", "bytes_skipped", "skip_events",
+                     "truncated_tail_bytes", "unknown_msgid_records"):
+            setattr(total, name, getattr(total, name) + getattr(rep, name))
+    return records, total
+
+
 def write_records(path: str | Path, records, *, overwrite: bool = False) -> Path:
     """Write ``(t_us, frame)`` pairs (or :class:`TlogRecord`) to a new tlog; returns the path."""
     with TlogWriter(path, overwrite=overwrite) as w:
@@ -346,5 +364,5 @@ def write_records(path: str | Path, records, *, overwrite: bool = False) -> Path
 
 __all__ = [
     "FrameSplitter", "TlogRecord", "TlogReport", "TlogWriter", "frame_length", "now_us",
-    "read_tlog", "split_frames", "tlog_segments", "write_records",
+    "read_tlog", "read_tlog_set", "split_frames", "tlog_segments", "write_records",
 ]

@@ -130,3 +130,20 @@ def test_input_limits_either_form(tmp_path):
     for k, lim in enumerate((v, as_map, None)):
         p = plot_inputs(tmp_path / f"i{k}.png", t, t, t, t, t, limits=lim)
         assert p.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_rotated_log_reviews_like_the_whole_log(log, tmp_path):
+    """The same flight written in ~64 kB segments (LOG, LOG.1, ...) gives the same records and
+    the same metrics as the single file."""
+    path, _ = log
+    rotated = tmp_path / "rotated.tlog"
+    write_synthetic_log(rotated, duration_s=40.0, sysids=(1, 2), rotate_bytes=64_000)
+    assert (tmp_path / "rotated.tlog.3").exists()
+    whole = review(path, tmp_path / "a", figures=False)
+    parts = review(rotated, tmp_path / "b", figures=False)
+    assert parts.report.records == whole.report.records
+    assert parts.report.bytes_total == whole.report.bytes_total
+    assert parts.report.bytes_skipped == 0 and "rotated segments" in parts.report.path
+    for s in (1, 2):
+        for key, v in whole.metrics[s].items():
+            assert parts.metrics[s][key] == pytest.approx(v, nan_ok=True), key
