@@ -16,23 +16,25 @@ LAND       descend at ``land_speed_m_s`` at the current N, E; landed when below
            -> ON_GROUND -> auto-disarm (in every mode, PX4 COM_DISARM_LAND).
 OFFBOARD   SET_POSITION_TARGET_LOCAL_NED setpoints through the Prefilter: position (per axis;
            an ignored axis holds the filter's position) + velocity/accel feed-forward, yaw or
-           yaw rate. Entered only with a setpoint younger than ``offboard_timeout_s``; loss of
-           the stream for longer -> HOLD, then LAND after ``offboard_land_after_s``.
+           yaw rate. Entered only with a setpoint younger than ``offboard_loss_s``; loss of
+           the stream for longer -> HOLD, then LAND after ``offboard_land_s``.
 MISSION    items one after the other, each leg a rest-to-rest min-snap curve
            (autopilot.minsnap.waypoint_trajectory). An item is reached when that leg has ended and
            the vehicle is within the acceptance radius (TAKEOFF: altitude error), and after its
            hold time -> event with ``reached_seq``. NAV_TAKEOFF climbs at the current N, E;
            NAV_LAND flies to its N, E (NaN = current) then lands as LAND. Started on the ground
            the current item must be a NAV_TAKEOFF. After the last item (not a LAND) -> HOLD.
+           ``set_mission_current`` jumps (brake, then a new leg; autopilot.modes_mission).
 TRAJECTORY the paper's airborne scenario: armed from the start, tracking the
            trajectory in simulated time.
 ========== =====================================================================================
 
 Failsafes: GCS heartbeat lost for ``gcs_timeout_s`` (0 = off, the default; armed in the air only,
 after a first heartbeat) -> HOLD, then LAND after ``gcs_land_after_s``; singularity guard or
-sim-link loss -> LAND. Geofence: a cylinder about home, horizontal radius ``fence_radius_m`` and
-altitude above home at most ``fence_max_alt_m``; setpoints, repositions, takeoffs and mission
-items outside it are refused (the TRAJECTORY scenario is not fenced).
+sim-link loss -> LAND (a guard trip near the ground while landing is the touchdown - the thrust
+target is below the ground - not a failsafe). Geofence: a cylinder about home, horizontal radius
+``fence_radius_m`` and altitude above home at most ``fence_max_alt_m``; setpoints, repositions,
+takeoffs and mission items outside it are refused (the TRAJECTORY scenario is not fenced).
 
 Every transition appends an :class:`Event` (severity as MAV_SEVERITY, text <= 50 chars); the GCS
 layer drains them with :meth:`FlightManager.pop_events` and sends STATUSTEXT.
@@ -338,7 +340,8 @@ class FlightManager(MissionLogic):
         mode, t = self.mode, meas.t_s
         if mode == Mode.TRAJECTORY:
             ref = self.trajectory.sample(t)
-        elif mode == Mode.MISSION and self._leg is not None and self._leg_phase != "land":
+        elif mode == Mode.MISSION and self._leg is not None and \
+                self._leg_phase not in ("land", "brake"):
             ref = self._leg.sample(t)
         elif mode == Mode.HOLD and self.landed in (Landed.ON_GROUND, Landed.UNDEFINED):
             ref = None  # armed idle on the ground: motors stopped until a takeoff
@@ -377,8 +380,13 @@ class FlightManager(MissionLogic):
         t = meas.t_s
         c = self.config
         if out is not None and out.singular and not self.singular:
-            self._event(t, CRITICAL, "Failsafe: controller singular")
-            if self._armed and self.mode != Mode.LAND and self.landed != Landed.ON_GROUND:
+            landing = self.mode == Mode.LAND or (self.mode == Mode.MISSION
+                                                  and self._leg_phase == "land")
+            # touchdown: the landing target lies below the ground, so the thrust falls through
+            # the guard's T_z floor - expected, and the landing already is the safe action
+            if not (landing and self._near_ground()):
+                self._event(t, CRITICAL, "Failsafe: controller singular")
+            if self._armed and not landing and self.landed != Landed.ON_GROUND:
                 self._enter(Mode.LAND, t)
         self.singular = bool(out is not None and out.singular)
         self._update_landed(meas)

@@ -205,3 +205,80 @@ def test_disarm_in_air_needs_force():
     step(fm, meas(0.0, (0.0, 0.0, -10.0)))
     assert not fm.disarm(0.0).ok and fm.armed()
     assert fm.disarm(0.0, force=True).ok and not fm.armed()
+
+
+def test_mission_jump_brakes_then_flies_to_the_new_item():
+    """set_mission_current mid-leg: the reference velocity stays continuous (brake within the
+    acceleration limit, no step), then a new leg reaches the jumped-to item."""
+    fm = grounded()
+    steps = [MissionStep("TAKEOFF", (0.0, 0.0, -3.0)),
+             MissionStep("WAYPOINT", (10.0, 0.0, -3.0)),
+             MissionStep("WAYPOINT", (10.0, 10.0, -3.0)),
+             MissionStep("WAYPOINT", (0.0, 3.0, -3.0))]
+    fm.set_mission(steps, 0.0)
+    assert fm.arm(0.0).ok and fm.set_mode(Mode.MISSION, 0.0).ok
+    t, p, refs0, _ = fly(fm, 0.02, 5.0)
+    while fm.mission_current == 0:
+        t, p, more, _ = fly(fm, t + 0.02, t + 0.5, p0=p)
+        refs0 += more
+    t, p, more, _ = fly(fm, t + 0.02, t + 8.0, p0=p)  # mid-leg toward item 1
+    refs0 += more
+    assert fm.mission_current == 1 and abs(refs0[-1].p[1][0]) > 0.3  # moving
+    assert fm.set_mission_current(3, t).ok and fm.mission_current == 3
+    t, p, refs, _ = fly(fm, t + 0.02, t + 25.0, p0=p)
+    reached = [e.reached_seq for e in fm.pop_events() if e.reached_seq is not None]
+    assert reached == [0, 3] and fm.mission_done and fm.mode == Mode.HOLD
+    assert_allclose(p, (0.0, 3.0, -3.0), atol=0.02)
+    seq = [r for r in refs0[-1:] + refs if r is not None]
+    dv = max(math.dist(a.p[1], b.p[1]) for a, b in zip(seq, seq[1:], strict=False))
+    assert dv <= fm.config.max_accel_m_s2 * 0.02 * 1.05  # no velocity step at the jump
+    assert max(r.p[0][0] for r in seq) < 10.0  # item 1 was abandoned on the way
+
+
+def test_mission_current_outside_a_run():
+    fm = grounded()
+    fm.set_mission([MissionStep("TAKEOFF", (0.0, 0.0, -2.0)),
+                    MissionStep("WAYPOINT", (1.0, 0.0, -2.0))], 0.0)
+    res = fm.set_mission_current(2, 0.0)
+    assert not res.ok and res.bad_param and fm.mission_current == 0
+    fm.mission_done = True
+    assert fm.set_mission_current(1, 0.0).ok
+    assert (fm.mission_current, fm.mission_done, fm.mode) == (1, False, Mode.HOLD)
+
+
+class _Singular:
+    singular = True
+
+
+@pytest.mark.parametrize("mission", [False, True])
+def test_touchdown_guard_trip_is_not_a_failsafe(mission):
+    """Landing pushes the target below ground, so T_z falls through the guard's floor at
+    touchdown: near the ground while landing that is no failsafe (no event, mode kept); the
+    land detector then disarms as usual."""
+    fm, t, p = airborne_hold(2.0)
+    if mission:
+        fm.set_mission([MissionStep("LAND", (math.nan, math.nan, 0.0))], t)
+        assert fm.set_mode(Mode.MISSION, t).ok
+    else:
+        assert fm.land(t).ok
+    mode = fm.mode
+    while -p[2] > 0.1:
+        t, p, _, _ = fly(fm, t + 0.02, t + 0.2, p0=p)
+        assert fm.mode == mode
+    fm.pop_events()
+    fm.after_control(meas(t, p), _Singular())
+    assert fm.mode == mode and fm.pop_events() == []
+    for k in range(1, 80):  # at rest on the ground
+        step(fm, meas(t + 0.02 * k, (p[0], p[1], 0.0)))
+    texts = [e.text for e in fm.pop_events()]
+    assert not fm.armed() and "Disarmed: landed" in texts
+    assert any(e == "Mission item 0 reached" for e in texts) == mission
+
+
+def test_guard_trip_high_while_landing_is_reported_and_keeps_landing():
+    fm, t, p = airborne_hold(5.0)
+    fm.land(t)
+    fm.pop_events()
+    fm.after_control(meas(t, p), _Singular())
+    assert fm.mode == Mode.LAND
+    assert [e.text for e in fm.pop_events()] == ["Failsafe: controller singular"]
