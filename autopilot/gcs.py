@@ -4,6 +4,8 @@
 sender); ``handle_bytes(data, t_s, source)`` parses raw bytes first (one parser per source);
 ``tick(t_s, snapshot)`` returns the periodic telemetry due at t_s (broadcast), the STATUSTEXT of
 every FlightManager event, MISSION_ITEM_REACHED / MISSION_CURRENT and mission-upload retries.
+MISSION_SET_CURRENT (like MAV_CMD_DO_SET_MISSION_CURRENT) jumps to an item and is answered with
+MISSION_CURRENT.
 ``t_s`` is the simulated boot time everywhere (the same clock as the measurements).
 
 Robustness: nothing raises out of handle(): malformed or unparsable input, NaN / inf / absurd
@@ -206,6 +208,10 @@ class GcsSurface:
             return self._setpoint(msg, t)
         if kind.startswith("PARAM_"):
             return self.params_proto.handle(msg, t)
+        if kind == "MISSION_SET_CURRENT":  # answered with MISSION_CURRENT (as PX4 does)
+            self.fm.set_mission_current(int(msg.seq), t)
+            self._last_current = None
+            return self.mission_current_changed()
         if kind.startswith("MISSION_"):
             return self.mission.handle(msg, t)
         if kind == "TIMESYNC":
@@ -262,7 +268,7 @@ class GcsSurface:
                 out.append(self.pack(M.MAVLink_mission_item_reached_message(ev.reached_seq)))
         return out
 
-    def _mission_current_changed(self) -> list[bytes]:
+    def mission_current_changed(self) -> list[bytes]:
         cur = self._mission_current_state()
         if cur == self._last_current:
             return []
@@ -371,7 +377,7 @@ class GcsSurface:
             self._snapshot = snapshot
             out = self.mission.tick(t)
             out += self._drain_events(t)
-            out += self._mission_current_changed()
+            out += self.mission_current_changed()
             for mid in self.streams.due(t):
                 out.extend(self._encode(mid, snapshot, t) or [])
             return out

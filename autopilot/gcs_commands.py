@@ -17,6 +17,8 @@ UNSUPPORTED for any other command. Arguments (PX4 semantics):
 - NAV_TAKEOFF: param7 altitude AMSL (COMMAND_INT: z in its frame, GLOBAL = AMSL,
   GLOBAL_RELATIVE_ALT = above home); NaN = the TAKEOFF_ALT_M parameter.
 - NAV_LAND (at the current position), MISSION_START (param1 first item).
+- DO_SET_MISSION_CURRENT: param1 item (-1 = the current one; param2 reset is implied: a
+  finished mission restarts there) -> DENIED if no such item; MISSION_CURRENT follows.
 - DO_REPOSITION: param4 yaw deg (NaN keep), lat/lon (COMMAND_LONG param5/6 deg, COMMAND_INT
   x/y degE7; NaN / 0 keep), altitude param7 / z (AMSL or relative by frame; NaN keep) -> HOLD
   there.
@@ -157,6 +159,14 @@ class CommandHandler:
         if not math.isfinite(first) or first != int(first) or first < 0:
             return self._deny("Mission start: bad first item")
         return result_of(self.s.fm.start_mission(t_s, int(first))), []
+
+    # MAV_CMD_DO_SET_MISSION_CURRENT
+    def _cmd_224(self, c: Cmd, t_s: float):
+        seq, fm = c.p[0], self.s.fm
+        if not math.isfinite(seq) or seq != int(seq) or seq < -1:
+            return self._deny("Set mission current: bad item")
+        seq = fm.mission_current if seq == -1 else int(seq)
+        return result_of(fm.set_mission_current(seq, t_s)), self.s.mission_current_changed()
 
     # MAV_CMD_DO_REPOSITION
     def _cmd_192(self, c: Cmd, t_s: float):

@@ -24,7 +24,7 @@ class MissionLogic:
         self.mission_current = 0
         self.mission_done = False
         self._leg: Trajectory | None = None
-        self._leg_phase = ""  # "fly", "hold", "land"
+        self._leg_phase = ""  # "fly", "hold", "land", "brake" (before a jump)
         self._hold_until: float | None = None
 
     def set_mission(self, steps: list[MissionStep], t_s: float | None = None) -> Result:
@@ -63,6 +63,33 @@ class MissionLogic:
         self.mission_done = False
         return self.set_mode(Mode.MISSION, t)
 
+    def set_mission_current(self, seq: int, t_s: float | None = None) -> Result:
+        """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: item ``seq`` becomes the current one.
+
+        In a running mission the vehicle first brakes (the prefilter continues the current
+        reference toward its stopping point), then flies a new leg to item ``seq``; otherwise
+        the next start in MISSION mode begins there. A finished mission is reset."""
+        t = self._now(t_s)
+        if not 0 <= seq < len(self.mission):
+            return self._deny(t, f"Mission current: bad item {seq}", bad_param=True)
+        self.mission_current = seq
+        self.mission_done = False
+        self._event(t, INFO, f"Mission current: item {seq}")
+        if self.mode != Mode.MISSION or not self._armed or self.meas is None:
+            return Result(True)
+        if self.landed == Landed.LANDING and not self._near_ground():
+            self.landed = Landed.IN_AIR
+        ref = self.last_reference
+        if ref is None or _at_rest(ref):
+            self._mission_begin(t)
+        else:
+            v = ref.p[1]
+            k = math.sqrt(sum(c * c for c in v)) / self.config.max_accel_m_s2
+            stop = tuple(p + c * k for p, c in zip(ref.p[0], v, strict=True))
+            self._start_prefilter(t, "main", (stop, ref.psi[0]))
+            self._leg_phase = "brake"
+        return Result(True)
+
     def _mission_begin(self, t: float) -> None:
         """Build the leg of the current item from the current reference (at rest)."""
         if not self._armed or self.meas is None:
@@ -90,9 +117,13 @@ class MissionLogic:
         self._event(t, INFO, f"Mission item {self.mission_current}: {step.command}")
 
     def _mission_progress(self, meas: Measurement) -> None:
+        t = meas.t_s
+        if self._leg_phase == "brake":
+            if self.last_reference is None or _at_rest(self.last_reference):
+                self._mission_begin(t)
+            return
         if self._leg is None or self.mission_current >= len(self.mission):
             return
-        t = meas.t_s
         step = self.mission[self.mission_current]
         accept = step.acceptance_radius_m or self.config.accept_radius_m
         end = self._leg.start_s + self._leg.duration_s
@@ -123,3 +154,9 @@ class MissionLogic:
                 self._enter(Mode.HOLD, t)
         else:
             self._mission_begin(t)
+
+
+def _at_rest(ref: Reference, v_m_s: float = 0.02, a_m_s2: float = 0.05) -> bool:
+    """The reference has (nearly) stopped: a rest-to-rest leg can start from it."""
+    return (math.sqrt(sum(c * c for c in ref.p[1])) < v_m_s
+            and math.sqrt(sum(c * c for c in ref.p[2])) < a_m_s2)

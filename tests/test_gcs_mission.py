@@ -147,3 +147,28 @@ def test_mission_item_reached_while_flying_it():
     assert not fm.armed() and abs(p[0]) < 1e-6 and abs(p[1]) < 1e-6
     last = of_type(msgs, "MISSION_CURRENT")[-1]
     assert last.mission_state == M.MISSION_STATE_COMPLETE
+
+
+def test_set_current_by_message_and_by_command():
+    """MISSION_SET_CURRENT answers MISSION_CURRENT; DO_SET_MISSION_CURRENT (224) ACKs and
+    MISSION_CURRENT follows; a missing item is DENIED with a STATUSTEXT and changes nothing."""
+    s, fm = make()
+    link = Link()
+    step(fm, meas(0.0))
+    upload(link, s, FIVE)
+    cur = of_type(link.send(s, M.MAVLink_mission_set_current_message(1, 1, 3)),
+                  "MISSION_CURRENT")
+    assert [(c.seq, c.total) for c in cur] == [(3, 5)] and fm.mission_current == 3
+    res, msgs = command(link, s, M.MAV_CMD_DO_SET_MISSION_CURRENT, 1, 0)
+    assert res == M.MAV_RESULT_ACCEPTED and fm.mission_current == 1
+    assert [c.seq for c in of_type(msgs, "MISSION_CURRENT")] == [1]
+    res, msgs = command(link, s, M.MAV_CMD_DO_SET_MISSION_CURRENT, -1, 0)
+    assert res == M.MAV_RESULT_ACCEPTED and fm.mission_current == 1
+    for bad in (5.0, math.nan, 1.5):
+        res, msgs = command(link, s, M.MAV_CMD_DO_SET_MISSION_CURRENT, bad, 0)
+        assert res == M.MAV_RESULT_DENIED and of_type(msgs, "STATUSTEXT")
+        assert fm.mission_current == 1
+    # a download marks the current item
+    got = of_type(link.send(s, M.MAVLink_mission_request_int_message(1, 1, 1, 0)),
+                  "MISSION_ITEM_INT")[0]
+    assert got.current == 1
