@@ -369,6 +369,19 @@ class GcsSurface:
             return None if s.output is None else tm.named_floats(s)
         return None
 
+    def keepalive(self, heartbeat: bool = True) -> list[bytes]:
+        """While the sim link is down (the server calls it on the wall clock): the pending
+        event STATUSTEXTs and, if ``heartbeat``, HEARTBEAT + SYS_STATUS; simulated time stands
+        still, no stream is scheduled. Never raises."""
+        try:
+            out = self._drain_events(self._t) + self.mission_current_changed()
+            if heartbeat:
+                out += [self.pack(self.heartbeat()), self.pack(self.sys_status())]
+            return out
+        except Exception:  # noqa: BLE001 - the keep-alive must never stop the autopilot
+            self.counters["internal_errors"] += 1
+            return []
+
     def tick(self, t_s: float, snapshot: tm.Snapshot | None = None) -> list[bytes]:
         """Telemetry due at t_s, event STATUSTEXTs, mission retries; never raises."""
         try:

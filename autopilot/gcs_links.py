@@ -3,8 +3,9 @@
 PX4 SITL's port plan (``glmav.mav.links``): vehicle i binds UDP 18570 + i (ground stations) and
 14580 + i (scripts, MAVSDK) on loopback (``--gcs-host`` to widen), sends telemetry to 14550 + i and
 14540 + i, and answers whoever talks back. Telemetry is timed by the simulator's clock (lockstep:
-a run at 10x real time streams at 10x the rate); while the sim link is silent a 1 Hz heartbeat
-keeps going on the wall clock so ground stations still see the vehicle.
+a run at 10x real time streams at 10x the rate); while the sim link is silent or down, a 1 Hz
+HEARTBEAT + SYS_STATUS and every event's STATUSTEXT keep going on the wall clock
+(``GcsSurface.keepalive``) so ground stations still see the vehicle and learn why.
 """
 
 from __future__ import annotations
@@ -74,10 +75,11 @@ class GcsLinks:
         self._broadcast(self.surface.tick(t, Snapshot.from_core(core, t)))
 
     def tick_wall(self, now: float) -> None:
-        """Sim link silent: keep a 1 Hz heartbeat (and pending events) on the wall clock."""
-        if now < self._wall_next:
-            return
-        self._wall_next = now + 1.0
-        self._t_sim += 1.0
-        self._broadcast(self.surface.tick(self._t_sim, Snapshot.from_core(self.core,
-                                                                          self._t_sim)))
+        """Sim link silent or down: pending events at once, HEARTBEAT + SYS_STATUS at 1 Hz of
+        wall time ``now`` (simulated time stands still, so the streams pause)."""
+        due = now >= self._wall_next
+        if due:
+            self._wall_next = now + 1.0
+        frames = self.surface.keepalive(heartbeat=due)
+        if frames:
+            self._broadcast(frames)

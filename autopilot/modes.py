@@ -154,10 +154,27 @@ class FlightManager(MissionLogic):
     def on_sim_link_restored(self) -> None:
         self.set_link_healthy(True)
 
+    def on_sim_restarted(self, meas: Measurement) -> None:
+        """FlightLogic hook: a new simulated world. The old reference is meaningless: on the
+        ground -> disarmed, in the air -> LAND from the new measurement."""
+        self.meas = meas
+        self.last_reference = None
+        self._pf_state = None
+        t = meas.t_s
+        self._event(t, WARNING, "Sim restarted")
+        if not self._armed:
+            return
+        if self._near_ground():
+            self.disarm(t, force=True, reason="sim restarted")
+        else:
+            self._enter(Mode.LAND, t)
+
     def set_link_healthy(self, healthy: bool, t_s: float | None = None) -> None:
         """Sim-link state from the server; a loss while armed in the air -> LAND."""
         was = self.link_healthy
         self.link_healthy = bool(healthy)
+        if healthy and not was:
+            self._event(self._now(t_s), NOTICE, "Sim link restored")
         if was and not healthy:
             self._event(self._now(t_s), CRITICAL, "Failsafe: sim link lost")
             if self._armed and self.landed != Landed.ON_GROUND and self.mode != Mode.LAND:

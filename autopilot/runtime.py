@@ -3,7 +3,9 @@
 ``AutopilotCore.handle(frames)`` takes the frames of one simulator step (HIL_STATE_QUATERNION,
 maybe HIL_GPS, then HIL_SENSOR), runs observer + controller at the control rate on the measured
 state and returns the HIL_ACTUATOR_CONTROLS frame that answers the HIL_SENSOR (time_usec echoed,
-lockstep flag set). Its clock is the simulator's time_usec, so a lockstep run is deterministic.
+lockstep flag set). Its clock is the simulator's time_usec, so a lockstep run is deterministic;
+after a simulator restart (``new_connection`` then a clock that starts over) it continues from
+where it was, shifted, so that nothing downstream sees time go backwards.
 
 Flight logic (what reference to follow, whether the motors run) is delegated to a
 ``FlightLogic`` object (``autopilot.modes.FlightManager``); the core only turns measurements
@@ -45,6 +47,10 @@ class FlightLogic(Protocol):
         """The sim link is back."""
         ...
 
+    def on_sim_restarted(self, meas: Measurement) -> None:
+        """The simulator restarted (its clock started over): a new world, first measurement."""
+        ...
+
 
 class LinkCounters(NamedTuple):
     sensor_msgs: int
@@ -71,6 +77,8 @@ class AutopilotCore:
         self.command = STOPPED
         self.last_sensor_usec: int | None = None
         self._seq = 0
+        self._check_epoch = False  # set by new_connection(): does the sim clock start over?
+        self._t_offset_us = 0  # added to the sim's time_usec: our clock never goes backwards
         self._n = {"sensor": 0, "state": 0, "rejected": 0, "order": 0, "rate": 0}
         self._period_us = round(1e6 / self.controller.rate_hz)
 
@@ -105,6 +113,20 @@ class AutopilotCore:
     def sim_link_restored(self) -> None:
         self.flight.on_sim_link_restored()
 
+    def new_connection(self) -> None:
+        """A new sim-link connection: if its clock starts over (a restarted simulator), ours
+        continues one period after the last sensor time and the flight logic is told."""
+        self._check_epoch = True
+
+    def _new_epoch(self, time_usec: int) -> bool:
+        self._check_epoch = False
+        last = self.last_sensor_usec
+        if last is None or time_usec + self._t_offset_us > last:
+            return False
+        self._t_offset_us = last + self._period_us - time_usec
+        self.cstate = None
+        return True
+
     # --- sim link ----------------------------------------------------------------------------
     def _next_seq(self) -> int:
         s = self._seq
@@ -122,7 +144,12 @@ class AutopilotCore:
                     self._n["rejected"] += 1
                     continue
                 self._n["state"] += 1
+                restarted = self._check_epoch and self._new_epoch(msg.time_usec)
                 self.meas = hil.measurement_from_hil_state(msg, self.home)
+                if self._t_offset_us:
+                    self.meas = self.meas._replace(t_s=(msg.time_usec + self._t_offset_us) * 1e-6)
+                if restarted:
+                    self.flight.on_sim_restarted(self.meas)
             elif f.msgid == hil.MSG_ID_HIL_SENSOR:
                 try:
                     msg = hil.decode_hil_sensor(f.payload)
@@ -135,14 +162,17 @@ class AutopilotCore:
     def on_sensor(self, time_usec: int) -> bytes:
         """Answer one HIL_SENSOR: exactly one HIL_ACTUATOR_CONTROLS with its time_usec."""
         self._n["sensor"] += 1
+        if self._check_epoch:
+            self._new_epoch(time_usec)
+        local = time_usec + self._t_offset_us
         last = self.last_sensor_usec
-        fresh = last is None or time_usec > last
+        fresh = last is None or local > last
         if not fresh:
             self._n["order"] += 1
-        elif last is not None and time_usec - last != self._period_us:
+        elif last is not None and local - last != self._period_us:
             self._n["rate"] += 1
         if fresh and self.meas is not None:
-            self.last_sensor_usec = time_usec
+            self.last_sensor_usec = local
             self.control(self.meas)
         controls = hil.controls_from_actuators(self.command, self.vehicle)
         msg = hil.hil_actuator_controls(time_usec, controls, self.flight.armed())

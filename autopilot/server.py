@@ -64,6 +64,7 @@ class SimLinkClient:
         self.parser = StreamParser()
         self.connections = 0
         self.spin_s = 0.0
+        self._lost = False  # the link dropped: tell the core when frames flow again
 
     def _connect(self) -> TcpStream:
         announced = False
@@ -71,6 +72,7 @@ class SimLinkClient:
             stream = tcp_connect(self.host, self.port, timeout=0.5)
             if stream is not None:
                 self.connections += 1
+                self.core.new_connection()
                 log(f"connected to the simulator at tcp {self.host}:{self.port}")
                 return stream
             if not announced:
@@ -79,9 +81,10 @@ class SimLinkClient:
             self._idle(0.2)
 
     def _idle(self, seconds: float) -> None:
-        """Wait, still serving the ground-station links."""
+        """Wait, still serving the ground-station links (wall-clock keep-alive: no sim)."""
         fds = self.gcs.fds() if self.gcs is not None else []
         if fds:
+            self.gcs.tick_wall(time.monotonic())
             r, _, _ = select.select(fds, [], [], seconds)
             if r:
                 self.gcs.poll_wall(time.monotonic())
@@ -97,6 +100,9 @@ class SimLinkClient:
             except LinkClosed as exc:
                 log(f"sim link lost ({exc}): safe state, reconnecting")
                 self.core.sim_link_lost()
+                self._lost = True
+                if self.gcs is not None:
+                    self.gcs.tick_wall(time.monotonic())  # the STATUSTEXT goes out now
             finally:
                 stream.close()
             if self.once:
@@ -107,7 +113,7 @@ class SimLinkClient:
         gcs_fds = self.gcs.fds() if self.gcs is not None else []
         fds = [stream.sock, *gcs_fds]
         last_rx = time.monotonic()
-        silent = False
+        silent, self._lost = self._lost, False
         data = b""
         while True:
             if self.spin_s > 0.0:  # the next step's frames usually follow within microseconds

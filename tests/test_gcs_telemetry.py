@@ -167,3 +167,17 @@ def test_takeoff_reference_reported_in_hold():
     assert_allclose(tgt.z, -3.0, atol=0.02)
     hb = of_type(msgs, "HEARTBEAT")[-1]
     assert mode_from_custom(hb.custom_mode) == Mode.HOLD
+
+
+def test_keepalive_sends_events_and_a_heartbeat_without_advancing_time():
+    """The wall-clock keep-alive while the sim link is down (GcsSurface.keepalive)."""
+    s, fm = make()
+    step(fm, meas(2.0))
+    s.tick(2.0)
+    fm.set_link_healthy(False, 2.0)
+    msgs = Link.decode(s.keepalive(heartbeat=True))
+    assert [m.get_type() for m in msgs] == ["STATUSTEXT", "HEARTBEAT", "SYS_STATUS"]
+    assert msgs[0].text == "Failsafe: sim link lost" and msgs[1].type == M.MAV_TYPE_COAXIAL
+    assert not msgs[2].onboard_control_sensors_health & M.MAV_SYS_STATUS_SENSOR_GPS
+    assert Link.decode(s.keepalive(heartbeat=False)) == []
+    assert s._t == 2.0

@@ -282,3 +282,14 @@ def test_guard_trip_high_while_landing_is_reported_and_keeps_landing():
     fm.after_control(meas(t, p), _Singular())
     assert fm.mode == Mode.LAND
     assert [e.text for e in fm.pop_events()] == ["Failsafe: controller singular"]
+
+
+def test_sim_restart_on_the_ground_disarms_and_link_restore_is_reported():
+    fm, t, p = airborne_hold(3.0)
+    fm.set_link_healthy(False, t)
+    assert fm.mode == Mode.LAND and fm.armed()
+    fm.set_link_healthy(True, t + 1.0)
+    fm.on_sim_restarted(meas(t + 1.0))  # the new world: on the ground at home
+    texts = [e.text for e in fm.pop_events()]
+    assert texts[-3:] == ["Sim link restored", "Sim restarted", "Disarmed: sim restarted"]
+    assert not fm.armed() and fm.last_reference is None and fm.prearm_check().ok
