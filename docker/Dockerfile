@@ -1,0 +1,39 @@
+# One image for every GLMAV service (sitl, autopilot, logger, router): see docs/docker.md.
+# The build is offline: the project and its dependencies come as wheels in the build context
+# (docker/wheels/deps and docker/wheels/project, filled by docker/build.sh on the host).
+#   docker/build.sh [--base-image TAG]
+ARG BASE_IMAGE=python:3.12-slim
+FROM ${BASE_IMAGE}
+
+ENV LANG=C.UTF-8 \
+    PYTHONUNBUFFERED=1 \
+    PYTHONDONTWRITEBYTECODE=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1 \
+    VIRTUAL_ENV=/opt/glmav \
+    PATH=/opt/glmav/bin:$PATH \
+    MPLBACKEND=Agg
+
+# Dependencies first (a layer that survives code changes), then the project itself.
+COPY wheels/deps/ /tmp/wheels/deps/
+RUN python3 -m venv /opt/glmav \
+ && /opt/glmav/bin/pip install --no-cache-dir --no-index --find-links /tmp/wheels/deps \
+      /tmp/wheels/deps/*.whl \
+ && rm -rf /tmp/wheels
+COPY wheels/project/ /tmp/wheels/project/
+RUN /opt/glmav/bin/pip install --no-cache-dir --no-index --no-deps /tmp/wheels/project/*.whl \
+ && rm -rf /tmp/wheels \
+ && glmav-sitl --help >/dev/null && glmav-autopilot --help >/dev/null
+
+COPY entrypoint.sh healthcheck.py /opt/glmav/
+RUN chmod 0755 /opt/glmav/entrypoint.sh && chmod 0644 /opt/glmav/healthcheck.py \
+ && useradd --uid 1000 --user-group --create-home --shell /usr/sbin/nologin glmav \
+ && mkdir -p /runs && chown glmav:glmav /runs
+USER glmav
+WORKDIR /runs
+VOLUME ["/runs"]
+
+# Passive: finds the service among the container's processes and checks its sockets.
+HEALTHCHECK --interval=5s --timeout=5s --start-period=20s --retries=3 \
+  CMD ["python3", "/opt/glmav/healthcheck.py"]
+ENTRYPOINT ["/opt/glmav/entrypoint.sh"]
+CMD ["sitl"]

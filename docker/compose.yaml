@@ -1,0 +1,65 @@
+# GLMAV SITL stack: simulator, autopilot, logger (+ zenoh router under the `zenoh` profile).
+# Host networking (Linux): every port is on the host's loopback, as PX4 recommends; for Docker
+# Desktop use compose.bridge.yaml (docs/docker.md). Works with docker-compose v1 (>= 1.28) and
+# `docker compose` v2.
+#
+#   docker/build.sh                                 # wheels + image glmav-sitl:latest
+#   docker-compose -f docker/compose.yaml up -d     # vehicle 1: sim tcp 4560, udp 14550/14540
+#   GLMAV_INSTANCE=1 docker-compose -p glmav1 -f docker/compose.yaml up -d   # vehicle 2 ...
+#   docker-compose -f docker/compose.yaml --profile zenoh up -d               # + router
+#
+# Environment (defaults in brackets): GLMAV_SCENARIO [ground], GLMAV_PRESET [robust],
+# GLMAV_SPEED [1], GLMAV_INSTANCE [0] (vehicle index i: ports + i, sysid 1 + i; one compose
+# project per vehicle), GLMAV_GCS_REMOTE [127.0.0.1], GLMAV_RUNS [runs: the named volume; a path
+# such as ../runs bind-mounts it - the directory must be writable by uid 1000], GLMAV_IMAGE
+# [glmav-sitl:latest], GLMAV_BASE_IMAGE [python:3.12-slim] (for `build`).
+version: "3.8"
+
+x-glmav: &glmav
+  image: ${GLMAV_IMAGE:-glmav-sitl:latest}
+  network_mode: host
+  init: true
+  environment: &env
+    GLMAV_SCENARIO: ${GLMAV_SCENARIO:-ground}
+    GLMAV_PRESET: ${GLMAV_PRESET:-robust}
+    GLMAV_SPEED: ${GLMAV_SPEED:-1}
+    GLMAV_INSTANCE: ${GLMAV_INSTANCE:-0}
+    GLMAV_GCS_REMOTE: ${GLMAV_GCS_REMOTE:-127.0.0.1}
+  healthcheck: &health
+    test: ["CMD", "python3", "/opt/glmav/healthcheck.py"]
+    interval: 2s
+    timeout: 5s
+    retries: 3
+    start_period: 20s
+
+services:
+  sitl:
+    <<: *glmav
+    build:
+      context: .
+      args:
+        BASE_IMAGE: ${GLMAV_BASE_IMAGE:-python:3.12-slim}
+    command: ["sitl"]
+    restart: on-failure
+
+  autopilot:
+    <<: *glmav
+    command: ["autopilot"]
+    restart: on-failure
+    depends_on: [sitl]
+
+  logger:
+    <<: *glmav
+    command: ["logger"]
+    restart: on-failure
+    volumes:
+      - ${GLMAV_RUNS:-runs}:/runs
+
+  router:
+    <<: *glmav
+    command: ["router"]
+    restart: on-failure
+    profiles: ["zenoh"]
+
+volumes:
+  runs:

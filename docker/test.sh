@@ -1,0 +1,177 @@
+#!/usr/bin/env bash
+# `make docker-test`: the compose stack end to end, offline. Exit 0 only if every check held.
+#
+#  1. a Docker engine and a base image: the engine already there (and GLMAV_BASE_IMAGE, or
+#     python:3.12-slim if present), else ../shared/ci/docker-engine.sh (GLMAV_DOCKER_ENGINE);
+#  2. docker/build.sh: wheels on the host, offline image build;
+#  3. docker-compose up -d with scenario ground at speed 1, on a free vehicle index i in
+#     200..254 (ports 4560+i, 14540+i, 14550+i, 14580+i, 18570+i; never the default ports);
+#  4. waits until sitl, autopilot and logger are healthy;
+#  5. flies docker/mission.csv from the host (glmav-gcs fly, or docker/fly_mission.py while that
+#     subcommand is not installed) on udp 14540+i;
+#  6. checks the logger's .tlog in the volume (docker/check_tlog.py);
+#  7. kills the autopilot's process (a crash, not `docker stop`), sees compose restart it
+#     (RestartCount, healthy again, the simulator reports the link lost and back), arms and
+#     disarms the restarted autopilot, and checks the .tlog for the gap and new heartbeats;
+#  8. docker-compose down -v (also on any exit, by trap) and checks nothing is left.
+# Progress lines "docker-test: ..."; a PASS/FAIL summary at the end.
+set -uo pipefail
+here=$(cd "$(dirname "$0")" && pwd)
+root=$(cd "$here/.." && pwd)
+py=${PYTHON:-$root/.venv/bin/python}
+T0=$(date +%s.%N)
+say() { echo "docker-test: $*"; }
+secs() { awk -v a="$1" -v b="$(date +%s.%N)" 'BEGIN{printf "%.1f", b-a}'; }
+results=()
+check() {  # check NAME COMMAND...: run, record PASS/FAIL
+  local name=$1; shift
+  if "$@"; then results+=("PASS $name"); say "PASS $name"; return 0; fi
+  results+=("FAIL $name"); say "FAIL $name"; return 1
+}
+summary() {
+  echo "docker-test: ---- summary ($(secs "$T0") s wall) ----"
+  local bad=0 r
+  for r in "${results[@]}"; do echo "docker-test:   $r"; [[ $r == FAIL* ]] && bad=1; done
+  if ((bad)) || ((${#results[@]} == 0)); then echo "docker-test: FAIL"; return 1; fi
+  echo "docker-test: PASS"
+}
+die() { results+=("FAIL $1"); say "FAIL $1"; exit 1; }
+
+# --- 1. engine and base image ----------------------------------------------------------------
+if docker info >/dev/null 2>&1 && command -v docker-compose >/dev/null \
+   && docker image inspect "${GLMAV_BASE_IMAGE:-python:3.12-slim}" >/dev/null 2>&1; then
+  base=${GLMAV_BASE_IMAGE:-python:3.12-slim}
+else
+  engine=${GLMAV_DOCKER_ENGINE:-$root/../shared/ci/docker-engine.sh}
+  [ -f "$engine" ] || { say "no Docker engine and no $engine"; die "docker engine"; }
+  say "getting an engine and a base image with $engine ..."
+  base=$(bash "$engine" | tail -n 1) || die "docker engine ($engine failed)"
+fi
+command -v docker-compose >/dev/null || die "docker-compose not installed"
+say "engine $(docker version -f '{{.Server.Version}}'), $(docker-compose version --short)," \
+    "base image $base"
+compose() { docker-compose -p "$project" -f "$here/compose.yaml" "$@"; }
+
+# --- 2. build ---------------------------------------------------------------------------------
+t=$(date +%s.%N)
+export GLMAV_IMAGE=${GLMAV_IMAGE:-glmav-sitl:test}
+check "image built offline" bash "$here/build.sh" --base-image "$base" --image "$GLMAV_IMAGE" \
+  --python "$py" || { summary; exit 1; }
+build_s=$(secs "$t")
+
+# --- 3. up ------------------------------------------------------------------------------------
+k=$("$py" - <<'EOF'
+import socket
+def free(kind, port):
+    with socket.socket(socket.AF_INET, kind) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+for k in range(200, 255):
+    if free(socket.SOCK_STREAM, 4560 + k) and all(
+            free(socket.SOCK_DGRAM, p + k) for p in (14540, 14550, 14580, 18570)):
+        print(k)
+        break
+EOF
+)
+[ -n "$k" ] || die "no free vehicle index in 200..254"
+project=glmav-test-$k
+sysid=$((k + 1))
+tlog=flight-$k.tlog
+work=$(mktemp -d)
+teardown() {
+  local rc=$?
+  if [ -n "${project:-}" ]; then
+    if ((rc != 0)); then compose logs --no-color --tail 30 >"$work/compose.log" 2>&1 \
+      && say "last service logs: $work/compose.log"; fi
+    compose down -v --remove-orphans >/dev/null 2>&1
+    left=$(docker ps -aq --filter "label=com.docker.compose.project=$project" | wc -l)
+    vols=$(docker volume ls -q --filter "name=${project}_runs" | wc -l)
+    if ((left == 0 && vols == 0)); then results+=("PASS torn down (down -v)")
+    else results+=("FAIL torn down: $left containers, $vols volumes left"); rc=1; fi
+  fi
+  summary || rc=1
+  exit "$rc"
+}
+trap teardown EXIT
+trap 'exit 1' INT TERM
+export GLMAV_SCENARIO=ground GLMAV_SPEED=1 GLMAV_INSTANCE=$k GLMAV_PRESET=${GLMAV_PRESET:-robust}
+unset GLMAV_RUNS  # the named volume
+say "vehicle index $k (sysid $sysid): sim tcp $((4560 + k)), logger udp $((14550 + k)), " \
+    "scripts udp $((14540 + k)); compose project $project"
+check "compose up" compose up -d --no-build || exit 1
+
+# --- 4. healthy -------------------------------------------------------------------------------
+cid() { compose ps -q "$1"; }
+status() { docker inspect -f '{{.State.Status}}/{{.State.Health.Status}}' "$(cid "$1")"; }
+wait_healthy() {  # wait_healthy SECONDS SERVICE...
+  local end=$(($(date +%s) + $1)) s; shift
+  while (($(date +%s) < end)); do
+    local ok=1
+    for s in "$@"; do [ "$(status "$s")" = running/healthy ] || ok=0; done
+    ((ok)) && return 0
+    sleep 0.5
+  done
+  for s in "$@"; do say "  $s: $(status "$s")"; done
+  return 1
+}
+t=$(date +%s.%N)
+check "sitl, autopilot, logger healthy" wait_healthy 60 sitl autopilot logger || exit 1
+say "healthy $(secs "$t") s after up"
+
+# --- 5. fly -----------------------------------------------------------------------------------
+gcs=$(dirname "$py")/glmav-gcs
+link=udpin:127.0.0.1:$((14540 + k))
+if "$gcs" fly --help >/dev/null 2>&1; then
+  fly=("$gcs" fly "$here/mission.csv" --connect "$link")
+else
+  say "glmav-gcs fly not installed: flying with docker/fly_mission.py"
+  fly=("$py" "$here/fly_mission.py" "$here/mission.csv" --connect "$link" --max-time 150)
+fi
+t=$(date +%s.%N)
+check "mission flown from the host" timeout 200 "${fly[@]}" || exit 1
+say "mission flown in $(secs "$t") s"
+
+# --- 6. tlog ----------------------------------------------------------------------------------
+tlog_ok() {  # tlog_ok [--kill-us T]: copy the logger's file out of the volume and check it
+  docker cp "$(cid logger):/runs/$tlog" "$work/$tlog" \
+    && "$py" "$here/check_tlog.py" "$work/$tlog" --sysid "$sysid" --items 3 --min-alt 4 "$@"
+}
+check "tlog in the volume: heartbeats, positions, MISSION_ITEM_REACHED" tlog_ok || exit 1
+
+# --- 7. crash the autopilot -------------------------------------------------------------------
+ap=$(cid autopilot)
+init_pid=$(docker inspect -f '{{.State.Pid}}' "$ap")
+child=$(ps --ppid "$init_pid" -o pid= | tr -d ' ')  # under `init: true` PID 1 is docker-init
+[ -n "$child" ] || die "autopilot process not found"
+kill_us=$(date +%s%6N)
+kill -KILL "$child"
+say "killed glmav-autopilot (host pid $child) in $ap"
+restarted() {
+  local end=$(($(date +%s) + 60))
+  while (($(date +%s) < end)); do
+    [ "$(docker inspect -f '{{.RestartCount}}' "$ap")" -ge 1 ] && wait_healthy 50 autopilot \
+      && return 0
+    sleep 0.5
+  done
+  return 1
+}
+t=$(date +%s.%N)
+check "compose restarted the autopilot (on-failure)" restarted || exit 1
+say "restart count $(docker inspect -f '{{.RestartCount}}' "$ap"), healthy again after" \
+    "$(secs "$t") s"
+sim_reported() {
+  local log
+  log=$(docker logs "$(cid sitl)" 2>&1)
+  grep -q "autopilot link lost" <<<"$log" \
+    && [ "$(grep -c "autopilot connected" <<<"$log")" -ge 2 ]
+}
+check "simulator reported the link lost and the autopilot back" sim_reported
+check "restarted autopilot arms and disarms" \
+  timeout 60 "$py" "$here/fly_mission.py" --arm-check --connect "$link"
+sleep 1
+check "tlog: telemetry gap at the kill, heartbeats after the restart" tlog_ok --kill-us "$kill_us"
+say "build $build_s s; up to here $(secs "$T0") s"
+# --- 8. teardown: the EXIT trap (down -v, nothing left, summary) -----------------------------
