@@ -1,0 +1,276 @@
+"""gcs_tools.client without sockets: the pure pieces, and the protocols against the autopilot's
+real GcsSurface behind an in-memory link (a fake clock; messages can be dropped on the way)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from autopilot.gcs_commands import PX4_MODES
+from autopilot.modes_types import Mode
+from gcs_tools import client as gc
+from gcs_tools.mission_cli import plan_text
+from gcs_tools.plan import items_to_json, items_to_mavlink, load_plan
+from tests.procs import ROOT
+from tests.test_gcs_common import HOME, make
+
+M = mavlink
+GOLDEN = ROOT / "tests" / "golden"
+
+
+# --- pure pieces -------------------------------------------------------------------------------
+
+
+def test_mode_names_match_px4_custom_mode_layout():
+    # px4_custom_mode.h: main mode in bits 16-23, sub mode in bits 24-31
+    assert gc.mode_custom("offboard") == 6 << 16
+    assert gc.mode_custom("MISSION") == (4 << 16) | (4 << 24)
+    assert gc.mode_custom("hold") == (4 << 16) | (3 << 24)
+    for mode, (main, sub) in PX4_MODES.items():
+        assert gc.mode_name(gc.mode_custom(mode.value)) == mode.value
+        assert gc.set_mode_params(mode.value) == (1.0, float(main), float(sub))
+    assert gc.mode_name(7 << 16).startswith("UNKNOWN")
+    with pytest.raises(ValueError, match="unknown mode 'FOO'.*OFFBOARD"):
+        gc.mode_custom("FOO")
+
+
+def test_result_names_and_float32():
+    assert gc.result_name(M.MAV_RESULT_TEMPORARILY_REJECTED) == "TEMPORARILY_REJECTED"
+    assert gc.mission_result_name(M.MAV_MISSION_NO_SPACE) == "NO_SPACE"
+    assert gc.command_name(M.MAV_CMD_NAV_TAKEOFF) == "NAV_TAKEOFF"
+    assert gc.result_name(250) == "MAV_RESULT 250"
+    assert gc.float32(0.1) == pytest.approx(0.1, rel=1e-7) and gc.float32(0.1) != 0.1
+    assert gc.float32(1e39) == math.inf
+    assert gc.f32_text(gc.float32(0.1)) == "0.1" and gc.f32_text(4.0) == "4"
+    assert gc.f32_text(gc.float32(1.3962634)) == "1.3962634"
+    assert gc.param_id_bytes(" wp_speed_m_s ") == b"WP_SPEED_M_S"
+    with pytest.raises(ValueError):
+        gc.param_id_bytes("X" * 17)
+
+
+def _wire(msg):
+    """Pack as the client does, parse as a vehicle would."""
+    mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
+    return M.MAVLink(None).parse_buffer(msg.pack(mav))[0]
+
+
+def test_command_long_and_setpoint_messages_on_the_wire():
+    m = _wire(gc.command_long((7, 1), M.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, math.nan), 2))
+    assert (m.target_system, m.target_component, m.command, m.confirmation) == (7, 1, 22, 2)
+    assert math.isnan(m.param4) and m.param7 == 0.0 and m.get_srcSystem() == 255
+    sp = _wire(gc.setpoint_local_ned((7, 1), 1234, (1.5, -2.0, -5.0), math.radians(90)))
+    assert (sp.x, sp.y, sp.z) == (1.5, -2.0, -5.0) and sp.coordinate_frame == 1
+    assert sp.yaw == pytest.approx(math.pi / 2)
+    # position and yaw used; velocity, acceleration, yaw rate ignored (bits 3-8, 11)
+    assert sp.type_mask == 0b0000_1001_1111_1000
+    assert _wire(gc.setpoint_local_ned((7, 1), 0, (0, 0, -1))).type_mask & 1024
+
+
+def test_statustext_chunks_are_reassembled():
+    asm = gc.StatusTextAssembler()
+    text = "Param refused: WP_SPEED_M_S: must be <= 20 m/s, got 50.0 (a long one)"
+    chunks = [text[k:k + 50] for k in range(0, len(text), 50)]
+    msgs = [M.MAVLink_statustext_message(3, c.encode(), 9, k) for k, c in enumerate(chunks)]
+    assert asm.add(_wire(msgs[0])) is None
+    assert asm.add(_wire(msgs[1])) == text
+    assert asm.add(_wire(M.MAVLink_statustext_message(6, b"short"))) == "short"
+
+
+# --- the protocols against the real GcsSurface -------------------------------------------------
+
+
+class FakeClock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+class SurfaceLink:
+    """The client's link to an in-process GcsSurface. Time advances only in wait(); the
+    surface ticks (heartbeats, mission retries) on that clock. ``drop(pred)`` loses matching
+    messages in either direction, once each."""
+
+    def __init__(self, surface, clock: FakeClock, *, heartbeat=True):
+        self.s, self.clock = surface, clock
+        self.queue: list[bytes] = []
+        self.sent: list = []
+        self.drops: list = []
+        self.heartbeat = heartbeat
+        self._next_hb = 0.0
+        self._parser = M.MAVLink(None)
+        self._out_parser = M.MAVLink(None)
+
+    def drop(self, pred):
+        self.drops.append(pred)
+
+    def _dropped(self, msg) -> bool:
+        for k, pred in enumerate(self.drops):
+            if pred(msg):
+                del self.drops[k]
+                return True
+        return False
+
+    def send(self, data: bytes) -> None:
+        for msg in self._parser.parse_buffer(data) or []:
+            self.sent.append(msg)
+            if self._dropped(msg):
+                continue
+            self._deliver(self.s.handle(msg, self.clock.t, "gcs"))
+
+    def _deliver(self, frames):
+        for f in frames:
+            msgs = self._out_parser.parse_buffer(f) or []
+            if not any(self._dropped(m) for m in msgs):
+                self.queue.append(f)
+
+    def recv(self) -> bytes:
+        out, self.queue = b"".join(self.queue), []
+        return out
+
+    def wait(self, timeout: float) -> bool:
+        if not self.queue:
+            self.clock.t += max(timeout, 1e-3)
+            if self.heartbeat and self.clock.t >= self._next_hb:
+                self._next_hb = self.clock.t + 1.0
+                self._deliver([self.s.pack(self.s.heartbeat())])
+            self._deliver(self.s.mission.tick(self.clock.t))
+        return bool(self.queue)
+
+    def close(self) -> None:
+        pass
+
+
+def _client(heartbeat=True):
+    surface, fm = make()
+    clock = FakeClock()
+    link = SurfaceLink(surface, clock, heartbeat=heartbeat)
+    c = gc.VehicleClient(link, "fake:", clock=clock)
+    return c, link, surface, fm
+
+
+def test_connect_learns_the_target_and_times_out_clearly():
+    c, link, surface, _ = _client()
+    hb = c.wait_heartbeat(3.0)
+    assert c.target == (1, 1) and hb.type == M.MAV_TYPE_COAXIAL and c.mode == "HOLD"
+    assert not c.armed
+    silent, *_ = _client(heartbeat=False)
+    with pytest.raises(gc.NoVehicle, match=r"^no heartbeat on fake: within 1.5 s$"):
+        silent.wait_heartbeat(1.5)
+    assert silent.clock() >= 1.5
+
+
+def test_command_is_retried_with_incremented_confirmation():
+    c, link, surface, fm = _client()
+    c.wait_heartbeat(3.0)
+    link.drop(lambda m: m.get_type() == "COMMAND_LONG")  # the first try is lost
+    assert c.command(M.MAV_CMD_DO_SET_MODE, gc.set_mode_params("HOLD")) == M.MAV_RESULT_ACCEPTED
+    tries = [m for m in link.sent if m.get_type() == "COMMAND_LONG"]
+    assert [m.confirmation for m in tries] == [0, 1]
+    link.drop(lambda m: m.get_type() == "COMMAND_ACK")  # the answer is lost: asked again
+    c.set_mode("HOLD")
+    assert len([m for m in link.sent if m.get_type() == "COMMAND_LONG"]) == 4
+    for _ in range(2):
+        link.drop(lambda m: m.get_type() == "COMMAND_LONG")
+    with pytest.raises(gc.ClientError, match="no COMMAND_ACK for DO_SET_MODE after 2 tries"):
+        c.command(M.MAV_CMD_DO_SET_MODE, gc.set_mode_params("HOLD"), retries=1)
+
+
+def test_refused_command_carries_the_vehicles_reason():
+    c, *_ = _client()
+    c.wait_heartbeat(3.0)
+    with pytest.raises(gc.CommandRefused, match=r"mode OFFBOARD refused: TEMPORARILY_REJECTED "
+                                                r"\(OFFBOARD rejected: no setpoint\)"):
+        c.set_mode("offboard")
+    with pytest.raises(gc.CommandRefused, match="takeoff refused.*disarmed"):
+        c.takeoff(3.0)
+    assert c.home() == pytest.approx(HOME, abs=1e-9)
+
+
+def test_mission_upload_download_round_trip_with_losses():
+    c, link, surface, fm = _client()
+    c.wait_heartbeat(3.0)
+    items = load_plan(GOLDEN / "mission_local.csv")
+    # lose the first item once and the first request once: both sides retry
+    link.drop(lambda m: m.get_type() == "MISSION_ITEM_INT" and m.seq == 0)
+    link.drop(lambda m: m.get_type() == "MISSION_REQUEST_INT" and m.seq == 3)
+    c.mission_upload(items_to_mavlink(items, 1, 1))
+    assert len(fm.mission) == len(items) == 6
+    seqs = [m.seq for m in link.sent if m.get_type() == "MISSION_ITEM_INT"]
+    assert seqs == [0, 0, 1, 2, 3, 4, 5]  # 0 again on the vehicle's retry; 3 once
+    link.drop(lambda m: m.get_type() == "MISSION_COUNT")
+    got = c.mission_download()
+    assert [m.seq for m in got] == list(range(6))
+    sent = items_to_mavlink(items, 1, 1)
+    for a, b in zip(got, sent, strict=True):
+        assert (a.frame, a.command, a.x, a.y, a.z) == (b.frame, b.command, b.x, b.y, b.z)
+    c.mission_clear()
+    assert fm.mission == [] and c.mission_download() == []
+
+
+def test_downloaded_plan_reads_back_as_the_same_items(tmp_path):
+    """plan_text of what a vehicle stores -> load_plan gives the uploaded items back."""
+    for name in ("mission_local.csv", "mission_global.plan"):
+        items = load_plan(GOLDEN / name)
+        c, link, surface, fm = _client()
+        c.wait_heartbeat(3.0)
+        c.mission_upload(items_to_mavlink(items, 1, 1))
+        out = tmp_path / (name + ".plan")
+        out.write_text(plan_text(c.mission_download(), c.home()))
+        back = load_plan(out)
+        strip = [{k: v for k, v in d.items() if k != "line"} for d in items_to_json(back)]
+        want = [{k: v for k, v in d.items() if k != "line"} for d in items_to_json(items)]
+        for b, w in zip(strip, want, strict=True):
+            assert b.keys() == w.keys()
+            for k in b:
+                if isinstance(w[k], float):
+                    assert b[k] == pytest.approx(w[k], rel=1e-6, abs=1e-9), k
+                else:
+                    assert b[k] == w[k], k
+        doc = json.loads(out.read_text())
+        assert doc["mission"]["plannedHomePosition"] == [47.397742, 8.545594, 488]
+
+
+def test_mission_refusal_is_reported():
+    c, *_ = _client()
+    c.wait_heartbeat(3.0)
+    far = items_to_mavlink(load_plan(GOLDEN / "mission_local.csv"), 1, 1)
+    far[2].x = int(5000 * 1e4)  # 5 km away: outside the 200 m geofence
+    with pytest.raises(gc.MissionError, match="vehicle refused the mission: DENIED"):
+        c.mission_upload(far)
+
+
+def test_params_collects_everything_despite_losses():
+    c, link, surface, _ = _client()
+    c.wait_heartbeat(3.0)
+    for idx in (3, 7, len(surface.params) - 1):
+        link.drop(lambda m, i=idx: m.get_type() == "PARAM_VALUE" and m.param_index == i)
+    got = c.params()
+    names = surface.params.names
+    assert list(got) == names
+    for n in names:
+        assert got[n] == gc.float32(surface.params.value(n))
+    reads = [m.param_index for m in link.sent if m.get_type() == "PARAM_REQUEST_READ"]
+    assert sorted(reads) == [3, 7, len(names) - 1]
+
+
+def test_param_set_accepted_and_refused():
+    c, link, surface, fm = _client()
+    c.wait_heartbeat(3.0)
+    assert c.param_set("wp_speed_m_s", 1.5) == 1.5
+    assert fm.config.wp_speed_m_s == 1.5
+    with pytest.raises(gc.ParamError, match=r"WP_SPEED_M_S = 50 refused, vehicle kept 1.5 "
+                                            r"\(Param refused: .*<= 20 m/s"):
+        c.param_set("WP_SPEED_M_S", 50)
+    assert fm.config.wp_speed_m_s == 1.5
+    assert c.param_get("WP_SPEED_M_S") == 1.5
+    with pytest.raises(gc.ParamError, match="no PARAM_VALUE for NOPE.*unknown"):
+        c.param_set("NOPE", 1, retries=0)
+
+
+def test_mode_enum_covers_the_cli_names():
+    assert set(gc.MODE_NAMES) == {m.value for m in Mode}
