@@ -1,0 +1,189 @@
+"""A real vehicle on loopback (glmav-sitl + glmav-autopilot) driven by plain pymavlink.
+
+``Vehicle`` starts both processes, listens where the autopilot sends script telemetry
+(udpin:127.0.0.1:14540 + K) with ``source_system=255`` as a user's script would, and offers the
+few waits the end-to-end tests need. Instances K are taken from 100..140 (ports 14540 + K,
+14580 + K, 18570 + K free) so parallel runs of other tests do not collide.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import threading
+import time
+
+from pymavlink import mavutil
+
+from tests.procs import Proc, free_port
+
+M = mavutil.mavlink
+HOME_ALT_M = 488.0  # scenarios/ground.toml
+PX4_OFFBOARD = 6 << 16
+_used: set[int] = set()
+_lock = threading.Lock()
+
+
+def _udp_free(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def pick_instance() -> int:
+    with _lock:
+        for k in range(100, 141):
+            if k not in _used and all(_udp_free(p + k) for p in (14540, 14580, 18570, 14550)):
+                _used.add(k)
+                return k
+    raise RuntimeError("no free instance in 100..140")
+
+
+class Vehicle:
+    """sitl + autopilot processes and a pymavlink connection (see module doc)."""
+
+    def __init__(self, *, speed: float = 1.0, ap_args: tuple[str, ...] = (),
+                 signing_key: bytes | None = None) -> None:
+        self.k = pick_instance()
+        self.sysid = 1 + self.k
+        self.speed = speed
+        self.sim_port = free_port()
+        self.ap_args = ap_args
+        self.texts: list[tuple[float, str]] = []
+        self.last: dict[str, object] = {}
+        self.stream: tuple[float, float, float] | None = None  # setpoint streamed while waiting
+        self.stream_hz = 20.0
+        self.last_sp_t = 0.0  # wall time of the last setpoint sent
+        self.on_message = None  # callback(msg) for every message from the vehicle
+        self.sim = self._start_sim()
+        self.ap = Proc("autopilot.server", "--scenario", "ground", "--preset", "robust",
+                       "--sim-port", str(self.sim_port), "--instance", str(self.k), *ap_args)
+        self.mav = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14540 + self.k}",
+                                              source_system=255, source_component=190)
+        if signing_key is not None:
+            self.mav.setup_signing(signing_key, sign_outgoing=True)
+
+    def _start_sim(self) -> Proc:
+        return Proc("sitl.server", "--scenario", "ground", "--speed", str(self.speed),
+                    "--port", str(self.sim_port))
+
+    def restart_sim(self) -> None:
+        self.sim = self._start_sim()
+
+    def close(self) -> None:
+        for p in (self.ap, self.sim):
+            p.terminate()
+        self.mav.close()
+        with _lock:
+            _used.discard(self.k)
+
+    # --- receiving ---------------------------------------------------------------------------
+    def _note(self, msg) -> None:
+        kind = msg.get_type()
+        if msg.get_srcSystem() != self.sysid:
+            return
+        self.last[kind] = msg
+        if kind == "STATUSTEXT":
+            self.texts.append((time.monotonic(), msg.text))
+        if self.on_message is not None:
+            self.on_message(msg)
+
+    def _pump(self) -> float:
+        """Send the streamed setpoint when due; the time until the next one (or inf)."""
+        if self.stream is None:
+            return math.inf
+        now = time.monotonic()
+        period = 1.0 / self.stream_hz
+        if now - self.last_sp_t >= period:
+            self.setpoint(*self.stream)
+            self.last_sp_t = now
+        return self.last_sp_t + period - now
+
+    def recv(self, timeout: float = 0.05):
+        """One message (or None after ``timeout``), streaming the setpoint meanwhile."""
+        end = time.monotonic() + timeout
+        while True:
+            wait = min(self._pump(), end - time.monotonic())
+            msg = self.mav.recv_match(blocking=wait > 0, timeout=max(wait, 0.0))
+            if msg is not None:
+                self._note(msg)
+                return msg
+            if time.monotonic() >= end:
+                return None
+
+    def logs(self) -> str:
+        return "\n--- autopilot:\n" + self.ap.text() + "\n--- sitl:\n" + self.sim.text()
+
+    def wait(self, kind: str | tuple[str, ...], pred=None, timeout: float = 5.0):
+        """The first message of ``kind`` from the vehicle satisfying ``pred``, or None."""
+        kinds = (kind,) if isinstance(kind, str) else kind
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            msg = self.recv(min(0.05, max(end - time.monotonic(), 0.001)))
+            if msg is not None and msg.get_srcSystem() == self.sysid \
+                    and msg.get_type() in kinds and (pred is None or pred(msg)):
+                return msg
+        return None
+
+    def wait_text(self, fragment: str, timeout: float = 5.0, since: float = 0.0):
+        """Arrival time of a STATUSTEXT containing ``fragment`` (received after ``since``)."""
+        end = time.monotonic() + timeout
+        while True:
+            for t, text in self.texts:
+                if t >= since and fragment in text:
+                    return t
+            if time.monotonic() > end:
+                return None
+            self.recv(0.05)
+
+    def drain(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.recv(0.02)
+
+    # --- sending -----------------------------------------------------------------------------
+    def command(self, cmd: int, *params: float, timeout: float = 3.0):
+        """COMMAND_LONG; the matching COMMAND_ACK (or None)."""
+        p = list(params) + [0.0] * (7 - len(params))
+        self.mav.mav.command_long_send(self.sysid, 1, cmd, 0, *p)
+        return self.wait("COMMAND_ACK", lambda m: m.command == cmd, timeout)
+
+    def heartbeat(self, timeout: float = 5.0):
+        return self.wait("HEARTBEAT", timeout=timeout)
+
+    def armed(self, timeout: float = 2.0) -> bool:
+        hb = self.heartbeat(timeout)
+        return bool(hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def position(self, timeout: float = 2.0) -> tuple[float, float, float]:
+        m = self.wait("LOCAL_POSITION_NED", timeout=timeout)
+        return (m.x, m.y, m.z)
+
+    def setpoint(self, x: float, y: float, z: float, yaw: float = 0.0) -> None:
+        mask = (M.POSITION_TARGET_TYPEMASK_VX_IGNORE | M.POSITION_TARGET_TYPEMASK_VY_IGNORE
+                | M.POSITION_TARGET_TYPEMASK_VZ_IGNORE | M.POSITION_TARGET_TYPEMASK_AX_IGNORE
+                | M.POSITION_TARGET_TYPEMASK_AY_IGNORE | M.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+                | M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
+        self.mav.mav.set_position_target_local_ned_send(
+            0, self.sysid, 1, M.MAV_FRAME_LOCAL_NED, mask, x, y, z, 0, 0, 0, 0, 0, 0, yaw, 0)
+
+    def set_param(self, name: str, value: float, timeout: float = 3.0):
+        self.mav.mav.param_set_send(self.sysid, 1, name.encode(), value,
+                                    M.MAV_PARAM_TYPE_REAL32)
+        return self.wait("PARAM_VALUE", lambda m: m.param_id == name, timeout)
+
+    def takeoff(self, alt_m: float):
+        return self.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan,
+                            HOME_ALT_M + alt_m)
+
+    def climb_to(self, alt_m: float, timeout: float) -> bool:
+        """Arm, take off to ``alt_m`` and wait until z is within 10 cm of -alt_m."""
+        ack = self.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED, ack
+        ack = self.takeoff(alt_m)
+        assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED, ack
+        m = self.wait("LOCAL_POSITION_NED", lambda m: abs(m.z + alt_m) < 0.1, timeout)
+        return m is not None
