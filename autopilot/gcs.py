@@ -16,10 +16,11 @@ component are ignored.
 
 Signing (``signing=SigningConfig(...)``, key from a 32-byte file via :func:`load_signing_key`):
 every outgoing message is signed (timestamp = ``timestamp0`` + t_s in 10 us units, never going
-backwards), and an incoming message is processed only if signed with the key (pymavlink's
-check: SHA-256 signature, per-stream increasing timestamps); unsigned or wrongly signed ones are
-ignored and counted, except message ids in ``allow_unsigned``. Signatures are checked from the
-message's bytes (``msg.get_msgbuf()``), so the server's parser must not itself be keyed.
+backwards), and an incoming message is processed only if signed with the key (SHA-256
+signature, then pymavlink's per-stream increasing timestamps - only a correctly signed frame
+advances its stream's timestamp); unsigned or wrongly signed ones are ignored and counted,
+except message ids in ``allow_unsigned``. Signatures are checked from the message's bytes
+(``msg.get_msgbuf()``), so the server's parser must not itself be keyed.
 
 SET_POSITION_TARGET_LOCAL_NED (frame LOCAL_NED only; type_mask bits honoured per axis; the
 FORCE bit is not supported): NaN / inf in a used field or a position outside the geofence ->
@@ -28,6 +29,7 @@ dropped, counted, one STATUSTEXT until a good setpoint arrives.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -176,6 +178,11 @@ class GcsSurface:
         header = getattr(msg, "_header", None)
         signed = bool(buf) and header is not None and header.incompat_flags & 1
         if not signed or len(buf) < 13:
+            return False
+        # the signature first, then the timestamp: pymavlink's check_signature records a
+        # stream's timestamp before comparing signatures, so one forged frame with a far-future
+        # timestamp would lock the real sender out
+        if hashlib.sha256(self.signing.key + bytes(buf[:-6])).digest()[:6] != bytes(buf[-6:]):
             return False
         v = self._verifier
         v.signing.timestamp = max(v.signing.timestamp,

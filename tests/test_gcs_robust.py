@@ -141,3 +141,19 @@ def test_signing_key_file(tmp_path):
     bad.write_bytes(b"123")
     with pytest.raises(ValueError, match="32 bytes"):
         load_signing_key(bad)
+
+
+def test_forged_future_timestamp_does_not_lock_out_the_signer():
+    """A wrongly signed frame claiming the signer's stream (link id, sysid, compid) with a far
+    future timestamp is rejected without moving that stream's timestamp: the real signer's
+    next command is still accepted."""
+    s, fm = signed_surface()
+    forger = Link(key=bytes(32))
+    forger.mav.signing.timestamp = 2**47
+    assert forger.send(s, M.MAVLink_command_long_message(1, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0),
+                       0.0) == []
+    link = Link(key=KEY)
+    link.mav.signing.timestamp = T0 + 5
+    acks = of_type(link.send(s, arm_msg(), 0.01), "COMMAND_ACK")
+    assert [a.result for a in acks] == [M.MAV_RESULT_ACCEPTED] and fm.armed()
+    assert s.counters["signature_rejects"] == 1
