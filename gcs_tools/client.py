@@ -221,6 +221,7 @@ class VehicleClient:
         self.reached: list[int] = []
         self.on_statustext: Callable[[int, str], None] | None = None
         self._kept: dict[str, deque] = {}
+        self.bad_data = 0
         self._n = 0
         self._periodic: dict[int, list] = {}
         self._next_id = 0
@@ -263,6 +264,7 @@ class VehicleClient:
     def _take(self, msg) -> None:
         kind = msg.get_type()
         if kind in ("BAD_DATA", "UNKNOWN"):
+            self.bad_data += 1
             return
         if self.target_system is not None and msg.get_srcSystem() != self.target_system:
             return
@@ -295,7 +297,12 @@ class VehicleClient:
             if self.link.wait(wait):
                 data = self.link.recv()
                 if data:
-                    for msg in self.parser.parse_buffer(data) or []:
+                    try:
+                        msgs = self.parser.parse_buffer(data) or []
+                    except M.MAVError:  # garbage on the link: drop it, keep listening
+                        self.bad_data += 1
+                        msgs = []
+                    for msg in msgs:
                         self._take(msg)
                     return
             if self.clock() >= end:

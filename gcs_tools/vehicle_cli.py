@@ -104,6 +104,8 @@ def run(parser: Parser, argv, act: Callable, prepare: Callable | None = None) ->
         return int(act(client, args, prepared) or 0)
     except ClientError as exc:
         return fail(str(exc), 1)
+    except OSError as exc:  # the link failed (e.g. a TCP peer went away)
+        return fail(f"link {args.connect} failed: {exc}", 1)
     except KeyboardInterrupt:
         return fail("interrupted", 130)
     finally:

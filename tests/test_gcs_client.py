@@ -274,3 +274,14 @@ def test_param_set_accepted_and_refused():
 
 def test_mode_enum_covers_the_cli_names():
     assert set(gc.MODE_NAMES) == {m.value for m in Mode}
+
+
+def test_garbage_on_the_link_is_skipped():
+    c, link, surface, _ = _client(heartbeat=False)  # only the heartbeat queued below
+    hb = surface.pack(surface.heartbeat())
+    bad_crc = hb[:-1] + bytes([hb[-1] ^ 0xFF])
+    link.queue.append(b"\x00junk" + bytes(range(40)))
+    link.queue.append(bad_crc)
+    link.queue.append(hb)
+    assert c.wait_heartbeat(0.5).type == M.MAV_TYPE_COAXIAL
+    assert c.bad_data > 0 and c.target == (1, 1)
