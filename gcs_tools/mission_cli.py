@@ -18,7 +18,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs_tools.client import f32_text, mission_result_name
+from gcs_tools.mav_messages import f32_text, mission_result_name
 from gcs_tools.plan import GLOBAL_SCALE, LOCAL_SCALE, PlanError, items_to_mavlink, load_plan
 from gcs_tools.vehicle_cli import UsageError, link_parser, run, say
 

@@ -11,7 +11,7 @@ import math
 import sys
 from argparse import ArgumentTypeError
 
-from gcs_tools.client import f32_text, float32, param_id_bytes
+from gcs_tools.mav_messages import f32_text, float32, param_id_bytes
 from gcs_tools.vehicle_cli import UsageError, finite, link_parser, run, say
 
 

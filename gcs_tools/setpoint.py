@@ -23,7 +23,8 @@ import sys
 from pathlib import Path
 from typing import NamedTuple
 
-from gcs_tools.client import ClientError, VehicleClient, setpoint_local_ned
+from gcs_tools.client import ClientError, VehicleClient
+from gcs_tools.mav_messages import setpoint_local_ned
 from gcs_tools.plan import ALT_MAX_M, ALT_MIN_M, PlanError
 from gcs_tools.vehicle_cli import UsageError, finite, link_parser, positive, run, say
 

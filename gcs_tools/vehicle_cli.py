@@ -18,15 +18,8 @@ import math
 import sys
 from collections.abc import Callable
 
-from gcs_tools.client import (
-    DEFAULT_CONNECT,
-    MODE_NAMES,
-    ClientError,
-    NoVehicle,
-    VehicleClient,
-    connect,
-    mode_custom,
-)
+from gcs_tools.client import DEFAULT_CONNECT, ClientError, NoVehicle, VehicleClient, connect
+from gcs_tools.mav_messages import MODE_NAMES, mode_custom
 from glmav.mav.connection import parse_connection
 
 PREFIX = "glmav-gcs"

@@ -1,5 +1,6 @@
-"""gcs_tools.client without sockets: the pure pieces, and the protocols against the autopilot's
-real GcsSurface behind an in-memory link (a fake clock; messages can be dropped on the way)."""
+"""gcs_tools.client without sockets: the pure pieces (gcs_tools.mav_messages), and the protocols
+against the autopilot's real GcsSurface behind an in-memory link (a fake clock; messages can be
+dropped on the way)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.gcs_commands import PX4_MODES
 from autopilot.modes_types import Mode
 from gcs_tools import client as gc
+from gcs_tools import mav_messages as mm
 from gcs_tools.mission_cli import plan_text
 from gcs_tools.plan import items_to_json, items_to_mavlink, load_plan
 from tests.procs import ROOT
@@ -26,29 +28,29 @@ GOLDEN = ROOT / "tests" / "golden"
 
 def test_mode_names_match_px4_custom_mode_layout():
     # px4_custom_mode.h: main mode in bits 16-23, sub mode in bits 24-31
-    assert gc.mode_custom("offboard") == 6 << 16
-    assert gc.mode_custom("MISSION") == (4 << 16) | (4 << 24)
-    assert gc.mode_custom("hold") == (4 << 16) | (3 << 24)
+    assert mm.mode_custom("offboard") == 6 << 16
+    assert mm.mode_custom("MISSION") == (4 << 16) | (4 << 24)
+    assert mm.mode_custom("hold") == (4 << 16) | (3 << 24)
     for mode, (main, sub) in PX4_MODES.items():
-        assert gc.mode_name(gc.mode_custom(mode.value)) == mode.value
-        assert gc.set_mode_params(mode.value) == (1.0, float(main), float(sub))
-    assert gc.mode_name(7 << 16).startswith("UNKNOWN")
+        assert mm.mode_name(mm.mode_custom(mode.value)) == mode.value
+        assert mm.set_mode_params(mode.value) == (1.0, float(main), float(sub))
+    assert mm.mode_name(7 << 16).startswith("UNKNOWN")
     with pytest.raises(ValueError, match="unknown mode 'FOO'.*OFFBOARD"):
-        gc.mode_custom("FOO")
+        mm.mode_custom("FOO")
 
 
 def test_result_names_and_float32():
-    assert gc.result_name(M.MAV_RESULT_TEMPORARILY_REJECTED) == "TEMPORARILY_REJECTED"
-    assert gc.mission_result_name(M.MAV_MISSION_NO_SPACE) == "NO_SPACE"
-    assert gc.command_name(M.MAV_CMD_NAV_TAKEOFF) == "NAV_TAKEOFF"
-    assert gc.result_name(250) == "MAV_RESULT 250"
-    assert gc.float32(0.1) == pytest.approx(0.1, rel=1e-7) and gc.float32(0.1) != 0.1
-    assert gc.float32(1e39) == math.inf
-    assert gc.f32_text(gc.float32(0.1)) == "0.1" and gc.f32_text(4.0) == "4"
-    assert gc.f32_text(gc.float32(1.3962634)) == "1.3962634"
-    assert gc.param_id_bytes(" wp_speed_m_s ") == b"WP_SPEED_M_S"
+    assert mm.result_name(M.MAV_RESULT_TEMPORARILY_REJECTED) == "TEMPORARILY_REJECTED"
+    assert mm.mission_result_name(M.MAV_MISSION_NO_SPACE) == "NO_SPACE"
+    assert mm.command_name(M.MAV_CMD_NAV_TAKEOFF) == "NAV_TAKEOFF"
+    assert mm.result_name(250) == "MAV_RESULT 250"
+    assert mm.float32(0.1) == pytest.approx(0.1, rel=1e-7) and mm.float32(0.1) != 0.1
+    assert mm.float32(1e39) == math.inf
+    assert mm.f32_text(mm.float32(0.1)) == "0.1" and mm.f32_text(4.0) == "4"
+    assert mm.f32_text(mm.float32(1.3962634)) == "1.3962634"
+    assert mm.param_id_bytes(" wp_speed_m_s ") == b"WP_SPEED_M_S"
     with pytest.raises(ValueError):
-        gc.param_id_bytes("X" * 17)
+        mm.param_id_bytes("X" * 17)
 
 
 def _wire(msg):
@@ -58,19 +60,19 @@ def _wire(msg):
 
 
 def test_command_long_and_setpoint_messages_on_the_wire():
-    m = _wire(gc.command_long((7, 1), M.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, math.nan), 2))
+    m = _wire(mm.command_long((7, 1), M.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, math.nan), 2))
     assert (m.target_system, m.target_component, m.command, m.confirmation) == (7, 1, 22, 2)
     assert math.isnan(m.param4) and m.param7 == 0.0 and m.get_srcSystem() == 255
-    sp = _wire(gc.setpoint_local_ned((7, 1), 1234, (1.5, -2.0, -5.0), math.radians(90)))
+    sp = _wire(mm.setpoint_local_ned((7, 1), 1234, (1.5, -2.0, -5.0), math.radians(90)))
     assert (sp.x, sp.y, sp.z) == (1.5, -2.0, -5.0) and sp.coordinate_frame == 1
     assert sp.yaw == pytest.approx(math.pi / 2)
     # position and yaw used; velocity, acceleration, yaw rate ignored (bits 3-8, 11)
     assert sp.type_mask == 0b0000_1001_1111_1000
-    assert _wire(gc.setpoint_local_ned((7, 1), 0, (0, 0, -1))).type_mask & 1024
+    assert _wire(mm.setpoint_local_ned((7, 1), 0, (0, 0, -1))).type_mask & 1024
 
 
 def test_statustext_chunks_are_reassembled():
-    asm = gc.StatusTextAssembler()
+    asm = mm.StatusTextAssembler()
     text = "Param refused: WP_SPEED_M_S: must be <= 20 m/s, got 50.0 (a long one)"
     chunks = [text[k:k + 50] for k in range(0, len(text), 50)]
     msgs = [M.MAVLink_statustext_message(3, c.encode(), 9, k) for k, c in enumerate(chunks)]
@@ -168,7 +170,7 @@ def test_command_is_retried_with_incremented_confirmation():
     c, link, surface, fm = _client()
     c.wait_heartbeat(3.0)
     link.drop(lambda m: m.get_type() == "COMMAND_LONG")  # the first try is lost
-    assert c.command(M.MAV_CMD_DO_SET_MODE, gc.set_mode_params("HOLD")) == M.MAV_RESULT_ACCEPTED
+    assert c.command(M.MAV_CMD_DO_SET_MODE, mm.set_mode_params("HOLD")) == M.MAV_RESULT_ACCEPTED
     tries = [m for m in link.sent if m.get_type() == "COMMAND_LONG"]
     assert [m.confirmation for m in tries] == [0, 1]
     link.drop(lambda m: m.get_type() == "COMMAND_ACK")  # the answer is lost: asked again
@@ -177,7 +179,7 @@ def test_command_is_retried_with_incremented_confirmation():
     for _ in range(2):
         link.drop(lambda m: m.get_type() == "COMMAND_LONG")
     with pytest.raises(gc.ClientError, match="no COMMAND_ACK for DO_SET_MODE after 2 tries"):
-        c.command(M.MAV_CMD_DO_SET_MODE, gc.set_mode_params("HOLD"), retries=1)
+        c.command(M.MAV_CMD_DO_SET_MODE, mm.set_mode_params("HOLD"), retries=1)
 
 
 def test_refused_command_carries_the_vehicles_reason():
@@ -253,7 +255,7 @@ def test_params_collects_everything_despite_losses():
     names = surface.params.names
     assert list(got) == names
     for n in names:
-        assert got[n] == gc.float32(surface.params.value(n))
+        assert got[n] == mm.float32(surface.params.value(n))
     reads = [m.param_index for m in link.sent if m.get_type() == "PARAM_REQUEST_READ"]
     assert sorted(reads) == [3, 7, len(names) - 1]
 
@@ -273,7 +275,7 @@ def test_param_set_accepted_and_refused():
 
 
 def test_mode_enum_covers_the_cli_names():
-    assert set(gc.MODE_NAMES) == {m.value for m in Mode}
+    assert set(mm.MODE_NAMES) == {m.value for m in Mode}
 
 
 def test_garbage_on_the_link_is_skipped():
