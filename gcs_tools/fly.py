@@ -17,6 +17,7 @@ import sys
 from pymavlink.dialects.v20 import common as mavlink
 
 from gcs_tools.client import ClientError, VehicleClient
+from gcs_tools.mission_cli import load_mission_file
 from gcs_tools.plan import MissionItem, items_to_mavlink
 from gcs_tools.vehicle_cli import (
     link_parser,
@@ -98,9 +99,7 @@ def main(argv=None) -> int:
     def act(c, a, items):
         fly(c, items, timeout=a.timeout, max_time_s=a.max_time)
         return 0
-
-    from gcs_tools.mission_cli import _load
-    return run(p, argv, act, lambda a: _load(a.file))
+    return run(p, argv, act, lambda a: load_mission_file(a.file))
 
 
 if __name__ == "__main__":

@@ -85,7 +85,8 @@ def plan_text(items: list, home) -> str:
                       allow_nan=False) + "\n"
 
 
-def _load(path: str):
+def load_mission_file(path: str):
+    """load_plan, with a bad or unreadable file as UsageError (exit 2)."""
     try:
         return load_plan(path)
     except PlanError as exc:
@@ -103,7 +104,7 @@ def upload_main(argv=None) -> int:
         c.mission_upload(msgs, timeout=max(a.timeout, 0.2 * len(msgs)))
         say(f"system {c.target[0]}: uploaded {len(msgs)} items from {a.file}: MISSION_ACK "
             f"{mission_result_name(M.MAV_MISSION_ACCEPTED)}")
-    return run(p, argv, act, lambda a: _load(a.file))
+    return run(p, argv, act, lambda a: load_mission_file(a.file))
 
 
 def download_main(argv=None) -> int:
