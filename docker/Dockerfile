@@ -29,8 +29,9 @@ RUN chmod 0755 /opt/glmav/entrypoint.sh && chmod 0644 /opt/glmav/healthcheck.py 
  && useradd --uid 1000 --user-group --create-home --shell /usr/sbin/nologin glmav \
  && mkdir -p /runs && chown glmav:glmav /runs
 USER glmav
+# /runs: where the logger writes (compose mounts a volume there; no VOLUME here, so the other
+# services get no anonymous volumes)
 WORKDIR /runs
-VOLUME ["/runs"]
 
 # Passive: finds the service among the container's processes and checks its sockets.
 HEALTHCHECK --interval=5s --timeout=5s --start-period=20s --retries=3 \

@@ -60,8 +60,13 @@ class Link:
         return None
 
     def heartbeat(self) -> None:
-        hb = self.recv(("HEARTBEAT",), lambda m: m.get_srcComponent() == 1
-                       and m.type != M.MAV_TYPE_GCS)
+        """Wait for the vehicle, announcing ourselves as a GCS meanwhile (so udpout: works)."""
+        end = time.monotonic() + self.timeout
+        hb = None
+        while hb is None and time.monotonic() < end:
+            self.mav.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            hb = self.recv(("HEARTBEAT",), lambda m: m.get_srcComponent() == 1
+                           and m.type != M.MAV_TYPE_GCS, timeout=0.5)
         if hb is None:
             raise Failure(f"no vehicle heartbeat within {self.timeout:g} s")
         self.sysid = hb.get_srcSystem()

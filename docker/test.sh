@@ -13,7 +13,9 @@
 #  7. kills the autopilot's process (a crash, not `docker stop`), sees compose restart it
 #     (RestartCount, healthy again, the simulator reports the link lost and back), arms and
 #     disarms the restarted autopilot, and checks the .tlog for the gap and new heartbeats;
-#  8. docker-compose down -v (also on any exit, by trap) and checks nothing is left.
+#  8. docker-compose down -v (also on any exit, by trap) and checks nothing is left;
+#  9. the bridge-network variant (compose.bridge.yaml): healthy, telemetry reaches the host via
+#     host.docker.internal, and the published scripts port answers (arm/disarm both ways).
 # Progress lines "docker-test: ..."; a PASS/FAIL summary at the end.
 set -uo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
@@ -23,10 +25,20 @@ T0=$(date +%s.%N)
 say() { echo "docker-test: $*"; }
 secs() { awk -v a="$1" -v b="$(date +%s.%N)" 'BEGIN{printf "%.1f", b-a}'; }
 results=()
+cur=""
 check() {  # check NAME COMMAND...: run, record PASS/FAIL
-  local name=$1; shift
-  if "$@"; then results+=("PASS $name"); say "PASS $name"; return 0; fi
+  # in the background + wait, so that INT/TERM end the test at once (bash defers a trap until
+  # a foreground child exits, and ignores SIGINT when the child survives it)
+  local name=$1 rc; shift
+  "$@" & cur=$!
+  wait "$cur"; rc=$?; cur=""
+  if ((rc == 0)); then results+=("PASS $name"); say "PASS $name"; return 0; fi
   results+=("FAIL $name"); say "FAIL $name"; return 1
+}
+kill_tree() {  # kill_tree PID: the process and its descendants (our own children only)
+  local c
+  for c in $(ps --ppid "$1" -o pid= 2>/dev/null); do kill_tree "$c"; done
+  kill "$1" 2>/dev/null
 }
 summary() {
   echo "docker-test: ---- summary ($(secs "$T0") s wall) ----"
@@ -50,7 +62,8 @@ fi
 command -v docker-compose >/dev/null || die "docker-compose not installed"
 say "engine $(docker version -f '{{.Server.Version}}'), $(docker-compose version --short)," \
     "base image $base"
-compose() { docker-compose -p "$project" -f "$here/compose.yaml" "$@"; }
+cfile=$here/compose.yaml
+compose() { docker-compose -p "$project" -f "$cfile" "$@"; }
 
 # --- 2. build ---------------------------------------------------------------------------------
 t=$(date +%s.%N)
@@ -81,22 +94,29 @@ project=glmav-test-$k
 sysid=$((k + 1))
 tlog=flight-$k.tlog
 work=$(mktemp -d)
+down() {  # down: tear the current project down (-v) and check nothing of it is left
+  local left vols
+  compose down -v --remove-orphans >/dev/null 2>&1
+  left=$(docker ps -aq --filter "label=com.docker.compose.project=$project" | wc -l)
+  vols=$(docker volume ls -q --filter "name=${project}_runs" | wc -l)
+  ((left == 0 && vols == 0)) && return 0
+  say "$project: $left containers, $vols volumes left"
+  return 1
+}
 teardown() {
   local rc=$?
+  if [ -n "$cur" ]; then kill_tree "$cur"; wait "$cur" 2>/dev/null; rc=1; fi
   if [ -n "${project:-}" ]; then
     if ((rc != 0)); then compose logs --no-color --tail 30 >"$work/compose.log" 2>&1 \
       && say "last service logs: $work/compose.log"; fi
-    compose down -v --remove-orphans >/dev/null 2>&1
-    left=$(docker ps -aq --filter "label=com.docker.compose.project=$project" | wc -l)
-    vols=$(docker volume ls -q --filter "name=${project}_runs" | wc -l)
-    if ((left == 0 && vols == 0)); then results+=("PASS torn down (down -v)")
-    else results+=("FAIL torn down: $left containers, $vols volumes left"); rc=1; fi
+    if down; then results+=("PASS $(basename "$cfile"): torn down (down -v)")
+    else results+=("FAIL $(basename "$cfile"): torn down"); rc=1; fi
   fi
   summary || rc=1
   exit "$rc"
 }
 trap teardown EXIT
-trap 'exit 1' INT TERM
+trap 'say "interrupted"; results+=("FAIL interrupted"); exit 1' INT TERM
 export GLMAV_SCENARIO=ground GLMAV_SPEED=1 GLMAV_INSTANCE=$k GLMAV_PRESET=${GLMAV_PRESET:-robust}
 unset GLMAV_RUNS  # the named volume
 say "vehicle index $k (sysid $sysid): sim tcp $((4560 + k)), logger udp $((14550 + k)), " \
@@ -131,7 +151,7 @@ else
   fly=("$py" "$here/fly_mission.py" "$here/mission.csv" --connect "$link" --max-time 150)
 fi
 t=$(date +%s.%N)
-check "mission flown from the host" timeout 200 "${fly[@]}" || exit 1
+check "mission flown from the host" timeout --foreground 200 "${fly[@]}" || exit 1
 say "mission flown in $(secs "$t") s"
 
 # --- 6. tlog ----------------------------------------------------------------------------------
@@ -170,8 +190,24 @@ sim_reported() {
 }
 check "simulator reported the link lost and the autopilot back" sim_reported
 check "restarted autopilot arms and disarms" \
-  timeout 60 "$py" "$here/fly_mission.py" --arm-check --connect "$link"
+  timeout --foreground 60 "$py" "$here/fly_mission.py" --arm-check --connect "$link"
 sleep 1
 check "tlog: telemetry gap at the kill, heartbeats after the restart" tlog_ok --kill-us "$kill_us"
+check "compose.yaml: torn down (down -v)" down
+project=""
+
+# --- 9. the bridge-network variant (Docker Desktop layout): a smoke test ---------------------
+# Same vehicle index; the sim link stays inside the shared namespace, the scripts socket
+# 14580 + i is published, telemetry goes to host.docker.internal (host-gateway here).
+project=glmav-test-bridge-$k
+cfile=$here/compose.bridge.yaml
+export GLMAV_PORT_GCS=$((18570 + k)) GLMAV_PORT_API=$((14580 + k))
+check "compose.bridge.yaml up" compose up -d --no-build || exit 1
+check "bridge: sitl, autopilot healthy" wait_healthy 60 sitl autopilot || exit 1
+check "bridge: telemetry to host.docker.internal, arm and disarm" \
+  timeout --foreground 60 "$py" "$here/fly_mission.py" --arm-check --connect "udpin:0.0.0.0:$((14540 + k))"
+check "bridge: arm and disarm through the published udp $((14580 + k))" \
+  timeout --foreground 60 "$py" "$here/fly_mission.py" --arm-check \
+  --connect "udpout:127.0.0.1:$((14580 + k))"
 say "build $build_s s; up to here $(secs "$T0") s"
-# --- 8. teardown: the EXIT trap (down -v, nothing left, summary) -----------------------------
+# --- teardown: the EXIT trap (down -v, nothing left, summary) --------------------------------
