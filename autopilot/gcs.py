@@ -12,7 +12,8 @@ Robustness: nothing raises out of handle(): malformed or unparsable input, NaN /
 fields are refused with the right ACK or dropped and counted (``counters``: bad_messages,
 setpoints_dropped, signature_rejects, internal_errors; reported in SYS_STATUS errors_count1..4
 and NAMED_VALUE_INT SIG_REJ / BAD_MSG / SP_DROP). Messages addressed to another system or
-component are ignored.
+component are ignored. ``trusted_sources`` collects the sources that sent at least one
+well-formed (and, with signing, correctly signed) message: only those become telemetry peers.
 
 Signing (``signing=SigningConfig(...)``, key from a 32-byte file via :func:`load_signing_key`):
 every outgoing message is signed (timestamp = ``timestamp0`` + t_s in 10 us units, never going
@@ -108,6 +109,7 @@ class GcsSurface:
         self.mission = MissionProtocol(self.fm, self.home, self.pack, self.statustext)
         self.commands = CommandHandler(self)
         self._parsers: dict = {}
+        self.trusted_sources: set = set()  # sources that sent a well-formed (signed) message
         self._t = 0.0
         self._sp_warned = False
         self._text_id = 0
@@ -197,6 +199,7 @@ class GcsSurface:
         if not self._signed_ok(msg):
             self.counters["signature_rejects"] += 1
             return []
+        self.trusted_sources.add(source)
         if (msg.get_srcSystem(), msg.get_srcComponent()) == (self.sysid, self.compid):
             return []
         ts = getattr(msg, "target_system", None)

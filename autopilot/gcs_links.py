@@ -57,11 +57,16 @@ class GcsLinks:
                 link.send(b)
 
     def poll_wall(self, now: float) -> None:
-        """Handle whatever the ground stations sent; answers go back to the sender."""
+        """Handle whatever the ground stations sent; answers go back to the sender. A sender
+        becomes a telemetry peer only once it sent a well-formed (signed) message: garbage or
+        unsigned datagrams must not divert the telemetry from the ground stations."""
+        trusted = self.surface.trusted_sources
         for link in self.links:
             for data, addr in link.recv():
                 for reply in self.surface.handle_bytes(data, self._t_sim, addr):
                     link.send_to(reply, addr)
+                if addr not in trusted and addr in link.peers:
+                    link.peers.remove(addr)
 
     def tick_sim(self, core: AutopilotCore) -> None:
         """After each sim step: telemetry due at the simulator's time."""
