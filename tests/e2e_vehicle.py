@@ -63,6 +63,10 @@ class Vehicle:
                        "--sim-port", str(self.sim_port), "--instance", str(self.k), *ap_args)
         self.mav = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14540 + self.k}",
                                               source_system=255, source_component=190)
+        # pymavlink starts a link in MAVLink 1 unless MAVLINK20 is set and switches at the first
+        # MAVLink 2 frame by building a new parser - which forgets setup_signing(); switch now
+        if self.mav.WIRE_PROTOCOL_VERSION != "2.0":
+            self.mav.auto_mavlink_version(b"\xfd")
         if signing_key is not None:
             self.mav.setup_signing(signing_key, sign_outgoing=True)
 
