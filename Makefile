@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: test sim lint bench clean
+.PHONY: test sim lint bench clean docker-test
 
 # The main job: the paper's trajectory under Scenario 2 loads with the robust preset, through the
 # real processes (sitl + autopilot in lockstep + logger), then the log review; fails if the RMS
@@ -25,6 +25,12 @@ test: $(STAMP)
 
 lint: $(STAMP)
 	$(PY) -m ruff check .
+
+# The docker compose stack end to end (docker/test.sh): offline image build, compose up, a mission
+# flown from the host, the logger's .tlog checked, the autopilot crashed and restarted, down -v.
+# Needs a Docker engine (or root and ../shared/ci/docker-engine.sh, which provides one).
+docker-test: $(STAMP)
+	PYTHON=$(abspath $(PY)) docker/test.sh
 
 bench: $(STAMP)
 	@for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
