@@ -1,0 +1,137 @@
+"""gcs_tools.fly / setpoint.stream against the autopilot's real FlightManager + GcsSurface in
+memory: a perfectly tracking plant (position = reference, clamped at the ground) stepped at 50 Hz
+on a fake clock, its telemetry decoded by the client. Deterministic and fast; the same flights
+through the real processes are in test_gcs_cli_e2e.py."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from autopilot.modes_types import Mode
+from autopilot.telemetry import Snapshot
+from gcs_tools import client as gc
+from gcs_tools.fly import fly
+from gcs_tools.plan import load_plan
+from gcs_tools.setpoint import Setpoint, stream
+from glmav.signals import ActuatorCommand
+from tests.test_gcs_client import FakeClock, SurfaceLink
+from tests.test_gcs_common import make, meas, step
+
+DT = 0.02
+
+
+class PlantLink(SurfaceLink):
+    """SurfaceLink whose vehicle flies: while the client waits, the flight manager is stepped
+    with a measurement equal to its last reference (on the ground: z = 0, at rest)."""
+
+    def __init__(self, surface, fm, clock, hook=None):
+        super().__init__(surface, clock, heartbeat=False)
+        self.fm, self.hook = fm, hook
+        self.p, self.v, self.t_sim = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0
+        self.path: list[tuple[float, tuple]] = []
+
+    def wait(self, timeout: float) -> bool:
+        if self.queue:
+            return True
+        target = self.clock.t + max(timeout, 1e-3)
+        while self.t_sim + DT <= target + 1e-12 and not self.queue:
+            self.t_sim += DT
+            self.clock.t = self.t_sim
+            m = meas(self.t_sim, self.p, self.v)
+            ref = step(self.fm, m)
+            if ref is None:
+                self.v = (0.0, 0.0, 0.0)
+            else:
+                p, v = ref.p[0], ref.p[1]
+                self.p, self.v = ((p[0], p[1], 0.0), (0.0, 0.0, 0.0)) if p[2] >= 0 else (p, v)
+            self.path.append((self.t_sim, self.p))
+            snap = Snapshot(self.t_sim, m, ref, None, ActuatorCommand(0, 0, 0, 0),
+                            self.fm.armed(), self.fm.mode, int(self.fm.landed))
+            self._deliver(self.s.tick(self.t_sim, snap))
+            if self.hook is not None:
+                self.hook(self)
+        self.clock.t = max(self.clock.t, target) if not self.queue else self.clock.t
+        return bool(self.queue)
+
+
+def _vehicle(hook=None):
+    surface, fm = make()
+    clock = FakeClock()
+    link = PlantLink(surface, fm, clock, hook)
+    c = gc.VehicleClient(link, "plant:", clock=clock)
+    c.wait_heartbeat(3.0)
+    return c, link, fm
+
+
+def _mission(tmp_path, text):
+    f = tmp_path / "m.csv"
+    f.write_text(text)
+    return load_plan(f)
+
+
+def test_fly_reaches_every_item_and_ends_landed_and_disarmed(tmp_path):
+    items = _mission(tmp_path, "command,x_m,y_m,z_m,hold_s\nTAKEOFF,0,0,-3,0\n"
+                               "WAYPOINT,2,0,-3,0\nWAYPOINT,2,2,-3,1\nWAYPOINT,0,2,-3,0\n"
+                               "LAND,0,2,0,0\n")
+    c, link, fm = _vehicle()
+    lines: list[str] = []
+    assert fly(c, items, report=lines.append) == [0, 1, 2, 3, 4]
+    assert not fm.armed() and fm.mission_done
+    assert link.p == pytest.approx((0.0, 2.0, 0.0), abs=1e-6)
+    assert max(-p[2] for _, p in link.path) == pytest.approx(3.0, abs=0.05)
+    assert any(math.dist(p, (2, 2, -3)) < 0.05 for _, p in link.path)  # it went there
+    assert lines[0] == "system 1: uploaded 5 items" and lines[-1] == "system 1: landed and disarmed"
+    assert sum("reached" in ln for ln in lines) == 5
+
+
+def test_fly_takes_off_first_and_lands_when_the_mission_does_not(tmp_path):
+    items = _mission(tmp_path, "x_m,y_m,z_m\n2,0,-4\n0,0,-4\n")
+    c, link, fm = _vehicle()
+    lines: list[str] = []
+    assert fly(c, items, report=lines.append) == [0, 1]
+    assert "system 1: taking off to 4 m" in lines and "system 1: landing" in lines
+    assert not fm.armed() and link.p == pytest.approx((0.0, 0.0, 0.0), abs=1e-6)
+
+
+def test_fly_fails_when_the_vehicle_leaves_the_mission(tmp_path):
+    items = _mission(tmp_path, "command,x_m,y_m,z_m\nTAKEOFF,0,0,-3\nWAYPOINT,5,0,-3\n"
+                               "LAND,5,0,0\n")
+
+    def failsafe(link):  # a failsafe while flying to item 1: the vehicle lands
+        if link.fm.mode == Mode.MISSION and link.fm.mission_current == 1 and link.p[0] > 1.0:
+            link.fm.land(link.t_sim)
+
+    c, link, fm = _vehicle(failsafe)
+    with pytest.raises(gc.ClientError, match=r"left MISSION mode \(now LAND\) before item 1"):
+        fly(c, items, report=lambda line: None)
+
+
+def test_fly_stops_on_a_refused_mission(tmp_path):
+    items = _mission(tmp_path, "command,x_m,y_m,z_m\nTAKEOFF,0,0,-3\nWAYPOINT,450,0,-3\n")
+    c, link, fm = _vehicle()
+    with pytest.raises(gc.MissionError, match="refused the mission: DENIED"):
+        fly(c, items, report=lambda line: None)
+    assert not fm.armed()  # nothing after the refusal
+
+
+def test_setpoint_stream_switches_to_offboard_after_the_lead_and_reaches(tmp_path):
+    c, link, fm = _vehicle()
+    c.arm()
+    c.takeoff(2.0)
+    assert c.wait_message("HEARTBEAT", lambda m: gc.mode_name(m.custom_mode) == "HOLD"
+                          and -c.latest("LOCAL_POSITION_NED").z > 1.9, 30.0) is not None
+    sent = len(link.sent)
+    t = stream(c, [Setpoint(0.0, (1.0, -1.0, -2.5), math.radians(45))], hold_s=1.0,
+               report=lambda line: None)
+    msgs = link.sent[sent:]
+    kinds = [m.get_type() for m in msgs]
+    first_mode = kinds.index("COMMAND_LONG")
+    # PX4's rule: setpoints stream before the switch (0.5 s lead at 20 Hz: ~10)
+    assert kinds[:first_mode].count("SET_POSITION_TARGET_LOCAL_NED") >= 9
+    assert msgs[first_mode].command == 176 and msgs[first_mode].param2 == 6.0  # OFFBOARD
+    assert 0.0 < t < 10.0 and fm.mode == Mode.HOLD
+    assert math.dist(link.p, (1.0, -1.0, -2.5)) < 0.3
+    sps = [m for m in msgs if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
+    assert sps[-1].yaw == pytest.approx(math.radians(45))
