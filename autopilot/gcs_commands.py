@@ -83,8 +83,9 @@ def normalise(msg) -> Cmd:
         lat = rad_from_degE7(msg.x) if msg.x != 0 else math.nan
         lon = rad_from_degE7(msg.y) if msg.y != 0 else math.nan
         return Cmd(msg.command, p, lat, lon, float(msg.z), msg.frame in GLOBAL_REL, frame_ok)
-    lat = math.radians(msg.param5) if math.isfinite(msg.param5) and msg.param5 != 0 else math.nan
-    lon = math.radians(msg.param6) if math.isfinite(msg.param6) and msg.param6 != 0 else math.nan
+    # NaN / 0 = none; an infinite latitude or longitude stays infinite (refused, not "keep")
+    lat = math.radians(msg.param5) if not math.isnan(msg.param5) and msg.param5 != 0 else math.nan
+    lon = math.radians(msg.param6) if not math.isnan(msg.param6) and msg.param6 != 0 else math.nan
     return Cmd(msg.command, p, lat, lon, float(msg.param7), False, True)
 
 

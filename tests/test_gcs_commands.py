@@ -49,6 +49,8 @@ def flying():
     ("air", 192, (-1, 1, 0, NAN, NAN, NAN, NAN), ACC),
     ("air", 192, (-1, 1, 0, 0, 48.5, 8.54561, ALT + 6), DEN),  # 120 km away: fence
     ("air", 192, (-1, 1, 0, 0, 95.0, 8.5, ALT + 6), DEN), ("ground", 192, (), TEMP),
+    ("air", 192, (-1, 1, 0, NAN, math.inf, 8.5, ALT + 6), DEN),  # inf is not "keep"
+    ("air", 192, (-1, 1, 0, NAN, 47.39776, -math.inf, ALT + 6), DEN),
     ("ground", 512, (242,), ACC), ("ground", 512, (1234,), DEN), ("ground", 512, (NAN,), DEN),
     ("ground", 31000, (), UNS), ("ground", 246, (1,), UNS),
 ])
