@@ -3,8 +3,16 @@
 # (docker/wheels/deps and docker/wheels/project, filled by docker/build.sh on the host).
 #   docker/build.sh [--base-image TAG]
 ARG BASE_IMAGE=python:3.12-slim
-FROM ${BASE_IMAGE}
 
+# Stage 1: the dependencies in a venv (the wheels stay in this stage, not in the image).
+FROM ${BASE_IMAGE} AS deps
+COPY wheels/deps/ /tmp/wheels/deps/
+RUN python3 -m venv /opt/glmav \
+ && /opt/glmav/bin/pip install --no-cache-dir --no-index --find-links /tmp/wheels/deps \
+      /tmp/wheels/deps/*.whl
+
+# Stage 2: the image; the project's wheel is the only layer a code change rebuilds.
+FROM ${BASE_IMAGE}
 ENV LANG=C.UTF-8 \
     PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \
@@ -12,13 +20,7 @@ ENV LANG=C.UTF-8 \
     VIRTUAL_ENV=/opt/glmav \
     PATH=/opt/glmav/bin:$PATH \
     MPLBACKEND=Agg
-
-# Dependencies first (a layer that survives code changes), then the project itself.
-COPY wheels/deps/ /tmp/wheels/deps/
-RUN python3 -m venv /opt/glmav \
- && /opt/glmav/bin/pip install --no-cache-dir --no-index --find-links /tmp/wheels/deps \
-      /tmp/wheels/deps/*.whl \
- && rm -rf /tmp/wheels
+COPY --from=deps /opt/glmav /opt/glmav
 COPY wheels/project/ /tmp/wheels/project/
 RUN /opt/glmav/bin/pip install --no-cache-dir --no-index --no-deps /tmp/wheels/project/*.whl \
  && rm -rf /tmp/wheels \

@@ -60,15 +60,17 @@ else
   req=$(mktemp); echo "$reqs" >"$req"
   if [ "$tver" = "$hver" ] && [ "$tarch" = "$harch" ]; then
     # same interpreter line: pip wheel also builds any dependency that ships only an sdist
-    "$py" -m pip wheel --quiet -w "$here/wheels/deps" -r "$req"
+    cmd=(wheel -w "$here/wheels/deps" -r "$req")
   else
-    abi="cp${tver/./}"
-    "$py" -m pip download --quiet --only-binary=:all: -d "$here/wheels/deps" \
-      --python-version "$tver" --implementation cp --abi "$abi" --abi abi3 --abi none \
-      --platform "manylinux2014_$tarch" --platform "manylinux_2_17_$tarch" \
-      --platform "manylinux_2_28_$tarch" --platform any -r "$req"
+    cmd=(download --only-binary=:all: -d "$here/wheels/deps" --python-version "$tver"
+         --implementation cp --abi "cp${tver/./}" --abi abi3 --abi none
+         --platform "manylinux2014_$tarch" --platform "manylinux_2_17_$tarch"
+         --platform "manylinux_2_28_$tarch" --platform any -r "$req")
   fi
-  rm -f "$req"
+  "$py" -m pip "${cmd[@]}" >"$req.log" 2>&1 \
+    || { cat "$req.log" >&2; rm -f "$req" "$req.log"; echo "build.sh: pip ${cmd[0]} failed" >&2
+         exit 1; }
+  rm -f "$req" "$req.log"
   echo "$stamp" >"$here/wheels/deps/.stamp"
   say "dependency wheels: $(ls "$here/wheels/deps" | grep -c '\.whl$') in $(secs "$t") s"
 fi
