@@ -84,7 +84,8 @@ class SimLinkClient:
         """Wait, still serving the ground-station links (wall-clock keep-alive: no sim)."""
         fds = self.gcs.fds() if self.gcs is not None else []
         if fds:
-            self.gcs.tick_wall(time.monotonic())
+            if self.connections:  # the link was up once: keep the vehicle visible while it is down
+                self.gcs.tick_wall(time.monotonic())
             r, _, _ = select.select(fds, [], [], seconds)
             if r:
                 self.gcs.poll_wall(time.monotonic())
