@@ -1,14 +1,20 @@
 """``glmav-autopilot``: the flight-controller process.
 
-Connects to the simulator (TCP 4560 + i), answers every HIL_SENSOR with one
-HIL_ACTUATOR_CONTROLS (``autopilot.runtime.AutopilotCore``), and serves ground stations on UDP
-(see ``glmav.mav.links`` for the PX4 port plan). Its clock is the simulator's time_usec.
+Connects to the simulator (``--sim``, default TCP 4560 + i, or zenoh), answers every HIL_SENSOR
+with one HIL_ACTUATOR_CONTROLS (``autopilot.runtime.AutopilotCore``), and serves ground stations
+(``--gcs``, default UDP: see ``glmav.mav.links`` for the PX4 port plan; or zenoh). Its clock is
+the simulator's time_usec.
+
+System ids are unique: with a zenoh link the autopilot holds the liveliness token
+``glmav/<sysid>/alive`` and refuses to start (exit 2, "sysid N already in use") when another one
+holds it; on UDP the same happens when its ground-station ports are taken.
 
 Sim-link faults: silence for more than ``--link-timeout`` s of wall time, or a dropped TCP link,
 is reported (log line, STATUSTEXT), the flight logic is told (failsafe: safe state), and the
 autopilot reconnects when the simulator returns.
 
     glmav-autopilot --scenario scenario2 --preset robust
+    glmav-autopilot --sim 'zenoh:?connect=tcp/127.0.0.1:7447' --gcs 'zenoh:?connect=...'
 """
 
 from __future__ import annotations
@@ -25,21 +31,16 @@ from autopilot.controller import Controller
 from autopilot.flight import scenario_trajectory
 from autopilot.gains import load_gains
 from autopilot.gcs import GcsSurface, SigningConfig, load_signing_key
-from autopilot.gcs_links import GcsLinks
+from autopilot.gcs_links import GcsLinks, PortInUse, port_for_spec
 from autopilot.gcs_params import ParamSet
 from autopilot.modes import FlightManager
 from autopilot.param_store import ParamStore
 from autopilot.runtime import AutopilotCore
 from glmav.config import ConfigError
 from glmav.mav.codec import StreamParser
-from glmav.mav.links import (
-    API_REMOTE_PORT,
-    GCS_REMOTE_PORT,
-    SIM_TCP_PORT,
-    LinkClosed,
-    TcpStream,
-    tcp_connect,
-)
+from glmav.mav.connection import SysidInUse
+from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, SIM_TCP_PORT, LinkClosed
+from glmav.mav.simlink import ZenohSimEnd, sim_connector
 from glmav.params import load_vehicle
 from sitl.scenario import load_scenario
 
@@ -53,11 +54,12 @@ def log(msg: str) -> None:
 
 
 class SimLinkClient:
-    """The autopilot's end of the sim link: connect, relay, detect silence, reconnect."""
+    """The autopilot's end of the sim link: connect, relay, detect silence, reconnect.
+    ``connector``: ``glmav.mav.simlink.sim_connector`` (TCP or zenoh), opened."""
 
-    def __init__(self, core: AutopilotCore, host: str, port: int, *, link_timeout_s: float,
+    def __init__(self, core: AutopilotCore, connector, *, link_timeout_s: float,
                  gcs=None, once: bool = False):
-        self.core, self.host, self.port = core, host, port
+        self.core, self.connector = core, connector
         self.link_timeout_s = link_timeout_s
         self.gcs = gcs
         self.once = once
@@ -66,17 +68,18 @@ class SimLinkClient:
         self.spin_s = 0.0
         self._lost = False  # the link dropped: tell the core when frames flow again
 
-    def _connect(self) -> TcpStream:
+    def _connect(self):
         announced = False
+        where = self.connector.describe
         while True:
-            stream = tcp_connect(self.host, self.port, timeout=0.5)
+            stream = self.connector.connect(0.5)
             if stream is not None:
                 self.connections += 1
                 self.core.new_connection()
-                log(f"connected to the simulator at tcp {self.host}:{self.port}")
+                log(f"connected to the simulator at {where}")
                 return stream
             if not announced:
-                log(f"waiting for the simulator at tcp {self.host}:{self.port}")
+                log(f"waiting for the simulator at {where}")
                 announced = True
             self._idle(0.2)
 
@@ -95,7 +98,7 @@ class SimLinkClient:
     def run(self) -> None:
         while True:
             stream = self._connect()
-            self.parser = StreamParser()
+            self.parser = stream.parser
             try:
                 self._serve(stream)
             except LinkClosed as exc:
@@ -109,23 +112,24 @@ class SimLinkClient:
             if self.once:
                 return
 
-    def _serve(self, stream: TcpStream) -> None:
+    def _serve(self, stream) -> None:
         core = self.core
         gcs_fds = self.gcs.fds() if self.gcs is not None else []
-        fds = [stream.sock, *gcs_fds]
+        sim_fd = stream.fd
+        fds = [sim_fd, *gcs_fds]
         last_rx = time.monotonic()
         silent, self._lost = self._lost, False
-        data = b""
+        frames = []
         while True:
             if self.spin_s > 0.0:  # the next step's frames usually follow within microseconds
-                data = stream.recv_spin(self.spin_s)
-            r = [stream.sock] if data else select.select(fds, [], [], 0.1)[0]
+                frames = stream.recv_frames(self.spin_s)
+            r = [sim_fd] if frames else select.select(fds, [], [], 0.1)[0]
             now = time.monotonic()
-            if stream.sock in r:
-                if not data:
-                    data = stream.recv()
-                frames = self.parser.feed(data)
-                data = b""
+            if not r:
+                stream.check()  # zenoh: the simulator left (TCP learns it from recv)
+            if sim_fd in r:
+                if not frames:
+                    frames = stream.recv_frames()
                 if frames:
                     reply = core.handle(frames)
                     if reply:
@@ -137,7 +141,8 @@ class SimLinkClient:
                         silent = False
                     if self.gcs is not None:
                         self.gcs.tick_sim(core)
-            if self.gcs is not None and gcs_fds and any(f is not stream.sock for f in r):
+                frames = []
+            if self.gcs is not None and gcs_fds and any(f is not sim_fd for f in r):
                 self.gcs.poll_wall(now)
             if not silent and now - last_rx > self.link_timeout_s:
                 silent = True
@@ -160,15 +165,21 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--params", type=Path, default=None,
                     help="persistent parameter file (read at start, written on PARAM_SET)")
     ap.add_argument("--instance", type=int, default=0, help="vehicle index i (ports + i)")
-    ap.add_argument("--sim-host", default="127.0.0.1")
+    ap.add_argument("--sim", default=None, metavar="SPEC",
+                    help="sim link: tcp:HOST:PORT (default tcp:127.0.0.1:4560+i) or "
+                         "zenoh:?... (sysid 1+i)")
+    ap.add_argument("--sim-host", default=None, help="default 127.0.0.1")
     ap.add_argument("--sim-port", type=int, default=None, help="default 4560 + i")
     ap.add_argument("--link-timeout", type=float, default=0.5, help="sim-link silence, wall s")
     ap.add_argument("--once", action="store_true",
                     help="exit when the simulator closes the link instead of reconnecting")
-    ap.add_argument("--gcs-host", default="127.0.0.1",
-                    help="bind address of the ground-station links (loopback by default)")
-    ap.add_argument("--gcs-remote", default="127.0.0.1",
-                    help="where telemetry goes before anyone talks back")
+    ap.add_argument("--gcs", action="append", default=None, metavar="SPEC",
+                    help="ground-station link, repeatable: udp:HOST:PORT, udpin:HOST:PORT or "
+                         "zenoh:?... (default: the PX4 UDP pair, 14550+i and 14540+i)")
+    ap.add_argument("--gcs-host", default=None,
+                    help="bind address of the default UDP links (loopback by default)")
+    ap.add_argument("--gcs-remote", default=None,
+                    help="where the default UDP links send before anyone talks back")
     ap.add_argument("--no-gcs", action="store_true", help="no ground-station links")
     ap.add_argument("--spin-us", type=float, default=0.0,
                     help="poll for the next sim frames this long before blocking")
@@ -202,8 +213,61 @@ def build_gcs(args, core: AutopilotCore, fm: FlightManager, gains, vehicle) -> G
                                 timestamp0=_signing_timestamp_now())
     surface = GcsSurface(fm, params, core.home, sysid=core.sysid, compid=core.compid,
                          signing=signing)
-    return GcsLinks(surface, core, instance=args.instance, bind_host=args.gcs_host,
-                    remote_host=args.gcs_remote)
+    ports = None
+    if args.gcs is not None:
+        ports = [port_for_spec(spec, core.sysid) for spec in args.gcs]
+    return GcsLinks(surface, core, instance=args.instance,
+                    bind_host=args.gcs_host or "127.0.0.1",
+                    remote_host=args.gcs_remote or "127.0.0.1", ports=ports)
+
+
+def sim_spec(args) -> str:
+    """The sim-link connection string of the arguments (``--sim`` or ``--sim-host/-port``)."""
+    if args.sim is not None:
+        if args.sim_host is not None or args.sim_port is not None:
+            raise ValueError("--sim replaces --sim-host/--sim-port: give one or the other")
+        return args.sim
+    port = SIM_TCP_PORT + args.instance if args.sim_port is None else args.sim_port
+    if not 0 < port <= 65535:
+        raise ValueError(f"--sim-port: must be in [1, 65535], got {port}")
+    return f"tcp:{args.sim_host or '127.0.0.1'}:{port}"
+
+
+def check_gcs_args(args) -> None:
+    if args.gcs is not None and (args.gcs_host is not None or args.gcs_remote is not None):
+        raise ValueError("--gcs replaces --gcs-host/--gcs-remote: give one or the other")
+    if args.gcs is not None and args.no_gcs:
+        raise ValueError("--gcs and --no-gcs: give one or the other")
+
+
+def claim_sysid(connector, gcs: GcsLinks | None, sysid: int):
+    """With any zenoh link: hold ``glmav/<sysid>/alive`` (SysidInUse if another one does)."""
+    session = gcs.zenoh_session() if gcs is not None else None  # the bus ground stations see
+    if session is None and isinstance(connector, ZenohSimEnd):
+        session = connector.link.session
+    if session is None:
+        return None
+    from glmav.mav.zenoh_config import key_alive
+    from glmav.mav.zenoh_link import claim_token
+
+    return claim_token(session, key_alive(sysid))
+
+
+def open_links(args, core, fm, gains, vehicle):
+    """(connector, gcs, token), all open; the caller reports what goes wrong."""
+    connector = sim_connector(sim_spec(args), core.sysid)
+    gcs = None if args.no_gcs else build_gcs(args, core, fm, gains, vehicle)
+    connector.open()
+    try:
+        if gcs is not None:
+            gcs.open()
+        token = claim_sysid(connector, gcs, core.sysid)
+    except BaseException:
+        if gcs is not None:
+            gcs.close()
+        connector.close()
+        raise
+    return connector, gcs, token
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -224,18 +288,28 @@ def main(argv: list[str] | None = None) -> int:
             fm.set_config(flight_cfg)
         core = AutopilotCore(vehicle, gains, fm, scenario.home.geodetic_rad(),
                              sysid=1 + args.instance)
-        gcs = None if args.no_gcs else build_gcs(args, core, fm, gains, vehicle).open()
-    except (ConfigError, ValueError, OSError) as exc:
-        log(str(exc))
+        check_gcs_args(args)
+        connector, gcs, _token = open_links(args, core, fm, gains, vehicle)
+    except PortInUse as exc:
+        log(f"sysid {core.sysid} already in use: {exc} (another vehicle with --instance "
+            f"{args.instance}?)")
         return 2
-    port = SIM_TCP_PORT + args.instance if args.sim_port is None else args.sim_port
-    client = SimLinkClient(core, args.sim_host, port, link_timeout_s=args.link_timeout,
+    except SysidInUse:
+        log(f"sysid {core.sysid} already in use: another autopilot holds glmav/{core.sysid}/alive "
+            "on zenoh")
+        return 2
+    except (ConfigError, ValueError, OSError) as exc:
+        log(str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+        return 2
+    client = SimLinkClient(core, connector, link_timeout_s=args.link_timeout,
                            gcs=gcs, once=args.once)
     client.spin_s = max(0.0, args.spin_us) * 1e-6
-    if gcs is not None:
-        i = args.instance
-        log(f"ground stations: udp {args.gcs_remote}:{GCS_REMOTE_PORT + i}, scripts: udp "
-            f"{args.gcs_remote}:{API_REMOTE_PORT + i}")
+    if gcs is not None and args.gcs is None:
+        i, remote = args.instance, args.gcs_remote or "127.0.0.1"
+        log(f"ground stations: udp {remote}:{GCS_REMOTE_PORT + i}, scripts: udp "
+            f"{remote}:{API_REMOTE_PORT + i}")
+    elif gcs is not None:
+        log(f"ground stations: {', '.join(p.describe for p in gcs.ports)}")
     signal.signal(signal.SIGTERM, _handle_signal)
     signal.signal(signal.SIGINT, _handle_signal)
     try:
@@ -245,6 +319,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if gcs is not None:
             gcs.close()
+        connector.close()
     c = core.counters()
     log(f"sensor messages {c.sensor_msgs}, rejected {c.rejected}, out of order "
         f"{c.out_of_order}, rate mismatches {c.rate_mismatch}, "

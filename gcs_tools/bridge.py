@@ -8,7 +8,8 @@ For each UDP remote port the bridge binds an ephemeral UDP port on ``--host``; e
 Datagrams received on UDP are split into frames, checked, and each frame is published to
 ``glmav/<target_system>/mavlink/in`` (to every vehicle seen so far when the message has no
 target_system or targets 0). Zenoh samples and datagrams that are not MAVLink are dropped and
-counted, never fatal.
+counted, never fatal. Two HEARTBEAT sources with one sysid (another component or zenoh session)
+give a warning line.
 
 :func:`route_frames` is the pure routing step; :class:`Bridge` does the I/O (``open``, ``step``,
 ``close``); :func:`bridge` runs one until a stop event; :func:`main` handles signals.
@@ -23,6 +24,7 @@ import sys
 import threading
 from dataclasses import dataclass, field
 
+from gcs_tools.logger import HeartbeatSources
 from glmav.mav import codec
 from glmav.mav.connection import parse_connection
 from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, UdpLink
@@ -98,6 +100,8 @@ class Bridge:
         self.zlink: GcsZenohLink = gcs_link(cs.zenoh)
         self.udp = [UdpLink(host, 0, (host, int(p))) for p in udp_ports]
         self.stats = BridgeStats()
+        self.heartbeats = HeartbeatSources()
+        self.warnings: list[str] = []  # duplicate-sysid warnings not yet reported
         self._zparser = codec.StreamParser()
         self._uparser = codec.StreamParser()
         self.stats.zenoh_parser = self._zparser.counters
@@ -125,6 +129,9 @@ class Bridge:
             select.select(fds, [], [], timeout)
         moved = 0
         for sample in self.zlink.recv_samples():
+            w = self.heartbeats.see(sample.payload, sample.source)
+            if w is not None:
+                self.warnings.append(w)
             for raw in valid_frames(sample.payload, self._zparser):
                 for u in self.udp:
                     for addr in _udp_targets(u):
@@ -210,6 +217,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         while not stop.is_set():
             b.step(0.1)
+            while b.warnings:
+                print(f"glmav-gcs bridge: {b.warnings.pop(0)}", flush=True)
     finally:
         b.close()
     s = b.stats

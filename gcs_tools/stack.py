@@ -4,9 +4,21 @@ The same services as ``docker/compose.yaml``, on this machine. Each run gets a d
 ``runs/<timestamp>/`` with ``flight.tlog``, the processes' logs and (with ``--review``) the
 figures, ``report.html`` and ``metrics.json``. Ctrl-C or the end of the simulated flight shuts
 everything down cleanly; if a service dies, the others are stopped and the exit code says which
-(10 + index in the order sitl-0, autopilot-0, sitl-1, ..., logger).
+(10 + index in the order sitl-0, autopilot-0, sitl-1, ..., logger[, bridge, router]).
+
+Vehicle i has system id 1 + i (``--instance i``): N vehicles get N distinct sysids by
+construction. ``--transport udp`` (default) uses PX4's port plan (sim TCP 4560 + i, GCS UDP
+14550 + i / 14540 + i). ``--transport zenoh``: the stack starts one ``glmav-router`` on
+``--zenoh-port``; each sim link is a direct zenoh peer-to-peer connection (the simulator listens
+on a free loopback port, its autopilot connects to it), so it never depends on the router; the
+ground-station side (autopilots' MAVLink, the logger, and a ``glmav-gcs bridge`` to UDP
+``--bridge-udp`` ports, 14550 and 14540 by default, for QGC / pymavlink) are zenoh clients of the
+router: deterministic routing (peers that join a router at the same moment do not always find
+each other by gossip with zenoh 1.10), and a router restart only pauses telemetry while the
+vehicles keep flying.
 
     glmav-stack up --scenario scenario2 --preset robust --review
+    glmav-stack up --transport zenoh --vehicles 3 --speed 1
 """
 
 from __future__ import annotations
@@ -14,6 +26,7 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -54,26 +67,87 @@ class Service:
 SPIN_US = 1000  # one vehicle as fast as possible: poll the sim link instead of sleeping
 
 
+def free_loopback_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def zenoh_bus(args) -> str:
+    """The connection string of the ground-station side of a zenoh stack (router clients)."""
+    return f"zenoh:?mode=client&connect=tcp/127.0.0.1:{args.zenoh_port}"
+
+
 def plan_services(args, run_dir: Path) -> list[Service]:
+    """The services of the run, vehicle i with ``--instance i`` (sysid 1 + i). For zenoh,
+    ``args.sim_ports`` (one free port per vehicle) is filled in."""
     py = sys.executable
     out: list[Service] = []
+    zen = args.transport == "zenoh"
     spin = ["--spin-us", str(SPIN_US)] if args.speed == 0 and args.vehicles == 1 else []
+    if zen:
+        args.sim_ports = [free_loopback_port() for _ in range(args.vehicles)]
     for i in range(args.vehicles):
         sim = [py, "-m", "sitl.server", "--scenario", args.scenario, "--instance", str(i),
                "--speed", str(args.speed), "--truth-log", str(run_dir / f"truth-{i}.npz")]
         if args.duration is not None:
             sim += ["--duration", str(args.duration)]
+        if zen:
+            sim += ["--link", f"zenoh:?listen=tcp/127.0.0.1:{args.sim_ports[i]}"]
         sim += spin
         out.append(Service(f"sitl-{i}", sim, run_dir / f"sitl-{i}.log"))
         ap = [py, "-m", "autopilot.server", "--scenario", args.scenario, "--preset", args.preset,
               "--instance", str(i), "--once", *spin]
+        if zen:
+            ap += ["--sim", f"zenoh:?connect=tcp/127.0.0.1:{args.sim_ports[i]}",
+                   "--gcs", zenoh_bus(args)]
         out.append(Service(f"autopilot-{i}", ap, run_dir / f"autopilot-{i}.log"))
     if not args.no_log:
         lg = [py, "-m", "gcs_tools.logger", "--out", str(run_dir / "flight.tlog")]
-        for i in range(args.vehicles):
-            lg += ["--connect", f"udpin:127.0.0.1:{GCS_REMOTE_PORT + i}"]
+        if zen:
+            lg += ["--connect", zenoh_bus(args)]
+        else:
+            for i in range(args.vehicles):
+                lg += ["--connect", f"udpin:127.0.0.1:{GCS_REMOTE_PORT + i}"]
         out.append(Service("logger", lg, run_dir / "logger.log"))
+    if zen and not args.no_bridge:
+        br = [py, "-m", "gcs_tools.bridge", "--zenoh", zenoh_bus(args)]
+        for port in args.bridge_udp or (GCS_REMOTE_PORT, API_REMOTE_PORT):
+            br += ["--udp", str(port)]
+        out.append(Service("bridge", br, run_dir / "bridge.log"))
+    if zen:
+        rt = [py, "-m", "gcs_tools.router", "--listen", f"tcp/127.0.0.1:{args.zenoh_port}"]
+        out.append(Service("router", rt, run_dir / "router.log"))
     return out
+
+
+def wait_listening(port: int, timeout: float) -> bool:
+    """True once something accepts TCP connections on loopback ``port`` (within ``timeout``)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+            return True
+        except OSError:
+            time.sleep(0.05)
+    return False
+
+
+def print_plan(args, run_dir: Path) -> None:
+    print(f"glmav-stack: run directory {run_dir}")
+    if args.transport == "udp":
+        for i in range(args.vehicles):
+            print(f"  vehicle {i + 1}: sim tcp 127.0.0.1:{SIM_TCP_PORT + i}, ground station udp "
+                  f"{GCS_REMOTE_PORT + i}, scripts/MAVSDK udp {API_REMOTE_PORT + i}")
+        return
+    for i in range(args.vehicles):
+        print(f"  vehicle {i + 1}: sim zenoh peer-to-peer tcp/127.0.0.1:{args.sim_ports[i]}, "
+              f"MAVLink zenoh glmav/{i + 1}/mavlink/out and .../in")
+    print(f"  zenoh: {zenoh_bus(args)} (glmav-router on tcp/127.0.0.1:{args.zenoh_port})")
+    if not args.no_bridge:
+        ports = args.bridge_udp or (GCS_REMOTE_PORT, API_REMOTE_PORT)
+        print(f"  UDP (glmav-gcs bridge): QGroundControl / pymavlink on udp "
+              f"{', '.join(str(p) for p in ports)} (all vehicles)")
 
 
 class Interrupted(Exception):
@@ -143,6 +217,12 @@ def main(argv: list[str] | None = None) -> int:
     up.add_argument("--preset", default="robust")
     up.add_argument("--speed", type=float, default=0.0, help="0 = as fast as possible")
     up.add_argument("--vehicles", type=int, default=1)
+    up.add_argument("--transport", choices=("udp", "zenoh"), default="udp",
+                    help="udp: PX4 ports (default); zenoh: router + zenoh links + UDP bridge")
+    up.add_argument("--zenoh-port", type=int, default=7447, help="glmav-router port (zenoh)")
+    up.add_argument("--bridge-udp", type=int, action="append", default=None, metavar="PORT",
+                    help="UDP port the bridge sends to (repeatable; default 14550 and 14540)")
+    up.add_argument("--no-bridge", action="store_true", help="zenoh: no UDP bridge")
     up.add_argument("--duration", type=float, default=None, help="simulated s")
     up.add_argument("--run-dir", type=Path, default=None, help="default runs/<timestamp>")
     up.add_argument("--no-log", action="store_true", help="no logger")
@@ -155,6 +235,9 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--vehicles: must be in [1, 16], got {args.vehicles}")
         if args.speed < 0:
             raise ValueError("--speed: must be >= 0")
+        for p in [args.zenoh_port, *(args.bridge_udp or [])]:
+            if not 0 < p < 65536:
+                raise ValueError(f"bad port {p} (1-65535)")
         limits = parse_limits(args.limit)
         from sitl.scenario import load_scenario
         load_scenario(args.scenario)
@@ -167,16 +250,23 @@ def main(argv: list[str] | None = None) -> int:
     services = plan_services(args, run_dir)
     signal.signal(signal.SIGTERM, _interrupt)
     signal.signal(signal.SIGINT, _interrupt)
-    print(f"glmav-stack: run directory {run_dir}")
-    for i in range(args.vehicles):
-        print(f"  vehicle {i + 1}: sim tcp 127.0.0.1:{SIM_TCP_PORT + i}, ground station udp "
-              f"{GCS_REMOTE_PORT + i}, scripts/MAVSDK udp {API_REMOTE_PORT + i}")
-    logger = [s for s in services if s.name == "logger"]
-    for s in logger + [s for s in services if s not in logger]:  # logger first: hears all
-        s.start()
+    print_plan(args, run_dir)
+    sys.stdout.flush()
+    first = [s for s in services if s.name == "router"]
+    first += [s for s in services if s.name in ("logger", "bridge")]  # hear everything
+    code, why = 0, ""
     wall0 = time.perf_counter()
-    code, why = supervise(services)
-    for s in services:  # autopilots leave by themselves (--once); the logger on SIGTERM
+    try:
+        for s in first + [s for s in services if s not in first]:
+            s.start()
+            if s.name == "router" and not wait_listening(args.zenoh_port, 10.0):
+                code, why = EXIT_SERVICE_BASE + services.index(s), "the router did not start"
+                break
+    except Interrupted:
+        code, why = 0, "interrupted"
+    if not why:
+        code, why = supervise(services)
+    for s in services:  # autopilots leave by themselves (--once); logger, bridge, router on SIGTERM
         s.stop()
     print(f"glmav-stack: {why} after {time.perf_counter() - wall0:.1f} s wall")
     if code != 0:

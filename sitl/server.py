@@ -1,4 +1,4 @@
-"""``glmav-sitl``: the simulator process, PX4 simulator_mavlink contract on TCP 4560 + i.
+"""``glmav-sitl``: the simulator process, PX4 simulator_mavlink contract on TCP 4560 + i or zenoh.
 
 It listens, and for each step sends HIL_STATE_QUATERNION (the measured state), HIL_GPS (10 Hz)
 and HIL_SENSOR; then it waits for the HIL_ACTUATOR_CONTROLS (lockstep flag) that echoes the
@@ -9,7 +9,12 @@ seconds of wall time, then reported; ``--on-timeout hold`` keeps flying the last
 real-time pace until the autopilot answers again, ``stop`` ends the run (exit 3). Never a silent
 hang. Malformed frames are dropped and counted by the stream parser.
 
+``--link zenoh:?...`` carries the sim link on ``glmav/<1 + i>/sim/{sensor,actuator}`` with the
+same lockstep (see ``glmav.mav.simlink``); a second simulator with the same sysid on zenoh is
+refused (exit 2).
+
     glmav-sitl --scenario scenario2 --speed 0 --duration 40 --truth-log truth.npz
+    glmav-sitl --scenario hover --link 'zenoh:?connect=tcp/127.0.0.1:7447'
 """
 
 from __future__ import annotations
@@ -25,8 +30,10 @@ import numpy as np
 
 from glmav.config import ConfigError
 from glmav.mav import hil
-from glmav.mav.codec import StreamParser
-from glmav.mav.links import SIM_TCP_PORT, LinkClosed, TcpServer, TcpStream
+from glmav.mav.codec import Frame, StreamParser
+from glmav.mav.connection import SysidInUse
+from glmav.mav.links import SIM_TCP_PORT, LinkClosed
+from glmav.mav.simlink import ZenohSimEnd, sim_listener
 from glmav.params import load_vehicle
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
@@ -62,9 +69,10 @@ class Pacer:
 
 
 class SimServer:
-    """The lockstep loop over one TCP connection at a time (see module doc)."""
+    """The lockstep loop over one sim-link connection at a time (see module doc); ``server`` is
+    a listener of ``glmav.mav.simlink`` (TCP or zenoh)."""
 
-    def __init__(self, core: SimCore, server: TcpServer, *, speed: float, duration_s: float,
+    def __init__(self, core: SimCore, server, *, speed: float, duration_s: float,
                  actuator_timeout_s: float, on_timeout: str):
         self.core, self.server = core, server
         self.pacer = Pacer(speed)
@@ -86,11 +94,11 @@ class SimServer:
     def done(self) -> bool:
         return self.core.t_s >= self.duration_s - 1e-12
 
-    def _actuator_for(self, data: bytes, want_usec: int | None) -> bool:
-        """Apply the newest actuator message in ``data``; True if it answers ``want_usec``
+    def _actuator_for(self, frames: list[Frame], want_usec: int | None) -> bool:
+        """Apply the newest actuator message in ``frames``; True if it answers ``want_usec``
         (any time when ``want_usec`` is None)."""
         hit = False
-        for f in self.parser.feed(data):
+        for f in frames:
             if f.msgid != hil.MSG_ID_HIL_ACTUATOR_CONTROLS:
                 continue
             try:
@@ -106,10 +114,10 @@ class SimServer:
         self.record()
         self.core.step()
 
-    def run_connection(self, stream: TcpStream) -> None:
+    def run_connection(self, stream) -> None:
         """Serve one autopilot until the run ends (returns) or the link drops (LinkClosed)."""
         core = self.core
-        self.parser = StreamParser()
+        self.parser = stream.parser
         lockstep = False
         wait_from = time.perf_counter()
         stream.send(core.sensor_frames())
@@ -119,14 +127,17 @@ class SimServer:
             got = False
             deadline = time.perf_counter() + (self.timeout_s if lockstep else 0.0)
             while True:
-                data = stream.recv_spin(self.spin_s if lockstep else 0.0)
-                if data and self._actuator_for(data, want if lockstep else None):
+                frames = stream.recv_frames(self.spin_s if lockstep else 0.0)
+                if frames and self._actuator_for(frames, want if lockstep else None):
                     got = True
                     break
                 remaining = deadline - time.perf_counter()
                 if not lockstep:
                     if time.perf_counter() - wait_from < FREEWHEEL_GRACE_S and core.k == 0:
                         stream.wait(0.01)
+                        if stream.resend_s and time.perf_counter() - t_sent > stream.resend_s:
+                            stream.send(core.sensor_frames())  # answered idempotently
+                            t_sent = time.perf_counter()
                         continue
                     break  # freewheel: one paced step without waiting
                 if remaining <= 0.0:
@@ -165,7 +176,7 @@ class SimServer:
 
     def serve(self) -> None:
         """Accept autopilots until the simulated duration is reached."""
-        addr = f"tcp {self.server.host}:{self.server.port}"
+        addr = self.server.describe
         log(f"listening on {addr}, waiting for the autopilot")
         while not self.done():
             stream = self.server.accept(timeout=0.5)
@@ -188,6 +199,26 @@ def _handle_signal(signum, frame):
     raise Stop(signal.Signals(signum).name)
 
 
+def link_spec(args) -> str:
+    """The sim-link connection string of the arguments (``--link`` or ``--host``/``--port``)."""
+    if args.link is not None:
+        if args.host is not None or args.port is not None:
+            raise ValueError("--link replaces --host/--port: give one or the other")
+        return args.link
+    port = SIM_TCP_PORT + args.instance if args.port is None else args.port
+    if not 0 <= port <= 65535:
+        raise ValueError(f"--port: must be in [0, 65535], got {port}")
+    return f"tcpin:{args.host or '127.0.0.1'}:{port}"
+
+
+def claim_sim_sysid(server: ZenohSimEnd, sysid: int) -> None:
+    """Hold ``glmav/<sysid>/sim/alive`` for the run (SysidInUse when another one does)."""
+    from glmav.mav.zenoh_config import key_sim_alive
+    from glmav.mav.zenoh_link import claim_token
+
+    server.token = claim_token(server.link.session, key_sim_alive(sysid), connect_s=0.3)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="glmav-sitl", description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="scenario1", help="scenario name or TOML file")
@@ -197,7 +228,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--duration", type=float, default=None, help="seconds (default: scenario)")
     ap.add_argument("--seed", type=int, default=None, help="override the scenario seed")
     ap.add_argument("--instance", type=int, default=0, help="vehicle index i: port 4560 + i")
-    ap.add_argument("--host", default="127.0.0.1")
+    ap.add_argument("--link", default=None, metavar="SPEC",
+                    help="sim link: tcpin:HOST:PORT (default tcpin:127.0.0.1:4560+i) or "
+                         "zenoh:?... (sysid 1+i)")
+    ap.add_argument("--host", default=None, help="TCP bind address (default 127.0.0.1)")
     ap.add_argument("--port", type=int, default=None, help="TCP port (default 4560 + i)")
     ap.add_argument("--dt", type=float, default=0.001, help="physics step, s")
     ap.add_argument("--actuator-timeout", type=float, default=0.5, help="wall seconds")
@@ -223,14 +257,25 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"--dt: must be in (0, 0.01] s, got {args.dt}")
         if args.duration is not None and not args.duration > 0:
             raise ConfigError(f"--duration: must be > 0, got {args.duration}")
-        if not 0 <= args.instance < 100:
-            raise ConfigError(f"--instance: must be in [0, 100), got {args.instance}")
+        if not 0 <= args.instance <= 254:  # system id 1 + i must fit a byte
+            raise ConfigError(f"--instance: must be in [0, 254], got {args.instance}")
         vehicle = load_vehicle(args.vehicle)
         core = SimCore(scenario, vehicle, dt_s=args.dt, sysid=1 + args.instance)
-        port = SIM_TCP_PORT + args.instance if args.port is None else args.port
-        server = TcpServer(args.host, port).open()
-    except (ConfigError, ValueError, OSError) as exc:
-        log(str(exc))
+        server = sim_listener(link_spec(args), core.sysid)
+    except (ConfigError, ValueError) as exc:
+        log(f"--link: {exc}" if str(exc).startswith("'") else str(exc))
+        return 2
+    try:
+        server.open()
+        if isinstance(server, ZenohSimEnd):
+            claim_sim_sysid(server, core.sysid)
+    except OSError as exc:  # a busy TCP port, a zenoh session that does not open
+        log(f"{server.describe}: {exc}")
+        return 2
+    except SysidInUse:
+        server.close()
+        log(f"sysid {core.sysid} already in use: another simulator holds "
+            f"glmav/{core.sysid}/sim/alive on zenoh")
         return 2
     duration = scenario.duration_s if args.duration is None else args.duration
     sim = SimServer(core, server, speed=args.speed, duration_s=duration,

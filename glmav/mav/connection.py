@@ -36,6 +36,10 @@ ZENOH_ROLES = ("vehicle", "gcs", "sitl", "autopilot-sim")
 _HOST_RE = re.compile(r"^(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.\-]+)$")
 
 
+class SysidInUse(RuntimeError):
+    """Another live process already holds this system id (zenoh liveliness token)."""
+
+
 @dataclass(frozen=True)
 class ConnectionSpec:
     """A parsed connection string. ``zenoh`` is set for the zenoh scheme only."""

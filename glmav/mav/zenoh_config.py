@@ -8,6 +8,12 @@ application/octet-stream):
 * ``glmav/<sysid>/sim/sensor``   sim link, sitl -> autopilot; one sample = the frames of one step
 * ``glmav/<sysid>/sim/actuator`` sim link, autopilot -> sitl
 * ``glmav/<sysid>/telemetry/<MSG_NAME>`` optional decoded JSON (pymavlink ``to_dict``)
+* ``glmav/<sysid>/alive``        liveliness token of the autopilot holding the system id
+* ``glmav/<sysid>/sim/alive``    liveliness token of the simulator of that vehicle
+
+A process taking a system id asks for its token first and refuses to start when another live
+session holds it (``zenoh_link.claim_token``); HEARTBEAT samples of vehicle links carry their
+session id as attachment, so a ground station can tell two publishers of one sysid apart.
 
 Default session (no ``config=`` file): peer mode on loopback only. Multicast scouting is off (no
 packet leaves the machine); instead every peer tries to listen on the rendezvous endpoint
@@ -154,6 +160,14 @@ def key_sim_actuator(sysid: int) -> str:
 
 def key_telemetry(sysid: int, msg_name: str) -> str:
     return f"glmav/{sysid}/telemetry/{msg_name}"
+
+
+def key_alive(sysid: int) -> str:
+    return f"glmav/{sysid}/alive"
+
+
+def key_sim_alive(sysid: int) -> str:
+    return f"glmav/{sysid}/sim/alive"
 
 
 def sysid_of_key(key: str) -> int | None:

@@ -22,6 +22,7 @@ import os
 import re
 import struct
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -30,6 +31,7 @@ import zenoh
 from pymavlink.dialects.v20 import common as _dialect
 
 from glmav.mav import codec
+from glmav.mav.connection import SysidInUse
 from glmav.mav.zenoh_config import (
     ENCODING_JSON,
     ENCODING_MAVLINK,
@@ -46,11 +48,13 @@ from glmav.mav.zenoh_config import (
 
 
 class ZenohSample(NamedTuple):
-    """One received sample: its key, the system id in the key (None if none), the bytes."""
+    """One received sample: its key, the system id in the key (None if none), the bytes, and
+    the publishing session's id when the sample carries one (HEARTBEATs of vehicle links)."""
 
     key: str
     sysid: int | None
     payload: bytes
+    source: bytes | None = None
 
 
 @dataclass
@@ -124,6 +128,35 @@ def split_concatenated(data: bytes) -> list[bytes]:
     return out
 
 
+def _is_heartbeat(frame: bytes) -> bool:
+    """True for a MAVLink 1 or 2 frame (by its header) of message id 0."""
+    if len(frame) >= codec.HEADER_LEN_V2 and frame[0] == codec.MAGIC_V2:
+        return frame[7] == 0 and frame[8] == 0 and frame[9] == 0
+    return len(frame) >= codec.HEADER_LEN_V1 and frame[0] == codec.MAGIC_V1 and frame[5] == 0
+
+
+def claim_token(session: zenoh.Session, key: str, *, settle_s: float = 0.3,
+                connect_s: float = 2.0) -> zenoh.LivelinessToken:
+    """Declare the liveliness token ``key`` unless another session holds it (SysidInUse).
+
+    Waits up to ``connect_s`` for the session to reach a router or peer, then asks for the
+    token during ``settle_s`` (declarations need tens of ms to propagate: one query right after
+    opening can miss a token that is there)."""
+    end = time.monotonic() + connect_s
+    info = session.info
+    while time.monotonic() < end and not (list(info.routers_zid()) or list(info.peers_zid())):
+        time.sleep(0.01)
+    end = time.monotonic() + settle_s
+    while True:
+        replies = session.liveliness().get(key, timeout=min(settle_s, 0.2))
+        if any(r.ok is not None for r in replies):
+            raise SysidInUse(key)
+        if time.monotonic() >= end:
+            break
+        time.sleep(0.05)
+    return session.liveliness().declare_token(key)
+
+
 class TelemetryEncoder:
     """Raw frame -> (MSG_NAME, JSON text) via pymavlink's decoder, for dashboards; None for
     anything that is not one valid frame of a known message (pymavlink alone would return
@@ -169,6 +202,8 @@ class ZenohLink:
         split_frames: bool = True,
         congestion: zenoh.CongestionControl = zenoh.CongestionControl.DROP,
         telemetry_sysid: int | None = None,
+        tag_heartbeats: bool = False,
+        subscribe: bool = True,
     ):
         if options.queue_len < 1:
             raise ValueError(f"queue_len must be >= 1, got {options.queue_len}")
@@ -177,6 +212,11 @@ class ZenohLink:
         self.split_frames = split_frames
         self.congestion = congestion
         self.telemetry_sysid = telemetry_sysid
+        self.tag_heartbeats = tag_heartbeats  # HEARTBEAT samples carry the session id
+        self.subscribe_on_open = subscribe
+        self._source_tag: bytes | None = None
+        self._matching = None
+        self.matched = False  # a subscriber matches pub_key (kept by watch_matching())
         self.stats = ZenohLinkStats()
         self.session: zenoh.Session | None = None
         self._pub = None
@@ -205,12 +245,40 @@ class ZenohLink:
             raise
         if self.pub_key is not None:
             self._pub = self._publisher(self.pub_key, ENCODING_MAVLINK)
-        if self.sub_key is not None:
-            self._sub = self.session.declare_subscriber(
-                self.sub_key, zenoh.handlers.Callback(self._on_sample, indirect=False))
+        if self.sub_key is not None and self.subscribe_on_open:
+            self.declare_subscriber()
         if self.telemetry_sysid is not None:
             self._tele = TelemetryEncoder()
+        if self.tag_heartbeats:
+            self._source_tag = str(self.session.zid()).encode()
         return self
+
+    def declare_subscriber(self) -> None:
+        """Subscribe to ``sub_key`` (done by open() unless the link was made with
+        ``subscribe=False``, e.g. to subscribe only once a peer is there)."""
+        assert self.session is not None, "open() first"
+        if self._sub is None and self.sub_key is not None:
+            self._sub = self.session.declare_subscriber(
+                self.sub_key, zenoh.handlers.Callback(self._on_sample, indirect=False))
+
+    def watch_matching(self) -> None:
+        """Keep ``matched`` up to date: True while some subscriber matches ``pub_key``."""
+        assert self._pub is not None, "open() first, on a link with a publish key"
+        if self._matching is None:
+            self._matching = self._pub.declare_matching_listener(
+                zenoh.handlers.Callback(self._on_matching, indirect=False))
+            self.matched = self.matched or self._pub.matching_status.matching
+
+    def _on_matching(self, status) -> None:
+        self.matched = bool(status.matching)
+        with self._cond:
+            self._cond.notify_all()  # wait() returns: the caller looks at ``matched``
+
+    def peers(self) -> int:
+        """How many zenoh routers and peers this link's session is connected to."""
+        assert self.session is not None, "open() first"
+        info = self.session.info
+        return len(list(info.routers_zid())) + len(list(info.peers_zid()))
 
     def _publisher(self, key: str, encoding) -> zenoh.Publisher:
         assert self.session is not None, "open() first"
@@ -221,13 +289,14 @@ class ZenohLink:
     def close(self) -> None:
         if self.session is None:
             return
-        for ent in (self._sub, self._pub, *self._tele_pubs.values()):
+        for ent in (self._matching, self._sub, self._pub, *self._tele_pubs.values()):
             if ent is not None:
                 try:
                     ent.undeclare()
                 except zenoh.ZError:
                     pass  # the session is already closed
-        self._sub = self._pub = None
+        self._sub = self._pub = self._matching = None
+        self.matched = False
         self._tele_pubs.clear()
         self.session = None
         release_session(self.options)
@@ -251,7 +320,9 @@ class ZenohLink:
     def _on_sample(self, sample: zenoh.Sample) -> None:
         """zenoh thread: queue the sample (drop-oldest) and wake wait()."""
         key = str(sample.key_expr)
-        item = ZenohSample(key, sysid_of_key(key), sample.payload.to_bytes())
+        att = sample.attachment
+        item = ZenohSample(key, sysid_of_key(key), sample.payload.to_bytes(),
+                           None if att is None else att.to_bytes())
         with self._lock:
             if self._wfd < 0:
                 return
@@ -292,6 +363,15 @@ class ZenohLink:
         """The payloads waiting now, concatenated (b"" when none), like ``TcpStream.recv``."""
         return b"".join(s.payload for s in self.recv_samples())
 
+    def recv_payloads(self, spin_s: float = 0.0) -> list[bytes]:
+        """The payloads waiting now, one per sample, oldest first; when none, poll the queue
+        without sleeping for up to ``spin_s`` s first (lockstep: see TcpStream.recv_spin)."""
+        if spin_s > 0.0 and not self._queue:
+            end = time.perf_counter() + spin_s
+            while not self._queue and time.perf_counter() < end:
+                pass
+        return [s.payload for s in self.recv_samples()]
+
     def pending(self) -> int:
         with self._lock:
             return len(self._queue)
@@ -321,7 +401,10 @@ class ZenohLink:
         assert self._pub is not None, "open() first, on a link with a publish key"
         frames = split_concatenated(data) if self.split_frames else [data]
         for f in frames:
-            self._pub.put(f)
+            if self._source_tag is not None and _is_heartbeat(f):
+                self._pub.put(f, attachment=self._source_tag)
+            else:
+                self._pub.put(f)
             self.stats.samples_sent += 1
             if self._tele is not None:
                 self._publish_telemetry(f)
@@ -407,7 +490,7 @@ def vehicle_link(options: ZenohOptions, sysid: int | None = None) -> ZenohLink:
     ``options.telemetry`` also the decoded JSON on ``.../telemetry/<MSG_NAME>``."""
     s = _vehicle_sysid(options, sysid)
     return ZenohLink(options, key_mavlink_out(s), key_mavlink_in(s), split_frames=True,
-                     telemetry_sysid=s if options.telemetry else None)
+                     telemetry_sysid=s if options.telemetry else None, tag_heartbeats=True)
 
 
 def gcs_link(options: ZenohOptions, sysid: int | None = None) -> GcsZenohLink:
@@ -422,8 +505,10 @@ def sitl_sim_link(options: ZenohOptions, sysid: int | None = None) -> ZenohLink:
                      congestion=zenoh.CongestionControl.BLOCK)
 
 
-def autopilot_sim_link(options: ZenohOptions, sysid: int | None = None) -> ZenohLink:
-    """Autopilot side of the sim link: publishes ``.../sim/actuator``, receives ``.../sensor``."""
+def autopilot_sim_link(options: ZenohOptions, sysid: int | None = None, *,
+                       subscribe: bool = True) -> ZenohLink:
+    """Autopilot side of the sim link: publishes ``.../sim/actuator``, receives ``.../sensor``.
+    ``subscribe=False``: call ``declare_subscriber()`` later (once the simulator is there)."""
     s = _vehicle_sysid(options, sysid)
     return ZenohLink(options, key_sim_actuator(s), key_sim_sensor(s), split_frames=False,
-                     congestion=zenoh.CongestionControl.BLOCK)
+                     congestion=zenoh.CongestionControl.BLOCK, subscribe=subscribe)

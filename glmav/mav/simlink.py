@@ -1,0 +1,201 @@
+"""The sim link's two ends over TCP (PX4's simulator_mavlink contract) or zenoh.
+
+Both servers talk to a *sim stream*: ``recv_frames(spin_s)`` (the checked frames waiting now;
+LinkClosed when the other end is gone), ``send(bytes)``, ``wait(timeout)``, ``fd`` (for
+``select`` next to the ground-station sockets), ``check()`` and ``close()``.
+
+* TCP: one connection per stream, parsed as a byte stream. The simulator listens
+  (:class:`TcpSimListener`), the autopilot connects (:class:`TcpSimConnector`).
+* zenoh (keys ``glmav/<sysid>/sim/{sensor,actuator}``): one link per process for its whole run.
+  Each sample (the frames of one step) is parsed on its own, so garbage published on a key never
+  holds back the next step. "Connected" is zenoh's matching status: the autopilot subscribes to
+  the sensor frames only once its actuator publisher matches the simulator's subscriber, and the
+  simulator starts serving when its sensor publisher matches that subscriber, so the first
+  sensor frames always find their answer's way back. An end whose publisher stops matching (the
+  other process ended or was killed, its session closed) reports the link lost, as a closed TCP
+  connection would; a frozen peer is caught by the timeouts, as on TCP.
+"""
+
+from __future__ import annotations
+
+import time
+
+from glmav.mav.codec import Frame, StreamParser
+from glmav.mav.connection import ConnectionSpec, parse_connection
+from glmav.mav.links import LinkClosed, TcpServer, TcpStream, tcp_connect
+
+
+class TcpSimStream:
+    """One TCP connection of the sim link."""
+
+    resend_s = 0.0  # TCP does not lose the first frames: no resend while waiting for lockstep
+
+    def __init__(self, stream: TcpStream, describe: str):
+        self.stream = stream
+        self.describe = describe
+        self.parser = StreamParser()
+        self.fd = stream.sock
+
+    def recv_frames(self, spin_s: float = 0.0) -> list[Frame]:
+        return self.parser.feed(self.stream.recv_spin(spin_s))
+
+    def send(self, data: bytes) -> None:
+        self.stream.send(data)
+
+    def wait(self, timeout: float) -> bool:
+        return self.stream.wait(timeout)
+
+    def check(self) -> None:
+        """LinkClosed when the peer is known to be gone (TCP learns it from recv)."""
+
+    def close(self) -> None:
+        self.stream.close()
+
+
+class ZenohSimStream:
+    """The zenoh sim link seen as one connection (see the module doc)."""
+
+    resend_s = 0.1  # before lockstep: repeat the first sensor frames (answers are idempotent)
+
+    def __init__(self, link, describe: str):
+        self.link = link
+        self.describe = describe
+        self.parser = StreamParser()
+
+    @property
+    def fd(self) -> int:
+        return self.link.fileno()
+
+    def recv_frames(self, spin_s: float = 0.0) -> list[Frame]:
+        payloads = self.link.recv_payloads(spin_s)
+        if not payloads:
+            self.check()
+            return []
+        p = self.parser
+        if len(payloads) == 1:  # the usual case: one step's frames
+            return p.feed(payloads[0]) + p.flush()
+        out: list[Frame] = []
+        for data in payloads:
+            out += p.feed(data)
+            out += p.flush()
+        return out
+
+    def send(self, data: bytes) -> None:
+        self.link.send(data)
+
+    def wait(self, timeout: float) -> bool:
+        return self.link.wait(timeout)
+
+    def check(self) -> None:
+        if not self.link.matched:
+            raise LinkClosed("the other end left zenoh")
+
+    def close(self) -> None:
+        """The link outlives the stream (the next "connection" reuses it)."""
+
+
+class TcpSimListener:
+    """Simulator side over TCP: serves one autopilot connection at a time."""
+
+    def __init__(self, host: str, port: int):
+        self.server = TcpServer(host, port)
+
+    def open(self) -> TcpSimListener:
+        self.server.open()
+        return self
+
+    @property
+    def describe(self) -> str:
+        return f"tcp {self.server.host}:{self.server.port}"
+
+    def accept(self, timeout: float) -> TcpSimStream | None:
+        s = self.server.accept(timeout)
+        return None if s is None else TcpSimStream(s, self.describe)
+
+    def close(self) -> None:
+        self.server.close()
+
+
+class ZenohSimEnd:
+    """Either end over zenoh: ``accept``/``connect`` return the stream once the other end's
+    subscriber matches this end's publisher, None until then (after waiting ``timeout``)."""
+
+    token = None  # the liveliness token of the sysid, once claimed
+
+    def __init__(self, link, describe: str):
+        self.link = link
+        self.describe = describe
+        self._stream = ZenohSimStream(link, describe)
+
+    def open(self) -> ZenohSimEnd:
+        self.link.open()
+        self.link.watch_matching()
+        return self
+
+    def accept(self, timeout: float) -> ZenohSimStream | None:
+        end = time.monotonic() + timeout
+        while not self.link.matched:
+            if time.monotonic() >= end:
+                return None
+            time.sleep(0.01)
+        self.link.declare_subscriber()  # no-op when subscribed at open
+        self._stream.parser = StreamParser()
+        return self._stream
+
+    connect = accept
+
+    def close(self) -> None:
+        self.link.close()
+
+
+def _zenoh_end(cs: ConnectionSpec, role: str, sysid: int) -> ZenohSimEnd:
+    from glmav.mav import zenoh_link as zl
+
+    opts = cs.zenoh
+    assert opts is not None
+    if opts.sysid is not None and opts.sysid != sysid:
+        raise ValueError(f"sysid={opts.sysid} in the connection string, but this vehicle's "
+                         f"sysid is {sysid} (set by --instance)")
+    base = f"zenoh glmav/{sysid}/sim"
+    if role == "sitl":
+        return ZenohSimEnd(zl.sitl_sim_link(opts, sysid), base)
+    return ZenohSimEnd(zl.autopilot_sim_link(opts, sysid, subscribe=False), base)
+
+
+def sim_listener(spec: str, sysid: int):
+    """The simulator's end for ``spec`` (``tcpin:HOST:PORT`` or ``zenoh:...``), not opened.
+    ValueError (one line) for anything else."""
+    cs = parse_connection(spec)
+    if cs.scheme == "tcpin":
+        return TcpSimListener(cs.host, cs.port)
+    if cs.scheme == "zenoh":
+        return _zenoh_end(cs, "sitl", sysid)
+    raise ValueError(f"{spec!r}: the simulator's link is tcpin:HOST:PORT or zenoh:...")
+
+
+class TcpSimConnector:
+    """Autopilot side over TCP: one connection attempt per ``connect`` call."""
+
+    def __init__(self, host: str, port: int):
+        self.host, self.port = host, port
+        self.describe = f"tcp {host}:{port}"
+
+    def open(self) -> TcpSimConnector:
+        return self
+
+    def connect(self, timeout: float) -> TcpSimStream | None:
+        s = tcp_connect(self.host, self.port, timeout=timeout)
+        return None if s is None else TcpSimStream(s, self.describe)
+
+    def close(self) -> None:
+        pass
+
+
+def sim_connector(spec: str, sysid: int):
+    """The autopilot's end for ``spec`` (``tcp:HOST:PORT`` or ``zenoh:...``), not opened."""
+    cs = parse_connection(spec)
+    if cs.scheme == "tcp":
+        return TcpSimConnector(cs.host, cs.port)
+    if cs.scheme == "zenoh":
+        return _zenoh_end(cs, "autopilot-sim", sysid)
+    raise ValueError(f"{spec!r}: the autopilot's sim link is tcp:HOST:PORT or zenoh:...")
