@@ -10,7 +10,7 @@ import pytest
 
 from gcs_tools.stack import limit_violations, main, parse_limits
 from gcs_tools.tlog import read_tlog
-from tests.procs import ROOT
+from tests.procs import ROOT, free_port
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
 
@@ -47,3 +47,84 @@ def test_limits_parse_and_nan_fails_every_bound():
     assert limit_violations({"rms_position_error_m": 0.02, "max_tilt_rad": 0.3}, lim) == []
     assert len(limit_violations({"rms_position_error_m": float("nan"), "max_tilt_rad": 0.8},
                                 lim)) == 2
+
+
+def _plan(transport: str, n: int, tmp_path):
+    import argparse
+
+    from gcs_tools.stack import plan_services
+
+    args = argparse.Namespace(scenario="hover", preset="paper", speed=0.0, vehicles=n,
+                              duration=None, no_log=False, transport=transport,
+                              zenoh_port=free_port(), bridge_udp=None, no_bridge=False)
+    return args, plan_services(args, tmp_path)
+
+
+@pytest.mark.parametrize("transport", ["udp", "zenoh"])
+def test_vehicles_get_distinct_sysids_by_construction(transport, tmp_path):
+    """The stack has no way to give two vehicles one sysid: vehicle i is --instance i (sysid
+    1 + i) for both its processes, nothing else sets a sysid, and on zenoh each pair has its
+    own sim-link port."""
+    n = 16
+    args, services = _plan(transport, n, tmp_path)
+    inst = {}
+    for s in services:
+        assert "--sysid" not in s.argv and not any("sysid=" in a for a in s.argv)
+        if "--instance" in s.argv:
+            inst.setdefault(s.name.split("-")[0], []).append(
+                int(s.argv[s.argv.index("--instance") + 1]))
+    assert inst == {"sitl": list(range(n)), "autopilot": list(range(n))}
+    assert {1 + i for i in inst["sitl"]} == set(range(1, n + 1))
+    names = [s.name for s in services]
+    if transport == "zenoh":
+        assert len(set(args.sim_ports)) == n
+        assert names[-3:] == ["logger", "bridge", "router"]
+    else:
+        assert names[-1] == "logger"
+
+
+def test_three_vehicles_over_zenoh_one_logger_and_the_bridge(tmp_path):
+    """--transport zenoh --vehicles 3: every sim/GCS link on zenoh, one .tlog with 3 sysids
+    (from zenoh), and the bridge makes all three visible on a UDP port."""
+    import socket
+    import threading
+
+    udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    udp.bind(("127.0.0.1", 0))
+    udp.settimeout(0.2)
+    seen: set[int] = set()
+    stop = threading.Event()
+
+    def listen():
+        while not stop.is_set():
+            try:
+                data = udp.recv(65536)
+            except OSError:
+                continue
+            if len(data) > 9 and data[0] == 0xFD and data[7:10] == b"\0\0\0":
+                seen.add(data[5])
+
+    t = threading.Thread(target=listen, daemon=True)
+    t.start()
+    run = tmp_path / "run"
+    try:
+        cp = subprocess.run([sys.executable, "-m", "gcs_tools.stack", "up", "--transport", "zenoh",
+                             "--vehicles", "3", "--scenario", "hover", "--preset", "paper",
+                             "--duration", "3", "--zenoh-port", str(free_port()),
+                             "--bridge-udp", str(udp.getsockname()[1]), "--run-dir", str(run)],
+                            cwd=ROOT, capture_output=True, text=True, timeout=180)
+    finally:
+        stop.set()
+        t.join(2)
+        udp.close()
+    assert cp.returncode == 0, cp.stdout + cp.stderr
+    assert "zenoh:?mode=client&connect=tcp/127.0.0.1:" in cp.stdout
+    assert "UDP (glmav-gcs bridge)" in cp.stdout
+    for i in range(3):
+        text = (run / f"sitl-{i}.log").read_text()
+        assert "lockstep steps 3000, freewheel 0, timeouts 0" in text, text
+        assert "connected to the simulator at zenoh" in (run / f"autopilot-{i}.log").read_text()
+    records, report = read_tlog(run / "flight.tlog")
+    assert report.bytes_skipped == 0
+    assert {r.sysid for r in records} == {1, 2, 3}
+    assert seen == {1, 2, 3}
