@@ -4,8 +4,8 @@
 #  1. a Docker engine and a base image: the engine already there (and GLMAV_BASE_IMAGE, or
 #     python:3.12-slim if present), else ../shared/ci/docker-engine.sh (GLMAV_DOCKER_ENGINE);
 #  2. docker/build.sh: wheels on the host, offline image build;
-#  3. docker-compose up -d with scenario ground at speed 1, on a free vehicle index i in
-#     200..254 (ports 4560+i, 14540+i, 14550+i, 14580+i, 18570+i; never the default ports);
+#  3. docker-compose up -d with scenario ground at speed 1, on a free vehicle index i (ports
+#     4560+i, 14540+i, 14550+i, 14580+i, 18570+i) that no other test uses (see INDICES);
 #  4. waits until sitl, autopilot and logger are healthy;
 #  5. flies docker/mission.csv from the host (glmav-gcs fly, or docker/fly_mission.py while that
 #     subcommand is not installed) on udp 14540+i;
@@ -49,50 +49,9 @@ summary() {
 }
 die() { results+=("FAIL $1"); say "FAIL $1"; exit 1; }
 
-# --- 1. engine and base image ----------------------------------------------------------------
-if docker info >/dev/null 2>&1 && command -v docker-compose >/dev/null \
-   && docker image inspect "${GLMAV_BASE_IMAGE:-python:3.12-slim}" >/dev/null 2>&1; then
-  base=${GLMAV_BASE_IMAGE:-python:3.12-slim}
-else
-  engine=${GLMAV_DOCKER_ENGINE:-$root/../shared/ci/docker-engine.sh}
-  [ -f "$engine" ] || { say "no Docker engine and no $engine"; die "docker engine"; }
-  say "getting an engine and a base image with $engine ..."
-  base=$(bash "$engine" | tail -n 1) || die "docker engine ($engine failed)"
-fi
-command -v docker-compose >/dev/null || die "docker-compose not installed"
-say "engine $(docker version -f '{{.Server.Version}}'), $(docker-compose version --short)," \
-    "base image $base"
+project=""
 cfile=$here/compose.yaml
 compose() { docker-compose -p "$project" -f "$cfile" "$@"; }
-
-# --- 2. build ---------------------------------------------------------------------------------
-t=$(date +%s.%N)
-export GLMAV_IMAGE=${GLMAV_IMAGE:-glmav-sitl:test}
-check "image built offline" bash "$here/build.sh" --base-image "$base" --image "$GLMAV_IMAGE" \
-  --python "$py" || { summary; exit 1; }
-build_s=$(secs "$t")
-
-# --- 3. up ------------------------------------------------------------------------------------
-k=$("$py" - <<'EOF'
-import socket
-def free(kind, port):
-    with socket.socket(socket.AF_INET, kind) as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
-for k in range(200, 255):
-    if free(socket.SOCK_STREAM, 4560 + k) and all(
-            free(socket.SOCK_DGRAM, p + k) for p in (14540, 14550, 14580, 18570)):
-        print(k)
-        break
-EOF
-)
-[ -n "$k" ] || die "no free vehicle index in 200..254"
-project=glmav-test-$k
-sysid=$((k + 1))
-tlog=flight-$k.tlog
 work=$(mktemp -d)
 down() {  # down: tear the current project down (-v) and check nothing of it is left
   local left vols
@@ -113,10 +72,60 @@ teardown() {
     else results+=("FAIL $(basename "$cfile"): torn down"); rc=1; fi
   fi
   summary || rc=1
+  if ((rc == 0)); then rm -rf "$work"; fi
   exit "$rc"
 }
 trap teardown EXIT
 trap 'say "interrupted"; results+=("FAIL interrupted"); exit 1' INT TERM
+
+# --- 1. engine and base image ----------------------------------------------------------------
+if docker info >/dev/null 2>&1 && command -v docker-compose >/dev/null \
+   && docker image inspect "${GLMAV_BASE_IMAGE:-python:3.12-slim}" >/dev/null 2>&1; then
+  base=${GLMAV_BASE_IMAGE:-python:3.12-slim}
+else
+  engine=${GLMAV_DOCKER_ENGINE:-$root/../shared/ci/docker-engine.sh}
+  [ -f "$engine" ] || { say "no Docker engine and no $engine"; die "docker engine"; }
+  say "getting an engine and a base image with $engine ..."
+  base=$(bash "$engine" | tail -n 1) || die "docker engine ($engine failed)"
+fi
+command -v docker-compose >/dev/null || die "docker-compose not installed"
+say "engine $(docker version -f '{{.Server.Version}}'), $(docker-compose version --short)," \
+    "base image $base"
+
+# --- 2. build ---------------------------------------------------------------------------------
+t=$(date +%s.%N)
+export GLMAV_IMAGE=${GLMAV_IMAGE:-glmav-sitl:test}
+check "image built offline" bash "$here/build.sh" --base-image "$base" --image "$GLMAV_IMAGE" \
+  --python "$py" || exit 1
+build_s=$(secs "$t")
+
+# --- 3. up ------------------------------------------------------------------------------------
+# Indices whose five ports no other test of this repository uses (defaults with up to 16
+# vehicles, tests/e2e_vehicle.py 100..140, tests/test_zenoh_flight.py 150..250), then 200..254.
+INDICES="26 27 28 29 56 57 58 59 $(seq -s ' ' 200 254)"
+pick_index() {  # the first index whose ports are free right now (bound on any address)
+  "$py" - $INDICES <<'PY'
+import socket
+import sys
+def free(kind, port):
+    with socket.socket(socket.AF_INET, kind) as s:
+        try:
+            s.bind(("0.0.0.0", port))
+        except OSError:
+            return False
+    return True
+for k in map(int, sys.argv[1:]):
+    if free(socket.SOCK_STREAM, 4560 + k) and all(
+            free(socket.SOCK_DGRAM, p + k) for p in (14540, 14550, 14580, 18570)):
+        print(k)
+        break
+PY
+}
+k=$(pick_index)
+[ -n "$k" ] || die "no free vehicle index"
+project=glmav-test-$k
+sysid=$((k + 1))
+tlog=flight-$k.tlog
 export GLMAV_SCENARIO=ground GLMAV_SPEED=1 GLMAV_INSTANCE=$k GLMAV_PRESET=${GLMAV_PRESET:-robust}
 unset GLMAV_RUNS  # the named volume
 say "vehicle index $k (sysid $sysid): sim tcp $((4560 + k)), logger udp $((14550 + k)), " \
@@ -197,15 +206,18 @@ check "compose.yaml: torn down (down -v)" down
 project=""
 
 # --- 9. the bridge-network variant (Docker Desktop layout): a smoke test ---------------------
-# Same vehicle index; the sim link stays inside the shared namespace, the scripts socket
-# 14580 + i is published, telemetry goes to host.docker.internal (host-gateway here).
+# The sim link stays inside the shared namespace, the scripts socket 14580 + i is published,
+# telemetry goes to host.docker.internal (host-gateway here).
+k=$(pick_index)  # again: ports are taken and freed by other tests meanwhile
+[ -n "$k" ] || die "no free vehicle index"
 project=glmav-test-bridge-$k
 cfile=$here/compose.bridge.yaml
-export GLMAV_PORT_GCS=$((18570 + k)) GLMAV_PORT_API=$((14580 + k))
+export GLMAV_INSTANCE=$k GLMAV_PORT_GCS=$((18570 + k)) GLMAV_PORT_API=$((14580 + k))
 check "compose.bridge.yaml up" compose up -d --no-build || exit 1
 check "bridge: sitl, autopilot healthy" wait_healthy 60 sitl autopilot || exit 1
 check "bridge: telemetry to host.docker.internal, arm and disarm" \
-  timeout --foreground 60 "$py" "$here/fly_mission.py" --arm-check --connect "udpin:0.0.0.0:$((14540 + k))"
+  timeout --foreground 60 "$py" "$here/fly_mission.py" --arm-check \
+  --connect "udpin:0.0.0.0:$((14540 + k))"
 check "bridge: arm and disarm through the published udp $((14580 + k))" \
   timeout --foreground 60 "$py" "$here/fly_mission.py" --arm-check \
   --connect "udpout:127.0.0.1:$((14580 + k))"
