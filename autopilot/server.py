@@ -53,6 +53,10 @@ def log(msg: str) -> None:
     print(f"glmav-autopilot: {msg}", file=sys.stderr, flush=True)
 
 
+_ZENOH_SIM = object()  # stands for the zenoh sim link in the list of ready links
+GCS_POLL_S = 0.002  # zenoh sim link: how often the ground-station links are looked at
+
+
 class SimLinkClient:
     """The autopilot's end of the sim link: connect, relay, detect silence, reconnect.
     ``connector``: ``glmav.mav.simlink.sim_connector`` (TCP or zenoh), opened."""
@@ -67,6 +71,7 @@ class SimLinkClient:
         self.connections = 0
         self.spin_s = 0.0
         self._lost = False  # the link dropped: tell the core when frames flow again
+        self._next_gcs_poll = 0.0
 
     def _connect(self):
         announced = False
@@ -115,7 +120,7 @@ class SimLinkClient:
     def _serve(self, stream) -> None:
         core = self.core
         gcs_fds = self.gcs.fds() if self.gcs is not None else []
-        sim_fd = stream.fd
+        sim_fd = stream.fd if stream.selectable else _ZENOH_SIM
         fds = [sim_fd, *gcs_fds]
         last_rx = time.monotonic()
         silent, self._lost = self._lost, False
@@ -123,7 +128,12 @@ class SimLinkClient:
         while True:
             if self.spin_s > 0.0:  # the next step's frames usually follow within microseconds
                 frames = stream.recv_frames(self.spin_s)
-            r = [sim_fd] if frames else select.select(fds, [], [], 0.1)[0]
+            if frames:
+                r = [sim_fd]
+            elif sim_fd is _ZENOH_SIM:
+                r = self._wait_zenoh(stream, gcs_fds)
+            else:
+                r = select.select(fds, [], [], 0.1)[0]
             now = time.monotonic()
             if not r:
                 stream.check()  # zenoh: the simulator left (TCP learns it from recv)
@@ -150,6 +160,17 @@ class SimLinkClient:
                 core.sim_link_lost()
             if silent and self.gcs is not None:
                 self.gcs.tick_wall(now)
+
+
+    def _wait_zenoh(self, stream, gcs_fds: list) -> list:
+        """The zenoh sim link wakes a condition variable (faster than select on its self-pipe):
+        wait on it, and look at the ground-station links every GCS_POLL_S."""
+        r = [_ZENOH_SIM] if stream.wait(0.02 if gcs_fds else 0.1) else []
+        now = time.monotonic()
+        if gcs_fds and now >= self._next_gcs_poll:
+            self._next_gcs_poll = now + GCS_POLL_S
+            r += select.select(gcs_fds, [], [], 0.0)[0]
+        return r
 
 
 def _handle_signal(signum, frame):

@@ -2,7 +2,7 @@
 
 Both servers talk to a *sim stream*: ``recv_frames(spin_s)`` (the checked frames waiting now;
 LinkClosed when the other end is gone), ``send(bytes)``, ``wait(timeout)``, ``fd`` (for
-``select`` next to the ground-station sockets), ``check()`` and ``close()``.
+``select`` next to the ground-station sockets, when ``selectable``), ``check()`` and ``close()``.
 
 * TCP: one connection per stream, parsed as a byte stream. The simulator listens
   (:class:`TcpSimListener`), the autopilot connects (:class:`TcpSimConnector`).
@@ -29,6 +29,7 @@ class TcpSimStream:
     """One TCP connection of the sim link."""
 
     resend_s = 0.0  # TCP does not lose the first frames: no resend while waiting for lockstep
+    selectable = True  # wait with select() on ``fd`` next to other sockets
 
     def __init__(self, stream: TcpStream, describe: str):
         self.stream = stream
@@ -56,6 +57,7 @@ class ZenohSimStream:
     """The zenoh sim link seen as one connection (see the module doc)."""
 
     resend_s = 0.1  # before lockstep: repeat the first sensor frames (answers are idempotent)
+    selectable = False  # prefer wait(): a condition variable wakes faster than the self-pipe
 
     def __init__(self, link, describe: str):
         self.link = link
