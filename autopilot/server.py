@@ -319,6 +319,9 @@ def main(argv: list[str] | None = None) -> int:
         log(f"sysid {core.sysid} already in use: another autopilot holds glmav/{core.sysid}/alive "
             "on zenoh")
         return 2
+    except ConnectionError as exc:  # a zenoh session that does not open (no router): runtime
+        log(str(exc).splitlines()[0])
+        return 1
     except (ConfigError, ValueError, OSError) as exc:
         log(str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
         return 2

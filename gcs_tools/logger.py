@@ -193,11 +193,11 @@ def main(argv: list[str] | None = None) -> int:
                             overwrite=args.overwrite)
         for src in sources:
             links.append(src.open())
-    except (ValueError, OSError) as exc:  # ConnectionError (zenoh) is an OSError
+    except (ValueError, OSError) as exc:
         for link in links:
             link.close()
         print(f"glmav-gcs log: {str(exc).splitlines()[0]}", file=sys.stderr)
-        return 2
+        return 1 if isinstance(exc, ConnectionError) else 2  # no router: a runtime failure
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
     where = ", ".join(s.describe for s in sources)

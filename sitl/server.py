@@ -269,7 +269,10 @@ def main(argv: list[str] | None = None) -> int:
         server.open()
         if isinstance(server, ZenohSimEnd):
             claim_sim_sysid(server, core.sysid)
-    except OSError as exc:  # a busy TCP port, a zenoh session that does not open
+    except ConnectionError as exc:  # a zenoh session that does not open (no router): runtime
+        log(f"{server.describe}: {str(exc).splitlines()[0]}")
+        return 1
+    except OSError as exc:  # a busy TCP port
         log(f"{server.describe}: {exc}")
         return 2
     except SysidInUse:
