@@ -53,6 +53,8 @@ class Vehicle:
         self.sim_port = free_port()
         self.ap_args = ap_args
         self.texts: list[tuple[float, str]] = []
+        self.text_vt: list[tuple[float, str]] = []  # (vehicle time s, text)
+        self.t_vehicle = 0.0  # the vehicle's boot time (s) in the latest state message
         self.last: dict[str, object] = {}
         self.stream: tuple[float, float, float] | None = None  # setpoint streamed while waiting
         self.stream_hz = 20.0
@@ -90,8 +92,11 @@ class Vehicle:
         if msg.get_srcSystem() != self.sysid:
             return
         self.last[kind] = msg
-        if kind == "STATUSTEXT":
+        if kind in ("LOCAL_POSITION_NED", "ATTITUDE"):
+            self.t_vehicle = msg.time_boot_ms * 1e-3
+        elif kind == "STATUSTEXT":
             self.texts.append((time.monotonic(), msg.text))
+            self.text_vt.append((self.t_vehicle, msg.text))
         if self.on_message is not None:
             self.on_message(msg)
 
@@ -148,6 +153,22 @@ class Vehicle:
         while time.monotonic() < end:
             self.recv(0.02)
 
+    def settle(self, sim_seconds: float, wall_timeout: float = 60.0) -> bool:
+        """Receive (and stream) until the vehicle's clock advanced ``sim_seconds``: waits that
+        stay right when a loaded machine runs the simulation slower than asked."""
+        self.wait(("LOCAL_POSITION_NED", "ATTITUDE"), timeout=5.0)
+        t0 = self.t_vehicle
+        end = time.monotonic() + wall_timeout
+        while self.t_vehicle - t0 < sim_seconds:
+            if time.monotonic() > end:
+                return False
+            self.recv(0.02)
+        return True
+
+    def text_time(self, fragment: str) -> float | None:
+        """Vehicle time of the first STATUSTEXT containing ``fragment`` (None if none yet)."""
+        return next((t for t, text in self.text_vt if fragment in text), None)
+
     # --- sending -----------------------------------------------------------------------------
     def command(self, cmd: int, *params: float, timeout: float = 3.0):
         """COMMAND_LONG; the matching COMMAND_ACK (or None)."""
@@ -157,6 +178,11 @@ class Vehicle:
 
     def heartbeat(self, timeout: float = 5.0):
         return self.wait("HEARTBEAT", timeout=timeout)
+
+    def ready(self, timeout: float = 20.0):
+        """The first HEARTBEAT past MAV_STATE_BOOT (the autopilot beats while it waits for the
+        simulator, and only a measurement makes it STANDBY)."""
+        return self.wait("HEARTBEAT", lambda m: m.system_status != M.MAV_STATE_BOOT, timeout)
 
     def armed(self, timeout: float = 2.0) -> bool:
         hb = self.heartbeat(timeout)

@@ -24,33 +24,36 @@ def test_offboard_stream_loss_holds_then_lands():
     vehicle time, and --speed 1 makes that wall time."""
     v = Vehicle(speed=1.0)
     try:
-        assert v.heartbeat(20.0) is not None, v.logs()
+        assert v.ready() is not None, v.logs()
         for name, value in (("OFFBOARD_LAND_S", 1.0), ("CLIMB_SPEED_M_S", 2.0),
                             ("LAND_SPEED_M_S", 1.0)):
             assert v.set_param(name, value).param_value == value
-        assert v.climb_to(2.0, 10.0), v.logs()
+        assert v.climb_to(2.0, 60.0), v.logs()
         v.stream = (0.0, 0.0, -2.0)
-        v.drain(0.5)
+        assert v.settle(0.5)
         ack = v.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6, 0)
         assert ack.result == M.MAV_RESULT_ACCEPTED
-        v.drain(1.0)
+        assert v.settle(1.0)
         assert v.heartbeat().custom_mode == PX4_OFFBOARD
+        sp = v.last_sp_t
+        while v.last_sp_t == sp:  # stop right after a setpoint went out (at vehicle time tv_last)
+            v.recv(0.005)
         v.stream = None
-        t_last = v.last_sp_t
-        t_hold = v.wait_text("Failsafe: offboard lost, holding", 2.0, since=t_last)
-        assert t_hold is not None, v.texts
-        assert 0.45 <= t_hold - t_last <= 0.75, t_hold - t_last
+        tv_last = v.t_vehicle
+        assert v.wait_text("Failsafe: offboard lost, holding", 30.0) is not None, v.texts
+        tv_hold = v.text_time("Failsafe: offboard lost, holding")
+        assert 0.45 <= tv_hold - tv_last <= 0.6, tv_hold - tv_last  # vehicle time
         assert _mode(v) == Mode.HOLD
         p = v.position()
         assert math.dist(p, (0.0, 0.0, -2.0)) < 0.1  # holding where it was
-        t_land = v.wait_text("Failsafe: landing", 3.0, since=t_hold)
-        assert t_land is not None, v.texts
-        assert 0.9 <= t_land - t_hold <= 1.3, t_land - t_hold
+        assert v.wait_text("Failsafe: landing", 30.0) is not None, v.texts
+        tv_land = v.text_time("Failsafe: landing")
+        assert 0.95 <= tv_land - tv_hold <= 1.1, tv_land - tv_hold  # OFFBOARD_LAND_S
         assert _mode(v) == Mode.LAND
         st = v.wait("EXTENDED_SYS_STATE",
-                    lambda m: m.landed_state == M.MAV_LANDED_STATE_ON_GROUND, 8.0)
+                    lambda m: m.landed_state == M.MAV_LANDED_STATE_ON_GROUND, 40.0)
         assert st is not None, v.texts
-        v.drain(0.3)
+        assert v.settle(0.3)
         assert not v.armed()
     finally:
         v.close()
@@ -63,8 +66,9 @@ def test_simulator_killed_in_flight_then_restarted():
     the run is at twice real time."""
     v = Vehicle(speed=2.0)
     try:
-        assert v.heartbeat(20.0) is not None, v.logs()
-        assert v.climb_to(2.0, 10.0), v.logs()
+        assert v.ready() is not None, v.logs()
+        assert v.climb_to(2.0, 60.0), v.logs()
+        tv_kill = v.t_vehicle
         t_kill = time.monotonic()
         v.sim.kill()
         t_text = v.wait_text("Failsafe: sim link lost", 2.0, since=t_kill)
@@ -74,7 +78,7 @@ def test_simulator_killed_in_flight_then_restarted():
             if v.wait("HEARTBEAT", timeout=0.2) is not None:
                 beats.append(time.monotonic() - t_kill)
         gaps = [b - a for a, b in zip(beats, beats[1:], strict=False)]
-        assert len(beats) >= 3 and max(gaps) < 1.3, beats
+        assert len(beats) >= 3 and max(gaps) < 1.5, beats
         hb = v.last["HEARTBEAT"]
         assert hb.system_status == M.MAV_STATE_CRITICAL and mode_from_custom(
             hb.custom_mode) == Mode.LAND
@@ -84,15 +88,12 @@ def test_simulator_killed_in_flight_then_restarted():
         assert pos is None  # no sim, no state streams (time stands still)
         t_restart = time.monotonic()
         v.restart_sim()
-        assert v.wait_text("Sim link restored", 10.0, since=t_restart) is not None, v.logs()
-        assert v.wait_text("Disarmed: sim restarted", 2.0, since=t_restart) is not None
-        m = v.wait("LOCAL_POSITION_NED", timeout=2.0)
+        assert v.wait_text("Sim link restored", 30.0, since=t_restart) is not None, v.logs()
+        assert v.wait_text("Disarmed: sim restarted", 5.0, since=t_restart) is not None
+        m = v.wait("LOCAL_POSITION_NED", timeout=5.0)
         assert m is not None and abs(m.z) < 0.05  # the new world: on the ground
-        v.drain(1.0)
-        t1 = v.wait("LOCAL_POSITION_NED").time_boot_ms
-        v.drain(0.5)
-        t2 = v.wait("LOCAL_POSITION_NED").time_boot_ms
-        assert 800 <= t2 - t1 <= 1300, (t1, t2)  # 0.5 s wall at 2x: the clock runs again
+        assert m.time_boot_ms * 1e-3 > tv_kill  # the vehicle's clock went on, not back to 0
+        assert v.settle(1.0)  # and it runs
         assert "sim link back" in v.ap.text()
         hb = v.heartbeat()
         assert hb.system_status == M.MAV_STATE_STANDBY

@@ -39,14 +39,18 @@ def v():
     vehicle.close()
 
 
-def samples_within(v: Vehicle, target, seconds: float, tol: float = 0.1) -> tuple[int, float]:
-    """LOCAL_POSITION_NED for ``seconds``: (count, max distance to target)."""
-    got = []
-    end = time.monotonic() + seconds
+def samples_within(v: Vehicle, target, seconds: float) -> tuple[int, float]:
+    """LOCAL_POSITION_NED over ``seconds`` of vehicle time: (count, max distance to target)."""
+    got, t0 = [], None
+    end = time.monotonic() + 30.0 * seconds
     while time.monotonic() < end:
-        m = v.wait("LOCAL_POSITION_NED", timeout=end - time.monotonic())
-        if m is not None:
-            got.append(math.dist((m.x, m.y, m.z), target))
+        m = v.wait("LOCAL_POSITION_NED", timeout=1.0)
+        if m is None:
+            continue
+        t0 = m.time_boot_ms if t0 is None else t0
+        if m.time_boot_ms - t0 > seconds * 1e3:
+            break
+        got.append(math.dist((m.x, m.y, m.z), target))
     return len(got), max(got, default=math.inf)
 
 
@@ -63,7 +67,7 @@ def read_all_params(v: Vehicle) -> dict[str, object]:
 
 
 def check_heartbeat_params_intervals(v: Vehicle) -> None:
-    hb = v.heartbeat(20.0)
+    hb = v.ready()
     assert hb is not None, v.logs()
     assert (hb.type, hb.autopilot) == (M.MAV_TYPE_COAXIAL, M.MAV_AUTOPILOT_PX4)
     assert mode_from_custom(hb.custom_mode) == Mode.HOLD
@@ -94,11 +98,13 @@ def check_heartbeat_params_intervals(v: Vehicle) -> None:
     v.mav.mav.command_long_send(v.sysid, 1, M.MAV_CMD_GET_MESSAGE_INTERVAL, 0, hp,
                                 0, 0, 0, 0, 0, 0)
     assert v.wait("MESSAGE_INTERVAL", lambda m: m.message_id == hp).interval_us == 100000
-    n = 0
-    end = time.monotonic() + 1.5
-    while time.monotonic() < end:
-        n += v.wait("HOME_POSITION", timeout=end - time.monotonic()) is not None
-    assert 12 <= n <= 17, n  # 10 Hz for 1.5 s
+    stamps = []
+    while len(stamps) < 8:
+        m = v.wait("HOME_POSITION", timeout=5.0)
+        assert m is not None
+        stamps.append(m.time_usec)
+    gaps = [(b - a) * 1e-3 for a, b in zip(stamps[1:], stamps[2:], strict=False)]
+    assert all(95.0 <= g <= 105.0 for g in gaps), gaps  # 10 Hz of vehicle time
     assert v.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, hp, 0).result == M.MAV_RESULT_ACCEPTED
     assert v.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, hp, math.nan).result == M.MAV_RESULT_DENIED
 
@@ -108,9 +114,9 @@ def arm_and_take_off(v: Vehicle) -> None:
     assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED, v.logs()
     assert v.armed()
     assert v.takeoff(ALT).result == M.MAV_RESULT_ACCEPTED
-    ok = v.wait("LOCAL_POSITION_NED", lambda m: abs(m.z + ALT) < 0.1, 15.0)
+    ok = v.wait("LOCAL_POSITION_NED", lambda m: abs(m.z + ALT) < 0.1, 60.0)
     assert ok is not None, v.logs()
-    v.drain(1.5)  # the transient of the climb
+    assert v.settle(1.5)  # the transient of the climb
     n, worst = samples_within(v, (0.0, 0.0, -ALT), 1.0)
     assert n > 30 and worst < 0.1, worst
     assert v.wait("EXTENDED_SYS_STATE").landed_state == M.MAV_LANDED_STATE_IN_AIR
@@ -126,19 +132,19 @@ def reposition(v: Vehicle) -> None:
     ack = v.wait("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_DO_REPOSITION)
     assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
     target = (1.0, 0.0, -ALT)
-    ok = v.wait("LOCAL_POSITION_NED", lambda m: math.dist((m.x, m.y, m.z), target) < 0.05, 6.0)
+    ok = v.wait("LOCAL_POSITION_NED", lambda m: math.dist((m.x, m.y, m.z), target) < 0.05, 30.0)
     assert ok is not None, v.last.get("LOCAL_POSITION_NED")
 
 
 def offboard_square(v: Vehicle) -> None:
     v.stream = (1.0, 0.0, -ALT)
-    v.drain(0.5)  # PX4 rule: setpoints first, then the mode
+    assert v.settle(0.5)  # PX4 rule: setpoints first, then the mode
     ack = v.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6, 0)
     assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED, v.logs()
     assert v.heartbeat().custom_mode == PX4_OFFBOARD
     for corner in ((2.0, 0.0, -ALT), (2.0, 2.0, -ALT), (0.0, 2.0, -ALT), (0.0, 0.0, -ALT)):
         v.stream = corner
-        v.drain(3.5)  # the prefilter's transient (2 m at 2 m/s, 1 m/s^2, bandwidth 3 rad/s)
+        assert v.settle(3.5)  # the prefilter's transient (2 m at 2 m/s, 1 m/s^2, 3 rad/s)
         n, worst = samples_within(v, corner, 1.5)
         assert n > 50 and worst < 0.1, (corner, worst)
         pt = v.wait("POSITION_TARGET_LOCAL_NED")
@@ -199,7 +205,7 @@ def jump_then_fly_mission(v: Vehicle) -> None:
             current.append(m.seq)
 
     v.on_message = on
-    end = time.monotonic() + 60.0
+    end = time.monotonic() + 180.0  # about 35 s at real time
     while time.monotonic() < end and len(reached) < 5:
         v.recv(0.1)
     v.on_message = None
@@ -217,9 +223,9 @@ def test_flight_as_a_user_script(v):
     upload_and_download(v, items)
     jump_then_fly_mission(v)
     st = v.wait("EXTENDED_SYS_STATE", lambda m: m.landed_state == M.MAV_LANDED_STATE_ON_GROUND,
-                5.0)
+                20.0)
     assert st is not None
-    v.drain(0.3)
+    assert v.settle(0.3)
     assert not v.armed()  # auto-disarm after the landing
     p = v.position()
     assert math.hypot(p[0], p[1]) < 0.1 and abs(p[2]) < 0.1

@@ -39,7 +39,7 @@ def test_unsigned_and_wrongly_signed_ignored_and_counted_signed_answered(tmp_pat
     forged.setup_signing(bytes(32), sign_outgoing=True, initial_timestamp=2**47,
                          link_id=v.mav.mav.signing.link_id)
     try:
-        hb = v.heartbeat(20.0)
+        hb = v.ready()
         assert hb is not None and hb.get_signed(), v.logs()  # the vehicle signs what it sends
         for _ in range(3):
             plain.mav.command_long_send(v.sysid, 1, M.MAV_CMD_REQUEST_MESSAGE, 0,
@@ -49,7 +49,7 @@ def test_unsigned_and_wrongly_signed_ignored_and_counted_signed_answered(tmp_pat
                                          0, 0, 0, 0, 0, 0)
         assert _acks(plain, 1.0) == [] and _acks(forged, 0.2) == []
         assert not v.armed()
-        v.drain(1.2)
+        assert v.settle(2.4)
         assert v.last["SYS_STATUS"].errors_count1 == 5
         sig = v.wait("NAMED_VALUE_INT", lambda m: m.name == "SIG_REJ", 2.0)
         assert sig is not None and sig.value == 5
@@ -58,7 +58,7 @@ def test_unsigned_and_wrongly_signed_ignored_and_counted_signed_answered(tmp_pat
         assert v.armed()
         ack = v.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)
         assert ack.result == M.MAV_RESULT_ACCEPTED and not v.armed()
-        v.drain(1.2)
+        assert v.settle(2.4)
         assert v.last["SYS_STATUS"].errors_count1 == 5  # the signed ones were not counted
     finally:
         plain.close()
