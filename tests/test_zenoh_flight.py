@@ -50,16 +50,20 @@ def router():
 
 
 def _pair(router: Router, instance: int, scenario: str, duration: float, truth, *,
-          speed: float = 0.0, gcs: bool = True):
+          speed: float = 0.0, gcs: bool = True, once: bool = True,
+          ap_extra: tuple[str, ...] = ()):
+    """A simulator listening on a free port (peer to peer) and its autopilot, GCS on the router;
+    the port is ``sim.port``."""
     sim_port = free_port()
     sim = Proc("sitl.server", "--scenario", scenario, "--duration", str(duration),
                "--instance", str(instance), "--speed", str(speed),
                "--link", f"zenoh:?listen=tcp/127.0.0.1:{sim_port}", "--truth-log", str(truth))
     assert sim.wait_for("listening on zenoh", TIMEOUT) is not None, sim.text()
-    ap_args = ["--scenario", scenario, "--instance", str(instance), "--once",
+    ap_args = ["--scenario", scenario, "--instance", str(instance), *(["--once"] * once),
                "--sim", f"zenoh:?connect=tcp/127.0.0.1:{sim_port}"]
     ap_args += ["--gcs", router.bus] if gcs else ["--no-gcs"]
-    ap = Proc("autopilot.server", *ap_args)
+    ap = Proc("autopilot.server", *ap_args, *ap_extra)
+    sim.port = sim_port
     return sim, ap
 
 
@@ -294,3 +298,52 @@ def test_logger_warns_about_two_heartbeat_sources_with_one_sysid(tmp_path, route
         for link in links:
             link.close()
         log.terminate()
+
+
+def test_killed_autopilot_is_detected_by_the_simulator_over_zenoh(tmp_path, router):
+    """SIGKILL the autopilot: its zenoh session vanishes, the simulator's sensor publisher stops
+    matching and the simulator reports the link lost within 1 s, then waits for another."""
+    sim, ap = _pair(router, _instance(), "hover", 600.0, tmp_path / "t.npz", speed=1.0)
+    try:
+        assert sim.wait_for("lockstep on", TIMEOUT) is not None, sim.text() + ap.text()
+        time.sleep(0.3)
+        t_kill = time.monotonic()
+        ap.p.send_signal(signal.SIGKILL)
+        t_seen = sim.wait_for("autopilot link lost", 5)
+        assert t_seen is not None, sim.text()
+        assert t_seen - t_kill < 1.0
+        assert sim.wait_for("timeouts 1", 0.1) is None  # lost, not timed out
+    finally:
+        ap.kill()
+        sim.terminate()
+
+
+@pytest.mark.slow
+def test_silent_then_killed_simulator_over_zenoh_autopilot_recovers(tmp_path, router):
+    """SIGSTOP the simulator: silence > --link-timeout is reported and the link comes back on
+    SIGCONT; SIGKILL it: the autopilot reports the link lost, and a new simulator on the same
+    endpoint is served again without restarting the autopilot."""
+    i = _instance()
+    sim, ap = _pair(router, i, "hover", 600.0, tmp_path / "t.npz", speed=1.0,
+                    once=False, ap_extra=("--link-timeout", "0.3"))
+    sim_port = sim.port
+    sim2 = None
+    try:
+        assert sim.wait_for("lockstep on", TIMEOUT) is not None, sim.text() + ap.text()
+        os.kill(sim.p.pid, signal.SIGSTOP)
+        assert ap.wait_for("sim link silent for 0.3 s", 5) is not None, ap.text()
+        os.kill(sim.p.pid, signal.SIGCONT)
+        assert ap.wait_for("sim link back", 5) is not None, ap.text()
+        t_kill = time.monotonic()
+        os.kill(sim.p.pid, signal.SIGKILL)
+        t_seen = ap.wait_for("sim link lost", 5)
+        assert t_seen is not None and t_seen - t_kill < 1.0, ap.text()
+        sim2 = Proc("sitl.server", "--scenario", "hover", "--duration", "600", "--speed", "1",
+                    "--instance", str(i), "--link", f"zenoh:?listen=tcp/127.0.0.1:{sim_port}")
+        assert sim2.wait_for("lockstep on", TIMEOUT) is not None, sim2.text() + ap.text()
+        assert ap.text().count("connected to the simulator") == 2
+        assert ap.p.poll() is None
+    finally:
+        for p in (ap, sim, sim2):
+            if p is not None:
+                p.terminate()
