@@ -42,6 +42,7 @@ from glmav.mav.connection import SysidInUse
 from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, SIM_TCP_PORT, LinkClosed
 from glmav.mav.simlink import ZenohSimEnd, sim_connector
 from glmav.params import load_vehicle
+from glmav.process import settle_for_lockstep
 from sitl.scenario import load_scenario
 
 
@@ -204,6 +205,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-gcs", action="store_true", help="no ground-station links")
     ap.add_argument("--spin-us", type=float, default=0.0,
                     help="poll for the next sim frames this long before blocking")
+    ap.add_argument("--cpu", type=int, default=None,
+                    help="run on this CPU only (the simulator's: glmav.process)")
     ap.add_argument("--signing-key", type=Path, default=None,
                     help="32-byte MAVLink 2 signing key: unsigned GCS messages are ignored")
     return ap
@@ -328,6 +331,13 @@ def main(argv: list[str] | None = None) -> int:
     client = SimLinkClient(core, connector, link_timeout_s=args.link_timeout,
                            gcs=gcs, once=args.once)
     client.spin_s = max(0.0, args.spin_us) * 1e-6
+    try:
+        settle_for_lockstep(args.cpu)
+    except ValueError as exc:
+        if gcs is not None:
+            gcs.close()
+        log(str(exc))
+        return 2
     if gcs is not None and args.gcs is None:
         i, remote = args.instance, args.gcs_remote or "127.0.0.1"
         log(f"ground stations: udp {remote}:{GCS_REMOTE_PORT + i}, scripts: udp "

@@ -35,6 +35,7 @@ from glmav.mav.connection import SysidInUse
 from glmav.mav.links import SIM_TCP_PORT, LinkClosed
 from glmav.mav.simlink import ZenohSimEnd, sim_listener
 from glmav.params import load_vehicle
+from glmav.process import settle_for_lockstep
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
 
@@ -81,6 +82,7 @@ class SimServer:
         self.on_timeout = on_timeout
         self.spin_s = 0.0
         self.parser = StreamParser()
+        self.keep_truth = False  # rows of ground truth per step, for --truth-log only
         self.rows: list[tuple] = []
         self.lockstep_steps = 0
         self.freewheel_steps = 0
@@ -111,7 +113,8 @@ class SimServer:
         return hit
 
     def step(self) -> None:
-        self.record()
+        if self.keep_truth:
+            self.record()
         self.core.step()
 
     def run_connection(self, stream) -> None:
@@ -172,7 +175,8 @@ class SimServer:
                 self.pacer.wait(core.t_s, speed=1.0)
             stream.send(core.sensor_frames())
             t_sent = time.perf_counter()
-        self.record()
+        if self.keep_truth:
+            self.record()
 
     def serve(self) -> None:
         """Accept autopilots until the simulated duration is reached."""
@@ -239,6 +243,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--truth-log", type=Path, default=None, help="write ground truth (.npz)")
     ap.add_argument("--spin-us", type=float, default=0.0,
                     help="poll for the actuator reply this long before blocking (lockstep speed)")
+    ap.add_argument("--cpu", type=int, default=None,
+                    help="run on this CPU only (give the autopilot the same one: glmav.process)")
     return ap
 
 
@@ -284,6 +290,13 @@ def main(argv: list[str] | None = None) -> int:
     sim = SimServer(core, server, speed=args.speed, duration_s=duration,
                     actuator_timeout_s=args.actuator_timeout, on_timeout=args.on_timeout)
     sim.spin_s = max(0.0, args.spin_us) * 1e-6
+    sim.keep_truth = args.truth_log is not None
+    try:
+        settle_for_lockstep(args.cpu)
+    except ValueError as exc:
+        server.close()
+        log(str(exc))
+        return 2
     signal.signal(signal.SIGTERM, _handle_signal)
     signal.signal(signal.SIGINT, _handle_signal)
     code = 0
