@@ -3,7 +3,8 @@
 Runs, in this order and on the same machine:
   1. in-process closed loop, cores joined directly (no codec),
   2. in-process closed loop exchanging the real MAVLink frames (--wire),
-  3. the two processes (glmav-sitl + glmav-autopilot) in lockstep over TCP loopback.
+  3. the two processes (glmav-sitl + glmav-autopilot) in lockstep over TCP loopback, placed by
+     the scheduler, busy-polling, and pinned to one CPU (--cpu, what glmav-stack does).
 Prints a table. Targets (issue 4): >= 5x real time at 1 kHz for 3., p99 latency <= 1 ms.
 
     .venv/bin/python bench/bench_lockstep.py [--seconds 10] [--scenario hover]
@@ -21,9 +22,11 @@ from pathlib import Path
 
 from autopilot.gains import load_gains
 from gcs_tools.paper import run_closed_loop
+from glmav.process import available_cpus
 from sitl.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
+SPIN = ("--spin-us", "1000")
 
 
 def free_port() -> int:
@@ -32,17 +35,17 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def lockstep(scenario: str, seconds: float, preset: str, spin_us: float = 0.0) -> dict:
+def lockstep(scenario: str, seconds: float, preset: str, extra: tuple[str, ...] = ()) -> dict:
     port = free_port()
     py = sys.executable
     sim = subprocess.Popen([py, "-m", "sitl.server", "--scenario", scenario, "--duration",
-                            str(seconds), "--port", str(port), "--spin-us", str(spin_us)],
+                            str(seconds), "--port", str(port), *extra],
                            cwd=ROOT,
                            stderr=subprocess.PIPE, text=True)
     time.sleep(1.0)
     ap = subprocess.Popen([py, "-m", "autopilot.server", "--scenario", scenario, "--preset",
-                           preset, "--sim-port", str(port), "--once", "--spin-us",
-                           str(spin_us)], cwd=ROOT,
+                           preset, "--sim-port", str(port), "--once", "--instance",
+                           str(150 + port % 100), *extra], cwd=ROOT,
                           stderr=subprocess.DEVNULL)
     _, err = sim.communicate(timeout=600)
     ap.wait(timeout=30)
@@ -64,14 +67,15 @@ def main() -> int:
     for label, wire in (("in-process, direct", False), ("in-process, MAVLink frames", True)):
         rec = run_closed_loop(sc, gains, duration_s=args.seconds, wire=wire)
         rows.append((label, args.seconds / rec.wall_s, float("nan"), float("nan")))
-    for spin in (0.0, 1000.0):
-        r = lockstep(args.scenario, args.seconds, args.preset, spin)
-        label = "two processes, TCP lockstep" + (f", spin {spin:.0f} us" if spin else "")
-        rows.append((label, r["rtf"], r["median_us"], r["p99_us"]))
+    cpu = str(available_cpus()[0])
+    for how, extra in (("scheduler's placement", ()), ("busy-poll 1000 us", SPIN),
+                       (f"both on CPU {cpu}", ("--cpu", cpu))):
+        r = lockstep(args.scenario, args.seconds, args.preset, extra)
+        rows.append((f"two processes, TCP, {how}", r["rtf"], r["median_us"], r["p99_us"]))
     print(f"\n{args.scenario} / {args.preset}, {args.seconds:g} s simulated at 1 kHz")
-    print(f"{'loop':<42} {'x real time':>12} {'latency median us':>18} {'p99 us':>8}")
+    print(f"{'loop':<48} {'x real time':>12} {'latency median us':>18} {'p99 us':>8}")
     for label, rtf, med, p99 in rows:
-        print(f"{label:<42} {rtf:>12.2f} {med:>18.0f} {p99:>8.0f}")
+        print(f"{label:<48} {rtf:>12.2f} {med:>18.0f} {p99:>8.0f}")
     return 0
 
 

@@ -33,6 +33,7 @@ import time
 from pathlib import Path
 
 from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, SIM_TCP_PORT
+from glmav.process import cpu_for_instance
 
 EXIT_SERVICE_BASE = 10
 
@@ -64,9 +65,6 @@ class Service:
             self._log = None
 
 
-SPIN_US = 1000  # one vehicle as fast as possible: poll the sim link instead of sleeping
-
-
 def free_loopback_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -84,20 +82,21 @@ def plan_services(args, run_dir: Path) -> list[Service]:
     py = sys.executable
     out: list[Service] = []
     zen = args.transport == "zenoh"
-    spin = ["--spin-us", str(SPIN_US)] if args.speed == 0 and args.vehicles == 1 else []
     if zen:
         args.sim_ports = [free_loopback_port() for _ in range(args.vehicles)]
     for i in range(args.vehicles):
+        # a lockstep pair never runs both at once: one CPU per pair (glmav.process)
+        pin = [] if args.no_pin else ["--cpu", str(cpu_for_instance(i))]
         sim = [py, "-m", "sitl.server", "--scenario", args.scenario, "--instance", str(i),
                "--speed", str(args.speed), "--truth-log", str(run_dir / f"truth-{i}.npz")]
         if args.duration is not None:
             sim += ["--duration", str(args.duration)]
         if zen:
             sim += ["--link", f"zenoh:?listen=tcp/127.0.0.1:{args.sim_ports[i]}"]
-        sim += spin
+        sim += pin
         out.append(Service(f"sitl-{i}", sim, run_dir / f"sitl-{i}.log"))
         ap = [py, "-m", "autopilot.server", "--scenario", args.scenario, "--preset", args.preset,
-              "--instance", str(i), "--once", *spin]
+              "--instance", str(i), "--once", *pin]
         if zen:
             ap += ["--sim", f"zenoh:?connect=tcp/127.0.0.1:{args.sim_ports[i]}",
                    "--gcs", zenoh_bus(args)]
@@ -226,6 +225,9 @@ def main(argv: list[str] | None = None) -> int:
     up.add_argument("--duration", type=float, default=None, help="simulated s")
     up.add_argument("--run-dir", type=Path, default=None, help="default runs/<timestamp>")
     up.add_argument("--no-log", action="store_true", help="no logger")
+    up.add_argument("--no-pin", action="store_true",
+                    help="leave CPU placement to the scheduler (default: each sitl+autopilot "
+                         "pair on one CPU, pairs round the CPUs)")
     up.add_argument("--review", action="store_true", help="review the log when done")
     up.add_argument("--limit", action="append", default=[],
                     help="KEY<=VALUE pass/fail bound on a review metric (repeatable)")
