@@ -3,7 +3,8 @@
 ``Vehicle`` starts both processes, listens where the autopilot sends script telemetry
 (udpin:127.0.0.1:14540 + K) with ``source_system=255`` as a user's script would, and offers the
 few waits the end-to-end tests need. Instances K are taken from 100..140 (ports 14540 + K,
-14580 + K, 18570 + K free) so parallel runs of other tests do not collide.
+14550 + K, 14580 + K, 18570 + K free) so parallel runs of other tests do not collide, and what
+the script sends always goes to its own autopilot (not to whichever process sent last).
 """
 
 from __future__ import annotations
@@ -35,7 +36,9 @@ def _udp_free(port: int) -> bool:
 
 def pick_instance() -> int:
     with _lock:
-        for k in range(100, 141):
+        # 131..140 first: their ports (14540 + K ...) stay clear of the 30..90 instances of
+        # tests/test_gcs_cli_e2e.py, whose vehicles send to 14550 + K (up to 14640)
+        for k in [*range(131, 141), *range(100, 131)]:
             if k not in _used and all(_udp_free(p + k) for p in (14540, 14580, 18570, 14550)):
                 _used.add(k)
                 return k
@@ -51,6 +54,7 @@ class Vehicle:
         self.sysid = 1 + self.k
         self.speed = speed
         self.sim_port = free_port()
+        self.ap_addr = ("127.0.0.1", 14580 + self.k)  # the autopilot's script link
         self.ap_args = ap_args
         self.texts: list[tuple[float, str]] = []
         self.text_vt: list[tuple[float, str]] = []  # (vehicle time s, text)
@@ -117,6 +121,7 @@ class Vehicle:
         while True:
             wait = min(self._pump(), end - time.monotonic())
             msg = self.mav.recv_match(blocking=wait > 0, timeout=max(wait, 0.0))
+            self.mav.clients.intersection_update({self.ap_addr})  # send to our vehicle only
             if msg is not None:
                 self._note(msg)
                 return msg

@@ -209,7 +209,10 @@ def jump_then_fly_mission(v: Vehicle) -> None:
     while time.monotonic() < end and len(reached) < 5:
         v.recv(0.1)
     v.on_message = None
-    assert reached == [0, 1, 2, 3, 4], (reached, v.texts)
+    texts = [t for _, t in v.texts]
+    assert reached == [0, 1, 2, 3, 4], (reached, texts[texts.index("Mode MISSION") - 1:],
+                                        v.last.get("LOCAL_POSITION_NED"),
+                                        v.last.get("POSITION_TARGET_LOCAL_NED"), v.logs()[-1500:])
     assert current == sorted(current) and set(current) >= {0, 1, 2, 3, 4}, current
     assert not any("Failsafe" in text for _, text in v.texts), v.texts
 
