@@ -56,7 +56,8 @@ def _plan(transport: str, n: int, tmp_path):
 
     args = argparse.Namespace(scenario="hover", preset="paper", speed=0.0, vehicles=n,
                               duration=None, no_log=False, transport=transport,
-                              zenoh_port=free_port(), bridge_udp=None, no_bridge=False)
+                              zenoh_port=free_port(), bridge_udp=None, no_bridge=False,
+                              no_pin=False)
     return args, plan_services(args, tmp_path)
 
 
