@@ -271,8 +271,7 @@ def claim_sysid(connector, gcs: GcsLinks | None, sysid: int):
         session = connector.link.session
     if session is None:
         return None
-    from glmav.mav.zenoh_config import key_alive
-    from glmav.mav.zenoh_link import claim_token
+    from glmav.mav.zenoh_config import claim_token, key_alive
 
     return claim_token(session, key_alive(sysid))
 

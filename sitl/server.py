@@ -217,8 +217,7 @@ def link_spec(args) -> str:
 
 def claim_sim_sysid(server: ZenohSimEnd, sysid: int) -> None:
     """Hold ``glmav/<sysid>/sim/alive`` for the run (SysidInUse when another one does)."""
-    from glmav.mav.zenoh_config import key_sim_alive
-    from glmav.mav.zenoh_link import claim_token
+    from glmav.mav.zenoh_config import claim_token, key_sim_alive
 
     server.token = claim_token(server.link.session, key_sim_alive(sysid), connect_s=0.3)
 

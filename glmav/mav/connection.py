@@ -28,16 +28,18 @@ from dataclasses import dataclass, field
 from urllib.parse import parse_qsl
 
 from glmav.mav.links import LinkClosed, TcpServer, TcpStream, UdpLink, tcp_connect
-from glmav.mav.zenoh_config import DEFAULT_QUEUE_LEN, MODES, ZenohOptions, check_endpoint
+from glmav.mav.zenoh_config import (  # noqa: F401  (SysidInUse: re-exported for the processes)
+    DEFAULT_QUEUE_LEN,
+    MODES,
+    SysidInUse,
+    ZenohOptions,
+    check_endpoint,
+)
 
 SCHEMES = ("tcp", "tcpin", "udp", "udpout", "udpin", "zenoh")
 ZENOH_ROLES = ("vehicle", "gcs", "sitl", "autopilot-sim")
 
 _HOST_RE = re.compile(r"^(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.\-]+)$")
-
-
-class SysidInUse(RuntimeError):
-    """Another live process already holds this system id (zenoh liveliness token)."""
 
 
 @dataclass(frozen=True)

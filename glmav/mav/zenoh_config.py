@@ -12,7 +12,7 @@ application/octet-stream):
 * ``glmav/<sysid>/sim/alive``    liveliness token of the simulator of that vehicle
 
 A process taking a system id asks for its token first and refuses to start when another live
-session holds it (``zenoh_link.claim_token``); HEARTBEAT samples of vehicle links carry their
+session holds it (:func:`claim_token`); HEARTBEAT samples of vehicle links carry their
 session id as attachment, so a ground station can tell two publishers of one sysid apart.
 
 Default session (no ``config=`` file): peer mode on loopback only. Multicast scouting is off (no
@@ -39,6 +39,7 @@ from __future__ import annotations
 import json
 import re
 import threading
+import time
 from dataclasses import dataclass
 
 import zenoh
@@ -54,6 +55,10 @@ ENCODING_JSON = zenoh.Encoding.APPLICATION_JSON
 
 _ENDPOINT_RE = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/(.+)$")
 _HOSTPORT_RE = re.compile(r"^(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.\-]+):(\d{1,5})$")
+
+
+class SysidInUse(RuntimeError):
+    """Another live session already holds this system id's liveliness token."""
 
 
 @dataclass(frozen=True)
@@ -213,6 +218,28 @@ def release_session(opts: ZenohOptions) -> None:
         if entry[1] <= 0:
             del _pool[key]
             entry[0].close()
+
+
+def claim_token(session: zenoh.Session, key: str, *, settle_s: float = 0.3,
+                connect_s: float = 2.0) -> zenoh.LivelinessToken:
+    """Declare the liveliness token ``key`` unless another session holds it (SysidInUse).
+
+    Waits up to ``connect_s`` for the session to reach a router or peer, then asks for the
+    token during ``settle_s`` (declarations need tens of ms to propagate: one query right after
+    opening can miss a token that is there)."""
+    end = time.monotonic() + connect_s
+    info = session.info
+    while time.monotonic() < end and not (list(info.routers_zid()) or list(info.peers_zid())):
+        time.sleep(0.01)
+    end = time.monotonic() + settle_s
+    while True:
+        replies = session.liveliness().get(key, timeout=min(settle_s, 0.2))
+        if any(r.ok is not None for r in replies):
+            raise SysidInUse(key)
+        if time.monotonic() >= end:
+            break
+        time.sleep(0.05)
+    return session.liveliness().declare_token(key)
 
 
 def open_sessions() -> int:

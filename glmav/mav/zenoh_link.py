@@ -31,7 +31,6 @@ import zenoh
 from pymavlink.dialects.v20 import common as _dialect
 
 from glmav.mav import codec
-from glmav.mav.connection import SysidInUse
 from glmav.mav.zenoh_config import (
     ENCODING_JSON,
     ENCODING_MAVLINK,
@@ -133,28 +132,6 @@ def _is_heartbeat(frame: bytes) -> bool:
     if len(frame) >= codec.HEADER_LEN_V2 and frame[0] == codec.MAGIC_V2:
         return frame[7] == 0 and frame[8] == 0 and frame[9] == 0
     return len(frame) >= codec.HEADER_LEN_V1 and frame[0] == codec.MAGIC_V1 and frame[5] == 0
-
-
-def claim_token(session: zenoh.Session, key: str, *, settle_s: float = 0.3,
-                connect_s: float = 2.0) -> zenoh.LivelinessToken:
-    """Declare the liveliness token ``key`` unless another session holds it (SysidInUse).
-
-    Waits up to ``connect_s`` for the session to reach a router or peer, then asks for the
-    token during ``settle_s`` (declarations need tens of ms to propagate: one query right after
-    opening can miss a token that is there)."""
-    end = time.monotonic() + connect_s
-    info = session.info
-    while time.monotonic() < end and not (list(info.routers_zid()) or list(info.peers_zid())):
-        time.sleep(0.01)
-    end = time.monotonic() + settle_s
-    while True:
-        replies = session.liveliness().get(key, timeout=min(settle_s, 0.2))
-        if any(r.ok is not None for r in replies):
-            raise SysidInUse(key)
-        if time.monotonic() >= end:
-            break
-        time.sleep(0.05)
-    return session.liveliness().declare_token(key)
 
 
 class TelemetryEncoder:
