@@ -89,7 +89,11 @@ def one_pair(kind: str, scenario: str, seconds: float, spin: float, bus: str | N
     gcs = ["--gcs", bus] if bus else ["--no-gcs"]
     sim = Child("sitl.server", *common, "--duration", str(seconds), "--spin-us", str(spin),
                 *sim_link)
-    sim.when("listening")
+    try:
+        sim.when("listening")
+    except SystemExit:
+        sim.stop()
+        raise
     ap = Child("autopilot.server", *common, "--once", "--spin-us", str(spin), *ap_link, *gcs)
     try:
         sim.p.wait(600)
@@ -107,8 +111,12 @@ def fleet(n: int, scenario: str, seconds: float, bus: str, first: int) -> tuple[
     """(aggregate vehicle-steps/s, mean per-vehicle real-time factor) of n pairs + a logger."""
     tmp = tempfile.mkdtemp(prefix="bench-zenoh-")
     logger = Child("gcs_tools.logger", "--connect", bus, "--out", f"{tmp}/fleet.tlog")
-    logger.when("recording")
     sims, aps = [], []
+    try:
+        logger.when("recording")
+    except SystemExit:
+        logger.stop()
+        raise
     for k in range(n):
         port = free_port()
         common = ["--scenario", scenario, "--instance", str(first + k)]
@@ -143,9 +151,9 @@ def main() -> int:
     args = ap.parse_args()
     zport = free_port()
     router = Child("gcs_tools.router", "--listen", f"tcp/127.0.0.1:{zport}")
-    router.when("listening on")
     bus = f"zenoh:?mode=client&connect=tcp/127.0.0.1:{zport}"
     try:
+        router.when("listening on")
         rows = []
         for spin in (0.0, 1000.0):
             for label, kind, b in (("tcp", "tcp", None), ("zenoh", "zenoh", None),
