@@ -1,7 +1,7 @@
 """The autopilot's ground-station surface: MAVLink in, MAVLink out, no sockets, no wall clock.
 
 ``GcsSurface.handle(msg, t_s, source)`` answers one decoded pymavlink message (responses for the
-sender); ``handle_bytes(data, t_s, source)`` parses raw bytes first (one parser per source);
+sender); ``handle_bytes(data, t_s, source)`` parses one datagram first (each on its own);
 ``tick(t_s, snapshot)`` returns the periodic telemetry due at t_s (broadcast), the STATUSTEXT of
 every FlightManager event, MISSION_ITEM_REACHED / MISSION_CURRENT and mission-upload retries.
 MISSION_SET_CURRENT (like MAV_CMD_DO_SET_MISSION_CURRENT) jumps to an item and is answered with
@@ -108,7 +108,6 @@ class GcsSurface:
         self.params_proto = ParamProtocol(params, self.pack, self.statustext, self.fm.set_config)
         self.mission = MissionProtocol(self.fm, self.home, self.pack, self.statustext)
         self.commands = CommandHandler(self)
-        self._parsers: dict = {}
         self.trusted_sources: set = set()  # sources that sent a well-formed (signed) message
         self._t = 0.0
         self._sp_warned = False
@@ -141,17 +140,19 @@ class GcsSurface:
 
     # --- input -------------------------------------------------------------------------------
     def handle_bytes(self, data: bytes, t_s: float, source=None) -> list[bytes]:
-        """Parse raw bytes from ``source`` (one parser per source) and handle each message."""
-        parser = self._parsers.get(source)
-        if parser is None:
-            parser = self._parsers[source] = M.MAVLink(None)
-            parser.robust_parsing = True
+        """Parse one datagram from ``source`` and handle each message. Every datagram is parsed
+        on its own (MAVLink never splits a frame across datagrams): junk at the end of one,
+        counted as a bad message, cannot swallow the well-formed frames of the next."""
+        parser = M.MAVLink(None)
+        parser.robust_parsing = True
         out: list[bytes] = []
         try:
             msgs = parser.parse_buffer(bytes(data)) or []
         except M.MAVError:
             self.counters["bad_messages"] += 1
             msgs = []
+        if len(parser.buf) > parser.buf_index:  # a partial frame left over
+            self.counters["bad_messages"] += 1
         for msg in msgs:
             out.extend(self.handle(msg, t_s, source))
         return out

@@ -157,3 +157,17 @@ def test_forged_future_timestamp_does_not_lock_out_the_signer():
     acks = of_type(link.send(s, arm_msg(), 0.01), "COMMAND_ACK")
     assert [a.result for a in acks] == [M.MAV_RESULT_ACCEPTED] and fm.armed()
     assert s.counters["signature_rejects"] == 1
+
+
+@SETTINGS
+@given(junk=st.one_of(st.binary(max_size=300), st.binary(max_size=60).map(lambda b: b"\xfd" + b),
+                      st.binary(max_size=60).map(lambda b: b"\xfe" + b)))
+def test_junk_datagram_does_not_swallow_the_next_command(junk):
+    """A datagram of junk (e.g. a frame header promising 255 bytes) from a source, then a
+    well-formed command in the next datagram: the command is answered."""
+    s, fm = surface(False)
+    s.handle_bytes(junk, 0.0, "gcs")
+    cmd = M.MAVLink_command_long_message(1, 1, 31337, 0, 0, 0, 0, 0, 0, 0, 0)
+    frame = cmd.pack(M.MAVLink(None, srcSystem=255, srcComponent=190))
+    out = Link.decode(s.handle_bytes(frame, 0.0, "gcs"))
+    assert [m.result for m in of_type(out, "COMMAND_ACK")] == [M.MAV_RESULT_UNSUPPORTED]
