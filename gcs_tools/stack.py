@@ -85,8 +85,9 @@ def plan_services(args, run_dir: Path) -> list[Service]:
     if zen:
         args.sim_ports = [free_loopback_port() for _ in range(args.vehicles)]
     for i in range(args.vehicles):
-        # a lockstep pair never runs both at once: one CPU per pair (glmav.process)
-        pin = [] if args.no_pin else ["--cpu", str(cpu_for_instance(i))]
+        # a lockstep pair never runs both at once: one CPU per pair (glmav.process). Not for
+        # zenoh: its I/O threads need a CPU of their own (pinned 1.1-1.3x vs 1.3x unpinned)
+        pin = [] if args.no_pin or zen else ["--cpu", str(cpu_for_instance(i))]
         sim = [py, "-m", "sitl.server", "--scenario", args.scenario, "--instance", str(i),
                "--speed", str(args.speed), "--truth-log", str(run_dir / f"truth-{i}.npz")]
         if args.duration is not None:
@@ -226,8 +227,8 @@ def main(argv: list[str] | None = None) -> int:
     up.add_argument("--run-dir", type=Path, default=None, help="default runs/<timestamp>")
     up.add_argument("--no-log", action="store_true", help="no logger")
     up.add_argument("--no-pin", action="store_true",
-                    help="leave CPU placement to the scheduler (default: each sitl+autopilot "
-                         "pair on one CPU, pairs round the CPUs)")
+                    help="leave CPU placement to the scheduler (default with udp: each "
+                         "sitl+autopilot pair on one CPU, pairs round the CPUs)")
     up.add_argument("--review", action="store_true", help="review the log when done")
     up.add_argument("--limit", action="append", default=[],
                     help="KEY<=VALUE pass/fail bound on a review metric (repeatable)")

@@ -129,3 +129,19 @@ def test_three_vehicles_over_zenoh_one_logger_and_the_bridge(tmp_path):
     assert report.bytes_skipped == 0
     assert {r.sysid for r in records} == {1, 2, 3}
     assert seen == {1, 2, 3}
+
+
+@pytest.mark.parametrize("transport", ["udp", "zenoh"])
+def test_each_lockstep_pair_shares_one_cpu_on_tcp_only(transport, tmp_path):
+    """udp/TCP: sitl-i and autopilot-i get the same --cpu, pairs go round the CPUs; zenoh (its
+    I/O threads want their own CPU) and --no-pin leave placement to the scheduler."""
+    from glmav.process import available_cpus
+
+    cpus = available_cpus()
+    _, services = _plan(transport, 4, tmp_path)
+    pinned = {s.name: s.argv[s.argv.index("--cpu") + 1] for s in services if "--cpu" in s.argv}
+    if transport == "zenoh":
+        assert pinned == {}
+        return
+    assert pinned == {f"{kind}-{i}": str(cpus[i % len(cpus)])
+                      for i in range(4) for kind in ("sitl", "autopilot")}
