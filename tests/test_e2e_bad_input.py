@@ -147,6 +147,7 @@ def test_bad_input_while_hovering():
         v.mav.mav.command_long_send(v.sysid, 7, M.MAV_CMD_NAV_LAND, 0, 0, 0, 0, 0, 0, 0, 0)
         assert v.wait("COMMAND_ACK", timeout=0.5) is None  # not addressed to us: ignored
         counts0 = counters(v)
+        sock.sendto(b"\xfd\x20\x00\x00\x07\xfe\xbe\x4c\x00", targets[0])  # a truncated frame
         v.setpoint(*HOVER)  # a good one (stored, unused in HOLD) re-arms the one-time warning
         t_sp = time.monotonic()
         nan_setpoint(v)
@@ -155,7 +156,8 @@ def test_bad_input_while_hovering():
         assert mode_from_custom(v.heartbeat().custom_mode) == Mode.HOLD and v.armed()
         counts = counters(v)
         assert counts["SP_DROP"] == counts0["SP_DROP"] + 1
-        assert counts["BAD_MSG"] > 0 and counts["SP_DROP"] > 1 and counts["SIG_REJ"] == 0
+        assert counts["BAD_MSG"] == counts0["BAD_MSG"] + 1 and counts["SIG_REJ"] == 0
+        assert counts0["BAD_MSG"] > 0  # the fuzz was counted too
         assert v.last["SYS_STATUS"].errors_count2 == min(counts["BAD_MSG"], 65535)
         assert n_pos[0] > 100 and worst[0] < 0.1, (worst, n_pos, blast_s, sent)
         # a well-formed command still works
