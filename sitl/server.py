@@ -85,6 +85,9 @@ class SimServer:
         self.keep_truth = False  # rows of ground truth per step, for --truth-log only
         self.rows: list[tuple] = []
         self.lockstep_steps = 0
+        self.lockstep_wall_s = 0.0  # wall time between consecutive lockstep steps, summed
+        self.lockstep_timed = 0  # the steps in that sum
+        self._last_lockstep: float | None = None
         self.freewheel_steps = 0
         self.timeouts = 0
         self.latencies_s: list[float] = []  # sensor batch sent -> its actuator reply applied
@@ -121,6 +124,7 @@ class SimServer:
         """Serve one autopilot until the run ends (returns) or the link drops (LinkClosed)."""
         core = self.core
         self.parser = stream.parser
+        self._last_lockstep = None
         lockstep = False
         wait_from = time.perf_counter()
         stream.send(core.sensor_frames())
@@ -147,8 +151,13 @@ class SimServer:
                     break
                 stream.wait(remaining)
             if got:
+                now = time.perf_counter()
                 if lockstep:
-                    self.latencies_s.append(time.perf_counter() - t_sent)
+                    self.latencies_s.append(now - t_sent)
+                    if self._last_lockstep is not None:
+                        self.lockstep_wall_s += now - self._last_lockstep
+                        self.lockstep_timed += 1
+                self._last_lockstep = now
                 if not lockstep:
                     log(f"lockstep on at t = {core.t_s:.3f} s")
                     lockstep = True
@@ -163,6 +172,7 @@ class SimServer:
                     raise Stop("actuator timeout")
                 log("holding the last command at real-time pace until the autopilot answers")
                 lockstep = False
+                self._last_lockstep = None
                 self.pacer.reset(core.t_s)
                 wait_from = 0.0
                 continue
@@ -173,10 +183,18 @@ class SimServer:
                 self.freewheel_steps += 1
                 self.step()
                 self.pacer.wait(core.t_s, speed=1.0)
-            stream.send(core.sensor_frames())
-            t_sent = time.perf_counter()
+            frames_out = core.sensor_frames()
+            t_sent = time.perf_counter()  # before send: a peer on this CPU may run inside it
+            stream.send(frames_out)
         if self.keep_truth:
             self.record()
+
+    def lockstep_factor(self) -> float:
+        """Simulated time over wall time while in lockstep (waits for a connection and
+        freewheeling excluded); NaN before two lockstep steps."""
+        if self.lockstep_timed == 0:
+            return float("nan")
+        return self.lockstep_timed * self.core.dt_s / self.lockstep_wall_s
 
     def serve(self) -> None:
         """Accept autopilots until the simulated duration is reached."""
@@ -317,7 +335,8 @@ def main(argv: list[str] | None = None) -> int:
             lat = np.array(sim.latencies_s) * 1e6
             log(f"sensor->actuator latency median {np.median(lat):.0f} us, "
                 f"p99 {np.percentile(lat, 99):.0f} us over {lat.size} steps; "
-                f"real-time factor {core.t_s / wall:.2f}")
+                f"real-time factor {sim.lockstep_factor():.2f} in lockstep "
+                f"({core.t_s / wall:.2f} overall, waits included)")
     return code
 
 
