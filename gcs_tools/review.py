@@ -22,7 +22,8 @@ that sent LOCAL_POSITION_NED is reviewed unless ``sysid`` picks one. A rotated l
 ``LOG.1``, ... as ``glmav-gcs log --rotate-mb/--rotate-s`` writes it) is read whole. Output
 in ``out_dir``: ``report.html`` (PNGs referenced beside it), ``sys{N}_*.png``; with
 ``write_json`` ``metrics.json`` (one vehicle) or ``metrics_sys{N}.json`` (several); with
-``write_csv`` ``series_sys{N}.csv``. Payloads are decoded column-wise with pymavlink's message layouts.
+``write_csv`` ``series_sys{N}.csv``. Payloads are decoded column-wise with pymavlink's message
+layouts.
 """
 
 from __future__ import annotations
