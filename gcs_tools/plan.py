@@ -19,6 +19,8 @@ Sources (:func:`load_plan` picks by suffix):
   ``seq``               optional checked only: unique and increasing; items are numbered 0..N-1
   ===================== ======== ==================================================================
 
+  The same columns as a YAML list of mappings: :mod:`gcs_tools.plan_yaml` (``.yaml``/``.yml``).
+
   There is no time column: timed references are the reference generator's business, not a
   mission's (a mission says where, ``hold_s`` says how long).
 
@@ -281,12 +283,25 @@ def parse_csv(path) -> list[MissionItem]:
         raise PlanError(file, 1, "header", "empty file")
     hline, htext = rows[0]
     header = [h.strip() for h in next(csv.reader([htext]))]
+    if len(set(header)) != len(header):
+        raise PlanError(file, hline, "header", "duplicate column")
+    table = []
+    for line, text in rows[1:]:
+        cells = next(csv.reader([text]))
+        if len(cells) != len(header):
+            raise PlanError(file, line, "row", f"expected {len(header)} fields, got {len(cells)}")
+        table.append((line, dict(zip(header, cells, strict=True))))
+    return items_from_table(file, hline, header, table)
+
+
+def items_from_table(file, hline: int, header: list[str],
+                     table: list[tuple[int, dict[str, str]]]) -> list[MissionItem]:
+    """Items of a table of text cells (CSV rows, YAML mappings), validated: ``header`` the
+    columns (checked against the module doc's), ``table`` (line, {column: text}) per item."""
     for h in header:
         if h not in CSV_COLUMNS:
             raise PlanError(file, hline, h or "header", f"unknown column (known: "
                                                         f"{', '.join(CSV_COLUMNS)})")
-    if len(set(header)) != len(header):
-        raise PlanError(file, hline, "header", "duplicate column")
     local, glob = ("x_m", "y_m", "z_m"), ("lat_deg", "lon_deg", "alt_m")
     has_l, has_g = any(c in header for c in local), any(c in header for c in glob)
     if has_l == has_g or not all(c in header for c in (local if has_l else glob)):
@@ -294,17 +309,13 @@ def parse_csv(path) -> list[MissionItem]:
                                                "or lat_deg,lon_deg,alt_m (GLOBAL_RELATIVE_ALT)")
     frame, cols = ("LOCAL_NED", local) if has_l else ("GLOBAL_RELATIVE_ALT", glob)
     items, ids = [], []
-    for line, text in rows[1:]:
-        cells = next(csv.reader([text]))
-        if len(cells) != len(header):
-            raise PlanError(file, line, "row", f"expected {len(header)} fields, got {len(cells)}")
-        row = dict(zip(header, cells, strict=True))
+    for line, row in table:
         cmd = row.get("command", "").strip().upper() or "WAYPOINT"
         cmd = cmd if cmd.startswith("NAV_") else "NAV_" + cmd
         if cmd not in COMMANDS:
             raise PlanError(file, line, "command", f"unsupported {row['command'].strip()!r} "
                                                    "(WAYPOINT, TAKEOFF, LAND)")
-        pos = [_cell(file, line, c, row[c]) for c in cols]
+        pos = [_cell(file, line, c, row.get(c, "")) for c in cols]
         yaw = _cell(file, line, "yaw_deg", row.get("yaw_deg", ""), nan_ok=True)
         hold = _cell(file, line, "hold_s", row.get("hold_s", "")) if "hold_s" in row else 0.0
         acc = (_cell(file, line, "acceptance_radius_m", row["acceptance_radius_m"])
@@ -335,7 +346,12 @@ def load_plan(path) -> list[MissionItem]:
         return parse_qgc_plan(p)
     if suffix == ".csv":
         return parse_csv(p)
-    raise PlanError(p, 0, "file", f"unknown mission file type {suffix!r} (use .plan or .csv)")
+    if suffix in (".yaml", ".yml"):
+        from gcs_tools.plan_yaml import parse_yaml
+
+        return parse_yaml(p)
+    raise PlanError(p, 0, "file", f"unknown mission file type {suffix!r} "
+                                  "(use .plan, .csv or .yaml)")
 
 
 def items_to_json(items: list[MissionItem]) -> list[dict]:

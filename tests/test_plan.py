@@ -196,3 +196,41 @@ def test_frame_conversion_about_home():
     assert back[0].x == 473977419 and back[0].z == pytest.approx(100.0)
     with pytest.raises(ValueError, match="needs home"):
         items_to_mavlink(items, 1, 1, None, frame="LOCAL_NED")
+
+
+def _without_lines(items):
+    return [{k: v for k, v in d.items() if k != "line"} for d in items_to_json(items)]
+
+
+def test_yaml_mission_equals_its_csv_twin():
+    """mission_local.yaml is mission_local.csv written as YAML (flow and block items, .nan,
+    null): the same items; lines are the YAML item lines."""
+    y = load_plan(GOLDEN / "mission_local.yaml")
+    assert _without_lines(y) == _without_lines(load_plan(GOLDEN / "mission_local.csv"))
+    assert [it.line for it in y] == [4, 5, 7, 15, 17, 19]
+
+
+@pytest.mark.parametrize("text,line,field,problem", [
+    ("", 1, "items", "empty file"),
+    ("x_m: 1\n", 1, "items", "only the key 'items'"),
+    ("items: 3\n", 1, "items", "list of items"),
+    ("- [1, 2, 3]\n", 1, "item", "expected a mapping"),
+    ("- {x_m: 1, y_m: 2, z_m: -3}\n- {x_m: 1, y_m: 2, zz: -3}\n", 2, "zz", "unknown column"),
+    ("- {x_m: 1, y_m: 2, z_m: -3, x_m: 4}\n", 1, "x_m", "given twice"),
+    ("- {x_m: 1, y_m: 2, z_m: [3]}\n", 1, "z_m", "plain value"),
+    ("- {x_m: 1, y_m: 2}\n- {x_m: 1, y_m: 2, z_m: -3}\n", 1, "z_m", "missing"),
+    ("- {x_m: 1, y_m: 2, z_m: .nan}\n", 1, "z_m", "NaN not allowed"),
+    ("- {x_m: 1, y_m: 2, z_m: -.inf}\n", 1, "z_m", "finite"),
+    ("- {x_m: 1, y_m: 2, z_m: yes}\n", 1, "z_m", "not a number"),
+    ("- {x_m: 1, y_m: 2, z_m: -3, seq: 1}\n- {x_m: 1, y_m: 2, z_m: -3, seq: 1}\n", 2, "seq",
+     "duplicate"),
+    ("- {x_m: 1, y_m: 2, z_m: -3, command: FLIP}\n", 1, "command", "unsupported"),
+    ("- {x_m: 1, y_m: 2, z_m: -3\n", 2, "yaml", "expected"),
+])
+def test_yaml_errors_name_the_line_and_field(tmp_path, text, line, field, problem):
+    path = tmp_path / "m.yaml"
+    path.write_text(text)
+    with pytest.raises(PlanError) as info:
+        load_plan(path)
+    assert (info.value.line, info.value.field) == (line, field), str(info.value)
+    assert problem in info.value.problem
