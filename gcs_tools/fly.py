@@ -92,7 +92,7 @@ def fly(client: VehicleClient, items: list[MissionItem], *, timeout: float = 5.0
 
 def main(argv=None) -> int:
     p = link_parser("fly", "upload a mission, arm, take off, fly it, land, wait for disarm")
-    p.add_argument("file", metavar="FILE", help="QGroundControl .plan or mission .csv")
+    p.add_argument("file", metavar="FILE", help="QGroundControl .plan, mission .csv or .yaml")
     p.add_argument("--max-time", type=positive, default=300.0, metavar="S",
                    help="give up if an item or the landing takes longer (default 300 s)")
 

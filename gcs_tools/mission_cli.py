@@ -1,8 +1,8 @@
 """``glmav-gcs upload FILE | download FILE | clear``: the vehicle's mission.
 
-``upload`` validates the whole file first (``gcs_tools.plan``: a QGroundControl ``.plan`` or a
-mission CSV; a bad file exits 2 with ``FILE:LINE: field: problem`` and nothing is sent), then
-runs the mission protocol and reports the vehicle's MISSION_ACK. ``download`` writes the
+``upload`` validates the whole file first (``gcs_tools.plan``: a QGroundControl ``.plan``, a
+mission CSV or YAML; a bad file exits 2 with ``FILE:LINE: field: problem`` and nothing is
+sent), then runs the mission protocol and reports the vehicle's MISSION_ACK. ``download`` writes the
 vehicle's mission as a QGroundControl ``.plan`` (:func:`plan_text`) that ``upload`` reads back
 unchanged: the same items, frame and numbers (REAL32 fields written as their shortest text,
 local x/y in metres to 1e-4, lat/lon in degrees to 1e-7), ``plannedHomePosition`` from the
@@ -97,7 +97,7 @@ def load_mission_file(path: str):
 
 def upload_main(argv=None) -> int:
     p = link_parser("upload", "validate a mission file and upload it (mission protocol)")
-    p.add_argument("file", metavar="FILE", help="QGroundControl .plan or mission .csv")
+    p.add_argument("file", metavar="FILE", help="QGroundControl .plan, mission .csv or .yaml")
 
     def act(c, a, items):
         msgs = items_to_mavlink(items, *c.target)
