@@ -79,10 +79,15 @@ trap teardown EXIT
 trap 'say "interrupted"; results+=("FAIL interrupted"); exit 1' INT TERM
 
 # --- 1. engine and base image ----------------------------------------------------------------
-if docker info >/dev/null 2>&1 && command -v docker-compose >/dev/null \
-   && docker image inspect "${GLMAV_BASE_IMAGE:-python:3.12-slim}" >/dev/null 2>&1; then
-  base=${GLMAV_BASE_IMAGE:-python:3.12-slim}
-else
+# a base image already here: GLMAV_BASE_IMAGE, else the users' default, else the tag that
+# ../shared/ci/docker-engine.sh builds (so a checkout elsewhere reuses what it built)
+base=
+if docker info >/dev/null 2>&1 && command -v docker-compose >/dev/null; then
+  for tag in ${GLMAV_BASE_IMAGE:-python:3.12-slim glmav-base:bookworm}; do
+    if docker image inspect "$tag" >/dev/null 2>&1; then base=$tag; break; fi
+  done
+fi
+if [ -z "$base" ]; then
   engine=${GLMAV_DOCKER_ENGINE:-$root/../shared/ci/docker-engine.sh}
   [ -f "$engine" ] || { say "no Docker engine and no $engine"; die "docker engine"; }
   say "getting an engine and a base image with $engine ..."
