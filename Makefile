@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed-stamp
 # The main job: the paper's trajectory under Scenario 2 loads with the robust preset, through the
 # real processes (sitl + autopilot in lockstep + logger), then the log review; fails if the RMS
 # position error after 10 s exceeds 5 cm.
-SIM_ARGS ?= --scenario scenario2 --preset robust --review --limit rms_position_error_m<=0.05
+SIM_ARGS ?= --scenario scenario2 --preset robust --review --limit 'rms_position_error_m<=0.05'
 sim: $(STAMP)
 	$(VENV)/bin/glmav-stack up $(SIM_ARGS)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -15,13 +16,22 @@ from tests.procs import ROOT, free_port
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
 
 
+def make_sim_recipe() -> str:
+    """The shell line ``make sim`` runs (``make -n``), its glmav-stack path made this venv's."""
+    cp = subprocess.run(["make", "-n", "sim"], cwd=ROOT, capture_output=True, text=True,
+                        timeout=60)
+    line = [x for x in cp.stdout.splitlines() if "glmav-stack up" in x]
+    assert cp.returncode == 0 and len(line) == 1, cp.stdout + cp.stderr
+    stack = Path(sys.executable).with_name("glmav-stack")
+    return line[0].replace(line[0].split()[0], str(stack), 1)
+
+
 def test_make_sim_flight_meets_its_metrics(tmp_path):
-    """Scenario 2 loads, robust preset, through the real processes and the logged telemetry:
-    RMS position error after 10 s <= 5 cm (issue target), read back from the .tlog."""
+    """``make sim``'s own recipe, run by the shell as make runs it: Scenario 2 loads, robust
+    preset, through the real processes and the logged telemetry: RMS position error after 10 s
+    <= 5 cm (issue target), read back from the .tlog."""
     run = tmp_path / "run"
-    cp = subprocess.run([sys.executable, "-m", "gcs_tools.stack", "up", "--scenario",
-                         "scenario2", "--preset", "robust", "--review", "--limit",
-                         "rms_position_error_m<=0.05", "--run-dir", str(run)],
+    cp = subprocess.run(["sh", "-c", f"{make_sim_recipe()} --run-dir '{run}'"],
                         cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert cp.returncode == 0, cp.stdout + cp.stderr
     m = json.loads((run / "metrics.json").read_text())
