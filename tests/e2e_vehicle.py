@@ -10,13 +10,12 @@ the script sends always goes to its own autopilot (not to whichever process sent
 from __future__ import annotations
 
 import math
-import socket
 import threading
 import time
 
 from pymavlink import mavutil
 
-from tests.procs import Proc, free_port
+from tests.procs import Proc, free_instance, free_port
 
 M = mavutil.mavlink
 HOME_ALT_M = 488.0  # scenarios/ground.toml
@@ -25,24 +24,15 @@ _used: set[int] = set()
 _lock = threading.Lock()
 
 
-def _udp_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
-
-
 def pick_instance() -> int:
     with _lock:
         # 131..140 first: their ports (14540 + K ...) stay clear of the 30..90 instances of
         # tests/test_gcs_cli_e2e.py, whose vehicles send to 14550 + K (up to 14640)
-        for k in [*range(131, 141), *range(100, 131)]:
-            if k not in _used and all(_udp_free(p + k) for p in (14540, 14580, 18570, 14550)):
-                _used.add(k)
-                return k
-    raise RuntimeError("no free instance in 100..140")
+        k = free_instance([*range(131, 141), *range(100, 131)], _used)
+        if k is None:
+            raise RuntimeError("no free instance in 100..140")
+        _used.add(k)
+        return k
 
 
 class Vehicle:

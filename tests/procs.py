@@ -19,6 +19,26 @@ def free_port(kind: int = socket.SOCK_STREAM) -> int:
         return s.getsockname()[1]
 
 
+VEHICLE_UDP_BASES = (14540, 14550, 14580, 18570)  # every UDP port vehicle i uses is base + i
+
+
+def udp_port_free(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def free_instance(candidates, taken=frozenset()) -> int | None:
+    """The first vehicle instance of ``candidates`` not in ``taken`` whose UDP ports are free."""
+    for k in candidates:
+        if k not in taken and all(udp_port_free(b + k) for b in VEHICLE_UDP_BASES):
+            return k
+    return None
+
+
 class Proc:
     """A child process whose stderr lines are collected with arrival times."""
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 import contextlib
 import math
 import random
-import socket
 import subprocess
 import sys
 import time
@@ -18,29 +17,20 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from tests.procs import ROOT, Proc, free_port
+from tests.procs import ROOT, Proc, free_instance, free_port
 
 pytestmark = pytest.mark.processes
 M = mavutil.mavlink
 GOLDEN = ROOT / "tests" / "golden"
 
 
-def _udp_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
-
-
 def _instance() -> int:
     ks = list(range(30, 91))
     random.shuffle(ks)
-    for k in ks:
-        if all(_udp_free(base + k) for base in (14540, 14550, 14580, 18570)):
-            return k
-    pytest.skip("no free vehicle instance in 30..90")
+    k = free_instance(ks)
+    if k is None:
+        pytest.skip("no free vehicle instance in 30..90")
+    return k
 
 
 @contextlib.contextmanager
