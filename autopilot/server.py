@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import select
-import signal
 import sys
 import time
 from pathlib import Path
@@ -42,12 +41,8 @@ from glmav.mav.connection import SysidInUse
 from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, SIM_TCP_PORT, LinkClosed
 from glmav.mav.simlink import ZenohSimEnd, sim_connector
 from glmav.params import load_vehicle
-from glmav.process import settle_for_lockstep
+from glmav.process import Stop, settle_for_lockstep, stop_on_signals
 from sitl.scenario import load_scenario
-
-
-class Stop(Exception):
-    pass
 
 
 def log(msg: str) -> None:
@@ -174,8 +169,6 @@ class SimLinkClient:
         return r
 
 
-def _handle_signal(signum, frame):
-    raise Stop(signal.Signals(signum).name)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -343,8 +336,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{remote}:{API_REMOTE_PORT + i}")
     elif gcs is not None:
         log(f"ground stations: {', '.join(p.describe for p in gcs.ports)}")
-    signal.signal(signal.SIGTERM, _handle_signal)
-    signal.signal(signal.SIGINT, _handle_signal)
+    stop_on_signals()
     try:
         client.run()
     except Stop as exc:

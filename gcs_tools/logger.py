@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import select
-import signal
 import sys
 import time
 from pathlib import Path
@@ -23,10 +22,7 @@ from gcs_tools.tlog import TlogWriter, split_frames
 from glmav.mav import codec
 from glmav.mav.connection import parse_connection
 from glmav.mav.links import GCS_REMOTE_PORT, UdpLink
-
-
-class Stop(Exception):
-    pass
+from glmav.process import Stop, stop_on_signals
 
 
 def parse_udpin(spec: str) -> tuple[str, int]:
@@ -166,8 +162,6 @@ def record(links, writer: TlogWriter, *, duration_s: float | None = None,
     return {"datagrams": datagrams, "frames": frames, "skipped_bytes": skipped}
 
 
-def _stop(signum, frame):
-    raise Stop()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -198,8 +192,7 @@ def main(argv: list[str] | None = None) -> int:
             link.close()
         print(f"glmav-gcs log: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 1 if isinstance(exc, ConnectionError) else 2  # no router: a runtime failure
-    signal.signal(signal.SIGTERM, _stop)
-    signal.signal(signal.SIGINT, _stop)
+    stop_on_signals()
     where = ", ".join(s.describe for s in sources)
     print(f"glmav-gcs log: recording {where} to {args.out}", file=sys.stderr, flush=True)
 

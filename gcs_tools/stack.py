@@ -33,7 +33,7 @@ import time
 from pathlib import Path
 
 from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, SIM_TCP_PORT
-from glmav.process import cpu_for_instance
+from glmav.process import Stop, cpu_for_instance, stop_on_signals
 
 EXIT_SERVICE_BASE = 10
 
@@ -150,14 +150,6 @@ def print_plan(args, run_dir: Path) -> None:
               f"{', '.join(str(p) for p in ports)} (all vehicles)")
 
 
-class Interrupted(Exception):
-    pass
-
-
-def _interrupt(signum, frame):
-    raise Interrupted()
-
-
 def supervise(services: list[Service], poll_s: float = 0.1) -> tuple[int, str]:
     """Run until every simulator finished (0, "done"), a service failed (code, name), or a
     signal arrived (0, "interrupted")."""
@@ -171,7 +163,7 @@ def supervise(services: list[Service], poll_s: float = 0.1) -> tuple[int, str]:
             if all(s.poll() == 0 for s in sims):
                 return 0, "done"
             time.sleep(poll_s)
-    except Interrupted:
+    except Stop:
         return 0, "interrupted"
 
 
@@ -251,8 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     run_dir = args.run_dir or Path("runs") / stamp
     run_dir.mkdir(parents=True, exist_ok=True)
     services = plan_services(args, run_dir)
-    signal.signal(signal.SIGTERM, _interrupt)
-    signal.signal(signal.SIGINT, _interrupt)
+    stop_on_signals()
     print_plan(args, run_dir)
     sys.stdout.flush()
     first = [s for s in services if s.name == "router"]
@@ -265,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
             if s.name == "router" and not wait_listening(args.zenoh_port, 10.0):
                 code, why = EXIT_SERVICE_BASE + services.index(s), "the router did not start"
                 break
-    except Interrupted:
+    except Stop:
         code, why = 0, "interrupted"
     if not why:
         code, why = supervise(services)

@@ -8,6 +8,9 @@ is already awake. With several vehicles, pair i goes to CPU ``i mod n``
 (:func:`cpu_for_instance`). Busy-polling (``--spin-us``) and same-CPU pinning exclude each
 other: a process spinning on the CPU its peer needs only delays the peer.
 
+Also here: :class:`Stop` and :func:`stop_on_signals`, how every long-running process ends on
+SIGTERM / SIGINT.
+
 Why freeze: after start-up the interpreter holds the objects of numpy, scipy and pymavlink;
 :func:`gc.freeze` moves them out of the collector's reach, so that a full collection during the
 flight only walks what the flight allocated.
@@ -17,6 +20,7 @@ from __future__ import annotations
 
 import gc
 import os
+import signal
 
 
 def available_cpus() -> list[int]:
@@ -51,3 +55,19 @@ def settle_for_lockstep(cpu: int | None) -> None:
         pin_to_cpu(cpu)
     gc.collect()
     gc.freeze()
+
+
+class Stop(Exception):
+    """Ends a process's main loop; raised by SIGTERM / SIGINT once :func:`stop_on_signals` ran
+    (the message is the signal's name), or by the process itself."""
+
+
+def _raise_stop(signum, frame):
+    raise Stop(signal.Signals(signum).name)
+
+
+def stop_on_signals() -> None:
+    """SIGTERM and SIGINT raise :class:`Stop` in the main thread, so the process unwinds through
+    its ``finally`` blocks: logs flushed, sockets closed, exit code chosen by the caller."""
+    signal.signal(signal.SIGTERM, _raise_stop)
+    signal.signal(signal.SIGINT, _raise_stop)

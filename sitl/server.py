@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import signal
 import sys
 import time
 from pathlib import Path
@@ -35,15 +34,13 @@ from glmav.mav.connection import SysidInUse
 from glmav.mav.links import SIM_TCP_PORT, LinkClosed
 from glmav.mav.simlink import ZenohSimEnd, sim_listener
 from glmav.params import load_vehicle
-from glmav.process import settle_for_lockstep
+from glmav.process import Stop, settle_for_lockstep, stop_on_signals
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
 
 FREEWHEEL_GRACE_S = 0.5
 
 
-class Stop(Exception):
-    """A signal or the configured timeout policy ends the run."""
 
 
 def log(msg: str) -> None:
@@ -217,8 +214,6 @@ class SimServer:
         np.savez(path, t=a[:, 0], x=a[:, 1:16], u=a[:, 16:20], on_ground=a[:, 20])
 
 
-def _handle_signal(signum, frame):
-    raise Stop(signal.Signals(signum).name)
 
 
 def link_spec(args) -> str:
@@ -314,8 +309,7 @@ def main(argv: list[str] | None = None) -> int:
         server.close()
         log(str(exc))
         return 2
-    signal.signal(signal.SIGTERM, _handle_signal)
-    signal.signal(signal.SIGINT, _handle_signal)
+    stop_on_signals()
     code = 0
     wall0 = time.perf_counter()
     try:

@@ -55,3 +55,26 @@ def test_a_cpu_outside_the_mask_is_refused_with_one_line():
     bad = max(available_cpus()) + 1000
     with pytest.raises(ValueError, match=rf"^--cpu {bad}: not one of this process's CPUs"):
         pin_to_cpu(bad)
+
+
+@pytest.mark.processes
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+@pytest.mark.parametrize(("module", "args", "ready"), [
+    ("sitl.server", ("--scenario", "hover", "--port", "0"), "waiting for the autopilot"),
+    ("autopilot.server", ("--scenario", "hover", "--sim-port", "1", "--no-gcs"),
+     "waiting for the simulator"),
+])
+def test_a_signal_stops_the_process_cleanly(module, args, ready, sig):
+    """stop_on_signals: SIGTERM / SIGINT unwind the main loop (exit 0, 'stopped: SIG...')."""
+    import signal
+
+    from tests.procs import Proc
+
+    p = Proc(module, *args)
+    try:
+        assert p.wait_for(ready, 30) is not None, p.text()
+        p.p.send_signal(getattr(signal, sig))
+        assert p.wait(10) == 0, p.text()
+        assert f"stopped: {sig}" in p.text()
+    finally:
+        p.kill()
