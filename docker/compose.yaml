@@ -7,12 +7,15 @@
 #   docker-compose -f docker/compose.yaml up -d     # vehicle 1: sim tcp 4560, udp 14550/14540
 #   GLMAV_INSTANCE=1 docker-compose -p glmav1 -f docker/compose.yaml up -d   # vehicle 2 ...
 #   docker-compose -f docker/compose.yaml --profile zenoh up -d               # + router
+#   GLMAV_VEHICLES=3 docker-compose -f docker/compose.yaml --profile fleet up -d fleet
+#                                         # 3 vehicles in one container (glmav-stack), sysids 1-3
 #
 # Environment (defaults in brackets): GLMAV_SCENARIO [ground], GLMAV_PRESET [robust],
 # GLMAV_SPEED [1], GLMAV_INSTANCE [0] (vehicle index i: ports + i, sysid 1 + i; one compose
 # project per vehicle), GLMAV_GCS_REMOTE [127.0.0.1], GLMAV_RUNS [runs: the named volume; a path
 # such as ../runs bind-mounts it - the directory must be writable by uid 1000], GLMAV_IMAGE
-# [glmav-sitl:latest], GLMAV_BASE_IMAGE [python:3.12-slim] (for `build`).
+# [glmav-sitl:latest], GLMAV_BASE_IMAGE [python:3.12-slim] (for `build`), GLMAV_VEHICLES [1]
+# (the fleet service's vehicle count).
 version: "3.8"
 
 x-glmav: &glmav
@@ -25,6 +28,7 @@ x-glmav: &glmav
     GLMAV_SPEED: ${GLMAV_SPEED:-1}
     GLMAV_INSTANCE: ${GLMAV_INSTANCE:-0}
     GLMAV_GCS_REMOTE: ${GLMAV_GCS_REMOTE:-127.0.0.1}
+    GLMAV_VEHICLES: ${GLMAV_VEHICLES:-1}
   healthcheck: &health
     test: ["CMD", "python3", "/opt/glmav/healthcheck.py"]
     interval: 2s
@@ -60,6 +64,16 @@ services:
     command: ["router"]
     restart: on-failure
     profiles: ["zenoh"]
+
+  # GLMAV_VEHICLES sitl+autopilot pairs and one logger, supervised by glmav-stack in one
+  # container (it stops them all if one dies; compose then restarts the container)
+  fleet:
+    <<: *glmav
+    command: ["fleet"]
+    restart: on-failure
+    profiles: ["fleet"]
+    volumes:
+      - ${GLMAV_RUNS:-runs}:/runs
 
 volumes:
   runs:

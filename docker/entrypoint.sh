@@ -1,6 +1,7 @@
 #!/bin/sh
 # The image's entry point: one image, one service per container, chosen by the first argument.
 #   sitl | autopilot | logger | router [EXTRA ARGS...]   -> the glmav process, built from env
+#   fleet [EXTRA ARGS...]     -> glmav-stack up: GLMAV_VEHICLES pairs + one logger, one container
 #   anything else                                        -> run as is (e.g. glmav-gcs plan F)
 # Environment (see docs/docker.md):
 #   GLMAV_SCENARIO (ground)  GLMAV_PRESET (robust)  GLMAV_SPEED (1 = real time, 0 = max)
@@ -11,6 +12,8 @@
 #     on Docker Desktop); GLMAV_GCS_HOST (127.0.0.1): the address its GCS sockets bind
 #   GLMAV_TLOG (flight.tlog for instance 0, flight-<i>.tlog otherwise): the logger's file in /runs
 #   GLMAV_ROUTER_LISTEN (tcp/127.0.0.1:7447): the zenoh router's endpoint
+#   GLMAV_VEHICLES (1): fleet: the number of vehicles (instances 0..N-1, sysids 1..N), logged
+#     together in /runs/fleet-<time>/flight.tlog
 set -eu
 i=${GLMAV_INSTANCE:-0}
 case "$i" in ''|*[!0-9]*) echo "entrypoint: GLMAV_INSTANCE must be an integer, got '$i'" >&2; exit 2;; esac
@@ -36,10 +39,17 @@ case "$role" in
     fi
     exec glmav-gcs log --connect "udpin:${GLMAV_LOG_BIND:-127.0.0.1}:$((14550 + i))" \
       --out "$out" "$@" ;;
+  fleet)
+    case "${GLMAV_VEHICLES:-1}" in ''|*[!0-9]*|0)
+      echo "entrypoint: GLMAV_VEHICLES must be a positive integer, got '${GLMAV_VEHICLES:-}'" >&2
+      exit 2;; esac
+    exec glmav-stack up --scenario "${GLMAV_SCENARIO:-ground}" --preset "${GLMAV_PRESET:-robust}" \
+      --speed "${GLMAV_SPEED:-1}" --vehicles "${GLMAV_VEHICLES:-1}" \
+      --run-dir "/runs/fleet-$(date -u +%Y%m%dT%H%M%SZ)" "$@" ;;
   router)
     exec glmav-router --listen "${GLMAV_ROUTER_LISTEN:-tcp/127.0.0.1:7447}" "$@" ;;
   '')
-    echo "entrypoint: give a service: sitl, autopilot, logger or router" >&2; exit 2 ;;
+    echo "entrypoint: give a service: sitl, autopilot, logger, router or fleet" >&2; exit 2 ;;
   *)
     exec "$role" "$@" ;;
 esac

@@ -30,7 +30,9 @@ SIM_TCP_PORT, GCS_REMOTE_PORT, GCS_LOCAL_PORT, ROUTER_PORT = 4560, 14550, 18570,
 TCP_LISTEN, TCP_ESTABLISHED = "0A", "01"
 ROLES = {"glmav-sitl": "sitl", "sitl.server": "sitl", "glmav-autopilot": "autopilot",
          "autopilot.server": "autopilot", "gcs_tools.logger": "logger",
-         "glmav-router": "router", "gcs_tools.router": "router"}
+         "glmav-router": "router", "gcs_tools.router": "router",
+         "glmav-stack": "fleet", "gcs_tools.stack": "fleet"}
+VEHICLE_ROLES = ("sitl", "autopilot", "logger")
 
 
 def processes() -> dict[int, list[str]]:
@@ -133,6 +135,22 @@ def check(role: str, argv: list[str], inodes: set[str], instance: int) -> str | 
     return None
 
 
+def check_fleet(procs, inodes: set[str]) -> int:
+    """glmav-stack in this container: healthy when each of its sitl, autopilot and logger
+    processes is, each checked with its own ``--instance``."""
+    kids = [(a, r) for _, a, r in procs if r in VEHICLE_ROLES]
+    if not kids:
+        print("unhealthy: fleet: no sitl/autopilot/logger process yet")
+        return 1
+    for a, r in kids:
+        why = check(r, a, inodes, int(option(a, "--instance") or 0))
+        if why is not None:
+            print(f"unhealthy: fleet: {why}")
+            return 1
+    print(f"healthy: fleet ({len(kids)} processes)")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     want = args[0] if args else "auto"
@@ -146,8 +164,10 @@ def main(argv: list[str] | None = None) -> int:
     if not found:
         print(f"unhealthy: no {'glmav' if want == 'auto' else want} process in this container")
         return 1
-    pid, a, role = found[0]
     inodes = set().union(*(socket_inodes(p) for p, _, _ in procs))
+    if want in ("auto", "fleet") and any(r == "fleet" for _, _, r in found):
+        return check_fleet(procs, inodes)
+    pid, a, role = found[0]
     why = check(role, a, inodes, instance)
     if why is not None:
         print(f"unhealthy: {why}")

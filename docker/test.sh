@@ -15,7 +15,9 @@
 #     disarms the restarted autopilot, and checks the .tlog for the gap and new heartbeats;
 #  8. docker-compose down -v (also on any exit, by trap) and checks nothing is left;
 #  9. the bridge-network variant (compose.bridge.yaml): healthy, telemetry reaches the host via
-#     host.docker.internal, and the published scripts port answers (arm/disarm both ways).
+#     host.docker.internal, and the published scripts port answers (arm/disarm both ways);
+# 10. the fleet service: GLMAV_VEHICLES=2 in one container (glmav-stack): healthy, a HEARTBEAT
+#     from each sysid, one .tlog holding both.
 # Progress lines "docker-test: ..."; a PASS/FAIL summary at the end.
 set -uo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
@@ -226,5 +228,54 @@ check "bridge: telemetry to host.docker.internal, arm and disarm" \
 check "bridge: arm and disarm through the published udp $((14580 + k))" \
   timeout --foreground 60 "$py" "$here/fly_mission.py" --arm-check \
   --connect "udpout:127.0.0.1:$((14580 + k))"
+check "compose.bridge.yaml: torn down (down -v)" down
+project=""
+
+# --- 10. the fleet service: GLMAV_VEHICLES vehicles in one container (glmav-stack) -----------
+# Instances 0..N-1 (glmav-stack's numbering): sysids 1 and 2, scripts udp 14540 and 14541.
+fleet_ports_free() {
+  "$py" -c '
+import socket, sys
+for k in (0, 1):
+    for kind, base in ((socket.SOCK_STREAM, 4560), *((socket.SOCK_DGRAM, b)
+                       for b in (14540, 14550, 14580, 18570))):
+        with socket.socket(socket.AF_INET, kind) as s:
+            try:
+                s.bind(("0.0.0.0", base + k))
+            except OSError:
+                sys.exit(f"port {base + k} is taken")
+'
+}
+fleet_heartbeats() {  # a HEARTBEAT from sysid 1 + k on the scripts port 14540 + k, k = 0, 1
+  timeout --foreground 70 "$py" -c '
+import sys
+from pymavlink import mavutil
+for k in (0, 1):
+    m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14540 + k}", source_system=255)
+    hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=30)
+    if hb is None or hb.get_srcSystem() != 1 + k:
+        sys.exit(f"udp {14540 + k}: no HEARTBEAT from sysid {1 + k}")
+    print(f"sysid {1 + k} on udp {14540 + k}: HEARTBEAT type {hb.type}")
+'
+}
+fleet_tlog() {  # the fleet's one logger recorded both sysids
+  docker exec "$(cid fleet)" python3 -c '
+import glob, sys
+from gcs_tools.tlog import read_tlog
+path = sorted(glob.glob("/runs/fleet-*/flight.tlog"))[-1]
+ids = {r.sysid for r in read_tlog(path)[0]}
+print(path, "sysids", sorted(ids))
+sys.exit(0 if {1, 2} <= ids else 1)
+'
+}
+project=glmav-test-fleet
+cfile=$here/compose.yaml
+export COMPOSE_PROFILES=fleet GLMAV_VEHICLES=2 GLMAV_INSTANCE=0
+check "fleet: ports of vehicles 0 and 1 free" fleet_ports_free || exit 1
+check "fleet up (GLMAV_VEHICLES=2, one container)" compose up -d --no-build fleet || exit 1
+check "fleet: healthy (every sitl, autopilot and the logger)" wait_healthy 60 fleet || exit 1
+check "fleet: HEARTBEATs from sysids 1 and 2" fleet_heartbeats
+sleep 2
+check "fleet: one .tlog with both sysids in the volume" fleet_tlog
 say "build $build_s s; up to here $(secs "$T0") s"
 # --- teardown: the EXIT trap (down -v, nothing left, summary) --------------------------------

@@ -180,3 +180,23 @@ def test_tlog_check_sees_the_kill_gap_and_the_heartbeats_after(tmp_path):
     t0 = _write(q, reached=[0, 1, 2], z_min=-5.0, gap_at_s=19.0, gap_s=5.0)
     res = _ok(ct.checks(q, SYSID, 3, 4.0, t0 + 19_000_000))
     assert not res["heartbeats after the restart"]
+
+
+@pytest.mark.processes
+def test_fleet_healthy_only_when_every_vehicle_process_is(holders, capsys):
+    """The fleet service (glmav-stack in one container): each child checked on its own."""
+    venv = "/opt/glmav/bin"
+    assert hc.role_of([f"{venv}/python3", f"{venv}/glmav-stack", "up"]) == "fleet"
+    p1, p2 = free_port(), free_port()
+    a = holders("tcp-listen", p1)
+    stack = (1, [f"{venv}/glmav-stack", "up", "--vehicles", "2"], "fleet")
+    sims = [(a, ["python", "-m", "sitl.server", "--instance", "0", "--port", str(p1)], "sitl"),
+            (a + 1, ["python", "-m", "sitl.server", "--instance", "1", "--port", str(p2)],
+             "sitl")]
+    assert hc.check_fleet([stack], set()) == 1
+    assert "no sitl/autopilot/logger process yet" in capsys.readouterr().out
+    assert hc.check_fleet([stack, *sims], hc.socket_inodes(a)) == 1
+    assert f"no socket on tcp port {p2}" in capsys.readouterr().out
+    b = holders("tcp-listen", p2)
+    assert hc.check_fleet([stack, *sims], hc.socket_inodes(a) | hc.socket_inodes(b)) == 0
+    assert "healthy: fleet (2 processes)" in capsys.readouterr().out
