@@ -21,11 +21,8 @@ role=${1:-}
 [ $# -gt 0 ] && shift
 case "$role" in
   sitl)
-    # glmav-sitl takes --instance < 100 only (the autopilot up to 254): the port says it all
-    if [ "$i" -lt 100 ]; then inst="--instance $i"; else inst=""; fi
-    # shellcheck disable=SC2086
     exec glmav-sitl --scenario "${GLMAV_SCENARIO:-ground}" --speed "${GLMAV_SPEED:-1}" \
-      $inst --port "$((4560 + i))" --host "${GLMAV_SIM_BIND:-127.0.0.1}" "$@" ;;
+      --instance "$i" --host "${GLMAV_SIM_BIND:-127.0.0.1}" "$@" ;;
   autopilot)
     exec glmav-autopilot --scenario "${GLMAV_SCENARIO:-ground}" --preset "${GLMAV_PRESET:-robust}" \
       --instance "$i" --sim-host "${GLMAV_SIM_HOST:-127.0.0.1}" \

@@ -13,7 +13,10 @@
 #  7. kills the autopilot's process (a crash, not `docker stop`), sees compose restart it
 #     (RestartCount, healthy again, the simulator reports the link lost and back), arms and
 #     disarms the restarted autopilot, and checks the .tlog for the gap and new heartbeats;
-#  8. docker-compose down -v (also on any exit, by trap) and checks nothing is left;
+#  8. takes off to 3 m and kills the simulator's process mid-flight: the autopilot reports the
+#     sim link lost (STATUSTEXT within 1.5 s) and keeps its HEARTBEAT, compose restarts the
+#     simulator and the autopilot reports the link restored; then docker-compose down -v (also
+#     on any exit, by trap) and checks nothing is left;
 #  9. the bridge-network variant (compose.bridge.yaml): healthy, telemetry reaches the host via
 #     host.docker.internal, and the published scripts port answers (arm/disarm both ways);
 # 10. the fleet service: GLMAV_VEHICLES=2 in one container (glmav-stack): healthy, a HEARTBEAT
@@ -209,6 +212,47 @@ check "restarted autopilot arms and disarms" \
   timeout --foreground 60 "$py" "$here/fly_mission.py" --arm-check --connect "$link"
 sleep 1
 check "tlog: telemetry gap at the kill, heartbeats after the restart" tlog_ok --kill-us "$kill_us"
+
+# --- 8. crash the simulator mid-flight ---------------------------------------------------------
+# Airborne at 3 m, the sitl process is killed: the autopilot must tell the ground station at once
+# (STATUSTEXT) and keep its HEARTBEAT going, compose restarts the simulator, the autopilot
+# reconnects and says so (a restarted world starts on the ground: the vehicle ends disarmed).
+gcs=$(dirname "$py")/glmav-gcs
+check "airborne for the simulator crash (arm, takeoff 3 m)" \
+  timeout --foreground 90 sh -c "'$gcs' arm --connect '$link' && '$gcs' takeoff 3 --connect '$link'"
+sim_crash() {
+  timeout --foreground 90 "$py" - "$link" "$(cid sitl)" <<'PY'
+import subprocess, sys, time
+from pymavlink import mavutil
+link, container = sys.argv[1], sys.argv[2]
+m = mavutil.mavlink_connection(link, source_system=255)
+if m.wait_heartbeat(timeout=10) is None:
+    sys.exit("no heartbeat before the crash")
+init = subprocess.run(["docker", "inspect", "-f", "{{.State.Pid}}", container],
+                      capture_output=True, text=True).stdout.strip()
+child = subprocess.run(["ps", "--ppid", init, "-o", "pid="], capture_output=True,
+                       text=True).stdout.split()
+subprocess.run(["kill", "-KILL", *child], check=True)
+t0, lost, restored, beats = time.monotonic(), None, None, 0
+while time.monotonic() - t0 < 60 and restored is None:
+    msg = m.recv_match(type=["STATUSTEXT", "HEARTBEAT"], blocking=True, timeout=1)
+    if msg is None:
+        continue
+    if msg.get_type() == "HEARTBEAT":
+        beats += lost is not None and restored is None
+    elif "lost" in msg.text.lower() and lost is None:
+        lost = time.monotonic() - t0
+    elif "restored" in msg.text.lower() and lost is not None:
+        restored = time.monotonic() - t0
+print(f"sim killed: 'lost' after {lost} s, 'restored' after {restored} s, "
+      f"{beats} heartbeats between")
+sys.exit(0 if lost is not None and lost < 1.5 and restored is not None and beats >= 1 else 1)
+PY
+}
+check "simulator killed mid-flight: link lost reported within 1.5 s, heartbeats, link restored" \
+  sim_crash
+check "compose restarted the simulator (on-failure)" \
+  test "$(docker inspect -f '{{.RestartCount}}' "$(cid sitl)")" -ge 1
 check "compose.yaml: torn down (down -v)" down
 project=""
 
