@@ -33,6 +33,26 @@ from glmav.mav.links import (
 TICK_S = 0.005  # telemetry scheduling granularity in simulated time (streams run <= 50 Hz)
 
 
+DATAGRAM_BYTES = 1400  # below a 1500-byte MTU with IP/UDP headers: no fragmentation off loopback
+
+
+def pack_datagrams(frames: list[bytes], limit: int = DATAGRAM_BYTES) -> list[bytes]:
+    """``frames`` joined in order into as few byte strings of at most ``limit`` as whole frames
+    allow (a frame longer than ``limit`` goes alone)."""
+    out: list[bytes] = []
+    cur: list[bytes] = []
+    size = 0
+    for f in frames:
+        if cur and size + len(f) > limit:
+            out.append(b"".join(cur))
+            cur, size = [], 0
+        cur.append(f)
+        size += len(f)
+    if cur:
+        out.append(b"".join(cur))
+    return out
+
+
 class PortInUse(OSError):
     """A UDP port of the ground-station links is taken (by another vehicle, usually)."""
 
@@ -175,7 +195,9 @@ class GcsLinks:
         return [p.fd() for p in self.ports]
 
     def _broadcast(self, frames: list[bytes]) -> None:
-        for b in frames:
+        """One tick's frames, packed into datagrams of at most DATAGRAM_BYTES (as PX4 does:
+        receivers parse a datagram as a byte stream), each to every port."""
+        for b in pack_datagrams(frames):
             for p in self.ports:
                 p.send(b)
 

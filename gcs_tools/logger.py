@@ -42,7 +42,7 @@ class HeartbeatSources:
         self.sources: dict[int, list[tuple[int, object]]] = {}
 
     def see(self, data: bytes, source) -> str | None:
-        """``data``: one datagram or sample; ``source``: the UDP sender or zenoh session id."""
+        """``data``: one frame; ``source``: the UDP sender or zenoh session id."""
         if len(data) < codec.HEADER_LEN_V1 or (data[0] != codec.MAGIC_V2 and
                                                data[0] != codec.MAGIC_V1):
             return None
@@ -151,12 +151,12 @@ def record(links, writer: TlogWriter, *, duration_s: float | None = None,
                     got, _, skip = split_frames(data)
                     for fr in got:
                         writer.write(fr)
+                        w = hb.see(fr, src)  # a datagram may carry several frames (PX4)
+                        if w is not None and warn is not None:
+                            warn(w)
                     frames += len(got)
                     skipped += skip
                     heard, last = True, clock()
-                    w = hb.see(data, src)
-                    if w is not None and warn is not None:
-                        warn(w)
     except Stop:
         pass
     return {"datagrams": datagrams, "frames": frames, "skipped_bytes": skipped}
