@@ -274,9 +274,10 @@ def _cell(file, line, name, text: str, *, nan_ok: bool = False):
     return v
 
 
-def parse_csv(path) -> list[MissionItem]:
-    """Items of a mission CSV file, validated (columns in the module doc)."""
-    file = Path(path)
+def read_csv_table(file: Path, columns) -> tuple[int, list[str], list[tuple[int, dict]]]:
+    """A CSV file with a header as (header line, header, [(line, {column: text})]): blank lines
+    and ``#`` comments skipped; an empty file, a column not in ``columns``, a duplicate column
+    or a row of the wrong width is a PlanError."""
     rows = [(k + 1, line) for k, line in enumerate(file.read_text().splitlines())
             if line.strip() and not line.lstrip().startswith("#")]
     if not rows:
@@ -285,23 +286,30 @@ def parse_csv(path) -> list[MissionItem]:
     header = [h.strip() for h in next(csv.reader([htext]))]
     if len(set(header)) != len(header):
         raise PlanError(file, hline, "header", "duplicate column")
+    for h in header:
+        if h not in columns:
+            raise PlanError(file, hline, h or "header", f"unknown column (known: "
+                                                        f"{', '.join(columns)})")
     table = []
     for line, text in rows[1:]:
         cells = next(csv.reader([text]))
         if len(cells) != len(header):
             raise PlanError(file, line, "row", f"expected {len(header)} fields, got {len(cells)}")
         table.append((line, dict(zip(header, cells, strict=True))))
-    return items_from_table(file, hline, header, table)
+    return hline, header, table
+
+
+def parse_csv(path) -> list[MissionItem]:
+    """Items of a mission CSV file, validated (columns in the module doc)."""
+    file = Path(path)
+    return items_from_table(file, *read_csv_table(file, CSV_COLUMNS))
 
 
 def items_from_table(file, hline: int, header: list[str],
                      table: list[tuple[int, dict[str, str]]]) -> list[MissionItem]:
     """Items of a table of text cells (CSV rows, YAML mappings), validated: ``header`` the
-    columns (checked against the module doc's), ``table`` (line, {column: text}) per item."""
-    for h in header:
-        if h not in CSV_COLUMNS:
-            raise PlanError(file, hline, h or "header", f"unknown column (known: "
-                                                        f"{', '.join(CSV_COLUMNS)})")
+    columns (each one of CSV_COLUMNS: the readers check that, at the line of the bad name),
+    ``table`` (line, {column: text}) per item."""
     local, glob = ("x_m", "y_m", "z_m"), ("lat_deg", "lon_deg", "alt_m")
     has_l, has_g = any(c in header for c in local), any(c in header for c in glob)
     if has_l == has_g or not all(c in header for c in (local if has_l else glob)):

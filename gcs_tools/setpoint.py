@@ -17,7 +17,6 @@ last one. Errors: ``FILE:LINE: field: problem``, exit 2, nothing sent.
 
 from __future__ import annotations
 
-import csv
 import math
 import sys
 from pathlib import Path
@@ -25,8 +24,9 @@ from typing import NamedTuple
 
 from gcs_tools.client import ClientError, VehicleClient
 from gcs_tools.mav_messages import setpoint_local_ned
-from gcs_tools.plan import ALT_MAX_M, ALT_MIN_M, PlanError
+from gcs_tools.plan import ALT_MAX_M, ALT_MIN_M, PlanError, read_csv_table
 from gcs_tools.vehicle_cli import UsageError, finite, link_parser, positive, run, say
+from glmav.frames import wrap_pi
 
 CSV_REQUIRED = ("t_s", "x_m", "y_m", "z_m")
 CSV_COLUMNS = CSV_REQUIRED + ("yaw_deg",)
@@ -58,29 +58,14 @@ def load_setpoints_csv(path) -> list[Setpoint]:
     file = Path(path)
     if not file.is_file():
         raise PlanError(file, 0, "file", "not found")
-    rows = [(k + 1, t) for k, t in enumerate(file.read_text().splitlines())
-            if t.strip() and not t.lstrip().startswith("#")]
-    if not rows:
-        raise PlanError(file, 1, "header", "empty file")
-    hline, htext = rows[0]
-    header = [h.strip() for h in next(csv.reader([htext]))]
-    for h in header:
-        if h not in CSV_COLUMNS:
-            raise PlanError(file, hline, h or "header",
-                            f"unknown column (known: {', '.join(CSV_COLUMNS)})")
-    if len(set(header)) != len(header):
-        raise PlanError(file, hline, "header", "duplicate column")
+    hline, header, table = read_csv_table(file, CSV_COLUMNS)
     for c in CSV_REQUIRED:
         if c not in header:
             raise PlanError(file, hline, c, "missing column")
-    if len(rows) - 1 > MAX_ROWS:
-        raise PlanError(file, rows[MAX_ROWS + 1][0], "rows", f"more than {MAX_ROWS} setpoints")
+    if len(table) > MAX_ROWS:
+        raise PlanError(file, table[MAX_ROWS][0], "rows", f"more than {MAX_ROWS} setpoints")
     out: list[Setpoint] = []
-    for line, text in rows[1:]:
-        cells = next(csv.reader([text]))
-        if len(cells) != len(header):
-            raise PlanError(file, line, "row", f"expected {len(header)} fields, got {len(cells)}")
-        row = dict(zip(header, cells, strict=True))
+    for line, row in table:
         t = _num(file, line, "t_s", row["t_s"])
         if t < 0:
             raise PlanError(file, line, "t_s", f"must be >= 0, got {t:g}")
@@ -96,10 +81,6 @@ def load_setpoints_csv(path) -> list[Setpoint]:
     if not out:
         raise PlanError(file, hline, "rows", "no setpoints")
     return out
-
-
-def wrap_pi(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 def sample(setpoints: list[Setpoint], t_s: float) -> Setpoint:
