@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import select
-import signal
 import sys
 import threading
 from dataclasses import dataclass, field
@@ -29,6 +28,7 @@ from glmav.mav import codec
 from glmav.mav.connection import parse_connection
 from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, UdpLink
 from glmav.mav.zenoh_link import GcsZenohLink, gcs_link, target_system_of
+from glmav.process import event_on_signals
 
 DEFAULT_UDP_PORTS = (GCS_REMOTE_PORT, API_REMOTE_PORT)
 
@@ -200,13 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     except (_ArgError, ValueError) as exc:
         print(f"glmav-gcs bridge: {exc}", file=sys.stderr)
         return 2
-    stop = threading.Event()
-
-    def on_signal(signum, frame):
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    stop = event_on_signals()
     try:
         b.open()
     except (ConnectionError, OSError) as exc:

@@ -13,11 +13,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import sys
 import threading
 
 from glmav.mav.zenoh_config import RENDEZVOUS, ZenohOptions, build_config, check_endpoint
+from glmav.process import event_on_signals
 
 
 class _ArgError(Exception):
@@ -93,13 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     except _ArgError as exc:
         print(f"glmav-router: {exc}", file=sys.stderr)
         return 2
-    stop = threading.Event()
-
-    def on_signal(signum, frame):
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    stop = event_on_signals()
     return run_router(router_options(args), stop)
 
 

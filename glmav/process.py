@@ -21,6 +21,7 @@ from __future__ import annotations
 import gc
 import os
 import signal
+import threading
 
 
 def available_cpus() -> list[int]:
@@ -71,3 +72,16 @@ def stop_on_signals() -> None:
     its ``finally`` blocks: logs flushed, sockets closed, exit code chosen by the caller."""
     signal.signal(signal.SIGTERM, _raise_stop)
     signal.signal(signal.SIGINT, _raise_stop)
+
+
+def event_on_signals() -> threading.Event:
+    """An event that SIGTERM and SIGINT set: for processes whose loops poll a stop event
+    (the zenoh router, the bridge) instead of unwinding by :class:`Stop`."""
+    stop = threading.Event()
+
+    def on_signal(signum, frame):
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    return stop
