@@ -18,59 +18,22 @@ from __future__ import annotations
 
 import argparse
 import re
-import socket
-import subprocess
 import sys
 import tempfile
-import threading
-import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-PY = sys.executable
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from tests.procs import Proc, free_port  # noqa: E402
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class Child:
-    """A child whose output lines are kept with their arrival times."""
-
-    def __init__(self, *argv: str):
-        self.p = subprocess.Popen([PY, "-m", *argv], cwd=ROOT, stdout=subprocess.PIPE,
-                                  stderr=subprocess.STDOUT, text=True)
-        self.lines: list[tuple[float, str]] = []
-        self.t = threading.Thread(target=self._read, daemon=True)
-        self.t.start()
-
-    def _read(self) -> None:
-        for line in self.p.stdout:
-            self.lines.append((time.perf_counter(), line.rstrip()))
-
-    def when(self, fragment: str, timeout: float = 60.0) -> float:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            for t, line in list(self.lines):
-                if fragment in line:
-                    return t
-            if self.p.poll() is not None and not self.t.is_alive():
-                break
-            time.sleep(0.01)
-        raise SystemExit(f"no {fragment!r} from {self.p.args}:\n" + self.text())
-
-    def text(self) -> str:
-        return "\n".join(line for _, line in self.lines)
-
-    def stop(self) -> None:
-        if self.p.poll() is None:
-            self.p.terminate()
-            try:
-                self.p.wait(5)
-            except subprocess.TimeoutExpired:
-                self.p.kill()
+def when(child: Proc, fragment: str, timeout: float = 60.0) -> float:
+    """Arrival time of ``child``'s first line containing ``fragment``; exits the benchmark
+    with the child's output if it never comes."""
+    t = child.wait_for(fragment, timeout)
+    if t is None:
+        raise SystemExit(f"no {fragment!r} from {child.p.args}:\n" + child.text())
+    return t
 
 
 _STATS = re.compile(r"latency median (\d+) us, p99 (\d+) us .* real-time factor ([\d.]+)")
@@ -87,20 +50,19 @@ def one_pair(kind: str, scenario: str, seconds: float, spin: float, bus: str | N
         sim_link = ["--link", f"zenoh:?listen=tcp/127.0.0.1:{port}"]
         ap_link = ["--sim", f"zenoh:?connect=tcp/127.0.0.1:{port}"]
     gcs = ["--gcs", bus] if bus else ["--no-gcs"]
-    sim = Child("sitl.server", *common, "--duration", str(seconds), "--spin-us", str(spin),
+    sim = Proc("sitl.server", *common, "--duration", str(seconds), "--spin-us", str(spin),
                 *sim_link)
     try:
-        sim.when("listening")
+        when(sim, "listening")
     except SystemExit:
-        sim.stop()
+        sim.terminate()
         raise
-    ap = Child("autopilot.server", *common, "--once", "--spin-us", str(spin), *ap_link, *gcs)
+    ap = Proc("autopilot.server", *common, "--once", "--spin-us", str(spin), *ap_link, *gcs)
     try:
-        sim.p.wait(600)
-        sim.t.join(5)
+        sim.wait(600)
     finally:
-        ap.stop()
-        sim.stop()
+        ap.terminate()
+        sim.terminate()
     m = _STATS.search(sim.text())
     if m is None:
         raise SystemExit("lockstep run failed:\n" + sim.text() + ap.text())
@@ -110,29 +72,28 @@ def one_pair(kind: str, scenario: str, seconds: float, spin: float, bus: str | N
 def fleet(n: int, scenario: str, seconds: float, bus: str, first: int) -> tuple[float, float]:
     """(aggregate vehicle-steps/s, mean per-vehicle real-time factor) of n pairs + a logger."""
     tmp = tempfile.mkdtemp(prefix="bench-zenoh-")
-    logger = Child("gcs_tools.logger", "--connect", bus, "--out", f"{tmp}/fleet.tlog")
+    logger = Proc("gcs_tools.logger", "--connect", bus, "--out", f"{tmp}/fleet.tlog")
     sims, aps = [], []
     try:
-        logger.when("recording")
+        when(logger, "recording")
     except SystemExit:
-        logger.stop()
+        logger.terminate()
         raise
     for k in range(n):
         port = free_port()
         common = ["--scenario", scenario, "--instance", str(first + k)]
-        sims.append(Child("sitl.server", *common, "--duration", str(seconds),
+        sims.append(Proc("sitl.server", *common, "--duration", str(seconds),
                           "--link", f"zenoh:?listen=tcp/127.0.0.1:{port}"))
-        aps.append(Child("autopilot.server", *common, "--once", "--gcs", bus,
+        aps.append(Proc("autopilot.server", *common, "--once", "--gcs", bus,
                          "--sim", f"zenoh:?connect=tcp/127.0.0.1:{port}"))
     try:
-        t_on = min(s.when("lockstep on", 120) for s in sims)
+        t_on = min(when(s, "lockstep on", 120) for s in sims)
         for s in sims:
-            s.p.wait(900)
-            s.t.join(5)
+            s.wait(900)
         t_end = max(s.lines[-1][0] for s in sims)
     finally:
         for c in (*aps, *sims, logger):
-            c.stop()
+            c.terminate()
     steps = 0
     rtfs = []
     for s in sims:
@@ -150,10 +111,10 @@ def main() -> int:
     ap.add_argument("--vehicles", default="1,4,16")
     args = ap.parse_args()
     zport = free_port()
-    router = Child("gcs_tools.router", "--listen", f"tcp/127.0.0.1:{zport}")
+    router = Proc("gcs_tools.router", "--listen", f"tcp/127.0.0.1:{zport}")
     bus = f"zenoh:?mode=client&connect=tcp/127.0.0.1:{zport}"
     try:
-        router.when("listening on")
+        when(router, "listening on")
         rows = []
         for spin in (0.0, 1000.0):
             for label, kind, b in (("tcp", "tcp", None), ("zenoh", "zenoh", None),
@@ -172,7 +133,7 @@ def main() -> int:
             rate, rtf = fleet(n, args.scenario, secs, bus, 160)
             print(f"{n:>8} {secs:>10.1f} {rate:>16.0f} {rtf:>17.2f}")
     finally:
-        router.stop()
+        router.terminate()
     return 0
 
 
