@@ -20,7 +20,7 @@ from typing import Literal
 import numpy as np
 
 from autopilot.observer import ZohObserver
-from glmav.config import load_dataclass
+from glmav.config import load_dataclass, require_nonnegative, require_positive
 from glmav.params import VehicleParams
 
 PRESETS = ("paper", "robust")
@@ -79,13 +79,9 @@ class Gains:
                "kpsi0_per_s", "epsp_m_s3", "epspsi_rad_s", "h1_per_s", "h2_per_s2",
                "h3_per_s3", "rate_hz", "tzmin_N", "tiltmax_rad", "safe_katt_s2",
                "safe_krate_s")
-        for name in pos:
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"key {name!r}: must be > 0, got {getattr(self, name)!r}")
-        for name in ("f2bar_N_per_s2", "mbar_Nm", "h4_per_s4", "lpsi1_per_s", "lpsi2_per_s2",
-                     "detmin_ratio"):
-            if getattr(self, name) < 0.0:
-                raise ValueError(f"key {name!r}: must be >= 0, got {getattr(self, name)!r}")
+        require_positive(self, *pos)
+        require_nonnegative(self, "f2bar_N_per_s2", "mbar_Nm", "h4_per_s4", "lpsi1_per_s",
+                            "lpsi2_per_s2", "detmin_ratio")
         if not self.kp2_per_s * self.kp1_per_s2 > self.kp0_per_s3:
             raise ValueError("keys 'kp0/kp1/kp2': s^3 + kp2 s^2 + kp1 s + kp0 is not Hurwitz "
                              "(need kp2 kp1 > kp0)")

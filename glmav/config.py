@@ -31,6 +31,24 @@ class ConfigError(ValueError):
     """A parameter file or table is invalid; the message names the file and the key."""
 
 
+def require_positive(obj: Any, *names: str) -> None:
+    """ValueError ``key 'NAME': must be > 0, got V`` for the first named field of ``obj`` that
+    is not > 0 (NaN is not); a None field (an optional key left out) passes. For the
+    ``validate()`` of config dataclasses, whose errors the loader prefixes with the file."""
+    for name in names:
+        v = getattr(obj, name)
+        if v is not None and not v > 0.0:
+            raise ValueError(f"key {name!r}: must be > 0, got {v!r}")
+
+
+def require_nonnegative(obj: Any, *names: str) -> None:
+    """As :func:`require_positive`, for >= 0."""
+    for name in names:
+        v = getattr(obj, name)
+        if v is not None and not v >= 0.0:
+            raise ValueError(f"key {name!r}: must be >= 0, got {v!r}")
+
+
 def read_toml(path: str | Path) -> dict[str, Any]:
     """Parse a TOML file; a missing file or a syntax error is a ConfigError naming the file."""
     p = Path(path)

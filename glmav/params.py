@@ -16,7 +16,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Literal
 
-from glmav.config import load_dataclass
+from glmav.config import load_dataclass, require_nonnegative, require_positive
 
 
 @dataclass(frozen=True)
@@ -61,13 +61,9 @@ class VehicleParams:
             "cylinder_area_sc_m2", "rotor_disc_area_sprop_m2", "half_sphere_area_ss_m2",
             "omega1_max_rad_s", "omega2_max_rad_s", "delta_max_rad",
         )
-        for name in positive:
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"key {name!r}: must be > 0, got {getattr(self, name)!r}")
-        for name in ("cx_drag", "cy_drag", "cz_drag", "omega1_min_rad_s", "omega2_min_rad_s",
-                     "rotor_time_constant_s"):
-            if getattr(self, name) < 0.0:
-                raise ValueError(f"key {name!r}: must be >= 0, got {getattr(self, name)!r}")
+        require_positive(self, *positive)
+        require_nonnegative(self, "cx_drag", "cy_drag", "cz_drag", "omega1_min_rad_s",
+                            "omega2_min_rad_s", "rotor_time_constant_s")
         if not 0.8 <= self.sigma_efficiency <= 1.0:
             raise ValueError(
                 f"key 'sigma_efficiency': must lie in [0.8, 1], got {self.sigma_efficiency!r}")

@@ -37,7 +37,7 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
-from glmav.config import ConfigError, load_dataclass
+from glmav.config import ConfigError, load_dataclass, require_nonnegative, require_positive
 from sitl.loads import ConstantLoads, LoadSource, NoLoads, SineLoads
 from sitl.sensors import MeasurementNoise, SensorNoise
 from sitl.wind import ConstantWind, Gust, KaimalTurbulence, NoWind, SumWind, WindSource
@@ -158,16 +158,10 @@ class WindConfig:
             _check_fields(self, "kaimal",
                           ("speed_m_s", "direction_rad", "turbulence_intensity", "hub_height_m"),
                           ("series_duration_s", "sample_dt_s", "frozen_turbulence", "gusts"))
-        for name in ("hub_height_m", "series_duration_s", "sample_dt_s"):
-            v = getattr(self, name)
-            if v is not None and not v > 0.0:
-                raise ValueError(f"key {name!r}: must be > 0, got {v!r}")
+        require_positive(self, "hub_height_m", "series_duration_s", "sample_dt_s")
         if self.kind == "kaimal" and not self.speed_m_s > 0.0:
             raise ValueError(f"key 'speed_m_s': must be > 0, got {self.speed_m_s!r}")
-        for name in ("speed_m_s", "turbulence_intensity"):
-            v = getattr(self, name)
-            if v is not None and v < 0.0:
-                raise ValueError(f"key {name!r}: must be >= 0, got {v!r}")
+        require_nonnegative(self, "speed_m_s", "turbulence_intensity")
 
 
 @dataclass(frozen=True)
@@ -179,10 +173,8 @@ class NoiseConfig:
     omega_floor_rad_s: float = 0.01
 
     def validate(self) -> None:
-        for name in ("relative_level", "position_floor_m", "velocity_floor_m_s",
-                     "euler_floor_rad", "omega_floor_rad_s"):
-            if getattr(self, name) < 0.0:
-                raise ValueError(f"key {name!r}: must be >= 0, got {getattr(self, name)!r}")
+        require_nonnegative(self, "relative_level", "position_floor_m", "velocity_floor_m_s",
+                            "euler_floor_rad", "omega_floor_rad_s")
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from glmav.config import require_nonnegative
 from glmav.frames import ned_to_geodetic, wrap_pi
 from glmav.signals import Measurement
 
@@ -129,13 +130,9 @@ class SensorNoise:
 
     def validate(self) -> None:
         """Standard deviations must be >= 0 (the config loader adds the file name)."""
-        for name in ("accel_noise_std_m_s2", "gyro_noise_std_rad_s", "mag_noise_std_gauss",
-                     "baro_noise_std_Pa", "gps_horizontal_std_m", "gps_vertical_std_m",
-                     "gps_velocity_std_m_s"):
-            if not getattr(self, name) >= 0.0:
-                raise ValueError(f"key {name!r}: must be >= 0, got {getattr(self, name)!r}")
-        if self.gps_satellites < 0:
-            raise ValueError(f"key 'gps_satellites': must be >= 0, got {self.gps_satellites!r}")
+        require_nonnegative(self, "accel_noise_std_m_s2", "gyro_noise_std_rad_s",
+                            "mag_noise_std_gauss", "baro_noise_std_Pa", "gps_horizontal_std_m",
+                            "gps_vertical_std_m", "gps_velocity_std_m_s", "gps_satellites")
 
 
 class ImuSample(NamedTuple):
