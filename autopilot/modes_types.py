@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from autopilot.prefilter import PrefilterState
-from glmav.config import load_dataclass
+from glmav.config import load_dataclass, require_positive
 from glmav.signals import Measurement, Reference, Vec3
 
 # MAV_SEVERITY values
@@ -81,12 +81,10 @@ class FlightConfig:
             v = getattr(self, f.name)
             if not math.isfinite(v) or v < 0.0:
                 raise ValueError(f"key {f.name!r}: must be finite and >= 0, got {v!r}")
-        for name in ("takeoff_alt_m", "climb_speed_m_s", "land_speed_m_s", "land_alt_m",
-                     "land_v_m_s", "max_speed_m_s", "max_accel_m_s2", "bandwidth_rad_s",
-                     "yaw_rate_rad_s", "yaw_acc_rad_s2", "wp_speed_m_s",
-                     "accept_radius_m", "offboard_loss_s", "fence_radius_m", "fence_max_alt_m"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"key {name!r}: must be > 0, got {getattr(self, name)!r}")
+        require_positive(self, "takeoff_alt_m", "climb_speed_m_s", "land_speed_m_s", "land_alt_m",
+                         "land_v_m_s", "max_speed_m_s", "max_accel_m_s2", "bandwidth_rad_s",
+                         "yaw_rate_rad_s", "yaw_acc_rad_s2", "wp_speed_m_s", "accept_radius_m",
+                         "offboard_loss_s", "fence_radius_m", "fence_max_alt_m")
         for name in ("climb_speed_m_s", "land_speed_m_s", "max_speed_m_s", "wp_speed_m_s"):
             if getattr(self, name) > 20.0:
                 raise ValueError(f"key {name!r}: must be <= 20 m/s, got {getattr(self, name)!r}")
