@@ -90,6 +90,8 @@ class SimServer:
         self.latencies_s: list[float] = []  # sensor batch sent -> its actuator reply applied
 
     def record(self) -> None:
+        if not self.keep_truth:
+            return
         c = self.core
         self.rows.append((c.t_s, *c.x, *c.u, float(c.on_ground)))
 
@@ -113,8 +115,7 @@ class SimServer:
         return hit
 
     def step(self) -> None:
-        if self.keep_truth:
-            self.record()
+        self.record()
         self.core.step()
 
     def run_connection(self, stream) -> None:
@@ -183,8 +184,7 @@ class SimServer:
             frames_out = core.sensor_frames()
             t_sent = time.perf_counter()  # before send: a peer on this CPU may run inside it
             stream.send(frames_out)
-        if self.keep_truth:
-            self.record()
+        self.record()
 
     def lockstep_factor(self) -> float:
         """Simulated time over wall time while in lockstep (waits for a connection and
