@@ -83,6 +83,9 @@ def test_sessions_recover_when_the_router_restarts(mode):
     try:
         pub = ZenohLink(ZenohOptions(mode=mode, connect=ep, session="p"), "glmav/1/x", None,
                         split_frames=False).open()
+        # two peers joining a router at the same instant sometimes never match (zenoh 1.10
+        # gossip race, docs/architecture.md; 1 run in ~5 of the CI suite): join one at a time
+        time.sleep(0.5)
         sub = ZenohLink(ZenohOptions(mode=mode, connect=ep, session="s"), None, "glmav/1/x").open()
         assert _flows(pub, sub, TIMEOUT) is not None
         r.kill()
