@@ -8,16 +8,16 @@ after a simulator restart (``new_connection`` then a clock that starts over) it 
 where it was, shifted, so that nothing downstream sees time go backwards.
 
 Flight logic (what reference to follow, whether the motors run) is delegated to a
-``FlightLogic`` object (``autopilot.modes.FlightManager``); the core only turns measurements
-into actuator commands and keeps the counters that the GCS surface reports.
+``FlightLogic`` object (``autopilot.commander.modes.FlightManager``); the core only turns
+measurements into actuator commands and keeps the counters that the GCS surface reports.
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple, Protocol
 
-from autopilot.controller import Controller, ControllerOutput, ControllerState
-from autopilot.gains import Gains
+from autopilot.control.controller import Controller, ControllerOutput, ControllerState
+from autopilot.control.gains import Gains
 from glmav.mav import hil
 from glmav.mav.codec import Frame
 from glmav.params import VehicleParams

@@ -26,14 +26,14 @@ import sys
 import time
 from pathlib import Path
 
-from autopilot.controller import Controller
-from autopilot.flight import scenario_trajectory
-from autopilot.gains import load_gains
-from autopilot.gcs import GcsSurface, SigningConfig, load_signing_key
-from autopilot.gcs_links import GcsLinks, PortInUse, port_for_spec
-from autopilot.gcs_params import ParamSet
-from autopilot.modes import FlightManager
-from autopilot.param_store import ParamStore
+from autopilot.commander.modes import FlightManager
+from autopilot.control.controller import Controller
+from autopilot.control.gains import load_gains
+from autopilot.mavlink.links import GcsLinks, PortInUse, port_for_spec
+from autopilot.mavlink.param_store import ParamStore
+from autopilot.mavlink.params import ParamSet
+from autopilot.mavlink.surface import GcsSurface, SigningConfig, load_signing_key
+from autopilot.navigation.flight_plan import scenario_trajectory
 from autopilot.runtime import AutopilotCore
 from glmav.config import ConfigError
 from glmav.mav.codec import StreamParser

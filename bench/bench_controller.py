@@ -15,9 +15,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from autopilot.allocation import forward_exact  # noqa: E402
-from autopilot.controller import Controller  # noqa: E402
-from autopilot.gains import load_gains, min_stable_rate_hz  # noqa: E402
+from autopilot.control.allocation import forward_exact  # noqa: E402
+from autopilot.control.controller import Controller  # noqa: E402
+from autopilot.control.gains import load_gains, min_stable_rate_hz  # noqa: E402
 from glmav.params import load_vehicle  # noqa: E402
 from glmav.signals import Reference  # noqa: E402
 from tests.plant_eq13 import derivative, hover_state, measure, rk4, scenario2_loads  # noqa: E402

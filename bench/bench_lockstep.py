@@ -20,8 +20,8 @@ import sys
 import time
 from pathlib import Path
 
-from autopilot.gains import load_gains
-from gcs_tools.paper import run_closed_loop
+from autopilot.control.gains import load_gains
+from gcs_tools.launch.paper import run_closed_loop
 from glmav.process import available_cpus
 from sitl.scenario import load_scenario
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs_tools.tlog import TlogWriter, read_tlog, split_frames
+from gcs_tools.logs.tlog import TlogWriter, read_tlog, split_frames
 
 N = 100_000
 TARGET = 10_000.0

@@ -10,9 +10,9 @@ import timeit
 
 import numpy as np
 
-from autopilot.minsnap import Waypoint, min_snap_trajectory, waypoint_trajectory
-from autopilot.prefilter import Prefilter
-from autopilot.reference import build_trajectory
+from autopilot.navigation.minsnap import Waypoint, min_snap_trajectory, waypoint_trajectory
+from autopilot.navigation.prefilter import Prefilter
+from autopilot.navigation.reference import build_trajectory
 
 P0 = (0.0, 0.0, -100.0)
 

@@ -12,9 +12,9 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
-from gcs_tools.metrics import tracking_metrics
-from gcs_tools.review import build_series, review, write_synthetic_log
-from gcs_tools.tlog import read_tlog
+from gcs_tools.logs.metrics import tracking_metrics
+from gcs_tools.logs.review import build_series, review, write_synthetic_log
+from gcs_tools.logs.tlog import read_tlog
 
 TARGET_S = 5.0
 

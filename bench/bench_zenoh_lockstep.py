@@ -72,7 +72,7 @@ def one_pair(kind: str, scenario: str, seconds: float, spin: float, bus: str | N
 def fleet(n: int, scenario: str, seconds: float, bus: str, first: int) -> tuple[float, float]:
     """(aggregate vehicle-steps/s, mean per-vehicle real-time factor) of n pairs + a logger."""
     tmp = tempfile.mkdtemp(prefix="bench-zenoh-")
-    logger = Proc("gcs_tools.logger", "--connect", bus, "--out", f"{tmp}/fleet.tlog")
+    logger = Proc("gcs_tools.logs.logger", "--connect", bus, "--out", f"{tmp}/fleet.tlog")
     sims, aps = [], []
     try:
         when(logger, "recording")
@@ -111,7 +111,7 @@ def main() -> int:
     ap.add_argument("--vehicles", default="1,4,16")
     args = ap.parse_args()
     zport = free_port()
-    router = Proc("gcs_tools.router", "--listen", f"tcp/127.0.0.1:{zport}")
+    router = Proc("gcs_tools.launch.router", "--listen", f"tcp/127.0.0.1:{zport}")
     bus = f"zenoh:?mode=client&connect=tcp/127.0.0.1:{zport}"
     try:
         when(router, "listening on")

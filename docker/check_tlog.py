@@ -2,8 +2,8 @@
 
     python docker/check_tlog.py FLIGHT.tlog --sysid N [--items K] [--min-alt M] [--kill-us T]
 
-Reads the file with gcs_tools.tlog.read_tlog (the reader the review uses) and pymavlink's decoder,
-and checks, for the vehicle ``sysid``:
+Reads the file with gcs_tools.logs.tlog.read_tlog (the reader the review uses) and pymavlink's
+decoder, and checks, for the vehicle ``sysid``:
 - the file is clean (no damaged records) and has HEARTBEATs from the autopilot (component 1);
 - positions: LOCAL_POSITION_NED records, the highest altitude -z >= ``--min-alt``;
 - MISSION_ITEM_REACHED for every item 0..K-1;
@@ -20,7 +20,7 @@ import sys
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs_tools.tlog import read_tlog
+from gcs_tools.logs.tlog import read_tlog
 
 GAP_S = 0.3  # telemetry at speed 1 never pauses this long (longest normal gap ~0.07 s)
 

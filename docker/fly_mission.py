@@ -20,7 +20,7 @@ import time
 
 from pymavlink import mavutil
 
-from gcs_tools.plan import PlanError, items_to_mavlink, load_plan
+from gcs_tools.plans.files import PlanError, items_to_mavlink, load_plan
 
 M = mavutil.mavlink
 

@@ -29,9 +29,9 @@ from pathlib import Path
 SIM_TCP_PORT, GCS_REMOTE_PORT, GCS_LOCAL_PORT, ROUTER_PORT = 4560, 14550, 18570, 7447
 TCP_LISTEN, TCP_ESTABLISHED = "0A", "01"
 ROLES = {"glmav-sitl": "sitl", "sitl.server": "sitl", "glmav-autopilot": "autopilot",
-         "autopilot.server": "autopilot", "gcs_tools.logger": "logger",
-         "glmav-router": "router", "gcs_tools.router": "router",
-         "glmav-stack": "fleet", "gcs_tools.stack": "fleet"}
+         "autopilot.server": "autopilot", "gcs_tools.logs.logger": "logger",
+         "glmav-router": "router", "gcs_tools.launch.router": "router",
+         "glmav-stack": "fleet", "gcs_tools.launch.stack": "fleet"}
 VEHICLE_ROLES = ("sitl", "autopilot", "logger")
 
 

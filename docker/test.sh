@@ -305,7 +305,7 @@ for k in (0, 1):
 fleet_tlog() {  # the fleet's one logger recorded both sysids
   docker exec "$(cid fleet)" python3 -c '
 import glob, sys
-from gcs_tools.tlog import read_tlog
+from gcs_tools.logs.tlog import read_tlog
 path = sorted(glob.glob("/runs/fleet-*/flight.tlog"))[-1]
 ids = {r.sysid for r in read_tlog(path)[0]}
 print(path, "sysids", sorted(ids))

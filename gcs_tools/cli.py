@@ -1,14 +1,14 @@
 """``glmav-gcs``: the ground-station tools, one subcommand per module.
 
-    glmav-gcs log --out flight.tlog          record telemetry (gcs_tools.logger)
-    glmav-gcs review flight.tlog -o report   figures, metrics, HTML (gcs_tools.review)
-    glmav-gcs plan mission.plan              validate a mission file (gcs_tools.plan)
-    glmav-gcs bridge ...                     zenoh vehicles <-> UDP 14550/14540 (gcs_tools.bridge)
-    glmav-gcs upload FILE | download FILE | clear       missions (gcs_tools.mission_cli)
-    glmav-gcs arm | disarm | takeoff ALT | land | mode NAME   (gcs_tools.vehicle_cli)
-    glmav-gcs param list | get NAME | set NAME VALUE    parameters (gcs_tools.param_cli)
-    glmav-gcs setpoint X Y Z [--yaw DEG] | --csv FILE   offboard setpoints (gcs_tools.setpoint)
-    glmav-gcs fly FILE                       upload, arm, fly the mission, land (gcs_tools.fly)
+    glmav-gcs log --out flight.tlog            record telemetry (gcs_tools.logs.logger)
+    glmav-gcs review flight.tlog -o report     figures, metrics, HTML (gcs_tools.logs.review)
+    glmav-gcs plan mission.plan                validate a mission file (gcs_tools.plans.files)
+    glmav-gcs bridge ...                       zenoh <-> UDP 14550/14540 (gcs_tools.launch.bridge)
+    glmav-gcs upload FILE | download FILE | clear     missions (gcs_tools.vehicle.mission)
+    glmav-gcs arm | disarm | takeoff ALT | land | mode NAME   (gcs_tools.vehicle.commands)
+    glmav-gcs param list | get NAME | set NAME VALUE  parameters (gcs_tools.vehicle.param)
+    glmav-gcs setpoint X Y Z [--yaw DEG] | --csv FILE offboard (gcs_tools.vehicle.setpoint)
+    glmav-gcs fly FILE                         upload, arm, fly, land (gcs_tools.vehicle.fly)
 
 The vehicle subcommands take --connect SPEC (default udpin:127.0.0.1:14540) and --timeout S;
 exit 0 ok, 1 runtime failure (no vehicle, refused, not reached), 2 bad usage or bad file.
@@ -24,21 +24,21 @@ import importlib
 import sys
 
 SUBCOMMANDS = {
-    "log": "gcs_tools.logger",
-    "review": "gcs_tools.review",
-    "plan": "gcs_tools.plan",
-    "bridge": "gcs_tools.bridge",
-    "upload": "gcs_tools.mission_cli:upload_main",
-    "download": "gcs_tools.mission_cli:download_main",
-    "clear": "gcs_tools.mission_cli:clear_main",
-    "arm": "gcs_tools.vehicle_cli:arm_main",
-    "disarm": "gcs_tools.vehicle_cli:disarm_main",
-    "takeoff": "gcs_tools.vehicle_cli:takeoff_main",
-    "land": "gcs_tools.vehicle_cli:land_main",
-    "mode": "gcs_tools.vehicle_cli:mode_main",
-    "param": "gcs_tools.param_cli",
-    "setpoint": "gcs_tools.setpoint",
-    "fly": "gcs_tools.fly",
+    "log": "gcs_tools.logs.logger",
+    "review": "gcs_tools.logs.review",
+    "plan": "gcs_tools.plans.files",
+    "bridge": "gcs_tools.launch.bridge",
+    "upload": "gcs_tools.vehicle.mission:upload_main",
+    "download": "gcs_tools.vehicle.mission:download_main",
+    "clear": "gcs_tools.vehicle.mission:clear_main",
+    "arm": "gcs_tools.vehicle.commands:arm_main",
+    "disarm": "gcs_tools.vehicle.commands:disarm_main",
+    "takeoff": "gcs_tools.vehicle.commands:takeoff_main",
+    "land": "gcs_tools.vehicle.commands:land_main",
+    "mode": "gcs_tools.vehicle.commands:mode_main",
+    "param": "gcs_tools.vehicle.param",
+    "setpoint": "gcs_tools.vehicle.setpoint",
+    "fly": "gcs_tools.vehicle.fly",
 }
 
 

@@ -2,7 +2,7 @@
 
 No sockets, no wall clock: the server (``sitl.server``) moves the bytes; this class turns a
 step index into sensor frames and actuator frames into the next state, deterministically for a
-given scenario seed. The in-process closed loop (``gcs_tools.paper``) drives the same class.
+given scenario seed. The in-process closed loop (``gcs_tools.launch.paper``) drives the same class.
 
 Random streams: the scenario seed is split with ``numpy.random.SeedSequence.spawn`` into three
 independent generators: the wind field (drawn once at start), the measurement noise of the

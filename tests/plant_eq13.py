@@ -5,8 +5,8 @@ T_z and tau = (L, M, N) held over a step; loads F_ext (inertial, N) and M_ext (b
 functions of time evaluated at the RK4 stages. ``lateral`` adds the rotor force Eq. 13 neglects,
 R (T_x, T_y, 0) with (T_x, T_y) = (-M/d, L/d) (ERRATA), as the full simulator does.
 
-Two drivers: :func:`simulate_discrete` runs a :class:`autopilot.controller.Controller` at its
-rate (one RK4 step per control period, zero-order hold), :func:`simulate_continuous` integrates
+Two drivers: :func:`simulate_discrete` runs a :class:`autopilot.control.controller.Controller` at
+its rate (one RK4 step per control period, zero-order hold), :func:`simulate_continuous` integrates
 plant + (T_z, T_z') + the continuous state-feedback law together (RK4 on the joint state), for
 the exact-cancellation tests.
 """
@@ -18,7 +18,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from autopilot.allocation import forward_exact
+from autopilot.control.allocation import forward_exact
 from glmav.params import VehicleParams
 from glmav.signals import Measurement, Reference
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from autopilot.allocation import (
+from autopilot.control.allocation import (
     Allocator,
     forward_exact,
     forward_small_angle,

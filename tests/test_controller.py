@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-import autopilot.controller as ctl
-from autopilot.controller import Controller
-from autopilot.gains import UnstableRateError, load_gains, min_stable_rate_hz
+import autopilot.control.controller as ctl
+from autopilot.control.controller import Controller
+from autopilot.control.gains import UnstableRateError, load_gains, min_stable_rate_hz
 from glmav import frames
 from glmav.params import load_vehicle
 from glmav.signals import Measurement, Reference
@@ -235,7 +235,7 @@ def test_paper_preset_has_the_published_gains():
                                           ("h4_per_s4 = 1e9\n", "Hurwitz"),
                                           ("robust_fn = \"sign\"\n", "robust_fn")])
 def test_preset_loading_is_strict(tmp_path, extra, match):
-    from autopilot.gains import preset_path
+    from autopilot.control.gains import preset_path
     from glmav.config import ConfigError
     p = tmp_path / "bad.toml"
     p.write_text(preset_path("paper").read_text().replace('robust_fn = "tanh"\n', "") + extra)

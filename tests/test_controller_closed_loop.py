@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-import autopilot.controller as ctl
-from autopilot.controller import Controller
-from autopilot.gains import load_gains
+import autopilot.control.controller as ctl
+from autopilot.control.controller import Controller
+from autopilot.control.gains import load_gains
 from glmav.params import load_vehicle
 from glmav.signals import Measurement, Reference
 from tests.plant_eq13 import (

@@ -16,7 +16,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs_tools.tlog import TlogWriter
+from gcs_tools.logs.tlog import TlogWriter
 from tests.procs import ROOT, free_port
 
 

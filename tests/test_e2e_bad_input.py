@@ -13,8 +13,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from autopilot.gcs_commands import CommandHandler, mode_from_custom
-from autopilot.modes_types import Mode
+from autopilot.commander.types import Mode
+from autopilot.mavlink.commands import CommandHandler, mode_from_custom
 from tests.e2e_vehicle import M, Vehicle
 from tests.test_gcs_robust import field_values
 

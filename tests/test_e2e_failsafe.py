@@ -7,8 +7,8 @@ import time
 
 import pytest
 
-from autopilot.gcs_commands import mode_from_custom
-from autopilot.modes_types import Mode
+from autopilot.commander.types import Mode
+from autopilot.mavlink.commands import mode_from_custom
 from tests.e2e_vehicle import PX4_OFFBOARD, M, Vehicle
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]

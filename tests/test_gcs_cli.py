@@ -12,8 +12,8 @@ import sys
 import pytest
 
 from gcs_tools import cli
-from gcs_tools.plan import PlanError
-from gcs_tools.setpoint import Setpoint, load_setpoints_csv, sample
+from gcs_tools.plans.files import PlanError
+from gcs_tools.vehicle.setpoint import Setpoint, load_setpoints_csv, sample
 from tests.procs import ROOT, free_port
 
 

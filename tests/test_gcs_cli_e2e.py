@@ -2,7 +2,7 @@
 
 Each vehicle uses a random instance K in 30..90 whose UDP ports are free (sysid 1 + K, scripts
 on udpin:127.0.0.1:14540+K); the CLI runs as its own process, as a user runs it. The vehicle's
-state afterwards is read with plain pymavlink, independently of gcs_tools.client.
+state afterwards is read with plain pymavlink, independently of gcs_tools.vehicle.client.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
-"""gcs_tools.client without sockets: the pure pieces (gcs_tools.mav_messages), and the protocols
-against the autopilot's real GcsSurface behind an in-memory link (a fake clock; messages can be
-dropped on the way)."""
+"""gcs_tools.vehicle.client without sockets: the pure pieces (gcs_tools.vehicle.messages), and the
+protocols against the autopilot's real GcsSurface behind an in-memory link (a fake clock; messages
+can be dropped on the way)."""
 
 from __future__ import annotations
 
@@ -10,12 +10,12 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.gcs_commands import PX4_MODES
-from autopilot.modes_types import Mode
-from gcs_tools import client as gc
-from gcs_tools import mav_messages as mm
-from gcs_tools.mission_cli import plan_text
-from gcs_tools.plan import items_to_json, items_to_mavlink, load_plan
+from autopilot.commander.types import Mode
+from autopilot.mavlink.commands import PX4_MODES
+from gcs_tools.plans.files import items_to_json, items_to_mavlink, load_plan
+from gcs_tools.vehicle import client as gc
+from gcs_tools.vehicle import messages as mm
+from gcs_tools.vehicle.mission import plan_text
 from tests.procs import ROOT
 from tests.test_gcs_common import HOME, make
 

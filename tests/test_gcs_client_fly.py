@@ -1,5 +1,5 @@
-"""gcs_tools.fly / setpoint.stream against the autopilot's real FlightManager + GcsSurface in
-memory: a perfectly tracking plant (position = reference, clamped at the ground) stepped at 50 Hz
+"""gcs_tools.vehicle.fly / setpoint.stream against the autopilot's real FlightManager + GcsSurface
+in memory: a perfectly tracking plant (position = reference, clamped at the ground) stepped at 50 Hz
 on a fake clock, its telemetry decoded by the client. Deterministic and fast; the same flights
 through the real processes are in test_gcs_cli_e2e.py."""
 
@@ -9,12 +9,12 @@ import math
 
 import pytest
 
-from autopilot.modes_types import Mode
-from autopilot.telemetry import Snapshot
-from gcs_tools import client as gc
-from gcs_tools.fly import fly
-from gcs_tools.plan import load_plan
-from gcs_tools.setpoint import Setpoint, stream
+from autopilot.commander.types import Mode
+from autopilot.mavlink.telemetry import Snapshot
+from gcs_tools.plans.files import load_plan
+from gcs_tools.vehicle import client as gc
+from gcs_tools.vehicle.fly import fly
+from gcs_tools.vehicle.setpoint import Setpoint, stream
 from glmav.signals import ActuatorCommand
 from tests.test_gcs_client import FakeClock, SurfaceLink
 from tests.test_gcs_common import make, meas, step

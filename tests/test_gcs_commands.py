@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from autopilot.modes_types import Mode
+from autopilot.commander.types import Mode
 from tests.test_gcs_common import HOME, Link, M, command, fly, make, meas, of_type, step
 
 ACC, TEMP, DEN, UNS = (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_TEMPORARILY_REJECTED,

@@ -7,13 +7,13 @@ import math
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.gains import load_gains
-from autopilot.gcs import GcsSurface
-from autopilot.gcs_params import ParamSet
-from autopilot.modes import FlightManager
-from autopilot.modes_types import FlightConfig
-from autopilot.param_store import ParamStore
-from autopilot.telemetry import Snapshot
+from autopilot.commander.modes import FlightManager
+from autopilot.commander.types import FlightConfig
+from autopilot.control.gains import load_gains
+from autopilot.mavlink.param_store import ParamStore
+from autopilot.mavlink.params import ParamSet
+from autopilot.mavlink.surface import GcsSurface
+from autopilot.mavlink.telemetry import Snapshot
 from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand, Measurement
 

@@ -6,7 +6,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.gcs_links import DATAGRAM_BYTES, pack_datagrams
+from autopilot.mavlink.links import DATAGRAM_BYTES, pack_datagrams
 
 frames_st = st.lists(st.binary(min_size=1, max_size=300), max_size=40)
 

@@ -9,8 +9,8 @@ import struct
 import pytest
 from numpy.testing import assert_allclose
 
-from autopilot.gcs_mission import MAX_RETRIES, RETRY_S
-from autopilot.modes_types import Mode
+from autopilot.commander.types import Mode
+from autopilot.mavlink.mission import MAX_RETRIES, RETRY_S
 from tests.test_gcs_common import HOME, Link, M, command, fly, make, meas, of_type, step
 
 WP, TO, LAND = M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND

@@ -9,9 +9,9 @@ import struct
 import pytest
 from numpy.testing import assert_allclose
 
-from autopilot.gains import load_gains
-from autopilot.modes_types import FlightConfig
-from autopilot.param_store import ParamStore
+from autopilot.commander.types import FlightConfig
+from autopilot.control.gains import load_gains
+from autopilot.mavlink.param_store import ParamStore
 from glmav.config import ConfigError
 from tests.test_gcs_common import Link, M, make, of_type
 

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from autopilot.gcs import SigningConfig, load_signing_key
+from autopilot.mavlink.surface import SigningConfig, load_signing_key
 from tests.test_gcs_common import Link, M, make, meas, of_type, step
 
 HANDLED = [M.MAVLink_command_long_message, M.MAVLink_command_int_message,

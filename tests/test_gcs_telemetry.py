@@ -8,10 +8,10 @@ import math
 import pytest
 from numpy.testing import assert_allclose
 
-from autopilot.gcs_commands import mode_from_custom, px4_custom_mode
-from autopilot.modes_types import Mode
-from autopilot.reference import Hover
-from autopilot.telemetry import DEFAULT_RATES_HZ, Snapshot
+from autopilot.commander.types import Mode
+from autopilot.mavlink.commands import mode_from_custom, px4_custom_mode
+from autopilot.mavlink.telemetry import DEFAULT_RATES_HZ, Snapshot
+from autopilot.navigation.reference import Hover
 from glmav.signals import ActuatorCommand, Reference
 from tests.test_gcs_common import Link, M, command, fly, make, meas, of_type, step
 

@@ -12,8 +12,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from autopilot.gains import load_gains
-from gcs_tools.paper import run_closed_loop
+from autopilot.control.gains import load_gains
+from gcs_tools.launch.paper import run_closed_loop
 from glmav.mav import hil
 from glmav.mav.codec import StreamParser
 from sitl.scenario import load_scenario

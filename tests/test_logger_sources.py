@@ -3,7 +3,7 @@
 from pymavlink.dialects.v10 import common as c1
 from pymavlink.dialects.v20 import common as c2
 
-from gcs_tools.logger import HeartbeatSources
+from gcs_tools.logs.logger import HeartbeatSources
 
 
 def _hb(sysid, compid, v1=False):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from gcs_tools.metrics import settling_time, tracking_metrics, wrap_angle, write_metrics_json
+from gcs_tools.logs.metrics import settling_time, tracking_metrics, wrap_angle, write_metrics_json
 
 DT = 0.01
 

@@ -8,9 +8,9 @@ import math
 import pytest
 from numpy.testing import assert_allclose
 
-from autopilot.modes import FlightManager
-from autopilot.modes_types import FlightConfig, Landed, MissionStep, Mode
-from autopilot.reference import Hover, paper_trajectory
+from autopilot.commander.modes import FlightManager
+from autopilot.commander.types import FlightConfig, Landed, MissionStep, Mode
+from autopilot.navigation.reference import Hover, paper_trajectory
 from tests.test_gcs_common import fly, meas, step
 
 

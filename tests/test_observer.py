@@ -7,7 +7,7 @@ import pytest
 import scipy.linalg
 from numpy.testing import assert_allclose
 
-from autopilot.observer import (
+from autopilot.control.observer import (
     ZohObserver,
     observer_derivative_eq38,
     observer_eigenvalues,

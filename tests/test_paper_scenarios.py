@@ -13,8 +13,8 @@ import json
 import numpy as np
 import pytest
 
-from autopilot.gains import load_gains
-from gcs_tools.paper import main, record_metrics, run_closed_loop
+from autopilot.control.gains import load_gains
+from gcs_tools.launch.paper import main, record_metrics, run_closed_loop
 from sitl.scenario import load_scenario
 
 pytestmark = pytest.mark.slow

@@ -8,7 +8,7 @@ import pytest
 from numpy.testing import assert_allclose
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs_tools.plan import (
+from gcs_tools.plans.files import (
     MAX_ITEMS,
     PlanError,
     items_to_json,

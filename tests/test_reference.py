@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from autopilot.reference import (
+from autopilot.navigation.reference import (
     PAPER_PLAN,
     Circle,
     FigureEight,

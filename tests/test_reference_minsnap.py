@@ -7,7 +7,7 @@ import pytest
 import scipy.linalg
 from numpy.testing import assert_allclose
 
-from autopilot.minsnap import (
+from autopilot.navigation.minsnap import (
     PiecewisePolynomial,
     Waypoint,
     min_snap_constraints,

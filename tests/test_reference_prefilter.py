@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from autopilot.prefilter import Prefilter
+from autopilot.navigation.prefilter import Prefilter
 from glmav.frames import wrap_pi
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from gcs_tools.review import SERIES_COLUMNS, ReviewError, main, review, write_synthetic_log
+from gcs_tools.logs.review import SERIES_COLUMNS, ReviewError, main, review, write_synthetic_log
 
 
 @pytest.fixture(scope="module")
@@ -88,7 +88,7 @@ def test_corrupted_log_reports_skipped_bytes(log, tmp_path):
 
 
 def _frames_of(path):
-    from gcs_tools.tlog import read_tlog
+    from gcs_tools.logs.tlog import read_tlog
 
     return [r.frame for r in read_tlog(path)[0]]
 
@@ -118,7 +118,7 @@ def test_main(log, tmp_path, capsys):
 
 
 def test_input_limits_either_form(tmp_path):
-    from gcs_tools.figures import limit_pairs, plot_inputs
+    from gcs_tools.logs.figures import limit_pairs, plot_inputs
     from glmav.params import load_vehicle
 
     v = load_vehicle(nominal=True)

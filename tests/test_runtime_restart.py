@@ -3,9 +3,9 @@ not (offset), so every step is still controlled and the flight logic hears of th
 
 from __future__ import annotations
 
-from autopilot.gains import load_gains
-from autopilot.modes_types import Mode
-from gcs_tools.paper import make_cores
+from autopilot.commander.types import Mode
+from autopilot.control.gains import load_gains
+from gcs_tools.launch.paper import make_cores
 from glmav.mav import hil
 from glmav.mav.codec import StreamParser
 from glmav.params import load_vehicle

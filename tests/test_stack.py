@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from gcs_tools.stack import limit_violations, main, parse_limits
-from gcs_tools.tlog import read_tlog
+from gcs_tools.launch.stack import limit_violations, main, parse_limits
+from gcs_tools.logs.tlog import read_tlog
 from tests.procs import ROOT, free_port
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
@@ -62,7 +62,7 @@ def test_limits_parse_and_nan_fails_every_bound():
 def _plan(transport: str, n: int, tmp_path):
     import argparse
 
-    from gcs_tools.stack import plan_services
+    from gcs_tools.launch.stack import plan_services
 
     args = argparse.Namespace(scenario="hover", preset="paper", speed=0.0, vehicles=n,
                               duration=None, no_log=False, transport=transport,
@@ -119,7 +119,8 @@ def test_three_vehicles_over_zenoh_one_logger_and_the_bridge(tmp_path):
     t.start()
     run = tmp_path / "run"
     try:
-        cp = subprocess.run([sys.executable, "-m", "gcs_tools.stack", "up", "--transport", "zenoh",
+        cp = subprocess.run([sys.executable, "-m", "gcs_tools.launch.stack", "up",
+                             "--transport", "zenoh",
                              "--vehicles", "3", "--scenario", "hover", "--preset", "paper",
                              "--duration", "3", "--zenoh-port", str(free_port()),
                              "--bridge-udp", str(udp.getsockname()[1]), "--run-dir", str(run)],

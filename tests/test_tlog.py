@@ -8,7 +8,7 @@ from numpy.testing import assert_allclose
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs_tools.tlog import (
+from gcs_tools.logs.tlog import (
     FrameSplitter,
     TlogWriter,
     frame_length,

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from autopilot import server as ap_server
-from gcs_tools import logger
+from gcs_tools.logs import logger
 from sitl import server as sitl_server
 from tests.procs import free_port
 

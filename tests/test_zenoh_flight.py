@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as c
 
-from gcs_tools.tlog import read_tlog
+from gcs_tools.logs.tlog import read_tlog
 from glmav.mav.connection import open_link
 from tests.procs import Proc, free_port
 
@@ -34,7 +34,7 @@ def _instance() -> int:
 class Router:
     def __init__(self, port: int | None = None):
         self.port = port or free_port()
-        self.proc = Proc("gcs_tools.router", "--listen", f"tcp/127.0.0.1:{self.port}")
+        self.proc = Proc("gcs_tools.launch.router", "--listen", f"tcp/127.0.0.1:{self.port}")
         assert self.proc.wait_for("listening on", TIMEOUT) is not None, self.proc.text()
 
     @property
@@ -241,7 +241,7 @@ def test_router_restart_during_a_flight(tmp_path):
     never stalls, and the logger, a router client, records telemetry again after the restart."""
     router = Router()
     i = _instance()
-    log = Proc("gcs_tools.logger", "--connect", router.bus, "--out", str(tmp_path / "f.tlog"))
+    log = Proc("gcs_tools.logs.logger", "--connect", router.bus, "--out", str(tmp_path / "f.tlog"))
     sim = ap = None
     try:
         assert log.wait_for("recording", TIMEOUT) is not None, log.text()
@@ -279,7 +279,7 @@ def test_logger_warns_about_two_heartbeat_sources_with_one_sysid(tmp_path, route
     from glmav.mav.zenoh_config import ZenohOptions
 
     sysid = _instance() + 1
-    log = Proc("gcs_tools.logger", "--connect", router.bus, "--out", str(tmp_path / "d.tlog"))
+    log = Proc("gcs_tools.logs.logger", "--connect", router.bus, "--out", str(tmp_path / "d.tlog"))
     ep = (f"tcp/127.0.0.1:{router.port}",)
     links = [zl.vehicle_link(ZenohOptions(mode="client", connect=ep, session=f"v{k}"),
                              sysid).open() for k in range(2)]

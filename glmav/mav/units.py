@@ -1,7 +1,7 @@
 """MAVLink's scaled integers, in one place: the only conversions between SI and wire units.
 
 Every encoder and decoder of the project (the hot sim-link codec in ``glmav.mav.hil`` and the
-ground-station telemetry in ``autopilot.telemetry``) converts through these functions.
+ground-station telemetry in ``autopilot.mavlink.telemetry``) converts through these functions.
 """
 
 from __future__ import annotations

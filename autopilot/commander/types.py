@@ -1,0 +1,138 @@
+"""Types of the flight-mode layer (split from autopilot.commander.modes to keep files short).
+
+:class:`FlightConfig` (limits, failsafe timeouts, geofence; loaded strictly from TOML), the mode
+and landed-state enums, :class:`Event`, :class:`Result`, :class:`MissionStep` and the prefilter
+continuity helpers. See autopilot.commander.modes for the behaviour.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NamedTuple
+
+from autopilot.navigation.prefilter import PrefilterState
+from glmav.config import load_dataclass, require_positive
+from glmav.signals import Measurement, Reference, Vec3
+
+# MAV_SEVERITY values
+EMERGENCY, CRITICAL, WARNING, NOTICE, INFO = 0, 2, 4, 5, 6
+
+
+class Mode(enum.Enum):
+    HOLD = "HOLD"
+    TAKEOFF = "TAKEOFF"
+    LAND = "LAND"
+    OFFBOARD = "OFFBOARD"
+    MISSION = "MISSION"
+    TRAJECTORY = "TRAJECTORY"
+
+
+class Landed(enum.IntEnum):
+    """MAV_LANDED_STATE values (EXTENDED_SYS_STATE.landed_state)."""
+
+    UNDEFINED = 0
+    ON_GROUND = 1
+    IN_AIR = 2
+    TAKEOFF = 3
+    LANDING = 4
+
+
+class Event(NamedTuple):
+    """A transition for the GCS: STATUSTEXT(severity, text); reached_seq -> MISSION_ITEM_REACHED."""
+
+    t_s: float
+    severity: int
+    text: str
+    reached_seq: int | None = None
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    """Flight-mode limits and failsafe timeouts (names <= 16 chars: ``name.upper()`` is the
+    MAVLink parameter id). Defaults are the documented design values."""
+
+    takeoff_alt_m: float = 2.5  # default takeoff altitude above home (NaN altitude)
+    climb_speed_m_s: float = 1.0
+    land_speed_m_s: float = 0.5
+    land_alt_m: float = 0.3  # "near ground": altitude above home below this
+    land_v_m_s: float = 0.2
+    land_t_s: float = 1.0
+    max_speed_m_s: float = 2.0  # HOLD / OFFBOARD prefilter
+    max_accel_m_s2: float = 1.0
+    bandwidth_rad_s: float = 1.0
+    yaw_rate_rad_s: float = 0.5
+    yaw_acc_rad_s2: float = 1.0
+    wp_speed_m_s: float = 1.0
+    accept_radius_m: float = 0.5  # default acceptance radius (items with 0)
+    offboard_loss_s: float = 0.5  # setpoint age that ends OFFBOARD
+    offboard_land_s: float = 5.0  # then HOLD this long before LAND
+    gcs_timeout_s: float = 0.0  # GCS heartbeat loss failsafe; 0 = off
+    gcs_land_after_s: float = 10.0
+    disarm_preflt_s: float = 10.0  # armed idle on the ground -> disarm; 0 = off
+    fence_radius_m: float = 200.0
+    fence_max_alt_m: float = 150.0
+
+    def validate(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not math.isfinite(v) or v < 0.0:
+                raise ValueError(f"key {f.name!r}: must be finite and >= 0, got {v!r}")
+        require_positive(self, "takeoff_alt_m", "climb_speed_m_s", "land_speed_m_s", "land_alt_m",
+                         "land_v_m_s", "max_speed_m_s", "max_accel_m_s2", "bandwidth_rad_s",
+                         "yaw_rate_rad_s", "yaw_acc_rad_s2", "wp_speed_m_s", "accept_radius_m",
+                         "offboard_loss_s", "fence_radius_m", "fence_max_alt_m")
+        for name in ("climb_speed_m_s", "land_speed_m_s", "max_speed_m_s", "wp_speed_m_s"):
+            if getattr(self, name) > 20.0:
+                raise ValueError(f"key {name!r}: must be <= 20 m/s, got {getattr(self, name)!r}")
+        if self.takeoff_alt_m > self.fence_max_alt_m:
+            raise ValueError("key 'takeoff_alt_m': above fence_max_alt_m")
+
+
+class Result(NamedTuple):
+    """Outcome of a request; ``bad_param`` tells a bad argument (DENIED) from a state refusal."""
+
+    ok: bool
+    reason: str = ""
+    bad_param: bool = False
+
+
+def refused(reason: str) -> Result:
+    return Result(False, reason)
+
+
+class MissionStep(NamedTuple):
+    """One mission item in SI: command "WAYPOINT" | "TAKEOFF" | "LAND", NED target (NaN N/E =
+    the current position; TAKEOFF uses only D), yaw (NaN = keep), hold time, acceptance radius
+    (0 = FlightConfig.accept_radius_m)."""
+
+    command: str
+    p_ned_m: Vec3
+    yaw_rad: float = math.nan
+    hold_s: float = 0.0
+    acceptance_radius_m: float = 0.0
+
+
+def state_from_reference(ref: Reference) -> PrefilterState:
+    """A prefilter state continuing ``ref`` (p .. p^(4), psi .. psi''; command u = v)."""
+    psi = (ref.psi[0], ref.psi[1], ref.psi[2], 0.0, 0.0)
+    rows = [tuple(ref.p[k]) + (psi[k],) for k in range(5)]
+    rows.append(tuple(ref.p[1]) + (ref.psi[1],))
+    return PrefilterState(tuple(tuple(float(x) for x in r) for r in rows))
+
+
+def hold_state(ref: Reference | None, meas: Measurement | None):
+    """(p, psi) to hold: the measured position and yaw (or the reference's without one)."""
+    if meas is not None:
+        return tuple(meas.p_ned_m), meas.eta_rad[2]
+    if ref is not None:
+        return tuple(ref.p[0]), ref.psi[0]
+    return None
+
+
+def load_flight_config(path: str | Path) -> FlightConfig:
+    """A FlightConfig from a TOML file (strict: unknown keys are errors)."""
+    return load_dataclass(FlightConfig, path)

@@ -1,0 +1,178 @@
+"""``glmav-paper``: the paper's scenarios in one process, no I/O, figures and metrics.
+
+The simulator core (``sitl.runtime.SimCore``: the full model Eq. 1-11, loads, wind, noise) and the
+autopilot core (``autopilot.runtime.AutopilotCore``: observer, controller, allocation) are joined
+directly. With ``wire=True`` they exchange the very MAVLink frames the two processes exchange
+over TCP in lockstep (quantisation included), so a process run must match it to round-off.
+
+    glmav-paper scenario2 --preset robust --out runs/paper-s2
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from autopilot.commander.modes import FlightManager
+from autopilot.control.gains import Gains, load_gains
+from autopilot.navigation.flight_plan import scenario_trajectory
+from autopilot.runtime import AutopilotCore
+from gcs_tools.logs.figures import tracking_figures
+from gcs_tools.logs.metrics import tracking_metrics, write_metrics_json
+from glmav.config import ConfigError
+from glmav.frames import euler_from_quat
+from glmav.mav import hil
+from glmav.mav.codec import StreamParser
+from glmav.params import VehicleParams, load_vehicle
+from sitl.runtime import SimCore
+from sitl.scenario import Scenario, load_scenario
+
+
+@dataclass
+class FlightRecord:
+    """Per-step series of one closed-loop run (truth, reference, commands)."""
+
+    t: np.ndarray  # (N,)
+    p: np.ndarray  # (N, 3) true position NED
+    v: np.ndarray  # (N, 3)
+    eta: np.ndarray  # (N, 3) true Euler angles
+    p_d: np.ndarray  # (N, 3)
+    psi_d: np.ndarray  # (N,)
+    command: np.ndarray  # (N, 4) Omega1, Omega2, delta_cx, delta_cy as applied
+    saturated: np.ndarray  # (N,) 0/1
+    singular: np.ndarray  # (N,) 0/1
+    t_z: np.ndarray  # (N,) commanded thrust
+    wall_s: float = 0.0
+
+    @property
+    def psi(self) -> np.ndarray:
+        return self.eta[:, 2]
+
+    def state_matrix(self) -> np.ndarray:
+        """(N, 13) [p, v, eta, command] for exact comparisons between runs."""
+        return np.column_stack([self.p, self.v, self.eta, self.command])
+
+
+def make_cores(scenario: Scenario, gains: Gains, vehicle_true: VehicleParams,
+               vehicle_nominal: VehicleParams, dt_s: float) -> tuple[SimCore, AutopilotCore]:
+    """The two cores of a scenario, as the two processes build them."""
+    sim = SimCore(scenario, vehicle_true, dt_s=dt_s)
+    airborne = scenario.initial.mode == "airborne"
+    flight = FlightManager(trajectory=scenario_trajectory(scenario), airborne_start=airborne)
+    ap = AutopilotCore(vehicle_nominal, gains, flight, scenario.home.geodetic_rad(),
+                       rate_hz=1.0 / dt_s)
+    return sim, ap
+
+
+def run_closed_loop(scenario: Scenario, gains: Gains, *, duration_s: float | None = None,
+                    vehicle_true: VehicleParams | None = None,
+                    vehicle_nominal: VehicleParams | None = None, wire: bool = False,
+                    progress: Callable[[float, float], None] | None = None) -> FlightRecord:
+    """Fly ``scenario`` with ``gains`` in one process; one record row per control step."""
+    vt = load_vehicle() if vehicle_true is None else vehicle_true
+    vn = load_vehicle(nominal=True) if vehicle_nominal is None else vehicle_nominal
+    dt = 1.0 / gains.rate_hz
+    sim, ap = make_cores(scenario, gains, vt, vn, dt)
+    dur = scenario.duration_s if duration_s is None else duration_s
+    n = int(round(dur / dt)) + 1
+    rows = []
+    append = rows.append
+    to_ap, to_sim = StreamParser(), StreamParser()
+    report_every = max(1, n // 20)
+    wall0 = time.perf_counter()
+    for k in range(n):
+        if wire:
+            reply = ap.handle(to_ap.feed(sim.sensor_frames()))
+            for f in to_sim.feed(reply):
+                if f.msgid == hil.MSG_ID_HIL_ACTUATOR_CONTROLS:
+                    sim.apply_controls(hil.decode_hil_actuator_controls(f.payload).controls)
+        else:
+            sim.u = ap.control(sim.measurement())
+        x, out, ref = sim.x, ap.output, ap.reference
+        pd = ref.p[0] if ref is not None else (x[0], x[1], x[2])
+        append((sim.t_s, x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9],
+                pd[0], pd[1], pd[2], ref.psi[0] if ref is not None else 0.0, *sim.u,
+                float(out is not None and out.saturation.any),
+                float(out is not None and out.singular),
+                out.t_z_N if out is not None else 0.0))
+        if k + 1 < n:
+            sim.step()
+        if progress is not None and (k % report_every == 0 or k == n - 1):
+            progress(sim.t_s, dur)
+    wall = time.perf_counter() - wall0
+    a = np.array(rows)
+    eta = np.array([euler_from_quat(q) for q in a[:, 7:11]])
+    return FlightRecord(a[:, 0], a[:, 1:4], a[:, 4:7], eta, a[:, 11:14], a[:, 14], a[:, 15:19],
+                        a[:, 19], a[:, 20], a[:, 21], wall)
+
+
+def record_metrics(rec: FlightRecord, after_s: float = 10.0) -> dict:
+    """tracking_metrics of a record (the same keys as glmav-gcs review)."""
+    m = tracking_metrics(rec.t, rec.p, rec.p_d, rec.psi, rec.psi_d, rec.eta, rec.saturated,
+                         after_s=after_s)
+    m["singular_fraction"] = float(np.mean(rec.singular))
+    return m
+
+
+def write_outputs(rec: FlightRecord, out_dir: Path, scenario: Scenario, preset: str,
+                  vehicle: VehicleParams, metrics: dict) -> dict[str, Path]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    limits = {"omega1": (vehicle.omega1_min_rad_s, vehicle.omega1_max_rad_s),
+              "omega2": (vehicle.omega2_min_rad_s, vehicle.omega2_max_rad_s),
+              "delta": (-vehicle.delta_max_rad, vehicle.delta_max_rad)}
+    figs = tracking_figures(out_dir, rec.t, rec.p, rec.p_d, rec.psi, rec.psi_d,
+                            inputs=tuple(rec.command.T), limits=limits,
+                            title=f"{scenario.name}, preset {preset}")
+    figs["metrics"] = write_metrics_json(out_dir / "metrics.json", metrics, preset=preset,
+                                         scenario=scenario.name)
+    return figs
+
+
+def format_metrics(m: dict) -> str:
+    keys = ("settling_time_5pct_s", "rms_position_error_m", "max_position_error_m",
+            "rms_yaw_error_rad", "max_tilt_rad", "saturation_fraction", "duration_s")
+    return "\n".join(f"  {k:<24} {m[k]:.4g}" for k in keys if k in m)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="glmav-paper", description=__doc__.split("\n")[0])
+    ap.add_argument("scenario", help="scenario1..scenario4, hover, or a scenario TOML file")
+    ap.add_argument("--preset", default="paper", help="gain preset: paper, robust, or a file")
+    ap.add_argument("--out", type=Path, default=None, help="output directory (default runs/...)")
+    ap.add_argument("--duration", type=float, default=None, help="seconds (default: scenario)")
+    ap.add_argument("--wire", action="store_true", help="exchange real MAVLink frames")
+    args = ap.parse_args(argv)
+    try:
+        scenario = load_scenario(args.scenario)
+        gains = load_gains(args.preset)
+        if args.duration is not None and not args.duration > 0:
+            raise ConfigError(f"--duration: must be > 0, got {args.duration}")
+    except (ConfigError, ValueError) as exc:
+        print(f"glmav-paper: {exc}", file=sys.stderr)
+        return 2
+    out = args.out or Path("runs") / f"paper-{scenario.name}-{Path(args.preset).stem}"
+
+    def progress(t: float, total: float) -> None:
+        print(f"\r  simulated {t:6.1f} / {total:.1f} s", end="", file=sys.stderr, flush=True)
+
+    rec = run_closed_loop(scenario, gains, duration_s=args.duration, wire=args.wire,
+                          progress=progress)
+    print(file=sys.stderr)
+    m = record_metrics(rec)
+    files = write_outputs(rec, out, scenario, Path(args.preset).stem, load_vehicle(), m)
+    sim_s = rec.t[-1] - rec.t[0]
+    print(f"{scenario.name} / {args.preset}: {sim_s:.1f} s simulated in {rec.wall_s:.1f} s "
+          f"({sim_s / rec.wall_s:.1f}x real time)")
+    print(format_metrics(m))
+    print(f"figures and metrics.json in {out}/ ({len(files)} files)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,288 @@
+"""``glmav-stack up``: sitl + autopilot per vehicle and one logger, as supervised processes.
+
+The same services as ``docker/compose.yaml``, on this machine. Each run gets a directory
+``runs/<timestamp>/`` with ``flight.tlog``, the processes' logs and (with ``--review``) the
+figures, ``report.html`` and ``metrics.json``. Ctrl-C or the end of the simulated flight shuts
+everything down cleanly; if a service dies, the others are stopped and the exit code says which
+(10 + index in the order sitl-0, autopilot-0, sitl-1, ..., logger[, bridge, router]).
+
+Vehicle i has system id 1 + i (``--instance i``): N vehicles get N distinct sysids by
+construction. ``--transport udp`` (default) uses PX4's port plan (sim TCP 4560 + i, GCS UDP
+14550 + i / 14540 + i). ``--transport zenoh``: the stack starts one ``glmav-router`` on
+``--zenoh-port``; each sim link is a direct zenoh peer-to-peer connection (the simulator listens
+on a free loopback port, its autopilot connects to it), so it never depends on the router; the
+ground-station side (autopilots' MAVLink, the logger, and a ``glmav-gcs bridge`` to UDP
+``--bridge-udp`` ports, 14550 and 14540 by default, for QGC / pymavlink) are zenoh clients of the
+router: deterministic routing (peers that join a router at the same moment do not always find
+each other by gossip with zenoh 1.10), and a router restart only pauses telemetry while the
+vehicles keep flying.
+
+    glmav-stack up --scenario scenario2 --preset robust --review
+    glmav-stack up --transport zenoh --vehicles 3 --speed 1
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, SIM_TCP_PORT
+from glmav.process import Stop, cpu_for_instance, stop_on_signals
+
+EXIT_SERVICE_BASE = 10
+
+
+class Service:
+    def __init__(self, name: str, argv: list[str], log_path: Path):
+        self.name, self.argv, self.log_path = name, argv, log_path
+        self.proc: subprocess.Popen | None = None
+        self._log = None
+
+    def start(self) -> None:
+        self._log = self.log_path.open("w")
+        self.proc = subprocess.Popen(self.argv, stdout=self._log, stderr=subprocess.STDOUT)
+
+    def poll(self) -> int | None:
+        return None if self.proc is None else self.proc.poll()
+
+    def stop(self, timeout: float = 5.0) -> None:
+        p = self.proc
+        if p is not None and p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+            try:
+                p.wait(timeout)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        if self._log is not None:
+            self._log.close()
+            self._log = None
+
+
+def free_loopback_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def zenoh_bus(args) -> str:
+    """The connection string of the ground-station side of a zenoh stack (router clients)."""
+    return f"zenoh:?mode=client&connect=tcp/127.0.0.1:{args.zenoh_port}"
+
+
+def plan_services(args, run_dir: Path) -> list[Service]:
+    """The services of the run, vehicle i with ``--instance i`` (sysid 1 + i). For zenoh,
+    ``args.sim_ports`` (one free port per vehicle) is filled in."""
+    py = sys.executable
+    out: list[Service] = []
+    zen = args.transport == "zenoh"
+    if zen:
+        args.sim_ports = [free_loopback_port() for _ in range(args.vehicles)]
+    for i in range(args.vehicles):
+        # a lockstep pair never runs both at once: one CPU per pair (glmav.process). Not for
+        # zenoh: its I/O threads need a CPU of their own (pinned 1.1-1.3x vs 1.3x unpinned)
+        pin = [] if args.no_pin or zen else ["--cpu", str(cpu_for_instance(i))]
+        sim = [py, "-m", "sitl.server", "--scenario", args.scenario, "--instance", str(i),
+               "--speed", str(args.speed), "--truth-log", str(run_dir / f"truth-{i}.npz")]
+        if args.duration is not None:
+            sim += ["--duration", str(args.duration)]
+        if zen:
+            sim += ["--link", f"zenoh:?listen=tcp/127.0.0.1:{args.sim_ports[i]}"]
+        sim += pin
+        out.append(Service(f"sitl-{i}", sim, run_dir / f"sitl-{i}.log"))
+        ap = [py, "-m", "autopilot.server", "--scenario", args.scenario, "--preset", args.preset,
+              "--instance", str(i), "--once", *pin]
+        if zen:
+            ap += ["--sim", f"zenoh:?connect=tcp/127.0.0.1:{args.sim_ports[i]}",
+                   "--gcs", zenoh_bus(args)]
+        out.append(Service(f"autopilot-{i}", ap, run_dir / f"autopilot-{i}.log"))
+    if not args.no_log:
+        lg = [py, "-m", "gcs_tools.logs.logger", "--out", str(run_dir / "flight.tlog")]
+        if zen:
+            lg += ["--connect", zenoh_bus(args)]
+        else:
+            for i in range(args.vehicles):
+                lg += ["--connect", f"udpin:127.0.0.1:{GCS_REMOTE_PORT + i}"]
+        out.append(Service("logger", lg, run_dir / "logger.log"))
+    if zen and not args.no_bridge:
+        br = [py, "-m", "gcs_tools.launch.bridge", "--zenoh", zenoh_bus(args)]
+        for port in args.bridge_udp or (GCS_REMOTE_PORT, API_REMOTE_PORT):
+            br += ["--udp", str(port)]
+        out.append(Service("bridge", br, run_dir / "bridge.log"))
+    if zen:
+        rt = [py, "-m", "gcs_tools.launch.router", "--listen", f"tcp/127.0.0.1:{args.zenoh_port}"]
+        out.append(Service("router", rt, run_dir / "router.log"))
+    return out
+
+
+def wait_listening(port: int, timeout: float) -> bool:
+    """True once something accepts TCP connections on loopback ``port`` (within ``timeout``)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+            return True
+        except OSError:
+            time.sleep(0.05)
+    return False
+
+
+def print_plan(args, run_dir: Path) -> None:
+    print(f"glmav-stack: run directory {run_dir}")
+    if args.transport == "udp":
+        for i in range(args.vehicles):
+            print(f"  vehicle {i + 1}: sim tcp 127.0.0.1:{SIM_TCP_PORT + i}, ground station udp "
+                  f"{GCS_REMOTE_PORT + i}, scripts/MAVSDK udp {API_REMOTE_PORT + i}")
+        return
+    for i in range(args.vehicles):
+        print(f"  vehicle {i + 1}: sim zenoh peer-to-peer tcp/127.0.0.1:{args.sim_ports[i]}, "
+              f"MAVLink zenoh glmav/{i + 1}/mavlink/out and .../in")
+    print(f"  zenoh: {zenoh_bus(args)} (glmav-router on tcp/127.0.0.1:{args.zenoh_port})")
+    if not args.no_bridge:
+        ports = args.bridge_udp or (GCS_REMOTE_PORT, API_REMOTE_PORT)
+        print(f"  UDP (glmav-gcs bridge): QGroundControl / pymavlink on udp "
+              f"{', '.join(str(p) for p in ports)} (all vehicles)")
+
+
+def supervise(services: list[Service], poll_s: float = 0.1) -> tuple[int, str]:
+    """Run until every simulator finished (0, "done"), a service failed (code, name), or a
+    signal arrived (0, "interrupted")."""
+    sims = [s for s in services if s.name.startswith("sitl-")]
+    try:
+        while True:
+            for k, s in enumerate(services):
+                rc = s.poll()
+                if rc is not None and rc != 0:
+                    return EXIT_SERVICE_BASE + k, f"{s.name} exited with code {rc}"
+            if all(s.poll() == 0 for s in sims):
+                return 0, "done"
+            time.sleep(poll_s)
+    except Stop:
+        return 0, "interrupted"
+
+
+def limit_violations(metrics: dict, limits: dict[str, float]) -> list[str]:
+    """The ``KEY<=VALUE`` bounds a metrics dict breaks (NaN breaks any bound)."""
+    bad = []
+    for key, bound in limits.items():
+        v = metrics.get(key)
+        if v is None or not v <= bound:
+            bad.append(f"{key} = {v} > {bound}")
+    return bad
+
+
+def review_run(run_dir: Path, limits: dict[str, float]):
+    """Review the run's log; exit code 1 when a --limit is violated."""
+    from gcs_tools.logs.review import review
+    from glmav.params import load_vehicle
+
+    res = review(run_dir / "flight.tlog", run_dir, write_json=True,
+                 limits=load_vehicle(nominal=True))
+    bad = {i: limit_violations(m, limits) for i, m in res.metrics.items()}
+    return (0 if not any(bad.values()) else 1), res, bad
+
+
+def parse_limits(items: list[str]) -> dict[str, float]:
+    out = {}
+    for item in items:
+        key, sep, val = item.partition("<=")
+        try:
+            out[key.strip()] = float(val)
+        except ValueError:
+            sep = ""
+        if not sep:
+            raise ValueError(f"--limit: expected KEY<=VALUE, got {item!r}")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="glmav-stack", description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    up = sub.add_parser("up", help="start the stack")
+    up.add_argument("--scenario", default="scenario2")
+    up.add_argument("--preset", default="robust")
+    up.add_argument("--speed", type=float, default=0.0, help="0 = as fast as possible")
+    up.add_argument("--vehicles", type=int, default=1)
+    up.add_argument("--transport", choices=("udp", "zenoh"), default="udp",
+                    help="udp: PX4 ports (default); zenoh: router + zenoh links + UDP bridge")
+    up.add_argument("--zenoh-port", type=int, default=7447, help="glmav-router port (zenoh)")
+    up.add_argument("--bridge-udp", type=int, action="append", default=None, metavar="PORT",
+                    help="UDP port the bridge sends to (repeatable; default 14550 and 14540)")
+    up.add_argument("--no-bridge", action="store_true", help="zenoh: no UDP bridge")
+    up.add_argument("--duration", type=float, default=None, help="simulated s")
+    up.add_argument("--run-dir", type=Path, default=None, help="default runs/<timestamp>")
+    up.add_argument("--no-log", action="store_true", help="no logger")
+    up.add_argument("--no-pin", action="store_true",
+                    help="leave CPU placement to the scheduler (default with udp: each "
+                         "sitl+autopilot pair on one CPU, pairs round the CPUs)")
+    up.add_argument("--review", action="store_true", help="review the log when done")
+    up.add_argument("--limit", action="append", default=[],
+                    help="KEY<=VALUE pass/fail bound on a review metric (repeatable)")
+    args = ap.parse_args(argv)
+    try:
+        if not 1 <= args.vehicles <= 16:
+            raise ValueError(f"--vehicles: must be in [1, 16], got {args.vehicles}")
+        if args.speed < 0:
+            raise ValueError("--speed: must be >= 0")
+        for p in [args.zenoh_port, *(args.bridge_udp or [])]:
+            if not 0 < p < 65536:
+                raise ValueError(f"bad port {p} (1-65535)")
+        limits = parse_limits(args.limit)
+        from sitl.scenario import load_scenario
+        load_scenario(args.scenario)
+    except ValueError as exc:
+        print(f"glmav-stack: {exc}", file=sys.stderr)
+        return 2
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    run_dir = args.run_dir or Path("runs") / stamp
+    run_dir.mkdir(parents=True, exist_ok=True)
+    services = plan_services(args, run_dir)
+    stop_on_signals()
+    print_plan(args, run_dir)
+    sys.stdout.flush()
+    first = [s for s in services if s.name == "router"]
+    first += [s for s in services if s.name in ("logger", "bridge")]  # hear everything
+    code, why = 0, ""
+    wall0 = time.perf_counter()
+    try:
+        for s in first + [s for s in services if s not in first]:
+            s.start()
+            if s.name == "router" and not wait_listening(args.zenoh_port, 10.0):
+                code, why = EXIT_SERVICE_BASE + services.index(s), "the router did not start"
+                break
+    except Stop:
+        code, why = 0, "interrupted"
+    if not why:
+        code, why = supervise(services)
+    for s in services:  # autopilots leave by themselves (--once); logger, bridge, router on SIGTERM
+        s.stop()
+    print(f"glmav-stack: {why} after {time.perf_counter() - wall0:.1f} s wall")
+    if code != 0:
+        log = services[code - EXIT_SERVICE_BASE].log_path
+        print(f"glmav-stack: see {log}", file=sys.stderr)
+        return code
+    if args.review and not args.no_log:
+        rc, res, bad = review_run(run_dir, limits)
+        keys = ("rms_position_error_m", "max_position_error_m", "settling_time_5pct_s",
+                "rms_yaw_error_rad", "max_tilt_rad", "saturation_fraction", "duration_s")
+        ids = sorted(res.metrics)
+        print(f"{'metric':<24}" + "".join(f"{'sysid ' + str(i):>12}" for i in ids))
+        for k in keys:
+            print(f"{k:<24}" + "".join(f"{res.metrics[i].get(k, float('nan')):>12.4g}"
+                                        for i in ids))
+        for i in ids:
+            if bad[i]:
+                print(f"glmav-stack: sysid {i} fails: {'; '.join(bad[i])}", file=sys.stderr)
+        print(f"report: {res.html}")
+        return rc
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
