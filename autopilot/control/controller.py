@@ -267,11 +267,14 @@ class Controller:
     (glmav.params.load_vehicle(nominal=True)), ``gains`` a preset
     (autopilot.control.gains.load_gains), ``rate_hz`` defaults to the preset's. Raises
     UnstableRateError when the preset's discrete
-    closed loop would be unstable at that rate (autopilot.control.gains.check_rate).
+    closed loop would be unstable at that rate (autopilot.control.gains.check_rate). ``name``
+    is the registry name it reports (autopilot.control.contract.ControlLaw).
     """
 
-    def __init__(self, params: VehicleParams, gains: Gains, rate_hz: float | None = None) -> None:
+    def __init__(self, params: VehicleParams, gains: Gains, rate_hz: float | None = None, *,
+                 name: str = "paper") -> None:
         rate = gains.rate_hz if rate_hz is None else float(rate_hz)
+        self.name = name
         self.spectral_radii = check_rate(params, gains, rate)
         self.params, self.gains, self.rate_hz = params, gains, rate
         self.dt = 1.0 / rate
