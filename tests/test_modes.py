@@ -9,8 +9,9 @@ import pytest
 from numpy.testing import assert_allclose
 
 from autopilot.commander.modes import FlightManager
-from autopilot.commander.types import FlightConfig, Landed, MissionStep, Mode
+from autopilot.commander.types import FlightConfig, Landed, Mode
 from autopilot.navigation.reference import Hover, paper_trajectory
+from glmav.mission import MissionStep
 from tests.test_gcs_common import fly, meas, step
 
 

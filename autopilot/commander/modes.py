@@ -54,7 +54,6 @@ from autopilot.commander.types import (
     Event,
     FlightConfig,
     Landed,
-    MissionStep,
     Mode,
     Result,
     hold_state,
@@ -68,7 +67,7 @@ from autopilot.navigation.reference import Trajectory
 from glmav.signals import Measurement, Reference
 
 __all__ = ["EMERGENCY", "CRITICAL", "WARNING", "NOTICE", "INFO", "Event", "FlightConfig",
-           "FlightManager", "Landed", "MissionStep", "Mode", "Result", "load_flight_config"]
+           "FlightManager", "Landed", "Mode", "Result", "load_flight_config"]
 
 
 class FlightManager(MissionLogic):

@@ -1,7 +1,7 @@
 """Types of the flight-mode layer (split from autopilot.commander.modes to keep files short).
 
 :class:`FlightConfig` (limits, failsafe timeouts, geofence; loaded strictly from TOML), the mode
-and landed-state enums, :class:`Event`, :class:`Result`, :class:`MissionStep` and the prefilter
+and landed-state enums, :class:`Event`, :class:`Result` and the prefilter
 continuity helpers. See autopilot.commander.modes for the behaviour.
 """
 
@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 from autopilot.navigation.prefilter import PrefilterState
 from glmav.config import load_dataclass, require_positive
-from glmav.signals import Measurement, Reference, Vec3
+from glmav.signals import Measurement, Reference
 
 # MAV_SEVERITY values
 EMERGENCY, CRITICAL, WARNING, NOTICE, INFO = 0, 2, 4, 5, 6
@@ -102,18 +102,6 @@ class Result(NamedTuple):
 
 def refused(reason: str) -> Result:
     return Result(False, reason)
-
-
-class MissionStep(NamedTuple):
-    """One mission item in SI: command "WAYPOINT" | "TAKEOFF" | "LAND", NED target (NaN N/E =
-    the current position; TAKEOFF uses only D), yaw (NaN = keep), hold time, acceptance radius
-    (0 = FlightConfig.accept_radius_m)."""
-
-    command: str
-    p_ned_m: Vec3
-    yaw_rad: float = math.nan
-    hold_s: float = 0.0
-    acceptance_radius_m: float = 0.0
 
 
 def state_from_reference(ref: Reference) -> PrefilterState:

@@ -10,12 +10,12 @@ MISSION_REQUEST(seq) -> MISSION_ITEM_INT / MISSION_ITEM. MISSION_CLEAR_ALL -> MI
 Only mission_type MISSION is stored; fence and rally lists report 0 items and refuse uploads
 (UNSUPPORTED).
 
-Items (validated with gcs_tools.plans.files.make_item, the project's one mission-item validation):
+Items (validated with glmav.mission.make_item, the project's one mission-item validation):
 NAV_WAYPOINT (param1 hold s, param2 acceptance radius m, param4 yaw deg, NaN = keep),
 NAV_TAKEOFF (altitude), NAV_LAND (N/E; lat = lon = 0 in a global frame = current position);
 frames LOCAL_NED (x, y = m * 1e4 in MISSION_ITEM_INT, z down) and GLOBAL_RELATIVE_ALT(_INT)
 (degE7, altitude above home). Errors: another command -> UNSUPPORTED, another frame ->
-UNSUPPORTED_FRAME, a bad field -> INVALID_PARAM1/2/4/5_X/6_Y/7, more than plan.MAX_ITEMS ->
+UNSUPPORTED_FRAME, a bad field -> INVALID_PARAM1/2/4/5_X/6_Y/7, more than mission.MAX_ITEMS ->
 NO_SPACE, outside the geofence -> DENIED.
 """
 
@@ -27,10 +27,8 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.commander.modes import FlightManager
-from autopilot.commander.types import MissionStep
-from gcs_tools.plans.files import LOCAL_SCALE, MAX_ITEMS, PlanError, make_item
-from glmav.frames import geodetic_to_ned
-from glmav.mav.units import rad_from_degE7
+from glmav import mission as glmav_mission
+from glmav.mission import LOCAL_SCALE, MAX_ITEMS, MissionStep
 
 M = mavlink2
 RETRY_S = 0.25
@@ -70,23 +68,14 @@ def item_to_step(msg, home, fm: FlightManager) -> MissionStep:
     waypoint = command == "NAV_WAYPOINT"
     hold, accept = (msg.param1, msg.param2) if waypoint else (0.0, 0.0)
     try:
-        it = make_item("MISSION_ITEM", msg.seq, msg.seq, frame, command, pos, msg.param4, hold,
-                       accept)
-    except PlanError as exc:
+        item = glmav_mission.make_item(msg.seq, frame, command, pos, msg.param4, hold, accept)
+    except glmav_mission.ItemError as exc:
         raise ItemError(FIELD_ERRORS.get(exc.field, M.MAV_MISSION_ERROR), exc.problem) from None
-    if local:
-        ned = (it.x_m, it.y_m, it.z_m)
-    elif command == "NAV_LAND" and pos[0] == 0.0 and pos[1] == 0.0:
-        ned = (math.nan, math.nan, -it.alt_m)
-    else:
-        lat = rad_from_degE7(msg.x) if is_int else it.lat_rad
-        lon = rad_from_degE7(msg.y) if is_int else it.lon_rad
-        ned = tuple(float(c) for c in geodetic_to_ned(lat, lon, home[2] + it.alt_m, home))
-    probe = tuple(0.0 if math.isnan(c) else c for c in ned)
+    step = item.step(home)
+    probe = tuple(0.0 if math.isnan(c) else c for c in step.p_ned_m)
     if not fm.in_fence(probe):
         raise ItemError(M.MAV_MISSION_DENIED, "outside geofence")
-    return MissionStep(command.removeprefix("NAV_"), ned, it.yaw_rad, it.hold_s,
-                       it.acceptance_radius_m)
+    return step
 
 
 class MissionProtocol:

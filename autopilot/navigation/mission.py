@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import math
 
-from autopilot.commander.types import INFO, WARNING, Landed, MissionStep, Mode, Result, refused
+from autopilot.commander.types import INFO, WARNING, Landed, Mode, Result, refused
 from autopilot.navigation.minsnap import waypoint_trajectory
 from autopilot.navigation.reference import Trajectory
+from glmav.mission import MissionStep
 from glmav.signals import Measurement, Reference
 
 

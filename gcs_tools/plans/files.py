@@ -26,13 +26,11 @@ Sources (:func:`load_plan` picks by suffix):
   mission's (a mission says where, ``hold_s`` says how long).
 
 Validation (everything is checked before anything is sent; the first problem raises
-:class:`PlanError` with one line ``FILE:LINE: field: problem``, LINE being the item's line):
-supported commands NAV_WAYPOINT (16), NAV_LAND (21), NAV_TAKEOFF (22); frames LOCAL_NED (1) and
-GLOBAL_RELATIVE_ALT (3), one frame per mission; positions present and finite; latitude within
-+-90 deg, longitude within +-180 deg; altitude above home within [0, 500] m, a takeoff above 0;
-yaw finite or NaN (MAVLink allows NaN for all three commands); hold time and acceptance radius
-finite and >= 0, and 0 for takeoff/land (they have no such parameter); at most 500 items, at least
-one; no duplicate sequence numbers (``doJumpId`` or ``seq``).
+:class:`PlanError` with one line ``FILE:LINE: field: problem``, LINE being the item's line): each
+item by :func:`glmav.mission.make_item` (supported commands and frames, positions, altitude,
+yaw, hold time and acceptance radius: the rules are in :mod:`glmav.mission`); per mission here:
+one frame, at least one item and at most ``MAX_ITEMS`` (500), no duplicate sequence numbers
+(``doJumpId`` or ``seq``).
 """
 
 from __future__ import annotations
@@ -43,21 +41,23 @@ import json.decoder
 import json.scanner
 import math
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from glmav import mission
 from glmav.frames import geodetic_to_ned, ned_to_geodetic
+from glmav.mission import (
+    COMMANDS,
+    FRAMES,
+    GLOBAL_SCALE,
+    LOCAL_SCALE,
+    MAX_ITEMS,
+    ItemError,
+    MissionItem,
+)
 
-FRAMES = {"LOCAL_NED": mavlink.MAV_FRAME_LOCAL_NED,
-          "GLOBAL_RELATIVE_ALT": mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT}
-COMMANDS = {"NAV_WAYPOINT": mavlink.MAV_CMD_NAV_WAYPOINT, "NAV_LAND": mavlink.MAV_CMD_NAV_LAND,
-            "NAV_TAKEOFF": mavlink.MAV_CMD_NAV_TAKEOFF}
-MAX_ITEMS = 500
-ALT_MIN_M, ALT_MAX_M = 0.0, 500.0
-LOCAL_SCALE = 1e4  # MISSION_ITEM_INT x, y for local frames: metres * 1e4
-GLOBAL_SCALE = 1e7  # MISSION_ITEM_INT x, y for global frames: degrees * 1e7
 CSV_COLUMNS = ("seq", "command", "x_m", "y_m", "z_m", "lat_deg", "lon_deg", "alt_m", "yaw_deg",
                "hold_s", "acceptance_radius_m")
 _INT32 = 2**31 - 1
@@ -71,82 +71,14 @@ class PlanError(ValueError):
         super().__init__(f"{self.file}:{self.line}: {field}: {problem}")
 
 
-@dataclass(frozen=True)
-class MissionItem:
-    """One mission item in SI. Local items have x/y/z (NED m), global ones lat/lon (rad) and
-    alt (m above home, up); the other three are None. yaw NaN = keep the current heading."""
-
-    seq: int
-    frame: str  # "LOCAL_NED" | "GLOBAL_RELATIVE_ALT"
-    command: str  # "NAV_WAYPOINT" | "NAV_TAKEOFF" | "NAV_LAND"
-    x_m: float | None
-    y_m: float | None
-    z_m: float | None
-    lat_rad: float | None
-    lon_rad: float | None
-    alt_m: float | None
-    yaw_rad: float
-    hold_s: float
-    acceptance_radius_m: float
-    autocontinue: bool
-    line: int  # where it was defined in its file
-
-    @property
-    def altitude_m(self) -> float:
-        """Height above home (up), whatever the frame."""
-        return -self.z_m if self.frame == "LOCAL_NED" else self.alt_m
-
-
-def _finite(file, line, name, v) -> float:
-    if v is None:
-        raise PlanError(file, line, name, "missing")
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise PlanError(file, line, name, f"not a number: {v!r}")
-    if math.isnan(v):
-        raise PlanError(file, line, name, "NaN not allowed here")
-    if math.isinf(v):
-        raise PlanError(file, line, name, f"must be finite, got {v}")
-    return float(v)
-
-
 def make_item(file, line: int, seq: int, frame: str, command: str, pos, yaw_deg,
               hold_s, acceptance_radius_m, autocontinue: bool = True) -> MissionItem:
-    """Validate one item's fields (see module doc) and build it; ``pos`` in the file's units."""
-    if command not in COMMANDS:
-        raise PlanError(file, line, "command", f"unsupported {command}")
-    names = ("x_m", "y_m", "z_m") if frame == "LOCAL_NED" else ("lat_deg", "lon_deg", "alt_m")
-    a, b, c = (_finite(file, line, n, v) for n, v in zip(names, pos, strict=True))
-    if frame == "GLOBAL_RELATIVE_ALT":
-        if not -90.0 <= a <= 90.0:
-            raise PlanError(file, line, "lat_deg", f"outside [-90, 90]: {a}")
-        if not -180.0 <= b <= 180.0:
-            raise PlanError(file, line, "lon_deg", f"outside [-180, 180]: {b}")
-    altitude = -c if frame == "LOCAL_NED" else c
-    if not ALT_MIN_M <= altitude <= ALT_MAX_M:
-        raise PlanError(file, line, names[2], f"altitude {altitude:g} m above home is outside "
-                                              f"[{ALT_MIN_M:g}, {ALT_MAX_M:g}] m")
-    if command == "NAV_TAKEOFF" and not altitude > 0.0:
-        raise PlanError(file, line, names[2], "takeoff altitude must be above home")
-    if yaw_deg is None:
-        yaw_deg = math.nan
-    if not isinstance(yaw_deg, (int, float)) or math.isinf(yaw_deg):
-        raise PlanError(file, line, "yaw_deg", f"must be finite or NaN, got {yaw_deg!r}")
-    extra = {}
-    for name, v in (("hold_s", hold_s), ("acceptance_radius_m", acceptance_radius_m)):
-        v = _finite(file, line, name, v)
-        if v < 0.0:
-            raise PlanError(file, line, name, f"must be >= 0, got {v:g}")
-        if v != 0.0 and command != "NAV_WAYPOINT":
-            raise PlanError(file, line, name, f"{command} has no such parameter (must be 0)")
-        extra[name] = v
-    local = frame == "LOCAL_NED"
-    return MissionItem(
-        seq=seq, frame=frame, command=command,
-        x_m=a if local else None, y_m=b if local else None, z_m=c if local else None,
-        lat_rad=None if local else math.radians(a), lon_rad=None if local else math.radians(b),
-        alt_m=None if local else c, yaw_rad=math.radians(float(yaw_deg)),
-        hold_s=extra["hold_s"], acceptance_radius_m=extra["acceptance_radius_m"],
-        autocontinue=bool(autocontinue), line=line)
+    """glmav.mission.make_item for an item on ``line`` of ``file``: its ItemError as PlanError."""
+    try:
+        return mission.make_item(seq, frame, command, pos, yaw_deg, hold_s, acceptance_radius_m,
+                                 autocontinue, line)
+    except ItemError as exc:
+        raise PlanError(file, line, exc.field, exc.problem) from None
 
 
 def validate_mission(file, items: list[MissionItem], seq_ids: list[tuple[int, int]]) -> None:

@@ -9,7 +9,7 @@ setpoint-loss failsafe then takes over). The vehicle must be armed and flying, u
 
 A CSV of timed setpoints has a header with ``t_s, x_m, y_m, z_m`` and optionally ``yaw_deg``
 (blank lines and ``#`` comments ignored): t_s >= 0 and strictly increasing, positions finite
-(NED m, z down, altitude -z within the mission limits of ``gcs_tools.plans.files``), yaw finite. The
+(NED m, z down, altitude -z within the mission limits of ``glmav.mission``), yaw finite. The
 time starts when OFFBOARD is accepted; between rows the setpoint is interpolated linearly (yaw
 along the shorter way round), before the first row it is the first row, after the last one the
 last one. Errors: ``FILE:LINE: field: problem``, exit 2, nothing sent.
@@ -22,11 +22,12 @@ import sys
 from pathlib import Path
 from typing import NamedTuple
 
-from gcs_tools.plans.files import ALT_MAX_M, ALT_MIN_M, PlanError, read_csv_table
+from gcs_tools.plans.files import PlanError, read_csv_table
 from gcs_tools.vehicle.client import ClientError, VehicleClient
 from gcs_tools.vehicle.commands import UsageError, finite, link_parser, positive, run, say
 from gcs_tools.vehicle.messages import setpoint_local_ned
 from glmav.frames import wrap_pi
+from glmav.mission import ALT_MAX_M, ALT_MIN_M
 
 CSV_REQUIRED = ("t_s", "x_m", "y_m", "z_m")
 CSV_COLUMNS = CSV_REQUIRED + ("yaw_deg",)
