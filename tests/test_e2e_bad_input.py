@@ -14,15 +14,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from autopilot.commander.types import Mode
-from autopilot.mavlink.commands import CommandHandler, mode_from_custom
+from autopilot.mavlink.commands import HANDLERS, mode_from_custom
 from tests.e2e_vehicle import M, Vehicle
 from tests.test_gcs_robust import field_values
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
 
 HOVER = (0.0, 0.0, -2.0)
-IMPLEMENTED = {int(n.removeprefix("_cmd_")) for n in dir(CommandHandler)
-               if n.startswith("_cmd_")}
+IMPLEMENTED = set(HANDLERS)
 FUZZED = [M.MAVLink_command_long_message, M.MAVLink_command_int_message,
           M.MAVLink_set_position_target_local_ned_message, M.MAVLink_param_set_message,
           M.MAVLink_param_request_read_message, M.MAVLink_mission_item_int_message,

@@ -1,10 +1,8 @@
-"""COMMAND_LONG / COMMAND_INT handling and the PX4 custom_mode encoding.
+"""COMMAND_LONG / COMMAND_INT handling: one table from MAV_CMD to a named handler.
 
-PX4 custom_mode (px4_custom_mode.h): ``main_mode << 16 | sub_mode << 24``. Modes here:
-HOLD = AUTO(4)/LOITER(3), TAKEOFF = AUTO/TAKEOFF(2), LAND = AUTO/LAND(6), MISSION = AUTO/MISSION(4),
-OFFBOARD = OFFBOARD(6)/0, and TRAJECTORY (the paper scenario, no PX4 equivalent) =
-AUTO/FOLLOW_TARGET(8) - following a moving reference. DO_SET_MODE: param1 needs
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, param2 main mode, param3 sub mode.
+:data:`HANDLERS` maps each implemented MAV_CMD to a method of :class:`CommandHandler`; a command
+not in it is UNSUPPORTED. The PX4 custom_mode encoding (HEARTBEAT, DO_SET_MODE) is
+``glmav.px4_modes``; here it is only translated to and from the autopilot's ``Mode``.
 
 Every command gets a COMMAND_ACK. Results: ACCEPTED; DENIED for a bad or out-of-range argument
 (NaN where a number is needed, an unknown mode, a target outside the geofence), always with a
@@ -30,23 +28,19 @@ UNSUPPORTED for any other command. Arguments (PX4 semantics):
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.commander.types import Mode
+from glmav import px4_modes
 from glmav.frames import geodetic_to_ned
 from glmav.mav.units import rad_from_degE7
 
 M = mavlink2
 FORCE_MAGIC = 21196
-PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD = 4, 6
-PX4_MODES = {
-    Mode.HOLD: (PX4_MAIN_AUTO, 3), Mode.TAKEOFF: (PX4_MAIN_AUTO, 2),
-    Mode.LAND: (PX4_MAIN_AUTO, 6), Mode.MISSION: (PX4_MAIN_AUTO, 4),
-    Mode.OFFBOARD: (PX4_MAIN_OFFBOARD, 0), Mode.TRAJECTORY: (PX4_MAIN_AUTO, 8),
-}
-MODE_OF_PX4 = {v: k for k, v in PX4_MODES.items()}
+PX4_MODES = {Mode(name): main_sub for name, main_sub in px4_modes.PX4_MODES.items()}
 ACCEPTED, TEMP, DENIED, UNSUPPORTED = (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_TEMPORARILY_REJECTED,
                                        M.MAV_RESULT_DENIED, M.MAV_RESULT_UNSUPPORTED)
 GLOBAL_AMSL = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
@@ -54,13 +48,14 @@ GLOBAL_REL = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_I
 
 
 def px4_custom_mode(mode: Mode) -> int:
-    main, sub = PX4_MODES[mode]
-    return (main << 16) | (sub << 24)
+    """The HEARTBEAT custom_mode of ``mode`` (glmav.px4_modes)."""
+    return px4_modes.custom_mode(mode.value)
 
 
 def mode_from_custom(custom_mode: int) -> Mode | None:
     """The Mode of a PX4 custom_mode, None if not one of ours."""
-    return MODE_OF_PX4.get(((custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF))
+    name = px4_modes.name_of_custom(custom_mode)
+    return None if name is None else Mode(name)
 
 
 class Cmd(NamedTuple):
@@ -96,19 +91,22 @@ def result_of(res) -> int:
     return DENIED if res.bad_param else TEMP
 
 
+Reply = tuple[int, list[bytes]]  # (MAV_RESULT, messages sent after the COMMAND_ACK)
+
+
 class CommandHandler:
     """Executes normalised commands on a GcsSurface; returns (result, extra messages)."""
 
     def __init__(self, surface) -> None:
         self.s = surface
 
-    def run(self, c: Cmd, t_s: float) -> tuple[int, list[bytes]]:
-        fn = getattr(self, f"_cmd_{c.command}", None)
-        if fn is None:
+    def run(self, c: Cmd, t_s: float) -> Reply:
+        handler = HANDLERS.get(c.command)
+        if handler is None:
             return UNSUPPORTED, []
-        return fn(c, t_s)
+        return handler(self, c, t_s)
 
-    def _deny(self, text: str) -> tuple[int, list[bytes]]:
+    def _deny(self, text: str) -> Reply:
         return DENIED, [self.s.statustext(4, text)]
 
     def _alt_above_home(self, c: Cmd) -> float:
@@ -116,8 +114,8 @@ class CommandHandler:
             return c.alt_m
         return c.alt_m if c.relative else c.alt_m - self.s.home[2]
 
-    # MAV_CMD_COMPONENT_ARM_DISARM
-    def _cmd_400(self, c: Cmd, t_s: float):
+    def arm_disarm(self, c: Cmd, t_s: float) -> Reply:
+        """MAV_CMD_COMPONENT_ARM_DISARM."""
         arm, force = c.p[0], c.p[1] == FORCE_MAGIC
         fm = self.s.fm
         if arm == 1.0:
@@ -126,8 +124,8 @@ class CommandHandler:
             return result_of(fm.disarm(t_s, force)), []
         return self._deny(f"Arm/disarm: param1 must be 0 or 1, got {arm:g}")
 
-    # MAV_CMD_NAV_TAKEOFF
-    def _cmd_22(self, c: Cmd, t_s: float):
+    def takeoff(self, c: Cmd, t_s: float) -> Reply:
+        """MAV_CMD_NAV_TAKEOFF."""
         if not c.frame_ok:
             return self._deny("Takeoff: unsupported frame")
         if math.isinf(c.alt_m):
@@ -137,40 +135,40 @@ class CommandHandler:
             return self._deny(f"Takeoff: altitude {alt:.1f} m not above home")
         return result_of(self.s.fm.takeoff(t_s, None if math.isnan(alt) else alt)), []
 
-    # MAV_CMD_NAV_LAND
-    def _cmd_21(self, c: Cmd, t_s: float):
+    def land(self, c: Cmd, t_s: float) -> Reply:
+        """MAV_CMD_NAV_LAND."""
         return result_of(self.s.fm.land(t_s)), []
 
-    # MAV_CMD_DO_SET_MODE
-    def _cmd_176(self, c: Cmd, t_s: float):
+    def set_mode(self, c: Cmd, t_s: float) -> Reply:
+        """MAV_CMD_DO_SET_MODE."""
         base, main, sub = c.p[0], c.p[1], c.p[2]
         if not all(math.isfinite(v) and v == int(v) for v in (base, main, sub)):
             return self._deny("Set mode: params must be integers")
         if not int(base) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return self._deny("Set mode: custom mode flag required")
-        sub = int(sub) if int(main) == PX4_MAIN_AUTO else 0
-        mode = MODE_OF_PX4.get((int(main), sub))
-        if mode is None:
+        sub = int(sub) if int(main) == px4_modes.PX4_MAIN_AUTO else 0
+        name = px4_modes.name_of_set_mode(int(main), sub)
+        if name is None:
             return self._deny(f"Set mode: mode {int(main)}/{sub} not available")
-        return result_of(self.s.fm.set_mode(mode, t_s)), []
+        return result_of(self.s.fm.set_mode(Mode(name), t_s)), []
 
-    # MAV_CMD_MISSION_START
-    def _cmd_300(self, c: Cmd, t_s: float):
+    def mission_start(self, c: Cmd, t_s: float) -> Reply:
+        """MAV_CMD_MISSION_START."""
         first = c.p[0]
         if not math.isfinite(first) or first != int(first) or first < 0:
             return self._deny("Mission start: bad first item")
         return result_of(self.s.fm.start_mission(t_s, int(first))), []
 
-    # MAV_CMD_DO_SET_MISSION_CURRENT
-    def _cmd_224(self, c: Cmd, t_s: float):
+    def set_mission_current(self, c: Cmd, t_s: float) -> Reply:
+        """MAV_CMD_DO_SET_MISSION_CURRENT."""
         seq, fm = c.p[0], self.s.fm
         if not math.isfinite(seq) or seq != int(seq) or seq < -1:
             return self._deny("Set mission current: bad item")
         seq = fm.mission_current if seq == -1 else int(seq)
         return result_of(fm.set_mission_current(seq, t_s)), self.s.mission_current_changed()
 
-    # MAV_CMD_DO_REPOSITION
-    def _cmd_192(self, c: Cmd, t_s: float):
+    def reposition(self, c: Cmd, t_s: float) -> Reply:
+        """MAV_CMD_DO_REPOSITION."""
         if not c.frame_ok:
             return self._deny("Reposition: unsupported frame")
         vals = (c.p[3], c.lat_rad, c.lon_rad, c.alt_m)
@@ -193,8 +191,8 @@ class CommandHandler:
         yaw = math.radians(c.p[3]) if math.isfinite(c.p[3]) else None
         return result_of(fm.reposition(t_s, target, yaw)), []
 
-    # MAV_CMD_REQUEST_MESSAGE
-    def _cmd_512(self, c: Cmd, t_s: float):
+    def request_message(self, c: Cmd, t_s: float) -> Reply:
+        """MAV_CMD_REQUEST_MESSAGE."""
         mid = c.p[0]
         if not math.isfinite(mid) or mid != int(mid):
             return self._deny("Request message: bad message id")
@@ -203,14 +201,14 @@ class CommandHandler:
             return self._deny(f"Request message: {int(mid)} not available")
         return ACCEPTED, out
 
-    # MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
-    def _cmd_520(self, c: Cmd, t_s: float):
+    def request_autopilot_capabilities(self, c: Cmd, t_s: float) -> Reply:
+        """MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES."""
         if c.p[0] != 1.0:
             return ACCEPTED, []
         return ACCEPTED, self.s.message_now(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, t_s)
 
-    # MAV_CMD_SET_MESSAGE_INTERVAL
-    def _cmd_511(self, c: Cmd, t_s: float):
+    def set_message_interval(self, c: Cmd, t_s: float) -> Reply:
+        """MAV_CMD_SET_MESSAGE_INTERVAL."""
         mid, iv = c.p[0], c.p[1]
         if not (math.isfinite(mid) and mid == int(mid)):
             return self._deny("Set interval: bad message id")
@@ -218,10 +216,26 @@ class CommandHandler:
             return self._deny(f"Set interval: {int(mid)} / {iv:g} us refused")
         return ACCEPTED, []
 
-    # MAV_CMD_GET_MESSAGE_INTERVAL
-    def _cmd_510(self, c: Cmd, t_s: float):
+    def get_message_interval(self, c: Cmd, t_s: float) -> Reply:
+        """MAV_CMD_GET_MESSAGE_INTERVAL."""
         mid = c.p[0]
         if not (math.isfinite(mid) and mid == int(mid) and 0 <= mid < 2**16):
             return self._deny("Get interval: bad message id")
         iv = self.s.streams.interval_us.get(int(mid), 0)
         return ACCEPTED, [self.s.pack(M.MAVLink_message_interval_message(int(mid), iv))]
+
+
+# MAV_CMD -> handler: the commands the vehicle implements; any other is UNSUPPORTED.
+HANDLERS: dict[int, Callable[[CommandHandler, Cmd, float], Reply]] = {
+    M.MAV_CMD_COMPONENT_ARM_DISARM: CommandHandler.arm_disarm,
+    M.MAV_CMD_NAV_TAKEOFF: CommandHandler.takeoff,
+    M.MAV_CMD_NAV_LAND: CommandHandler.land,
+    M.MAV_CMD_DO_SET_MODE: CommandHandler.set_mode,
+    M.MAV_CMD_MISSION_START: CommandHandler.mission_start,
+    M.MAV_CMD_DO_SET_MISSION_CURRENT: CommandHandler.set_mission_current,
+    M.MAV_CMD_DO_REPOSITION: CommandHandler.reposition,
+    M.MAV_CMD_REQUEST_MESSAGE: CommandHandler.request_message,
+    M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: CommandHandler.request_autopilot_capabilities,
+    M.MAV_CMD_SET_MESSAGE_INTERVAL: CommandHandler.set_message_interval,
+    M.MAV_CMD_GET_MESSAGE_INTERVAL: CommandHandler.get_message_interval,
+}

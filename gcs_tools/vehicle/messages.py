@@ -1,7 +1,7 @@
 """The pure MAVLink pieces of the ground-station client (no sockets, no state).
 
-PX4 mode names <-> HEARTBEAT custom_mode and DO_SET_MODE params (from
-``autopilot.mavlink.commands.PX4_MODES``, the autopilot's own table), the messages the client sends
+PX4 mode names <-> HEARTBEAT custom_mode and DO_SET_MODE params (``glmav.px4_modes``, the table
+the autopilot encodes its modes with), the messages the client sends
 (COMMAND_LONG, SET_POSITION_TARGET_LOCAL_NED, GCS HEARTBEAT), names of MAV_RESULT /
 MAV_MISSION_RESULT / MAV_CMD values, REAL32 parameter values and their shortest text, and the
 reassembly of chunked STATUSTEXTs.
@@ -16,12 +16,11 @@ from collections.abc import Iterable
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.commander.types import Mode
-from autopilot.mavlink.commands import PX4_MODES, mode_from_custom, px4_custom_mode
+from glmav import px4_modes
 
 M = mavlink
 GCS_SYSTEM, GCS_COMPONENT = 255, 190
-MODE_NAMES = tuple(m.value for m in PX4_MODES)
+MODE_NAMES = px4_modes.MODE_NAMES
 SETPOINT_POSITION_YAW = (M.POSITION_TARGET_TYPEMASK_VX_IGNORE | M.POSITION_TARGET_TYPEMASK_VY_IGNORE
                          | M.POSITION_TARGET_TYPEMASK_VZ_IGNORE
                          | M.POSITION_TARGET_TYPEMASK_AX_IGNORE
@@ -33,22 +32,21 @@ SETPOINT_POSITION_YAW = (M.POSITION_TARGET_TYPEMASK_VX_IGNORE | M.POSITION_TARGE
 def mode_custom(name: str) -> int:
     """PX4 custom_mode of a mode name (case-insensitive); ValueError naming the known ones."""
     try:
-        return px4_custom_mode(Mode(name.strip().upper()))
-    except ValueError:
+        return px4_modes.custom_mode(name.strip().upper())
+    except KeyError:
         raise ValueError(f"unknown mode {name!r} (one of {', '.join(MODE_NAMES)})") from None
 
 
 def mode_name(custom_mode: int) -> str:
     """The mode name of a HEARTBEAT custom_mode ("UNKNOWN(0x..)" if not one of ours)."""
-    mode = mode_from_custom(custom_mode)
-    return mode.value if mode is not None else f"UNKNOWN(0x{custom_mode:08x})"
+    name = px4_modes.name_of_custom(custom_mode)
+    return name if name is not None else f"UNKNOWN(0x{custom_mode:08x})"
 
 
 def set_mode_params(name: str) -> tuple[float, float, float]:
     """MAV_CMD_DO_SET_MODE param1..3 for a PX4 mode name: custom flag, main mode, sub mode."""
-    custom = mode_custom(name)
-    return (float(M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float((custom >> 16) & 0xFF),
-            float((custom >> 24) & 0xFF))
+    main, sub = px4_modes.main_sub(mode_custom(name))
+    return float(M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)
 
 
 def enum_name(enum: str, value: int, prefix: str = "") -> str:
