@@ -50,6 +50,7 @@ from typing import NamedTuple
 
 from glmav import frames
 from glmav.params import VehicleParams
+from glmav.rotor import rotor_moments_eq10, rotor_thrust_eq5
 from glmav.signals import ActuatorCommand, Vec3
 
 STATE_SIZE = 15
@@ -75,12 +76,6 @@ class ModelConstants:
     """Values derived once from :class:`VehicleParams` (never typed in by hand)."""
 
     params: VehicleParams
-    sigma_alpha: float  # sigma alpha (Eq. 5)
-    sigma_beta: float  # sigma beta (Eq. 5)
-    beta: float
-    d: float
-    gamma1: float
-    gamma2: float
     kx: float  # rho S_c C_x / 2 (Eq. 7)
     ky: float  # rho S_c C_y / 2
     kz: float  # rho S_s C_z / 2
@@ -112,12 +107,6 @@ class ModelConstants:
         tau = p.rotor_time_constant_s
         return cls(
             params=p,
-            sigma_alpha=p.sigma_efficiency * p.alpha_N_s2_per_rad2,
-            sigma_beta=p.sigma_efficiency * p.beta_N_s2_per_rad2,
-            beta=p.beta_N_s2_per_rad2,
-            d=p.rotor2_offset_d_m,
-            gamma1=p.gamma1_Nm_s2_per_rad2,
-            gamma2=p.gamma2_Nm_s2_per_rad2,
             kx=half_rho * p.cylinder_area_sc_m2 * p.cx_drag,
             ky=half_rho * p.cylinder_area_sc_m2 * p.cy_drag,
             kz=half_rho * p.half_sphere_area_ss_m2 * p.cz_drag,
@@ -189,24 +178,16 @@ def hover_command(params: VehicleParams | ModelConstants) -> ActuatorCommand:
 
 def rotor_thrust(omega1: float, omega2: float, delta_cx: float, delta_cy: float,
                  params: VehicleParams | ModelConstants) -> Vec3:
-    """Rotor thrust T = [T_x, T_y, T_z] in FRD (paper Eq. 5), lateral components included."""
-    c = model_constants(params)
-    w1, w2 = omega1 * omega1, omega2 * omega2
-    sx, cx = math.sin(delta_cx), math.cos(delta_cx)
-    sy, cy = math.sin(delta_cy), math.cos(delta_cy)
-    return (-c.beta * sy * cx * w2, -c.beta * sx * w2,
-            c.sigma_alpha * w1 + c.sigma_beta * cx * cy * w2)
+    """Rotor thrust T = [T_x, T_y, T_z] in FRD (paper Eq. 5, :func:`glmav.rotor.rotor_thrust_eq5`
+    of the true vehicle), lateral components included."""
+    return rotor_thrust_eq5(omega1, omega2, delta_cx, delta_cy, model_constants(params).params)
 
 
 def rotor_moments(omega1: float, omega2: float, delta_cx: float, delta_cy: float,
                   params: VehicleParams | ModelConstants) -> Vec3:
-    """Rotor moments tau = [L, M, N] in FRD (paper Eq. 10); T_x = -M/d, T_y = L/d."""
-    c = model_constants(params)
-    w1, w2 = omega1 * omega1, omega2 * omega2
-    sx, cx = math.sin(delta_cx), math.cos(delta_cx)
-    sy = math.sin(delta_cy)
-    db = c.d * c.beta
-    return (-db * sx * w2, db * sy * cx * w2, c.gamma1 * w1 + c.gamma2 * w2)
+    """Rotor moments tau = [L, M, N] in FRD (paper Eq. 10, :func:`glmav.rotor.rotor_moments_eq10`
+    of the true vehicle); T_x = -M/d, T_y = L/d."""
+    return rotor_moments_eq10(omega1, omega2, delta_cx, delta_cy, model_constants(params).params)
 
 
 def downwash_velocity(t_z: float, params: VehicleParams | ModelConstants) -> Vec3:

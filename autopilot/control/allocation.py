@@ -1,8 +1,9 @@
 """Control allocation: (T_z, L, M, N) -> (Omega1, Omega2, delta_cx, delta_cy), ERRATA Eq. 14.
 
 The paper's Eq. 14 is garbled; ERRATA gives the small-angle inversion and the exact one of the
-thrust and moment maps Eq. 5 and Eq. 10 (both implemented here, together with the forward maps
-for round trips). Plain floats and ``math`` only: this runs inside the 1 kHz controller update.
+thrust and moment maps Eq. 5 and Eq. 10 (``glmav.rotor``, shared with the simulator; both
+inversions are implemented here, together with the forward maps for round trips). Plain floats
+and ``math`` only: this runs inside the 1 kHz controller update.
 
 Saturation rule (priority: thrust, then roll/pitch, then yaw):
 
@@ -24,6 +25,7 @@ import math
 from typing import NamedTuple
 
 from glmav.params import VehicleParams
+from glmav.rotor import rotor_moments_eq10, rotor_thrust_eq5
 from glmav.signals import ActuatorCommand
 
 
@@ -54,25 +56,16 @@ def _coeffs(p: VehicleParams) -> tuple[float, float, float, float]:
 
 
 def forward_exact(p: VehicleParams, u: ActuatorCommand) -> tuple[float, float, float, float]:
-    """(T_z, L, M, N) of an actuator command: T_z of Eq. 5 and tau of Eq. 10."""
-    w1 = u.omega1_rad_s * u.omega1_rad_s
-    w2 = u.omega2_rad_s * u.omega2_rad_s
-    s, a, b, d = _coeffs(p)
-    cx, sx = math.cos(u.delta_cx_rad), math.sin(u.delta_cx_rad)
-    cy, sy = math.cos(u.delta_cy_rad), math.sin(u.delta_cy_rad)
-    tz = s * a * w1 + s * b * cx * cy * w2
-    el = -d * b * sx * w2
-    em = d * b * sy * cx * w2
-    en = p.gamma1_Nm_s2_per_rad2 * w1 + p.gamma2_Nm_s2_per_rad2 * w2
-    return tz, el, em, en
+    """(T_z, L, M, N) of an actuator command: T_z of Eq. 5 and tau of Eq. 10 (glmav.rotor)."""
+    o1, o2, dcx, dcy = u
+    el, em, en = rotor_moments_eq10(o1, o2, dcx, dcy, p)
+    return rotor_thrust_eq5(o1, o2, dcx, dcy, p)[2], el, em, en
 
 
 def lateral_thrust(p: VehicleParams, u: ActuatorCommand) -> tuple[float, float]:
     """(T_x, T_y) of Eq. 5, the lateral rotor force Eq. 13 neglects (= (-M/d, L/d))."""
-    w2 = u.omega2_rad_s * u.omega2_rad_s
-    b = p.beta_N_s2_per_rad2
-    return (-b * math.sin(u.delta_cy_rad) * math.cos(u.delta_cx_rad) * w2,
-            -b * math.sin(u.delta_cx_rad) * w2)
+    tx, ty, _ = rotor_thrust_eq5(u[0], u[1], u[2], u[3], p)
+    return tx, ty
 
 
 def forward_small_angle(p: VehicleParams, u: ActuatorCommand) -> tuple[float, float, float, float]:
