@@ -9,7 +9,6 @@ from numpy.testing import assert_allclose
 from pymavlink.dialects.v20 import common as mavlink
 
 from gcs_tools.plans.files import (
-    MAX_ITEMS,
     PlanError,
     items_to_json,
     items_to_mavlink,
@@ -17,6 +16,7 @@ from gcs_tools.plans.files import (
     main,
 )
 from glmav.frames import geodetic_to_ned
+from glmav.mission import MAX_ITEMS
 
 GOLDEN = Path(__file__).parent / "golden"
 SOURCES = ["mission_global.plan", "mission_local.plan", "mission_local.csv", "mission_global.csv"]

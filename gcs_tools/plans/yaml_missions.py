@@ -20,7 +20,8 @@ from pathlib import Path
 
 import yaml
 
-from gcs_tools.plans.files import CSV_COLUMNS, MissionItem, PlanError, items_from_table
+from gcs_tools.plans.table import CSV_COLUMNS, PlanError, items_from_table
+from glmav.mission import MissionItem
 
 _NULL = "tag:yaml.org,2002:null"
 _SPECIAL = {".nan": "nan", ".inf": "inf", "+.inf": "inf", "-.inf": "-inf"}  # YAML's spellings
