@@ -38,8 +38,8 @@ from autopilot.runtime import AutopilotCore
 from glmav.config import ConfigError
 from glmav.mav.codec import StreamParser
 from glmav.mav.connection import SysidInUse
-from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, SIM_TCP_PORT, LinkClosed
-from glmav.mav.simlink import ZenohSimEnd, sim_connector
+from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, LinkClosed
+from glmav.mav.simlink import ZenohSimEnd, sim_connector, sim_link_spec
 from glmav.params import load_vehicle
 from glmav.process import Stop, settle_for_lockstep, stop_on_signals
 from sitl.scenario import load_scenario
@@ -238,18 +238,6 @@ def build_gcs(args, core: AutopilotCore, fm: FlightManager, gains, vehicle) -> G
                     remote_host=args.gcs_remote or "127.0.0.1", ports=ports)
 
 
-def sim_spec(args) -> str:
-    """The sim-link connection string of the arguments (``--sim`` or ``--sim-host/-port``)."""
-    if args.sim is not None:
-        if args.sim_host is not None or args.sim_port is not None:
-            raise ValueError("--sim replaces --sim-host/--sim-port: give one or the other")
-        return args.sim
-    port = SIM_TCP_PORT + args.instance if args.sim_port is None else args.sim_port
-    if not 0 < port <= 65535:
-        raise ValueError(f"--sim-port: must be in [1, 65535], got {port}")
-    return f"tcp:{args.sim_host or '127.0.0.1'}:{port}"
-
-
 def check_gcs_args(args) -> None:
     if args.gcs is not None and (args.gcs_host is not None or args.gcs_remote is not None):
         raise ValueError("--gcs replaces --gcs-host/--gcs-remote: give one or the other")
@@ -271,7 +259,9 @@ def claim_sysid(connector, gcs: GcsLinks | None, sysid: int):
 
 def open_links(args, core, fm, gains, vehicle):
     """(connector, gcs, token), all open; the caller reports what goes wrong."""
-    connector = sim_connector(sim_spec(args), core.sysid)
+    spec = sim_link_spec(args.sim, args.sim_host, args.sim_port, args.instance, listen=False,
+                         flags=("--sim", "--sim-host", "--sim-port"))
+    connector = sim_connector(spec, core.sysid)
     gcs = None if args.no_gcs else build_gcs(args, core, fm, gains, vehicle)
     connector.open()
     try:

@@ -31,8 +31,8 @@ from glmav.config import ConfigError
 from glmav.mav import hil
 from glmav.mav.codec import Frame, StreamParser
 from glmav.mav.connection import SysidInUse
-from glmav.mav.links import SIM_TCP_PORT, LinkClosed
-from glmav.mav.simlink import ZenohSimEnd, sim_listener
+from glmav.mav.links import LinkClosed
+from glmav.mav.simlink import ZenohSimEnd, sim_link_spec, sim_listener
 from glmav.params import load_vehicle
 from glmav.process import Stop, settle_for_lockstep, stop_on_signals
 from sitl.runtime import SimCore
@@ -216,18 +216,6 @@ class SimServer:
 
 
 
-def link_spec(args) -> str:
-    """The sim-link connection string of the arguments (``--link`` or ``--host``/``--port``)."""
-    if args.link is not None:
-        if args.host is not None or args.port is not None:
-            raise ValueError("--link replaces --host/--port: give one or the other")
-        return args.link
-    port = SIM_TCP_PORT + args.instance if args.port is None else args.port
-    if not 0 <= port <= 65535:
-        raise ValueError(f"--port: must be in [0, 65535], got {port}")
-    return f"tcpin:{args.host or '127.0.0.1'}:{port}"
-
-
 def claim_sim_sysid(server: ZenohSimEnd, sysid: int) -> None:
     """Hold ``glmav/<sysid>/sim/alive`` for the run (SysidInUse when another one does)."""
     from glmav.mav.zenoh_config import claim_token, key_sim_alive
@@ -279,7 +267,9 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"--instance: must be in [0, 254], got {args.instance}")
         vehicle = load_vehicle(args.vehicle)
         core = SimCore(scenario, vehicle, dt_s=args.dt, sysid=1 + args.instance)
-        server = sim_listener(link_spec(args), core.sysid)
+        spec = sim_link_spec(args.link, args.host, args.port, args.instance, listen=True,
+                             flags=("--link", "--host", "--port"))
+        server = sim_listener(spec, core.sysid)
     except (ConfigError, ValueError) as exc:
         log(f"--link: {exc}" if str(exc).startswith("'") else str(exc))
         return 2

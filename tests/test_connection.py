@@ -1,6 +1,7 @@
 """Connection strings: golden parses, one-line errors naming the bad part, open_link round trips."""
 
 import json
+import re
 import socket
 import time
 
@@ -9,6 +10,7 @@ from pymavlink.dialects.v20 import common as c
 
 from glmav.mav import connection as cn
 from glmav.mav.links import TcpServer, TcpStream
+from glmav.mav.simlink import sim_link_spec
 from glmav.mav.zenoh_config import (
     EPHEMERAL_LOOPBACK,
     RENDEZVOUS,
@@ -173,3 +175,31 @@ def test_open_link_udp_and_udpin_round_trip():
 def test_open_link_rejects_unknown_role():
     with pytest.raises(ValueError, match="unknown role 'pilot'"):
         cn.open_link("udpin:127.0.0.1:0", role="pilot")
+
+
+# --- the sim-link spec of the two servers' options (glmav.mav.simlink.sim_link_spec) ------------
+
+SITL_FLAGS, AP_FLAGS = ("--link", "--host", "--port"), ("--sim", "--sim-host", "--sim-port")
+
+
+@pytest.mark.parametrize("args,listen,flags,expected", [
+    ((None, None, None, 0), True, SITL_FLAGS, "tcpin:127.0.0.1:4560"),
+    ((None, None, None, 3), False, AP_FLAGS, "tcp:127.0.0.1:4563"),  # PX4: 4560 + instance
+    ((None, "10.0.0.2", 5000, 3), False, AP_FLAGS, "tcp:10.0.0.2:5000"),
+    ((None, None, 0, 0), True, SITL_FLAGS, "tcpin:127.0.0.1:0"),  # listen on any free port
+    (("zenoh:?connect=tcp/127.0.0.1:7447", None, None, 0), True, SITL_FLAGS,
+     "zenoh:?connect=tcp/127.0.0.1:7447"),
+])
+def test_sim_link_spec(args, listen, flags, expected):
+    assert sim_link_spec(*args, listen=listen, flags=flags) == expected
+
+
+@pytest.mark.parametrize("args,listen,flags,message", [
+    (("tcp:h:1", None, 4561, 0), False, AP_FLAGS, "--sim replaces --sim-host/--sim-port"),
+    (("tcpin:h:1", "h", None, 0), True, SITL_FLAGS, "--link replaces --host/--port"),
+    ((None, None, 0, 0), False, AP_FLAGS, "--sim-port: must be in [1, 65535], got 0"),
+    ((None, None, 70000, 0), True, SITL_FLAGS, "--port: must be in [0, 65535], got 70000"),
+])
+def test_sim_link_spec_errors(args, listen, flags, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        sim_link_spec(*args, listen=listen, flags=flags)

@@ -22,7 +22,7 @@ import time
 
 from glmav.mav.codec import Frame, StreamParser
 from glmav.mav.connection import ConnectionSpec, parse_connection
-from glmav.mav.links import LinkClosed, TcpServer, TcpStream, tcp_connect
+from glmav.mav.links import SIM_TCP_PORT, LinkClosed, TcpServer, TcpStream, tcp_connect
 
 
 class TcpSimStream:
@@ -162,6 +162,25 @@ def _zenoh_end(cs: ConnectionSpec, role: str, sysid: int) -> ZenohSimEnd:
     if role == "sitl":
         return ZenohSimEnd(zl.sitl_sim_link(opts, sysid), base)
     return ZenohSimEnd(zl.autopilot_sim_link(opts, sysid, subscribe=False), base)
+
+
+def sim_link_spec(spec: str | None, host: str | None, port: int | None, instance: int, *,
+                  listen: bool, flags: tuple[str, str, str]) -> str:
+    """The sim-link connection string of a process's options: ``spec`` as given, or else TCP on
+    ``host`` (default loopback) and ``port`` (default PX4's SIM_TCP_PORT + vehicle ``instance``),
+    ``tcpin:`` for the simulator that listens (``listen``; port 0 = any free one) and ``tcp:``
+    for the autopilot that connects. ``flags`` names the three options (spec, host, port) in the
+    one-line ValueError for giving both forms or a port out of range."""
+    opt_spec, opt_host, opt_port = flags
+    if spec is not None:
+        if host is not None or port is not None:
+            raise ValueError(f"{opt_spec} replaces {opt_host}/{opt_port}: give one or the other")
+        return spec
+    port = SIM_TCP_PORT + instance if port is None else port
+    lo = 0 if listen else 1
+    if not lo <= port <= 65535:
+        raise ValueError(f"{opt_port}: must be in [{lo}, 65535], got {port}")
+    return f"{'tcpin' if listen else 'tcp'}:{host or '127.0.0.1'}:{port}"
 
 
 def sim_listener(spec: str, sysid: int):
