@@ -16,6 +16,7 @@ import math
 from typing import NamedTuple
 
 from autopilot.control.allocation import Allocator, Saturation
+from autopilot.control.bounds import theta_p_errata2, theta_psi_errata3
 from autopilot.control.gains import Gains, UnstableRateError, check_rate
 from autopilot.control.observer import ZohObserver
 from glmav.frames import rotation_rows, wrap_pi
@@ -83,28 +84,6 @@ def robust_eq43(r: float, eps: float, use_tanh: bool) -> float:
     if use_tanh:
         return math.tanh(r / eps)
     return (r > 0.0) - (r < 0.0)
-
-
-def theta_p_errata2(tz: float, rot: tuple[float, ...], mbar: float, f2bar: float, m: float,
-                    jxx: float, jyy: float, scalar: bool) -> Vec3:
-    """Theta_p (after Eq. 29, ERRATA 2): element-wise bound of |Phi_p|.
-
-    (1/m)(|T_z| |R e3~ J^-1| 1 M_bar + F2_bar 1); |R e3~ J^-1| row i sums to
-    |R_i1|/Jxx + |R_i0|/Jyy. ``scalar``: (|T_z| M_bar / min(Jxx, Jyy) + F2_bar)/m on each axis.
-    """
-    a = abs(tz) * mbar
-    if scalar:
-        s = (a / min(jxx, jyy) + f2bar) / m
-        return s, s, s
-    ix, iy = 1.0 / jxx, 1.0 / jyy
-    return ((a * (abs(rot[1]) * ix + abs(rot[0]) * iy) + f2bar) / m,
-            (a * (abs(rot[4]) * ix + abs(rot[3]) * iy) + f2bar) / m,
-            (a * (abs(rot[7]) * ix + abs(rot[6]) * iy) + f2bar) / m)
-
-
-def theta_psi_errata3(phi: float, theta: float, mbar: float, jyy: float, jzz: float) -> float:
-    """Theta_psi = M_bar (|s phi|/Jyy + |c phi|/Jzz) / c theta (after Eq. 32, ERRATA 3)."""
-    return mbar * (abs(math.sin(phi)) / jyy + abs(math.cos(phi)) / jzz) / math.cos(theta)
 
 
 def snap_drift_eq20(tz: float, tzd: float, rot: tuple[float, ...], w: Vec3, jxx: float,
@@ -286,10 +265,10 @@ class Controller:
         self._scalar = g.theta_p_bound == "scalar"
         self._output = g.feedback == "output"
         self._n = 4 if g.extended else 3
-        hs = (g.h1_per_s, g.h2_per_s2, g.h3_per_s3) + ((g.h4_per_s4,) if g.extended else ())
-        self.observer = ZohObserver(hs, self.dt, chi_row=2) if self._output else None
-        self.yaw_observer = (ZohObserver((g.lpsi1_per_s, g.lpsi2_per_s2), self.dt, chi_row=0,
-                                         axes=1) if g.yaw_observer else None)
+        self.observer = (ZohObserver(g.observer_gains, self.dt, chi_row=2) if self._output
+                         else None)
+        self.yaw_observer = (ZohObserver(g.yaw_observer_gains, self.dt, chi_row=0, axes=1)
+                             if g.yaw_observer else None)
         self.allocator = Allocator(params, g.allocation)
         self._tz_lo, self._tz_hi = self.allocator.thrust_range()
         jx, jy, jz = self._j

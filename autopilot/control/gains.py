@@ -19,6 +19,7 @@ from typing import Literal
 
 import numpy as np
 
+from autopilot.control.bounds import HOVER_ROTATION, theta_p_errata2, theta_psi_errata3
 from autopilot.control.observer import ZohObserver
 from glmav.config import load_dataclass, require_nonnegative, require_positive
 from glmav.params import VehicleParams
@@ -103,6 +104,17 @@ class Gains:
         return self.h4_per_s4 > 0.0
 
     @property
+    def observer_gains(self) -> tuple[float, ...]:
+        """(h1, h2, h3) of Eq. 38, with h4 appended for the extended observer."""
+        hs = (self.h1_per_s, self.h2_per_s2, self.h3_per_s3)
+        return hs + (self.h4_per_s4,) if self.extended else hs
+
+    @property
+    def yaw_observer_gains(self) -> tuple[float, float]:
+        """(l_psi1, l_psi2) of the yaw disturbance observer."""
+        return self.lpsi1_per_s, self.lpsi2_per_s2
+
+    @property
     def yaw_observer(self) -> bool:
         """True when the yaw disturbance Phi_psi is estimated."""
         return self.lpsi1_per_s > 0.0
@@ -172,21 +184,16 @@ def loop_spectral_radii(params: VehicleParams, gains: Gains, rate_hz: float,
     """
     dt = 1.0 / rate_hz
     g = gains
-    m = params.mass_kg
-    a = params.weight_N * g.mbar_Nm
     jx, jy, jz = params.jxx_kg_m2, params.jyy_kg_m2, params.jzz_kg_m2
-    if g.theta_p_bound == "scalar":
-        th = ((a / min(jx, jy) + g.f2bar_N_per_s2) / m,) * 3
-    else:
-        th = ((a / jy + g.f2bar_N_per_s2) / m, (a / jx + g.f2bar_N_per_s2) / m,
-              g.f2bar_N_per_s2 / m)
+    th = theta_p_errata2(params.weight_N, HOVER_ROTATION, g.mbar_Nm, g.f2bar_N_per_s2,
+                         params.mass_kg, jx, jy, g.theta_p_bound == "scalar")
     tanh = g.robust_fn == "tanh"
     slope = [margin * t / g.epsp_m_s3 if tanh else 0.0 for t in th]
-    slope_psi = margin * g.mbar_Nm / jz / g.epspsi_rad_s if tanh else 0.0
+    slope_psi = (margin * theta_psi_errata3(0.0, 0.0, g.mbar_Nm, jy, jz) / g.epspsi_rad_s
+                 if tanh else 0.0)
     obs = None
     if g.feedback == "output":
-        hs = (g.h1_per_s, g.h2_per_s2, g.h3_per_s3) + ((g.h4_per_s4,) if g.extended else ())
-        obs = ZohObserver(hs, dt, chi_row=2, axes=1)
+        obs = ZohObserver(g.observer_gains, dt, chi_row=2, axes=1)
     h = dt
     phi_h = np.array([[1, h, h**2 / 2, h**3 / 6], [0, 1, h, h**2 / 2], [0, 0, 1, h], [0, 0, 0, 1]])
     gam_h = np.array([h**4 / 24, h**3 / 6, h**2 / 2, h])
@@ -199,7 +206,7 @@ def loop_spectral_radii(params: VehicleParams, gains: Gains, rate_hz: float,
         "y": _loop_radius(phi_h, gam_h, g.cp_per_s + slope[1], k, obs),
         "z": _loop_radius(phi_v, gam_v, g.cp_per_s + slope[2], k, obs),
     }
-    yobs = (ZohObserver((g.lpsi1_per_s, g.lpsi2_per_s2), dt, chi_row=0, axes=1)
+    yobs = (ZohObserver(g.yaw_observer_gains, dt, chi_row=0, axes=1)
             if g.yaw_observer else None)
     out["yaw"] = _loop_radius(np.array([[1, h], [0, 1]]), np.array([h**2 / 2, h]),
                               g.cpsi_per_s + slope_psi, (g.kpsi0_per_s, 0.0, 0.0), yobs)
