@@ -76,8 +76,6 @@ def violations(root: Path = ROOT) -> list[str]:
 
 # Being removed by the regrouping under way (issue 11); the list may only shrink.
 KNOWN = {
-    "autopilot/navigation/mission.py:14: autopilot.navigation.mission imports "
-    "autopilot.commander.types (a higher autopilot role)",
     "autopilot/server.py:45: autopilot.server imports sitl.scenario",
 }
 

@@ -242,7 +242,7 @@ def test_mission_current_outside_a_run():
                     MissionStep("WAYPOINT", (1.0, 0.0, -2.0))], 0.0)
     res = fm.set_mission_current(2, 0.0)
     assert not res.ok and res.bad_param and fm.mission_current == 0
-    fm.mission_done = True
+    fm.missions.done = True
     assert fm.set_mission_current(1, 0.0).ok
     assert (fm.mission_current, fm.mission_done, fm.mode) == (1, False, Mode.HOLD)
 

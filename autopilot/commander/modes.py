@@ -61,16 +61,17 @@ from autopilot.commander.types import (
     refused,
     state_from_reference,
 )
-from autopilot.navigation.mission import MissionLogic
+from autopilot.navigation.mission import LegLimits, MissionExecutor
 from autopilot.navigation.prefilter import Prefilter
 from autopilot.navigation.reference import Trajectory
-from glmav.signals import Measurement, Reference
+from glmav.mission import MissionStep
+from glmav.signals import Measurement, Reference, Vec3
 
 __all__ = ["EMERGENCY", "CRITICAL", "WARNING", "NOTICE", "INFO", "Event", "FlightConfig",
            "FlightManager", "Landed", "Mode", "Result", "load_flight_config"]
 
 
-class FlightManager(MissionLogic):
+class FlightManager:
     """Modes, arming, failsafes and missions over the FlightLogic contract (see module doc).
 
     ``FlightManager(config, trajectory=None, airborne_start=False)``: with a trajectory and
@@ -84,6 +85,8 @@ class FlightManager(MissionLogic):
         self.airborne_start = bool(airborne_start and trajectory is not None)
         self.events: list[Event] = []
         self._pf_kind = "main"
+        self.missions = MissionExecutor(LegLimits(0.0, 0.0, 0.0, 0.0))
+        self._mission_host = _MissionHost(self)
         self.set_config(FlightConfig() if config is None else config)
         self._armed = self.airborne_start
         self.mode = Mode.TRAJECTORY if self.airborne_start else Mode.HOLD
@@ -101,7 +104,6 @@ class FlightManager(MissionLogic):
         self._gcs_failsafe = False
         self._detect_since: float | None = None
         self._idle_since: float | None = None
-        self._init_mission()
 
     # --- configuration and small queries ------------------------------------------------------
     def set_config(self, config: FlightConfig) -> None:
@@ -114,6 +116,8 @@ class FlightManager(MissionLogic):
         self._pf_climb = Prefilter(c.climb_speed_m_s, **kw)
         self._pf_land = Prefilter(c.land_speed_m_s, **kw)
         self._pf = self._prefilters()[self._pf_kind]
+        self.missions.limits = LegLimits(c.wp_speed_m_s, c.max_accel_m_s2, c.yaw_rate_rad_s,
+                                         c.accept_radius_m)
 
     def _prefilters(self) -> dict[str, Prefilter]:
         return {"main": self._pf_main, "climb": self._pf_climb, "land": self._pf_land}
@@ -307,6 +311,67 @@ class FlightManager(MissionLogic):
         self._sp = (float(t_s), p, v, a, yaw, yaw_rate)
         return Result(True)
 
+    # --- missions (executed by autopilot.navigation.mission.MissionExecutor) -----------------
+    @property
+    def mission(self) -> list[MissionStep]:
+        return self.missions.mission
+
+    @property
+    def mission_current(self) -> int:
+        return self.missions.current
+
+    @property
+    def mission_done(self) -> bool:
+        return self.missions.done
+
+    def set_mission(self, steps: list[MissionStep], t_s: float | None = None) -> Result:
+        t = self._now(t_s)
+        for k, s in enumerate(steps):
+            probe = tuple(0.0 if math.isnan(c) else c for c in s.p_ned_m)
+            if not self.in_fence(probe):
+                return self._deny(t, f"Mission item {k} outside geofence", bad_param=True)
+        self.missions.load(steps)
+        if self.mode == Mode.MISSION:
+            self._enter(Mode.HOLD, t)
+            self._event(t, WARNING, "Mission changed: holding")
+        return Result(True)
+
+    def clear_mission(self, t_s: float | None = None) -> None:
+        self.set_mission([], t_s)
+
+    def _mission_ok(self) -> Result:
+        grounded = self.landed in (Landed.ON_GROUND, Landed.UNDEFINED) or not self._armed
+        reason = self.missions.start_refusal(grounded)
+        return refused(reason) if reason else Result(True)
+
+    def start_mission(self, t_s: float | None = None, first: int = 0) -> Result:
+        """MISSION_START: run the mission from item ``first``."""
+        t = self._now(t_s)
+        if not self.missions.restart_at(first):
+            return self._deny(t, f"Mission start: bad item {first}", bad_param=True)
+        return self.set_mode(Mode.MISSION, t)
+
+    def set_mission_current(self, seq: int, t_s: float | None = None) -> Result:
+        """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: item ``seq`` becomes the current one.
+
+        In a running mission the vehicle first brakes (the prefilter continues the current
+        reference toward its stopping point), then flies a new leg to item ``seq``; otherwise
+        the next start in MISSION mode begins there. A finished mission is reset."""
+        t = self._now(t_s)
+        if not self.missions.select(seq):
+            return self._deny(t, f"Mission current: bad item {seq}", bad_param=True)
+        self._event(t, INFO, f"Mission current: item {seq}")
+        if self.mode != Mode.MISSION or not self._armed or self.meas is None:
+            return Result(True)
+        if self.landed == Landed.LANDING and not self._near_ground():
+            self.landed = Landed.IN_AIR
+        self.missions.jump(t, self.last_reference, self.meas, self._mission_host)
+        return Result(True)
+
+    def _mission_begin(self, t: float) -> None:
+        if self._armed and self.meas is not None:
+            self.missions.begin(t, self.last_reference, self.meas, self._mission_host)
+
     # --- transitions --------------------------------------------------------------------------
     def _start_prefilter(self, t: float, kind: str, target) -> None:
         """Prefilter from the current reference (or the measurement at rest) toward target."""
@@ -357,9 +422,8 @@ class FlightManager(MissionLogic):
         mode, t = self.mode, meas.t_s
         if mode == Mode.TRAJECTORY:
             ref = self.trajectory.sample(t)
-        elif mode == Mode.MISSION and self._leg is not None and \
-                self._leg_phase not in ("land", "brake"):
-            ref = self._leg.sample(t)
+        elif mode == Mode.MISSION and (leg := self.missions.leg_reference(t)) is not None:
+            ref = leg
         elif mode == Mode.HOLD and self.landed in (Landed.ON_GROUND, Landed.UNDEFINED):
             ref = None  # armed idle on the ground: motors stopped until a takeoff
         else:
@@ -398,7 +462,7 @@ class FlightManager(MissionLogic):
         c = self.config
         if out is not None and out.singular and not self.singular:
             landing = self.mode == Mode.LAND or (self.mode == Mode.MISSION
-                                                  and self._leg_phase == "land")
+                                                  and self.missions.descending)
             # touchdown: the landing target lies below the ground, so the thrust falls through
             # the guard's T_z floor - expected, and the landing already is the safe action
             if not (landing and self._near_ground()):
@@ -415,7 +479,7 @@ class FlightManager(MissionLogic):
             self._event(t, INFO, "Takeoff complete")
             self._enter(Mode.HOLD, t, target=(self._target[0], self._target[1]), announce=True)
         if self.mode == Mode.MISSION:
-            self._mission_progress(meas)
+            self.missions.progress(meas, self.last_reference, self._mission_host)
         if self.mode == Mode.OFFBOARD and not self._setpoint_fresh(t):
             self._event(t, CRITICAL, "Failsafe: offboard lost, holding")
             self._enter(Mode.HOLD, t)
@@ -463,8 +527,35 @@ class FlightManager(MissionLogic):
                 self._detect_since = None
                 self.landed = Landed.ON_GROUND
                 self._event(t, INFO, "Landing detected")
-                if self.mode == Mode.MISSION and self._leg_phase == "land":
-                    self._item_reached(t)
+                if self.mode == Mode.MISSION:
+                    self.missions.touched_down(meas, self.last_reference, self._mission_host)
                 self.disarm(t, reason="landed")
         else:
             self._detect_since = None
+
+
+class _MissionHost:
+    """The FlightManager as the mission executor sees it (autopilot.navigation.mission)."""
+
+    def __init__(self, fm: FlightManager) -> None:
+        self._fm = fm
+
+    def note(self, t_s: float, text: str, reached_seq: int | None = None) -> None:
+        self._fm._event(t_s, INFO, text, reached_seq)
+
+    def glide_to(self, t_s: float, kind: str, target: tuple[Vec3, float]) -> None:
+        self._fm._start_prefilter(t_s, kind, target)
+
+    def taking_off(self) -> None:
+        if self._fm.landed != Landed.IN_AIR:
+            self._fm.landed = Landed.TAKEOFF
+
+    def airborne(self) -> None:
+        self._fm.landed = Landed.IN_AIR
+
+    def landing(self) -> None:
+        self._fm.landed = Landed.LANDING
+
+    def finished(self, t_s: float) -> None:
+        if self._fm.armed():
+            self._fm._enter(Mode.HOLD, t_s)

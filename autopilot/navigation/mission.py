@@ -1,103 +1,129 @@
-"""Missions of the FlightManager (split from autopilot.commander.modes along the mission seam).
+"""Mission execution: the item walk of MISSION mode, pure and socket-free, simulated time only.
 
-:class:`MissionLogic` is a mixin of :class:`autopilot.commander.modes.FlightManager`: it owns the
-mission state (``mission``, ``mission_current``, ``mission_done``, the current leg) and the item
-walk
-described in autopilot.commander.modes (MISSION mode). It uses the manager's ``_event``, ``_deny``,
-``_enter``, ``_start_prefilter``, ``set_mode`` and ``in_fence``; no I/O, simulated time only.
+:class:`MissionExecutor` owns the mission (a list of :class:`glmav.mission.MissionStep`), the
+current item, whether the mission is done, and the current leg: a rest-to-rest min-snap curve from
+the current reference to the item (autopilot.navigation.minsnap.waypoint_trajectory). An item is
+reached when its leg has ended and the vehicle is within the acceptance radius (TAKEOFF: altitude
+error), and after its hold time. NAV_TAKEOFF climbs at the current N, E; NAV_LAND flies to its
+N, E (NaN = current) then descends until the vehicle reports the touchdown
+(:meth:`MissionExecutor.touched_down`). A jump to another item while flying
+(:meth:`MissionExecutor.jump`) first brakes to the reference's stopping point, then flies a new
+leg.
+
+It knows nothing of modes, arming or the ground station. The vehicle drives it (the commander,
+``autopilot.commander.modes.FlightManager``: whether to fly, and with which reference and
+measurement) and hands it a :class:`MissionHost`, the narrow interface through which the executor
+asks for what it cannot do itself: tell the ground station, descend or brake through the
+vehicle's prefilter, report the flight phase, and say that the mission is over.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple, Protocol
 
-from autopilot.commander.types import INFO, WARNING, Landed, Mode, Result, refused
 from autopilot.navigation.minsnap import waypoint_trajectory
 from autopilot.navigation.reference import Trajectory
 from glmav.mission import MissionStep
-from glmav.signals import Measurement, Reference
+from glmav.signals import Measurement, Reference, Vec3
 
 
-class MissionLogic:
-    """Mission upload, start, the current item and its progress (mixin, see module doc)."""
+class LegLimits(NamedTuple):
+    """What shapes a leg: cruise speed, acceleration and yaw-rate limits, and the acceptance
+    radius of items that give 0."""
 
-    def _init_mission(self) -> None:
+    wp_speed_m_s: float
+    max_accel_m_s2: float
+    yaw_rate_rad_s: float
+    accept_radius_m: float
+
+
+class MissionHost(Protocol):
+    """What the executor asks of the vehicle (implemented by the commander)."""
+
+    def note(self, t_s: float, text: str, reached_seq: int | None = None) -> None:
+        """Tell the ground station (``reached_seq``: this item was reached)."""
+
+    def glide_to(self, t_s: float, kind: str, target: tuple[Vec3, float]) -> None:
+        """Leave the leg: the vehicle's prefilter ``kind`` ("main" to brake, "land" to descend)
+        from the current reference toward ``target`` = (p NED, yaw)."""
+
+    def taking_off(self) -> None:
+        """A TAKEOFF item starts climbing (the vehicle is not yet in the air)."""
+
+    def airborne(self) -> None:
+        """A TAKEOFF item reached its altitude."""
+
+    def landing(self) -> None:
+        """A LAND item starts its descent."""
+
+    def finished(self, t_s: float) -> None:
+        """The last item was reached."""
+
+
+class MissionExecutor:
+    """The mission, its current item and its progress (see module doc)."""
+
+    def __init__(self, limits: LegLimits) -> None:
+        self.limits = limits
         self.mission: list[MissionStep] = []
-        self.mission_current = 0
-        self.mission_done = False
-        self._leg: Trajectory | None = None
-        self._leg_phase = ""  # "fly", "hold", "land", "brake" (before a jump)
+        self.current = 0
+        self.done = False
+        self.leg: Trajectory | None = None
+        self.phase = ""  # "fly", "hold", "land", "brake" (before a jump)
+        self._goal: Vec3 | None = None
         self._hold_until: float | None = None
 
-    def set_mission(self, steps: list[MissionStep], t_s: float | None = None) -> Result:
-        t = self._now(t_s)
-        for k, s in enumerate(steps):
-            probe = tuple(0.0 if math.isnan(c) else c for c in s.p_ned_m)
-            if not self.in_fence(probe):
-                return self._deny(t, f"Mission item {k} outside geofence", bad_param=True)
+    # --- the mission and its current item -----------------------------------------------------
+    def load(self, steps: list[MissionStep]) -> None:
+        """A new mission (checked by the caller), from its first item."""
         self.mission = list(steps)
-        self.mission_current = 0
-        self.mission_done = False
-        if self.mode == Mode.MISSION:
-            self._enter(Mode.HOLD, t)
-            self._event(t, WARNING, "Mission changed: holding")
-        return Result(True)
+        self.current = 0
+        self.done = False
 
-    def clear_mission(self, t_s: float | None = None) -> None:
-        self.set_mission([], t_s)
-
-    def _mission_ok(self) -> Result:
+    def start_refusal(self, grounded: bool) -> str:
+        """Why the mission cannot run now ("" if it can): on the ground (or disarmed) the
+        current item must be a takeoff."""
         if not self.mission:
-            return refused("no mission")
-        if self.mission_current >= len(self.mission):
-            return refused("mission complete")
-        grounded = self.landed in (Landed.ON_GROUND, Landed.UNDEFINED) or not self._armed
-        if grounded and self.mission[self.mission_current].command != "TAKEOFF":
-            return refused("first item must be a takeoff")
-        return Result(True)
+            return "no mission"
+        if self.current >= len(self.mission):
+            return "mission complete"
+        if grounded and self.mission[self.current].command != "TAKEOFF":
+            return "first item must be a takeoff"
+        return ""
 
-    def start_mission(self, t_s: float | None = None, first: int = 0) -> Result:
-        """MISSION_START: run the mission from item ``first``."""
-        t = self._now(t_s)
+    def restart_at(self, first: int) -> bool:
+        """MISSION_START from item ``first`` (0 of an empty mission too); False if out of range."""
         if not 0 <= first < max(len(self.mission), 1):
-            return self._deny(t, f"Mission start: bad item {first}", bad_param=True)
-        self.mission_current = first
-        self.mission_done = False
-        return self.set_mode(Mode.MISSION, t)
+            return False
+        self.current, self.done = first, False
+        return True
 
-    def set_mission_current(self, seq: int, t_s: float | None = None) -> Result:
-        """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: item ``seq`` becomes the current one.
-
-        In a running mission the vehicle first brakes (the prefilter continues the current
-        reference toward its stopping point), then flies a new leg to item ``seq``; otherwise
-        the next start in MISSION mode begins there. A finished mission is reset."""
-        t = self._now(t_s)
+    def select(self, seq: int) -> bool:
+        """Item ``seq`` becomes the current one (a finished mission is reset); False if none."""
         if not 0 <= seq < len(self.mission):
-            return self._deny(t, f"Mission current: bad item {seq}", bad_param=True)
-        self.mission_current = seq
-        self.mission_done = False
-        self._event(t, INFO, f"Mission current: item {seq}")
-        if self.mode != Mode.MISSION or not self._armed or self.meas is None:
-            return Result(True)
-        if self.landed == Landed.LANDING and not self._near_ground():
-            self.landed = Landed.IN_AIR
-        ref = self.last_reference
-        if ref is None or _at_rest(ref):
-            self._mission_begin(t)
-        else:
-            v = ref.p[1]
-            k = math.sqrt(sum(c * c for c in v)) / self.config.max_accel_m_s2
-            stop = tuple(p + c * k for p, c in zip(ref.p[0], v, strict=True))
-            self._start_prefilter(t, "main", (stop, ref.psi[0]))
-            self._leg_phase = "brake"
-        return Result(True)
+            return False
+        self.current, self.done = seq, False
+        return True
 
-    def _mission_begin(self, t: float) -> None:
-        """Build the leg of the current item from the current reference (at rest)."""
-        if not self._armed or self.meas is None:
-            return
-        step = self.mission[self.mission_current]
-        ref = self.last_reference or Reference.hold(self.meas.p_ned_m, self.meas.eta_rad[2])
+    # --- flying -------------------------------------------------------------------------------
+    def leg_reference(self, t_s: float) -> Reference | None:
+        """The leg's reference at ``t_s``; None while the vehicle's prefilter flies (no leg,
+        descending or braking)."""
+        if self.leg is None or self.phase in ("land", "brake"):
+            return None
+        return self.leg.sample(t_s)
+
+    @property
+    def descending(self) -> bool:
+        """A LAND item is descending to the touchdown."""
+        return self.phase == "land"
+
+    def begin(self, t: float, ref: Reference | None, meas: Measurement,
+              host: MissionHost) -> None:
+        """Build the leg of the current item from ``ref`` (at rest; None: hold ``meas``)."""
+        step = self.mission[self.current]
+        ref = ref or Reference.hold(meas.p_ned_m, meas.eta_rad[2])
         p0, psi0 = ref.p[0], ref.psi[0]
         if step.command == "TAKEOFF":
             goal = (p0[0], p0[1], step.p_ned_m[2])
@@ -107,55 +133,73 @@ class MissionLogic:
             if step.command == "LAND":
                 goal = (goal[0], goal[1], p0[2])
         yaw = step.yaw_rad if math.isfinite(step.yaw_rad) else None
-        c = self.config
-        self._leg = waypoint_trajectory(t, p0, psi0, [(goal, yaw)], c.wp_speed_m_s, 0.0,
-                                        max_accel_m_s2=c.max_accel_m_s2,
-                                        max_yaw_rate_rad_s=c.yaw_rate_rad_s)
-        self._leg_goal = goal
-        self._leg_phase = "fly"
+        lim = self.limits
+        self.leg = waypoint_trajectory(t, p0, psi0, [(goal, yaw)], lim.wp_speed_m_s, 0.0,
+                                       max_accel_m_s2=lim.max_accel_m_s2,
+                                       max_yaw_rate_rad_s=lim.yaw_rate_rad_s)
+        self._goal = goal
+        self.phase = "fly"
         self._hold_until = None
-        if step.command == "TAKEOFF" and self.landed != Landed.IN_AIR:
-            self.landed = Landed.TAKEOFF
-        self._event(t, INFO, f"Mission item {self.mission_current}: {step.command}")
+        if step.command == "TAKEOFF":
+            host.taking_off()
+        host.note(t, f"Mission item {self.current}: {step.command}")
 
-    def _mission_progress(self, meas: Measurement) -> None:
+    def jump(self, t: float, ref: Reference | None, meas: Measurement,
+             host: MissionHost) -> None:
+        """Fly to the (newly selected) current item: at once from rest, else brake first (the
+        vehicle's prefilter continues ``ref`` toward its stopping point)."""
+        if ref is None or _at_rest(ref):
+            self.begin(t, ref, meas, host)
+            return
+        v = ref.p[1]
+        k = math.sqrt(sum(c * c for c in v)) / self.limits.max_accel_m_s2
+        stop = tuple(p + c * k for p, c in zip(ref.p[0], v, strict=True))
+        host.glide_to(t, "main", (stop, ref.psi[0]))
+        self.phase = "brake"
+
+    def progress(self, meas: Measurement, ref: Reference | None, host: MissionHost) -> None:
+        """One control step of the running mission: ``ref`` is the vehicle's last reference."""
         t = meas.t_s
-        if self._leg_phase == "brake":
-            if self.last_reference is None or _at_rest(self.last_reference):
-                self._mission_begin(t)
+        if self.phase == "brake":
+            if ref is None or _at_rest(ref):
+                self.begin(t, ref, meas, host)
             return
-        if self._leg is None or self.mission_current >= len(self.mission):
+        if self.leg is None or self.current >= len(self.mission):
             return
-        step = self.mission[self.mission_current]
-        accept = step.acceptance_radius_m or self.config.accept_radius_m
-        end = self._leg.start_s + self._leg.duration_s
-        if self._leg_phase == "fly" and t >= end:
-            g, p = self._leg_goal, meas.p_ned_m
+        step = self.mission[self.current]
+        accept = step.acceptance_radius_m or self.limits.accept_radius_m
+        end = self.leg.start_s + self.leg.duration_s
+        if self.phase == "fly" and t >= end:
+            g, p = self._goal, meas.p_ned_m
             err = abs(p[2] - g[2]) if step.command == "TAKEOFF" else math.dist(p, g)
             if step.command == "LAND":
-                self._leg_phase = "land"
-                self._start_prefilter(t, "land", ((g[0], g[1], 1.0), self._leg.sample(t).psi[0]))
-                self.landed = Landed.LANDING
+                self.phase = "land"
+                host.glide_to(t, "land", ((g[0], g[1], 1.0), self.leg.sample(t).psi[0]))
+                host.landing()
             elif err <= accept:
-                self._leg_phase = "hold"
+                self.phase = "hold"
                 self._hold_until = t + step.hold_s
                 if step.command == "TAKEOFF":
-                    self.landed = Landed.IN_AIR
-        if self._leg_phase == "hold" and t >= self._hold_until:
-            self._item_reached(t)
+                    host.airborne()
+        if self.phase == "hold" and t >= self._hold_until:
+            self._reached(meas, ref, host)
 
-    def _item_reached(self, t: float) -> None:
-        seq = self.mission_current
-        self._event(t, INFO, f"Mission item {seq} reached", reached=seq)
-        self.mission_current += 1
-        if self.mission_current >= len(self.mission):
-            self.mission_done = True
-            self._leg = None
-            self._event(t, INFO, "Mission finished")
-            if self._armed:
-                self._enter(Mode.HOLD, t)
+    def touched_down(self, meas: Measurement, ref: Reference | None, host: MissionHost) -> None:
+        """The vehicle detected its landing: a descending LAND item is reached."""
+        if self.descending:
+            self._reached(meas, ref, host)
+
+    def _reached(self, meas: Measurement, ref: Reference | None, host: MissionHost) -> None:
+        t, seq = meas.t_s, self.current
+        host.note(t, f"Mission item {seq} reached", reached_seq=seq)
+        self.current += 1
+        if self.current >= len(self.mission):
+            self.done = True
+            self.leg = None
+            host.note(t, "Mission finished")
+            host.finished(t)
         else:
-            self._mission_begin(t)
+            self.begin(t, ref, meas, host)
 
 
 def _at_rest(ref: Reference, v_m_s: float = 0.02, a_m_s2: float = 0.05) -> bool:
