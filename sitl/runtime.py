@@ -1,8 +1,10 @@
 """The simulator core: one vehicle's state, time, disturbance sources and sensor synthesis.
 
-No sockets, no wall clock: the server (``sitl.server``) moves the bytes; this class turns a
-step index into sensor frames and actuator frames into the next state, deterministically for a
-given scenario seed. The in-process closed loop (``gcs_tools.launch.paper``) drives the same class.
+Pure world: no sockets, no wall clock, no MAVLink. This class turns a step index into the
+step's sensor readings in SI units (:meth:`SimCore.sensors`) and an actuator command into the
+next state, deterministically for a given scenario seed. Everything of the wire (encoding the
+sensor frames, decoding HIL_ACTUATOR_CONTROLS) is ``sitl.wire``; the server (``sitl.server``)
+moves the bytes. The in-process closed loop (``gcs_tools.launch.paper``) drives the same classes.
 
 Random streams: the scenario seed is split with ``numpy.random.SeedSequence.spawn`` into three
 independent generators: the wind field (drawn once at start), the measurement noise of the
@@ -20,8 +22,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from glmav.frames import euler_from_quat, quat_from_euler
-from glmav.mav import hil
+from glmav.frames import euler_from_quat
 from glmav.params import VehicleParams
 from glmav.signals import ActuatorCommand, Measurement
 from sitl import ground, sensors
@@ -36,7 +37,6 @@ from sitl.model import (
 from sitl.scenario import Scenario, build_sources
 
 DEFAULT_DT_S = 0.001
-SENSOR_FIELDS = hil.FIELDS_ACCEL | hil.FIELDS_GYRO | hil.FIELDS_MAG | hil.FIELDS_BARO
 
 
 class Truth(NamedTuple):
@@ -49,6 +49,18 @@ class Truth(NamedTuple):
     on_ground: bool
 
 
+class SensorStep(NamedTuple):
+    """What the simulator's sensors read at one step (SI units; ``sitl.wire`` encodes it)."""
+
+    t_s: float
+    measured: Measurement  # the paper's measured outputs (sent as HIL_STATE_QUATERNION)
+    specific_force_frd_m_s2: tuple[float, float, float]
+    gps: sensors.GpsFix | None  # None between GPS fixes
+    imu: sensors.ImuSample
+    mag: sensors.MagSample
+    baro: sensors.BaroSample
+
+
 def stopped_command() -> ActuatorCommand:
     return ActuatorCommand(0.0, 0.0, 0.0, 0.0)
 
@@ -57,13 +69,12 @@ class SimCore:
     """Deterministic single-vehicle simulator (see module doc)."""
 
     def __init__(self, scenario: Scenario, vehicle: VehicleParams, *, dt_s: float = DEFAULT_DT_S,
-                 sysid: int = 1, gps_rate_hz: float = 10.0, sensor_rate_hz: float | None = None,
+                 gps_rate_hz: float = 10.0, sensor_rate_hz: float | None = None,
                  ground_z: float = 0.0):
         self.scenario = scenario
         self.vehicle = vehicle
         self.c: ModelConstants = model_constants(vehicle)
         self.dt_s = dt_s
-        self.sysid = sysid
         self.ground_z = ground_z
         self.home = scenario.home.geodetic_rad()
         seeds = np.random.SeedSequence(scenario.seed).spawn(3)
@@ -82,8 +93,6 @@ class SimCore:
         self._gps_every = max(1, round(steps_per_s / gps_rate_hz))
         self._sensor_every = 1 if sensor_rate_hz is None else max(1, round(steps_per_s
                                                                           / sensor_rate_hz))
-        self._seq = 0
-        self.actuator_clips = 0
         self._env_k = -1
         self._env = Environment()
 
@@ -119,49 +128,24 @@ class SimCore:
         clean = Measurement(tr.t_s, tr.p_ned_m, tr.v_ned_m_s, tr.eta_rad, tr.omega_frd_rad_s)
         return self.sources.noise.corrupt(clean, self.rng_meas)
 
-    def _next_seq(self) -> int:
-        s = self._seq
-        self._seq = (s + 1) & 0xFF
-        return s
-
-    def sensor_frames(self) -> bytes:
-        """The frames of the current step: HIL_STATE_QUATERNION (measured state), HIL_GPS (at
-        its rate) and, last, HIL_SENSOR, which the autopilot answers."""
+    def sensors(self) -> SensorStep:
+        """The sensor readings of the current step: the measured state, a GPS fix (at its
+        rate), IMU, magnetometer and barometer, drawn in that order from their generators."""
         env = self.environment()
         x, t = self.x, self.t_s
         meas = self.measurement()
         f_sp = specific_force_frd(x, self.u, self.c, env, self.on_ground)
-        q_meas = quat_from_euler(meas.eta_rad)
-        state = hil.hil_state_from_truth(t, meas.p_ned_m, meas.v_ned_m_s, q_meas,
-                                         meas.omega_frd_rad_s, f_sp, self.home)
-        out = [hil.encode_hil_state_quaternion(state, self._next_seq(), self.sysid)]
         noise = self.scenario.sensors
+        fix = None
         if self.k % self._gps_every == 0:
             fix = sensors.gps_fix(x[0:3], x[3:6], self.home, self.rng_sensors, noise)
-            out.append(hil.encode_hil_gps(
-                hil.hil_gps_from_fix(t, fix.lat_rad, fix.lon_rad, fix.alt_m, fix.vel_ned_m_s,
-                                     fix.eph_m, fix.epv_m, fix.fix_type, fix.satellites_visible),
-                self._next_seq(), self.sysid))
         imu = sensors.imu_sample(f_sp, x[10:13], self.rng_sensors, noise)
         mag = sensors.magnetometer_sample(x[6:10], self.scenario.home.mag_field_ned_gauss,
                                           self.rng_sensors, noise)
         baro = sensors.barometer_sample(x[2], self.home[2], self.rng_sensors, noise)
-        msg = hil.hil_sensor_from_si(t, imu.accel_frd_m_s2, imu.gyro_frd_rad_s,
-                                     mag.field_frd_gauss, baro.pressure_hPa, 0.0,
-                                     baro.pressure_altitude_m, baro.temperature_degC,
-                                     SENSOR_FIELDS)
-        out.append(hil.encode_hil_sensor(msg, self._next_seq(), self.sysid))
-        return b"".join(out)
+        return SensorStep(t, meas, f_sp, fix, imu, mag, baro)
 
-    # --- actuators and stepping ------------------------------------------------------------------
-    def apply_controls(self, controls) -> ActuatorCommand:
-        """Scale HIL_ACTUATOR_CONTROLS.controls by the TRUE vehicle's limits (glmav.mav.hil)."""
-        cmd, clipped = hil.actuators_from_controls_checked(controls, self.vehicle)
-        if clipped:
-            self.actuator_clips += 1
-        self.u = cmd
-        return cmd
-
+    # --- stepping ------------------------------------------------------------------------------
     def step(self) -> None:
         """Advance one step with the held actuator command and environment."""
         res = ground.step(self.t_s, self.x, self.u, self.c, self.environment(), self.dt_s,

@@ -13,7 +13,11 @@ hang. Malformed frames are dropped and counted by the stream parser.
 same lockstep (see ``glmav.mav.simlink``); a second simulator with the same sysid on zenoh is
 refused (exit 2).
 
-    glmav-sitl --scenario scenario2 --speed 0 --duration 40 --truth-log truth.npz
+Memory stays flat however long it runs: the ground truth (``--truth-log``, off by default) is
+streamed to disk in chunks (``sitl.truth``), the sensor->actuator latency goes into a fixed-bin
+histogram (``glmav.histogram``) for the closing median and p99.
+
+    glmav-sitl --scenario scenario2 --speed 0 --duration 40 --truth-log truth.npy
     glmav-sitl --scenario hover --link 'zenoh:?connect=tcp/127.0.0.1:7447'
 """
 
@@ -25,11 +29,9 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from glmav.config import ConfigError
-from glmav.mav import hil
-from glmav.mav.codec import Frame, StreamParser
+from glmav.histogram import LogHistogram
+from glmav.mav.codec import StreamParser
 from glmav.mav.connection import SysidInUse
 from glmav.mav.links import LinkClosed
 from glmav.mav.simlink import ZenohSimEnd, sim_link_spec, sim_listener
@@ -37,10 +39,11 @@ from glmav.params import load_vehicle
 from glmav.process import Stop, settle_for_lockstep, stop_on_signals
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
+from sitl.truth import TruthWriter
+from sitl.wire import SimWire
 
 FREEWHEEL_GRACE_S = 0.5
-
-
+LATENCY_RANGE_S = (1e-6, 10.0)  # the latency histogram's range: 1 us to 10 s, 100 bins a decade
 
 
 def log(msg: str) -> None:
@@ -68,51 +71,47 @@ class Pacer:
 
 class SimServer:
     """The lockstep loop over one sim-link connection at a time (see module doc); ``server`` is
-    a listener of ``glmav.mav.simlink`` (TCP or zenoh)."""
+    a listener of ``glmav.mav.simlink`` (TCP or zenoh), ``wire`` the frames of ``core``."""
 
-    def __init__(self, core: SimCore, server, *, speed: float, duration_s: float,
+    def __init__(self, core: SimCore, wire: SimWire, server, *, speed: float, duration_s: float,
                  actuator_timeout_s: float, on_timeout: str):
-        self.core, self.server = core, server
+        self.core, self.wire, self.server = core, wire, server
         self.pacer = Pacer(speed)
         self.duration_s = duration_s
         self.timeout_s = actuator_timeout_s
         self.on_timeout = on_timeout
         self.spin_s = 0.0
         self.parser = StreamParser()
-        self.keep_truth = False  # rows of ground truth per step, for --truth-log only
-        self.rows: list[tuple] = []
+        self.truth: TruthWriter | None = None  # ground truth per step, for --truth-log only
         self.lockstep_steps = 0
         self.lockstep_wall_s = 0.0  # wall time between consecutive lockstep steps, summed
         self.lockstep_timed = 0  # the steps in that sum
         self._last_lockstep: float | None = None
         self.freewheel_steps = 0
         self.timeouts = 0
-        self.latencies_s: list[float] = []  # sensor batch sent -> its actuator reply applied
+        # sensor batch sent -> its actuator reply applied, s
+        self.latency = LogHistogram(*LATENCY_RANGE_S, bins_per_decade=100)
 
     def record(self) -> None:
-        if not self.keep_truth:
+        if self.truth is None:
             return
         c = self.core
-        self.rows.append((c.t_s, *c.x, *c.u, float(c.on_ground)))
+        self.truth.append(c.t_s, c.x, c.u, c.on_ground)
 
     def done(self) -> bool:
         return self.core.t_s >= self.duration_s - 1e-12
 
-    def _actuator_for(self, frames: list[Frame], want_usec: int | None) -> bool:
+    def _actuator_for(self, frames, want_usec: int | None) -> bool:
         """Apply the newest actuator message in ``frames``; True if it answers ``want_usec``
         (any time when ``want_usec`` is None)."""
-        hit = False
-        for f in frames:
-            if f.msgid != hil.MSG_ID_HIL_ACTUATOR_CONTROLS:
-                continue
-            try:
-                msg = hil.decode_hil_actuator_controls(f.payload)
-            except hil.HilDecodeError:
-                continue
-            if want_usec is None or msg.time_usec == want_usec:
-                self.core.apply_controls(msg.controls)
-                hit = True
-        return hit
+        cmd = self.wire.actuator_command(frames, want_usec)
+        if cmd is None:
+            return False
+        self.core.u = cmd
+        return True
+
+    def sensor_frames(self) -> bytes:
+        return self.wire.sensor_frames(self.core.sensors())
 
     def step(self) -> None:
         self.record()
@@ -125,7 +124,7 @@ class SimServer:
         self._last_lockstep = None
         lockstep = False
         wait_from = time.perf_counter()
-        stream.send(core.sensor_frames())
+        stream.send(self.sensor_frames())
         t_sent = time.perf_counter()
         while not self.done():
             want = core.time_usec
@@ -141,7 +140,7 @@ class SimServer:
                     if time.perf_counter() - wait_from < FREEWHEEL_GRACE_S and core.k == 0:
                         stream.wait(0.01)
                         if stream.resend_s and time.perf_counter() - t_sent > stream.resend_s:
-                            stream.send(core.sensor_frames())  # answered idempotently
+                            stream.send(self.sensor_frames())  # answered idempotently
                             t_sent = time.perf_counter()
                         continue
                     break  # freewheel: one paced step without waiting
@@ -151,7 +150,7 @@ class SimServer:
             if got:
                 now = time.perf_counter()
                 if lockstep:
-                    self.latencies_s.append(now - t_sent)
+                    self.latency.add(now - t_sent)
                     if self._last_lockstep is not None:
                         self.lockstep_wall_s += now - self._last_lockstep
                         self.lockstep_timed += 1
@@ -181,7 +180,7 @@ class SimServer:
                 self.freewheel_steps += 1
                 self.step()
                 self.pacer.wait(core.t_s, speed=1.0)
-            frames_out = core.sensor_frames()
+            frames_out = self.sensor_frames()
             t_sent = time.perf_counter()  # before send: a peer on this CPU may run inside it
             stream.send(frames_out)
         self.record()
@@ -209,11 +208,6 @@ class SimServer:
             finally:
                 stream.close()
 
-    def save_truth(self, path: Path) -> None:
-        a = np.array(self.rows) if self.rows else np.zeros((0, 21))
-        np.savez(path, t=a[:, 0], x=a[:, 1:16], u=a[:, 16:20], on_ground=a[:, 20])
-
-
 
 
 def claim_sim_sysid(server: ZenohSimEnd, sysid: int) -> None:
@@ -240,7 +234,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--dt", type=float, default=0.001, help="physics step, s")
     ap.add_argument("--actuator-timeout", type=float, default=0.5, help="wall seconds")
     ap.add_argument("--on-timeout", choices=("hold", "stop"), default="hold")
-    ap.add_argument("--truth-log", type=Path, default=None, help="write ground truth (.npz)")
+    ap.add_argument("--truth-log", type=Path, default=None, metavar="FILE.npy",
+                    help="stream every step's ground truth to this .npy (sitl.truth; "
+                         "605 MB per simulated hour at 1 kHz)")
     ap.add_argument("--spin-us", type=float, default=0.0,
                     help="poll for the actuator reply this long before blocking (lockstep speed)")
     ap.add_argument("--cpu", type=int, default=None,
@@ -266,17 +262,19 @@ def main(argv: list[str] | None = None) -> int:
         if not 0 <= args.instance <= 254:  # system id 1 + i must fit a byte
             raise ConfigError(f"--instance: must be in [0, 254], got {args.instance}")
         vehicle = load_vehicle(args.vehicle)
-        core = SimCore(scenario, vehicle, dt_s=args.dt, sysid=1 + args.instance)
+        core = SimCore(scenario, vehicle, dt_s=args.dt)
+        wire = SimWire(vehicle, core.home, sysid=1 + args.instance)
+        truth = None if args.truth_log is None else TruthWriter(args.truth_log)
         spec = sim_link_spec(args.link, args.host, args.port, args.instance, listen=True,
                              flags=("--link", "--host", "--port"))
-        server = sim_listener(spec, core.sysid)
+        server = sim_listener(spec, wire.sysid)
     except (ConfigError, ValueError) as exc:
         log(f"--link: {exc}" if str(exc).startswith("'") else str(exc))
         return 2
     try:
         server.open()
         if isinstance(server, ZenohSimEnd):
-            claim_sim_sysid(server, core.sysid)
+            claim_sim_sysid(server, wire.sysid)
     except ConnectionError as exc:  # a zenoh session that does not open (no router): runtime
         log(f"{server.describe}: {str(exc).splitlines()[0]}")
         return 1
@@ -285,19 +283,21 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except SysidInUse:
         server.close()
-        log(f"sysid {core.sysid} already in use: another simulator holds "
-            f"glmav/{core.sysid}/sim/alive on zenoh")
+        log(f"sysid {wire.sysid} already in use: another simulator holds "
+            f"glmav/{wire.sysid}/sim/alive on zenoh")
         return 2
     duration = scenario.duration_s if args.duration is None else args.duration
-    sim = SimServer(core, server, speed=args.speed, duration_s=duration,
+    sim = SimServer(core, wire, server, speed=args.speed, duration_s=duration,
                     actuator_timeout_s=args.actuator_timeout, on_timeout=args.on_timeout)
     sim.spin_s = max(0.0, args.spin_us) * 1e-6
-    sim.keep_truth = args.truth_log is not None
     try:
         settle_for_lockstep(args.cpu)
-    except ValueError as exc:
+        if truth is not None:
+            args.truth_log.parent.mkdir(parents=True, exist_ok=True)
+            sim.truth = truth.open()
+    except (ValueError, OSError) as exc:
         server.close()
-        log(str(exc))
+        log(f"--truth-log: {exc}" if isinstance(exc, OSError) else str(exc))
         return 2
     stop_on_signals()
     code = 0
@@ -309,16 +309,16 @@ def main(argv: list[str] | None = None) -> int:
         code = 3 if str(exc) == "actuator timeout" else 0
     finally:
         server.close()
-        if args.truth_log is not None:
-            sim.save_truth(args.truth_log)
+        if sim.truth is not None:
+            sim.truth.close()
         wall = time.perf_counter() - wall0
         log(f"t = {core.t_s:.3f} s simulated in {wall:.2f} s wall; lockstep steps "
             f"{sim.lockstep_steps}, freewheel {sim.freewheel_steps}, timeouts {sim.timeouts}, "
             f"dropped frames {sim.parser.counters.dropped}")
-        if sim.latencies_s:
-            lat = np.array(sim.latencies_s) * 1e6
-            log(f"sensor->actuator latency median {np.median(lat):.0f} us, "
-                f"p99 {np.percentile(lat, 99):.0f} us over {lat.size} steps; "
+        lat = sim.latency
+        if lat.count:
+            log(f"sensor->actuator latency median {lat.quantile(0.5) * 1e6:.0f} us, "
+                f"p99 {lat.quantile(0.99) * 1e6:.0f} us over {lat.count} steps; "
                 f"real-time factor {sim.lockstep_factor():.2f} in lockstep "
                 f"({core.t_s / wall:.2f} overall, waits included)")
     return code

@@ -92,14 +92,14 @@ def test_zenoh_lockstep_flies_the_same_trajectory_as_tcp(tmp_path, router, scena
     """Same scenario and seed over TCP and over zenoh (sim link and GCS link): the same
     trajectory bit for bit, one actuator message per sensor step, no freewheeling."""
     i = _instance()
-    sim, ap = _tcp_pair(i, scenario, duration, tmp_path / "tcp.npz")
+    sim, ap = _tcp_pair(i, scenario, duration, tmp_path / "tcp.npy")
     _finish(sim, ap)
-    sim, ap = _pair(router, i, scenario, duration, tmp_path / "zenoh.npz")
+    sim, ap = _pair(router, i, scenario, duration, tmp_path / "zenoh.npy")
     _finish(sim, ap)
     assert "freewheel 0, timeouts 0" in sim.text()
     assert f"lockstep steps {round(duration * 1000)}" in sim.text()
     assert f"sensor messages {round(duration * 1000) + 1}, rejected 0, out of order 0" in ap.text()
-    tcp, zen = np.load(tmp_path / "tcp.npz"), np.load(tmp_path / "zenoh.npz")
+    tcp, zen = np.load(tmp_path / "tcp.npy"), np.load(tmp_path / "zenoh.npy")
     assert zen["t"].shape == tcp["t"].shape == (round(duration * 1000) + 1,)
     np.testing.assert_array_equal(zen["x"], tcp["x"])
     np.testing.assert_array_equal(zen["u"], tcp["u"])
@@ -124,7 +124,7 @@ def _recv_until(link, pred, timeout: float):
 def flight(tmp_path, router):
     """One vehicle flying hover at real time for up to 60 s, both links on zenoh."""
     i = _instance()
-    sim, ap = _pair(router, i, "hover", 60.0, tmp_path / "truth.npz", speed=1.0)
+    sim, ap = _pair(router, i, "hover", 60.0, tmp_path / "truth.npy", speed=1.0)
     assert sim.wait_for("lockstep on", TIMEOUT) is not None, sim.text() + ap.text()
     yield router, i + 1, sim, ap
     for p in (sim, ap):
@@ -245,7 +245,7 @@ def test_router_restart_during_a_flight(tmp_path):
     sim = ap = None
     try:
         assert log.wait_for("recording", TIMEOUT) is not None, log.text()
-        sim, ap = _pair(router, i, "hover", 12.0, tmp_path / "truth.npz", speed=1.0)
+        sim, ap = _pair(router, i, "hover", 12.0, tmp_path / "truth.npy", speed=1.0)
         assert sim.wait_for("lockstep on", TIMEOUT) is not None, sim.text() + ap.text()
         time.sleep(1.0)
         router.proc.kill()
@@ -303,7 +303,7 @@ def test_logger_warns_about_two_heartbeat_sources_with_one_sysid(tmp_path, route
 def test_killed_autopilot_is_detected_by_the_simulator_over_zenoh(tmp_path, router):
     """SIGKILL the autopilot: its zenoh session vanishes, the simulator's sensor publisher stops
     matching and the simulator reports the link lost within 1 s, then waits for another."""
-    sim, ap = _pair(router, _instance(), "hover", 600.0, tmp_path / "t.npz", speed=1.0)
+    sim, ap = _pair(router, _instance(), "hover", 600.0, tmp_path / "t.npy", speed=1.0)
     try:
         assert sim.wait_for("lockstep on", TIMEOUT) is not None, sim.text() + ap.text()
         time.sleep(0.3)
@@ -324,7 +324,7 @@ def test_silent_then_killed_simulator_over_zenoh_autopilot_recovers(tmp_path, ro
     SIGCONT; SIGKILL it: the autopilot reports the link lost, and a new simulator on the same
     endpoint is served again without restarting the autopilot."""
     i = _instance()
-    sim, ap = _pair(router, i, "hover", 600.0, tmp_path / "t.npz", speed=1.0,
+    sim, ap = _pair(router, i, "hover", 600.0, tmp_path / "t.npy", speed=1.0,
                     once=False, ap_extra=("--link-timeout", "0.3"))
     sim_port = sim.port
     sim2 = None
