@@ -33,7 +33,7 @@ from autopilot.mavlink.links import GcsLinks, PortInUse, port_for_spec
 from autopilot.mavlink.param_store import ParamStore
 from autopilot.mavlink.params import ParamSet
 from autopilot.mavlink.surface import GcsSurface, SigningConfig, load_signing_key
-from autopilot.navigation.flight_plan import scenario_trajectory
+from autopilot.navigation.flight_plan import load_flight_plan, plan_trajectory
 from autopilot.runtime import AutopilotCore
 from glmav.config import ConfigError
 from glmav.mav.codec import StreamParser
@@ -42,7 +42,6 @@ from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, LinkClosed
 from glmav.mav.simlink import ZenohSimEnd, sim_connector, sim_link_spec
 from glmav.params import load_vehicle
 from glmav.process import Stop, settle_for_lockstep, stop_on_signals
-from sitl.scenario import load_scenario
 
 
 def log(msg: str) -> None:
@@ -279,20 +278,19 @@ def open_links(args, core, fm, gains, vehicle):
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        scenario = load_scenario(args.scenario)
+        plan = load_flight_plan(args.scenario)
         gains = load_gains(args.preset)
         vehicle = load_vehicle(args.vehicle, nominal=True)
         if not 0 <= args.instance <= 254:  # system id 1 + i must fit a byte
             raise ConfigError(f"--instance: must be in [0, 254], got {args.instance}")
         if not args.link_timeout > 0:
             raise ConfigError(f"--link-timeout: must be > 0, got {args.link_timeout}")
-        airborne = scenario.initial.mode == "airborne"
-        fm = FlightManager(trajectory=scenario_trajectory(scenario), airborne_start=airborne)
+        fm = FlightManager(trajectory=plan_trajectory(plan), airborne_start=plan.airborne_start)
         args.base_gains, args.base_flight = gains, fm.config
         if args.params is not None:
             gains, flight_cfg = ParamStore(args.params).load(gains, fm.config)
             fm.set_config(flight_cfg)
-        core = AutopilotCore(vehicle, gains, fm, scenario.home.geodetic_rad(),
+        core = AutopilotCore(vehicle, gains, fm, plan.home.geodetic_rad(),
                              sysid=1 + args.instance)
         check_gcs_args(args)
         connector, gcs, _token = open_links(args, core, fm, gains, vehicle)

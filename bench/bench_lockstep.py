@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 from autopilot.control.gains import load_gains
+from autopilot.navigation.flight_plan import load_flight_plan
 from gcs_tools.launch.paper import run_closed_loop
 from glmav.process import available_cpus
 from sitl.scenario import load_scenario
@@ -63,9 +64,10 @@ def main() -> int:
     ap.add_argument("--preset", default="robust")
     args = ap.parse_args()
     sc, gains = load_scenario(args.scenario), load_gains(args.preset)
+    plan = load_flight_plan(args.scenario)
     rows = []
     for label, wire in (("in-process, direct", False), ("in-process, MAVLink frames", True)):
-        rec = run_closed_loop(sc, gains, duration_s=args.seconds, wire=wire)
+        rec = run_closed_loop(sc, plan, gains, duration_s=args.seconds, wire=wire)
         rows.append((label, args.seconds / rec.wall_s, float("nan"), float("nan")))
     cpu = str(available_cpus()[0])
     for how, extra in (("scheduler's placement", ()), ("busy-poll 1000 us", SPIN),

@@ -8,7 +8,7 @@ Loads are deterministic; a source that needs randomness would take a ``numpy.ran
 construction (see ``sitl.wind.KaimalTurbulence``), never draw inside ``force_moment``.
 
 Implementations: :class:`NoLoads` (paper §4.1), :class:`ConstantLoads`, :class:`SineLoads`
-(paper §4.2, Eq. 47). The paper's Eq. 47 numbers live in ``sitl/scenarios/scenario2.toml``; note
+(paper §4.2, Eq. 47). The paper's Eq. 47 numbers live in ``glmav/scenarios/scenario2.toml``; note
 that Eq. 47 gives the moment in mN m, so its bias 1.5 is 1.5e-3 N m in the file.
 """
 

@@ -1,15 +1,19 @@
-"""Scenario files: initial condition, home, disturbance sources, noise and reference.
+"""The world part of a scenario file: initial state, home, disturbance sources, noise, sensors.
 
-A scenario is a TOML file (``sitl/scenarios/*.toml``) loaded strictly into :class:`Scenario` by
-``glmav.config.load_dataclass``: unknown, missing or mistyped keys, a bad ``kind`` and a field
-that does not belong to the chosen kind are all ``ConfigError`` naming the file and the key.
+A scenario file (``glmav/scenarios/*.toml``, located by ``glmav.scenario_file``) holds the world,
+read here, and the autopilot's flight plan (``[start]``, ``[reference]``), read by
+``autopilot.navigation.flight_plan`` and skipped here. :func:`load_scenario` loads the world
+strictly into :class:`Scenario` through ``glmav.config``: unknown, missing or mistyped keys, a
+bad ``kind`` and a field that does not belong to the chosen kind are all ``ConfigError`` naming
+the file and the key; a top-level name that is neither side's is an unknown key.
 
 Tables (all SI, units in the key names)::
 
     name, description, duration_s, seed
     [initial]   mode = "airborne" | "ground", position_ned_m, velocity_ned_m_s, euler_rad,
                 omega_frd_rad_s
-    [home]      lat_deg, lon_deg, alt_m (AMSL), mag_field_ned_gauss (default: Zurich, PX4's home)
+    [home]      lat_deg, lon_deg, alt_m (AMSL), mag_field_ned_gauss (glmav.scenario_file, read
+                by both sides: here the GPS origin and the magnetic field)
     [loads]     kind = "none" | "constant" | "sine"; force_ned_N, moment_frd_Nm (constant value,
                 or sine bias), force_amplitude_N, moment_amplitude_Nm, omega_rad_s, phase_rad
     [wind]      kind = "none" | "constant" | "kaimal" | "gust"; speed_m_s (constant speed or Kaimal
@@ -18,35 +22,31 @@ Tables (all SI, units in the key names)::
                 frozen_turbulence; [[wind.gusts]] amplitude_m_s, start_s, duration_s,
                 direction_rad, elevation_rad (added to any kind; kind "gust" = gusts only)
     [noise]     relative_level, position_floor_m, velocity_floor_m_s, euler_floor_rad,
-                omega_floor_rad_s (see sitl.sensors.MeasurementNoise)
-    [reference] kind (a trajectory name: "paper", "hover", "circle", ... validated by the
-                trajectory module), origin_ned_m, yaw_rad, and optional radius_m, period_s,
-                speed_m_s, altitude_m
+                omega_floor_rad_s, position_ref_ned_m (see sitl.sensors.MeasurementNoise)
     [sensors]   optional, sitl.sensors.SensorNoise
 
-The measurement noise's position reference x_ref is ``reference.origin_ned_m``.
+The measurement noise's position reference x_ref is ``[noise] position_ref_ned_m``, required
+when ``relative_level > 0`` (the packaged files put it at the reference's origin, where the
+paper's trajectory is anchored).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Literal, NamedTuple
 
 import numpy as np
 
-from glmav.config import ConfigError, load_dataclass, require_nonnegative, require_positive
+from glmav.config import require_nonnegative, require_positive
+from glmav.scenario_file import PLAN_KEYS, HomeConfig, load_part
 from sitl.loads import ConstantLoads, LoadSource, NoLoads, SineLoads
 from sitl.sensors import MeasurementNoise, SensorNoise
 from sitl.wind import ConstantWind, Gust, KaimalTurbulence, NoWind, SumWind, WindSource
 
 Vec3 = tuple[float, float, float]
 _Z3: Vec3 = (0.0, 0.0, 0.0)
-# Earth field at PX4's default SITL home (Zurich, 47.3977 N 8.5456 E), WMM, rounded:
-# 0.48 G total, inclination 63 deg, declination +2.5 deg.
-DEFAULT_MAG_FIELD_NED_GAUSS: Vec3 = (0.2177, 0.0095, 0.4277)
 
 
 def _check_fields(obj, kind: str, required: tuple[str, ...], allowed: tuple[str, ...]) -> None:
@@ -81,24 +81,6 @@ class InitialConfig:
             raise ValueError(f"key 'position_ned_m': airborne needs z < 0 (NED), got {z!r}")
         if not abs(self.euler_rad[1]) < math.pi / 2:
             raise ValueError("key 'euler_rad': |theta| must be < pi/2")
-
-
-@dataclass(frozen=True)
-class HomeConfig:
-    lat_deg: float
-    lon_deg: float
-    alt_m: float  # AMSL
-    mag_field_ned_gauss: Vec3 = DEFAULT_MAG_FIELD_NED_GAUSS
-
-    def validate(self) -> None:
-        if not -90.0 <= self.lat_deg <= 90.0:
-            raise ValueError(f"key 'lat_deg': must lie in [-90, 90], got {self.lat_deg!r}")
-        if not -180.0 <= self.lon_deg <= 180.0:
-            raise ValueError(f"key 'lon_deg': must lie in [-180, 180], got {self.lon_deg!r}")
-
-    def geodetic_rad(self) -> tuple[float, float, float]:
-        """(lat rad, lon rad, alt m AMSL), the ``home`` argument of glmav.frames."""
-        return math.radians(self.lat_deg), math.radians(self.lon_deg), self.alt_m
 
 
 @dataclass(frozen=True)
@@ -171,29 +153,14 @@ class NoiseConfig:
     velocity_floor_m_s: float = 0.1
     euler_floor_rad: float = 0.01
     omega_floor_rad_s: float = 0.01
+    position_ref_ned_m: Vec3 | None = None  # x_ref of the position noise
 
     def validate(self) -> None:
         require_nonnegative(self, "relative_level", "position_floor_m", "velocity_floor_m_s",
                             "euler_floor_rad", "omega_floor_rad_s")
-
-
-@dataclass(frozen=True)
-class ReferenceConfig:
-    kind: str
-    origin_ned_m: Vec3 = _Z3
-    yaw_rad: float = 0.0
-    radius_m: float | None = None
-    period_s: float | None = None
-    speed_m_s: float | None = None
-    altitude_m: float | None = None
-
-    def validate(self) -> None:
-        if not self.kind.strip():
-            raise ValueError("key 'kind': must name a trajectory")
-        for name in ("radius_m", "period_s"):
-            v = getattr(self, name)
-            if v is not None and not v > 0.0:
-                raise ValueError(f"key {name!r}: must be > 0, got {v!r}")
+        if self.relative_level > 0.0 and self.position_ref_ned_m is None:
+            raise ValueError("key 'position_ref_ned_m': missing (required when "
+                             "relative_level > 0)")
 
 
 @dataclass(frozen=True)
@@ -207,7 +174,6 @@ class Scenario:
     loads: LoadsConfig
     wind: WindConfig
     noise: NoiseConfig
-    reference: ReferenceConfig
     sensors: SensorNoise = field(default_factory=SensorNoise)
 
     def validate(self) -> None:
@@ -223,27 +189,10 @@ class Sources(NamedTuple):
     noise: MeasurementNoise
 
 
-def scenarios_dir() -> Path:
-    """The packaged scenario directory."""
-    return Path(str(resources.files("sitl").joinpath("scenarios")))
-
-
-def packaged_scenarios() -> list[str]:
-    """Names of the packaged scenarios (file stems)."""
-    return sorted(p.stem for p in scenarios_dir().glob("*.toml"))
-
-
 def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load a packaged scenario by name ("scenario1" .. "scenario4", "ground", "hover") or a
-    scenario file by path. A name that is neither is a ConfigError listing the packaged names."""
-    s = str(name_or_path)
-    p = Path(s)
-    if isinstance(name_or_path, Path) or p.suffix == ".toml" or "/" in s or p.exists():
-        return load_dataclass(Scenario, p)
-    candidate = scenarios_dir() / f"{s}.toml"
-    if not candidate.is_file():
-        raise ConfigError(f"{s}: no such scenario (packaged: {', '.join(packaged_scenarios())})")
-    return load_dataclass(Scenario, candidate)
+    """The world part of a packaged scenario by name ("scenario1" .. "scenario4", "ground",
+    "hover", ...) or of a scenario file by path (glmav.scenario_file.scenario_path)."""
+    return load_part(Scenario, name_or_path, PLAN_KEYS)
 
 
 def build_loads(cfg: LoadsConfig) -> LoadSource:
@@ -276,11 +225,12 @@ def build_wind(cfg: WindConfig, rng: np.random.Generator) -> WindSource:
 
 
 def build_noise(scenario: Scenario) -> MeasurementNoise:
-    """The measurement noise of a scenario; x_ref for the position is the reference origin."""
+    """The measurement noise of a scenario (x_ref for the position: [noise]
+    position_ref_ned_m, the NED origin when left out)."""
     n = scenario.noise
+    ref = _Z3 if n.position_ref_ned_m is None else n.position_ref_ned_m
     return MeasurementNoise(n.relative_level, n.position_floor_m, n.velocity_floor_m_s,
-                            n.euler_floor_rad, n.omega_floor_rad_s,
-                            scenario.reference.origin_ned_m)
+                            n.euler_floor_rad, n.omega_floor_rad_s, ref)
 
 
 def build_sources(scenario: Scenario, rng: np.random.Generator) -> Sources:

@@ -75,9 +75,7 @@ def violations(root: Path = ROOT) -> list[str]:
 
 
 # Being removed by the regrouping under way (issue 11); the list may only shrink.
-KNOWN = {
-    "autopilot/server.py:45: autopilot.server imports sitl.scenario",
-}
+KNOWN: set[str] = set()
 
 
 def test_no_import_goes_up_or_sideways():

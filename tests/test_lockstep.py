@@ -13,6 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from autopilot.control.gains import load_gains
+from autopilot.navigation.flight_plan import load_flight_plan
 from gcs_tools.launch.paper import run_closed_loop
 from glmav.mav import hil
 from glmav.mav.codec import StreamParser
@@ -45,8 +46,8 @@ def test_lockstep_run_equals_in_process_wire_run(tmp_path, scenario, duration):
     frames produce the same trajectory (to 1e-9; in practice bit for bit)."""
     truth, sim, _ = _fly(tmp_path, scenario, duration)
     assert "freewheel 0" in sim.text()
-    rec = run_closed_loop(load_scenario(scenario), load_gains("paper"), duration_s=duration,
-                          wire=True)
+    rec = run_closed_loop(load_scenario(scenario), load_flight_plan(scenario), load_gains("paper"),
+                          duration_s=duration, wire=True)
     n = len(rec.t)
     assert truth["t"].shape == (n,)
     np.testing.assert_allclose(truth["t"], rec.t, atol=1e-12)

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from autopilot.control.gains import load_gains
+from autopilot.navigation.flight_plan import load_flight_plan
 from gcs_tools.launch.paper import main, record_metrics, run_closed_loop
 from sitl.scenario import load_scenario
 
@@ -22,7 +23,7 @@ pytestmark = pytest.mark.slow
 
 @functools.cache
 def flight(scenario: str, preset: str):
-    rec = run_closed_loop(load_scenario(scenario), load_gains(preset))
+    rec = run_closed_loop(load_scenario(scenario), load_flight_plan(scenario), load_gains(preset))
     return rec, record_metrics(rec)
 
 

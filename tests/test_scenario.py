@@ -1,5 +1,7 @@
-"""Scenario files: every packaged file loads and says what the paper says; every error names the
-key and the file; build_sources builds the documented sources."""
+"""Scenario files: every packaged file loads, both parts (the simulator's world, sitl.scenario,
+and the autopilot's flight plan, autopilot.navigation.flight_plan), and says what the paper says;
+every error names the key and the file and comes from the side that owns the table, the other
+side loading the same file; build_sources builds the documented sources."""
 
 import math
 import re
@@ -8,15 +10,11 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from autopilot.navigation.flight_plan import FlightPlan, load_flight_plan
 from glmav.config import ConfigError
+from glmav.scenario_file import packaged_scenarios, scenarios_dir
 from sitl.loads import NoLoads, SineLoads
-from sitl.scenario import (
-    Scenario,
-    build_sources,
-    load_scenario,
-    packaged_scenarios,
-    scenarios_dir,
-)
+from sitl.scenario import Scenario, build_sources, load_scenario
 from sitl.wind import Gust, KaimalTurbulence, NoWind, SumWind
 
 PAPER = ["scenario1", "scenario2", "scenario3", "scenario4"]
@@ -32,11 +30,15 @@ def test_every_scenario_loads_and_builds(name):
     s = load_scenario(name)
     assert isinstance(s, Scenario) and s.name == name
     assert load_scenario(scenarios_dir() / f"{name}.toml") == s  # by path, the same
+    plan = load_flight_plan(name)
+    assert isinstance(plan, FlightPlan) and plan.name == name and plan.home == s.home
+    assert load_flight_plan(scenarios_dir() / f"{name}.toml") == plan
+    assert plan.start.mode == s.initial.mode  # the packaged plans start as the world does
     src = build_sources(s, np.random.default_rng(s.seed))
     f, m = src.loads.force_moment(1.0)
     w = src.wind.wind_ned(1.0, s.initial.position_ned_m)
     assert len(f) == len(m) == len(w) == 3
-    assert src.noise.position_ref_ned_m == s.reference.origin_ned_m
+    assert src.noise.position_ref_ned_m == plan.reference.origin_ned_m
 
 
 @pytest.mark.parametrize("name", PAPER)
@@ -47,7 +49,9 @@ def test_paper_scenarios_start_as_the_paper_says(name):
     assert s.initial.velocity_ned_m_s == s.initial.euler_rad == s.initial.omega_frd_rad_s \
         == (0.0, 0.0, 0.0)
     assert s.duration_s == 40.0
-    assert s.reference.kind == "paper"
+    plan = load_flight_plan(name)
+    assert plan.reference.kind == "paper"
+    assert plan.airborne_start
 
 
 @pytest.mark.parametrize("name,loads,wind,level", [
@@ -91,12 +95,15 @@ def test_ground_scenario():
     s = load_scenario("ground")
     assert s.initial.mode == "ground"
     assert s.initial.position_ned_m == (0.0, 0.0, 0.0)
-    assert s.reference.kind == "hover"
+    plan = load_flight_plan("ground")
+    assert plan.reference.kind == "hover"
+    assert not plan.airborne_start
 
 
-def test_unknown_name_lists_the_packaged_scenarios():
+@pytest.mark.parametrize("load", [load_scenario, load_flight_plan])
+def test_unknown_name_lists_the_packaged_scenarios(load):
     with pytest.raises(ConfigError, match="scenario1") as exc:
-        load_scenario("scenario99")
+        load("scenario99")
     assert "scenario99" in str(exc.value)
 
 
@@ -107,54 +114,78 @@ def _sub(pattern, repl):
     return lambda t: re.sub(pattern, repl, t, count=1, flags=re.M)
 
 
-# (edit of scenario2.toml, key the message must name, fragment of the message)
+# (edit of scenario2.toml, key the message must name, fragment of the message, whose error:
+# the simulator's world, the autopilot's plan or both; the other side loads the file)
 ERRORS = [
-    (lambda t: t + '\nmood = "calm"\n', "mood", "unknown key"),
+    (lambda t: t + '\nmood = "calm"\n', "mood", "unknown key", "plan"),
     (_sub(r"^omega_rad_s = 0.5$", "omega_rad_s = 0.5\nomega_typo = 1.0"), "omega_typo",
-     "unknown key"),
-    (_sub(r"^duration_s.*\n", ""), "duration_s", "missing"),
-    (_sub(r"^lat_deg.*\n", ""), "lat_deg", "missing"),
-    (_sub(r"^omega_rad_s.*\n", ""), "omega_rad_s", "missing"),
-    (_sub(r'^kind = "sine"$', 'kind = "square"'), "kind", "must be one of"),
-    (_sub(r'^kind = "none"$', 'kind = "hurricane"'), "kind", "must be one of"),
-    (_sub(r'^mode = "airborne"$', 'mode = "orbit"'), "mode", "must be one of"),
-    (_sub(r'^kind = "sine"$', 'kind = "constant"'), "force_amplitude_N", "not used by kind"),
-    (_sub(r'^kind = "none"$', 'kind = "kaimal"\nspeed_m_s = 20.0'), "direction_rad", "missing"),
-    (_sub(r'^kind = "none"$', 'kind = "none"\nspeed_m_s = 3.0'), "speed_m_s", "not used by kind"),
-    (_sub(r'^kind = "none"$', 'kind = "gust"'), "gusts", "at least one"),
-    (_sub(r"^duration_s = 40.0$", "duration_s = -1.0"), "duration_s", "must be > 0"),
-    (_sub(r"^duration_s = 40.0$", 'duration_s = "long"'), "duration_s", "expected a number"),
+     "unknown key", "world"),
+    (_sub(r"^duration_s.*\n", ""), "duration_s", "missing", "world"),
+    (_sub(r"^lat_deg.*\n", ""), "lat_deg", "missing", "both"),
+    (_sub(r"^omega_rad_s.*\n", ""), "omega_rad_s", "missing", "world"),
+    (_sub(r'^kind = "sine"$', 'kind = "square"'), "kind", "must be one of", "world"),
+    (_sub(r'^kind = "none"$', 'kind = "hurricane"'), "kind", "must be one of", "world"),
+    (_sub(r'^mode = "airborne"$', 'mode = "orbit"'), "mode", "must be one of", "world"),
+    (_sub(r'^kind = "sine"$', 'kind = "constant"'), "force_amplitude_N", "not used by kind",
+     "world"),
+    (_sub(r'^kind = "none"$', 'kind = "kaimal"\nspeed_m_s = 20.0'), "direction_rad", "missing",
+     "world"),
+    (_sub(r'^kind = "none"$', 'kind = "none"\nspeed_m_s = 3.0'), "speed_m_s", "not used by kind",
+     "world"),
+    (_sub(r'^kind = "none"$', 'kind = "gust"'), "gusts", "at least one", "world"),
+    (_sub(r"^duration_s = 40.0$", "duration_s = -1.0"), "duration_s", "must be > 0", "world"),
+    (_sub(r"^duration_s = 40.0$", 'duration_s = "long"'), "duration_s", "expected a number",
+     "world"),
     (_sub(r"^position_ned_m = .*$", "position_ned_m = [0.0, 0.0, 5.0]"), "position_ned_m",
-     "z < 0"),
+     "z < 0", "world"),
     (_sub(r"^position_ned_m = .*$", "position_ned_m = [0.0, 0.0]"), "position_ned_m",
-     "expected 3 elements"),
-    (_sub(r'^mode = "airborne"$', 'mode = "ground"'), "position_ned_m", "on the ground"),
-    (_sub(r"^lat_deg = .*$", "lat_deg = 123.0"), "lat_deg", "[-90, 90]"),
-    (_sub(r"^relative_level = .*$", "relative_level = -0.03"), "relative_level", ">= 0"),
-    (_sub(r'^kind = "paper"$', 'kind = " "'), "kind", "must name a trajectory"),
-    (lambda t: t + "\n[sensors]\nbaro_noise_std_Pa = -1.0\n", "baro_noise_std_Pa", ">= 0"),
+     "expected 3 elements", "world"),
+    (_sub(r'^mode = "airborne"$', 'mode = "ground"'), "position_ned_m", "on the ground", "world"),
+    (_sub(r"^lat_deg = .*$", "lat_deg = 123.0"), "lat_deg", "[-90, 90]", "both"),
+    (_sub(r"^relative_level = .*$", "relative_level = -0.03"), "relative_level", ">= 0", "world"),
+    (_sub(r'^kind = "paper"$', 'kind = " "'), "kind", "must name a trajectory", "plan"),
+    (lambda t: t + "\n[sensors]\nbaro_noise_std_Pa = -1.0\n", "baro_noise_std_Pa", ">= 0", "world"),
+    (_sub(r"^seed = 2$", 'seed = 2\nmood = "calm"'), "mood", "unknown key", "both"),
+    (_sub(r"^\[reference\]$", "[referenc]"), "referenc", "unknown key", "both"),
+    (_sub(r'^mode = "airborne"(?=\n\n\[reference\])', 'mode = "orbit"'), "mode",
+     "must be one of", "plan"),
+    (_sub(r"^\[start\]\n(#.*\n)?mode.*\n", ""), "start", "missing", "plan"),
+    (lambda t: _sub(r"^position_ref_ned_m = .*\n", "")(
+        _sub(r"^relative_level = .*$", "relative_level = 0.03")(t)), "position_ref_ned_m",
+     "required when relative_level > 0", "world"),
 ]
 
 
-@pytest.mark.parametrize("edit,key,fragment", ERRORS)
-def test_every_error_names_the_key_and_the_file(tmp_path, edit, key, fragment):
+OWNERS = {"world": (load_scenario,), "plan": (load_flight_plan,),
+          "both": (load_scenario, load_flight_plan)}
+
+
+@pytest.mark.parametrize("edit,key,fragment,owner", ERRORS)
+def test_every_error_names_the_key_and_the_file(tmp_path, edit, key, fragment, owner):
     text = (scenarios_dir() / f"{BASE}.toml").read_text()
     edited = edit(text)
     assert edited != text, "the edit did not apply"
     path = tmp_path / "broken.toml"
     path.write_text(edited)
-    with pytest.raises(ConfigError) as exc:
-        load_scenario(path)
-    msg = str(exc.value)
-    assert str(path) in msg
-    assert repr(key) in msg or f".{key}" in msg, msg
-    assert fragment in msg, msg
+    for load in (load_scenario, load_flight_plan):
+        if load not in OWNERS[owner]:
+            load(path)  # the other side's table: not this loader's to judge
+            continue
+        with pytest.raises(ConfigError) as exc:
+            load(path)
+        msg = str(exc.value)
+        assert str(path) in msg
+        assert repr(key) in msg or f".{key}" in msg, msg
+        assert fragment in msg, msg
 
 
-def test_missing_file_names_the_file(tmp_path):
+@pytest.mark.parametrize("load", [load_scenario, load_flight_plan])
+
+
+def test_missing_file_names_the_file(tmp_path, load):
     path = tmp_path / "nowhere.toml"
     with pytest.raises(ConfigError, match="nowhere.toml"):
-        load_scenario(path)
+        load(path)
 
 
 def test_gusts_add_to_the_turbulence(tmp_path):

@@ -21,7 +21,7 @@ import numpy as np
 
 from autopilot.commander.modes import FlightManager
 from autopilot.control.gains import Gains, load_gains
-from autopilot.navigation.flight_plan import scenario_trajectory
+from autopilot.navigation.flight_plan import FlightPlan, load_flight_plan, plan_trajectory
 from autopilot.runtime import AutopilotCore
 from gcs_tools.logs.figures import tracking_figures
 from gcs_tools.logs.metrics import tracking_metrics, write_metrics_json
@@ -59,26 +59,28 @@ class FlightRecord:
         return np.column_stack([self.p, self.v, self.eta, self.command])
 
 
-def make_cores(scenario: Scenario, gains: Gains, vehicle_true: VehicleParams,
+def make_cores(scenario: Scenario, plan: FlightPlan, gains: Gains, vehicle_true: VehicleParams,
                vehicle_nominal: VehicleParams, dt_s: float) -> tuple[SimCore, AutopilotCore]:
-    """The two cores of a scenario, as the two processes build them."""
+    """The two cores of a scenario file (its world and its flight plan), as the two processes
+    build them."""
     sim = SimCore(scenario, vehicle_true, dt_s=dt_s)
-    airborne = scenario.initial.mode == "airborne"
-    flight = FlightManager(trajectory=scenario_trajectory(scenario), airborne_start=airborne)
-    ap = AutopilotCore(vehicle_nominal, gains, flight, scenario.home.geodetic_rad(),
+    flight = FlightManager(trajectory=plan_trajectory(plan), airborne_start=plan.airborne_start)
+    ap = AutopilotCore(vehicle_nominal, gains, flight, plan.home.geodetic_rad(),
                        rate_hz=1.0 / dt_s)
     return sim, ap
 
 
-def run_closed_loop(scenario: Scenario, gains: Gains, *, duration_s: float | None = None,
+def run_closed_loop(scenario: Scenario, plan: FlightPlan, gains: Gains, *,
+                    duration_s: float | None = None,
                     vehicle_true: VehicleParams | None = None,
                     vehicle_nominal: VehicleParams | None = None, wire: bool = False,
                     progress: Callable[[float, float], None] | None = None) -> FlightRecord:
-    """Fly ``scenario`` with ``gains`` in one process; one record row per control step."""
+    """Fly ``scenario`` (the world) and ``plan`` (the autopilot's flight plan, usually of the same
+    scenario file) with ``gains`` in one process; one record row per control step."""
     vt = load_vehicle() if vehicle_true is None else vehicle_true
     vn = load_vehicle(nominal=True) if vehicle_nominal is None else vehicle_nominal
     dt = 1.0 / gains.rate_hz
-    sim, ap = make_cores(scenario, gains, vt, vn, dt)
+    sim, ap = make_cores(scenario, plan, gains, vt, vn, dt)
     dur = scenario.duration_s if duration_s is None else duration_s
     n = int(round(dur / dt)) + 1
     rows = []
@@ -149,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--wire", action="store_true", help="exchange real MAVLink frames")
     args = ap.parse_args(argv)
     try:
-        scenario = load_scenario(args.scenario)
+        scenario, plan = load_scenario(args.scenario), load_flight_plan(args.scenario)
         gains = load_gains(args.preset)
         if args.duration is not None and not args.duration > 0:
             raise ConfigError(f"--duration: must be > 0, got {args.duration}")
@@ -161,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     def progress(t: float, total: float) -> None:
         print(f"\r  simulated {t:6.1f} / {total:.1f} s", end="", file=sys.stderr, flush=True)
 
-    rec = run_closed_loop(scenario, gains, duration_s=args.duration, wire=args.wire,
+    rec = run_closed_loop(scenario, plan, gains, duration_s=args.duration, wire=args.wire,
                           progress=progress)
     print(file=sys.stderr)
     m = record_metrics(rec)

@@ -234,8 +234,10 @@ def main(argv: list[str] | None = None) -> int:
             if not 0 < p < 65536:
                 raise ValueError(f"bad port {p} (1-65535)")
         limits = parse_limits(args.limit)
+        from autopilot.navigation.flight_plan import load_flight_plan
         from sitl.scenario import load_scenario
-        load_scenario(args.scenario)
+        load_scenario(args.scenario)  # both parts, as the two processes will read them
+        load_flight_plan(args.scenario)
     except ValueError as exc:
         print(f"glmav-stack: {exc}", file=sys.stderr)
         return 2
