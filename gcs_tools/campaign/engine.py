@@ -1,0 +1,326 @@
+"""Fly many runs: the batched closed loop (sitl.batch + autopilot.control.batch) and the scalar
+closed loop the processes use (sitl.runtime.SimCore + the control law), with the per-run metrics
+of ``glmav-paper`` accumulated as the flight goes (no trajectories kept unless asked).
+
+A run is a :class:`RunInput`: the scenario the simulator flies (its seed, initial state, loads,
+wind, noise), the TRUE vehicle, the NOMINAL vehicle the controller is designed on. Every run of
+one :func:`fly` call shares the controller and the reference trajectory.
+
+- :func:`fly_batch`: one loop over time, every run a column. Used for the laws with a batched
+  implementation (``autopilot.control.batch.supports``: the paper law's presets).
+- :func:`fly_scalar`: ``gcs_tools.launch.paper.run_closed_loop`` (SimCore + AutopilotCore joined
+  directly, no wire) for the paper law, a SimCore + ``registry.build`` loop for the other laws;
+  metrics by ``gcs_tools.launch.paper.record_metrics`` (the one definition).
+- :func:`fly`: the batched loop when it can, the scalar loop per run otherwise.
+
+:class:`MetricAccumulator` computes ``gcs_tools.logs.metrics.tracking_metrics`` (plus
+``singular_fraction``) from running sums, maxima and the last band exit; it agrees with the
+record-based definition to round-off (``tests/test_batch_equality.py``).
+
+Failure semantics of the batched loop: a run that touches the ground plane is frozen and flagged
+``crashed``; a run whose guard trips keeps flying the safe command (the scalar flight logic would
+switch to LAND): ``singular_fraction > 0`` marks both as failed in the campaign's criteria.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from autopilot.commander.modes import FlightManager
+from autopilot.control import registry
+from autopilot.control.batch import BatchController, supports
+from autopilot.control.gains import Gains, load_gains
+from autopilot.navigation.flight_plan import FlightPlan, plan_trajectory
+from autopilot.runtime import AutopilotCore
+from gcs_tools.logs.metrics import SETTLING_BAND, tracking_metrics
+from glmav.frames import euler_from_quat
+from glmav.params import VehicleParams
+from glmav.signals import ActuatorCommand, Reference
+from sitl.batch import BatchUnsupported, BatchWorld
+from sitl.runtime import SimCore
+from sitl.scenario import Scenario
+
+METRIC_KEYS = ("settling_time_5pct_s", "rms_position_error_m", "max_position_error_m",
+               "rms_error_x_m", "max_error_x_m", "rms_error_y_m", "max_error_y_m",
+               "rms_error_z_m", "max_error_z_m", "rms_yaw_error_rad", "max_yaw_error_rad",
+               "max_tilt_rad", "saturation_fraction", "singular_fraction")
+
+
+@dataclass(frozen=True)
+class RunInput:
+    """One run: the world it flies in, the autopilot's flight plan and the two vehicle files."""
+
+    scenario: Scenario
+    plan: FlightPlan
+    vehicle_true: VehicleParams
+    vehicle_nominal: VehicleParams
+
+
+def controller_gains(name: str) -> Gains | None:
+    """The gains of a paper-law controller name (None for a law without gain presets of the
+    paper law's kind)."""
+    if name in ("paper", "robust"):
+        return load_gains(name)
+    return None
+
+
+def batched(name: str) -> bool:
+    """True when controller ``name`` has a batched implementation."""
+    g = controller_gains(name)
+    return g is not None and supports(g)
+
+
+# --- metrics, accumulated -------------------------------------------------------------------
+
+
+class MetricAccumulator:
+    """``tracking_metrics`` of N runs from one sample per step (module doc)."""
+
+    def __init__(self, n_runs: int, n_steps: int, dt: float, ref_p0: np.ndarray,
+                 after_s: float = 10.0) -> None:
+        self.n, self.steps, self.dt, self.after_s = n_runs, n_steps, dt, after_s
+        self.max_step = float(np.max(np.linalg.norm(np.diff(ref_p0, axis=0), axis=1))) \
+            if n_steps > 1 else 0.0
+        z = np.zeros
+        self.band = z(n_runs)
+        self.last_out = np.full(n_runs, -1, dtype=np.int64)
+        self.e_last, self.e_next = z(n_runs), z(n_runs)
+        self.prev_out = z(n_runs, dtype=bool)
+        self.sum_e2, self.sum_ax2 = z(n_runs), z((3, n_runs))
+        self.max_e, self.max_ax = np.full(n_runs, -np.inf), z((3, n_runs))
+        self.sum_y2, self.max_y = z(n_runs), z(n_runs)
+        self.min_cc = np.full(n_runs, np.inf)
+        self.n_sat, self.n_sing = z(n_runs), z(n_runs)
+        self.n_win = 0
+
+    def update(self, k: int, p: np.ndarray, p_d, psi: np.ndarray, psi_d: float,
+               cos_tilt: np.ndarray, saturated: np.ndarray, singular: np.ndarray) -> None:
+        """Sample k: true position p (3, N), reference p_d (3,), yaw psi (N,) and psi_d,
+        cos(phi) cos(theta) (N,), the allocation's and the guard's flags (N,)."""
+        e = p - np.asarray(p_d, dtype=float)[:, None]
+        en = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        if k == 0:
+            self.band = SETTLING_BAND * np.maximum(en, self.max_step)
+        self.e_next = np.where(self.prev_out, en, self.e_next)
+        out = ~(en <= self.band)
+        self.last_out = np.where(out, k, self.last_out)
+        self.e_last = np.where(out, en, self.e_last)
+        self.prev_out = out
+        if k * self.dt >= self.after_s:
+            self.n_win += 1
+            self.sum_e2 += en * en
+            self.sum_ax2 += e * e
+            np.fmax(self.max_e, en, out=self.max_e)
+            np.fmax(self.max_ax, np.abs(e), out=self.max_ax)
+            ye = np.pi - np.mod(np.pi - (psi - psi_d), 2.0 * np.pi)
+            self.sum_y2 += ye * ye
+            np.fmax(self.max_y, np.abs(ye), out=self.max_y)
+        np.fmin(self.min_cc, np.clip(cos_tilt, -1.0, 1.0), out=self.min_cc)
+        self.n_sat += saturated
+        self.n_sing += singular
+
+    def result(self) -> dict[str, np.ndarray]:
+        """Metric name -> (N,) values (``tracking_metrics`` keys plus ``singular_fraction``)."""
+        n, dt = self.steps, self.dt
+        ts = np.zeros(self.n)
+        k = self.last_out
+        e0, e1 = self.e_last, self.e_next
+        with np.errstate(divide="ignore", invalid="ignore"):
+            frac = np.where(np.isfinite(e0) & (e0 != e1), (e0 - self.band) / (e0 - e1), 1.0)
+        t_k = k * dt
+        ts = np.where(k < 0, 0.0, np.where(k == n - 1, np.nan,
+                                           t_k + frac * ((k + 1) * dt - t_k)))
+        ts = np.where(self.band > 0.0, ts, 0.0)
+        w = self.n_win
+        nan = np.full(self.n, np.nan)
+        out = {"settling_time_5pct_s": ts,
+               "rms_position_error_m": np.sqrt(self.sum_e2 / w) if w else nan,
+               "max_position_error_m": self.max_e if w else nan}
+        for i, ax in enumerate("xyz"):
+            out[f"rms_error_{ax}_m"] = np.sqrt(self.sum_ax2[i] / w) if w else nan
+            out[f"max_error_{ax}_m"] = self.max_ax[i].copy() if w else nan
+        out["rms_yaw_error_rad"] = np.sqrt(self.sum_y2 / w) if w else nan
+        out["max_yaw_error_rad"] = self.max_y.copy() if w else nan
+        out["max_tilt_rad"] = np.arccos(self.min_cc)
+        out["saturation_fraction"] = self.n_sat / n
+        out["singular_fraction"] = self.n_sing / n
+        return out
+
+
+# --- the batched loop -------------------------------------------------------------------------
+
+
+@dataclass
+class FlightResult:
+    """Metrics (name -> (N,) array), crash flags, and the trajectories when recorded:
+    ``record`` (steps, 13, N) = [p, v, eta, command] like ``FlightRecord.state_matrix``."""
+
+    metrics: dict[str, np.ndarray]
+    crashed: np.ndarray
+    record: np.ndarray | None = None
+
+
+def reference_table(plan: FlightPlan, n_steps: int, dt: float) -> list[Reference]:
+    """The shared reference at every step, t_k = k dt (what the flight logic samples)."""
+    traj = plan_trajectory(plan)
+    return [traj.sample(k * dt) for k in range(n_steps)]
+
+
+def _same_reference(runs: Sequence[RunInput]) -> None:
+    r0 = runs[0].plan.reference
+    if not runs[0].plan.airborne_start:
+        raise BatchUnsupported("the flight plan does not start airborne")
+    if any(r.plan.reference != r0 or not r.plan.airborne_start for r in runs):
+        raise BatchUnsupported("runs differ in their reference trajectory")
+
+
+def n_steps_of(duration_s: float, dt: float) -> int:
+    """Samples of a flight of ``duration_s`` (``run_closed_loop``: one per step, both ends)."""
+    return int(round(duration_s / dt)) + 1
+
+
+def fly_batch(runs: Sequence[RunInput], gains: Gains, duration_s: float, *,
+              after_s: float = 10.0, record: bool = False,
+              refs: Sequence[Reference] | None = None) -> FlightResult:
+    """Fly every run in one batched loop (raises BatchUnsupported when it cannot)."""
+    _same_reference(runs)
+    dt = 1.0 / gains.rate_hz
+    n = n_steps_of(duration_s, dt)
+    world = BatchWorld([r.scenario for r in runs], [r.vehicle_true for r in runs], dt_s=dt)
+    ctrl = BatchController([r.vehicle_nominal for r in runs], gains)
+    if refs is None:
+        refs = reference_table(runs[0].plan, n, dt)
+    p0 = np.array([refs[k].p[0] for k in range(n)])
+    acc = MetricAccumulator(len(runs), n, dt, p0, after_s)
+    rec = np.empty((n, 13, len(runs))) if record else None
+    state = None
+    for k in range(n):
+        eta = world.truth_euler()
+        meas = world.measurement(eta)
+        ref = refs[k]
+        if state is None:
+            state = ctrl.initial_state(meas, ref)
+        state, out = ctrl.update(state, meas, ref)
+        x = world.x
+        acc.update(k, x[0:3], ref.p[0], eta[2], ref.psi[0], np.cos(eta[0]) * np.cos(eta[1]),
+                   out.saturated, out.singular)
+        if rec is not None:
+            rec[k, 0:6] = x[0:6]
+            rec[k, 6:9] = eta
+            rec[k, 9:13] = out.command
+        if k + 1 < n:
+            world.step(out.command)
+    return FlightResult(acc.result(), world.crashed.copy(), rec)
+
+
+# --- the scalar loop --------------------------------------------------------------------------
+
+
+def fly_scalar_one(run: RunInput, controller: str, duration_s: float, *, after_s: float = 10.0):
+    """One run through the scalar closed loop; returns (metrics dict, crashed, ScalarRecord)."""
+    rec = scalar_closed_loop(run, controller, duration_s)
+    m = tracking_metrics(rec.t, rec.p, rec.p_d, rec.eta[:, 2], rec.psi_d, rec.eta, rec.saturated,
+                         after_s=after_s)
+    m["singular_fraction"] = float(np.mean(rec.singular))
+    crashed = bool(np.any(rec.p[:, 2] >= 0.0))
+    return {k: float(m[k]) for k in METRIC_KEYS}, crashed, rec
+
+
+@dataclass
+class ScalarRecord:
+    """Per-step series of one scalar run (the rows of ``glmav-paper``'s FlightRecord)."""
+
+    t: np.ndarray
+    p: np.ndarray
+    v: np.ndarray
+    eta: np.ndarray
+    p_d: np.ndarray
+    psi_d: np.ndarray
+    command: np.ndarray
+    saturated: np.ndarray
+    singular: np.ndarray
+
+    def state_matrix(self) -> np.ndarray:
+        """(N, 13) [p, v, eta, command], the layout of ``FlightResult.record``."""
+        return np.column_stack([self.p, self.v, self.eta, self.command])
+
+
+class _LawCore:
+    """``AutopilotCore.control`` for a registry law (the baselines have no AutopilotCore
+    constructor of their own yet): flight logic reference, law update, after_control."""
+
+    def __init__(self, law, flight) -> None:
+        self.law, self.flight = law, flight
+        self.cstate = self.output = self.reference = None
+
+    def control(self, meas):
+        ref = self.flight.reference(meas) if self.flight.armed() else None
+        self.reference = ref
+        if ref is None:
+            self.cstate = self.output = None
+            self.flight.after_control(meas, None)
+            return ActuatorCommand(0.0, 0.0, 0.0, 0.0)
+        if self.cstate is None:
+            self.cstate = self.law.initial_state(meas, ref)
+        self.cstate, self.output = self.law.update(self.cstate, meas, ref)
+        self.flight.after_control(meas, self.output)
+        return self.output.command
+
+
+def scalar_closed_loop(run: RunInput, controller: str, duration_s: float) -> ScalarRecord:
+    """SimCore + the autopilot joined directly, no wire: ``AutopilotCore`` (what the autopilot
+    process runs) for the paper law, :class:`_LawCore` over ``registry.build`` otherwise."""
+    gains = controller_gains(controller)
+    flight = FlightManager(trajectory=plan_trajectory(run.plan),
+                           airborne_start=run.plan.airborne_start)
+    if gains is not None:
+        dt = 1.0 / gains.rate_hz
+        ap = AutopilotCore(run.vehicle_nominal, gains, flight, run.plan.home.geodetic_rad(),
+                           rate_hz=1.0 / dt)
+    else:
+        law = registry.build(controller, run.vehicle_nominal)
+        dt = law.dt
+        ap = _LawCore(law, flight)
+    sim = SimCore(run.scenario, run.vehicle_true, dt_s=dt)
+    n = n_steps_of(duration_s, dt)
+    rows = []
+    for k in range(n):
+        sim.u = ap.control(sim.measurement())
+        x, out, ref = sim.x, ap.output, ap.reference
+        pd = ref.p[0] if ref is not None else (x[0], x[1], x[2])
+        rows.append((sim.t_s, *x[0:10], *pd, ref.psi[0] if ref is not None else 0.0, *sim.u,
+                     float(out is not None and out.saturation.any),
+                     float(out is not None and out.singular)))
+        if k + 1 < n:
+            sim.step()
+    a = np.array(rows)
+    eta = np.array([euler_from_quat(q) for q in a[:, 7:11]])
+    return ScalarRecord(a[:, 0], a[:, 1:4], a[:, 4:7], eta, a[:, 11:14], a[:, 14], a[:, 15:19],
+                        a[:, 19], a[:, 20])
+
+
+def fly(runs: Sequence[RunInput], controller: str, duration_s: float, *,
+        after_s: float = 10.0) -> tuple[dict[str, np.ndarray], np.ndarray, str]:
+    """Metrics of every run: (metric -> (N,) array, crashed (N,), engine "batch"|"scalar")."""
+    if batched(controller):
+        try:
+            res = fly_batch(runs, controller_gains(controller), duration_s, after_s=after_s)
+            return res.metrics, res.crashed, "batch"
+        except BatchUnsupported:
+            pass
+    ms = {k: np.empty(len(runs)) for k in METRIC_KEYS}
+    crashed = np.zeros(len(runs), dtype=bool)
+    for i, run in enumerate(runs):
+        m, c, _ = fly_scalar_one(run, controller, duration_s, after_s=after_s)
+        for k in METRIC_KEYS:
+            ms[k][i] = m[k]
+        crashed[i] = c
+    return ms, crashed, "scalar"
+
+
+def finite_or_nan(x: float) -> float:
+    return x if math.isfinite(x) else math.nan
