@@ -80,7 +80,7 @@ def scenario_path(name_or_path: str | Path) -> Path:
     return candidate
 
 
-def part_table(table: dict[str, Any], others: tuple[str, ...]) -> dict[str, Any]:
+def _part_table(table: dict[str, Any], others: tuple[str, ...]) -> dict[str, Any]:
     """``table`` without the other side's top-level keys ``others``: what one side validates."""
     return {k: v for k, v in table.items() if k not in others}
 
@@ -89,4 +89,4 @@ def load_part(cls: type[T], name_or_path: str | Path, others: tuple[str, ...]) -
     """Dataclass ``cls`` (one side's part: shared keys and its own tables) from a scenario name or
     file, strictly; the top-level keys ``others`` (the other side's part) are skipped."""
     path = scenario_path(name_or_path)
-    return from_table(cls, part_table(read_toml(path), others), str(path))
+    return from_table(cls, _part_table(read_toml(path), others), str(path))
