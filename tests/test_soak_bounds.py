@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from glmav.histogram import LogHistogram
+from glmav.mav.links import PeerTable, UdpLink
 from glmav.params import load_vehicle
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
@@ -95,3 +96,123 @@ def test_histogram_known_answers_and_range_clipping():
     assert h.quantile(1.0) == 1.0 and h.count == 1001
     with pytest.raises(ValueError):
         h.quantile(1.5)
+
+
+# --- UDP telemetry peers -------------------------------------------------------------------------
+
+
+class FakeClock:
+    def __init__(self, t: float = 0.0):
+        self.t = t
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def _addr(i: int) -> tuple[str, int]:
+    return (f"10.{i // 250 % 250}.{i % 250}.1", 20000 + i % 40000)
+
+
+def test_peer_table_after_10000_senders_is_bounded_and_expires():
+    clock = FakeClock()
+    table = PeerTable(timeout_s=10.0, max_peers=4, clock=clock)
+    for i in range(10_000):
+        clock.t = i * 1e-3
+        table.heard(_addr(i))
+        assert len(table) <= 4
+    assert table.active() == [_addr(i) for i in range(9996, 10_000)]  # the latest senders
+    assert table.evicted == 9996
+    table.heard(_addr(9997))  # heard again: now the newest, nothing evicted
+    assert table.active()[-1] == _addr(9997) and table.evicted == 9996
+    clock.t = 9.996 + 10.0 - 1e-6  # just before the oldest one (heard at 9.996) times out
+    assert table.active() == [_addr(9996), _addr(9998), _addr(9999), _addr(9997)]
+    clock.t = 9.998 + 10.0 + 1e-6  # 9996 (heard 9.996) and 9998 (9.998) have been silent 10 s
+    assert table.active() == [_addr(9999), _addr(9997)]
+    clock.t = 30.0
+    assert table.active() == [] and table.expired == 4
+
+
+def test_udp_telemetry_goes_to_live_peers_then_back_to_the_default_remote():
+    import socket
+
+    clock = FakeClock()
+    rx_default, rx_peer = socket.socket(type=socket.SOCK_DGRAM), socket.socket(
+        type=socket.SOCK_DGRAM)
+    for s in (rx_default, rx_peer):
+        s.bind(("127.0.0.1", 0))
+        s.settimeout(2.0)
+    link = UdpLink("127.0.0.1", 0, rx_default.getsockname(),
+                   peers=PeerTable(timeout_s=10.0, clock=clock)).open()
+    try:
+        rx_peer.sendto(b"hello", ("127.0.0.1", link.bind_port))
+        rx_peer.settimeout(2.0)
+        got = []
+        while not got:
+            got = link.recv()
+        assert got[0][1] == rx_peer.getsockname()
+        link.send(b"tele-1")
+        assert rx_peer.recv(100) == b"tele-1"
+        clock.t = 10.5  # the peer went quiet: telemetry goes to the default remote again
+        link.send(b"tele-2")
+        assert rx_default.recv(100) == b"tele-2"
+    finally:
+        link.close()
+        rx_default.close()
+        rx_peer.close()
+
+
+class _FakeDatagrams:
+    """A UDP link's surface for UdpPort (recv/send_to/peers), fed with prepared datagrams."""
+
+    def __init__(self, datagrams, clock):
+        self.datagrams = list(datagrams)
+        self.peers = PeerTable(timeout_s=10.0, max_peers=4, clock=clock)
+        self.learn_peers = True
+        self.replies = 0
+
+    def recv(self):
+        out, self.datagrams = self.datagrams, []
+        return out
+
+    def send_to(self, data, addr):
+        self.replies += 1
+
+
+def _heartbeat(key: bytes | None = None) -> bytes:
+    from pymavlink.dialects.v20 import common as M
+
+    mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
+    if key is not None:
+        mav.signing.secret_key = key
+        mav.signing.sign_outgoing = True
+        mav.signing.timestamp = 10**12
+    return M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(mav)
+
+
+@pytest.mark.parametrize("signed", [False, True])
+def test_autopilot_peers_after_10000_senders_are_bounded_and_signed_only(signed):
+    """10 000 one-shot senders of well-formed HEARTBEATs (unsigned), then one signed sender.
+    Unsigned mode: the 4 latest senders are the peers; signed mode: only the signed one. The
+    surface's trusted-source set does not keep any of them."""
+    from autopilot.mavlink.links import UdpPort
+    from autopilot.mavlink.surface import SigningConfig
+    from tests.test_gcs_common import make
+
+    key = bytes(range(32))
+    surface, _ = make(signing=SigningConfig(key, timestamp0=10**12) if signed else None)
+    clock = FakeClock()
+    hb = _heartbeat()
+    link = _FakeDatagrams([(hb, _addr(i)) for i in range(10_000)], clock)
+    link.datagrams.append((_heartbeat(key), ("127.0.0.1", 5000)))
+    port = UdpPort(link)
+    assert link.learn_peers is False  # the port decides who is a peer
+    port.poll(surface, 1.0)
+    if signed:
+        assert link.peers.active() == [("127.0.0.1", 5000)]
+        assert surface.counters["signature_rejects"] == 10_000
+    else:
+        assert link.peers.active() == [_addr(9997), _addr(9998), _addr(9999),
+                                       ("127.0.0.1", 5000)]
+    assert len(surface.trusted_sources) == 0
+    clock.t = 11.0
+    assert link.peers.active() == []

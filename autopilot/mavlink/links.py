@@ -81,6 +81,7 @@ class UdpPort:
 
     def __init__(self, link: UdpLink):
         self.link = link
+        link.learn_peers = False  # a peer is a sender that poll() trusts, nobody else
 
     @property
     def describe(self) -> str:
@@ -94,13 +95,19 @@ class UdpPort:
         return self.link.sock
 
     def poll(self, surface: GcsSurface, t_s: float) -> None:
-        """A sender becomes a telemetry peer only once it sent a well-formed (signed) message:
-        garbage or unsigned datagrams must not divert the telemetry from the ground stations."""
+        """A sender becomes (or stays) a telemetry peer only with a datagram that held a
+        well-formed (signed) message: garbage or unsigned datagrams neither divert the telemetry
+        from the ground stations nor keep a peer alive (``glmav.mav.links.PeerTable``: bounded,
+        expiring). The sender is taken out of ``trusted_sources`` again after each datagram, so
+        that set does not grow with the number of senders."""
+        trusted = surface.trusted_sources
         for data, addr in self.link.recv():
+            trusted.discard(addr)
             for reply in surface.handle_bytes(data, t_s, addr):
                 self.link.send_to(reply, addr)
-            if addr not in surface.trusted_sources and addr in self.link.peers:
-                self.link.peers.remove(addr)
+            if addr in trusted:
+                trusted.discard(addr)
+                self.link.peers.heard(addr)
 
     def send(self, data: bytes) -> None:
         self.link.send(data)

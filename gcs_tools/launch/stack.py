@@ -2,9 +2,11 @@
 
 The same services as ``docker/compose.yaml``, on this machine. Each run gets a directory
 ``runs/<timestamp>/`` with ``flight.tlog``, the processes' logs and (with ``--review``) the
-figures, ``report.html`` and ``metrics.json``. Ctrl-C or the end of the simulated flight shuts
-everything down cleanly; if a service dies, the others are stopped and the exit code says which
-(10 + index in the order sitl-0, autopilot-0, sitl-1, ..., logger[, bridge, router]).
+figures, ``report.html`` and ``metrics.json``; ``--truth-log`` adds each simulator's ground truth
+(``truth-<i>.npy``, streamed: memory stays flat, the file grows 605 MB per simulated hour).
+Ctrl-C or the end of the simulated flight shuts everything down cleanly; if a service dies, the
+others are stopped and the exit code says which (10 + index in the order sitl-0, autopilot-0,
+sitl-1, ..., logger[, bridge, router]).
 
 Vehicle i has system id 1 + i (``--instance i``): N vehicles get N distinct sysids by
 construction. ``--transport udp`` (default) uses PX4's port plan (sim TCP 4560 + i, GCS UDP
@@ -89,7 +91,9 @@ def plan_services(args, run_dir: Path) -> list[Service]:
         # zenoh: its I/O threads need a CPU of their own (pinned 1.1-1.3x vs 1.3x unpinned)
         pin = [] if args.no_pin or zen else ["--cpu", str(cpu_for_instance(i))]
         sim = [py, "-m", "sitl.server", "--scenario", args.scenario, "--instance", str(i),
-               "--speed", str(args.speed), "--truth-log", str(run_dir / f"truth-{i}.npz")]
+               "--speed", str(args.speed)]
+        if args.truth_log:
+            sim += ["--truth-log", str(run_dir / f"truth-{i}.npy")]
         if args.duration is not None:
             sim += ["--duration", str(args.duration)]
         if zen:
@@ -218,6 +222,10 @@ def main(argv: list[str] | None = None) -> int:
     up.add_argument("--duration", type=float, default=None, help="simulated s")
     up.add_argument("--run-dir", type=Path, default=None, help="default runs/<timestamp>")
     up.add_argument("--no-log", action="store_true", help="no logger")
+    up.add_argument("--truth-log", action="store_true",
+                    help="each simulator streams its ground truth to truth-<i>.npy in the run "
+                         "directory (sitl.truth; 605 MB per simulated hour per vehicle, so off "
+                         "by default: the review reads flight.tlog)")
     up.add_argument("--no-pin", action="store_true",
                     help="leave CPU placement to the scheduler (default with udp: each "
                          "sitl+autopilot pair on one CPU, pairs round the CPUs)")

@@ -6,6 +6,11 @@ sockets; ``open()`` does. Framing and decoding live in ``glmav.mav.codec``.
 Ports follow PX4 SITL: the simulator listens on TCP 4560 + i; the autopilot of vehicle i binds UDP
 18570 + i and 14580 + i locally and sends to 14550 + i (ground stations) and 14540 + i (scripts,
 MAVSDK), answering whoever talks back.
+
+Bounded by construction, whatever the run length or the number of clients: a TCP stream queues at
+most ``max_queue_bytes`` (then drops whole sends, counted), and a UDP link's telemetry peers
+(:class:`PeerTable`) are at most ``MAX_PEERS``, each forgotten after ``PEER_TIMEOUT_S`` of silence;
+when none is left, telemetry goes back to the default remote.
 """
 
 from __future__ import annotations
@@ -14,6 +19,8 @@ import errno
 import select
 import socket
 import time
+from collections import OrderedDict
+from collections.abc import Callable, Iterator
 
 SIM_TCP_PORT = 4560
 GCS_REMOTE_PORT = 14550
@@ -22,6 +29,9 @@ API_REMOTE_PORT = 14540
 API_LOCAL_PORT = 14580
 
 _RECV_SIZE = 65536
+TCP_QUEUE_BYTES = 1 << 20  # a stream's send queue; a peer that stops reading loses what is beyond
+PEER_TIMEOUT_S = 10.0  # a telemetry peer silent this long is forgotten (PX4's COM_DL_LOSS_T)
+MAX_PEERS = 4  # telemetry peers per UDP link; a new one replaces the longest silent
 
 
 class LinkClosed(ConnectionError):
@@ -36,17 +46,25 @@ def _tune(sock: socket.socket) -> None:
 class TcpStream:
     """A connected, non-blocking TCP socket with a send buffer."""
 
-    def __init__(self, sock: socket.socket):
+    def __init__(self, sock: socket.socket, max_queue_bytes: int = TCP_QUEUE_BYTES):
         _tune(sock)
         self.sock = sock
         self._out = bytearray()
+        self.max_queue_bytes = max_queue_bytes
+        self.dropped_bytes = 0  # sends refused because the queue was full (whole sends only)
 
     def fileno(self) -> int:
         return self.sock.fileno()
 
     def send(self, data: bytes) -> None:
-        """Queue and try to send; what the kernel does not take now is kept for flush()."""
+        """Queue and try to send; what the kernel does not take now is kept for flush(). A send
+        that would grow the queue past ``max_queue_bytes`` is dropped whole (the byte stream
+        stays a sequence of whole sends, so the framing survives)."""
         if self._out:
+            self.flush()
+            if len(self._out) + len(data) > self.max_queue_bytes:
+                self.dropped_bytes += len(data)
+                return
             self._out += data
             self.flush()
             return
@@ -162,13 +180,74 @@ def tcp_connect(host: str, port: int, timeout: float = 1.0) -> TcpStream | None:
     return TcpStream(s)
 
 
-class UdpLink:
-    """A UDP endpoint bound locally that sends to a default remote and to whoever talks back."""
+class PeerTable:
+    """The telemetry peers of one UDP link: at most ``max_peers`` addresses, each kept while it
+    was heard within ``timeout_s`` (``clock``: seconds, monotonic). PX4 keeps one partner per
+    link, the latest sender; this keeps the ``max_peers`` latest, so a ground station and a script
+    on the same port both get telemetry, and a sender that goes quiet (a one-shot script, or a
+    spoofed datagram) stops costing a send per datagram after ``timeout_s``."""
 
-    def __init__(self, bind_host: str, bind_port: int, remote: tuple[str, int] | None):
+    def __init__(self, timeout_s: float = PEER_TIMEOUT_S, max_peers: int = MAX_PEERS,
+                 clock: Callable[[], float] = time.monotonic):
+        if not timeout_s > 0 or max_peers < 1:
+            raise ValueError("PeerTable needs timeout_s > 0 and max_peers >= 1")
+        self.timeout_s, self.max_peers, self.clock = timeout_s, max_peers, clock
+        self._heard: OrderedDict[tuple[str, int], float] = OrderedDict()  # oldest first
+        self.evicted = 0  # peers replaced by a newer sender while the table was full
+        self.expired = 0  # peers forgotten after timeout_s of silence
+
+    def heard(self, addr: tuple[str, int]) -> None:
+        """``addr`` sent something that counts (the caller decides what does)."""
+        h = self._heard
+        if addr in h:
+            h.move_to_end(addr)
+        elif len(h) >= self.max_peers:
+            h.popitem(last=False)
+            self.evicted += 1
+        h[addr] = self.clock()
+
+    def expire(self) -> None:
+        cutoff = self.clock() - self.timeout_s
+        h = self._heard
+        while h:
+            addr, t = next(iter(h.items()))
+            if t >= cutoff:
+                break
+            del h[addr]
+            self.expired += 1
+
+    def active(self) -> list[tuple[str, int]]:
+        """The peers heard within the timeout, oldest first."""
+        self.expire()
+        return list(self._heard)
+
+    def remove(self, addr: tuple[str, int]) -> None:
+        self._heard.pop(addr, None)
+
+    def __contains__(self, addr) -> bool:
+        self.expire()
+        return addr in self._heard
+
+    def __iter__(self) -> Iterator[tuple[str, int]]:
+        return iter(self.active())
+
+    def __len__(self) -> int:
+        self.expire()
+        return len(self._heard)
+
+
+class UdpLink:
+    """A UDP endpoint bound locally that sends to a default remote and to whoever talks back
+    (its :class:`PeerTable`). ``learn_peers``: every sender becomes a peer on ``recv``; a
+    caller that decides which senders count (the autopilot: well-formed, signed if signing)
+    sets it False and calls ``peers.heard(addr)`` itself."""
+
+    def __init__(self, bind_host: str, bind_port: int, remote: tuple[str, int] | None, *,
+                 peers: PeerTable | None = None, learn_peers: bool = True):
         self.bind_host, self.bind_port = bind_host, bind_port
         self.default_remote = remote
-        self.peers: list[tuple[str, int]] = []
+        self.peers = PeerTable() if peers is None else peers
+        self.learn_peers = learn_peers
         self.sock: socket.socket | None = None
 
     def open(self) -> UdpLink:
@@ -195,15 +274,15 @@ class UdpLink:
                 break
             except OSError:  # ICMP port unreachable surfaces here on Linux; harmless
                 break
-            if addr not in self.peers:
-                self.peers.append(addr)
+            if self.learn_peers:
+                self.peers.heard(addr)
             out.append((data, addr))
         return out
 
     def send(self, data: bytes) -> None:
-        """Send to every peer that talked to us, or to the default remote when none has."""
+        """Send to every current peer, or to the default remote when there is none."""
         assert self.sock is not None
-        targets = self.peers or ([self.default_remote] if self.default_remote else [])
+        targets = self.peers.active() or ([self.default_remote] if self.default_remote else [])
         for addr in targets:
             try:
                 self.sock.sendto(data, addr)
