@@ -14,9 +14,10 @@ measurements into actuator commands and keeps the counters that the GCS surface 
 
 from __future__ import annotations
 
-from typing import NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
 
-from autopilot.control.controller import Controller, ControllerOutput, ControllerState
+from autopilot.control.contract import ControlLaw
+from autopilot.control.controller import Controller, ControllerOutput
 from autopilot.control.gains import Gains
 from glmav.mav import hil
 from glmav.mav.codec import Frame
@@ -61,17 +62,29 @@ class LinkCounters(NamedTuple):
 
 
 class AutopilotCore:
-    """One vehicle's control pipeline (see module doc)."""
+    """One vehicle's control pipeline (see module doc).
 
-    def __init__(self, vehicle: VehicleParams, gains: Gains, flight: FlightLogic, home, *,
-                 sysid: int = 1, compid: int = 1, rate_hz: float | None = None):
+    ``controller`` is any :class:`autopilot.control.contract.ControlLaw` (built by
+    ``autopilot.control.registry.build``), or a paper-law preset :class:`Gains`, which builds the
+    paper law at ``rate_hz`` (default: the preset's). ``rate_hz`` must be None or the law's rate
+    when a ControlLaw is given.
+    """
+
+    def __init__(self, vehicle: VehicleParams, controller: ControlLaw | Gains,
+                 flight: FlightLogic, home, *, sysid: int = 1, compid: int = 1,
+                 rate_hz: float | None = None):
         self.vehicle = vehicle
-        self.controller = Controller(vehicle, gains, rate_hz)
+        if isinstance(controller, Gains):
+            controller = Controller(vehicle, controller, rate_hz)
+        elif rate_hz is not None and float(rate_hz) != controller.rate_hz:
+            raise ValueError(f"controller {controller.name!r} runs at {controller.rate_hz:g} Hz, "
+                             f"not {rate_hz:g} Hz")
+        self.controller: ControlLaw = controller
         self.flight = flight
         self.home = home
         self.sysid, self.compid = sysid, compid
         self.meas: Measurement | None = None
-        self.cstate: ControllerState | None = None
+        self.cstate: Any = None  # the law's state
         self.output: ControllerOutput | None = None
         self.reference: Reference | None = None
         self.command = STOPPED

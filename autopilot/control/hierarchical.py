@@ -1,0 +1,218 @@
+"""The hierarchical (outer position / inner attitude) loops shared by the LESO and FTDO baselines.
+
+A reconstruction of the structure of Mokhtari, Braham, Cherki (ISA Trans. 61, 2016; LESO) and
+Mokhtari, Cherki, Braham (ISA Trans. 67, 2017; FTDO), the paper's references [20] and [21]; their
+full texts were not at hand, so these are the standard forms written in docs/controllers.md, not
+the published laws. Frames: NED / FRD / Euler ZYX. Plain floats and tuples in the update.
+
+Translation, with the thrust T_z (< 0 up) along body z: p'' = (T_z/m) R e3 + g e3 + d_p.
+
+- outer loop (:func:`outer_loop_accel`): mu = p_d'' - K1 e - K2 e' - d_p-hat, e = p - p_d;
+- thrust vector (:func:`thrust_vector`): f = m (mu - g e3) = T_z R e3, so T_z = -|f| and the
+  desired body z axis is -f/|f|; the tilt of f is limited to ``tiltmax_rad`` and -f_z kept
+  >= ``thrust_min_ratio`` m g;
+- desired attitude (:func:`attitude_from_axis`): roll/pitch that put body z on -f/|f| at yaw psi_d.
+
+Rotation, J w' = -w x J w + tau + M_ext, i.e. w' = J^-1 (tau - w x J w) + d_w:
+
+- inner loop (:func:`inner_loop_moments`): eta'' wanted = (0, 0, psi_d'') - K_a e_eta
+  - K_r (Q w - (0, 0, psi_d')), mapped to body rates by W(eta) (w = W eta', the W' eta' term
+  neglected), and tau = J (w'_wanted - d_w-hat) + w x J w.
+
+The disturbances d_p (m/s^2, NED) and d_w (rad/s^2, FRD) come from an estimator
+(:class:`DisturbanceEstimator`: :mod:`autopilot.control.leso` or :mod:`autopilot.control.ftdo`),
+driven after each update by the measured p, v, w and the KNOWN parts of the dynamics evaluated
+with what the allocation achieved: a_known = (T_z/m) R e3 + g e3, alpha_known = J^-1 (tau - w x
+J w). Every command goes through the same allocation (Eq. 14, :mod:`autopilot.control.allocation`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal, Protocol
+
+from autopilot.control.allocation import Allocator
+from autopilot.control.controller import ControllerOutput
+from glmav.config import require_positive
+from glmav.frames import rotation_rows, wrap_pi
+from glmav.params import VehicleParams
+from glmav.signals import Measurement, Reference, Vec3
+
+__all__ = [
+    "DisturbanceEstimator", "HierarchicalGains", "HierarchicalLaw", "attitude_from_axis",
+    "body_rates_from_euler_rates", "gyroscopic", "inner_loop_moments", "outer_loop_accel",
+    "thrust_vector",
+]
+
+_ZERO3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class HierarchicalGains:
+    """The loops' gains (outer PD on position, inner PD on attitude); units in the names."""
+
+    k1_per_s2: float  # outer loop: position error gain K1
+    k2_per_s: float  # outer loop: velocity error gain K2
+    katt_per_s2: float  # inner loop, roll/pitch: angle gain K_a
+    krate_per_s: float  # inner loop, roll/pitch: Euler-rate gain K_r
+    kyaw_per_s2: float  # inner loop, yaw: angle gain
+    kyawrate_per_s: float  # inner loop, yaw: rate gain
+    tiltmax_rad: float  # tilt limit of the thrust vector
+    thrust_min_ratio: float  # -f_z >= this m g
+    allocation: Literal["exact", "small_angle"]
+    rate_hz: float
+
+    def validate(self) -> None:
+        require_positive(self, "k1_per_s2", "k2_per_s", "katt_per_s2", "krate_per_s",
+                         "kyaw_per_s2", "kyawrate_per_s", "tiltmax_rad", "thrust_min_ratio",
+                         "rate_hz")
+        if not self.tiltmax_rad < 1.5707963267948966:
+            raise ValueError("key 'tiltmax_rad': must be < pi/2")
+        if not self.thrust_min_ratio < 1.0:
+            raise ValueError("key 'thrust_min_ratio': must be < 1")
+
+
+# --- the loops, plain floats -------------------------------------------------------------------
+
+
+def outer_loop_accel(p: Vec3, v: Vec3, ref_p: tuple, k1: float, k2: float, d_hat: Vec3) -> Vec3:
+    """mu = p_d'' - K1 (p - p_d) - K2 (v - p_d') - d_p-hat (NED, m/s^2)."""
+    pd0, pd1, pd2 = ref_p[0], ref_p[1], ref_p[2]
+    return (pd2[0] - k1 * (p[0] - pd0[0]) - k2 * (v[0] - pd1[0]) - d_hat[0],
+            pd2[1] - k1 * (p[1] - pd0[1]) - k2 * (v[1] - pd1[1]) - d_hat[1],
+            pd2[2] - k1 * (p[2] - pd0[2]) - k2 * (v[2] - pd1[2]) - d_hat[2])
+
+
+def thrust_vector(accel: Vec3, m: float, g: float, tiltmax: float, fz_min: float
+                  ) -> tuple[float, Vec3, bool]:
+    """(T_z, desired body z axis in NED, limited) for the wanted acceleration (NED).
+
+    f = m (a - g e3) must equal T_z R e3: T_z = -|f|, R e3 = -f/|f|. The vertical part is kept
+    at -f_z >= ``fz_min`` (N) and the tilt atan(|f_h| / -f_z) at most ``tiltmax``; ``limited``
+    says a limit was active.
+    """
+    fx, fy, fz = m * accel[0], m * accel[1], m * (accel[2] - g)
+    limited = False
+    if -fz < fz_min:
+        fz, limited = -fz_min, True
+    fh = math.sqrt(fx * fx + fy * fy)
+    hmax = -fz * math.tan(tiltmax)
+    if fh > hmax:
+        s = hmax / fh
+        fx, fy, limited = fx * s, fy * s, True
+    n = math.sqrt(fx * fx + fy * fy + fz * fz)
+    return -n, (-fx / n, -fy / n, -fz / n), limited
+
+
+def attitude_from_axis(b3: Vec3, psi: float) -> tuple[float, float]:
+    """(phi, theta) of the Euler ZYX attitude whose body z axis is ``b3`` (NED) at yaw ``psi``.
+
+    R e3 = [c psi s theta c phi + s psi s phi, s psi s theta c phi - c psi s phi, c theta c phi];
+    rotating by -psi gives (s theta c phi, -s phi, c theta c phi).
+    """
+    cp, sp = math.cos(psi), math.sin(psi)
+    a = cp * b3[0] + sp * b3[1]
+    b = -sp * b3[0] + cp * b3[1]
+    return math.asin(max(-1.0, min(1.0, -b))), math.atan2(a, b3[2])
+
+
+def body_rates_from_euler_rates(eta: Vec3, deta: Vec3) -> Vec3:
+    """w = W(eta) eta' (inverse of Eq. 3's Q), W = [[1, 0, -s th], [0, c ph, s ph c th],
+    [0, -s ph, c ph c th]]."""
+    sf, cf = math.sin(eta[0]), math.cos(eta[0])
+    st, ct = math.sin(eta[1]), math.cos(eta[1])
+    return (deta[0] - st * deta[2], cf * deta[1] + sf * ct * deta[2],
+            -sf * deta[1] + cf * ct * deta[2])
+
+
+def gyroscopic(w: Vec3, jx: float, jy: float, jz: float) -> Vec3:
+    """w x J w for a diagonal J."""
+    return ((jz - jy) * w[1] * w[2], (jx - jz) * w[2] * w[0], (jy - jx) * w[0] * w[1])
+
+
+def inner_loop_moments(eta: Vec3, w: Vec3, phi_d: float, theta_d: float, psi_ref: tuple,
+                       ka: float, kr: float, kya: float, kyr: float, j: Vec3, d_hat: Vec3
+                       ) -> Vec3:
+    """tau = J (W(eta) eta''_wanted - d_w-hat) + w x J w (module doc), N m (FRD)."""
+    phi, theta = eta[0], eta[1]
+    sf, cf, ct = math.sin(phi), math.cos(phi), math.cos(theta)
+    # eta' = Q w (Eq. 3)
+    dphi = w[0] + (sf * w[1] + cf * w[2]) * math.tan(theta)
+    dth = cf * w[1] - sf * w[2]
+    dpsi = (sf * w[1] + cf * w[2]) / ct
+    dde = (-ka * (phi - phi_d) - kr * dphi,
+           -ka * (theta - theta_d) - kr * dth,
+           psi_ref[2] - kya * wrap_pi(eta[2] - psi_ref[0]) - kyr * (dpsi - psi_ref[1]))
+    a = body_rates_from_euler_rates(eta, dde)
+    jx, jy, jz = j
+    gx, gy, gz = gyroscopic(w, jx, jy, jz)
+    return (jx * (a[0] - d_hat[0]) + gx, jy * (a[1] - d_hat[1]) + gy,
+            jz * (a[2] - d_hat[2]) + gz)
+
+
+# --- the law -----------------------------------------------------------------------------------
+
+
+class DisturbanceEstimator(Protocol):
+    """What :class:`HierarchicalLaw` asks of its disturbance observer (a flat float tuple)."""
+
+    def initial(self, meas: Measurement) -> tuple[float, ...]: ...
+
+    def estimates(self, est: tuple[float, ...]) -> tuple[Vec3, Vec3]:
+        """(d_p-hat in NED m/s^2, d_w-hat in FRD rad/s^2)."""
+        ...
+
+    def step(self, est: tuple[float, ...], meas: Measurement, accel_known: Vec3,
+             alpha_known: Vec3) -> tuple[float, ...]:
+        """One control period with the inputs held."""
+        ...
+
+
+class HierarchicalLaw:
+    """Outer/inner loops with a disturbance estimator (a :class:`ControlLaw`). The state is the
+    estimator's flat tuple."""
+
+    def __init__(self, name: str, vehicle: VehicleParams, gains: HierarchicalGains,
+                 estimator: DisturbanceEstimator, rate_hz: float) -> None:
+        self.name = name
+        self.rate_hz = float(rate_hz)
+        self.dt = 1.0 / self.rate_hz
+        self.params, self.gains, self.estimator = vehicle, gains, estimator
+        self._m, self._g = vehicle.mass_kg, vehicle.gravity_m_s2
+        self._j = (vehicle.jxx_kg_m2, vehicle.jyy_kg_m2, vehicle.jzz_kg_m2)
+        self._fz_min = gains.thrust_min_ratio * vehicle.weight_N
+        self.allocator = Allocator(vehicle, gains.allocation)
+
+    def initial_state(self, measurement: Measurement, reference: Reference) -> tuple[float, ...]:
+        """The estimator at the measured state with zero disturbance estimates."""
+        return self.estimator.initial(measurement)
+
+    def update(self, state: tuple[float, ...], measurement: Measurement, reference: Reference
+               ) -> tuple[tuple[float, ...], ControllerOutput]:
+        g, meas = self.gains, measurement
+        m = self._m
+        d_p, d_w = self.estimator.estimates(state)
+        v = meas.v_ned_m_s
+        mu = outer_loop_accel(meas.p_ned_m, v, reference.p, g.k1_per_s2, g.k2_per_s, d_p)
+        tz, b3, _ = thrust_vector(mu, m, self._g, g.tiltmax_rad, self._fz_min)
+        psi_ref = reference.psi
+        phi_d, theta_d = attitude_from_axis(b3, psi_ref[0])
+        eta, w = meas.eta_rad, meas.omega_frd_rad_s
+        tau = inner_loop_moments(eta, w, phi_d, theta_d, psi_ref, g.katt_per_s2, g.krate_per_s,
+                                 g.kyaw_per_s2, g.kyawrate_per_s, self._j, d_w)
+        alloc = self.allocator.allocate(tz, tau[0], tau[1], tau[2])
+        tz_a, el, em, en = alloc.achieved
+        rot = rotation_rows(eta[0], eta[1], eta[2])
+        k = tz_a / m
+        acc = (k * rot[2], k * rot[5], k * rot[8] + self._g)
+        jx, jy, jz = self._j
+        gx, gy, gz = gyroscopic(w, jx, jy, jz)
+        alpha = ((el - gx) / jx, (em - gy) / jy, (en - gz) / jz)
+        new = self.estimator.step(state, meas, acc, alpha)
+        pd1 = reference.p[1]
+        ev = (v[0] - pd1[0], v[1] - pd1[1], v[2] - pd1[2])
+        out = ControllerOutput(alloc.command, tz_a, 0.0, tau, (el, em, en), ev,
+                               (w[2] - psi_ref[1]), _ZERO3, _ZERO3, d_p, d_w[2],
+                               alloc.saturation, False)
+        return new, out

@@ -1,0 +1,180 @@
+"""Cascaded PID, the practitioners' baseline: PX4's mc_pos_control / mc_att_control structure.
+
+A reconstruction of the structure (not PX4's code): position P -> velocity PID -> acceleration
+and thrust vector -> attitude P -> body-rate PID, with feed-forward of the reference velocity,
+acceleration and yaw rate, and the integrators as the only disturbance rejection. Frames: NED /
+FRD / Euler ZYX; plain floats in the update. See docs/controllers.md.
+
+- position P:  v_sp = p_d' + K_p (p_d - p), |v_sp - p_d'| <= v_max per axis;
+- velocity PID: a_sp = p_d'' + K_vp e_v + K_vi int(e_v) - K_vd a_f, e_v = v_sp - v, with a_f
+  the measured acceleration (finite difference of v through a first-order low-pass at f_d), the
+  integrator clamped to |int| <= ``velint_max_m_s2`` / K_vi and frozen while the thrust is limited
+  (PX4's anti-windup);
+- thrust vector and attitude setpoint as the hierarchical loops
+  (:func:`autopilot.control.hierarchical.thrust_vector`, ``attitude_from_axis``);
+- attitude P:  w_sp = W(eta) (K_att (eta_d - eta) + (0, 0, psi_d')), clamped to w_max;
+- rate PID:    tau = J (K_rp e_w + K_ri int(e_w) - K_rd w'_f), e_w = w_sp - w, the same
+  low-passed derivative of the measured rate, integrator clamped to ``rateint_max_rad_s2``.
+
+The rate loop's output is scaled by the nominal inertia J (PX4 normalises it instead); no
+gyroscopic or disturbance compensation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal, NamedTuple
+
+from autopilot.control.allocation import Allocator
+from autopilot.control.controller import ControllerOutput
+from autopilot.control.hierarchical import (
+    attitude_from_axis,
+    body_rates_from_euler_rates,
+    thrust_vector,
+)
+from glmav.config import load_dataclass, require_nonnegative, require_positive
+from glmav.frames import wrap_pi
+from glmav.params import VehicleParams
+from glmav.signals import Measurement, Reference, Vec3
+
+__all__ = ["PidGains", "PidLaw", "PidState", "load_pid_gains"]
+
+_ZERO3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """Cascaded PID gains (PX4 parameter in the comment); units in the names."""
+
+    pos_p_per_s: float  # MPC_XY_P / MPC_Z_P
+    vel_max_m_s: float  # MPC_XY_VEL_MAX (relative to the reference velocity)
+    vel_p_per_s: float  # MPC_XY_VEL_P_ACC
+    vel_i_per_s2: float  # MPC_XY_VEL_I_ACC
+    vel_d: float  # MPC_XY_VEL_D_ACC (dimensionless: s^-1 x s)
+    velint_max_m_s2: float  # limit of K_vi int(e_v)
+    att_p_per_s: float  # MC_ROLL_P / MC_PITCH_P
+    yaw_p_per_s: float  # MC_YAW_P
+    rate_max_rad_s: float  # MC_ROLLRATE_MAX (roll/pitch)
+    yawrate_max_rad_s: float  # MC_YAWRATE_MAX
+    rate_p_per_s: float  # MC_ROLLRATE_P (physical: per s)
+    rate_i_per_s2: float  # MC_ROLLRATE_I
+    rate_d: float  # MC_ROLLRATE_D
+    yawrate_p_per_s: float  # MC_YAWRATE_P
+    yawrate_i_per_s2: float  # MC_YAWRATE_I
+    rateint_max_rad_s2: float  # limit of K_ri int(e_w)
+    dterm_cutoff_hz: float  # low-pass of the D terms' measured derivative
+    tiltmax_rad: float  # MPC_TILTMAX_AIR
+    thrust_min_ratio: float  # -f_z >= this m g
+    allocation: Literal["exact", "small_angle"]
+    rate_hz: float
+
+    def validate(self) -> None:
+        require_positive(self, "pos_p_per_s", "vel_max_m_s", "vel_p_per_s", "att_p_per_s",
+                         "yaw_p_per_s", "rate_max_rad_s", "yawrate_max_rad_s", "rate_p_per_s",
+                         "yawrate_p_per_s", "dterm_cutoff_hz", "tiltmax_rad", "thrust_min_ratio",
+                         "rate_hz")
+        require_nonnegative(self, "vel_i_per_s2", "vel_d", "velint_max_m_s2", "rate_i_per_s2",
+                            "rate_d", "yawrate_i_per_s2", "rateint_max_rad_s2")
+        if not self.tiltmax_rad < 1.5707963267948966:
+            raise ValueError("key 'tiltmax_rad': must be < pi/2")
+        if not self.thrust_min_ratio < 1.0:
+            raise ValueError("key 'thrust_min_ratio': must be < 1")
+        if not self.dterm_cutoff_hz < 0.5 * self.rate_hz:
+            raise ValueError("key 'dterm_cutoff_hz': must be below half the control rate")
+
+
+class PidState(NamedTuple):
+    """Integrators (already multiplied by their gains) and the D-term filters."""
+
+    vel_int: Vec3  # K_vi int(e_v), m/s^2
+    rate_int: Vec3  # K_ri int(e_w), rad/s^2
+    v_prev: Vec3  # last measured velocity
+    acc_f: Vec3  # low-passed d v / dt
+    w_prev: Vec3
+    dw_f: Vec3  # low-passed d w / dt
+
+
+def _clamp(x: float, lim: float) -> float:
+    return lim if x > lim else (-lim if x < -lim else x)
+
+
+class PidLaw:
+    """The cascaded PID as a :class:`autopilot.control.contract.ControlLaw`."""
+
+    def __init__(self, name: str, vehicle: VehicleParams, gains: PidGains,
+                 rate_hz: float | None = None) -> None:
+        self.name = name
+        self.rate_hz = gains.rate_hz if rate_hz is None else float(rate_hz)
+        self.dt = 1.0 / self.rate_hz
+        self.params, self.gains = vehicle, gains
+        self._m, self._g = vehicle.mass_kg, vehicle.gravity_m_s2
+        self._j = (vehicle.jxx_kg_m2, vehicle.jyy_kg_m2, vehicle.jzz_kg_m2)
+        self._fz_min = gains.thrust_min_ratio * vehicle.weight_N
+        # first-order low-pass, exact for a held input: y+ = y + a (x - y)
+        self._lp = 1.0 - math.exp(-2.0 * math.pi * gains.dterm_cutoff_hz * self.dt)
+        self.allocator = Allocator(vehicle, gains.allocation)
+
+    def initial_state(self, measurement: Measurement, reference: Reference) -> PidState:
+        """Integrators empty, derivative filters at rest at the measured v, w."""
+        return PidState(_ZERO3, _ZERO3, measurement.v_ned_m_s, _ZERO3,
+                        measurement.omega_frd_rad_s, _ZERO3)
+
+    def update(self, state: PidState, measurement: Measurement, reference: Reference
+               ) -> tuple[PidState, ControllerOutput]:
+        g, dt, lp = self.gains, self.dt, self._lp
+        p, v = measurement.p_ned_m, measurement.v_ned_m_s
+        eta, w = measurement.eta_rad, measurement.omega_frd_rad_s
+        pd0, pd1, pd2 = reference.p[0], reference.p[1], reference.p[2]
+        inv_dt = 1.0 / dt
+        # measured acceleration, low-passed (D term on the measurement, not on the error)
+        vp, af = state.v_prev, state.acc_f
+        acc_f = tuple(af[i] + lp * ((v[i] - vp[i]) * inv_dt - af[i]) for i in range(3))
+        kp, kvp, kvd, vmax = g.pos_p_per_s, g.vel_p_per_s, g.vel_d, g.vel_max_m_s
+        ev = tuple(pd1[i] + _clamp(kp * (pd0[i] - p[i]), vmax) - v[i] for i in range(3))
+        vi = state.vel_int
+        a_sp = tuple(pd2[i] + kvp * ev[i] + vi[i] - kvd * acc_f[i] for i in range(3))
+        tz, b3, limited = thrust_vector(a_sp, self._m, self._g, g.tiltmax_rad, self._fz_min)
+        psi_ref = reference.psi
+        phi_d, theta_d = attitude_from_axis(b3, psi_ref[0])
+        ka, ky = g.att_p_per_s, g.yaw_p_per_s
+        w_sp = body_rates_from_euler_rates(
+            eta, (ka * (phi_d - eta[0]), ka * (theta_d - eta[1]),
+                  ky * wrap_pi(psi_ref[0] - eta[2]) + psi_ref[1]))
+        rmax, ymax = g.rate_max_rad_s, g.yawrate_max_rad_s
+        w_sp = (_clamp(w_sp[0], rmax), _clamp(w_sp[1], rmax), _clamp(w_sp[2], ymax))
+        wp, dwf = state.w_prev, state.dw_f
+        dw_f = tuple(dwf[i] + lp * ((w[i] - wp[i]) * inv_dt - dwf[i]) for i in range(3))
+        ew = (w_sp[0] - w[0], w_sp[1] - w[1], w_sp[2] - w[2])
+        ri = state.rate_int
+        jx, jy, jz = self._j
+        rp, rd, yp = g.rate_p_per_s, g.rate_d, g.yawrate_p_per_s
+        tau = (jx * (rp * ew[0] + ri[0] - rd * dw_f[0]),
+               jy * (rp * ew[1] + ri[1] - rd * dw_f[1]),
+               jz * (yp * ew[2] + ri[2]))
+        alloc = self.allocator.allocate(tz, tau[0], tau[1], tau[2])
+        sat = alloc.saturation
+        # integrators (anti-windup: clamp, and freeze while the limits are active)
+        if limited or sat.thrust:
+            vel_int = vi
+        else:
+            vlim, kvi = g.velint_max_m_s2, g.vel_i_per_s2
+            vel_int = tuple(_clamp(vi[i] + kvi * ev[i] * dt, vlim) for i in range(3))
+        if sat.delta or sat.yaw:
+            rate_int = ri
+        else:
+            rlim, kri, kyi = g.rateint_max_rad_s2, g.rate_i_per_s2, g.yawrate_i_per_s2
+            rate_int = (_clamp(ri[0] + kri * ew[0] * dt, rlim),
+                        _clamp(ri[1] + kri * ew[1] * dt, rlim),
+                        _clamp(ri[2] + kyi * ew[2] * dt, rlim))
+        new = PidState(vel_int, rate_int, v, acc_f, w, dw_f)
+        tz_a, el, em, en = alloc.achieved
+        out = ControllerOutput(alloc.command, tz_a, 0.0, tau, (el, em, en), ev, ew[2], _ZERO3,
+                               _ZERO3, vel_int, rate_int[2], sat, False)
+        return new, out
+
+
+def load_pid_gains(path: str | Path) -> PidGains:
+    """A PID preset, loaded strictly."""
+    return load_dataclass(PidGains, path)
