@@ -12,17 +12,19 @@ from glmav.mav.codec import StreamParser
 from glmav.params import load_vehicle
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
+from sitl.wire import SimWire
 
 
 def _run(sim, ap, steps):
     to_ap, to_sim = StreamParser(), StreamParser()
+    wire = SimWire(sim.vehicle, sim.home)
     answered = 0
     for _ in range(steps):
-        for f in to_sim.feed(ap.handle(to_ap.feed(sim.sensor_frames()))):
+        for f in to_sim.feed(ap.handle(to_ap.feed(wire.sensor_frames(sim.sensors())))):
             if f.msgid == hil.MSG_ID_HIL_ACTUATOR_CONTROLS:
                 c = hil.decode_hil_actuator_controls(f.payload)
                 assert c.time_usec == round(sim.t_s * 1e6)  # the sim's own time is echoed
-                sim.apply_controls(c.controls)
+                sim.u = wire.actuator_command([f])
                 answered += 1
         sim.step()
     return answered

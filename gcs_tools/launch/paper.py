@@ -27,11 +27,11 @@ from gcs_tools.logs.figures import tracking_figures
 from gcs_tools.logs.metrics import tracking_metrics, write_metrics_json
 from glmav.config import ConfigError
 from glmav.frames import euler_from_quat
-from glmav.mav import hil
 from glmav.mav.codec import StreamParser
 from glmav.params import VehicleParams, load_vehicle
 from sitl.runtime import SimCore
 from sitl.scenario import Scenario, load_scenario
+from sitl.wire import SimWire
 
 
 @dataclass
@@ -81,6 +81,7 @@ def run_closed_loop(scenario: Scenario, plan: FlightPlan, gains: Gains, *,
     vn = load_vehicle(nominal=True) if vehicle_nominal is None else vehicle_nominal
     dt = 1.0 / gains.rate_hz
     sim, ap = make_cores(scenario, plan, gains, vt, vn, dt)
+    sim_wire = SimWire(vt, sim.home)  # the simulator's frames (sitl.server uses the same)
     dur = scenario.duration_s if duration_s is None else duration_s
     n = int(round(dur / dt)) + 1
     rows = []
@@ -90,10 +91,10 @@ def run_closed_loop(scenario: Scenario, plan: FlightPlan, gains: Gains, *,
     wall0 = time.perf_counter()
     for k in range(n):
         if wire:
-            reply = ap.handle(to_ap.feed(sim.sensor_frames()))
-            for f in to_sim.feed(reply):
-                if f.msgid == hil.MSG_ID_HIL_ACTUATOR_CONTROLS:
-                    sim.apply_controls(hil.decode_hil_actuator_controls(f.payload).controls)
+            reply = ap.handle(to_ap.feed(sim_wire.sensor_frames(sim.sensors())))
+            cmd = sim_wire.actuator_command(to_sim.feed(reply))
+            if cmd is not None:
+                sim.u = cmd
         else:
             sim.u = ap.control(sim.measurement())
         x, out, ref = sim.x, ap.output, ap.reference
