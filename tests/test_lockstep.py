@@ -25,12 +25,12 @@ pytestmark = pytest.mark.processes
 
 def _fly(tmp_path, scenario: str, duration: float, *extra_ap: str):
     port = free_port()
-    truth = tmp_path / "truth.npz"
+    truth = tmp_path / "truth.npy"
     sim = Proc("sitl.server", "--scenario", scenario, "--duration", str(duration),
                "--port", str(port), "--truth-log", str(truth))
     assert sim.wait_for("listening", 20) is not None, sim.text()
     ap = Proc("autopilot.server", "--scenario", scenario, "--sim-port", str(port), "--once",
-              *extra_ap)
+              "--no-gcs", *extra_ap)
     try:
         assert sim.wait(120) == 0, sim.text()
         assert ap.wait(30) == 0, ap.text()
@@ -66,7 +66,7 @@ def test_killing_the_autopilot_is_detected_by_the_simulator(tmp_path):
     port = free_port()
     sim = Proc("sitl.server", "--scenario", "hover", "--duration", "600", "--port", str(port),
                "--speed", "1")
-    ap = Proc("autopilot.server", "--scenario", "hover", "--sim-port", str(port))
+    ap = Proc("autopilot.server", "--scenario", "hover", "--sim-port", str(port), "--no-gcs")
     try:
         assert sim.wait_for("lockstep on", 20) is not None, sim.text() + ap.text()
         time.sleep(0.3)
@@ -84,7 +84,7 @@ def test_killing_the_simulator_is_detected_by_the_autopilot_and_it_reconnects(tm
     port = free_port()
     sim = Proc("sitl.server", "--scenario", "hover", "--duration", "600", "--port", str(port),
                "--speed", "1")
-    ap = Proc("autopilot.server", "--scenario", "hover", "--sim-port", str(port))
+    ap = Proc("autopilot.server", "--scenario", "hover", "--sim-port", str(port), "--no-gcs")
     sim2 = None
     try:
         assert sim.wait_for("lockstep on", 20) is not None, sim.text() + ap.text()
@@ -178,7 +178,7 @@ def test_fuzzed_frames_do_not_crash_the_autopilot():
     srv.bind(("127.0.0.1", 0))
     srv.listen(1)
     port = srv.getsockname()[1]
-    ap = Proc("autopilot.server", "--scenario", "hover", "--sim-port", str(port))
+    ap = Proc("autopilot.server", "--scenario", "hover", "--sim-port", str(port), "--no-gcs")
     try:
         srv.settimeout(20)
         c, _ = srv.accept()

@@ -216,3 +216,75 @@ def test_autopilot_peers_after_10000_senders_are_bounded_and_signed_only(signed)
     assert len(surface.trusted_sources) == 0
     clock.t = 11.0
     assert link.peers.active() == []
+
+
+# --- per-message and per-sender state elsewhere ------------------------------------------------
+
+
+def test_client_logs_keep_their_tail_and_count_everything():
+    from gcs_tools.vehicle.client import TailLog
+
+    log = TailLog(keep=100)
+    for k in range(10_000):
+        log.append((6, f"text {k}"))
+    assert len(log) == 10_000 and len(list(log)) == 100
+    n0 = len(log)
+    log.append((4, "new"))
+    assert log[n0:] == [(4, "new")]  # what arrived since n0, as with a list
+    assert log[9_998:] == [(6, "text 9998"), (6, "text 9999"), (4, "new")]
+    assert log[-1] == (4, "new") and log[9_950] == (6, "text 9950")
+    assert next(reversed(log)) == (4, "new")
+    with pytest.raises(IndexError):
+        log[5]  # long gone
+
+
+def test_heartbeat_sources_keep_two_per_sysid_and_warn_once():
+    from pymavlink.dialects.v20 import common as M
+
+    from gcs_tools.logs.logger import HeartbeatSources
+
+    mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
+    hb = M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(mav)
+    seen = HeartbeatSources()
+    warnings = [w for i in range(10_000) if (w := seen.see(hb, _addr(i))) is not None]
+    assert len(warnings) == 1 and "sysid 255" in warnings[0]
+    assert len(seen.sources[255]) == 2
+
+
+def test_tcp_send_queue_is_capped_and_keeps_whole_sends():
+    """A peer that stops reading: the queue stops at max_queue_bytes, later sends are dropped
+    whole, and what does arrive is a sequence of whole, in-order sends."""
+    from glmav.mav.links import TcpServer, tcp_connect
+
+    srv = TcpServer("127.0.0.1", 0).open()
+    client = tcp_connect("127.0.0.1", srv.port)
+    server_side = srv.accept(2.0)
+    try:
+        client.max_queue_bytes = 64 * 1024
+        block = 1000
+        for k in range(20_000):  # 20 MB, far beyond the kernel buffers and the cap
+            client.send(k.to_bytes(4, "little") * (block // 4))
+            assert len(client._out) <= client.max_queue_bytes
+        assert client.dropped_bytes > 0 and client.dropped_bytes % block == 0
+        got = bytearray()
+        server_side.sock.setblocking(True)
+        server_side.sock.settimeout(0.5)
+        while not client.flush(0.01) or len(got) % block:
+            got += server_side.sock.recv(1 << 20)
+        try:
+            while True:
+                chunk = server_side.sock.recv(1 << 20)
+                if not chunk:
+                    break
+                got += chunk
+        except TimeoutError:
+            pass
+        assert len(got) % block == 0
+        ids = [int.from_bytes(got[i:i + 4], "little") for i in range(0, len(got), block)]
+        assert all(got[i:i + block] == got[i:i + 4] * (block // 4)
+                   for i in range(0, len(got), block))  # every send whole
+        assert ids == sorted(ids) and len(ids) == 20_000 - client.dropped_bytes // block
+    finally:
+        client.close()
+        server_side.close()
+        srv.close()

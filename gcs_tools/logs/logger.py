@@ -36,7 +36,9 @@ def parse_udpin(spec: str) -> tuple[str, int]:
 
 class HeartbeatSources:
     """Which (component, source) sends HEARTBEATs for each system id; ``see`` returns a warning
-    line the first time a system id has a second one (two vehicles sharing a sysid, usually)."""
+    line the first time a system id has a second one (two vehicles sharing a sysid, usually).
+    Only the first two are kept per system id (the warning names them), so many one-shot
+    senders (a script run 1000 times, each from a new UDP port) cost nothing more."""
 
     def __init__(self):
         self.sources: dict[int, list[tuple[int, object]]] = {}
@@ -56,7 +58,7 @@ class HeartbeatSources:
             sysid, compid = data[3], data[4]
         known = self.sources.setdefault(sysid, [])
         key = (compid, source)
-        if key in known:
+        if key in known or len(known) >= 2:
             return None
         known.append(key)
         if len(known) == 2:

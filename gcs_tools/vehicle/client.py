@@ -8,7 +8,9 @@ wait, so that an offboard setpoint stream keeps going while a command waits for 
 
 Everything waits through :meth:`VehicleClient.pump`; every decoded message of the vehicle is kept
 (the last 64 per type, numbered) so an answer that arrived together with another one is not lost.
-STATUSTEXTs are logged in ``statustexts``, MISSION_ITEM_REACHED in ``reached``.
+STATUSTEXTs are logged in ``statustexts``, MISSION_ITEM_REACHED in ``reached`` (each keeps its
+last ``KEEP_LOG`` entries but counts them all: :class:`TailLog`), so a client that runs for days
+keeps flat memory.
 
 Protocols (the client's side, timeouts are wall seconds):
 
@@ -55,6 +57,45 @@ from glmav.mav.connection import open_link
 M = mavlink
 DEFAULT_CONNECT = "udpin:127.0.0.1:14540"
 KEEP_PER_TYPE = 64
+KEEP_LOG = 1000
+
+
+class TailLog:
+    """An append-only log that keeps its last ``keep`` entries and numbers all of them:
+    ``len(log)`` counts every entry ever appended, ``log[n0:]`` gives the kept ones from the
+    absolute position ``n0`` (what was appended since ``len`` returned n0), ``log[-1]`` the last."""
+
+    def __init__(self, keep: int = KEEP_LOG) -> None:
+        self._items: deque = deque(maxlen=keep)
+        self._count = 0
+
+    def append(self, item) -> None:
+        self._items.append(item)
+        self._count += 1
+
+    def __len__(self) -> int:
+        return self._count
+
+    def __iter__(self):
+        return iter(self._items)
+
+    def __reversed__(self):
+        return reversed(self._items)
+
+    def __getitem__(self, key):
+        first = self._count - len(self._items)  # absolute position of the oldest kept entry
+        if isinstance(key, slice):
+            if key.step not in (None, 1) or key.stop is not None:
+                raise ValueError("TailLog supports log[n0:] only")
+            start = key.start or 0
+            if start < 0:
+                start += self._count
+            return list(self._items)[max(0, start - first):]
+        if key < 0:
+            key += self._count
+        if not first <= key < self._count:
+            raise IndexError(f"TailLog: entry {key} is not kept (kept {first}..{self._count})")
+        return self._items[key - first]
 
 
 class ClientError(RuntimeError):
@@ -93,8 +134,8 @@ class VehicleClient:
         self.parser = M.MAVLink(None)
         self.parser.robust_parsing = True
         self.heartbeat = None
-        self.statustexts: list[tuple[int, str]] = []
-        self.reached: list[int] = []
+        self.statustexts = TailLog()  # (severity, text)
+        self.reached = TailLog()  # MISSION_ITEM_REACHED seq
         self.on_statustext: Callable[[int, str], None] | None = None
         self._kept: dict[str, deque] = {}
         self.bad_data = 0
