@@ -13,7 +13,7 @@
 #   GLMAV_TLOG (flight.tlog for instance 0, flight-<i>.tlog otherwise): the logger's file in /runs
 #   GLMAV_ROUTER_LISTEN (tcp/127.0.0.1:7447): the zenoh router's endpoint
 #   GLMAV_VEHICLES (1): fleet: the number of vehicles (instances 0..N-1, sysids 1..N), logged
-#     together in /runs/fleet-<time>/flight.tlog
+#     together in /runs/fleet-<time>/flight.tlog; no truth-<i>.npy unless `fleet --truth-log`
 set -eu
 i=${GLMAV_INSTANCE:-0}
 case "$i" in ''|*[!0-9]*) echo "entrypoint: GLMAV_INSTANCE must be an integer, got '$i'" >&2; exit 2;; esac

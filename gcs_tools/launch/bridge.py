@@ -4,7 +4,8 @@ see them unchanged.
     glmav-gcs bridge [--zenoh 'zenoh:?...'] [--udp 14550] [--udp 14540] [--host 127.0.0.1]
 
 For each UDP remote port the bridge binds an ephemeral UDP port on ``--host``; every frame from
-``glmav/*/mavlink/out`` goes to HOST:PORT and to everyone who has talked to that port.
+``glmav/*/mavlink/out`` goes to HOST:PORT and to whoever has talked to that port (the 4 latest
+senders heard within 10 s: ``glmav.mav.links.PeerTable``).
 Datagrams received on UDP are split into frames, checked, and each frame is published to
 ``glmav/<target_system>/mavlink/in`` (to every vehicle seen so far when the message has no
 target_system or targets 0). Zenoh samples and datagrams that are not MAVLink are dropped and
