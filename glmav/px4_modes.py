@@ -2,7 +2,7 @@
 
 One table for both ends of the link: the autopilot encodes its mode in every HEARTBEAT and
 decodes DO_SET_MODE with it, the ground-station tools do the reverse. Modes are named by the
-values of the autopilot's ``Mode`` enum (``autopilot.commander.types``), which this bottom layer
+values of the autopilot's ``Mode`` enum (``autopilot.commander.modes``), which this bottom layer
 does not import.
 
 PX4 custom_mode (px4_custom_mode.h): ``main_mode << 16 | sub_mode << 24``. Modes here:

@@ -13,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from autopilot.commander.types import Mode
+from autopilot.commander.modes import Mode
 from autopilot.mavlink.commands import HANDLERS, mode_from_custom
 from tests.e2e_vehicle import M, Vehicle
 from tests.test_gcs_robust import field_values

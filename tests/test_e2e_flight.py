@@ -14,7 +14,7 @@ import time
 
 import pytest
 
-from autopilot.commander.types import Mode
+from autopilot.commander.modes import Mode
 from autopilot.mavlink.commands import mode_from_custom
 from tests.e2e_vehicle import PX4_OFFBOARD, M, Vehicle
 

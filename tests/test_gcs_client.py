@@ -10,7 +10,7 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.commander.types import Mode
+from autopilot.commander.modes import Mode
 from autopilot.mavlink.commands import PX4_MODES
 from gcs_tools.plans.files import items_to_json, items_to_mavlink, load_plan
 from gcs_tools.vehicle import client as gc

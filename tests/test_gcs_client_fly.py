@@ -9,7 +9,7 @@ import math
 
 import pytest
 
-from autopilot.commander.types import Mode
+from autopilot.commander.modes import Mode
 from autopilot.mavlink.telemetry import Snapshot
 from gcs_tools.plans.files import load_plan
 from gcs_tools.vehicle import client as gc

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from autopilot.commander.types import Mode
+from autopilot.commander.modes import Mode
 from tests.test_gcs_common import HOME, Link, M, command, fly, make, meas, of_type, step
 
 ACC, TEMP, DEN, UNS = (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_TEMPORARILY_REJECTED,
@@ -116,7 +116,7 @@ def test_bad_setpoints_dropped_counted_warned_once(frame, mask, values, reason):
         assert len(texts) == (1 if k == 0 else 0)
         if k == 0:
             assert reason in texts[0].text
-    assert s.counters["setpoints_dropped"] == 3 and fm._sp is None
+    assert s.counters["setpoints_dropped"] == 3 and fm.offboard.setpoint is None
 
 
 @pytest.mark.parametrize("target", [(2, 1), (1, 5)])

@@ -7,8 +7,8 @@ import math
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from autopilot.commander.config import FlightConfig
 from autopilot.commander.modes import FlightManager
-from autopilot.commander.types import FlightConfig
 from autopilot.control.gains import load_gains
 from autopilot.mavlink.param_store import ParamStore
 from autopilot.mavlink.params import ParamSet

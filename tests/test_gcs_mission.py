@@ -9,7 +9,7 @@ import struct
 import pytest
 from numpy.testing import assert_allclose
 
-from autopilot.commander.types import Mode
+from autopilot.commander.modes import Mode
 from autopilot.mavlink.mission import MAX_RETRIES, RETRY_S
 from tests.test_gcs_common import HOME, Link, M, command, fly, make, meas, of_type, step
 

@@ -9,7 +9,7 @@ import struct
 import pytest
 from numpy.testing import assert_allclose
 
-from autopilot.commander.types import FlightConfig
+from autopilot.commander.config import FlightConfig
 from autopilot.control.gains import load_gains
 from autopilot.mavlink.param_store import ParamStore
 from glmav.config import ConfigError

@@ -8,7 +8,7 @@ import math
 import pytest
 from numpy.testing import assert_allclose
 
-from autopilot.commander.types import Mode
+from autopilot.commander.modes import Mode
 from autopilot.mavlink.commands import mode_from_custom, px4_custom_mode
 from autopilot.mavlink.telemetry import DEFAULT_RATES_HZ, Snapshot
 from autopilot.navigation.reference import Hover

@@ -8,8 +8,9 @@ import math
 import pytest
 from numpy.testing import assert_allclose
 
-from autopilot.commander.modes import FlightManager
-from autopilot.commander.types import FlightConfig, Landed, Mode
+from autopilot.commander.config import FlightConfig
+from autopilot.commander.landed import Landed
+from autopilot.commander.modes import FlightManager, Mode
 from autopilot.navigation.reference import Hover, paper_trajectory
 from glmav.mission import MissionStep
 from tests.test_gcs_common import fly, meas, step

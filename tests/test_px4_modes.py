@@ -3,7 +3,7 @@ the names are exactly the autopilot's modes; DO_SET_MODE's sub mode only counts 
 
 import pytest
 
-from autopilot.commander.types import Mode
+from autopilot.commander.modes import Mode
 from glmav import px4_modes as pm
 
 

@@ -3,7 +3,7 @@ not (offset), so every step is still controlled and the flight logic hears of th
 
 from __future__ import annotations
 
-from autopilot.commander.types import Mode
+from autopilot.commander.modes import Mode
 from autopilot.control.gains import load_gains
 from autopilot.navigation.flight_plan import load_flight_plan
 from gcs_tools.launch.paper import make_cores

@@ -30,6 +30,11 @@ TRAJECTORY the paper's airborne scenario: armed from the start, tracking the
            trajectory in simulated time.
 ========== =====================================================================================
 
+The FlightManager composes small objects: the configuration (autopilot.commander.config), arming
+(arming), the landed state (landed), the geofence (geofence), the link failsafes (failsafe), the
+prefilter modes' reference (glide) and the mission executor (autopilot.navigation.mission, which
+asks for what it needs through a MissionHost). The manager owns the mode and the transitions.
+
 Failsafes: GCS heartbeat lost for ``gcs_timeout_s`` (0 = off, the default; armed in the air only,
 after a first heartbeat) -> HOLD, then LAND after ``gcs_land_after_s``; singularity guard or
 sim-link loss -> LAND (a guard trip near the ground while landing is the touchdown - the thrust
@@ -41,34 +46,50 @@ Every transition appends an :class:`Event` (severity as MAV_SEVERITY, text <= 50
 layer drains them with :meth:`FlightManager.pop_events` and sends STATUSTEXT.
 """
 
+
 from __future__ import annotations
 
+import enum
 import math
+from typing import NamedTuple
 
-from autopilot.commander.types import (
-    CRITICAL,
-    EMERGENCY,
-    INFO,
-    NOTICE,
-    WARNING,
-    Event,
-    FlightConfig,
-    Landed,
-    Mode,
-    Result,
-    hold_state,
-    load_flight_config,
-    refused,
-    state_from_reference,
-)
+from autopilot.commander.arming import Arming, prearm_refusal
+from autopilot.commander.config import FlightConfig, load_flight_config
+from autopilot.commander.events import CRITICAL, EMERGENCY, INFO, NOTICE, WARNING, Event, event
+from autopilot.commander.failsafe import GcsLoss, LandTimer, OffboardStream, Setpoint, SimLink
+from autopilot.commander.geofence import Geofence
+from autopilot.commander.glide import Glide, hold_state
+from autopilot.commander.landed import LandDetector, Landed, near_ground
 from autopilot.navigation.mission import LegLimits, MissionExecutor
-from autopilot.navigation.prefilter import Prefilter
 from autopilot.navigation.reference import Trajectory
 from glmav.mission import MissionStep
 from glmav.signals import Measurement, Reference, Vec3
 
 __all__ = ["EMERGENCY", "CRITICAL", "WARNING", "NOTICE", "INFO", "Event", "FlightConfig",
-           "FlightManager", "Landed", "Mode", "Result", "load_flight_config"]
+           "FlightManager", "Landed", "Mode", "Result", "load_flight_config", "refused"]
+
+
+class Mode(enum.Enum):
+    """The flight modes (module doc); PX4 names and custom_mode encoding: glmav.px4_modes."""
+
+    HOLD = "HOLD"
+    TAKEOFF = "TAKEOFF"
+    LAND = "LAND"
+    OFFBOARD = "OFFBOARD"
+    MISSION = "MISSION"
+    TRAJECTORY = "TRAJECTORY"
+
+
+class Result(NamedTuple):
+    """Outcome of a request; ``bad_param`` tells a bad argument (DENIED) from a state refusal."""
+
+    ok: bool
+    reason: str = ""
+    bad_param: bool = False
+
+
+def refused(reason: str) -> Result:
+    return Result(False, reason)
 
 
 class FlightManager:
@@ -81,63 +102,61 @@ class FlightManager:
 
     def __init__(self, config: FlightConfig | None = None, *, trajectory: Trajectory | None = None,
                  airborne_start: bool = False) -> None:
+        config = FlightConfig() if config is None else config
+        config.validate()
         self.trajectory = trajectory
         self.airborne_start = bool(airborne_start and trajectory is not None)
         self.events: list[Event] = []
-        self._pf_kind = "main"
-        self.missions = MissionExecutor(LegLimits(0.0, 0.0, 0.0, 0.0))
-        self._mission_host = _MissionHost(self)
-        self.set_config(FlightConfig() if config is None else config)
-        self._armed = self.airborne_start
         self.mode = Mode.TRAJECTORY if self.airborne_start else Mode.HOLD
-        self.landed = Landed.IN_AIR if self.airborne_start else Landed.UNDEFINED
         self.meas: Measurement | None = None
         self.last_reference: Reference | None = None
-        self.link_healthy = True
         self.singular = False
-        self._pf_state = None
-        self._pf_t: float | None = None
-        self._target = None  # (p, psi, ff_v, ff_a) for the prefilter modes
-        self._sp: tuple | None = None  # last offboard setpoint (t, p, v, a, yaw, yaw_rate)
-        self._land_deadline: float | None = None
-        self._gcs_t: float | None = None
-        self._gcs_failsafe = False
-        self._detect_since: float | None = None
-        self._idle_since: float | None = None
+        self.arming = Arming(self.airborne_start)
+        self.landed_state = LandDetector(Landed.IN_AIR if self.airborne_start
+                                         else Landed.UNDEFINED)
+        self.glide = Glide(config)
+        self.missions = MissionExecutor(LegLimits(0.0, 0.0, 0.0, 0.0))
+        self.offboard = OffboardStream()
+        self.gcs = GcsLoss()
+        self.sim_link = SimLink()
+        self.land_timer = LandTimer()
+        self._mission_host = _MissionHost(self)
+        self.set_config(config)
 
     # --- configuration and small queries ------------------------------------------------------
     def set_config(self, config: FlightConfig) -> None:
         config.validate()
         self.config = c = config
-        kw = dict(max_accel_m_s2=c.max_accel_m_s2, bandwidth_rad_s=c.bandwidth_rad_s,
-                  max_yaw_rate_rad_s=c.yaw_rate_rad_s,
-                  max_yaw_accel_rad_s2=c.yaw_acc_rad_s2)
-        self._pf_main = Prefilter(c.max_speed_m_s, **kw)
-        self._pf_climb = Prefilter(c.climb_speed_m_s, **kw)
-        self._pf_land = Prefilter(c.land_speed_m_s, **kw)
-        self._pf = self._prefilters()[self._pf_kind]
+        self.glide.configure(c)
+        self.fence = Geofence(c.fence_radius_m, c.fence_max_alt_m)
         self.missions.limits = LegLimits(c.wp_speed_m_s, c.max_accel_m_s2, c.yaw_rate_rad_s,
                                          c.accept_radius_m)
 
-    def _prefilters(self) -> dict[str, Prefilter]:
-        return {"main": self._pf_main, "climb": self._pf_climb, "land": self._pf_land}
+    @property
+    def landed(self) -> Landed:
+        return self.landed_state.state
+
+    @landed.setter
+    def landed(self, state: Landed) -> None:
+        self.landed_state.state = state
+
+    @property
+    def link_healthy(self) -> bool:
+        return self.sim_link.healthy
 
     def _event(self, t: float, severity: int, text: str, reached: int | None = None) -> None:
-        self.events.append(Event(float(t), severity, text[:50], reached))
+        self.events.append(event(t, severity, text, reached))
 
     def pop_events(self) -> list[Event]:
         out, self.events = self.events, []
         return out
 
     def armed(self) -> bool:
-        return self._armed
+        return self.arming.armed
 
     def in_fence(self, p_ned) -> bool:
         """Inside the geofence cylinder (finite, radius about home, altitude cap)."""
-        if not all(math.isfinite(c) for c in p_ned):
-            return False
-        return (math.hypot(p_ned[0], p_ned[1]) <= self.config.fence_radius_m
-                and -p_ned[2] <= self.config.fence_max_alt_m)
+        return self.fence.contains(p_ned)
 
     def _now(self, t_s: float | None) -> float:
         if t_s is not None and math.isfinite(t_s):
@@ -145,11 +164,11 @@ class FlightManager:
         return self.meas.t_s if self.meas is not None else 0.0
 
     def _near_ground(self) -> bool:
-        return self.meas is not None and -self.meas.p_ned_m[2] < self.config.land_alt_m
+        return near_ground(self.meas, self.config)
 
     # --- ground-station inputs ----------------------------------------------------------------
     def gcs_heartbeat(self, t_s: float) -> None:
-        self._gcs_t = float(t_s)
+        self.gcs.heartbeat(t_s)
 
     def on_sim_link_lost(self) -> None:
         """FlightLogic hook (autopilot.runtime): the sim link went silent or dropped."""
@@ -163,10 +182,10 @@ class FlightManager:
         ground -> disarmed, in the air -> LAND from the new measurement."""
         self.meas = meas
         self.last_reference = None
-        self._pf_state = None
+        self.glide.reset()
         t = meas.t_s
         self._event(t, WARNING, "Sim restarted")
-        if not self._armed:
+        if not self.armed():
             return
         if self._near_ground():
             self.disarm(t, force=True, reason="sim restarted")
@@ -175,33 +194,22 @@ class FlightManager:
 
     def set_link_healthy(self, healthy: bool, t_s: float | None = None) -> None:
         """Sim-link state from the server; a loss while armed in the air -> LAND."""
-        was = self.link_healthy
-        self.link_healthy = bool(healthy)
-        if healthy and not was:
+        change = self.sim_link.report(healthy)
+        if change == "restored":
             self._event(self._now(t_s), NOTICE, "Sim link restored")
-        if was and not healthy:
+        if change == "lost":
             self._event(self._now(t_s), CRITICAL, "Failsafe: sim link lost")
-            if self._armed and self.landed != Landed.ON_GROUND and self.mode != Mode.LAND:
+            if self.armed() and self.landed != Landed.ON_GROUND and self.mode != Mode.LAND:
                 self._enter(Mode.LAND, self._now(t_s))
 
     def prearm_check(self) -> Result:
-        m = self.meas
-        if m is None:
-            return refused("no measurement")
-        if not all(math.isfinite(v) for v in (m.t_s, *m.p_ned_m, *m.v_ned_m_s, *m.eta_rad,
-                                              *m.omega_frd_rad_s)):
-            return refused("measurement not finite")
-        if self.singular:
-            return refused("controller singular")
-        if not self.link_healthy:
-            return refused("sim link unhealthy")
-        if not (self.airborne_start or self._near_ground()):
-            return refused("not on the ground")
-        return Result(True)
+        reason = prearm_refusal(self.meas, singular=self.singular, link_healthy=self.link_healthy,
+                                may_fly=self.airborne_start or self._near_ground())
+        return refused(reason) if reason else Result(True)
 
     def arm(self, t_s: float | None = None, force: bool = False) -> Result:
         t = self._now(t_s)
-        if self._armed:
+        if self.armed():
             return Result(True, "already armed")
         if not force:
             chk = self.prearm_check()
@@ -212,9 +220,8 @@ class FlightManager:
                 return self._deny(t, "Arming denied: LAND mode")
             if self.mode == Mode.OFFBOARD and not self._setpoint_fresh(t):
                 return self._deny(t, "Arming denied: no offboard setpoint")
-        self._armed = True
-        self._idle_since = t
-        self._detect_since = None
+        self.arming.arm(t)
+        self.landed_state.restart()
         self._event(t, INFO, "Armed" + (" (forced)" if force else ""))
         if self.mode == Mode.MISSION:
             self._mission_begin(t)
@@ -224,12 +231,12 @@ class FlightManager:
 
     def disarm(self, t_s: float | None = None, force: bool = False, reason: str = "") -> Result:
         t = self._now(t_s)
-        if not self._armed:
+        if not self.armed():
             return Result(True, "already disarmed")
-        if not force and self.landed not in (Landed.ON_GROUND, Landed.UNDEFINED):
+        if not force and not self.landed_state.grounded:
             return self._deny(t, "Disarming denied: not landed")
-        self._armed = False
-        self._land_deadline = None
+        self.arming.disarm()
+        self.land_timer.cancel()
         self._event(t, INFO, "Disarmed" + (f": {reason}" if reason else ""))
         if self.mode in (Mode.LAND, Mode.TAKEOFF, Mode.MISSION) or self.mode == Mode.TRAJECTORY:
             self.mode = Mode.HOLD
@@ -240,7 +247,7 @@ class FlightManager:
         return Result(False, text, bad_param)
 
     def _setpoint_fresh(self, t: float) -> bool:
-        return self._sp is not None and t - self._sp[0] <= self.config.offboard_loss_s
+        return self.offboard.fresh(t, self.config.offboard_loss_s)
 
     def set_mode(self, mode: Mode, t_s: float | None = None) -> Result:
         """A user mode change (DO_SET_MODE); clears pending failsafe timers."""
@@ -257,7 +264,7 @@ class FlightManager:
             return self.takeoff(t, None)
         if mode == Mode.LAND:
             return self.land(t)
-        self._land_deadline = None
+        self.land_timer.cancel()
         self._enter(mode, t)
         return Result(True)
 
@@ -268,32 +275,32 @@ class FlightManager:
             else float(altitude_m)
         if not (math.isfinite(alt) and alt > 0.0) or alt > self.config.fence_max_alt_m:
             return self._deny(t, f"Takeoff denied: altitude {alt:g} m", bad_param=True)
-        if not self._armed or self.meas is None:
+        if not self.armed() or self.meas is None:
             return self._deny(t, "Takeoff denied: disarmed")
         p = self.meas.p_ned_m
-        self._land_deadline = None
+        self.land_timer.cancel()
         self._enter(Mode.TAKEOFF, t, target=((p[0], p[1], -alt), self.meas.eta_rad[2]))
         return Result(True)
 
     def land(self, t_s: float | None = None) -> Result:
         t = self._now(t_s)
-        if not self._armed:
+        if not self.armed():
             return self._deny(t, "Land denied: disarmed")
-        self._land_deadline = None
+        self.land_timer.cancel()
         self._enter(Mode.LAND, t)
         return Result(True)
 
     def reposition(self, t_s: float | None, p_ned, yaw_rad: float | None) -> Result:
         """DO_REPOSITION: HOLD at ``p_ned`` (NaN components: current) with ``yaw_rad``."""
         t = self._now(t_s)
-        if not self._armed or self.meas is None or self.landed == Landed.ON_GROUND:
+        if not self.armed() or self.meas is None or self.landed == Landed.ON_GROUND:
             return self._deny(t, "Reposition denied: not flying")
         p = tuple(float(c) if math.isfinite(c) else float(m)
                   for c, m in zip(p_ned, self.meas.p_ned_m, strict=True))
         if not self.in_fence(p):
             return self._deny(t, "Reposition denied: outside geofence", bad_param=True)
         yaw = self.meas.eta_rad[2] if yaw_rad is None or not math.isfinite(yaw_rad) else yaw_rad
-        self._land_deadline = None
+        self.land_timer.cancel()
         self._enter(Mode.HOLD, t, target=(p, float(yaw)))
         return Result(True)
 
@@ -308,7 +315,7 @@ class FlightManager:
             probe = tuple(0.0 if math.isnan(c) else c for c in p)
             if not self.in_fence(probe):
                 return Result(False, "setpoint outside geofence", True)
-        self._sp = (float(t_s), p, v, a, yaw, yaw_rate)
+        self.offboard.feed(Setpoint(float(t_s), p, v, a, yaw, yaw_rate))
         return Result(True)
 
     # --- missions (executed by autopilot.navigation.mission.MissionExecutor) -----------------
@@ -340,7 +347,7 @@ class FlightManager:
         self.set_mission([], t_s)
 
     def _mission_ok(self) -> Result:
-        grounded = self.landed in (Landed.ON_GROUND, Landed.UNDEFINED) or not self._armed
+        grounded = self.landed in (Landed.ON_GROUND, Landed.UNDEFINED) or not self.armed()
         reason = self.missions.start_refusal(grounded)
         return refused(reason) if reason else Result(True)
 
@@ -361,7 +368,7 @@ class FlightManager:
         if not self.missions.select(seq):
             return self._deny(t, f"Mission current: bad item {seq}", bad_param=True)
         self._event(t, INFO, f"Mission current: item {seq}")
-        if self.mode != Mode.MISSION or not self._armed or self.meas is None:
+        if self.mode != Mode.MISSION or not self.armed() or self.meas is None:
             return Result(True)
         if self.landed == Landed.LANDING and not self._near_ground():
             self.landed = Landed.IN_AIR
@@ -369,20 +376,14 @@ class FlightManager:
         return Result(True)
 
     def _mission_begin(self, t: float) -> None:
-        if self._armed and self.meas is not None:
+        if self.armed() and self.meas is not None:
             self.missions.begin(t, self.last_reference, self.meas, self._mission_host)
 
     # --- transitions --------------------------------------------------------------------------
     def _start_prefilter(self, t: float, kind: str, target) -> None:
         """Prefilter from the current reference (or the measurement at rest) toward target."""
-        self._pf_kind = kind
-        self._pf = self._prefilters()[kind]
-        if self.last_reference is not None and self._armed:
-            self._pf_state = state_from_reference(self.last_reference)
-        elif self.meas is not None:
-            self._pf_state = self._pf.initial_state(self.meas.p_ned_m, self.meas.eta_rad[2])
-        self._pf_t = t
-        self._target = (target[0], target[1], None, None)
+        ref = self.last_reference if self.armed() else None
+        self.glide.start(t, kind, target, ref, self.meas)
 
     def _enter(self, mode: Mode, t: float, target=None, announce: bool = True) -> None:
         """Switch to ``mode`` (no checks); target = (p, psi) for HOLD and TAKEOFF."""
@@ -401,9 +402,9 @@ class FlightManager:
             tgt = hold_state(self.last_reference, m)
             if tgt is not None:
                 self._start_prefilter(t, "land", ((tgt[0][0], tgt[0][1], 1.0), tgt[1]))
-            if self.landed == Landed.ON_GROUND and self._armed:
+            if self.landed == Landed.ON_GROUND and self.armed():
                 self.disarm(t, reason="landed")
-            elif self._armed:
+            elif self.armed():
                 self.landed = Landed.LANDING
         elif mode == Mode.OFFBOARD:
             tgt = hold_state(self.last_reference, m)
@@ -417,43 +418,19 @@ class FlightManager:
     # --- FlightLogic ---------------------------------------------------------------------------
     def reference(self, meas: Measurement) -> Reference | None:
         self.meas = meas
-        if not self._armed:
+        if not self.armed():
             return None
         mode, t = self.mode, meas.t_s
         if mode == Mode.TRAJECTORY:
             ref = self.trajectory.sample(t)
         elif mode == Mode.MISSION and (leg := self.missions.leg_reference(t)) is not None:
             ref = leg
-        elif mode == Mode.HOLD and self.landed in (Landed.ON_GROUND, Landed.UNDEFINED):
+        elif mode == Mode.HOLD and self.landed_state.grounded:
             ref = None  # armed idle on the ground: motors stopped until a takeoff
         else:
-            ref = self._prefilter_step(t, mode)
+            sp = self.offboard.setpoint if mode == Mode.OFFBOARD else None
+            ref = self.glide.step(t, self.last_reference, self.meas, sp)
         self.last_reference = ref
-        return ref
-
-    def _prefilter_step(self, t: float, mode: Mode) -> Reference | None:
-        if self._pf_state is None:
-            if self.meas is None:
-                return None
-            self._start_prefilter(t, "main", hold_state(None, self.meas))
-        z = self._pf_state.z
-        p_sp, psi_sp, ff_v, ff_a = self._target
-        if mode == Mode.OFFBOARD and self._sp is not None:
-            _, p, v, a, yaw, yaw_rate = self._sp
-            p_sp = tuple(z[0][i] if p is None or math.isnan(p[i]) else p[i] for i in range(3))
-            ff_v = None if v is None else tuple(0.0 if math.isnan(c) else c for c in v)
-            ff_a = None if a is None else tuple(0.0 if math.isnan(c) else c for c in a)
-            if yaw is not None:
-                psi_sp = yaw
-            elif yaw_rate is not None:  # target rate k_p e = yaw_rate (inside the limits)
-                psi_sp = z[0][3] + yaw_rate / self._pf.k_p
-            else:
-                psi_sp = z[0][3]
-        dt = t - self._pf_t
-        if not dt > 0.0:
-            return self._pf.reference(self._pf_state)
-        self._pf_t = t
-        self._pf_state, ref = self._pf.update(self._pf_state, p_sp, psi_sp, dt, ff_v, ff_a)
         return ref
 
     def after_control(self, meas: Measurement, out) -> None:
@@ -467,71 +444,40 @@ class FlightManager:
             # the guard's T_z floor - expected, and the landing already is the safe action
             if not (landing and self._near_ground()):
                 self._event(t, CRITICAL, "Failsafe: controller singular")
-            if self._armed and not landing and self.landed != Landed.ON_GROUND:
+            if self.armed() and not landing and self.landed != Landed.ON_GROUND:
                 self._enter(Mode.LAND, t)
         self.singular = bool(out is not None and out.singular)
-        self._update_landed(meas)
-        if not self._armed:
+        if self.landed_state.update(meas, c, armed=self.armed(),
+                                    landing_mode=self.mode == Mode.LAND):
+            self._event(t, INFO, "Landing detected")
+            if self.mode == Mode.MISSION:
+                self.missions.touched_down(meas, self.last_reference, self._mission_host)
+            self.disarm(t, reason="landed")
+        if not self.armed():
             return
-        if self.mode == Mode.TAKEOFF and abs(meas.p_ned_m[2] - self._target[0][2]) <= \
+        target = self.glide.target
+        if self.mode == Mode.TAKEOFF and abs(meas.p_ned_m[2] - target[0][2]) <= \
                 c.accept_radius_m:
             self.landed = Landed.IN_AIR
             self._event(t, INFO, "Takeoff complete")
-            self._enter(Mode.HOLD, t, target=(self._target[0], self._target[1]), announce=True)
+            self._enter(Mode.HOLD, t, target=(target[0], target[1]), announce=True)
         if self.mode == Mode.MISSION:
             self.missions.progress(meas, self.last_reference, self._mission_host)
         if self.mode == Mode.OFFBOARD and not self._setpoint_fresh(t):
             self._event(t, CRITICAL, "Failsafe: offboard lost, holding")
             self._enter(Mode.HOLD, t)
-            self._land_deadline = t + c.offboard_land_s
-        if c.gcs_timeout_s > 0.0 and self._gcs_t is not None and self.landed != Landed.ON_GROUND:
-            lost = t - self._gcs_t > c.gcs_timeout_s
-            if lost and not self._gcs_failsafe and self.mode != Mode.LAND:
-                self._event(t, CRITICAL, "Failsafe: GCS link lost, holding")
-                self._enter(Mode.HOLD, t)
-                self._land_deadline = t + c.gcs_land_after_s
-            self._gcs_failsafe = lost
-        if self._land_deadline is not None and t >= self._land_deadline:
-            self._land_deadline = None
-            if self.mode != Mode.LAND:
-                self._event(t, CRITICAL, "Failsafe: landing")
-                self._enter(Mode.LAND, t)
+            self.land_timer.start(t, c.offboard_land_s)
+        if self.gcs.trips(t, c.gcs_timeout_s, on_ground=self.landed == Landed.ON_GROUND,
+                          landing=self.mode == Mode.LAND):
+            self._event(t, CRITICAL, "Failsafe: GCS link lost, holding")
+            self._enter(Mode.HOLD, t)
+            self.land_timer.start(t, c.gcs_land_after_s)
+        if self.land_timer.due(t) and self.mode != Mode.LAND:
+            self._event(t, CRITICAL, "Failsafe: landing")
+            self._enter(Mode.LAND, t)
         idle = self.mode == Mode.HOLD and self.landed == Landed.ON_GROUND
-        if not idle:
-            self._idle_since = None
-        elif self._idle_since is None:
-            self._idle_since = t
-        elif c.disarm_preflt_s > 0.0 and t - self._idle_since >= c.disarm_preflt_s:
+        if self.arming.idle_expired(t, idle, c.disarm_preflt_s):
             self.disarm(t, reason="no takeoff")
-
-    def _update_landed(self, meas: Measurement) -> None:
-        c = self.config
-        t = meas.t_s
-        near = -meas.p_ned_m[2] < c.land_alt_m
-        slow = math.sqrt(sum(v * v for v in meas.v_ned_m_s)) < c.land_v_m_s
-        if not self._armed:
-            self.landed = Landed.ON_GROUND if near else Landed.IN_AIR
-            self._detect_since = None
-            return
-        if self.landed in (Landed.ON_GROUND, Landed.UNDEFINED):
-            self.landed = Landed.ON_GROUND if near else Landed.IN_AIR
-            return
-        if self.landed == Landed.IN_AIR and self.mode == Mode.LAND:
-            self.landed = Landed.LANDING
-        if self.landed == Landed.TAKEOFF:
-            return
-        if near and slow:
-            if self._detect_since is None:
-                self._detect_since = t
-            elif t - self._detect_since >= c.land_t_s:
-                self._detect_since = None
-                self.landed = Landed.ON_GROUND
-                self._event(t, INFO, "Landing detected")
-                if self.mode == Mode.MISSION:
-                    self.missions.touched_down(meas, self.last_reference, self._mission_host)
-                self.disarm(t, reason="landed")
-        else:
-            self._detect_since = None
 
 
 class _MissionHost:

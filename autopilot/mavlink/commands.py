@@ -33,7 +33,7 @@ from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.commander.types import Mode
+from autopilot.commander.modes import Mode
 from glmav import px4_modes
 from glmav.frames import geodetic_to_ned
 from glmav.mav.units import rad_from_degE7
@@ -85,7 +85,7 @@ def normalise(msg) -> Cmd:
 
 
 def result_of(res) -> int:
-    """ACK result of an autopilot.commander.types.Result."""
+    """ACK result of an autopilot.commander.modes.Result."""
     if res.ok:
         return ACCEPTED
     return DENIED if res.bad_param else TEMP

@@ -5,8 +5,8 @@ included): every float field of ``autopilot.control.gains.Gains`` except ``rate_
 rate is the simulator's lockstep period, fixed at start) - the filtered-error gains (CP_PER_S,
 KP0_PER_S3 ...), the robust-term bounds, the high-gain observer (H1_PER_S ... H4_PER_S4) and the yaw
 observer (LPSI1_PER_S, LPSI2_PER_S2), the singularity guard - then every field of
-``autopilot.commander.types.FlightConfig`` (speeds, land detector, offboard / GCS failsafe timeouts,
-geofence). Index order is this order.
+``autopilot.commander.config.FlightConfig`` (speeds, land detector, offboard / GCS failsafe
+timeouts, geofence). Index order is this order.
 
 A PARAM_SET is accepted only if the new value is finite, fits a REAL32, and the whole set stays
 valid: ``Gains.validate()`` plus the start-up rate check ``autopilot.control.gains.check_rate`` at
@@ -26,7 +26,7 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.commander.types import FlightConfig
+from autopilot.commander.config import FlightConfig
 from autopilot.control.gains import Gains, UnstableRateError, check_rate
 from autopilot.mavlink.param_store import ParamStore
 from glmav.params import VehicleParams

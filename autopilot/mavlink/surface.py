@@ -38,8 +38,8 @@ from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.commander.modes import FlightManager
-from autopilot.commander.types import Landed, Mode
+from autopilot.commander.landed import Landed
+from autopilot.commander.modes import FlightManager, Mode
 from autopilot.mavlink import telemetry as tm
 from autopilot.mavlink.commands import CommandHandler, normalise, px4_custom_mode
 from autopilot.mavlink.mission import MissionProtocol

@@ -55,7 +55,7 @@ class Snapshot(NamedTuple):
     output: ControllerOutput | None
     command: ActuatorCommand
     armed: bool
-    mode: object  # autopilot.commander.types.Mode
+    mode: object  # autopilot.commander.modes.Mode
     landed: int  # MAV_LANDED_STATE
     counters: LinkCounters | None = None
 

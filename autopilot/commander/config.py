@@ -1,53 +1,17 @@
-"""Types of the flight-mode layer (split from autopilot.commander.modes to keep files short).
+"""The flight-mode configuration: limits, failsafe timeouts and the geofence, loaded from TOML.
 
-:class:`FlightConfig` (limits, failsafe timeouts, geofence; loaded strictly from TOML), the mode
-and landed-state enums, :class:`Event`, :class:`Result` and the prefilter
-continuity helpers. See autopilot.commander.modes for the behaviour.
+Every key is also a MAVLink parameter (autopilot.mavlink.params: ``name.upper()``); the behaviour
+it shapes is described in autopilot.commander.modes.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import enum
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
 
-from autopilot.navigation.prefilter import PrefilterState
 from glmav.config import load_dataclass, require_positive
-from glmav.signals import Measurement, Reference
-
-# MAV_SEVERITY values
-EMERGENCY, CRITICAL, WARNING, NOTICE, INFO = 0, 2, 4, 5, 6
-
-
-class Mode(enum.Enum):
-    HOLD = "HOLD"
-    TAKEOFF = "TAKEOFF"
-    LAND = "LAND"
-    OFFBOARD = "OFFBOARD"
-    MISSION = "MISSION"
-    TRAJECTORY = "TRAJECTORY"
-
-
-class Landed(enum.IntEnum):
-    """MAV_LANDED_STATE values (EXTENDED_SYS_STATE.landed_state)."""
-
-    UNDEFINED = 0
-    ON_GROUND = 1
-    IN_AIR = 2
-    TAKEOFF = 3
-    LANDING = 4
-
-
-class Event(NamedTuple):
-    """A transition for the GCS: STATUSTEXT(severity, text); reached_seq -> MISSION_ITEM_REACHED."""
-
-    t_s: float
-    severity: int
-    text: str
-    reached_seq: int | None = None
 
 
 @dataclass(frozen=True)
@@ -90,35 +54,6 @@ class FlightConfig:
                 raise ValueError(f"key {name!r}: must be <= 20 m/s, got {getattr(self, name)!r}")
         if self.takeoff_alt_m > self.fence_max_alt_m:
             raise ValueError("key 'takeoff_alt_m': above fence_max_alt_m")
-
-
-class Result(NamedTuple):
-    """Outcome of a request; ``bad_param`` tells a bad argument (DENIED) from a state refusal."""
-
-    ok: bool
-    reason: str = ""
-    bad_param: bool = False
-
-
-def refused(reason: str) -> Result:
-    return Result(False, reason)
-
-
-def state_from_reference(ref: Reference) -> PrefilterState:
-    """A prefilter state continuing ``ref`` (p .. p^(4), psi .. psi''; command u = v)."""
-    psi = (ref.psi[0], ref.psi[1], ref.psi[2], 0.0, 0.0)
-    rows = [tuple(ref.p[k]) + (psi[k],) for k in range(5)]
-    rows.append(tuple(ref.p[1]) + (ref.psi[1],))
-    return PrefilterState(tuple(tuple(float(x) for x in r) for r in rows))
-
-
-def hold_state(ref: Reference | None, meas: Measurement | None):
-    """(p, psi) to hold: the measured position and yaw (or the reference's without one)."""
-    if meas is not None:
-        return tuple(meas.p_ned_m), meas.eta_rad[2]
-    if ref is not None:
-        return tuple(ref.p[0]), ref.psi[0]
-    return None
 
 
 def load_flight_config(path: str | Path) -> FlightConfig:
