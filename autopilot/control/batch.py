@@ -102,6 +102,9 @@ class BatchController:
         self.observer = ZohObserver(hs, self.dt, chi_row=2)
         self.yaw_observer = (ZohObserver((g.lpsi1_per_s, g.lpsi2_per_s2), self.dt, chi_row=0,
                                          axes=1) if g.yaw_observer else None)
+        self._obs_m = self._zoh_matrix(self.observer, 3)
+        self._yaw_m = (self._zoh_matrix(self.yaw_observer, 1) if self.yaw_observer is not None
+                       else None)
         self.allocator = BatchAllocator(vehicles)
         self._tz_lo, self._tz_hi = self.allocator.thrust_range()
         m, jx, jy, jz = self._m, self._jx, self._jy, self._jz
@@ -162,26 +165,33 @@ class BatchController:
         obs_p, obs_psi = self._model_observer(tz, tzd, meas, ref, rot, cf, sf, ct)
         return BatchState(tz, tzd, obs_p, obs_psi)
 
-    def _zoh(self, obs: ZohObserver, x: np.ndarray, y, chi, axes: int) -> np.ndarray:
-        """``ZohObserver.step`` over (n axes, N) arrays."""
-        n, ad, bd = obs.n, obs._ad, obs._bd
-        out = np.empty_like(x)
+    @staticmethod
+    def _zoh_matrix(obs: ZohObserver, axes: int) -> np.ndarray:
+        """[Ad (per axis, block diagonal) | Bd_y | Bd_chi]: ``ZohObserver.step`` as one product
+        with the stacked (state, y, chi) (the same sums, in BLAS order)."""
+        n = obs.n
+        m = np.zeros((axes * n, axes * n + 2 * axes))
         for i in range(axes):
-            xi = x[i * n:(i + 1) * n]
-            yi, ci = y[i], chi[i]
-            for r in range(n):
-                row = ad[r]
-                acc = bd[r][0] * yi + bd[r][1] * ci
-                for c in range(n):
-                    acc = acc + row[c] * xi[c]
-                out[i * n + r] = acc
-        return out
+            m[i * n:(i + 1) * n, i * n:(i + 1) * n] = obs.ad
+            m[i * n:(i + 1) * n, axes * n + i] = obs.bd[:, 0]
+            m[i * n:(i + 1) * n, axes * n + axes + i] = obs.bd[:, 1]
+        return m
+
+    def _zoh(self, mat: np.ndarray, x: np.ndarray, y, chi) -> np.ndarray:
+        """x+ = Ad x + Bd (y, chi) for every axis and run: (n axes, N) arrays."""
+        return mat @ np.concatenate([x, np.array(y), np.array(chi)])
 
     # -- one discrete step -------------------------------------------------------------------
 
     def update(self, state: BatchState, meas: Measurement, ref: Reference
                ) -> tuple[BatchState, BatchOutput]:
-        """``Controller.update`` for every run (law, guard, allocation, chi, integration)."""
+        """``Controller.update`` for every run (law, guard, allocation, chi, integration).
+        Runs whose guard trips may produce inf/nan in the unused law branch: ignored."""
+        with np.errstate(all="ignore"):
+            return self._update(state, meas, ref)
+
+    def _update(self, state: BatchState, meas: Measurement, ref: Reference
+                ) -> tuple[BatchState, BatchOutput]:
         g = self.gains
         m, jx, jy, jz = self._m, self._jx, self._jy, self._jz
         kp0, kp1, kp2 = self._kp
@@ -205,60 +215,59 @@ class BatchController:
         sing = ((np.abs(tz) < g.tzmin_N) | (np.abs(phi) > tmax) | (np.abs(theta) > tmax)
                 | (np.abs(det) < g.detmin_ratio * self._det_hover))
         wx, wy, wz = w
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            # Eq. 20 snap drift
-            gx = (jz - jy) * wy * wz / jx
-            gy = (jx - jz) * wz * wx / jy
-            b0 = (2.0 * tzd * wy + tz * (wz * wx - gy)) / m
-            b1 = (-2.0 * tzd * wx + tz * (wz * wy + gx)) / m
-            b2 = -tz * (wx * wx + wy * wy) / m
-            R = rot
-            drift = (R[0] * b0 + R[1] * b1 + R[2] * b2, R[3] * b0 + R[4] * b1 + R[5] * b2,
-                     R[6] * b0 + R[7] * b1 + R[8] * b2)
-            # Eq. 26 yaw drift
-            phid = wx + (sf * wy + cf * wz) * st / ct
-            thd = cf * wy - sf * wz
-            ict2 = 1.0 / (ct * ct)
-            qd = ((cf * phid * ct + sf * st * thd) * wy
-                  + (-sf * phid * ct + cf * st * thd) * wz) * ict2
-            gyy = (jx - jz) * wz * wx / jy
-            gzz = (jy - jx) * wx * wy / jz
-            ydrift = qd - (sf * gyy + cf * gzz) / ct
-            # Theta_p (ERRATA 2)
-            a = np.abs(tz) * g.mbar_Nm
-            f2 = g.f2bar_N_per_s2
-            if self._scalar:
-                s_ = (a / np.minimum(jx, jy) + f2) / m
-                thp = (s_, s_, s_)
-            else:
-                ix, iy = 1.0 / jx, 1.0 / jy
-                thp = ((a * (np.abs(R[1]) * ix + np.abs(R[0]) * iy) + f2) / m,
-                       (a * (np.abs(R[4]) * ix + np.abs(R[3]) * iy) + f2) / m,
-                       (a * (np.abs(R[7]) * ix + np.abs(R[6]) * iy) + f2) / m)
-            eps = g.epsp_m_s3
-            if self._tanh:
-                rob = tuple(np.tanh(r[i] / eps) for i in range(3))
-                rob_psi = np.tanh(rpsi / g.epspsi_rad_s)
-            else:
-                rob = tuple(np.sign(r[i]) for i in range(3))
-                rob_psi = np.sign(rpsi)
-            cp = g.cp_per_s
-            pd4 = ref.p[4]
-            x1 = tuple(-drift[i] - rob[i] * thp[i] - cp * r[i]
-                       - (kp0 * d1[i] + kp1 * d2[i] + kp2 * d3[i]) + pd4[i] - phi_hat[i]
-                       for i in range(3))
-            thpsi = g.mbar_Nm * (np.abs(sf) / jy + np.abs(cf) / jz) / ct
-            phi_psi_hat = state.obs_psi[1] if self.yaw_observer is not None else zero
-            x2 = (-ydrift - rob_psi * thpsi - g.cpsi_per_s * rpsi - g.kpsi0_per_s * dpsi1
-                  + ref.psi[2] - phi_psi_hat)
-            # Eq. 33 solved in closed form
-            y0 = m * (R[0] * x1[0] + R[3] * x1[1] + R[6] * x1[2])
-            y1 = m * (R[1] * x1[0] + R[4] * x1[1] + R[7] * x1[2])
-            tzdd = m * (R[2] * x1[0] + R[5] * x1[1] + R[8] * x1[2])
-            uy = y0 / tz
-            ux = -y1 / tz
-            uz = (x2 * ct - sf * uy) / cf
-            tau = (jx * ux, jy * uy, jz * uz)
+        # Eq. 20 snap drift
+        gx = (jz - jy) * wy * wz / jx
+        gy = (jx - jz) * wz * wx / jy
+        b0 = (2.0 * tzd * wy + tz * (wz * wx - gy)) / m
+        b1 = (-2.0 * tzd * wx + tz * (wz * wy + gx)) / m
+        b2 = -tz * (wx * wx + wy * wy) / m
+        R = rot
+        drift = (R[0] * b0 + R[1] * b1 + R[2] * b2, R[3] * b0 + R[4] * b1 + R[5] * b2,
+                 R[6] * b0 + R[7] * b1 + R[8] * b2)
+        # Eq. 26 yaw drift
+        phid = wx + (sf * wy + cf * wz) * st / ct
+        thd = cf * wy - sf * wz
+        ict2 = 1.0 / (ct * ct)
+        qd = ((cf * phid * ct + sf * st * thd) * wy
+              + (-sf * phid * ct + cf * st * thd) * wz) * ict2
+        gyy = (jx - jz) * wz * wx / jy
+        gzz = (jy - jx) * wx * wy / jz
+        ydrift = qd - (sf * gyy + cf * gzz) / ct
+        # Theta_p (ERRATA 2)
+        a = np.abs(tz) * g.mbar_Nm
+        f2 = g.f2bar_N_per_s2
+        if self._scalar:
+            s_ = (a / np.minimum(jx, jy) + f2) / m
+            thp = (s_, s_, s_)
+        else:
+            ix, iy = 1.0 / jx, 1.0 / jy
+            thp = ((a * (np.abs(R[1]) * ix + np.abs(R[0]) * iy) + f2) / m,
+                   (a * (np.abs(R[4]) * ix + np.abs(R[3]) * iy) + f2) / m,
+                   (a * (np.abs(R[7]) * ix + np.abs(R[6]) * iy) + f2) / m)
+        eps = g.epsp_m_s3
+        if self._tanh:
+            rob = tuple(np.tanh(r[i] / eps) for i in range(3))
+            rob_psi = np.tanh(rpsi / g.epspsi_rad_s)
+        else:
+            rob = tuple(np.sign(r[i]) for i in range(3))
+            rob_psi = np.sign(rpsi)
+        cp = g.cp_per_s
+        pd4 = ref.p[4]
+        x1 = tuple(-drift[i] - rob[i] * thp[i] - cp * r[i]
+                   - (kp0 * d1[i] + kp1 * d2[i] + kp2 * d3[i]) + pd4[i] - phi_hat[i]
+                   for i in range(3))
+        thpsi = g.mbar_Nm * (np.abs(sf) / jy + np.abs(cf) / jz) / ct
+        phi_psi_hat = state.obs_psi[1] if self.yaw_observer is not None else zero
+        x2 = (-ydrift - rob_psi * thpsi - g.cpsi_per_s * rpsi - g.kpsi0_per_s * dpsi1
+              + ref.psi[2] - phi_psi_hat)
+        # Eq. 33 solved in closed form
+        y0 = m * (R[0] * x1[0] + R[3] * x1[1] + R[6] * x1[2])
+        y1 = m * (R[1] * x1[0] + R[4] * x1[1] + R[7] * x1[2])
+        tzdd = m * (R[2] * x1[0] + R[5] * x1[1] + R[8] * x1[2])
+        uy = y0 / tz
+        ux = -y1 / tz
+        uz = (x2 * ct - sf * uy) / cf
+        tau = (jx * ux, jy * uy, jz * uz)
         any_sing = bool(np.any(sing))
         if any_sing:  # safe command for the guarded runs: level attitude, zero rates
             ka, kr = g.safe_katt_s2, g.safe_krate_s
@@ -279,17 +288,16 @@ class BatchController:
         tzd1 = np.where(tz1 < lo, np.maximum(tzd1, 0.0),
                         np.where(tz1 > hi, np.minimum(tzd1, 0.0), tzd1))
         tz1 = np.where(tz1 < lo, lo, np.where(tz1 > hi, hi, tz1))
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            cb0 = tz * tau_a[1] / (jy * m)
-            cb1 = -tz * tau_a[0] / (jx * m)
-            cb2 = tzdd / m
-            chi = tuple(R[3 * i] * cb0 + R[3 * i + 1] * cb1 + R[3 * i + 2] * cb2 + drift[i]
-                        - pd4[i] for i in range(3))
-            obs_p = self._zoh(self.observer, so, d1, chi, 3)
-            obs_psi = state.obs_psi
-            if self.yaw_observer is not None:
-                chi_psi = ydrift + (sf * tau_a[1] / jy + cf * tau_a[2] / jz) / ct - ref.psi[2]
-                obs_psi = self._zoh(self.yaw_observer, obs_psi, (dpsi1,), (chi_psi,), 1)
+        cb0 = tz * tau_a[1] / (jy * m)
+        cb1 = -tz * tau_a[0] / (jx * m)
+        cb2 = tzdd / m
+        chi = tuple(R[3 * i] * cb0 + R[3 * i + 1] * cb1 + R[3 * i + 2] * cb2 + drift[i]
+                    - pd4[i] for i in range(3))
+        obs_p = self._zoh(self._obs_m, so, d1, chi)
+        obs_psi = state.obs_psi
+        if self.yaw_observer is not None:
+            chi_psi = ydrift + (sf * tau_a[1] / jy + cf * tau_a[2] / jz) / ct - ref.psi[2]
+            obs_psi = self._zoh(self._yaw_m, obs_psi, (dpsi1,), (chi_psi,))
         if any_sing:
             ob_s, oy_s = self._model_observer(tz_h, zero, meas, ref, rot, cf, sf, ct)
             tz1 = np.where(sing, tz_h, tz1)

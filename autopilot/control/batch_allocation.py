@@ -80,15 +80,14 @@ class BatchAllocator:
         d, b, sdmax = self._take(idx, self.d, self.b, self.sdmax)
         db = d * b * w2
         zero = db == 0.0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            sx = -el / db
-            sat = (sx > sdmax) | (sx < -sdmax)
-            sx = np.where(sx > sdmax, sdmax, np.where(sx < -sdmax, -sdmax, sx))
-            dcx = np.arcsin(sx)
-            sy = em / (db * np.cos(dcx))
-            sat |= (sy > sdmax) | (sy < -sdmax)
-            sy = np.where(sy > sdmax, sdmax, np.where(sy < -sdmax, -sdmax, sy))
-            dcy = np.arcsin(sy)
+        sx = -el / db
+        sat = (sx > sdmax) | (sx < -sdmax)
+        sx = np.where(sx > sdmax, sdmax, np.where(sx < -sdmax, -sdmax, sx))
+        dcx = np.arcsin(sx)
+        sy = em / (db * np.cos(dcx))
+        sat |= (sy > sdmax) | (sy < -sdmax)
+        sy = np.where(sy > sdmax, sdmax, np.where(sy < -sdmax, -sdmax, sy))
+        dcy = np.arcsin(sy)
         dcx = np.where(zero, 0.0, dcx)
         dcy = np.where(zero, 0.0, dcy)
         sat = np.where(zero, (el != 0.0) | (em != 0.0), sat)
@@ -116,30 +115,34 @@ class BatchAllocator:
         return np.array([o1, o2, dcx, dcy]), ach, sat_t | sat_n | sat_w | sat_d
 
     def allocate(self, tz, el, em, en) -> BatchAllocation:
-        """Commands for (T_z, L, M, N), each (N,), with limits and the priority rule."""
+        """Commands for (T_z, L, M, N), each (N,), with limits and the priority rule (runs with
+        no exact solution produce nan/inf in the discarded branch: floating-point warnings are
+        off inside)."""
+        with np.errstate(all="ignore"):
+            return self._allocate(tz, el, em, en)
+
+    def _allocate(self, tz, el, em, en) -> BatchAllocation:
         s, a, b, g1, g2, d = self.s, self.a, self.b, self.g1, self.g2, self.d
-        with np.errstate(divide="ignore", invalid="ignore"):
-            # inverse_exact (ERRATA)
-            rho2 = (el * el + em * em) / (d * d)
-            a0 = a * en / g1 - tz / s
-            a1 = -a * g2 / g1
-            aa = b * b - a1 * a1
-            bb = -2.0 * a0 * a1
-            w2 = (-bb + np.sqrt(bb * bb + 4.0 * aa * (a0 * a0 + rho2))) / (2.0 * aa)
-            ok = ~((a0 + a1 * w2 < 0.0) | (np.abs(b) * w2 < np.sqrt(rho2)) | (w2 <= 0.0))
-            ok &= np.isfinite(w2)
-            w1 = (en - g2 * w2) / g1
-            ax = -el / (d * b * w2)
-            ok &= np.abs(ax) <= 1.0
-            dcx = np.arcsin(ax)
-            ay = em / (d * b * w2 * np.cos(dcx))
-            ok &= np.abs(ay) <= 1.0
-            dcy = np.arcsin(ay)
+        # inverse_exact (ERRATA)
+        rho2 = (el * el + em * em) / (d * d)
+        a0 = a * en / g1 - tz / s
+        a1 = -a * g2 / g1
+        aa = b * b - a1 * a1
+        bb = -2.0 * a0 * a1
+        w2 = (-bb + np.sqrt(bb * bb + 4.0 * aa * (a0 * a0 + rho2))) / (2.0 * aa)
+        ok = ~((a0 + a1 * w2 < 0.0) | (np.abs(b) * w2 < np.sqrt(rho2)) | (w2 <= 0.0))
+        ok &= np.isfinite(w2)
+        w1 = (en - g2 * w2) / g1
+        ax = -el / (d * b * w2)
+        ok &= np.abs(ax) <= 1.0
+        dcx = np.arcsin(ax)
+        ay = em / (d * b * w2 * np.cos(dcx))
+        ok &= np.abs(ay) <= 1.0
+        dcy = np.arcsin(ay)
         dm = self.dmax
         inside = (ok & (self.w1lo <= w1) & (w1 <= self.w1hi) & (self.w2lo <= w2)
                   & (w2 <= self.w2hi) & (-dm <= dcx) & (dcx <= dm) & (-dm <= dcy) & (dcy <= dm))
-        with np.errstate(invalid="ignore"):
-            cmd = np.array([np.sqrt(w1), np.sqrt(w2), dcx, dcy])
+        cmd = np.array([np.sqrt(w1), np.sqrt(w2), dcx, dcy])
         ach = np.array([tz, el, em, en], dtype=float)
         sat = np.zeros(tz.shape, dtype=bool)
         out = np.flatnonzero(~inside)
