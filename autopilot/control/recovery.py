@@ -25,8 +25,11 @@ It is a cascade, in the spirit of tilt-prioritised quaternion control:
    without thrust there is no roll/pitch authority), never stronger than the ramp
    T_floor + (T_max - T_floor) min(1, (t - t_start) / ramp_time_s) (rotor-speed ramp from
    the start of the recovery).
-5. Allocation: autopilot.control.allocation.Allocator (exact), so the actuator limits hold:
-   thrust first, then roll/pitch, then yaw.
+5. Moment limit that keeps yaw (:meth:`RecoveryController.feasible_moments`), then
+   autopilot.control.allocation.Allocator (exact), so the actuator limits hold: thrust first,
+   then roll/pitch, then yaw. Without the limit, a large roll/pitch demand makes the allocation
+   give all the thrust to the lower rotor and the unbalanced rotor torque spins the body up
+   about its small Jzz without bound.
 
 Pure: :meth:`RecoveryController.update` ``(state, measurement, reference) -> (state, output)``,
 plain floats, no numpy, no clock. The measurement carries a quaternion (HIL_STATE_QUATERNION or
