@@ -3,13 +3,13 @@
 Simulated time comes from the measurement (``meas.t_s``) and from the ``t_s`` arguments of the
 ground-station calls, which must be the same clock (the simulator's boot time). No wall clock.
 
-Modes (PX4 names and custom_mode encoding live in ``autopilot.mavlink.commands``):
+Modes (PX4 names and custom_mode encoding live in ``glmav.px4_modes``):
 
 ========== =====================================================================================
 HOLD       PX4 AUTO_LOITER: hold the position where the mode was entered (through the Prefilter,
            starting from the current reference, so it brakes smoothly). Armed on the ground,
            HOLD *idles*: reference None, motors stopped, until TAKEOFF (or OFFBOARD/MISSION);
-           after ``disarm_preflight_s`` idling it auto-disarms (PX4 COM_DISARM_PRFLT).
+           after ``disarm_preflt_s`` idling it auto-disarms (PX4 COM_DISARM_PRFLT).
 TAKEOFF    climb vertically at ``climb_speed_m_s`` to an altitude above home, then HOLD there.
 LAND       descend at ``land_speed_m_s`` at the current N, E; landed when below
            ``land_alt_m`` with |v| < ``land_v_m_s`` for ``land_t_s``
@@ -18,10 +18,9 @@ OFFBOARD   SET_POSITION_TARGET_LOCAL_NED setpoints through the Prefilter: positi
            an ignored axis holds the filter's position) + velocity/accel feed-forward, yaw or
            yaw rate. Entered only with a setpoint younger than ``offboard_loss_s``; loss of
            the stream for longer -> HOLD, then LAND after ``offboard_land_s``.
-MISSION    items one after the other, each leg a rest-to-rest min-snap curve
-           (autopilot.navigation.minsnap.waypoint_trajectory). An item is reached when that leg has
-           ended and the vehicle is within the acceptance radius (TAKEOFF: altitude error), and
-           after its
+MISSION    items one after the other (autopilot.navigation.mission.MissionExecutor), each leg a
+           rest-to-rest min-snap curve. An item is reached when that leg has ended and the
+           vehicle is within the acceptance radius (TAKEOFF: altitude error), and after its
            hold time -> event with ``reached_seq``. NAV_TAKEOFF climbs at the current N, E;
            NAV_LAND flies to its N, E (NaN = current) then lands as LAND. Started on the ground
            the current item must be a NAV_TAKEOFF. After the last item (not a LAND) -> HOLD.
@@ -46,7 +45,6 @@ Every transition appends an :class:`Event` (severity as MAV_SEVERITY, text <= 50
 layer drains them with :meth:`FlightManager.pop_events` and sends STATUSTEXT.
 """
 
-
 from __future__ import annotations
 
 import enum
@@ -54,8 +52,8 @@ import math
 from typing import NamedTuple
 
 from autopilot.commander.arming import Arming, prearm_refusal
-from autopilot.commander.config import FlightConfig, load_flight_config
-from autopilot.commander.events import CRITICAL, EMERGENCY, INFO, NOTICE, WARNING, Event, event
+from autopilot.commander.config import FlightConfig
+from autopilot.commander.events import CRITICAL, INFO, NOTICE, WARNING, Event, event
 from autopilot.commander.failsafe import GcsLoss, LandTimer, OffboardStream, Setpoint, SimLink
 from autopilot.commander.geofence import Geofence
 from autopilot.commander.glide import Glide, hold_state
@@ -65,8 +63,7 @@ from autopilot.navigation.reference import Trajectory
 from glmav.mission import MissionStep
 from glmav.signals import Measurement, Reference, Vec3
 
-__all__ = ["EMERGENCY", "CRITICAL", "WARNING", "NOTICE", "INFO", "Event", "FlightConfig",
-           "FlightManager", "Landed", "Mode", "Result", "load_flight_config", "refused"]
+__all__ = ["FlightManager", "Mode", "Result", "refused"]
 
 
 class Mode(enum.Enum):
