@@ -11,7 +11,7 @@ import pytest
 
 from gcs_tools.launch.stack import limit_violations, main, parse_limits
 from gcs_tools.logs.tlog import read_tlog
-from tests.procs import ROOT, free_port
+from tests.procs import ROOT, free_instance, free_port
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
 
@@ -31,7 +31,11 @@ def test_make_sim_flight_meets_its_metrics(tmp_path):
     preset, through the real processes and the logged telemetry: RMS position error after 10 s
     <= 5 cm (issue target), read back from the .tlog."""
     run = tmp_path / "run"
-    cp = subprocess.run(["sh", "-c", f"{make_sim_recipe()} --run-dir '{run}'"],
+    # a free vehicle instance, so a vehicle the user has up on instance 0 is not disturbed
+    k = free_instance(range(141, 161))
+    assert k is not None, "no free vehicle instance in 141..160"
+    cp = subprocess.run(["sh", "-c",
+                         f"{make_sim_recipe()} --run-dir '{run}' --first-instance {k}"],
                         cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert cp.returncode == 0, cp.stdout + cp.stderr
     m = json.loads((run / "metrics.json").read_text())
@@ -65,9 +69,10 @@ def _plan(transport: str, n: int, tmp_path):
     from gcs_tools.launch.stack import plan_services
 
     args = argparse.Namespace(scenario="hover", preset="paper", speed=0.0, vehicles=n,
+                              first_instance=0,
                               duration=None, no_log=False, transport=transport,
                               zenoh_port=free_port(), bridge_udp=None, no_bridge=False,
-                              no_pin=False)
+                              no_pin=False, truth_log=False)
     return args, plan_services(args, tmp_path)
 
 

@@ -79,8 +79,9 @@ def zenoh_bus(args) -> str:
 
 
 def plan_services(args, run_dir: Path) -> list[Service]:
-    """The services of the run, vehicle i with ``--instance i`` (sysid 1 + i). For zenoh,
-    ``args.sim_ports`` (one free port per vehicle) is filled in."""
+    """The services of the run, vehicle i with ``--instance k`` = ``--first-instance`` + i
+    (sysid 1 + k, ports + k). For zenoh, ``args.sim_ports`` (one free port per vehicle) is
+    filled in."""
     py = sys.executable
     out: list[Service] = []
     zen = args.transport == "zenoh"
@@ -90,7 +91,8 @@ def plan_services(args, run_dir: Path) -> list[Service]:
         # a lockstep pair never runs both at once: one CPU per pair (glmav.process). Not for
         # zenoh: its I/O threads need a CPU of their own (pinned 1.1-1.3x vs 1.3x unpinned)
         pin = [] if args.no_pin or zen else ["--cpu", str(cpu_for_instance(i))]
-        sim = [py, "-m", "sitl.server", "--scenario", args.scenario, "--instance", str(i),
+        k = args.first_instance + i
+        sim = [py, "-m", "sitl.server", "--scenario", args.scenario, "--instance", str(k),
                "--speed", str(args.speed)]
         if args.truth_log:
             sim += ["--truth-log", str(run_dir / f"truth-{i}.npy")]
@@ -101,7 +103,7 @@ def plan_services(args, run_dir: Path) -> list[Service]:
         sim += pin
         out.append(Service(f"sitl-{i}", sim, run_dir / f"sitl-{i}.log"))
         ap = [py, "-m", "autopilot.server", "--scenario", args.scenario, "--preset", args.preset,
-              "--instance", str(i), "--once", *pin]
+              "--instance", str(k), "--once", *pin]
         if zen:
             ap += ["--sim", f"zenoh:?connect=tcp/127.0.0.1:{args.sim_ports[i]}",
                    "--gcs", zenoh_bus(args)]
@@ -112,7 +114,8 @@ def plan_services(args, run_dir: Path) -> list[Service]:
             lg += ["--connect", zenoh_bus(args)]
         else:
             for i in range(args.vehicles):
-                lg += ["--connect", f"udpin:127.0.0.1:{GCS_REMOTE_PORT + i}"]
+                lg += ["--connect",
+                       f"udpin:127.0.0.1:{GCS_REMOTE_PORT + args.first_instance + i}"]
         out.append(Service("logger", lg, run_dir / "logger.log"))
     if zen and not args.no_bridge:
         br = [py, "-m", "gcs_tools.launch.bridge", "--zenoh", zenoh_bus(args)]
@@ -140,13 +143,14 @@ def wait_listening(port: int, timeout: float) -> bool:
 def print_plan(args, run_dir: Path) -> None:
     print(f"glmav-stack: run directory {run_dir}")
     if args.transport == "udp":
-        for i in range(args.vehicles):
-            print(f"  vehicle {i + 1}: sim tcp 127.0.0.1:{SIM_TCP_PORT + i}, ground station udp "
-                  f"{GCS_REMOTE_PORT + i}, scripts/MAVSDK udp {API_REMOTE_PORT + i}")
+        for k in range(args.first_instance, args.first_instance + args.vehicles):
+            print(f"  vehicle {k + 1}: sim tcp 127.0.0.1:{SIM_TCP_PORT + k}, ground station udp "
+                  f"{GCS_REMOTE_PORT + k}, scripts/MAVSDK udp {API_REMOTE_PORT + k}")
         return
     for i in range(args.vehicles):
-        print(f"  vehicle {i + 1}: sim zenoh peer-to-peer tcp/127.0.0.1:{args.sim_ports[i]}, "
-              f"MAVLink zenoh glmav/{i + 1}/mavlink/out and .../in")
+        k = args.first_instance + i
+        print(f"  vehicle {k + 1}: sim zenoh peer-to-peer tcp/127.0.0.1:{args.sim_ports[i]}, "
+              f"MAVLink zenoh glmav/{k + 1}/mavlink/out and .../in")
     print(f"  zenoh: {zenoh_bus(args)} (glmav-router on tcp/127.0.0.1:{args.zenoh_port})")
     if not args.no_bridge:
         ports = args.bridge_udp or (GCS_REMOTE_PORT, API_REMOTE_PORT)
@@ -213,6 +217,9 @@ def main(argv: list[str] | None = None) -> int:
     up.add_argument("--preset", default="robust")
     up.add_argument("--speed", type=float, default=0.0, help="0 = as fast as possible")
     up.add_argument("--vehicles", type=int, default=1)
+    up.add_argument("--first-instance", type=int, default=0, metavar="K",
+                    help="vehicle i runs as instance K + i (sysid 1 + K + i, PX4 ports + K + i); "
+                         "default 0")
     up.add_argument("--transport", choices=("udp", "zenoh"), default="udp",
                     help="udp: PX4 ports (default); zenoh: router + zenoh links + UDP bridge")
     up.add_argument("--zenoh-port", type=int, default=7447, help="glmav-router port (zenoh)")
@@ -236,6 +243,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if not 1 <= args.vehicles <= 16:
             raise ValueError(f"--vehicles: must be in [1, 16], got {args.vehicles}")
+        if not 0 <= args.first_instance <= 254 - args.vehicles:
+            raise ValueError(f"--first-instance: must be in [0, {254 - args.vehicles}], "
+                             f"got {args.first_instance}")
         if args.speed < 0:
             raise ValueError("--speed: must be >= 0")
         for p in [args.zenoh_port, *(args.bridge_udp or [])]:
