@@ -5,7 +5,14 @@ autopilot core (``autopilot.runtime.AutopilotCore``: observer, controller, alloc
 directly. With ``wire=True`` they exchange the very MAVLink frames the two processes exchange
 over TCP in lockstep (quantisation included), so a process run must match it to round-off.
 
+The controller is the paper law with ``--preset`` (paper, robust or a gain file), or any
+registered law by name (``--controller NAME``, autopilot.control.registry; ``--preset FILE`` then
+gives that law's gains). ``scenario5`` flies every controller (gcs_tools.launch.scenario5) and
+``tune NAME`` runs the baselines' fair tuning procedure (gcs_tools.launch.tuning).
+
     glmav-paper scenario2 --preset robust --out runs/paper-s2
+    glmav-paper scenario2 --controller leso
+    glmav-paper scenario5 --out runs/scenario5
 """
 
 from __future__ import annotations
@@ -20,6 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from autopilot.commander.modes import FlightManager
+from autopilot.control import registry
+from autopilot.control.contract import ControlLaw
 from autopilot.control.gains import Gains, load_gains
 from autopilot.navigation.flight_plan import FlightPlan, load_flight_plan, plan_trajectory
 from autopilot.runtime import AutopilotCore
@@ -59,28 +68,31 @@ class FlightRecord:
         return np.column_stack([self.p, self.v, self.eta, self.command])
 
 
-def make_cores(scenario: Scenario, plan: FlightPlan, gains: Gains, vehicle_true: VehicleParams,
-               vehicle_nominal: VehicleParams, dt_s: float) -> tuple[SimCore, AutopilotCore]:
+def make_cores(scenario: Scenario, plan: FlightPlan, controller: ControlLaw | Gains,
+               vehicle_true: VehicleParams, vehicle_nominal: VehicleParams, dt_s: float
+               ) -> tuple[SimCore, AutopilotCore]:
     """The two cores of a scenario file (its world and its flight plan), as the two processes
-    build them."""
+    build them. ``controller``: a ControlLaw at 1/dt_s, or paper-law Gains (built at 1/dt_s)."""
     sim = SimCore(scenario, vehicle_true, dt_s=dt_s)
     flight = FlightManager(trajectory=plan_trajectory(plan), airborne_start=plan.airborne_start)
-    ap = AutopilotCore(vehicle_nominal, gains, flight, plan.home.geodetic_rad(),
-                       rate_hz=1.0 / dt_s)
+    rate = 1.0 / dt_s if isinstance(controller, Gains) else None
+    ap = AutopilotCore(vehicle_nominal, controller, flight, plan.home.geodetic_rad(),
+                       rate_hz=rate)
     return sim, ap
 
 
-def run_closed_loop(scenario: Scenario, plan: FlightPlan, gains: Gains, *,
+def run_closed_loop(scenario: Scenario, plan: FlightPlan, controller: ControlLaw | Gains, *,
                     duration_s: float | None = None,
                     vehicle_true: VehicleParams | None = None,
                     vehicle_nominal: VehicleParams | None = None, wire: bool = False,
                     progress: Callable[[float, float], None] | None = None) -> FlightRecord:
     """Fly ``scenario`` (the world) and ``plan`` (the autopilot's flight plan, usually of the same
-    scenario file) with ``gains`` in one process; one record row per control step."""
+    scenario file) with ``controller`` (a ControlLaw, or paper-law Gains) in one process; one
+    record row per control step."""
     vt = load_vehicle() if vehicle_true is None else vehicle_true
     vn = load_vehicle(nominal=True) if vehicle_nominal is None else vehicle_nominal
-    dt = 1.0 / gains.rate_hz
-    sim, ap = make_cores(scenario, plan, gains, vt, vn, dt)
+    dt = 1.0 / controller.rate_hz
+    sim, ap = make_cores(scenario, plan, controller, vt, vn, dt)
     sim_wire = SimWire(vt, sim.home)  # the simulator's frames (sitl.server uses the same)
     dur = scenario.duration_s if duration_s is None else duration_s
     n = int(round(dur / dt)) + 1
@@ -143,34 +155,62 @@ def format_metrics(m: dict) -> str:
     return "\n".join(f"  {k:<24} {m[k]:.4g}" for k in keys if k in m)
 
 
+def select_controller(name: str | None, preset: str | None, vehicle: VehicleParams
+                      ) -> tuple[ControlLaw | Gains, str]:
+    """(controller, label) from ``--controller`` / ``--preset`` (module doc); ValueError or
+    ConfigError on a bad name or file."""
+    if name is None:
+        preset = "paper" if preset is None else preset
+        return load_gains(preset), Path(preset).stem
+    if preset is None:
+        return registry.build(name, vehicle), name
+    return (registry.build_with_gains(name, vehicle, registry.load_preset(name, preset)),
+            f"{name}-{Path(preset).stem}")
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["scenario5"]:
+        from gcs_tools.launch.scenario5 import main as scenario5_main
+
+        return scenario5_main(argv[1:])
+    if argv[:1] == ["tune"]:
+        from gcs_tools.launch.tuning import main as tune_main
+
+        return tune_main(argv[1:])
     ap = argparse.ArgumentParser(prog="glmav-paper", description=__doc__.split("\n")[0])
-    ap.add_argument("scenario", help="scenario1..scenario4, hover, or a scenario TOML file")
-    ap.add_argument("--preset", default="paper", help="gain preset: paper, robust, or a file")
+    ap.add_argument("scenario", help="scenario1..scenario4, hover, a scenario TOML file; or "
+                                     "scenario5 (every controller) or tune NAME")
+    ap.add_argument("--controller", default=None, choices=registry.names(),
+                    help="control law by name (default: the paper law with --preset)")
+    ap.add_argument("--preset", default=None,
+                    help="gains: paper, robust or a file for the paper law (default paper); "
+                         "with --controller, a gain file of that law")
     ap.add_argument("--out", type=Path, default=None, help="output directory (default runs/...)")
     ap.add_argument("--duration", type=float, default=None, help="seconds (default: scenario)")
     ap.add_argument("--wire", action="store_true", help="exchange real MAVLink frames")
     args = ap.parse_args(argv)
     try:
         scenario, plan = load_scenario(args.scenario), load_flight_plan(args.scenario)
-        gains = load_gains(args.preset)
+        controller, label = select_controller(args.controller, args.preset,
+                                              load_vehicle(nominal=True))
         if args.duration is not None and not args.duration > 0:
             raise ConfigError(f"--duration: must be > 0, got {args.duration}")
     except (ConfigError, ValueError) as exc:
         print(f"glmav-paper: {exc}", file=sys.stderr)
         return 2
-    out = args.out or Path("runs") / f"paper-{scenario.name}-{Path(args.preset).stem}"
+    out = args.out or Path("runs") / f"paper-{scenario.name}-{label}"
 
     def progress(t: float, total: float) -> None:
         print(f"\r  simulated {t:6.1f} / {total:.1f} s", end="", file=sys.stderr, flush=True)
 
-    rec = run_closed_loop(scenario, plan, gains, duration_s=args.duration, wire=args.wire,
+    rec = run_closed_loop(scenario, plan, controller, duration_s=args.duration, wire=args.wire,
                           progress=progress)
     print(file=sys.stderr)
     m = record_metrics(rec)
-    files = write_outputs(rec, out, scenario, Path(args.preset).stem, load_vehicle(), m)
+    files = write_outputs(rec, out, scenario, label, load_vehicle(), m)
     sim_s = rec.t[-1] - rec.t[0]
-    print(f"{scenario.name} / {args.preset}: {sim_s:.1f} s simulated in {rec.wall_s:.1f} s "
+    print(f"{scenario.name} / {label}: {sim_s:.1f} s simulated in {rec.wall_s:.1f} s "
           f"({sim_s / rec.wall_s:.1f}x real time)")
     print(format_metrics(m))
     print(f"figures and metrics.json in {out}/ ({len(files)} files)")

@@ -17,12 +17,18 @@ flown with those gains everywhere else:
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
+import sys
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
 from autopilot.control import registry
+from autopilot.navigation.flight_plan import load_flight_plan
+from glmav.config import dump_toml, to_table
+from glmav.params import VehicleParams, load_vehicle
+from sitl.scenario import load_scenario
 
 INNER_CANDIDATES_RAD_S = (20.0, 16.0, 12.5, 10.0, 8.0)
 SETTLING_ACCEPT = 0.10  # the procedure's acceptance band around the target
@@ -98,3 +104,46 @@ def tune(name: str, target_s: float, fly: Callable[[Any], dict], *,
             best = (wn, wi)
     raise RuntimeError(f"{name}: no inner bandwidth in {inner} meets the target without "
                        f"saturation (first in band: {best})")
+
+
+def fly_scenario1(name: str, gains: Any, vehicle: VehicleParams) -> dict:
+    """Scenario 1 flown in one process by controller ``name`` with ``gains``: its metrics."""
+    from gcs_tools.launch.paper import record_metrics, run_closed_loop
+
+    law = registry.build_with_gains(name, vehicle, gains)
+    rec = run_closed_loop(load_scenario("scenario1"), load_flight_plan("scenario1"), law)
+    return record_metrics(rec)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="glmav-paper tune",
+                                 description="the baselines' fair tuning procedure")
+    ap.add_argument("controller", choices=registry.RECONSTRUCTIONS)
+    ap.add_argument("--target", type=float, default=None,
+                    help="5 %% settling target, s (default: the robust preset's in Scenario 1)")
+    args = ap.parse_args(argv)
+    vehicle = load_vehicle(nominal=True)
+    target = args.target
+    if target is None:
+        target = fly_scenario1("robust", registry.load_preset("robust"), vehicle)[
+            "settling_time_5pct_s"]
+    elif not target > 0:
+        print(f"glmav-paper tune: --target must be > 0, got {target}", file=sys.stderr)
+        return 2
+    print(f"target 5 % settling in Scenario 1: {target:.3f} s")
+    print(f"{'w_n rad/s':>10} {'w_i rad/s':>10} {'settling s':>11} {'saturation':>11} "
+          f"{'rms m':>8}")
+
+    def show(tr: Trial) -> None:
+        print(f"{tr.wn:10.4f} {tr.wi:10.2f} {tr.settling_s:11.3f} {tr.saturation:11.5f} "
+              f"{tr.rms_m:8.4f}", flush=True)
+
+    try:
+        gains, _ = tune(args.controller, target,
+                        lambda g: fly_scenario1(args.controller, g, vehicle), log=show)
+    except RuntimeError as exc:
+        print(f"glmav-paper tune: {exc}", file=sys.stderr)
+        return 1
+    print(f"# {args.controller} preset keys")
+    print(dump_toml(to_table(gains)), end="")
+    return 0
