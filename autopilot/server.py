@@ -14,6 +14,7 @@ is reported (log line, STATUSTEXT), the flight logic is told (failsafe: safe sta
 autopilot reconnects when the simulator returns.
 
     glmav-autopilot --scenario scenario2 --preset robust
+    glmav-autopilot --scenario scenario2 --controller leso   # any autopilot.control.registry name
     glmav-autopilot --sim 'zenoh:?connect=tcp/127.0.0.1:7447' --gcs 'zenoh:?connect=...'
 """
 
@@ -27,7 +28,7 @@ import time
 from pathlib import Path
 
 from autopilot.commander.modes import FlightManager
-from autopilot.control.controller import Controller
+from autopilot.control import registry
 from autopilot.control.gains import load_gains
 from autopilot.mavlink.links import GcsLinks, PortInUse, port_for_spec
 from autopilot.mavlink.param_store import ParamStore
@@ -174,7 +175,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="glmav-autopilot", description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="scenario1",
                     help="scenario name or TOML file: home, start mode and reference")
-    ap.add_argument("--preset", default="paper", help="gain preset: paper, robust or a file")
+    ap.add_argument("--controller", default=None, choices=registry.names(),
+                    help="control law by name (default: the paper law with --preset); reported "
+                         "as the read-only parameter CTRL_LAW")
+    ap.add_argument("--preset", default=None,
+                    help="gains: paper, robust or a file for the paper law (default paper); "
+                         "with --controller, a gain file of that law")
     ap.add_argument("--vehicle", type=Path, default=None, help="nominal vehicle TOML")
     ap.add_argument("--params", type=Path, default=None,
                     help="persistent parameter file (read at start, written on PARAM_SET)")
@@ -215,14 +221,16 @@ def build_gcs(args, core: AutopilotCore, fm: FlightManager, gains, vehicle) -> G
     store = ParamStore(args.params) if args.params is not None else None
 
     def on_change(name, value, new_gains, flight):
-        observer_dims = core.controller.gains.extended == new_gains.extended
-        core.controller = Controller(vehicle, new_gains, core.controller.rate_hz)
-        if not observer_dims:
-            core.cstate = None  # re-initialised from the next measurement
+        old = core.controller
+        core.controller = registry.build_with_gains(old.name, vehicle, new_gains, old.rate_hz)
+        if getattr(getattr(old, "gains", None), "extended", None) != getattr(
+                new_gains, "extended", None):
+            core.cstate = None  # observer dimensions changed: re-initialised from the next one
         log(f"parameter {name} = {value:g}: controller rebuilt")
 
     params = ParamSet(gains, fm.config, vehicle, store=store, on_change=on_change,
-                      base_gains=args.base_gains, base_flight=args.base_flight)
+                      base_gains=args.base_gains, base_flight=args.base_flight,
+                      controller=core.controller.name)
     signing = None
     if args.signing_key is not None:
         signing = SigningConfig(load_signing_key(args.signing_key),
@@ -275,11 +283,24 @@ def open_links(args, core, fm, gains, vehicle):
     return connector, gcs, token
 
 
+def controller_gains(name: str | None, preset: str | None):
+    """(law name, its gains) from ``--controller`` / ``--preset``: the paper law (``paper``, or
+    ``robust`` for that preset) unless a law is named; ``--preset`` is then a gain file of it."""
+    if name is None:
+        preset = "paper" if preset is None else preset
+        return ("robust" if preset == "robust" else "paper"), load_gains(preset)
+    if preset is None:
+        return name, registry.load_preset(name)
+    if name in ("paper", "robust"):
+        return name, load_gains(preset)
+    return name, registry.load_preset(name, preset)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         plan = load_flight_plan(args.scenario)
-        gains = load_gains(args.preset)
+        law_name, gains = controller_gains(args.controller, args.preset)
         vehicle = load_vehicle(args.vehicle, nominal=True)
         if not 0 <= args.instance <= 254:  # system id 1 + i must fit a byte
             raise ConfigError(f"--instance: must be in [0, 254], got {args.instance}")
@@ -290,8 +311,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.params is not None:
             gains, flight_cfg = ParamStore(args.params).load(gains, fm.config)
             fm.set_config(flight_cfg)
-        core = AutopilotCore(vehicle, gains, fm, plan.home.geodetic_rad(),
-                             sysid=1 + args.instance)
+        core = AutopilotCore(vehicle, registry.build_with_gains(law_name, vehicle, gains), fm,
+                             plan.home.geodetic_rad(), sysid=1 + args.instance)
         check_gcs_args(args)
         connector, gcs, _token = open_links(args, core, fm, gains, vehicle)
     except PortInUse as exc:

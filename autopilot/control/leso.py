@@ -39,12 +39,12 @@ __all__ = ["LesoEstimator", "LesoGains", "leso_gains_position", "leso_gains_rate
 class LesoGains(HierarchicalGains):
     """The hierarchical loops plus the two observer bandwidths."""
 
-    wo_position_rad_s: float  # position LESO bandwidth omega_o
+    wo_pos_rad_s: float  # position LESO bandwidth omega_o
     wo_rate_rad_s: float  # body-rate LESO bandwidth omega_a
 
     def validate(self) -> None:
         super().validate()
-        require_positive(self, "wo_position_rad_s", "wo_rate_rad_s")
+        require_positive(self, "wo_pos_rad_s", "wo_rate_rad_s")
 
 
 def leso_gains_position(wo: float) -> tuple[float, float, float]:
@@ -87,5 +87,5 @@ def make_leso(name: str, vehicle: VehicleParams, g: LesoGains, rate_hz: float | 
               ) -> HierarchicalLaw:
     """The LESO-hierarchical law with gains ``g`` at ``rate_hz`` (default: the preset's)."""
     rate = g.rate_hz if rate_hz is None else float(rate_hz)
-    est = LesoEstimator(g.wo_position_rad_s, g.wo_rate_rad_s, 1.0 / rate)
+    est = LesoEstimator(g.wo_pos_rad_s, g.wo_rate_rad_s, 1.0 / rate)
     return HierarchicalLaw(name, vehicle, g, est, rate)

@@ -14,7 +14,7 @@ FRD / Euler ZYX; plain floats in the update. See docs/controllers.md.
   (:func:`autopilot.control.hierarchical.thrust_vector`, ``attitude_from_axis``);
 - attitude P:  w_sp = W(eta) (K_att (eta_d - eta) + (0, 0, psi_d')), clamped to w_max;
 - rate PID:    tau = J (K_rp e_w + K_ri int(e_w) - K_rd w'_f), e_w = w_sp - w, the same
-  low-passed derivative of the measured rate, integrator clamped to ``rateint_max_rad_s2``.
+  low-passed derivative of the measured rate, integrator clamped to ``rint_max_rad_s2``.
 
 The rate loop's output is scaled by the nominal inertia J (PX4 normalises it instead); no
 gyroscopic or disturbance compensation.
@@ -57,13 +57,13 @@ class PidGains:
     att_p_per_s: float  # MC_ROLL_P / MC_PITCH_P
     yaw_p_per_s: float  # MC_YAW_P
     rate_max_rad_s: float  # MC_ROLLRATE_MAX (roll/pitch)
-    yawrate_max_rad_s: float  # MC_YAWRATE_MAX
+    yrate_max_rad_s: float  # MC_YAWRATE_MAX
     rate_p_per_s: float  # MC_ROLLRATE_P (physical: per s)
     rate_i_per_s2: float  # MC_ROLLRATE_I
     rate_d: float  # MC_ROLLRATE_D
     yawrate_p_per_s: float  # MC_YAWRATE_P
     yawrate_i_per_s2: float  # MC_YAWRATE_I
-    rateint_max_rad_s2: float  # limit of K_ri int(e_w)
+    rint_max_rad_s2: float  # limit of K_ri int(e_w)
     dterm_cutoff_hz: float  # low-pass of the D terms' measured derivative
     tiltmax_rad: float  # MPC_TILTMAX_AIR
     thrust_min_ratio: float  # -f_z >= this m g
@@ -72,11 +72,11 @@ class PidGains:
 
     def validate(self) -> None:
         require_positive(self, "pos_p_per_s", "vel_max_m_s", "vel_p_per_s", "att_p_per_s",
-                         "yaw_p_per_s", "rate_max_rad_s", "yawrate_max_rad_s", "rate_p_per_s",
+                         "yaw_p_per_s", "rate_max_rad_s", "yrate_max_rad_s", "rate_p_per_s",
                          "yawrate_p_per_s", "dterm_cutoff_hz", "tiltmax_rad", "thrust_min_ratio",
                          "rate_hz")
         require_nonnegative(self, "vel_i_per_s2", "vel_d", "velint_max_m_s2", "rate_i_per_s2",
-                            "rate_d", "yawrate_i_per_s2", "rateint_max_rad_s2")
+                            "rate_d", "yawrate_i_per_s2", "rint_max_rad_s2")
         if not self.tiltmax_rad < 1.5707963267948966:
             raise ValueError("key 'tiltmax_rad': must be < pi/2")
         if not self.thrust_min_ratio < 1.0:
@@ -142,7 +142,7 @@ class PidLaw:
         w_sp = body_rates_from_euler_rates(
             eta, (ka * (phi_d - eta[0]), ka * (theta_d - eta[1]),
                   ky * wrap_pi(psi_ref[0] - eta[2]) + psi_ref[1]))
-        rmax, ymax = g.rate_max_rad_s, g.yawrate_max_rad_s
+        rmax, ymax = g.rate_max_rad_s, g.yrate_max_rad_s
         w_sp = (_clamp(w_sp[0], rmax), _clamp(w_sp[1], rmax), _clamp(w_sp[2], ymax))
         wp, dwf = state.w_prev, state.dw_f
         dw_f = tuple(dwf[i] + lp * ((w[i] - wp[i]) * inv_dt - dwf[i]) for i in range(3))
@@ -164,7 +164,7 @@ class PidLaw:
         if sat.delta or sat.yaw:
             rate_int = ri
         else:
-            rlim, kri, kyi = g.rateint_max_rad_s2, g.rate_i_per_s2, g.yawrate_i_per_s2
+            rlim, kri, kyi = g.rint_max_rad_s2, g.rate_i_per_s2, g.yawrate_i_per_s2
             rate_int = (_clamp(ri[0] + kri * ew[0] * dt, rlim),
                         _clamp(ri[1] + kri * ew[1] * dt, rlim),
                         _clamp(ri[2] + kyi * ew[2] * dt, rlim))

@@ -8,6 +8,11 @@ observer (LPSI1_PER_S, LPSI2_PER_S2), the singularity guard - then every field o
 ``autopilot.commander.config.FlightConfig`` (speeds, land detector, offboard / GCS failsafe
 timeouts, geofence). Index order is this order.
 
+``CTRL_LAW`` (read-only, first) reports the running control law: its index in
+``autopilot.control.registry.names()`` (0 paper, 1 robust, 2 leso, 3 ftdo, 4 pid); the law is
+chosen at start (``glmav-autopilot --controller NAME``), so setting it is refused. With a baseline
+law the gain parameters are that law's preset fields (same naming rule) instead of ``Gains``'.
+
 A PARAM_SET is accepted only if the new value is finite, fits a REAL32, and the whole set stays
 valid: ``Gains.validate()`` plus the start-up rate check ``autopilot.control.gains.check_rate`` at
 the control rate for a gain, ``FlightConfig.validate()`` for a flight limit. A refused set is
@@ -27,6 +32,7 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.commander.config import FlightConfig
+from autopilot.control import registry
 from autopilot.control.gains import Gains, UnstableRateError, check_rate
 from autopilot.mavlink.param_store import ParamStore
 from glmav.params import VehicleParams
@@ -34,6 +40,7 @@ from glmav.params import VehicleParams
 PARAM_TYPE = mavlink2.MAV_PARAM_TYPE_REAL32
 GAIN_EXCLUDED = ("rate_hz",)
 GAIN_MAX = 1e9  # absurd-value guard before the physical validation
+LAW_PARAM = "CTRL_LAW"
 
 
 def param_id(raw) -> str:
@@ -62,22 +69,25 @@ class ParamSet:
     ``ParamSet(gains, flight, vehicle, *, rate_hz=None, store=None, base_gains=None,
     base_flight=None, on_change=None)``: ``vehicle`` is the nominal model for the rate check,
     ``rate_hz`` the control rate (default: the preset's), ``store`` persists overrides against
-    the bases (default: the starting values).
+    the bases (default: the starting values). ``controller`` is the registry name of the law
+    whose preset ``gains`` is (the paper law's :class:`Gains` for ``paper`` / ``robust``).
     """
 
     def __init__(self, gains: Gains, flight: FlightConfig, vehicle: VehicleParams, *,
                  rate_hz: float | None = None, store: ParamStore | None = None,
                  base_gains: Gains | None = None, base_flight: FlightConfig | None = None,
-                 on_change: Callable[[str, float, Gains, FlightConfig], None] | None = None
-                 ) -> None:
+                 on_change: Callable[[str, float, Gains, FlightConfig], None] | None = None,
+                 controller: str = "paper") -> None:
+        self.controller = controller
+        self.law_index = registry.names().index(controller)
         self.gains, self.flight, self.vehicle = gains, flight, vehicle
         self.rate_hz = gains.rate_hz if rate_hz is None else float(rate_hz)
         self.store = store
         self.base_gains = gains if base_gains is None else base_gains
         self.base_flight = flight if base_flight is None else base_flight
         self.on_change = on_change
-        self._owner: dict[str, tuple[str, str]] = {}
-        for f in _fields(Gains, GAIN_EXCLUDED):
+        self._owner: dict[str, tuple[str, str]] = {LAW_PARAM: ("law", "")}
+        for f in _fields(type(gains), GAIN_EXCLUDED):
             self._owner[f.upper()] = ("gains", f)
         for f in _fields(FlightConfig):
             self._owner[f.upper()] = ("flight", f)
@@ -91,6 +101,8 @@ class ParamSet:
 
     def value(self, name: str) -> float:
         owner, field = self._owner[name]
+        if owner == "law":
+            return float(self.law_index)
         return float(getattr(self.gains if owner == "gains" else self.flight, field))
 
     def set(self, name: str, value: float) -> tuple[bool, str]:
@@ -99,13 +111,17 @@ class ParamSet:
         if not isinstance(value, (int, float)) or not math.isfinite(value):
             return False, f"{name}: value must be finite"
         value = float(value)
+        if owner == "law":
+            return False, (f"{name}: read-only (the law is {self.controller!r}; restart with "
+                           "--controller NAME)")
         if owner == "gains":
             if not 0.0 <= value <= GAIN_MAX:
                 return False, f"{name}: outside [0, {GAIN_MAX:g}]"
             new = dataclasses.replace(self.gains, **{field: value})
             try:
                 new.validate()
-                check_rate(self.vehicle, new, self.rate_hz)
+                if isinstance(new, Gains):
+                    check_rate(self.vehicle, new, self.rate_hz)
             except UnstableRateError as exc:
                 return False, f"{name}: unstable at {self.rate_hz:g} Hz ({exc})"
             except ValueError as exc:

@@ -20,6 +20,7 @@ each other by gossip with zenoh 1.10), and a router restart only pauses telemetr
 vehicles keep flying.
 
     glmav-stack up --scenario scenario2 --preset robust --review
+    glmav-stack up --scenario scenario2 --controller pid --review   # any registered control law
     glmav-stack up --transport zenoh --vehicles 3 --speed 1
 """
 
@@ -34,6 +35,7 @@ import sys
 import time
 from pathlib import Path
 
+from autopilot.control import registry
 from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, SIM_TCP_PORT
 from glmav.process import Stop, cpu_for_instance, stop_on_signals
 
@@ -102,8 +104,12 @@ def plan_services(args, run_dir: Path) -> list[Service]:
             sim += ["--link", f"zenoh:?listen=tcp/127.0.0.1:{args.sim_ports[i]}"]
         sim += pin
         out.append(Service(f"sitl-{i}", sim, run_dir / f"sitl-{i}.log"))
-        ap = [py, "-m", "autopilot.server", "--scenario", args.scenario, "--preset", args.preset,
-              "--instance", str(k), "--once", *pin]
+        ap = [py, "-m", "autopilot.server", "--scenario", args.scenario, "--instance", str(k),
+              "--once", *pin]
+        if args.controller is not None:
+            ap += ["--controller", args.controller]
+        if args.preset is not None or args.controller is None:
+            ap += ["--preset", "robust" if args.preset is None else args.preset]
         if zen:
             ap += ["--sim", f"zenoh:?connect=tcp/127.0.0.1:{args.sim_ports[i]}",
                    "--gcs", zenoh_bus(args)]
@@ -214,7 +220,11 @@ def main(argv: list[str] | None = None) -> int:
     sub = ap.add_subparsers(dest="cmd", required=True)
     up = sub.add_parser("up", help="start the stack")
     up.add_argument("--scenario", default="scenario2")
-    up.add_argument("--preset", default="robust")
+    up.add_argument("--controller", default=None, choices=registry.names(),
+                    help="control law by name (autopilot.control.registry); default: the paper "
+                         "law with --preset")
+    up.add_argument("--preset", default=None,
+                    help="paper-law gains (default robust), or with --controller a gain file")
     up.add_argument("--speed", type=float, default=0.0, help="0 = as fast as possible")
     up.add_argument("--vehicles", type=int, default=1)
     up.add_argument("--first-instance", type=int, default=0, metavar="K",

@@ -42,7 +42,7 @@ def scaled_gains(name: str, base: Any, wn: float, wi: float) -> Any:
                                 katt_per_s2=wi * wi, krate_per_s=2.0 * wi,
                                 kyaw_per_s2=0.25 * wi * wi, kyawrate_per_s=wi)
         if name == "leso":
-            g = dataclasses.replace(g, wo_position_rad_s=5.0 * wn, wo_rate_rad_s=4.0 * wi)
+            g = dataclasses.replace(g, wo_pos_rad_s=5.0 * wn, wo_rate_rad_s=4.0 * wi)
         return g
     if name == "pid":
         return dataclasses.replace(base, pos_p_per_s=0.5 * wn, vel_p_per_s=2.0 * wn,
