@@ -1,4 +1,4 @@
-"""Levant's second-order robust exact differentiator, in observer form, discretised (Euler).
+"""Levant's second-order robust exact differentiator, in observer form, discretised.
 
 For a signal y with |y'''| <= L (Levant 2003, "Higher-order sliding modes, differentiation and
 output-feedback control", recursive form with lambda = (lambda2, lambda1, lambda0)):
@@ -10,9 +10,13 @@ output-feedback control", recursive form with lambda = (lambda2, lambda1, lambda
 With u = 0, z0, z1, z2 converge in finite time to y, y', y'' EXACTLY (continuous time). With a
 known input u it is a finite-time observer: for y' = u + d (|d''| <= L) it converges to
 z0 = y, z1 = d, z2 = d'. (lambda2, lambda1, lambda0) = (3, 1.5, 1.1) are Levant's values for
-this order. Discretised by explicit Euler at the sampling period tau, the accuracy is
-|z0 - y| <= mu0 L tau^3, |z1 - d| <= mu1 L tau^2, |z2 - d'| <= mu2 L tau: the price of the
-discrete sign function is this chattering (measured in tests/test_levant.py).
+this order.
+
+Discretisation at the sampling period tau (Livne and Levant's homogeneous form): Euler steps plus
+the Taylor term tau^2/2 z2 in z0's update. Plain Euler makes z1 the forward difference, a bias of
+tau y''/2 that grows with y''; with the term the accuracy is the homogeneous one,
+|z0 - y| <= mu0 L tau^3, |z1 - y'| <= mu1 L tau^2, |z2 - y''| <= mu2 L tau (measured
+mu ~ (1.0, 1.7, 2.0) on a cubic, tests/test_levant.py): the discrete sign function's chattering.
 
 Plain floats; one channel per call.
 """
@@ -29,14 +33,14 @@ LEVANT_LAMBDAS = (3.0, 1.5, 1.1)
 
 def levant_step(z0: float, z1: float, z2: float, y: float, u: float, k2: float, k1: float,
                 k0: float, dt: float) -> tuple[float, float, float]:
-    """One Euler step of the differentiator (module doc); k2 = lambda2 L^(1/3),
+    """One step of the discretised differentiator (module doc); k2 = lambda2 L^(1/3),
     k1 = lambda1 L^(1/2), k0 = lambda0 L precomputed."""
     e0 = z0 - y
     nu0 = z1 - k2 * math.copysign(abs(e0) ** (2.0 / 3.0), e0)
     e1 = z1 - nu0
     nu1 = z2 - k1 * math.copysign(math.sqrt(abs(e1)), e1)
     e2 = z2 - nu1
-    return (z0 + dt * (nu0 + u), z1 + dt * nu1,
+    return (z0 + dt * (nu0 + u) + 0.5 * dt * dt * z2, z1 + dt * nu1,
             z2 - dt * k0 * ((e2 > 0.0) - (e2 < 0.0)))
 
 
