@@ -87,3 +87,16 @@ def test_position_error_pushes_toward_the_reference(name):
         state, out = law.update(state, meas._replace(t_s=k * law.dt), ref)
     assert out.tau_Nm[1] > 0.0
     assert out.t_z_N < -VEHICLE.weight_N
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_preset_loads_strictly(name, tmp_path):
+    """A preset with an unknown key is an error naming the key (units-in-names discipline)."""
+    text = registry.preset_file(name).read_text() + "\nbogus_gain_per_s = 1.0\n"
+    bad = tmp_path / f"{name}.toml"
+    bad.write_text(text)
+    with pytest.raises(ValueError, match="bogus_gain_per_s"):
+        registry.load_preset(name, bad)
+    gains = registry.load_preset(name)
+    law = registry.build_with_gains(name, VEHICLE, gains)
+    assert law.name == name and law.rate_hz == gains.rate_hz
