@@ -74,12 +74,8 @@ def violations(root: Path = ROOT) -> list[str]:
     return list(dict.fromkeys(bad))
 
 
-# Being removed by the regrouping under way (issue 11); the list may only shrink.
-KNOWN: set[str] = set()
-
-
 def test_no_import_goes_up_or_sideways():
-    assert set(violations()) <= KNOWN
+    assert violations() == []
 
 
 @pytest.mark.parametrize("source, expected", [
