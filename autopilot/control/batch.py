@@ -102,9 +102,6 @@ class BatchController:
         self.observer = ZohObserver(hs, self.dt, chi_row=2)
         self.yaw_observer = (ZohObserver((g.lpsi1_per_s, g.lpsi2_per_s2), self.dt, chi_row=0,
                                          axes=1) if g.yaw_observer else None)
-        self._obs_m = self._zoh_matrix(self.observer, 3)
-        self._yaw_m = (self._zoh_matrix(self.yaw_observer, 1) if self.yaw_observer is not None
-                       else None)
         self.allocator = BatchAllocator(vehicles)
         self._tz_lo, self._tz_hi = self.allocator.thrust_range()
         m, jx, jy, jz = self._m, self._jx, self._jy, self._jz
@@ -166,20 +163,22 @@ class BatchController:
         return BatchState(tz, tzd, obs_p, obs_psi)
 
     @staticmethod
-    def _zoh_matrix(obs: ZohObserver, axes: int) -> np.ndarray:
-        """[Ad (per axis, block diagonal) | Bd_y | Bd_chi]: ``ZohObserver.step`` as one product
-        with the stacked (state, y, chi) (the same sums, in BLAS order)."""
-        n = obs.n
-        m = np.zeros((axes * n, axes * n + 2 * axes))
-        for i in range(axes):
-            m[i * n:(i + 1) * n, i * n:(i + 1) * n] = obs.ad
-            m[i * n:(i + 1) * n, axes * n + i] = obs.bd[:, 0]
-            m[i * n:(i + 1) * n, axes * n + axes + i] = obs.bd[:, 1]
-        return m
-
-    def _zoh(self, mat: np.ndarray, x: np.ndarray, y, chi) -> np.ndarray:
-        """x+ = Ad x + Bd (y, chi) for every axis and run: (n axes, N) arrays."""
-        return mat @ np.concatenate([x, np.array(y), np.array(chi)])
+    def _zoh(obs: ZohObserver, x: np.ndarray, y, chi) -> np.ndarray:
+        """``ZohObserver.step`` for every axis and run at once: x (axes n, N) axis-major, y and
+        chi one (N,) array per axis; the scalar sums in the scalar order (elementwise, so a
+        run's numbers do not depend on the batch it is in)."""
+        n, ad, bd = obs.n, obs._ad, obs._bd
+        axes = len(y)
+        xs = x.reshape(axes, n, -1)
+        ys, cs = np.array(y), np.array(chi)
+        out = np.empty_like(xs)
+        for r in range(n):
+            row = ad[r]
+            acc = bd[r][0] * ys + bd[r][1] * cs
+            for c in range(n):
+                acc += row[c] * xs[:, c]
+            out[:, r] = acc
+        return out.reshape(x.shape)
 
     # -- one discrete step -------------------------------------------------------------------
 
@@ -293,11 +292,11 @@ class BatchController:
         cb2 = tzdd / m
         chi = tuple(R[3 * i] * cb0 + R[3 * i + 1] * cb1 + R[3 * i + 2] * cb2 + drift[i]
                     - pd4[i] for i in range(3))
-        obs_p = self._zoh(self._obs_m, so, d1, chi)
+        obs_p = self._zoh(self.observer, so, d1, chi)
         obs_psi = state.obs_psi
         if self.yaw_observer is not None:
             chi_psi = ydrift + (sf * tau_a[1] / jy + cf * tau_a[2] / jz) / ct - ref.psi[2]
-            obs_psi = self._zoh(self._yaw_m, obs_psi, (dpsi1,), (chi_psi,))
+            obs_psi = self._zoh(self.yaw_observer, obs_psi, (dpsi1,), (chi_psi,))
         if any_sing:
             ob_s, oy_s = self._model_observer(tz_h, zero, meas, ref, rot, cf, sf, ct)
             tz1 = np.where(sing, tz_h, tz1)

@@ -1,0 +1,281 @@
+"""glmav-campaign: spec checking, sampling, determinism (chunks, workers, a killed worker),
+the scalar fallback, replays, the Wilson interval, the CLI and Ctrl-C.
+
+Dask clusters here are LocalClusters with the scheduler on port 0 (a free port) and no
+dashboard; flights are short (0.3 s) so that the tests stay fast; the flights' equality with the
+scalar loop is tests/test_batch_equality.py's job.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from gcs_tools.campaign import cli, engine, runner
+from gcs_tools.campaign.replay import read_replay
+from gcs_tools.campaign.report import read_table_csv, summarise, wilson_interval
+from gcs_tools.campaign.runner import Table, run_dask, run_local
+from gcs_tools.campaign.sampling import draw, load_base, run_input
+from gcs_tools.campaign.spec import SpecError, load_spec, parse_spec
+
+SPEC = {
+    "campaign": {"controllers": ["paper", "robust"], "scenario": "scenario2", "samples": 12,
+                 "seed": 5, "duration_s": 0.3, "after_s": 0.1, "chunk_runs": 4},
+    "criteria": {"rms_position_error_m": 1.3},
+    "vary": {
+        "vehicle": {"mass_kg": {"dist": "uniform", "low": -0.2, "high": 0.2},
+                    "rotor_time_constant_s": {"dist": "uniform", "low": 0.002, "high": 0.02,
+                                              "mode": "absolute"}},
+        "initial": {"euler_rad": {"dist": "normal", "mean": 0.0, "std": [0.05, 0.05, 0.0],
+                                  "mode": "offset"}},
+        "loads": {"phase_rad": {"dist": "uniform", "low": 0.0, "high": 6.0}},
+        "noise": {"relative_level": {"dist": "uniform", "low": 0.0, "high": 0.03}},
+    },
+    "sweep": {"variable": "vehicle.mass_kg", "intensities": [0.5, 1.0, 4.0],
+              "min_success": 0.5},
+}
+
+
+def _spec(**campaign):
+    t = {k: (dict(v) if isinstance(v, dict) else v) for k, v in SPEC.items()}
+    t["campaign"] = {**SPEC["campaign"], **campaign}
+    return parse_spec(t, "test.toml")
+
+
+def _tables_equal(a: Table, b: Table) -> None:
+    assert a.done.all() and b.done.all()
+    np.testing.assert_array_equal(a.seeds, b.seeds)
+    np.testing.assert_array_equal(a.values, b.values)
+    np.testing.assert_array_equal(a.metrics, b.metrics)
+    np.testing.assert_array_equal(a.crashed, b.crashed)
+
+
+# --- spec ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("patch, where", [
+    ({"campaign": {"samplez": 3}}, "campaign.samplez"),
+    ({"vary": {"vehicle": {"mass": {"dist": "fixed", "value": 0.0}}}}, "vary.vehicle.mass"),
+    ({"vary": {"vehicle": {"mass_kg": {"dist": "lognormal"}}}}, "vary.vehicle.mass_kg.dist"),
+    ({"vary": {"vehicle": {"mass_kg": {"dist": "uniform", "low": 1.0}}}},
+     "vary.vehicle.mass_kg.high"),
+    ({"vary": {"vehicle": {"mass_kg": {"dist": "uniform", "low": 1.0, "high": 0.0}}}},
+     "vary.vehicle.mass_kg.high"),
+    ({"vary": {"loads": {"phase_rad": {"dist": "fixed", "value": [1.0, 2.0, 3.0]}}}},
+     "vary.loads.phase_rad.value"),
+    ({"vary": {"weather": {}}}, "vary.weather"),
+    ({"criteria": {"rms_err": 1.0}}, "criteria.rms_err"),
+    ({"campaign": {"controllers": ["paper", "nope"]}}, "campaign.controllers"),
+    ({"campaign": {"samples": 0}}, "campaign.samples"),
+    ({"sweep": {"variable": "wind.speed_m_s", "intensities": [1.0]}}, "sweep.variable"),
+    ({"sweep": {"variable": "vehicle.mass_kg", "intensities": [2.0, 1.0]}},
+     "sweep.intensities"),
+])
+def test_bad_spec_names_the_key(patch, where):
+    t = {k: dict(v) for k, v in SPEC.items()}
+    for sec, val in patch.items():
+        if sec == "vary":
+            t["vary"] = {**t["vary"], **val}
+        else:
+            t[sec] = {**t[sec], **val}
+    with pytest.raises(SpecError) as exc:
+        parse_spec(t, "test.toml")
+    assert str(exc.value).startswith(where + ":"), str(exc.value)
+
+
+def test_sampled_key_the_base_lacks_is_an_error():
+    t = {k: dict(v) for k, v in SPEC.items()}
+    t["vary"] = {"wind": {"speed_m_s": {"dist": "uniform", "low": 1.0, "high": 2.0}}}
+    t.pop("sweep")
+    spec = parse_spec(t, "t.toml")
+    with pytest.raises(SpecError, match=r"^vary\.wind\.speed_m_s: .*kind 'none'"):
+        run_input(spec, load_base(spec), 0)
+
+
+def test_cli_bad_spec_one_line_exit_2(tmp_path, capsys):
+    p = tmp_path / "bad.toml"
+    p.write_text('[campaign]\ncontrollers = ["robust"]\nscenario = "scenario2"\nsamples = 2\n'
+                 'seed = 1\n[vary.vehicle]\nmass_kg = { dist = "uniform", low = 0.1 }\n')
+    assert cli.main([str(p), "--out", str(tmp_path / "o"), "--no-dask"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["glmav-campaign: vary.vehicle.mass_kg.high: missing (required by dist "
+                   "'uniform')"]
+
+
+# --- sampling -----------------------------------------------------------------------------------
+
+
+def test_run_draws_depend_on_seed_and_index_only():
+    spec = _spec()
+    s3, v3 = draw(spec, 3)
+    assert draw(spec, 3) == (s3, v3)
+    assert draw(dataclasses.replace(spec, samples=1000), 3) == (s3, v3)
+    assert draw(spec, 4) != (s3, v3)
+    assert draw(_spec(seed=6), 3) != (s3, v3)
+    base = load_base(spec)
+    run, vals = run_input(spec, base, 3)
+    assert run.scenario.seed == s3
+    np.testing.assert_allclose(run.vehicle_true.mass_kg,
+                               base.vehicle_true.mass_kg * (1.0 + v3["vehicle.mass_kg"]))
+    assert run.vehicle_nominal == base.vehicle_nominal  # the autopilot keeps its file
+    assert run.scenario.loads.phase_rad == v3["loads.phase_rad"]
+    e = run.scenario.initial.euler_rad
+    assert e[2] == 0.0 and e[0] == v3["initial.euler_rad"][0]
+
+
+def test_wilson_interval_known_values():
+    np.testing.assert_allclose(wilson_interval(5, 10), (0.236593, 0.763407), atol=1e-6)
+    z2 = 1.959963984540054 ** 2  # all or none: the bounds are n / (n + z^2), z^2 / (n + z^2)
+    np.testing.assert_allclose(wilson_interval(0, 10), (0.0, z2 / (10 + z2)), rtol=1e-12)
+    np.testing.assert_allclose(wilson_interval(10, 10), (10 / (10 + z2), 1.0), rtol=1e-12)
+    assert all(math.isnan(x) for x in wilson_interval(0, 0))
+
+
+# --- determinism and faults ------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def reference_table():
+    spec = _spec()
+    return run_local(spec, Table(spec))
+
+
+def test_table_independent_of_chunk_size(reference_table):
+    spec = _spec()
+    for chunk in (1, 5, 12):
+        _tables_equal(run_local(spec, Table(spec), chunk_runs=chunk), reference_table)
+
+
+@pytest.mark.slow
+def test_dask_one_and_two_workers_give_the_same_table(reference_table):
+    spec = _spec()
+    for n_workers, chunk in ((1, 3), (2, 5)):
+        client = runner.local_client(n_workers)
+        try:
+            table = run_dask(spec, Table(spec), client, chunk_runs=chunk)
+        finally:
+            runner.close_client(client)
+        _tables_equal(table, reference_table)
+
+
+@pytest.mark.slow
+def test_killed_worker_mid_campaign_table_complete_and_equal(reference_table):
+    spec = _spec()
+    client = runner.local_client(2)
+    killed = []
+    try:
+        pids = client.run(os.getpid)
+
+        def kill_one(_result):
+            if killed:
+                return
+            busy = [w for w, tasks in client.processing().items() if tasks]
+            if busy:
+                os.kill(pids[busy[0]], signal.SIGKILL)
+                killed.append(busy[0])
+
+        table = run_dask(spec, Table(spec), client, chunk_runs=2, on_chunk=kill_one)
+    finally:
+        runner.close_client(client)
+    assert killed, "no worker was busy when the first chunk finished"
+    _tables_equal(table, reference_table)
+
+
+def test_scalar_fallback_same_rows(monkeypatch, reference_table):
+    spec = _spec(samples=3)
+    monkeypatch.setattr(engine, "batched", lambda name: False)
+    table = run_local(spec, Table(spec))
+    assert set(table.engines.values()) == {"scalar"}
+    np.testing.assert_array_equal(table.values, reference_table.values[:, :3])
+    np.testing.assert_allclose(table.metrics, reference_table.metrics[:, :3], rtol=1e-9,
+                               atol=1e-12)
+
+
+# --- outputs, replay, CLI -----------------------------------------------------------------------
+
+
+def test_summary_counts(reference_table):
+    s = summarise(reference_table)
+    ok = reference_table.success()
+    for c, name in enumerate(reference_table.controllers):
+        assert s[name]["runs"] == 12 and s[name]["successes"] == int(ok[c].sum())
+        v = reference_table.metric(c, "rms_position_error_m")
+        np.testing.assert_allclose(s[name]["metrics"]["rms_position_error_m"]["p95"],
+                                   np.percentile(v, 95))
+
+
+def test_cli_outputs_and_replay_reproduces_the_row(tmp_path, capsys):
+    p = tmp_path / "spec.toml"
+    p.write_text('[campaign]\ncontrollers = ["robust"]\nscenario = "scenario3"\nsamples = 3\n'
+                 'seed = 2\nduration_s = 0.5\nafter_s = 0.2\n[criteria]\n'
+                 'rms_position_error_m = 0.02\n[vary.vehicle]\n'
+                 'mass_kg = { dist = "uniform", low = -0.1, high = 0.1 }\n'
+                 'rotor_time_constant_s = { dist = "fixed", value = 0.01, mode = "absolute" }\n'
+                 '[vary.initial]\nposition_ned_m = { dist = "normal", mean = 0.0, std = 0.2, '
+                 'mode = "offset" }\n')
+    out = tmp_path / "out"
+    assert cli.main([str(p), "--out", str(out), "--no-dask", "--worst", "1"]) == 0
+    rows = read_table_csv(out / "runs.csv")
+    assert len(rows) == 3 and {r["controller"] for r in rows} == {"robust"}
+    assert (out / "report.html").read_text().count("<img") >= 14
+    (replay,) = sorted((out / "worst").iterdir())
+    i = int(replay.name[3:9])
+    run = read_replay(replay)
+    orig = run_input(load_spec(p), load_base(load_spec(p)), i)[0]
+    named = {"name": run.scenario.name, "description": run.scenario.description}
+    assert run.scenario == dataclasses.replace(orig.scenario, **named)
+    assert (run.plan.start, run.plan.reference, run.plan.home) == \
+        (orig.plan.start, orig.plan.reference, orig.plan.home)
+    assert (run.vehicle_true, run.vehicle_nominal) == (orig.vehicle_true, orig.vehicle_nominal)
+    assert run.scenario.seed == int(rows[i]["seed"])
+    m, _, _ = engine.fly_scalar_one(run, "robust", run.scenario.duration_s, after_s=0.2)
+    for k in ("rms_position_error_m", "max_tilt_rad", "settling_time_5pct_s"):
+        np.testing.assert_allclose(m[k], float(rows[i][k]), rtol=1e-9)
+    capsys.readouterr()
+    assert cli.main(["--replay", str(replay), "--controller", "robust"]) == 0
+
+
+def test_ctrl_c_keeps_finished_rows(tmp_path, monkeypatch):
+    p = tmp_path / "spec.toml"
+    p.write_text('[campaign]\ncontrollers = ["robust"]\nscenario = "scenario1"\nsamples = 6\n'
+                 'seed = 2\nduration_s = 0.2\nafter_s = 0.1\nchunk_runs = 2\n')
+    real = runner.run_chunk
+    calls = []
+
+    def interrupted(*a, **k):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(runner, "run_chunk", interrupted)
+    out = tmp_path / "out"
+    assert cli.main([str(p), "--out", str(out), "--no-dask"]) == 130
+    rows = read_table_csv(out / "runs.csv")
+    assert [r["run"] for r in rows] == ["0", "1"]
+
+
+def test_sweep_stops_when_every_controller_fails(tmp_path):
+    p = tmp_path / "spec.toml"
+    p.write_text('[campaign]\ncontrollers = ["robust"]\nscenario = "hover"\nsamples = 4\n'
+                 'seed = 2\nduration_s = 0.3\nafter_s = 0.0\n[criteria]\n'
+                 'max_tilt_rad = 0.05\n[vary.initial]\n'
+                 'euler_rad = { dist = "uniform", low = [0.1, 0.0, 0.0], high = [0.1, 0.0, 0.0]'
+                 ', mode = "offset" }\n[sweep]\nvariable = "initial.euler_rad"\n'
+                 'intensities = [0.1, 0.2, 1.0, 2.0]\nmin_success = 0.5\n')
+    out = tmp_path / "out"
+    t0 = time.perf_counter()
+    assert cli.main([str(p), "--out", str(out), "--no-dask", "--sweep"]) == 0
+    assert time.perf_counter() - t0 < 120
+    rows = read_table_csv(out / "sweep.csv")
+    # hovering, the largest tilt is the start's: 0.01 and 0.02 rad pass max_tilt 0.05,
+    # 0.1 rad fails: the sweep stops at level 3 of 4
+    assert [float(r["intensity"]) for r in rows] == [0.1, 0.2, 1.0]
+    assert [float(r["success_rate"]) for r in rows] == [1.0, 1.0, 0.0]
+    assert (out / "sweep.png").stat().st_size > 0
