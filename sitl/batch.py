@@ -263,9 +263,9 @@ class _Prepared(NamedTuple):
     tz2: np.ndarray
     l2: np.ndarray  # Eq. 10 per unit Omega2^2 (L, M)
     m2: np.ndarray
-    m_ext: np.ndarray  # (3, N)
-    f_ext: np.ndarray  # (3, N)
-    wind: np.ndarray  # (3, N)
+    m_ext: np.ndarray | None  # (3, N); None: zero for every run
+    f_ext: np.ndarray | None  # (3, N)
+    wind: np.ndarray | None  # (3, N)
 
 
 def prepare(c: BatchConstants, u: np.ndarray, f_ext: np.ndarray, m_ext: np.ndarray,
@@ -301,9 +301,13 @@ def derivative(x: np.ndarray, c: BatchConstants, pre: _Prepared, out: np.ndarray
     tx = pre.tx2 * w2
     ty = pre.ty2 * w2
     tz = c.sigma_alpha * w1 + pre.tz2 * w2
-    gl = pre.l2 * w2 + pre.m_ext[0]
-    gm = pre.m2 * w2 + pre.m_ext[1]
-    gn = (c.gamma1 * w1 + c.gamma2 * w2) + pre.m_ext[2]
+    gl = pre.l2 * w2
+    gm = pre.m2 * w2
+    gn = c.gamma1 * w1 + c.gamma2 * w2
+    if pre.m_ext is not None:
+        gl = gl + pre.m_ext[0]
+        gm = gm + pre.m_ext[1]
+        gn = gn + pre.m_ext[2]
     # Eq. 6: downwash V_r = (0, 0, v_i) and its own drag f_w(V_r)
     vi = np.sqrt(np.abs(tz) * c.downwash_k)
     fwr_z = c.kz * vi * np.sqrt(vi * vi)
@@ -315,16 +319,24 @@ def derivative(x: np.ndarray, c: BatchConstants, pre: _Prepared, out: np.ndarray
     r00, r01, r02 = 1.0 - yy - zz, xy - wz_, xz + wy_
     r10, r11, r12 = xy + wz_, 1.0 - xx - zz, yz - wx_
     r20, r21, r22 = xz - wy_, yz + wx_, 1.0 - xx - yy
-    wn, we, wd = pre.wind
-    # Eq. 6-7: air velocity and drag
-    ax = (0.0 - (r00 * vx + r10 * vy + r20 * vz)) + (r00 * wn + r10 * we + r20 * wd)
-    ay = (0.0 - (r01 * vx + r11 * vy + r21 * vz)) + (r01 * wn + r11 * we + r21 * wd)
-    az = (vi - (r02 * vx + r12 * vy + r22 * vz)) + (r02 * wn + r12 * we + r22 * wd)
+    # Eq. 6-7: air velocity and drag (a zero wind adds exact zeros: skipped)
+    ax = 0.0 - (r00 * vx + r10 * vy + r20 * vz)
+    ay = 0.0 - (r01 * vx + r11 * vy + r21 * vz)
+    az = vi - (r02 * vx + r12 * vy + r22 * vz)
+    if pre.wind is not None:
+        wn, we, wd = pre.wind
+        ax += r00 * wn + r10 * we + r20 * wd
+        ay += r01 * wn + r11 * we + r21 * wd
+        az += r02 * wn + r12 * we + r22 * wd
     nrm = np.sqrt(ax * ax + ay * ay + az * az)
-    fn, fe, fd = pre.f_ext
-    fbx = (c.kx * ax * nrm - 0.0) + r00 * fn + r10 * fe + r20 * fd
-    fby = (c.ky * ay * nrm - 0.0) + r01 * fn + r11 * fe + r21 * fd
-    fbz = (c.kz * az * nrm - fwr_z) + r02 * fn + r12 * fe + r22 * fd
+    fbx = c.kx * ax * nrm - 0.0
+    fby = c.ky * ay * nrm - 0.0
+    fbz = c.kz * az * nrm - fwr_z
+    if pre.f_ext is not None:  # F_ext rotated into FRD, added term by term (sitl.model order)
+        fn, fe, fd = pre.f_ext
+        fbx = fbx + r00 * fn + r10 * fe + r20 * fd
+        fby = fby + r01 * fn + r11 * fe + r21 * fd
+        fbz = fbz + r02 * fn + r12 * fe + r22 * fd
     # Eq. 8 (gravity) and Eq. 9 (total force)
     mg = c.weight
     sg = 2.0 * mg / (qw * qw + qx * qx + qy * qy + qz * qz)
@@ -427,7 +439,6 @@ class BatchWorld:
         self.k = 0
         self.crashed = np.zeros(n, dtype=bool)
         self._rk4 = BatchRK4(n)
-        self._zero3 = np.zeros((3, n))
 
     @property
     def t_s(self) -> float:
@@ -451,8 +462,8 @@ class BatchWorld:
         if self.loads.active:
             f_ext, m_ext = self.loads.force_moment(t)
         else:
-            f_ext = m_ext = self._zero3
-        wind = self.wind.wind_ned(t, x[0:3]) if self.wind.active else self._zero3
+            f_ext = m_ext = None
+        wind = self.wind.wind_ned(t, x[0:3]) if self.wind.active else None
         pre = prepare(self.c, u, f_ext, m_ext, wind)
         xn = self._rk4.step(x, self.c, pre, self.dt_s)
         hit = (xn[2] >= self.ground_z) | self.crashed

@@ -1,0 +1,190 @@
+"""Campaign throughput: closed-loop vehicle-steps/s of the batched engine.
+
+Prints four tables:
+
+1. against the batch size (1, 64, 1024, 4096, 16384 runs in one process): the ``robust``
+   controller on Scenario 2 with a sampled true vehicle (mass, inertia, rotor lag) and load
+   phase; vehicle-steps/s of the whole chunk (setup included) and of the time loop alone;
+2. against the number of Dask workers (LocalCluster, one thread each) at one batch size;
+3. where the time of one step goes at that batch size (measurement, controller, metrics, world
+   step: loads + wind, RK4);
+4. resident memory: the peak RSS of this process flying campaigns of 1 000 and 100 000 very
+   short runs in chunks (the run table plus one chunk in flight), and the table's own size.
+
+Target (issue 13): >= 1 000 000 vehicle-steps/s for ``robust`` at the best batch size on a
+2-core machine. ``--quick`` runs smaller versions (a smoke test).
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import time
+
+import numpy as np
+
+from gcs_tools.campaign import engine
+from gcs_tools.campaign.runner import Table, close_client, local_client, run_chunk, run_local
+from gcs_tools.campaign.sampling import load_base, run_input
+from gcs_tools.campaign.spec import parse_spec
+
+SPEC = {
+    "campaign": {"controllers": ["robust"], "scenario": "scenario2", "samples": 1, "seed": 1,
+                 "duration_s": 1.0, "after_s": 0.5, "chunk_runs": 4096},
+    "criteria": {"rms_position_error_m": 0.05},
+    "vary": {"vehicle": {"mass_kg": {"dist": "uniform", "low": -0.1, "high": 0.1},
+                         "jxx_kg_m2": {"dist": "uniform", "low": -0.1, "high": 0.1},
+                         "rotor_time_constant_s": {"dist": "uniform", "low": 0.002,
+                                                   "high": 0.02, "mode": "absolute"}},
+             "loads": {"phase_rad": {"dist": "uniform", "low": 0.0, "high": 6.28}}},
+}
+
+
+def spec_for(samples: int, duration_s: float, chunk: int, controller: str = "robust"):
+    t = {k: dict(v) for k, v in SPEC.items()}
+    t["campaign"] = {**SPEC["campaign"], "samples": samples, "duration_s": duration_s,
+                     "chunk_runs": chunk, "controllers": [controller]}
+    return parse_spec(t, "bench.toml")
+
+
+def steps_for(batch: int, budget: float) -> int:
+    """Steps per flight so that a chunk is about ``budget`` vehicle-steps (>= 200)."""
+    return int(max(200, min(5000, budget / batch)))
+
+
+def table_batch(sizes, budget, controller="robust") -> tuple[int, float]:
+    print(f"\n1. batch size ({controller}, Scenario 2, sampled vehicle; 1 kHz)")
+    print(f"{'runs':>7} {'steps':>6} {'setup s':>8} {'loop s':>8} {'ms/step':>8} "
+          f"{'vehicle-steps/s':>16} {'loop only':>12}")
+    best = (0, 0.0)
+    for b in sizes:
+        n = steps_for(b, budget)
+        spec = spec_for(b, (n - 1) * 1e-3, b, controller)
+        base = load_base(spec)
+        t0 = time.perf_counter()
+        runs = [run_input(spec, base, i)[0] for i in range(b)]
+        t1 = time.perf_counter()
+        res = engine.fly_batch(runs, engine.controller_gains(controller), base.duration_s,
+                               after_s=spec.after_s)
+        t2 = time.perf_counter()
+        assert res.metrics["rms_position_error_m"].shape == (b,)
+        vs = b * n
+        # the loop includes BatchWorld/BatchController construction (per-run wind, rate check)
+        rate, loop = vs / (t2 - t0), vs / (t2 - t1)
+        print(f"{b:>7} {n:>6} {t1 - t0:>8.2f} {t2 - t1:>8.2f} {(t2 - t1) / n * 1e3:>8.2f} "
+              f"{rate:>16,.0f} {loop:>12,.0f}")
+        if rate > best[1]:
+            best = (b, rate)
+    return best
+
+
+def table_workers(batch: int, workers, tasks_per_worker: int, steps: int) -> None:
+    print(f"\n2. Dask workers (LocalCluster, 1 thread each), {batch} runs per task, "
+          f"{steps} steps, {tasks_per_worker} tasks per worker")
+    print(f"{'workers':>7} {'tasks':>6} {'wall s':>8} {'vehicle-steps/s':>16}")
+    for w in workers:
+        spec = spec_for(batch * w * tasks_per_worker, (steps - 1) * 1e-3, batch)
+        client = local_client(w)
+        try:
+            warm = spec_for(2, 0.01, 2)  # imports and first calls on every worker
+            client.gather([client.submit(run_chunk, warm, [0, 1], "robust", pure=False,
+                                         workers=[a]) for a in client.scheduler_info()["workers"]])
+            t0 = time.perf_counter()
+            futs = [client.submit(run_chunk, spec, np.arange(k * batch, (k + 1) * batch),
+                                  "robust", pure=False) for k in range(w * tasks_per_worker)]
+            client.gather(futs)
+            wall = time.perf_counter() - t0
+        finally:
+            close_client(client)
+        print(f"{w:>7} {w * tasks_per_worker:>6} {wall:>8.2f} "
+              f"{batch * w * tasks_per_worker * steps / wall:>16,.0f}")
+
+
+def table_stages(batch: int, steps: int) -> None:
+    """Time per stage of the batched loop (fly_batch's loop, instrumented)."""
+    from autopilot.control.batch import BatchController
+    from sitl.batch import BatchWorld, prepare
+
+    spec = spec_for(batch, (steps - 1) * 1e-3, batch)
+    base = load_base(spec)
+    runs = [run_input(spec, base, i)[0] for i in range(batch)]
+    gains = engine.controller_gains("robust")
+    dt = 1.0 / gains.rate_hz
+    world = BatchWorld([r.scenario for r in runs], [r.vehicle_true for r in runs], dt_s=dt)
+    ctrl = BatchController([r.vehicle_nominal for r in runs], gains)
+    refs = engine.reference_table(runs[0].plan, steps, dt)
+    p0 = np.array([r.p[0] for r in refs])
+    acc = engine.MetricAccumulator(batch, steps, dt, p0, spec.after_s)
+    t = dict.fromkeys(("measurement", "controller", "metrics", "loads+wind", "rk4+ground"), 0.0)
+    pc = time.perf_counter
+    state = None
+    for k in range(steps):
+        a = pc()
+        eta = world.truth_euler()
+        meas = world.measurement(eta)
+        b = pc()
+        if state is None:
+            state = ctrl.initial_state(meas, refs[k])
+        state, out = ctrl.update(state, meas, refs[k])
+        c = pc()
+        acc.update(k, world.x[0:3], refs[k].p[0], eta[2], refs[k].psi[0],
+                   np.cos(eta[0]) * np.cos(eta[1]), out.saturated, out.singular)
+        d = pc()
+        ts = world.t_s
+        f_ext, m_ext = world.loads.force_moment(ts) if world.loads.active else (None, None)
+        wind = world.wind.wind_ned(ts, world.x[0:3]) if world.wind.active else None
+        e = pc()
+        pre = prepare(world.c, out.command, f_ext, m_ext, wind)
+        xn = world._rk4.step(world.x, world.c, pre, dt)
+        world.crashed |= xn[2] >= world.ground_z
+        world.x = xn
+        world.k += 1
+        f = pc()
+        for key, v in zip(t, (b - a, c - b, d - c, e - d, f - e), strict=True):
+            t[key] += v
+    total = sum(t.values())
+    print(f"\n3. where a step goes ({batch} runs, robust, {steps} steps)")
+    print(f"{'stage':>12} {'ms/step':>8} {'share':>6}")
+    for key, v in t.items():
+        print(f"{key:>12} {v / steps * 1e3:>8.3f} {v / total:>6.1%}")
+    print(f"{'total':>12} {total / steps * 1e3:>8.3f}  -> {batch * steps / total:,.0f} "
+          "vehicle-steps/s on one core")
+
+
+def table_memory(counts, chunk: int) -> None:
+    print(f"\n4. resident memory (this process, in-process runner, {chunk} runs per chunk, "
+          "0.02 s flights)")
+    print(f"{'runs':>8} {'wall s':>8} {'peak RSS MB':>12} {'table MB':>9}")
+    for n in counts:
+        spec = spec_for(n, 0.02, chunk)
+        t0 = time.perf_counter()
+        table = run_local(spec, Table(spec))
+        wall = time.perf_counter() - t0
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+        tb = sum(a.nbytes for a in (table.done, table.seeds, table.values, table.metrics,
+                                    table.crashed)) / 2**20
+        assert table.done.all()
+        print(f"{n:>8} {wall:>8.1f} {rss:>12.0f} {tb:>9.1f}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    if args.quick:
+        best, _ = table_batch((1, 64, 1024), 2e5)
+        table_workers(256, (1, 2), 1, 201)
+        table_stages(256, 101)
+        table_memory((1000,), 500)
+        return
+    best, rate = table_batch((1, 64, 1024, 4096, 16384), 4e6)
+    table_batch((1024, 4096), 4e6, controller="paper")
+    table_workers(best, (1, 2), 2, 1001)
+    table_stages(best, 501)
+    table_memory((1000, 100_000), 4096)
+    print(f"\nbest batch size {best}: {rate:,.0f} vehicle-steps/s on one core "
+          "(table 2 for several workers)")
+
+
+if __name__ == "__main__":
+    main()
