@@ -345,6 +345,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{remote}:{API_REMOTE_PORT + i}")
     elif gcs is not None:
         log(f"ground stations: {', '.join(p.describe for p in gcs.ports)}")
+    law = core.controller
+    log(f"controller {law.name} at {law.rate_hz:g} Hz")
     stop_on_signals()
     try:
         client.run()

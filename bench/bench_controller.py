@@ -1,8 +1,11 @@
-"""Controller + observer + allocation update time (us, median and p99) for the presets.
+"""Control-law update time (us, median and p99), one row per registered controller.
 
-Runs each preset in closed loop on the Eq. 13 test plant (Scenario 2 loads, lateral thrust) and
-times only ``Controller.update``. Prints a table; speed targets live here, not in unit tests.
-Target: <= 40 us median.
+Runs each controller (autopilot.control.registry: the paper law's presets and the baselines) in
+closed loop on the Eq. 13 test plant (Scenario 2 loads, lateral thrust) and times only its
+``update`` (law + observer + allocation). Prints a table; speed targets live here, not in unit
+tests. Target: <= 40 us median for every controller (they share the 1 kHz lockstep loop).
+``min_rate_Hz`` is the paper law's start-up rate check (gains.min_stable_rate_hz); the
+baselines have no such check (-).
 """
 
 from __future__ import annotations
@@ -15,9 +18,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from autopilot.control import registry  # noqa: E402
 from autopilot.control.allocation import forward_exact  # noqa: E402
-from autopilot.control.controller import Controller  # noqa: E402
-from autopilot.control.gains import load_gains, min_stable_rate_hz  # noqa: E402
+from autopilot.control.gains import Gains, min_stable_rate_hz  # noqa: E402
 from glmav.params import load_vehicle  # noqa: E402
 from glmav.signals import Reference  # noqa: E402
 from tests.plant_eq13 import derivative, hover_state, measure, rk4, scenario2_loads  # noqa: E402
@@ -27,8 +30,8 @@ N_STEPS = 5000
 
 def bench(name: str) -> tuple[float, float, float]:
     vp = load_vehicle(nominal=True)
-    gains = load_gains(name)
-    c = Controller(vp, gains)
+    gains = registry.load_preset(name)
+    c = registry.build_with_gains(name, vp, gains)
     ref = Reference.hold((0.0, 0.0, -100.0))
     x = hover_state()
     st = c.initial_state(measure(0.0, x), ref)
@@ -49,14 +52,16 @@ def bench(name: str) -> tuple[float, float, float]:
 
         x = rk4(f, t, x, c.dt)
     us = times[100:] / 1e3
-    return float(np.median(us)), float(np.percentile(us, 99)), min_stable_rate_hz(vp, gains)
+    rate = min_stable_rate_hz(vp, gains) if isinstance(gains, Gains) else float("nan")
+    return float(np.median(us)), float(np.percentile(us, 99)), rate
 
 
 def main() -> None:
-    print(f"{'preset':<8} {'median_us':>10} {'p99_us':>8} {'min_rate_Hz':>12}")
-    for name in ("paper", "robust"):
+    print(f"{'controller':<10} {'median_us':>10} {'p99_us':>8} {'min_rate_Hz':>12}  target")
+    for name in registry.names():
         med, p99, rate = bench(name)
-        print(f"{name:<8} {med:>10.1f} {p99:>8.1f} {rate:>12.0f}")
+        r = f"{rate:>12.0f}" if rate == rate else f"{'-':>12}"
+        print(f"{name:<10} {med:>10.1f} {p99:>8.1f} {r}  {'ok' if med <= 40.0 else 'SLOW'}")
 
 
 if __name__ == "__main__":
