@@ -112,7 +112,7 @@ class FlightManager:
         self.landed_state = LandDetector(Landed.IN_AIR if self.airborne_start
                                          else Landed.UNDEFINED)
         self.glide = Glide(config)
-        self.missions = MissionExecutor(LegLimits(0.0, 0.0, 0.0, 0.0))
+        self.missions = MissionExecutor(_leg_limits(config))
         self.offboard = OffboardStream()
         self.gcs = GcsLoss()
         self.sim_link = SimLink()
@@ -126,8 +126,7 @@ class FlightManager:
         self.config = c = config
         self.glide.configure(c)
         self.fence = Geofence(c.fence_radius_m, c.fence_max_alt_m)
-        self.missions.limits = LegLimits(c.wp_speed_m_s, c.max_accel_m_s2, c.yaw_rate_rad_s,
-                                         c.accept_radius_m)
+        self.missions.limits = _leg_limits(c)
 
     @property
     def landed(self) -> Landed:
@@ -475,6 +474,10 @@ class FlightManager:
         idle = self.mode == Mode.HOLD and self.landed == Landed.ON_GROUND
         if self.arming.idle_expired(t, idle, c.disarm_preflt_s):
             self.disarm(t, reason="no takeoff")
+
+
+def _leg_limits(c: FlightConfig) -> LegLimits:
+    return LegLimits(c.wp_speed_m_s, c.max_accel_m_s2, c.yaw_rate_rad_s, c.accept_radius_m)
 
 
 class _MissionHost:

@@ -28,7 +28,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.commander.modes import FlightManager
 from glmav import mission as glmav_mission
-from glmav.mission import LOCAL_SCALE, MAX_ITEMS, MissionStep
+from glmav.mission import GLOBAL_SCALE, LOCAL_SCALE, MAX_ITEMS, MissionStep
 
 M = mavlink2
 RETRY_S = 0.25
@@ -184,7 +184,7 @@ def _as_int_item(msg):
     """Store any item as MISSION_ITEM_INT fields (what a download returns)."""
     if msg.get_type() == "MISSION_ITEM_INT":
         return msg
-    scale = LOCAL_SCALE if msg.frame == M.MAV_FRAME_LOCAL_NED else 1e7
+    scale = LOCAL_SCALE if msg.frame == M.MAV_FRAME_LOCAL_NED else GLOBAL_SCALE
     return M.MAVLink_mission_item_int_message(
         msg.target_system, msg.target_component, msg.seq, msg.frame, msg.command, msg.current,
         msg.autocontinue, msg.param1, msg.param2, msg.param3, msg.param4,
