@@ -279,3 +279,30 @@ def test_sweep_stops_when_every_controller_fails(tmp_path):
     assert [float(r["intensity"]) for r in rows] == [0.1, 0.2, 1.0]
     assert [float(r["success_rate"]) for r in rows] == [1.0, 1.0, 0.0]
     assert (out / "sweep.png").stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_worst_run_replays_through_glmav_paper(tmp_path):
+    """The replay files of a worst run, flown by glmav-paper, give the campaign row's metrics."""
+    import json
+
+    from gcs_tools.launch import paper
+
+    p = tmp_path / "spec.toml"
+    p.write_text('[campaign]\ncontrollers = ["robust"]\nscenario = "scenario4"\nsamples = 1\n'
+                 'seed = 9\nduration_s = 10.3\n[vary.vehicle]\n'
+                 'mass_kg = { dist = "uniform", low = -0.1, high = 0.1 }\n'
+                 'rotor_time_constant_s = { dist = "fixed", value = 0.01, mode = "absolute" }\n'
+                 '[vary.wind]\nspeed_m_s = { dist = "uniform", low = 5.0, high = 15.0 }\n')
+    out = tmp_path / "out"
+    assert cli.main([str(p), "--out", str(out), "--no-dask", "--worst", "1"]) == 0
+    (row,) = read_table_csv(out / "runs.csv")
+    (replay,) = (out / "worst").iterdir()
+    assert paper.main([str(replay / "scenario.toml"), "--controller", "robust",
+                       "--vehicle-true", str(replay / "vehicle_true.toml"),
+                       "--vehicle-nominal", str(replay / "vehicle_nominal.toml"),
+                       "--out", str(tmp_path / "paper")]) == 0
+    m = json.loads((tmp_path / "paper" / "metrics.json").read_text())
+    for k in ("rms_position_error_m", "max_position_error_m", "max_tilt_rad",
+              "rms_yaw_error_rad", "settling_time_5pct_s"):
+        np.testing.assert_allclose(m[k], float(row[k]), rtol=1e-9, err_msg=k)

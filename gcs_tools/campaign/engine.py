@@ -8,9 +8,10 @@ one :func:`fly` call shares the controller and the reference trajectory.
 
 - :func:`fly_batch`: one loop over time, every run a column. Used for the laws with a batched
   implementation (``autopilot.control.batch.supports``: the paper law's presets).
-- :func:`fly_scalar`: ``gcs_tools.launch.paper.run_closed_loop`` (SimCore + AutopilotCore joined
-  directly, no wire) for the paper law, a SimCore + ``registry.build`` loop for the other laws;
-  metrics by ``gcs_tools.launch.paper.record_metrics`` (the one definition).
+- :func:`fly_scalar_one`: :func:`scalar_closed_loop`, SimCore + AutopilotCore (the two
+  processes' cores) joined directly without wire quantisation, as ``glmav-paper`` joins them,
+  with any law of ``autopilot.control.registry``; metrics by
+  ``gcs_tools.logs.metrics.tracking_metrics`` (the one definition) on the record.
 - :func:`fly`: the batched loop when it can, the scalar loop per run otherwise.
 
 :class:`MetricAccumulator` computes ``gcs_tools.logs.metrics.tracking_metrics`` (plus
@@ -24,7 +25,6 @@ switch to LAND): ``singular_fraction > 0`` marks both as failed in the campaign'
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -39,7 +39,7 @@ from autopilot.runtime import AutopilotCore
 from gcs_tools.logs.metrics import SETTLING_BAND, tracking_metrics
 from glmav.frames import euler_from_quat
 from glmav.params import VehicleParams
-from glmav.signals import ActuatorCommand, Reference
+from glmav.signals import Reference
 from sitl.batch import BatchUnsupported, BatchWorld
 from sitl.runtime import SimCore
 from sitl.scenario import Scenario
@@ -249,42 +249,14 @@ class ScalarRecord:
         return np.column_stack([self.p, self.v, self.eta, self.command])
 
 
-class _LawCore:
-    """``AutopilotCore.control`` for a registry law (the baselines have no AutopilotCore
-    constructor of their own yet): flight logic reference, law update, after_control."""
-
-    def __init__(self, law, flight) -> None:
-        self.law, self.flight = law, flight
-        self.cstate = self.output = self.reference = None
-
-    def control(self, meas):
-        ref = self.flight.reference(meas) if self.flight.armed() else None
-        self.reference = ref
-        if ref is None:
-            self.cstate = self.output = None
-            self.flight.after_control(meas, None)
-            return ActuatorCommand(0.0, 0.0, 0.0, 0.0)
-        if self.cstate is None:
-            self.cstate = self.law.initial_state(meas, ref)
-        self.cstate, self.output = self.law.update(self.cstate, meas, ref)
-        self.flight.after_control(meas, self.output)
-        return self.output.command
-
-
 def scalar_closed_loop(run: RunInput, controller: str, duration_s: float) -> ScalarRecord:
-    """SimCore + the autopilot joined directly, no wire: ``AutopilotCore`` (what the autopilot
-    process runs) for the paper law, :class:`_LawCore` over ``registry.build`` otherwise."""
-    gains = controller_gains(controller)
+    """SimCore + AutopilotCore (what the two processes run) joined directly, no wire, with the
+    registry's law ``controller`` built on the run's nominal vehicle."""
+    law = registry.build(controller, run.vehicle_nominal)
     flight = FlightManager(trajectory=plan_trajectory(run.plan),
                            airborne_start=run.plan.airborne_start)
-    if gains is not None:
-        dt = 1.0 / gains.rate_hz
-        ap = AutopilotCore(run.vehicle_nominal, gains, flight, run.plan.home.geodetic_rad(),
-                           rate_hz=1.0 / dt)
-    else:
-        law = registry.build(controller, run.vehicle_nominal)
-        dt = law.dt
-        ap = _LawCore(law, flight)
+    ap = AutopilotCore(run.vehicle_nominal, law, flight, run.plan.home.geodetic_rad())
+    dt = law.dt
     sim = SimCore(run.scenario, run.vehicle_true, dt_s=dt)
     n = n_steps_of(duration_s, dt)
     rows = []
@@ -321,6 +293,3 @@ def fly(runs: Sequence[RunInput], controller: str, duration_s: float, *,
         crashed[i] = c
     return ms, crashed, "scalar"
 
-
-def finite_or_nan(x: float) -> float:
-    return x if math.isfinite(x) else math.nan

@@ -8,8 +8,9 @@
 - ``vehicle_true.toml`` (the simulator's vehicle) and ``vehicle_nominal.toml`` (the autopilot's);
 - ``README.txt``: the commands that fly it alone through the SITL processes
   (``glmav-sitl --scenario scenario.toml --vehicle vehicle_true.toml`` and
-  ``glmav-autopilot --scenario scenario.toml --vehicle vehicle_nominal.toml --preset NAME``) and
-  through ``glmav-paper``.
+  ``glmav-autopilot --scenario scenario.toml --vehicle vehicle_nominal.toml --controller NAME``)
+  and through ``glmav-paper scenario.toml --controller NAME --vehicle-true vehicle_true.toml
+  --vehicle-nominal vehicle_nominal.toml``.
 
 Floats are written with ``repr`` (shortest round-trip form), so reading the files back gives the
 very numbers the campaign flew (``tests/test_campaign.py`` reads them and flies them again).
@@ -104,14 +105,15 @@ def write_replay(out_dir: Path, run: RunInput, controller: str, *, title: str = 
         + dump_toml(_plain(run.vehicle_nominal)))
     d = out_dir
     (out_dir / "README.txt").write_text(
-        f"{title}\n\nThrough the SITL processes (lockstep over TCP; pick a free port):\n"
+        f"{title}\n\nThrough the SITL processes (lockstep over TCP; pick a free port P):\n"
         f"  glmav-sitl --scenario {d}/scenario.toml --vehicle {d}/vehicle_true.toml --port P &\n"
         f"  glmav-autopilot --scenario {d}/scenario.toml --vehicle {d}/vehicle_nominal.toml "
-        f"--preset {controller} --sim-port P\n\n"
+        f"--controller {controller} --sim-port P --no-gcs\n\n"
         f"In one process (figures and metrics.json):\n"
-        f"  glmav-paper {d}/scenario.toml --preset {controller} "
+        f"  glmav-paper {d}/scenario.toml --controller {controller} "
         f"--vehicle-true {d}/vehicle_true.toml --vehicle-nominal {d}/vehicle_nominal.toml\n"
-        f"  glmav-campaign --replay {d} --controller {controller}   (the campaign's own loop)\n")
+        f"  glmav-campaign --replay {d} --controller {controller}   (the campaign's scalar loop)"
+        f"\n")
     return out_dir
 
 

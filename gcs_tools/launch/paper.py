@@ -189,11 +189,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="output directory (default runs/...)")
     ap.add_argument("--duration", type=float, default=None, help="seconds (default: scenario)")
     ap.add_argument("--wire", action="store_true", help="exchange real MAVLink frames")
+    ap.add_argument("--vehicle-true", type=Path, default=None,
+                    help="the simulator's vehicle TOML (default: sitl/data/vehicle.toml)")
+    ap.add_argument("--vehicle-nominal", type=Path, default=None,
+                    help="the autopilot's vehicle TOML (default: autopilot/data/vehicle.toml)")
     args = ap.parse_args(argv)
     try:
         scenario, plan = load_scenario(args.scenario), load_flight_plan(args.scenario)
-        controller, label = select_controller(args.controller, args.preset,
-                                              load_vehicle(nominal=True))
+        vt = load_vehicle(args.vehicle_true)
+        vn = load_vehicle(args.vehicle_nominal, nominal=True)
+        controller, label = select_controller(args.controller, args.preset, vn)
         if args.duration is not None and not args.duration > 0:
             raise ConfigError(f"--duration: must be > 0, got {args.duration}")
     except (ConfigError, ValueError) as exc:
@@ -205,10 +210,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\r  simulated {t:6.1f} / {total:.1f} s", end="", file=sys.stderr, flush=True)
 
     rec = run_closed_loop(scenario, plan, controller, duration_s=args.duration, wire=args.wire,
-                          progress=progress)
+                          vehicle_true=vt, vehicle_nominal=vn, progress=progress)
     print(file=sys.stderr)
     m = record_metrics(rec)
-    files = write_outputs(rec, out, scenario, label, load_vehicle(), m)
+    files = write_outputs(rec, out, scenario, label, vt, m)
     sim_s = rec.t[-1] - rec.t[0]
     print(f"{scenario.name} / {label}: {sim_s:.1f} s simulated in {rec.wall_s:.1f} s "
           f"({sim_s / rec.wall_s:.1f}x real time)")
