@@ -17,7 +17,8 @@ Conventions (all sources):
 
 Implementations: :class:`NoWind`, :class:`ConstantWind`, :class:`KaimalTurbulence` (IEC 61400-1
 ed. 3 Kaimal spectra, inverse-FFT synthesis, paper §4.4), :class:`Gust` (discrete "1 - cos"
-gust) and :class:`SumWind` (adds sources, e.g. turbulence + gust).
+gust), :class:`SumWind` (adds sources, e.g. turbulence + gust) and :class:`DrydenTurbulence`
+(MIL-HDBK-1797 low-altitude Dryden spectra, the same synthesis as Kaimal).
 """
 
 from __future__ import annotations
@@ -277,3 +278,124 @@ class SumWind:
             e += b
             d += c
         return (n, e, d)
+
+
+# --- Dryden turbulence (MIL-HDBK-1797, low altitude) -----------------------------------------
+
+FT_M = 0.3048
+
+
+def dryden_low_altitude_parameters(wind20_m_s: float, altitude_m: float) -> tuple[Vec3, Vec3]:
+    """Standard deviations sigma (m/s) and scale lengths L (m) of the low-altitude Dryden model
+    (MIL-HDBK-1797 / MIL-F-8785C, altitude 10 ft <= h <= 1000 ft), for the wind speed W20 at
+    20 ft (m/s, light ~ 7.7, moderate ~ 15.4, severe ~ 23.2):
+
+    sigma_w = 0.1 W20, sigma_u = sigma_v = sigma_w / (0.177 + 0.000823 h)^0.4,
+    L_w = h / 2, L_u = 2 L_v = h / (0.177 + 0.000823 h)^1.2, with h in ft (MIL-HDBK-1797's
+    halved lateral and vertical lengths, used with its spectra in :func:`dryden_psd`; MIL-F-8785C
+    writes the same spectra with L_v = L_u, L_w = h).
+    """
+    h_ft = altitude_m / FT_M
+    if not 10.0 <= h_ft <= 1000.0:
+        raise ValueError(f"altitude_m: the low-altitude Dryden model holds for 3.05 m to 304.8 m "
+                         f"(10 to 1000 ft), got {altitude_m!r}")
+    k = 0.177 + 0.000823 * h_ft
+    sw = 0.1 * wind20_m_s
+    su = sw / k**0.4
+    lu = h_ft / k**1.2 * FT_M
+    return (su, su, sw), (lu, 0.5 * lu, 0.5 * altitude_m)
+
+
+def dryden_psd(f_hz, sigma_m_s: float, length_m: float, speed_m_s: float, component: int):
+    """One-sided Dryden spectrum in (m/s)^2/Hz of component 0 (u) or 1, 2 (v, w) at frequency f,
+    for the flight through frozen turbulence at speed V (MIL-HDBK-1797, omega = 2 pi f):
+
+    u: Phi(omega) = sigma^2 (2 L / (pi V)) / (1 + (L omega / V)^2),
+    v, w: Phi(omega) = sigma^2 (2 L / (pi V)) (1 + 12 (L omega / V)^2) / (1 + 4 (L omega / V)^2)^2,
+
+    and S(f) = 2 pi Phi(2 pi f); each integrates to sigma^2 over f in [0, inf).
+    """
+    x = np.asarray(f_hz, dtype=float) * (2.0 * math.pi * length_m / speed_m_s)
+    c = 2.0 * math.pi * sigma_m_s**2 * 2.0 * length_m / (math.pi * speed_m_s)
+    if component == 0:
+        return c / (1.0 + x * x)
+    return c * (1.0 + 12.0 * x * x) / (1.0 + 4.0 * x * x) ** 2
+
+
+def dryden_series(speed_m_s: float, wind20_m_s: float, altitude_m: float,
+                  rng: np.random.Generator, duration_s: float, dt_s: float,
+                  scale_to_sigma: bool = True) -> np.ndarray:
+    """Zero-mean Dryden turbulence (u, v, w) of shape (3, N) on t_n = n dt: the inverse-FFT
+    synthesis of :func:`kaimal_series` (random phases, deterministic amplitudes, no DC or Nyquist
+    term, periodic with period N dt) on the spectra of :func:`dryden_psd`, the same variance
+    scaling."""
+    n = int(round(duration_s / dt_s))
+    if n < 8:
+        raise ValueError(f"duration_s / dt_s: need at least 8 samples, got {n}")
+    n += n % 2
+    sigmas, lengths = dryden_low_altitude_parameters(wind20_m_s, altitude_m)
+    df = 1.0 / (n * dt_s)
+    f = np.arange(n // 2 + 1) * df
+    out = np.empty((3, n))
+    for k in range(3):
+        amp = np.zeros(n // 2 + 1)
+        amp[1:-1] = np.sqrt(2.0 * dryden_psd(f[1:-1], sigmas[k], lengths[k], speed_m_s, k) * df)
+        if scale_to_sigma and sigmas[k] > 0.0:
+            amp *= sigmas[k] / math.sqrt(0.5 * float(np.sum(amp**2)))
+        phases = rng.uniform(0.0, 2.0 * math.pi, size=amp.size)
+        out[k] = np.fft.irfft(0.5 * n * amp * np.exp(1j * phases), n=n)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class DrydenTurbulence:
+    """Mean wind plus Dryden turbulence (MIL-HDBK-1797 low altitude), a series source like
+    :class:`KaimalTurbulence`: the (u, v, w) series of :func:`dryden_series` is drawn once at
+    construction from ``rng`` (the mean wind speed is the speed through the frozen field),
+    rotated into NED (module doc) and sampled by linear interpolation, periodically, advected with
+    the mean wind when ``frozen_turbulence``."""
+
+    mean_speed_m_s: float
+    wind20_m_s: float
+    altitude_m: float
+    direction_rad: float
+    rng: np.random.Generator = field(repr=False)
+    series_duration_s: float = 1200.0
+    sample_dt_s: float = 0.02
+    frozen_turbulence: bool = True
+    scale_to_sigma: bool = True
+    series_uvw: np.ndarray = field(init=False, repr=False)
+    _n: list = field(init=False, repr=False)
+    _adv: Vec3 = field(init=False, repr=False)
+    _e: list = field(init=False, repr=False)
+    _d: list = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        v = _finite(self.mean_speed_m_s, "mean_speed_m_s")
+        if v <= 0.0:
+            raise ValueError(f"mean_speed_m_s: must be > 0, got {v!r}")
+        if not _finite(self.wind20_m_s, "wind20_m_s") >= 0.0:
+            raise ValueError(f"wind20_m_s: must be >= 0, got {self.wind20_m_s!r}")
+        for name in ("sample_dt_s", "series_duration_s"):
+            if not _finite(getattr(self, name), name) > 0.0:
+                raise ValueError(f"{name}: must be > 0, got {getattr(self, name)!r}")
+        uvw = dryden_series(v, self.wind20_m_s, _finite(self.altitude_m, "altitude_m"),
+                            self.rng, self.series_duration_s, self.sample_dt_s,
+                            self.scale_to_sigma)
+        ax_u, ax_v, ax_w = (np.array(a) for a in _axes_ned(_finite(self.direction_rad,
+                                                                     "direction_rad")))
+        ned = (v + uvw[0])[None, :] * ax_u[:, None] + uvw[1] * ax_v[:, None] \
+            + uvw[2] * ax_w[:, None]
+        object.__setattr__(self, "series_uvw", uvw)
+        k = 1.0 / v if self.frozen_turbulence else 0.0
+        object.__setattr__(self, "_adv", (k * float(ax_u[0]), k * float(ax_u[1]), 0.0))
+        object.__setattr__(self, "_n", ned[0].tolist())
+        object.__setattr__(self, "_e", ned[1].tolist())
+        object.__setattr__(self, "_d", ned[2].tolist())
+
+    @property
+    def period_s(self) -> float:
+        return len(self._n) * self.sample_dt_s
+
+    def wind_ned(self, t: float, p_ned) -> Vec3:
+        return KaimalTurbulence.wind_ned(self, t, p_ned)  # the same interpolation

@@ -1,5 +1,6 @@
 """Wind sources: the WindSource contract, IEC Kaimal parameters, spectrum and variance of the
-synthesised turbulence, frames of its components, and the 1 - cos gust."""
+synthesised turbulence, frames of its components, the 1 - cos gust, and Dryden turbulence
+(MIL-HDBK-1797 parameters, spectra, synthesised PSD and variance)."""
 
 import math
 
@@ -10,11 +11,15 @@ from scipy.signal import welch
 
 from sitl.wind import (
     ConstantWind,
+    DrydenTurbulence,
     Gust,
     KaimalTurbulence,
     NoWind,
     SumWind,
     WindSource,
+    dryden_low_altitude_parameters,
+    dryden_psd,
+    dryden_series,
     iec_kaimal_parameters,
     kaimal_psd,
     kaimal_series,
@@ -212,3 +217,64 @@ def test_kaimal_rejects_bad_parameters(kwargs, match):
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         KaimalTurbulence(**args)
+
+
+# --- Dryden (MIL-HDBK-1797 low altitude) ------------------------------------------------------
+
+W20, H_DRYDEN, V_DRYDEN = 15.4, 100.0, 10.0  # moderate turbulence (30 kt), 100 m, 10 m/s mean
+
+
+def test_dryden_parameters_at_1000_ft():
+    # at h = 1000 ft the factor 0.177 + 0.000823 h is 1: sigma_u = sigma_v = sigma_w = 0.1 W20,
+    # L_u = h, L_v = L_w = h / 2 (MIL-HDBK-1797's halved lengths)
+    s, L = dryden_low_altitude_parameters(20.0, 304.8)
+    assert_allclose(s, (2.0, 2.0, 2.0), rtol=1e-12)
+    assert_allclose(L, (304.8, 152.4, 152.4), rtol=1e-12)
+
+
+def test_dryden_rejects_altitudes_outside_the_low_altitude_model():
+    with pytest.raises(ValueError, match="altitude_m"):
+        dryden_low_altitude_parameters(15.0, 400.0)
+
+
+@pytest.mark.parametrize("k", [0, 1, 2])
+def test_dryden_psd_integrates_to_variance(k):
+    from scipy.integrate import quad
+
+    s, L = dryden_low_altitude_parameters(W20, H_DRYDEN)
+    total = quad(lambda f: float(dryden_psd(f, s[k], L[k], V_DRYDEN, k)), 0.0, np.inf,
+                 limit=400)[0]
+    assert_allclose(total, s[k] ** 2, rtol=1e-6)
+
+
+@pytest.mark.parametrize("k", [0, 1, 2])
+def test_dryden_series_psd_matches_the_spectrum(k):
+    # unscaled synthesis: the Welch estimate follows the analytic spectrum within 15 % (averaged
+    # over log-spaced bands between 0.05 and 5 Hz; 1 h at 50 Hz, 64 s segments)
+    s, L = dryden_low_altitude_parameters(W20, H_DRYDEN)
+    dt = 0.02
+    x = dryden_series(V_DRYDEN, W20, H_DRYDEN, np.random.default_rng(3), 3600.0, dt,
+                      scale_to_sigma=False)[k]
+    f, pxx = welch(x, fs=1.0 / dt, nperseg=3200)
+    for lo in np.geomspace(0.05, 2.5, 6):
+        band = (f >= lo) & (f < 2 * lo)
+        ratio = np.mean(pxx[band]) / np.mean(dryden_psd(f[band], s[k], L[k], V_DRYDEN, k))
+        assert 0.85 < ratio < 1.15, (k, lo, ratio)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_dryden_series_standard_deviation(seed):
+    s, _ = dryden_low_altitude_parameters(W20, H_DRYDEN)
+    x = dryden_series(V_DRYDEN, W20, H_DRYDEN, np.random.default_rng(seed), 600.0, 0.02)
+    assert_allclose(x.std(axis=1), s, rtol=1e-9)
+    assert_allclose(x.mean(axis=1), 0.0, atol=1e-12)
+
+
+def test_dryden_is_a_wind_source_with_the_mean_wind_toward_direction():
+    src = DrydenTurbulence(V_DRYDEN, W20, H_DRYDEN, 0.5, np.random.default_rng(1),
+                           series_duration_s=120.0, frozen_turbulence=False)
+    assert isinstance(src, WindSource)
+    w = np.array([src.wind_ned(t, (0.0, 0.0, -H_DRYDEN)) for t in np.arange(0.0, 120.0, 0.02)])
+    assert_allclose(w.mean(axis=0), V_DRYDEN * np.array([math.cos(0.5), math.sin(0.5), 0.0]),
+                    atol=1e-9)
+    assert src.wind_ned(120.0, (0.0, 0.0, 0.0)) == src.wind_ned(0.0, (0.0, 0.0, 0.0))
