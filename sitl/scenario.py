@@ -16,11 +16,13 @@ Tables (all SI, units in the key names)::
                 by both sides: here the GPS origin and the magnetic field)
     [loads]     kind = "none" | "constant" | "sine"; force_ned_N, moment_frd_Nm (constant value,
                 or sine bias), force_amplitude_N, moment_amplitude_Nm, omega_rad_s, phase_rad
-    [wind]      kind = "none" | "constant" | "kaimal" | "gust"; speed_m_s (constant speed or Kaimal
-                mean V_hub), direction_rad (toward, see sitl.wind), up_m_s (constant only),
-                turbulence_intensity, hub_height_m, series_duration_s, sample_dt_s,
+    [wind]      kind = "none" | "constant" | "kaimal" | "gust" | "dryden"; speed_m_s (constant
+                speed or Kaimal mean V_hub), direction_rad (toward, see sitl.wind), up_m_s
+                (constant only), turbulence_intensity, hub_height_m, series_duration_s, sample_dt_s,
                 frozen_turbulence; [[wind.gusts]] amplitude_m_s, start_s, duration_s,
-                direction_rad, elevation_rad (added to any kind; kind "gust" = gusts only)
+                direction_rad, elevation_rad (added to any kind; kind "gust" = gusts only);
+                kind "dryden" (sitl.wind.DrydenTurbulence): speed_m_s (mean), direction_rad,
+                wind20_m_s, hub_height_m (the altitude of its scale lengths), series keys
     [noise]     relative_level, position_floor_m, velocity_floor_m_s, euler_floor_rad,
                 omega_floor_rad_s, position_ref_ned_m (see sitl.sensors.MeasurementNoise)
     [sensors]   optional, sitl.sensors.SensorNoise
@@ -43,7 +45,15 @@ from glmav.config import require_nonnegative, require_positive
 from glmav.scenario_file import PLAN_KEYS, HomeConfig, load_part
 from sitl.loads import ConstantLoads, LoadSource, NoLoads, SineLoads
 from sitl.sensors import MeasurementNoise, SensorNoise
-from sitl.wind import ConstantWind, Gust, KaimalTurbulence, NoWind, SumWind, WindSource
+from sitl.wind import (
+    ConstantWind,
+    DrydenTurbulence,
+    Gust,
+    KaimalTurbulence,
+    NoWind,
+    SumWind,
+    WindSource,
+)
 
 Vec3 = tuple[float, float, float]
 _Z3: Vec3 = (0.0, 0.0, 0.0)
@@ -118,7 +128,7 @@ class GustConfig:
 
 @dataclass(frozen=True)
 class WindConfig:
-    kind: Literal["none", "constant", "kaimal", "gust"]
+    kind: Literal["none", "constant", "kaimal", "gust", "dryden"]
     speed_m_s: float | None = None
     direction_rad: float | None = None
     up_m_s: float | None = None
@@ -128,6 +138,7 @@ class WindConfig:
     sample_dt_s: float | None = None
     frozen_turbulence: bool | None = None
     gusts: tuple[GustConfig, ...] = ()
+    wind20_m_s: float | None = None  # Dryden: wind speed at 20 ft (turbulence severity)
 
     def validate(self) -> None:
         if self.kind in ("none", "gust"):
@@ -136,14 +147,18 @@ class WindConfig:
                 raise ValueError("key 'gusts': kind 'gust' needs at least one [[wind.gusts]]")
         elif self.kind == "constant":
             _check_fields(self, "constant", ("speed_m_s", "direction_rad"), ("up_m_s", "gusts"))
+        elif self.kind == "dryden":
+            _check_fields(self, "dryden",
+                          ("speed_m_s", "direction_rad", "wind20_m_s", "hub_height_m"),
+                          ("series_duration_s", "sample_dt_s", "frozen_turbulence", "gusts"))
         else:
             _check_fields(self, "kaimal",
                           ("speed_m_s", "direction_rad", "turbulence_intensity", "hub_height_m"),
                           ("series_duration_s", "sample_dt_s", "frozen_turbulence", "gusts"))
         require_positive(self, "hub_height_m", "series_duration_s", "sample_dt_s")
-        if self.kind == "kaimal" and not self.speed_m_s > 0.0:
+        if self.kind in ("kaimal", "dryden") and not self.speed_m_s > 0.0:
             raise ValueError(f"key 'speed_m_s': must be > 0, got {self.speed_m_s!r}")
-        require_nonnegative(self, "speed_m_s", "turbulence_intensity")
+        require_nonnegative(self, "speed_m_s", "turbulence_intensity", "wind20_m_s")
 
 
 @dataclass(frozen=True)
@@ -216,6 +231,11 @@ def build_wind(cfg: WindConfig, rng: np.random.Generator) -> WindSource:
         opt = {k: getattr(cfg, k) for k in ("series_duration_s", "sample_dt_s",
                                             "frozen_turbulence") if getattr(cfg, k) is not None}
         parts.append(KaimalTurbulence(cfg.speed_m_s, cfg.turbulence_intensity, cfg.hub_height_m,
+                                      cfg.direction_rad, rng, **opt))
+    elif cfg.kind == "dryden":  # hub_height_m: the altitude of the Dryden scale lengths
+        opt = {k: getattr(cfg, k) for k in ("series_duration_s", "sample_dt_s",
+                                            "frozen_turbulence") if getattr(cfg, k) is not None}
+        parts.append(DrydenTurbulence(cfg.speed_m_s, cfg.wind20_m_s, cfg.hub_height_m,
                                       cfg.direction_rad, rng, **opt))
     parts.extend(Gust(g.amplitude_m_s, g.start_s, g.duration_s, g.direction_rad, g.elevation_rad)
                  for g in cfg.gusts)

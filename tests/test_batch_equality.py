@@ -7,9 +7,9 @@ directly without wire quantisation: gcs_tools.campaign.engine.scalar_closed_loop
 
 - the allocation and the controller update on random inputs, saturating and singular ones
   included (relative 1e-12);
-- whole flights of several scenarios with model mismatch, rotor lag, loads, noise, Kaimal wind and
-  a gust: the trajectories [p, v, eta, command] agree to relative 1e-9 of each column's range
-  (the 10 s flights are marked slow; a 1 s subset runs always);
+- whole flights of several scenarios with model mismatch, rotor lag, loads, noise, Kaimal wind
+  and a gust, Dryden wind: the trajectories [p, v, eta, command] agree to relative 1e-9 of each
+  column's range (the 10 s flights are marked slow; a 1 s subset runs always);
 - the streaming metrics equal gcs_tools.logs.metrics.tracking_metrics of the scalar record.
 """
 
@@ -29,7 +29,7 @@ from autopilot.navigation.flight_plan import load_flight_plan
 from gcs_tools.campaign.engine import METRIC_KEYS, RunInput, fly_batch, fly_scalar_one
 from glmav.params import load_vehicle
 from glmav.signals import Measurement, Reference
-from sitl.scenario import GustConfig, load_scenario
+from sitl.scenario import GustConfig, WindConfig, load_scenario
 
 RTOL = 1e-9
 
@@ -83,6 +83,15 @@ def _compare(runs, controller: str, duration_s: float) -> None:
 @pytest.mark.parametrize("name", ["scenario1", "scenario2", "scenario3", "scenario4"])
 def test_flights_agree_1s(name):
     _compare(_variants(name, 2), "robust", 1.0)
+
+
+def test_dryden_wind_flights_agree():
+    runs = []
+    for i, r in enumerate(_variants("scenario2", 2)):
+        wind = WindConfig(kind="dryden", speed_m_s=6.0 + 4 * i, direction_rad=0.3 * i,
+                          wind20_m_s=15.4, hub_height_m=100.0, series_duration_s=30.0)
+        runs.append(dataclasses.replace(r, scenario=dataclasses.replace(r.scenario, wind=wind)))
+    _compare(runs, "robust", 1.0)
 
 
 @pytest.mark.slow
