@@ -272,7 +272,9 @@ class UdpLink:
                 data, addr = self.sock.recvfrom(_RECV_SIZE)
             except (BlockingIOError, InterruptedError):
                 break
-            except OSError:  # ICMP port unreachable surfaces here on Linux; harmless
+            except ConnectionRefusedError:  # an earlier send's ICMP port unreachable (a peer
+                continue  # gone): reported once, so the datagrams behind it are still read
+            except OSError:
                 break
             if self.learn_peers:
                 self.peers.heard(addr)
