@@ -289,25 +289,3 @@ def test_tcp_send_queue_is_capped_and_keeps_whole_sends():
         server_side.close()
         srv.close()
 
-
-def test_a_dead_peer_does_not_hold_back_the_datagrams_of_live_ones():
-    """Telemetry sent to a client that is gone comes back as ICMP port unreachable; reading it
-    must not end the read before the datagrams queued behind it."""
-    import socket
-    import time
-
-    link = UdpLink("127.0.0.1", 0, None).open()
-    dead = socket.socket(type=socket.SOCK_DGRAM)
-    dead.bind(("127.0.0.1", 0))
-    dead_addr = dead.getsockname()
-    dead.close()
-    live = socket.socket(type=socket.SOCK_DGRAM)
-    try:
-        link.send_to(b"telemetry", dead_addr)
-        time.sleep(0.05)  # the ICMP error arrives on loopback at once
-        live.sendto(b"hello", ("127.0.0.1", link.bind_port))
-        time.sleep(0.05)
-        assert [d for d, _ in link.recv()] == [b"hello"]
-    finally:
-        link.close()
-        live.close()

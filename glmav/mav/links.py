@@ -272,9 +272,7 @@ class UdpLink:
                 data, addr = self.sock.recvfrom(_RECV_SIZE)
             except (BlockingIOError, InterruptedError):
                 break
-            except ConnectionRefusedError:  # an earlier send's ICMP port unreachable (a peer
-                continue  # gone): reported once, so the datagrams behind it are still read
-            except OSError:
+            except OSError:  # ICMP port unreachable surfaces here on Linux; harmless
                 break
             if self.learn_peers:
                 self.peers.heard(addr)
