@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: test sim lint bench clean docker-test
+.PHONY: test sim lint bench clean docker-test campaign
 
 # The main job: the paper's trajectory under Scenario 2 loads with the robust preset, through the
 # real processes (sitl + autopilot in lockstep + logger), then the log review; fails if the RMS
@@ -21,6 +21,11 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'
 	@touch $@
+
+# A small Monte Carlo campaign (< 1 min on 2 cores): paper vs robust under a wrong model, rotor
+# lag, random loads and noise, on a local Dask cluster -> runs/campaign-quick/report.html.
+campaign: $(STAMP)
+	$(VENV)/bin/glmav-campaign gcs_tools/campaign/specs/quick.toml --out runs/campaign-quick
 
 test: $(STAMP)
 	$(PY) -m ruff check --quiet .

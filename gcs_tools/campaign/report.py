@@ -131,12 +131,22 @@ def metric_figure(table: Table, key: str, path: Path) -> Path:
     """Histogram and empirical CDF of one metric, one colour per controller."""
     fig = Figure(figsize=(9.0, 3.4), layout="constrained")
     ah, ac = fig.subplots(1, 2)
-    for c, name in enumerate(table.controllers):
-        v = table.metric(c, key)[table.done[c]]
-        v = np.sort(v[np.isfinite(v)])
+    vals = [np.sort(v[np.isfinite(v)]) for v in
+            (table.metric(c, key)[table.done[c]] for c in range(len(table.controllers)))]
+    every = np.concatenate(vals) if vals else np.zeros(0)
+    nb = min(40, max(5, every.size // (5 * max(len(vals), 1))))
+    log = every.size > 0 and every.min() > 0.0 and every.max() / every.min() > 50.0
+    if log:  # controllers decades apart: log axes, so that each shows its shape
+        bins = np.geomspace(every.min(), every.max(), nb + 1)
+        for a in (ah, ac):
+            a.set_xscale("log")
+    else:
+        bins = nb if every.size == 0 or every.min() == every.max() else \
+            np.linspace(every.min(), every.max(), nb + 1)
+    for name, v in zip(table.controllers, vals, strict=True):
         if v.size == 0:
             continue
-        ah.hist(v, bins=min(40, max(5, v.size // 5)), alpha=0.5, label=name)
+        ah.hist(v, bins=bins, alpha=0.5, label=name)
         ac.step(v, np.arange(1, v.size + 1) / v.size, where="post", label=name)
     bound = table.spec.criteria.get(key)
     for a in (ah, ac):
@@ -267,6 +277,13 @@ def write_report(table: Table, out_dir: Path, base, *, worst: int = 5,
             safe = "".join(ch if ch.isalnum() else "_" for ch in col)
             p = success_vs_variable_figure(table, j, fig_dir / f"success_{safe}.png")
             parts.append(f"<img src='figures/{p.name}'>")
+    worst_dir = out_dir / "worst"
+    if worst_dir.is_dir():  # replays of an earlier campaign in the same directory
+        for old in worst_dir.glob("run*-*"):
+            if old.is_dir() and (old / "scenario.toml").exists():
+                for f in old.iterdir():
+                    f.unlink()
+                old.rmdir()
     parts.append("<h2>Worst runs</h2><p>Each directory holds the scenario and vehicle files "
                  "that replay the run alone (README.txt: the commands).</p><table><tr>"
                  "<th>controller</th><th>run</th><th>score</th><th>failed</th>"

@@ -17,6 +17,7 @@ Dask: ``dask.distributed``; :func:`run_dask` takes a ``Client``; :func:`local_cl
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import sys
@@ -207,7 +208,8 @@ def local_client(n_workers: int | None = None, *, processes: bool = True):
 
     n = (os.cpu_count() or 1) if n_workers is None else n_workers
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=processes,
-                           scheduler_port=0, dashboard_address=None, silence_logs=40)
+                           scheduler_port=0, dashboard_address=None,
+                           silence_logs=logging.CRITICAL)
     return Client(cluster)
 
 
