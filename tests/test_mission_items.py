@@ -92,7 +92,9 @@ def test_executor_flies_through_its_host():
     ex = MissionExecutor(LegLimits(1.0, 1.0, 0.5, 0.5))
     assert ex.start_refusal(grounded=True) == "no mission"
     ex.load([MissionStep("WAYPOINT", (1.0, 0.0, -2.0))])
-    assert ex.start_refusal(grounded=True) == "first item must be a takeoff"
+    assert ex.start_refusal(grounded=True) == ""  # PX4: climbs first (MIS_TKO_LAND_REQ 0)
+    ex.load([MissionStep("LAND", (1.0, 0.0, 0.0))])
+    assert ex.start_refusal(grounded=True) == "no item to take off to"
     assert ex.start_refusal(grounded=False) == ""
     ex.load([MissionStep("TAKEOFF", (5.0, 5.0, -2.0)), MissionStep("LAND", (3.0, 0.0, 0.0))])
     host = Host()

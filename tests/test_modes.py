@@ -180,11 +180,15 @@ def test_mission_walk_reached_events():
 
 
 def test_mission_on_ground_needs_takeoff():
+    # PX4 (MIS_TKO_LAND_REQ 0): a first waypoint is fine, the vehicle climbs to it first;
+    # a mission with nothing to climb to before its landing is refused
     fm = grounded()
-    fm.set_mission([MissionStep("WAYPOINT", (1.0, 0.0, -2.0))], 0.0)
+    fm.set_mission([MissionStep("LAND", (1.0, 0.0, 0.0))], 0.0)
     fm.arm(0.0)
     res = fm.set_mode(Mode.MISSION, 0.0)
-    assert not res.ok and "takeoff" in res.reason
+    assert not res.ok and "take off" in res.reason
+    fm.set_mission([MissionStep("WAYPOINT", (1.0, 0.0, -2.0))], 0.0)
+    assert fm.set_mode(Mode.MISSION, 0.0).ok
     assert not fm.set_mission([MissionStep("WAYPOINT", (500.0, 0.0, -2.0))], 0.0).ok
 
 

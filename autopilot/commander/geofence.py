@@ -1,21 +1,39 @@
-"""The geofence: a cylinder about home that setpoints, repositions, takeoffs and mission items
-must stay inside (the FlightManager refuses them otherwise; the TRAJECTORY scenario is not
-fenced)."""
+"""The geofence: a cylinder about home (FENCE_RADIUS_M, FENCE_MAX_ALT_M, as PX4's
+GF_MAX_HOR_DIST / GF_MAX_VER_DIST) and the uploaded areas (mission type FENCE: inclusion and
+exclusion polygons and circles, glmav.fence with PX4's semantics). Setpoints, repositions,
+takeoffs and mission items must stay inside (the FlightManager refuses them otherwise; the
+TRAJECTORY scenario is not fenced)."""
 
 from __future__ import annotations
 
 import math
 from typing import NamedTuple
 
+from glmav import fence
+
 
 class Geofence(NamedTuple):
-    """Horizontal radius about home and the highest altitude above home (m)."""
+    """Horizontal radius about home, the highest altitude above home (m), uploaded areas."""
 
     radius_m: float
     max_alt_m: float
+    areas: tuple = ()
 
     def contains(self, p_ned) -> bool:
-        """``p_ned`` (NED about home, m) is finite and inside the cylinder."""
+        """``p_ned`` (NED about home, m) is finite, inside the cylinder and the areas."""
+        return self.problem(p_ned) is None
+
+    def problem(self, p_ned) -> str | None:
+        """Why ``p_ned`` is outside the fence, with the distance; None if inside."""
         if not all(math.isfinite(c) for c in p_ned):
-            return False
-        return math.hypot(p_ned[0], p_ned[1]) <= self.radius_m and -p_ned[2] <= self.max_alt_m
+            return "position not finite"
+        r = math.hypot(p_ned[0], p_ned[1])
+        if r > self.radius_m:
+            return f"{r - self.radius_m:.1f} m beyond the {self.radius_m:g} m fence radius"
+        if -p_ned[2] > self.max_alt_m:
+            return f"{-p_ned[2] - self.max_alt_m:.1f} m above the {self.max_alt_m:g} m fence"
+        v = fence.violation(self.areas, p_ned)
+        if v is not None:
+            where = "outside" if v[1].inclusion else "inside"
+            return f"{v[0]:.1f} m {where} fence {v[1].label}"
+        return None

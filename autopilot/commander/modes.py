@@ -23,7 +23,8 @@ MISSION    items one after the other (autopilot.navigation.mission.MissionExecut
            vehicle is within the acceptance radius (TAKEOFF: altitude error), and after its
            hold time -> event with ``reached_seq``. NAV_TAKEOFF climbs at the current N, E;
            NAV_LAND flies to its N, E (NaN = current) then lands as LAND. Started on the ground
-           the current item must be a NAV_TAKEOFF. After the last item (not a LAND) -> HOLD.
+           without a NAV_TAKEOFF it climbs first (PX4, MIS_TKO_LAND_REQ 0); the other items:
+           autopilot.navigation.mission. After the last item (not a LAND) -> HOLD.
            ``set_mission_current`` jumps (brake, then a new leg; autopilot.navigation.mission).
 TRAJECTORY the paper's airborne scenario: armed from the start, tracking the
            trajectory in simulated time.
@@ -125,7 +126,8 @@ class FlightManager:
         config.validate()
         self.config = c = config
         self.glide.configure(c)
-        self.fence = Geofence(c.fence_radius_m, c.fence_max_alt_m)
+        areas = self.fence.areas if hasattr(self, "fence") else ()
+        self.fence = Geofence(c.fence_radius_m, c.fence_max_alt_m, areas)
         self.missions.limits = _leg_limits(c)
 
     @property
@@ -373,7 +375,12 @@ class FlightManager:
 
     def _mission_begin(self, t: float) -> None:
         if self.armed() and self.meas is not None:
-            self.missions.begin(t, self.last_reference, self.meas, self._mission_host)
+            self.missions.begin(t, self.last_reference, self.meas, self._mission_host,
+                                grounded=self.landed_state.grounded)
+
+    def set_fence_areas(self, areas) -> None:
+        """The uploaded fence (mission type FENCE: glmav.fence areas, NED about home)."""
+        self.fence = self.fence._replace(areas=tuple(areas))
 
     # --- transitions --------------------------------------------------------------------------
     def _start_prefilter(self, t: float, kind: str, target) -> None:
@@ -477,7 +484,8 @@ class FlightManager:
 
 
 def _leg_limits(c: FlightConfig) -> LegLimits:
-    return LegLimits(c.wp_speed_m_s, c.max_accel_m_s2, c.yaw_rate_rad_s, c.accept_radius_m)
+    return LegLimits(c.wp_speed_m_s, c.max_accel_m_s2, c.yaw_rate_rad_s, c.accept_radius_m,
+                     c.takeoff_alt_m)
 
 
 class _MissionHost:
