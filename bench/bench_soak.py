@@ -221,6 +221,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\nsimulator exit {sim.returncode}, autopilot {rc_ap} after {wall:.0f} s wall; "
           f"{churn.sent} one-shot clients; lockstep {m.group(1) if m else '?'}x real time"
           + (f", latency median {lat.group(1)} us, p99 {lat.group(2)} us" if lat else ""))
+    silences = (run_dir / "autopilot.log").read_text().count("sim link silent")
+    if silences:  # the autopilot's wall-clock watchdog: a loaded machine trips it, and it lands
+        print(f"note: the autopilot saw the sim link silent for 0.5 s wall {silences} time(s) "
+              "(machine load) and went to its failsafe, so the vehicle did not hover throughout")
     if sim.returncode != 0:
         print(sim_text[-2000:], file=sys.stderr)
     print(f"\n{'process':<13}{'RSS start':>10}{'RSS end':>10}{'slope MB/h':>12}  "
