@@ -7,6 +7,7 @@ does not import.
 
 PX4 custom_mode (px4_custom_mode.h): ``main_mode << 16 | sub_mode << 24``. Modes here:
 HOLD = AUTO(4)/LOITER(3), TAKEOFF = AUTO/TAKEOFF(2), LAND = AUTO/LAND(6), MISSION = AUTO/MISSION(4),
+RTL = AUTO/RTL(5),
 OFFBOARD = OFFBOARD(6)/0, and TRAJECTORY (the paper scenario, no PX4 equivalent) =
 AUTO/FOLLOW_TARGET(8) - following a moving reference. DO_SET_MODE: param1 needs
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, param2 main mode, param3 sub mode (only AUTO has sub modes).
@@ -20,6 +21,7 @@ PX4_MODES: dict[str, tuple[int, int]] = {
     "HOLD": (PX4_MAIN_AUTO, 3), "TAKEOFF": (PX4_MAIN_AUTO, 2),
     "LAND": (PX4_MAIN_AUTO, 6), "MISSION": (PX4_MAIN_AUTO, 4),
     "OFFBOARD": (PX4_MAIN_OFFBOARD, 0), "TRAJECTORY": (PX4_MAIN_AUTO, 8),
+    "RTL": (PX4_MAIN_AUTO, 5),
 }
 MODE_NAMES: tuple[str, ...] = tuple(PX4_MODES)
 _NAME_OF = {v: k for k, v in PX4_MODES.items()}

@@ -25,9 +25,11 @@ class FlightConfig:
     land_alt_m: float = 0.3  # "near ground": altitude above home below this
     land_v_m_s: float = 0.2
     land_t_s: float = 1.0
-    max_speed_m_s: float = 2.0  # HOLD / OFFBOARD prefilter
-    max_accel_m_s2: float = 1.0
-    bandwidth_rad_s: float = 1.0
+    # HOLD / OFFBOARD prefilter: a 2 m step within 10 cm in 1.9 s, a 5 m climb in 2.9 s (20 deg
+    # tilt, 6 deg swashplate, 57 % of the rotor-speed range: docs/mavlink.md "Setpoint shaping")
+    max_speed_m_s: float = 3.0  # PX4 MPC_XY_VEL_MAX analogue (vector norm)
+    max_accel_m_s2: float = 3.0  # PX4 MPC_ACC_HOR
+    bandwidth_rad_s: float = 4.0  # position-law bandwidth (PX4 MPC_XY_P / MPC_Z_P analogue)
     yaw_rate_rad_s: float = 0.5
     yaw_acc_rad_s2: float = 1.0
     wp_speed_m_s: float = 1.0
@@ -39,6 +41,16 @@ class FlightConfig:
     disarm_preflt_s: float = 10.0  # armed idle on the ground -> disarm; 0 = off
     fence_radius_m: float = 200.0
     fence_max_alt_m: float = 150.0
+    # --- PX4 parity (issue 14) ----------------------------------------------------------------
+    max_climb_m_s: float = 3.0  # HOLD / OFFBOARD upward speed (PX4 MPC_Z_VEL_MAX_UP)
+    max_descent_m_s: float = 1.5  # downward speed (PX4 MPC_Z_VEL_MAX_DN)
+    rtl_return_alt_m: float = 60.0  # RTL climbs to this above home (PX4 RTL_RETURN_ALT)
+    rtl_land_alt_m: float = 2.0  # then descends above home to this, then lands
+    gcs_loss_act: float = 1.0  # GCS-loss action, PX4 NAV_DLL_ACT codes: 1 hold (then land
+    #                            after gcs_land_after_s), 2 return, 3 land
+    offb_loss_act: float = 0.0  # offboard-loss action, PX4 COM_OBL_RC_ACT codes: 0 (PX4's
+    #                             position mode: a hold without RC) or 5 hold (then land after
+    #                             offboard_land_s), 3 return, 4 land
 
     def validate(self) -> None:
         for f in dataclasses.fields(self):
@@ -48,12 +60,33 @@ class FlightConfig:
         require_positive(self, "takeoff_alt_m", "climb_speed_m_s", "land_speed_m_s", "land_alt_m",
                          "land_v_m_s", "max_speed_m_s", "max_accel_m_s2", "bandwidth_rad_s",
                          "yaw_rate_rad_s", "yaw_acc_rad_s2", "wp_speed_m_s", "accept_radius_m",
-                         "offboard_loss_s", "fence_radius_m", "fence_max_alt_m")
-        for name in ("climb_speed_m_s", "land_speed_m_s", "max_speed_m_s", "wp_speed_m_s"):
+                         "offboard_loss_s", "fence_radius_m", "fence_max_alt_m",
+                         "max_climb_m_s", "max_descent_m_s", "rtl_return_alt_m",
+                         "rtl_land_alt_m")
+        for name in ("climb_speed_m_s", "land_speed_m_s", "max_speed_m_s", "wp_speed_m_s",
+                     "max_climb_m_s", "max_descent_m_s"):
             if getattr(self, name) > 20.0:
                 raise ValueError(f"key {name!r}: must be <= 20 m/s, got {getattr(self, name)!r}")
         if self.takeoff_alt_m > self.fence_max_alt_m:
             raise ValueError("key 'takeoff_alt_m': above fence_max_alt_m")
+        if self.gcs_loss_act not in GCS_LOSS_ACTIONS:
+            raise ValueError(f"key 'gcs_loss_act': must be one of {sorted(GCS_LOSS_ACTIONS)} "
+                             f"(1 hold, 2 return, 3 land), got {self.gcs_loss_act!r}")
+        if self.offb_loss_act not in OFFBOARD_LOSS_ACTIONS:
+            raise ValueError(f"key 'offb_loss_act': must be one of "
+                             f"{sorted(OFFBOARD_LOSS_ACTIONS)} (0 / 5 hold, 3 return, 4 land), got "
+                             f"{self.offb_loss_act!r}")
+
+    def loss_action(self, link: str) -> str:
+        """The failsafe action of link ``"gcs"`` or ``"offboard"``: "hold", "return", "land"."""
+        if link == "gcs":
+            return GCS_LOSS_ACTIONS[self.gcs_loss_act]
+        return OFFBOARD_LOSS_ACTIONS[self.offb_loss_act]
+
+
+# PX4 codes -> action (NAV_DLL_ACT; COM_OBL_RC_ACT, whose 0 "position mode" is a hold here)
+GCS_LOSS_ACTIONS = {1.0: "hold", 2.0: "return", 3.0: "land"}
+OFFBOARD_LOSS_ACTIONS = {0.0: "hold", 3.0: "return", 4.0: "land", 5.0: "hold"}
 
 
 def load_flight_config(path: str | Path) -> FlightConfig:

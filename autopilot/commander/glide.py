@@ -1,8 +1,9 @@
 """The reference of the prefilter modes: HOLD, TAKEOFF, LAND, OFFBOARD (and a mission's brake and
 descent) fly through a :class:`autopilot.navigation.prefilter.Prefilter` toward a target.
 
-One prefilter per speed limit (``main`` max_speed_m_s, ``climb`` climb_speed_m_s, ``land``
-land_speed_m_s). A new target continues the current reference (so the vehicle brakes or turns
+One prefilter per speed limit (``main`` max_speed_m_s with the vertical limits max_climb_m_s /
+max_descent_m_s, ``climb`` climb_speed_m_s, ``land`` land_speed_m_s). A new target continues the
+current reference (so the vehicle brakes or turns
 smoothly) or, without one, starts at rest at the measurement. In OFFBOARD the latest setpoint
 overrides the target per axis (an ignored axis holds the filter's position) and adds its
 velocity/acceleration feed-forward; a yaw rate without a yaw becomes a yaw target ahead of the
@@ -50,7 +51,8 @@ class Glide:
         c = config
         kw = dict(max_accel_m_s2=c.max_accel_m_s2, bandwidth_rad_s=c.bandwidth_rad_s,
                   max_yaw_rate_rad_s=c.yaw_rate_rad_s, max_yaw_accel_rad_s2=c.yaw_acc_rad_s2)
-        self._filters = {"main": Prefilter(c.max_speed_m_s, **kw),
+        self._filters = {"main": Prefilter(c.max_speed_m_s, max_climb_m_s=c.max_climb_m_s,
+                                           max_descent_m_s=c.max_descent_m_s, **kw),
                          "climb": Prefilter(c.climb_speed_m_s, **kw),
                          "land": Prefilter(c.land_speed_m_s, **kw)}
 

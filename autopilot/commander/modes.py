@@ -26,6 +26,8 @@ MISSION    items one after the other (autopilot.navigation.mission.MissionExecut
            without a NAV_TAKEOFF it climbs first (PX4, MIS_TKO_LAND_REQ 0); the other items:
            autopilot.navigation.mission. After the last item (not a LAND) -> HOLD.
            ``set_mission_current`` jumps (brake, then a new leg; autopilot.navigation.mission).
+RTL        PX4 AUTO_RTL: climb to ``rtl_return_alt_m`` (or stay higher), fly home, descend to
+           ``rtl_land_alt_m``, land, disarm (autopilot.commander.rtl).
 TRAJECTORY the paper's airborne scenario: armed from the start, tracking the
            trajectory in simulated time.
 ========== =====================================================================================
@@ -36,11 +38,14 @@ prefilter modes' reference (glide) and the mission executor (autopilot.navigatio
 asks for what it needs through a MissionHost). The manager owns the mode and the transitions.
 
 Failsafes: GCS heartbeat lost for ``gcs_timeout_s`` (0 = off, the default; armed in the air only,
-after a first heartbeat) -> HOLD, then LAND after ``gcs_land_after_s``; singularity guard or
-sim-link loss -> LAND (a guard trip near the ground while landing is the touchdown - the thrust
-target is below the ground - not a failsafe). Geofence: a cylinder about home, horizontal radius
-``fence_radius_m`` and altitude above home at most ``fence_max_alt_m``; setpoints, repositions,
-takeoffs and mission items outside it are refused (the TRAJECTORY scenario is not fenced).
+after a first heartbeat) -> the ``gcs_loss_act`` action (PX4 NAV_DLL_ACT codes; default HOLD, then
+LAND after ``gcs_land_after_s``; or RTL, or LAND); offboard stream lost -> the ``offb_loss_act``
+action (PX4 COM_OBL_RC_ACT codes; default HOLD, then LAND after ``offboard_land_s``);
+singularity guard or sim-link loss -> LAND (a guard trip near the ground while landing is the
+touchdown - the thrust target is below the ground - not a failsafe). Geofence: a cylinder about
+home, horizontal radius ``fence_radius_m`` and altitude above home at most ``fence_max_alt_m``;
+setpoints, repositions, takeoffs and mission items outside it are refused (the TRAJECTORY
+scenario is not fenced).
 
 Every transition appends an :class:`Event` (severity as MAV_SEVERITY, text <= 50 chars); the GCS
 layer drains them with :meth:`FlightManager.pop_events` and sends STATUSTEXT.
@@ -48,6 +53,7 @@ layer drains them with :meth:`FlightManager.pop_events` and sends STATUSTEXT.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from typing import NamedTuple
@@ -59,6 +65,7 @@ from autopilot.commander.failsafe import GcsLoss, LandTimer, OffboardStream, Set
 from autopilot.commander.geofence import Geofence
 from autopilot.commander.glide import Glide, hold_state
 from autopilot.commander.landed import LandDetector, Landed, near_ground
+from autopilot.commander.rtl import Return
 from autopilot.navigation.mission import LegLimits, MissionExecutor
 from autopilot.navigation.reference import Trajectory
 from glmav.mission import MissionStep
@@ -76,6 +83,7 @@ class Mode(enum.Enum):
     OFFBOARD = "OFFBOARD"
     MISSION = "MISSION"
     TRAJECTORY = "TRAJECTORY"
+    RTL = "RTL"
 
 
 class Result(NamedTuple):
@@ -118,13 +126,17 @@ class FlightManager:
         self.gcs = GcsLoss()
         self.sim_link = SimLink()
         self.land_timer = LandTimer()
+        self.rtl = Return()
+        self.speeds: dict[str, float] = {}  # DO_CHANGE_SPEED overrides of FlightConfig fields
+        self.paused: Mode | None = None  # the mode DO_PAUSE_CONTINUE paused
         self._mission_host = _MissionHost(self)
         self.set_config(config)
 
     # --- configuration and small queries ------------------------------------------------------
     def set_config(self, config: FlightConfig) -> None:
         config.validate()
-        self.config = c = config
+        self.config = config
+        c = dataclasses.replace(config, **self.speeds)  # with the DO_CHANGE_SPEED overrides
         self.glide.configure(c)
         areas = self.fence.areas if hasattr(self, "fence") else ()
         self.fence = Geofence(c.fence_radius_m, c.fence_max_alt_m, areas)
@@ -236,8 +248,9 @@ class FlightManager:
         self.arming.disarm()
         self.land_timer.cancel()
         self._event(t, INFO, "Disarmed" + (f": {reason}" if reason else ""))
-        if self.mode in (Mode.LAND, Mode.TAKEOFF, Mode.MISSION) or self.mode == Mode.TRAJECTORY:
+        if self.mode in (Mode.LAND, Mode.TAKEOFF, Mode.MISSION, Mode.RTL, Mode.TRAJECTORY):
             self.mode = Mode.HOLD
+        self.rtl.cancel()
         return Result(True)
 
     def _deny(self, t: float, text: str, bad_param: bool = False) -> Result:
@@ -262,23 +275,92 @@ class FlightManager:
             return self.takeoff(t, None)
         if mode == Mode.LAND:
             return self.land(t)
+        if mode == Mode.RTL:
+            return self.return_to_launch(t)
         self.land_timer.cancel()
         self._enter(mode, t)
         return Result(True)
 
     def takeoff(self, t_s: float | None, altitude_m: float | None) -> Result:
-        """TAKEOFF to ``altitude_m`` above home (None/NaN: config.takeoff_alt_m); needs armed."""
+        """TAKEOFF to ``altitude_m`` above home; needs armed. As PX4 v1.14 (navigator
+        takeoff.cpp): None/NaN = the current altitude (home on the ground) + ``takeoff_alt_m``
+        (MIS_TAKEOFF_ALT); a target below the current altitude is raised to it - a takeoff
+        never descends ("Already higher than takeoff altitude", then HOLD there)."""
         t = self._now(t_s)
-        alt = self.config.takeoff_alt_m if altitude_m is None or math.isnan(altitude_m) \
-            else float(altitude_m)
-        if not (math.isfinite(alt) and alt > 0.0) or alt > self.config.fence_max_alt_m:
-            return self._deny(t, f"Takeoff denied: altitude {alt:g} m", bad_param=True)
+        if altitude_m is not None and not math.isnan(altitude_m) and not (
+                math.isfinite(altitude_m) and altitude_m > 0.0):
+            return self._deny(t, f"Takeoff denied: altitude {altitude_m:g} m", bad_param=True)
         if not self.armed() or self.meas is None:
             return self._deny(t, "Takeoff denied: disarmed")
         p = self.meas.p_ned_m
+        here = 0.0 if self.landed_state.grounded else max(-p[2], 0.0)
+        if altitude_m is None or math.isnan(altitude_m):
+            alt = here + self.config.takeoff_alt_m
+            self._event(t, INFO, "Using default takeoff altitude: "
+                        f"{self.config.takeoff_alt_m:.1f} m")
+        else:
+            alt = float(altitude_m)
+        if alt > self.config.fence_max_alt_m:
+            return self._deny(t, f"Takeoff denied: altitude {alt:g} m", bad_param=True)
+        if alt < here:
+            alt = here
+            self._event(t, CRITICAL, "Already higher than takeoff altitude")
         self.land_timer.cancel()
         self._enter(Mode.TAKEOFF, t, target=((p[0], p[1], -alt), self.meas.eta_rad[2]))
         return Result(True)
+
+    def return_to_launch(self, t_s: float | None = None) -> Result:
+        """RTL (NAV_RETURN_TO_LAUNCH, AUTO_RTL): climb, fly home, descend, land (rtl)."""
+        t = self._now(t_s)
+        if not self.armed() or self.meas is None or self.landed_state.grounded:
+            return self._deny(t, "RTL denied: not flying")
+        self.land_timer.cancel()
+        self._enter(Mode.RTL, t)
+        return Result(True)
+
+    def change_speed(self, t_s: float | None, kind: int, speed_m_s: float) -> Result:
+        """DO_CHANGE_SPEED: ``kind`` 0/1 (air/ground) sets the cruise speed (mission legs and
+        the HOLD/OFFBOARD/RTL shaping), 2 the climb and 3 the descent limit; ``speed_m_s`` -2
+        returns to the parameter, -1 keeps it. Overrides the parameters until -2."""
+        t = self._now(t_s)
+        fields = {0: ("wp_speed_m_s", "max_speed_m_s"), 1: ("wp_speed_m_s", "max_speed_m_s"),
+                  2: ("max_climb_m_s",), 3: ("max_descent_m_s",)}
+        if kind not in fields:
+            return self._deny(t, f"Change speed: speed type {kind} unknown", bad_param=True)
+        if speed_m_s == -1.0:
+            return Result(True)
+        if speed_m_s == -2.0:
+            for f in fields[kind]:
+                self.speeds.pop(f, None)
+        elif not (math.isfinite(speed_m_s) and 0.0 < speed_m_s <= 20.0):
+            return self._deny(t, f"Change speed: {speed_m_s:g} m/s out of (0, 20]",
+                              bad_param=True)
+        else:
+            self.speeds.update({f: float(speed_m_s) for f in fields[kind]})
+        self.set_config(self.config)
+        self._event(t, INFO, f"Speed {kind}: {speed_m_s:g} m/s" if speed_m_s > 0
+                    else f"Speed {kind}: default")
+        return Result(True)
+
+    def pause_continue(self, t_s: float | None, pause: bool) -> Result:
+        """DO_PAUSE_CONTINUE: pause holds where the vehicle is (MISSION keeps its item, RTL its
+        plan); continue resumes the paused mode."""
+        t = self._now(t_s)
+        if pause:
+            if not self.armed() or self.landed_state.grounded:
+                return self._deny(t, "Pause denied: not flying")
+            if self.mode not in (Mode.HOLD, Mode.MISSION, Mode.RTL, Mode.TAKEOFF):
+                return self._deny(t, f"Pause denied: in {self.mode.value}")
+            if self.mode != Mode.HOLD:
+                self.paused = self.mode
+                self._enter(Mode.HOLD, t)
+            return Result(True)
+        was, self.paused = self.paused, None
+        if was is None or self.mode != Mode.HOLD:
+            return self._deny(t, "Continue denied: nothing paused")
+        if was == Mode.TAKEOFF:
+            return self.takeoff(t, -self.glide.target[0][2] if self.glide.target else None)
+        return self.set_mode(was, t)
 
     def land(self, t_s: float | None = None) -> Result:
         t = self._now(t_s)
@@ -415,6 +497,11 @@ class FlightManager:
                 self._start_prefilter(t, "main", tgt)
         elif mode == Mode.MISSION:
             self._mission_begin(t)
+        elif mode == Mode.RTL and m is not None:
+            _, p = self.rtl.begin(m.p_ned_m, self.config)
+            self._start_prefilter(t, "main", (p, m.eta_rad[2]))
+        if mode != Mode.RTL:
+            self.rtl.cancel()
         if announce and (old != mode or target is not None):
             self._event(t, INFO, f"Mode {mode.value}")
 
@@ -441,8 +528,8 @@ class FlightManager:
         t = meas.t_s
         c = self.config
         if out is not None and out.singular and not self.singular:
-            landing = self.mode == Mode.LAND or (self.mode == Mode.MISSION
-                                                  and self.missions.descending)
+            landing = self._landing() or (self.mode == Mode.MISSION
+                                          and self.missions.descending)
             # touchdown: the landing target lies below the ground, so the thrust falls through
             # the guard's T_z floor - expected, and the landing already is the safe action
             if not (landing and self._near_ground()):
@@ -451,7 +538,7 @@ class FlightManager:
                 self._enter(Mode.LAND, t)
         self.singular = bool(out is not None and out.singular)
         if self.landed_state.update(meas, c, armed=self.armed(),
-                                    landing_mode=self.mode == Mode.LAND):
+                                    landing_mode=self._landing()):
             self._event(t, INFO, "Landing detected")
             if self.mode == Mode.MISSION:
                 self.missions.touched_down(meas, self.last_reference, self._mission_host)
@@ -466,21 +553,49 @@ class FlightManager:
             self._enter(Mode.HOLD, t, target=(target[0], target[1]), announce=True)
         if self.mode == Mode.MISSION:
             self.missions.progress(meas, self.last_reference, self._mission_host)
+        if self.mode == Mode.RTL:
+            self._rtl_progress(t, meas)
         if self.mode == Mode.OFFBOARD and not self._setpoint_fresh(t):
-            self._event(t, CRITICAL, "Failsafe: offboard lost, holding")
-            self._enter(Mode.HOLD, t)
-            self.land_timer.start(t, c.offboard_land_s)
+            self._failsafe(t, "offboard lost", c.loss_action("offboard"), c.offboard_land_s)
         if self.gcs.trips(t, c.gcs_timeout_s, on_ground=self.landed == Landed.ON_GROUND,
-                          landing=self.mode == Mode.LAND):
-            self._event(t, CRITICAL, "Failsafe: GCS link lost, holding")
-            self._enter(Mode.HOLD, t)
-            self.land_timer.start(t, c.gcs_land_after_s)
+                          landing=self._landing()):
+            self._failsafe(t, "GCS link lost", c.loss_action("gcs"), c.gcs_land_after_s)
         if self.land_timer.due(t) and self.mode != Mode.LAND:
             self._event(t, CRITICAL, "Failsafe: landing")
             self._enter(Mode.LAND, t)
         idle = self.mode == Mode.HOLD and self.landed == Landed.ON_GROUND
         if self.arming.idle_expired(t, idle, c.disarm_preflt_s):
             self.disarm(t, reason="no takeoff")
+
+
+    def _landing(self) -> bool:
+        """LAND, or RTL's landing phase (the land detector's landing mode)."""
+        return self.mode == Mode.LAND or (self.mode == Mode.RTL and self.rtl.phase == "land")
+
+    def _failsafe(self, t: float, what: str, action: str, land_after_s: float) -> None:
+        """A link failsafe's action: "hold" (then LAND after ``land_after_s``), "return",
+        "land"."""
+        if action == "return" and self.return_to_launch(t).ok:
+            self._event(t, CRITICAL, f"Failsafe: {what}, returning")
+            return
+        if action == "land":
+            self._event(t, CRITICAL, f"Failsafe: {what}, landing")
+            self._enter(Mode.LAND, t)
+            return
+        self._event(t, CRITICAL, f"Failsafe: {what}, holding")
+        self._enter(Mode.HOLD, t)
+        self.land_timer.start(t, land_after_s)
+
+    def _rtl_progress(self, t: float, meas: Measurement) -> None:
+        if self.rtl.phase == "land" or not self.rtl.reached(meas.p_ned_m,
+                                                            self.config.accept_radius_m):
+            return
+        phase, p = self.rtl.advance(self.config)
+        kind = "land" if phase == "land" else "main"
+        self._start_prefilter(t, kind, (p, self.glide.target[1]))
+        if phase == "land":
+            self.landed = Landed.LANDING
+        self._event(t, INFO, f"RTL: {phase}")
 
 
 def _leg_limits(c: FlightConfig) -> LegLimits:

@@ -7,14 +7,17 @@ psi_d, psi_d', psi_d''. Per channel (N, E, D, psi) the filter is a cascade
     rate limiter    u' = r,   r = sat_{a_max}((v_t - u)/dt),   |u| <= v_max      (u = v command)
     smoother        v = H4(s) u,   H4 = lambda^4 / (s + lambda)^4,   p' = v
 
-(position channels share one vector norm for v_max and a_max; yaw uses its own limits and the
+(position channels share one vector norm for v_max and a_max, and the down component of v_t and
+u is clipped to [-v_up, v_dn] when climb / descent limits are given - PX4's MPC_Z_VEL_MAX_UP /
+MPC_Z_VEL_MAX_DN next to the overall MPC_XY_VEL_MAX-like v_max; yaw uses its own limits and the
 wrapped error e = wrap(psi_sp - psi) in (-pi, pi]). The smoother's states are v, a, j, s, so
 p, v, a, j, s = p_d .. p_d^(4) are one chain of integrators: each is exactly the integral of the
 next (the step is the exact discretisation with r held over dt, i.e. u piecewise linear).
 
 Limits hold by construction: H4's impulse response h is >= 0 with unit integral, so
 |v| = |h * u| <= max |u| <= v_max and |a| = |h * r| <= max |r| <= a_max, in continuous time,
-from rest. The higher derivatives are bounded too: |jerk| <= a_max int |h'| = 0.448 lambda a_max
+from rest (per component too, so -v_up <= v_D <= v_dn). The higher derivatives are bounded too:
+|jerk| <= a_max int |h'| = 0.448 lambda a_max
 and |snap| <= a_max int |h''| = 0.375 lambda^2 a_max (int |h'| = 2 max h = 9 e^-3 lambda).
 
 Gains from one bandwidth omega (rad/s): k_p = omega / 2.4 and lambda = 12 k_p = 5 omega put the
@@ -74,12 +77,21 @@ def _saturate(vec: list[float], limit: float) -> list[float]:
     return [x * (limit / n) for x in vec] if n > limit else vec
 
 
+def _clip_down(vec: list[float], up: float, down: float) -> list[float]:
+    """The down (third) component clipped to [-up, down] (projection onto a slab)."""
+    if len(vec) < 3:
+        return vec
+    return [vec[0], vec[1], min(max(vec[2], -up), down)]
+
+
 def _rate_limited(u: list[float], target: list[float], dt: float, a_max: float,
-                  v_max: float) -> list[float]:
-    """Next command: step toward target at most a_max dt, then projected into |u| <= v_max
-    (projection onto a ball holding u is non-expansive, so the step stays <= a_max dt)."""
+                  v_max: float, up: float = math.inf, down: float = math.inf) -> list[float]:
+    """Next command: step toward target at most a_max dt, then projected into |u| <= v_max and
+    the vertical slab (projections onto convex sets holding u are non-expansive, so the step
+    stays <= a_max dt)."""
     step = _saturate([(t - x) / dt for t, x in zip(target, u, strict=True)], a_max)
-    return _saturate([x + dt * r for x, r in zip(u, step, strict=True)], v_max)
+    return _clip_down(_saturate([x + dt * r for x, r in zip(u, step, strict=True)], v_max),
+                      up, down)
 
 
 @dataclass(frozen=True)
@@ -91,8 +103,14 @@ class Prefilter:
     bandwidth_rad_s: float = 1.0
     max_yaw_rate_rad_s: float = 1.0
     max_yaw_accel_rad_s2: float = 2.0
+    max_climb_m_s: float = math.inf  # upward speed limit (inf: only max_speed_m_s)
+    max_descent_m_s: float = math.inf  # downward speed limit
 
     def __post_init__(self) -> None:
+        for name in ("max_climb_m_s", "max_descent_m_s"):
+            val = getattr(self, name)
+            if not (val > 0.0):  # inf allowed
+                raise ValueError(f"{name} must be > 0, got {val!r}")
         for name in ("max_speed_m_s", "max_accel_m_s2", "bandwidth_rad_s",
                      "max_yaw_rate_rad_s", "max_yaw_accel_rad_s2"):
             val = getattr(self, name)
@@ -144,9 +162,10 @@ class Prefilter:
             v_t = [a + float(b) for a, b in zip(v_t, feedforward_v, strict=True)]
         if feedforward_a is not None:
             v_t = [a + 4.0 / lam * float(b) for a, b in zip(v_t, feedforward_a, strict=True)]
-        v_t = _saturate(v_t, self.max_speed_m_s)
+        up, down = self.max_climb_m_s, self.max_descent_m_s
+        v_t = _clip_down(_saturate(v_t, self.max_speed_m_s), up, down)
         u = [z[5][0], z[5][1], z[5][2]]
-        u_new = _rate_limited(u, v_t, dt, self.max_accel_m_s2, self.max_speed_m_s)
+        u_new = _rate_limited(u, v_t, dt, self.max_accel_m_s2, self.max_speed_m_s, up, down)
         # yaw channel: scalar limits on the wrapped error
         w_t = _target_rate([wrap_pi(float(setpoint_psi) - z[0][3])], self.k_p,
                            self.max_yaw_rate_rad_s, BRAKE_FRACTION * self.max_yaw_accel_rad_s2)

@@ -1,0 +1,59 @@
+"""Return to launch (PX4 AUTO_RTL): climb to the return altitude, fly home, descend, land.
+
+The phases, each flown through the vehicle's prefilter (autopilot.commander.glide) toward one
+target, the next starting when the vehicle is within the acceptance radius of it:
+
+========= ================================================================================
+climb     straight up at the current N, E to the return altitude: ``rtl_return_alt_m``
+          above home (PX4 RTL_RETURN_ALT), or the current altitude if higher (PX4 never
+          descends to return), at most the geofence's ``fence_max_alt_m``
+home      horizontally to home at the return altitude
+descend   straight down to ``rtl_land_alt_m`` above home (PX4 RTL_DESCEND_ALT; skipped if
+          already lower), at the prefilter's descent limit ``max_descent_m_s``
+land      as LAND (``land_speed_m_s``) at home, then the land detector disarms
+========= ================================================================================
+
+Pure state; the FlightManager (autopilot.commander.modes) owns the mode and flies the targets.
+"""
+
+from __future__ import annotations
+
+import math
+
+from autopilot.commander.config import FlightConfig
+from glmav.signals import Vec3
+
+PHASES = ("climb", "home", "descend", "land")
+
+
+class Return:
+    """The phase of a return and its target (p NED about home, m)."""
+
+    def __init__(self) -> None:
+        self.phase = ""
+        self.alt_m = 0.0
+        self.target: Vec3 | None = None
+
+    def begin(self, p_ned: Vec3, config: FlightConfig) -> tuple[str, Vec3]:
+        """Start a return from ``p_ned``: the climb phase and its target."""
+        alt = min(max(-float(p_ned[2]), config.rtl_return_alt_m), config.fence_max_alt_m)
+        self.alt_m = alt
+        return self._go("climb", (float(p_ned[0]), float(p_ned[1]), -alt))
+
+    def _go(self, phase: str, target: Vec3) -> tuple[str, Vec3]:
+        self.phase, self.target = phase, target
+        return phase, target
+
+    def reached(self, p_ned: Vec3, accept_radius_m: float) -> bool:
+        return self.target is not None and math.dist(p_ned, self.target) <= accept_radius_m
+
+    def advance(self, config: FlightConfig) -> tuple[str, Vec3]:
+        """The phase after the current one (whose target was reached) and its target."""
+        if self.phase == "climb":
+            return self._go("home", (0.0, 0.0, -self.alt_m))
+        if self.phase == "home" and self.alt_m > config.rtl_land_alt_m:
+            return self._go("descend", (0.0, 0.0, -config.rtl_land_alt_m))
+        return self._go("land", (0.0, 0.0, 1.0))  # below the ground: LAND's target
+
+    def cancel(self) -> None:
+        self.phase, self.target = "", None

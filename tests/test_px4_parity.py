@@ -1,0 +1,242 @@
+"""PX4 parity of the flight modes (issue 14), on the in-memory perfect-tracking plant of
+tests/test_gcs_common (position = reference): takeoff in the air (PX4 v1.14 navigator
+takeoff.cpp semantics), return to launch and its phases, the link failsafes' selectable actions,
+DO_CHANGE_SPEED overrides, pause / continue, and the offboard step shaping targets (a 2 m step
+within 10 cm in <= 3 s, a 5 m climb in <= 4 s, overshoot <= 10 cm)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from autopilot.commander.config import FlightConfig
+from autopilot.commander.landed import Landed
+from autopilot.commander.modes import FlightManager, Mode
+from tests.test_gcs_common import fly, meas, step
+
+
+def hovering(alt=10.0, config=None):
+    """Armed, taken off to ``alt`` and holding there; returns (fm, t, p)."""
+    fm = FlightManager(config or FlightConfig())
+    step(fm, meas(0.0))
+    assert fm.arm(0.0).ok and fm.takeoff(0.0, alt).ok
+    t, p, _, _ = fly(fm, 0.02, 30.0)
+    assert fm.mode == Mode.HOLD and fm.landed == Landed.IN_AIR
+    assert_allclose(p, (0.0, 0.0, -alt), atol=0.01)
+    fm.pop_events()
+    return fm, t, p
+
+
+def texts(fm):
+    return [e.text for e in fm.pop_events()]
+
+
+def test_takeoff_nan_in_the_air_is_current_altitude_plus_takeoff_alt():
+    fm, t, p = hovering(10.0)
+    assert fm.takeoff(t, math.nan).ok
+    t, p, refs, _ = fly(fm, t + 0.02, t + 20.0, p0=p)
+    assert fm.mode == Mode.HOLD
+    assert_allclose(p[2], -(10.0 + fm.config.takeoff_alt_m), atol=0.01)
+    assert min(-r.p[0][2] for r in refs) >= 10.0 - 1e-9  # never below where it was
+    assert "Using default takeoff altitude: 2.5 m" in texts(fm)
+
+
+@pytest.mark.parametrize("alt", [2.5, 9.0, math.nan])
+def test_takeoff_never_descends(alt):
+    fm, t, p = hovering(10.0)
+    fm.config = dataclasses.replace(fm.config)  # same config
+    res = fm.takeoff(t, alt)
+    assert res.ok
+    t, p, refs, _ = fly(fm, t + 0.02, t + 15.0, p0=p)
+    alts = [-r.p[0][2] for r in refs]
+    assert min(alts) >= 10.0 - 1e-9, min(alts)
+    if not math.isnan(alt):
+        assert "Already higher than takeoff altitude" in texts(fm)
+        assert_allclose(p[2], -10.0, atol=1e-6)
+    assert fm.mode == Mode.HOLD
+
+
+def test_takeoff_on_the_ground_nan_uses_the_parameter():
+    fm = FlightManager(FlightConfig(takeoff_alt_m=3.0))
+    step(fm, meas(0.0))
+    assert fm.arm(0.0).ok and fm.takeoff(0.0, math.nan).ok
+    _, p, _, _ = fly(fm, 0.02, 20.0)
+    assert_allclose(p, (0.0, 0.0, -3.0), atol=0.01)
+
+
+def rtl_flight(fm, t, p, t_end):
+    """Fly until t_end, recording (t, p, mode, phase)."""
+    log = []
+    dt = 0.02
+    v = (0.0, 0.0, 0.0)
+    for k in range(int(round((t_end - t) / dt))):
+        tk = t + (k + 1) * dt
+        ref = step(fm, meas(tk, p, v))
+        if ref is not None:
+            p, v = ref.p[0], ref.p[1]
+        log.append((tk, p, fm.mode, fm.rtl.phase, fm.armed()))
+        if not fm.armed():
+            break
+    return log
+
+
+def test_rtl_climbs_flies_home_descends_lands_and_disarms():
+    cfg = FlightConfig(rtl_return_alt_m=12.0, rtl_land_alt_m=2.0)
+    fm, t, p = hovering(5.0, cfg)
+    assert fm.reposition(t, (20.0, -10.0, -5.0), None).ok
+    t, p, _, _ = fly(fm, t + 0.02, t + 25.0, p0=p)
+    assert_allclose(p, (20.0, -10.0, -5.0), atol=0.01)
+    assert fm.return_to_launch(t).ok and fm.mode == Mode.RTL
+    log = rtl_flight(fm, t, p, t + 120.0)
+    phases = [x[3] for x in log]
+    seen = [ph for k, ph in enumerate(phases) if ph and (k == 0 or ph != phases[k - 1])]
+    assert seen == ["climb", "home", "descend", "land"]
+    climb = np.array([x[1] for x in log if x[3] == "climb"])
+    assert_allclose(climb[:, :2], np.tile((20.0, -10.0), (len(climb), 1)), atol=0.05)
+    home = np.array([x[1] for x in log if x[3] == "home"])
+    assert np.all(-home[:, 2] >= 12.0 - 0.5)  # at the return altitude (acceptance 0.5 m)
+    t_end, p_end, mode, _, armed = log[-1]
+    assert not armed and mode == Mode.HOLD  # landed and disarmed
+    assert_allclose(p_end[:2], (0.0, 0.0), atol=0.05)
+    ev = texts(fm)
+    assert "Mode RTL" in ev and "Landing detected" in ev and "Disarmed: landed" in ev
+
+
+def test_rtl_above_the_return_altitude_does_not_climb_or_descend_first():
+    cfg = FlightConfig(rtl_return_alt_m=8.0)
+    fm, t, p = hovering(15.0, cfg)
+    assert fm.reposition(t, (30.0, 0.0, -15.0), None).ok
+    t, p, _, _ = fly(fm, t + 0.02, t + 20.0, p0=p)
+    assert fm.set_mode(Mode.RTL, t).ok
+    log = rtl_flight(fm, t, p, t + 5.0)
+    assert [x[3] for x in log][-1] == "home"
+    assert_allclose([-x[1][2] for x in log], 15.0, atol=1e-6)
+    assert 5.0 < log[-1][1][0] < 29.0  # on its way home
+
+
+def test_rtl_on_the_ground_is_refused():
+    fm = FlightManager()
+    step(fm, meas(0.0))
+    assert fm.arm(0.0).ok
+    res = fm.return_to_launch(0.1)
+    assert not res.ok and not res.bad_param and fm.mode == Mode.HOLD
+
+
+def stream_then_stop(fm, t, p, sp, t_stream):
+    """Enter OFFBOARD holding ``sp`` and stream it until ``t_stream``, then stop."""
+    assert fm.offboard_setpoint(t, sp, None, None, 0.0, None).ok
+    assert fm.set_mode(Mode.OFFBOARD, t).ok
+    v = (0.0, 0.0, 0.0)
+    dt = 0.02
+    for k in range(int(round((t_stream - t) / dt))):
+        tk = t + (k + 1) * dt
+        fm.offboard_setpoint(tk, sp, None, None, 0.0, None)
+        ref = step(fm, meas(tk, p, v))
+        p, v = ref.p[0], ref.p[1]
+    return tk, p
+
+
+@pytest.mark.parametrize("code, mode", [(0.0, Mode.HOLD), (5.0, Mode.HOLD), (3.0, Mode.RTL),
+                                        (4.0, Mode.LAND)])
+def test_offboard_loss_action(code, mode):
+    fm, t, p = hovering(5.0, FlightConfig(offb_loss_act=code, rtl_return_alt_m=10.0))
+    t, p = stream_then_stop(fm, t, p, (3.0, 0.0, -5.0), t + 5.0)
+    fly(fm, t + 0.02, t + fm.config.offboard_loss_s + 0.1, p0=p)
+    assert fm.mode == mode
+    ev = texts(fm)
+    word = {Mode.HOLD: "holding", Mode.RTL: "returning", Mode.LAND: "landing"}[mode]
+    assert f"Failsafe: offboard lost, {word}" in ev
+
+
+@pytest.mark.parametrize("code, mode", [(1.0, Mode.HOLD), (2.0, Mode.RTL), (3.0, Mode.LAND)])
+def test_gcs_loss_action(code, mode):
+    fm, t, p = hovering(5.0, FlightConfig(gcs_timeout_s=1.0, gcs_loss_act=code))
+    fm.gcs_heartbeat(t)
+    fly(fm, t + 0.02, t + 1.2, p0=p)
+    assert fm.mode == mode
+    assert any(x.startswith("Failsafe: GCS link lost") for x in texts(fm))
+
+
+@pytest.mark.parametrize("key, value", [("gcs_loss_act", 0.0), ("gcs_loss_act", 4.0),
+                                        ("offb_loss_act", 1.0), ("offb_loss_act", 2.5)])
+def test_loss_action_codes_are_validated(key, value):
+    with pytest.raises(ValueError, match=key):
+        FlightConfig(**{key: value}).validate()
+
+
+def test_change_speed_overrides_the_cruise_speed_until_reset():
+    fm, t, p = hovering(5.0)
+    assert fm.change_speed(t, 1, 0.5).ok
+    assert fm.reposition(t, (10.0, 0.0, -5.0), None).ok
+    t, p, refs, _ = fly(fm, t + 0.02, t + 30.0, p0=p)
+    speeds = [math.hypot(*r.p[1][:2]) for r in refs]
+    assert max(speeds) <= 0.5 + 1e-9 and max(speeds) > 0.49
+    assert fm.missions.limits.wp_speed_m_s == 0.5
+    assert fm.config.max_speed_m_s == FlightConfig().max_speed_m_s  # the parameter is kept
+    assert fm.change_speed(t, 1, -2.0).ok
+    assert fm.glide.prefilter.max_speed_m_s == FlightConfig().max_speed_m_s
+    assert fm.change_speed(t, 2, 1.0).ok and fm.glide.prefilter.max_climb_m_s == 1.0
+    bad = [fm.change_speed(t, 1, 0.0), fm.change_speed(t, 1, 25.0), fm.change_speed(t, 7, 1.0),
+           fm.change_speed(t, 1, math.nan)]
+    assert all(not r.ok and r.bad_param for r in bad)
+
+
+def test_pause_holds_and_continue_resumes_rtl():
+    fm, t, p = hovering(5.0, FlightConfig(rtl_return_alt_m=20.0))
+    assert fm.return_to_launch(t).ok
+    t, p, _, _ = fly(fm, t + 0.02, t + 2.0, p0=p)
+    assert fm.pause_continue(t, True).ok and fm.mode == Mode.HOLD
+    t, p2, refs, _ = fly(fm, t + 0.02, t + 10.0, p0=p)
+    assert max(abs(r.p[1][2]) for r in refs[-50:]) < 1e-3  # stopped
+    assert fm.pause_continue(t, False).ok and fm.mode == Mode.RTL
+    assert not fm.pause_continue(t, False).ok  # nothing paused any more
+
+
+def settle_time(ts, ps, target, tol):
+    """Time after which |p - target| stays below tol (inf if it never does)."""
+    err = np.linalg.norm(np.asarray(ps) - np.asarray(target), axis=1)
+    out = np.nonzero(err >= tol)[0]
+    if len(out) == 0:
+        return ts[0]
+    if out[-1] + 1 >= len(ts):
+        return math.inf
+    return ts[out[-1] + 1]
+
+
+@pytest.mark.parametrize("start, target, limit_s", [
+    ((0.0, 0.0, -5.0), (2.0, 0.0, -5.0), 3.0),  # a 2 m step
+    ((0.0, 0.0, -5.0), (2.0, 2.0, -5.0), 3.0),  # a 2.8 m diagonal
+    ((0.0, 0.0, -5.0), (0.0, 0.0, -10.0), 4.0),  # a 5 m climb
+])
+def test_offboard_step_shaping_meets_the_px4_like_targets(start, target, limit_s):
+    """The default shaping (the reference, i.e. perfect tracking) reaches a 2 m step within 10 cm
+    in <= 3 s and a 5 m climb in <= 4 s, overshooting by <= 10 cm, inside the speed limits."""
+    fm, t, p = hovering(-start[2])
+    assert fm.offboard_setpoint(t, target, None, None, 0.0, None).ok
+    assert fm.set_mode(Mode.OFFBOARD, t).ok
+    ts, ps, vs = [], [], []
+    v = (0.0, 0.0, 0.0)
+    t0 = t
+    for k in range(int(8.0 / 0.02)):
+        tk = t0 + (k + 1) * 0.02
+        if k % 2 == 0:  # a 25 Hz stream
+            fm.offboard_setpoint(tk, target, None, None, 0.0, None)
+        ref = step(fm, meas(tk, p, v))
+        p, v = ref.p[0], ref.p[1]
+        ts.append(tk - t0)
+        ps.append(p)
+        vs.append(v)
+    assert settle_time(ts, ps, target, 0.1) <= limit_s
+    d = np.subtract(target, start)
+    u = d / np.linalg.norm(d)
+    overshoot = max(float(np.dot(np.subtract(x, target), u)) for x in ps)
+    assert overshoot <= 0.1
+    vs = np.array(vs)
+    c = fm.config
+    assert np.linalg.norm(vs, axis=1).max() <= c.max_speed_m_s + 1e-9
+    assert -vs[:, 2].min() <= c.max_climb_m_s + 1e-9
+    assert vs[:, 2].max() <= c.max_descent_m_s + 1e-9
