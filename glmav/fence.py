@@ -113,3 +113,73 @@ def path_violation(areas, points, step_m: float = 0.5):
         if worst is not None:
             return worst
     return None
+
+
+# --- the wire form (mission type FENCE) --------------------------------------------------------
+
+POLYGON_INCLUSION, POLYGON_EXCLUSION = 5001, 5002  # MAV_CMD_NAV_FENCE_POLYGON_VERTEX_*
+CIRCLE_INCLUSION, CIRCLE_EXCLUSION = 5003, 5004  # MAV_CMD_NAV_FENCE_CIRCLE_*
+RETURN_POINT = 5000  # MAV_CMD_NAV_FENCE_RETURN_POINT: accepted, not used by a multicopter
+FENCE_COMMANDS = {POLYGON_INCLUSION: ("polygon", True), POLYGON_EXCLUSION: ("polygon", False),
+                  CIRCLE_INCLUSION: ("circle", True), CIRCLE_EXCLUSION: ("circle", False)}
+
+
+class FenceError(ValueError):
+    """A bad fence item: its ``index``, the ``field`` (``command``, ``param1``, ``lat_deg``,
+    ``lon_deg``) and the ``problem``."""
+
+    def __init__(self, index: int, field: str, problem: str) -> None:
+        self.index, self.field, self.problem = index, field, problem
+        super().__init__(f"fence item {index}: {field}: {problem}")
+
+
+def areas_from_items(rows, to_ne) -> tuple[FenceArea, ...]:
+    """Fence areas from the items of a FENCE upload, ``rows`` = (command, param1, lat_deg,
+    lon_deg) each, ``to_ne(lat_deg, lon_deg) -> (N, E)`` the local frame. As PX4 checks them: a
+    polygon is ``param1`` (>= 3) consecutive vertices of one command that all give the same
+    count; a circle has ``param1`` = radius > 0; latitude and longitude in range."""
+    areas, k, rows = [], 0, list(rows)
+    while k < len(rows):
+        cmd, p1, lat, lon = rows[k]
+        if cmd == RETURN_POINT:
+            k += 1
+            continue
+        if cmd not in FENCE_COMMANDS:
+            raise FenceError(k, "command", f"MAV_CMD {cmd} is not a fence item (5000-5004)")
+        for j in range(k, len(rows)):
+            _check_latlon(j, rows[j][2], rows[j][3])
+            if FENCE_COMMANDS[cmd][0] == "circle" or j - k + 1 >= max(int(p1), 1):
+                break
+        kind, inclusion = FENCE_COMMANDS[cmd]
+        if not math.isfinite(p1):
+            raise FenceError(k, "param1", "must be finite")
+        if kind == "circle":
+            if not p1 > 0.0:
+                raise FenceError(k, "param1", f"circle radius must be > 0 m, got {p1:g}")
+            areas.append(FenceArea("circle", inclusion, center=to_ne(lat, lon), radius_m=p1,
+                                   index=len(areas)))
+            k += 1
+            continue
+        n = int(p1)
+        if n != p1 or n < 3:
+            raise FenceError(k, "param1", f"polygon vertex count must be an integer >= 3, "
+                                          f"got {p1:g}")
+        group = rows[k:k + n]
+        if len(group) < n or any(r[0] != cmd or r[1] != p1 for r in group):
+            bad = next((k + j for j, r in enumerate(group) if r[0] != cmd or r[1] != p1),
+                       k + len(group))
+            raise FenceError(min(bad, len(rows) - 1), "param1",
+                             f"polygon from item {k} needs {n} consecutive vertices with "
+                             f"the same command and count")
+        areas.append(FenceArea("polygon", inclusion,
+                               vertices=tuple(to_ne(r[2], r[3]) for r in group),
+                               index=len(areas)))
+        k += n
+    return tuple(areas)
+
+
+def _check_latlon(k: int, lat: float, lon: float) -> None:
+    if not (math.isfinite(lat) and -90.0 <= lat <= 90.0):
+        raise FenceError(k, "lat_deg", f"outside [-90, 90]: {lat}")
+    if not (math.isfinite(lon) and -180.0 <= lon <= 180.0):
+        raise FenceError(k, "lon_deg", f"outside [-180, 180]: {lon}")

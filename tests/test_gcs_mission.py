@@ -70,7 +70,8 @@ def test_upload_five_and_download_and_clear():
 
 
 @pytest.mark.parametrize("bad, code", [
-    (item(2, cmd=M.MAV_CMD_DO_JUMP), M.MAV_MISSION_UNSUPPORTED),
+    (item(2, cmd=M.MAV_CMD_NAV_LOITER_TO_ALT), M.MAV_MISSION_UNSUPPORTED),
+    (item(2, frame=M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT), M.MAV_MISSION_UNSUPPORTED_FRAME),
     (item(2, frame=M.MAV_FRAME_BODY_FRD), M.MAV_MISSION_UNSUPPORTED_FRAME),
     (item(2, p1=-1.0), M.MAV_MISSION_INVALID_PARAM1),
     (item(2, p2=math.inf), M.MAV_MISSION_INVALID_PARAM2),
@@ -95,8 +96,7 @@ def test_item_errors(bad, code):
 
 
 @pytest.mark.parametrize("count, mtype, code", [(501, 0, M.MAV_MISSION_NO_SPACE),
-                                                 (2, M.MAV_MISSION_TYPE_FENCE,
-                                                  M.MAV_MISSION_UNSUPPORTED)])
+                                                 (2, 3, M.MAV_MISSION_UNSUPPORTED)])
 def test_count_errors(count, mtype, code):
     s, fm = make()
     ack = of_type(Link().send(s, M.MAVLink_mission_count_message(1, 1, count, mtype)),

@@ -58,9 +58,13 @@ def _si(command=16, frame=3, params=(0, 0, 0, None, 47.0, 8.0, 20), **kw):
 CSV_HEAD = "x_m,y_m,z_m,yaw_deg,hold_s\n"
 PLAN_ERRORS = [
     (_plan([_si(), {"type": "ComplexItem", "complexItemType": "survey"}]), "type",
-     "ComplexItem 'survey' is not supported"),
-    (_plan([_si(command=178)]), "command", "MAV_CMD 178 (MAV_CMD_DO_CHANGE_SPEED) not supported"),
-    (_plan([_si(frame=0)]), "frame", "MAV_FRAME 0 (MAV_FRAME_GLOBAL) not supported"),
+     "ComplexItem 'survey' stores no flight items (TransectStyleComplexItem.Items)"),
+    (_plan([_si(), {"type": "ComplexItem", "complexItemType": "fwLandingPattern"}]),
+     "complexItemType", "'fwLandingPattern' not supported (survey, CorridorScan, StructureScan)"),
+    (_plan([_si(command=31)]), "command", "MAV_CMD 31 (MAV_CMD_NAV_LOITER_TO_ALT) not supported"),
+    (_plan([_si(frame=4)]), "frame", "MAV_FRAME 4 (MAV_FRAME_LOCAL_ENU) not supported"),
+    (_plan([_si(frame=10)]), "frame", "GLOBAL_TERRAIN_ALT (10) needs terrain data and this "
+                                      "vehicle has none"),
     (_plan([_si(params=(0, 0, 0, None, None, 8.0, 20))]), "lat_deg", "missing"),
     (_plan([_si(params=(0, 0, 0, None, 95.0, 8.0, 20))]), "lat_deg", "outside [-90, 90]"),
     (_plan([_si(params=(0, 0, 0, None, 47.0, 181.0, 20))]), "lon_deg", "outside [-180, 180]"),

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from glmav import mission
-from glmav.mission import COMMANDS, MAX_ITEMS, ItemError, MissionItem
+from glmav.mission import TABLE_COMMANDS, ItemError, MissionItem
 
 CSV_COLUMNS = ("seq", "command", "x_m", "y_m", "z_m", "lat_deg", "lon_deg", "alt_m", "yaw_deg",
                "hold_s", "acceptance_radius_m")
@@ -35,16 +35,14 @@ def make_item(file, line: int, seq: int, frame: str, command: str, pos, yaw_deg,
 
 
 def validate_mission(file, items: list[MissionItem], seq_ids: list[tuple[int, int]]) -> None:
-    """Mission-level checks: count, one frame, unique ``(sequence id, line)`` pairs."""
+    """Mission-level checks: not empty, glmav.mission.mission_problem (count, local and global
+    positions not mixed, jump targets), unique ``(sequence id, line)`` pairs."""
     if not items:
         raise PlanError(file, 1, "items", "mission is empty")
-    if len(items) > MAX_ITEMS:
-        raise PlanError(file, items[MAX_ITEMS].line, "items",
-                        f"too many mission items ({len(items)} > {MAX_ITEMS})")
-    for it in items:
-        if it.frame != items[0].frame:
-            raise PlanError(file, it.line, "frame", f"{it.frame} mixed with {items[0].frame} "
-                                                    f"(line {items[0].line}); use one frame")
+    bad = mission.mission_problem(items)
+    if bad is not None:
+        k, field, problem = bad
+        raise PlanError(file, items[min(k, len(items) - 1)].line, field, problem)
     first: dict[int, int] = {}
     for sid, line in seq_ids:
         if sid in first:
@@ -81,7 +79,7 @@ def items_from_table(file, hline: int, header: list[str],
     for line, row in table:
         cmd = row.get("command", "").strip().upper() or "WAYPOINT"
         cmd = cmd if cmd.startswith("NAV_") else "NAV_" + cmd
-        if cmd not in COMMANDS:
+        if cmd not in TABLE_COMMANDS:
             raise PlanError(file, line, "command", f"unsupported {row['command'].strip()!r} "
                                                    "(WAYPOINT, TAKEOFF, LAND)")
         pos = [_cell(file, line, c, row.get(c, "")) for c in cols]
