@@ -103,7 +103,7 @@ def test_offboard_via_mavlink():
 @pytest.mark.parametrize("frame, mask, values, reason", [
     (M.MAV_FRAME_LOCAL_NED, 0b110111111000, (NAN, 0.0, -5.0), "not finite"),
     (M.MAV_FRAME_LOCAL_NED, 0b110111111000, (1e6, 0.0, -5.0), "geofence"),
-    (M.MAV_FRAME_BODY_NED, 0b110111111000, (1.0, 0.0, -5.0), "frame"),
+    (M.MAV_FRAME_GLOBAL, 0b110111111000, (1.0, 0.0, -5.0), "frame"),  # a global frame
     (M.MAV_FRAME_LOCAL_NED, 0b111111111000 | 512, (1.0, 0.0, -5.0), "force"),
 ])
 def test_bad_setpoints_dropped_counted_warned_once(frame, mask, values, reason):

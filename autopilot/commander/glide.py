@@ -6,8 +6,10 @@ max_descent_m_s, ``climb`` climb_speed_m_s, ``land`` land_speed_m_s). A new targ
 current reference (so the vehicle brakes or turns
 smoothly) or, without one, starts at rest at the measurement. In OFFBOARD the latest setpoint
 overrides the target per axis (an ignored axis holds the filter's position) and adds its
-velocity/acceleration feed-forward; a yaw rate without a yaw becomes a yaw target ahead of the
-filter's yaw.
+velocity/acceleration feed-forward; an acceleration alone (no position, no velocity) is
+integrated into the velocity feed-forward from the reference's velocity (bounded by the speed
+limit), so it accelerates the vehicle as PX4's acceleration setpoints do; a yaw rate without a
+yaw becomes a yaw target ahead of the filter's yaw.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ class Glide:
         self.state: PrefilterState | None = None
         self.target = None
         self._t: float | None = None
+        self._v_acc: list[float] | None = None  # integrated acceleration-only setpoint
         self.configure(config)
 
     def configure(self, config: FlightConfig) -> None:
@@ -75,6 +78,19 @@ class Glide:
             self.state = self.prefilter.initial_state(meas.p_ned_m, meas.eta_rad[2])
         self._t = t
         self.target = (target[0], target[1], None, None)
+        self._v_acc = None
+
+    def _integrate_accel(self, z, acc, dt: float) -> tuple:
+        """The velocity an acceleration-only setpoint has reached (from the reference's)."""
+        if self._v_acc is None:
+            self._v_acc = [z[1][0], z[1][1], z[1][2]]
+        if dt > 0.0:
+            self._v_acc = [x + dt * c for x, c in zip(self._v_acc, acc, strict=True)]
+        n = math.sqrt(sum(x * x for x in self._v_acc))
+        vmax = self.prefilter.max_speed_m_s
+        if n > vmax:
+            self._v_acc = [x * vmax / n for x in self._v_acc]
+        return tuple(self._v_acc)
 
     def step(self, t: float, ref: Reference | None, meas: Measurement | None,
              setpoint: Setpoint | None = None) -> Reference | None:
@@ -91,6 +107,10 @@ class Glide:
             p_sp = tuple(z[0][i] if p is None or math.isnan(p[i]) else p[i] for i in range(3))
             ff_v = None if v is None else tuple(0.0 if math.isnan(c) else c for c in v)
             ff_a = None if a is None else tuple(0.0 if math.isnan(c) else c for c in a)
+            if p is None and v is None and ff_a is not None:
+                ff_v = self._integrate_accel(z, ff_a, t - self._t)
+            else:
+                self._v_acc = None
             if yaw is not None:
                 psi_sp = yaw
             elif yaw_rate is not None:  # target rate k_p e = yaw_rate (inside the limits)

@@ -13,7 +13,13 @@ UNSUPPORTED for any other command. Arguments (PX4 semantics):
 - COMPONENT_ARM_DISARM: param1 1 arm / 0 disarm, param2 21196 forces (skips pre-arm checks,
   disarms in the air).
 - NAV_TAKEOFF: param7 altitude AMSL (COMMAND_INT: z in its frame, GLOBAL = AMSL,
-  GLOBAL_RELATIVE_ALT = above home); NaN = the TAKEOFF_ALT_M parameter.
+  GLOBAL_RELATIVE_ALT = above home); NaN = the current altitude + the TAKEOFF_ALT_M parameter;
+  never descends (PX4 v1.14: "Already higher than takeoff altitude", ACCEPTED, holds there).
+- NAV_RETURN_TO_LAUNCH -> RTL (PX4 AUTO_RTL); TEMPORARILY_REJECTED on the ground.
+- DO_CHANGE_SPEED: param1 speed type (0 air, 1 ground: cruise; 2 climb; 3 descent), param2 m/s
+  (-1 no change, -2 back to the parameter) -> DENIED outside (0, 20] or another type.
+- DO_PAUSE_CONTINUE: param1 0 pause (HOLD where it is), 1 continue the paused MISSION / RTL /
+  TAKEOFF (PX4 v1.14 answers UNSUPPORTED to it; MAVSDK pauses with DO_SET_MODE HOLD).
 - NAV_LAND (at the current position), MISSION_START (param1 first item).
 - DO_SET_MISSION_CURRENT: param1 item (-1 = the current one; param2 reset is implied: a
   finished mission restarts there) -> DENIED if no such item; MISSION_CURRENT follows.
@@ -139,6 +145,25 @@ class CommandHandler:
         """MAV_CMD_NAV_LAND."""
         return result_of(self.s.fm.land(t_s)), []
 
+    def return_to_launch(self, c: Cmd, t_s: float) -> Reply:
+        """MAV_CMD_NAV_RETURN_TO_LAUNCH."""
+        return result_of(self.s.fm.return_to_launch(t_s)), []
+
+    def change_speed(self, c: Cmd, t_s: float) -> Reply:
+        """MAV_CMD_DO_CHANGE_SPEED."""
+        kind, speed = c.p[0], c.p[1]
+        if not (math.isfinite(kind) and kind == int(kind)):
+            return self._deny("Change speed: bad speed type")
+        if math.isnan(speed):
+            speed = -1.0  # NaN: no change
+        return result_of(self.s.fm.change_speed(t_s, int(kind), speed)), []
+
+    def pause_continue(self, c: Cmd, t_s: float) -> Reply:
+        """MAV_CMD_DO_PAUSE_CONTINUE."""
+        if c.p[0] not in (0.0, 1.0):
+            return self._deny("Pause/continue: param1 must be 0 or 1")
+        return result_of(self.s.fm.pause_continue(t_s, c.p[0] == 0.0)), []
+
     def set_mode(self, c: Cmd, t_s: float) -> Reply:
         """MAV_CMD_DO_SET_MODE."""
         base, main, sub = c.p[0], c.p[1], c.p[2]
@@ -230,6 +255,9 @@ HANDLERS: dict[int, Callable[[CommandHandler, Cmd, float], Reply]] = {
     M.MAV_CMD_COMPONENT_ARM_DISARM: CommandHandler.arm_disarm,
     M.MAV_CMD_NAV_TAKEOFF: CommandHandler.takeoff,
     M.MAV_CMD_NAV_LAND: CommandHandler.land,
+    M.MAV_CMD_NAV_RETURN_TO_LAUNCH: CommandHandler.return_to_launch,
+    M.MAV_CMD_DO_CHANGE_SPEED: CommandHandler.change_speed,
+    M.MAV_CMD_DO_PAUSE_CONTINUE: CommandHandler.pause_continue,
     M.MAV_CMD_DO_SET_MODE: CommandHandler.set_mode,
     M.MAV_CMD_MISSION_START: CommandHandler.mission_start,
     M.MAV_CMD_DO_SET_MISSION_CURRENT: CommandHandler.set_mission_current,

@@ -23,9 +23,11 @@ advances its stream's timestamp); unsigned or wrongly signed ones are ignored an
 except message ids in ``allow_unsigned``. Signatures are checked from the message's bytes
 (``msg.get_msgbuf()``), so the server's parser must not itself be keyed.
 
-SET_POSITION_TARGET_LOCAL_NED (frame LOCAL_NED only; type_mask bits honoured per axis; the
-FORCE bit is not supported): NaN / inf in a used field or a position outside the geofence ->
-dropped, counted, one STATUSTEXT until a good setpoint arrives.
+SET_POSITION_TARGET_LOCAL_NED and SET_POSITION_TARGET_GLOBAL_INT (frames, type_mask:
+autopilot.mavlink.setpoints): another frame, the FORCE bit, NaN / inf in a used field or a
+position outside the geofence -> dropped, counted, one STATUSTEXT until a good setpoint arrives.
+SET_ATTITUDE_TARGET is dropped the same way ("attitude setpoints unsupported"): the control laws
+fly position references only.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.commander.landed import Landed
 from autopilot.commander.modes import FlightManager, Mode
+from autopilot.mavlink import setpoints
 from autopilot.mavlink import telemetry as tm
 from autopilot.mavlink.commands import CommandHandler, normalise, px4_custom_mode
 from autopilot.mavlink.mission import MissionProtocol
@@ -50,6 +53,7 @@ M = mavlink2
 CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
                 | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
 SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | M.MAV_SYS_STATUS_SENSOR_3D_MAG | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
@@ -215,7 +219,8 @@ class GcsSurface:
             return []
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             return self._command(msg, t)
-        if kind == "SET_POSITION_TARGET_LOCAL_NED":
+        if kind in ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT",
+                    "SET_ATTITUDE_TARGET"):
             return self._setpoint(msg, t)
         if kind.startswith("PARAM_"):
             return self.params_proto.handle(msg, t)
@@ -239,28 +244,16 @@ class GcsSurface:
         return [self.pack(ack)] + extra
 
     def _setpoint(self, msg, t: float) -> list[bytes]:
-        m = msg.type_mask
-        groups = {"p": (1, 2, 4, ("x", "y", "z")), "v": (8, 16, 32, ("vx", "vy", "vz")),
-                  "a": (64, 128, 256, ("afx", "afy", "afz"))}
-        vals = {}
-        reason = ""
-        if msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
-            reason = f"frame {msg.coordinate_frame} unsupported"
-        elif m & M.POSITION_TARGET_TYPEMASK_FORCE_SET:
-            reason = "force setpoints unsupported"
-        for key, (b0, b1, b2, names) in groups.items():
-            axes = [math.nan if m & bit else float(getattr(msg, n))
-                    for bit, n in zip((b0, b1, b2), names, strict=True)]
-            vals[key] = None if all(math.isnan(a) for a in axes) and all(
-                m & b for b in (b0, b1, b2)) else tuple(axes)
-            if any(math.isinf(a) or (math.isnan(a) and not m & b)
-                   for a, b in zip(axes, (b0, b1, b2), strict=True)):
-                reason = reason or "setpoint not finite"
-        yaw = None if m & M.POSITION_TARGET_TYPEMASK_YAW_IGNORE else float(msg.yaw)
-        rate = None if m & M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE else float(msg.yaw_rate)
-        if not reason:
-            res = self.fm.offboard_setpoint(t, vals["p"], vals["v"], vals["a"], yaw, rate)
-            reason = "" if res.ok else res.reason
+        if msg.get_type() == "SET_ATTITUDE_TARGET":
+            reason = setpoints.ATTITUDE_UNSUPPORTED
+        else:
+            m = self.fm.meas
+            sp = setpoints.decode(msg, None if m is None else m.p_ned_m,
+                                  None if m is None else m.eta_rad[2], self.home)
+            reason = sp.reason
+            if not reason:
+                res = self.fm.offboard_setpoint(t, sp.p, sp.v, sp.a, sp.yaw, sp.yaw_rate)
+                reason = "" if res.ok else res.reason
         if not reason:
             self._sp_warned = False
             return []
