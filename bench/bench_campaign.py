@@ -135,7 +135,7 @@ def table_stages(batch: int, steps: int) -> None:
         wind = world.wind.wind_ned(ts, world.x[0:3]) if world.wind.active else None
         e = pc()
         pre = prepare(world.c, out.command, f_ext, m_ext, wind)
-        xn = world._rk4.step(world.x, world.c, pre, dt)
+        xn = world.rk4(pre)
         world.crashed |= xn[2] >= world.ground_z
         world.x = xn
         world.k += 1
@@ -143,7 +143,7 @@ def table_stages(batch: int, steps: int) -> None:
         for key, v in zip(t, (b - a, c - b, d - c, e - d, f - e), strict=True):
             t[key] += v
     total = sum(t.values())
-    print(f"\n3. where a step goes ({batch} runs, robust, {steps} steps)")
+    print(f"\n3. where a step goes ({batch} runs, robust, {steps} steps, RK4 by {world.kernel})")
     print(f"{'stage':>12} {'ms/step':>8} {'share':>6}")
     for key, v in t.items():
         print(f"{key:>12} {v / steps * 1e3:>8.3f} {v / total:>6.1%}")

@@ -11,6 +11,9 @@ step from the run's own generator, drawn here in blocks, which is the same strea
 step (``sitl.model`` Eq. 5-11 and RK4, every expression in the scalar code's order so that the
 two paths agree to round-off; ``tests/test_batch_equality.py`` holds them together).
 
+The RK4 step runs in :mod:`sitl.batch_kernels` (numba, one loop over the vehicles) when numba
+is installed, else in :class:`BatchRK4` (numpy); both give the same numbers.
+
 Layout: the state is one ``(15, N)`` array (rows = ``sitl.model`` state components), vehicle
 constants are ``(N,)`` arrays (the true vehicle may differ per run), the environment is
 evaluated once per step (held over it, as SimCore does). Branches are ``np.where``; the rotor-lag
@@ -34,6 +37,7 @@ import numpy as np
 
 from glmav.params import VehicleParams
 from glmav.signals import Measurement
+from sitl import batch_kernels
 from sitl.loads import ConstantLoads, NoLoads, SineLoads
 from sitl.model import STATE_SIZE, ModelConstants, check_step_size, initial_state, model_constants
 from sitl.scenario import Scenario, build_sources
@@ -408,7 +412,7 @@ class BatchWorld:
 
     def __init__(self, scenarios: Sequence[Scenario], vehicles: Sequence[VehicleParams], *,
                  dt_s: float = 0.001, ground_z: float = 0.0,
-                 noise_block: int = NOISE_BLOCK_STEPS) -> None:
+                 noise_block: int = NOISE_BLOCK_STEPS, kernel: str = "auto") -> None:
         if len(scenarios) != len(vehicles) or not scenarios:
             raise ValueError("BatchWorld: need one vehicle per scenario, at least one run")
         self.n = n = len(scenarios)
@@ -438,7 +442,14 @@ class BatchWorld:
         self.x = x0
         self.k = 0
         self.crashed = np.zeros(n, dtype=bool)
+        if kernel not in ("auto", "numba", "numpy"):
+            raise ValueError(f"kernel: 'auto', 'numba' or 'numpy', got {kernel!r}")
+        if kernel == "numba" and not batch_kernels.available():
+            raise ValueError("kernel 'numba': numba is not installed")
+        self.kernel = ("numba" if batch_kernels.available() else "numpy") if kernel == "auto" \
+            else kernel
         self._rk4 = BatchRK4(n)
+        self._zero3 = np.zeros((3, n))
 
     @property
     def t_s(self) -> float:
@@ -456,6 +467,12 @@ class BatchWorld:
         p, v, e, w = self.noise.corrupt(x[0:3], x[3:6], e, x[10:13])
         return Measurement(self.t_s, tuple(p), tuple(v), tuple(e), tuple(w))
 
+    def rk4(self, pre: _Prepared) -> np.ndarray:
+        """The RK4 step of every run from the current state (no ground), by the kernel."""
+        if self.kernel == "numba":
+            return batch_kernels.rk4_step(self.x, self.c, pre, self.dt_s, self._zero3)
+        return self._rk4.step(self.x, self.c, pre, self.dt_s)
+
     def step(self, u: np.ndarray) -> None:
         """Advance every run one step with the commands ``u`` (4, N) held (``SimCore.step``)."""
         t, x = self.t_s, self.x
@@ -465,7 +482,7 @@ class BatchWorld:
             f_ext = m_ext = None
         wind = self.wind.wind_ned(t, x[0:3]) if self.wind.active else None
         pre = prepare(self.c, u, f_ext, m_ext, wind)
-        xn = self._rk4.step(x, self.c, pre, self.dt_s)
+        xn = self.rk4(pre)
         hit = (xn[2] >= self.ground_z) | self.crashed
         if np.any(hit):
             self.crashed |= hit

@@ -306,3 +306,14 @@ def test_worst_run_replays_through_glmav_paper(tmp_path):
     for k in ("rms_position_error_m", "max_position_error_m", "max_tilt_rad",
               "rms_yaw_error_rad", "settling_time_5pct_s"):
         np.testing.assert_allclose(m[k], float(row[k]), rtol=1e-9, err_msg=k)
+
+
+def test_laws_without_a_batched_form_fly_the_scalar_loop():
+    spec = _spec(controllers=["robust", "pid"], samples=2)
+    table = run_local(spec, Table(spec))
+    assert table.engines == {"robust": "batch", "pid": "scalar"}
+    base = load_base(spec)
+    for i in range(2):
+        m, _, _ = engine.fly_scalar_one(run_input(spec, base, i)[0], "pid", base.duration_s,
+                                        after_s=spec.after_s)
+        np.testing.assert_array_equal(table.metrics[1, i], [m[k] for k in engine.METRIC_KEYS])
