@@ -21,6 +21,7 @@ autopilot reconnects when the simulator returns.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime as _dt
 import select
 import sys
@@ -37,6 +38,7 @@ from autopilot.mavlink.surface import GcsSurface, SigningConfig, load_signing_ke
 from autopilot.navigation.flight_plan import load_flight_plan, plan_trajectory
 from autopilot.runtime import AutopilotCore
 from glmav.config import ConfigError
+from glmav.home import with_home
 from glmav.mav.codec import StreamParser
 from glmav.mav.connection import SysidInUse
 from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, LinkClosed
@@ -175,6 +177,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="glmav-autopilot", description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="scenario1",
                     help="scenario name or TOML file: home, start mode and reference")
+    ap.add_argument("--home", default=None, metavar="LAT,LON,ALT_M",
+                    help="home (deg, deg, m AMSL) instead of the scenario's [home]; give "
+                         "glmav-sitl the same")
     ap.add_argument("--controller", default=None, choices=registry.names(),
                     help="control law by name (default: the paper law with --preset); reported "
                          "as the read-only parameter CTRL_LAW")
@@ -300,6 +305,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         plan = load_flight_plan(args.scenario)
+        if args.home is not None:
+            plan = dataclasses.replace(plan, home=with_home(plan.home, args.home))
         law_name, gains = controller_gains(args.controller, args.preset)
         vehicle = load_vehicle(args.vehicle, nominal=True)
         if not 0 <= args.instance <= 254:  # system id 1 + i must fit a byte

@@ -15,7 +15,8 @@
 # project per vehicle), GLMAV_GCS_REMOTE [127.0.0.1], GLMAV_RUNS [runs: the named volume; a path
 # such as ../runs bind-mounts it - the directory must be writable by uid 1000], GLMAV_IMAGE
 # [glmav-sitl:latest], GLMAV_BASE_IMAGE [python:3.12-slim] (for `build`), GLMAV_VEHICLES [1]
-# (the fleet service's vehicle count).
+# (the fleet service's vehicle count), GLMAV_HOME [the scenario's] (LAT,LON,ALT_M: the home
+# of sitl, autopilot and fleet, e.g. a plan's plannedHomePosition).
 version: "3.8"
 
 x-glmav: &glmav
@@ -29,6 +30,7 @@ x-glmav: &glmav
     GLMAV_INSTANCE: ${GLMAV_INSTANCE:-0}
     GLMAV_GCS_REMOTE: ${GLMAV_GCS_REMOTE:-127.0.0.1}
     GLMAV_VEHICLES: ${GLMAV_VEHICLES:-1}
+    GLMAV_HOME: ${GLMAV_HOME:-}
   healthcheck: &health
     test: ["CMD", "python3", "/opt/glmav/healthcheck.py"]
     interval: 2s

@@ -12,6 +12,8 @@
 #     on Docker Desktop); GLMAV_GCS_HOST (127.0.0.1): the address its GCS sockets bind
 #   GLMAV_TLOG (flight.tlog for instance 0, flight-<i>.tlog otherwise): the logger's file in /runs
 #   GLMAV_ROUTER_LISTEN (tcp/127.0.0.1:7447): the zenoh router's endpoint
+#   GLMAV_HOME (unset: the scenario's): LAT,LON,ALT_M, the home of sitl, autopilot and fleet
+#     (glmav-sitl --home), e.g. the plannedHomePosition of a plan to fly where it was drawn
 #   GLMAV_VEHICLES (1): fleet: the number of vehicles (instances 0..N-1, sysids 1..N), logged
 #     together in /runs/fleet-<time>/flight.tlog; no truth-<i>.npy unless `fleet --truth-log`
 set -eu
@@ -21,10 +23,12 @@ role=${1:-}
 [ $# -gt 0 ] && shift
 case "$role" in
   sitl)
-    exec glmav-sitl --scenario "${GLMAV_SCENARIO:-ground}" --speed "${GLMAV_SPEED:-1}" \
+    exec glmav-sitl --scenario "${GLMAV_SCENARIO:-ground}" ${GLMAV_HOME:+--home "$GLMAV_HOME"} \
+      --speed "${GLMAV_SPEED:-1}" \
       --instance "$i" --host "${GLMAV_SIM_BIND:-127.0.0.1}" "$@" ;;
   autopilot)
-    exec glmav-autopilot --scenario "${GLMAV_SCENARIO:-ground}" --preset "${GLMAV_PRESET:-robust}" \
+    exec glmav-autopilot --scenario "${GLMAV_SCENARIO:-ground}" ${GLMAV_HOME:+--home "$GLMAV_HOME"} \
+      --preset "${GLMAV_PRESET:-robust}" \
       --instance "$i" --sim-host "${GLMAV_SIM_HOST:-127.0.0.1}" \
       --gcs-host "${GLMAV_GCS_HOST:-127.0.0.1}" --gcs-remote "${GLMAV_GCS_REMOTE:-127.0.0.1}" "$@" ;;
   logger)
@@ -40,7 +44,8 @@ case "$role" in
     case "${GLMAV_VEHICLES:-1}" in ''|*[!0-9]*|0)
       echo "entrypoint: GLMAV_VEHICLES must be a positive integer, got '${GLMAV_VEHICLES:-}'" >&2
       exit 2;; esac
-    exec glmav-stack up --scenario "${GLMAV_SCENARIO:-ground}" --preset "${GLMAV_PRESET:-robust}" \
+    exec glmav-stack up --scenario "${GLMAV_SCENARIO:-ground}" ${GLMAV_HOME:+--home "$GLMAV_HOME"} \
+      --preset "${GLMAV_PRESET:-robust}" \
       --speed "${GLMAV_SPEED:-1}" --vehicles "${GLMAV_VEHICLES:-1}" \
       --run-dir "/runs/fleet-$(date -u +%Y%m%dT%H%M%SZ)" "$@" ;;
   router)

@@ -31,6 +31,7 @@ from pathlib import Path
 
 from glmav.config import ConfigError
 from glmav.histogram import LogHistogram
+from glmav.home import with_home
 from glmav.mav.codec import StreamParser
 from glmav.mav.connection import SysidInUse
 from glmav.mav.links import LinkClosed
@@ -220,6 +221,9 @@ def claim_sim_sysid(server: ZenohSimEnd, sysid: int) -> None:
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="glmav-sitl", description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="scenario1", help="scenario name or TOML file")
+    ap.add_argument("--home", default=None, metavar="LAT,LON,ALT_M",
+                    help="GPS origin (deg, deg, m AMSL) instead of the scenario's [home]; give "
+                         "glmav-autopilot the same")
     ap.add_argument("--vehicle", type=Path, default=None, help="true vehicle TOML")
     ap.add_argument("--speed", type=float, default=0.0,
                     help="0 = as fast as possible (default), 1 = real time")
@@ -248,6 +252,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         scenario = load_scenario(args.scenario)
+        if args.home is not None:
+            scenario = dataclasses.replace(scenario, home=with_home(scenario.home, args.home))
         if args.seed is not None:
             if args.seed < 0:
                 raise ConfigError(f"--seed: must be >= 0, got {args.seed}")

@@ -79,7 +79,7 @@ def test_bad_setpoint_csv_exits_2_and_sends_nothing(tmp_path, listener, capsys):
     (["setpoint", "1", "2"], "expected X Y Z"),
     (["setpoint", "0", "0", "5"], "altitude -5 m above home is outside [0, 500] m"),
     (["setpoint", "0", "0", "-5", "--rate", "1000"], "--rate: must be in [1, 100] Hz"),
-    (["download", "out.txt"], "out.txt: the output must be a .plan file"),
+    (["download", "out.txt"], "out.txt: the output must be a .plan or .waypoints file"),
     (["arm", "--connect", "udpin:127.0.0.1"], "expected udpin:HOST:PORT"),
     (["arm", "--timeout", "0"], "--timeout"),
     (["arm", "--target-system", "300"], "--target-system: must be 1-255"),

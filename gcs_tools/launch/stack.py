@@ -36,6 +36,7 @@ import time
 from pathlib import Path
 
 from autopilot.control import registry
+from glmav.home import parse_home
 from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, SIM_TCP_PORT
 from glmav.process import Stop, cpu_for_instance, stop_on_signals
 
@@ -100,12 +101,14 @@ def plan_services(args, run_dir: Path) -> list[Service]:
             sim += ["--truth-log", str(run_dir / f"truth-{i}.npy")]
         if args.duration is not None:
             sim += ["--duration", str(args.duration)]
+        home = ["--home", args.home] if getattr(args, "home", None) is not None else []
+        sim += home
         if zen:
             sim += ["--link", f"zenoh:?listen=tcp/127.0.0.1:{args.sim_ports[i]}"]
         sim += pin
         out.append(Service(f"sitl-{i}", sim, run_dir / f"sitl-{i}.log"))
-        ap = [py, "-m", "autopilot.server", "--scenario", args.scenario, "--instance", str(k),
-              "--once", *pin]
+        ap = [py, "-m", "autopilot.server", "--scenario", args.scenario, *home, "--instance",
+              str(k), "--once", *pin]
         if args.controller is not None:
             ap += ["--controller", args.controller]
         if args.preset is not None or args.controller is None:
@@ -220,6 +223,9 @@ def main(argv: list[str] | None = None) -> int:
     sub = ap.add_subparsers(dest="cmd", required=True)
     up = sub.add_parser("up", help="start the stack")
     up.add_argument("--scenario", default="scenario2")
+    up.add_argument("--home", default=None, metavar="LAT,LON,ALT_M",
+                    help="home of every vehicle (deg, deg, m AMSL) instead of the scenario's "
+                         "(glmav-sitl/glmav-autopilot --home)")
     up.add_argument("--controller", default=None, choices=registry.names(),
                     help="control law by name (autopilot.control.registry); default: the paper "
                          "law with --preset")
@@ -262,6 +268,8 @@ def main(argv: list[str] | None = None) -> int:
             if not 0 < p < 65536:
                 raise ValueError(f"bad port {p} (1-65535)")
         limits = parse_limits(args.limit)
+        if args.home is not None:
+            parse_home(args.home)
         from autopilot.navigation.flight_plan import load_flight_plan
         from sitl.scenario import load_scenario
         load_scenario(args.scenario)  # both parts, as the two processes will read them

@@ -423,19 +423,20 @@ class VehicleClient:
         return f" (vehicle: {text})" if text else ""
 
     # --- missions ----------------------------------------------------------------------------
-    def _mission_reply(self, kinds, predicate, timeout, after):
+    def _mission_reply(self, kinds, predicate, timeout, after, mission_type=0):
         def pred(m):
-            return getattr(m, "mission_type", 0) == M.MAV_MISSION_TYPE_MISSION and \
+            return getattr(m, "mission_type", 0) == mission_type and \
                 (predicate is None or predicate(m))
         return self.wait_for(kinds, pred, timeout, after)
 
     def mission_upload(self, items: list, timeout: float = 5.0, retries: int = 5,
-                       step_timeout: float = 1.0) -> None:
-        """Upload MISSION_ITEM_INT messages (any target; re-addressed here). MissionError
-        unless the vehicle answers MISSION_ACK ACCEPTED."""
+                       step_timeout: float = 1.0, mission_type: int = 0) -> None:
+        """Upload MISSION_ITEM_INT messages (any target; re-addressed here) of ``mission_type``
+        (0 mission, 1 fence, 2 rally). MissionError unless the vehicle answers MISSION_ACK
+        ACCEPTED."""
         n = len(items)
         mark = self.mark()
-        count_msg = M.MAVLink_mission_count_message(*self.target, n, M.MAV_MISSION_TYPE_MISSION)
+        count_msg = M.MAVLink_mission_count_message(*self.target, n, mission_type)
         self.send(count_msg)
         end = self.clock() + timeout
         sent: set[int] = set()
@@ -446,7 +447,8 @@ class VehicleClient:
                 raise MissionError(f"mission upload timed out after {timeout:g} s "
                                    f"({len(sent)} of {n} items requested)")
             k, msg = self._mission_reply(("MISSION_REQUEST_INT", "MISSION_REQUEST",
-                                          "MISSION_ACK"), None, min(step_timeout, left), mark)
+                                          "MISSION_ACK"), None, min(step_timeout, left), mark,
+                                         mission_type)
             if msg is None:
                 misses += 1
                 if misses > retries:
@@ -471,8 +473,8 @@ class VehicleClient:
             sent.add(msg.seq)
 
     def mission_download(self, timeout: float = 5.0, retries: int = 5,
-                         step_timeout: float = 1.0) -> list:
-        """The vehicle's mission as MISSION_ITEM_INT messages, seq 0..N-1."""
+                         step_timeout: float = 1.0, mission_type: int = 0) -> list:
+        """The vehicle's list of ``mission_type`` as MISSION_ITEM_INT messages, seq 0..N-1."""
         end = self.clock() + timeout
 
         def ask(msg, kinds, predicate, what):
@@ -482,7 +484,8 @@ class VehicleClient:
                 left = end - self.clock()
                 if left <= 0:
                     break
-                _, got = self._mission_reply(kinds, predicate, min(step_timeout, left), mark)
+                _, got = self._mission_reply(kinds, predicate, min(step_timeout, left), mark,
+                                             mission_type)
                 if got is not None:
                     if got.get_type() == "MISSION_ACK":
                         raise MissionError(f"download refused at {what}: "
@@ -490,15 +493,17 @@ class VehicleClient:
                     return got
             raise MissionError(f"mission download: no {what} after {retries + 1} tries")
 
-        cnt = ask(M.MAVLink_mission_request_list_message(*self.target, 0),
+        cnt = ask(M.MAVLink_mission_request_list_message(*self.target, mission_type),
                   ("MISSION_COUNT",), None, "MISSION_COUNT")
         items = []
         for seq in range(cnt.count):
-            items.append(ask(M.MAVLink_mission_request_int_message(*self.target, seq, 0),
+            items.append(ask(M.MAVLink_mission_request_int_message(*self.target, seq,
+                                                                   mission_type),
                              ("MISSION_ITEM_INT", "MISSION_ACK"),
                              lambda m, s=seq: m.get_type() == "MISSION_ACK" or m.seq == s,
                              f"item {seq}"))
-        self.send(M.MAVLink_mission_ack_message(*self.target, M.MAV_MISSION_ACCEPTED, 0))
+        self.send(M.MAVLink_mission_ack_message(*self.target, M.MAV_MISSION_ACCEPTED,
+                                                mission_type))
         return items
 
     def mission_clear(self, timeout: float = 1.0, retries: int = 3) -> None:
