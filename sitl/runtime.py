@@ -26,6 +26,8 @@ from glmav.frames import euler_from_quat
 from glmav.params import VehicleParams
 from glmav.signals import ActuatorCommand, Measurement
 from sitl import ground, sensors
+from sitl.launch import Phase
+from sitl.launch_sim import LaunchStep
 from sitl.model import (
     Environment,
     ModelConstants,
@@ -95,6 +97,17 @@ class SimCore:
                                                                           / sensor_rate_hz))
         self._env_k = -1
         self._env = Environment()
+        # A [launch] scenario flies sitl.launch's phases through its own stepper, chosen here, so
+        # the normal step below stays as it is. ``deploy``: controls[4] > 0.5 (sitl.wire).
+        self.deploy = False
+        self.launch: LaunchStep | None = None
+        if scenario.launch is not None:
+            self.launch = LaunchStep(scenario.launch, vehicle)
+            self.c = self.launch.c  # the deployed vehicle with the launch file's rotor lag
+            self.x = self.launch.initial_state()
+            self.on_ground = False
+            self.u = stopped_command()
+            self.step = self._launch_step  # type: ignore[method-assign]
 
     # --- time and truth ------------------------------------------------------------------------
     @property
@@ -134,7 +147,8 @@ class SimCore:
         env = self.environment()
         x, t = self.x, self.t_s
         meas = self.measurement()
-        f_sp = specific_force_frd(x, self.u, self.c, env, self.on_ground)
+        f_sp = (specific_force_frd(x, self.u, self.c, env, self.on_ground) if self.launch is None
+                else self.launch.specific_force(t, x, self.u, env, self.on_ground))
         noise = self.scenario.sensors
         fix = None
         if self.k % self._gps_every == 0:
@@ -151,5 +165,16 @@ class SimCore:
         res = ground.step(self.t_s, self.x, self.u, self.c, self.environment(), self.dt_s,
                           self.ground_z)
         self.x, self.on_ground = res.x, res.on_ground
+        self.k += 1
+
+    @property
+    def phase(self) -> int:
+        """The launch phase (sitl.launch.Phase value; 3 = FLYING, also without a launch)."""
+        return int(Phase.FLYING if self.launch is None else self.launch.phase)
+
+    def _launch_step(self) -> None:
+        """``step`` of a launch scenario (sitl.launch_sim)."""
+        self.x, self.on_ground = self.launch.step(self.t_s, self.x, self.u, self.environment(),
+                                                  self.deploy, self.dt_s, self.ground_z)
         self.k += 1
 

@@ -26,6 +26,9 @@ Tables (all SI, units in the key names)::
     [noise]     relative_level, position_floor_m, velocity_floor_m_s, euler_floor_rad,
                 omega_floor_rad_s, position_ref_ned_m (see sitl.sensors.MeasurementNoise)
     [sensors]   optional, sitl.sensors.SensorNoise
+    [launch]    optional, sitl.launch.LaunchParams (every key of sitl/data/launch.toml): the run
+                starts in the launch tube and flies sitl.launch's phases (sitl.launch_sim);
+                [initial] must then be mode = "ground" (the launcher stands at home)
 
 The measurement noise's position reference x_ref is ``[noise] position_ref_ned_m``, required
 when ``relative_level > 0`` (the packaged files put it at the reference's origin, where the
@@ -43,6 +46,7 @@ import numpy as np
 
 from glmav.config import require_nonnegative, require_positive
 from glmav.scenario_file import PLAN_KEYS, HomeConfig, load_part
+from sitl.launch import LaunchParams
 from sitl.loads import ConstantLoads, LoadSource, NoLoads, SineLoads
 from sitl.sensors import MeasurementNoise, SensorNoise
 from sitl.wind import (
@@ -190,8 +194,12 @@ class Scenario:
     wind: WindConfig
     noise: NoiseConfig
     sensors: SensorNoise = field(default_factory=SensorNoise)
+    launch: LaunchParams | None = None  # [launch]: start in the tube (sitl.launch_sim)
 
     def validate(self) -> None:
+        if self.launch is not None and self.initial.mode != "ground":
+            raise ValueError("key 'initial': a [launch] scenario starts in the tube at home, "
+                             "[initial] mode must be \"ground\"")
         if not self.duration_s > 0.0:
             raise ValueError(f"key 'duration_s': must be > 0, got {self.duration_s!r}")
         if self.seed < 0:

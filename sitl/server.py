@@ -35,9 +35,9 @@ from glmav.home import with_home
 from glmav.mav.codec import StreamParser
 from glmav.mav.connection import SysidInUse
 from glmav.mav.links import LinkClosed
-from glmav.mav.simlink import ZenohSimEnd, sim_link_spec, sim_listener
+from glmav.mav.simlink import TcpSimStream, ZenohSimEnd, sim_link_spec, sim_listener
 from glmav.params import load_vehicle
-from glmav.process import Stop, settle_for_lockstep, stop_on_signals
+from glmav.process import Stop, pair_on_one_cpu, settle_for_lockstep, stop_on_signals
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
 from sitl.truth import TruthWriter
@@ -82,6 +82,7 @@ class SimServer:
         self.timeout_s = actuator_timeout_s
         self.on_timeout = on_timeout
         self.spin_s = 0.0
+        self.pair = False  # pin to the sim port's CPU when the autopilot is on this host
         self.parser = StreamParser()
         self.truth: TruthWriter | None = None  # ground truth per step, for --truth-log only
         self.lockstep_steps = 0
@@ -97,7 +98,7 @@ class SimServer:
         if self.truth is None:
             return
         c = self.core
-        self.truth.append(c.t_s, c.x, c.u, c.on_ground)
+        self.truth.append(c.t_s, c.x, c.u, c.on_ground, c.phase)
 
     def done(self) -> bool:
         return self.core.t_s >= self.duration_s - 1e-12
@@ -109,6 +110,7 @@ class SimServer:
         if cmd is None:
             return False
         self.core.u = cmd
+        self.core.deploy = self.wire.deploy  # the launch world's controls[4] (sitl.launch_sim)
         return True
 
     def sensor_frames(self) -> bytes:
@@ -202,6 +204,12 @@ class SimServer:
             if stream is None:
                 continue
             log(f"autopilot connected at t = {self.core.t_s:.3f} s")
+            if self.pair and isinstance(stream, TcpSimStream):
+                self.pair = False  # once: the process stays where it went
+                cpu = pair_on_one_cpu(stream.stream.sock, self.server.server.port)
+                if cpu is not None:
+                    log(f"paired with the autopilot on CPU {cpu} (same host; --pair off "
+                        "leaves the placement to the scheduler)")
             try:
                 self.run_connection(stream)
             except LinkClosed as exc:
@@ -240,11 +248,14 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--on-timeout", choices=("hold", "stop"), default="hold")
     ap.add_argument("--truth-log", type=Path, default=None, metavar="FILE.npy",
                     help="stream every step's ground truth to this .npy (sitl.truth; "
-                         "605 MB per simulated hour at 1 kHz)")
+                         "634 MB per simulated hour at 1 kHz)")
     ap.add_argument("--spin-us", type=float, default=0.0,
                     help="poll for the actuator reply this long before blocking (lockstep speed)")
     ap.add_argument("--cpu", type=int, default=None,
                     help="run on this CPU only (give the autopilot the same one: glmav.process)")
+    ap.add_argument("--pair", choices=("auto", "off"), default="auto",
+                    help="auto (default): without --cpu and --spin-us, share one CPU with an "
+                         "autopilot on this host (the CPU of the sim port, glmav.process)")
     return ap
 
 
@@ -296,6 +307,7 @@ def main(argv: list[str] | None = None) -> int:
     sim = SimServer(core, wire, server, speed=args.speed, duration_s=duration,
                     actuator_timeout_s=args.actuator_timeout, on_timeout=args.on_timeout)
     sim.spin_s = max(0.0, args.spin_us) * 1e-6
+    sim.pair = args.pair == "auto" and args.cpu is None and sim.spin_s == 0.0
     try:
         settle_for_lockstep(args.cpu)
         if truth is not None:

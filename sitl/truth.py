@@ -1,15 +1,16 @@
 """The simulator's ground-truth log: one row per step, streamed to a ``.npy`` file in chunks.
 
-A run of days at 1 kHz cannot hold its truth in memory (168 bytes a step: 605 MB per simulated
+A run of days at 1 kHz cannot hold its truth in memory (176 bytes a step: 634 MB per simulated
 hour), so :class:`TruthWriter` keeps at most ``chunk_rows`` rows and appends them to the file,
 then rewrites the header's row count: the file is a valid ``.npy`` after every chunk, so a
 killed simulator leaves everything up to its last chunk readable. Disk use still grows by
-605 MB per simulated hour, which is why the truth log is off unless asked for (``--truth-log``).
+634 MB per simulated hour, which is why the truth log is off unless asked for (``--truth-log``).
 
 The file is one structured array, ``np.load(path, mmap_mode="r")`` reads it without loading it:
 ``t`` (s), ``x`` (15: p NED m, v NED m/s, q wxyz, omega FRD rad/s, rotor speeds rad/s), ``u``
-(4: Omega1, Omega2 rad/s, delta_cx, delta_cy rad, the command held over the step) and
-``on_ground`` (0/1).
+(4: Omega1, Omega2 rad/s, delta_cx, delta_cy rad, the command held over the step),
+``on_ground`` (0/1) and ``phase`` (``sitl.launch.Phase``: 0 tube, 1 ballistic, 2 deploying,
+3 flying; 3 throughout a run without a launch).
 """
 
 from __future__ import annotations
@@ -20,8 +21,8 @@ from pathlib import Path
 import numpy as np
 
 TRUTH_DTYPE = np.dtype([("t", "<f8"), ("x", "<f8", (15,)), ("u", "<f8", (4,)),
-                        ("on_ground", "<f8")])
-TRUTH_COLUMNS = 21  # float64 values per row, in the order of TRUTH_DTYPE
+                        ("on_ground", "<f8"), ("phase", "<f8")])
+TRUTH_COLUMNS = 22  # float64 values per row, in the order of TRUTH_DTYPE
 HEADER_BYTES = 256  # fixed, so the row count can be rewritten in place
 _MAGIC = b"\x93NUMPY\x01\x00"
 
@@ -61,9 +62,9 @@ class TruthWriter:
         self._f.flush()
         return self
 
-    def append(self, t_s: float, x, u, on_ground: bool) -> None:
-        """One step's row: time, the 15 states, the 4 commands, on the ground."""
-        self._rows.append((t_s, *x, *u, float(on_ground)))
+    def append(self, t_s: float, x, u, on_ground: bool, phase: int = 3) -> None:
+        """One step's row: time, the 15 states, the 4 commands, on the ground, the phase."""
+        self._rows.append((t_s, *x, *u, float(on_ground), float(phase)))
         if len(self._rows) >= self.chunk_rows:
             self.flush()
 

@@ -4,8 +4,10 @@ Out, per step (:meth:`SimWire.sensor_frames` of a ``sitl.runtime.SensorStep``):
 HIL_STATE_QUATERNION (the measured state), HIL_GPS (when the step has a fix) and, last,
 HIL_SENSOR, which the autopilot answers. In (:meth:`SimWire.actuator_command`):
 HIL_ACTUATOR_CONTROLS, ``controls[0:4]`` scaled by the TRUE vehicle's limits
-(``glmav.mav.hil``). The only module of ``sitl`` that knows MAVLink: ``sitl.runtime`` is the
-world in SI units, ``sitl.server`` the sockets and the lockstep.
+(``glmav.mav.hil``), and ``controls[4]``, the launch world's deployment channel
+(``sitl.launch.deploy_requested``, latched in :attr:`SimWire.deploy`). The only module of
+``sitl`` that knows MAVLink: ``sitl.runtime`` is the world in SI units, ``sitl.server`` the
+sockets and the lockstep.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from glmav.mav import hil
 from glmav.mav.codec import Frame
 from glmav.params import VehicleParams
 from glmav.signals import ActuatorCommand
+from sitl.launch import deploy_requested
 from sitl.runtime import SensorStep
 
 SENSOR_FIELDS = hil.FIELDS_ACCEL | hil.FIELDS_GYRO | hil.FIELDS_MAG | hil.FIELDS_BARO
@@ -33,6 +36,7 @@ class SimWire:
         self._seq = 0
         self.actuator_clips = 0  # applied actuator messages with a channel out of range
         self.bad_actuator_frames = 0  # HIL_ACTUATOR_CONTROLS frames that do not decode
+        self.deploy = False  # an applied message asked for the deployment (controls[4] > 0.5)
 
     def _next_seq(self) -> int:
         s = self._seq
@@ -76,4 +80,5 @@ class SimWire:
                 cmd, clipped = hil.actuators_from_controls_checked(msg.controls, self.vehicle)
                 if clipped:
                     self.actuator_clips += 1
+                self.deploy = self.deploy or deploy_requested(msg.controls)
         return cmd

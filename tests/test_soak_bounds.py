@@ -24,7 +24,7 @@ def _simulate(writer: TruthWriter | None, steps: int) -> np.ndarray:
     hover = core.u
     for k in range(steps):
         core.u = hover._replace(delta_cx_rad=0.02 * np.sin(k * 1e-2))
-        ref[k] = (core.t_s, core.x, core.u, float(core.on_ground))
+        ref[k] = (core.t_s, core.x, core.u, float(core.on_ground), float(core.phase))
         if writer is not None:
             writer.append(core.t_s, core.x, core.u, core.on_ground)
             assert len(writer._rows) < writer.chunk_rows  # never more than one chunk in memory

@@ -10,7 +10,9 @@ Tables (SI, units in the key names)::
     name, description
     [home]      lat_deg, lon_deg, alt_m (AMSL), mag_field_ned_gauss (glmav.scenario_file.HomeConfig)
     [start]     mode = "airborne" (armed, tracking the reference from t = 0: the paper's setting
-                after the launch) | "ground" (disarmed, waiting for commands)
+                after the launch) | "ground" (disarmed, waiting for commands) | "launch" (armed
+                in the launch tube, motors stopped: autopilot.commander.launch flies the shot,
+                the deployment and the recovery, then HOLD)
     [reference] kind (a trajectory name: "paper", "hover", "circle", ... validated by
                 autopilot.navigation.reference), origin_ned_m, yaw_rad, and optional radius_m,
                 period_s, speed_m_s, altitude_m
@@ -33,7 +35,7 @@ Vec3 = tuple[float, float, float]
 
 @dataclass(frozen=True)
 class StartConfig:
-    mode: Literal["airborne", "ground"]
+    mode: Literal["airborne", "ground", "launch"]
 
 
 @dataclass(frozen=True)
@@ -67,6 +69,11 @@ class FlightPlan:
     def airborne_start(self) -> bool:
         """Armed and tracking the reference from the first step."""
         return self.start.mode == "airborne"
+
+    @property
+    def launch_start(self) -> bool:
+        """Armed in the launch tube: the launch sequence runs first."""
+        return self.start.mode == "launch"
 
 
 def load_flight_plan(name_or_path: str | Path) -> FlightPlan:
