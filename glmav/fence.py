@@ -94,7 +94,8 @@ def contains(areas, p) -> bool:
 def path_violation(areas, points, step_m: float = 0.5):
     """The first breach along the straight legs through ``points`` ((N, E, ...) each):
     (leg index k = from points[k] to points[k + 1] (-1: the first point itself), the point,
-    metres, area); None if the whole path stays inside."""
+    metres, area), the deepest point of that leg to ``step_m / 100``; None if the whole path
+    stays inside."""
     if not areas or not points:
         return None
     v = violation(areas, points[0])
@@ -103,16 +104,22 @@ def path_violation(areas, points, step_m: float = 0.5):
     for k in range(len(points) - 1):
         a, b = points[k], points[k + 1]
         n = max(1, math.ceil(math.hypot(b[0] - a[0], b[1] - a[1]) / step_m))
-        worst = None
-        for j in range(1, n + 1):
-            u = j / n
-            q = (a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1]))
-            v = violation(areas, q)
-            if v is not None and (worst is None or v[0] > worst[2]):
-                worst = (k, q, v[0], v[1])
-        if worst is not None:
-            return worst
+        worst = _worst_on(areas, k, a, b, [j / n for j in range(1, n + 1)])
+        if worst is not None:  # refine about the worst sample (to step_m / 100)
+            u0 = worst[4]
+            fine = [min(1.0, max(0.0, u0 + (j - 100) / (100 * n))) for j in range(201)]
+            return _worst_on(areas, k, a, b, fine)[:4]
     return None
+
+
+def _worst_on(areas, k, a, b, us):
+    worst = None
+    for u in us:
+        q = (a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1]))
+        v = violation(areas, q)
+        if v is not None and (worst is None or v[0] > worst[2]):
+            worst = (k, q, v[0], v[1], u)
+    return worst
 
 
 # --- the wire form (mission type FENCE) --------------------------------------------------------
