@@ -94,6 +94,11 @@ class AutopilotCore:
         self._t_offset_us = 0  # added to the sim's time_usec: our clock never goes backwards
         self._n = {"sensor": 0, "state": 0, "rejected": 0, "order": 0, "rate": 0}
         self._period_us = round(1e6 / self.controller.rate_hz)
+        # gun-launched start: the flight logic's launch sequence (autopilot.commander.launch)
+        # drives the actuators until the hand-over; it needs HIL_STATE_QUATERNION's attitude
+        # quaternion and accelerations, kept as received
+        self.launch = getattr(flight, "launch", None)
+        self.state_msg: hil.HilStateQuaternion | None = None
 
     # --- counters ----------------------------------------------------------------------------
     def counters(self) -> LinkCounters:
@@ -104,6 +109,8 @@ class AutopilotCore:
     def control(self, meas: Measurement) -> ActuatorCommand:
         """One control period on a measurement: reference from the flight logic, controller,
         allocation. Stopped motors when the flight logic says so (controller reset)."""
+        if self.launch is not None and self.launch.active:
+            return self._launch_control(meas)
         ref = self.flight.reference(meas) if self.flight.armed() else None
         self.reference = ref
         if ref is None:
@@ -117,6 +124,17 @@ class AutopilotCore:
         self.cstate, self.output = self.controller.update(self.cstate, meas, ref)
         self.command = self.output.command
         self.flight.after_control(meas, self.output)
+        return self.command
+
+    def _launch_control(self, meas: Measurement) -> ActuatorCommand:
+        """The launch sequence's command; after its hand-over the selected law starts from
+        the estimate (``initial_state`` at the next step, no state carried over)."""
+        msg = self.state_msg
+        self.command = self.launch.control(meas, msg.attitude_quaternion,
+                                           hil.accel_from_hil_state(msg))
+        self.cstate = None
+        self.output = None
+        self.flight.after_control(meas, None)
         return self.command
 
     def sim_link_lost(self) -> None:
@@ -159,6 +177,7 @@ class AutopilotCore:
                 self._n["state"] += 1
                 restarted = self._check_epoch and self._new_epoch(msg.time_usec)
                 self.meas = hil.measurement_from_hil_state(msg, self.home)
+                self.state_msg = msg
                 if self._t_offset_us:
                     self.meas = self.meas._replace(t_s=(msg.time_usec + self._t_offset_us) * 1e-6)
                 if restarted:
@@ -188,5 +207,7 @@ class AutopilotCore:
             self.last_sensor_usec = local
             self.control(self.meas)
         controls = hil.controls_from_actuators(self.command, self.vehicle)
+        if self.launch is not None and self.launch.deploy:
+            controls = hil.with_deploy(controls)
         msg = hil.hil_actuator_controls(time_usec, controls, self.flight.armed())
         return hil.encode_hil_actuator_controls(msg, self._next_seq(), self.sysid, self.compid)

@@ -28,6 +28,7 @@ import sys
 import time
 from pathlib import Path
 
+from autopilot.commander.launch import LaunchSequence
 from autopilot.commander.modes import FlightManager
 from autopilot.control import registry
 from autopilot.control.gains import load_gains
@@ -42,9 +43,9 @@ from glmav.home import with_home
 from glmav.mav.codec import StreamParser
 from glmav.mav.connection import SysidInUse
 from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, LinkClosed
-from glmav.mav.simlink import ZenohSimEnd, sim_connector, sim_link_spec
+from glmav.mav.simlink import TcpSimStream, ZenohSimEnd, sim_connector, sim_link_spec
 from glmav.params import load_vehicle
-from glmav.process import Stop, settle_for_lockstep, stop_on_signals
+from glmav.process import Stop, pair_on_one_cpu, settle_for_lockstep, stop_on_signals
 
 
 def log(msg: str) -> None:
@@ -68,6 +69,7 @@ class SimLinkClient:
         self.parser = StreamParser()
         self.connections = 0
         self.spin_s = 0.0
+        self.pair = False  # pin to the sim port's CPU when the simulator is on this host
         self._lost = False  # the link dropped: tell the core when frames flow again
         self._next_gcs_poll = 0.0
 
@@ -80,6 +82,12 @@ class SimLinkClient:
                 self.connections += 1
                 self.core.new_connection()
                 log(f"connected to the simulator at {where}")
+                if self.pair and isinstance(stream, TcpSimStream):
+                    self.pair = False  # once: the process stays where it went
+                    cpu = pair_on_one_cpu(stream.stream.sock, self.connector.port)
+                    if cpu is not None:
+                        log(f"paired with the simulator on CPU {cpu} (same host; --pair off "
+                            "leaves the placement to the scheduler)")
                 return stream
             if not announced:
                 log(f"waiting for the simulator at {where}")
@@ -210,6 +218,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="poll for the next sim frames this long before blocking")
     ap.add_argument("--cpu", type=int, default=None,
                     help="run on this CPU only (the simulator's: glmav.process)")
+    ap.add_argument("--pair", choices=("auto", "off"), default="auto",
+                    help="auto (default): without --cpu and --spin-us, share one CPU with a "
+                         "simulator on this host (the CPU of the sim port, glmav.process)")
     ap.add_argument("--signing-key", type=Path, default=None,
                     help="32-byte MAVLink 2 signing key: unsigned GCS messages are ignored")
     return ap
@@ -313,7 +324,9 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"--instance: must be in [0, 254], got {args.instance}")
         if not args.link_timeout > 0:
             raise ConfigError(f"--link-timeout: must be > 0, got {args.link_timeout}")
-        fm = FlightManager(trajectory=plan_trajectory(plan), airborne_start=plan.airborne_start)
+        launch = LaunchSequence(vehicle) if plan.launch_start else None  # gun-launched start
+        fm = FlightManager(trajectory=plan_trajectory(plan), airborne_start=plan.airborne_start,
+                           launch=launch)
         args.base_gains, args.base_flight = gains, fm.config
         if args.params is not None:
             gains, flight_cfg = ParamStore(args.params).load(gains, fm.config)
@@ -339,6 +352,7 @@ def main(argv: list[str] | None = None) -> int:
     client = SimLinkClient(core, connector, link_timeout_s=args.link_timeout,
                            gcs=gcs, once=args.once)
     client.spin_s = max(0.0, args.spin_us) * 1e-6
+    client.pair = args.pair == "auto" and args.cpu is None and client.spin_s == 0.0
     try:
         settle_for_lockstep(args.cpu)
     except ValueError as exc:

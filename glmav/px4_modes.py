@@ -9,7 +9,10 @@ PX4 custom_mode (px4_custom_mode.h): ``main_mode << 16 | sub_mode << 24``. Modes
 HOLD = AUTO(4)/LOITER(3), TAKEOFF = AUTO/TAKEOFF(2), LAND = AUTO/LAND(6), MISSION = AUTO/MISSION(4),
 RTL = AUTO/RTL(5),
 OFFBOARD = OFFBOARD(6)/0, and TRAJECTORY (the paper scenario, no PX4 equivalent) =
-AUTO/FOLLOW_TARGET(8) - following a moving reference. DO_SET_MODE: param1 needs
+AUTO/FOLLOW_TARGET(8) - following a moving reference. The gun launch (no PX4 equivalent, modes
+entered by the launch sequence only): LAUNCH (in the tube and ballistic, rotors folded) =
+AUTO/READY(1), PX4's "armed, waiting to fly" sub mode; RECOVER (deployment to stabilised hover) =
+AUTO/VTOL_TAKEOFF(10), PX4's sub mode for a transition into hover. DO_SET_MODE: param1 needs
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, param2 main mode, param3 sub mode (only AUTO has sub modes).
 """
 
@@ -21,7 +24,7 @@ PX4_MODES: dict[str, tuple[int, int]] = {
     "HOLD": (PX4_MAIN_AUTO, 3), "TAKEOFF": (PX4_MAIN_AUTO, 2),
     "LAND": (PX4_MAIN_AUTO, 6), "MISSION": (PX4_MAIN_AUTO, 4),
     "OFFBOARD": (PX4_MAIN_OFFBOARD, 0), "TRAJECTORY": (PX4_MAIN_AUTO, 8),
-    "RTL": (PX4_MAIN_AUTO, 5),
+    "RTL": (PX4_MAIN_AUTO, 5), "LAUNCH": (PX4_MAIN_AUTO, 1), "RECOVER": (PX4_MAIN_AUTO, 10),
 }
 MODE_NAMES: tuple[str, ...] = tuple(PX4_MODES)
 _NAME_OF = {v: k for k, v in PX4_MODES.items()}

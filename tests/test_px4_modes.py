@@ -25,7 +25,7 @@ def test_custom_mode_layout(name, main, sub):
 
 def test_unknown_modes():
     assert pm.name_of_custom(7 << 16) is None  # PX4 POSCTL is not one of ours
-    assert pm.name_of_set_mode(4, 1) is None  # AUTO / READY
+    assert pm.name_of_set_mode(4, 7) is None  # AUTO / RTGS (READY is LAUNCH)
     assert pm.name_of_set_mode(6, 5) == "OFFBOARD"  # the sub mode is ignored outside AUTO
     with pytest.raises(KeyError):
         pm.custom_mode("hold")  # names are the upper-case enum values

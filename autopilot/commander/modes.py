@@ -30,6 +30,10 @@ RTL        PX4 AUTO_RTL: climb to ``rtl_return_alt_m`` (or stay higher), fly hom
            ``rtl_land_alt_m``, land, disarm (autopilot.commander.rtl).
 TRAJECTORY the paper's airborne scenario: armed from the start, tracking the
            trajectory in simulated time.
+LAUNCH     gun-launched start (autopilot.commander.launch): armed in the tube, motors stopped,
+           through the shot until the deployment is commanded at the apogee.
+RECOVER    the recovery law from the deployment until stabilised, then HOLD at the recovery
+           point (or MISSION when one was uploaded). Neither is entered by a mode change.
 ========== =====================================================================================
 
 The FlightManager composes small objects: the configuration (autopilot.commander.config), arming
@@ -84,6 +88,8 @@ class Mode(enum.Enum):
     MISSION = "MISSION"
     TRAJECTORY = "TRAJECTORY"
     RTL = "RTL"
+    LAUNCH = "LAUNCH"
+    RECOVER = "RECOVER"
 
 
 class Result(NamedTuple):
@@ -107,7 +113,7 @@ class FlightManager:
     """
 
     def __init__(self, config: FlightConfig | None = None, *, trajectory: Trajectory | None = None,
-                 airborne_start: bool = False) -> None:
+                 airborne_start: bool = False, launch=None) -> None:
         config = FlightConfig() if config is None else config
         config.validate()
         self.trajectory = trajectory
@@ -131,6 +137,12 @@ class FlightManager:
         self.paused: Mode | None = None  # the mode DO_PAUSE_CONTINUE paused
         self._mission_host = _MissionHost(self)
         self.set_config(config)
+        # gun-launched start: a autopilot.commander.launch.LaunchSequence flies first
+        self.launch = launch
+        if launch is not None:
+            self.mode = Mode.LAUNCH
+            self.arming = Arming(True)
+            self.landed_state = LandDetector(Landed.IN_AIR)
 
     # --- configuration and small queries ------------------------------------------------------
     def set_config(self, config: FlightConfig) -> None:
@@ -263,6 +275,8 @@ class FlightManager:
     def set_mode(self, mode: Mode, t_s: float | None = None) -> Result:
         """A user mode change (DO_SET_MODE); clears pending failsafe timers."""
         t = self._now(t_s)
+        if mode in (Mode.LAUNCH, Mode.RECOVER) or self._launching():
+            return self._deny(t, f"{mode.value} rejected: launch sequence")
         if mode == Mode.OFFBOARD and not self._setpoint_fresh(t):
             return self._deny(t, "OFFBOARD rejected: no setpoint")
         if mode == Mode.MISSION:
@@ -525,6 +539,8 @@ class FlightManager:
 
     def after_control(self, meas: Measurement, out) -> None:
         self.meas = meas
+        if self.launch is not None and self._launch_progress(meas):
+            return
         t = meas.t_s
         c = self.config
         if out is not None and out.singular and not self.singular:
@@ -567,6 +583,26 @@ class FlightManager:
         if self.arming.idle_expired(t, idle, c.disarm_preflt_s):
             self.disarm(t, reason="no takeoff")
 
+
+    def _launching(self) -> bool:
+        return self.launch is not None and self.launch.active
+
+    def _launch_progress(self, meas: Measurement) -> bool:
+        """The launch sequence's events and mode; at its end HOLD at the recovery point (or
+        MISSION). True while it runs (the normal checks wait)."""
+        seq = self.launch
+        self.events.extend(seq.pop_events())
+        if seq.active:
+            mode = Mode.RECOVER if seq.deploy else Mode.LAUNCH
+            if mode != self.mode:
+                self._enter(mode, meas.t_s)
+            return True
+        self.launch = None
+        if self.missions.mission:
+            self._enter(Mode.MISSION, meas.t_s)
+        else:
+            self._enter(Mode.HOLD, meas.t_s, target=seq.recovery_point)
+        return False
 
     def _landing(self) -> bool:
         """LAND, or RTL's landing phase (the land detector's landing mode)."""

@@ -174,13 +174,18 @@ def main(argv: list[str] | None = None) -> int:
         from gcs_tools.launch.scenario5 import main as scenario5_main
 
         return scenario5_main(argv[1:])
+    if argv[:1] == ["launch"]:
+        from gcs_tools.launch.launch_run import main as launch_main
+
+        return launch_main(argv[1:])
     if argv[:1] == ["tune"]:
         from gcs_tools.launch.tuning import main as tune_main
 
         return tune_main(argv[1:])
     ap = argparse.ArgumentParser(prog="glmav-paper", description=__doc__.split("\n")[0])
     ap.add_argument("scenario", help="scenario1..scenario4, hover, a scenario TOML file; or "
-                                     "scenario5 (every controller) or tune NAME")
+                                     "scenario5 (every controller), tune NAME or launch (the gun "
+                                     "launch, gcs_tools.launch.launch_run)")
     ap.add_argument("--controller", default=None, choices=registry.names(),
                     help="control law by name (default: the paper law with --preset)")
     ap.add_argument("--preset", default=None,

@@ -443,6 +443,14 @@ def controls_from_actuators_checked(cmd: ActuatorCommand, params) -> tuple[tuple
     return (c0, c1, c2, c3) + _ZEROS12, k0 | (k1 << 1) | (k2 << 2) | (k3 << 3)
 
 
+DEPLOY_CHANNEL = 4  # controls[4] > 0.5: the gun-launched vehicle's rotor deployment (issue 15)
+
+
+def with_deploy(controls: tuple[float, ...]) -> tuple[float, ...]:
+    """``controls`` with the deployment channel raised (controls[4] = 1)."""
+    return controls[:DEPLOY_CHANNEL] + (1.0,) + controls[DEPLOY_CHANNEL + 1:]
+
+
 def controls_from_actuators(cmd: ActuatorCommand, params) -> tuple[float, ...]:
     """controls[16] of an actuator command, clipped to range (see the module doc)."""
     return controls_from_actuators_checked(cmd, params)[0]
