@@ -250,7 +250,7 @@ class MissionExecutor:
                     setter(t, self.home_ned)
                 host.note(t, "Mission: home set")
             else:
-                host.note(t, f"Mission item {k}: {step.name} skipped: no camera")
+                host.note(t, f"{step.name} skipped: no camera")
             host.note(t, f"Mission item {k} reached", reached_seq=k)
             self.current += 1
         self.leg, self.phase = None, "hold"
