@@ -204,12 +204,16 @@ def run_dask(spec: Spec, table: Table, client, *, intensity: float | None = None
 def local_client(n_workers: int | None = None, *, processes: bool = True):
     """A Client on a fresh LocalCluster: ``n_workers`` (default: the machine's cores) worker
     processes of one thread, scheduler on a free port, no dashboard."""
+    import dask
     from distributed import Client, LocalCluster
 
     n = (os.cpu_count() or 1) if n_workers is None else n_workers
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=processes,
-                           scheduler_port=0, dashboard_address=None,
-                           silence_logs=logging.CRITICAL)
+    # the workers' statistical profiler samples every thread every 10 ms, holding the GIL that
+    # the compute thread needs: off for these one-task-at-a-time workers
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=processes,
+                               scheduler_port=0, dashboard_address=None,
+                               silence_logs=logging.CRITICAL)
     return Client(cluster)
 
 
