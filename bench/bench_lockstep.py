@@ -1,33 +1,50 @@
-"""Lockstep real-time factor and sensor->actuator latency at 1 kHz, beside the in-process loop.
+"""Lockstep real-time factor, CPU per step and sensor->actuator latency at 1 kHz, with the
+per-stage profile of one step.
 
 Runs, in this order and on the same machine:
+  0. the per-stage profile: the in-process loop with frames, each stage timed per step
+     (robust mean, us) and the CPU time per step (time.process_time) of it and of 1.;
   1. in-process closed loop, cores joined directly (no codec),
   2. in-process closed loop exchanging the real MAVLink frames (--wire),
-  3. the two processes (glmav-sitl + glmav-autopilot) in lockstep over TCP loopback, placed by
-     the scheduler, busy-polling, and pinned to one CPU (--cpu, what glmav-stack does).
-Prints a table. Targets (issue 4): >= 5x real time at 1 kHz for 3., p99 latency <= 1 ms.
+  3. the two processes (glmav-sitl + glmav-autopilot, ground-station telemetry on) in lockstep
+     over TCP loopback: started by hand with default options, the scheduler's placement
+     (pairing off, where the tree has the option), busy-polling, and both pinned to one CPU
+     (--cpu, what glmav-stack does).
+Each process's CPU time per lockstep step comes from /proc (at "lockstep on") and wait4 (at
+exit). ``--repeat N`` runs everything N times, alternating, and prints medians. The script runs
+the tree it lives in (copy it into another worktree for an A/B).
 
-    .venv/bin/python bench/bench_lockstep.py [--seconds 10] [--scenario hover]
+    .venv/bin/python bench/bench_lockstep.py [--seconds 10] [--scenario scenario2] [--repeat 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import socket
+import statistics
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-from autopilot.control.gains import load_gains
-from autopilot.navigation.flight_plan import load_flight_plan
-from gcs_tools.launch.paper import run_closed_loop
-from glmav.process import available_cpus
-from sitl.scenario import load_scenario
-
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # this tree's packages, not another installed one
+
+import numpy as np  # noqa: E402
+
+from autopilot.control.gains import load_gains  # noqa: E402
+from autopilot.navigation.flight_plan import load_flight_plan  # noqa: E402
+from gcs_tools.launch.paper import make_cores, run_closed_loop  # noqa: E402
+from glmav.mav.codec import StreamParser  # noqa: E402
+from glmav.params import load_vehicle  # noqa: E402
+from glmav.process import available_cpus  # noqa: E402
+from sitl.scenario import load_scenario  # noqa: E402
+from sitl.wire import SimWire  # noqa: E402
+
 SPIN = ("--spin-us", "1000")
+TICK_S = 1.0 / os.sysconf("SC_CLK_TCK")
 
 
 def free_port() -> int:
@@ -36,25 +53,148 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def _cpu_s(pid: int) -> float:
+    """utime + stime of a running process, s."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) * TICK_S
+
+
+def _wait_cpu_s(p: subprocess.Popen, timeout: float) -> float:
+    """Wait for ``p``; its total CPU time (wait4), s."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        pid, status, ru = os.wait4(p.pid, os.WNOHANG)
+        if pid:
+            p.returncode = os.waitstatus_to_exitcode(status)
+            return ru.ru_utime + ru.ru_stime
+        time.sleep(0.02)
+    p.kill()
+    raise SystemExit(f"process {p.args[2]} did not end")
+
+
+def _help(module: str) -> str:
+    return subprocess.run([sys.executable, "-m", module, "--help"], cwd=ROOT,
+                          capture_output=True, text=True).stdout
+
+
 def lockstep(scenario: str, seconds: float, preset: str, extra: tuple[str, ...] = ()) -> dict:
     port = free_port()
     py = sys.executable
     sim = subprocess.Popen([py, "-m", "sitl.server", "--scenario", scenario, "--duration",
                             str(seconds), "--port", str(port), *extra],
-                           cwd=ROOT,
-                           stderr=subprocess.PIPE, text=True)
+                           cwd=ROOT, stderr=subprocess.PIPE, text=True)
     time.sleep(1.0)
     ap = subprocess.Popen([py, "-m", "autopilot.server", "--scenario", scenario, "--preset",
                            preset, "--sim-port", str(port), "--once", "--instance",
                            str(150 + port % 100), *extra], cwd=ROOT,
                           stderr=subprocess.DEVNULL)
-    _, err = sim.communicate(timeout=600)
-    ap.wait(timeout=30)
-    m = re.search(r"latency median (\d+) us, p99 (\d+) us .* real-time factor ([\d.]+)", err)
-    if m is None:
-        raise SystemExit("lockstep run failed:\n" + err)
-    return {"rtf": float(m.group(3)), "median_us": float(m.group(1)),
-            "p99_us": float(m.group(2))}
+    err = []
+    cpu0 = None
+    for line in sim.stderr:
+        err.append(line)
+        if "lockstep on" in line:
+            cpu0 = (_cpu_s(sim.pid), _cpu_s(ap.pid))
+            break
+    rest = sim.stderr.read()
+    err.append(rest)
+    cpu_sim = _wait_cpu_s(sim, 600)
+    cpu_ap = _wait_cpu_s(ap, 30)
+    text = "".join(err)
+    m = re.search(r"latency median (\d+) us, p99 (\d+) us over (\d+) steps.* real-time factor "
+                  r"([\d.]+)", text)
+    if m is None or cpu0 is None:
+        raise SystemExit("lockstep run failed:\n" + text)
+    steps = int(m.group(3))
+    return {"rtf": float(m.group(4)), "median_us": float(m.group(1)),
+            "p99_us": float(m.group(2)),
+            "cpu_sim_us": (cpu_sim - cpu0[0]) / steps * 1e6,
+            "cpu_ap_us": (cpu_ap - cpu0[1]) / steps * 1e6}
+
+
+# --- per-stage profile of one lockstep step (in-process, the frames the processes exchange) ----
+
+STAGES = (
+    ("sim: sensor synthesis (measured state, IMU, baro, mag, GPS)", "sensors"),
+    ("sim: encode the step's frames", "encode"),
+    ("autopilot: parse the frames", "ap_parse"),
+    ("autopilot: decode, convert, encode the answer", "ap_wire"),
+    ("autopilot: controller + observer + allocation", "control"),
+    ("autopilot: reference and flight logic", "flight"),
+    ("sim: parse the answer, apply it", "sim_parse"),
+    ("sim: RK4 (4 derivative stages, ground contact)", "rk4"),
+)
+
+
+class _Timed:
+    """Forwards to ``inner``; the time spent in the named methods goes to ``acc[key]``."""
+
+    def __init__(self, inner, acc: dict, key: str, methods: tuple[str, ...]):
+        self._inner = inner
+        for name in methods:
+            setattr(self, name, self._wrap(getattr(inner, name), acc, key))
+
+    @staticmethod
+    def _wrap(fn, acc, key):
+        clock = time.perf_counter_ns
+
+        def timed(*a, **k):
+            t0 = clock()
+            r = fn(*a, **k)
+            acc[key] += clock() - t0
+            return r
+        return timed
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
+
+
+def stage_profile(scenario: str, preset: str, seconds: float) -> tuple[dict, float, float]:
+    """Per-stage us per step of the in-process loop with frames (robust mean: steps slower than
+    10x the stage's median, i.e. preemptions, left out), and the CPU time per step
+    (time.process_time) of that loop without the timers and of the direct one."""
+    sc, plan, gains = load_scenario(scenario), load_flight_plan(scenario), load_gains(preset)
+    vt, vn = load_vehicle(), load_vehicle(nominal=True)
+    sim, ap = make_cores(sc, plan, gains, vt, vn, 1e-3)
+    wire = SimWire(vt, sim.home)
+    acc = dict.fromkeys(("control", "flight"), 0)
+    ap.controller = _Timed(ap.controller, acc, "control", ("update", "initial_state"))
+    ap.flight = _Timed(ap.flight, acc, "flight", ("armed", "reference", "after_control"))
+    to_ap, to_sim = StreamParser(), StreamParser()
+    n = int(round(seconds * 1000))
+    keys = [k for _, k in STAGES]
+    rows = np.zeros((n, len(keys)))
+    clock = time.perf_counter_ns
+    for k in range(n):
+        acc["control"] = acc["flight"] = 0
+        t0 = clock()
+        step = sim.sensors()
+        t1 = clock()
+        data = wire.sensor_frames(step)
+        t2 = clock()
+        frames = to_ap.feed(data)
+        t3 = clock()
+        reply = ap.handle(frames)
+        t4 = clock()
+        cmd = wire.actuator_command(to_sim.feed(reply))
+        if cmd is not None:
+            sim.u = cmd
+        t5 = clock()
+        sim.step()
+        t6 = clock()
+        c, f = acc["control"], acc["flight"]
+        rows[k] = (t1 - t0, t2 - t1, t3 - t2, t4 - t3 - c - f, c, f, t5 - t4, t6 - t5)
+    rows *= 1e-3
+    med = np.median(rows, axis=0)
+    out = {}
+    for i, key in enumerate(keys):
+        col = rows[:, i]
+        out[key] = float(col[col <= 10.0 * max(med[i], 0.05)].mean())
+    cpu = {}
+    for wire_on in (True, False):
+        c0 = time.process_time()
+        run_closed_loop(sc, plan, gains, duration_s=seconds, wire=wire_on)
+        cpu[wire_on] = (time.process_time() - c0) / (n + 1) * 1e6
+    return out, cpu[True], cpu[False]
 
 
 def main() -> int:
@@ -62,22 +202,51 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--scenario", default="scenario2")
     ap.add_argument("--preset", default="robust")
+    ap.add_argument("--repeat", type=int, default=1, help="runs of everything (medians)")
+    ap.add_argument("--no-processes", action="store_true", help="in-process rows only")
     args = ap.parse_args()
     sc, gains = load_scenario(args.scenario), load_gains(args.preset)
     plan = load_flight_plan(args.scenario)
-    rows = []
-    for label, wire in (("in-process, direct", False), ("in-process, MAVLink frames", True)):
-        rec = run_closed_loop(sc, plan, gains, duration_s=args.seconds, wire=wire)
-        rows.append((label, args.seconds / rec.wall_s, float("nan"), float("nan")))
     cpu = str(available_cpus()[0])
-    for how, extra in (("scheduler's placement", ()), ("busy-poll 1000 us", SPIN),
-                       (f"both on CPU {cpu}", ("--cpu", cpu))):
-        r = lockstep(args.scenario, args.seconds, args.preset, extra)
-        rows.append((f"two processes, TCP, {how}", r["rtf"], r["median_us"], r["p99_us"]))
-    print(f"\n{args.scenario} / {args.preset}, {args.seconds:g} s simulated at 1 kHz")
-    print(f"{'loop':<48} {'x real time':>12} {'latency median us':>18} {'p99 us':>8}")
-    for label, rtf, med, p99 in rows:
-        print(f"{label:<48} {rtf:>12.2f} {med:>18.0f} {p99:>8.0f}")
+    runs = [("two processes, by hand, default options", ())]
+    if "--pair" in _help("sitl.server"):
+        runs.append(("two processes, scheduler's placement (--pair off)", ("--pair", "off")))
+    runs += [("two processes, busy-poll 1000 us", SPIN),
+             (f"two processes, both on CPU {cpu} (glmav-stack)", ("--cpu", cpu))]
+    res: dict[str, list] = {}
+    stage_runs: list[dict] = []
+    for rep in range(args.repeat):
+        print(f"run {rep + 1}/{args.repeat}", file=sys.stderr, flush=True)
+        st, cpu_wire, cpu_direct = stage_profile(args.scenario, args.preset,
+                                                 min(args.seconds, 5.0))
+        stage_runs.append(st)
+        for label, wire, c in (("in-process, direct", False, cpu_direct),
+                               ("in-process, MAVLink frames", True, cpu_wire)):
+            rec = run_closed_loop(sc, plan, gains, duration_s=args.seconds, wire=wire)
+            res.setdefault(label, []).append((args.seconds / rec.wall_s, np.nan, np.nan, c,
+                                              np.nan))
+        if args.no_processes:
+            continue
+        for label, extra in runs:
+            r = lockstep(args.scenario, args.seconds, args.preset, extra)
+            res.setdefault(label, []).append((r["rtf"], r["median_us"], r["p99_us"],
+                                              r["cpu_sim_us"], r["cpu_ap_us"]))
+    med = lambda xs: statistics.median(xs)  # noqa: E731
+    print(f"\n{args.scenario} / {args.preset}, {args.seconds:g} s simulated at 1 kHz, "
+          f"{os.cpu_count()} CPUs, medians of {args.repeat} run(s)")
+    print("\nper-stage profile (in-process with frames), us per step")
+    total = 0.0
+    for label, key in STAGES:
+        v = med([s[key] for s in stage_runs])
+        total += v
+        print(f"  {label:<62} {v:>7.1f}")
+    print(f"  {'sum of the stages':<62} {total:>7.1f}")
+    print(f"\n{'loop':<52} {'x real time':>11} {'lat. median us':>14} {'p99 us':>7} "
+          f"{'CPU us/step sim':>15} {'autopilot':>9}")
+    for label, vals in res.items():
+        cols = [med([v[i] for v in vals]) for i in range(5)]
+        print(f"{label:<52} {cols[0]:>11.2f} {cols[1]:>14.0f} {cols[2]:>7.0f} {cols[3]:>15.1f} "
+              f"{cols[4]:>9.1f}")
     return 0
 
 

@@ -8,6 +8,13 @@ is already awake. With several vehicles, pair i goes to CPU ``i mod n``
 (:func:`cpu_for_instance`). Busy-polling (``--spin-us``) and same-CPU pinning exclude each
 other: a process spinning on the CPU its peer needs only delays the peer.
 
+Pairing (``--pair auto``, the default of both servers): when neither ``--cpu`` nor
+``--spin-us`` is given and the sim-link TCP connection turns out to join two processes of one
+host (loopback, or the same address at both ends), each end pins itself, on its own, to the CPU
+of the sim-link port, :func:`pair_cpu` (``4560 + i`` -> the CPU of instance i, the CPU
+``glmav-stack`` gives pair i). Both ends know that port, so they agree without a word on the
+wire. ``--pair off`` leaves the placement to the scheduler.
+
 Also here: :class:`Stop` and :func:`stop_on_signals`, how every long-running process ends on
 SIGTERM / SIGINT.
 
@@ -19,9 +26,13 @@ flight only walks what the flight allocated.
 from __future__ import annotations
 
 import gc
+import ipaddress
 import os
 import signal
+import socket
 import threading
+
+SIM_TCP_PORT = 4560  # PX4's simulator port (glmav.mav.links.SIM_TCP_PORT), instance 0
 
 
 def available_cpus() -> list[int]:
@@ -48,6 +59,39 @@ def pin_to_cpu(cpu: int) -> None:
     if cpu not in allowed:
         raise ValueError(f"--cpu {cpu}: not one of this process's CPUs {allowed}")
     os.sched_setaffinity(0, {cpu})
+
+
+def pair_cpu(sim_port: int, cpus: list[int] | None = None) -> int:
+    """The CPU both ends of the sim link on TCP ``sim_port`` pin themselves to (module doc):
+    that of instance ``sim_port - 4560``, round the CPUs."""
+    return cpu_for_instance(sim_port - SIM_TCP_PORT, cpus)
+
+
+def same_host(sock: socket.socket) -> bool:
+    """True when the connected ``sock`` joins two processes of this host: the peer is a
+    loopback address or the local address itself."""
+    try:
+        local, peer = sock.getsockname()[0], sock.getpeername()[0]
+    except (OSError, IndexError):
+        return False
+    try:
+        return ipaddress.ip_address(peer).is_loopback or peer == local
+    except ValueError:  # not an IP socket
+        return False
+
+
+def pair_on_one_cpu(sock: socket.socket, sim_port: int) -> int | None:
+    """Pin this process to :func:`pair_cpu` of ``sim_port`` when ``sock`` (the sim link) joins
+    two processes of this host; the CPU, or None when the peer is remote or the CPU is not in
+    this process's mask (nothing changed)."""
+    if not same_host(sock) or not hasattr(os, "sched_setaffinity"):
+        return None
+    cpu = pair_cpu(sim_port)
+    try:
+        pin_to_cpu(cpu)
+    except (ValueError, OSError):
+        return None
+    return cpu
 
 
 def settle_for_lockstep(cpu: int | None) -> None:

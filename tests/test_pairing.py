@@ -1,0 +1,72 @@
+"""Automatic pairing of a lockstep pair on one CPU (glmav.process, --pair auto)."""
+
+from __future__ import annotations
+
+import os
+import socket
+
+import pytest
+
+from glmav.process import available_cpus, pair_cpu, same_host
+from tests.procs import Proc, free_port
+
+
+@pytest.mark.parametrize(("port", "cpus", "cpu"), [
+    (4560, [0, 1], 0), (4561, [0, 1], 1), (4562, [0, 1], 0), (4563, [2, 5, 7], 2),
+    (4564, [2, 5, 7], 5),
+    (50001, [0, 1], 1),  # any port: (port - 4560) round the CPUs, as both ends compute it
+])
+def test_the_cpu_of_a_sim_port_is_that_of_its_instance(port, cpus, cpu):
+    assert pair_cpu(port, cpus) == cpu
+
+
+def test_a_loopback_connection_is_same_host_and_a_socketpair_is_not_ip():
+    srv = socket.create_server(("127.0.0.1", 0))
+    try:
+        cli = socket.create_connection(srv.getsockname())
+        conn, _ = srv.accept()
+        assert same_host(cli) and same_host(conn)
+        cli.close()
+        conn.close()
+    finally:
+        srv.close()
+    a, b = socket.socketpair()
+    assert not same_host(a)  # AF_UNIX: no address to compare
+    a.close()
+    b.close()
+
+
+def test_unconnected_socket_is_not_same_host():
+    s = socket.socket()
+    assert not same_host(s)
+    s.close()
+
+
+def _affinity(pid: int) -> set[int]:
+    return os.sched_getaffinity(pid)
+
+
+@pytest.mark.processes
+@pytest.mark.parametrize("pair", ["auto", "off"])
+def test_processes_started_by_hand_share_the_cpu_of_their_port(pair):
+    """Default options: both ends pin themselves to pair_cpu(port) once connected on loopback;
+    --pair off leaves both masks alone."""
+    port = free_port()
+    cpu = pair_cpu(port)
+    sim = Proc("sitl.server", "--scenario", "hover", "--duration", "600", "--port", str(port),
+               "--speed", "1", "--pair", pair)
+    ap = Proc("autopilot.server", "--scenario", "hover", "--sim-port", str(port), "--no-gcs",
+              "--pair", pair)
+    try:
+        assert sim.wait_for("lockstep on", 20) is not None, sim.text() + ap.text()
+        if pair == "auto":
+            assert sim.wait_for(f"paired with the autopilot on CPU {cpu}", 5) is not None
+            assert ap.wait_for(f"paired with the simulator on CPU {cpu}", 5) is not None
+            assert _affinity(sim.p.pid) == {cpu} and _affinity(ap.p.pid) == {cpu}
+        else:
+            assert "paired" not in sim.text() + ap.text()
+            assert _affinity(sim.p.pid) == set(available_cpus())
+            assert _affinity(ap.p.pid) == set(available_cpus())
+    finally:
+        ap.kill()
+        sim.terminate()
