@@ -317,3 +317,20 @@ def test_laws_without_a_batched_form_fly_the_scalar_loop():
         m, _, _ = engine.fly_scalar_one(run_input(spec, base, i)[0], "pid", base.duration_s,
                                         after_s=spec.after_s)
         np.testing.assert_array_equal(table.metrics[1, i], [m[k] for k in engine.METRIC_KEYS])
+
+
+@pytest.mark.slow
+def test_cli_on_an_existing_scheduler_gives_the_in_process_table(tmp_path):
+    from distributed import LocalCluster
+
+    p = tmp_path / "spec.toml"
+    p.write_text('[campaign]\ncontrollers = ["robust"]\nscenario = "scenario2"\nsamples = 5\n'
+                 'seed = 4\nduration_s = 0.2\nafter_s = 0.1\nchunk_runs = 2\n[vary.vehicle]\n'
+                 'mass_kg = { dist = "uniform", low = -0.1, high = 0.1 }\n')
+    with LocalCluster(n_workers=1, threads_per_worker=1, scheduler_port=0,
+                      dashboard_address=None) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://")
+        assert cli.main([str(p), "--out", str(tmp_path / "a"), "--scheduler",
+                         cluster.scheduler_address]) == 0
+    assert cli.main([str(p), "--out", str(tmp_path / "b"), "--no-dask"]) == 0
+    assert (tmp_path / "a" / "runs.csv").read_text() == (tmp_path / "b" / "runs.csv").read_text()
