@@ -334,3 +334,16 @@ def test_cli_on_an_existing_scheduler_gives_the_in_process_table(tmp_path):
                          cluster.scheduler_address]) == 0
     assert cli.main([str(p), "--out", str(tmp_path / "b"), "--no-dask"]) == 0
     assert (tmp_path / "a" / "runs.csv").read_text() == (tmp_path / "b" / "runs.csv").read_text()
+
+
+def test_a_run_drawing_an_unflyable_vehicle_is_a_spec_error(tmp_path, capsys):
+    # a rotor lag below dt / 2.5 cannot be integrated at 1 kHz (sitl.model.check_step_size)
+    p = tmp_path / "spec.toml"
+    p.write_text('[campaign]\ncontrollers = ["robust"]\nscenario = "scenario2"\nsamples = 40\n'
+                 'seed = 1\nduration_s = 0.05\nchunk_runs = 10\n[vary.vehicle]\n'
+                 'rotor_time_constant_s = { dist = "uniform", low = 0.0, high = 0.004, '
+                 'mode = "absolute" }\n')
+    assert cli.main([str(p), "--out", str(tmp_path / "o"), "--no-dask"]) == 2
+    err = [ln for ln in capsys.readouterr().err.replace("\r", "\n").splitlines()
+           if ln.startswith("glmav-campaign:")]
+    assert len(err) == 1 and "vary.vehicle: run " in err[0] and "rotor_time_constant_s" in err[0]

@@ -146,6 +146,8 @@ def main(argv: list[str] | None = None) -> int:
             path = write_report(table, args.out, base, worst=args.worst)
             _print_summary(table)
             print(f"runs.csv, summary.json and {path.name} in {args.out}/")
+    except SpecError as exc:  # a later run drew an invalid value (a task raised it)
+        return _fail(str(exc))
     finally:
         if client is not None:
             if args.scheduler:

@@ -28,6 +28,7 @@ from gcs_tools.campaign.engine import RunInput
 from gcs_tools.campaign.spec import Spec, SpecError, Variable
 from glmav.config import ConfigError
 from glmav.params import VehicleParams, load_vehicle
+from sitl.model import DT_S, check_step_size, model_constants
 from sitl.scenario import Scenario, load_scenario
 
 SERIES_MIN_S = 60.0
@@ -160,6 +161,7 @@ def run_input(spec: Spec, base: Base, index: int,
         vt = dataclasses.replace(vt, **veh)
         try:
             vt.validate()
+            check_step_size(model_constants(vt), DT_S)
         except ValueError as exc:
             raise SpecError(f"vary.vehicle: run {index} draws an invalid vehicle: {exc}") from None
     if ini:
