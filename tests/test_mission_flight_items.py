@@ -126,12 +126,16 @@ def test_loiter_unlimited_is_never_reached_until_the_current_item_changes():
     assert reached(fm.pop_events()) == [2]
 
 
-def test_return_to_launch_item_flies_home_and_lands():
+def test_return_to_launch_item_enters_rtl_mode_which_lands_at_home():
     steps = [MissionStep("TAKEOFF", (0.0, 0.0, -3.0)), wp(8.0, 0.0, -3.0),
              MissionStep("RETURN_TO_LAUNCH", (math.nan,) * 3)]
-    fm, events, refs = run(steps, 60.0)
-    assert reached(events) == [0, 1, 2]  # the last one at the touchdown
-    assert "Landing detected" in [e.text for e in events] and not fm.armed()
+    fm, events, refs = run(steps, 120.0)
+    # as PX4: the item hands over to the RTL mode (reached there), which climbs, flies home,
+    # lands and disarms
+    assert reached(events) == [0, 1, 2]
+    texts = [e.text for e in events]
+    assert texts.index("Mode RTL") < texts.index("Mission item 2 reached")
+    assert "Landing detected" in texts and not fm.armed()
     assert_allclose(fm.meas.p_ned_m[:2], (0.0, 0.0), atol=1e-6)  # at home
 
 

@@ -664,3 +664,7 @@ class _MissionHost:
     def finished(self, t_s: float) -> None:
         if self._fm.armed():
             self._fm._enter(Mode.HOLD, t_s)
+
+    def return_to_launch(self, t_s: float) -> bool:
+        """A NAV_RETURN_TO_LAUNCH item: the RTL mode takes over (as PX4's AUTO_RTL)."""
+        return self._fm.return_to_launch(t_s).ok

@@ -10,9 +10,10 @@ error), and after its hold time. What each item does (as PX4 v1.14 on a multicop
   N/E = here) and hold ``hold_s``; NAV_LOITER_UNLIM flies there and holds until the mission is
   changed (never reached); NAV_DELAY holds where the vehicle is for ``hold_s``.
 - NAV_LAND flies to its N, E (NaN = current) then descends until the vehicle reports the
-  touchdown (:meth:`MissionExecutor.touched_down`). NAV_RETURN_TO_LAUNCH asks the vehicle for its
-  return-to-launch behaviour (:meth:`MissionHost.return_to_launch`); a host without one gets the
-  executor's own: fly home at the current altitude, then land as NAV_LAND.
+  touchdown (:meth:`MissionExecutor.touched_down`). NAV_RETURN_TO_LAUNCH hands over to the
+  vehicle's return-to-launch mode (``MissionHost.return_to_launch``, as PX4 switches to
+  AUTO_RTL): the item is reached and the mission over; a host without one gets the executor's
+  own: fly home at the current altitude, then land as NAV_LAND.
 - DO_JUMP jumps to its target ``repeat`` times (the counters restart with the mission), then
   is passed; DO_CHANGE_SPEED sets the cruise speed of the following legs; DO_SET_HOME tells the
   host; camera and gimbal items are passed over with a note (no camera on this vehicle). These
@@ -82,7 +83,7 @@ class MissionHost(Protocol):
         """The last item was reached."""
 
     # optional: ``set_home(t_s, p_ned)`` (DO_SET_HOME) and ``return_to_launch(t_s) -> bool``
-    # (NAV_RETURN_TO_LAUNCH: True if the vehicle runs its own RTL and calls rtl_done after)
+    # (NAV_RETURN_TO_LAUNCH: True if the vehicle entered its own RTL mode)
 
 
 class MissionExecutor:
@@ -204,8 +205,11 @@ class MissionExecutor:
         elif step.command == "DELAY":
             goal = tuple(p0)
         elif step.command == "RETURN_TO_LAUNCH":
-            if _host_rtl(host, t):
-                self.leg, self.phase = None, "rtl"
+            if _host_rtl(host, t):  # the vehicle's RTL mode takes over: the mission is over
+                host.note(t, f"Mission item {self.current} reached", reached_seq=self.current)
+                self.current = len(self.mission)
+                self.done, self.leg, self.phase = True, None, ""
+                host.note(t, "Mission finished: returning")
                 return
             goal = (self.home_ned[0], self.home_ned[1], p0[2])
         else:
@@ -307,8 +311,7 @@ class MissionExecutor:
                 else:
                     self.begin(t, ref, meas, host)
             return
-        if self.leg is None or self.current >= len(self.mission) or self.phase in (
-                "paused", "rtl"):
+        if self.leg is None or self.current >= len(self.mission) or self.phase == "paused":
             return
         step = self.mission[self.current]
         accept = step.acceptance_radius_m or self.limits.accept_radius_m
@@ -341,14 +344,6 @@ class MissionExecutor:
         """The vehicle detected its landing: a descending LAND item is reached."""
         if self.descending:
             self._reached(meas, ref, host)
-
-    def rtl_done(self, t: float, host: MissionHost) -> None:
-        """The vehicle's own return-to-launch (entered for a RETURN_TO_LAUNCH item) landed."""
-        if self.phase == "rtl":
-            host.note(t, f"Mission item {self.current} reached", reached_seq=self.current)
-            self.current += 1
-            if self.current >= len(self.mission):
-                self._finish(t, host)
 
     def _reached(self, meas: Measurement, ref: Reference | None, host: MissionHost) -> None:
         t, seq = meas.t_s, self.current
