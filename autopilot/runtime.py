@@ -206,8 +206,7 @@ class AutopilotCore:
         if fresh and self.meas is not None:
             self.last_sensor_usec = local
             self.control(self.meas)
-        controls = hil.controls_from_actuators(self.command, self.vehicle)
-        if self.launch is not None and self.launch.deploy:
-            controls = hil.with_deploy(controls)
-        msg = hil.hil_actuator_controls(time_usec, controls, self.flight.armed())
-        return hil.encode_hil_actuator_controls(msg, self._next_seq(), self.sysid, self.compid)
+        deploy = self.launch is not None and self.launch.deploy
+        return hil.encode_actuator_command(time_usec, self.command, self.vehicle,
+                                           self.flight.armed(), deploy, self._next_seq(),
+                                           self.sysid, self.compid)

@@ -45,23 +45,23 @@ class SimWire:
 
     def sensor_frames(self, s: SensorStep) -> bytes:
         """The frames of one step, in the order the autopilot expects them."""
-        m = s.measured
-        state = hil.hil_state_from_truth(s.t_s, m.p_ned_m, m.v_ned_m_s, quat_from_euler(m.eta_rad),
-                                         m.omega_frd_rad_s, s.specific_force_frd_m_s2, self.home)
-        out = [hil.encode_hil_state_quaternion(state, self._next_seq(), self.sysid)]
+        m, t, sysid = s.measured, s.t_s, self.sysid
+        state = hil.encode_hil_state_si(t, m.p_ned_m, m.v_ned_m_s, quat_from_euler(m.eta_rad),
+                                        m.omega_frd_rad_s, s.specific_force_frd_m_s2, self.home,
+                                        self._next_seq(), sysid)
+        gps = b""
         fix = s.gps
-        if fix is not None:
-            out.append(hil.encode_hil_gps(
-                hil.hil_gps_from_fix(s.t_s, fix.lat_rad, fix.lon_rad, fix.alt_m, fix.vel_ned_m_s,
+        if fix is not None:  # 10 Hz: the message-tuple route
+            gps = hil.encode_hil_gps(
+                hil.hil_gps_from_fix(t, fix.lat_rad, fix.lon_rad, fix.alt_m, fix.vel_ned_m_s,
                                      fix.eph_m, fix.epv_m, fix.fix_type, fix.satellites_visible),
-                self._next_seq(), self.sysid))
-        imu, mag, baro = s.imu, s.mag, s.baro
-        msg = hil.hil_sensor_from_si(s.t_s, imu.accel_frd_m_s2, imu.gyro_frd_rad_s,
-                                     mag.field_frd_gauss, baro.pressure_hPa, 0.0,
-                                     baro.pressure_altitude_m, baro.temperature_degC,
-                                     SENSOR_FIELDS)
-        out.append(hil.encode_hil_sensor(msg, self._next_seq(), self.sysid))
-        return b"".join(out)
+                self._next_seq(), sysid)
+        imu, baro = s.imu, s.baro
+        sensor = hil.encode_hil_sensor_si(t, imu.accel_frd_m_s2, imu.gyro_frd_rad_s,
+                                          s.mag.field_frd_gauss, baro.pressure_hPa, 0.0,
+                                          baro.pressure_altitude_m, baro.temperature_degC,
+                                          SENSOR_FIELDS, self._next_seq(), sysid)
+        return state + gps + sensor
 
     def actuator_command(self, frames: Iterable[Frame],
                          want_usec: int | None = None) -> ActuatorCommand | None:

@@ -491,3 +491,62 @@ def hil_actuator_controls(time_usec: int, controls, armed: bool,
 def is_armed(msg: HilActuatorControls) -> bool:
     """The SAFETY_ARMED bit of a HIL_ACTUATOR_CONTROLS mode."""
     return bool(msg.mode & MODE_FLAG_SAFETY_ARMED)
+
+
+# --- one-call encoders of the hot path ----------------------------------------------------------
+# Each returns the same bytes as the message-tuple route it names (the tests compare them), with
+# the conversions above written out and no tuple built: the simulator encodes two of these and
+# the autopilot one at every lockstep step.
+
+_MG_PER_M_S2 = 1000.0 / G0_M_S2  # the k of hil_state_from_truth
+_ZEROS11 = (0.0,) * 11
+_ACT_MODE = (MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_FLAG_CUSTOM_MODE_ENABLED | MODE_FLAG_SAFETY_ARMED)
+
+
+def _sat_i16(v: float) -> int:
+    """saturate(v, -32768, 32767), inline."""
+    r = round(v)
+    return -32768 if r < -32768 else (32767 if r > 32767 else r)
+
+
+def encode_hil_state_si(t_s: float, p_ned, v_ned, q_wxyz, omega_frd, accel_frd, home,
+                        seq: int = 0, sysid: int = 1, compid: int = 1) -> bytes:
+    """``encode_hil_state_quaternion(hil_state_from_truth(t_s, p_ned, v_ned, q_wxyz, omega_frd,
+    accel_frd, home), seq, sysid, compid)`` (airspeed 0) in one call."""
+    lat, lon, alt = ned_to_geodetic(p_ned, home)
+    k = _MG_PER_M_S2
+    return _ENC_STATE(_S_STATE.pack(
+        round(t_s * 1e6), q_wxyz[0], q_wxyz[1], q_wxyz[2], q_wxyz[3],
+        omega_frd[0], omega_frd[1], omega_frd[2],
+        round(math.degrees(lat) * 1e7), round(math.degrees(lon) * 1e7), round(alt * 1000.0),
+        _sat_i16(v_ned[0] * 100.0), _sat_i16(v_ned[1] * 100.0), _sat_i16(v_ned[2] * 100.0), 0, 0,
+        _sat_i16(accel_frd[0] * k), _sat_i16(accel_frd[1] * k), _sat_i16(accel_frd[2] * k),
+    ), seq, sysid, compid)
+
+
+def encode_hil_sensor_si(t_s: float, accel_frd_m_s2, gyro_frd_rad_s, mag_frd_gauss,
+                         abs_pressure_hPa: float, diff_pressure_hPa: float, pressure_alt_m: float,
+                         temperature_degC: float, fields_updated: int, seq: int = 0,
+                         sysid: int = 1, compid: int = 1) -> bytes:
+    """``encode_hil_sensor(hil_sensor_from_si(t_s, ...), seq, sysid, compid)`` (sensor id 0) in
+    one call."""
+    a, g, m = accel_frd_m_s2, gyro_frd_rad_s, mag_frd_gauss
+    return _ENC_SENSOR(_S_SENSOR.pack(
+        round(t_s * 1e6), a[0], a[1], a[2], g[0], g[1], g[2], m[0], m[1], m[2], abs_pressure_hPa,
+        diff_pressure_hPa, pressure_alt_m, temperature_degC, fields_updated, 0,
+    ), seq, sysid, compid)
+
+
+def encode_actuator_command(time_usec: int, cmd: ActuatorCommand, params, armed: bool,
+                            deploy: bool = False, seq: int = 0, sysid: int = 1,
+                            compid: int = 1) -> bytes:
+    """The lockstep answer in one call: ``encode_hil_actuator_controls(hil_actuator_controls(
+    time_usec, controls_from_actuators(cmd, params), armed), seq, sysid, compid)``, with
+    :func:`with_deploy` applied to the controls when ``deploy``."""
+    c0 = _clip(cmd[0] / params.omega1_max_rad_s, 0.0, 1.0)[0]
+    c1 = _clip(cmd[1] / params.omega2_max_rad_s, 0.0, 1.0)[0]
+    c2 = _clip(cmd[2] / params.delta_max_rad, -1.0, 1.0)[0]
+    c3 = _clip(cmd[3] / params.delta_max_rad, -1.0, 1.0)[0]
+    return _ENC_ACT(_S_ACT.pack(time_usec, FLAG_LOCKSTEP, c0, c1, c2, c3,
+                                1.0 if deploy else 0.0, *_ZEROS11, _ACT_MODE[bool(armed)]),
+                    seq, sysid, compid)
