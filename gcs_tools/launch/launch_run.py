@@ -90,8 +90,8 @@ def fly(sim: SimCore, ap: AutopilotCore, fm: FlightManager, duration_s: float, *
         cmd = wire.actuator_command(to_sim.feed(reply))
         if cmd is not None:
             sim.u, sim.deploy = cmd, wire.deploy
-        lo = seq.output if seq is not None and seq.active else None
-        out = ap.output
+        out = ap.output  # None while the launch sequence drives (its own output then)
+        lo = seq.output if seq is not None and out is None else None
         if lo is not None:
             tz, tau, sat = lo.t_z_N, lo.tau_achieved_Nm, bool(lo.saturation.any)
         elif out is not None:
@@ -128,17 +128,34 @@ def stabilised_mask(x: np.ndarray) -> np.ndarray:
             & (np.linalg.norm(x[:, 10:13], axis=1) < 0.5))
 
 
-def recovery_metrics(rec: LaunchRecord) -> dict:
-    """The metrics of the module doc, from the TRUE state after the deployment command."""
+def first_hold(ok: np.ndarray, t: np.ndarray, hold_s: float | None) -> int:
+    """Index of the first sample from which ``ok`` holds for ``hold_s`` (None: to the end of
+    the record); len(ok) when never."""
+    if hold_s is None:
+        bad = np.flatnonzero(~ok)
+        return 0 if bad.size == 0 else int(bad[-1]) + 1
+    start = None
+    for i in range(len(ok)):
+        if not ok[i]:
+            start = None
+            continue
+        if start is None:
+            start = i
+        if t[i] - t[start] >= hold_s - 1e-9:
+            return start
+    return len(ok)
+
+
+def recovery_metrics(rec: LaunchRecord, hold_s: float | None = None) -> dict:
+    """The metrics of the module doc, from the TRUE state after the deployment command;
+    stabilised from the first time the criteria hold for ``hold_s`` (None: to the end)."""
     t, x = rec.t, rec.x
     after = t >= rec.t_deploy_s
     if not np.isfinite(rec.t_deploy_s) or not after.any():
         return {"deployed": False}
     i0 = int(np.argmax(after))
     ok = stabilised_mask(x[i0:])
-    # first time from which the vehicle stays stabilised to the end of the record
-    bad = np.flatnonzero(~ok)
-    i_st = i0 + (0 if bad.size == 0 else bad[-1] + 1)
+    i_st = i0 + first_hold(ok, t[i0:], hold_s)
     stabilised = i_st < len(t)
     i_end = i_st if stabilised else len(t) - 1
     alt = -x[:, 2]
