@@ -146,9 +146,13 @@ def first_hold(ok: np.ndarray, t: np.ndarray, hold_s: float | None) -> int:
     return len(ok)
 
 
-def recovery_metrics(rec: LaunchRecord, hold_s: float | None = None) -> dict:
+def recovery_metrics(rec: LaunchRecord, hold_s: float | None = None,
+                     vehicle: VehicleParams | None = None) -> dict:
     """The metrics of the module doc, from the TRUE state after the deployment command;
-    stabilised from the first time the criteria hold for ``hold_s`` (None: to the end)."""
+    stabilised from the first time the criteria hold for ``hold_s`` (None: to the end). With
+    ``vehicle`` (the true one), also the share of recovery steps with a rotor command at its
+    speed limit (the law keeps its requests inside the allocation's box, so the allocation
+    itself rarely saturates)."""
     t, x = rec.t, rec.x
     after = t >= rec.t_deploy_s
     if not np.isfinite(rec.t_deploy_s) or not after.any():
@@ -179,9 +183,18 @@ def recovery_metrics(rec: LaunchRecord, hold_s: float | None = None) -> dict:
         "peak_tilt_deg": float(np.degrees(tilt(x[i0:]).max())),
         "tilt_at_deploy_deg": float(np.degrees(tilt(x[i0:i0 + 1])[0])),
         "saturation_fraction": float(rec.saturated[recov].mean()) if recov.any() else 0.0,
+        "rotor_at_limit_fraction": None if vehicle is None or not recov.any() else float(
+            _at_limit(rec.u[recov], vehicle).mean()),
         "final_speed_m_s": float(np.linalg.norm(x[-1, 3:6])),
         "final_tilt_deg": float(np.degrees(tilt(x[-1:])[0])),
     }
+
+
+def _at_limit(u: np.ndarray, p: VehicleParams) -> np.ndarray:
+    """Steps whose rotor command sits at a speed limit (within 0.1 %)."""
+    o1, o2 = u[:, 0], u[:, 1]
+    return ((o1 >= 0.999 * p.omega1_max_rad_s) | (o2 >= 0.999 * p.omega2_max_rad_s)
+            | (o1 <= 1.001 * p.omega1_min_rad_s) | (o2 <= 1.001 * p.omega2_min_rad_s))
 
 
 def _shade(ax, rec: LaunchRecord) -> None:
@@ -291,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
     rec = fly(sim, core, fm, dur, progress=progress)
     print(file=sys.stderr)
     args.out.mkdir(parents=True, exist_ok=True)
-    m = recovery_metrics(rec)
+    m = recovery_metrics(rec, vehicle=vt)
     m["controller"] = law.name
     m["wall_s"] = rec.wall_s
     (args.out / "metrics.json").write_text(json.dumps(m, indent=2) + "\n")
