@@ -91,7 +91,10 @@ def test_rtl_climbs_flies_home_descends_lands_and_disarms():
     t, p, _, _ = fly(fm, t + 0.02, t + 25.0, p0=p)
     assert_allclose(p, (20.0, -10.0, -5.0), atol=0.01)
     assert fm.return_to_launch(t).ok and fm.mode == Mode.RTL
-    log = rtl_flight(fm, t, p, t + 120.0)
+    log = rtl_flight(fm, t, p, t + 6.0)
+    assert fm.rtl.phase == "home"
+    assert fm.set_mode(Mode.RTL, log[-1][0]).ok and fm.rtl.phase == "home"  # not restarted
+    log += rtl_flight(fm, log[-1][0], log[-1][1], t + 120.0)
     phases = [x[3] for x in log]
     seen = [ph for k, ph in enumerate(phases) if ph and (k == 0 or ph != phases[k - 1])]
     assert seen == ["climb", "home", "descend", "land"]

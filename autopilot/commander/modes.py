@@ -328,6 +328,8 @@ class FlightManager:
         t = self._now(t_s)
         if not self.armed() or self.meas is None or self.landed_state.grounded:
             return self._deny(t, "RTL denied: not flying")
+        if self.mode == Mode.RTL:
+            return Result(True)  # as PX4: asking again does not restart the return
         self.land_timer.cancel()
         self._enter(Mode.RTL, t)
         return Result(True)
