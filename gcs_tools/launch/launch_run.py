@@ -227,6 +227,9 @@ def write_figures(rec: LaunchRecord, out: Path) -> list[Path]:
     for mask, label, color in groups:
         if mask.any():
             ax.plot(x[mask, 1], x[mask, 0], -x[mask, 2], ".", ms=1.5, color=color, label=label)
+    half = 0.5 * max(np.ptp(x[:, 0]), np.ptp(x[:, 1]), 1.0)  # same scale north and east
+    ax.set_xlim(x[:, 1].mean() - half, x[:, 1].mean() + half)
+    ax.set_ylim(x[:, 0].mean() - half, x[:, 0].mean() + half)
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")
     ax.set_zlabel("altitude [m]")
