@@ -385,10 +385,10 @@ def make_mavlink_item(seq: int, frame: int, command: int, params, autocontinue: 
         else:
             pos = _position(cmd, fname, p[4:7], names)
         return _build(seq, fname, cmd, pos, yaw_rad, hold, accept, autocontinue, line, kept)
-    raw = tuple(0.0 if v is None else v for v in p[4:7])
+    raw = tuple(math.nan if v is None else v for v in p[4:7])  # unused: NaN allowed
     for k, v in enumerate(raw):
-        if not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ItemError(f"param{k + 5}", f"must be a finite number, got {v!r}")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isinf(v):
+            raise ItemError(f"param{k + 5}", f"must be a number or NaN, got {v!r}")
     return _build(seq, fname, cmd, None, yaw_rad, hold, accept, autocontinue, line, kept, raw)
 
 

@@ -322,4 +322,5 @@ def _as_int_item(msg):
     return M.MAVLink_mission_item_int_message(
         msg.target_system, msg.target_component, msg.seq, msg.frame, msg.command, msg.current,
         msg.autocontinue, msg.param1, msg.param2, msg.param3, msg.param4,
-        int(round(msg.x * scale)), int(round(msg.y * scale)), msg.z, msg.mission_type)
+        *(int(round(v * scale)) if math.isfinite(v) else 0 for v in (msg.x, msg.y)), msg.z,
+        msg.mission_type)

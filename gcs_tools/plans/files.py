@@ -525,8 +525,8 @@ def items_to_mavlink(items, target_system: int, target_component: int, home=None
             x, y, z = _positional_xyz(it, f, home)
         else:
             scale = LOCAL_SCALE if f == "LOCAL_NED" else GLOBAL_SCALE
-            x, y, z = (_int32(it.raw_xyz[0] * scale, "x"), _int32(it.raw_xyz[1] * scale, "y"),
-                       it.raw_xyz[2])
+            x, y = (0 if math.isnan(v) else _int32(v * scale, "xy") for v in it.raw_xyz[:2])
+            z = it.raw_xyz[2]
         p1, p2, p3, p4 = it.params
         out.append(M.MAVLink_mission_item_int_message(
             target_system, target_component, k, FRAMES[f], COMMANDS[it.command],
