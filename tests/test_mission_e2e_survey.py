@@ -2,7 +2,8 @@
 ``glmav-gcs fly --home-from-plan`` gives the plan's home, glmav-sitl and glmav-autopilot start
 there (``--home``, a free vehicle instance), ``glmav-gcs fly`` uploads the mission, fence and
 rally points and flies it: every item reached (the survey's stored waypoints in order), the
-camera items reported as passed over, the closing NAV_RETURN_TO_LAUNCH lands at home. A plan
+camera items reported as passed over, the closing NAV_RETURN_TO_LAUNCH lands at home; then
+``glmav-gcs download`` to .plan and .waypoints gives back what was uploaded, item by item. A plan
 drawn elsewhere is refused before anything is sent, with the --home to use."""
 
 from __future__ import annotations
@@ -11,8 +12,15 @@ import math
 
 import pytest
 
+from gcs_tools.plans.files import (
+    fence_to_mavlink,
+    items_to_mavlink,
+    load_plan_file,
+    rally_to_mavlink,
+)
 from tests.procs import Proc, free_port
 from tests.test_gcs_cli_e2e import GOLDEN, _instance, gcs, ok, vehicle_state
+from tests.test_plan_formats import fields, same
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
 SURVEY = GOLDEN / "survey_camera.plan"
@@ -51,6 +59,20 @@ def test_survey_flies_at_its_own_home_every_item_reached(tmp_path):
         lp = st["LOCAL_POSITION_NED"]
         assert math.hypot(lp.x, lp.y) < 0.5 and lp.z > -0.3  # home, on the ground
         assert not st["HEARTBEAT"].base_mode & 128
+        # download in both formats: what was uploaded, item by item (mission, fence, rally)
+        sent = load_plan_file(SURVEY)
+        for name in ("back.plan", "back.waypoints"):
+            ok(gcs("download", str(tmp_path / name), "--connect", spec))
+            back = load_plan_file(tmp_path / name)
+            pairs = [(items_to_mavlink(sent.items, 1, 1), items_to_mavlink(back.items, 1, 1))]
+            if name.endswith(".plan"):
+                pairs += [(fence_to_mavlink(sent.fence, 1, 1), fence_to_mavlink(back.fence, 1, 1)),
+                          (rally_to_mavlink(sent.rally, 1, 1), rally_to_mavlink(back.rally, 1, 1))]
+                assert back.home == sent.home
+            for a_list, b_list in pairs:
+                assert len(a_list) == len(b_list) > 0
+                for a, b in zip(a_list, b_list, strict=True):
+                    assert same(a, b), (name, fields(a), fields(b))
     finally:
         for p in (ap, sitl):
             if p is not None:
