@@ -214,6 +214,7 @@ def settle_time(ts, ps, target, tol):
     ((0.0, 0.0, -5.0), (2.0, 0.0, -5.0), 3.0),  # a 2 m step
     ((0.0, 0.0, -5.0), (2.0, 2.0, -5.0), 3.0),  # a 2.8 m diagonal
     ((0.0, 0.0, -5.0), (0.0, 0.0, -10.0), 4.0),  # a 5 m climb
+    ((0.0, 0.0, -10.0), (0.0, 0.0, -5.0), 5.0),  # a 5 m descent at MAX_DESCENT_M_S 1.5 m/s
 ])
 def test_offboard_step_shaping_meets_the_px4_like_targets(start, target, limit_s):
     """The default shaping (the reference, i.e. perfect tracking) reaches a 2 m step within 10 cm
@@ -243,3 +244,5 @@ def test_offboard_step_shaping_meets_the_px4_like_targets(start, target, limit_s
     assert np.linalg.norm(vs, axis=1).max() <= c.max_speed_m_s + 1e-9
     assert -vs[:, 2].min() <= c.max_climb_m_s + 1e-9
     assert vs[:, 2].max() <= c.max_descent_m_s + 1e-9
+    if target[2] > start[2]:  # the descent runs at its limit
+        assert vs[:, 2].max() > 0.99 * c.max_descent_m_s
