@@ -80,7 +80,10 @@ class SimCore:
         self.ground_z = ground_z
         self.home = scenario.home.geodetic_rad()
         seeds = np.random.SeedSequence(scenario.seed).spawn(3)
-        rng_wind, self.rng_meas, self.rng_sensors = (np.random.default_rng(s) for s in seeds)
+        rng_wind, rng_meas, rng_sensors = (np.random.default_rng(s) for s in seeds)
+        # the noise generators' draws, handed out in order from blocks (the same numbers)
+        self.rng_meas = sensors.NormalStream(rng_meas)
+        self.rng_sensors = sensors.NormalStream(rng_sensors)
         self.sources = build_sources(scenario, rng_wind)
         ini = scenario.initial
         airborne = ini.mode == "airborne"

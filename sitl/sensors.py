@@ -19,6 +19,11 @@ per component and per call; the noisy yaw is wrapped to (-pi, pi].
 atmosphere), :func:`gps_fix` (azimuthal-equidistant projection of ``glmav.frames``) build the
 HIL_SENSOR / HIL_GPS contents from the model's truth. Noise levels are :class:`SensorNoise`
 (the scenario's optional ``[sensors]`` table; documented defaults).
+
+(c) :class:`NormalStream` hands a generator's standard normals out in order from blocks drawn
+ahead, the same numbers as one ``standard_normal(k)`` call per draw (numpy's Generator fills an
+array element by element from its bit generator, so consecutive draws concatenate; checked by
+the tests). Every function here takes either a Generator or a NormalStream as ``rng``.
 """
 
 from __future__ import annotations
@@ -34,6 +39,40 @@ from glmav.frames import ned_to_geodetic, wrap_pi
 from glmav.signals import Measurement
 
 Vec3 = tuple[float, float, float]
+
+
+class NormalStream:
+    """Standard normal draws of ``rng`` in order, drawn ``block`` at a time (module doc (c)).
+
+    The stream owns the generator from then on: it has drawn up to a block ahead, so anything
+    else drawing from ``rng`` would see numbers out of order."""
+
+    __slots__ = ("rng", "block", "_buf", "_i")
+
+    def __init__(self, rng: np.random.Generator, block: int = 4096):
+        if block < 1:
+            raise ValueError("block must be >= 1")
+        self.rng, self.block = rng, block
+        self._buf: list[float] = []
+        self._i = 0
+
+    def take(self, k: int) -> list[float]:
+        """The next ``k`` standard normals (those of ``rng.standard_normal(k).tolist()``)."""
+        i = self._i
+        j = i + k
+        if j > len(self._buf):
+            n = max(self.block, k)
+            self._buf = self._buf[i:] + self.rng.standard_normal(n).tolist()
+            i, j = 0, k
+        self._i = j
+        return self._buf[i:j]
+
+
+def _normals(rng, k: int) -> list[float]:
+    """``k`` standard normals from a NormalStream or a Generator."""
+    if rng.__class__ is NormalStream:
+        return rng.take(k)
+    return rng.standard_normal(k).tolist()
 
 # --- (a) the paper's relative measurement noise ----------------------------------------------
 
@@ -81,7 +120,7 @@ class MeasurementNoise:
         """
         if self.relative_level == 0.0:
             return measurement
-        z = rng.standard_normal(12).tolist()
+        z = _normals(rng, 12)
         k = self.relative_level
         r0, r1, r2 = self.position_ref_ned_m
         fp, fv = self.position_floor_m, self.velocity_floor_m_s
@@ -165,7 +204,7 @@ def imu_sample(specific_force_frd, omega_frd, rng: np.random.Generator,
                noise: SensorNoise) -> ImuSample:
     """Accelerometer = specific force (FRD, computed by the model) + bias + white noise;
     gyro = omega (FRD) + bias + white noise. Draws 6 standard normals."""
-    z = rng.standard_normal(6).tolist()
+    z = _normals(rng, 6)
     sa, sg = noise.accel_noise_std_m_s2, noise.gyro_noise_std_rad_s
     ba, bg = noise.accel_bias_m_s2, noise.gyro_bias_rad_s
     f, w = specific_force_frd, omega_frd
@@ -197,7 +236,7 @@ def magnetometer_sample(q_wxyz, field_ned_gauss, rng: np.random.Generator,
                         noise: SensorNoise) -> MagSample:
     """Magnetometer = R^T m_ned + white noise (gauss). Draws 3 standard normals."""
     b = mag_field_frd(q_wxyz, field_ned_gauss)
-    z = rng.standard_normal(3).tolist()
+    z = _normals(rng, 3)
     s = noise.mag_noise_std_gauss
     return MagSample((b[0] + s * z[0], b[1] + s * z[1], b[2] + s * z[2]))
 
@@ -245,7 +284,7 @@ def barometer_sample(z_ned_m: float, home_alt_m: float, rng: np.random.Generator
     """Barometer at altitude home_alt - z (AMSL): ISA pressure + white noise, the pressure
     altitude of the noisy pressure, and the ISA temperature. Draws 1 standard normal."""
     p, t = isa_atmosphere(home_alt_m - z_ned_m)
-    p += noise.baro_noise_std_Pa * float(rng.standard_normal())
+    p += noise.baro_noise_std_Pa * _normals(rng, 1)[0]
     return BaroSample(p / 100.0, isa_pressure_altitude(p), t - 273.15)
 
 
@@ -254,7 +293,7 @@ def gps_fix(p_ned, v_ned, home_geodetic, rng: np.random.Generator, noise: Sensor
     alt m AMSL)``: white noise is added in NED (horizontal, vertical, velocity stds) and the
     position projected with ``glmav.frames.ned_to_geodetic``. eph / epv report the configured
     standard deviations. Draws 6 standard normals."""
-    z = rng.standard_normal(6).tolist()
+    z = _normals(rng, 6)
     sh, sv, sw = noise.gps_horizontal_std_m, noise.gps_vertical_std_m, noise.gps_velocity_std_m_s
     noisy = (float(p_ned[0]) + sh * z[0], float(p_ned[1]) + sh * z[1], float(p_ned[2]) + sv * z[2])
     lat, lon, alt = ned_to_geodetic(noisy, home_geodetic)

@@ -15,6 +15,7 @@ from glmav.frames import (
     rotation_matrix,
 )
 from glmav.signals import Measurement
+from sitl import sensors
 from sitl.sensors import (
     MeasurementNoise,
     SensorNoise,
@@ -200,3 +201,36 @@ def test_measurement_noise_rejects_negative_levels(name):
     kwargs[name] = -1.0
     with pytest.raises(ValueError, match=name):
         MeasurementNoise(**kwargs)
+
+
+# --- NormalStream: blocks drawn ahead give the draws of one call at a time ---------------------
+
+
+@pytest.mark.parametrize("block", [1, 5, 16, 4096])
+def test_normal_stream_gives_the_generator_draws_in_order(block):
+    """numpy's Generator fills arrays element by element: one standard_normal(k) call per
+    draw and a stream drawing blocks ahead give the same numbers, whatever the sizes."""
+    sizes = [12, 6, 3, 1, 6, 12, 1, 3, 6, 7, 30] * 40
+    ref, one = np.random.default_rng(9), np.random.default_rng(9)
+    stream = sensors.NormalStream(one, block=block)
+    for k in sizes:
+        want = ref.standard_normal(k).tolist() if k > 1 else [float(ref.standard_normal())]
+        assert stream.take(k) == want
+
+
+def test_sensor_functions_draw_the_same_from_a_stream_and_a_generator():
+    noise = sensors.SensorNoise()
+    meas_noise = MeasurementNoise(0.03, 0.01, 0.01, 0.001, 0.001)
+    m = Measurement(0.1, (1.0, -2.0, -10.0), (0.5, 0.1, -0.2), (0.1, -0.05, 2.0),
+                    (0.01, 0.02, -0.03))
+
+    def draws(rng):
+        return [[sensors.gps_fix((1.0, 2.0, -3.0), (0.1, 0.2, 0.3), (0.8, 0.13, 150.0), rng,
+                                noise),
+                sensors.imu_sample((0.0, 0.0, -9.8), (0.01, 0.02, 0.03), rng, noise),
+                sensors.magnetometer_sample((0.99, 0.01, 0.02, 0.1), (0.2, 0.0, 0.4), rng, noise),
+                sensors.barometer_sample(-10.0, 150.0, rng, noise),
+                meas_noise.corrupt(m, rng)] for _ in range(3)]
+
+    assert draws(sensors.NormalStream(np.random.default_rng(3), block=7)) == \
+        draws(np.random.default_rng(3))
