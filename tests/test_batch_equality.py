@@ -6,7 +6,7 @@ scalar path the processes use (sitl.runtime.SimCore + autopilot.runtime.Autopilo
 directly without wire quantisation: gcs_tools.campaign.engine.scalar_closed_loop):
 
 - the allocation and the controller update on random inputs, saturating and singular ones
-  included (relative 1e-12);
+  included (relative 1e-12), in both forms of the batched update (numba kernel, numpy arrays);
 - whole flights of several scenarios with model mismatch, rotor lag, loads, noise, Kaimal wind
   and a gust, Dryden wind: the trajectories [p, v, eta, command] agree to relative 1e-9 of each
   column's range (the 10 s flights are marked slow; a 1 s subset runs always);
@@ -20,6 +20,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from autopilot.control import batch_kernels
 from autopilot.control.allocation import Allocator
 from autopilot.control.batch import BatchController
 from autopilot.control.batch_allocation import BatchAllocator
@@ -121,8 +122,11 @@ def test_allocation_matches_scalar_including_saturation():
     assert 50 < n_sat < n - 50  # both branches exercised
 
 
+@pytest.mark.parametrize("kernel", ["numpy", "numba"])
 @pytest.mark.parametrize("preset", ["robust", "paper"])
-def test_controller_update_matches_scalar_including_guard(preset):
+def test_controller_update_matches_scalar_including_guard(preset, kernel):
+    if kernel == "numba" and not batch_kernels.available():
+        pytest.skip("numba not installed")
     vn = load_vehicle(nominal=True)
     gains = load_gains(preset)
     rng = np.random.default_rng(11)
@@ -137,7 +141,7 @@ def test_controller_update_matches_scalar_including_guard(preset):
     ref = Reference(((1.0, -1.0, -101.0), (0.1, 0.0, 0.0), (0.0, 0.2, 0.0), (0.0, 0.0, 0.1),
                      (0.01, 0.0, 0.0)), (0.4, 0.1, 0.0))
     bm = Measurement(0.0, tuple(p), tuple(v), tuple(eta), tuple(w))
-    bc = BatchController(vs, gains)
+    bc = BatchController(vs, gains, kernel=kernel)
     st = bc.initial_state(bm, ref)
     tz = st.t_z_N * rng.uniform(0.5, 1.5, n)
     tz[20:25] = -0.1  # |T_z| below tzmin: singular

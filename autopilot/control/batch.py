@@ -28,6 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from autopilot.control import batch_kernels
 from autopilot.control.batch_allocation import BatchAllocator
 from autopilot.control.gains import Gains, check_rate
 from autopilot.control.observer import ZohObserver
@@ -80,7 +81,8 @@ class BatchController:
     """N copies of the paper's discrete controller (see module doc)."""
 
     def __init__(self, vehicles: Sequence[VehicleParams], gains: Gains,
-                 rate_hz: float | None = None, rate_checks: int = 8) -> None:
+                 rate_hz: float | None = None, rate_checks: int = 8,
+                 kernel: str = "auto") -> None:
         if not supports(gains):
             raise ValueError("BatchController: output feedback with exact allocation only")
         rate = gains.rate_hz if rate_hz is None else float(rate_hz)
@@ -108,6 +110,29 @@ class BatchController:
         weight = m * self._g
         self._m3 = np.array([v.mass_kg ** 3 for v in vehicles])
         self._det_hover = np.abs(-weight * weight * 1.0 / (self._m3 * jx * jy * jz * 1.0))
+        if kernel not in ("auto", "numba", "numpy"):
+            raise ValueError(f"kernel: 'auto', 'numba' or 'numpy', got {kernel!r}")
+        if kernel == "numba" and not batch_kernels.available():
+            raise ValueError("kernel 'numba': numba is not installed")
+        self.kernel = ("numba" if batch_kernels.available() else "numpy") if kernel == "auto" \
+            else kernel
+        al = self.allocator
+        yo = self.yaw_observer
+        self._kernel_args = {
+            "veh": np.array([m, self._g, jx, jy, jz, self._m3, self._det_hover]),
+            "gk": np.array([g.kp0_per_s3, g.kp1_per_s2, g.kp2_per_s, g.kpsi0_per_s, g.cp_per_s,
+                            g.cpsi_per_s, g.mbar_Nm, g.f2bar_N_per_s2, g.epsp_m_s3,
+                            g.epspsi_rad_s, g.tzmin_N, g.tiltmax_rad, g.detmin_ratio,
+                            g.safe_katt_s2, g.safe_krate_s, self.dt]),
+            "flags": np.array([self._tanh, self._scalar, yo is not None]),
+            "al": np.array([al.s, al.a, al.b, al.g1, al.g2, al.d, al.w1lo, al.w1hi, al.w2lo,
+                            al.w2hi, al.dmax, al.sdmax]),
+            "tzlim": np.array([self._tz_lo, self._tz_hi]),
+            "ad": np.ascontiguousarray(self.observer.ad),
+            "bd": np.ascontiguousarray(self.observer.bd),
+            "yad": np.ascontiguousarray(yo.ad) if yo is not None else np.zeros((2, 2)),
+            "ybd": np.ascontiguousarray(yo.bd) if yo is not None else np.zeros((2, 2)),
+        }
 
     @staticmethod
     def _check_rates(vehicles, gains, rate, limit) -> None:
@@ -186,6 +211,9 @@ class BatchController:
                ) -> tuple[BatchState, BatchOutput]:
         """``Controller.update`` for every run (law, guard, allocation, chi, integration).
         Runs whose guard trips may produce inf/nan in the unused law branch: ignored."""
+        if self.kernel == "numba":
+            st, out = batch_kernels.update(self, state, meas, ref)
+            return BatchState(*st), BatchOutput(*out)
         with np.errstate(all="ignore"):
             return self._update(state, meas, ref)
 
