@@ -22,7 +22,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -223,8 +223,3 @@ def close_client(client) -> None:
     if cluster is not None:
         cluster.close()
 
-
-def drain(results: Iterable[ChunkResult], table: Table) -> Table:
-    for r in results:
-        table.add(r)
-    return table

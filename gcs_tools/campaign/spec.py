@@ -134,12 +134,6 @@ class Spec:
     source: str = "<spec>"
     base_dir: Path = field(default_factory=Path)
 
-    def variable(self, name: str) -> Variable:
-        for v in self.variables:
-            if v.name == name:
-                return v
-        raise SpecError(f"sweep.variable: {name!r} is not a key of [vary]")
-
 
 def _err(key: str, problem: str) -> SpecError:
     return SpecError(f"{key}: {problem}")
