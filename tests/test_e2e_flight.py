@@ -1,8 +1,10 @@
 """The issue's flight, as a user's pymavlink script flies it against the real processes.
 
 Heartbeat and mode; the whole parameter list, a set in range and a refused one; message
-intervals; arm; take off to 5 m; DO_REPOSITION; OFFBOARD around a 2 m square at 20 Hz; a 5-item
-mission (both frames) uploaded, jumped with MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT,
+intervals; arm; take off to 5 m; DO_REPOSITION; OFFBOARD around a 2 m square at 20 Hz (each
+corner within 10 cm in <= 3 s of vehicle time, overshoot <= 10 cm: PX4's default responsiveness,
+issue 14) and a 5 m climb within 10 cm in <= 4 s; a 5-item
+mission uploaded, jumped with MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT,
 downloaded back equal, flown with MISSION_ITEM_REACHED 0..4 ending in NAV_LAND; on the ground,
 disarmed. Real time (--speed 1): the offboard stream and its 0.5 s loss rule are wall-clock.
 """
@@ -54,6 +56,33 @@ def samples_within(v: Vehicle, target, seconds: float) -> tuple[int, float]:
     return len(got), max(got, default=math.inf)
 
 
+def step_response(v: Vehicle, start, target, seconds: float) -> tuple[float, float, int]:
+    """Stream ``target`` from now on and watch ``seconds`` of vehicle time: (the time after
+    which the position stays within 10 cm of it, the overshoot past it along start -> target,
+    samples). The time counts from the first sample after the jump (20 Hz stream: <= 50 ms)."""
+    v.stream = target
+    u = [b - a for a, b in zip(start, target, strict=True)]
+    norm = math.sqrt(sum(c * c for c in u))
+    u = [c / norm for c in u]
+    rows, t0 = [], None
+    end = time.monotonic() + 30.0 * seconds
+    while time.monotonic() < end:
+        m = v.wait("LOCAL_POSITION_NED", timeout=1.0)
+        if m is None:
+            continue
+        t0 = m.time_boot_ms if t0 is None else t0
+        t = (m.time_boot_ms - t0) * 1e-3
+        if t > seconds:
+            break
+        p = (m.x, m.y, m.z)
+        rows.append((t, math.dist(p, target),
+                     sum((a - b) * c for a, b, c in zip(p, target, u, strict=True))))
+    outside = [t for t, d, _ in rows if d >= 0.1]
+    t_in = math.inf if not rows or rows[-1][1] >= 0.1 else (
+        next((t for t, _, _ in rows if t > outside[-1]), math.inf) if outside else 0.0)
+    return t_in, max((o for _, _, o in rows), default=math.inf), len(rows)
+
+
 def read_all_params(v: Vehicle) -> dict[str, object]:
     v.mav.mav.param_request_list_send(v.sysid, 1)
     got: dict[str, object] = {}
@@ -79,18 +108,18 @@ def check_heartbeat_params_intervals(v: Vehicle) -> None:
     assert len(counts) == 1 and len(params) == counts.pop() > 30
     assert sorted(m.param_index for m in params.values()) == list(range(len(params)))
     assert all(len(n) <= 16 and math.isfinite(m.param_value) for n, m in params.items())
-    assert params["MAX_SPEED_M_S"].param_value == 2.0
-    # in range: echoed with the new value (a faster prefilter and landing keep the test short)
-    for name, value in (("BANDWIDTH_RAD_S", 3.0), ("LAND_SPEED_M_S", 1.0)):
+    assert params["MAX_SPEED_M_S"].param_value == 3.0
+    # in range: echoed with the new value (a faster landing keeps the test short)
+    for name, value in (("RTL_RETURN_ALT_M", 8.0), ("LAND_SPEED_M_S", 1.0)):
         echo = v.set_param(name, value)
         assert echo is not None and echo.param_value == value, name
     # out of range (speeds are capped at 20 m/s): the old value and a STATUSTEXT saying why
     t0 = time.monotonic()
     echo = v.set_param("MAX_SPEED_M_S", 50.0)
-    assert echo is not None and echo.param_value == 2.0
+    assert echo is not None and echo.param_value == 3.0
     assert v.wait_text("Param refused: MAX_SPEED_M_S", 2.0, since=t0) is not None
-    v.mav.mav.param_request_read_send(v.sysid, 1, b"BANDWIDTH_RAD_S", -1)
-    assert v.wait("PARAM_VALUE", lambda m: m.param_id == "BANDWIDTH_RAD_S").param_value == 3.0
+    v.mav.mav.param_request_read_send(v.sysid, 1, b"RTL_RETURN_ALT_M", -1)
+    assert v.wait("PARAM_VALUE", lambda m: m.param_id == "RTL_RETURN_ALT_M").param_value == 8.0
     # SET_MESSAGE_INTERVAL over the link: HOME_POSITION 0.2 Hz -> 10 Hz, then the default
     hp = M.MAVLINK_MSG_ID_HOME_POSITION
     ack = v.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, hp, 100000)
@@ -142,27 +171,35 @@ def offboard_square(v: Vehicle) -> None:
     ack = v.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6, 0)
     assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED, v.logs()
     assert v.heartbeat().custom_mode == PX4_OFFBOARD
-    for corner in ((2.0, 0.0, -ALT), (2.0, 2.0, -ALT), (0.0, 2.0, -ALT), (0.0, 0.0, -ALT)):
-        v.stream = corner
-        assert v.settle(3.5)  # the prefilter's transient (2 m at 2 m/s, 1 m/s^2, 3 rad/s)
-        n, worst = samples_within(v, corner, 1.5)
-        assert n > 50 and worst < 0.1, (corner, worst)
+    start = (1.0, 0.0, -ALT)
+    corners = ((2.0, 0.0, -ALT), (2.0, 2.0, -ALT), (0.0, 2.0, -ALT), (0.0, 0.0, -ALT))
+    for corner, limit_s in [*((c, 3.0) for c in corners), ((0.0, 0.0, -2 * ALT), 4.0),
+                            ((0.0, 0.0, -ALT), 5.0)]:  # the square, a 5 m climb, back down
+        t_in, overshoot, n = step_response(v, start, corner, limit_s + 3.0)
+        assert n > 50 and t_in <= limit_s and overshoot <= 0.1, (corner, t_in, overshoot)
         pt = v.wait("POSITION_TARGET_LOCAL_NED")
         assert math.dist((pt.x, pt.y, pt.z), corner) < 0.01, (corner, pt)
         assert pt.coordinate_frame == M.MAV_FRAME_LOCAL_NED
+        start = corner
     assert v.heartbeat().custom_mode == PX4_OFFBOARD
 
 
 def mission_items():
-    lat, lon = north_east_deg(1.0, 1.0)
-    local, rel = M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+    """Five items in one frame (GLOBAL_RELATIVE_ALT_INT, as PX4 missions; one frame per
+    mission is the rule of glmav.mission)."""
+    rel = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
     wp, land = M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LAND
+
+    def at(n, e):
+        lat, lon = north_east_deg(n, e)
+        return int(round(lat * 1e7)), int(round(lon * 1e7))
+
     # (frame, command, x, y, z, hold s, yaw deg)
-    return [(local, wp, 10000, 0, -ALT, 0.5, math.nan),
-            (rel, wp, int(round(lat * 1e7)), int(round(lon * 1e7)), 4.0, 0.0, 90.0),
-            (local, wp, 0, 10000, -4.0, 0.0, math.nan),
-            (local, wp, 0, 0, -ALT, 0.0, 0.0),
-            (local, land, 0, 0, 0.0, 0.0, math.nan)]
+    return [(rel, wp, *at(1.0, 0.0), ALT, 0.5, math.nan),
+            (rel, wp, *at(1.0, 1.0), 4.0, 0.0, 90.0),
+            (rel, wp, *at(0.0, 1.0), 4.0, 0.0, math.nan),
+            (rel, wp, *at(0.0, 0.0), ALT, 0.0, 0.0),
+            (rel, land, 0, 0, 0.0, 0.0, math.nan)]
 
 
 def upload_and_download(v: Vehicle, items) -> None:
