@@ -231,21 +231,41 @@ def total_moment(tau: Vec3, m_ext: Vec3) -> Vec3:
 # --- integration ------------------------------------------------------------------------------
 
 
-def _prepare(u: ActuatorCommand, c: ModelConstants, env: Environment) -> tuple:
-    """Everything constant over the four RK4 stages of one step."""
+def _prepare_command(u: ActuatorCommand, c: ModelConstants) -> tuple:
+    """The part of :func:`_prepare` that depends on the command only."""
     o1, o2, dx, dy = clip_command(u, c)
-    f_ext = env.force_ned if any(env.force_ned) else None
-    wind = env.wind_ned if any(env.wind_ned) else None
-    m_ext = env.moment_frd
     if c.tau_s > 0.0:
         cols = (rotor_thrust(1.0, 0.0, dx, dy, c), rotor_thrust(0.0, 1.0, dx, dy, c),
                 rotor_moments(1.0, 0.0, dx, dy, c), rotor_moments(0.0, 1.0, dx, dy, c))
-        return (o1, o2, None, None, None, None, cols, m_ext, f_ext, wind)
+        return (o1, o2, None, None, None, None, cols)
     thrust = rotor_thrust(o1, o2, dx, dy, c)
-    gamma = total_moment(rotor_moments(o1, o2, dx, dy, c), m_ext)
     v_r = downwash_velocity(thrust[2], c)
-    f_wr = aerodynamic_force(v_r, c)
-    return (o1, o2, thrust, gamma, v_r, f_wr, None, m_ext, f_ext, wind)
+    return (o1, o2, thrust, rotor_moments(o1, o2, dx, dy, c), v_r, aerodynamic_force(v_r, c),
+            None)
+
+
+# (u, c, _prepare_command(u, c)) of the last call, u an immutable tuple: the simulator asks twice
+# for the same command object (the RK4 step, then the next step's accelerometer). Identity, not
+# equality (-0.0 == 0.0); the entry keeps u alive, so its id cannot be reused; one assignment.
+_LAST_COMMAND: tuple = (None, None, None)
+_IMMUTABLE = (ActuatorCommand, tuple)
+
+
+def _prepare(u: ActuatorCommand, c: ModelConstants, env: Environment) -> tuple:
+    """Everything constant over the four RK4 stages of one step."""
+    global _LAST_COMMAND
+    last_u, last_c, pc = _LAST_COMMAND
+    if last_u is not u or last_c is not c:
+        pc = _prepare_command(u, c)
+        if u.__class__ in _IMMUTABLE:
+            _LAST_COMMAND = (u, c, pc)
+    o1, o2, thrust, tau, v_r, f_wr, cols = pc
+    f_ext = env.force_ned if any(env.force_ned) else None
+    wind = env.wind_ned if any(env.wind_ned) else None
+    m_ext = env.moment_frd
+    if cols is not None:
+        return (o1, o2, None, None, None, None, cols, m_ext, f_ext, wind)
+    return (o1, o2, thrust, total_moment(tau, m_ext), v_r, f_wr, None, m_ext, f_ext, wind)
 
 
 def _stage(x: Sequence[float], c: ModelConstants, pre: tuple) -> tuple[float, ...]:
