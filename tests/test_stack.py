@@ -64,15 +64,11 @@ def test_limits_parse_and_nan_fails_every_bound():
 
 
 def _plan(transport: str, n: int, tmp_path):
-    import argparse
+    from gcs_tools.launch.stack import build_parser, plan_services
 
-    from gcs_tools.launch.stack import plan_services
-
-    args = argparse.Namespace(scenario="hover", preset="paper", speed=0.0, vehicles=n,
-                              first_instance=0,
-                              duration=None, no_log=False, transport=transport,
-                              zenoh_port=free_port(), bridge_udp=None, no_bridge=False,
-                              no_pin=False, truth_log=False)
+    args = build_parser().parse_args(
+        ["up", "--scenario", "hover", "--preset", "paper", "--vehicles", str(n),
+         "--transport", transport, "--zenoh-port", str(free_port())])
     return args, plan_services(args, tmp_path)
 
 

@@ -218,7 +218,7 @@ def parse_limits(items: list[str]) -> dict[str, float]:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="glmav-stack", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     up = sub.add_parser("up", help="start the stack")
@@ -255,7 +255,11 @@ def main(argv: list[str] | None = None) -> int:
     up.add_argument("--review", action="store_true", help="review the log when done")
     up.add_argument("--limit", action="append", default=[],
                     help="KEY<=VALUE pass/fail bound on a review metric (repeatable)")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     try:
         if not 1 <= args.vehicles <= 16:
             raise ValueError(f"--vehicles: must be in [1, 16], got {args.vehicles}")
