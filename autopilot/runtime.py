@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from typing import Any, NamedTuple, Protocol
 
+from autopilot.control.attitude import AttitudeLaw
 from autopilot.control.contract import ControlLaw
 from autopilot.control.controller import Controller, ControllerOutput
 from autopilot.control.gains import Gains
@@ -94,6 +95,7 @@ class AutopilotCore:
         self._t_offset_us = 0  # added to the sim's time_usec: our clock never goes backwards
         self._n = {"sensor": 0, "state": 0, "rejected": 0, "order": 0, "rate": 0}
         self._period_us = round(1e6 / self.controller.rate_hz)
+        self._attitude_law: AttitudeLaw | None = None  # built at the first attitude setpoint
         # gun-launched start: the flight logic's launch sequence (autopilot.commander.launch)
         # drives the actuators until the hand-over; it needs HIL_STATE_QUATERNION's attitude
         # quaternion and accelerations, kept as received
@@ -119,6 +121,16 @@ class AutopilotCore:
             self.command = STOPPED
             self.flight.after_control(meas, None)
             return STOPPED
+        att = getattr(self.flight, "attitude_target", None)
+        att = att() if att is not None else None
+        if att is not None:  # OFFBOARD SET_ATTITUDE_TARGET: attitude / rates + thrust
+            if self._attitude_law is None:
+                self._attitude_law = AttitudeLaw(self.vehicle)
+            self.cstate = None  # the law restarts from the estimate afterwards
+            self.output = self._attitude_law.command(meas, att)
+            self.command = self.output.command
+            self.flight.after_control(meas, self.output)
+            return self.command
         if self.cstate is None:
             self.cstate = self.controller.initial_state(meas, ref)
         self.cstate, self.output = self.controller.update(self.cstate, meas, ref)

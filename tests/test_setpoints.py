@@ -1,6 +1,7 @@
 """Offboard setpoint messages through the surface (autopilot.mavlink.setpoints): every type_mask
 combination PX4 accepts, the local / offset / body frames, SET_POSITION_TARGET_GLOBAL_INT,
-SET_ATTITUDE_TARGET refused, and the new commands (RTL, DO_CHANGE_SPEED, DO_PAUSE_CONTINUE)."""
+SET_ATTITUDE_TARGET (attitude or body rates + thrust) and the new commands (RTL,
+DO_CHANGE_SPEED, DO_PAUSE_CONTINUE)."""
 
 from __future__ import annotations
 
@@ -90,12 +91,43 @@ def test_global_int_setpoint(frame, alt, down):
     assert texts and "frame 11 unsupported" in texts[0].text
 
 
-def test_attitude_target_refused_and_counted():
+def attitude(mask, q=(1.0, 0.0, 0.0, 0.0), rates=(0.0, 0.0, 0.0), thrust=0.5):
+    return M.MAVLink_set_attitude_target_message(0, 1, 1, mask, list(q), *rates, thrust)
+
+
+ATT_IGN = M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+RATES_IGN = 0b111
+
+
+@pytest.mark.parametrize("mask, q, rates", [
+    (RATES_IGN, (0.5, 0.5, 0.5, 0.5), (math.nan, math.nan, math.nan)),  # attitude + thrust
+    (ATT_IGN, None, (0.25, -0.5, 1.0)),  # body rates + thrust
+    (ATT_IGN | 0b011, None, (math.nan, math.nan, 1.0)),  # yaw rate only
+])
+def test_attitude_target_accepted_and_flown_in_offboard(mask, q, rates):
     s, fm = flying()
-    msg = M.MAVLink_set_attitude_target_message(0, 1, 1, 0, [1.0, 0.0, 0.0, 0.0], 0, 0, 0, 0.5)
-    texts = of_type(Link().send(s, msg, 12.0), "STATUSTEXT")
-    assert texts and "attitude setpoints unsupported" in texts[0].text
-    assert s.counters["setpoints_dropped"] == 1 and fm.offboard.setpoint is None
+    link = Link()
+    msg = attitude(mask, q or (1.0, 0.0, 0.0, 0.0), tuple(0.0 if math.isnan(r) else r
+                                                          for r in rates), 0.625)
+    assert link.send(s, msg, 12.0) == []
+    sp = fm.attitude_sp
+    assert sp.thrust == 0.625 and sp.q == q
+    assert_allclose(sp.rates, rates, equal_nan=True)
+    assert fm.attitude_target() is None  # not in OFFBOARD yet
+    assert command(link, s, 176, 1, 6, 0, t=12.0)[0] == ACC and fm.attitude_target() == sp
+
+
+@pytest.mark.parametrize("mask, thrust, reason", [
+    (RATES_IGN | M.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE, 0.5, "thrust required"),
+    (RATES_IGN | 32, 0.5, "3-D thrust"),  # THRUST_BODY_SET
+    (RATES_IGN, 1.5, "thrust outside [0, 1]"),
+    (ATT_IGN | RATES_IGN, 0.5, "neither attitude nor rates"),
+])
+def test_bad_attitude_targets_dropped_and_counted(mask, thrust, reason):
+    s, fm = flying()
+    texts = of_type(Link().send(s, attitude(mask, thrust=thrust), 12.0), "STATUSTEXT")
+    assert texts and reason in texts[0].text
+    assert s.counters["setpoints_dropped"] == 1 and fm.attitude_sp is None
 
 
 def test_acceleration_setpoint_accelerates():
@@ -140,7 +172,7 @@ def test_rtl_on_the_ground_temporarily_rejected():
     assert command(Link(), s, M.MAV_CMD_NAV_RETURN_TO_LAUNCH)[0] == TEMP
 
 
-def test_attitude_capability_not_advertised():
+def test_setpoint_capabilities_advertised():
     caps = make()[0].autopilot_version().capabilities
     assert caps & M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-    assert not caps & M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    assert caps & M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET

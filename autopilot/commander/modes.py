@@ -70,6 +70,7 @@ from autopilot.commander.geofence import Geofence
 from autopilot.commander.glide import Glide, hold_state
 from autopilot.commander.landed import LandDetector, Landed, near_ground
 from autopilot.commander.rtl import Return
+from autopilot.control.attitude import AttitudeTarget
 from autopilot.navigation.mission import LegLimits, MissionExecutor
 from autopilot.navigation.reference import Trajectory
 from glmav.mission import MissionStep
@@ -135,6 +136,7 @@ class FlightManager:
         self.rtl = Return()
         self.speeds: dict[str, float] = {}  # DO_CHANGE_SPEED overrides of FlightConfig fields
         self.paused: Mode | None = None  # the mode DO_PAUSE_CONTINUE paused
+        self.attitude_sp: AttitudeTarget | None = None  # OFFBOARD attitude / rates + thrust
         self._mission_host = _MissionHost(self)
         self.set_config(config)
         # gun-launched start: a autopilot.commander.launch.LaunchSequence flies first
@@ -412,7 +414,30 @@ class FlightManager:
             if not self.in_fence(probe):
                 return Result(False, "setpoint outside geofence", True)
         self.offboard.feed(Setpoint(float(t_s), p, v, a, yaw, yaw_rate))
+        self.attitude_sp = None
         return Result(True)
+
+    def offboard_attitude(self, target: AttitudeTarget) -> Result:
+        """One SET_ATTITUDE_TARGET (autopilot.control.attitude): in OFFBOARD the vehicle flies
+        it instead of a position reference until a position setpoint arrives. It keeps the
+        stream fresh like a position setpoint (the same loss rule)."""
+        vals = [target.t_s, target.thrust, *(target.q or ())]
+        vals += [r for r in target.rates if not math.isnan(r)]
+        if not all(math.isfinite(x) for x in vals):
+            return Result(False, "setpoint not finite", True)
+        if not 0.0 <= target.thrust <= 1.0:
+            return Result(False, "thrust outside [0, 1]", True)
+        if target.q is not None and not math.hypot(*target.q) > 0.5:
+            return Result(False, "quaternion not normalised", True)
+        self.offboard.feed(Setpoint(float(target.t_s), None, None, None, None, None))
+        self.attitude_sp = target
+        return Result(True)
+
+    def attitude_target(self) -> AttitudeTarget | None:
+        """The attitude setpoint to fly now (runtime: instead of the position law), or None."""
+        if self.mode != Mode.OFFBOARD or not self.armed() or self.attitude_sp is None:
+            return None
+        return self.attitude_sp if self._setpoint_fresh(self._now(None)) else None
 
     # --- missions (executed by autopilot.navigation.mission.MissionExecutor) -----------------
     @property
@@ -535,6 +560,9 @@ class FlightManager:
             ref = None  # armed idle on the ground: motors stopped until a takeoff
         else:
             sp = self.offboard.setpoint if mode == Mode.OFFBOARD else None
+            if self.attitude_target() is not None:
+                self.glide.reset()  # attitude flight: the reference rests at the vehicle
+                self.last_reference = None
             ref = self.glide.step(t, self.last_reference, self.meas, sp)
         self.last_reference = ref
         return ref

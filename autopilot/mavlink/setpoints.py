@@ -14,7 +14,10 @@ yaw-rotated). GLOBAL_INT message: GLOBAL_INT (altitude AMSL) and GLOBAL_RELATIVE
 home), lat/lon in degE7, velocity / acceleration NED. Another frame, the FORCE bit, NaN / inf in
 a used field -> refused with the reason (the surface drops it and says so once).
 
-SET_ATTITUDE_TARGET is not flown: see :data:`ATTITUDE_UNSUPPORTED`.
+SET_ATTITUDE_TARGET (:func:`decode_attitude`, flown by autopilot.control.attitude in OFFBOARD):
+the quaternion + thrust, or with ATTITUDE_IGNORE the body rates (each rate bit honoured) +
+thrust; thrust in [0, 1] is required (THROTTLE_IGNORE refused) and THRUST_BODY_SET (a 3-D thrust)
+is not supported.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from autopilot.control.attitude import AttitudeTarget
 from glmav.frames import geodetic_to_ned
 from glmav.mav.units import rad_from_degE7
 
@@ -31,7 +35,7 @@ M = mavlink2
 LOCAL_FRAMES = (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED, M.MAV_FRAME_BODY_NED,
                 M.MAV_FRAME_BODY_OFFSET_NED)
 GLOBAL_FRAMES = (M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
-ATTITUDE_UNSUPPORTED = "attitude setpoints unsupported"
+THRUST_BODY_SET = 32  # ATTITUDE_TARGET_TYPEMASK bit 5 (newer dialects name it)
 _BITS = {"p": (1, 2, 4), "v": (8, 16, 32), "a": (64, 128, 256)}
 
 
@@ -118,3 +122,23 @@ def _global_to_ned(p, frame: int, home):
         return None
     ned = geodetic_to_ned(lat_r, lon_r, home[2] - (0.0 if math.isnan(d) else d), home)
     return (float(ned[0]), float(ned[1]), d)
+
+
+def decode_attitude(msg, t_s: float) -> AttitudeTarget | str:
+    """The AttitudeTarget of a SET_ATTITUDE_TARGET, or the reason it is refused."""
+    mask = int(msg.type_mask)
+    if mask & THRUST_BODY_SET:
+        return "3-D thrust unsupported"
+    if mask & M.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE:
+        return "thrust required"
+    bits = (M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE,
+            M.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE,
+            M.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE)
+    rates = tuple(math.nan if mask & b else float(r) for b, r in zip(
+        bits, (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate), strict=True))
+    q = None
+    if not mask & M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
+        q = tuple(float(c) for c in msg.q)
+    elif all(math.isnan(r) for r in rates):
+        return "neither attitude nor rates"
+    return AttitudeTarget(float(t_s), q, rates, float(msg.thrust))

@@ -26,8 +26,8 @@ except message ids in ``allow_unsigned``. Signatures are checked from the messag
 SET_POSITION_TARGET_LOCAL_NED and SET_POSITION_TARGET_GLOBAL_INT (frames, type_mask:
 autopilot.mavlink.setpoints): another frame, the FORCE bit, NaN / inf in a used field or a
 position outside the geofence -> dropped, counted, one STATUSTEXT until a good setpoint arrives.
-SET_ATTITUDE_TARGET is dropped the same way ("attitude setpoints unsupported"): the control laws
-fly position references only.
+SET_ATTITUDE_TARGET (attitude or body rates + thrust, autopilot.mavlink.setpoints) is flown in
+OFFBOARD by autopilot.control.attitude; a refused one is dropped the same way.
 """
 
 from __future__ import annotations
@@ -54,6 +54,7 @@ CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILIT
                 | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+                | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
                 | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
 SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | M.MAV_SYS_STATUS_SENSOR_3D_MAG | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
@@ -245,7 +246,11 @@ class GcsSurface:
 
     def _setpoint(self, msg, t: float) -> list[bytes]:
         if msg.get_type() == "SET_ATTITUDE_TARGET":
-            reason = setpoints.ATTITUDE_UNSUPPORTED
+            target = setpoints.decode_attitude(msg, t)
+            reason = target if isinstance(target, str) else ""
+            if not reason:
+                res = self.fm.offboard_attitude(target)
+                reason = "" if res.ok else res.reason
         else:
             m = self.fm.meas
             sp = setpoints.decode(msg, None if m is None else m.p_ned_m,
