@@ -1,8 +1,8 @@
 """A real client: MAVSDK (the native ``mavsdk`` package, 4.x) against glmav-sitl + glmav-autopilot
 on a free vehicle instance (tests/e2e_vehicle.pick_instance; MAVSDK listens where the autopilot
 sends script telemetry, udpin://127.0.0.1:14540+K). Action (arm, takeoff, goto_location, land,
-return to launch), Offboard (position, velocity, position + velocity NED), Param (get / set),
-Telemetry (position, flight mode, in-air, armed).
+return to launch), Offboard (position, velocity, position + velocity NED, attitude + thrust),
+Param (get / set), Telemetry (position, flight mode, in-air, armed).
 
 Every wait is in vehicle time: a pymavlink observer on the ground-station port (14550+K) reads
 the vehicle's boot time from its telemetry, so a loaded machine running the simulation slower
@@ -21,6 +21,7 @@ mavsdk = pytest.importorskip("mavsdk")
 
 from mavsdk.plugins.action import Action  # noqa: E402
 from mavsdk.plugins.offboard import (  # noqa: E402
+    Attitude,
     Offboard,
     PositionNedYaw,
     VelocityNedYaw,
@@ -187,6 +188,11 @@ def test_offboard_position_velocity_and_return_to_launch(rig):
     rig.offboard.set_position_velocity_ned(PositionNedYaw(5.0, 4.0, -3.0, 0.0),
                                            VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
     rig.until(lambda: near(rig.ned(), (5.0, 4.0, -3.0), 0.1), 8.0, "position + velocity")
+    # attitude + thrust (SET_ATTITUDE_TARGET): level at PX4's hover thrust holds the altitude
+    rig.offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.5))
+    rig.settle(2.0)
+    assert abs(rig.ned()[2] + 3.0) < 0.3
+    assert rig.telemetry.flight_mode() == FlightMode.OFFBOARD
     rig.action.return_to_launch()
     rig.until(lambda: rig.telemetry.flight_mode() == FlightMode.RETURN_TO_LAUNCH, 5.0, "RTL")
     rig.until(lambda: rig.ned()[2] < -5.5, 10.0, "RTL climb to RTL_RETURN_ALT_M")
