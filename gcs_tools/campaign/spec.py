@@ -14,7 +14,7 @@ prints it on one line and exits 2. Units are in the key names, as everywhere.
     seed = 1
     duration_s = 20.0               # optional, default: the scenario's duration
     after_s = 10.0                  # metrics window starts here (glmav-paper's default)
-    chunk_runs = 512                # runs per task (a batch of the batched engine)
+    chunk_runs = 1024               # runs per task (a batch of the batched engine)
 
     [criteria]                      # success: every listed metric <= its bound; not crashed
     rms_position_error_m = 0.05
@@ -283,7 +283,7 @@ def parse_spec(table: dict[str, Any], source: str = "<spec>",
     return Spec(name, tuple(ctrl), c["scenario"], _int(c["samples"], "campaign.samples", 1),
                 _int(c["seed"], "campaign.seed", 0),
                 None if duration is None else float(duration), after,
-                _int(c.get("chunk_runs", 512), "campaign.chunk_runs", 1), criteria,
+                _int(c.get("chunk_runs", 1024), "campaign.chunk_runs", 1), criteria,
                 tuple(variables), sweep, source, base_dir or Path("."))
 
 
