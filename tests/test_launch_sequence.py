@@ -205,3 +205,29 @@ def test_closed_loop_sequence_and_bumpless_handover(flight):
 def test_launch_run_cli_bad_input(tmp_path, capsys):
     assert LR.main(["--scenario", "hover", "--out", str(tmp_path)]) == 2
     assert "not a launch scenario" in capsys.readouterr().err
+
+
+def test_mission_uploaded_before_the_launch_is_flown_after_recovery():
+    """A waypoint uploaded while in the tube: after the recovery the FlightManager starts the
+    mission instead of HOLD and the vehicle reaches the waypoint (within 0.5 m)."""
+    from glmav.mission import MissionStep
+
+    law = registry.build("paper", VN)
+    sim, ap, fm = LR.make_cores(load_scenario("launch"), load_flight_plan("launch"), law, VT, VN,
+                                1.0 / law.rate_hz)
+    wp = (90.0, 5.0, -115.0)
+    assert fm.set_mission([MissionStep("WAYPOINT", wp)], 0.0).ok
+    seen = []
+
+    def stop(s, a) -> bool:
+        if fm.mode == Mode.MISSION:
+            seen.append(s.t_s)
+        return bool(seen) and fm.mode == Mode.HOLD and s.t_s > seen[-1] + 0.5
+
+    rec = LR.fly(sim, ap, fm, 60.0, stop=stop)
+    texts = [s for _, s in rec.events]
+    i_rec = next(i for i, s in enumerate(texts) if s.startswith("Recovered"))
+    assert "Mode MISSION" in texts[i_rec + 1:i_rec + 3], texts  # after its first-item note
+    assert "Mode HOLD" not in texts[:texts.index("Mode MISSION")], texts
+    assert fm.mode == Mode.HOLD and fm.mission_done, texts  # after the last item
+    assert np.linalg.norm(rec.x[-1, 0:3] - np.array(wp)) < 0.5, (rec.x[-1, 0:3], texts)
