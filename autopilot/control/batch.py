@@ -192,7 +192,8 @@ class BatchController:
         """``ZohObserver.step`` for every axis and run at once: x (axes n, N) axis-major, y and
         chi one (N,) array per axis; the scalar sums in the scalar order (elementwise, so a
         run's numbers do not depend on the batch it is in)."""
-        n, ad, bd = obs.n, obs._ad, obs._bd
+        n = obs.n
+        ad, bd = obs.ad.tolist(), obs.bd.tolist()  # the ZOH matrices as floats
         axes = len(y)
         xs = x.reshape(axes, n, -1)
         ys, cs = np.array(y), np.array(chi)
