@@ -86,10 +86,18 @@ class ZohObserver:
         self.bd = em[:n, n:].copy()
         self._ad = tuple(tuple(float(v) for v in row) for row in self.ad)
         self._bd = tuple((float(r[0]), float(r[1])) for r in self.bd)
+        # the coefficients flat, row by row (bd[r][0], bd[r][1], ad[r][0..n-1]), for the
+        # written-out steps of n = 2, 3, 4 (the presets' observers)
+        self._k = tuple(v for r in range(n) for v in (*self._bd[r], *self._ad[r]))
+        self._unrolled = {2: self._step2, 3: self._step3, 4: self._step4}.get(n)
 
     def step(self, xhat: tuple[float, ...], y: tuple[float, ...], chi: tuple[float, ...]
              ) -> tuple[float, ...]:
-        """One control period: x+ = Ad x + Bd (y, chi), per axis, plain floats."""
+        """One control period: x+ = Ad x + Bd (y, chi), per axis, plain floats. Each row is
+        summed as bd0 y + bd1 chi + ad0 x0 + ad1 x1 + ..., left to right (the written-out
+        steps below keep that order, so they give the same floats)."""
+        if self._unrolled is not None:
+            return self._unrolled(xhat, y, chi)
         n, ad, bd = self.n, self._ad, self._bd
         out: list[float] = []
         for i in range(self.axes):
@@ -101,4 +109,39 @@ class ZohObserver:
                 for c in range(n):
                     acc += row[c] * xi[c]
                 out.append(acc)
+        return tuple(out)
+
+    def _step2(self, xhat, y, chi) -> tuple[float, ...]:
+        b00, b01, a00, a01, b10, b11, a10, a11 = self._k
+        out: list[float] = []
+        for i in range(self.axes):
+            x0, x1 = xhat[2 * i:2 * i + 2]
+            yi, ci = y[i], chi[i]
+            out += (b00 * yi + b01 * ci + a00 * x0 + a01 * x1,
+                    b10 * yi + b11 * ci + a10 * x0 + a11 * x1)
+        return tuple(out)
+
+    def _step3(self, xhat, y, chi) -> tuple[float, ...]:
+        (b00, b01, a00, a01, a02, b10, b11, a10, a11, a12,
+         b20, b21, a20, a21, a22) = self._k
+        out: list[float] = []
+        for i in range(self.axes):
+            x0, x1, x2 = xhat[3 * i:3 * i + 3]
+            yi, ci = y[i], chi[i]
+            out += (b00 * yi + b01 * ci + a00 * x0 + a01 * x1 + a02 * x2,
+                    b10 * yi + b11 * ci + a10 * x0 + a11 * x1 + a12 * x2,
+                    b20 * yi + b21 * ci + a20 * x0 + a21 * x1 + a22 * x2)
+        return tuple(out)
+
+    def _step4(self, xhat, y, chi) -> tuple[float, ...]:
+        (b00, b01, a00, a01, a02, a03, b10, b11, a10, a11, a12, a13,
+         b20, b21, a20, a21, a22, a23, b30, b31, a30, a31, a32, a33) = self._k
+        out: list[float] = []
+        for i in range(self.axes):
+            x0, x1, x2, x3 = xhat[4 * i:4 * i + 4]
+            yi, ci = y[i], chi[i]
+            out += (b00 * yi + b01 * ci + a00 * x0 + a01 * x1 + a02 * x2 + a03 * x3,
+                    b10 * yi + b11 * ci + a10 * x0 + a11 * x1 + a12 * x2 + a13 * x3,
+                    b20 * yi + b21 * ci + a20 * x0 + a21 * x1 + a22 * x2 + a23 * x3,
+                    b30 * yi + b31 * ci + a30 * x0 + a31 * x1 + a32 * x2 + a33 * x3)
         return tuple(out)
