@@ -246,3 +246,79 @@ def test_offboard_step_shaping_meets_the_px4_like_targets(start, target, limit_s
     assert vs[:, 2].max() <= c.max_descent_m_s + 1e-9
     if target[2] > start[2]:  # the descent runs at its limit
         assert vs[:, 2].max() > 0.99 * c.max_descent_m_s
+
+
+def grounded_rtl(fm, t, p, t_end, bias_up_m=0.0):
+    """Perfect tracking over a ground at z = 0 (the vehicle stops there), the vehicle
+    ``bias_up_m`` above its reference below 4 m (a hover offset, as in ground effect); returns
+    the RTL's event (time, position) by text and the last position."""
+    dt, v, times = 0.02, (0.0, 0.0, 0.0), {}
+    for k in range(int(round((t_end - t) / dt))):
+        tk = t + (k + 1) * dt
+        ref = step(fm, meas(tk, p, v))
+        if ref is not None:
+            z = min(ref.p[0][2] - (bias_up_m if ref.p[0][2] > -4.0 else 0.0), 0.0)
+            p = (ref.p[0][0], ref.p[0][1], z)
+            v = (ref.p[1][0], ref.p[1][1], ref.p[1][2] if z < 0.0 else 0.0)
+        for e in fm.pop_events():
+            times.setdefault(e.text, (tk, p))
+        if not fm.armed():
+            break
+    return times, p
+
+
+def trapezoid_time(dist, s, v, a):
+    """When a rest-to-rest trapezoidal profile over ``dist`` (speed v, acceleration a) first
+    passes ``s``."""
+    d_acc = min(v * v / (2 * a), dist / 2)
+    v_top = math.sqrt(2 * a * d_acc)
+    if s <= d_acc:
+        return math.sqrt(2 * s / a)
+    t_acc, d_brk_start = v_top / a, dist - d_acc
+    if s <= d_brk_start:
+        return t_acc + (s - d_acc) / v_top
+    ds = s - d_brk_start  # v_top t - a t^2 / 2 = ds
+    return t_acc + (d_brk_start - d_acc) / v_top + (v_top - math.sqrt(v_top ** 2 - 2 * a * ds)) / a
+
+
+@pytest.mark.parametrize("descent, land_speed", [(1.5, 0.5), (3.0, 0.7), (1.0, 0.7)])
+def test_rtl_descends_at_the_descent_limit_then_lands_at_the_land_speed(descent, land_speed):
+    """PX4: down to RTL_DESCEND_ALT at MPC_Z_VEL_MAX_DN, then MPC_LAND_SPEED to the ground.
+    Known answers: the descent phase lasts as a trapezoidal profile (MAX_DESCENT_M_S,
+    MAX_ACCEL_M_S2) over the 7.5 m takes to come within the 0.5 m acceptance, plus the
+    prefilter's smoother lag (< 0.4 s); the landing (altitude at its start) / land_speed plus
+    the land detector's LAND_T_S (1 s), less what braking from the descent speed saves
+    (d_brake / land_speed - t_brake) and plus at most the smoother's lag."""
+    cfg = FlightConfig(rtl_return_alt_m=10.0, rtl_land_alt_m=2.5, max_descent_m_s=descent,
+                       land_speed_m_s=land_speed)
+    fm, t, p = hovering(10.0, cfg)
+    assert fm.return_to_launch(t).ok
+    times, p = grounded_rtl(fm, t, p, t + 120.0)
+    assert not fm.armed()
+    t_descend = times["RTL: land"][0] - times["RTL: descend"][0]
+    a = cfg.max_accel_m_s2
+    ideal = trapezoid_time(7.5, 7.5 - cfg.accept_radius_m, descent, a)
+    assert ideal <= t_descend <= ideal + 0.4, (t_descend, ideal)
+    alt_land = -times["RTL: land"][1][2]
+    assert 2.5 <= alt_land <= 2.5 + cfg.accept_radius_m
+    t_land = times["Landing detected"][0] - times["RTL: land"][0]
+    t_brake = (descent - land_speed) / a
+    saved = (descent ** 2 - land_speed ** 2) / (2 * a) / land_speed - t_brake
+    ideal_land = alt_land / land_speed + cfg.land_t_s
+    assert ideal_land - saved - 0.05 <= t_land <= ideal_land + 0.4, (t_land, ideal_land)
+    assert_allclose(p, (0.0, 0.0, 0.0), atol=1e-6)
+
+
+def test_rtl_descent_ends_when_the_reference_arrives_though_the_vehicle_hovers_above():
+    """A vehicle that hovers 0.8 m above its reference (more than the 0.5 m acceptance) still
+    lands: the descent is over once its reference has arrived and stopped (it used to wait
+    for the vehicle to come within the acceptance radius, i.e. forever)."""
+    cfg = FlightConfig(rtl_return_alt_m=10.0, rtl_land_alt_m=2.5)
+    fm, t, p = hovering(10.0, cfg)
+    assert fm.return_to_launch(t).ok
+    times, p = grounded_rtl(fm, t, (p[0], p[1], p[2] - 0.8), t + 120.0, bias_up_m=0.8)
+    assert not fm.armed() and "Disarmed: landed" in times
+    t_descend = times["RTL: land"][0] - times["RTL: descend"][0]
+    full = trapezoid_time(7.5, 7.5, 1.5, cfg.max_accel_m_s2)  # the reference's whole profile
+    assert full <= t_descend <= full + 1.5, t_descend  # + the smoother settling to 1 mm
+    assert_allclose(-times["RTL: land"][1][2], 2.5 + 0.8, atol=1e-3)  # landed from where it was

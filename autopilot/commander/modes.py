@@ -653,8 +653,8 @@ class FlightManager:
         self.land_timer.start(t, land_after_s)
 
     def _rtl_progress(self, t: float, meas: Measurement) -> None:
-        if self.rtl.phase == "land" or not self.rtl.reached(meas.p_ned_m,
-                                                            self.config.accept_radius_m):
+        if self.rtl.phase == "land" or not self.rtl.reached(
+                meas.p_ned_m, self.config.accept_radius_m, self.last_reference):
             return
         phase, p = self.rtl.advance(self.config)
         kind = "land" if phase == "land" else "main"

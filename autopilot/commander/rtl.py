@@ -9,8 +9,13 @@ climb     straight up at the current N, E to the return altitude: ``rtl_return_a
           descends to return), at most the geofence's ``fence_max_alt_m``
 home      horizontally to home at the return altitude
 descend   straight down to ``rtl_land_alt_m`` above home (PX4 RTL_DESCEND_ALT; skipped if
-          already lower), at the prefilter's descent limit ``max_descent_m_s``
-land      as LAND (``land_speed_m_s``) at home, then the land detector disarms
+          already lower), at the prefilter's descent limit ``max_descent_m_s`` (PX4
+          MPC_Z_VEL_MAX_DN); over when the altitude is within the acceptance radius of it (the
+          horizontal offset does not count: the landing below corrects it), or when the
+          reference has arrived there and stopped (a vehicle that hovers off it, e.g. in ground
+          effect, lands from there instead of waiting)
+land      as LAND (``land_speed_m_s``, PX4 MPC_LAND_SPEED) at home, then the land detector
+          disarms
 ========= ================================================================================
 
 Pure state; the FlightManager (autopilot.commander.modes) owns the mode and flies the targets.
@@ -24,6 +29,7 @@ from autopilot.commander.config import FlightConfig
 from glmav.signals import Vec3
 
 PHASES = ("climb", "home", "descend", "land")
+SETTLED_M, SETTLED_M_S = 1e-3, 1e-3  # the descent's reference has arrived and stopped
 
 
 class Return:
@@ -44,8 +50,17 @@ class Return:
         self.phase, self.target = phase, target
         return phase, target
 
-    def reached(self, p_ned: Vec3, accept_radius_m: float) -> bool:
-        return self.target is not None and math.dist(p_ned, self.target) <= accept_radius_m
+    def reached(self, p_ned: Vec3, accept_radius_m: float, ref=None) -> bool:
+        """The current phase's target is reached by the vehicle at ``p_ned`` (``ref``: the
+        reference now, a glmav.signals.Reference, for the descent's arrival test)."""
+        if self.target is None:
+            return False
+        if self.phase == "descend":
+            if abs(p_ned[2] - self.target[2]) <= accept_radius_m:
+                return True
+            return ref is not None and abs(ref.p[0][2] - self.target[2]) <= SETTLED_M \
+                and abs(ref.p[1][2]) <= SETTLED_M_S
+        return math.dist(p_ned, self.target) <= accept_radius_m
 
     def advance(self, config: FlightConfig) -> tuple[str, Vec3]:
         """The phase after the current one (whose target was reached) and its target."""
