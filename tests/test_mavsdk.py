@@ -145,10 +145,17 @@ def test_telemetry_on_the_ground(rig):
 
 def test_param_get_set(rig):
     assert rig.param.get_param_float("TAKEOFF_ALT_M") == pytest.approx(2.5)
-    rig.param.set_param_float("TAKEOFF_ALT_M", 3.0)
+    assert rig.action.get_takeoff_altitude() == pytest.approx(2.5)  # reads MIS_TAKEOFF_ALT
+    rig.param.set_param_float("TAKEOFF_ALT_M", 3.5)
+    assert rig.param.get_param_float("TAKEOFF_ALT_M") == pytest.approx(3.5)
+    assert rig.param.get_param_float("MIS_TAKEOFF_ALT") == pytest.approx(3.5)
+    # MAVSDK's Action setters write PX4's names, aliases of TAKEOFF_ALT_M / RTL_RETURN_ALT_M
+    rig.action.set_takeoff_altitude(3.0)
     assert rig.param.get_param_float("TAKEOFF_ALT_M") == pytest.approx(3.0)
-    rig.param.set_param_float("RTL_RETURN_ALT_M", 6.0)
+    assert rig.action.get_takeoff_altitude() == pytest.approx(3.0)
+    rig.action.set_return_to_launch_altitude(6.0)
     assert rig.param.get_param_float("RTL_RETURN_ALT_M") == pytest.approx(6.0)
+    assert rig.action.get_return_to_launch_altitude() == pytest.approx(6.0)
     with pytest.raises(mavsdk.MavsdkError):
         rig.param.set_param_float("NO_SUCH_PARAM", 1.0)
 
@@ -156,7 +163,7 @@ def test_param_get_set(rig):
 def test_arm_takeoff_goto_land(rig):
     rig.action.arm()
     rig.until(rig.telemetry.armed, 5.0, "armed")
-    rig.action.takeoff()  # NaN altitude: TAKEOFF_ALT_M = 3 m above the ground
+    rig.action.takeoff()  # NaN altitude: set_takeoff_altitude's 3 m above the ground
     rig.until(rig.telemetry.in_air, 10.0, "in air")
     rig.until(lambda: near(rig.ned(), (0.0, 0.0, -3.0), 0.1), 15.0, "takeoff altitude")
     rig.until(lambda: rig.telemetry.flight_mode() == FlightMode.HOLD, 5.0, "hold")
@@ -195,7 +202,7 @@ def test_offboard_position_velocity_and_return_to_launch(rig):
     assert rig.telemetry.flight_mode() == FlightMode.OFFBOARD
     rig.action.return_to_launch()
     rig.until(lambda: rig.telemetry.flight_mode() == FlightMode.RETURN_TO_LAUNCH, 5.0, "RTL")
-    rig.until(lambda: rig.ned()[2] < -5.5, 10.0, "RTL climb to RTL_RETURN_ALT_M")
+    rig.until(lambda: rig.ned()[2] < -5.5, 10.0, "RTL climb to set_return_to_launch_altitude's")
     rig.until(lambda: not rig.telemetry.armed(), 60.0, "RTL landed and disarmed")
     n, e, _ = rig.ned()
     assert math.hypot(n, e) < 0.2

@@ -322,3 +322,46 @@ def test_rtl_descent_ends_when_the_reference_arrives_though_the_vehicle_hovers_a
     full = trapezoid_time(7.5, 7.5, 1.5, cfg.max_accel_m_s2)  # the reference's whole profile
     assert full <= t_descend <= full + 1.5, t_descend  # + the smoother settling to 1 mm
     assert_allclose(-times["RTL: land"][1][2], 2.5 + 0.8, atol=1e-3)  # landed from where it was
+
+
+def test_px4_named_parameters_are_aliases_sharing_the_value():
+    """MAVSDK's set_takeoff_altitude / set_return_to_launch_altitude write MIS_TAKEOFF_ALT /
+    RTL_RETURN_ALT: each PX4 name is its own entry (own index, in the list) with the value of
+    the project's parameter; a set of either changes both, answered under the name asked for."""
+    from autopilot.mavlink.params import PX4_ALIASES
+    from tests.test_gcs_common import Link, M, make, of_type
+
+    s, fm = make()
+    link = Link()
+    values = of_type(link.send(s, M.MAVLink_param_request_list_message(1, 1)), "PARAM_VALUE")
+    by_name = {v.param_id: v for v in values}
+    assert [v.param_index for v in values] == list(range(len(values)))
+    assert all(v.param_count == len(values) for v in values)
+    for alias, field in PX4_ALIASES.items():
+        assert by_name[alias].param_value == by_name[field.upper()].param_value, alias
+    assert by_name["MIS_TAKEOFF_ALT"].param_value == 2.5
+    assert by_name["RTL_RETURN_ALT"].param_value == 60.0
+
+    def set_(name, value):
+        return of_type(link.send(s, M.MAVLink_param_set_message(
+            1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32)), "PARAM_VALUE")
+
+    got = set_("MIS_TAKEOFF_ALT", 4.0)
+    assert got[0].param_id == "MIS_TAKEOFF_ALT" and got[0].param_value == 4.0
+    assert got[0].param_index == s.params.names.index("MIS_TAKEOFF_ALT")
+    assert [(v.param_id, v.param_value) for v in got[1:]] == [("TAKEOFF_ALT_M", 4.0)]
+    assert fm.config.takeoff_alt_m == 4.0
+    got = set_("RTL_RETURN_ALT_M", 7.0)
+    assert got[0].param_id == "RTL_RETURN_ALT_M" and fm.config.rtl_return_alt_m == 7.0
+    read = of_type(link.send(s, M.MAVLink_param_request_read_message(1, 1, b"RTL_RETURN_ALT", -1)),
+                   "PARAM_VALUE")
+    assert [(v.param_id, v.param_value) for v in read] == [("RTL_RETURN_ALT", 7.0)]
+    got = set_("NAV_DLL_ACT", 0.0)  # PX4's "disabled": refused here (GCS_TIMEOUT_S 0 is off)
+    assert [(v.param_id, v.param_value) for v in got] == [("NAV_DLL_ACT", 1.0)]
+    assert fm.config.gcs_loss_act == 1.0
+    # the new takeoff altitude is what a NaN takeoff climbs to
+    from tests.test_gcs_common import fly
+    step(fm, meas(0.0))
+    assert fm.arm(0.0).ok and fm.takeoff(0.0, math.nan).ok
+    _, p, _, _ = fly(fm, 0.02, 20.0)
+    assert_allclose(p, (0.0, 0.0, -4.0), atol=0.01)

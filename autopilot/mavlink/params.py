@@ -8,6 +8,14 @@ observer (LPSI1_PER_S, LPSI2_PER_S2), the singularity guard - then every field o
 ``autopilot.commander.config.FlightConfig`` (speeds, land detector, offboard / GCS failsafe
 timeouts, geofence). Index order is this order.
 
+PX4 names (:data:`PX4_ALIASES`), after those: a flight limit that has a PX4 parameter of the same
+meaning and unit is also listed under PX4's name (MIS_TAKEOFF_ALT, RTL_RETURN_ALT, MPC_LAND_SPEED
+...), its own entry with its own index but the same value: a set of either changes both (and is
+answered with PARAM_VALUE of the name asked for, then of its twin, so a client's cache of both stays
+right). That is what MAVSDK's ``Action.set_takeoff_altitude`` / ``set_return_to_launch_altitude``
+and PX4-style scripts write. The value range is this project's (e.g. PX4's NAV_DLL_ACT 0
+"disabled" is refused: GCS_TIMEOUT_S 0 turns that failsafe off).
+
 ``CTRL_LAW`` (read-only, first) reports the running control law: its index in
 ``autopilot.control.registry.names()`` (0 paper, 1 robust, 2 leso, 3 ftdo, 4 pid); the law is
 chosen at start (``glmav-autopilot --controller NAME``), so setting it is refused. With a baseline
@@ -41,6 +49,26 @@ PARAM_TYPE = mavlink2.MAV_PARAM_TYPE_REAL32
 GAIN_EXCLUDED = ("rate_hz",)
 GAIN_MAX = 1e9  # absurd-value guard before the physical validation
 LAW_PARAM = "CTRL_LAW"
+# PX4 parameter -> the FlightConfig field of the same meaning and unit (module doc)
+PX4_ALIASES = {
+    "MIS_TAKEOFF_ALT": "takeoff_alt_m",
+    "RTL_RETURN_ALT": "rtl_return_alt_m",
+    "RTL_DESCEND_ALT": "rtl_land_alt_m",
+    "MPC_TKO_SPEED": "climb_speed_m_s",
+    "MPC_LAND_SPEED": "land_speed_m_s",
+    "MPC_XY_VEL_MAX": "max_speed_m_s",
+    "MPC_XY_CRUISE": "wp_speed_m_s",
+    "MPC_Z_VEL_MAX_UP": "max_climb_m_s",
+    "MPC_Z_VEL_MAX_DN": "max_descent_m_s",
+    "MPC_ACC_HOR": "max_accel_m_s2",
+    "NAV_ACC_RAD": "accept_radius_m",
+    "COM_OF_LOSS_T": "offboard_loss_s",
+    "COM_DISARM_PRFLT": "disarm_preflt_s",
+    "GF_MAX_HOR_DIST": "fence_radius_m",
+    "GF_MAX_VER_DIST": "fence_max_alt_m",
+    "NAV_DLL_ACT": "gcs_loss_act",
+    "COM_OBL_RC_ACT": "offb_loss_act",
+}
 
 
 def param_id(raw) -> str:
@@ -89,8 +117,12 @@ class ParamSet:
         self._owner: dict[str, tuple[str, str]] = {LAW_PARAM: ("law", "")}
         for f in _fields(type(gains), GAIN_EXCLUDED):
             self._owner[f.upper()] = ("gains", f)
-        for f in _fields(FlightConfig):
+        flight_fields = _fields(FlightConfig)
+        for f in flight_fields:
             self._owner[f.upper()] = ("flight", f)
+        for alias, f in PX4_ALIASES.items():
+            if f in flight_fields:
+                self._owner[alias] = ("flight", f)
         self.names = list(self._owner)
         too_long = [n for n in self.names if len(n) > 16]
         if too_long:
@@ -98,6 +130,14 @@ class ParamSet:
 
     def __len__(self) -> int:
         return len(self.names)
+
+    def twins(self, name: str) -> list[str]:
+        """The other names of the value behind ``name`` (a PX4 alias and its own name)."""
+        owner = self._owner[name]
+        return [n for n, o in self._owner.items() if o == owner and n != name]
+
+    def is_flight(self, name: str) -> bool:
+        return self._owner[name][0] == "flight"
 
     def value(self, name: str) -> float:
         owner, field = self._owner[name]
@@ -180,8 +220,10 @@ class ParamProtocol:
             out = []
             if not ok:
                 out.append(self._text(3, f"Param refused: {reason}"))
-            elif name in (n.upper() for n in _fields(FlightConfig)) and self._on_flight:
+            elif p.is_flight(name) and self._on_flight:
                 self._on_flight(p.flight)
             out.append(self.param_value(name))
+            if ok:
+                out += [self.param_value(n) for n in p.twins(name)]
             return out
         return []
