@@ -365,3 +365,63 @@ def test_px4_named_parameters_are_aliases_sharing_the_value():
     assert fm.arm(0.0).ok and fm.takeoff(0.0, math.nan).ok
     _, p, _, _ = fly(fm, 0.02, 20.0)
     assert_allclose(p, (0.0, 0.0, -4.0), atol=0.01)
+
+
+def rally_item(seq, n, e, alt=8.0):
+    from glmav.frames import ned_to_geodetic
+    from tests.test_gcs_common import HOME, M
+    lat, lon, _ = ned_to_geodetic((n, e, -alt), HOME)
+    return M.MAVLink_mission_item_int_message(
+        1, 1, seq, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_RALLY_POINT, 0, 1, 0.0,
+        0.0, 0.0, 0.0, int(round(math.degrees(lat) * 1e7)), int(round(math.degrees(lon) * 1e7)),
+        alt, M.MAV_MISSION_TYPE_RALLY)
+
+
+def upload_rally(s, points):
+    from tests.test_gcs_common import Link, M, of_type
+    link = Link()
+    msgs = link.send(s, M.MAVLink_mission_count_message(1, 1, len(points),
+                                                        M.MAV_MISSION_TYPE_RALLY))
+    for k, (n, e) in enumerate(points):
+        assert of_type(msgs, "MISSION_REQUEST_INT")[-1].seq == k
+        msgs = link.send(s, rally_item(k, n, e))
+    assert of_type(msgs, "MISSION_ACK")[0].type == M.MAV_MISSION_ACCEPTED
+
+
+@pytest.mark.parametrize("start, dest, name", [
+    ((30.0, 0.0), (25.0, 5.0), "rally point 0"),  # 7.1 m to rally 0, 30 m home, 70 m rally 1
+    ((-30.0, 0.0), (-40.0, 0.0), "rally point 1"),
+    ((8.0, 0.0), (0.0, 0.0), "home"),  # home 8 m, rally 0 17.5 m
+])
+def test_rtl_returns_to_the_nearest_of_home_and_the_rally_points(start, dest, name):
+    """PX4 v1.14 RTL_TYPE 0: the closest safe point (home or a rally point, horizontally),
+    rally points uploaded over MAVLink (mission type RALLY); climbs, flies there, lands there,
+    disarms."""
+    from tests.test_gcs_common import make
+    s, fm = make(FlightConfig(rtl_return_alt_m=12.0))
+    upload_rally(s, [(25.0, 5.0), (-40.0, 0.0)])
+    assert_allclose(fm.rally_ned, [(25.0, 5.0, -8.0), (-40.0, 0.0, -8.0)], atol=0.02)
+    step(fm, meas(0.0))
+    assert fm.arm(0.0).ok and fm.takeoff(0.0, 10.0).ok
+    t, p, _, _ = fly(fm, 0.02, 30.0)
+    assert fm.reposition(t, (*start, -10.0), None).ok
+    t, p, _, _ = fly(fm, t + 0.02, t + 40.0, p0=p)
+    assert_allclose(p, (*start, -10.0), atol=0.01)
+    fm.pop_events()
+    assert fm.return_to_launch(t).ok
+    times, p = grounded_rtl(fm, t, p, t + 200.0)
+    assert not fm.armed() and "Disarmed: landed" in times
+    assert f"RTL: to {name}" in times
+    assert_allclose(p, (*dest, 0.0), atol=0.02)  # degE7 rounding of the rally point: ~1 cm
+    assert -times["RTL: home"][1][2] >= 12.0 - 0.5  # climbed to the return altitude first
+
+
+def test_rtl_without_rally_points_returns_home():
+    fm, t, p = hovering(5.0, FlightConfig(rtl_return_alt_m=6.0))
+    assert fm.reposition(t, (10.0, 10.0, -5.0), None).ok
+    t, p, _, _ = fly(fm, t + 0.02, t + 30.0, p0=p)
+    fm.pop_events()
+    assert fm.return_to_launch(t).ok
+    times, p = grounded_rtl(fm, t, p, t + 200.0)
+    assert "RTL: to home" in times and not fm.armed()
+    assert_allclose(p, (0.0, 0.0, 0.0), atol=1e-3)  # the landing converges on it

@@ -134,6 +134,8 @@ class FlightManager:
         self.sim_link = SimLink()
         self.land_timer = LandTimer()
         self.rtl = Return()
+        self.home_ned: Vec3 = (0.0, 0.0, 0.0)  # where RTL returns (DO_SET_HOME moves it)
+        self.rally_ned: tuple = ()  # uploaded rally points (NED about the origin, m)
         self.speeds: dict[str, float] = {}  # DO_CHANGE_SPEED overrides of FlightConfig fields
         self.paused: Mode | None = None  # the mode DO_PAUSE_CONTINUE paused
         self.attitude_sp: AttitudeTarget | None = None  # OFFBOARD attitude / rates + thrust
@@ -501,6 +503,11 @@ class FlightManager:
             self.missions.begin(t, self.last_reference, self.meas, self._mission_host,
                                 grounded=self.landed_state.grounded)
 
+    def set_rally_points(self, points) -> None:
+        """The uploaded rally points (mission type RALLY: N, E, D about the origin, m); a
+        return goes to the nearest of them and home (autopilot.commander.rtl)."""
+        self.rally_ned = tuple(tuple(float(c) for c in p[:3]) for p in points)
+
     def set_fence_areas(self, areas) -> None:
         """The uploaded fence (mission type FENCE: glmav.fence areas, NED about home)."""
         self.fence = self.fence._replace(areas=tuple(areas))
@@ -539,8 +546,9 @@ class FlightManager:
         elif mode == Mode.MISSION:
             self._mission_begin(t)
         elif mode == Mode.RTL and m is not None:
-            _, p = self.rtl.begin(m.p_ned_m, self.config)
+            _, p = self.rtl.begin(m.p_ned_m, self.config, self.home_ned, self.rally_ned)
             self._start_prefilter(t, "main", (p, m.eta_rad[2]))
+            self._event(t, INFO, f"RTL: to {self.rtl.dest_name}")
         if mode != Mode.RTL:
             self.rtl.cancel()
         if announce and (old != mode or target is not None):

@@ -24,7 +24,8 @@ FENCE items (glmav.fence): NAV_FENCE_POLYGON_VERTEX_INCLUSION/EXCLUSION (param1 
 NAV_FENCE_RETURN_POINT (kept, unused), global frames; a bad count or radius -> INVALID_PARAM1,
 another command -> UNSUPPORTED, a local frame -> UNSUPPORTED_FRAME. The stored mission must stay
 inside a new fence (else DENIED, as above). RALLY items: NAV_RALLY_POINT in a global frame
-(kept, downloadable; NED about home in :attr:`MissionProtocol.rally_ned`).
+(kept, downloadable; NED about home in :attr:`MissionProtocol.rally_ned`, handed to the
+FlightManager, whose RTL goes to the nearest of them and home).
 """
 
 from __future__ import annotations
@@ -210,6 +211,7 @@ class MissionProtocol:
             self.fm.set_fence_areas(steps)
         else:
             self.rally_ned = steps
+            self.fm.set_rally_points(steps)  # the RTL goes to the nearest (commander.rtl)
 
     def _check(self, msg, mtype: int):
         """One item of an upload of ``mtype``: its step (MISSION) or the item (FENCE, RALLY)."""
