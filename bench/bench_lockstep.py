@@ -77,15 +77,21 @@ def _help(module: str) -> str:
                           capture_output=True, text=True).stdout
 
 
-def lockstep(scenario: str, seconds: float, preset: str, extra: tuple[str, ...] = ()) -> dict:
+def lockstep(scenario: str, seconds: float, preset: str, extra: tuple[str, ...] = (),
+             zenoh: bool = False) -> dict:
     port = free_port()
     py = sys.executable
+    if zenoh:  # the sim link peer to peer, as glmav-stack --transport zenoh runs it
+        sim_link = ("--link", f"zenoh:?listen=tcp/127.0.0.1:{port}")
+        ap_link = ("--sim", f"zenoh:?connect=tcp/127.0.0.1:{port}")
+    else:
+        sim_link, ap_link = ("--port", str(port)), ("--sim-port", str(port))
     sim = subprocess.Popen([py, "-m", "sitl.server", "--scenario", scenario, "--duration",
-                            str(seconds), "--port", str(port), *extra],
-                           cwd=ROOT, stderr=subprocess.PIPE, text=True)
+                            str(seconds), "--instance", str(150 + port % 100), *sim_link,
+                            *extra], cwd=ROOT, stderr=subprocess.PIPE, text=True)
     time.sleep(1.0)
     ap = subprocess.Popen([py, "-m", "autopilot.server", "--scenario", scenario, "--preset",
-                           preset, "--sim-port", str(port), "--once", "--instance",
+                           preset, *ap_link, "--once", "--instance",
                            str(150 + port % 100), *extra], cwd=ROOT,
                           stderr=subprocess.DEVNULL)
     err = []
@@ -197,6 +203,17 @@ def stage_profile(scenario: str, preset: str, seconds: float) -> tuple[dict, flo
     return out, cpu[True], cpu[False]
 
 
+def round_trip_floors(n: int) -> dict[str, float]:
+    """Median round trip (s) of a 200-byte ping-pong between two processes, no physics and no
+    codec (bench/bench_zenoh.py): TCP loopback, the project's ZenohLink, zenoh's own FIFO."""
+    sys.path.insert(0, str(ROOT / "bench"))
+    import bench_zenoh as bz
+
+    return {"TCP loopback (TcpStream)": float(np.median(bz.bench_tcp(n, 200))),
+            "zenoh link (ZenohLink, peer)": float(np.median(bz.bench_zenoh_link(n, 200))),
+            "zenoh raw (FIFO handler, peer)": float(np.median(bz.bench_zenoh_raw(n, 200)))}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=10.0)
@@ -204,6 +221,8 @@ def main() -> int:
     ap.add_argument("--preset", default="robust")
     ap.add_argument("--repeat", type=int, default=1, help="runs of everything (medians)")
     ap.add_argument("--no-processes", action="store_true", help="in-process rows only")
+    ap.add_argument("--no-zenoh", action="store_true",
+                    help="no zenoh lockstep row and no round-trip floors")
     args = ap.parse_args()
     sc, gains = load_scenario(args.scenario), load_gains(args.preset)
     plan = load_flight_plan(args.scenario)
@@ -231,6 +250,14 @@ def main() -> int:
             r = lockstep(args.scenario, args.seconds, args.preset, extra)
             res.setdefault(label, []).append((r["rtf"], r["median_us"], r["p99_us"],
                                               r["cpu_sim_us"], r["cpu_ap_us"]))
+        if args.no_zenoh:
+            continue
+        r = lockstep(args.scenario, args.seconds, args.preset, zenoh=True)
+        res.setdefault("two processes, zenoh sim link (peer to peer)", []).append(
+            (r["rtf"], r["median_us"], r["p99_us"], r["cpu_sim_us"], r["cpu_ap_us"]))
+        for label, rtt in round_trip_floors(2000).items():
+            res.setdefault(f"floor: ping-pong, {label}", []).append(
+                (1e-3 / rtt, rtt * 1e6, np.nan, np.nan, np.nan))
     med = lambda xs: statistics.median(xs)  # noqa: E731
     print(f"\n{args.scenario} / {args.preset}, {args.seconds:g} s simulated at 1 kHz, "
           f"{os.cpu_count()} CPUs, medians of {args.repeat} run(s)")
@@ -247,6 +274,8 @@ def main() -> int:
         cols = [med([v[i] for v in vals]) for i in range(5)]
         print(f"{label:<52} {cols[0]:>11.2f} {cols[1]:>14.0f} {cols[2]:>7.0f} {cols[3]:>15.1f} "
               f"{cols[4]:>9.1f}")
+    print("(floor rows: the x real time a 1 kHz lockstep would reach if a step cost only the "
+          "round trip; latency = the median round trip)")
     return 0
 
 
