@@ -425,3 +425,83 @@ def test_rtl_without_rally_points_returns_home():
     times, p = grounded_rtl(fm, t, p, t + 200.0)
     assert "RTL: to home" in times and not fm.armed()
     assert_allclose(p, (0.0, 0.0, 0.0), atol=1e-3)  # the landing converges on it
+
+
+def home_position(s, t):
+    from tests.test_gcs_common import Link, M, of_type
+    got = of_type(Link().send(s, M.MAVLink_command_long_message(
+        1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0), t),
+        "HOME_POSITION")
+    assert len(got) == 1
+    return got[0]
+
+
+def assert_home_at(s, msg, ned):
+    """HOME_POSITION says ``ned`` (x, y, z about the origin) and its geodetic position."""
+    from glmav.frames import ned_to_geodetic
+    lat, lon, alt = ned_to_geodetic(ned, s.home)
+    assert_allclose((msg.x, msg.y, msg.z), ned, atol=1e-4)
+    assert abs(msg.latitude - round(math.degrees(lat) * 1e7)) <= 1
+    assert abs(msg.longitude - round(math.degrees(lon) * 1e7)) <= 1
+    assert abs(msg.altitude - round(alt * 1e3)) <= 1
+
+
+def test_do_set_home_command_current_position_and_location_moves_home_and_rtl():
+    """MAV_CMD_DO_SET_HOME: param1 1 = here, 0 = lat/lon/alt (param5/6/7 AMSL). HOME_POSITION
+    follows at once and on request; RTL returns to the new home. The local origin stays:
+    LOCAL_POSITION_NED keeps its values (PX4 moves home, not the EKF origin)."""
+    from glmav.frames import ned_to_geodetic
+    from tests.test_gcs_common import Link, M, command, make, of_type
+    s, fm = make(FlightConfig(rtl_return_alt_m=8.0))
+    link = Link()
+    assert_home_at(s, home_position(s, 0.0), (0.0, 0.0, 0.0))
+    step(fm, meas(0.0))
+    assert fm.arm(0.0).ok and fm.takeoff(0.0, 5.0).ok
+    t, p, _, _ = fly(fm, 0.02, 20.0)
+    assert fm.reposition(t, (20.0, -10.0, -5.0), None).ok
+    t, p, _, _ = fly(fm, t + 0.02, t + 30.0, p0=p)
+    res, msgs = command(link, s, M.MAV_CMD_DO_SET_HOME, 1, 0, 0, 0, 0, 0, 0, t=t)
+    assert res == M.MAV_RESULT_ACCEPTED
+    assert_home_at(s, of_type(msgs, "HOME_POSITION")[0], (20.0, -10.0, -5.0))
+    assert_allclose(fm.meas.p_ned_m, (20.0, -10.0, -5.0), atol=1e-6)  # the origin stays
+    # a location: 15 m south, 5 m east of the origin, at the origin's altitude (AMSL)
+    lat, lon, alt = ned_to_geodetic((-15.0, 5.0, 0.0), s.home)
+    res, _ = command(link, s, M.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, math.degrees(lat),
+                     math.degrees(lon), alt, t=t)
+    assert res == M.MAV_RESULT_ACCEPTED
+    assert_home_at(s, home_position(s, t), fm.home_ned)
+    # COMMAND_LONG's float32 degrees: 1 ulp at 47 deg is 3.8e-6 deg = 0.42 m
+    assert_allclose(fm.home_ned, (-15.0, 5.0, 0.0), atol=0.45)
+    acks = of_type(link.send(s, M.MAVLink_command_int_message(
+        1, 1, M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, 0, 0,
+        round(math.degrees(lat) * 1e7), round(math.degrees(lon) * 1e7), alt), t), "COMMAND_ACK")
+    assert acks[0].result == M.MAV_RESULT_ACCEPTED
+    assert_allclose(fm.home_ned, (-15.0, 5.0, 0.0), atol=0.02)  # degE7: ~1 cm
+    res, _ = command(link, s, M.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, math.nan, math.nan, 500.0, t=t)
+    assert res == M.MAV_RESULT_DENIED
+    assert_allclose(fm.home_ned, (-15.0, 5.0, 0.0), atol=0.02)  # unchanged
+    fm.pop_events()
+    assert fm.return_to_launch(t).ok
+    times, p = grounded_rtl(fm, t, p, t + 200.0)
+    assert "RTL: to home" in times and not fm.armed()
+    assert_allclose(p, (*fm.home_ned[:2], 0.0), atol=1e-3)
+
+
+def test_do_set_home_mission_item_moves_where_rtl_lands():
+    """A DO_SET_HOME item (param1 1: here) in a mission, then NAV_RETURN_TO_LAUNCH: the RTL
+    returns to where the item was passed, not to the origin; home's altitude (3 m, the
+    vehicle's when it was set) is the reference of the return and descent altitudes."""
+    from glmav.mission import MissionStep
+    from tests.test_mission_flight_items import run, wp
+    steps = [MissionStep("TAKEOFF", (0.0, 0.0, -3.0)), wp(8.0, 0.0, -3.0),
+             MissionStep("DO_SET_HOME", (math.nan,) * 3), wp(-6.0, 4.0, -3.0),
+             MissionStep("RETURN_TO_LAUNCH", (math.nan,) * 3)]
+    fm, events, refs = run(steps, 150.0, FlightConfig(rtl_return_alt_m=4.0))
+    texts = [e.text for e in events]
+    assert "Mission: home set" in texts and "RTL: to home" in texts
+    assert_allclose(fm.home_ned, (8.0, 0.0, -3.0), atol=1e-6)
+    assert "Landing detected" in texts and not fm.armed()
+    assert_allclose(fm.meas.p_ned_m[:2], (8.0, 0.0), atol=1e-6)
+    top = min(r.p[0][2] for _, r in refs if r is not None)
+    # RTL_RETURN_ALT above the new home (+ the braking from 3 m/s past the 0.5 m acceptance)
+    assert 3.0 + 4.0 - 1e-6 <= -top <= 3.0 + 4.0 + 3.0 ** 2 / (2 * 3.0) - 0.5

@@ -503,6 +503,23 @@ class FlightManager:
             self.missions.begin(t, self.last_reference, self.meas, self._mission_host,
                                 grounded=self.landed_state.grounded)
 
+    def set_home(self, t_s: float | None, p_ned=None) -> Result:
+        """DO_SET_HOME: home (HOME_POSITION, where RTL returns) to ``p_ned`` (NED about the
+        local origin; None: the current position). As PX4 this moves home, not the estimate's
+        origin: positions stay about the origin, and so do relative altitudes, the geofence
+        and the land detector."""
+        t = self._now(t_s)
+        if p_ned is None:
+            if self.meas is None:
+                return self._deny(t, "Set home denied: no position")
+            p_ned = self.meas.p_ned_m
+        p = tuple(float(c) for c in p_ned)
+        if len(p) != 3 or not all(math.isfinite(c) for c in p):
+            return self._deny(t, "Set home denied: position not finite", bad_param=True)
+        self.home_ned = p
+        self._event(t, INFO, f"Home set: {p[0]:.1f} {p[1]:.1f} {p[2]:.1f} m NED")
+        return Result(True)
+
     def set_rally_points(self, points) -> None:
         """The uploaded rally points (mission type RALLY: N, E, D about the origin, m); a
         return goes to the nearest of them and home (autopilot.commander.rtl)."""
@@ -702,6 +719,10 @@ class _MissionHost:
     def finished(self, t_s: float) -> None:
         if self._fm.armed():
             self._fm._enter(Mode.HOLD, t_s)
+
+    def set_home(self, t_s: float, p_ned: Vec3) -> None:
+        """A DO_SET_HOME item: the vehicle's home moves (HOME_POSITION, the RTL's home)."""
+        self._fm.set_home(t_s, p_ned)
 
     def return_to_launch(self, t_s: float) -> bool:
         """A NAV_RETURN_TO_LAUNCH item: the RTL mode takes over (as PX4's AUTO_RTL)."""

@@ -26,6 +26,9 @@ UNSUPPORTED for any other command. Arguments (PX4 semantics):
 - DO_REPOSITION: param4 yaw deg (NaN keep), lat/lon (COMMAND_LONG param5/6 deg, COMMAND_INT
   x/y degE7; NaN / 0 keep), altitude param7 / z (AMSL or relative by frame; NaN keep) -> HOLD
   there.
+- DO_SET_HOME: param1 1 = the current position, else lat/lon/alt (param5/6/7, AMSL; COMMAND_INT
+  by frame); moves home (HOME_POSITION, the RTL's home), not the local NED origin (as PX4) ->
+  DENIED without a latitude/longitude.
 - REQUEST_MESSAGE (param1 id; AUTOPILOT_VERSION, HOME_POSITION or any stream),
   REQUEST_AUTOPILOT_CAPABILITIES, SET_MESSAGE_INTERVAL (param1 id, param2 us: -1 off, 0
   default), GET_MESSAGE_INTERVAL (-> MESSAGE_INTERVAL).
@@ -216,6 +219,31 @@ class CommandHandler:
         yaw = math.radians(c.p[3]) if math.isfinite(c.p[3]) else None
         return result_of(fm.reposition(t_s, target, yaw)), []
 
+    def set_home(self, c: Cmd, t_s: float) -> Reply:
+        """MAV_CMD_DO_SET_HOME: param1 1 = the current position, else lat/lon (param5/6 deg,
+        COMMAND_INT x/y degE7) and altitude (param7 AMSL, COMMAND_INT z in its frame; NaN =
+        home's altitude now). Moves home (HOME_POSITION, sent at once, and the RTL's home), not
+        the local origin."""
+        fm = self.s.fm
+        if c.p[0] == 1.0:
+            res = fm.set_home(t_s, None)
+        else:
+            if not c.frame_ok:
+                return self._deny("Set home: unsupported frame")
+            if not (math.isfinite(c.lat_rad) and math.isfinite(c.lon_rad)
+                    and abs(c.lat_rad) <= math.pi / 2 and abs(c.lon_rad) <= math.pi):
+                return self._deny("Set home: latitude/longitude missing or out of range")
+            if math.isinf(c.alt_m):
+                return self._deny("Set home: altitude not finite")
+            alt = self._alt_above_home(c)
+            d = -alt if math.isfinite(alt) else fm.home_ned[2]
+            origin = self.s.home
+            ned = geodetic_to_ned(c.lat_rad, c.lon_rad, origin[2] - d, origin)
+            res = fm.set_home(t_s, (float(ned[0]), float(ned[1]), d))
+        if not res.ok:
+            return result_of(res), []
+        return ACCEPTED, self.s.message_now(M.MAVLINK_MSG_ID_HOME_POSITION, t_s) or []
+
     def request_message(self, c: Cmd, t_s: float) -> Reply:
         """MAV_CMD_REQUEST_MESSAGE."""
         mid = c.p[0]
@@ -262,6 +290,7 @@ HANDLERS: dict[int, Callable[[CommandHandler, Cmd, float], Reply]] = {
     M.MAV_CMD_MISSION_START: CommandHandler.mission_start,
     M.MAV_CMD_DO_SET_MISSION_CURRENT: CommandHandler.set_mission_current,
     M.MAV_CMD_DO_REPOSITION: CommandHandler.reposition,
+    M.MAV_CMD_DO_SET_HOME: CommandHandler.set_home,
     M.MAV_CMD_REQUEST_MESSAGE: CommandHandler.request_message,
     M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: CommandHandler.request_autopilot_capabilities,
     M.MAV_CMD_SET_MESSAGE_INTERVAL: CommandHandler.set_message_interval,

@@ -347,7 +347,7 @@ class GcsSurface:
             landed = self.fm.landed if self.fm.landed != Landed.UNDEFINED else Landed.UNDEFINED
             msgs = [M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, int(landed))]
         elif mid == M.MAVLINK_MSG_ID_HOME_POSITION:
-            msgs = [tm.home_position(self.home, t_s)]
+            msgs = [tm.home_position(self.home, t_s, self.fm.home_ned)]
         elif mid == M.MAVLINK_MSG_ID_MISSION_CURRENT:
             msgs = [M.MAVLink_mission_current_message(*self._mission_current_state())]
         elif mid == M.MAVLINK_MSG_ID_NAMED_VALUE_INT:

@@ -123,10 +123,13 @@ def named_floats(s: Snapshot) -> list:
     return [M.MAVLink_named_value_float_message(ms, n.encode(), float(v)) for n, v in vals]
 
 
-def home_position(home, t_s: float):
-    lat, lon, alt = home
+def home_position(home, t_s: float, home_ned=(0.0, 0.0, 0.0)):
+    """HOME_POSITION: home at ``home_ned`` (NED about the local origin ``home`` = lat, lon rad,
+    alt m AMSL; DO_SET_HOME moves it off the origin)."""
+    lat, lon, alt = ned_to_geodetic(home_ned, home) if any(home_ned) else home
+    x, y, z = (float(c) for c in home_ned)
     return M.MAVLink_home_position_message(degE7(lat), degE7(lon),
-                                           int(round(alt * 1e3)), 0.0, 0.0, 0.0,
+                                           int(round(alt * 1e3)), x, y, z,
                                            [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, boot_us(t_s))
 
 
