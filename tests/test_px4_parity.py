@@ -505,3 +505,93 @@ def test_do_set_home_mission_item_moves_where_rtl_lands():
     top = min(r.p[0][2] for _, r in refs if r is not None)
     # RTL_RETURN_ALT above the new home (+ the braking from 3 m/s past the 0.5 m acceptance)
     assert 3.0 + 4.0 - 1e-6 <= -top <= 3.0 + 4.0 + 3.0 ** 2 / (2 * 3.0) - 0.5
+
+
+def velocity_run(fm, t, p, v_sp, t_end):
+    """Stream an OFFBOARD velocity setpoint (no position: not fenced) over a perfect-tracking
+    plant until t_end; returns (first (time, position) of each event text, last t, p)."""
+    dt, v, times = 0.02, (0.0, 0.0, 0.0), {}
+    tk = t
+    for k in range(int(round((t_end - t) / dt))):
+        tk = t + (k + 1) * dt
+        fm.offboard_setpoint(tk, None, v_sp, None, 0.0, None)
+        ref = step(fm, meas(tk, p, v))
+        if ref is not None:
+            p, v = ref.p[0], ref.p[1]
+        for e in fm.pop_events():
+            times.setdefault(e.text, (tk, p))
+        if not fm.armed():
+            break
+    return times, tk, p
+
+
+def fly_out(code, config=None, start=(15.0, 0.0), v_sp=(2.0, 0.0, 0.0), t_run=10.0):
+    cfg = config or FlightConfig(fence_radius_m=20.0, fence_action=code, rtl_return_alt_m=6.0)
+    fm, t, p = hovering(5.0, cfg)
+    assert fm.reposition(t, (*start, -5.0), None).ok
+    t, p, _, _ = fly(fm, t + 0.02, t + 25.0, p0=p)
+    fm.offboard_setpoint(t, None, v_sp, None, 0.0, None)
+    assert fm.set_mode(Mode.OFFBOARD, t).ok
+    fm.pop_events()
+    times, t, p = velocity_run(fm, t, p, v_sp, t + t_run)
+    return fm, times, t, p
+
+
+@pytest.mark.parametrize("code, mode", [(0.0, Mode.OFFBOARD), (1.0, Mode.OFFBOARD),
+                                        (2.0, Mode.HOLD), (3.0, Mode.RTL), (5.0, Mode.LAND)])
+def test_geofence_breach_by_the_vehicle_takes_gf_action(code, mode):
+    """PX4 GF_ACTION: the vehicle (a velocity setpoint, which no fence check stops) crosses the
+    20 m fence radius at 2 m/s: 0 nothing, 1 a warning only, 2 HOLD (stops within the braking
+    distance v^2 / 2a = 0.67 m, + the smoother's lag), 3 RTL, 5 LAND; each breach reported
+    once with the distance."""
+    fm, times, t, p = fly_out(code)
+    breach = [k for k in times if k.startswith("Geofence:")]
+    assert fm.mode == mode
+    if code == 0.0:
+        assert not breach
+        assert p[0] > 20.0 + 2.0  # went on
+        return
+    assert breach == [breach[0]] and "beyond the 20 m fence radius" in breach[0]
+    t_b, p_b = times[breach[0]]
+    # the first step out (p_b is the plant one step after the measurement that tripped it)
+    assert 20.0 <= math.hypot(p_b[0], p_b[1]) <= 20.0 + 2 * 2.0 * 0.02 + 1e-9
+    if code == 1.0:
+        assert p[0] > 25.0  # only warned
+    if code == 2.0:
+        assert "Failsafe: geofence, holding" in times
+        assert 20.0 < p[0] <= 20.0 + 4.0 / (2 * 3.0) + 0.5
+        assert_allclose(p[1:], (0.0, -5.0), atol=1e-6)
+    if code == 3.0:
+        assert "Failsafe: geofence, returning" in times and "RTL: to home" in times
+    if code == 5.0:
+        assert "Failsafe: geofence, landing" in times and p[2] > -5.0 + 1.0  # descending
+
+
+def test_geofence_breach_terminate_stops_the_motors():
+    fm, times, t, p = fly_out(4.0)
+    assert "Failsafe: geofence, terminating" in times and not fm.armed()
+    assert "Disarmed: flight termination" in times
+
+
+def test_geofence_breach_of_an_uploaded_exclusion_circle_holds_by_default():
+    """The default (PX4 v1.14 GF_ACTION 2, hold) against an uploaded exclusion circle (centre
+    10 m north, radius 3 m): flying east into it stops at its edge, within braking distance."""
+    from glmav.fence import FenceArea
+    assert FlightConfig().fence_action == 2.0
+    cfg = FlightConfig(rtl_return_alt_m=6.0)
+    fm, t, p = hovering(5.0, cfg)
+    fm.set_fence_areas([FenceArea("circle", False, center=(10.0, 0.0), radius_m=3.0)])
+    assert fm.reposition(t, (10.0, -8.0, -5.0), None).ok
+    t, p, _, _ = fly(fm, t + 0.02, t + 25.0, p0=p)
+    fm.offboard_setpoint(t, None, (0.0, 1.0, 0.0), None, 0.0, None)
+    assert fm.set_mode(Mode.OFFBOARD, t).ok
+    fm.pop_events()
+    times, t, p = velocity_run(fm, t, p, (0.0, 1.0, 0.0), t + 12.0)
+    assert fm.mode == Mode.HOLD and "Failsafe: geofence, holding" in times
+    assert "Geofence: 0.0 m inside fence exclusion circle 0" in times
+    assert -3.0 <= p[1] <= -3.0 + 1.0 / (2 * 3.0) + 0.3  # stopped just inside its edge
+    # back out (a reposition outside the circle): re-armed, no new breach reported
+    assert fm.reposition(t, (10.0, -6.0, -5.0), None).ok
+    t, p, _, _ = fly(fm, t + 0.02, t + 10.0, p0=p)
+    assert not any(e.text.startswith("Geofence:") for e in fm.pop_events())
+    assert not fm.breach.outside

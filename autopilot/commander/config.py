@@ -51,6 +51,9 @@ class FlightConfig:
     offb_loss_act: float = 0.0  # offboard-loss action, PX4 COM_OBL_RC_ACT codes: 0 (PX4's
     #                             position mode: a hold without RC) or 5 hold (then land after
     #                             offboard_land_s), 3 return, 4 land
+    fence_action: float = 2.0  # the vehicle leaves the geofence in flight: PX4 GF_ACTION codes
+    #                            0 none, 1 warning, 2 hold (PX4's default), 3 return, 4
+    #                            terminate (motors stopped), 5 land
 
     def validate(self) -> None:
         for f in dataclasses.fields(self):
@@ -76,6 +79,16 @@ class FlightConfig:
             raise ValueError(f"key 'offb_loss_act': must be one of "
                              f"{sorted(OFFBOARD_LOSS_ACTIONS)} (0 / 5 hold, 3 return, 4 land), got "
                              f"{self.offb_loss_act!r}")
+        if self.fence_action not in FENCE_ACTIONS:
+            raise ValueError(f"key 'fence_action': must be one of {sorted(FENCE_ACTIONS)} (0 "
+                             "none, 1 warning, 2 hold, 3 return, 4 terminate, 5 land), got "
+                             f"{self.fence_action!r}")
+
+    @property
+    def fence_action_name(self) -> str:
+        """The geofence-breach action: "none", "warning", "hold", "return", "terminate",
+        "land"."""
+        return FENCE_ACTIONS[self.fence_action]
 
     def loss_action(self, link: str) -> str:
         """The failsafe action of link ``"gcs"`` or ``"offboard"``: "hold", "return", "land"."""
@@ -87,6 +100,9 @@ class FlightConfig:
 # PX4 codes -> action (NAV_DLL_ACT; COM_OBL_RC_ACT, whose 0 "position mode" is a hold here)
 GCS_LOSS_ACTIONS = {1.0: "hold", 2.0: "return", 3.0: "land"}
 OFFBOARD_LOSS_ACTIONS = {0.0: "hold", 3.0: "return", 4.0: "land", 5.0: "hold"}
+# PX4 GF_ACTION codes -> action on a geofence breach in flight
+FENCE_ACTIONS = {0.0: "none", 1.0: "warning", 2.0: "hold", 3.0: "return", 4.0: "terminate",
+                 5.0: "land"}
 
 
 def load_flight_config(path: str | Path) -> FlightConfig:

@@ -2,7 +2,9 @@
 GF_MAX_HOR_DIST / GF_MAX_VER_DIST) and the uploaded areas (mission type FENCE: inclusion and
 exclusion polygons and circles, glmav.fence with PX4's semantics). Setpoints, repositions,
 takeoffs and mission items must stay inside (the FlightManager refuses them otherwise; the
-TRAJECTORY scenario is not fenced)."""
+TRAJECTORY scenario is not fenced). The vehicle itself leaving it in flight (a velocity setpoint,
+wind, an overshoot) is a breach: :class:`BreachMonitor` reports it once per excursion, and the
+FlightManager takes the ``fence_action`` (PX4 GF_ACTION)."""
 
 from __future__ import annotations
 
@@ -37,3 +39,25 @@ class Geofence(NamedTuple):
             where = "outside" if v[1].inclusion else "inside"
             return f"{v[0]:.1f} m {where} fence {v[1].label}"
         return None
+
+
+class BreachMonitor:
+    """Edge detector of the vehicle's own position leaving the fence: :meth:`check` returns the
+    problem (Geofence.problem) the first step the vehicle is outside, None otherwise - inside,
+    or still outside after a breach already reported; back inside re-arms it."""
+
+    def __init__(self) -> None:
+        self.outside = False
+
+    def check(self, fence: Geofence, p_ned) -> str | None:
+        why = fence.problem(p_ned)
+        if why is None:
+            self.outside = False
+            return None
+        if self.outside:
+            return None
+        self.outside = True
+        return why
+
+    def reset(self) -> None:
+        self.outside = False

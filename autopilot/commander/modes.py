@@ -49,7 +49,8 @@ singularity guard or sim-link loss -> LAND (a guard trip near the ground while l
 touchdown - the thrust target is below the ground - not a failsafe). Geofence: a cylinder about
 home, horizontal radius ``fence_radius_m`` and altitude above home at most ``fence_max_alt_m``;
 setpoints, repositions, takeoffs and mission items outside it are refused (the TRAJECTORY
-scenario is not fenced).
+scenario is not fenced); the vehicle itself outside it in flight -> STATUSTEXT and the
+``fence_action`` (PX4 GF_ACTION codes; default 2, HOLD).
 
 Every transition appends an :class:`Event` (severity as MAV_SEVERITY, text <= 50 chars); the GCS
 layer drains them with :meth:`FlightManager.pop_events` and sends STATUSTEXT.
@@ -64,9 +65,9 @@ from typing import NamedTuple
 
 from autopilot.commander.arming import Arming, prearm_refusal
 from autopilot.commander.config import FlightConfig
-from autopilot.commander.events import CRITICAL, INFO, NOTICE, WARNING, Event, event
+from autopilot.commander.events import CRITICAL, EMERGENCY, INFO, NOTICE, WARNING, Event, event
 from autopilot.commander.failsafe import GcsLoss, LandTimer, OffboardStream, Setpoint, SimLink
-from autopilot.commander.geofence import Geofence
+from autopilot.commander.geofence import BreachMonitor, Geofence
 from autopilot.commander.glide import Glide, hold_state
 from autopilot.commander.landed import LandDetector, Landed, near_ground
 from autopilot.commander.rtl import Return
@@ -91,6 +92,9 @@ class Mode(enum.Enum):
     RTL = "RTL"
     LAUNCH = "LAUNCH"
     RECOVER = "RECOVER"
+
+
+UNFENCED = (Mode.TRAJECTORY, Mode.LAUNCH, Mode.RECOVER)  # not fenced: the paper's scenarios
 
 
 class Result(NamedTuple):
@@ -136,6 +140,7 @@ class FlightManager:
         self.rtl = Return()
         self.home_ned: Vec3 = (0.0, 0.0, 0.0)  # where RTL returns (DO_SET_HOME moves it)
         self.rally_ned: tuple = ()  # uploaded rally points (NED about the origin, m)
+        self.breach = BreachMonitor()  # the vehicle outside the geofence (fence_action)
         self.speeds: dict[str, float] = {}  # DO_CHANGE_SPEED overrides of FlightConfig fields
         self.paused: Mode | None = None  # the mode DO_PAUSE_CONTINUE paused
         self.attitude_sp: AttitudeTarget | None = None  # OFFBOARD attitude / rates + thrust
@@ -626,6 +631,8 @@ class FlightManager:
             self.missions.progress(meas, self.last_reference, self._mission_host)
         if self.mode == Mode.RTL:
             self._rtl_progress(t, meas)
+        if not self.landed_state.grounded and self.mode not in UNFENCED:
+            self._fence_check(t, meas)
         if self.mode == Mode.OFFBOARD and not self._setpoint_fresh(t):
             self._failsafe(t, "offboard lost", c.loss_action("offboard"), c.offboard_land_s)
         if self.gcs.trips(t, c.gcs_timeout_s, on_ground=self.landed == Landed.ON_GROUND,
@@ -676,6 +683,30 @@ class FlightManager:
         self._event(t, CRITICAL, f"Failsafe: {what}, holding")
         self._enter(Mode.HOLD, t)
         self.land_timer.start(t, land_after_s)
+
+    def _fence_check(self, t: float, meas: Measurement) -> None:
+        """The vehicle left the geofence (once per excursion): STATUSTEXT and the
+        ``fence_action`` (PX4 GF_ACTION). A return or landing under way is not interrupted by
+        a hold, return or land action (those are what it would do)."""
+        why = self.breach.check(self.fence, meas.p_ned_m)
+        action = self.config.fence_action_name
+        if why is None or action == "none":
+            return
+        self._event(t, CRITICAL, f"Geofence: {why}")
+        if action == "warning" or (action != "terminate" and self.mode in (Mode.RTL, Mode.LAND)):
+            return
+        if action == "terminate":
+            self._event(t, EMERGENCY, "Failsafe: geofence, terminating")
+            self.disarm(t, force=True, reason="flight termination")
+        elif action == "return" and self.return_to_launch(t).ok:
+            self._event(t, CRITICAL, "Failsafe: geofence, returning")
+        elif action == "land":
+            self._event(t, CRITICAL, "Failsafe: geofence, landing")
+            self._enter(Mode.LAND, t)
+        else:
+            self._event(t, CRITICAL, "Failsafe: geofence, holding")
+            self.land_timer.cancel()
+            self._enter(Mode.HOLD, t)
 
     def _rtl_progress(self, t: float, meas: Measurement) -> None:
         if self.rtl.phase == "land" or not self.rtl.reached(

@@ -68,6 +68,7 @@ PX4_ALIASES = {
     "GF_MAX_VER_DIST": "fence_max_alt_m",
     "NAV_DLL_ACT": "gcs_loss_act",
     "COM_OBL_RC_ACT": "offb_loss_act",
+    "GF_ACTION": "fence_action",
 }
 
 
