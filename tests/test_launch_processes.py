@@ -65,3 +65,37 @@ def test_launch_phases_in_order_then_hover():
         assert st is not None and st.landed_state == M.MAV_LANDED_STATE_IN_AIR
     finally:
         v.close()
+
+
+def test_stack_up_launch_logs_the_phases(tmp_path):
+    """glmav-stack up --scenario launch on a free instance: the logger's flight.tlog holds the
+    phase STATUSTEXTs in order and the truth log's phase column goes 0, 1, 2, 3 once each."""
+    import subprocess
+    import sys
+
+    import numpy as np
+    from pymavlink import mavutil
+
+    from sitl.truth import read_truth
+    from tests.e2e_vehicle import _lock, _used, pick_instance
+    from tests.procs import ROOT
+
+    k = pick_instance()
+    try:
+        cp = subprocess.run([sys.executable, "-m", "gcs_tools.launch.stack", "up", "--scenario",
+                             "launch", "--first-instance", str(k), "--duration", "10",
+                             "--run-dir", str(tmp_path), "--truth-log"], cwd=ROOT,
+                            capture_output=True, text=True, timeout=180)
+    finally:
+        with _lock:
+            _used.discard(k)
+    assert cp.returncode == 0, cp.stderr
+    log = mavutil.mavlink_connection(str(tmp_path / "flight.tlog"))
+    texts = []
+    while (m := log.recv_match(type="STATUSTEXT")) is not None:
+        texts.append(m.text)
+    idx = [next(i for i, s in enumerate(texts) if s.startswith(p)) for p in PHASE_TEXTS]
+    assert idx == sorted(idx), texts
+    ph = read_truth(tmp_path / "truth-0.npy")["phase"]
+    changes = ph[np.flatnonzero(np.diff(ph)) + 1]
+    assert ph[0] == 0 and list(changes) == [1, 2, 3]
