@@ -41,12 +41,7 @@ from sitl import batch_kernels
 from sitl.loads import ConstantLoads, NoLoads, SineLoads
 from sitl.model import STATE_SIZE, ModelConstants, check_step_size, initial_state, model_constants
 from sitl.scenario import Scenario, build_sources
-from sitl.wind import ConstantWind, Gust, KaimalTurbulence, NoWind, SumWind
-
-try:  # Dryden turbulence is a series source like Kaimal (sitl.wind)
-    from sitl.wind import DrydenTurbulence
-except ImportError:  # pragma: no cover - older tree
-    DrydenTurbulence = None  # type: ignore[assignment,misc]
+from sitl.wind import ConstantWind, Gust, NoWind, SampledSeries, SumWind
 
 NOISE_BLOCK_STEPS = 64  # measurement-noise draws per refill (per run: 64 x 12 normals)
 
@@ -124,8 +119,7 @@ def _wind_parts(src) -> tuple:
 
 
 def _is_series(src) -> bool:
-    return isinstance(src, KaimalTurbulence) or (DrydenTurbulence is not None
-                                                 and isinstance(src, DrydenTurbulence))
+    return isinstance(src, SampledSeries)  # Kaimal or Dryden: a sampled (u, v, w) series
 
 
 class _Wind:
@@ -168,7 +162,7 @@ class _Wind:
         for part in self.kinds:
             if part[0] == "const":
                 out += part[1]
-            elif part[0] == "series":  # KaimalTurbulence.wind_ned, vectorised
+            elif part[0] == "series":  # SampledSeries.wind_ned, vectorised
                 _, tab, adv, dts, ns, off = part
                 x = (t - p[0] * adv[0] - p[1] * adv[1]) / dts
                 fi = np.floor(x)

@@ -145,8 +145,46 @@ def kaimal_series(mean_speed_m_s: float, intensity: float, hub_height_m: float,
     return out
 
 
+class SampledSeries:
+    """What the series sources (Kaimal, Dryden) share: a turbulence series (u, v, w) about the
+    mean wind ``v`` rotated into NED toward ``direction_rad`` (module doc), sampled by linear
+    interpolation every ``sample_dt_s``, periodically past its end, and advected with the mean
+    wind when ``frozen_turbulence`` (Taylor's hypothesis: the sample time is t - (p . u_hat) / V).
+    """
+
+    def _sample(self, v: float, uvw: np.ndarray) -> None:
+        ax_u, ax_v, ax_w = (np.array(a) for a in _axes_ned(_finite(self.direction_rad,
+                                                                     "direction_rad")))
+        ned = (v + uvw[0])[None, :] * ax_u[:, None] + uvw[1] * ax_v[:, None] \
+            + uvw[2] * ax_w[:, None]
+        object.__setattr__(self, "series_uvw", uvw)
+        k = 1.0 / v if self.frozen_turbulence else 0.0
+        object.__setattr__(self, "_adv", (k * float(ax_u[0]), k * float(ax_u[1]), 0.0))
+        # Python lists: indexing a list is several times faster than indexing an ndarray.
+        object.__setattr__(self, "_n", ned[0].tolist())
+        object.__setattr__(self, "_e", ned[1].tolist())
+        object.__setattr__(self, "_d", ned[2].tolist())
+
+    @property
+    def period_s(self) -> float:
+        """The series' period, after which the wind repeats."""
+        return len(self._n) * self.sample_dt_s
+
+    def wind_ned(self, t: float, p_ned) -> Vec3:
+        adv = self._adv
+        x = (t - p_ned[0] * adv[0] - p_ned[1] * adv[1]) / self.sample_dt_s
+        i = math.floor(x)
+        a = x - i
+        n = len(self._n)
+        i %= n
+        j = i + 1 if i + 1 < n else 0
+        sn, se, sd = self._n, self._e, self._d
+        return (sn[i] + a * (sn[j] - sn[i]), se[i] + a * (se[j] - se[i]),
+                sd[i] + a * (sd[j] - sd[i]))
+
+
 @dataclass(frozen=True, eq=False)
-class KaimalTurbulence:
+class KaimalTurbulence(SampledSeries):
     """Mean wind plus IEC Kaimal turbulence (paper §4.4: V = 20 m/s, I = 12 %).
 
     The (u, v, w) series of :func:`kaimal_series` is drawn once at construction from ``rng``,
@@ -186,34 +224,7 @@ class KaimalTurbulence:
             raise ValueError(f"series_duration_s: must be > 0, got {self.series_duration_s!r}")
         uvw = kaimal_series(v, self.intensity, self.hub_height_m, self.rng,
                             self.series_duration_s, self.sample_dt_s, self.scale_to_sigma)
-        ax_u, ax_v, ax_w = (np.array(a) for a in _axes_ned(_finite(self.direction_rad,
-                                                                     "direction_rad")))
-        ned = (v + uvw[0])[None, :] * ax_u[:, None] + uvw[1] * ax_v[:, None] \
-            + uvw[2] * ax_w[:, None]
-        object.__setattr__(self, "series_uvw", uvw)
-        k = 1.0 / v if self.frozen_turbulence else 0.0
-        object.__setattr__(self, "_adv", (k * float(ax_u[0]), k * float(ax_u[1]), 0.0))
-        # Python lists: indexing a list is several times faster than indexing an ndarray.
-        object.__setattr__(self, "_n", ned[0].tolist())
-        object.__setattr__(self, "_e", ned[1].tolist())
-        object.__setattr__(self, "_d", ned[2].tolist())
-
-    @property
-    def period_s(self) -> float:
-        """The series' period, after which the wind repeats."""
-        return len(self._n) * self.sample_dt_s
-
-    def wind_ned(self, t: float, p_ned) -> Vec3:
-        adv = self._adv
-        x = (t - p_ned[0] * adv[0] - p_ned[1] * adv[1]) / self.sample_dt_s
-        i = math.floor(x)
-        a = x - i
-        n = len(self._n)
-        i %= n
-        j = i + 1 if i + 1 < n else 0
-        sn, se, sd = self._n, self._e, self._d
-        return (sn[i] + a * (sn[j] - sn[i]), se[i] + a * (se[j] - se[i]),
-                sd[i] + a * (sd[j] - sd[i]))
+        self._sample(v, uvw)
 
 
 # --- discrete gust and sums -------------------------------------------------------------------
@@ -348,7 +359,7 @@ def dryden_series(speed_m_s: float, wind20_m_s: float, altitude_m: float,
 
 
 @dataclass(frozen=True, eq=False)
-class DrydenTurbulence:
+class DrydenTurbulence(SampledSeries):
     """Mean wind plus Dryden turbulence (MIL-HDBK-1797 low altitude), a series source like
     :class:`KaimalTurbulence`: the (u, v, w) series of :func:`dryden_series` is drawn once at
     construction from ``rng`` (the mean wind speed is the speed through the frozen field),
@@ -382,20 +393,4 @@ class DrydenTurbulence:
         uvw = dryden_series(v, self.wind20_m_s, _finite(self.altitude_m, "altitude_m"),
                             self.rng, self.series_duration_s, self.sample_dt_s,
                             self.scale_to_sigma)
-        ax_u, ax_v, ax_w = (np.array(a) for a in _axes_ned(_finite(self.direction_rad,
-                                                                     "direction_rad")))
-        ned = (v + uvw[0])[None, :] * ax_u[:, None] + uvw[1] * ax_v[:, None] \
-            + uvw[2] * ax_w[:, None]
-        object.__setattr__(self, "series_uvw", uvw)
-        k = 1.0 / v if self.frozen_turbulence else 0.0
-        object.__setattr__(self, "_adv", (k * float(ax_u[0]), k * float(ax_u[1]), 0.0))
-        object.__setattr__(self, "_n", ned[0].tolist())
-        object.__setattr__(self, "_e", ned[1].tolist())
-        object.__setattr__(self, "_d", ned[2].tolist())
-
-    @property
-    def period_s(self) -> float:
-        return len(self._n) * self.sample_dt_s
-
-    def wind_ned(self, t: float, p_ned) -> Vec3:
-        return KaimalTurbulence.wind_ned(self, t, p_ned)  # the same interpolation
+        self._sample(v, uvw)
