@@ -173,23 +173,42 @@ def to_table(obj: Any) -> dict[str, Any]:
     return out
 
 
+def toml_value(v: Any) -> str:
+    """One TOML value: bool, int, float, string, or an array of them."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
 def dump_toml(table: dict[str, Any]) -> str:
-    """Minimal TOML writer for flat tables and one level of sub-tables (what to_table yields)."""
+    """TOML text of a table: scalars and arrays (None skipped), then sub-tables and arrays of
+    tables, nested (what to_table yields and tomllib reads back)."""
+    lines: list[str] = []
 
-    def fmt(v: Any) -> str:
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, (int, float)):
-            return repr(v)
-        if isinstance(v, str):
-            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-        if isinstance(v, list):
-            return "[" + ", ".join(fmt(x) for x in v) + "]"
-        raise TypeError(f"cannot write {type(v).__name__} to TOML")
+    def emit(prefix: str, t: dict[str, Any]) -> None:
+        subs = []
+        for k, v in t.items():
+            if isinstance(v, dict):
+                subs.append((k, v))
+            elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+                subs.append((k, v))
+            elif v is not None:
+                lines.append(f"{k} = {toml_value(v)}")
+        for k, v in subs:
+            name = f"{prefix}{k}"
+            if isinstance(v, dict):
+                lines.append(f"\n[{name}]")
+                emit(name + ".", v)
+            else:
+                for item in v:
+                    lines.append(f"\n[[{name}]]")
+                    emit(name + ".", item)
 
-    lines = [f"{k} = {fmt(v)}" for k, v in table.items() if not isinstance(v, dict)]
-    for k, v in table.items():
-        if isinstance(v, dict):
-            lines.append(f"\n[{k}]")
-            lines.extend(f"{kk} = {fmt(vv)}" for kk, vv in v.items())
+    emit("", table)
     return "\n".join(lines) + "\n"

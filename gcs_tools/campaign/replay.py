@@ -23,19 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from gcs_tools.campaign.engine import RunInput
-from glmav.config import to_table
-
-
-def _fmt(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+from glmav.config import dump_toml, to_table
 
 
 def _plain(v: Any) -> Any:
@@ -46,31 +34,7 @@ def _plain(v: Any) -> Any:
     return v
 
 
-def dump_toml(table: dict[str, Any]) -> str:
-    """TOML text of a table: scalars and arrays, sub-tables, arrays of tables (one level)."""
-    lines: list[str] = []
 
-    def emit(prefix: str, t: dict[str, Any]) -> None:
-        subs = []
-        for k, v in t.items():
-            if isinstance(v, dict):
-                subs.append((k, v))
-            elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
-                subs.append((k, v))
-            elif v is not None:
-                lines.append(f"{k} = {_fmt(v)}")
-        for k, v in subs:
-            name = f"{prefix}{k}"
-            if isinstance(v, dict):
-                lines.append(f"\n[{name}]")
-                emit(name + ".", v)
-            else:
-                for item in v:
-                    lines.append(f"\n[[{name}]]")
-                    emit(name + ".", item)
-
-    emit("", table)
-    return "\n".join(lines) + "\n"
 
 
 def scenario_table(run: RunInput) -> dict[str, Any]:

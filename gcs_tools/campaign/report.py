@@ -27,6 +27,7 @@ from matplotlib.figure import Figure
 from gcs_tools.campaign.engine import METRIC_KEYS
 from gcs_tools.campaign.replay import write_replay
 from gcs_tools.campaign.runner import Table
+from gcs_tools.logs.metrics import json_safe
 
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
 
@@ -70,14 +71,6 @@ def summarise(table: Table) -> dict:
     return out
 
 
-def _json_safe(v):
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {k: _json_safe(x) for k, x in v.items()}
-    return v
-
-
 def write_table(table: Table, path: Path) -> Path:
     """``runs.csv`` (module doc), rows by run then controller."""
     ok = table.success()
@@ -104,7 +97,7 @@ def read_table_csv(path: Path) -> list[dict[str, str]]:
 
 def write_summary(summary: dict, out_dir: Path) -> tuple[Path, Path]:
     pj = out_dir / "summary.json"
-    pj.write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
+    pj.write_text(json.dumps(json_safe(summary), indent=2) + "\n")
     pc = out_dir / "summary.csv"
     with pc.open("w", newline="") as fh:
         w = csv.writer(fh)

@@ -142,21 +142,22 @@ def tracking_metrics(
     return out
 
 
-def _json_safe(v):
+def json_safe(v):
+    """``v`` with NaN/inf as None and numpy scalars as Python ones, for ``json.dumps``."""
     if isinstance(v, float) and not math.isfinite(v):
         return None
     if isinstance(v, dict):
-        return {k: _json_safe(x) for k, x in v.items()}
+        return {k: json_safe(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
-        return [_json_safe(x) for x in v]
+        return [json_safe(x) for x in v]
     if isinstance(v, np.generic):
-        return _json_safe(v.item())
+        return json_safe(v.item())
     return v
 
 
 def write_metrics_json(path: str | Path, metrics: Mapping, **extra) -> Path:
     """Write ``metrics`` (plus ``extra`` keys, e.g. preset, scenario) as JSON; NaN -> null."""
     p = Path(path)
-    data = _json_safe({**dict(metrics), **extra})
+    data = json_safe({**dict(metrics), **extra})
     p.write_text(json.dumps(data, indent=2, sort_keys=True, allow_nan=False) + "\n")
     return p
