@@ -321,5 +321,44 @@ check "fleet: healthy (every sitl, autopilot and the logger)" wait_healthy 60 fl
 check "fleet: HEARTBEATs from sysids 1 and 2" fleet_heartbeats
 sleep 2
 check "fleet: one .tlog with both sysids in the volume" fleet_tlog
+
+# --- 11. the gun launch through compose (GLMAV_SCENARIO=launch) ------------------------------
+# The fleet goes down first; sitl, autopilot and logger come up on the launch scenario at real
+# time; a client on the scripts port sees the phases' STATUSTEXTs in order, then HOLD.
+launch_phases() {
+  timeout --foreground 90 "$py" -c '
+import sys, time
+from pymavlink import mavutil
+from glmav.px4_modes import name_of_custom
+k, sysid = int(sys.argv[1]), int(sys.argv[2])
+m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14540 + k}", source_system=255)
+want = ["Launch detected", "Apogee", "Deploy commanded", "Recovered"]
+seen, end = [], time.monotonic() + 80
+while time.monotonic() < end:
+    msg = m.recv_match(type=["STATUSTEXT", "HEARTBEAT"], blocking=True, timeout=1)
+    if msg is None or msg.get_srcSystem() != sysid:
+        continue
+    if msg.get_type() == "STATUSTEXT":
+        hit = [w for w in want if msg.text.startswith(w)]
+        if hit:
+            seen.append(hit[0])
+            print("STATUSTEXT", msg.text)
+    elif seen == want and name_of_custom(msg.custom_mode) == "HOLD":
+        print("HEARTBEAT mode HOLD after the recovery")
+        sys.exit(0)
+sys.exit(f"phases seen {seen}, want {want} then HOLD")
+' "$k" "$((k + 1))"
+}
+check "fleet: torn down (down -v)" down || exit 1
+unset COMPOSE_PROFILES GLMAV_VEHICLES
+k=$(pick_index)  # again: the fleet held 0 and 1, other tests take and free ports meanwhile
+[ -n "$k" ] || die "no free vehicle index"
+project=glmav-test-launch-$k
+export GLMAV_SCENARIO=launch GLMAV_SPEED=1 GLMAV_INSTANCE=$k
+check "launch: compose up (GLMAV_SCENARIO=launch)" compose up -d --no-build sitl autopilot logger \
+  || exit 1
+t=$(date +%s.%N)
+check "launch: phases in order (launch, apogee, deploy, recovered), then HOLD" launch_phases
+say "launch to HOLD seen $(secs "$t") s after up"
 say "build $build_s s; up to here $(secs "$T0") s"
 # --- teardown: the EXIT trap (down -v, nothing left, summary) --------------------------------
