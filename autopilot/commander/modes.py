@@ -133,6 +133,7 @@ class FlightManager:
                                          else Landed.UNDEFINED)
         self.glide = Glide(config)
         self.missions = MissionExecutor(_leg_limits(config))
+        self.fence = Geofence(config.fence_radius_m, config.fence_max_alt_m)
         self.offboard = OffboardStream()
         self.gcs = GcsLoss()
         self.sim_link = SimLink()
@@ -159,8 +160,8 @@ class FlightManager:
         self.config = config
         c = dataclasses.replace(config, **self.speeds)  # with the DO_CHANGE_SPEED overrides
         self.glide.configure(c)
-        areas = self.fence.areas if hasattr(self, "fence") else ()
-        self.fence = Geofence(c.fence_radius_m, c.fence_max_alt_m, areas)
+        # the uploaded areas stay; the cylinder follows the parameters
+        self.fence = self.fence._replace(radius_m=c.fence_radius_m, max_alt_m=c.fence_max_alt_m)
         self.missions.limits = _leg_limits(c)
 
     @property

@@ -90,6 +90,7 @@ def plan_services(args, run_dir: Path) -> list[Service]:
     zen = args.transport == "zenoh"
     if zen:
         args.sim_ports = [free_loopback_port() for _ in range(args.vehicles)]
+    home = ["--home", args.home] if args.home is not None else []  # the same for both sides
     for i in range(args.vehicles):
         # a lockstep pair never runs both at once: one CPU per pair (glmav.process). Not for
         # zenoh: its I/O threads need a CPU of their own (pinned 1.1-1.3x vs 1.3x unpinned)
@@ -101,7 +102,6 @@ def plan_services(args, run_dir: Path) -> list[Service]:
             sim += ["--truth-log", str(run_dir / f"truth-{i}.npy")]
         if args.duration is not None:
             sim += ["--duration", str(args.duration)]
-        home = ["--home", args.home] if getattr(args, "home", None) is not None else []
         sim += home
         if zen:
             sim += ["--link", f"zenoh:?listen=tcp/127.0.0.1:{args.sim_ports[i]}"]
