@@ -31,7 +31,16 @@ STOPPED = ActuatorCommand(0.0, 0.0, 0.0, 0.0)
 class FlightLogic(Protocol):
     """What the core asks the flight logic at every control step."""
 
+    # gun-launched start: the launch sequence (autopilot.commander.launch) that drives the
+    # actuators until its hand-over, or None
+    launch: Any
+
     def armed(self) -> bool: ...
+
+    def attitude_target(self) -> Any:
+        """An OFFBOARD attitude / body-rate + thrust setpoint to fly instead of the position
+        law (autopilot.control.attitude), or None."""
+        ...
 
     def reference(self, meas: Measurement) -> Reference | None:
         """The reference to track now, or None when the motors must be stopped."""
@@ -99,7 +108,7 @@ class AutopilotCore:
         # gun-launched start: the flight logic's launch sequence (autopilot.commander.launch)
         # drives the actuators until the hand-over; it needs HIL_STATE_QUATERNION's attitude
         # quaternion and accelerations, kept as received
-        self.launch = getattr(flight, "launch", None)
+        self.launch = flight.launch
         self.state_msg: hil.HilStateQuaternion | None = None
 
     # --- counters ----------------------------------------------------------------------------
@@ -121,8 +130,7 @@ class AutopilotCore:
             self.command = STOPPED
             self.flight.after_control(meas, None)
             return STOPPED
-        att = getattr(self.flight, "attitude_target", None)
-        att = att() if att is not None else None
+        att = self.flight.attitude_target()
         if att is not None:  # OFFBOARD SET_ATTITUDE_TARGET: attitude / rates + thrust
             if self._attitude_law is None:
                 self._attitude_law = AttitudeLaw(self.vehicle)
