@@ -83,6 +83,12 @@ class Host:
     def finished(self, t_s):
         self.calls.append(("finished",))
 
+    def set_home(self, t_s, p_ned):
+        pass  # the executor keeps home_ned itself; a host without a home of its own
+
+    def return_to_launch(self, t_s):
+        return False  # no RTL mode: the executor flies home and lands
+
 
 def _at(t, p):
     return Measurement(t, p, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))

@@ -12,8 +12,9 @@ error), and after its hold time. What each item does (as PX4 v1.14 on a multicop
 - NAV_LAND flies to its N, E (NaN = current) then descends until the vehicle reports the
   touchdown (:meth:`MissionExecutor.touched_down`). NAV_RETURN_TO_LAUNCH hands over to the
   vehicle's return-to-launch mode (``MissionHost.return_to_launch``, as PX4 switches to
-  AUTO_RTL): the item is reached and the mission over; a host without one gets the executor's
-  own: fly home at the current altitude, then land as NAV_LAND.
+  AUTO_RTL): the item is reached and the mission over; when the host declines (False: no RTL
+  mode, or it refused), the executor's own: fly home at the current altitude, then land as
+  NAV_LAND.
 - DO_JUMP jumps to its target ``repeat`` times (the counters restart with the mission), then
   is passed; DO_CHANGE_SPEED sets the cruise speed of the following legs; DO_SET_HOME tells the
   host; camera and gimbal items are passed over with a note (no camera on this vehicle). These
@@ -82,8 +83,12 @@ class MissionHost(Protocol):
     def finished(self, t_s: float) -> None:
         """The last item was reached."""
 
-    # optional: ``set_home(t_s, p_ned)`` (DO_SET_HOME) and ``return_to_launch(t_s) -> bool``
-    # (NAV_RETURN_TO_LAUNCH: True if the vehicle entered its own RTL mode)
+    def set_home(self, t_s: float, p_ned: Vec3) -> None:
+        """A DO_SET_HOME item moved home to ``p_ned``."""
+
+    def return_to_launch(self, t_s: float) -> bool:
+        """A NAV_RETURN_TO_LAUNCH item: True if the vehicle entered its own RTL mode (the
+        mission is over), False to fly home and land through the executor."""
 
 
 class MissionExecutor:
@@ -205,7 +210,7 @@ class MissionExecutor:
         elif step.command == "DELAY":
             goal = tuple(p0)
         elif step.command == "RETURN_TO_LAUNCH":
-            if _host_rtl(host, t):  # the vehicle's RTL mode takes over: the mission is over
+            if host.return_to_launch(t):  # the vehicle's RTL mode takes over: the mission is over
                 host.note(t, f"Mission item {self.current} reached", reached_seq=self.current)
                 self.current = len(self.mission)
                 self.done, self.leg, self.phase = True, None, ""
@@ -249,9 +254,7 @@ class MissionExecutor:
             elif step.command == "DO_SET_HOME":
                 p = step.p_ned_m if math.isfinite(step.p_ned_m[0]) else here
                 self.home_ned = (float(p[0]), float(p[1]), float(p[2]))
-                setter = getattr(host, "set_home", None)
-                if setter is not None:
-                    setter(t, self.home_ned)
+                host.set_home(t, self.home_ned)
                 host.note(t, "Mission: home set")
             else:
                 host.note(t, f"{step.name} skipped: no camera")
@@ -360,12 +363,6 @@ class MissionExecutor:
         self.phase = ""
         host.note(t, "Mission finished")
         host.finished(t)
-
-
-def _host_rtl(host: MissionHost, t: float) -> bool:
-    """The host's own return-to-launch, if it has one and takes it."""
-    rtl = getattr(host, "return_to_launch", None)
-    return bool(rtl is not None and rtl(t))
 
 
 def _at_rest(ref: Reference, v_m_s: float = 0.02, a_m_s2: float = 0.05) -> bool:
