@@ -52,6 +52,7 @@ from glmav import frames
 from glmav.params import VehicleParams
 from glmav.rotor import rotor_moments_eq10, rotor_thrust_eq5
 from glmav.signals import ActuatorCommand, Vec3
+from sitl import model_kernel
 
 STATE_SIZE = 15
 DT_S = 1e-3  # default step, 1 kHz
@@ -347,6 +348,39 @@ def _rk4(x: Sequence[float], c: ModelConstants, pre: tuple, dt: float) -> tuple[
     return tuple(xn)
 
 
+# --- the compiled twin (sitl.model_kernel): the same numbers, a few us a step ------------------
+
+_KERNEL_CONSTANTS: dict[int, tuple[ModelConstants, tuple]] = {}
+
+
+def _kernel_constants(c: ModelConstants) -> tuple:
+    """``model_kernel.constants(c)``, cached by identity (the entry keeps ``c`` alive)."""
+    hit = _KERNEL_CONSTANTS.get(id(c))
+    if hit is not None and hit[0] is c:
+        return hit[1]
+    k = model_kernel.constants(c)
+    if len(_KERNEL_CONSTANTS) >= 64:
+        _KERNEL_CONSTANTS.clear()
+    _KERNEL_CONSTANTS[id(c)] = (c, k)
+    return k
+
+
+def _compiled_stage(x: Sequence[float], c: ModelConstants, pre: tuple) -> tuple[float, ...]:
+    return model_kernel.stage(x if x.__class__ is tuple else tuple(x), _kernel_constants(c), pre)
+
+
+def _compiled_rk4(x: Sequence[float], c: ModelConstants, pre: tuple,
+                  dt: float) -> tuple[float, ...]:
+    return model_kernel.rk4(x if x.__class__ is tuple else tuple(x), _kernel_constants(c), pre,
+                            dt)
+
+
+# What the simulator steps with: the compiled twin when numba is there, else the reference.
+# ``tests/test_model_kernel.py`` holds the two equal float for float.
+step_stage = _compiled_stage if model_kernel.available() else _stage
+step_rk4 = _compiled_rk4 if model_kernel.available() else _rk4
+
+
 def rk4_step(t: float, x: Sequence[float], u: ActuatorCommand,
              params: VehicleParams | ModelConstants, env: Environment = ZERO_ENV,
              dt: float = DT_S) -> tuple[float, ...]:
@@ -356,7 +390,7 @@ def rk4_step(t: float, x: Sequence[float], u: ActuatorCommand,
     command. Raises ValueError if dt is too long for the rotor lag (dt > 2.5 tau)."""
     c = model_constants(params)
     check_step_size(c, dt)
-    return _rk4(x, c, _prepare(u, c, env), dt)
+    return step_rk4(x, c, _prepare(u, c, env), dt)
 
 
 def check_step_size(c: ModelConstants, dt: float) -> None:
@@ -376,7 +410,7 @@ def specific_force_frd(x: Sequence[float], u: ActuatorCommand,
     if on_ground:
         ax = ay = az = 0.0
     else:
-        xdot = _stage(x, c, _prepare(u, c, env))
+        xdot = step_stage(x, c, _prepare(u, c, env))
         ax, ay, az = xdot[3], xdot[4], xdot[5]
     az -= c.g
     return (r00 * ax + r10 * ay + r20 * az, r01 * ax + r11 * ay + r21 * az,
