@@ -37,7 +37,7 @@ from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as _dialect
 
-from glmav.mav.crc import _TABLE, crc16, crc16_table
+from glmav.mav.crc import _TABLE, EXTRA_REV, REV8, crc16, crc16_table, hqx, init_skipping
 
 MAGIC_V2 = 0xFD
 MAGIC_V1 = 0xFE
@@ -49,6 +49,10 @@ HEADER_LEN_V1 = 6
 _HDR_V2 = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")
 _MAGIC_RE = re.compile(b"[\xfd\xfe]")
+# the hot paths' checksum in the bit-reversed domain over whole frames (glmav.mav.crc doc)
+_INIT_V2 = init_skipping(MAGIC_V2)
+_INIT_V1 = init_skipping(MAGIC_V1)
+_new = tuple.__new__
 
 
 class Frame(NamedTuple):
@@ -181,17 +185,19 @@ class FrameEncoder:
 
     def __init__(self, msgid: int):
         self.msgid = msgid
-        self._extra = REGISTRY[msgid].crc_extra
+        self._extra = EXTRA_REV[REGISTRY[msgid].crc_extra]
         self._lo = msgid & 0xFFFF
         self._hi = msgid >> 16
 
     def __call__(self, payload: bytes, seq: int, sysid: int, compid: int) -> bytes:
-        """Same bytes as :func:`encode_frame` for this msgid."""
+        """Same bytes as :func:`encode_frame` for this msgid (the checksum in the bit-reversed
+        domain over the whole frame, see glmav.mav.crc; the tests compare with pymavlink)."""
         p = payload.rstrip(b"\x00") or payload[:1]
         body = _HDR_V2.pack(MAGIC_V2, len(p), 0, 0, seq & 0xFF, sysid, compid, self._lo, self._hi)
         body += p
-        crc = crc16(body[1:])
-        return body + _CRC.pack((crc >> 8) ^ _TABLE[(crc ^ self._extra) & 0xFF])
+        r = hqx(self._extra, hqx(body.translate(REV8), _INIT_V2))
+        # the checksum's wire bytes (little-endian) are the state's bytes, big-endian, reversed
+        return body + r.to_bytes(2, "big").translate(REV8)
 
 
 # --- one-shot decode ----------------------------------------------------------------------------
@@ -300,6 +306,8 @@ class StreamParser:
         c = self.counters
         reg = self.registry
         out: list[Frame] = []
+        frames_ok = bytes_ok = 0  # added to the counters at the end
+        rb = None  # buf bit-reversed for the checksum (glmav.mav.crc), made when first needed
         pos = 0
         while pos < n:
             b0 = buf[pos]
@@ -318,14 +326,13 @@ class StreamParser:
                         pos += 1
                         continue
                     break
-                plen = buf[pos + 1]
-                incompat = buf[pos + 2]
+                _, plen, incompat, _, seq, sysid, compid, lo, hi = _HDR_V2.unpack_from(buf, pos)
                 if incompat & ~IFLAG_SIGNED:
                     c.bad_flags += 1
                     c.bytes_discarded += 1
                     pos += 1
                     continue
-                msgid = buf[pos + 7] | (buf[pos + 8] << 8) | (buf[pos + 9] << 16)
+                msgid = lo | (hi << 16)
                 info = reg.get(msgid)
                 if info is None:
                     c.unknown_msgid += 1
@@ -339,6 +346,7 @@ class StreamParser:
                     continue
                 hlen = HEADER_LEN_V2
                 total = HEADER_LEN_V2 + 2 + plen + (SIGNATURE_LEN if incompat else 0)
+                init = _INIT_V2
             else:
                 if avail < HEADER_LEN_V1:
                     if final:
@@ -363,6 +371,8 @@ class StreamParser:
                 hlen = HEADER_LEN_V1
                 total = HEADER_LEN_V1 + 2 + plen
                 incompat = 0
+                seq, sysid, compid = buf[pos + 2], buf[pos + 3], buf[pos + 4]
+                init = _INIT_V1
             if avail < total:
                 if final:
                     c.truncated += 1
@@ -371,25 +381,23 @@ class StreamParser:
                     continue
                 break
             end = pos + hlen + plen
-            crc = crc16(buf[pos + 1:end])
-            crc = (crc >> 8) ^ _TABLE[(crc ^ info.crc_extra) & 0xFF]
-            if crc != (buf[end] | (buf[end + 1] << 8)):
+            if rb is None:
+                rb = buf.translate(REV8)
+            # checksum of buf[pos + 1:end] and crc_extra vs the wire's, all bit-reversed
+            if hqx(EXTRA_REV[info.crc_extra], hqx(rb[pos:end], init)) != \
+                    (rb[end] << 8) | rb[end + 1]:
                 c.crc_errors += 1
                 c.bytes_discarded += 1
                 pos += 1
                 continue
-            if hlen == HEADER_LEN_V2:
-                frame = Frame(msgid, buf[pos + 5], buf[pos + 6], buf[pos + 4],
-                              bytes(buf[pos + HEADER_LEN_V2:end]))
-                if incompat:
-                    c.signed_frames += 1
-            else:
-                frame = Frame(msgid, buf[pos + 3], buf[pos + 4], buf[pos + 2],
-                              bytes(buf[pos + HEADER_LEN_V1:end]))
-            out.append(frame)
-            c.frames_ok += 1
-            c.bytes_ok += total
+            out.append(_new(Frame, (msgid, sysid, compid, seq, bytes(buf[pos + hlen:end]))))
+            if incompat:
+                c.signed_frames += 1
+            frames_ok += 1
+            bytes_ok += total
             pos += total
+        c.frames_ok += frames_ok
+        c.bytes_ok += bytes_ok
         if pos >= n:
             if self._buf:
                 self._buf = bytearray()
