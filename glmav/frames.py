@@ -141,6 +141,12 @@ def quat_multiply(a, b) -> np.ndarray:
 
 def geodetic_to_ned(lat_rad: float, lon_rad: float, alt_m: float, home) -> np.ndarray:
     """Local NED position (m) of a geodetic point relative to ``home = (lat, lon, alt)``."""
+    return np.array(geodetic_to_ned_xyz(lat_rad, lon_rad, alt_m, home))
+
+
+def geodetic_to_ned_xyz(lat_rad: float, lon_rad: float, alt_m: float,
+                        home) -> tuple[float, float, float]:
+    """:func:`geodetic_to_ned` as a tuple of plain floats (hot paths)."""
     lat0, lon0, alt0 = home
     sl, cl = math.sin(lat_rad), math.cos(lat_rad)
     sl0, cl0 = math.sin(lat0), math.cos(lat0)
@@ -150,7 +156,7 @@ def geodetic_to_ned(lat_rad: float, lon_rad: float, alt_m: float, home) -> np.nd
     k = c / math.sin(c) if c > 1e-12 else 1.0
     n = k * (cl0 * sl - sl0 * cl * cdl) * EARTH_RADIUS_M
     e = k * cl * math.sin(lon_rad - lon0) * EARTH_RADIUS_M
-    return np.array([n, e, alt0 - alt_m])
+    return n, e, float(alt0 - alt_m)
 
 
 def ned_to_geodetic(ned, home) -> tuple[float, float, float]:
