@@ -50,7 +50,7 @@ from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as _dialect
 
-from glmav.frames import euler_from_quat, geodetic_to_ned, ned_to_geodetic, wrap_pi
+from glmav.frames import euler_from_quat, geodetic_to_ned_xyz, ned_to_geodetic, wrap_pi
 from glmav.mav.codec import FrameEncoder, msgid_of
 from glmav.mav.units import degE7, rad_from_degE7, saturate, usec_from_s
 from glmav.signals import ActuatorCommand, Measurement, Vec3
@@ -219,6 +219,7 @@ _ACT_FLOATS = tuple(f"controls[{i}]" for i in range(16))
 _SIZE_SENSOR, _SIZE_GPS, _SIZE_STATE, _SIZE_ACT = (
     _S_SENSOR.size, _S_GPS.size, _S_STATE.size, _S_ACT.size)
 _isfinite = math.isfinite
+_radians = math.radians
 _new = tuple.__new__
 
 # The finiteness test is one sum per message: the sum of finite float32 values (< 3.4e38 each)
@@ -249,7 +250,7 @@ def decode_hil_state_quaternion(payload: bytes) -> HilStateQuaternion:
     v = _S_STATE.unpack(payload)
     if not _isfinite(sum(v[1:8])):
         raise _non_finite(v, 1, _STATE_FLOATS, "HIL_STATE_QUATERNION")
-    return HilStateQuaternion(v[0], v[1:5], *v[5:])
+    return _new(HilStateQuaternion, (v[0], v[1:5]) + v[5:])
 
 
 def decode_hil_actuator_controls(payload: bytes) -> HilActuatorControls:
@@ -303,15 +304,15 @@ def hil_state_from_truth(t_s: float, p_ned, v_ned, q_wxyz, omega_frd, accel_frd,
 def measurement_from_hil_state(msg: HilStateQuaternion, home) -> Measurement:
     """glmav.signals.Measurement of a HIL_STATE_QUATERNION: p via geodetic_to_ned around
     ``home``, eta via frames.euler_from_quat; within the quantisation of the module doc."""
-    p = geodetic_to_ned(rad_from_degE7(msg.lat), rad_from_degE7(msg.lon), msg.alt * 1e-3, home)
-    eta = euler_from_quat(msg.attitude_quaternion)
-    return Measurement(
-        msg.time_usec * 1e-6,
-        (float(p[0]), float(p[1]), float(p[2])),
-        (msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01),
-        (float(eta[0]), float(eta[1]), float(eta[2])),
-        (msg.rollspeed, msg.pitchspeed, msg.yawspeed),
-    )
+    # rad_from_degE7 written out (the autopilot converts one of these at every step)
+    t, q, wx, wy, wz, lat, lon, alt, vx, vy, vz = msg[:11]
+    return _new(Measurement, (
+        t * 1e-6,
+        geodetic_to_ned_xyz(_radians(lat * 1e-7), _radians(lon * 1e-7), alt * 1e-3, home),
+        (vx * 0.01, vy * 0.01, vz * 0.01),
+        euler_from_quat(q),
+        (wx, wy, wz),
+    ))
 
 
 def accel_from_hil_state(msg: HilStateQuaternion) -> Vec3:
@@ -543,10 +544,16 @@ def encode_actuator_command(time_usec: int, cmd: ActuatorCommand, params, armed:
     """The lockstep answer in one call: ``encode_hil_actuator_controls(hil_actuator_controls(
     time_usec, controls_from_actuators(cmd, params), armed), seq, sysid, compid)``, with
     :func:`with_deploy` applied to the controls when ``deploy``."""
-    c0 = _clip(cmd[0] / params.omega1_max_rad_s, 0.0, 1.0)[0]
-    c1 = _clip(cmd[1] / params.omega2_max_rad_s, 0.0, 1.0)[0]
-    c2 = _clip(cmd[2] / params.delta_max_rad, -1.0, 1.0)[0]
-    c3 = _clip(cmd[3] / params.delta_max_rad, -1.0, 1.0)[0]
+    # _clip written out: NaN -> 0, then the range (x != x only for NaN)
+    c0 = cmd[0] / params.omega1_max_rad_s
+    c0 = 0.0 if c0 != c0 else (0.0 if c0 < 0.0 else (1.0 if c0 > 1.0 else c0))
+    c1 = cmd[1] / params.omega2_max_rad_s
+    c1 = 0.0 if c1 != c1 else (0.0 if c1 < 0.0 else (1.0 if c1 > 1.0 else c1))
+    d = params.delta_max_rad
+    c2 = cmd[2] / d
+    c2 = 0.0 if c2 != c2 else (-1.0 if c2 < -1.0 else (1.0 if c2 > 1.0 else c2))
+    c3 = cmd[3] / d
+    c3 = 0.0 if c3 != c3 else (-1.0 if c3 < -1.0 else (1.0 if c3 > 1.0 else c3))
     return _ENC_ACT(_S_ACT.pack(time_usec, FLAG_LOCKSTEP, c0, c1, c2, c3,
                                 1.0 if deploy else 0.0, *_ZEROS11, _ACT_MODE[bool(armed)]),
                     seq, sysid, compid)
