@@ -25,6 +25,13 @@ class Landed(enum.IntEnum):
     LANDING = 4
 
 
+# the members the per-step update compares with, as globals (an Enum class attribute costs
+# ~0.1 us, through the enum metaclass)
+_GROUNDED = (Landed.ON_GROUND, Landed.UNDEFINED)
+_ON_GROUND, _IN_AIR, _TAKEOFF, _LANDING = (Landed.ON_GROUND, Landed.IN_AIR, Landed.TAKEOFF,
+                                           Landed.LANDING)
+
+
 def near_ground(meas: Measurement | None, config: FlightConfig) -> bool:
     """Below ``land_alt_m`` above home (False without a measurement)."""
     return meas is not None and -meas.p_ned_m[2] < config.land_alt_m
@@ -40,7 +47,7 @@ class LandDetector:
     @property
     def grounded(self) -> bool:
         """On the ground or not known yet (a vehicle that has not flown)."""
-        return self.state in (Landed.ON_GROUND, Landed.UNDEFINED)
+        return self.state in _GROUNDED
 
     def restart(self) -> None:
         """Forget a touchdown being timed (on arming)."""
@@ -50,19 +57,19 @@ class LandDetector:
                landing_mode: bool) -> bool:
         """Follow the measurement; True when a touchdown is detected at this step."""
         near = near_ground(meas, config)
-        slow = math.sqrt(sum(v * v for v in meas.v_ned_m_s)) < config.land_v_m_s
         if not armed:
-            self.state = Landed.ON_GROUND if near else Landed.IN_AIR
+            self.state = _ON_GROUND if near else _IN_AIR
             self._since = None
             return False
-        if self.grounded:
-            self.state = Landed.ON_GROUND if near else Landed.IN_AIR
+        if self.state in _GROUNDED:
+            self.state = _ON_GROUND if near else _IN_AIR
             return False
-        if self.state == Landed.IN_AIR and landing_mode:
-            self.state = Landed.LANDING
-        if self.state == Landed.TAKEOFF:
+        if self.state == _IN_AIR and landing_mode:
+            self.state = _LANDING
+        if self.state == _TAKEOFF:
             return False
-        if not (near and slow):
+        # the speed only near the ground (in the air, as most of the time, it is not needed)
+        if not (near and math.sqrt(sum(v * v for v in meas.v_ned_m_s)) < config.land_v_m_s):
             self._since = None
             return False
         if self._since is None:
@@ -71,5 +78,5 @@ class LandDetector:
         if meas.t_s - self._since < config.land_t_s:
             return False
         self._since = None
-        self.state = Landed.ON_GROUND
+        self.state = _ON_GROUND
         return True

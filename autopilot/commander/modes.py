@@ -96,6 +96,13 @@ class Mode(enum.Enum):
 
 UNFENCED = (Mode.TRAJECTORY, Mode.LAUNCH, Mode.RECOVER)  # not fenced: the paper's scenarios
 
+# The members that the per-step methods (reference, after_control, attitude_target, _landing)
+# compare with, as module globals: the attribute of an Enum class costs ~0.1 us (the enum
+# metaclass), a global ~10 ns, and one control step made a dozen such comparisons (issue 16).
+_HOLD, _TAKEOFF, _LAND, _OFFBOARD = Mode.HOLD, Mode.TAKEOFF, Mode.LAND, Mode.OFFBOARD
+_MISSION, _TRAJECTORY, _RTL = Mode.MISSION, Mode.TRAJECTORY, Mode.RTL
+_ON_GROUND = Landed.ON_GROUND
+
 
 class Result(NamedTuple):
     """Outcome of a request; ``bad_param`` tells a bad argument (DENIED) from a state refusal."""
@@ -443,7 +450,7 @@ class FlightManager:
 
     def attitude_target(self) -> AttitudeTarget | None:
         """The attitude setpoint to fly now (runtime: instead of the position law), or None."""
-        if self.mode != Mode.OFFBOARD or not self.armed() or self.attitude_sp is None:
+        if self.mode != _OFFBOARD or not self.armed() or self.attitude_sp is None:
             return None
         return self.attitude_sp if self._setpoint_fresh(self._now(None)) else None
 
@@ -583,14 +590,14 @@ class FlightManager:
         if not self.armed():
             return None
         mode, t = self.mode, meas.t_s
-        if mode == Mode.TRAJECTORY:
+        if mode == _TRAJECTORY:
             ref = self.trajectory.sample(t)
-        elif mode == Mode.MISSION and (leg := self.missions.leg_reference(t)) is not None:
+        elif mode == _MISSION and (leg := self.missions.leg_reference(t)) is not None:
             ref = leg
-        elif mode == Mode.HOLD and self.landed_state.grounded:
+        elif mode == _HOLD and self.landed_state.grounded:
             ref = None  # armed idle on the ground: motors stopped until a takeoff
         else:
-            sp = self.offboard.setpoint if mode == Mode.OFFBOARD else None
+            sp = self.offboard.setpoint if mode == _OFFBOARD else None
             if self.attitude_target() is not None:
                 self.glide.reset()  # attitude flight: the reference rests at the vehicle
                 self.last_reference = None
@@ -605,44 +612,44 @@ class FlightManager:
         t = meas.t_s
         c = self.config
         if out is not None and out.singular and not self.singular:
-            landing = self._landing() or (self.mode == Mode.MISSION
+            landing = self._landing() or (self.mode == _MISSION
                                           and self.missions.descending)
             # touchdown: the landing target lies below the ground, so the thrust falls through
             # the guard's T_z floor - expected, and the landing already is the safe action
             if not (landing and self._near_ground()):
                 self._event(t, CRITICAL, "Failsafe: controller singular")
-            if self.armed() and not landing and self.landed != Landed.ON_GROUND:
-                self._enter(Mode.LAND, t)
+            if self.armed() and not landing and self.landed != _ON_GROUND:
+                self._enter(_LAND, t)
         self.singular = bool(out is not None and out.singular)
         if self.landed_state.update(meas, c, armed=self.armed(),
                                     landing_mode=self._landing()):
             self._event(t, INFO, "Landing detected")
-            if self.mode == Mode.MISSION:
+            if self.mode == _MISSION:
                 self.missions.touched_down(meas, self.last_reference, self._mission_host)
             self.disarm(t, reason="landed")
         if not self.armed():
             return
         target = self.glide.target
-        if self.mode == Mode.TAKEOFF and abs(meas.p_ned_m[2] - target[0][2]) <= \
+        if self.mode == _TAKEOFF and abs(meas.p_ned_m[2] - target[0][2]) <= \
                 c.accept_radius_m:
             self.landed = Landed.IN_AIR
             self._event(t, INFO, "Takeoff complete")
-            self._enter(Mode.HOLD, t, target=(target[0], target[1]), announce=True)
-        if self.mode == Mode.MISSION:
+            self._enter(_HOLD, t, target=(target[0], target[1]), announce=True)
+        if self.mode == _MISSION:
             self.missions.progress(meas, self.last_reference, self._mission_host)
-        if self.mode == Mode.RTL:
+        if self.mode == _RTL:
             self._rtl_progress(t, meas)
         if not self.landed_state.grounded and self.mode not in UNFENCED:
             self._fence_check(t, meas)
-        if self.mode == Mode.OFFBOARD and not self._setpoint_fresh(t):
+        if self.mode == _OFFBOARD and not self._setpoint_fresh(t):
             self._failsafe(t, "offboard lost", c.loss_action("offboard"), c.offboard_land_s)
-        if self.gcs.trips(t, c.gcs_timeout_s, on_ground=self.landed == Landed.ON_GROUND,
+        if self.gcs.trips(t, c.gcs_timeout_s, on_ground=self.landed == _ON_GROUND,
                           landing=self._landing()):
             self._failsafe(t, "GCS link lost", c.loss_action("gcs"), c.gcs_land_after_s)
-        if self.land_timer.due(t) and self.mode != Mode.LAND:
+        if self.land_timer.due(t) and self.mode != _LAND:
             self._event(t, CRITICAL, "Failsafe: landing")
-            self._enter(Mode.LAND, t)
-        idle = self.mode == Mode.HOLD and self.landed == Landed.ON_GROUND
+            self._enter(_LAND, t)
+        idle = self.mode == _HOLD and self.landed == _ON_GROUND
         if self.arming.idle_expired(t, idle, c.disarm_preflt_s):
             self.disarm(t, reason="no takeoff")
 
@@ -669,7 +676,7 @@ class FlightManager:
 
     def _landing(self) -> bool:
         """LAND, or RTL's landing phase (the land detector's landing mode)."""
-        return self.mode == Mode.LAND or (self.mode == Mode.RTL and self.rtl.phase == "land")
+        return self.mode == _LAND or (self.mode == _RTL and self.rtl.phase == "land")
 
     def _failsafe(self, t: float, what: str, action: str, land_after_s: float) -> None:
         """A link failsafe's action: "hold" (then LAND after ``land_after_s``), "return",
