@@ -35,6 +35,7 @@ import scipy.sparse.linalg
 from glmav.frames import wrap_pi
 from glmav.signals import Reference, Vec3
 
+_new = tuple.__new__  # a NamedTuple without its Python-level __new__ (hot path)
 N_POS_DERIVS = 5  # p .. p^(4)
 N_YAW_DERIVS = 3  # psi .. psi''
 CONTINUITY_ORDER = 6
@@ -228,6 +229,10 @@ class PiecewisePolynomial:
                            for c, (a, b) in zip(self.coeffs, pairwise(knots), strict=True))
         self._first = self._hold(self.coeffs[0][:, 0])
         self._last = self._hold(self.coeffs[-1].sum(axis=1))
+        # a degree-0 segment (a hold) evaluates to the same Reference at every t inside it
+        # (0.0 * x + c with x >= 0 does not depend on x), so it is evaluated once, here
+        self._held = tuple(self.evaluate(i, a) if c.shape[1] == 1 else None
+                           for i, (c, a) in enumerate(zip(self.coeffs, knots, strict=False)))
 
     @staticmethod
     def _hold(v: np.ndarray) -> Reference:
@@ -263,7 +268,7 @@ class PiecewisePolynomial:
             for c in row:
                 acc = acc * x + c
             psi.append(acc)
-        return Reference(tuple(p), (wrap_pi(psi[0]), psi[1], psi[2]))
+        return _new(Reference, (tuple(p), (wrap_pi(psi[0]), psi[1], psi[2])))
 
     def sample(self, t: float) -> Reference:
         """The reference at time t (s); holds the end values outside the knots."""
@@ -272,7 +277,9 @@ class PiecewisePolynomial:
             return self._first
         if t >= knots[-1]:
             return self._last
-        return self.evaluate(bisect.bisect_right(knots, t) - 1, t)
+        i = bisect.bisect_right(knots, t) - 1
+        held = self._held[i]
+        return self.evaluate(i, t) if held is None else held
 
     def peak_rates(self, n_per_segment: int = 400) -> tuple[float, float, float]:
         """Peak speed (m/s), acceleration norm (m/s^2) and |yaw rate| (rad/s), dense sampling."""
