@@ -26,6 +26,7 @@ from glmav.params import VehicleParams
 from glmav.signals import ActuatorCommand, Measurement, Reference
 
 STOPPED = ActuatorCommand(0.0, 0.0, 0.0, 0.0)
+_STATE_ID, _SENSOR_ID = hil.MSG_ID_HIL_STATE_QUATERNION, hil.MSG_ID_HIL_SENSOR
 
 
 class FlightLogic(Protocol):
@@ -188,7 +189,8 @@ class AutopilotCore:
         """Process sim-link frames; returns the bytes to send back (possibly empty)."""
         out = []
         for f in frames:
-            if f.msgid == hil.MSG_ID_HIL_STATE_QUATERNION:
+            msgid = f.msgid
+            if msgid == _STATE_ID:
                 try:
                     msg = hil.decode_hil_state_quaternion(f.payload)
                 except hil.HilDecodeError:
@@ -202,7 +204,7 @@ class AutopilotCore:
                     self.meas = self.meas._replace(t_s=(msg.time_usec + self._t_offset_us) * 1e-6)
                 if restarted:
                     self.flight.on_sim_restarted(self.meas)
-            elif f.msgid == hil.MSG_ID_HIL_SENSOR:
+            elif msgid == _SENSOR_ID:
                 try:
                     msg = hil.decode_hil_sensor(f.payload)
                 except hil.HilDecodeError:
