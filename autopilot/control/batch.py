@@ -29,7 +29,9 @@ from typing import NamedTuple
 import numpy as np
 
 from autopilot.control import batch_kernels
+from autopilot.control.allocation import Allocator
 from autopilot.control.batch_allocation import BatchAllocator
+from autopilot.control.controller import det_c_eq35
 from autopilot.control.gains import Gains, check_rate
 from autopilot.control.observer import ZohObserver
 from glmav.params import VehicleParams
@@ -116,22 +118,16 @@ class BatchController:
             raise ValueError("kernel 'numba': numba is not installed")
         self.kernel = ("numba" if batch_kernels.available() else "numpy") if kernel == "auto" \
             else kernel
-        al = self.allocator
-        yo = self.yaw_observer
+        # the kernel's constants: each vehicle's as the scalar Controller has them (one row of
+        # batch_kernels.vehicle_row per run), the gains and observer matrices once
+        rows = [batch_kernels.vehicle_row(
+            Allocator(v, "exact"), v.mass_kg, v.gravity_m_s2,
+            (v.jxx_kg_m2, v.jyy_kg_m2, v.jzz_kg_m2),
+            abs(det_c_eq35(v.weight_N, 0.0, 0.0, v.mass_kg, v.jxx_kg_m2, v.jyy_kg_m2,
+                           v.jzz_kg_m2))) for v in vehicles]
         self._kernel_args = {
-            "veh": np.array([m, self._g, jx, jy, jz, self._m3, self._det_hover]),
-            "gk": np.array([g.kp0_per_s3, g.kp1_per_s2, g.kp2_per_s, g.kpsi0_per_s, g.cp_per_s,
-                            g.cpsi_per_s, g.mbar_Nm, g.f2bar_N_per_s2, g.epsp_m_s3,
-                            g.epspsi_rad_s, g.tzmin_N, g.tiltmax_rad, g.detmin_ratio,
-                            g.safe_katt_s2, g.safe_krate_s, self.dt]),
-            "flags": np.array([self._tanh, self._scalar, yo is not None]),
-            "al": np.array([al.s, al.a, al.b, al.g1, al.g2, al.d, al.w1lo, al.w1hi, al.w2lo,
-                            al.w2hi, al.dmax, al.sdmax]),
-            "tzlim": np.array([self._tz_lo, self._tz_hi]),
-            "ad": np.ascontiguousarray(self.observer.ad),
-            "bd": np.ascontiguousarray(self.observer.bd),
-            "yad": np.ascontiguousarray(yo.ad) if yo is not None else np.zeros((2, 2)),
-            "ybd": np.ascontiguousarray(yo.bd) if yo is not None else np.zeros((2, 2)),
+            "veh": np.ascontiguousarray(np.array(rows).T),
+            "gk": batch_kernels.gains_row(g, self.dt, self.observer, self.yaw_observer),
         }
 
     @staticmethod

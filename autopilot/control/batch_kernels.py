@@ -1,17 +1,30 @@
-"""The batched controller update compiled with numba: one loop over the runs, each run's update
-in registers (the numpy form in :mod:`autopilot.control.batch` issues ~250 array operations a
-step).
+"""The paper controller's discrete update compiled with numba: one per-vehicle body, :func:`step`,
+shared by the single-vehicle controller and the batched campaign engine.
 
-:func:`update` is :meth:`autopilot.control.batch.BatchController.update` (and so
-``Controller.update`` with ``Allocator.allocate``, exact mode) written per run, expression by
-expression in the scalar code's order, without fastmath; ``tests/test_batch_equality.py`` holds
-it to the scalar controller (it runs whichever form is active) and ``tests/test_batch_world.py``
-to the numpy form. ``available()`` is False without numba; the numpy form is used then.
+:func:`step` is ``Controller.update`` with ``Allocator.allocate`` (exact mode, output feedback:
+the configurations :func:`covers` accepts) written for one vehicle in registers, expression by
+expression in the order of the Python code (:mod:`autopilot.control.controller`, which stays the
+reference and holds the paper's equations one function each), without fastmath, so that its
+floats are the same bits: ``tests/test_controller_kernel.py`` holds it to the Python update with
+exact equality, ``tests/test_batch_equality.py`` the batched engine to the scalar closed loop.
+Python's ``min``/``max`` are spelt out (:func:`_pymin`, :func:`_pymax`: the same choice on NaN)
+and every division the Python allocation guards with ``except ZeroDivisionError`` is tested
+before it is made.
+
+Where the Python code would raise (``math.sin``/``cos``/``fmod`` of an infinite angle) the
+kernel returns ``ok = False`` and the caller runs the Python update, which raises (a division by
+zero raises ZeroDivisionError in both). Arguments: the measurement's four 3-vectors, T_z, T_z',
+the observer states (a sequence of 3 n values, n = 3 or 4, and of 2), the reference's ``p``
+(5 x 3) and ``psi`` (3), a vehicle row (:func:`vehicle_row`) and a gains row
+(:func:`gains_row`); tuples from the scalar controller, array columns from the batched loop
+:func:`_update`. ``available()`` is False without numba: the callers use their Python / numpy
+forms then.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
@@ -20,49 +33,124 @@ try:
 except ImportError:  # pragma: no cover
     numba = None
 
+#: vehicle_row layout (nominal vehicle; the allocation's constants from Allocator)
+VEHICLE_FIELDS = ("m", "g", "jx", "jy", "jz", "m3", "det_hover", "tz_lo", "tz_hi", "s", "a",
+                  "b", "g1", "g2", "d", "w1lo", "w1hi", "w2lo", "w2hi", "dmax", "sdmax")
+#: gains_row layout, then the observers' ZOH matrices (ad n x n, bd n x 2, yaw ad 2 x 2, bd 2 x 2)
+GAIN_FIELDS = ("kp0", "kp1", "kp2", "kpsi0", "cp", "cpsi", "mbar", "f2bar", "epsp", "epspsi",
+               "tzmin", "tiltmax", "detmin", "safe_katt", "safe_krate", "dt", "tanh",
+               "scalar_bound", "yaw_observer")
+_NG = len(GAIN_FIELDS)
+
 
 def available() -> bool:
     return numba is not None
 
 
-def _allocate(tz, el, em, en, s, a, b, g1, g2, d, w1lo, w1hi, w2lo, w2hi, dm, sdm):
-    """``Allocator.allocate`` (exact): (Omega1, Omega2, delta_cx, delta_cy, achieved T_z, L, M,
-    N, saturated), scalars in and out (a cheap call)."""
+def covers(gains) -> bool:
+    """True when :func:`step` implements this preset (output feedback, exact allocation)."""
+    return gains.feedback == "output" and gains.allocation == "exact"
+
+
+def vehicle_row(allocator, m: float, g: float, j: tuple, det_hover: float) -> np.ndarray:
+    """The constants of one nominal vehicle (:data:`VEHICLE_FIELDS`), the floats the Python
+    controller uses: ``m ** 3`` as ``det_c_eq35`` computes it, the allocator's own."""
+    al = allocator
+    lo, hi = al.thrust_range()
+    return np.array([m, g, j[0], j[1], j[2], m ** 3, det_hover, lo, hi, al._s, al._a, al._b,
+                     al._g1, al._g2, al._d, al._w1lo, al._w1hi, al._w2lo, al._w2hi, al._dmax,
+                     al._sdmax], dtype=np.float64)
+
+
+def gains_row(gains, dt: float, observer, yaw_observer) -> np.ndarray:
+    """The shared constants (:data:`GAIN_FIELDS`) and the observers' ZOH matrices."""
+    g = gains
+    head = [g.kp0_per_s3, g.kp1_per_s2, g.kp2_per_s, g.kpsi0_per_s, g.cp_per_s, g.cpsi_per_s,
+            g.mbar_Nm, g.f2bar_N_per_s2, g.epsp_m_s3, g.epspsi_rad_s, g.tzmin_N, g.tiltmax_rad,
+            g.detmin_ratio, g.safe_katt_s2, g.safe_krate_s, dt,
+            float(g.robust_fn == "tanh"), float(g.theta_p_bound == "scalar"),
+            float(yaw_observer is not None)]
+    yad = yaw_observer.ad if yaw_observer is not None else np.zeros((2, 2))
+    ybd = yaw_observer.bd if yaw_observer is not None else np.zeros((2, 2))
+    return np.concatenate([np.array(head, dtype=np.float64), observer.ad.ravel(),
+                           observer.bd.ravel(), yad.ravel(), ybd.ravel()])
+
+
+def _jit(fn):
+    """``numba.njit(cache=True)``, or in memory when no cache directory is writable (numba
+    refuses ``cache=True`` then: the package and the user cache are read-only)."""
+    if numba is None:  # pragma: no cover
+        return fn
+    try:
+        return numba.njit(cache=True)(fn)
+    except RuntimeError as exc:  # "cannot cache function ...: no locator available"
+        warnings.warn(f"numba cache unavailable ({exc}); compiling in memory", stacklevel=2)
+        return numba.njit(fn)
+
+
+def _pymax(a, b):
+    """Python's ``max(a, b)``: a unless b > a."""
+    return b if b > a else a
+
+
+def _pymin(a, b):
+    """Python's ``min(a, b)``: a unless b < a."""
+    return b if b < a else a
+
+
+def _allocate(tz, el, em, en, veh):
+    """``Allocator.allocate`` (exact): ((Omega1, Omega2, delta_cx, delta_cy), achieved
+    (T_z, L, M, N), (thrust, yaw, omega, delta) saturation flags)."""
+    s, a, b, g1, g2, d = veh[9], veh[10], veh[11], veh[12], veh[13], veh[14]
+    w1lo, w1hi, w2lo, w2hi, dm, sdm = veh[15], veh[16], veh[17], veh[18], veh[19], veh[20]
     ok = True
     w1 = -1.0
     w2 = -1.0
     dcx = 0.0
     dcy = 0.0
-    # inverse_exact (ERRATA); a failure (math error or a validity condition) leaves w1 = -1
-    rho2 = (el * el + em * em) / (d * d)
-    a0 = a * en / g1 - tz / s
-    a1 = -a * g2 / g1
-    aa = b * b - a1 * a1
-    bb = -2.0 * a0 * a1
-    disc = bb * bb + 4.0 * aa * (a0 * a0 + rho2)
-    if disc < 0.0 or aa == 0.0:
+    # inverse_exact (ERRATA); where Python raises (ValueError, ZeroDivisionError) ok is False
+    if d * d == 0.0 or g1 == 0.0 or s == 0.0:
         ok = False
     else:
-        v2 = (-bb + math.sqrt(disc)) / (2.0 * aa)
-        if a0 + a1 * v2 < 0.0 or abs(b) * v2 < math.sqrt(rho2) or v2 <= 0.0:
+        rho2 = (el * el + em * em) / (d * d)
+        a0 = a * en / g1 - tz / s
+        a1 = -a * g2 / g1
+        aa = b * b - a1 * a1
+        bb = -2.0 * a0 * a1
+        disc = bb * bb + 4.0 * aa * (a0 * a0 + rho2)
+        if disc < 0.0 or 2.0 * aa == 0.0:
             ok = False
         else:
-            v1 = (en - g2 * v2) / g1
-            ax = -el / (d * b * v2)
-            if abs(ax) > 1.0:
+            v2 = (-bb + math.sqrt(disc)) / (2.0 * aa)
+            if a0 + a1 * v2 < 0.0 or abs(b) * v2 < math.sqrt(rho2) or v2 <= 0.0:
                 ok = False
             else:
-                vcx = math.asin(ax)
-                ay = em / (d * b * v2 * math.cos(vcx))
-                if abs(ay) > 1.0:
+                v1 = (en - g2 * v2) / g1
+                dbv = d * b * v2
+                if dbv == 0.0:
                     ok = False
                 else:
-                    w1, w2, dcx, dcy = v1, v2, vcx, math.asin(ay)
-    if ok and w1lo <= w1 <= w1hi and w2lo <= w2 <= w2hi and -dm <= dcx <= dm \
-            and -dm <= dcy <= dm:
-        return math.sqrt(w1), math.sqrt(w2), dcx, dcy, tz, el, em, en, False
+                    ax = -el / dbv
+                    if abs(ax) > 1.0:
+                        ok = False
+                    else:
+                        vcx = math.asin(ax)
+                        dby = d * b * v2 * math.cos(vcx)
+                        if dby == 0.0:
+                            ok = False
+                        else:
+                            ay = em / dby
+                            if abs(ay) > 1.0:
+                                ok = False
+                            else:
+                                w1, w2, dcx, dcy = v1, v2, vcx, math.asin(ay)
+    if not ok:
+        w1 = -1.0
+    if w1lo <= w1 <= w1hi and w2lo <= w2 <= w2hi and -dm <= dcx <= dm and -dm <= dcy <= dm:
+        return ((math.sqrt(w1), math.sqrt(w2), dcx, dcy), (tz, el, em, en),
+                (False, False, False, False))
     k = math.cos(dcx) * math.cos(dcy) if w1 >= 0.0 else 1.0
-    w2_roll = max(abs(el), abs(em) / math.cos(dm)) / (d * abs(b) * sdm)
+    w2_roll = _pymax(abs(el), abs(em) / math.cos(dm)) / (d * abs(b) * sdm)
     sat_t = sat_n = sat_d = False
     for _ in range(4):
         # _relax
@@ -76,11 +164,11 @@ def _allocate(tz, el, em, en, s, a, b, g1, g2, d, w1lo, w1hi, w2lo, w2hi, dm, sd
         elif tzc > hi:
             tzc, sat_t = hi, True
         c0, c1 = tzc / (s * a), -bk / a
-        w2a = max(w2lo, (w1hi - c0) / c1)
-        w2b = min(w2hi, (w1lo - c0) / c1)
+        w2a = _pymax(w2lo, (w1hi - c0) / c1)
+        w2b = _pymin(w2hi, (w1lo - c0) / c1)
         if w2a > w2b:
             w2a = w2b = 0.5 * (w2a + w2b)
-        w2a = min(max(w2a, w2_roll), w2b)
+        w2a = _pymin(_pymax(w2a, w2_roll), w2b)
         n0, n1 = g1 * c0, g1 * c1 + g2
         w2 = (en - n0) / n1
         sat_n = False
@@ -89,7 +177,7 @@ def _allocate(tz, el, em, en, s, a, b, g1, g2, d, w1lo, w1hi, w2lo, w2hi, dm, sd
         elif w2 > w2b:
             w2, sat_n = w2b, True
         w1 = c0 + c1 * w2
-        w1 = min(max(w1, w1lo), w1hi)
+        w1 = _pymin(_pymax(w1, w1lo), w1hi)
         # _angles
         db = d * b * w2
         if db == 0.0:
@@ -110,175 +198,238 @@ def _allocate(tz, el, em, en, s, a, b, g1, g2, d, w1lo, w1hi, w2lo, w2hi, dm, sd
             dcy = math.asin(sy)
         k = math.cos(dcx) * math.cos(dcy)
     sat_w = w1 <= w1lo or w1 >= w1hi or w2 <= w2lo or w2 >= w2hi
-    o1 = math.sqrt(max(w1, 0.0))
-    o2 = math.sqrt(max(w2, 0.0))
+    o1 = math.sqrt(_pymax(w1, 0.0))
+    o2 = math.sqrt(_pymax(w2, 0.0))
+    # forward_exact: rotor_thrust_eq5 [2], rotor_moments_eq10
     q1, q2 = o1 * o1, o2 * o2
-    cx, sx_ = math.cos(dcx), math.sin(dcx)
-    cy, sy_ = math.cos(dcy), math.sin(dcy)
-    return (o1, o2, dcx, dcy, s * a * q1 + s * b * cx * cy * q2, -d * b * sx_ * q2,
-            d * b * sy_ * cx * q2, g1 * q1 + g2 * q2, sat_t or sat_n or sat_w or sat_d)
+    sx_, cx = math.sin(dcx), math.cos(dcx)
+    sy_, cy = math.sin(dcy), math.cos(dcy)
+    db = d * b
+    return ((o1, o2, dcx, dcy),
+            (s * a * q1 + s * b * cx * cy * q2, -db * sx_ * q2, db * sy_ * cx * q2,
+             g1 * q1 + g2 * q2),
+            (sat_t, sat_n, sat_w, sat_d))
 
 
-def _update(p, v, eta, w, tz_a, tzd_a, obs, obs_psi, refp, refpsi, veh, gk, flags, al,
-            tzlim, ad, bd, yad, ybd, new_tz, new_tzd, new_obs, new_psi, cmd, ach, sat, sing):
-    """Every run's ``Controller.update`` (see the module doc); writes the new state and the
-    output arrays."""
-    nr = p.shape[1]
-    n = ad.shape[0]
-    use_tanh, scalar_bound, yaw_obs = flags[0], flags[1], flags[2]
+def _zoh_row(gk, r, n, y, c, x0, x1, x2, x3):
+    """Row r of ``ZohObserver.step`` on one axis: bd0 y + bd1 c + ad0 x0 + ... (n terms),
+    left to right. The matrices follow the gains in ``gk``: ad (n x n), then bd (n x 2)."""
+    ia = _NG + r * n
+    ib = _NG + n * n + 2 * r
+    acc = gk[ib] * y + gk[ib + 1] * c + gk[ia] * x0 + gk[ia + 1] * x1
+    if n > 2:
+        acc += gk[ia + 2] * x2
+    if n > 3:
+        acc += gk[ia + 3] * x3
+    return acc
+
+
+def _robust(r, eps, use_tanh):
+    """``robust_eq43``: tanh(r/eps) or sgn(r) (as a float: the same products)."""
+    if use_tanh:
+        return math.tanh(r / eps)
+    return 1.0 if r > 0.0 else (-1.0 if r < 0.0 else 0.0)
+
+
+def step(p, v, eta, w, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk):
+    """One ``Controller.update`` (see the module doc). Returns (ok, singular, command,
+    achieved T_z, achieved (L, M, N), saturation flags, new T_z, new T_z', new observer state
+    (12 values, the first 3 n used), new yaw observer state, T_z'', tau, r_p, r_psi, and the
+    output's delta_p2-hat, delta_p3-hat, Phi_p-hat, Phi_psi-hat)."""
+    m, g, jx, jy, jz, m3, deth = veh[0], veh[1], veh[2], veh[3], veh[4], veh[5], veh[6]
     kp0, kp1, kp2, kpsi0, cp, cpsi = gk[0], gk[1], gk[2], gk[3], gk[4], gk[5]
     mbar, f2, eps, epspsi, tzmin, tmax = gk[6], gk[7], gk[8], gk[9], gk[10], gk[11]
     detmin, ka, kr, dt = gk[12], gk[13], gk[14], gk[15]
-    r_ = np.empty(3)
-    d1 = np.empty(3)
-    d2 = np.empty(3)
-    d3 = np.empty(3)
-    ph = np.empty(3)
-    drift = np.empty(3)
-    x1 = np.empty(3)
-    chi = np.empty(3)
+    use_tanh, scalar_bound, yaw_obs = gk[16] != 0.0, gk[17] != 0.0, gk[18] != 0.0
+    n = len(obs) // 3
+    phi, theta, psi = eta[0], eta[1], eta[2]
+    wx, wy, wz = w[0], w[1], w[2]
+    z3 = (0.0, 0.0, 0.0)
+    wrap_arg = psi - refpsi[0] + math.pi
+    if math.isinf(phi) or math.isinf(theta) or math.isinf(psi) or math.isinf(wrap_arg):
+        # Python's math.cos / math.fmod raise ValueError here: the caller runs Python
+        return (False, False, (0.0, 0.0, 0.0, 0.0), 0.0, z3, (False, False, False, False), 0.0,
+                0.0, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0),
+                0.0, z3, z3, 0.0, z3, z3, z3, 0.0)
+    # rotation_rows
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cps, sps = math.cos(psi), math.sin(psi)
+    r0, r1, r2 = ct * cps, sf * st * cps - cf * sps, cf * st * cps + sf * sps
+    r3, r4, r5 = ct * sps, sf * st * sps + cf * cps, cf * st * sps - sf * cps
+    r6, r7, r8 = -st, sf * ct, cf * ct
+    # tracking_errors_eq15_18 (d0, d1); d2, d3 (and Phi_p) from the observer (Eq. 45)
+    d0x, d0y, d0z = p[0] - refp[0][0], p[1] - refp[0][1], p[2] - refp[0][2]
+    d1x, d1y, d1z = v[0] - refp[1][0], v[1] - refp[1][1], v[2] - refp[1][2]
+    d2x, d2y, d2z = obs[1], obs[n + 1], obs[2 * n + 1]
+    d3x, d3y, d3z = obs[2], obs[n + 2], obs[2 * n + 2]
+    if n == 4:
+        phx, phy, phz = obs[n - 1], obs[2 * n - 1], obs[3 * n - 1]
+    else:
+        phx, phy, phz = 0.0, 0.0, 0.0
+    # filtered_error_eq16
+    rx = kp0 * d0x + kp1 * d1x + kp2 * d2x + d3x
+    ry = kp0 * d0y + kp1 * d1y + kp2 * d2y + d3y
+    rz = kp0 * d0z + kp1 * d1z + kp2 * d2z + d3z
+    # yaw_errors_eq22_25 (wrap_pi), filtered_yaw_error_eq23, det_c_eq35
+    a_ = np.fmod(wrap_arg, 2.0 * math.pi)  # exact, as math.fmod
+    if a_ <= 0.0:
+        a_ += 2.0 * math.pi
+    dpsi0 = a_ - math.pi
+    dpsi1 = (sf * wy + cf * wz) / ct - refpsi[1]
+    rpsi = kpsi0 * dpsi0 + dpsi1
+    det = -tz * tz * cf / (m3 * jx * jy * jz * ct)
+    singular = (abs(tz) < tzmin or abs(phi) > tmax or abs(theta) > tmax
+                or abs(det) < detmin * deth)
+    if singular:
+        # safe_moments, allocation at -m g, observers at the model's values
+        tzh = -m * g
+        tau = (-jx * (ka * phi + kr * wx), -jy * (ka * theta + kr * wy), -jz * kr * wz)
+        cmd, ach, sat = _allocate(tzh, tau[0], tau[1], tau[2], veh)
+        k = tzh / m
+        kd = 0.0 / m
+        e2x, e2y, e2z = k * r2 - refp[2][0], k * r5 - refp[2][1], k * r8 + g - refp[2][2]
+        e3x = kd * r2 + k * (r0 * wy - r1 * wx) - refp[3][0]
+        e3y = kd * r5 + k * (r3 * wy - r4 * wx) - refp[3][1]
+        e3z = kd * r8 + k * (r6 * wy - r7 * wx) - refp[3][2]
+        if n == 4:
+            ob = (d1x, e2x, e3x, 0.0, d1y, e2y, e3y, 0.0, d1z, e2z, e3z, 0.0)
+        else:
+            ob = (d1x, e2x, e3x, d1y, e2y, e3y, d1z, e2z, e3z, 0.0, 0.0, 0.0)
+        return (True, True, cmd, ach[0], (ach[1], ach[2], ach[3]), sat, tzh, 0.0, ob,
+                (dpsi1, 0.0), 0.0, tau, (rx, ry, rz), rpsi, z3, z3, z3, 0.0)
+    # snap_drift_eq20
+    gx = (jz - jy) * wy * wz / jx
+    gy = (jx - jz) * wz * wx / jy
+    b0 = (2.0 * tzd * wy + tz * (wz * wx - gy)) / m
+    b1 = (-2.0 * tzd * wx + tz * (wz * wy + gx)) / m
+    b2 = -tz * (wx * wx + wy * wy) / m
+    drx = r0 * b0 + r1 * b1 + r2 * b2
+    dry = r3 * b0 + r4 * b1 + r5 * b2
+    drz = r6 * b0 + r7 * b1 + r8 * b2
+    # yaw_drift_eq26
+    phid = wx + (sf * wy + cf * wz) * st / ct
+    thd = cf * wy - sf * wz
+    ict2 = 1.0 / (ct * ct)
+    qd = ((cf * phid * ct + sf * st * thd) * wy + (-sf * phid * ct + cf * st * thd) * wz) * ict2
+    gy2 = (jx - jz) * wz * wx / jy
+    gz2 = (jy - jx) * wx * wy / jz
+    ydrift = qd - (sf * gy2 + cf * gz2) / ct
+    # theta_p_errata2
+    a = abs(tz) * mbar
+    if scalar_bound:
+        thx = (a / _pymin(jx, jy) + f2) / m
+        thy = thx
+        thz = thx
+    else:
+        ix, iy = 1.0 / jx, 1.0 / jy
+        thx = (a * (abs(r1) * ix + abs(r0) * iy) + f2) / m
+        thy = (a * (abs(r4) * ix + abs(r3) * iy) + f2) / m
+        thz = (a * (abs(r7) * ix + abs(r6) * iy) + f2) / m
+    # x1_eq34_46 with robust_eq43
+    robx = _robust(rx, eps, use_tanh)
+    roby = _robust(ry, eps, use_tanh)
+    robz = _robust(rz, eps, use_tanh)
+    pd4 = refp[4]
+    x1x = (-drx - robx * thx - cp * rx - (kp0 * d1x + kp1 * d2x + kp2 * d3x) + pd4[0] - phx)
+    x1y = (-dry - roby * thy - cp * ry - (kp0 * d1y + kp1 * d2y + kp2 * d3y) + pd4[1] - phy)
+    x1z = (-drz - robz * thz - cp * rz - (kp0 * d1z + kp1 * d2z + kp2 * d3z) + pd4[2] - phz)
+    # theta_psi_errata3, x2_eq34_46
+    thpsi = mbar * (abs(sf) / jy + abs(cf) / jz) / ct
+    php = obs_psi[1] if yaw_obs else 0.0
+    x2 = (-ydrift - _robust(rpsi, epspsi, use_tanh) * thpsi - cpsi * rpsi - kpsi0 * dpsi1
+          + refpsi[2] - php)
+    # solve_eq33
+    y0 = m * (r0 * x1x + r3 * x1y + r6 * x1z)
+    y1 = m * (r1 * x1x + r4 * x1y + r7 * x1z)
+    tzdd = m * (r2 * x1x + r5 * x1y + r8 * x1z)
+    uy = y0 / tz
+    ux = -y1 / tz
+    uz = (x2 * ct - sf * uy) / cf
+    tau = (jx * ux, jy * uy, jz * uz)
+    cmd, ach, sat = _allocate(tz, tau[0], tau[1], tau[2], veh)
+    ta0, ta1, ta2 = ach[1], ach[2], ach[3]
+    # T_z, T_z' over one period, anti-windup
+    tz1 = tz + dt * tzd + 0.5 * dt * dt * tzdd
+    tzd1 = tzd + dt * tzdd
+    if tz1 < veh[7]:
+        tz1, tzd1 = veh[7], _pymax(tzd1, 0.0)
+    elif tz1 > veh[8]:
+        tz1, tzd1 = veh[8], _pymin(tzd1, 0.0)
+    # chi_eq37 with the achieved moments, then ZohObserver.step
+    cb0 = tz * ta1 / (jy * m)
+    cb1 = -tz * ta0 / (jx * m)
+    cb2 = tzdd / m
+    chx = r0 * cb0 + r1 * cb1 + r2 * cb2 + drx - pd4[0]
+    chy = r3 * cb0 + r4 * cb1 + r5 * cb2 + dry - pd4[1]
+    chz = r6 * cb0 + r7 * cb1 + r8 * cb2 + drz - pd4[2]
+    ox = (obs[0], obs[1], obs[2], obs[n - 1] if n == 4 else 0.0)
+    oy = (obs[n], obs[n + 1], obs[n + 2], obs[2 * n - 1] if n == 4 else 0.0)
+    oz = (obs[2 * n], obs[2 * n + 1], obs[2 * n + 2], obs[3 * n - 1] if n == 4 else 0.0)
+    nx = (_zoh_row(gk, 0, n, d1x, chx, ox[0], ox[1], ox[2], ox[3]),
+          _zoh_row(gk, 1, n, d1x, chx, ox[0], ox[1], ox[2], ox[3]),
+          _zoh_row(gk, 2, n, d1x, chx, ox[0], ox[1], ox[2], ox[3]),
+          _zoh_row(gk, 3, n, d1x, chx, ox[0], ox[1], ox[2], ox[3]) if n == 4 else 0.0)
+    ny = (_zoh_row(gk, 0, n, d1y, chy, oy[0], oy[1], oy[2], oy[3]),
+          _zoh_row(gk, 1, n, d1y, chy, oy[0], oy[1], oy[2], oy[3]),
+          _zoh_row(gk, 2, n, d1y, chy, oy[0], oy[1], oy[2], oy[3]),
+          _zoh_row(gk, 3, n, d1y, chy, oy[0], oy[1], oy[2], oy[3]) if n == 4 else 0.0)
+    nz = (_zoh_row(gk, 0, n, d1z, chz, oz[0], oz[1], oz[2], oz[3]),
+          _zoh_row(gk, 1, n, d1z, chz, oz[0], oz[1], oz[2], oz[3]),
+          _zoh_row(gk, 2, n, d1z, chz, oz[0], oz[1], oz[2], oz[3]),
+          _zoh_row(gk, 3, n, d1z, chz, oz[0], oz[1], oz[2], oz[3]) if n == 4 else 0.0)
+    if n == 4:
+        ob = (nx[0], nx[1], nx[2], nx[3], ny[0], ny[1], ny[2], ny[3], nz[0], nz[1], nz[2], nz[3])
+    else:
+        ob = (nx[0], nx[1], nx[2], ny[0], ny[1], ny[2], nz[0], nz[1], nz[2], 0.0, 0.0, 0.0)
+    if yaw_obs:
+        # yaw_chi_eq26, then the yaw observer (2 states, chi on row 0)
+        chi_psi = ydrift + (sf * ta1 / jy + cf * ta2 / jz) / ct - refpsi[2]
+        o0, o1 = obs_psi[0], obs_psi[1]
+        ib = _NG + n * n + 2 * n + 4
+        ia = _NG + n * n + 2 * n
+        psi_new = (gk[ib] * dpsi1 + gk[ib + 1] * chi_psi + gk[ia] * o0 + gk[ia + 1] * o1,
+                   gk[ib + 2] * dpsi1 + gk[ib + 3] * chi_psi + gk[ia + 2] * o0
+                   + gk[ia + 3] * o1)
+    else:
+        psi_new = (obs_psi[0], obs_psi[1])
+    return (True, False, cmd, ach[0], (ta0, ta1, ta2), sat, tz1, tzd1, ob, psi_new, tzdd,
+            tau, (rx, ry, rz), rpsi, (d2x, d2y, d2z), (d3x, d3y, d3z), (phx, phy, phz),
+            obs_psi[1])
+
+
+def _update(p, v, eta, w, tz_a, tzd_a, obs, obs_psi, refp, refpsi, veh, gk, new_tz, new_tzd,
+            new_obs, new_psi, cmd, ach, sat, sing):
+    """:func:`step` for every run (columns of the arrays); writes the new state and outputs."""
+    nr = p.shape[1]
+    n3 = obs.shape[0]
     for i in range(nr):
-        m, g, jx, jy, jz, m3, deth = veh[0, i], veh[1, i], veh[2, i], veh[3, i], veh[4, i], \
-            veh[5, i], veh[6, i]
-        tz, tzd = tz_a[i], tzd_a[i]
-        phi, theta, psi = eta[0, i], eta[1, i], eta[2, i]
-        wx, wy, wz = w[0, i], w[1, i], w[2, i]
-        cf, sf = math.cos(phi), math.sin(phi)
-        ct, st = math.cos(theta), math.sin(theta)
-        cps, sps = math.cos(psi), math.sin(psi)
-        R0, R1, R2 = ct * cps, sf * st * cps - cf * sps, cf * st * cps + sf * sps
-        R3, R4, R5 = ct * sps, sf * st * sps + cf * cps, cf * st * sps - sf * cps
-        R6, R7, R8 = -st, sf * ct, cf * ct
-        for ax in range(3):
-            d1[ax] = v[ax, i] - refp[1, ax]
-            d2[ax] = obs[ax * n + 1, i]
-            d3[ax] = obs[ax * n + 2, i]
-            ph[ax] = obs[ax * n + 3, i] if n == 4 else 0.0
-            r_[ax] = kp0 * (p[ax, i] - refp[0, ax]) + kp1 * d1[ax] + kp2 * d2[ax] + d3[ax]
-        dpsi0 = np.fmod((psi - refpsi[0]) + math.pi, 2.0 * math.pi)  # glmav.frames.wrap_pi
-        if dpsi0 <= 0.0:
-            dpsi0 += 2.0 * math.pi
-        dpsi0 -= math.pi
-        dpsi1 = (sf * wy + cf * wz) / ct - refpsi[1]
-        rpsi = kpsi0 * dpsi0 + dpsi1
-        det = -tz * tz * cf / (m3 * jx * jy * jz * ct)
-        singular = (abs(tz) < tzmin or abs(phi) > tmax or abs(theta) > tmax
-                    or abs(det) < detmin * deth)
-        if singular:
-            tz_in = -m * g
-            tau0 = -jx * (ka * phi + kr * wx)
-            tau1 = -jy * (ka * theta + kr * wy)
-            tau2 = -jz * kr * wz
-            tzdd = 0.0
-        else:
-            gx = (jz - jy) * wy * wz / jx
-            gy = (jx - jz) * wz * wx / jy
-            b0 = (2.0 * tzd * wy + tz * (wz * wx - gy)) / m
-            b1 = (-2.0 * tzd * wx + tz * (wz * wy + gx)) / m
-            b2 = -tz * (wx * wx + wy * wy) / m
-            drift[0] = R0 * b0 + R1 * b1 + R2 * b2
-            drift[1] = R3 * b0 + R4 * b1 + R5 * b2
-            drift[2] = R6 * b0 + R7 * b1 + R8 * b2
-            phid = wx + (sf * wy + cf * wz) * st / ct
-            thd = cf * wy - sf * wz
-            ict2 = 1.0 / (ct * ct)
-            qd = ((cf * phid * ct + sf * st * thd) * wy
-                  + (-sf * phid * ct + cf * st * thd) * wz) * ict2
-            gyy = (jx - jz) * wz * wx / jy
-            gzz = (jy - jx) * wx * wy / jz
-            ydrift = qd - (sf * gyy + cf * gzz) / ct
-            a = abs(tz) * mbar
-            for ax in range(3):
-                if scalar_bound:
-                    thp = (a / min(jx, jy) + f2) / m
-                else:
-                    ra, rb = (R1, R0) if ax == 0 else ((R4, R3) if ax == 1 else (R7, R6))
-                    thp = (a * (abs(ra) * (1.0 / jx) + abs(rb) * (1.0 / jy)) + f2) / m
-                if use_tanh:
-                    rob = math.tanh(r_[ax] / eps)
-                else:
-                    rob = 1.0 if r_[ax] > 0.0 else (-1.0 if r_[ax] < 0.0 else 0.0)
-                x1[ax] = (-drift[ax] - rob * thp - cp * r_[ax]
-                          - (kp0 * d1[ax] + kp1 * d2[ax] + kp2 * d3[ax]) + refp[4, ax] - ph[ax])
-            thpsi = mbar * (abs(sf) / jy + abs(cf) / jz) / ct
-            if use_tanh:
-                rob_psi = math.tanh(rpsi / epspsi)
-            else:
-                rob_psi = 1.0 if rpsi > 0.0 else (-1.0 if rpsi < 0.0 else 0.0)
-            php = obs_psi[1, i] if yaw_obs else 0.0
-            x2 = -ydrift - rob_psi * thpsi - cpsi * rpsi - kpsi0 * dpsi1 + refpsi[2] - php
-            y0 = m * (R0 * x1[0] + R3 * x1[1] + R6 * x1[2])
-            y1 = m * (R1 * x1[0] + R4 * x1[1] + R7 * x1[2])
-            tzdd = m * (R2 * x1[0] + R5 * x1[1] + R8 * x1[2])
-            uy = y0 / tz
-            ux = -y1 / tz
-            uz = (x2 * ct - sf * uy) / cf
-            tau0, tau1, tau2 = jx * ux, jy * uy, jz * uz
-            tz_in = tz
-        (cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i], ach[0, i], ach[1, i], ach[2, i], ach[3, i],
-         sat[i]) = _allocate(tz_in, tau0, tau1, tau2, al[0, i], al[1, i], al[2, i], al[3, i],
-                             al[4, i], al[5, i], al[6, i], al[7, i], al[8, i], al[9, i],
-                             al[10, i], al[11, i])
-        sing[i] = singular
-        if singular:
-            tzh = -m * g
-            new_tz[i] = tzh
-            new_tzd[i] = 0.0
-            k2 = tzh / m
-            for ax in range(3):
-                rc = (R2, R5, R8)[ax]
-                base = ax * n
-                new_obs[base, i] = d1[ax]
-                if ax == 2:
-                    new_obs[base + 1, i] = k2 * rc + g - refp[2, ax]
-                else:
-                    new_obs[base + 1, i] = k2 * rc - refp[2, ax]
-                new_obs[base + 2, i] = (0.0 / m) * rc + k2 * (
-                    (R0 * wy - R1 * wx) if ax == 0 else
-                    ((R3 * wy - R4 * wx) if ax == 1 else (R6 * wy - R7 * wx))) - refp[3, ax]
-                if n == 4:
-                    new_obs[base + 3, i] = 0.0
-            new_psi[0, i] = dpsi1
-            new_psi[1, i] = 0.0
-            continue
-        t_a1, t_a2, t_a3 = ach[1, i], ach[2, i], ach[3, i]
-        tz1 = tz + dt * tzd + 0.5 * dt * dt * tzdd
-        tzd1 = tzd + dt * tzdd
-        lo, hi = tzlim[0, i], tzlim[1, i]
-        if tz1 < lo:
-            tz1, tzd1 = lo, max(tzd1, 0.0)
-        elif tz1 > hi:
-            tz1, tzd1 = hi, min(tzd1, 0.0)
-        new_tz[i] = tz1
-        new_tzd[i] = tzd1
-        cb0 = tz * t_a2 / (jy * m)
-        cb1 = -tz * t_a1 / (jx * m)
-        cb2 = tzdd / m
-        chi[0] = R0 * cb0 + R1 * cb1 + R2 * cb2 + drift[0] - refp[4, 0]
-        chi[1] = R3 * cb0 + R4 * cb1 + R5 * cb2 + drift[1] - refp[4, 1]
-        chi[2] = R6 * cb0 + R7 * cb1 + R8 * cb2 + drift[2] - refp[4, 2]
-        for ax in range(3):
-            base = ax * n
-            for r in range(n):
-                acc = bd[r, 0] * d1[ax] + bd[r, 1] * chi[ax]
-                for c in range(n):
-                    acc += ad[r, c] * obs[base + c, i]
-                new_obs[base + r, i] = acc
-        if yaw_obs:
-            chi_psi = ydrift + (sf * t_a2 / jy + cf * t_a3 / jz) / ct - refpsi[2]
-            for r in range(2):
-                acc = ybd[r, 0] * dpsi1 + ybd[r, 1] * chi_psi
-                for c in range(2):
-                    acc += yad[r, c] * obs_psi[c, i]
-                new_psi[r, i] = acc
-        else:
-            new_psi[0, i] = obs_psi[0, i]
-            new_psi[1, i] = obs_psi[1, i]
+        res = step(p[:, i], v[:, i], eta[:, i], w[:, i], tz_a[i], tzd_a[i], obs[:, i],
+                   obs_psi[:, i], refp, refpsi, veh[:, i], gk)
+        if not res[0]:
+            raise ValueError("math domain error")
+        c, s = res[2], res[5]
+        cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = c[0], c[1], c[2], c[3]
+        ach[0, i] = res[3]
+        ach[1, i], ach[2, i], ach[3, i] = res[4][0], res[4][1], res[4][2]
+        sat[i] = s[0] or s[1] or s[2] or s[3]
+        sing[i] = res[1]
+        new_tz[i] = res[6]
+        new_tzd[i] = res[7]
+        ob = res[8]
+        for k in range(n3):
+            new_obs[k, i] = ob[k]
+        new_psi[0, i] = res[9][0]
+        new_psi[1, i] = res[9][1]
 
 
-if numba is not None:
-    _allocate = numba.njit(cache=True)(_allocate)
-    _update = numba.njit(cache=True)(_update)
+_allocate = _jit(_allocate)
+_pymax = _jit(_pymax)
+_pymin = _jit(_pymin)
+_zoh_row = _jit(_zoh_row)
+_robust = _jit(_robust)
+step = _jit(step)
+_update = _jit(_update)
 
 
 def update(ctrl, state, meas, ref):
@@ -290,11 +441,11 @@ def update(ctrl, state, meas, ref):
     cmd, ach = np.empty((4, nr)), np.empty((4, nr))
     sat, sing = np.empty(nr, dtype=np.bool_), np.empty(nr, dtype=np.bool_)
     k = ctrl._kernel_args
-    _update(np.array(meas.p_ned_m), np.array(meas.v_ned_m_s), np.array(meas.eta_rad),
-            np.array(meas.omega_frd_rad_s), np.ascontiguousarray(state.t_z_N),
-            np.ascontiguousarray(state.t_z_dot_N_s), obs_p,
+    _update(np.array(meas.p_ned_m, dtype=float), np.array(meas.v_ned_m_s, dtype=float),
+            np.array(meas.eta_rad, dtype=float), np.array(meas.omega_frd_rad_s, dtype=float),
+            np.ascontiguousarray(state.t_z_N, dtype=float),
+            np.ascontiguousarray(state.t_z_dot_N_s, dtype=float), obs_p,
             np.ascontiguousarray(state.obs_psi), np.array(ref.p, dtype=float),
-            np.array(ref.psi, dtype=float), k["veh"], k["gk"], k["flags"], k["al"], k["tzlim"],
-            k["ad"], k["bd"], k["yad"], k["ybd"], new_tz, new_tzd, new_obs, new_psi, cmd, ach,
-            sat, sing)
+            np.array(ref.psi, dtype=float), k["veh"], k["gk"], new_tz, new_tzd, new_obs,
+            new_psi, cmd, ach, sat, sing)
     return (new_tz, new_tzd, new_obs, new_psi), (cmd, ach[0], sat, sing)

@@ -8,6 +8,11 @@ clock, no numpy in the update: plain floats and tuples (numpy/scipy only at cons
 One function per paper equation (plain floats). Frames: NED / FRD / Euler ZYX; R is a 9-tuple,
 row-major. The start-up rate check is :func:`autopilot.control.gains.check_rate` (linearized
 discrete closed loop, see docs/controller.md).
+
+``Controller.update`` runs :func:`autopilot.control.batch_kernels.step`, the same update compiled
+with numba (bit-for-bit the floats of :meth:`Controller.update_python`, which stays the reference),
+when numba is installed and the preset is one the kernel covers (output feedback, exact
+allocation); ``kernel='python'`` or ``'compiled'`` forces the choice (:attr:`Controller.kernel`).
 """
 
 from __future__ import annotations
@@ -247,11 +252,16 @@ class Controller:
     (autopilot.control.gains.load_gains), ``rate_hz`` defaults to the preset's. Raises
     UnstableRateError when the preset's discrete
     closed loop would be unstable at that rate (autopilot.control.gains.check_rate). ``name``
-    is the registry name it reports (autopilot.control.contract.ControlLaw).
+    is the registry name it reports (autopilot.control.contract.ControlLaw). ``kernel``:
+    ``'auto'`` runs :meth:`update` through the compiled kernel when numba is importable and the
+    preset is one it covers (:func:`autopilot.control.batch_kernels.covers`), else
+    :meth:`update_python`; ``'compiled'`` requires the kernel (ValueError otherwise),
+    ``'python'`` never uses it. :attr:`kernel` is the choice made (``'compiled'`` or
+    ``'python'``).
     """
 
     def __init__(self, params: VehicleParams, gains: Gains, rate_hz: float | None = None, *,
-                 name: str = "paper") -> None:
+                 name: str = "paper", kernel: str = "auto") -> None:
         rate = gains.rate_hz if rate_hz is None else float(rate_hz)
         self.name = name
         self.spectral_radii = check_rate(params, gains, rate)
@@ -273,6 +283,40 @@ class Controller:
         self._tz_lo, self._tz_hi = self.allocator.thrust_range()
         jx, jy, jz = self._j
         self._det_hover = abs(det_c_eq35(params.weight_N, 0.0, 0.0, self._m, jx, jy, jz))
+        self.kernel = self._choose_kernel(kernel)
+        self._step = None
+        if self.kernel == "compiled":
+            self._setup_kernel()
+
+    # -- the compiled update ----------------------------------------------------------------
+
+    def _choose_kernel(self, kernel: str) -> str:
+        if kernel not in ("auto", "compiled", "python"):
+            raise ValueError(f"kernel: 'auto', 'compiled' or 'python', got {kernel!r}")
+        if kernel == "python":
+            return "python"
+        from autopilot.control import batch_kernels  # numba is imported only when wanted
+        why = ("numba is not installed" if not batch_kernels.available() else
+               None if batch_kernels.covers(self.gains) else
+               "the kernel covers output feedback with the exact allocation only")
+        if why is None:
+            return "compiled"
+        if kernel == "compiled":
+            raise ValueError(f"kernel 'compiled': {why}")
+        return "python"
+
+    def _setup_kernel(self) -> None:
+        """The kernel's constant rows, and one call to load (or compile) it now rather than
+        at the first control step."""
+        from autopilot.control import batch_kernels
+        self._kveh = batch_kernels.vehicle_row(self.allocator, self._m, self._g, self._j,
+                                               self._det_hover)
+        self._kgk = batch_kernels.gains_row(self.gains, self.dt, self.observer,
+                                            self.yaw_observer)
+        self._step = batch_kernels.step
+        z3 = (0.0, 0.0, 0.0)
+        self._step(z3, z3, z3, z3, -1.0, 0.0, (0.0,) * (3 * self._n), (0.0, 0.0), (z3,) * 5,
+                   z3, self._kveh, self._kgk)
 
     # -- helpers ----------------------------------------------------------------------------
 
@@ -357,9 +401,34 @@ class Controller:
 
     def update(self, state: ControllerState, measurement: Measurement, reference: Reference
                ) -> tuple[ControllerState, ControllerOutput]:
-        """Control first (Eq. 33/45), allocate (Eq. 14), then chi (Eq. 37) and integrate the
-        controller states over one period (T_z, T_z' exactly for a held T_z''; observer by
-        its zero-order-hold discretization)."""
+        """One control period: :meth:`update_python`'s result, computed by the compiled kernel
+        when :attr:`kernel` is ``'compiled'`` (the same floats; where the Python code raises,
+        it is run and raises)."""
+        step = self._step
+        if step is None:
+            return self.update_python(state, measurement, reference)
+        m = measurement
+        try:
+            res = step(m.p_ned_m, m.v_ned_m_s, m.eta_rad, m.omega_frd_rad_s, state.t_z_N,
+                       state.t_z_dot_N_s, state.obs_p, state.obs_psi, reference.p,
+                       reference.psi, self._kveh, self._kgk)
+        except ZeroDivisionError:
+            res = None
+        if res is None or not res[0]:
+            return self.update_python(state, measurement, reference)
+        (_, singular, cmd, tz_a, tau_a, sat, tz1, tzd1, obs_p, obs_psi, tzdd, tau, r, rpsi, d2h,
+         d3h, phh, php) = res
+        if self._n == 3:
+            obs_p = obs_p[:9]
+        return (ControllerState(tz1, tzd1, obs_p, obs_psi),
+                ControllerOutput(ActuatorCommand(*cmd), tz_a, tzdd, tau, tau_a, r, rpsi, d2h, d3h,
+                                 phh, php, Saturation(*sat), singular))
+
+    def update_python(self, state: ControllerState, measurement: Measurement,
+                      reference: Reference) -> tuple[ControllerState, ControllerOutput]:
+        """The reference update: control first (Eq. 33/45), allocate (Eq. 14), then chi
+        (Eq. 37) and integrate the controller states over one period (T_z, T_z' exactly for a
+        held T_z''; observer by its zero-order-hold discretization)."""
         dt = self.dt
         tz, tzd = state.t_z_N, state.t_z_dot_N_s
         law = self.law(tz, tzd, measurement, reference, state.obs_p, state.obs_psi)
