@@ -28,6 +28,7 @@ from glmav.signals import ActuatorCommand, Measurement
 from sitl import ground, sensors
 from sitl.launch import Phase
 from sitl.launch_sim import LaunchStep
+from sitl.loads import ConstantLoads, NoLoads
 from sitl.model import (
     Environment,
     ModelConstants,
@@ -37,8 +38,11 @@ from sitl.model import (
     specific_force_frd,
 )
 from sitl.scenario import Scenario, build_sources
+from sitl.wind import ConstantWind, NoWind
 
 DEFAULT_DT_S = 0.001
+# NamedTuple from the tuple of its fields, without a call of the generated __new__ (hot path)
+_new = tuple.__new__
 
 
 class Truth(NamedTuple):
@@ -85,6 +89,18 @@ class SimCore:
         self.rng_meas = sensors.NormalStream(rng_meas)
         self.rng_sensors = sensors.NormalStream(rng_sensors)
         self.sources = build_sources(scenario, rng_wind)
+        # time- and position-invariant sources (sitl.loads, sitl.wind) are evaluated once
+        loads, wind = self.sources.loads, self.sources.wind
+        self._loads_at, self._wind_at = loads.force_moment, wind.wind_ned
+        self._steady_loads = (tuple(tuple(v) for v in loads.force_moment(0.0))
+                              if type(loads) in (NoLoads, ConstantLoads) else None)
+        self._steady_wind = (tuple(wind.wind_ned(0.0, (0.0, 0.0, 0.0)))
+                             if type(wind) in (NoWind, ConstantWind) else None)
+        self._steady_env = None
+        if self._steady_loads is not None and self._steady_wind is not None:
+            self._steady_env = Environment(*self._steady_loads, self._steady_wind)
+        self._suite = sensors.SensorSuite(scenario.sensors, self.home,
+                                          scenario.home.mag_field_ned_gauss)
         ini = scenario.initial
         airborne = ini.mode == "airborne"
         self.x = initial_state(ini.position_ned_m, ini.velocity_ned_m_s, ini.euler_rad,
@@ -129,38 +145,40 @@ class SimCore:
                      (x[10], x[11], x[12]), (x[13], x[14]), self.on_ground)
 
     def environment(self) -> Environment:
-        """Loads and wind at the current step, held over it (evaluated once per step)."""
+        """Loads and wind at the current step, held over it (evaluated once per step; a source
+        that depends on neither time nor position, once at construction)."""
         if self._env_k != self.k:
-            t, x = self.t_s, self.x
-            f, m = self.sources.loads.force_moment(t)
-            w = self.sources.wind.wind_ned(t, (x[0], x[1], x[2]))
-            self._env, self._env_k = Environment(tuple(f), tuple(m), tuple(w)), self.k
+            if self._steady_env is not None:
+                self._env = self._steady_env
+            else:
+                t, x = self.k * self.dt_s, self.x
+                f, m = self._steady_loads or self._loads_at(t)
+                w = self._steady_wind or tuple(self._wind_at(t, (x[0], x[1], x[2])))
+                self._env = _new(Environment, (tuple(f), tuple(m), w))
+            self._env_k = self.k
         return self._env
 
     # --- what the autopilot sees ----------------------------------------------------------------
     def measurement(self) -> Measurement:
-        """The paper's measured outputs at the current step, with the scenario's noise."""
-        tr = self.truth()
-        clean = Measurement(tr.t_s, tr.p_ned_m, tr.v_ned_m_s, tr.eta_rad, tr.omega_frd_rad_s)
+        """The paper's measured outputs at the current step, with the scenario's noise (the
+        truth's p, v, eta, omega: the fields of :meth:`truth`)."""
+        x = self.x
+        clean = _new(Measurement, (self.k * self.dt_s, (x[0], x[1], x[2]), (x[3], x[4], x[5]),
+                                   euler_from_quat(x[6:10]), (x[10], x[11], x[12])))
         return self.sources.noise.corrupt(clean, self.rng_meas)
 
     def sensors(self) -> SensorStep:
         """The sensor readings of the current step: the measured state, a GPS fix (at its
-        rate), IMU, magnetometer and barometer, drawn in that order from their generators."""
+        rate), IMU, magnetometer and barometer, drawn in that order from their generators
+        (the last four by ``sensors.SensorSuite``)."""
         env = self.environment()
-        x, t = self.x, self.t_s
+        x, k = self.x, self.k
+        t = k * self.dt_s
         meas = self.measurement()
         f_sp = (specific_force_frd(x, self.u, self.c, env, self.on_ground) if self.launch is None
                 else self.launch.specific_force(t, x, self.u, env, self.on_ground))
-        noise = self.scenario.sensors
-        fix = None
-        if self.k % self._gps_every == 0:
-            fix = sensors.gps_fix(x[0:3], x[3:6], self.home, self.rng_sensors, noise)
-        imu = sensors.imu_sample(f_sp, x[10:13], self.rng_sensors, noise)
-        mag = sensors.magnetometer_sample(x[6:10], self.scenario.home.mag_field_ned_gauss,
-                                          self.rng_sensors, noise)
-        baro = sensors.barometer_sample(x[2], self.home[2], self.rng_sensors, noise)
-        return SensorStep(t, meas, f_sp, fix, imu, mag, baro)
+        return _new(SensorStep, (t, meas, f_sp, *self._suite.sample(
+            x, f_sp, self.rng_sensors, k % self._gps_every == 0)))
 
     # --- stepping ------------------------------------------------------------------------------
     def step(self) -> None:

@@ -20,7 +20,12 @@ atmosphere), :func:`gps_fix` (azimuthal-equidistant projection of ``glmav.frames
 HIL_SENSOR / HIL_GPS contents from the model's truth. Noise levels are :class:`SensorNoise`
 (the scenario's optional ``[sensors]`` table; documented defaults).
 
-(c) :class:`NormalStream` hands a generator's standard normals out in order from blocks drawn
+(c) :class:`SensorSuite` binds the four sensors of (b) to one vehicle's noise levels, home and
+Earth field and reads them all from one state in one call (the simulator's hot path): the same
+numbers as the four functions called in the order GPS, IMU, magnetometer, barometer on the same
+generator, with their formulas written out (checked float for float by the tests).
+
+(d) :class:`NormalStream` hands a generator's standard normals out in order from blocks drawn
 ahead, the same numbers as one ``standard_normal(k)`` call per draw (numpy's Generator fills an
 array element by element from its bit generator, so consecutive draws concatenate; checked by
 the tests). Every function here takes either a Generator or a NormalStream as ``rng``.
@@ -39,10 +44,12 @@ from glmav.frames import ned_to_geodetic, wrap_pi
 from glmav.signals import Measurement
 
 Vec3 = tuple[float, float, float]
+# NamedTuple from the tuple of its fields, without a call of the generated __new__ (hot paths)
+_new = tuple.__new__
 
 
 class NormalStream:
-    """Standard normal draws of ``rng`` in order, drawn ``block`` at a time (module doc (c)).
+    """Standard normal draws of ``rng`` in order, drawn ``block`` at a time (module doc (d)).
 
     The stream owns the generator from then on: it has drawn up to a block ahead, so anything
     else drawing from ``rng`` would see numbers out of order."""
@@ -128,7 +135,7 @@ class MeasurementNoise:
         p, v, e, w = (measurement.p_ned_m, measurement.v_ned_m_s, measurement.eta_rad,
                       measurement.omega_frd_rad_s)
         # the std() formula, unrolled: this runs at the controller rate (1 kHz)
-        return Measurement(
+        return _new(Measurement, (
             measurement.t_s,
             (p[0] + k * max(abs(p[0] - r0), fp) * z[0],
              p[1] + k * max(abs(p[1] - r1), fp) * z[1],
@@ -142,7 +149,7 @@ class MeasurementNoise:
             (w[0] + k * max(abs(w[0]), fw) * z[9],
              w[1] + k * max(abs(w[1]), fw) * z[10],
              w[2] + k * max(abs(w[2]), fw) * z[11]),
-        )
+        ))
 
 
 # --- (b) sensor synthesis for HIL messages ----------------------------------------------------
@@ -222,8 +229,8 @@ def mag_field_frd(q_wxyz, field_ned_gauss) -> Vec3:
     R(q) is ``glmav.frames.quat_to_rotmat`` (q need not be unit); its transpose is applied
     element by element here to avoid numpy allocations at the sensor rate.
     """
-    w, x, y, z = (float(c) for c in q_wxyz)
-    mn, me, md = (float(c) for c in field_ned_gauss)
+    w, x, y, z = map(float, q_wxyz)
+    mn, me, md = map(float, field_ned_gauss)
     s = 2.0 / (w * w + x * x + y * y + z * z)
     return (
         (1.0 - s * (y * y + z * z)) * mn + s * (x * y + w * z) * me + s * (x * z - w * y) * md,
@@ -299,3 +306,58 @@ def gps_fix(p_ned, v_ned, home_geodetic, rng: np.random.Generator, noise: Sensor
     lat, lon, alt = ned_to_geodetic(noisy, home_geodetic)
     vel = (float(v_ned[0]) + sw * z[3], float(v_ned[1]) + sw * z[4], float(v_ned[2]) + sw * z[5])
     return GpsFix(lat, lon, alt, vel, sh, sv, 3, noise.gps_satellites)
+
+
+# --- (c) the four sensors of one vehicle in one call --------------------------------------------
+
+
+class SensorSuite:
+    """GPS, IMU, magnetometer and barometer of one vehicle: ``noise`` (SensorNoise), ``home`` =
+    (lat rad, lon rad, alt m AMSL) and the Earth field (NED, gauss) bound once (module doc (c)).
+
+    :meth:`sample` is ``gps_fix`` (when asked), ``imu_sample``, ``magnetometer_sample`` and
+    ``barometer_sample`` of one state, in that order on one generator: the same expressions in
+    the same order, so the same floats, with one draw of the normals for the last three and no
+    intermediate tuples."""
+
+    __slots__ = ("noise", "home", "field_ned_gauss", "_imu", "_mag", "_baro_std", "_home_alt")
+
+    def __init__(self, noise: SensorNoise, home_geodetic, field_ned_gauss):
+        self.noise = noise
+        self.home = tuple(float(c) for c in home_geodetic)
+        self.field_ned_gauss = tuple(float(c) for c in field_ned_gauss)
+        ba, bg = noise.accel_bias_m_s2, noise.gyro_bias_rad_s
+        self._imu = (noise.accel_noise_std_m_s2, noise.gyro_noise_std_rad_s,
+                     ba[0], ba[1], ba[2], bg[0], bg[1], bg[2])
+        self._mag = (noise.mag_noise_std_gauss, *self.field_ned_gauss)
+        self._baro_std = noise.baro_noise_std_Pa
+        self._home_alt = self.home[2]
+
+    def sample(self, x, specific_force_frd, rng,
+               with_gps: bool) -> tuple[GpsFix | None, ImuSample, MagSample, BaroSample]:
+        """(GPS fix or None, IMU, magnetometer, barometer) of the model state ``x`` (the tuple of
+        floats of ``sitl.model``: p_ned 0:3, v_ned 3:6, q_wxyz 6:10, omega_frd 10:13) with the
+        accelerometer reading ``specific_force_frd``. Draws 6 normals for the fix (when
+        ``with_gps``), then 10."""
+        fix = gps_fix(x[0:3], x[3:6], self.home, rng, self.noise) if with_gps else None
+        z0, z1, z2, z3, z4, z5, z6, z7, z8, z9 = _normals(rng, 10)
+        sa, sg, ba0, ba1, ba2, bg0, bg1, bg2 = self._imu
+        f = specific_force_frd
+        imu = _new(ImuSample, (
+            (f[0] + ba0 + sa * z0, f[1] + ba1 + sa * z1, f[2] + ba2 + sa * z2),
+            (x[10] + bg0 + sg * z3, x[11] + bg1 + sg * z4, x[12] + bg2 + sg * z5)))
+        # mag_field_frd, then magnetometer_sample's noise
+        sm, mn, me, md = self._mag
+        w, qx, qy, qz = x[6], x[7], x[8], x[9]
+        s = 2.0 / (w * w + qx * qx + qy * qy + qz * qz)
+        mag = _new(MagSample, ((
+            (1.0 - s * (qy * qy + qz * qz)) * mn + s * (qx * qy + w * qz) * me
+            + s * (qx * qz - w * qy) * md + sm * z6,
+            s * (qx * qy - w * qz) * mn + (1.0 - s * (qx * qx + qz * qz)) * me
+            + s * (qy * qz + w * qx) * md + sm * z7,
+            s * (qx * qz + w * qy) * mn + s * (qy * qz - w * qx) * me
+            + (1.0 - s * (qx * qx + qy * qy)) * md + sm * z8,
+        ),))
+        p, t = isa_atmosphere(self._home_alt - x[2])
+        p += self._baro_std * z9
+        return fix, imu, mag, _new(BaroSample, (p / 100.0, isa_pressure_altitude(p), t - 273.15))
