@@ -5,7 +5,10 @@ closed loop on the Eq. 13 test plant (Scenario 2 loads, lateral thrust) and time
 ``update`` (law + observer + allocation). Prints a table; speed targets live here, not in unit
 tests. Target: <= 40 us median for every controller (they share the 1 kHz lockstep loop).
 ``min_rate_Hz`` is the paper law's start-up rate check (gains.min_stable_rate_hz); the
-baselines have no such check (-).
+baselines have no such check (-). The paper law's presets are timed twice: ``compiled`` (the
+numba kernel ``Controller.update`` runs by default, autopilot.control.batch_kernels.step) and
+``python`` (``kernel='python'``, the reference implementation; the same numbers, see
+tests/test_controller_kernel.py).
 """
 
 from __future__ import annotations
@@ -18,8 +21,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from autopilot.control import registry  # noqa: E402
+from autopilot.control import batch_kernels, registry  # noqa: E402
 from autopilot.control.allocation import forward_exact  # noqa: E402
+from autopilot.control.controller import Controller  # noqa: E402
 from autopilot.control.gains import Gains, min_stable_rate_hz  # noqa: E402
 from glmav.params import load_vehicle  # noqa: E402
 from glmav.signals import Reference  # noqa: E402
@@ -28,10 +32,11 @@ from tests.plant_eq13 import derivative, hover_state, measure, rk4, scenario2_lo
 N_STEPS = 5000
 
 
-def bench(name: str) -> tuple[float, float, float]:
+def bench(name: str, kernel: str | None = None) -> tuple[float, float, float]:
     vp = load_vehicle(nominal=True)
     gains = registry.load_preset(name)
-    c = registry.build_with_gains(name, vp, gains)
+    c = (registry.build_with_gains(name, vp, gains) if kernel is None
+         else Controller(vp, gains, name=name, kernel=kernel))
     ref = Reference.hold((0.0, 0.0, -100.0))
     x = hover_state()
     st = c.initial_state(measure(0.0, x), ref)
@@ -57,11 +62,17 @@ def bench(name: str) -> tuple[float, float, float]:
 
 
 def main() -> None:
-    print(f"{'controller':<10} {'median_us':>10} {'p99_us':>8} {'min_rate_Hz':>12}  target")
+    print(f"{'controller':<10} {'kernel':<9} {'median_us':>10} {'p99_us':>8} {'min_rate_Hz':>12}"
+          "  target")
     for name in registry.names():
-        med, p99, rate = bench(name)
-        r = f"{rate:>12.0f}" if rate == rate else f"{'-':>12}"
-        print(f"{name:<10} {med:>10.1f} {p99:>8.1f} {r}  {'ok' if med <= 40.0 else 'SLOW'}")
+        paper_law = isinstance(registry.load_preset(name), Gains)
+        for kernel in (("compiled", "python") if paper_law else (None,)):
+            if kernel == "compiled" and not batch_kernels.available():
+                continue
+            med, p99, rate = bench(name, kernel)
+            r = f"{rate:>12.0f}" if rate == rate else f"{'-':>12}"
+            print(f"{name:<10} {kernel or '-':<9} {med:>10.1f} {p99:>8.1f} {r}  "
+                  f"{'ok' if med <= 40.0 else 'SLOW'}")
 
 
 if __name__ == "__main__":

@@ -6,7 +6,9 @@ scalar path the processes use (sitl.runtime.SimCore + autopilot.runtime.Autopilo
 directly without wire quantisation: gcs_tools.campaign.engine.scalar_closed_loop):
 
 - the allocation and the controller update on random inputs, saturating and singular ones
-  included (relative 1e-12), in both forms of the batched update (numba kernel, numpy arrays);
+  included, in both forms of the batched update: the numba kernel (the scalar controller's
+  compiled body, autopilot.control.batch_kernels.step) gives the Python update's bits, the
+  numpy arrays agree to relative 1e-12 (numpy's own sin/cos);
 - whole flights of several scenarios with model mismatch, rotor lag, loads, noise, Kaimal wind
   and a gust, Dryden wind: the trajectories [p, v, eta, command] agree to relative 1e-9 of each
   column's range (the 10 s flights are marked slow; a 1 s subset runs always);
@@ -155,10 +157,18 @@ def test_controller_update_matches_scalar_including_guard(preset, kernel):
         s0 = c.initial_state(m, ref)._replace(
             t_z_N=float(tz[i]), t_z_dot_N_s=float(st.t_z_dot_N_s[i]),
             obs_p=tuple(st.obs_p[:, i]), obs_psi=tuple(st.obs_psi[:, i]))
-        s1, o = c.update(s0, m, ref)
-        np.testing.assert_allclose(out.command[:, i], o.command, rtol=1e-12, atol=1e-12)
+        s1, o = c.update_python(s0, m, ref)
         assert bool(out.singular[i]) == o.singular
         assert bool(out.saturated[i]) == o.saturation.any
+        if kernel == "numba":  # the scalar controller's own compiled body: the same bits
+            np.testing.assert_array_equal(out.command[:, i], o.command)
+            np.testing.assert_array_equal(out.t_z_N[i], o.t_z_N)
+            np.testing.assert_array_equal(nst.t_z_N[i], s1.t_z_N)
+            np.testing.assert_array_equal(nst.t_z_dot_N_s[i], s1.t_z_dot_N_s)
+            np.testing.assert_array_equal(nst.obs_p[:, i], s1.obs_p)
+            np.testing.assert_array_equal(nst.obs_psi[:, i], s1.obs_psi)
+            continue
+        np.testing.assert_allclose(out.command[:, i], o.command, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(nst.t_z_N[i], s1.t_z_N, rtol=1e-12)
         np.testing.assert_allclose(nst.obs_p[:, i], s1.obs_p, rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(nst.obs_psi[:, i], s1.obs_psi, rtol=1e-10, atol=1e-12)

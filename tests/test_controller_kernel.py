@@ -1,0 +1,283 @@
+"""The compiled controller update is the Python update, bit for bit.
+
+``Controller.update`` runs :func:`autopilot.control.batch_kernels.step` (numba) for the presets
+the kernel covers; :meth:`Controller.update_python` is the reference (the paper's equations, one
+function each). Issue 16's rule: no change to the controller's numbers, so every comparison here
+is exact: the same type and the same 64 bits for every float of the new state and the output
+(NaN: both NaN), over
+
+- hypothesis-drawn measurements, references and controller states, singular (tilt beyond
+  tiltmax, |T_z| below tzmin) and saturating ones included, for the covered preset variants;
+- a seeded sweep that checks both branches (guard, allocation limits) are really exercised;
+- the exact allocation alone against ``Allocator.allocate`` (saturating inputs);
+- whole closed-loop flights (scenario 2, robust and paper presets): every update's state and
+  output, and the flight record.
+
+Plus the choice of path (``kernel=``) and the numba cache fallback.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import struct
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from autopilot.control import batch_kernels
+from autopilot.control.allocation import Allocator
+from autopilot.control.controller import Controller, ControllerOutput, ControllerState
+from autopilot.control.gains import load_gains
+from autopilot.navigation.flight_plan import load_flight_plan
+from gcs_tools.launch.paper import run_closed_loop
+from glmav.params import load_vehicle
+from glmav.signals import ActuatorCommand, Measurement, Reference
+from sitl.scenario import load_scenario
+
+pytestmark = pytest.mark.skipif(not batch_kernels.available(), reason="numba not installed")
+
+VN = load_vehicle(nominal=True)
+ROBUST, PAPER = load_gains("robust"), load_gains("paper")
+VARIANTS = {  # every branch of the kernel: extended / paper observer, yaw observer, sgn, bound
+    "robust": ROBUST,
+    "paper": PAPER,
+    "robust-sgn-scalar": dataclasses.replace(ROBUST, robust_fn="sgn", theta_p_bound="scalar"),
+    "paper-sgn": dataclasses.replace(PAPER, robust_fn="sgn"),
+}
+PAIRS = {k: (Controller(VN, g, kernel="python"), Controller(VN, g, kernel="compiled"))
+         for k, g in VARIANTS.items()}
+
+
+def _leaves(x):
+    if isinstance(x, tuple):
+        for y in x:
+            yield from _leaves(y)
+    else:
+        yield x
+
+
+def assert_identical(a, b) -> None:
+    """Same nested tuple structure, NamedTuple types, leaf types and float bits."""
+    assert type(a) is type(b)
+    if isinstance(a, tuple):
+        assert len(a) == len(b)
+        for x, y in zip(a, b, strict=True):
+            assert_identical(x, y)
+        return
+    if isinstance(a, float):
+        if math.isnan(a):
+            assert math.isnan(b)
+        else:
+            assert struct.pack("<d", a) == struct.pack("<d", b), (a, b)
+    else:
+        assert a == b
+
+
+def _both(key, state, meas, ref):
+    py, comp = PAIRS[key]
+    a, b = py.update(state, meas, ref), comp.update(state, meas, ref)
+    assert_identical(a, b)
+    return a
+
+
+# --- drawn inputs ---------------------------------------------------------------------------
+
+
+def _f(lo, hi):
+    return st.floats(lo, hi, allow_nan=False, allow_infinity=False)
+
+
+def _vec(lo, hi):
+    return st.tuples(_f(lo, hi), _f(lo, hi), _f(lo, hi))
+
+
+@st.composite
+def _case(draw):
+    key = draw(st.sampled_from(sorted(VARIANTS)))
+    n = 4 if VARIANTS[key].extended else 3
+    tilt = st.one_of(_f(-0.8, 0.8), _f(-1.56, 1.56))  # beyond tiltmax = 1.396: guard
+    eta = (draw(tilt), draw(tilt), draw(_f(-10.0, 10.0)))
+    meas = Measurement(0.0, draw(_vec(-500.0, 500.0)), draw(_vec(-30.0, 30.0)), eta,
+                       draw(_vec(-15.0, 15.0)))
+    ref = Reference(tuple(draw(_vec(-200.0, 200.0)) for _ in range(5)),
+                    draw(st.tuples(_f(-10.0, 10.0), _f(-5.0, 5.0), _f(-5.0, 5.0))))
+    tz = draw(st.one_of(_f(-3.0 * VN.weight_N, 0.5),  # saturating, normal, reversed
+                        _f(-0.6, 0.6)))  # |T_z| < tzmin = 0.4: singular
+    state = ControllerState(tz, draw(_f(-200.0, 200.0)),
+                            tuple(draw(_f(-300.0, 300.0)) for _ in range(3 * n)),
+                            draw(st.tuples(_f(-20.0, 20.0), _f(-20.0, 20.0))))
+    return key, state, meas, ref
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_case())
+def test_compiled_update_is_the_python_update(case):
+    _both(*case)
+
+
+def _random_case(rng, n):
+    eta = (rng.normal(0, 0.6), rng.normal(0, 0.6), rng.uniform(-7, 7))
+    p, v, w = (tuple(rng.normal(0, s, 3).tolist()) for s in (3.0, 3.0, 2.0))
+    meas = Measurement(0.0, p, v, tuple(float(e) for e in eta), w)
+    ref = Reference(tuple(tuple(rng.normal(0, 2, 3).tolist()) for _ in range(5)),
+                    tuple(rng.normal(0, 1, 3).tolist()))
+    tz = float(-VN.weight_N * rng.uniform(-0.05, 2.5))
+    state = ControllerState(tz, float(rng.normal(0, 5)), tuple(rng.normal(0, 5, 3 * n).tolist()),
+                            tuple(rng.normal(0, 2, 2).tolist()))
+    return state, meas, ref
+
+
+@pytest.mark.parametrize("key", sorted(VARIANTS))
+def test_sweep_exercises_guard_and_saturation(key):
+    rng = np.random.default_rng(16)
+    n = 4 if VARIANTS[key].extended else 3
+    singular = saturated = plain = 0
+    for _ in range(3000):
+        _, out = _both(key, *_random_case(rng, n))
+        singular += out.singular
+        saturated += (not out.singular) and out.saturation.any
+        plain += not (out.singular or out.saturation.any)
+    assert singular > 100 and saturated > 100 and plain > 100, (singular, saturated, plain)
+
+
+def test_output_types_are_the_python_types():
+    py, comp = PAIRS["robust"]
+    meas = Measurement(0.0, (0.1, -0.2, -100.0), (0.0, 0.1, 0.0), (0.02, -0.01, 0.3),
+                       (0.0, 0.1, -0.1))
+    ref = Reference.hold((0.0, 0.0, -100.0))
+    state = comp.initial_state(meas, ref)
+    new, out = comp.update(state, meas, ref)
+    assert isinstance(new, ControllerState) and isinstance(out, ControllerOutput)
+    assert isinstance(out.command, ActuatorCommand)
+    assert len(new.obs_p) == 12 and len(PAIRS["paper"][1].update(
+        PAIRS["paper"][1].initial_state(meas, ref), meas, ref)[0].obs_p) == 9
+    assert all(type(x) is float for x in _leaves((new, out.command, out.tau_Nm, out.r_p)))
+    assert_identical(py.update(state, meas, ref), (new, out))
+
+
+def test_nan_and_infinite_inputs_behave_as_python():
+    py, comp = PAIRS["robust"]
+    ref = Reference.hold((0.0, 0.0, -100.0))
+    good = Measurement(0.0, (0.1, -0.2, -100.0), (0.0, 0.1, 0.0), (0.02, -0.01, 0.3),
+                       (0.0, 0.1, -0.1))
+    state = py.initial_state(good, ref)
+    nan_v = good._replace(v_ned_m_s=(math.nan, 0.1, 0.0))
+    assert_identical(py.update(state, nan_v, ref), comp.update(state, nan_v, ref))
+    for bad in (good._replace(eta_rad=(0.0, 0.0, math.inf)),  # math.cos(inf): ValueError
+                good._replace(eta_rad=(-math.inf, 0.0, 0.0))):
+        with pytest.raises(ValueError, match="math domain error"):
+            py.update(state, bad, ref)
+        with pytest.raises(ValueError, match="math domain error"):
+            comp.update(state, bad, ref)
+    far = Reference(ref.p, (-1.7e308, 0.0, 0.0))  # psi - psi_d overflows: math.fmod(inf)
+    wide = good._replace(eta_rad=(0.0, 0.0, 1.7e308))
+    with pytest.raises(ValueError):
+        py.update(state, wide, far)
+    with pytest.raises(ValueError):
+        comp.update(state, wide, far)
+
+
+@settings(max_examples=300, deadline=None)
+@given(_f(-4.0 * VN.weight_N, 2.0), _f(-0.3, 0.3), _f(-0.3, 0.3), _f(-0.2, 0.2))
+def test_kernel_allocation_is_allocator_allocate(tz, el, em, en):
+    al = Allocator(VN, "exact")
+    veh = PAIRS["robust"][1]._kveh
+    ref = al.allocate(tz, el, em, en)
+    cmd, ach, sat = batch_kernels._allocate(tz, el, em, en, veh)
+    assert_identical((ActuatorCommand(*cmd), ach, tuple(sat)),
+                     (ref.command, tuple(ref.achieved), tuple(ref.saturation)))
+
+
+# --- whole flights --------------------------------------------------------------------------
+
+
+class _Recorder:
+    """A ControlLaw that forwards to ``inner`` and keeps every update's (state, output)."""
+
+    def __init__(self, inner: Controller) -> None:
+        self.inner = inner
+        self.steps: list = []
+        self.name, self.rate_hz = inner.name, inner.rate_hz
+
+    def initial_state(self, meas, ref):
+        return self.inner.initial_state(meas, ref)
+
+    def update(self, state, meas, ref):
+        r = self.inner.update(state, meas, ref)
+        self.steps.append(r)
+        return r
+
+
+@pytest.mark.parametrize("preset", ["robust", "paper"])
+def test_closed_loop_flight_is_identical(preset):
+    sc, plan = load_scenario("scenario2"), load_flight_plan("scenario2")
+    laws, records = {}, {}
+    for kernel in ("python", "compiled"):
+        law = _Recorder(Controller(VN, load_gains(preset), name=preset, kernel=kernel))
+        assert law.inner.kernel == kernel
+        records[kernel] = run_closed_loop(sc, plan, law, duration_s=3.0)
+        laws[kernel] = law
+    a, b = laws["python"].steps, laws["compiled"].steps
+    assert len(a) == len(b) >= 2900
+    for x, y in zip(a, b, strict=True):
+        assert_identical(x, y)
+    ra, rb = records["python"], records["compiled"]
+    for field in ("t", "p", "v", "eta", "command", "saturated", "singular", "t_z"):
+        np.testing.assert_array_equal(getattr(rb, field), getattr(ra, field), err_msg=field)
+
+
+# --- the choice of path ---------------------------------------------------------------------
+
+
+def test_kernel_choice():
+    assert Controller(VN, ROBUST).kernel == "compiled"
+    assert Controller(VN, PAPER, kernel="python").kernel == "python"
+    for other in (dataclasses.replace(PAPER, feedback="state"),
+                  dataclasses.replace(PAPER, allocation="small_angle")):
+        assert not batch_kernels.covers(other)
+        assert Controller(VN, other).kernel == "python"
+        with pytest.raises(ValueError, match="kernel 'compiled'"):
+            Controller(VN, other, kernel="compiled")
+    with pytest.raises(ValueError, match="kernel: 'auto', 'compiled' or 'python'"):
+        Controller(VN, PAPER, kernel="numba")
+
+
+def test_without_numba_auto_is_python(monkeypatch):
+    monkeypatch.setattr(batch_kernels, "available", lambda: False)
+    assert Controller(VN, ROBUST).kernel == "python"
+    with pytest.raises(ValueError, match="numba is not installed"):
+        Controller(VN, ROBUST, kernel="compiled")
+
+
+def test_read_only_cache_compiles_in_memory(tmp_path):
+    """No writable cache directory (the package's __pycache__ cannot be created, the user cache
+    is unusable): numba refuses ``cache=True``; the kernels warn and compile in memory."""
+    pkg = tmp_path / "ro"
+    pkg.mkdir()
+    src = Path(batch_kernels.__file__).read_text()
+    (pkg / "kernels_copy.py").write_text(src)
+    (pkg / "__pycache__").write_text("not a directory")  # nothing can be written under it
+    code = textwrap.dedent(f"""
+        import sys, warnings
+        sys.path.insert(0, {str(pkg)!r})
+        with warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always")
+            import kernels_copy as k
+        msgs = [str(x.message) for x in w]
+        assert any("numba cache unavailable" in m for m in msgs), msgs
+        assert k._pymax(1.0, 2.0) == 2.0 and k._pymin(1.0, 2.0) == 1.0
+        print("ok")
+    """)
+    nowhere = str(pkg / "__pycache__" / "x")  # no directory can be made there, root or not
+    env = dict(os.environ, NUMBA_CACHE_DIR=nowhere, XDG_CACHE_HOME=nowhere, HOME=nowhere)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                       timeout=120)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stdout + r.stderr
