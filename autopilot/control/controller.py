@@ -242,6 +242,7 @@ class ControllerOutput(NamedTuple):
 
 
 _ZERO3 = (0.0, 0.0, 0.0)
+_tuple_new = tuple.__new__
 
 
 class Controller:
@@ -420,9 +421,11 @@ class Controller:
          d3h, phh, php) = res
         if self._n == 3:
             obs_p = obs_p[:9]
-        return (ControllerState(tz1, tzd1, obs_p, obs_psi),
-                ControllerOutput(ActuatorCommand(*cmd), tz_a, tzdd, tau, tau_a, r, rpsi, d2h, d3h,
-                                 phh, php, Saturation(*sat), singular))
+        # tuple.__new__ is what the NamedTuples' __new__ calls (without its Python frame)
+        return (_tuple_new(ControllerState, (tz1, tzd1, obs_p, obs_psi)),
+                _tuple_new(ControllerOutput, (_tuple_new(ActuatorCommand, cmd), tz_a, tzdd, tau,
+                                              tau_a, r, rpsi, d2h, d3h, phh, php,
+                                              _tuple_new(Saturation, sat), singular)))
 
     def update_python(self, state: ControllerState, measurement: Measurement,
                       reference: Reference) -> tuple[ControllerState, ControllerOutput]:
