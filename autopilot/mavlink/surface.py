@@ -47,6 +47,7 @@ from autopilot.mavlink import telemetry as tm
 from autopilot.mavlink.commands import CommandHandler, normalise, px4_custom_mode
 from autopilot.mavlink.mission import MissionProtocol
 from autopilot.mavlink.params import ParamProtocol, ParamSet
+from glmav.mav.codec import MessagePacker
 from glmav.mav.units import boot_ms
 
 M = mavlink2
@@ -95,6 +96,7 @@ class GcsSurface:
         self.sysid, self.compid, self.uid = sysid, compid, uid
         self.signing = signing
         self.mav = M.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self._packer = MessagePacker()
         self._verifier = None
         if signing is not None:
             if len(signing.key) != 32:
@@ -122,10 +124,15 @@ class GcsSurface:
 
     # --- encoding ----------------------------------------------------------------------------
     def pack(self, msg) -> bytes:
+        """The frame of a pymavlink message: pymavlink's own pack when signing, else the same
+        bytes through glmav.mav.codec.MessagePacker (the telemetry streams pack ~400 frames per
+        simulated second, a quarter of the cost)."""
+        mav = self.mav
         if self.signing is not None:
             ts = self.signing.timestamp0 + int(self._t * 1e5)
-            self.mav.signing.timestamp = max(self.mav.signing.timestamp, ts)
-        return msg.pack(self.mav)
+            mav.signing.timestamp = max(mav.signing.timestamp, ts)
+            return msg.pack(mav)
+        return self._packer(msg, mav.seq, mav.srcSystem, mav.srcComponent)
 
     def statustext(self, severity: int, text: str) -> bytes:
         """STATUSTEXT frames; a text over 50 chars goes in MAVLink 2 chunks (id, chunk_seq)."""

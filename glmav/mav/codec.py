@@ -30,6 +30,7 @@ therefore counted as a ``crc_errors`` (its checksum is read from the next frame'
 
 from __future__ import annotations
 
+import operator
 import re
 import struct
 from dataclasses import dataclass
@@ -198,6 +199,53 @@ class FrameEncoder:
         r = hqx(self._extra, hqx(body.translate(REV8), _INIT_V2))
         # the checksum's wire bytes (little-endian) are the state's bytes, big-endian, reversed
         return body + r.to_bytes(2, "big").translate(REV8)
+
+
+class MessagePacker:
+    """Frames of pymavlink message objects: ``packer(msg, seq, sysid, compid)`` is byte for byte
+    ``msg.pack(mav)`` of an unsigned MAVLink 2 ``mav`` with that ``seq``, ``srcSystem`` and
+    ``srcComponent`` (the tests compare them over every message of the dialect), without
+    pymavlink's per-frame header object and CRC class, and without its side effects on ``msg``
+    (``get_msgbuf`` stays unset). Per message class, the field getter (wire order, char arrays
+    by their raw bytes as pymavlink packs them) and the :class:`FrameEncoder` are built at its
+    first message. Signed links need pymavlink's own ``pack``."""
+
+    def __init__(self) -> None:
+        self._by_class: dict[type, tuple] = {}
+
+    def __call__(self, msg, seq: int, sysid: int, compid: int) -> bytes:
+        entry = self._by_class.get(type(msg))
+        if entry is None:
+            entry = self._by_class[type(msg)] = self._build(msg)
+        get, arrays, pack, encode = entry
+        vals = get(msg)
+        if arrays is not None:  # numeric arrays flattened, element by element as pymavlink does
+            flat: list = []
+            for v, n in zip(vals, arrays, strict=True):
+                if n:
+                    flat.extend([v[i] for i in range(n)])
+                else:
+                    flat.append(v)
+            vals = flat
+        elif type(vals) is not tuple:  # attrgetter of one field
+            vals = (vals,)
+        return encode(pack(*vals), seq, sysid, compid)
+
+    @staticmethod
+    def _build(msg) -> tuple:
+        cls = type(msg)
+        types = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))
+        names, arrays = [], []
+        for name, n in zip(cls.ordered_fieldnames, cls.array_lengths, strict=True):
+            if types[name] == "char":  # one "Ns" (or "c") struct field: the raw bytes
+                raw = f"_{name}_raw"
+                names.append(raw if hasattr(msg, raw) else name)
+                arrays.append(0)
+            else:
+                names.append(name)
+                arrays.append(n)
+        return (operator.attrgetter(*names), tuple(arrays) if any(arrays) else None,
+                cls.unpacker.pack, FrameEncoder(cls.id))
 
 
 # --- one-shot decode ----------------------------------------------------------------------------
