@@ -134,11 +134,15 @@ def home_position(home, t_s: float, home_ned=(0.0, 0.0, 0.0)):
 
 
 class Streams:
-    """Message intervals (us; -1 = off) and the next due times of the periodic streams."""
+    """Message intervals (us; -1 = off) and the next due times of the periodic streams.
+    Change ``interval_us`` through :meth:`set_interval` (it reschedules the stream)."""
 
     def __init__(self) -> None:
         self.interval_us = {k: round(1e6 / v) for k, v in DEFAULT_RATES_HZ.items()}
         self._next: dict[int, float] = {}
+        # no stream is due before this time: the minimum of the due tests' thresholds, so that
+        # the ticks between two due streams (most of them) return at once; -inf = look
+        self._quiet_until = -math.inf
 
     def set_interval(self, msg_id: int, interval_us: float) -> bool:
         """MAV_CMD_SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, > 0 us. False if invalid."""
@@ -153,11 +157,15 @@ class Streams:
         else:
             return False
         self._next.pop(msg_id, None)
+        self._quiet_until = -math.inf
         return True
 
     def due(self, t_s: float) -> list[int]:
         """The stream ids due at t_s (each scheduled one interval later, no catch-up bursts)."""
+        if t_s < self._quiet_until:
+            return []
         out = []
+        quiet = math.inf
         for mid, iv in self.interval_us.items():
             if iv < 0:
                 continue
@@ -167,4 +175,6 @@ class Streams:
                 step = iv * 1e-6
                 nxt = t_s + step if nxt is None or t_s - nxt >= step else nxt + step
                 self._next[mid] = nxt
+            quiet = min(quiet, nxt - 1e-9)
+        self._quiet_until = quiet
         return out
