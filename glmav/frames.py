@@ -79,7 +79,8 @@ def wrap_pi(angle: float) -> float:
 
 def quat_from_euler(eta) -> tuple[float, float, float, float]:
     """Quaternion (w, x, y, z) of Euler ZYX angles (same rotation as Eq. 2); plain floats."""
-    ph, th, ps = (0.5 * a for a in eta)
+    e0, e1, e2 = eta
+    ph, th, ps = 0.5 * e0, 0.5 * e1, 0.5 * e2
     cf, sf = math.cos(ph), math.sin(ph)
     ct, st = math.cos(th), math.sin(th)
     cp, sp = math.cos(ps), math.sin(ps)

@@ -23,6 +23,10 @@ from sitl.launch import deploy_requested
 from sitl.runtime import SensorStep
 
 SENSOR_FIELDS = hil.FIELDS_ACCEL | hil.FIELDS_GYRO | hil.FIELDS_MAG | hil.FIELDS_BARO
+_MSG_ID_ACTUATORS = hil.MSG_ID_HIL_ACTUATOR_CONTROLS
+_decode_actuators = hil.decode_hil_actuator_controls
+_encode_state, _encode_sensor = hil.encode_hil_state_si, hil.encode_hil_sensor_si
+_actuators_checked = hil.actuators_from_controls_checked
 
 
 class SimWire:
@@ -38,29 +42,25 @@ class SimWire:
         self.bad_actuator_frames = 0  # HIL_ACTUATOR_CONTROLS frames that do not decode
         self.deploy = False  # an applied message asked for the deployment (controls[4] > 0.5)
 
-    def _next_seq(self) -> int:
-        s = self._seq
-        self._seq = (s + 1) & 0xFF
-        return s
-
     def sensor_frames(self, s: SensorStep) -> bytes:
         """The frames of one step, in the order the autopilot expects them."""
-        m, t, sysid = s.measured, s.t_s, self.sysid
-        state = hil.encode_hil_state_si(t, m.p_ned_m, m.v_ned_m_s, quat_from_euler(m.eta_rad),
-                                        m.omega_frd_rad_s, s.specific_force_frd_m_s2, self.home,
-                                        self._next_seq(), sysid)
+        t, m, f_sp, fix, imu, mag, baro = s
+        _, p, v, eta, omega = m
+        seq, sysid = self._seq, self.sysid  # one sequence counter over the frames, in order
+        state = _encode_state(t, p, v, quat_from_euler(eta), omega, f_sp, self.home, seq, sysid)
+        seq = (seq + 1) & 0xFF
         gps = b""
-        fix = s.gps
         if fix is not None:  # 10 Hz: the message-tuple route
             gps = hil.encode_hil_gps(
                 hil.hil_gps_from_fix(t, fix.lat_rad, fix.lon_rad, fix.alt_m, fix.vel_ned_m_s,
                                      fix.eph_m, fix.epv_m, fix.fix_type, fix.satellites_visible),
-                self._next_seq(), sysid)
-        imu, baro = s.imu, s.baro
-        sensor = hil.encode_hil_sensor_si(t, imu.accel_frd_m_s2, imu.gyro_frd_rad_s,
-                                          s.mag.field_frd_gauss, baro.pressure_hPa, 0.0,
-                                          baro.pressure_altitude_m, baro.temperature_degC,
-                                          SENSOR_FIELDS, self._next_seq(), sysid)
+                seq, sysid)
+            seq = (seq + 1) & 0xFF
+        accel, gyro = imu
+        pressure_hPa, pressure_alt_m, temperature_degC = baro
+        sensor = _encode_sensor(t, accel, gyro, mag[0], pressure_hPa, 0.0, pressure_alt_m,
+                                temperature_degC, SENSOR_FIELDS, seq, sysid)
+        self._seq = (seq + 1) & 0xFF
         return state + gps + sensor
 
     def actuator_command(self, frames: Iterable[Frame],
@@ -69,16 +69,18 @@ class SimWire:
         ``want_usec`` (any when None), or None when none does; other frames are ignored."""
         cmd = None
         for f in frames:
-            if f.msgid != hil.MSG_ID_HIL_ACTUATOR_CONTROLS:
+            if f.msgid != _MSG_ID_ACTUATORS:
                 continue
             try:
-                msg = hil.decode_hil_actuator_controls(f.payload)
+                msg = _decode_actuators(f.payload)
             except hil.HilDecodeError:
                 self.bad_actuator_frames += 1
                 continue
             if want_usec is None or msg.time_usec == want_usec:
-                cmd, clipped = hil.actuators_from_controls_checked(msg.controls, self.vehicle)
+                controls = msg.controls
+                cmd, clipped = _actuators_checked(controls, self.vehicle)
                 if clipped:
                     self.actuator_clips += 1
-                self.deploy = self.deploy or deploy_requested(msg.controls)
+                if not self.deploy:
+                    self.deploy = deploy_requested(controls)
         return cmd

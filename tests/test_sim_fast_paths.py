@@ -3,8 +3,11 @@
 Oracles (issue 16: no number may change): ``sitl.sensors.SensorSuite.sample`` against the four
 pure sensor functions called in order; ``SimCore.sensors`` / ``environment`` / ``measurement``
 against the composition of the pure parts they were written from (truth -> Measurement ->
-MeasurementNoise.corrupt, the load and wind sources called afresh, the sensor functions); every
-comparison is exact (``==`` on floats and on the types, not a tolerance).
+MeasurementNoise.corrupt, the load and wind sources called afresh, the sensor functions);
+``SimWire.sensor_frames`` against the message-tuple route of ``glmav.mav.hil``;
+``SimWire.actuator_command`` and ``hil.actuators_from_controls_checked`` against the channel
+clip they shortcut; ``glmav.frames.quat_from_euler`` against its previous text. Every comparison
+is exact (``==`` on floats, bytes and types, not a tolerance).
 """
 
 from __future__ import annotations
@@ -17,12 +20,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from glmav.frames import quat_from_euler
+from glmav.mav import hil
+from glmav.mav.codec import StreamParser
 from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand, Measurement
 from sitl import sensors
 from sitl.model import Environment, specific_force_frd
 from sitl.runtime import SensorStep, SimCore
 from sitl.scenario import LoadsConfig, NoiseConfig, WindConfig, load_scenario
+from sitl.wire import SENSOR_FIELDS, SimWire
 
 
 def _exact(a, b) -> None:
@@ -163,3 +170,124 @@ def test_measurement_draws_what_the_reference_draws():
             rng_meas)
         _exact(core.measurement(), want)
         core.step()
+
+
+# --- the wire: frames and actuator replies against the message-tuple route -------------------
+
+
+def _reference_frames(s: SensorStep, home, seq: int, sysid: int) -> bytes:
+    """A step's frames through the message tuples (hil_state_from_truth, hil_gps_from_fix,
+    hil_sensor_from_si and their encoders), the route the one-call encoders replaced."""
+    m = s.measured
+    out = hil.encode_hil_state_quaternion(
+        hil.hil_state_from_truth(s.t_s, m.p_ned_m, m.v_ned_m_s, _quat_from_euler_ref(m.eta_rad),
+                                 m.omega_frd_rad_s, s.specific_force_frd_m_s2, home),
+        seq % 256, sysid)
+    seq += 1
+    if s.gps is not None:
+        out += hil.encode_hil_gps(hil.hil_gps_from_fix(s.t_s, *s.gps), seq % 256, sysid)
+        seq += 1
+    b = s.baro
+    return out + hil.encode_hil_sensor(
+        hil.hil_sensor_from_si(s.t_s, s.imu.accel_frd_m_s2, s.imu.gyro_frd_rad_s,
+                               s.mag.field_frd_gauss, b.pressure_hPa, 0.0, b.pressure_altitude_m,
+                               b.temperature_degC, SENSOR_FIELDS), seq % 256, sysid)
+
+
+@pytest.mark.parametrize("name", ["scenario3", "scenario4", "launch"])
+def test_sensor_frames_are_the_message_tuple_route_byte_for_byte(name):
+    vehicle = load_vehicle()
+    core = SimCore(load_scenario(name), vehicle, gps_rate_hz=50.0)
+    wire = SimWire(vehicle, core.home, sysid=7)
+    seq = 0
+    for _ in range(300):  # past one wrap of the 8-bit sequence number
+        s = core.sensors()
+        want = _reference_frames(s, core.home, seq, 7)
+        assert wire.sensor_frames(s) == want
+        seq += 3 if s.gps is not None else 2
+        core.step()
+    assert seq > 256
+
+
+def _clip_ref(x, lo, hi):
+    if x != x:
+        return 0.0, True
+    if x < lo:
+        return lo, True
+    if x > hi:
+        return hi, True
+    return x, False
+
+
+def _actuators_ref(controls, p):
+    """hil.actuators_from_controls_checked as it was: every channel through the clip."""
+    (c0, k0), (c1, k1) = _clip_ref(controls[0], 0.0, 1.0), _clip_ref(controls[1], 0.0, 1.0)
+    (c2, k2), (c3, k3) = _clip_ref(controls[2], -1.0, 1.0), _clip_ref(controls[3], -1.0, 1.0)
+    return (ActuatorCommand(c0 * p.omega1_max_rad_s, c1 * p.omega2_max_rad_s,
+                            c2 * p.delta_max_rad, c3 * p.delta_max_rad),
+            k0 | (k1 << 1) | (k2 << 2) | (k3 << 3))
+
+
+_channel = st.one_of(st.floats(-1.5, 1.5), st.sampled_from(
+    [0.0, -0.0, 1.0, -1.0, math.nan, math.inf, -math.inf, 1.0000001, -1e-300, 5e-324]))
+
+
+@settings(max_examples=400, deadline=None)
+@given(controls=st.tuples(_channel, _channel, _channel, _channel))
+def test_actuators_from_controls_equals_the_clip_of_every_channel(controls):
+    p = load_vehicle()
+    _exact(hil.actuators_from_controls_checked(controls + (0.0,) * 12, p),
+           _actuators_ref(controls, p))
+
+
+@settings(max_examples=100, deadline=None)
+@given(replies=st.lists(st.tuples(st.sampled_from([1000, 2000]),
+                                  st.tuples(_channel, _channel, _channel, _channel),
+                                  st.sampled_from([0.0, 0.7])), min_size=0, max_size=4),
+       want=st.sampled_from([None, 1000, 3000]))
+def test_actuator_command_is_the_last_matching_reply_decoded_and_clipped(replies, want):
+    vehicle = load_vehicle()
+    wire = SimWire(vehicle, (0.8, 0.15, 488.0))
+    data = b"".join(hil.encode_hil_actuator_controls(hil.hil_actuator_controls(
+        t, c + (dep,), True)) for t, c, dep in replies)
+    fr = StreamParser().feed(data)
+    got = wire.actuator_command(fr, want_usec=want)
+    # the reference: decode every frame, keep the last that echoes ``want``
+    cmd, clips, deploy, bad = None, 0, False, 0
+    for f in fr:
+        try:
+            msg = hil.decode_hil_actuator_controls(f.payload)
+        except hil.NonFiniteError:  # a NaN or inf control: counted and dropped
+            bad += 1
+            continue
+        if want is None or msg.time_usec == want:
+            cmd, mask = _actuators_ref(msg.controls, vehicle)
+            clips += bool(mask)
+            deploy = deploy or msg.controls[4] > 0.5
+    if cmd is None:
+        assert got is None
+    else:
+        _exact(got, cmd)
+    assert (wire.actuator_clips, wire.deploy, wire.bad_actuator_frames) == (clips, deploy, bad)
+
+
+# --- glmav.frames ----------------------------------------------------------------------------
+
+
+def _quat_from_euler_ref(eta):
+    """quat_from_euler as it was written (half angles through a generator)."""
+    ph, th, ps = (0.5 * a for a in eta)
+    cf, sf = math.cos(ph), math.sin(ph)
+    ct, st_ = math.cos(th), math.sin(th)
+    cp, sp = math.cos(ps), math.sin(ps)
+    return (cf * ct * cp + sf * st_ * sp, sf * ct * cp - cf * st_ * sp,
+            cf * st_ * cp + sf * ct * sp, cf * ct * sp - sf * st_ * cp)
+
+
+@settings(max_examples=300, deadline=None)
+@given(eta=st.tuples(st.floats(-7.0, 7.0), st.floats(-7.0, 7.0), st.floats(-7.0, 7.0)))
+def test_quat_from_euler_is_unchanged(eta):
+    want = _quat_from_euler_ref(eta)
+    _exact(quat_from_euler(eta), want)
+    _exact(quat_from_euler(list(eta)), want)
+    _exact(quat_from_euler(np.array(eta)), _quat_from_euler_ref(np.array(eta)))

@@ -460,10 +460,15 @@ def controls_from_actuators(cmd: ActuatorCommand, params) -> tuple[float, ...]:
 def actuators_from_controls_checked(controls, params) -> tuple[ActuatorCommand, int]:
     """ActuatorCommand of controls[0:4] scaled by ``params`` and the bitmask of clipped
     channels; controls[4:] are ignored."""
-    c0, k0 = _clip(controls[0], 0.0, 1.0)
-    c1, k1 = _clip(controls[1], 0.0, 1.0)
-    c2, k2 = _clip(controls[2], -1.0, 1.0)
-    c3, k3 = _clip(controls[3], -1.0, 1.0)
+    c0, c1, c2, c3 = controls[0], controls[1], controls[2], controls[3]
+    if 0.0 <= c0 <= 1.0 and 0.0 <= c1 <= 1.0 and -1.0 <= c2 <= 1.0 and -1.0 <= c3 <= 1.0:
+        # every channel in range (a NaN fails these comparisons): _clip would change nothing
+        return _new(ActuatorCommand, (c0 * params.omega1_max_rad_s, c1 * params.omega2_max_rad_s,
+                                      c2 * params.delta_max_rad, c3 * params.delta_max_rad)), 0
+    c0, k0 = _clip(c0, 0.0, 1.0)
+    c1, k1 = _clip(c1, 0.0, 1.0)
+    c2, k2 = _clip(c2, -1.0, 1.0)
+    c3, k3 = _clip(c3, -1.0, 1.0)
     cmd = ActuatorCommand(c0 * params.omega1_max_rad_s, c1 * params.omega2_max_rad_s,
                           c2 * params.delta_max_rad, c3 * params.delta_max_rad)
     return cmd, k0 | (k1 << 1) | (k2 << 2) | (k3 << 3)
