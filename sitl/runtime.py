@@ -92,6 +92,7 @@ class SimCore:
         # time- and position-invariant sources (sitl.loads, sitl.wind) are evaluated once
         loads, wind = self.sources.loads, self.sources.wind
         self._loads_at, self._wind_at = loads.force_moment, wind.wind_ned
+        self._corrupt = self.sources.noise.corrupt
         self._steady_loads = (tuple(tuple(v) for v in loads.force_moment(0.0))
                               if type(loads) in (NoLoads, ConstantLoads) else None)
         self._steady_wind = (tuple(wind.wind_ned(0.0, (0.0, 0.0, 0.0)))
@@ -147,15 +148,15 @@ class SimCore:
     def environment(self) -> Environment:
         """Loads and wind at the current step, held over it (evaluated once per step; a source
         that depends on neither time nor position, once at construction)."""
-        if self._env_k != self.k:
-            if self._steady_env is not None:
-                self._env = self._steady_env
-            else:
-                t, x = self.k * self.dt_s, self.x
+        k = self.k
+        if self._env_k != k:
+            env = self._steady_env
+            if env is None:
+                t, x = k * self.dt_s, self.x
                 f, m = self._steady_loads or self._loads_at(t)
                 w = self._steady_wind or tuple(self._wind_at(t, (x[0], x[1], x[2])))
-                self._env = _new(Environment, (tuple(f), tuple(m), w))
-            self._env_k = self.k
+                env = _new(Environment, (tuple(f), tuple(m), w))
+            self._env, self._env_k = env, k
         return self._env
 
     # --- what the autopilot sees ----------------------------------------------------------------
@@ -165,7 +166,7 @@ class SimCore:
         x = self.x
         clean = _new(Measurement, (self.k * self.dt_s, (x[0], x[1], x[2]), (x[3], x[4], x[5]),
                                    euler_from_quat(x[6:10]), (x[10], x[11], x[12])))
-        return self.sources.noise.corrupt(clean, self.rng_meas)
+        return self._corrupt(clean, self.rng_meas)
 
     def sensors(self) -> SensorStep:
         """The sensor readings of the current step: the measured state, a GPS fix (at its
