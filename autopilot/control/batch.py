@@ -126,7 +126,7 @@ class BatchController:
             abs(det_c_eq35(v.weight_N, 0.0, 0.0, v.mass_kg, v.jxx_kg_m2, v.jyy_kg_m2,
                            v.jzz_kg_m2))) for v in vehicles]
         self._kernel_args = {
-            "veh": np.ascontiguousarray(np.array(rows).T),
+            "veh": np.array(rows),  # (N, 21)
             "gk": batch_kernels.gains_row(g, self.dt, self.observer, self.yaw_observer),
         }
 

@@ -76,16 +76,16 @@ def gains_row(gains, dt: float, observer, yaw_observer) -> np.ndarray:
                            observer.bd.ravel(), yad.ravel(), ybd.ravel()])
 
 
-def _jit(fn):
-    """``numba.njit(cache=True)``, or in memory when no cache directory is writable (numba
-    refuses ``cache=True`` then: the package and the user cache are read-only)."""
+def _jit(fn, **options):
+    """``numba.njit(cache=True, **options)``, or in memory when no cache directory is writable
+    (numba refuses ``cache=True`` then: the package and the user cache are read-only)."""
     if numba is None:  # pragma: no cover
         return fn
     try:
-        return numba.njit(cache=True)(fn)
+        return numba.njit(cache=True, **options)(fn)
     except RuntimeError as exc:  # "cannot cache function ...: no locator available"
         warnings.warn(f"numba cache unavailable ({exc}); compiling in memory", stacklevel=2)
-        return numba.njit(fn)
+        return numba.njit(**options)(fn)
 
 
 def _pymax(a, b):
@@ -400,12 +400,25 @@ def step(p, v, eta, w, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk):
 
 def _update(p, v, eta, w, tz_a, tzd_a, obs, obs_psi, refp, refpsi, veh, gk, new_tz, new_tzd,
             new_obs, new_psi, cmd, ach, sat, sing):
-    """:func:`step` for every run (columns of the arrays); writes the new state and outputs."""
+    """:func:`step` for every run (columns of the state and measurement arrays, rows of ``veh``;
+    the reference is shared); writes the new state and outputs."""
     nr = p.shape[1]
     n3 = obs.shape[0]
     for i in range(nr):
-        res = step(p[:, i], v[:, i], eta[:, i], w[:, i], tz_a[i], tzd_a[i], obs[:, i],
-                   obs_psi[:, i], refp, refpsi, veh[:, i], gk)
+        # the run's column as tuples (values in registers, as the scalar controller passes them)
+        pi, vi = (p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i])
+        ei, wi = (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i])
+        si = (obs_psi[0, i], obs_psi[1, i])
+        if n3 == 12:
+            res = step(pi, vi, ei, wi, tz_a[i], tzd_a[i],
+                       (obs[0, i], obs[1, i], obs[2, i], obs[3, i], obs[4, i], obs[5, i],
+                        obs[6, i], obs[7, i], obs[8, i], obs[9, i], obs[10, i], obs[11, i]),
+                       si, refp, refpsi, veh[i], gk)
+        else:
+            res = step(pi, vi, ei, wi, tz_a[i], tzd_a[i],
+                       (obs[0, i], obs[1, i], obs[2, i], obs[3, i], obs[4, i], obs[5, i],
+                        obs[6, i], obs[7, i], obs[8, i]),
+                       si, refp, refpsi, veh[i], gk)
         if not res[0]:
             raise ValueError("math domain error")
         c, s = res[2], res[5]
@@ -426,9 +439,9 @@ def _update(p, v, eta, w, tz_a, tzd_a, obs, obs_psi, refp, refpsi, veh, gk, new_
 _allocate = _jit(_allocate)
 _pymax = _jit(_pymax)
 _pymin = _jit(_pymin)
-_zoh_row = _jit(_zoh_row)
-_robust = _jit(_robust)
-step = _jit(step)
+_zoh_row = _jit(_zoh_row, inline="always")
+_robust = _jit(_robust, inline="always")
+step = _jit(step, inline="always")
 _update = _jit(_update)
 
 
@@ -445,7 +458,8 @@ def update(ctrl, state, meas, ref):
             np.array(meas.eta_rad, dtype=float), np.array(meas.omega_frd_rad_s, dtype=float),
             np.ascontiguousarray(state.t_z_N, dtype=float),
             np.ascontiguousarray(state.t_z_dot_N_s, dtype=float), obs_p,
-            np.ascontiguousarray(state.obs_psi), np.array(ref.p, dtype=float),
-            np.array(ref.psi, dtype=float), k["veh"], k["gk"], new_tz, new_tzd, new_obs,
+            np.ascontiguousarray(state.obs_psi),
+            tuple(tuple(float(x) for x in d) for d in ref.p), tuple(float(x) for x in ref.psi),
+            k["veh"], k["gk"], new_tz, new_tzd, new_obs,
             new_psi, cmd, ach, sat, sing)
     return (new_tz, new_tzd, new_obs, new_psi), (cmd, ach[0], sat, sing)
