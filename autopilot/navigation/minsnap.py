@@ -32,6 +32,7 @@ import numpy as np
 import scipy.sparse
 import scipy.sparse.linalg
 
+from autopilot.navigation import horner_kernel
 from glmav.frames import wrap_pi
 from glmav.signals import Reference, Vec3
 
@@ -231,8 +232,14 @@ class PiecewisePolynomial:
         self._last = self._hold(self.coeffs[-1].sum(axis=1))
         # a degree-0 segment (a hold) evaluates to the same Reference at every t inside it
         # (0.0 * x + c with x >= 0 does not depend on x), so it is evaluated once, here
-        self._held = tuple(self.evaluate(i, a) if c.shape[1] == 1 else None
+        self._held = tuple(self.evaluate_python(i, a) if c.shape[1] == 1 else None
                            for i, (c, a) in enumerate(zip(self.coeffs, knots, strict=False)))
+        # the other segments through the compiled Horner loop (same bits), loaded now rather
+        # than at a control step
+        self._tables = tuple(None if h is not None else horner_kernel.tables(*rows)
+                             for h, rows in zip(self._held, self._rows, strict=True))
+        if any(tb is not None for tb in self._tables):
+            horner_kernel.load()
 
     @staticmethod
     def _hold(v: np.ndarray) -> Reference:
@@ -251,7 +258,19 @@ class PiecewisePolynomial:
         return len(self.coeffs)
 
     def evaluate(self, segment: int, t: float) -> Reference:
-        """Segment ``segment``'s polynomial at time t, without clamping (one-sided limits)."""
+        """Segment ``segment``'s polynomial at time t, without clamping (one-sided limits):
+        :meth:`evaluate_python`, through autopilot.navigation.horner_kernel when compiled."""
+        kernel, tb = horner_kernel.KERNEL, self._tables[segment]
+        if kernel is None or tb is None:
+            return self.evaluate_python(segment, t)
+        x = (t - self.knots_s[segment]) * self._inv[segment]
+        v = kernel(x, tb[0], tb[1])
+        return _new(Reference, (((v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7], v[8]),
+                                 (v[9], v[10], v[11]), (v[12], v[13], v[14])),
+                                (wrap_pi(v[15]), v[16], v[17])))
+
+    def evaluate_python(self, segment: int, t: float) -> Reference:
+        """:meth:`evaluate` in Python: Horner's rule per derivative (the reference)."""
         x = (t - self.knots_s[segment]) * self._inv[segment]
         pos_rows, yaw_rows = self._rows[segment]
         p = []

@@ -1,0 +1,87 @@
+"""One minimum-snap segment's Horner evaluation, compiled with numba (issue 16).
+
+:func:`load` returns ``evaluate(x, pos, yaw)``: the 15 position values (p, p', p'', p''', p''''
+as N, E, D) and the 3 yaw values (psi unwrapped, psi', psi'') of a segment at normalised time
+``x``, from the segment's :func:`tables`. They are the same bits as the Python loop of
+:meth:`autopilot.navigation.minsnap.PiecewisePolynomial.evaluate_python`: the same operations in
+the same order (``acc = acc * x + c``, highest power first, from ``acc = 0.0``), without
+fastmath (no fused multiply-add). The tables pad the shorter rows (the higher derivatives) with
+leading zeros, which is exact: ``0.0 * x + 0.0`` is ``0.0`` for every finite ``x``, so the first
+real step is the loop's own ``0.0 * x + c``; a NaN or infinite ``x`` gives NaN in both.
+``tests/test_reference_minsnap_kernel.py`` holds the two to exact equality.
+
+numba is imported and the kernel compiled (or loaded from numba's on-disk cache) at the first
+:func:`load`, which PiecewisePolynomial calls when it is built with a segment to evaluate (so
+that no control step stalls on a compilation). Without numba :func:`load` returns None and the
+Python loop runs.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+
+import numpy as np
+
+#: the compiled evaluate once :func:`load` has run (None before, and without numba)
+KERNEL: Callable | None = None
+_loaded = False
+
+
+def tables(pos_rows: tuple, yaw_rows: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """The Horner tables of one segment (minsnap._horner_rows: per derivative a row of
+    (N, E, D) triples, resp. of yaw values, highest power first) as C-contiguous arrays
+    (5, width, 3) and (3, width), each row right-aligned behind leading zeros."""
+    width = max(len(r) for r in (*pos_rows, *yaw_rows))
+    pos = np.zeros((len(pos_rows), width, 3))
+    for k, row in enumerate(pos_rows):
+        pos[k, width - len(row):, :] = row
+    yaw = np.zeros((len(yaw_rows), width))
+    for k, row in enumerate(yaw_rows):
+        yaw[k, width - len(row):] = row
+    return pos, yaw
+
+
+def _evaluate(x, pos, yaw):
+    n_pos, width = pos.shape[0], pos.shape[1]
+    out = np.empty(18)
+    for k in range(n_pos):
+        pn = pe = pd = 0.0
+        for j in range(width):
+            pn = pn * x + pos[k, j, 0]
+            pe = pe * x + pos[k, j, 1]
+            pd = pd * x + pos[k, j, 2]
+        out[3 * k] = pn
+        out[3 * k + 1] = pe
+        out[3 * k + 2] = pd
+    for k in range(yaw.shape[0]):
+        acc = 0.0
+        for j in range(width):
+            acc = acc * x + yaw[k, j]
+        out[15 + k] = acc
+    return (out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7], out[8], out[9],
+            out[10], out[11], out[12], out[13], out[14], out[15], out[16], out[17])
+
+
+def load() -> Callable | None:
+    """The compiled ``evaluate(x, pos, yaw) -> 18 floats`` (also :data:`KERNEL` from now on),
+    or None without numba."""
+    global KERNEL, _loaded
+    if not _loaded:
+        KERNEL, _loaded = _compile(), True
+    return KERNEL
+
+
+def _compile() -> Callable | None:
+    try:
+        import numba
+        from numba import types
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return None
+    f8 = types.float64
+    sig = types.UniTuple(f8, 18)(f8, f8[:, :, ::1], f8[:, ::1])
+    try:
+        return numba.njit(sig, cache=True)(_evaluate)
+    except RuntimeError as exc:  # "cannot cache function ...: no locator available"
+        warnings.warn(f"numba cache unavailable ({exc}); compiling in memory", stacklevel=2)
+        return numba.njit(sig)(_evaluate)

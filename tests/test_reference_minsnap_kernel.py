@@ -1,0 +1,62 @@
+"""The compiled Horner loop of PiecewisePolynomial.evaluate against the Python loop, exactly."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from autopilot.navigation import horner_kernel
+from autopilot.navigation.minsnap import PiecewisePolynomial, min_snap_trajectory
+from autopilot.navigation.reference import paper_trajectory
+
+
+def _same(a, b) -> bool:
+    return repr(a) == repr(b)  # every float bit for bit, NaN included
+
+
+def test_the_kernel_is_loaded_by_a_trajectory_with_a_move():
+    paper_trajectory()
+    assert horner_kernel.KERNEL is not None
+
+
+def test_paper_trajectory_dense_sweep():
+    traj = paper_trajectory((3.0, -1.0, -80.0), 1.1)
+    for i in range(traj.segment_count):
+        a, b = traj.knots_s[i], traj.knots_s[i + 1]
+        for t in np.linspace(a, b, 401):
+            assert _same(traj.evaluate(i, float(t)), traj.evaluate_python(i, float(t)))
+
+
+COORD = st.floats(-200.0, 200.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(COORD, COORD, COORD, st.floats(-3.0, 3.0)), min_size=2, max_size=5),
+       st.lists(st.floats(0.5, 20.0), min_size=4, max_size=4), st.integers(7, 11),
+       st.lists(st.floats(-0.2, 1.2), min_size=20, max_size=20))
+def test_random_min_snap_trajectories(points, durations, degree, taus):
+    times = np.concatenate([[0.0], np.cumsum(durations[:len(points) - 1])])
+    wps = [(float(t), (n, e, d), psi) for t, (n, e, d, psi) in zip(times, points, strict=False)]
+    traj = min_snap_trajectory(wps, degree)
+    for i in range(traj.segment_count):
+        a, b = traj.knots_s[i], traj.knots_s[i + 1]
+        for tau in taus:  # inside and outside the segment (one-sided evaluation)
+            t = a + tau * (b - a)
+            assert _same(traj.evaluate(i, t), traj.evaluate_python(i, t))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 12), st.data())
+def test_mixed_degrees_and_extreme_coefficients(n_coeff, data):
+    # segments of different degrees side by side (short rows padded in the tables)
+    floats = st.floats(-1e12, 1e12) | st.sampled_from([0.0, -0.0, 1e-300, -1e-300])
+    c1 = np.array(data.draw(st.lists(floats, min_size=4 * n_coeff, max_size=4 * n_coeff)))
+    c2 = np.array(data.draw(st.lists(floats, min_size=8, max_size=8)))
+    traj = PiecewisePolynomial([0.0, 1.5, 4.0], [c1.reshape(4, n_coeff), c2.reshape(4, 2)])
+    for t in data.draw(st.lists(st.floats(-10.0, 10.0) | st.sampled_from(
+            [math.nan, math.inf, -math.inf, 0.0, 1.5, 4.0]), min_size=1, max_size=10)):
+        for i in (0, 1):
+            assert _same(traj.evaluate(i, t), traj.evaluate_python(i, t))
