@@ -169,8 +169,9 @@ def test_nan_and_infinite_inputs_behave_as_python():
     good = Measurement(0.0, (0.1, -0.2, -100.0), (0.0, 0.1, 0.0), (0.02, -0.01, 0.3),
                        (0.0, 0.1, -0.1))
     state = py.initial_state(good, ref)
-    nan_v = good._replace(v_ned_m_s=(math.nan, 0.1, 0.0))
-    assert_identical(py.update(state, nan_v, ref), comp.update(state, nan_v, ref))
+    for nan_in in (good._replace(v_ned_m_s=(math.nan, 0.1, 0.0)),
+                   good._replace(eta_rad=(0.0, math.nan, 0.3))):  # math.cos(nan) is nan
+        assert_identical(py.update(state, nan_in, ref), comp.update(state, nan_in, ref))
     for bad in (good._replace(eta_rad=(0.0, 0.0, math.inf)),  # math.cos(inf): ValueError
                 good._replace(eta_rad=(-math.inf, 0.0, 0.0))):
         with pytest.raises(ValueError, match="math domain error"):
@@ -183,6 +184,26 @@ def test_nan_and_infinite_inputs_behave_as_python():
         py.update(state, wide, far)
     with pytest.raises(ValueError):
         comp.update(state, wide, far)
+
+
+def test_division_by_zero_in_the_kernel_runs_python():
+    """The kernel raises ZeroDivisionError where Python does (numba's Python error model);
+    update() then runs update_python, whose exception (or result) the caller gets."""
+    py = PAIRS["paper"][0]
+    comp = Controller(VN, PAPER, kernel="compiled")
+    meas = Measurement(0.0, (0.1, -0.2, -100.0), (0.0, 0.1, 0.0), (0.02, -0.01, 0.3),
+                       (0.0, 0.1, -0.1))
+    ref = Reference.hold((0.0, 0.0, -100.0))
+    state = py.initial_state(meas, ref)
+    calls = []
+
+    def raising(*args):
+        calls.append(args)
+        raise ZeroDivisionError("division by zero")
+
+    comp._step = raising
+    assert_identical(comp.update(state, meas, ref), py.update(state, meas, ref))
+    assert len(calls) == 1
 
 
 @settings(max_examples=300, deadline=None)

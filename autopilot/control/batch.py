@@ -5,8 +5,10 @@ same discrete update (the law Eq. 33 / 45, the singularity guard and safe comman
 allocation Eq. 14 of :mod:`autopilot.control.batch_allocation`, chi Eq. 37, the T_z / T_z'
 integration with anti-windup and the zero-order-hold observers Eq. 38 with the matrices of
 :class:`autopilot.control.observer.ZohObserver`), every expression in the scalar code's order so
-the two agree to round-off (``tests/test_batch_equality.py``). Each run has its own NOMINAL
-vehicle (mass, inertia, rotor coefficients as ``(N,)`` arrays); the gains are shared.
+the two agree to round-off (``tests/test_batch_equality.py``; the default numba form runs the
+scalar controller's own compiled body, :func:`autopilot.control.batch_kernels.step`, and gives
+its bits). Each run has its own NOMINAL vehicle (mass, inertia, rotor coefficients as ``(N,)``
+arrays); the gains are shared.
 
 Measurements are :class:`glmav.signals.Measurement` whose fields hold ``(N,)`` arrays; the
 reference is one :class:`glmav.signals.Reference` of floats shared by every run. The state is a

@@ -16,9 +16,10 @@ kernel returns ``ok = False`` and the caller runs the Python update, which raise
 zero raises ZeroDivisionError in both). Arguments: the measurement's four 3-vectors, T_z, T_z',
 the observer states (a sequence of 3 n values, n = 3 or 4, and of 2), the reference's ``p``
 (5 x 3) and ``psi`` (3), a vehicle row (:func:`vehicle_row`) and a gains row
-(:func:`gains_row`); tuples from the scalar controller, array columns from the batched loop
-:func:`_update`. ``available()`` is False without numba: the callers use their Python / numpy
-forms then.
+(:func:`gains_row`); tuples of floats from both callers (the batched loop :func:`_update` makes
+them from each run's column; ``step`` is inlined there). The tuple returned boxes to Python
+floats and bools, cheaply (the controller's per-call cost is numba's argument dispatch, ~1 us).
+``available()`` is False without numba: the callers use their Python / numpy forms then.
 """
 
 from __future__ import annotations
