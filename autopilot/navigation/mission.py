@@ -39,6 +39,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple, Protocol
 
+from autopilot.navigation import horner_kernel
 from autopilot.navigation.minsnap import waypoint_trajectory
 from autopilot.navigation.reference import Trajectory
 from glmav.mission import MissionStep
@@ -95,6 +96,9 @@ class MissionExecutor:
     """The mission, its current item and its progress (see module doc)."""
 
     def __init__(self, limits: LegLimits) -> None:
+        # the legs evaluate through the compiled Horner loop: compile it (or load it from
+        # numba's cache, ~0.3 s) now, not at the first leg in flight, inside a lockstep step
+        horner_kernel.load()
         self.limits = limits
         self.mission: list[MissionStep] = []
         self.current = 0
