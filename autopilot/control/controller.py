@@ -3,16 +3,18 @@
 Pure: ``Controller.update(state, measurement, reference) -> (state, output)`` at a fixed rate;
 the state holds T_z, T_z' (integrated from the control T_z'', started at (-m g, 0)), the
 high-gain observer (Eq. 38) and, for the robust preset, the disturbance estimates. No I/O, no
-clock, no numpy in the update: plain floats and tuples (numpy/scipy only at construction).
+clock; state, measurement, reference and output are plain floats and tuples (numpy/scipy only at
+construction).
 
 One function per paper equation (plain floats). Frames: NED / FRD / Euler ZYX; R is a 9-tuple,
 row-major. The start-up rate check is :func:`autopilot.control.gains.check_rate` (linearized
 discrete closed loop, see docs/controller.md).
 
 ``Controller.update`` runs :func:`autopilot.control.batch_kernels.step`, the same update compiled
-with numba (bit-for-bit the floats of :meth:`Controller.update_python`, which stays the reference),
-when numba is installed and the preset is one the kernel covers (output feedback, exact
-allocation); ``kernel='python'`` or ``'compiled'`` forces the choice (:attr:`Controller.kernel`).
+with numba (bit-for-bit the floats of :meth:`Controller.update_python`, which stays the reference;
+tests/test_controller_kernel.py), when numba is installed and the preset is one the kernel covers
+(output feedback, exact allocation): ~3 us a step instead of ~20 us (bench/bench_controller.py).
+``kernel='python'`` or ``'compiled'`` forces the choice (:attr:`Controller.kernel`).
 """
 
 from __future__ import annotations
