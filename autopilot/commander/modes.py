@@ -606,6 +606,8 @@ class FlightManager:
         return ref
 
     def after_control(self, meas: Measurement, out) -> None:
+        # at every control step: the armed and landed states are read from their holders
+        # (self.arming, self.landed_state), not through armed() and the landed property
         self.meas = meas
         if self.launch is not None and self._launch_progress(meas):
             return
@@ -618,20 +620,19 @@ class FlightManager:
             # the guard's T_z floor - expected, and the landing already is the safe action
             if not (landing and self._near_ground()):
                 self._event(t, CRITICAL, "Failsafe: controller singular")
-            if self.armed() and not landing and self.landed != _ON_GROUND:
+            if self.arming.armed and not landing and self.landed_state.state != _ON_GROUND:
                 self._enter(_LAND, t)
         self.singular = bool(out is not None and out.singular)
-        if self.landed_state.update(meas, c, armed=self.armed(),
+        if self.landed_state.update(meas, c, armed=self.arming.armed,
                                     landing_mode=self._landing()):
             self._event(t, INFO, "Landing detected")
             if self.mode == _MISSION:
                 self.missions.touched_down(meas, self.last_reference, self._mission_host)
             self.disarm(t, reason="landed")
-        if not self.armed():
+        if not self.arming.armed:
             return
         target = self.glide.target
-        if self.mode == _TAKEOFF and abs(meas.p_ned_m[2] - target[0][2]) <= \
-                c.accept_radius_m:
+        if self.mode == _TAKEOFF and abs(meas.p_ned_m[2] - target[0][2]) <= c.accept_radius_m:
             self.landed = Landed.IN_AIR
             self._event(t, INFO, "Takeoff complete")
             self._enter(_HOLD, t, target=(target[0], target[1]), announce=True)
@@ -643,13 +644,13 @@ class FlightManager:
             self._fence_check(t, meas)
         if self.mode == _OFFBOARD and not self._setpoint_fresh(t):
             self._failsafe(t, "offboard lost", c.loss_action("offboard"), c.offboard_land_s)
-        if self.gcs.trips(t, c.gcs_timeout_s, on_ground=self.landed == _ON_GROUND,
+        if self.gcs.trips(t, c.gcs_timeout_s, on_ground=self.landed_state.state == _ON_GROUND,
                           landing=self._landing()):
             self._failsafe(t, "GCS link lost", c.loss_action("gcs"), c.gcs_land_after_s)
         if self.land_timer.due(t) and self.mode != _LAND:
             self._event(t, CRITICAL, "Failsafe: landing")
             self._enter(_LAND, t)
-        idle = self.mode == _HOLD and self.landed == _ON_GROUND
+        idle = self.mode == _HOLD and self.landed_state.state == _ON_GROUND
         if self.arming.idle_expired(t, idle, c.disarm_preflt_s):
             self.disarm(t, reason="no takeoff")
 
