@@ -127,28 +127,32 @@ class MeasurementNoise:
         """
         if self.relative_level == 0.0:
             return measurement
-        z = _normals(rng, 12)
+        z0, z1, z2, z3, z4, z5, z6, z7, z8, z9, z10, z11 = _normals(rng, 12)
         k = self.relative_level
         r0, r1, r2 = self.position_ref_ned_m
         fp, fv = self.position_floor_m, self.velocity_floor_m_s
         fe, fw = self.euler_floor_rad, self.omega_floor_rad_s
-        p, v, e, w = (measurement.p_ned_m, measurement.v_ned_m_s, measurement.eta_rad,
-                      measurement.omega_frd_rad_s)
-        # the std() formula, unrolled: this runs at the controller rate (1 kHz)
+        t, (p0, p1, p2), (v0, v1, v2), (e0, e1, e2), (w0, w1, w2) = measurement
+        # the std() formula, unrolled: this runs at the controller rate (1 kHz). std()'s
+        # max(a, floor) is written ``floor if floor > a else a``, which is what max returns.
+        a0, a1, a2 = abs(p0 - r0), abs(p1 - r1), abs(p2 - r2)
+        b0, b1, b2 = abs(v0), abs(v1), abs(v2)
+        c0, c1, c2 = abs(e0), abs(e1), abs(e2)
+        d0, d1, d2 = abs(w0), abs(w1), abs(w2)
         return _new(Measurement, (
-            measurement.t_s,
-            (p[0] + k * max(abs(p[0] - r0), fp) * z[0],
-             p[1] + k * max(abs(p[1] - r1), fp) * z[1],
-             p[2] + k * max(abs(p[2] - r2), fp) * z[2]),
-            (v[0] + k * max(abs(v[0]), fv) * z[3],
-             v[1] + k * max(abs(v[1]), fv) * z[4],
-             v[2] + k * max(abs(v[2]), fv) * z[5]),
-            (e[0] + k * max(abs(e[0]), fe) * z[6],
-             e[1] + k * max(abs(e[1]), fe) * z[7],
-             wrap_pi(e[2] + k * max(abs(e[2]), fe) * z[8])),
-            (w[0] + k * max(abs(w[0]), fw) * z[9],
-             w[1] + k * max(abs(w[1]), fw) * z[10],
-             w[2] + k * max(abs(w[2]), fw) * z[11]),
+            t,
+            (p0 + k * (fp if fp > a0 else a0) * z0,
+             p1 + k * (fp if fp > a1 else a1) * z1,
+             p2 + k * (fp if fp > a2 else a2) * z2),
+            (v0 + k * (fv if fv > b0 else b0) * z3,
+             v1 + k * (fv if fv > b1 else b1) * z4,
+             v2 + k * (fv if fv > b2 else b2) * z5),
+            (e0 + k * (fe if fe > c0 else c0) * z6,
+             e1 + k * (fe if fe > c1 else c1) * z7,
+             wrap_pi(e2 + k * (fe if fe > c2 else c2) * z8)),
+            (w0 + k * (fw if fw > d0 else d0) * z9,
+             w1 + k * (fw if fw > d1 else d1) * z10,
+             w2 + k * (fw if fw > d2 else d2) * z11),
         ))
 
 

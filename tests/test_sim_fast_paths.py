@@ -20,7 +20,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from glmav.frames import quat_from_euler
+from glmav.frames import quat_from_euler, wrap_pi
 from glmav.mav import hil
 from glmav.mav.codec import StreamParser
 from glmav.params import load_vehicle
@@ -81,6 +81,32 @@ def test_sensor_suite_equals_the_four_functions_in_order(p, v, q, w, f_sp, stds,
         sensors.gps_fix(p, v, home, gen_ref, noise)
     want_imu = sensors.imu_sample(f_sp, w, gen_ref, noise)
     _exact(suite.sample(x, f_sp, gen, with_gps)[1], want_imu)
+
+
+# --- MeasurementNoise.corrupt against its definition, std() ----------------------------------
+
+_x = st.one_of(st.floats(-200.0, 200.0), st.sampled_from([0.0, -0.0, 0.1, -0.1, 0.01, 1e-300,
+                                                           math.nan]))
+_floor = st.sampled_from([0.0, 0.01, 0.1, 1.0])
+
+
+@settings(max_examples=300, deadline=None)
+@given(p=st.tuples(_x, _x, _x), v=st.tuples(_x, _x, _x), e=st.tuples(_x, _x, _x),
+       w=st.tuples(_x, _x, _x), ref=st.tuples(_x, _x, _x),
+       floors=st.tuples(_floor, _floor, _floor, _floor),
+       level=st.sampled_from([0.03, 0.5, 1e-9]), seed=st.integers(0, 2**32 - 1))
+def test_corrupt_is_its_std_definition_times_the_draws(p, v, e, w, ref, floors, level, seed):
+    noise = sensors.MeasurementNoise(level, *floors, position_ref_ned_m=ref)
+    m = Measurement(0.25, p, v, e, w)
+    z = np.random.default_rng(seed).standard_normal(12).tolist()
+    sp, sv, se, sw = noise.std(m)
+    want = Measurement(0.25, tuple(p[i] + sp[i] * z[i] for i in range(3)),
+                       tuple(v[i] + sv[i] * z[3 + i] for i in range(3)),
+                       (e[0] + se[0] * z[6], e[1] + se[1] * z[7],
+                        wrap_pi(e[2] + se[2] * z[8])),
+                       tuple(w[i] + sw[i] * z[9 + i] for i in range(3)))
+    _exact(noise.corrupt(m, sensors.NormalStream(np.random.default_rng(seed), block=5)), want)
+    _exact(noise.corrupt(m, np.random.default_rng(seed)), want)
 
 
 # --- SimCore against the composition it replaced -----------------------------------------------
