@@ -261,7 +261,7 @@ def decode_hil_actuator_controls(payload: bytes) -> HilActuatorControls:
     controls = v[2:18]
     if not _isfinite(sum(controls)):
         raise _non_finite(v, 2, _ACT_FLOATS, "HIL_ACTUATOR_CONTROLS")
-    return HilActuatorControls(v[0], v[1], controls, v[18])
+    return _new(HilActuatorControls, (v[0], v[1], controls, v[18]))
 
 
 #: msgid -> decoder of the payload, for dispatching StreamParser frames.
