@@ -1,4 +1,4 @@
-"""Sim-link codec speed: glmav.mav (struct layouts + crc_hqx CRC) vs pymavlink's generic path.
+"""Sim-link codec speed: glmav.mav (struct layouts + C CRC) vs pymavlink's generic path.
 
 Prints microseconds per call (best of several repeats, so the figure is the machine's, not the
 neighbours' load):
@@ -7,8 +7,10 @@ neighbours' load):
   ``MAVLink.<msg>_encode(...).pack(mav)``.
 * decode: ours ``StreamParser.feed(frame)`` + ``decode_*(payload)``; pymavlink ``parse_char``
   (whole frame at once) and ``parse_buffer``, both returning the message object.
-* CRC of 100 bytes: ours (crc_hqx over bit-reversed bytes), the table loop, pymavlink's x25crc
-  (fastcrc when installed) and x25crc_slow.
+* GCS telemetry frames: codec.MessagePacker vs pymavlink's ``msg.pack(mav)``.
+* the checksum of one frame as the hot paths compute it, with each implementation of crc16.
+* CRC of 100 bytes: ours (crc.crc16: fastcrc when installed, else crc_hqx over bit-reversed
+  bytes), the table loop, pymavlink's x25crc (fastcrc when installed) and x25crc_slow.
 
 Run: ``.venv/bin/python bench/bench_codec.py [--number N]``.
 """
@@ -121,6 +123,11 @@ def main() -> None:
     print()
     _lockstep_row(n)
 
+    print()
+    _telemetry_rows(n)
+    print()
+    _frame_crc_row(n)
+
     data = os.urandom(100)
     print()
     print(f"CRC-16/MCRF4XX of 100 bytes (us): ours {_best_us(lambda: crc.crc16(data), n):.2f}"
@@ -128,6 +135,41 @@ def main() -> None:
           f"{_best_us(lambda: crc.crc16_table(data), n // 10):.2f}, pymavlink x25crc "
           f"{_best_us(lambda: x25crc(data).crc, n):.2f}, x25crc_slow "
           f"{_best_us(lambda: x25crc_slow(data).crc, n // 10):.2f}")
+
+
+def _telemetry_rows(n: int) -> None:
+    """GCS telemetry frames: codec.MessagePacker (what GcsSurface.pack uses unsigned) vs
+    pymavlink's msg.pack(mav), the same bytes."""
+    mav = c.MAVLink(None, srcSystem=1, srcComponent=1)
+    packer = codec.MessagePacker()
+    msgs = [c.MAVLink_attitude_message(12345, 0.1, -0.2, 0.3, 0.01, 0.02, -0.03),
+            c.MAVLink_actuator_output_status_message(12345000, 4, [700.0, 690.0, 0.01, -0.02]
+                                                     + [0.0] * 28),
+            c.MAVLink_named_value_float_message(12345, b"RPX", 0.25)]
+    print(f"{'telemetry message':<28} {'packer':>7} {'pymav':>7} {'x':>5}   (us per frame)")
+    for m in msgs:
+        assert packer(m, 0, 1, 1) == m.pack(mav)
+        o = _best_us(lambda m=m: packer(m, 0, 1, 1), n)
+        t = _best_us(lambda m=m: m.pack(mav), n)
+        print(f"{m.get_type():<28} {o:>7.2f} {t:>7.2f} {t / o:>5.1f}")
+
+
+def _frame_crc_row(n: int) -> None:
+    """The checksum of one 70-byte HIL frame as the hot paths compute it (crc16 of the bytes
+    after the magic, then of the crc_extra byte), with each implementation crc.crc16 can be."""
+    frame = bytes((codec.MAGIC_V2,)) + os.urandom(69)
+    extra = crc.BYTE[137]
+    impls = [("fastcrc", crc._fastcrc), ("crc_hqx", crc._crc16_hqx),
+             ("table", crc.crc16_table)] if crc.FASTCRC else [("crc_hqx", crc._crc16_hqx),
+                                                            ("table", crc.crc16_table)]
+    want = x25crc_slow(frame[1:] + extra).crc
+    cells = []
+    for name, fn in impls:
+        assert fn(extra, fn(frame[1:])) == want
+        us = _best_us(lambda fn=fn: fn(extra, fn(frame[1:])), n if name != "table" else n // 10)
+        cells.append(f"{name} {us:.2f}")
+    print(f"frame checksum, 70-byte frame (us; crc16 is {crc.crc16.__name__}): "
+          + ", ".join(cells))
 
 
 if __name__ == "__main__":

@@ -9,9 +9,19 @@ from glmav.mav import crc
 
 
 def test_fast_path_is_in_use():
-    # the identity of the module doc holds on this interpreter (else the slow fallback is used)
-    assert crc.FAST_PATH
-    assert crc.crc16 is crc._crc16_hqx
+    # fastcrc (a pymavlink dependency) is installed and agrees; the binascii identity of the
+    # module doc holds on this interpreter too (the fallback without fastcrc)
+    assert crc.FASTCRC and crc.FAST_PATH
+    assert crc.crc16 is crc._fastcrc
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=300), st.integers(0, 0xFFFF))
+def test_the_three_implementations_agree(data, init):
+    ref = crc.crc16_table(data, init)
+    assert crc._fastcrc(data, init) == ref
+    assert crc._crc16_hqx(data, init) == ref
+    assert crc._fastcrc(bytearray(data), init) == ref  # the parser's buffer may be a bytearray
 
 
 @pytest.mark.parametrize(

@@ -1,6 +1,6 @@
 """Issue 16's faster autopilot-side paths against the references they replace, exactly.
 
-Bytes against pymavlink (CRC, frames, the telemetry packer, the stream parser); values bit for
+Bytes against pymavlink (frames, the telemetry packer, the stream parser); values bit for
 bit (``==`` on floats, NaN-aware through ``repr``) against the composition of the unchanged
 reference functions (measurement conversion, minimum-snap hold segments, stream scheduling).
 """
@@ -9,45 +9,21 @@ from __future__ import annotations
 
 import math
 import random
-import struct
-from binascii import crc_hqx
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as M
-from pymavlink.generator.mavcrc import x25crc_slow
 
 from autopilot.mavlink.telemetry import DEFAULT_RATES_HZ, Streams
 from autopilot.navigation.reference import paper_trajectory
 from glmav.frames import euler_from_quat, geodetic_to_ned, geodetic_to_ned_xyz
-from glmav.mav import codec, crc, hil
+from glmav.mav import codec, hil
 from glmav.mav.units import rad_from_degE7
 from glmav.signals import Measurement
 
 HOME = (math.radians(47.397742), math.radians(8.545594), 488.0)
 FINITE = st.floats(allow_nan=False, allow_infinity=False, width=32)
-
-# --- CRC in the bit-reversed domain -------------------------------------------------------------
-
-
-@settings(max_examples=300, deadline=None)
-@given(st.binary(max_size=300), st.integers(0, 0xFFFF))
-def test_crc_hqx_table_is_binascii_crc_hqx(data, init):
-    assert crc.crc_hqx_table(data, init) == crc_hqx(data, init)
-
-
-@settings(max_examples=300, deadline=None)
-@given(st.sampled_from([codec.MAGIC_V2, codec.MAGIC_V1]), st.binary(max_size=300),
-       st.integers(0, 255))
-def test_whole_frame_route_is_pymavlink_x25(magic, body, extra):
-    # start state skipping the magic byte, crc_extra as one reversed byte, result reversed back
-    frame = bytes((magic,)) + body
-    r = crc.hqx(crc.EXTRA_REV[extra], crc.hqx(frame.translate(crc.REV8), crc.init_skipping(magic)))
-    want = x25crc_slow(body + bytes((extra,))).crc
-    assert (crc.REV8[r & 0xFF] << 8) | crc.REV8[r >> 8] == want
-    assert r.to_bytes(2, "big").translate(crc.REV8) == struct.pack("<H", want)
-
 
 # --- frames: encoder, parser --------------------------------------------------------------------
 

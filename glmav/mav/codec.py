@@ -38,7 +38,7 @@ from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as _dialect
 
-from glmav.mav.crc import _TABLE, EXTRA_REV, REV8, crc16, crc16_table, hqx, init_skipping
+from glmav.mav.crc import BYTE, crc16, crc16_table
 
 MAGIC_V2 = 0xFD
 MAGIC_V1 = 0xFE
@@ -50,9 +50,6 @@ HEADER_LEN_V1 = 6
 _HDR_V2 = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")
 _MAGIC_RE = re.compile(b"[\xfd\xfe]")
-# the hot paths' checksum in the bit-reversed domain over whole frames (glmav.mav.crc doc)
-_INIT_V2 = init_skipping(MAGIC_V2)
-_INIT_V1 = init_skipping(MAGIC_V1)
 _new = tuple.__new__
 
 
@@ -174,9 +171,7 @@ def encode_frame(
     body = _HDR_V2.pack(
         MAGIC_V2, len(p), 0, 0, seq & 0xFF, sysid, compid, msgid & 0xFFFF, msgid >> 16
     ) + p
-    crc = crc16(body[1:])
-    crc = (crc >> 8) ^ _TABLE[(crc ^ crc_extra) & 0xFF]
-    return body + _CRC.pack(crc)
+    return body + _CRC.pack(crc16(BYTE[crc_extra], crc16(body[1:])))
 
 
 class FrameEncoder:
@@ -186,19 +181,16 @@ class FrameEncoder:
 
     def __init__(self, msgid: int):
         self.msgid = msgid
-        self._extra = EXTRA_REV[REGISTRY[msgid].crc_extra]
+        self._extra = BYTE[REGISTRY[msgid].crc_extra]
         self._lo = msgid & 0xFFFF
         self._hi = msgid >> 16
 
     def __call__(self, payload: bytes, seq: int, sysid: int, compid: int) -> bytes:
-        """Same bytes as :func:`encode_frame` for this msgid (the checksum in the bit-reversed
-        domain over the whole frame, see glmav.mav.crc; the tests compare with pymavlink)."""
+        """Same bytes as :func:`encode_frame` for this msgid."""
         p = payload.rstrip(b"\x00") or payload[:1]
         body = _HDR_V2.pack(MAGIC_V2, len(p), 0, 0, seq & 0xFF, sysid, compid, self._lo, self._hi)
         body += p
-        r = hqx(self._extra, hqx(body.translate(REV8), _INIT_V2))
-        # the checksum's wire bytes (little-endian) are the state's bytes, big-endian, reversed
-        return body + r.to_bytes(2, "big").translate(REV8)
+        return body + _CRC.pack(crc16(self._extra, crc16(body[1:])))
 
 
 class MessagePacker:
@@ -281,9 +273,7 @@ def decode_frame(buf: bytes, registry: dict[int, MessageInfo] | None = None) -> 
     if len(buf) > total:
         raise BadLengthError(f"{info.name}: {len(buf) - total} trailing bytes after the frame")
     end = hlen + plen
-    crc = crc16(bytes(buf[1:end]))
-    crc = (crc >> 8) ^ _TABLE[(crc ^ info.crc_extra) & 0xFF]
-    if crc != (buf[end] | (buf[end + 1] << 8)):
+    if crc16(BYTE[info.crc_extra], crc16(bytes(buf[1:end]))) != (buf[end] | (buf[end + 1] << 8)):
         raise CrcError(f"{info.name}: checksum mismatch")
     return Frame(msgid, sysid, compid, seq, bytes(buf[hlen:end]))
 
@@ -355,7 +345,6 @@ class StreamParser:
         reg = self.registry
         out: list[Frame] = []
         frames_ok = bytes_ok = 0  # added to the counters at the end
-        rb = None  # buf bit-reversed for the checksum (glmav.mav.crc), made when first needed
         pos = 0
         while pos < n:
             b0 = buf[pos]
@@ -394,7 +383,6 @@ class StreamParser:
                     continue
                 hlen = HEADER_LEN_V2
                 total = HEADER_LEN_V2 + 2 + plen + (SIGNATURE_LEN if incompat else 0)
-                init = _INIT_V2
             else:
                 if avail < HEADER_LEN_V1:
                     if final:
@@ -420,7 +408,6 @@ class StreamParser:
                 total = HEADER_LEN_V1 + 2 + plen
                 incompat = 0
                 seq, sysid, compid = buf[pos + 2], buf[pos + 3], buf[pos + 4]
-                init = _INIT_V1
             if avail < total:
                 if final:
                     c.truncated += 1
@@ -429,11 +416,8 @@ class StreamParser:
                     continue
                 break
             end = pos + hlen + plen
-            if rb is None:
-                rb = buf.translate(REV8)
-            # checksum of buf[pos + 1:end] and crc_extra vs the wire's, all bit-reversed
-            if hqx(EXTRA_REV[info.crc_extra], hqx(rb[pos:end], init)) != \
-                    (rb[end] << 8) | rb[end + 1]:
+            if crc16(BYTE[info.crc_extra], crc16(buf[pos + 1:end])) != \
+                    (buf[end] | (buf[end + 1] << 8)):
                 c.crc_errors += 1
                 c.bytes_discarded += 1
                 pos += 1
