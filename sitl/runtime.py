@@ -184,10 +184,10 @@ class SimCore:
     # --- stepping ------------------------------------------------------------------------------
     def step(self) -> None:
         """Advance one step with the held actuator command and environment."""
-        res = ground.step(self.t_s, self.x, self.u, self.c, self.environment(), self.dt_s,
-                          self.ground_z)
-        self.x, self.on_ground = res.x, res.on_ground
-        self.k += 1
+        k = self.k
+        self.x, self.on_ground = ground.step(k * self.dt_s, self.x, self.u, self.c,
+                                             self.environment(), self.dt_s, self.ground_z)
+        self.k = k + 1
 
     @property
     def phase(self) -> int:

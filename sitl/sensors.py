@@ -353,14 +353,13 @@ class SensorSuite:
         # mag_field_frd, then magnetometer_sample's noise
         sm, mn, me, md = self._mag
         w, qx, qy, qz = x[6], x[7], x[8], x[9]
-        s = 2.0 / (w * w + qx * qx + qy * qy + qz * qz)
+        xx, yy, zz, xy, xz, yz = qx * qx, qy * qy, qz * qz, qx * qy, qx * qz, qy * qz
+        wx, wy, wz = w * qx, w * qy, w * qz
+        s = 2.0 / (w * w + xx + yy + zz)
         mag = _new(MagSample, ((
-            (1.0 - s * (qy * qy + qz * qz)) * mn + s * (qx * qy + w * qz) * me
-            + s * (qx * qz - w * qy) * md + sm * z6,
-            s * (qx * qy - w * qz) * mn + (1.0 - s * (qx * qx + qz * qz)) * me
-            + s * (qy * qz + w * qx) * md + sm * z7,
-            s * (qx * qz + w * qy) * mn + s * (qy * qz - w * qx) * me
-            + (1.0 - s * (qx * qx + qy * qy)) * md + sm * z8,
+            (1.0 - s * (yy + zz)) * mn + s * (xy + wz) * me + s * (xz - wy) * md + sm * z6,
+            s * (xy - wz) * mn + (1.0 - s * (xx + zz)) * me + s * (yz + wx) * md + sm * z7,
+            s * (xz + wy) * mn + s * (yz - wx) * me + (1.0 - s * (xx + yy)) * md + sm * z8,
         ),))
         p, t = isa_atmosphere(self._home_alt - x[2])
         p += self._baro_std * z9
