@@ -121,6 +121,13 @@ class GcsSurface:
         self._text_id = 0
         self._last_current: tuple | None = None
         self._snapshot: tm.Snapshot | None = None
+        # the streams made of the measurement alone, by message id
+        self._meas_encoders: dict[int, Callable] = {
+            M.MAVLINK_MSG_ID_ATTITUDE: tm.attitude,
+            M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: tm.attitude_quaternion,
+            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: tm.local_position,
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: lambda x: tm.global_position(x, self.home),
+        }
 
     # --- encoding ----------------------------------------------------------------------------
     def pack(self, msg) -> bytes:
@@ -369,14 +376,9 @@ class GcsSurface:
     def _encode_state(self, mid: int, s: tm.Snapshot | None) -> list | None:
         if s is None:
             return None
-        enc: dict[int, Callable] = {
-            M.MAVLINK_MSG_ID_ATTITUDE: tm.attitude,
-            M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: tm.attitude_quaternion,
-            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: tm.local_position,
-            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: lambda x: tm.global_position(x, self.home),
-        }
-        if mid in enc:
-            return None if s.meas is None else [enc[mid](s)]
+        enc = self._meas_encoders.get(mid)
+        if enc is not None:
+            return None if s.meas is None else [enc(s)]
         if mid == M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
             return None if s.reference is None else [tm.position_target(s)]
         if mid == M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS:
