@@ -15,14 +15,11 @@ import math
 
 import numpy as np
 
-try:
-    import numba
-except ImportError:  # pragma: no cover - numba is a dependency; the numpy form stays usable
-    numba = None
+from glmav import jit
 
 
 def available() -> bool:
-    return numba is not None
+    return jit.available()
 
 
 def _rk4(x0, dt, w1c, w2c, cmd1, cmd2, lag, inv_tau, tx2, ty2, tz2, l2, m2, sa, g1, g2, dk,
@@ -118,8 +115,7 @@ def _rk4(x0, dt, w1c, w2c, cmd1, cmd2, lag, inv_tau, tx2, ty2, tz2, l2, m2, sa, 
             xn[14, i] = c2
 
 
-if numba is not None:
-    _rk4 = numba.njit(cache=True)(_rk4)
+_rk4 = jit.njit(_rk4)
 
 
 def rk4_step(x: np.ndarray, c, pre, dt: float, zero3: np.ndarray) -> np.ndarray:

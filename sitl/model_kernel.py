@@ -19,17 +19,14 @@ from __future__ import annotations
 
 import math
 
-try:
-    import numba
-except ImportError:  # pragma: no cover - numba is a dependency; the reference stays usable
-    numba = None
+from glmav import jit
 
 _ZERO3 = (0.0, 0.0, 0.0)
 _ZERO_COLS = (_ZERO3, _ZERO3, _ZERO3, _ZERO3)
 
 
 def available() -> bool:
-    return numba is not None
+    return jit.available()
 
 
 def _derivative(x, k, lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols, m_ext, f_ext, has_f,
@@ -164,9 +161,8 @@ def _rk4(x, k, lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols, m_ext, f_ext, ha
             float(o1), float(o2))
 
 
-if numba is not None:
-    _derivative = numba.njit(cache=True)(_derivative)
-    _rk4 = numba.njit(cache=True)(_rk4)
+_derivative = jit.njit(_derivative)
+_rk4 = jit.njit(_rk4)
 
 
 def constants(c) -> tuple[float, ...]:

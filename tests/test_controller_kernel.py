@@ -13,19 +13,14 @@ is exact: the same type and the same 64 bits for every float of the new state an
 - whole closed-loop flights (scenario 2, robust and paper presets): every update's state and
   output, and the flight record.
 
-Plus the choice of path (``kernel=``) and the numba cache fallback.
+Plus the choice of path (``kernel=``); the numba cache fallback is tests/test_jit.py.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import struct
-import subprocess
-import sys
-import textwrap
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -276,29 +271,3 @@ def test_without_numba_auto_is_python(monkeypatch):
     assert Controller(VN, ROBUST).kernel == "python"
     with pytest.raises(ValueError, match="numba is not installed"):
         Controller(VN, ROBUST, kernel="compiled")
-
-
-def test_read_only_cache_compiles_in_memory(tmp_path):
-    """No writable cache directory (the package's __pycache__ cannot be created, the user cache
-    is unusable): numba refuses ``cache=True``; the kernels warn and compile in memory."""
-    pkg = tmp_path / "ro"
-    pkg.mkdir()
-    src = Path(batch_kernels.__file__).read_text()
-    (pkg / "kernels_copy.py").write_text(src)
-    (pkg / "__pycache__").write_text("not a directory")  # nothing can be written under it
-    code = textwrap.dedent(f"""
-        import sys, warnings
-        sys.path.insert(0, {str(pkg)!r})
-        with warnings.catch_warnings(record=True) as w:
-            warnings.simplefilter("always")
-            import kernels_copy as k
-        msgs = [str(x.message) for x in w]
-        assert any("numba cache unavailable" in m for m in msgs), msgs
-        assert k._pymax(1.0, 2.0) == 2.0 and k._pymin(1.0, 2.0) == 1.0
-        print("ok")
-    """)
-    nowhere = str(pkg / "__pycache__" / "x")  # no directory can be made there, root or not
-    env = dict(os.environ, NUMBA_CACHE_DIR=nowhere, XDG_CACHE_HOME=nowhere, HOME=nowhere)
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                       timeout=120)
-    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stdout + r.stderr

@@ -25,14 +25,10 @@ floats and bools, cheaply (the controller's per-call cost is numba's argument di
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 
-try:
-    import numba
-except ImportError:  # pragma: no cover
-    numba = None
+from glmav import jit
 
 #: vehicle_row layout (nominal vehicle; the allocation's constants from Allocator)
 VEHICLE_FIELDS = ("m", "g", "jx", "jy", "jz", "m3", "det_hover", "tz_lo", "tz_hi", "s", "a",
@@ -45,7 +41,7 @@ _NG = len(GAIN_FIELDS)
 
 
 def available() -> bool:
-    return numba is not None
+    return jit.available()
 
 
 def covers(gains) -> bool:
@@ -75,18 +71,6 @@ def gains_row(gains, dt: float, observer, yaw_observer) -> np.ndarray:
     ybd = yaw_observer.bd if yaw_observer is not None else np.zeros((2, 2))
     return np.concatenate([np.array(head, dtype=np.float64), observer.ad.ravel(),
                            observer.bd.ravel(), yad.ravel(), ybd.ravel()])
-
-
-def _jit(fn, **options):
-    """``numba.njit(cache=True, **options)``, or in memory when no cache directory is writable
-    (numba refuses ``cache=True`` then: the package and the user cache are read-only)."""
-    if numba is None:  # pragma: no cover
-        return fn
-    try:
-        return numba.njit(cache=True, **options)(fn)
-    except RuntimeError as exc:  # "cannot cache function ...: no locator available"
-        warnings.warn(f"numba cache unavailable ({exc}); compiling in memory", stacklevel=2)
-        return numba.njit(**options)(fn)
 
 
 def _pymax(a, b):
@@ -437,13 +421,13 @@ def _update(p, v, eta, w, tz_a, tzd_a, obs, obs_psi, refp, refpsi, veh, gk, new_
         new_psi[1, i] = res[9][1]
 
 
-_allocate = _jit(_allocate)
-_pymax = _jit(_pymax)
-_pymin = _jit(_pymin)
-_zoh_row = _jit(_zoh_row, inline="always")
-_robust = _jit(_robust, inline="always")
-step = _jit(step, inline="always")
-_update = _jit(_update)
+_allocate = jit.njit(_allocate)
+_pymax = jit.njit(_pymax)
+_pymin = jit.njit(_pymin)
+_zoh_row = jit.njit(_zoh_row, inline="always")
+_robust = jit.njit(_robust, inline="always")
+step = jit.njit(step, inline="always")
+_update = jit.njit(_update)
 
 
 def update(ctrl, state, meas, ref):

@@ -1,0 +1,79 @@
+"""glmav.jit: how the project's kernels are compiled (numba's cache, or in memory, or not)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from glmav import jit
+
+ROOT = Path(__file__).resolve().parents[1]
+
+pytestmark = pytest.mark.skipif(not jit.available(), reason="numba is not installed")
+
+
+def _hyp(a, b):
+    return (a * a + b * b) ** 0.5
+
+
+def test_compiled_function_gives_the_python_numbers():
+    f = jit.njit(_hyp)
+    assert f is not _hyp and f.py_func is _hyp
+    for a, b in ((3.0, 4.0), (0.1, 0.2), (-1e-300, 1e-300)):
+        assert repr(f(a, b)) == repr(_hyp(a, b))
+
+
+def test_decorator_form_takes_options():
+    @jit.njit(inline="always")
+    def inner(a):
+        return a + 1.0
+
+    @jit.njit
+    def outer(a):
+        return inner(a) * 2.0
+
+    assert outer(1.5) == 5.0
+
+
+def test_without_numba_the_function_itself(monkeypatch):
+    monkeypatch.setattr(jit, "numba", None)
+    assert not jit.available()
+    assert jit.njit(_hyp) is _hyp
+    assert jit.njit(inline="always")(_hyp) is _hyp
+
+
+def test_read_only_cache_compiles_in_memory(tmp_path):
+    """No writable cache directory (the module's __pycache__ cannot be created, the user cache
+    is unusable): numba refuses ``cache=True``; njit warns and compiles in memory."""
+    pkg = tmp_path / "ro"
+    pkg.mkdir()
+    (pkg / "kernels_copy.py").write_text(textwrap.dedent("""
+        from glmav import jit
+
+        @jit.njit
+        def pymax(a, b):
+            return b if b > a else a
+    """))
+    (pkg / "__pycache__").write_text("not a directory")  # nothing can be written under it
+    code = textwrap.dedent(f"""
+        import sys, warnings
+        sys.path.insert(0, {str(pkg)!r})
+        with warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always")
+            import kernels_copy as k
+        msgs = [str(x.message) for x in w]
+        assert any("numba cache unavailable" in m for m in msgs), msgs
+        assert k.pymax(1.0, 2.0) == 2.0 and k.pymax(3.0, 2.0) == 3.0
+        print("ok")
+    """)
+    nowhere = str(pkg / "__pycache__" / "x")  # no directory can be made there, root or not
+    env = dict(os.environ, NUMBA_CACHE_DIR=nowhere, XDG_CACHE_HOME=nowhere, HOME=nowhere,
+               PYTHONPATH=str(ROOT))
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                       timeout=120, cwd=tmp_path)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stdout + r.stderr
