@@ -341,8 +341,9 @@ class SensorSuite:
                with_gps: bool) -> tuple[GpsFix | None, ImuSample, MagSample, BaroSample]:
         """(GPS fix or None, IMU, magnetometer, barometer) of the model state ``x`` (the tuple of
         floats of ``sitl.model``: p_ned 0:3, v_ned 3:6, q_wxyz 6:10, omega_frd 10:13) with the
-        accelerometer reading ``specific_force_frd``. Draws 6 normals for the fix (when
-        ``with_gps``), then 10."""
+        accelerometer reading ``specific_force_frd`` (plain floats: unlike the four functions,
+        no ``float()`` of each input). Draws 6 normals for the fix (when ``with_gps``), then
+        10."""
         fix = gps_fix(x[0:3], x[3:6], self.home, rng, self.noise) if with_gps else None
         z0, z1, z2, z3, z4, z5, z6, z7, z8, z9 = _normals(rng, 10)
         sa, sg, ba0, ba1, ba2, bg0, bg1, bg2 = self._imu
