@@ -180,11 +180,6 @@ class AutopilotCore:
         return True
 
     # --- sim link ----------------------------------------------------------------------------
-    def _next_seq(self) -> int:
-        s = self._seq
-        self._seq = (s + 1) & 0xFF
-        return s
-
     def handle(self, frames: list[Frame]) -> bytes:
         """Process sim-link frames; returns the bytes to send back (possibly empty)."""
         out = []
@@ -229,6 +224,8 @@ class AutopilotCore:
             self.last_sensor_usec = local
             self.control(self.meas)
         deploy = self.launch is not None and self.launch.deploy
+        seq = self._seq  # the frame's sequence number, wrapping at 256
+        self._seq = (seq + 1) & 0xFF
         return hil.encode_actuator_command(time_usec, self.command, self.vehicle,
-                                           self.flight.armed(), deploy, self._next_seq(),
-                                           self.sysid, self.compid)
+                                           self.flight.armed(), deploy, seq, self.sysid,
+                                           self.compid)

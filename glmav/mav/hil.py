@@ -84,6 +84,7 @@ _S_SENSOR = struct.Struct("<QfffffffffffffIB")
 _S_GPS = struct.Struct("<QiiiHHHhhhHBBBH")
 _S_STATE = struct.Struct("<Q4ffffiiihhhHHhhh")
 _S_ACT = struct.Struct("<QQ16fB")
+_ZEROS = tuple(bytes(k) for k in range(_S_ACT.size + 1))  # the zero-extension of a payload
 
 _ENC_SENSOR, _ENC_GPS, _ENC_STATE, _ENC_ACT = (FrameEncoder(i) for i in (
     MSG_ID_HIL_SENSOR, MSG_ID_HIL_GPS, MSG_ID_HIL_STATE_QUATERNION, MSG_ID_HIL_ACTUATOR_CONTROLS))
@@ -201,7 +202,7 @@ def encode_hil_actuator_controls(msg: HilActuatorControls, seq: int = 0, sysid: 
 def _fit(payload: bytes, size: int, name: str) -> bytes:
     n = len(payload)
     if n < size:
-        return bytes(payload) + bytes(size - n)
+        return bytes(payload) + _ZEROS[size - n]
     raise HilDecodeError(f"{name}: payload of {n} bytes, at most {size}")
 
 
