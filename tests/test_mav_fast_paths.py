@@ -7,6 +7,7 @@ reference functions (measurement conversion, minimum-snap hold segments, stream 
 
 from __future__ import annotations
 
+import bisect
 import math
 import random
 
@@ -132,7 +133,6 @@ def test_hold_segments_sample_as_evaluated(t):
     traj = paper_trajectory((1.0, -2.0, -100.0), 0.3)
     knots = traj.knots_s
     if knots[0] < t < knots[-1]:
-        import bisect
         i = bisect.bisect_right(knots, t) - 1
         assert repr(traj.sample(t)) == repr(traj.evaluate(i, t))
 
