@@ -10,15 +10,14 @@ leading zeros, which is exact: ``0.0 * x + 0.0`` is ``0.0`` for every finite ``x
 real step is the loop's own ``0.0 * x + c``; a NaN or infinite ``x`` gives NaN in both.
 ``tests/test_reference_minsnap_kernel.py`` holds the two to exact equality.
 
-numba is imported and the kernel compiled (or loaded from numba's on-disk cache) at the first
-:func:`load`, which PiecewisePolynomial calls when it is built with a segment to evaluate (so
-that no control step stalls on a compilation). Without numba :func:`load` returns None and the
-Python loop runs.
+numba is imported and the kernel compiled by :func:`glmav.jit.njit` (or loaded from numba's
+on-disk cache) at the first :func:`load`, which PiecewisePolynomial calls when it is built with a
+segment to evaluate and MissionExecutor when it is built (so that no control step stalls on a
+compilation). Without numba :func:`load` returns None and the Python loop runs.
 """
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable
 
 import numpy as np
@@ -73,15 +72,11 @@ def load() -> Callable | None:
 
 
 def _compile() -> Callable | None:
-    try:
-        import numba
-        from numba import types
-    except ImportError:  # pragma: no cover - numba is a dependency
+    from glmav import jit  # imports numba (~0.3 s): only when a trajectory needs the kernel
+
+    if not jit.available():  # pragma: no cover - numba is a dependency
         return None
+    from numba import types
+
     f8 = types.float64
-    sig = types.UniTuple(f8, 18)(f8, f8[:, :, ::1], f8[:, ::1])
-    try:
-        return numba.njit(sig, cache=True)(_evaluate)
-    except RuntimeError as exc:  # "cannot cache function ...: no locator available"
-        warnings.warn(f"numba cache unavailable ({exc}); compiling in memory", stacklevel=2)
-        return numba.njit(sig)(_evaluate)
+    return jit.njit(_evaluate, types.UniTuple(f8, 18)(f8, f8[:, :, ::1], f8[:, ::1]))
