@@ -181,3 +181,34 @@ def test_keepalive_sends_events_and_a_heartbeat_without_advancing_time():
     assert not msgs[2].onboard_control_sensors_health & M.MAV_SYS_STATUS_SENSOR_GPS
     assert Link.decode(s.keepalive(heartbeat=False)) == []
     assert s._t == 2.0
+
+
+@pytest.mark.parametrize("signed", [False, True])
+def test_every_frame_has_the_next_sequence_number(signed):
+    """A ground station counts lost packets by the header's sequence number: every frame the
+    vehicle packs (streams, answers, STATUSTEXT chunks) takes the next one, wrapping at 256,
+    and pymavlink's own loss counter stays at zero."""
+    from autopilot.mavlink.surface import SigningConfig
+
+    key = bytes(range(32))
+    surface, fm = make(signing=SigningConfig(key, timestamp0=1) if signed else None)
+    link = Link(key=key if signed else None)
+    frames = []
+    for k in range(300):  # ~6 s of streams at 50 Hz ticks: well past one wrap of the counter
+        t = 0.02 * k
+        snap = Snapshot(t, meas(t), None, None, STOPPED, fm.armed(), fm.mode, int(fm.landed))
+        frames += surface.tick(t, snap)
+        if k % 50 == 0:  # an answer and a long STATUSTEXT between the streams
+            frames += surface.handle(link.wire(M.MAVLink_command_long_message(
+                1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                0, 0, 0, 0, 0, 0)), t, "gcs")
+            frames.append(surface.statustext(6, "x" * 120))
+    rx = M.MAVLink(None)
+    if signed:
+        rx.signing.secret_key = key
+    seqs = []
+    for f in frames:
+        for msg in rx.parse_buffer(f) or []:
+            seqs.append(msg.get_seq())
+    assert len(seqs) > 600
+    assert seqs == [(seqs[0] + i) % 256 for i in range(len(seqs))]

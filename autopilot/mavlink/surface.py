@@ -131,15 +131,22 @@ class GcsSurface:
 
     # --- encoding ----------------------------------------------------------------------------
     def pack(self, msg) -> bytes:
-        """The frame of a pymavlink message: pymavlink's own pack when signing, else the same
-        bytes through glmav.mav.codec.MessagePacker (the telemetry streams pack ~400 frames per
-        simulated second, a quarter of the cost)."""
+        """The frame of a pymavlink message, with the next sequence number (one counter for
+        every frame the vehicle packs, mod 256): pymavlink's own pack when signing, else the
+        same bytes through glmav.mav.codec.MessagePacker (the telemetry streams pack ~400
+        frames per simulated second, a quarter of the cost)."""
         mav = self.mav
+        seq = mav.seq
         if self.signing is not None:
             ts = self.signing.timestamp0 + int(self._t * 1e5)
             mav.signing.timestamp = max(mav.signing.timestamp, ts)
-            return msg.pack(mav)
-        return self._packer(msg, mav.seq, mav.srcSystem, mav.srcComponent)
+            frame = msg.pack(mav)
+        else:
+            frame = self._packer(msg, seq, mav.srcSystem, mav.srcComponent)
+        # every frame its own sequence number, as a ground station counts its losses by them
+        # (msg.pack does not advance it; pymavlink's send() would)
+        mav.seq = (seq + 1) & 0xFF
+        return frame
 
     def statustext(self, severity: int, text: str) -> bytes:
         """STATUSTEXT frames; a text over 50 chars goes in MAVLink 2 chunks (id, chunk_seq)."""
@@ -256,7 +263,10 @@ class GcsSurface:
         result, extra = self.commands.run(c, t)
         ack = M.MAVLink_command_ack_message(msg.command, result, 0, 0, msg.get_srcSystem(),
                                             msg.get_srcComponent())
-        return [self.pack(ack)] + extra
+        # what the command sent (a requested message, MESSAGE_INTERVAL) goes out before the ACK
+        # that reports it (PX4 sends a requested message from inside the command's handler),
+        # so the frames leave in the order of their sequence numbers
+        return extra + [self.pack(ack)]
 
     def _setpoint(self, msg, t: float) -> list[bytes]:
         if msg.get_type() == "SET_ATTITUDE_TARGET":
