@@ -31,10 +31,10 @@ from sitl.model import (
     Environment,
     ModelConstants,
     _prepare,
+    _stage,
+    advance,
     check_step_size,
     model_constants,
-    step_rk4,
-    step_stage,
 )
 
 
@@ -59,15 +59,15 @@ def step(t: float, x: Sequence[float], u: ActuatorCommand,
     """``sitl.model.rk4_step`` followed by ground contact at z = ``ground_z`` (module doc)."""
     c = model_constants(params)
     check_step_size(c, dt)
-    pre = _prepare(u, c, env)
-    xn = step_rk4(x, c, pre, dt)
+    xn = advance(x, c, u, env, dt)
     if xn[2] < ground_z:
         return StepResult(xn, False)
+    pre = _prepare(u, c, env)
     # A vehicle already on the plane stays where it was (x, y, yaw): lateral forces and yaw
     # moments must not make it creep across the ground one RK4 step at a time.
     base = x if x[2] >= ground_z else xn
     rest = resting_state(base, ground_z)[:13] + xn[13:15]
-    if step_stage(rest, c, pre)[5] < 0.0:  # net force on the resting vehicle points up: lift-off
+    if _stage(rest, c, pre)[5] < 0.0:  # net force on the resting vehicle points up: lift-off
         xl = list(xn)
         xl[2] = float(ground_z)
         if xl[5] > 0.0:

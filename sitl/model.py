@@ -365,20 +365,21 @@ def _kernel_constants(c: ModelConstants) -> tuple:
     return k
 
 
-def _compiled_stage(x: Sequence[float], c: ModelConstants, pre: tuple) -> tuple[float, ...]:
-    return model_kernel.stage(x if x.__class__ is tuple else tuple(x), _kernel_constants(c), pre)
+def _reference_step(x: Sequence[float], c: ModelConstants, u: ActuatorCommand,
+                    env: Environment, dt: float) -> tuple[float, ...]:
+    return _rk4(x, c, _prepare(u, c, env), dt)
 
 
-def _compiled_rk4(x: Sequence[float], c: ModelConstants, pre: tuple,
-                  dt: float) -> tuple[float, ...]:
-    return model_kernel.rk4(x if x.__class__ is tuple else tuple(x), _kernel_constants(c), pre,
-                            dt)
+def _compiled_step(x: Sequence[float], c: ModelConstants, u: ActuatorCommand,
+                   env: Environment, dt: float) -> tuple[float, ...]:
+    return model_kernel.step(x if x.__class__ is tuple else tuple(x), _kernel_constants(c), u,
+                             env, dt)
 
 
 # What the simulator steps with: the compiled twin when numba is there, else the reference.
 # ``tests/test_model_kernel.py`` holds the two equal float for float.
-step_stage = _compiled_stage if model_kernel.available() else _stage
-step_rk4 = _compiled_rk4 if model_kernel.available() else _rk4
+COMPILED = model_kernel.available()
+advance = _compiled_step if COMPILED else _reference_step
 
 
 def rk4_step(t: float, x: Sequence[float], u: ActuatorCommand,
@@ -390,7 +391,7 @@ def rk4_step(t: float, x: Sequence[float], u: ActuatorCommand,
     command. Raises ValueError if dt is too long for the rotor lag (dt > 2.5 tau)."""
     c = model_constants(params)
     check_step_size(c, dt)
-    return step_rk4(x, c, _prepare(u, c, env), dt)
+    return advance(x, c, u, env, dt)
 
 
 def check_step_size(c: ModelConstants, dt: float) -> None:
@@ -404,13 +405,22 @@ def specific_force_frd(x: Sequence[float], u: ActuatorCommand,
                        on_ground: bool = False) -> Vec3:
     """What an ideal accelerometer at G measures, FRD (m/s^2): the non-gravitational force / m,
     (T + f_ext) / m = R^T (a - g e3). On the ground the reaction cancels everything: -g R^T e3,
-    [0, 0, -g] when level."""
+    [0, 0, -g] when level. (Compiled when numba is there: :func:`_specific_force_reference`
+    is the reference.)"""
     c = model_constants(params)
+    if COMPILED:
+        return model_kernel.specific_force(x if x.__class__ is tuple else tuple(x),
+                                           _kernel_constants(c), u, env, on_ground)
+    return _specific_force_reference(x, u, c, env, on_ground)
+
+
+def _specific_force_reference(x: Sequence[float], u: ActuatorCommand, c: ModelConstants,
+                              env: Environment, on_ground: bool) -> Vec3:
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = frames.quat_rotation_rows(x[6], x[7], x[8], x[9])
     if on_ground:
         ax = ay = az = 0.0
     else:
-        xdot = step_stage(x, c, _prepare(u, c, env))
+        xdot = _stage(x, c, _prepare(u, c, env))
         ax, ay, az = xdot[3], xdot[4], xdot[5]
     az -= c.g
     return (r00 * ax + r10 * ay + r20 * az, r01 * ax + r11 * ay + r21 * az,

@@ -33,7 +33,8 @@ def _derivative(x, k, lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols, m_ext, f_
                 wind, has_w):
     """``sitl.model._stage`` (Eq. 1, Eq. 3 in quaternion form, forces Eq. 5-9, moments Eq. 10-11)
     with its prepared inputs unpacked; ``k`` = the constants of :func:`constants`."""
-    kx, ky, kz, dk, mg, im, ex, ey, ez, ijx, ijy, ijz, itau = k
+    kx, ky, kz, dk, mg, im, ex, ey, ez = k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8]
+    ijx, ijy, ijz, itau = k[9], k[10], k[11], k[12]
     vx, vy, vz = x[3], x[4], x[5]
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     wp, wq, wr = x[10], x[11], x[12]
@@ -161,34 +162,108 @@ def _rk4(x, k, lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols, m_ext, f_ext, ha
             float(o1), float(o2))
 
 
+def _rotor(o1, o2, dx, dy, k):
+    """Rotor thrust (Eq. 5) and moments (Eq. 10) in FRD: ``glmav.rotor.rotor_thrust_eq5`` and
+    ``rotor_moments_eq10`` of the vehicle in ``k``."""
+    s, b, alpha, d, g1, g2 = k[14], k[16], k[15], k[17], k[18], k[19]
+    w1, w2 = o1 * o1, o2 * o2
+    sx, cx = math.sin(dx), math.cos(dx)
+    sy, cy = math.sin(dy), math.cos(dy)
+    thrust = (-b * sy * cx * w2, -b * sx * w2, s * alpha * w1 + s * b * cx * cy * w2)
+    db = d * b
+    return thrust, (-db * sx * w2, db * sy * cx * w2, g1 * w1 + g2 * w2)
+
+
+def _drag_of(vx, vy, vz, k):
+    """``sitl.model.aerodynamic_force`` (Eq. 7)."""
+    n = math.sqrt(vx * vx + vy * vy + vz * vz)
+    return (k[0] * vx * n, k[1] * vy * n, k[2] * vz * n)
+
+
+def _prepared(o1, o2, dx, dy, m_ext, k):
+    """``sitl.model._prepare``'s command part (``_prepare_command``: the command clipped to the
+    actuator limits, Eq. 5 / Eq. 10, downwash and its drag) and the total moment (Eq. 11):
+    (lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols)."""
+    lo1, hi1, lo2, hi2, dm = k[20], k[21], k[22], k[23], k[24]
+    o1 = lo1 if o1 < lo1 else (hi1 if o1 > hi1 else o1)
+    o2 = lo2 if o2 < lo2 else (hi2 if o2 > hi2 else o2)
+    dx = -dm if dx < -dm else (dm if dx > dm else dx)
+    dy = -dm if dy < -dm else (dm if dy > dm else dy)
+    if k[25] > 0.0:  # rotor lag: Eq. 5 / Eq. 10 on unit squared speeds, scaled in each stage
+        a1, b1 = _rotor(1.0, 0.0, dx, dy, k)
+        a2, b2 = _rotor(0.0, 1.0, dx, dy, k)
+        return True, o1, o2, _ZERO3, _ZERO3, _ZERO3, _ZERO3, (a1, a2, b1, b2)
+    thrust, tau = _rotor(o1, o2, dx, dy, k)
+    vz = math.sqrt(abs(thrust[2]) * k[3]) if k[3] else 0.0
+    v_r = (0.0, 0.0, vz)
+    gamma = (tau[0] + m_ext[0], tau[1] + m_ext[1], tau[2] + m_ext[2])
+    return False, o1, o2, thrust, gamma, v_r, _drag_of(0.0, 0.0, vz, k), _ZERO_COLS
+
+
+def _step(x, k, o1, o2, dx, dy, m_ext, f_ext, has_f, wind, has_w, dt):
+    """``sitl.model._rk4(x, c, sitl.model._prepare(u, c, env), dt)``."""
+    lag, c1, c2, thrust, gamma, v_r, f_wr, cols = _prepared(o1, o2, dx, dy, m_ext, k)
+    return _rk4(x, k, lag, c1, c2, thrust, gamma, v_r, f_wr, cols, m_ext, f_ext, has_f, wind,
+                has_w, dt)
+
+
+def _specific_force(x, k, o1, o2, dx, dy, m_ext, f_ext, has_f, wind, has_w, on_ground):
+    """``sitl.model.specific_force_frd``'s reference body: R^T (a - g e3), or -g R^T e3 on the
+    ground."""
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
+    xx, yy, zz = s * qx * qx, s * qy * qy, s * qz * qz
+    xy, xz, yz = s * qx * qy, s * qx * qz, s * qy * qz
+    wx_, wy_, wz_ = s * qw * qx, s * qw * qy, s * qw * qz
+    r00, r01, r02 = 1.0 - yy - zz, xy - wz_, xz + wy_
+    r10, r11, r12 = xy + wz_, 1.0 - xx - zz, yz - wx_
+    r20, r21, r22 = xz - wy_, yz + wx_, 1.0 - xx - yy
+    if on_ground:
+        ax = ay = az = 0.0
+    else:
+        lag, c1, c2, thrust, gamma, v_r, f_wr, cols = _prepared(o1, o2, dx, dy, m_ext, k)
+        xdot = _derivative(x, k, lag, c1, c2, thrust, gamma, v_r, f_wr, cols, m_ext, f_ext,
+                           has_f, wind, has_w)
+        ax, ay, az = xdot[3], xdot[4], xdot[5]
+    az -= k[13]
+    return (r00 * ax + r10 * ay + r20 * az, r01 * ax + r11 * ay + r21 * az,
+            r02 * ax + r12 * ay + r22 * az)
+
+
 _derivative = jit.njit(_derivative)
 _rk4 = jit.njit(_rk4)
+_rotor = jit.njit(_rotor)
+_drag_of = jit.njit(_drag_of)
+_prepared = jit.njit(_prepared)
+_step = jit.njit(_step)
+_specific_force = jit.njit(_specific_force)
 
 
 def constants(c) -> tuple[float, ...]:
     """The kernel's constants of a :class:`sitl.model.ModelConstants` (a tuple of floats)."""
+    p = c.params
     return (c.kx, c.ky, c.kz, c.downwash_k, c.weight, c.inv_mass, c.ex, c.ey, c.ez, c.inv_jxx,
-            c.inv_jyy, c.inv_jzz, c.inv_tau)
+            c.inv_jyy, c.inv_jzz, c.inv_tau, c.g, p.sigma_efficiency, p.alpha_N_s2_per_rad2,
+            p.beta_N_s2_per_rad2, p.rotor2_offset_d_m, p.gamma1_Nm_s2_per_rad2,
+            p.gamma2_Nm_s2_per_rad2, c.o1_min, c.o1_max, c.o2_min, c.o2_max, c.delta_max,
+            c.tau_s)
 
 
-def _args(pre: tuple) -> tuple:
-    """The kernel's arguments for ``sitl.model._prepare``'s tuple ``pre`` (absent parts as
-    zeros with a flag, so every call has the same types)."""
-    cmd1, cmd2, thrust, gamma, v_r, f_wr, cols, m_ext, f_ext, wind = pre
-    if cols is None:
-        return (False, cmd1, cmd2, thrust, gamma, v_r, f_wr, _ZERO_COLS, m_ext,
-                _ZERO3 if f_ext is None else f_ext, f_ext is not None,
-                _ZERO3 if wind is None else wind, wind is not None)
-    return (True, cmd1, cmd2, _ZERO3, _ZERO3, _ZERO3, _ZERO3, cols, m_ext,
-            _ZERO3 if f_ext is None else f_ext, f_ext is not None,
-            _ZERO3 if wind is None else wind, wind is not None)
+def _env(env) -> tuple:
+    f, w = env.force_ned, env.wind_ned
+    has_f, has_w = any(f), any(w)  # sitl.model._prepare: an all-zero load or wind is absent
+    return (env.moment_frd, f if has_f else _ZERO3, has_f, w if has_w else _ZERO3, has_w)
 
 
-def stage(x: tuple, k: tuple, pre: tuple) -> tuple[float, ...]:
-    """``sitl.model._stage(x, c, pre)`` compiled; ``k`` = :func:`constants` of ``c``."""
-    return _derivative(x, k, *_args(pre))
+def step(x: tuple, k: tuple, u, env, dt: float) -> tuple[float, ...]:
+    """``sitl.model._rk4(x, c, _prepare(u, c, env), dt)`` compiled; ``k`` = :func:`constants`
+    of ``c``, ``u`` the actuator command, ``env`` the step's Environment."""
+    o1, o2, dx, dy = u
+    return _step(x, k, float(o1), float(o2), float(dx), float(dy), *_env(env), dt)
 
 
-def rk4(x: tuple, k: tuple, pre: tuple, dt: float) -> tuple[float, ...]:
-    """``sitl.model._rk4(x, c, pre, dt)`` compiled; ``k`` = :func:`constants` of ``c``."""
-    return _rk4(x, k, *_args(pre), dt)
+def specific_force(x: tuple, k: tuple, u, env, on_ground: bool) -> tuple[float, float, float]:
+    """``sitl.model.specific_force_frd``'s reference compiled (``k`` as for :func:`step`)."""
+    o1, o2, dx, dy = u
+    return _specific_force(x, k, float(o1), float(o2), float(dx), float(dy), *_env(env),
+                           bool(on_ground))

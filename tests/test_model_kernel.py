@@ -1,7 +1,7 @@
-"""sitl.model_kernel (the compiled RK4 step and stage) against the Python reference in
-sitl.model: the same floats, bit for bit (``repr`` tells -0.0 from 0.0 and shows every digit),
-over drawn states, commands, loads and winds, with and without rotor lag and downwash, and over
-a whole simulated flight."""
+"""sitl.model_kernel (the compiled step: command preparation, RK4, and the accelerometer's
+specific force) against the Python reference in sitl.model: the same floats, bit for bit
+(``repr`` tells -0.0 from 0.0 and shows every digit), over drawn states, commands, loads and
+winds, with and without rotor lag and downwash, on and off the ground, and over whole flights."""
 
 from __future__ import annotations
 
@@ -35,8 +35,8 @@ def _bits(values) -> list[str]:
     return [repr(float(v)) for v in values]
 
 
-def assert_same(got, want):
-    assert len(got) == len(want) == model.STATE_SIZE
+def assert_same(got, want, size=model.STATE_SIZE):
+    assert len(got) == len(want) == size
     assert all(v.__class__ is float for v in got)
     assert _bits(got) == _bits(want)
 
@@ -66,25 +66,28 @@ environments = st.builds(model.Environment, absent_or, small3, absent_or)
 @settings(max_examples=300, deadline=None)
 @given(name=st.sampled_from(sorted(VEHICLES)), x=states(), u=commands, env=environments,
        dt=st.sampled_from([1e-3, 2e-3, 5e-4]))
-def test_compiled_step_and_stage_equal_the_reference(name, x, u, env, dt):
+def test_compiled_step_and_specific_force_equal_the_reference(name, x, u, env, dt):
     c = model.model_constants(VEHICLES[name])
-    pre = model._prepare(u, c, env)
-    assert_same(model._compiled_stage(x, c, pre), model._stage(x, c, pre))
-    assert_same(model._compiled_rk4(x, c, pre, dt), model._rk4(x, c, pre, dt))
+    assert_same(model._compiled_step(x, c, u, env, dt), model._reference_step(x, c, u, env, dt))
+    for on_ground in (False, True):
+        assert_same(model.specific_force_frd(x, u, c, env, on_ground),
+                    model._specific_force_reference(x, u, c, env, on_ground), size=3)
 
 
 def test_negative_zeros_and_a_list_state_keep_their_bits():
     c = model.model_constants(P)
     x = [0.0, -0.0, -1.0, -0.0, 0.0, -0.0, 1.0, -0.0, 0.0, -0.0, -0.0, 0.0, -0.0, 400.0, 410.0]
-    u = ActuatorCommand(400.0, 410.0, -0.0, 0.0)
-    pre = model._prepare(u, c, model.ZERO_ENV)
-    assert_same(model._compiled_rk4(x, c, pre, 1e-3), model._rk4(x, c, pre, 1e-3))
-    assert_same(model._compiled_stage(x, c, pre), model._stage(x, c, pre))
+    env = model.ZERO_ENV
+    for u in (ActuatorCommand(400.0, 410.0, -0.0, 0.0), (400, 410, 0, 0),
+              ActuatorCommand(*np.array([400.0, 410.0, -0.0, 0.0]))):  # ints, numpy floats
+        assert_same(model._compiled_step(x, c, u, env, 1e-3),
+                    model._reference_step(x, c, u, env, 1e-3))
+        assert_same(model.specific_force_frd(x, u, c, env),
+                    model._specific_force_reference(x, u, c, env, False), size=3)
 
 
 def test_the_simulator_steps_with_the_compiled_twin():
-    assert model.step_rk4 is model._compiled_rk4
-    assert model.step_stage is model._compiled_stage
+    assert model.COMPILED and model.advance is model._compiled_step
     # and the compiled step is a real RK4: hover stays put to rounding
     c = model.model_constants(P)
     x = model.initial_state((0.0, 0.0, -5.0), (0.0,) * 3, (0.0,) * 3, (0.0,) * 3, c)
@@ -92,7 +95,7 @@ def test_the_simulator_steps_with_the_compiled_twin():
     np.testing.assert_allclose(xn[:13], x[:13], rtol=0.0, atol=1e-12)
 
 
-@pytest.mark.parametrize("scenario", ["scenario2", "scenario4"])
+@pytest.mark.parametrize("scenario", ["scenario2", "scenario4", "ground"])
 def test_a_flight_is_the_same_with_either_step(scenario, monkeypatch):
     """A SimCore flight (loads, turbulence, sensors, ground) stepped by the compiled twin and by
     the reference visits the same states, float for float; the commands vary every step."""
@@ -113,9 +116,8 @@ def test_a_flight_is_the_same_with_either_step(scenario, monkeypatch):
         return states_seen
 
     fast = fly()
-    monkeypatch.setattr(ground, "step_rk4", model._rk4)
-    monkeypatch.setattr(ground, "step_stage", model._stage)
-    monkeypatch.setattr(model, "step_stage", model._stage)
+    monkeypatch.setattr(ground, "advance", model._reference_step)
+    monkeypatch.setattr(model, "COMPILED", False)
     slow = fly()
     assert len(fast) == len(slow) == 400
     for a, b in zip(fast, slow, strict=True):
