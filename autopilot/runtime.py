@@ -27,6 +27,7 @@ from glmav.signals import ActuatorCommand, Measurement, Reference
 
 STOPPED = ActuatorCommand(0.0, 0.0, 0.0, 0.0)
 _STATE_ID, _SENSOR_ID = hil.MSG_ID_HIL_STATE_QUATERNION, hil.MSG_ID_HIL_SENSOR
+_sensor_time_usec = hil.hil_sensor_time_usec
 
 
 class FlightLogic(Protocol):
@@ -110,7 +111,14 @@ class AutopilotCore:
         # drives the actuators until the hand-over; it needs HIL_STATE_QUATERNION's attitude
         # quaternion and accelerations, kept as received
         self.launch = flight.launch
-        self.state_msg: hil.HilStateQuaternion | None = None
+        self._state_wire: tuple | None = None  # its wire values (hil.StateDecoder)
+        self._decode_state = hil.StateDecoder(home)
+
+    @property
+    def state_msg(self) -> hil.HilStateQuaternion | None:
+        """The last HIL_STATE_QUATERNION, as received (built when asked for)."""
+        w = self._state_wire
+        return None if w is None else hil.hil_state_from_wire(w)
 
     # --- counters ----------------------------------------------------------------------------
     def counters(self) -> LinkCounters:
@@ -182,31 +190,34 @@ class AutopilotCore:
     # --- sim link ----------------------------------------------------------------------------
     def handle(self, frames: list[Frame]) -> bytes:
         """Process sim-link frames; returns the bytes to send back (possibly empty)."""
-        out = []
+        out = b""
         for f in frames:
-            msgid = f.msgid
+            msgid = f[0]  # Frame.msgid
             if msgid == _STATE_ID:
+                decode = self._decode_state
+                if decode.home is not self.home:
+                    decode = self._decode_state = hil.StateDecoder(self.home)
                 try:
-                    msg = hil.decode_hil_state_quaternion(f.payload)
+                    meas, wire = decode(f[4])  # Frame.payload
                 except hil.HilDecodeError:
                     self._n["rejected"] += 1
                     continue
                 self._n["state"] += 1
-                restarted = self._check_epoch and self._new_epoch(msg.time_usec)
-                self.meas = hil.measurement_from_hil_state(msg, self.home)
-                self.state_msg = msg
+                restarted = self._check_epoch and self._new_epoch(wire[0])
                 if self._t_offset_us:
-                    self.meas = self.meas._replace(t_s=(msg.time_usec + self._t_offset_us) * 1e-6)
+                    meas = meas._replace(t_s=(wire[0] + self._t_offset_us) * 1e-6)
+                self.meas = meas
+                self._state_wire = wire
                 if restarted:
-                    self.flight.on_sim_restarted(self.meas)
+                    self.flight.on_sim_restarted(meas)
             elif msgid == _SENSOR_ID:
                 try:
-                    msg = hil.decode_hil_sensor(f.payload)
+                    time_usec = _sensor_time_usec(f[4])
                 except hil.HilDecodeError:
                     self._n["rejected"] += 1
                     continue
-                out.append(self.on_sensor(msg.time_usec))
-        return b"".join(out)
+                out += self.on_sensor(time_usec)
+        return out
 
     def on_sensor(self, time_usec: int) -> bytes:
         """Answer one HIL_SENSOR: exactly one HIL_ACTUATOR_CONTROLS with its time_usec."""

@@ -11,6 +11,7 @@ import bisect
 import math
 import random
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -21,7 +22,8 @@ from autopilot.navigation.reference import paper_trajectory
 from glmav.frames import euler_from_quat, geodetic_to_ned, geodetic_to_ned_xyz
 from glmav.mav import codec, hil
 from glmav.mav.units import rad_from_degE7
-from glmav.signals import Measurement
+from glmav.params import load_vehicle
+from glmav.signals import ActuatorCommand, Measurement
 
 HOME = (math.radians(47.397742), math.radians(8.545594), 488.0)
 FINITE = st.floats(allow_nan=False, allow_infinity=False, width=32)
@@ -114,6 +116,88 @@ def test_measurement_from_hil_state_is_the_reference(t, q, wx, wy, wz, lat, lon,
     for m in (msg, wire):
         got, ref = hil.measurement_from_hil_state(m, HOME), _measurement_reference(m, HOME)
         assert repr(got) == repr(ref)  # every float bit for bit (NaN-aware), same types
+
+
+def _outcome(fn, *args):
+    """repr of what fn(*args) returns, or the type and text of what it raises."""
+    try:
+        return repr(fn(*args))
+    except (ValueError, ZeroDivisionError) as exc:
+        return f"{type(exc).__name__}: {exc}"
+
+
+# a float32 with NaN / inf now and then, and some payloads cut short or too long
+ANY32 = st.one_of(FINITE, st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -0.0]))
+HOMES = st.one_of(st.just(HOME), st.tuples(st.floats(-1.5, 1.5), st.floats(-3.1, 3.1),
+                                            st.one_of(st.floats(-500, 9000),
+                                                      st.integers(-500, 9000))))
+
+
+@settings(max_examples=1500, deadline=None)
+@given(st.integers(0, 2**64 - 1), st.tuples(ANY32, ANY32, ANY32, ANY32), ANY32, ANY32, ANY32,
+       st.integers(-2**31, 2**31 - 1), st.integers(-2**31, 2**31 - 1),
+       st.integers(-2**31, 2**31 - 1), I16, I16, I16, st.integers(0, 65535), I16, HOMES,
+       st.integers(-64, 4))
+def test_state_decoder_is_decode_then_measurement(t, q, wx, wy, wz, lat, lon, alt, vx, vy, vz,
+                                                  air, acc, home, cut):
+    """hil.StateDecoder (the autopilot's per-step HIL_STATE_QUATERNION path) against
+    decode_hil_state_quaternion + measurement_from_hil_state: the same Measurement (repr, so
+    bit for bit and the same types), the same message, the same error and message."""
+    payload = hil._S_STATE.pack(t, *q, wx, wy, wz, lat, lon, alt, vx, vy, vz, air, air, acc,
+                                ~acc, acc)
+    # MAVLink 2 truncation as the wire does it, a cut, or bytes too many
+    payload = payload.rstrip(b"\0") or payload[:1] if cut > 0 else (
+        payload[:cut] or payload[:1] if cut < 0 else payload)
+    if cut == 4:
+        payload = payload + b"\0"
+    decode = hil.StateDecoder(home)
+
+    def reference(p):
+        return hil.measurement_from_hil_state(hil.decode_hil_state_quaternion(p), home)
+
+    def fused(p):
+        return decode(p)[0]
+
+    assert _outcome(fused, payload) == _outcome(reference, payload)
+    if _outcome(reference, payload).startswith("Measurement"):
+        assert hil.hil_state_from_wire(decode(payload)[1]) == \
+            hil.decode_hil_state_quaternion(payload)
+
+
+def test_state_decoder_keeps_a_numpy_home_s_number_types():
+    home = tuple(np.float64(v) for v in HOME)
+    frame = hil.encode_hil_state_quaternion(hil.HilStateQuaternion(
+        5, (0.9, 0.1, -0.2, 0.3), 0.1, 0.2, 0.3, 473977420, 85455940, 490000, 1, 2, 3, 0, 0,
+        0, 0, 0))
+    got = hil.StateDecoder(home)(frame[10:-2])[0]
+    ref = hil.measurement_from_hil_state(hil.decode_hil_state_quaternion(frame[10:-2]), home)
+    assert repr(got) == repr(ref)
+
+
+@settings(max_examples=1000, deadline=None)
+@given(st.integers(0, 2**64 - 1), st.lists(ANY32, min_size=13, max_size=13),
+       st.integers(0, 2**32 - 1), st.integers(0, 255), st.integers(-70, 2))
+def test_hil_sensor_time_usec_is_the_decoded_time(t, floats, fields, sid, cut):
+    payload = hil._S_SENSOR.pack(t, *floats, fields, sid)
+    payload = payload[:cut] or payload[:1] if cut < 0 else payload + bytes(cut)
+
+    def reference(p):
+        return hil.decode_hil_sensor(p).time_usec
+
+    assert _outcome(hil.hil_sensor_time_usec, payload) == _outcome(reference, payload)
+
+
+@settings(max_examples=1500, deadline=None)
+@given(st.integers(0, 2**64 - 1), st.tuples(*[st.one_of(
+    st.floats(-2000.0, 2000.0), st.sampled_from([math.nan, math.inf, -math.inf, -0.0]))] * 4),
+    st.booleans(), st.booleans(), st.integers(0, 100_000), st.integers(0, 255),
+    st.integers(0, 255))
+def test_actuator_command_frame_is_the_tuple_route(t, cmd, armed, deploy, seq, sysid, compid):
+    vehicle = load_vehicle(nominal=True)
+    cmd = ActuatorCommand(*cmd)
+    assert hil.encode_actuator_command(t, cmd, vehicle, armed, deploy, seq, sysid, compid) == \
+        hil._encode_actuator_command_reference(t, cmd, vehicle, armed, deploy, seq, sysid,
+                                               compid)
 
 
 @settings(max_examples=300, deadline=None)

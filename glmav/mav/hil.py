@@ -50,8 +50,16 @@ from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as _dialect
 
-from glmav.frames import euler_from_quat, geodetic_to_ned_xyz, ned_to_geodetic, wrap_pi
-from glmav.mav.codec import FrameEncoder, msgid_of
+from glmav.frames import (
+    EARTH_RADIUS_M,
+    euler_from_quat,
+    geodetic_to_ned_xyz,
+    ned_to_geodetic,
+    wrap_pi,
+)
+from glmav.mav.codec import HEADER_LEN_V2, MAGIC_V2, REGISTRY, FrameEncoder, msgid_of
+from glmav.mav.crc import BYTE
+from glmav.mav.crc import crc16 as _crc16
 from glmav.mav.units import degE7, rad_from_degE7, saturate, usec_from_s
 from glmav.signals import ActuatorCommand, Measurement, Vec3
 
@@ -221,6 +229,8 @@ _SIZE_SENSOR, _SIZE_GPS, _SIZE_STATE, _SIZE_ACT = (
     _S_SENSOR.size, _S_GPS.size, _S_STATE.size, _S_ACT.size)
 _isfinite = math.isfinite
 _radians = math.radians
+_sin, _cos, _acos, _asin, _atan2, _sqrt = (math.sin, math.cos, math.acos, math.asin, math.atan2,
+                                          math.sqrt)
 _new = tuple.__new__
 
 # The finiteness test is one sum per message: the sum of finite float32 values (< 3.4e38 each)
@@ -263,6 +273,23 @@ def decode_hil_actuator_controls(payload: bytes) -> HilActuatorControls:
     if not _isfinite(sum(controls)):
         raise _non_finite(v, 2, _ACT_FLOATS, "HIL_ACTUATOR_CONTROLS")
     return _new(HilActuatorControls, (v[0], v[1], controls, v[18]))
+
+
+def hil_sensor_time_usec(payload: bytes) -> int:
+    """``decode_hil_sensor(payload).time_usec`` (the same checks and errors) without the
+    message tuple: what the autopilot reads of HIL_SENSOR at every lockstep step."""
+    if len(payload) != _SIZE_SENSOR:
+        payload = _fit(payload, _SIZE_SENSOR, "HIL_SENSOR")
+    v = _S_SENSOR.unpack(payload)
+    if not _isfinite(sum(v[1:14])):
+        raise _non_finite(v, 1, _SENSOR_FLOATS, "HIL_SENSOR")
+    return v[0]
+
+
+def hil_state_from_wire(v: tuple) -> HilStateQuaternion:
+    """The HilStateQuaternion of the flat wire values that :class:`StateDecoder` returns (the
+    message decode_hil_state_quaternion gives for that payload)."""
+    return _new(HilStateQuaternion, (v[0], v[1:5]) + v[5:])
 
 
 #: msgid -> decoder of the payload, for dispatching StreamParser frames.
@@ -314,6 +341,58 @@ def measurement_from_hil_state(msg: HilStateQuaternion, home) -> Measurement:
         euler_from_quat(q),
         (wx, wy, wz),
     ))
+
+
+class StateDecoder:
+    """``decoder(payload) -> (measurement, wire)``: :func:`decode_hil_state_quaternion` then
+    :func:`measurement_from_hil_state` around ``home`` in one call, with the same arithmetic
+    (euler_from_quat and geodetic_to_ned_xyz written out, sin / cos of the home latitude
+    computed once), so the same floats, and the same errors; ``wire`` is the payload's flat
+    tuple of wire values (:func:`hil_state_from_wire` makes it the message). A home that is not
+    plain floats takes the reference functions (their results keep the home's number types)."""
+
+    __slots__ = ("home", "_k")
+
+    def __init__(self, home):
+        self.home = home
+        lat0, lon0, alt0 = home
+        plain = type(lat0) is float and type(lon0) is float and type(alt0) in (float, int)
+        self._k = (math.sin(lat0), math.cos(lat0), lon0, float(alt0)) if plain else None
+
+    def __call__(self, payload: bytes) -> tuple[Measurement, tuple]:
+        if len(payload) != _SIZE_STATE:
+            payload = _fit(payload, _SIZE_STATE, "HIL_STATE_QUATERNION")
+        v = _S_STATE.unpack(payload)
+        if not _isfinite(sum(v[1:8])):
+            raise _non_finite(v, 1, _STATE_FLOATS, "HIL_STATE_QUATERNION")
+        k = self._k
+        if k is None:
+            return measurement_from_hil_state(hil_state_from_wire(v), self.home), v
+        sl0, cl0, lon0, alt0 = k
+        t, w, x, y, z, wx, wy, wz, lat, lon, alt, vx, vy, vz = v[:14]
+        # glmav.frames.geodetic_to_ned_xyz
+        lat_rad = _radians(lat * 1e-7)
+        dlon = _radians(lon * 1e-7) - lon0
+        sl, cl = _sin(lat_rad), _cos(lat_rad)
+        cdl = _cos(dlon)
+        a = sl0 * sl + cl0 * cl * cdl
+        a = (a if a > -1.0 else -1.0) if a < 1.0 else 1.0  # max(-1.0, min(1.0, a))
+        c = _acos(a)
+        g = c / _sin(c) if c > 1e-12 else 1.0
+        # glmav.frames.euler_from_quat
+        n = _sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / n, x / n, y / n, z / n
+        sth = 2.0 * (w * y - z * x)
+        sth = 1.0 if sth > 1.0 else (-1.0 if sth < -1.0 else sth)
+        return _new(Measurement, (
+            t * 1e-6,
+            (g * (cl0 * sl - sl0 * cl * cdl) * EARTH_RADIUS_M,
+             g * cl * _sin(dlon) * EARTH_RADIUS_M, alt0 - alt * 1e-3),
+            (vx * 0.01, vy * 0.01, vz * 0.01),
+            (_atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)), _asin(sth),
+             _atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))),
+            (wx, wy, wz),
+        )), v
 
 
 def accel_from_hil_state(msg: HilStateQuaternion) -> Vec3:
@@ -506,8 +585,15 @@ def is_armed(msg: HilActuatorControls) -> bool:
 # the autopilot one at every lockstep step.
 
 _MG_PER_M_S2 = 1000.0 / G0_M_S2  # the k of hil_state_from_truth
-_ZEROS11 = (0.0,) * 11
 _ACT_MODE = (MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_FLAG_CUSTOM_MODE_ENABLED | MODE_FLAG_SAFETY_ARMED)
+# The HIL_ACTUATOR_CONTROLS frame: MAVLink 2 header (magic 0xFD, length 81, no flags, seq,
+# sysid, compid, msgid 93 as 16 + 8 bits), time_usec, flags 1 = lockstep, controls[0:5], 44 zero
+# bytes for controls[5:16] (0.0 as float32), mode. The constants are checked here:
+_S_ACT_FRAME = struct.Struct("<BBBBBBBHBQQ5f44xB")
+assert (MAGIC_V2, _S_ACT.size, MSG_ID_HIL_ACTUATOR_CONTROLS, FLAG_LOCKSTEP) == (0xFD, 81, 93, 1)
+assert _S_ACT_FRAME.size == HEADER_LEN_V2 + _S_ACT.size
+_ACT_EXTRA = BYTE[REGISTRY[MSG_ID_HIL_ACTUATOR_CONTROLS].crc_extra]
+_CRC_PACK = struct.Struct("<H").pack
 
 
 def _sat_i16(v: float) -> int:
@@ -560,6 +646,19 @@ def encode_actuator_command(time_usec: int, cmd: ActuatorCommand, params, armed:
     c2 = 0.0 if c2 != c2 else (-1.0 if c2 < -1.0 else (1.0 if c2 > 1.0 else c2))
     c3 = cmd[3] / d
     c3 = 0.0 if c3 != c3 else (-1.0 if c3 < -1.0 else (1.0 if c3 > 1.0 else c3))
-    return _ENC_ACT(_S_ACT.pack(time_usec, FLAG_LOCKSTEP, c0, c1, c2, c3,
-                                1.0 if deploy else 0.0, *_ZEROS11, _ACT_MODE[bool(armed)]),
-                    seq, sysid, compid)
+    # the whole frame in one pack: the header of FrameEncoder, the payload with controls[5:16]
+    # as zero pad bytes (0.0 as float32), never truncated (its last byte, mode, is not 0)
+    body = _S_ACT_FRAME.pack(0xFD, 81, 0, 0, seq & 0xFF, sysid, compid, 93, 0, time_usec, 1,
+                             c0, c1, c2, c3, 1.0 if deploy else 0.0, _ACT_MODE[bool(armed)])
+    return body + _CRC_PACK(_crc16(_ACT_EXTRA, _crc16(body[1:])))
+
+
+def _encode_actuator_command_reference(time_usec: int, cmd: ActuatorCommand, params,
+                                       armed: bool, deploy: bool = False, seq: int = 0,
+                                       sysid: int = 1, compid: int = 1) -> bytes:
+    """encode_actuator_command through the message tuple (what the tests hold it to)."""
+    controls = controls_from_actuators(cmd, params)
+    if deploy:
+        controls = with_deploy(controls)
+    return encode_hil_actuator_controls(hil_actuator_controls(time_usec, controls, armed), seq,
+                                        sysid, compid)
