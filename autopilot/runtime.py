@@ -27,7 +27,7 @@ from glmav.signals import ActuatorCommand, Measurement, Reference
 
 STOPPED = ActuatorCommand(0.0, 0.0, 0.0, 0.0)
 _STATE_ID, _SENSOR_ID = hil.MSG_ID_HIL_STATE_QUATERNION, hil.MSG_ID_HIL_SENSOR
-_sensor_time_usec = hil.hil_sensor_time_usec
+_sensor_time_usec, _encode_answer = hil.hil_sensor_time_usec, hil.encode_actuator_command
 
 
 class FlightLogic(Protocol):
@@ -129,31 +129,36 @@ class AutopilotCore:
     def control(self, meas: Measurement) -> ActuatorCommand:
         """One control period on a measurement: reference from the flight logic, controller,
         allocation. Stopped motors when the flight logic says so (controller reset)."""
-        if self.launch is not None and self.launch.active:
+        launch = self.launch
+        if launch is not None and launch.active:
             return self._launch_control(meas)
-        ref = self.flight.reference(meas) if self.flight.armed() else None
+        flight = self.flight
+        ref = flight.reference(meas) if flight.armed() else None
         self.reference = ref
         if ref is None:
             self.cstate = None
             self.output = None
             self.command = STOPPED
-            self.flight.after_control(meas, None)
+            flight.after_control(meas, None)
             return STOPPED
-        att = self.flight.attitude_target()
+        att = flight.attitude_target()
         if att is not None:  # OFFBOARD SET_ATTITUDE_TARGET: attitude / rates + thrust
             if self._attitude_law is None:
                 self._attitude_law = AttitudeLaw(self.vehicle)
             self.cstate = None  # the law restarts from the estimate afterwards
             self.output = self._attitude_law.command(meas, att)
             self.command = self.output.command
-            self.flight.after_control(meas, self.output)
+            flight.after_control(meas, self.output)
             return self.command
-        if self.cstate is None:
-            self.cstate = self.controller.initial_state(meas, ref)
-        self.cstate, self.output = self.controller.update(self.cstate, meas, ref)
-        self.command = self.output.command
-        self.flight.after_control(meas, self.output)
-        return self.command
+        controller = self.controller
+        cstate = self.cstate
+        if cstate is None:
+            self.cstate = cstate = controller.initial_state(meas, ref)
+        self.cstate, out = controller.update(cstate, meas, ref)
+        self.output = out
+        self.command = command = out.command
+        flight.after_control(meas, out)
+        return command
 
     def _launch_control(self, meas: Measurement) -> ActuatorCommand:
         """The launch sequence's command; after its hand-over the selected law starts from
@@ -221,22 +226,24 @@ class AutopilotCore:
 
     def on_sensor(self, time_usec: int) -> bytes:
         """Answer one HIL_SENSOR: exactly one HIL_ACTUATOR_CONTROLS with its time_usec."""
-        self._n["sensor"] += 1
+        n = self._n
+        n["sensor"] += 1
         if self._check_epoch:
             self._new_epoch(time_usec)
         local = time_usec + self._t_offset_us
         last = self.last_sensor_usec
-        fresh = last is None or local > last
-        if not fresh:
-            self._n["order"] += 1
-        elif last is not None and local - last != self._period_us:
-            self._n["rate"] += 1
-        if fresh and self.meas is not None:
-            self.last_sensor_usec = local
-            self.control(self.meas)
-        deploy = self.launch is not None and self.launch.deploy
+        if last is None or local > last:  # fresh
+            if last is not None and local - last != self._period_us:
+                n["rate"] += 1
+            meas = self.meas
+            if meas is not None:
+                self.last_sensor_usec = local
+                self.control(meas)
+        else:
+            n["order"] += 1
+        launch = self.launch
         seq = self._seq  # the frame's sequence number, wrapping at 256
         self._seq = (seq + 1) & 0xFF
-        return hil.encode_actuator_command(time_usec, self.command, self.vehicle,
-                                           self.flight.armed(), deploy, seq, self.sysid,
-                                           self.compid)
+        return _encode_answer(time_usec, self.command, self.vehicle, self.flight.armed(),
+                              launch is not None and launch.deploy, seq, self.sysid,
+                              self.compid)

@@ -311,6 +311,16 @@ class ParserCounters:
         )
 
 
+def _scan_table(registry: dict[int, MessageInfo]) -> dict[int, tuple[bytes, int, int]]:
+    return {k: (BYTE[v.crc_extra], v.min_len, v.max_len) for k, v in registry.items()}
+
+
+_SCAN_TABLE = _scan_table(REGISTRY)
+# the MAVLink 2 header without its magic and compat bytes: len, incompat, seq, sysid, compid,
+# msgid (16 + 8 bits)
+_HDR_V2_FIELDS = struct.Struct("<xBBxBBBHB")
+
+
 class StreamParser:
     """Incremental MAVLink 1/2 parser: ``feed(data) -> list[Frame]``; never raises."""
 
@@ -318,6 +328,17 @@ class StreamParser:
         self.registry = REGISTRY if registry is None else registry
         self.counters = ParserCounters()
         self._buf = bytearray()
+
+    @property
+    def registry(self) -> dict[int, MessageInfo]:
+        """The messages this parser accepts (default :data:`REGISTRY`)."""
+        return self._registry
+
+    @registry.setter
+    def registry(self, registry: dict[int, MessageInfo]) -> None:
+        self._registry = registry
+        # what the scan reads of it: msgid -> (crc_extra as a byte, min_len, max_len)
+        self._table = _SCAN_TABLE if registry is REGISTRY else _scan_table(registry)
 
     @property
     def buffered(self) -> int:
@@ -340,51 +361,47 @@ class StreamParser:
         return self._scan(self._buf, final=True)
 
     def _scan(self, buf: bytes | bytearray, final: bool) -> list[Frame]:
+        # the constants of the module written out (0xFD MAGIC_V2, 0xFE MAGIC_V1, 0xFE the
+        # incompat bits other than IFLAG_SIGNED, 10 / 6 the header lengths, 13 the signature)
         n = len(buf)
         c = self.counters
-        reg = self.registry
+        table = self._table
+        copy = type(buf) is not bytes  # payloads are bytes, not slices of the bytearray
         out: list[Frame] = []
         frames_ok = bytes_ok = 0  # added to the counters at the end
         pos = 0
         while pos < n:
             b0 = buf[pos]
-            if b0 != MAGIC_V2 and b0 != MAGIC_V1:
-                m = _MAGIC_RE.search(buf, pos)
-                nxt = n if m is None else m.start()
-                c.bytes_discarded += nxt - pos
-                pos = nxt
-                continue
-            avail = n - pos
-            if b0 == MAGIC_V2:
-                if avail < HEADER_LEN_V2:
+            if b0 == 0xFD:
+                if n - pos < 10:
                     if final:
                         c.truncated += 1
                         c.bytes_discarded += 1
                         pos += 1
                         continue
                     break
-                _, plen, incompat, _, seq, sysid, compid, lo, hi = _HDR_V2.unpack_from(buf, pos)
-                if incompat & ~IFLAG_SIGNED:
+                plen, incompat, seq, sysid, compid, lo, hi = _HDR_V2_FIELDS.unpack_from(buf, pos)
+                if incompat & 0xFE:
                     c.bad_flags += 1
                     c.bytes_discarded += 1
                     pos += 1
                     continue
                 msgid = lo | (hi << 16)
-                info = reg.get(msgid)
+                info = table.get(msgid)
                 if info is None:
                     c.unknown_msgid += 1
                     c.bytes_discarded += 1
                     pos += 1
                     continue
-                if plen == 0 or plen > info.max_len:
+                if plen == 0 or plen > info[2]:
                     c.bad_length += 1
                     c.bytes_discarded += 1
                     pos += 1
                     continue
-                hlen = HEADER_LEN_V2
-                total = HEADER_LEN_V2 + 2 + plen + (SIGNATURE_LEN if incompat else 0)
-            else:
-                if avail < HEADER_LEN_V1:
+                hlen = 10
+                total = 12 + plen + (13 if incompat else 0)
+            elif b0 == 0xFE:
+                if n - pos < 6:
                     if final:
                         c.truncated += 1
                         c.bytes_discarded += 1
@@ -393,22 +410,28 @@ class StreamParser:
                     break
                 plen = buf[pos + 1]
                 msgid = buf[pos + 5]
-                info = reg.get(msgid)
+                info = table.get(msgid)
                 if info is None:
                     c.unknown_msgid += 1
                     c.bytes_discarded += 1
                     pos += 1
                     continue
-                if plen < info.min_len or plen > info.max_len:
+                if plen < info[1] or plen > info[2]:
                     c.bad_length += 1
                     c.bytes_discarded += 1
                     pos += 1
                     continue
-                hlen = HEADER_LEN_V1
-                total = HEADER_LEN_V1 + 2 + plen
+                hlen = 6
+                total = 8 + plen
                 incompat = 0
                 seq, sysid, compid = buf[pos + 2], buf[pos + 3], buf[pos + 4]
-            if avail < total:
+            else:
+                m = _MAGIC_RE.search(buf, pos)
+                nxt = n if m is None else m.start()
+                c.bytes_discarded += nxt - pos
+                pos = nxt
+                continue
+            if n - pos < total:
                 if final:
                     c.truncated += 1
                     c.bytes_discarded += 1
@@ -416,13 +439,14 @@ class StreamParser:
                     continue
                 break
             end = pos + hlen + plen
-            if crc16(BYTE[info.crc_extra], crc16(buf[pos + 1:end])) != \
-                    (buf[end] | (buf[end + 1] << 8)):
+            if crc16(info[0], crc16(buf[pos + 1:end])) != (buf[end] | (buf[end + 1] << 8)):
                 c.crc_errors += 1
                 c.bytes_discarded += 1
                 pos += 1
                 continue
-            out.append(_new(Frame, (msgid, sysid, compid, seq, bytes(buf[pos + hlen:end]))))
+            payload = buf[pos + hlen:end]
+            out.append(_new(Frame, (msgid, sysid, compid, seq,
+                                    bytes(payload) if copy else payload)))
             if incompat:
                 c.signed_frames += 1
             frames_ok += 1

@@ -278,12 +278,19 @@ def decode_hil_actuator_controls(payload: bytes) -> HilActuatorControls:
 def hil_sensor_time_usec(payload: bytes) -> int:
     """``decode_hil_sensor(payload).time_usec`` (the same checks and errors) without the
     message tuple: what the autopilot reads of HIL_SENSOR at every lockstep step."""
-    if len(payload) != _SIZE_SENSOR:
+    n = len(payload)
+    if n < _SIZE_SENSOR_HEAD or n > _SIZE_SENSOR:  # (a truncation only takes the tail's zeros)
         payload = _fit(payload, _SIZE_SENSOR, "HIL_SENSOR")
-    v = _S_SENSOR.unpack(payload)
-    if not _isfinite(sum(v[1:14])):
+    v = _S_SENSOR_HEAD.unpack_from(payload)
+    if not _isfinite(sum(v[1:])):
         raise _non_finite(v, 1, _SENSOR_FLOATS, "HIL_SENSOR")
     return v[0]
+
+
+# time_usec and the 13 floats of HIL_SENSOR: the fields before fields_updated and id
+_S_SENSOR_HEAD = struct.Struct(_S_SENSOR.format[:-2])
+_SIZE_SENSOR_HEAD = _S_SENSOR_HEAD.size
+assert _S_SENSOR_HEAD.format == "<Qfffffffffffff" and _SIZE_SENSOR_HEAD == 60
 
 
 def hil_state_from_wire(v: tuple) -> HilStateQuaternion:
