@@ -103,7 +103,7 @@ def table_workers(batch: int, workers, tasks_per_worker: int, steps: int) -> Non
 def table_stages(batch: int, steps: int) -> None:
     """Time per stage of the batched loop (fly_batch's loop, instrumented)."""
     from autopilot.control.batch import BatchController
-    from sitl.batch import BatchWorld, prepare
+    from sitl.batch import BatchWorld
 
     spec = spec_for(batch, (steps - 1) * 1e-3, batch)
     base = load_base(spec)
@@ -134,8 +134,7 @@ def table_stages(batch: int, steps: int) -> None:
         f_ext, m_ext = world.loads.force_moment(ts) if world.loads.active else (None, None)
         wind = world.wind.wind_ned(ts, world.x[0:3]) if world.wind.active else None
         e = pc()
-        pre = prepare(world.c, out.command, f_ext, m_ext, wind)
-        xn = world.rk4(pre)
+        xn = world.rk4(out.command, f_ext, m_ext, wind)
         world.crashed |= xn[2] >= world.ground_z
         world.x = xn
         world.k += 1

@@ -11,8 +11,9 @@ step from the run's own generator, drawn here in blocks, which is the same strea
 step (``sitl.model`` Eq. 5-11 and RK4, every expression in the scalar code's order so that the
 two paths agree to round-off; ``tests/test_batch_equality.py`` holds them together).
 
-The RK4 step runs in :mod:`sitl.batch_kernels` (numba, one loop over the vehicles) when numba
-is installed, else in :class:`BatchRK4` (numpy); both give the same numbers.
+The RK4 step runs in :mod:`sitl.batch_kernels` (numba, one loop over the vehicles, each stepped
+by the scalar simulator's compiled step, so the same bits as SimCore) when numba is installed,
+else in :class:`BatchRK4` (numpy, the same expressions, equal to round-off).
 
 Layout: the state is one ``(15, N)`` array (rows = ``sitl.model`` state components), vehicle
 constants are ``(N,)`` arrays (the true vehicle may differ per run), the environment is
@@ -37,7 +38,7 @@ import numpy as np
 
 from glmav.params import VehicleParams
 from glmav.signals import Measurement
-from sitl import batch_kernels
+from sitl import batch_kernels, model_kernel
 from sitl.loads import ConstantLoads, NoLoads, SineLoads
 from sitl.model import STATE_SIZE, ModelConstants, check_step_size, initial_state, model_constants
 from sitl.scenario import Scenario, build_sources
@@ -78,6 +79,8 @@ class BatchConstants:
         self.lag = self.tau_s > 0.0
         self.any_lag = bool(np.any(self.lag))
         self.constants = cs
+        # (N, K): each vehicle's constants of the compiled step (sitl.model_kernel.constants)
+        self.kernel = np.array([model_kernel.constants(c) for c in cs], dtype=float)
 
 
 # --- the environment: loads and wind of every run ----------------------------------------------
@@ -461,11 +464,13 @@ class BatchWorld:
         p, v, e, w = self.noise.corrupt(x[0:3], x[3:6], e, x[10:13])
         return Measurement(self.t_s, tuple(p), tuple(v), tuple(e), tuple(w))
 
-    def rk4(self, pre: _Prepared) -> np.ndarray:
+    def rk4(self, u: np.ndarray, f_ext: np.ndarray | None, m_ext: np.ndarray | None,
+            wind: np.ndarray | None) -> np.ndarray:
         """The RK4 step of every run from the current state (no ground), by the kernel."""
         if self.kernel == "numba":
-            return batch_kernels.rk4_step(self.x, self.c, pre, self.dt_s, self._zero3)
-        return self._rk4.step(self.x, self.c, pre, self.dt_s)
+            return batch_kernels.rk4_step(self.x, self.c.kernel, u, f_ext, m_ext, wind,
+                                          self.dt_s, self._zero3)
+        return self._rk4.step(self.x, self.c, prepare(self.c, u, f_ext, m_ext, wind), self.dt_s)
 
     def step(self, u: np.ndarray) -> None:
         """Advance every run one step with the commands ``u`` (4, N) held (``SimCore.step``)."""
@@ -475,8 +480,7 @@ class BatchWorld:
         else:
             f_ext = m_ext = None
         wind = self.wind.wind_ned(t, x[0:3]) if self.wind.active else None
-        pre = prepare(self.c, u, f_ext, m_ext, wind)
-        xn = self.rk4(pre)
+        xn = self.rk4(u, f_ext, m_ext, wind)
         hit = (xn[2] >= self.ground_z) | self.crashed
         if np.any(hit):
             self.crashed |= hit

@@ -1,9 +1,10 @@
-"""The batched world's two RK4 forms (numba kernel, numpy arrays) give the same numbers.
+"""The batched world's two RK4 forms: the numba kernel steps each vehicle with the scalar
+simulator's compiled step (so ``sitl.model``'s reference bits), the numpy arrays agree to
+round-off.
 
-States, commands, loads and wind are random (rotor lag on half of the vehicles); one step of
-each form from the same prepared inputs must agree to the last bit but for the order-free
-operations, here to 1e-15 relative (measured: identical). The engine as a whole is held to the
-scalar simulator by tests/test_batch_equality.py.
+States, commands, loads and wind are random (rotor lag on half of the vehicles, zero loads and
+wind on some). The engine as a whole is held to the scalar simulator by
+tests/test_batch_equality.py.
 """
 
 from __future__ import annotations
@@ -14,20 +15,18 @@ import numpy as np
 import pytest
 
 from glmav.params import load_vehicle
-from sitl import batch_kernels
+from glmav.signals import ActuatorCommand
+from sitl import batch_kernels, model
 from sitl.batch import BatchConstants, BatchRK4, prepare
 
 pytestmark = pytest.mark.skipif(not batch_kernels.available(), reason="numba not installed")
 
 
-def test_numba_and_numpy_rk4_agree():
-    rng = np.random.default_rng(4)
-    n = 300
+def _world(n: int, rng):
     vt = load_vehicle()
     vs = [dataclasses.replace(vt, mass_kg=vt.mass_kg * f, cz_drag=vt.cz_drag * f,
                               rotor_time_constant_s=0.01 if k % 2 else 0.0)
           for k, f in enumerate(rng.uniform(0.8, 1.2, n))]
-    c = BatchConstants(vs)
     x = np.empty((15, n))
     x[0:3] = rng.normal(0, 5, (3, n))
     x[3:6] = rng.normal(0, 3, (3, n))
@@ -39,8 +38,36 @@ def test_numba_and_numpy_rk4_agree():
                   rng.uniform(-0.3, 0.3, n), rng.uniform(-0.3, 0.3, n)])
     f_ext, m_ext = rng.normal(0, 1, (3, n)), rng.normal(0, 1e-3, (3, n))
     wind = rng.normal(0, 5, (3, n))
-    for fe, me, w in ((f_ext, m_ext, wind), (None, None, None)):
-        pre = prepare(c, u, fe, me, w)
-        a = BatchRK4(n).step(x, c, pre, 1e-3)
-        b = batch_kernels.rk4_step(x, c, pre, 1e-3, np.zeros((3, n)))
-        np.testing.assert_allclose(b, a, rtol=1e-15, atol=0.0)
+    f_ext[:, ::3] = 0.0  # no load on every third vehicle, no wind on every fourth
+    wind[:, ::4] = 0.0
+    return vs, BatchConstants(vs), x, u, f_ext, m_ext, wind
+
+
+def _cases(f_ext, m_ext, wind):
+    return ((f_ext, m_ext, wind), (None, None, None), (None, m_ext, wind), (f_ext, None, None))
+
+
+def test_numba_batch_is_the_scalar_step_bit_for_bit():
+    rng = np.random.default_rng(4)
+    n = 60
+    vs, c, x, u, f_ext, m_ext, wind = _world(n, rng)
+    zero3 = np.zeros((3, n))
+    for fe, me, w in _cases(f_ext, m_ext, wind):
+        b = batch_kernels.rk4_step(x, c.kernel, u, fe, me, w, 1e-3, zero3)
+        for i in range(n):
+            env = model.Environment(*(model.ZERO3 if a is None else tuple(a[:, i].tolist())
+                                      for a in (fe, me, w)))
+            want = model._reference_step(tuple(x[:, i].tolist()), model.model_constants(vs[i]),
+                                         ActuatorCommand(*u[:, i].tolist()), env, 1e-3)
+            assert [repr(v) for v in b[:, i].tolist()] == [repr(float(v)) for v in want], i
+
+
+def test_numba_and_numpy_rk4_agree():
+    rng = np.random.default_rng(5)
+    n = 300
+    _, c, x, u, f_ext, m_ext, wind = _world(n, rng)
+    zero3 = np.zeros((3, n))
+    for fe, me, w in _cases(f_ext, m_ext, wind):
+        a = BatchRK4(n).step(x, c, prepare(c, u, fe, me, w), 1e-3)
+        b = batch_kernels.rk4_step(x, c.kernel, u, fe, me, w, 1e-3, zero3)
+        np.testing.assert_allclose(b, a, rtol=1e-13, atol=1e-15)
