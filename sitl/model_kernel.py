@@ -1,18 +1,20 @@
-"""The model's RK4 step and derivative stage compiled with numba, bit for bit :mod:`sitl.model`.
+"""The model's step compiled with numba, bit for bit :mod:`sitl.model`.
 
-:func:`sitl.model._stage` and :func:`sitl.model._rk4` are the reference: plain Python floats,
-one function per equation of the paper. This module is the same arithmetic, expression by
-expression in the reference's order (no fastmath, so no reassociation and no fused multiply-add),
-written as one function numba compiles: a 1 kHz step costs a few microseconds instead of ~25.
-``tests/test_model_kernel.py`` holds the two equal with ``==`` on every float, over drawn states,
-commands, loads and winds, with and without rotor lag, and over a whole flight.
+:mod:`sitl.model` is the reference: plain Python floats, one function per equation of the paper
+(``_prepare`` with ``clip_command``, Eq. 5 / Eq. 10 from :mod:`glmav.rotor`, the downwash and its
+drag; ``_stage``; ``_rk4``; ``specific_force_frd``). This module is the same arithmetic,
+expression by expression in the reference's order (no fastmath, so no reassociation and no fused
+multiply-add; ``math.sin``/``cos``/``sqrt`` are the C library's, as in CPython), compiled: a
+1 kHz step costs ~2.5 us instead of ~20. ``tests/test_model_kernel.py`` holds the two equal
+float for float (``repr``), over drawn states, commands, loads and winds, with and without rotor
+lag and downwash, on and off the ground, and over whole flights.
 
-What stays in Python: the per-step preparation (:func:`sitl.model._prepare`: the clipped command,
-Eq. 5 and Eq. 10, the downwash and its drag, memoised per command), ground contact
-(:mod:`sitl.ground`) and the launch phases. The kernel takes that preparation and the vehicle's
-constants as tuples of floats and returns the next state as a tuple; :func:`stage` and
-:func:`rk4` are the thin Python entries. ``available()`` is False when numba cannot be imported;
-:mod:`sitl.model` then steps with the reference itself.
+:func:`step` (the RK4 step of a command held with an Environment) and :func:`specific_force`
+(the accelerometer's) are the Python entries; the vehicle's constants come as one tuple
+(:func:`constants`), the state as a tuple of 15 floats. The batched world steps each of its
+vehicles with the same compiled step (:mod:`sitl.batch_kernels`). Ground contact
+(:mod:`sitl.ground`) and the launch's ballistic phases stay in Python. ``available()`` is False
+when numba cannot be imported; :mod:`sitl.model` then steps with the reference itself.
 """
 
 from __future__ import annotations
@@ -113,6 +115,14 @@ def _derivative(x, k, lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols, m_ext, f_
     )
 
 
+def _axpy(x, h, d):
+    """The stage input x + h d, component by component (``sitl.model._rk4``'s comprehension)."""
+    return (x[0] + h * d[0], x[1] + h * d[1], x[2] + h * d[2], x[3] + h * d[3],
+            x[4] + h * d[4], x[5] + h * d[5], x[6] + h * d[6], x[7] + h * d[7],
+            x[8] + h * d[8], x[9] + h * d[9], x[10] + h * d[10], x[11] + h * d[11],
+            x[12] + h * d[12], x[13] + h * d[13], x[14] + h * d[14])
+
+
 def _rk4(x, k, lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols, m_ext, f_ext, has_f, wind,
          has_w, dt):
     """``sitl.model._rk4``: the four stages, the weighted sum, the quaternion renormalised, and
@@ -120,24 +130,12 @@ def _rk4(x, k, lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols, m_ext, f_ext, ha
     h = 0.5 * dt
     k1 = _derivative(x, k, lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols, m_ext, f_ext, has_f,
                      wind, has_w)
-    x2 = (x[0] + h * k1[0], x[1] + h * k1[1], x[2] + h * k1[2], x[3] + h * k1[3],
-          x[4] + h * k1[4], x[5] + h * k1[5], x[6] + h * k1[6], x[7] + h * k1[7],
-          x[8] + h * k1[8], x[9] + h * k1[9], x[10] + h * k1[10], x[11] + h * k1[11],
-          x[12] + h * k1[12], x[13] + h * k1[13], x[14] + h * k1[14])
-    k2 = _derivative(x2, k, lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols, m_ext, f_ext, has_f,
-                     wind, has_w)
-    x3 = (x[0] + h * k2[0], x[1] + h * k2[1], x[2] + h * k2[2], x[3] + h * k2[3],
-          x[4] + h * k2[4], x[5] + h * k2[5], x[6] + h * k2[6], x[7] + h * k2[7],
-          x[8] + h * k2[8], x[9] + h * k2[9], x[10] + h * k2[10], x[11] + h * k2[11],
-          x[12] + h * k2[12], x[13] + h * k2[13], x[14] + h * k2[14])
-    k3 = _derivative(x3, k, lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols, m_ext, f_ext, has_f,
-                     wind, has_w)
-    x4 = (x[0] + dt * k3[0], x[1] + dt * k3[1], x[2] + dt * k3[2], x[3] + dt * k3[3],
-          x[4] + dt * k3[4], x[5] + dt * k3[5], x[6] + dt * k3[6], x[7] + dt * k3[7],
-          x[8] + dt * k3[8], x[9] + dt * k3[9], x[10] + dt * k3[10], x[11] + dt * k3[11],
-          x[12] + dt * k3[12], x[13] + dt * k3[13], x[14] + dt * k3[14])
-    k4 = _derivative(x4, k, lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols, m_ext, f_ext, has_f,
-                     wind, has_w)
+    k2 = _derivative(_axpy(x, h, k1), k, lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols, m_ext,
+                     f_ext, has_f, wind, has_w)
+    k3 = _derivative(_axpy(x, h, k2), k, lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols, m_ext,
+                     f_ext, has_f, wind, has_w)
+    k4 = _derivative(_axpy(x, dt, k3), k, lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols,
+                     m_ext, f_ext, has_f, wind, has_w)
     h = dt / 6.0
     qw = x[6] + h * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6])
     qx = x[7] + h * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7])
@@ -231,6 +229,7 @@ def _specific_force(x, k, o1, o2, dx, dy, m_ext, f_ext, has_f, wind, has_w, on_g
 
 
 _derivative = jit.njit(_derivative)
+_axpy = jit.njit(_axpy)
 _rk4 = jit.njit(_rk4)
 _rotor = jit.njit(_rotor)
 _drag_of = jit.njit(_drag_of)
