@@ -39,6 +39,11 @@ and Eq. 10 are linear in Omega_i^2, so with tau > 0 the step evaluates them once
 speeds and the stages scale those columns. Derived constants live in :class:`ModelConstants`,
 computed once per :class:`VehicleParams` (:func:`model_constants`); every public function takes
 either.
+
+Compiled twin: with numba installed the simulator steps through :mod:`sitl.model_kernel`
+(:data:`advance`, :func:`specific_force_frd`), the same arithmetic in the same order compiled,
+~2.5 us a step against ~20 us here; the functions of this module stay the reference it is
+tested against, float for float (``tests/test_model_kernel.py``).
 """
 
 from __future__ import annotations
