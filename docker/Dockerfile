@@ -19,7 +19,8 @@ ENV LANG=C.UTF-8 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
     VIRTUAL_ENV=/opt/glmav \
     PATH=/opt/glmav/bin:$PATH \
-    MPLBACKEND=Agg
+    MPLBACKEND=Agg \
+    NUMBA_CACHE_DIR=/opt/glmav/numba-cache
 COPY --from=deps /opt/glmav /opt/glmav
 COPY wheels/project/ /tmp/wheels/project/
 RUN /opt/glmav/bin/pip install --no-cache-dir --no-index --no-deps /tmp/wheels/project/*.whl \
@@ -30,6 +31,10 @@ COPY entrypoint.sh healthcheck.py /opt/glmav/
 RUN chmod 0755 /opt/glmav/entrypoint.sh && chmod 0644 /opt/glmav/healthcheck.py \
  && useradd --uid 1000 --user-group --create-home --shell /usr/sbin/nologin glmav \
  && mkdir -p /runs && chown glmav:glmav /runs
+# The compiled kernels (numba: model step, controller, trajectory) are built here by a short
+# in-process flight, so a container starts without compiling them (~5 s otherwise).
+RUN glmav-paper scenario2 --wire --duration 1 --out /tmp/warm >/dev/null \
+ && rm -rf /tmp/warm && chown -R glmav:glmav /opt/glmav/numba-cache
 USER glmav
 # /runs: where the logger writes (compose mounts a volume there; no VOLUME here, so the other
 # services get no anonymous volumes)

@@ -108,6 +108,9 @@ export GLMAV_IMAGE=${GLMAV_IMAGE:-glmav-sitl:test}
 check "image built offline" bash "$here/build.sh" --base-image "$base" --image "$GLMAV_IMAGE" \
   --python "$py" || exit 1
 build_s=$(secs "$t")
+# the numba kernels were compiled at build time, into a cache the service user can read
+check "compiled kernels cached in the image" docker run --rm --entrypoint sh "$GLMAV_IMAGE" -c \
+  'test -n "$(ls "$NUMBA_CACHE_DIR"/*/*.nbi 2>/dev/null)" && test -w "$NUMBA_CACHE_DIR"'
 
 # --- 3. up ------------------------------------------------------------------------------------
 # Indices whose five ports no other test of this repository uses (defaults with up to 16
