@@ -387,6 +387,18 @@ COMPILED = model_kernel.available()
 advance = _compiled_step if COMPILED else _reference_step
 
 
+def load_kernels(params: VehicleParams | ModelConstants) -> None:
+    """Load the compiled step now (compile it, on a first run: seconds): a lockstep simulator
+    calls this before it serves, so that no step waits for numba while the autopilot's link
+    timeout runs. Pure (nothing kept but numba's own cache); nothing to do without numba."""
+    if COMPILED:
+        c = model_constants(params)
+        x = initial_state((0.0, 0.0, -1.0), ZERO3, ZERO3, ZERO3, c)
+        u = hover_command(c)
+        advance(x, c, u, ZERO_ENV, DT_S)
+        specific_force_frd(x, u, c, ZERO_ENV, False)
+
+
 def rk4_step(t: float, x: Sequence[float], u: ActuatorCommand,
              params: VehicleParams | ModelConstants, env: Environment = ZERO_ENV,
              dt: float = DT_S) -> tuple[float, ...]:

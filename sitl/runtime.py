@@ -34,6 +34,7 @@ from sitl.model import (
     ModelConstants,
     hover_command,
     initial_state,
+    load_kernels,
     model_constants,
     specific_force_frd,
 )
@@ -128,6 +129,7 @@ class SimCore:
             self.on_ground = False
             self.u = stopped_command()
             self.step = self._launch_step  # type: ignore[method-assign]
+        load_kernels(self.c)  # numba's load or first compile now, not inside a lockstep step
 
     # --- time and truth ------------------------------------------------------------------------
     @property

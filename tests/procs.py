@@ -42,8 +42,8 @@ def free_instance(candidates, taken=frozenset()) -> int | None:
 class Proc:
     """A child process whose stderr lines are collected with arrival times."""
 
-    def __init__(self, module: str, *args: str):
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
+    def __init__(self, module: str, *args: str, env: dict[str, str] | None = None):
+        env = dict(os.environ, PYTHONUNBUFFERED="1", **(env or {}))
         self.p = subprocess.Popen([sys.executable, "-m", module, *args], cwd=ROOT, env=env,
                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self.lines: list[tuple[float, str]] = []

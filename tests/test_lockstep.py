@@ -23,14 +23,14 @@ from tests.procs import Proc, free_port
 pytestmark = pytest.mark.processes
 
 
-def _fly(tmp_path, scenario: str, duration: float, *extra_ap: str):
+def _fly(tmp_path, scenario: str, duration: float, *extra_ap: str, env=None):
     port = free_port()
     truth = tmp_path / "truth.npy"
     sim = Proc("sitl.server", "--scenario", scenario, "--duration", str(duration),
-               "--port", str(port), "--truth-log", str(truth))
-    assert sim.wait_for("listening", 20) is not None, sim.text()
+               "--port", str(port), "--truth-log", str(truth), env=env)
+    assert sim.wait_for("listening", 60) is not None, sim.text()
     ap = Proc("autopilot.server", "--scenario", scenario, "--sim-port", str(port), "--once",
-              "--no-gcs", *extra_ap)
+              "--no-gcs", *extra_ap, env=env)
     try:
         assert sim.wait(120) == 0, sim.text()
         assert ap.wait(30) == 0, ap.text()
@@ -60,6 +60,22 @@ def test_lockstep_run_equals_in_process_wire_run(tmp_path, scenario, duration):
     assert err.max() < 0.01
     if scenario == "circle":
         assert np.linalg.norm(rec.p_d[-1] - rec.p_d[0]) > 1.0
+
+
+@pytest.mark.slow
+def test_a_first_run_that_compiles_the_kernels_is_still_exact(tmp_path):
+    """A fresh checkout has no numba cache: both processes compile their kernels (seconds)
+    before the link starts, not inside a lockstep step, so the autopilot's link timeout never
+    fires and the flight is the in-process one, bit for bit."""
+    cold = {"NUMBA_CACHE_DIR": str(tmp_path / "numba-cache")}  # empty: everything compiles
+    truth, sim, ap = _fly(tmp_path, "circle", 2.0, env=cold)
+    assert any((tmp_path / "numba-cache").rglob("*.nbi"))  # it did compile, into that cache
+    assert "freewheel 0, timeouts 0" in sim.text(), sim.text()
+    assert "silent" not in ap.text(), ap.text()
+    rec = run_closed_loop(load_scenario("circle"), load_flight_plan("circle"), load_gains("paper"),
+                          duration_s=2.0, wire=True)
+    np.testing.assert_array_equal(truth["x"][:, 0:3], rec.p)
+    np.testing.assert_array_equal(truth["u"][:-1], rec.command[:-1])
 
 
 def test_killing_the_autopilot_is_detected_by_the_simulator(tmp_path):
