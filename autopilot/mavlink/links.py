@@ -223,7 +223,9 @@ class GcsLinks:
         if t + 1e-9 < self._next_tick:
             return
         self._next_tick = t + TICK_S
-        self._broadcast(self.surface.tick(t, Snapshot.from_core(core, t)))
+        frames = self.surface.tick(t, Snapshot.from_core(core, t))
+        if frames:  # (no frames, no datagram)
+            self._broadcast(frames)
 
     def tick_wall(self, now: float) -> None:
         """Sim link silent or down: pending events at once, HEARTBEAT + SYS_STATUS at 1 Hz of

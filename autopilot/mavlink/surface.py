@@ -47,7 +47,7 @@ from autopilot.mavlink import telemetry as tm
 from autopilot.mavlink.commands import CommandHandler, normalise, px4_custom_mode
 from autopilot.mavlink.mission import MissionProtocol
 from autopilot.mavlink.params import ParamProtocol, ParamSet
-from glmav.mav.codec import MessagePacker
+from glmav.mav.codec import FrameEncoder, MessagePacker
 from glmav.mav.units import boot_ms
 
 M = mavlink2
@@ -128,6 +128,18 @@ class GcsSurface:
             M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: tm.local_position,
             M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: lambda x: tm.global_position(x, self.home),
         }
+        # the state streams framed from their payloads (unsigned: GcsSurface._encode)
+        self._payloads: dict[int, tuple[Callable, FrameEncoder]] = {mid: (fn, FrameEncoder(mid))
+                                                                    for mid, fn in (
+            (M.MAVLINK_MSG_ID_ATTITUDE, tm.attitude_payloads),
+            (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, tm.attitude_quaternion_payloads),
+            (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, tm.local_position_payloads),
+            (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+             lambda x: tm.global_position_payloads(x, self.home)),
+            (M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, tm.position_target_payloads),
+            (M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, tm.actuator_output_payloads),
+            (M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT, tm.named_float_payloads),
+        )}
 
     # --- encoding ----------------------------------------------------------------------------
     def pack(self, msg) -> bytes:
@@ -380,8 +392,28 @@ class GcsSurface:
                     for n, k in (("SIG_REJ", "signature_rejects"), ("BAD_MSG", "bad_messages"),
                                  ("SP_DROP", "setpoints_dropped"))]
         else:
+            direct = self._payloads.get(mid) if self.signing is None else None
+            if direct is not None:  # the frames self.pack gives the messages of _encode_state
+                return None if s is None else self._frame_payloads(direct, s)
             msgs = self._encode_state(mid, s)
         return None if msgs is None else [self.pack(m) for m in msgs]
+
+    def _frame_payloads(self, direct: tuple[Callable, FrameEncoder], s: tm.Snapshot):
+        """What ``[self.pack(m) for m in msgs]`` returns for the messages of a state stream,
+        from their payloads (telemetry's ``*_payloads``): each frame with the next sequence
+        number, the counter advanced frame by frame."""
+        payloads, encode = direct
+        payloads = payloads(s)
+        if payloads is None:
+            return None
+        mav = self.mav
+        sysid, compid = mav.srcSystem, mav.srcComponent
+        out = []
+        for p in payloads:
+            seq = mav.seq
+            out.append(encode(p, seq, sysid, compid))
+            mav.seq = (seq + 1) & 0xFF
+        return out
 
     def _encode_state(self, mid: int, s: tm.Snapshot | None) -> list | None:
         if s is None:

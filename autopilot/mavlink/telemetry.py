@@ -133,6 +133,103 @@ def home_position(home, t_s: float, home_ned=(0.0, 0.0, 0.0)):
                                            [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, boot_us(t_s))
 
 
+# --- payloads of the state streams, without the message objects -------------------------------
+# The payload that the message of the encoder above packs to (the message class's own struct,
+# the same values in its wire order), for an unsigned link that frames it itself
+# (GcsSurface._encode: the ~400 telemetry frames per simulated second). The tests hold each to
+# its encoder's message. None when the encoder's stream has nothing to send; named_float_payloads
+# yields its 13 payloads one by one (the frames before one that cannot be packed go out first,
+# as they do when the messages are packed in turn).
+
+def _wire_order(cls, names: tuple[str, ...]):
+    if tuple(cls.ordered_fieldnames) != names:  # the order the payload functions pack in
+        raise ImportError(f"{cls.msgname}: wire order {cls.ordered_fieldnames}, not {names}")
+    return cls.unpacker.pack
+
+
+_P_ATT = _wire_order(M.MAVLink_attitude_message, (
+    "time_boot_ms", "roll", "pitch", "yaw", "rollspeed", "pitchspeed", "yawspeed"))
+_P_ATT_Q = _wire_order(M.MAVLink_attitude_quaternion_message, (
+    "time_boot_ms", "q1", "q2", "q3", "q4", "rollspeed", "pitchspeed", "yawspeed",
+    "repr_offset_q"))
+_P_LPOS = _wire_order(M.MAVLink_local_position_ned_message, (
+    "time_boot_ms", "x", "y", "z", "vx", "vy", "vz"))
+_P_GPOS = _wire_order(M.MAVLink_global_position_int_message, (
+    "time_boot_ms", "lat", "lon", "alt", "relative_alt", "vx", "vy", "vz", "hdg"))
+_P_TARGET = _wire_order(M.MAVLink_position_target_local_ned_message, (
+    "time_boot_ms", "x", "y", "z", "vx", "vy", "vz", "afx", "afy", "afz", "yaw", "yaw_rate",
+    "type_mask", "coordinate_frame"))
+_P_ACT = _wire_order(M.MAVLink_actuator_output_status_message, ("time_usec", "active",
+                                                                "actuator"))
+_P_NVF = _wire_order(M.MAVLink_named_value_float_message, ("time_boot_ms", "value", "name"))
+_REPR_OFFSET_Q = (0, 0, 0, 0)  # the default of MAVLink_attitude_quaternion_message
+_ZEROS28 = (0.0,) * 28
+_NAMES = tuple(n.encode() for n in ("TZ", "SAT", "RPX", "RPY", "RPZ", "RPSI", "PHX", "PHY",
+                                    "PHZ", "PHPSI", "D2X", "D2Y", "D2Z"))
+
+
+def attitude_payloads(s: Snapshot) -> list[bytes] | None:
+    m = s.meas
+    if m is None:
+        return None
+    e, w = m.eta_rad, m.omega_frd_rad_s
+    return [_P_ATT(boot_ms(s.t_s), *e, *w)]
+
+
+def attitude_quaternion_payloads(s: Snapshot) -> list[bytes] | None:
+    m = s.meas
+    if m is None:
+        return None
+    return [_P_ATT_Q(boot_ms(s.t_s), *quat_from_euler(m.eta_rad), *m.omega_frd_rad_s,
+                     *_REPR_OFFSET_Q)]
+
+
+def local_position_payloads(s: Snapshot) -> list[bytes] | None:
+    m = s.meas
+    if m is None:
+        return None
+    return [_P_LPOS(boot_ms(s.t_s), *m.p_ned_m, *m.v_ned_m_s)]
+
+
+def global_position_payloads(s: Snapshot, home) -> list[bytes] | None:
+    m = s.meas
+    if m is None:
+        return None
+    lat, lon, alt = ned_to_geodetic(m.p_ned_m, home)
+    v = m.v_ned_m_s
+    hdg = saturate_finite(math.degrees(m.eta_rad[2]) % 360.0 * 100.0, 0, 35999)
+    return [_P_GPOS(
+        boot_ms(s.t_s), degE7(lat), degE7(lon), saturate_finite(alt * 1e3, -2**31, 2**31 - 1),
+        saturate_finite(-m.p_ned_m[2] * 1e3, -2**31, 2**31 - 1),
+        *(saturate_finite(c * 100.0, -32768, 32767) for c in v), hdg)]
+
+
+def position_target_payloads(s: Snapshot) -> list[bytes] | None:
+    r = s.reference
+    if r is None:
+        return None
+    p, v, a = r.p[0], r.p[1], r.p[2]
+    return [_P_TARGET(boot_ms(s.t_s), *p, *v, *a, r.psi[0], r.psi[1], 0, M.MAV_FRAME_LOCAL_NED)]
+
+
+def actuator_output_payloads(s: Snapshot) -> list[bytes]:
+    c = s.command
+    return [_P_ACT(boot_us(s.t_s), 4, c.omega1_rad_s, c.omega2_rad_s, c.delta_cx_rad,
+                   c.delta_cy_rad, *_ZEROS28)]
+
+
+def named_float_payloads(s: Snapshot):
+    o = s.output
+    if o is None:
+        return None
+    sat = 1.0 if o.saturation.any else 0.0
+    r, ph, d2 = o.r_p, o.phi_p_hat, o.delta_p2_hat
+    vals = [float(v) for v in (o.t_z_N, sat, r[0], r[1], r[2], o.r_psi, ph[0], ph[1], ph[2],
+                               o.phi_psi_hat, d2[0], d2[1], d2[2])]
+    ms = boot_ms(s.t_s)
+    return (_P_NVF(ms, v, n) for n, v in zip(_NAMES, vals, strict=True))
+
+
 class Streams:
     """Message intervals (us; -1 = off) and the next due times of the periodic streams.
     Change ``interval_us`` through :meth:`set_interval` (it reschedules the stream)."""
