@@ -53,6 +53,8 @@ def log(msg: str) -> None:
 
 
 _ZENOH_SIM = object()  # stands for the zenoh sim link in the list of ready links
+# what select() counts as readable (the kernel's read set; POLLHUP and POLLERR always come back)
+_READABLE = select.POLLIN | select.POLLRDNORM | select.POLLRDBAND
 GCS_POLL_S = 0.002  # zenoh sim link: how often the ground-station links are looked at
 
 
@@ -127,7 +129,12 @@ class SimLinkClient:
         core = self.core
         gcs_fds = self.gcs.fds() if self.gcs is not None else []
         sim_fd = stream.fd if stream.selectable else _ZENOH_SIM
-        fds = [sim_fd, *gcs_fds]
+        poller = None
+        if sim_fd is not _ZENOH_SIM:  # the links' sockets, registered once (cheaper than select)
+            poller = select.poll()
+            for f in (sim_fd, *gcs_fds):
+                poller.register(f, _READABLE)
+            sim_no = sim_fd if isinstance(sim_fd, int) else sim_fd.fileno()
         last_rx = time.monotonic()
         silent, self._lost = self._lost, False
         frames = []
@@ -135,15 +142,23 @@ class SimLinkClient:
             if self.spin_s > 0.0:  # the next step's frames usually follow within microseconds
                 frames = stream.recv_frames(self.spin_s)
             if frames:
-                r = [sim_fd]
-            elif sim_fd is _ZENOH_SIM:
+                sim_ready, gcs_ready = True, False
+            elif poller is None:
                 r = self._wait_zenoh(stream, gcs_fds)
+                sim_ready, gcs_ready = sim_fd in r, any(f is not sim_fd for f in r)
             else:
-                r = select.select(fds, [], [], 0.1)[0]
+                # any event is "readable", as select() says for data, EOF or an error
+                ready = poller.poll(100)
+                if len(ready) == 1:
+                    sim_ready = ready[0][0] == sim_no
+                    gcs_ready = not sim_ready
+                else:
+                    sim_ready = any(fd == sim_no for fd, _ in ready)
+                    gcs_ready = any(fd != sim_no for fd, _ in ready)
             now = time.monotonic()
-            if not r:
+            if not sim_ready and not gcs_ready:
                 stream.check()  # zenoh: the simulator left (TCP learns it from recv)
-            if sim_fd in r:
+            if sim_ready:
                 if not frames:
                     frames = stream.recv_frames()
                 if frames:
@@ -158,7 +173,7 @@ class SimLinkClient:
                     if self.gcs is not None:
                         self.gcs.tick_sim(core)
                 frames = []
-            if self.gcs is not None and gcs_fds and any(f is not sim_fd for f in r):
+            if self.gcs is not None and gcs_fds and gcs_ready:
                 self.gcs.poll_wall(now)
             if not silent and now - last_rx > self.link_timeout_s:
                 silent = True
