@@ -375,6 +375,9 @@ class GcsSurface:
         return None
 
     def _encode(self, mid: int, s: tm.Snapshot | None, t_s: float) -> list[bytes] | None:
+        direct = self._payloads.get(mid) if self.signing is None else None
+        if direct is not None:  # the frames self.pack gives the messages of _encode_state
+            return None if s is None else self._frame_payloads(direct, s)
         if mid == M.MAVLINK_MSG_ID_HEARTBEAT:
             msgs = [self.heartbeat()]
         elif mid == M.MAVLINK_MSG_ID_SYS_STATUS:
@@ -392,9 +395,6 @@ class GcsSurface:
                     for n, k in (("SIG_REJ", "signature_rejects"), ("BAD_MSG", "bad_messages"),
                                  ("SP_DROP", "setpoints_dropped"))]
         else:
-            direct = self._payloads.get(mid) if self.signing is None else None
-            if direct is not None:  # the frames self.pack gives the messages of _encode_state
-                return None if s is None else self._frame_payloads(direct, s)
             msgs = self._encode_state(mid, s)
         return None if msgs is None else [self.pack(m) for m in msgs]
 
