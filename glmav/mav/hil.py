@@ -370,13 +370,14 @@ class StateDecoder:
         if len(payload) != _SIZE_STATE:
             payload = _fit(payload, _SIZE_STATE, "HIL_STATE_QUATERNION")
         v = _S_STATE.unpack(payload)
-        if not _isfinite(sum(v[1:8])):
+        t, w, x, y, z, wx, wy, wz, lat, lon, alt, vx, vy, vz, _, _, _, _, _ = v
+        # sum(v[1:8]) of decode_hil_state_quaternion, the same additions in the same order
+        if not _isfinite(w + x + y + z + wx + wy + wz):
             raise _non_finite(v, 1, _STATE_FLOATS, "HIL_STATE_QUATERNION")
         k = self._k
         if k is None:
             return measurement_from_hil_state(hil_state_from_wire(v), self.home), v
         sl0, cl0, lon0, alt0 = k
-        t, w, x, y, z, wx, wy, wz, lat, lon, alt, vx, vy, vz = v[:14]
         # glmav.frames.geodetic_to_ned_xyz
         lat_rad = _radians(lat * 1e-7)
         dlon = _radians(lon * 1e-7) - lon0
