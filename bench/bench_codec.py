@@ -7,6 +7,8 @@ neighbours' load):
   ``MAVLink.<msg>_encode(...).pack(mav)``.
 * decode: ours ``StreamParser.feed(frame)`` + ``decode_*(payload)``; pymavlink ``parse_char``
   (whole frame at once) and ``parse_buffer``, both returning the message object.
+* the autopilot's per-step paths (hil.StateDecoder, hil_sensor_time_usec,
+  encode_actuator_command) vs the message-tuple functions they stand for.
 * GCS telemetry frames: codec.MessagePacker vs pymavlink's ``msg.pack(mav)``.
 * the checksum of one frame as the hot paths compute it, with each implementation of crc16.
 * CRC of 100 bytes: ours (crc.crc16: fastcrc when installed, else crc_hqx over bit-reversed
@@ -25,6 +27,8 @@ from pymavlink.dialects.v20 import common as c
 from pymavlink.generator.mavcrc import x25crc, x25crc_slow
 
 from glmav.mav import codec, crc, hil
+from glmav.params import load_vehicle
+from glmav.signals import ActuatorCommand
 
 
 def _best_us(fn, number: int, repeat: int = 5) -> float:
@@ -124,6 +128,9 @@ def main() -> None:
     _lockstep_row(n)
 
     print()
+    _autopilot_step_rows(n)
+
+    print()
     _telemetry_rows(n)
     print()
     _frame_crc_row(n)
@@ -135,6 +142,36 @@ def main() -> None:
           f"{_best_us(lambda: crc.crc16_table(data), n // 10):.2f}, pymavlink x25crc "
           f"{_best_us(lambda: x25crc(data).crc, n):.2f}, x25crc_slow "
           f"{_best_us(lambda: x25crc_slow(data).crc, n // 10):.2f}")
+
+
+def _autopilot_step_rows(n: int) -> None:
+    """The autopilot's per-step sim-link paths against the routes they replaced (the same
+    values and bytes; tests/test_mav_fast_paths.py): HIL_STATE_QUATERNION to the Measurement,
+    HIL_SENSOR's time, the actuator answer."""
+    _, _, (_, state, *_), _ = _cases()
+    home = (0.8278, 0.1491, 488.0)
+    sp = hil.encode_hil_sensor_si(12.345, (0.1, -0.2, -9.8), (0.01, 0.02, -0.03),
+                                  (0.21, 0.01, 0.42), 1001.3, 0.0, 110.2, 14.6,
+                                  hil.FIELDS_ACCEL | hil.FIELDS_GYRO | hil.FIELDS_BARO)[10:-2]
+    qp = hil.encode_hil_state_quaternion(state)[10:-2]
+    decode_state = hil.StateDecoder(home)
+    vehicle = load_vehicle(nominal=True)
+    cmd = ActuatorCommand(700.0, 690.0, 0.01, -0.02)
+    rows = [
+        ("state -> Measurement", lambda: decode_state(qp),
+         lambda: hil.measurement_from_hil_state(hil.decode_hil_state_quaternion(qp), home)),
+        ("HIL_SENSOR time_usec", lambda: hil.hil_sensor_time_usec(sp),
+         lambda: hil.decode_hil_sensor(sp).time_usec),
+        ("actuator answer frame",
+         lambda: hil.encode_actuator_command(12345000, cmd, vehicle, True, False, 7, 1, 1),
+         lambda: hil._encode_actuator_command_reference(12345000, cmd, vehicle, True, False, 7,
+                                                        1, 1)),
+    ]
+    print(f"{'autopilot per step':<28} {'now':>7} {'route':>7} {'x':>5}   (us per call; route = "
+          "the message-tuple functions)")
+    for name, fast, ref in rows:
+        f, r = _best_us(fast, n), _best_us(ref, n)
+        print(f"{name:<28} {f:>7.2f} {r:>7.2f} {r / f:>5.1f}")
 
 
 def _telemetry_rows(n: int) -> None:
