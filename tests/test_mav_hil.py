@@ -79,11 +79,15 @@ def _make_byte_test(name):
         # our parser + decoder give the message back (floats are float32 already)
         (frame,) = codec.StreamParser().feed(ours)
         assert (frame.seq, frame.sysid, frame.compid) == (seq, sysid, compid)
-        if all(math.isfinite(x) for x in _floats(msg)):
-            assert _wire_values(decode(frame.payload)) == _wire_values(msg)
-        else:
+        q = getattr(msg, "attitude_quaternion", (1.0,))
+        if not all(math.isfinite(x) for x in _floats(msg)):
             with pytest.raises(hil.NonFiniteError):
                 decode(frame.payload)
+        elif not q[0] * q[0] + sum(a * a for a in q[1:]):  # no attitude (zero norm)
+            with pytest.raises(hil.HilDecodeError, match="zero norm"):
+                decode(frame.payload)
+        else:
+            assert _wire_values(decode(frame.payload)) == _wire_values(msg)
 
     return check
 
@@ -157,3 +161,44 @@ def test_hil_actuator_controls_rejects_non_finite(k, bad):
     with pytest.raises(hil.NonFiniteError) as exc:
         hil.decode_hil_actuator_controls(hil.encode_hil_actuator_controls(msg)[10:-2])
     assert exc.value.field == f"controls[{k}]"
+
+
+@pytest.mark.parametrize("q", [(0.0, 0.0, 0.0, 0.0), (-0.0, 0.0, 0.0, 0.0),
+                               (1e-200, 0.0, -1e-200, 0.0)])  # the last one's square underflows
+def test_hil_state_with_no_attitude_is_an_error_not_a_crash(q):
+    """A quaternion of zero norm carries no attitude: both decoders refuse it with the decode
+    error the autopilot counts as a rejected message (it divided by zero before)."""
+    msg = hil.HilStateQuaternion(1, q, 0.1, 0.2, 0.3, 473977420, 85455940, 488000, 1, 2, 3, 4,
+                                 5, 6, 7, 8)
+    payload = hil.encode_hil_state_quaternion(msg)[10:-2]
+    with pytest.raises(hil.HilDecodeError, match="zero norm"):
+        hil.decode_hil_state_quaternion(payload)
+    for home in ((math.radians(47.397742), math.radians(8.545594), 488.0), (0, 0, 0)):
+        with pytest.raises(hil.HilDecodeError, match="zero norm"):
+            hil.StateDecoder(home)(payload)
+
+
+def test_the_autopilot_rejects_a_state_with_no_attitude_and_flies_on():
+    from autopilot.control.gains import load_gains
+    from autopilot.navigation.flight_plan import load_flight_plan
+    from gcs_tools.launch.paper import make_cores
+    from glmav.params import load_vehicle
+    from sitl.scenario import load_scenario
+    from sitl.wire import SimWire
+
+    sc, plan = load_scenario("hover"), load_flight_plan("hover")
+    sim, ap = make_cores(sc, plan, load_gains("robust"), load_vehicle(),
+                         load_vehicle(nominal=True), 1e-3)
+    wire = SimWire(load_vehicle(), sim.home)
+    parser = codec.StreamParser()
+    good = parser.feed(wire.sensor_frames(sim.sensors()))
+    assert ap.handle(good)  # answered
+    bad = hil.HilStateQuaternion(2000, (0.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, 473977420,
+                                 85455940, 488000, 0, 0, 0, 0, 0, 0, 0, 0)
+    frames = parser.feed(hil.encode_hil_state_quaternion(bad))
+    assert len(frames) == 1
+    before = ap._n["rejected"]
+    assert ap.handle(frames) == b""
+    assert ap._n["rejected"] == before + 1
+    sim.step()
+    assert ap.handle(parser.feed(wire.sensor_frames(sim.sensors())))  # and goes on answering

@@ -261,7 +261,15 @@ def decode_hil_state_quaternion(payload: bytes) -> HilStateQuaternion:
     v = _S_STATE.unpack(payload)
     if not _isfinite(sum(v[1:8])):
         raise _non_finite(v, 1, _STATE_FLOATS, "HIL_STATE_QUATERNION")
+    w, x, y, z = v[1:5]
+    if not w * w + x * x + y * y + z * z:
+        raise _zero_quaternion()
     return _new(HilStateQuaternion, (v[0], v[1:5]) + v[5:])
+
+
+def _zero_quaternion() -> HilDecodeError:
+    """An attitude quaternion of zero norm (or one whose square underflows): no attitude."""
+    return HilDecodeError("HIL_STATE_QUATERNION: attitude_quaternion has zero norm")
 
 
 def decode_hil_actuator_controls(payload: bytes) -> HilActuatorControls:
@@ -374,6 +382,8 @@ class StateDecoder:
         # sum(v[1:8]) of decode_hil_state_quaternion, the same additions in the same order
         if not _isfinite(w + x + y + z + wx + wy + wz):
             raise _non_finite(v, 1, _STATE_FLOATS, "HIL_STATE_QUATERNION")
+        if not w * w + x * x + y * y + z * z:
+            raise _zero_quaternion()
         k = self._k
         if k is None:
             return measurement_from_hil_state(hil_state_from_wire(v), self.home), v
