@@ -31,6 +31,18 @@ def available() -> bool:
     return jit.available()
 
 
+def _rotation(w, x, y, z):
+    """``glmav.frames.quat_rotation_rows``: body -> NED of a (not necessarily unit) quaternion,
+    row-major."""
+    s = 2.0 / (w * w + x * x + y * y + z * z)
+    xx, yy, zz = s * x * x, s * y * y, s * z * z
+    xy, xz, yz = s * x * y, s * x * z, s * y * z
+    wx, wy, wz = s * w * x, s * w * y, s * w * z
+    return (1.0 - yy - zz, xy - wz, xz + wy,
+            xy + wz, 1.0 - xx - zz, yz - wx,
+            xz - wy, yz + wx, 1.0 - xx - yy)
+
+
 def _derivative(x, k, lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols, m_ext, f_ext, has_f,
                 wind, has_w):
     """``sitl.model._stage`` (Eq. 1, Eq. 3 in quaternion form, forces Eq. 5-9, moments Eq. 10-11)
@@ -63,14 +75,7 @@ def _derivative(x, k, lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols, m_ext, f_
         vrx, vry, vrz = v_r
         fwrx, fwry, fwrz = f_wr
         do1 = do2 = 0.0
-    # glmav.frames.quat_rotation_rows
-    s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
-    xx, yy, zz = s * qx * qx, s * qy * qy, s * qz * qz
-    xy, xz, yz = s * qx * qy, s * qx * qz, s * qy * qz
-    wx_, wy_, wz_ = s * qw * qx, s * qw * qy, s * qw * qz
-    r00, r01, r02 = 1.0 - yy - zz, xy - wz_, xz + wy_
-    r10, r11, r12 = xy + wz_, 1.0 - xx - zz, yz - wx_
-    r20, r21, r22 = xz - wy_, yz + wx_, 1.0 - xx - yy
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(qw, qx, qy, qz)
     vbx = r00 * vx + r10 * vy + r20 * vz
     vby = r01 * vx + r11 * vy + r21 * vz
     vbz = r02 * vx + r12 * vy + r22 * vz
@@ -208,14 +213,7 @@ def _step(x, k, o1, o2, dx, dy, m_ext, f_ext, has_f, wind, has_w, dt):
 def _specific_force(x, k, o1, o2, dx, dy, m_ext, f_ext, has_f, wind, has_w, on_ground):
     """``sitl.model.specific_force_frd``'s reference body: R^T (a - g e3), or -g R^T e3 on the
     ground."""
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
-    xx, yy, zz = s * qx * qx, s * qy * qy, s * qz * qz
-    xy, xz, yz = s * qx * qy, s * qx * qz, s * qy * qz
-    wx_, wy_, wz_ = s * qw * qx, s * qw * qy, s * qw * qz
-    r00, r01, r02 = 1.0 - yy - zz, xy - wz_, xz + wy_
-    r10, r11, r12 = xy + wz_, 1.0 - xx - zz, yz - wx_
-    r20, r21, r22 = xz - wy_, yz + wx_, 1.0 - xx - yy
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(x[6], x[7], x[8], x[9])
     if on_ground:
         ax = ay = az = 0.0
     else:
@@ -228,6 +226,7 @@ def _specific_force(x, k, o1, o2, dx, dy, m_ext, f_ext, has_f, wind, has_w, on_g
             r02 * ax + r12 * ay + r22 * az)
 
 
+_rotation = jit.njit(_rotation)
 _derivative = jit.njit(_derivative)
 _axpy = jit.njit(_axpy)
 _rk4 = jit.njit(_rk4)
