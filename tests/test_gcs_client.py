@@ -81,6 +81,20 @@ def test_statustext_chunks_are_reassembled():
     assert asm.add(_wire(M.MAVLink_statustext_message(6, b"short"))) == "short"
 
 
+def test_statustext_texts_waiting_for_a_last_chunk_are_bounded():
+    """Texts whose last chunk never comes (lost, or a sender of endless ids) are dropped oldest
+    first beyond max_pending; a text among the newest still completes."""
+    asm = mm.StatusTextAssembler(max_pending=16)
+    first = "x" * 50  # a full chunk: more follows
+    for ident in range(1, 1001):
+        assert asm.add(_wire(M.MAVLink_statustext_message(6, first.encode(), ident, 0))) is None
+        assert len(asm._parts) <= 16
+    assert set(asm._parts) == set(range(985, 1001))
+    # the newest waiting text completes with its last chunk; a dropped one restarts from it
+    assert asm.add(_wire(M.MAVLink_statustext_message(6, b"end", 1000, 1))) == first + "end"
+    assert asm.add(_wire(M.MAVLink_statustext_message(6, b"end", 3, 1))) == "end"
+
+
 # --- the protocols against the real GcsSurface -------------------------------------------------
 
 

@@ -133,10 +133,13 @@ def f32_text(v: float) -> str:
 
 
 class StatusTextAssembler:
-    """STATUSTEXT chunks (MAVLink 2 ``id``, ``chunk_seq``) -> whole texts."""
+    """STATUSTEXT chunks (MAVLink 2 ``id``, ``chunk_seq``) -> whole texts. At most
+    ``max_pending`` texts wait for their last chunk; a new one beyond that drops the oldest
+    (a lost last chunk must not keep its text, nor a sender of endless ids grow the dict)."""
 
-    def __init__(self) -> None:
+    def __init__(self, max_pending: int = 16) -> None:
         self._parts: dict[int, dict[int, str]] = {}
+        self.max_pending = max_pending
 
     def add(self, msg) -> str | None:
         """The complete text once its last chunk arrived, else None."""
@@ -146,7 +149,11 @@ class StatusTextAssembler:
         ident = getattr(msg, "id", 0)
         if not ident:
             return text
-        parts = self._parts.setdefault(ident, {})
+        parts = self._parts.get(ident)
+        if parts is None:
+            if len(self._parts) >= self.max_pending:
+                del self._parts[next(iter(self._parts))]  # the oldest waiting text
+            parts = self._parts[ident] = {}
         parts[getattr(msg, "chunk_seq", 0)] = text
         if len(text) >= 50:
             return None
