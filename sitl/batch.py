@@ -38,7 +38,7 @@ import numpy as np
 
 from glmav.params import VehicleParams
 from glmav.signals import Measurement
-from sitl import batch_kernels, model_kernel
+from sitl import batch_kernels
 from sitl.loads import ConstantLoads, NoLoads, SineLoads
 from sitl.model import STATE_SIZE, ModelConstants, check_step_size, initial_state, model_constants
 from sitl.scenario import Scenario, build_sources
@@ -79,8 +79,8 @@ class BatchConstants:
         self.lag = self.tau_s > 0.0
         self.any_lag = bool(np.any(self.lag))
         self.constants = cs
-        # (N, K): each vehicle's constants of the compiled step (sitl.model_kernel.constants)
-        self.kernel = np.array([model_kernel.constants(c) for c in cs], dtype=float)
+        # (N, K): each vehicle's constants of the compiled step (ModelConstants.kernel)
+        self.kernel = np.array([c.kernel for c in cs], dtype=float)
 
 
 # --- the environment: loads and wind of every run ----------------------------------------------

@@ -50,7 +50,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from glmav import frames
@@ -106,6 +106,11 @@ class ModelConstants:
     o2_min: float
     o2_max: float
     delta_max: float
+    # the same values as the compiled step takes them (sitl.model_kernel.constants), derived
+    kernel: tuple = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kernel", model_kernel.constants(self))
 
     @classmethod
     def from_params(cls, p: VehicleParams) -> ModelConstants:
@@ -355,21 +360,6 @@ def _rk4(x: Sequence[float], c: ModelConstants, pre: tuple, dt: float) -> tuple[
 
 # --- the compiled twin (sitl.model_kernel): the same numbers, a few us a step ------------------
 
-_KERNEL_CONSTANTS: dict[int, tuple[ModelConstants, tuple]] = {}
-
-
-def _kernel_constants(c: ModelConstants) -> tuple:
-    """``model_kernel.constants(c)``, cached by identity (the entry keeps ``c`` alive)."""
-    hit = _KERNEL_CONSTANTS.get(id(c))
-    if hit is not None and hit[0] is c:
-        return hit[1]
-    k = model_kernel.constants(c)
-    if len(_KERNEL_CONSTANTS) >= 64:
-        _KERNEL_CONSTANTS.clear()
-    _KERNEL_CONSTANTS[id(c)] = (c, k)
-    return k
-
-
 def _reference_step(x: Sequence[float], c: ModelConstants, u: ActuatorCommand,
                     env: Environment, dt: float) -> tuple[float, ...]:
     return _rk4(x, c, _prepare(u, c, env), dt)
@@ -377,8 +367,7 @@ def _reference_step(x: Sequence[float], c: ModelConstants, u: ActuatorCommand,
 
 def _compiled_step(x: Sequence[float], c: ModelConstants, u: ActuatorCommand,
                    env: Environment, dt: float) -> tuple[float, ...]:
-    return model_kernel.step(x if x.__class__ is tuple else tuple(x), _kernel_constants(c), u,
-                             env, dt)
+    return model_kernel.step(x if x.__class__ is tuple else tuple(x), c.kernel, u, env, dt)
 
 
 # What the simulator steps with: the compiled twin when numba is there, else the reference.
@@ -427,7 +416,7 @@ def specific_force_frd(x: Sequence[float], u: ActuatorCommand,
     c = model_constants(params)
     if COMPILED:
         return model_kernel.specific_force(x if x.__class__ is tuple else tuple(x),
-                                           _kernel_constants(c), u, env, on_ground)
+                                           c.kernel, u, env, on_ground)
     return _specific_force_reference(x, u, c, env, on_ground)
 
 
