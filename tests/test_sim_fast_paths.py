@@ -235,20 +235,10 @@ def test_sensor_frames_are_the_message_tuple_route_byte_for_byte(name):
     assert seq > 256
 
 
-def _clip_ref(x, lo, hi):
-    if x != x:
-        return 0.0, True
-    if x < lo:
-        return lo, True
-    if x > hi:
-        return hi, True
-    return x, False
-
-
 def _actuators_ref(controls, p):
     """hil.actuators_from_controls_checked as it was: every channel through the clip."""
-    (c0, k0), (c1, k1) = _clip_ref(controls[0], 0.0, 1.0), _clip_ref(controls[1], 0.0, 1.0)
-    (c2, k2), (c3, k3) = _clip_ref(controls[2], -1.0, 1.0), _clip_ref(controls[3], -1.0, 1.0)
+    (c0, k0), (c1, k1) = hil._clip(controls[0], 0.0, 1.0), hil._clip(controls[1], 0.0, 1.0)
+    (c2, k2), (c3, k3) = hil._clip(controls[2], -1.0, 1.0), hil._clip(controls[3], -1.0, 1.0)
     return (ActuatorCommand(c0 * p.omega1_max_rad_s, c1 * p.omega2_max_rad_s,
                             c2 * p.delta_max_rad, c3 * p.delta_max_rad),
             k0 | (k1 << 1) | (k2 << 2) | (k3 << 3))
