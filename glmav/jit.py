@@ -39,3 +39,22 @@ def njit(fn=None, /, *args, **options):
         warnings.warn(f"numba cache unavailable ({exc}); compiling {fn.__name__} in memory",
                       stacklevel=2)
         return numba.njit(*args, **options)(fn)
+
+
+def choose(kernel: str, compiled: str, reference: str, *, available: bool,
+           why_not: str | None = None) -> str:
+    """The path a caller runs, by the names it gives them: ``kernel`` is ``'auto'``,
+    ``compiled`` or ``reference``. ``'auto'`` takes the compiled path when it can run
+    (``available``: its kernels are there; ``why_not``: the caller's reason it does not cover
+    this case, None when it does); asking for the compiled path when it cannot run is a
+    ValueError that says why; anything else is a ValueError too."""
+    if kernel not in ("auto", compiled, reference):
+        raise ValueError(f"kernel: 'auto', '{compiled}' or '{reference}', got {kernel!r}")
+    if kernel == reference:
+        return reference
+    why = "numba is not installed" if not available else why_not
+    if why is None:
+        return compiled
+    if kernel == compiled:
+        raise ValueError(f"kernel '{compiled}': {why}")
+    return reference

@@ -36,6 +36,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from glmav import jit
 from glmav.params import VehicleParams
 from glmav.signals import Measurement
 from sitl import batch_kernels
@@ -439,12 +440,7 @@ class BatchWorld:
         self.x = x0
         self.k = 0
         self.crashed = np.zeros(n, dtype=bool)
-        if kernel not in ("auto", "numba", "numpy"):
-            raise ValueError(f"kernel: 'auto', 'numba' or 'numpy', got {kernel!r}")
-        if kernel == "numba" and not batch_kernels.available():
-            raise ValueError("kernel 'numba': numba is not installed")
-        self.kernel = ("numba" if batch_kernels.available() else "numpy") if kernel == "auto" \
-            else kernel
+        self.kernel = jit.choose(kernel, "numba", "numpy", available=batch_kernels.available())
         self._rk4 = BatchRK4(n)
         self._zero3 = np.zeros((3, n))
 

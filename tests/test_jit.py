@@ -77,3 +77,19 @@ def test_read_only_cache_compiles_in_memory(tmp_path):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
                        timeout=120, cwd=tmp_path)
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stdout + r.stderr
+
+
+def test_choose_names_the_path_and_why_not():
+    def pick(kernel, available=True, why_not=None):
+        return jit.choose(kernel, "numba", "numpy", available=available, why_not=why_not)
+
+    assert pick("auto") == "numba" and pick("numba") == "numba" and pick("numpy") == "numpy"
+    assert pick("auto", available=False) == "numpy"
+    assert pick("auto", why_not="not this case") == "numpy"
+    assert pick("numpy", available=False, why_not="x") == "numpy"
+    with pytest.raises(ValueError, match="kernel 'numba': numba is not installed"):
+        pick("numba", available=False)
+    with pytest.raises(ValueError, match="kernel 'numba': not this case"):
+        pick("numba", why_not="not this case")
+    with pytest.raises(ValueError, match="kernel: 'auto', 'numba' or 'numpy', got 'fast'"):
+        pick("fast")

@@ -36,6 +36,7 @@ from autopilot.control.batch_allocation import BatchAllocator
 from autopilot.control.controller import det_c_eq35
 from autopilot.control.gains import Gains, check_rate
 from autopilot.control.observer import ZohObserver
+from glmav import jit
 from glmav.params import VehicleParams
 from glmav.signals import Measurement, Reference
 
@@ -114,12 +115,7 @@ class BatchController:
         weight = m * self._g
         self._m3 = np.array([v.mass_kg ** 3 for v in vehicles])
         self._det_hover = np.abs(-weight * weight * 1.0 / (self._m3 * jx * jy * jz * 1.0))
-        if kernel not in ("auto", "numba", "numpy"):
-            raise ValueError(f"kernel: 'auto', 'numba' or 'numpy', got {kernel!r}")
-        if kernel == "numba" and not batch_kernels.available():
-            raise ValueError("kernel 'numba': numba is not installed")
-        self.kernel = ("numba" if batch_kernels.available() else "numpy") if kernel == "auto" \
-            else kernel
+        self.kernel = jit.choose(kernel, "numba", "numpy", available=batch_kernels.available())
         # the kernel's constants: each vehicle's as the scalar Controller has them (one row of
         # batch_kernels.vehicle_row per run), the gains and observer matrices once
         rows = [batch_kernels.vehicle_row(

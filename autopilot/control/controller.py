@@ -294,19 +294,15 @@ class Controller:
     # -- the compiled update ----------------------------------------------------------------
 
     def _choose_kernel(self, kernel: str) -> str:
-        if kernel not in ("auto", "compiled", "python"):
-            raise ValueError(f"kernel: 'auto', 'compiled' or 'python', got {kernel!r}")
         if kernel == "python":
             return "python"
-        from autopilot.control import batch_kernels  # numba is imported only when wanted
-        why = ("numba is not installed" if not batch_kernels.available() else
-               None if batch_kernels.covers(self.gains) else
-               "the kernel covers output feedback with the exact allocation only")
-        if why is None:
-            return "compiled"
-        if kernel == "compiled":
-            raise ValueError(f"kernel 'compiled': {why}")
-        return "python"
+        # numba is imported only when wanted
+        from autopilot.control import batch_kernels
+        from glmav import jit
+
+        return jit.choose(kernel, "compiled", "python", available=batch_kernels.available(),
+                          why_not=None if batch_kernels.covers(self.gains) else
+                          "the kernel covers output feedback with the exact allocation only")
 
     def _setup_kernel(self) -> None:
         """The kernel's constant rows, and one call to load (or compile) it now rather than
