@@ -26,6 +26,9 @@ _ZERO: Vec3 = (0.0, 0.0, 0.0)
 class LoadSource(Protocol):
     """A source of external loads, held constant over one simulator step."""
 
+    #: True when the loads do not depend on time (the simulator evaluates them once)
+    steady: bool
+
     def force_moment(self, t: float) -> tuple[Vec3, Vec3]:
         """(F_ext in inertial NED [N], M_ext in body FRD [N m]) at simulated time ``t`` [s]."""
         ...
@@ -60,6 +63,8 @@ def sine_loads_eq47(t: float, force_bias_N: Vec3, force_amplitude_N: Vec3,
 class NoLoads:
     """F_ext = M_ext = 0 (paper §4.1, Scenario 1)."""
 
+    steady = True
+
     def force_moment(self, t: float) -> tuple[Vec3, Vec3]:
         return _ZERO, _ZERO
 
@@ -68,6 +73,7 @@ class NoLoads:
 class ConstantLoads:
     """Constant F_ext (NED, N) and M_ext (FRD, N m)."""
 
+    steady = True
     force_ned_N: Vec3
     moment_frd_Nm: Vec3
 
@@ -87,6 +93,7 @@ class SineLoads:
     :func:`sine_loads_eq47`.
     """
 
+    steady = False
     force_bias_N: Vec3
     force_amplitude_N: Vec3
     moment_bias_Nm: Vec3

@@ -28,7 +28,6 @@ from glmav.signals import ActuatorCommand, Measurement
 from sitl import ground, sensors
 from sitl.launch import Phase
 from sitl.launch_sim import LaunchStep
-from sitl.loads import ConstantLoads, NoLoads
 from sitl.model import (
     Environment,
     ModelConstants,
@@ -39,7 +38,6 @@ from sitl.model import (
     specific_force_frd,
 )
 from sitl.scenario import Scenario, build_sources
-from sitl.wind import ConstantWind, NoWind
 
 DEFAULT_DT_S = 0.001
 # NamedTuple from the tuple of its fields, without a call of the generated __new__ (hot path)
@@ -90,14 +88,13 @@ class SimCore:
         self.rng_meas = sensors.NormalStream(rng_meas)
         self.rng_sensors = sensors.NormalStream(rng_sensors)
         self.sources = build_sources(scenario, rng_wind)
-        # time- and position-invariant sources (sitl.loads, sitl.wind) are evaluated once
+        # steady sources (time- and position-invariant: their ``steady``) are evaluated once
         loads, wind = self.sources.loads, self.sources.wind
         self._loads_at, self._wind_at = loads.force_moment, wind.wind_ned
         self._corrupt = self.sources.noise.corrupt
         self._steady_loads = (tuple(tuple(v) for v in loads.force_moment(0.0))
-                              if type(loads) in (NoLoads, ConstantLoads) else None)
-        self._steady_wind = (tuple(wind.wind_ned(0.0, (0.0, 0.0, 0.0)))
-                             if type(wind) in (NoWind, ConstantWind) else None)
+                              if loads.steady else None)
+        self._steady_wind = tuple(wind.wind_ned(0.0, (0.0, 0.0, 0.0))) if wind.steady else None
         self._steady_env = None
         if self._steady_loads is not None and self._steady_wind is not None:
             self._steady_env = Environment(*self._steady_loads, self._steady_wind)

@@ -37,6 +37,9 @@ _ZERO: Vec3 = (0.0, 0.0, 0.0)
 class WindSource(Protocol):
     """A source of inertial wind velocity."""
 
+    #: True when the wind depends on neither time nor position (evaluated once)
+    steady: bool
+
     def wind_ned(self, t: float, p_ned) -> Vec3:
         """Wind velocity (NED, m/s) at simulated time ``t`` (s) and position ``p_ned`` (m)."""
         ...
@@ -59,6 +62,8 @@ def _axes_ned(direction_rad: float) -> tuple[Vec3, Vec3, Vec3]:
 class NoWind:
     """Still air."""
 
+    steady = True
+
     def wind_ned(self, t: float, p_ned) -> Vec3:
         return _ZERO
 
@@ -68,6 +73,7 @@ class ConstantWind:
     """Steady horizontal wind of ``speed_m_s`` toward ``direction_rad`` (see module doc), plus an
     optional vertical component ``up_m_s`` (positive up, so NED d = -up_m_s)."""
 
+    steady = True
     speed_m_s: float
     direction_rad: float
     up_m_s: float = 0.0
@@ -151,6 +157,8 @@ class SampledSeries:
     interpolation every ``sample_dt_s``, periodically past its end, and advected with the mean
     wind when ``frozen_turbulence`` (Taylor's hypothesis: the sample time is t - (p . u_hat) / V).
     """
+
+    steady = False
 
     def _sample(self, v: float, uvw: np.ndarray) -> None:
         ax_u, ax_v, ax_w = (np.array(a) for a in _axes_ned(_finite(self.direction_rad,
@@ -248,6 +256,7 @@ class Gust:
     """A "1 - cos" gust (:func:`one_minus_cos_gust`) toward azimuth ``direction_rad`` (module
     doc), tilted ``elevation_rad`` above the horizontal (positive = upward air)."""
 
+    steady = False
     amplitude_m_s: float
     start_s: float
     duration_s: float
@@ -280,6 +289,10 @@ class SumWind:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "sources", tuple(self.sources))
+
+    @property
+    def steady(self) -> bool:
+        return all(src.steady for src in self.sources)
 
     def wind_ned(self, t: float, p_ned) -> Vec3:
         n = e = d = 0.0

@@ -35,6 +35,9 @@ def test_every_source_meets_the_contract(source, t):
     # pure function of t: same time, same answer, regardless of other calls in between
     source.force_moment(t + 1.234)
     assert source.force_moment(t) == out
+    assert isinstance(source.steady, bool)
+    if source.steady:  # the simulator evaluates it once: any time gives the same loads
+        assert source.force_moment(t + 1.234) == out
 
 
 # t such that 0.5 t = pi/2, pi, 3 pi/2, 0: sin = 1, 0, -1, 0

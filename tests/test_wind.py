@@ -41,6 +41,7 @@ def _implementations():
         _kaimal(2, 0.4, frozen_turbulence=False),
         Gust(3.0, 1.0, 2.0, 1.0, elevation_rad=0.2),
         SumWind((ConstantWind(2.0, 0.0), Gust(3.0, 1.0, 2.0, 1.0))),
+        SumWind((ConstantWind(2.0, 0.0), NoWind())),
     ]
 
 
@@ -54,6 +55,9 @@ def test_every_source_meets_the_contract(source, t, p):
     assert all(type(c) is float and math.isfinite(c) for c in w)
     source.wind_ned(t + 0.77, (1.0, 2.0, 3.0))  # no hidden state: other calls change nothing
     assert source.wind_ned(t, p) == w
+    assert isinstance(source.steady, bool)
+    if source.steady:  # the simulator evaluates it once: any time and place give the same wind
+        assert source.wind_ned(t + 0.77, (1.0, 2.0, 3.0)) == w
 
 
 def test_iec_parameters_match_errata():
