@@ -71,56 +71,90 @@ class Snapshot(NamedTuple):
 # --- encoders -----------------------------------------------------------------------------------
 
 
-def attitude(s: Snapshot):
+# Each state stream's values are computed once, in its message's field order
+# (``*_values``): the message encoders build the pymavlink message of them, the ``*_payloads``
+# below pack them with the message class's struct.
+
+def _attitude_values(s: Snapshot) -> tuple:
     m = s.meas
-    return M.MAVLink_attitude_message(boot_ms(s.t_s), *m.eta_rad, *m.omega_frd_rad_s)
+    return (boot_ms(s.t_s), *m.eta_rad, *m.omega_frd_rad_s)
 
 
-def attitude_quaternion(s: Snapshot):
+def _attitude_quaternion_values(s: Snapshot) -> tuple:
     m = s.meas
-    return M.MAVLink_attitude_quaternion_message(boot_ms(s.t_s), *quat_from_euler(m.eta_rad),
-                                                 *m.omega_frd_rad_s)
+    return (boot_ms(s.t_s), *quat_from_euler(m.eta_rad), *m.omega_frd_rad_s)
 
 
-def local_position(s: Snapshot):
+def _local_position_values(s: Snapshot) -> tuple:
     m = s.meas
-    return M.MAVLink_local_position_ned_message(boot_ms(s.t_s), *m.p_ned_m, *m.v_ned_m_s)
+    return (boot_ms(s.t_s), *m.p_ned_m, *m.v_ned_m_s)
 
 
-def global_position(s: Snapshot, home):
+def _global_position_values(s: Snapshot, home) -> tuple:
     m = s.meas
     lat, lon, alt = ned_to_geodetic(m.p_ned_m, home)
     v = m.v_ned_m_s
     hdg = saturate_finite(math.degrees(m.eta_rad[2]) % 360.0 * 100.0, 0, 35999)
-    return M.MAVLink_global_position_int_message(
-        boot_ms(s.t_s), degE7(lat), degE7(lon), saturate_finite(alt * 1e3, -2**31, 2**31 - 1),
-        saturate_finite(-m.p_ned_m[2] * 1e3, -2**31, 2**31 - 1),
-        *(saturate_finite(c * 100.0, -32768, 32767) for c in v), hdg)
+    return (boot_ms(s.t_s), degE7(lat), degE7(lon), saturate_finite(alt * 1e3, -2**31, 2**31 - 1),
+            saturate_finite(-m.p_ned_m[2] * 1e3, -2**31, 2**31 - 1),
+            *(saturate_finite(c * 100.0, -32768, 32767) for c in v), hdg)
 
 
-def position_target(s: Snapshot):
+def _position_target_values(s: Snapshot) -> tuple:
     r = s.reference
     p, v, a = r.p[0], r.p[1], r.p[2]
     mask = 0  # nothing ignored: position, velocity, acceleration, yaw and yaw rate are set
-    return M.MAVLink_position_target_local_ned_message(
-        boot_ms(s.t_s), M.MAV_FRAME_LOCAL_NED, mask, *p, *v, *a, r.psi[0], r.psi[1])
+    return (boot_ms(s.t_s), M.MAV_FRAME_LOCAL_NED, mask, *p, *v, *a, r.psi[0], r.psi[1])
+
+
+def _actuator_values(s: Snapshot) -> tuple:
+    c = s.command
+    return (boot_us(s.t_s), 4, c.omega1_rad_s, c.omega2_rad_s, c.delta_cx_rad, c.delta_cy_rad,
+            *_ZEROS28)
+
+
+_NAMES = tuple(n.encode() for n in ("TZ", "SAT", "RPX", "RPY", "RPZ", "RPSI", "PHX", "PHY",
+                                    "PHZ", "PHPSI", "D2X", "D2Y", "D2Z"))
+_ZEROS28 = (0.0,) * 28
+
+
+def _named_float_values(o: ControllerOutput) -> list[float]:
+    """The values of the NAMED_VALUE_FLOATs named by ``_NAMES``, in that order."""
+    sat = 1.0 if o.saturation.any else 0.0
+    r, ph, d2 = o.r_p, o.phi_p_hat, o.delta_p2_hat
+    return [float(v) for v in (o.t_z_N, sat, r[0], r[1], r[2], o.r_psi, ph[0], ph[1], ph[2],
+                               o.phi_psi_hat, d2[0], d2[1], d2[2])]
+
+
+def attitude(s: Snapshot):
+    return M.MAVLink_attitude_message(*_attitude_values(s))
+
+
+def attitude_quaternion(s: Snapshot):
+    return M.MAVLink_attitude_quaternion_message(*_attitude_quaternion_values(s))
+
+
+def local_position(s: Snapshot):
+    return M.MAVLink_local_position_ned_message(*_local_position_values(s))
+
+
+def global_position(s: Snapshot, home):
+    return M.MAVLink_global_position_int_message(*_global_position_values(s, home))
+
+
+def position_target(s: Snapshot):
+    return M.MAVLink_position_target_local_ned_message(*_position_target_values(s))
 
 
 def actuator_outputs(s: Snapshot):
-    c = s.command
-    values = [c.omega1_rad_s, c.omega2_rad_s, c.delta_cx_rad, c.delta_cy_rad] + [0.0] * 28
-    return M.MAVLink_actuator_output_status_message(boot_us(s.t_s), 4, values)
+    t, active, *values = _actuator_values(s)
+    return M.MAVLink_actuator_output_status_message(t, active, values)
 
 
 def named_floats(s: Snapshot) -> list:
-    o = s.output
-    sat = 1.0 if o.saturation.any else 0.0
-    vals = [("TZ", o.t_z_N), ("SAT", sat), ("RPX", o.r_p[0]), ("RPY", o.r_p[1]),
-            ("RPZ", o.r_p[2]), ("RPSI", o.r_psi), ("PHX", o.phi_p_hat[0]),
-            ("PHY", o.phi_p_hat[1]), ("PHZ", o.phi_p_hat[2]), ("PHPSI", o.phi_psi_hat),
-            ("D2X", o.delta_p2_hat[0]), ("D2Y", o.delta_p2_hat[1]), ("D2Z", o.delta_p2_hat[2])]
     ms = boot_ms(s.t_s)
-    return [M.MAVLink_named_value_float_message(ms, n.encode(), float(v)) for n, v in vals]
+    return [M.MAVLink_named_value_float_message(ms, n, v)
+            for n, v in zip(_NAMES, _named_float_values(s.output), strict=True)]
 
 
 def home_position(home, t_s: float, home_ned=(0.0, 0.0, 0.0)):
@@ -163,71 +197,43 @@ _P_ACT = _wire_order(M.MAVLink_actuator_output_status_message, ("time_usec", "ac
                                                                 "actuator"))
 _P_NVF = _wire_order(M.MAVLink_named_value_float_message, ("time_boot_ms", "value", "name"))
 _REPR_OFFSET_Q = (0, 0, 0, 0)  # the default of MAVLink_attitude_quaternion_message
-_ZEROS28 = (0.0,) * 28
-_NAMES = tuple(n.encode() for n in ("TZ", "SAT", "RPX", "RPY", "RPZ", "RPSI", "PHX", "PHY",
-                                    "PHZ", "PHPSI", "D2X", "D2Y", "D2Z"))
 
 
 def attitude_payloads(s: Snapshot) -> list[bytes] | None:
-    m = s.meas
-    if m is None:
-        return None
-    e, w = m.eta_rad, m.omega_frd_rad_s
-    return [_P_ATT(boot_ms(s.t_s), *e, *w)]
+    return None if s.meas is None else [_P_ATT(*_attitude_values(s))]
 
 
 def attitude_quaternion_payloads(s: Snapshot) -> list[bytes] | None:
-    m = s.meas
-    if m is None:
+    if s.meas is None:
         return None
-    return [_P_ATT_Q(boot_ms(s.t_s), *quat_from_euler(m.eta_rad), *m.omega_frd_rad_s,
-                     *_REPR_OFFSET_Q)]
+    return [_P_ATT_Q(*_attitude_quaternion_values(s), *_REPR_OFFSET_Q)]
 
 
 def local_position_payloads(s: Snapshot) -> list[bytes] | None:
-    m = s.meas
-    if m is None:
-        return None
-    return [_P_LPOS(boot_ms(s.t_s), *m.p_ned_m, *m.v_ned_m_s)]
+    return None if s.meas is None else [_P_LPOS(*_local_position_values(s))]
 
 
 def global_position_payloads(s: Snapshot, home) -> list[bytes] | None:
-    m = s.meas
-    if m is None:
-        return None
-    lat, lon, alt = ned_to_geodetic(m.p_ned_m, home)
-    v = m.v_ned_m_s
-    hdg = saturate_finite(math.degrees(m.eta_rad[2]) % 360.0 * 100.0, 0, 35999)
-    return [_P_GPOS(
-        boot_ms(s.t_s), degE7(lat), degE7(lon), saturate_finite(alt * 1e3, -2**31, 2**31 - 1),
-        saturate_finite(-m.p_ned_m[2] * 1e3, -2**31, 2**31 - 1),
-        *(saturate_finite(c * 100.0, -32768, 32767) for c in v), hdg)]
+    return None if s.meas is None else [_P_GPOS(*_global_position_values(s, home))]
 
 
 def position_target_payloads(s: Snapshot) -> list[bytes] | None:
-    r = s.reference
-    if r is None:
+    if s.reference is None:
         return None
-    p, v, a = r.p[0], r.p[1], r.p[2]
-    return [_P_TARGET(boot_ms(s.t_s), *p, *v, *a, r.psi[0], r.psi[1], 0, M.MAV_FRAME_LOCAL_NED)]
+    t, frame, mask, *rest = _position_target_values(s)  # the wire puts the small fields last
+    return [_P_TARGET(t, *rest, mask, frame)]
 
 
 def actuator_output_payloads(s: Snapshot) -> list[bytes]:
-    c = s.command
-    return [_P_ACT(boot_us(s.t_s), 4, c.omega1_rad_s, c.omega2_rad_s, c.delta_cx_rad,
-                   c.delta_cy_rad, *_ZEROS28)]
+    return [_P_ACT(*_actuator_values(s))]
 
 
 def named_float_payloads(s: Snapshot):
     o = s.output
     if o is None:
         return None
-    sat = 1.0 if o.saturation.any else 0.0
-    r, ph, d2 = o.r_p, o.phi_p_hat, o.delta_p2_hat
-    vals = [float(v) for v in (o.t_z_N, sat, r[0], r[1], r[2], o.r_psi, ph[0], ph[1], ph[2],
-                               o.phi_psi_hat, d2[0], d2[1], d2[2])]
     ms = boot_ms(s.t_s)
-    return (_P_NVF(ms, v, n) for n, v in zip(_NAMES, vals, strict=True))
+    return (_P_NVF(ms, v, n) for n, v in zip(_NAMES, _named_float_values(o), strict=True))
 
 
 class Streams:
