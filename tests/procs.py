@@ -31,10 +31,19 @@ def udp_port_free(port: int) -> bool:
     return True
 
 
+def vehicle_ports(k: int) -> set[int]:
+    """The UDP ports vehicle instance ``k`` binds or sends to."""
+    return {b + k for b in VEHICLE_UDP_BASES}
+
+
 def free_instance(candidates, taken=frozenset()) -> int | None:
-    """The first vehicle instance of ``candidates`` not in ``taken`` whose UDP ports are free."""
+    """The first vehicle instance of ``candidates`` whose UDP ports are free and shared with no
+    instance of ``taken`` (vehicles alive: a vehicle sends to ports it does not bind, such as
+    14550 + k, which look free to a bind test but are instance k + 10's scripts port)."""
+    busy = set().union(*(vehicle_ports(t) for t in taken))
     for k in candidates:
-        if k not in taken and all(udp_port_free(b + k) for b in VEHICLE_UDP_BASES):
+        ports = vehicle_ports(k)
+        if ports.isdisjoint(busy) and all(udp_port_free(p) for p in ports):
             return k
     return None
 

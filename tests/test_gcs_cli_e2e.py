@@ -22,12 +22,13 @@ from tests.procs import ROOT, Proc, free_instance, free_port
 pytestmark = pytest.mark.processes
 M = mavutil.mavlink
 GOLDEN = ROOT / "tests" / "golden"
+_LIVE: set[int] = set()  # instances of the vehicles up now (the module's realtime one, say)
 
 
 def _instance() -> int:
     ks = list(range(30, 91))
     random.shuffle(ks)
-    k = free_instance(ks)
+    k = free_instance(ks, _LIVE)
     if k is None:
         pytest.skip("no free vehicle instance in 30..90")
     return k
@@ -37,6 +38,7 @@ def _instance() -> int:
 def vehicle(speed: float):
     """sitl + autopilot (robust preset, ground scenario); yields (spec, sysid)."""
     k, port = _instance(), free_port()
+    _LIVE.add(k)
     sitl = Proc("sitl.server", "--scenario", "ground", "--speed", str(speed), "--port",
                 str(port))
     ap = None
@@ -50,6 +52,7 @@ def vehicle(speed: float):
         for p in (ap, sitl):
             if p is not None:
                 p.terminate()
+        _LIVE.discard(k)
 
 
 def gcs(*argv: str, timeout: float = 120) -> subprocess.CompletedProcess:

@@ -32,3 +32,13 @@ def test_sentinel_counts_datagrams_and_connections():
     finally:
         for _, _, s in sockets:
             s.close()
+
+
+def test_free_instance_keeps_clear_of_the_ports_live_vehicles_send_to():
+    """A live vehicle k sends telemetry to 14550 + k without binding it: that port looks free,
+    yet it is the scripts port (14540 + k') of instance k' = k + 10, so k' is not free."""
+    from tests.procs import free_instance, vehicle_ports
+
+    assert vehicle_ports(250) & vehicle_ports(260) == {14800}
+    assert free_instance([260, 261], taken={250}) == 261
+    assert free_instance([250, 290], taken={250}) is None  # 290: 14540 + 290 = 14580 + 250
