@@ -3,8 +3,9 @@
 Layers (docs/architecture.md): ``glmav`` (frames, parameters, MAVLink codec and links) at the
 bottom; ``sitl`` (the physical world) and ``autopilot`` (the vehicle's software) above it, never
 importing each other; ``gcs_tools`` (ground tools and process launchers) on top. Inside
-``autopilot`` the roles are ranked too: control and navigation (pure math) < commander (modes,
-failsafes) < runtime (the control loop) < mavlink (the ground-station surface) < server.
+``autopilot`` the roles are ranked too: control and navigation (pure math) < navigator (the
+modes' references) < commander (modes, failsafes) < runtime (the control loop) < mavlink (the
+ground-station surface) < server.
 """
 
 from __future__ import annotations
@@ -17,8 +18,8 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("glmav", "sitl", "autopilot", "gcs_tools")
 LAYER = {"glmav": 0, "sitl": 1, "autopilot": 1, "gcs_tools": 2}
-AUTOPILOT_RANK = {"control": 0, "navigation": 0, "commander": 1, "runtime": 2, "mavlink": 3,
-                  "server": 4}
+AUTOPILOT_RANK = {"control": 0, "navigation": 0, "navigator": 1, "commander": 2, "runtime": 3,
+                  "mavlink": 4, "server": 5}
 
 
 def _module_name(path: Path, root: Path) -> str:

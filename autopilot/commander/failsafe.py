@@ -10,18 +10,7 @@ armed in the air -> LAND.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
-
-class Setpoint(NamedTuple):
-    """One OFFBOARD setpoint (NED m, m/s, m/s^2, rad, rad/s); None = ignored (per axis: NaN)."""
-
-    t_s: float
-    p: tuple | None
-    v: tuple | None
-    a: tuple | None
-    yaw: float | None
-    yaw_rate: float | None
+from autopilot.navigator.glide import Setpoint
 
 
 class OffboardStream:

@@ -1,4 +1,4 @@
-"""Flight modes: the FlightManager (a ``autopilot.runtime.FlightLogic``), pure and socket-free.
+"""The commander: the FlightManager (a ``autopilot.runtime.FlightLogic``), pure and socket-free.
 
 Simulated time comes from the measurement (``meas.t_s``) and from the ``t_s`` arguments of the
 ground-station calls, which must be the same clock (the simulator's boot time). No wall clock.
@@ -27,7 +27,7 @@ MISSION    items one after the other (autopilot.navigation.mission.MissionExecut
            autopilot.navigation.mission. After the last item (not a LAND) -> HOLD.
            ``set_mission_current`` jumps (brake, then a new leg; autopilot.navigation.mission).
 RTL        PX4 AUTO_RTL: climb to ``rtl_return_alt_m`` (or stay higher), fly home, descend to
-           ``rtl_land_alt_m``, land, disarm (autopilot.commander.rtl).
+           ``rtl_land_alt_m``, land, disarm (autopilot.navigator.rtl).
 TRAJECTORY the paper's airborne scenario: armed from the start, tracking the
            trajectory in simulated time.
 LAUNCH     gun-launched start (autopilot.commander.launch): armed in the tube, motors stopped,
@@ -36,10 +36,20 @@ RECOVER    the recovery law from the deployment until stabilised, then HOLD at t
            point (or MISSION when one was uploaded). Neither is entered by a mode change.
 ========== =====================================================================================
 
-The FlightManager composes small objects: the configuration (autopilot.commander.config), arming
-(arming), the landed state (landed), the geofence (geofence), the link failsafes (failsafe), the
-prefilter modes' reference (glide) and the mission executor (autopilot.navigation.mission, which
-asks for what it needs through a MissionHost). The manager owns the mode and the transitions.
+As PX4 splits its commander and navigator, the FlightManager is the commander: the ground
+station's requests, arming (autopilot.commander.arming), the landed state (landed), the geofence
+(geofence), the failsafes (failsafe) and the mode, changed only through :data:`MODE_REQUESTS`
+(what a user may select and what each needs) and the failsafes below. The references of the
+modes are the navigator's (autopilot.navigator.navigator: hold, takeoff, land, offboard, mission,
+RTL, trajectory); :data:`ENTRIES` and :data:`REFERENCES` say which navigator call enters each mode
+and which one flies it at every control step. The mission executor
+(autopilot.navigation.mission) asks the commander for what it needs through a MissionHost.
+
+Transitions the vehicle makes itself (after_control, in this order each step): the launch
+sequence's end -> HOLD or MISSION; the singularity guard in flight (not landing) -> LAND; touchdown
+-> disarm (HOLD); TAKEOFF at its altitude -> HOLD; the mission's end -> HOLD, its RTL item -> RTL;
+a geofence breach, offboard or GCS loss -> its action; the failsafe hold's timer -> LAND; armed
+idle on the ground -> disarm.
 
 Failsafes: GCS heartbeat lost for ``gcs_timeout_s`` (0 = off, the default; armed in the air only,
 after a first heartbeat) -> the ``gcs_loss_act`` action (PX4 NAV_DLL_ACT codes; default HOLD, then
@@ -61,6 +71,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 from autopilot.commander.arming import Arming, prearm_refusal
@@ -68,16 +79,18 @@ from autopilot.commander.config import FlightConfig
 from autopilot.commander.events import CRITICAL, EMERGENCY, INFO, NOTICE, WARNING, Event, event
 from autopilot.commander.failsafe import GcsLoss, LandTimer, OffboardStream, Setpoint, SimLink
 from autopilot.commander.geofence import BreachMonitor, Geofence
-from autopilot.commander.glide import Glide, hold_state
 from autopilot.commander.landed import LandDetector, Landed, near_ground
-from autopilot.commander.rtl import Return
 from autopilot.control.attitude import AttitudeTarget
-from autopilot.navigation.mission import LegLimits, MissionExecutor
+from autopilot.navigation.mission import MissionExecutor
 from autopilot.navigation.reference import Trajectory
+from autopilot.navigator.glide import Glide
+from autopilot.navigator.navigator import Navigator
+from autopilot.navigator.rtl import Return
 from glmav.mission import MissionStep
 from glmav.signals import Measurement, Reference, Vec3
 
-__all__ = ["FlightManager", "Mode", "Result", "refused"]
+__all__ = ["ENTRIES", "MODE_REQUESTS", "REFERENCES", "FlightManager", "Mode", "ModeRequest",
+           "Result", "refused"]
 
 
 class Mode(enum.Enum):
@@ -95,6 +108,9 @@ class Mode(enum.Enum):
 
 
 UNFENCED = (Mode.TRAJECTORY, Mode.LAUNCH, Mode.RECOVER)  # not fenced: the paper's scenarios
+PAUSABLE = (Mode.HOLD, Mode.MISSION, Mode.RTL, Mode.TAKEOFF)  # DO_PAUSE_CONTINUE from these
+# a disarm (touchdown, termination) from these leaves the vehicle in HOLD
+HOLD_WHEN_DISARMED = (Mode.LAND, Mode.TAKEOFF, Mode.MISSION, Mode.RTL, Mode.TRAJECTORY)
 
 # The members that the per-step methods (reference, after_control, attitude_target, _landing)
 # compare with, as module globals: the attribute of an Enum class costs ~0.1 us (the enum
@@ -128,30 +144,23 @@ class FlightManager:
                  airborne_start: bool = False, launch=None) -> None:
         config = FlightConfig() if config is None else config
         config.validate()
-        self.trajectory = trajectory
         self.airborne_start = bool(airborne_start and trajectory is not None)
         self.events: list[Event] = []
         self.mode = Mode.TRAJECTORY if self.airborne_start else Mode.HOLD
         self.meas: Measurement | None = None
-        self.last_reference: Reference | None = None
         self.singular = False
         self.arming = Arming(self.airborne_start)
         self.landed_state = LandDetector(Landed.IN_AIR if self.airborne_start
                                          else Landed.UNDEFINED)
-        self.glide = Glide(config)
-        self.missions = MissionExecutor(_leg_limits(config))
+        self.nav = Navigator(config, trajectory)
         self.fence = Geofence(config.fence_radius_m, config.fence_max_alt_m)
         self.offboard = OffboardStream()
         self.gcs = GcsLoss()
         self.sim_link = SimLink()
         self.land_timer = LandTimer()
-        self.rtl = Return()
-        self.home_ned: Vec3 = (0.0, 0.0, 0.0)  # where RTL returns (DO_SET_HOME moves it)
-        self.rally_ned: tuple = ()  # uploaded rally points (NED about the origin, m)
         self.breach = BreachMonitor()  # the vehicle outside the geofence (fence_action)
         self.speeds: dict[str, float] = {}  # DO_CHANGE_SPEED overrides of FlightConfig fields
         self.paused: Mode | None = None  # the mode DO_PAUSE_CONTINUE paused
-        self.attitude_sp: AttitudeTarget | None = None  # OFFBOARD attitude / rates + thrust
         self._mission_host = _MissionHost(self)
         self.set_config(config)
         # gun-launched start: a autopilot.commander.launch.LaunchSequence flies first
@@ -166,10 +175,42 @@ class FlightManager:
         config.validate()
         self.config = config
         c = dataclasses.replace(config, **self.speeds)  # with the DO_CHANGE_SPEED overrides
-        self.glide.configure(c)
+        self.nav.configure(c)
         # the uploaded areas stay; the cylinder follows the parameters
         self.fence = self.fence._replace(radius_m=c.fence_radius_m, max_alt_m=c.fence_max_alt_m)
-        self.missions.limits = _leg_limits(c)
+
+    # the navigator's state, as the ground-station layer and the tests read it
+    @property
+    def trajectory(self) -> Trajectory | None:
+        return self.nav.trajectory
+
+    @property
+    def last_reference(self) -> Reference | None:
+        return self.nav.last_reference
+
+    @property
+    def glide(self) -> Glide:
+        return self.nav.glide
+
+    @property
+    def missions(self) -> MissionExecutor:
+        return self.nav.missions
+
+    @property
+    def rtl(self) -> Return:
+        return self.nav.rtl
+
+    @property
+    def home_ned(self) -> Vec3:
+        return self.nav.home_ned
+
+    @property
+    def rally_ned(self) -> tuple:
+        return self.nav.rally_ned
+
+    @property
+    def attitude_sp(self) -> AttitudeTarget | None:
+        return self.nav.attitude_sp
 
     @property
     def landed(self) -> Landed:
@@ -220,8 +261,7 @@ class FlightManager:
         """FlightLogic hook: a new simulated world. The old reference is meaningless: on the
         ground -> disarmed, in the air -> LAND from the new measurement."""
         self.meas = meas
-        self.last_reference = None
-        self.glide.reset()
+        self.nav.reset()
         t = meas.t_s
         self._event(t, WARNING, "Sim restarted")
         if not self.armed():
@@ -277,9 +317,9 @@ class FlightManager:
         self.arming.disarm()
         self.land_timer.cancel()
         self._event(t, INFO, "Disarmed" + (f": {reason}" if reason else ""))
-        if self.mode in (Mode.LAND, Mode.TAKEOFF, Mode.MISSION, Mode.RTL, Mode.TRAJECTORY):
+        if self.mode in HOLD_WHEN_DISARMED:
             self.mode = Mode.HOLD
-        self.rtl.cancel()
+        self.nav.rtl.cancel()
         return Result(True)
 
     def _deny(self, t: float, text: str, bad_param: bool = False) -> Result:
@@ -290,27 +330,33 @@ class FlightManager:
         return self.offboard.fresh(t, self.config.offboard_loss_s)
 
     def set_mode(self, mode: Mode, t_s: float | None = None) -> Result:
-        """A user mode change (DO_SET_MODE); clears pending failsafe timers."""
+        """A user mode change (DO_SET_MODE) as :data:`MODE_REQUESTS` allows it; clears pending
+        failsafe timers."""
         t = self._now(t_s)
-        if mode in (Mode.LAUNCH, Mode.RECOVER) or self._launching():
+        request = MODE_REQUESTS.get(mode)
+        if request is None or self._launching():
             return self._deny(t, f"{mode.value} rejected: launch sequence")
-        if mode == Mode.OFFBOARD and not self._setpoint_fresh(t):
-            return self._deny(t, "OFFBOARD rejected: no setpoint")
-        if mode == Mode.MISSION:
-            chk = self._mission_ok()
-            if not chk.ok:
-                return self._deny(t, f"MISSION rejected: {chk.reason}")
-        if mode == Mode.TRAJECTORY and (self.trajectory is None or self.landed == Landed.ON_GROUND):
-            return self._deny(t, "TRAJECTORY rejected: none or on ground")
-        if mode == Mode.TAKEOFF:
-            return self.takeoff(t, None)
-        if mode == Mode.LAND:
-            return self.land(t)
-        if mode == Mode.RTL:
-            return self.return_to_launch(t)
+        why = request.refusal(self, t) if request.refusal is not None else ""
+        if why:
+            return self._deny(t, f"{mode.value} rejected: {why}")
+        return request.enter(self, t, mode)
+
+    def _select(self, t: float, mode: Mode) -> Result:
+        """A requested mode without a request of its own: entered as it is."""
         self.land_timer.cancel()
         self._enter(mode, t)
         return Result(True)
+
+    def _offboard_refusal(self, t: float) -> str:
+        return "" if self._setpoint_fresh(t) else "no setpoint"
+
+    def _mission_refusal(self, t: float) -> str:
+        return self._mission_ok().reason
+
+    def _trajectory_refusal(self, t: float) -> str:
+        if self.nav.trajectory is None or self.landed == Landed.ON_GROUND:
+            return "none or on ground"
+        return ""
 
     def takeoff(self, t_s: float | None, altitude_m: float | None) -> Result:
         """TAKEOFF to ``altitude_m`` above home; needs armed. As PX4 v1.14 (navigator
@@ -382,7 +428,7 @@ class FlightManager:
         if pause:
             if not self.armed() or self.landed_state.grounded:
                 return self._deny(t, "Pause denied: not flying")
-            if self.mode not in (Mode.HOLD, Mode.MISSION, Mode.RTL, Mode.TAKEOFF):
+            if self.mode not in PAUSABLE:
                 return self._deny(t, f"Pause denied: in {self.mode.value}")
             if self.mode != Mode.HOLD:
                 self.paused = self.mode
@@ -392,7 +438,8 @@ class FlightManager:
         if was is None or self.mode != Mode.HOLD:
             return self._deny(t, "Continue denied: nothing paused")
         if was == Mode.TAKEOFF:
-            return self.takeoff(t, -self.glide.target[0][2] if self.glide.target else None)
+            target = self.nav.glide.target
+            return self.takeoff(t, -target[0][2] if target else None)
         return self.set_mode(was, t)
 
     def land(self, t_s: float | None = None) -> Result:
@@ -429,7 +476,7 @@ class FlightManager:
             if not self.in_fence(probe):
                 return Result(False, "setpoint outside geofence", True)
         self.offboard.feed(Setpoint(float(t_s), p, v, a, yaw, yaw_rate))
-        self.attitude_sp = None
+        self.nav.attitude_sp = None
         return Result(True)
 
     def offboard_attitude(self, target: AttitudeTarget) -> Result:
@@ -445,27 +492,28 @@ class FlightManager:
         if target.q is not None and not math.hypot(*target.q) > 0.5:
             return Result(False, "quaternion not normalised", True)
         self.offboard.feed(Setpoint(float(target.t_s), None, None, None, None, None))
-        self.attitude_sp = target
+        self.nav.attitude_sp = target
         return Result(True)
 
     def attitude_target(self) -> AttitudeTarget | None:
         """The attitude setpoint to fly now (runtime: instead of the position law), or None."""
-        if self.mode != _OFFBOARD or not self.armed() or self.attitude_sp is None:
+        sp = self.nav.attitude_sp
+        if self.mode != _OFFBOARD or not self.armed() or sp is None:
             return None
-        return self.attitude_sp if self._setpoint_fresh(self._now(None)) else None
+        return sp if self._setpoint_fresh(self._now(None)) else None
 
     # --- missions (executed by autopilot.navigation.mission.MissionExecutor) -----------------
     @property
     def mission(self) -> list[MissionStep]:
-        return self.missions.mission
+        return self.nav.missions.mission
 
     @property
     def mission_current(self) -> int:
-        return self.missions.current
+        return self.nav.missions.current
 
     @property
     def mission_done(self) -> bool:
-        return self.missions.done
+        return self.nav.missions.done
 
     def set_mission(self, steps: list[MissionStep], t_s: float | None = None) -> Result:
         t = self._now(t_s)
@@ -473,7 +521,7 @@ class FlightManager:
             probe = tuple(0.0 if math.isnan(c) else c for c in s.p_ned_m)
             if not self.in_fence(probe):
                 return self._deny(t, f"Mission item {k} outside geofence", bad_param=True)
-        self.missions.load(steps)
+        self.nav.missions.load(steps)
         if self.mode == Mode.MISSION:
             self._enter(Mode.HOLD, t)
             self._event(t, WARNING, "Mission changed: holding")
@@ -484,13 +532,13 @@ class FlightManager:
 
     def _mission_ok(self) -> Result:
         grounded = self.landed in (Landed.ON_GROUND, Landed.UNDEFINED) or not self.armed()
-        reason = self.missions.start_refusal(grounded)
+        reason = self.nav.missions.start_refusal(grounded)
         return refused(reason) if reason else Result(True)
 
     def start_mission(self, t_s: float | None = None, first: int = 0) -> Result:
         """MISSION_START: run the mission from item ``first``."""
         t = self._now(t_s)
-        if not self.missions.restart_at(first):
+        if not self.nav.missions.restart_at(first):
             return self._deny(t, f"Mission start: bad item {first}", bad_param=True)
         return self.set_mode(Mode.MISSION, t)
 
@@ -501,20 +549,19 @@ class FlightManager:
         reference toward its stopping point), then flies a new leg to item ``seq``; otherwise
         the next start in MISSION mode begins there. A finished mission is reset."""
         t = self._now(t_s)
-        if not self.missions.select(seq):
+        if not self.nav.missions.select(seq):
             return self._deny(t, f"Mission current: bad item {seq}", bad_param=True)
         self._event(t, INFO, f"Mission current: item {seq}")
         if self.mode != Mode.MISSION or not self.armed() or self.meas is None:
             return Result(True)
         if self.landed == Landed.LANDING and not self._near_ground():
             self.landed = Landed.IN_AIR
-        self.missions.jump(t, self.last_reference, self.meas, self._mission_host)
+        self.nav.missions.jump(t, self.nav.last_reference, self.meas, self._mission_host)
         return Result(True)
 
     def _mission_begin(self, t: float) -> None:
-        if self.armed() and self.meas is not None:
-            self.missions.begin(t, self.last_reference, self.meas, self._mission_host,
-                                grounded=self.landed_state.grounded)
+        self.nav.enter_mission(t, self.meas, self.armed(), self._mission_host,
+                               self.landed_state.grounded)
 
     def set_home(self, t_s: float | None, p_ned=None) -> Result:
         """DO_SET_HOME: home (HOME_POSITION, where RTL returns) to ``p_ned`` (NED about the
@@ -529,14 +576,14 @@ class FlightManager:
         p = tuple(float(c) for c in p_ned)
         if len(p) != 3 or not all(math.isfinite(c) for c in p):
             return self._deny(t, "Set home denied: position not finite", bad_param=True)
-        self.home_ned = p
+        self.nav.home_ned = p
         self._event(t, INFO, f"Home set: {p[0]:.1f} {p[1]:.1f} {p[2]:.1f} m NED")
         return Result(True)
 
     def set_rally_points(self, points) -> None:
         """The uploaded rally points (mission type RALLY: N, E, D about the origin, m); a
-        return goes to the nearest of them and home (autopilot.commander.rtl)."""
-        self.rally_ned = tuple(tuple(float(c) for c in p[:3]) for p in points)
+        return goes to the nearest of them and home (autopilot.navigator.rtl)."""
+        self.nav.rally_ned = tuple(tuple(float(c) for c in p[:3]) for p in points)
 
     def set_fence_areas(self, areas) -> None:
         """The uploaded fence (mission type FENCE: glmav.fence areas, NED about home)."""
@@ -545,65 +592,70 @@ class FlightManager:
     # --- transitions --------------------------------------------------------------------------
     def _start_prefilter(self, t: float, kind: str, target) -> None:
         """Prefilter from the current reference (or the measurement at rest) toward target."""
-        ref = self.last_reference if self.armed() else None
-        self.glide.start(t, kind, target, ref, self.meas)
+        self.nav.start_glide(t, kind, target, self.armed(), self.meas)
 
     def _enter(self, mode: Mode, t: float, target=None, announce: bool = True) -> None:
-        """Switch to ``mode`` (no checks); target = (p, psi) for HOLD and TAKEOFF."""
+        """Switch to ``mode`` (no checks; :data:`ENTRIES`); target = (p, psi) for HOLD and
+        TAKEOFF."""
         old = self.mode
         self.mode = mode
-        m = self.meas
-        if mode == Mode.HOLD:
-            tgt = target or hold_state(self.last_reference, m)
-            if tgt is not None:
-                self._start_prefilter(t, "main", tgt)
-        elif mode == Mode.TAKEOFF:
-            self._start_prefilter(t, "climb", target)
-            if self.landed != Landed.IN_AIR:
-                self.landed = Landed.TAKEOFF
-        elif mode == Mode.LAND:
-            tgt = hold_state(self.last_reference, m)
-            if tgt is not None:
-                self._start_prefilter(t, "land", ((tgt[0][0], tgt[0][1], 1.0), tgt[1]))
-            if self.landed == Landed.ON_GROUND and self.armed():
-                self.disarm(t, reason="landed")
-            elif self.armed():
-                self.landed = Landed.LANDING
-        elif mode == Mode.OFFBOARD:
-            tgt = hold_state(self.last_reference, m)
-            if tgt is not None:
-                self._start_prefilter(t, "main", tgt)
-        elif mode == Mode.MISSION:
-            self._mission_begin(t)
-        elif mode == Mode.RTL and m is not None:
-            _, p = self.rtl.begin(m.p_ned_m, self.config, self.home_ned, self.rally_ned)
-            self._start_prefilter(t, "main", (p, m.eta_rad[2]))
-            self._event(t, INFO, f"RTL: to {self.rtl.dest_name}")
+        entry = ENTRIES.get(mode)
+        if entry is not None:
+            entry(self, t, target)
         if mode != Mode.RTL:
-            self.rtl.cancel()
+            self.nav.rtl.cancel()
         if announce and (old != mode or target is not None):
             self._event(t, INFO, f"Mode {mode.value}")
 
+    def _enter_hold(self, t: float, target) -> None:
+        self.nav.enter_hold(t, self.meas, self.armed(), target)
+
+    def _enter_takeoff(self, t: float, target) -> None:
+        self.nav.enter_takeoff(t, self.meas, self.armed(), target)
+        if self.landed != Landed.IN_AIR:
+            self.landed = Landed.TAKEOFF
+
+    def _enter_land(self, t: float, target) -> None:
+        self.nav.enter_land(t, self.meas, self.armed())
+        if self.landed == Landed.ON_GROUND and self.armed():
+            self.disarm(t, reason="landed")
+        elif self.armed():
+            self.landed = Landed.LANDING
+
+    def _enter_offboard(self, t: float, target) -> None:
+        self.nav.enter_hold(t, self.meas, self.armed())
+
+    def _enter_mission(self, t: float, target) -> None:
+        self._mission_begin(t)
+
+    def _enter_rtl(self, t: float, target) -> None:
+        dest = self.nav.enter_rtl(t, self.meas, self.armed())
+        if dest is not None:
+            self._event(t, INFO, f"RTL: to {dest}")
+
     # --- FlightLogic ---------------------------------------------------------------------------
     def reference(self, meas: Measurement) -> Reference | None:
+        """The navigator's reference of the mode (:data:`REFERENCES`); None disarmed."""
         self.meas = meas
         if not self.armed():
             return None
-        mode, t = self.mode, meas.t_s
-        if mode == _TRAJECTORY:
-            ref = self.trajectory.sample(t)
-        elif mode == _MISSION and (leg := self.missions.leg_reference(t)) is not None:
-            ref = leg
-        elif mode == _HOLD and self.landed_state.grounded:
-            ref = None  # armed idle on the ground: motors stopped until a takeoff
-        else:
-            sp = self.offboard.setpoint if mode == _OFFBOARD else None
-            if self.attitude_target() is not None:
-                self.glide.reset()  # attitude flight: the reference rests at the vehicle
-                self.last_reference = None
-            ref = self.glide.step(t, self.last_reference, self.meas, sp)
-        self.last_reference = ref
-        return ref
+        return REFERENCES[self.mode](self, meas)
+
+    def _hold_reference(self, meas: Measurement) -> Reference | None:
+        return self.nav.hold_reference(meas.t_s, meas, self.landed_state.grounded)
+
+    def _offboard_reference(self, meas: Measurement) -> Reference | None:
+        return self.nav.offboard_reference(meas.t_s, meas, self.offboard.setpoint,
+                                           self.attitude_target() is not None)
+
+    def _mission_reference(self, meas: Measurement) -> Reference | None:
+        return self.nav.mission_reference(meas.t_s, meas)
+
+    def _trajectory_reference(self, meas: Measurement) -> Reference | None:
+        return self.nav.trajectory_reference(meas.t_s, meas)
+
+    def _glide_reference(self, meas: Measurement) -> Reference | None:
+        return self.nav.glide_reference(meas.t_s, meas)
 
     def after_control(self, meas: Measurement, out) -> None:
         # at every control step: the armed and landed states are read from their holders
@@ -615,7 +667,7 @@ class FlightManager:
         c = self.config
         if out is not None and out.singular and not self.singular:
             landing = self._landing() or (self.mode == _MISSION
-                                          and self.missions.descending)
+                                          and self.nav.missions.descending)
             # touchdown: the landing target lies below the ground, so the thrust falls through
             # the guard's T_z floor - expected, and the landing already is the safe action
             if not (landing and self._near_ground()):
@@ -627,19 +679,21 @@ class FlightManager:
                                     landing_mode=self._landing()):
             self._event(t, INFO, "Landing detected")
             if self.mode == _MISSION:
-                self.missions.touched_down(meas, self.last_reference, self._mission_host)
+                self.nav.missions.touched_down(meas, self.nav.last_reference, self._mission_host)
             self.disarm(t, reason="landed")
         if not self.arming.armed:
             return
-        target = self.glide.target
-        if self.mode == _TAKEOFF and abs(meas.p_ned_m[2] - target[0][2]) <= c.accept_radius_m:
+        nav = self.nav
+        if self.mode == _TAKEOFF and (target := nav.takeoff_reached(meas)) is not None:
             self.landed = Landed.IN_AIR
             self._event(t, INFO, "Takeoff complete")
-            self._enter(_HOLD, t, target=(target[0], target[1]), announce=True)
+            self._enter(_HOLD, t, target=target, announce=True)
         if self.mode == _MISSION:
-            self.missions.progress(meas, self.last_reference, self._mission_host)
-        if self.mode == _RTL:
-            self._rtl_progress(t, meas)
+            nav.missions.progress(meas, nav.last_reference, self._mission_host)
+        if self.mode == _RTL and (phase := nav.rtl_progress(t, meas, self.arming.armed)):
+            if phase == "land":
+                self.landed = Landed.LANDING
+            self._event(t, INFO, f"RTL: {phase}")
         if not self.landed_state.grounded and self.mode not in UNFENCED:
             self._fence_check(t, meas)
         if self.mode == _OFFBOARD and not self._setpoint_fresh(t):
@@ -669,7 +723,7 @@ class FlightManager:
                 self._enter(mode, meas.t_s)
             return True
         self.launch = None
-        if self.missions.mission:
+        if self.nav.missions.mission:
             self._enter(Mode.MISSION, meas.t_s)
         else:
             self._enter(Mode.HOLD, meas.t_s, target=seq.recovery_point)
@@ -677,7 +731,7 @@ class FlightManager:
 
     def _landing(self) -> bool:
         """LAND, or RTL's landing phase (the land detector's landing mode)."""
-        return self.mode == _LAND or (self.mode == _RTL and self.rtl.phase == "land")
+        return self.mode == _LAND or (self.mode == _RTL and self.nav.rtl.phase == "land")
 
     def _failsafe(self, t: float, what: str, action: str, land_after_s: float) -> None:
         """A link failsafe's action: "hold" (then LAND after ``land_after_s``), "return",
@@ -717,21 +771,51 @@ class FlightManager:
             self.land_timer.cancel()
             self._enter(Mode.HOLD, t)
 
-    def _rtl_progress(self, t: float, meas: Measurement) -> None:
-        if self.rtl.phase == "land" or not self.rtl.reached(
-                meas.p_ned_m, self.config.accept_radius_m, self.last_reference):
-            return
-        phase, p = self.rtl.advance(self.config)
-        kind = "land" if phase == "land" else "main"
-        self._start_prefilter(t, kind, (p, self.glide.target[1]))
-        if phase == "land":
-            self.landed = Landed.LANDING
-        self._event(t, INFO, f"RTL: {phase}")
+class ModeRequest(NamedTuple):
+    """How a user's change to a mode (DO_SET_MODE) is checked and made: ``refusal(fm, t)``
+    says why not now ("" = allowed; None = always allowed), ``enter(fm, t, mode)`` makes it
+    (a mode with a request of its own - takeoff, land, return - goes through that request and
+    its checks)."""
+
+    refusal: Callable[[FlightManager, float], str] | None
+    enter: Callable[[FlightManager, float, Mode], Result]
 
 
-def _leg_limits(c: FlightConfig) -> LegLimits:
-    return LegLimits(c.wp_speed_m_s, c.max_accel_m_s2, c.yaw_rate_rad_s, c.accept_radius_m,
-                     c.takeoff_alt_m)
+#: The modes a user may select and what each needs. LAUNCH and RECOVER are not in it: only the
+#: launch sequence enters them, and while it runs every request is refused.
+MODE_REQUESTS: dict[Mode, ModeRequest] = {
+    Mode.HOLD: ModeRequest(None, FlightManager._select),
+    Mode.OFFBOARD: ModeRequest(FlightManager._offboard_refusal, FlightManager._select),
+    Mode.MISSION: ModeRequest(FlightManager._mission_refusal, FlightManager._select),
+    Mode.TRAJECTORY: ModeRequest(FlightManager._trajectory_refusal, FlightManager._select),
+    Mode.TAKEOFF: ModeRequest(None, lambda fm, t, mode: fm.takeoff(t, None)),
+    Mode.LAND: ModeRequest(None, lambda fm, t, mode: fm.land(t)),
+    Mode.RTL: ModeRequest(None, lambda fm, t, mode: fm.return_to_launch(t)),
+}
+
+#: What entering each mode asks of the navigator (and of the landed state); LAUNCH, RECOVER and
+#: TRAJECTORY need nothing.
+ENTRIES: dict[Mode, Callable[[FlightManager, float, object], None]] = {
+    Mode.HOLD: FlightManager._enter_hold,
+    Mode.TAKEOFF: FlightManager._enter_takeoff,
+    Mode.LAND: FlightManager._enter_land,
+    Mode.OFFBOARD: FlightManager._enter_offboard,
+    Mode.MISSION: FlightManager._enter_mission,
+    Mode.RTL: FlightManager._enter_rtl,
+}
+
+#: The navigator's reference of each mode at a control step (armed).
+REFERENCES: dict[Mode, Callable[[FlightManager, Measurement], Reference | None]] = {
+    Mode.HOLD: FlightManager._hold_reference,
+    Mode.TAKEOFF: FlightManager._glide_reference,
+    Mode.LAND: FlightManager._glide_reference,
+    Mode.OFFBOARD: FlightManager._offboard_reference,
+    Mode.MISSION: FlightManager._mission_reference,
+    Mode.TRAJECTORY: FlightManager._trajectory_reference,
+    Mode.RTL: FlightManager._glide_reference,
+    Mode.LAUNCH: FlightManager._glide_reference,
+    Mode.RECOVER: FlightManager._glide_reference,
+}
 
 
 class _MissionHost:

@@ -211,7 +211,7 @@ class MissionProtocol:
             self.fm.set_fence_areas(steps)
         else:
             self.rally_ned = steps
-            self.fm.set_rally_points(steps)  # the RTL goes to the nearest (commander.rtl)
+            self.fm.set_rally_points(steps)  # the RTL goes to the nearest (navigator.rtl)
 
     def _check(self, msg, mtype: int):
         """One item of an upload of ``mtype``: its step (MISSION) or the item (FENCE, RALLY)."""

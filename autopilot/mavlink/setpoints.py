@@ -5,7 +5,7 @@ SET_POSITION_TARGET_LOCAL_NED and SET_POSITION_TARGET_GLOBAL_INT, as PX4 v1.14 r
 position axis holds the reference's, an ignored velocity / acceleration axis adds nothing), so
 all the combinations PX4 accepts work - position, velocity, acceleration, position + velocity
 feed-forward, position + velocity + acceleration, each with yaw or yaw rate. An acceleration
-without position and velocity is integrated into a velocity (autopilot.commander.glide).
+without position and velocity is integrated into a velocity (autopilot.navigator.glide).
 
 Frames (LOCAL_NED message): LOCAL_NED; LOCAL_OFFSET_NED (position = the vehicle's + the offset,
 NED); BODY_NED (position as LOCAL_NED, velocity / acceleration in the yaw-rotated frame, i.e.

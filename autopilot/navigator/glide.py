@@ -15,11 +15,22 @@ yaw becomes a yaw target ahead of the filter's yaw.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
-from autopilot.commander.config import FlightConfig
-from autopilot.commander.failsafe import Setpoint
 from autopilot.navigation.prefilter import Prefilter, PrefilterState
+from autopilot.navigator.params import NavigatorParams
 from glmav.signals import Measurement, Reference
+
+
+class Setpoint(NamedTuple):
+    """One OFFBOARD setpoint (NED m, m/s, m/s^2, rad, rad/s); None = ignored (per axis: NaN)."""
+
+    t_s: float
+    p: tuple | None
+    v: tuple | None
+    a: tuple | None
+    yaw: float | None
+    yaw_rate: float | None
 
 
 def state_from_reference(ref: Reference) -> PrefilterState:
@@ -42,7 +53,7 @@ def hold_state(ref: Reference | None, meas: Measurement | None):
 class Glide:
     """The prefilter state, which prefilter runs, and its target (p, psi, ff_v, ff_a)."""
 
-    def __init__(self, config: FlightConfig) -> None:
+    def __init__(self, config: NavigatorParams) -> None:
         self.kind = "main"
         self.state: PrefilterState | None = None
         self.target = None
@@ -50,7 +61,7 @@ class Glide:
         self._v_acc: list[float] | None = None  # integrated acceleration-only setpoint
         self.configure(config)
 
-    def configure(self, config: FlightConfig) -> None:
+    def configure(self, config: NavigatorParams) -> None:
         c = config
         kw = dict(max_accel_m_s2=c.max_accel_m_s2, bandwidth_rad_s=c.bandwidth_rad_s,
                   max_yaw_rate_rad_s=c.yaw_rate_rad_s, max_yaw_accel_rad_s2=c.yaw_acc_rad_s2)

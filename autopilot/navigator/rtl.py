@@ -8,7 +8,7 @@ nearest the vehicle horizontally; home on a tie or without rally points. Altitud
 home (the simulated ground is flat, so a rally point's own altitude is not used; PX4 takes it as
 the destination's altitude for the return and descent altitudes).
 
-The phases, each flown through the vehicle's prefilter (autopilot.commander.glide) toward one
+The phases, each flown through the vehicle's prefilter (autopilot.navigator.glide) toward one
 target, the next starting when the vehicle is within the acceptance radius of it:
 
 ========= ================================================================================
@@ -26,14 +26,15 @@ land      as LAND (``land_speed_m_s``, PX4 MPC_LAND_SPEED) at the destination, t
           detector disarms
 ========= ================================================================================
 
-Pure state; the FlightManager (autopilot.commander.modes) owns the mode and flies the targets.
+Pure state; the navigator (autopilot.navigator.navigator) flies the targets, the commander
+(autopilot.commander.modes) owns the mode.
 """
 
 from __future__ import annotations
 
 import math
 
-from autopilot.commander.config import FlightConfig
+from autopilot.navigator.params import NavigatorParams
 from glmav.signals import Vec3
 
 PHASES = ("climb", "home", "descend", "land")
@@ -63,7 +64,7 @@ class Return:
         self.dest: Vec3 = (0.0, 0.0, 0.0)
         self.home_alt_m = 0.0
 
-    def begin(self, p_ned: Vec3, config: FlightConfig, home_ned: Vec3 = (0.0, 0.0, 0.0),
+    def begin(self, p_ned: Vec3, config: NavigatorParams, home_ned: Vec3 = (0.0, 0.0, 0.0),
               rally_ned=()) -> tuple[str, Vec3]:
         """Start a return from ``p_ned`` to the nearest of home and the rally points: the climb
         phase and its target."""
@@ -90,7 +91,7 @@ class Return:
                 and abs(ref.p[1][2]) <= SETTLED_M_S
         return math.dist(p_ned, self.target) <= accept_radius_m
 
-    def advance(self, config: FlightConfig) -> tuple[str, Vec3]:
+    def advance(self, config: NavigatorParams) -> tuple[str, Vec3]:
         """The phase after the current one (whose target was reached) and its target."""
         n, e = self.dest[0], self.dest[1]
         land_alt = self.home_alt_m + config.rtl_land_alt_m
