@@ -63,7 +63,9 @@ scenario is not fenced); the vehicle itself outside it in flight -> STATUSTEXT a
 ``fence_action`` (PX4 GF_ACTION codes; default 2, HOLD).
 
 Every transition appends an :class:`Event` (severity as MAV_SEVERITY, text <= 50 chars); the GCS
-layer drains them with :meth:`FlightManager.pop_events` and sends STATUSTEXT.
+layer drains them with :meth:`FlightManager.pop_events` and sends STATUSTEXT. Without a ground
+station (``glmav-autopilot --no-gcs``, the in-process flights) nobody drains them: the newest
+``EVENTS_KEPT`` are kept and ``events_dropped`` counts the rest, so memory stays flat.
 """
 
 from __future__ import annotations
@@ -71,6 +73,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+from collections import deque
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -89,8 +92,8 @@ from autopilot.navigator.rtl import Return
 from glmav.mission import MissionStep
 from glmav.signals import Measurement, Reference, Vec3
 
-__all__ = ["ENTRIES", "MODE_REQUESTS", "REFERENCES", "FlightManager", "Mode", "ModeRequest",
-           "Result", "refused"]
+__all__ = ["ENTRIES", "EVENTS_KEPT", "MODE_REQUESTS", "REFERENCES", "FlightManager", "Mode",
+           "ModeRequest", "Result", "refused"]
 
 
 class Mode(enum.Enum):
@@ -107,6 +110,7 @@ class Mode(enum.Enum):
     RECOVER = "RECOVER"
 
 
+EVENTS_KEPT = 1000  # undrained events kept (the newest); a ground station drains every tick
 UNFENCED = (Mode.TRAJECTORY, Mode.LAUNCH, Mode.RECOVER)  # not fenced: the paper's scenarios
 PAUSABLE = (Mode.HOLD, Mode.MISSION, Mode.RTL, Mode.TAKEOFF)  # DO_PAUSE_CONTINUE from these
 # a disarm (touchdown, termination) from these leaves the vehicle in HOLD
@@ -145,7 +149,9 @@ class FlightManager:
         config = FlightConfig() if config is None else config
         config.validate()
         self.airborne_start = bool(airborne_start and trajectory is not None)
-        self.events: list[Event] = []
+        # bounded: nobody drains it without a ground station (--no-gcs, in-process flights)
+        self.events: deque[Event] = deque(maxlen=EVENTS_KEPT)
+        self.events_dropped = 0  # the oldest events pushed out undrained
         self.mode = Mode.TRAJECTORY if self.airborne_start else Mode.HOLD
         self.meas: Measurement | None = None
         self.singular = False
@@ -225,10 +231,19 @@ class FlightManager:
         return self.sim_link.healthy
 
     def _event(self, t: float, severity: int, text: str, reached: int | None = None) -> None:
-        self.events.append(event(t, severity, text, reached))
+        self._keep(event(t, severity, text, reached))
+
+    def _keep(self, ev: Event) -> None:
+        events = self.events
+        if len(events) == EVENTS_KEPT:
+            self.events_dropped += 1
+        events.append(ev)
 
     def pop_events(self) -> list[Event]:
-        out, self.events = self.events, []
+        """The events since the last call, oldest first (at most the newest ``EVENTS_KEPT``:
+        ``events_dropped`` counts the ones pushed out)."""
+        out = list(self.events)
+        self.events.clear()
         return out
 
     def armed(self) -> bool:
@@ -716,7 +731,8 @@ class FlightManager:
         """The launch sequence's events and mode; at its end HOLD at the recovery point (or
         MISSION). True while it runs (the normal checks wait)."""
         seq = self.launch
-        self.events.extend(seq.pop_events())
+        for ev in seq.pop_events():
+            self._keep(ev)
         if seq.active:
             mode = Mode.RECOVER if seq.deploy else Mode.LAUNCH
             if mode != self.mode:
