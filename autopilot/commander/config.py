@@ -21,7 +21,7 @@ class FlightConfig:
 
     takeoff_alt_m: float = 2.5  # default takeoff altitude above home (NaN altitude)
     climb_speed_m_s: float = 1.0
-    land_speed_m_s: float = 0.5
+    land_speed_m_s: float = 0.7  # PX4 MPC_LAND_SPEED default
     land_alt_m: float = 0.3  # "near ground": altitude above home below this
     land_v_m_s: float = 0.2
     land_t_s: float = 1.0
