@@ -54,6 +54,10 @@ class FlightConfig:
     fence_action: float = 2.0  # the vehicle leaves the geofence in flight: PX4 GF_ACTION codes
     #                            0 none, 1 warning, 2 hold (PX4's default), 3 return, 4
     #                            terminate (motors stopped), 5 land
+    rtl_type: float = 0.0  # the return's destinations, PX4 RTL_TYPE codes: 0 home or a rally
+    #                        point (PX4's default), 1 a rally point or the mission landing
+    #                        (home if neither), 3 the closest of all; 2 (the mission path) is
+    #                        not implemented (autopilot.navigator.rtl)
 
     def validate(self) -> None:
         for f in dataclasses.fields(self):
@@ -84,6 +88,13 @@ class FlightConfig:
                              "none, 1 warning, 2 hold, 3 return, 4 terminate, 5 land), got "
                              f"{self.fence_action!r}")
 
+        if self.rtl_type not in RTL_TYPES:
+            why = (" (2, the mission path to its landing, is not implemented)"
+                   if self.rtl_type == 2.0 else "")
+            raise ValueError(f"key 'rtl_type': must be one of {sorted(RTL_TYPES)} (0 home or "
+                             "rally point, 1 rally point or mission landing, 3 closest of "
+                             f"all){why}, got {self.rtl_type!r}")
+
     @property
     def fence_action_name(self) -> str:
         """The geofence-breach action: "none", "warning", "hold", "return", "terminate",
@@ -101,6 +112,8 @@ class FlightConfig:
 GCS_LOSS_ACTIONS = {1.0: "hold", 2.0: "return", 3.0: "land"}
 OFFBOARD_LOSS_ACTIONS = {0.0: "hold", 3.0: "return", 4.0: "land", 5.0: "hold"}
 # PX4 GF_ACTION codes -> action on a geofence breach in flight
+# PX4 RTL_TYPE codes implemented -> where a return may go (autopilot.navigator.rtl)
+RTL_TYPES = {0.0: "home or rally point", 1.0: "rally point or mission landing", 3.0: "closest"}
 FENCE_ACTIONS = {0.0: "none", 1.0: "warning", 2.0: "hold", 3.0: "return", 4.0: "terminate",
                  5.0: "land"}
 

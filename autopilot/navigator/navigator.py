@@ -30,7 +30,7 @@ from autopilot.navigation.mission import LegLimits, MissionExecutor, MissionHost
 from autopilot.navigation.reference import Trajectory
 from autopilot.navigator.glide import Glide, Setpoint, hold_state
 from autopilot.navigator.params import NavigatorParams
-from autopilot.navigator.rtl import Return
+from autopilot.navigator.rtl import Return, mission_landing
 from glmav.signals import Measurement, Reference, Vec3
 
 
@@ -96,7 +96,8 @@ class Navigator:
         """Begin a return: its destination's name (None without a measurement)."""
         if meas is None:
             return None
-        _, p = self.rtl.begin(meas.p_ned_m, self.params, self.home_ned, self.rally_ned)
+        _, p = self.rtl.begin(meas.p_ned_m, self.params, self.home_ned, self.rally_ned,
+                              mission_landing(self.missions.mission))
         self.start_glide(t, "main", (p, meas.eta_rad[2]), armed, meas)
         return self.rtl.dest_name
 

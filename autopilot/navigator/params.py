@@ -8,7 +8,8 @@ from typing import Protocol
 
 class NavigatorParams(Protocol):
     """Speed and acceleration limits of the prefilter modes, the takeoff and return altitudes,
-    the acceptance radius and the ceiling (names and units as in FlightConfig)."""
+    the acceptance radius, the ceiling and the return's destinations (names and units as in
+    FlightConfig)."""
 
     takeoff_alt_m: float
     climb_speed_m_s: float
@@ -25,3 +26,4 @@ class NavigatorParams(Protocol):
     rtl_return_alt_m: float
     rtl_land_alt_m: float
     fence_max_alt_m: float
+    rtl_type: float
