@@ -92,8 +92,8 @@ from autopilot.navigator.rtl import Return
 from glmav.mission import MissionStep
 from glmav.signals import Measurement, Reference, Vec3
 
-__all__ = ["ENTRIES", "EVENTS_KEPT", "MODE_REQUESTS", "REFERENCES", "FlightManager", "Mode",
-           "ModeRequest", "Result", "refused"]
+__all__ = ["ENTRIES", "EVENTS_KEPT", "FAILSAFE_ACTIONS", "MODE_REQUESTS", "REFERENCES",
+           "FlightManager", "Mode", "ModeRequest", "Result", "refused"]
 
 
 class Mode(enum.Enum):
@@ -749,19 +749,34 @@ class FlightManager:
         """LAND, or RTL's landing phase (the land detector's landing mode)."""
         return self.mode == _LAND or (self.mode == _RTL and self.nav.rtl.phase == "land")
 
-    def _failsafe(self, t: float, what: str, action: str, land_after_s: float) -> None:
-        """A link failsafe's action: "hold" (then LAND after ``land_after_s``), "return",
-        "land"."""
-        if action == "return" and self.return_to_launch(t).ok:
-            self._event(t, CRITICAL, f"Failsafe: {what}, returning")
-            return
-        if action == "land":
-            self._event(t, CRITICAL, f"Failsafe: {what}, landing")
-            self._enter(Mode.LAND, t)
-            return
+    def _failsafe(self, t: float, what: str, action: str,
+                  land_after_s: float | None = None) -> None:
+        """A failsafe's action (:data:`FAILSAFE_ACTIONS`): "hold" (then LAND after
+        ``land_after_s``; None: no landing follows), "return" (a hold if the return is
+        refused), "land", "terminate"."""
+        FAILSAFE_ACTIONS[action](self, t, what, land_after_s)
+
+    def _failsafe_hold(self, t: float, what: str, land_after_s: float | None) -> None:
         self._event(t, CRITICAL, f"Failsafe: {what}, holding")
         self._enter(Mode.HOLD, t)
-        self.land_timer.start(t, land_after_s)
+        if land_after_s is None:
+            self.land_timer.cancel()
+        else:
+            self.land_timer.start(t, land_after_s)
+
+    def _failsafe_return(self, t: float, what: str, land_after_s: float | None) -> None:
+        if self.return_to_launch(t).ok:
+            self._event(t, CRITICAL, f"Failsafe: {what}, returning")
+        else:
+            self._failsafe_hold(t, what, land_after_s)
+
+    def _failsafe_land(self, t: float, what: str, land_after_s: float | None) -> None:
+        self._event(t, CRITICAL, f"Failsafe: {what}, landing")
+        self._enter(Mode.LAND, t)
+
+    def _failsafe_terminate(self, t: float, what: str, land_after_s: float | None) -> None:
+        self._event(t, EMERGENCY, f"Failsafe: {what}, terminating")
+        self.disarm(t, force=True, reason="flight termination")
 
     def _fence_check(self, t: float, meas: Measurement) -> None:
         """The vehicle left the geofence (once per excursion): STATUSTEXT and the
@@ -774,18 +789,8 @@ class FlightManager:
         self._event(t, CRITICAL, f"Geofence: {why}")
         if action == "warning" or (action != "terminate" and self.mode in (Mode.RTL, Mode.LAND)):
             return
-        if action == "terminate":
-            self._event(t, EMERGENCY, "Failsafe: geofence, terminating")
-            self.disarm(t, force=True, reason="flight termination")
-        elif action == "return" and self.return_to_launch(t).ok:
-            self._event(t, CRITICAL, "Failsafe: geofence, returning")
-        elif action == "land":
-            self._event(t, CRITICAL, "Failsafe: geofence, landing")
-            self._enter(Mode.LAND, t)
-        else:
-            self._event(t, CRITICAL, "Failsafe: geofence, holding")
-            self.land_timer.cancel()
-            self._enter(Mode.HOLD, t)
+        self._failsafe(t, "geofence", action)
+
 
 class ModeRequest(NamedTuple):
     """How a user's change to a mode (DO_SET_MODE) is checked and made: ``refusal(fm, t)``
@@ -807,6 +812,14 @@ MODE_REQUESTS: dict[Mode, ModeRequest] = {
     Mode.TAKEOFF: ModeRequest(None, lambda fm, t, mode: fm.takeoff(t, None)),
     Mode.LAND: ModeRequest(None, lambda fm, t, mode: fm.land(t)),
     Mode.RTL: ModeRequest(None, lambda fm, t, mode: fm.return_to_launch(t)),
+}
+
+#: What each failsafe action does (the link losses' and the geofence's, config codes -> names).
+FAILSAFE_ACTIONS: dict[str, Callable[[FlightManager, float, str, float | None], None]] = {
+    "hold": FlightManager._failsafe_hold,
+    "return": FlightManager._failsafe_return,
+    "land": FlightManager._failsafe_land,
+    "terminate": FlightManager._failsafe_terminate,
 }
 
 #: What entering each mode asks of the navigator (and of the landed state); LAUNCH, RECOVER and
