@@ -1,6 +1,8 @@
 """The commander's behaviour held fixed: the scripted flights of tests/commander_flight.py give,
 step for step, the recorded modes, references, attitude targets, events and request results
-(tests/golden/commander_flight.txt.xz, written before the commander and navigator were split)."""
+(tests/golden/commander_flight.txt.xz). It was recorded before the commander and the navigator
+were split and held byte for byte across the split; it is re-made (python -m
+tests.commander_flight) only with a change meant to alter the flights, e.g. the LAND speed."""
 
 from __future__ import annotations
 
