@@ -14,14 +14,17 @@ measurements into actuator commands and keeps the counters that the GCS surface 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, NamedTuple, Protocol
 
 from autopilot.control.attitude import AttitudeLaw
 from autopilot.control.contract import ControlLaw
 from autopilot.control.controller import Controller, ControllerOutput
 from autopilot.control.gains import Gains
+from autopilot.navigation.origin import Origin, resolve_origin
 from glmav.mav import hil
 from glmav.mav.codec import Frame
+from glmav.mav.units import rad_from_degE7
 from glmav.params import VehicleParams
 from glmav.signals import ActuatorCommand, Measurement, Reference
 
@@ -80,11 +83,18 @@ class AutopilotCore:
     ``autopilot.control.registry.build``), or a paper-law preset :class:`Gains`, which builds the
     paper law at ``rate_hz`` (default: the preset's). ``rate_hz`` must be None or the law's rate
     when a ControlLaw is given.
+
+    ``home`` = (lat rad, lon rad, alt m AMSL), the local origin. With ``start_ned_m`` (the
+    flight plan's start point) it is only the configured home: the first HIL_STATE_QUATERNION
+    decides the origin (``autopilot.navigation.origin.resolve_origin``; ``home_given``: it came
+    from ``--home`` and must agree, else HomeMismatch out of :meth:`handle`), then
+    ``on_origin(origin)`` is called. Without it, ``home`` is the origin as given.
     """
 
     def __init__(self, vehicle: VehicleParams, controller: ControlLaw | Gains,
                  flight: FlightLogic, home, *, sysid: int = 1, compid: int = 1,
-                 rate_hz: float | None = None):
+                 rate_hz: float | None = None, start_ned_m=None, home_given: bool = False,
+                 on_origin: Callable[[Origin], None] | None = None):
         self.vehicle = vehicle
         if isinstance(controller, Gains):
             controller = Controller(vehicle, controller, rate_hz)
@@ -113,6 +123,10 @@ class AutopilotCore:
         self.launch = flight.launch
         self._state_wire: tuple | None = None  # its wire values (hil.StateDecoder)
         self._decode_state = hil.StateDecoder(home)
+        # the origin from the first fix: (start point, home given) until it is taken
+        self._origin_rule = None if start_ned_m is None else (tuple(start_ned_m), home_given)
+        self.origin: Origin | None = None
+        self._on_origin = on_origin
 
     @property
     def state_msg(self) -> hil.HilStateQuaternion | None:
@@ -192,6 +206,18 @@ class AutopilotCore:
         self.cstate = None
         return True
 
+    def _take_origin(self, payload: bytes) -> None:
+        """The first fix: the local origin (HomeMismatch when ``--home`` disagrees)."""
+        msg = hil.decode_hil_state_quaternion(payload)  # HilDecodeError: not a fix
+        start, given = self._origin_rule
+        fix = (rad_from_degE7(msg.lat), rad_from_degE7(msg.lon), msg.alt * 1e-3)
+        origin = resolve_origin(fix, start, self.home, given=given)
+        self._origin_rule = None
+        self.origin = origin
+        self.home = origin.home
+        if self._on_origin is not None:
+            self._on_origin(origin)
+
     # --- sim link ----------------------------------------------------------------------------
     def handle(self, frames: list[Frame]) -> bytes:
         """Process sim-link frames; returns the bytes to send back (possibly empty)."""
@@ -199,6 +225,12 @@ class AutopilotCore:
         for f in frames:
             msgid = f[0]  # Frame.msgid
             if msgid == _STATE_ID:
+                if self._origin_rule is not None:
+                    try:
+                        self._take_origin(f[4])
+                    except hil.HilDecodeError:
+                        self._n["rejected"] += 1
+                        continue
                 decode = self._decode_state
                 if decode.home is not self.home:
                     decode = self._decode_state = hil.StateDecoder(self.home)

@@ -37,6 +37,7 @@ from autopilot.mavlink.param_store import ParamStore
 from autopilot.mavlink.params import ParamSet
 from autopilot.mavlink.surface import GcsSurface, SigningConfig, load_signing_key
 from autopilot.navigation.flight_plan import load_flight_plan, plan_trajectory
+from autopilot.navigation.origin import HomeMismatch, Origin, describe_m, geodetic_text
 from autopilot.runtime import AutopilotCore
 from glmav.config import ConfigError
 from glmav.home import with_home
@@ -327,6 +328,16 @@ def controller_gains(name: str | None, preset: str | None):
     return name, registry.load_preset(name, preset)
 
 
+def log_origin(origin: Origin) -> None:
+    """Where the local origin came from (the simulator's first fix decided it)."""
+    where = geodetic_text(origin.home)
+    if origin.source == "fix":
+        log(f"home {where} from the simulator's first fix ({describe_m(origin.offset_m)} from "
+            "the scenario's)")
+    else:
+        log(f"home {where}: the simulator's first fix agrees ({origin.offset_m:.2f} m)")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -347,7 +358,9 @@ def main(argv: list[str] | None = None) -> int:
             gains, flight_cfg = ParamStore(args.params).load(gains, fm.config)
             fm.set_config(flight_cfg)
         core = AutopilotCore(vehicle, registry.build_with_gains(law_name, vehicle, gains), fm,
-                             plan.home.geodetic_rad(), sysid=1 + args.instance)
+                             plan.home.geodetic_rad(), sysid=1 + args.instance,
+                             start_ned_m=plan.start_ned_m, home_given=args.home is not None,
+                             on_origin=log_origin)
         check_gcs_args(args)
         connector, gcs, _token = open_links(args, core, fm, gains, vehicle)
     except PortInUse as exc:
@@ -388,6 +401,9 @@ def main(argv: list[str] | None = None) -> int:
         client.run()
     except Stop as exc:
         log(f"stopped: {exc}")
+    except HomeMismatch as exc:  # at the first fix: nothing flown yet
+        log(str(exc))
+        return 2
     finally:
         if gcs is not None:
             gcs.close()

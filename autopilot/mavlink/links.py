@@ -178,6 +178,7 @@ class GcsLinks:
         self._next_tick = 0.0
         self._wall_next = 0.0
         self._t_sim = 0.0
+        self._home = core.home  # the core's origin the surface is about
 
     def open(self) -> GcsLinks:
         try:
@@ -218,6 +219,9 @@ class GcsLinks:
         """After each sim step: telemetry due at the simulator's time."""
         if core.meas is None:
             return
+        if core.home is not self._home:  # the origin from the simulator's first fix
+            self._home = core.home
+            self.surface.set_home(core.home)
         t = core.meas.t_s
         self._t_sim = t
         if t + 1e-9 < self._next_tick:

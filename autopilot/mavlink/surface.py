@@ -141,6 +141,12 @@ class GcsSurface:
             (M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT, tm.named_float_payloads),
         )}
 
+    def set_home(self, home) -> None:
+        """The local origin is known (the simulator's first fix: AutopilotCore.origin): global
+        coordinates in and out are about it from now on."""
+        self.home = tuple(home)
+        self.mission.home = self.home
+
     # --- encoding ----------------------------------------------------------------------------
     def pack(self, msg) -> bytes:
         """The frame of a pymavlink message, with the next sequence number (one counter for

@@ -71,6 +71,16 @@ class FlightPlan:
         return self.start.mode == "airborne"
 
     @property
+    def start_ned_m(self) -> Vec3:
+        """Where the vehicle is at the simulator's first fix, NED about home: on the ground or
+        in the launch tube (0, 0, 0); an airborne start at its reference's anchor (the paper's
+        p0). The local origin is put where the fix says this point is
+        (autopilot.navigation.origin)."""
+        if self.airborne_start:
+            return tuple(float(c) for c in self.reference.origin_ned_m)
+        return (0.0, 0.0, 0.0)
+
+    @property
     def launch_start(self) -> bool:
         """Armed in the launch tube: the launch sequence runs first."""
         return self.start.mode == "launch"
