@@ -30,6 +30,7 @@ from glmav.signals import ActuatorCommand, Measurement, Reference
 
 STOPPED = ActuatorCommand(0.0, 0.0, 0.0, 0.0)
 _STATE_ID, _SENSOR_ID = hil.MSG_ID_HIL_STATE_QUATERNION, hil.MSG_ID_HIL_SENSOR
+_HEARTBEAT_ID = hil.MSG_ID_HEARTBEAT  # from the simulator: only its end notice means something
 _sensor_time_usec, _encode_answer = hil.hil_sensor_time_usec, hil.encode_actuator_command
 
 
@@ -65,6 +66,11 @@ class FlightLogic(Protocol):
 
     def on_sim_restarted(self, meas: Measurement) -> None:
         """The simulator restarted (its clock started over): a new world, first measurement."""
+        ...
+
+    def on_sim_ended(self) -> None:
+        """The simulator said its scenario is over (glmav.mav.hil.is_sim_ended): not a fault,
+        no failsafe follows when it closes the link."""
         ...
 
 
@@ -125,6 +131,7 @@ class AutopilotCore:
         self._decode_state = hil.StateDecoder(home)
         # the origin from the first fix: (start point, home given) until it is taken
         self._origin_rule = None if start_ned_m is None else (tuple(start_ned_m), home_given)
+        self.sim_ended = False  # the simulator's end notice came on this connection
         self.origin: Origin | None = None
         self._on_origin = on_origin
 
@@ -196,6 +203,7 @@ class AutopilotCore:
         """A new sim-link connection: if its clock starts over (a restarted simulator), ours
         continues one period after the last sensor time and the flight logic is told."""
         self._check_epoch = True
+        self.sim_ended = False
 
     def _new_epoch(self, time_usec: int) -> bool:
         self._check_epoch = False
@@ -254,6 +262,10 @@ class AutopilotCore:
                     self._n["rejected"] += 1
                     continue
                 out += self.on_sensor(time_usec)
+            elif msgid == _HEARTBEAT_ID and hil.is_sim_ended(f[4]):
+                if not self.sim_ended:
+                    self.sim_ended = True
+                    self.flight.on_sim_ended()
         return out
 
     def on_sensor(self, time_usec: int) -> bytes:

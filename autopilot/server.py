@@ -116,9 +116,12 @@ class SimLinkClient:
             try:
                 self._serve(stream)
             except LinkClosed as exc:
-                log(f"sim link lost ({exc}): safe state, reconnecting")
-                self.core.sim_link_lost()
-                self._lost = True
+                if self.core.sim_ended:  # the simulator said so first: not a fault
+                    log("simulation ended" + ("" if self.once else ": waiting for the next"))
+                else:
+                    log(f"sim link lost ({exc}): safe state, reconnecting")
+                    self.core.sim_link_lost()
+                    self._lost = True
                 if self.gcs is not None:
                     self.gcs.tick_wall(time.monotonic())  # the STATUSTEXT goes out now
             finally:
@@ -176,7 +179,7 @@ class SimLinkClient:
                 frames = []
             if self.gcs is not None and gcs_fds and gcs_ready:
                 self.gcs.poll_wall(now)
-            if not silent and now - last_rx > self.link_timeout_s:
+            if not silent and now - last_rx > self.link_timeout_s and not core.sim_ended:
                 silent = True
                 log(f"sim link silent for {self.link_timeout_s:.1f} s: safe state")
                 core.sim_link_lost()

@@ -27,7 +27,8 @@ T = TypeVar("T")
 Vec3 = tuple[float, float, float]
 
 SHARED_KEYS = ("name", "description", "home")
-WORLD_KEYS = ("duration_s", "seed", "initial", "loads", "wind", "noise", "sensors", "launch")
+WORLD_KEYS = ("duration_s", "interactive", "seed", "initial", "loads", "wind", "noise", "sensors",
+              "launch")
 PLAN_KEYS = ("start", "reference")
 
 # Earth field at PX4's default SITL home (Zurich, 47.3977 N 8.5456 E), WMM, rounded:

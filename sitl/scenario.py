@@ -9,7 +9,9 @@ the file and the key; a top-level name that is neither side's is an unknown key.
 
 Tables (all SI, units in the key names)::
 
-    name, description, duration_s, seed
+    name, description, duration_s, seed, interactive (optional, default false: a world meant for
+                a ground station; glmav-sitl then runs until stopped unless --duration is given,
+                and duration_s is only the length of an in-process run such as glmav-paper's)
     [initial]   mode = "airborne" | "ground", position_ned_m, velocity_ned_m_s, euler_rad,
                 omega_frd_rad_s
     [home]      lat_deg, lon_deg, alt_m (AMSL), mag_field_ned_gauss (glmav.scenario_file, read
@@ -195,6 +197,14 @@ class Scenario:
     noise: NoiseConfig
     sensors: SensorNoise = field(default_factory=SensorNoise)
     launch: LaunchParams | None = None  # [launch]: start in the tube (sitl.launch_sim)
+    interactive: bool = False  # run until stopped (glmav-sitl), unless --duration
+
+    def run_duration_s(self, override_s: float | None = None) -> float:
+        """How long glmav-sitl runs: ``override_s`` (--duration), else ``duration_s``, except in
+        an interactive world, which runs until stopped (inf), as PX4 SITL does."""
+        if override_s is not None:
+            return float(override_s)
+        return math.inf if self.interactive else self.duration_s
 
     def validate(self) -> None:
         if self.launch is not None and self.initial.mode != "ground":

@@ -187,6 +187,7 @@ class SimServer:
             t_sent = time.perf_counter()  # before send: a peer on this CPU may run inside it
             stream.send(frames_out)
         self.record()
+        stream.send(self.wire.end_frame())  # the scenario is over: say so before closing
 
     def lockstep_factor(self) -> float:
         """Simulated time over wall time while in lockstep (waits for a connection and
@@ -303,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
         log(f"sysid {wire.sysid} already in use: another simulator holds "
             f"glmav/{wire.sysid}/sim/alive on zenoh")
         return 2
-    duration = scenario.duration_s if args.duration is None else args.duration
+    duration = scenario.run_duration_s(args.duration)
     sim = SimServer(core, wire, server, speed=args.speed, duration_s=duration,
                     actuator_timeout_s=args.actuator_timeout, on_timeout=args.on_timeout)
     sim.spin_s = max(0.0, args.spin_us) * 1e-6

@@ -63,6 +63,12 @@ class SimWire:
         self._seq = (seq + 1) & 0xFF
         return state + gps + sensor
 
+    def end_frame(self) -> bytes:
+        """The notice that the scenario has ended (glmav.mav.hil.encode_sim_ended), sent just
+        before the simulator closes the link."""
+        seq, self._seq = self._seq, (self._seq + 1) & 0xFF
+        return hil.encode_sim_ended(seq, self.sysid)
+
     def actuator_command(self, frames: Iterable[Frame],
                          want_usec: int | None = None) -> ActuatorCommand | None:
         """The command of the last HIL_ACTUATOR_CONTROLS in ``frames`` that echoes

@@ -216,6 +216,10 @@ class FlightManager:
     def on_sim_link_restored(self) -> None:
         self.set_link_healthy(True)
 
+    def on_sim_ended(self) -> None:
+        """FlightLogic hook: the simulator ended its scenario (its notice on the sim link)."""
+        self._event(self._now(None), INFO, "Simulation ended")
+
     def on_sim_restarted(self, meas: Measurement) -> None:
         """FlightLogic hook: a new simulated world. The old reference is meaningless: on the
         ground -> disarmed, in the air -> LAND from the new measurement."""

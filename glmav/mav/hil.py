@@ -67,6 +67,7 @@ MSG_ID_HIL_SENSOR = msgid_of("HIL_SENSOR")
 MSG_ID_HIL_GPS = msgid_of("HIL_GPS")
 MSG_ID_HIL_STATE_QUATERNION = msgid_of("HIL_STATE_QUATERNION")
 MSG_ID_HIL_ACTUATOR_CONTROLS = msgid_of("HIL_ACTUATOR_CONTROLS")
+MSG_ID_HEARTBEAT = msgid_of("HEARTBEAT")  # the simulator's end notice (encode_sim_ended)
 
 G0_M_S2 = 9.80665  # standard gravity: the definition of MAVLink's mG unit
 UINT16_UNKNOWN = 65535
@@ -92,10 +93,12 @@ _S_SENSOR = struct.Struct("<QfffffffffffffIB")
 _S_GPS = struct.Struct("<QiiiHHHhhhHBBBH")
 _S_STATE = struct.Struct("<Q4ffffiiihhhHHhhh")
 _S_ACT = struct.Struct("<QQ16fB")
+_S_HEARTBEAT = struct.Struct("<IBBBBB")  # custom_mode, type, autopilot, base_mode, status, ver
 _ZEROS = tuple(bytes(k) for k in range(_S_ACT.size + 1))  # the zero-extension of a payload
 
 _ENC_SENSOR, _ENC_GPS, _ENC_STATE, _ENC_ACT = (FrameEncoder(i) for i in (
     MSG_ID_HIL_SENSOR, MSG_ID_HIL_GPS, MSG_ID_HIL_STATE_QUATERNION, MSG_ID_HIL_ACTUATOR_CONTROLS))
+_ENC_HEARTBEAT = FrameEncoder(MSG_ID_HEARTBEAT)
 
 
 class HilDecodeError(ValueError):
@@ -411,6 +414,30 @@ class StateDecoder:
              _atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))),
             (wx, wy, wz),
         )), v
+
+
+# --- the simulator's end notice -----------------------------------------------------------------
+# A simulator that ends its scenario says so before it closes the link: one HEARTBEAT of the
+# simulator (type MAV_TYPE_GENERIC, autopilot MAV_AUTOPILOT_INVALID) with system_status
+# MAV_STATE_POWEROFF ("initialized its power-down sequence, will shut down now"). PX4's
+# simulator_mavlink ignores a HEARTBEAT from the simulator, so the contract is unchanged for it;
+# this autopilot reports "simulation ended" instead of the sim-link-lost failsafe. A link that
+# closes without it is still a lost link.
+
+
+def encode_sim_ended(seq: int = 0, sysid: int = 1, compid: int = 1) -> bytes:
+    """The end-of-simulation notice as a complete MAVLink 2 frame (see above)."""
+    payload = _S_HEARTBEAT.pack(0, _dialect.MAV_TYPE_GENERIC, _dialect.MAV_AUTOPILOT_INVALID, 0,
+                                _dialect.MAV_STATE_POWEROFF, 3)
+    return _ENC_HEARTBEAT(payload, seq, sysid, compid)
+
+
+def is_sim_ended(payload: bytes) -> bool:
+    """A HEARTBEAT payload (possibly truncated) that is the simulator's end notice."""
+    if len(payload) > _S_HEARTBEAT.size:
+        return False
+    v = _S_HEARTBEAT.unpack(bytes(payload) + bytes(_S_HEARTBEAT.size - len(payload)))
+    return v[4] == _dialect.MAV_STATE_POWEROFF and v[2] == _dialect.MAV_AUTOPILOT_INVALID
 
 
 def accel_from_hil_state(msg: HilStateQuaternion) -> Vec3:
