@@ -4,6 +4,11 @@ The same services as ``docker/compose.yaml``, on this machine. Each run gets a d
 ``runs/<timestamp>/`` with ``flight.tlog``, the processes' logs and (with ``--review``) the
 figures, ``report.html`` and ``metrics.json``; ``--truth-log`` adds each simulator's ground truth
 (``truth-<i>.npy``, streamed: memory stays flat, the file grows 605 MB per simulated hour).
+While it runs, one progress line (simulated time, real-time factor, mode per vehicle, read from
+the logger's ``flight.tlog`` as it grows: :class:`TlogTail`, :func:`format_progress`) is
+refreshed in place on a terminal, or printed every PROGRESS_PLAIN_S of wall time otherwise (and
+once at the end); ``--no-log`` shows the wall time only. An interactive world (``ground``,
+``hover``) runs until Ctrl-C unless ``--duration`` is given.
 Ctrl-C or the end of the simulated flight shuts everything down cleanly; if a service dies, the
 others are stopped and the exit code says which (10 + index in the order sitl-0, autopilot-0,
 sitl-1, ..., logger[, bridge, router]).
@@ -28,19 +33,26 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
+import math
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import NamedTuple
 
 from autopilot.control import registry
 from glmav.home import parse_home
 from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, SIM_TCP_PORT
 from glmav.process import Stop, cpu_for_instance, stop_on_signals
+from glmav.px4_modes import name_of_custom
 
 EXIT_SERVICE_BASE = 10
+PROGRESS_TTY_S = 0.5  # a terminal's progress line is refreshed this often (wall s)
+PROGRESS_PLAIN_S = 10.0  # otherwise a plain line this often (wall s)
 
 
 class Service:
@@ -167,9 +179,151 @@ def print_plan(args, run_dir: Path) -> None:
               f"{', '.join(str(p) for p in ports)} (all vehicles)")
 
 
-def supervise(services: list[Service], poll_s: float = 0.1) -> tuple[int, str]:
+class VehicleStatus(NamedTuple):
+    t_s: float  # the vehicle's clock (time_boot_ms: the simulator's time), NaN before any
+    mode: str  # its HEARTBEAT's PX4 mode name, "" before any
+
+
+# what the progress line reads from the log: HEARTBEAT and three streams' time_boot_ms
+_HEARTBEAT, _TIMED = 0, frozenset((30, 32, 33))  # ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POS..
+_MAV_TYPE_GCS, _MAV_AUTOPILOT_INVALID = 6, 8
+
+
+class TlogTail:
+    """The vehicles' clock and mode from a growing ``.tlog`` (gcs_tools.logs.tlog's format),
+    reading only what was appended since the last :meth:`poll`. No CRC check: a display. A
+    HEARTBEAT from a ground station or a simulator (autopilot MAV_AUTOPILOT_INVALID) is not a
+    vehicle's."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.vehicles: dict[int, VehicleStatus] = {}
+        self._pos = 0
+        self._rest = b""
+
+    def poll(self) -> dict[int, VehicleStatus]:
+        try:
+            with self.path.open("rb") as f:
+                f.seek(self._pos)
+                data = f.read()
+        except OSError:  # not written yet
+            return self.vehicles
+        self._pos += len(data)
+        self.feed(data)
+        return self.vehicles
+
+    def feed(self, data: bytes) -> None:
+        """Records in any chunks (a record cut at the end waits for the rest)."""
+        buf = self._rest + data if self._rest else data
+        i, n = 0, len(buf)
+        while i + 8 < n:
+            j = i + 8  # the 8-byte timestamp, then the frame
+            magic = buf[j]
+            if magic == 0xFD:
+                if j + 10 > n:
+                    break
+                length = 12 + buf[j + 1] + (13 if buf[j + 2] & 1 else 0)
+                sysid, msgid = buf[j + 5], int.from_bytes(buf[j + 7:j + 10], "little")
+                payload = buf[j + 10:j + 10 + buf[j + 1]]
+            elif magic == 0xFE:
+                if j + 6 > n:
+                    break
+                length = 8 + buf[j + 1]
+                sysid, msgid = buf[j + 3], buf[j + 5]
+                payload = buf[j + 6:j + 6 + buf[j + 1]]
+            else:  # not a record: look for the next frame
+                i += 1
+                continue
+            if j + length > n:
+                break
+            self._see(sysid, msgid, bytes(payload))
+            i = j + length
+        self._rest = bytes(buf[i:])
+
+    def _see(self, sysid: int, msgid: int, payload: bytes) -> None:
+        if msgid == _HEARTBEAT:
+            p = payload + bytes(9 - min(len(payload), 9))
+            custom, mav_type, autopilot = struct.unpack_from("<IBB", p)
+            if mav_type == _MAV_TYPE_GCS or autopilot == _MAV_AUTOPILOT_INVALID:
+                return
+            old = self.vehicles.get(sysid, VehicleStatus(math.nan, ""))
+            mode = name_of_custom(custom) or f"mode {custom}"
+            self.vehicles[sysid] = old._replace(mode=mode)
+        elif msgid in _TIMED:
+            p = payload + bytes(4 - min(len(payload), 4))
+            t = struct.unpack_from("<I", p)[0] * 1e-3
+            old = self.vehicles.get(sysid, VehicleStatus(math.nan, ""))
+            if not t < old.t_s:  # the newest time (NaN at first)
+                self.vehicles[sysid] = old._replace(t_s=t)
+
+
+def format_progress(wall_s: float, vehicles: dict[int, VehicleStatus],
+                    rtf: float = math.nan) -> str:
+    """One progress line: wall time, the simulated time (the slowest vehicle's), the real-time
+    factor ``rtf`` (simulated over wall seconds, NaN: not known yet) and each vehicle's mode by
+    system id."""
+    head = f"glmav-stack: {wall_s:6.1f} s wall"
+    times = [v.t_s for v in vehicles.values() if math.isfinite(v.t_s)]
+    if not times:
+        return head + ", waiting for telemetry"
+    factor = f"{rtf:5.1f}x real time" if math.isfinite(rtf) else "    ?x real time"
+    modes = ", ".join(f"sysid {k} {vehicles[k].mode or '?'}" for k in sorted(vehicles))
+    return f"{head}, t = {min(times):7.1f} s simulated, {factor} | {modes}"
+
+
+class ProgressLine:
+    """Shows :func:`format_progress` of a :class:`TlogTail` (None: wall time only) on
+    ``stream``: refreshed in place on a terminal, a plain line every ``plain_s`` otherwise;
+    the real-time factor over the last refresh."""
+
+    def __init__(self, tail: TlogTail | None, stream=None, *, tty: bool | None = None,
+                 plain_s: float = PROGRESS_PLAIN_S, clock: Callable[[], float] = time.monotonic):
+        self.tail, self.stream = tail, sys.stdout if stream is None else stream
+        self.tty = self.stream.isatty() if tty is None else tty
+        self.every_s = PROGRESS_TTY_S if self.tty else plain_s
+        self.clock = clock
+        self.t0 = clock()
+        self._next = self.t0 if self.tty else self.t0 + self.every_s
+        self._last: tuple[float, float] | None = None  # (wall, simulated) of the last line
+        self._rtf = math.nan
+        self._width = 0
+
+    def _line(self, now: float) -> str:
+        vehicles = self.tail.poll() if self.tail is not None else {}
+        times = [v.t_s for v in vehicles.values() if math.isfinite(v.t_s)]
+        if times:
+            t = min(times)
+            if self._last is not None and now > self._last[0]:
+                self._rtf = (t - self._last[1]) / (now - self._last[0])
+            self._last = (now, t)
+        return format_progress(now - self.t0, vehicles, self._rtf)
+
+    def tick(self) -> None:
+        now = self.clock()
+        if now < self._next:
+            return
+        self._next = now + self.every_s
+        self._show(self._line(now))
+
+    def _show(self, line: str) -> None:
+        if self.tty:
+            pad = " " * max(0, self._width - len(line))
+            self._width = len(line)
+            print(f"\r{line}{pad}", end="", file=self.stream, flush=True)
+        else:
+            print(line, file=self.stream, flush=True)
+
+    def close(self) -> None:
+        """The last line (always printed), then the terminal's line is ended."""
+        self._show(self._line(self.clock()))
+        if self.tty:
+            print(file=self.stream, flush=True)
+
+
+def supervise(services: list[Service], poll_s: float = 0.1,
+              on_tick: Callable[[], None] | None = None) -> tuple[int, str]:
     """Run until every simulator finished (0, "done"), a service failed (code, name), or a
-    signal arrived (0, "interrupted")."""
+    signal arrived (0, "interrupted"); ``on_tick`` after each look (the progress line)."""
     sims = [s for s in services if s.name.startswith("sitl-")]
     try:
         while True:
@@ -179,6 +333,8 @@ def supervise(services: list[Service], poll_s: float = 0.1) -> tuple[int, str]:
                     return EXIT_SERVICE_BASE + k, f"{s.name} exited with code {rc}"
             if all(s.poll() == 0 for s in sims):
                 return 0, "done"
+            if on_tick is not None:
+                on_tick()
             time.sleep(poll_s)
     except Stop:
         return 0, "interrupted"
@@ -301,7 +457,11 @@ def main(argv: list[str] | None = None) -> int:
     except Stop:
         code, why = 0, "interrupted"
     if not why:
-        code, why = supervise(services)
+        progress = ProgressLine(None if args.no_log else TlogTail(run_dir / "flight.tlog"))
+        try:
+            code, why = supervise(services, on_tick=progress.tick)
+        finally:
+            progress.close()
     for s in services:  # autopilots leave by themselves (--once); logger, bridge, router on SIGTERM
         s.stop()
     print(f"glmav-stack: {why} after {time.perf_counter() - wall0:.1f} s wall")
