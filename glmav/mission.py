@@ -155,9 +155,11 @@ class MissionItem:
         """Height above a home at ``home_alt_m`` AMSL, whatever the frame."""
         return self.alt_m - home_alt_m if self.frame == "GLOBAL" else self.altitude_m
 
-    def step(self, home=None) -> MissionStep:
+    def step(self, home=None, home_alt_m: float | None = None) -> MissionStep:
         """The item as flown: NED about ``home = (lat_rad, lon_rad, alt_m_amsl)`` (needed for a
-        global item only). ItemError if an AMSL altitude is outside the limits above home."""
+        global item only), the local origin; relative altitudes are above ``home_alt_m`` (m
+        AMSL; default ``home[2]``: home at the origin), as PX4 takes them above home. ItemError
+        if an altitude is outside the limits above home."""
         name = self.command
         kind = _step_kind(name)
         p = self.params
@@ -175,14 +177,15 @@ class MissionItem:
         else:
             if home is None:
                 raise ValueError("a global mission item needs home")
-            alt = self.altitude_above(home[2])
+            base = home[2] if home_alt_m is None else home_alt_m
+            alt = self.altitude_above(base)
             if self.frame == "GLOBAL":
                 _check_altitude(name, alt, "alt_m")
             if self.here:
-                ned = (math.nan, math.nan, -alt)
+                ned = (math.nan, math.nan, float(home[2] - (base + alt)))
             else:
                 ned = tuple(float(c) for c in geodetic_to_ned(self.lat_rad, self.lon_rad,
-                                                              home[2] + alt, home))
+                                                              base + alt, home))
         return MissionStep(kind, ned, self.yaw_rad, self.hold_s, self.acceptance_radius_m,
                            name=name, **extra)
 

@@ -523,8 +523,9 @@ class FlightManager:
     def set_home(self, t_s: float | None, p_ned=None) -> Result:
         """DO_SET_HOME: home (HOME_POSITION, where RTL returns) to ``p_ned`` (NED about the
         local origin; None: the current position). As PX4 this moves home, not the estimate's
-        origin: positions stay about the origin, and so do relative altitudes, the geofence
-        and the land detector."""
+        origin: positions stay about the origin; the geofence cylinder (and, in the MAVLink
+        surface, relative altitudes) are about the new home; the land detector stays about the
+        ground (the origin's altitude)."""
         t = self._now(t_s)
         if p_ned is None:
             if self.meas is None:
@@ -534,6 +535,7 @@ class FlightManager:
         if len(p) != 3 or not all(math.isfinite(c) for c in p):
             return self._deny(t, "Set home denied: position not finite", bad_param=True)
         self.home_ned = p
+        self.fence = self.fence._replace(home_ned=p)  # the cylinder is about home (PX4)
         self._event(t, INFO, f"Home set: {p[0]:.1f} {p[1]:.1f} {p[2]:.1f} m NED")
         return Result(True)
 

@@ -121,7 +121,11 @@ class CommandHandler:
     def _alt_above_home(self, c: Cmd) -> float:
         if not math.isfinite(c.alt_m):
             return c.alt_m
-        return c.alt_m if c.relative else c.alt_m - self.s.home[2]
+        return c.alt_m if c.relative else c.alt_m - (self.s.home[2] - self.s.fm.home_ned[2])
+
+    def _down_of(self, alt_above_home: float) -> float:
+        """NED down about the local origin of an altitude above home (DO_SET_HOME moves it)."""
+        return self.s.fm.home_ned[2] - alt_above_home
 
     def arm_disarm(self, c: Cmd, t_s: float) -> Reply:
         """MAV_CMD_COMPONENT_ARM_DISARM."""
@@ -142,7 +146,9 @@ class CommandHandler:
         alt = self._alt_above_home(c)
         if math.isfinite(alt) and alt <= 0.0:
             return self._deny(f"Takeoff: altitude {alt:.1f} m not above home")
-        return result_of(self.s.fm.takeoff(t_s, None if math.isnan(alt) else alt)), []
+        # the FlightManager's altitude is above the origin (the ground)
+        return result_of(self.s.fm.takeoff(t_s, None if math.isnan(alt) else
+                                           -self._down_of(alt))), []
 
     def land(self, c: Cmd, t_s: float) -> Reply:
         """MAV_CMD_NAV_LAND."""
@@ -210,7 +216,7 @@ class CommandHandler:
         if lat_ok and not (abs(c.lat_rad) <= math.pi / 2 and abs(c.lon_rad) <= math.pi):
             return self._deny("Reposition: latitude/longitude out of range")
         alt = self._alt_above_home(c)
-        d = -alt if math.isfinite(alt) else cur[2]
+        d = self._down_of(alt) if math.isfinite(alt) else cur[2]
         if lat_ok:
             ned = geodetic_to_ned(c.lat_rad, c.lon_rad, home[2] - d, home)
             target = (float(ned[0]), float(ned[1]), d)
@@ -236,7 +242,7 @@ class CommandHandler:
             if math.isinf(c.alt_m):
                 return self._deny("Set home: altitude not finite")
             alt = self._alt_above_home(c)
-            d = -alt if math.isfinite(alt) else fm.home_ned[2]
+            d = self._down_of(alt) if math.isfinite(alt) else fm.home_ned[2]
             origin = self.s.home
             ned = geodetic_to_ned(c.lat_rad, c.lon_rad, origin[2] - d, origin)
             res = fm.set_home(t_s, (float(ned[0]), float(ned[1]), d))

@@ -91,10 +91,11 @@ def mission_item(msg) -> glmav_mission.MissionItem:
 
 
 def item_to_step(msg, home, fm: FlightManager) -> MissionStep:
-    """A MISSION_ITEM_INT / MISSION_ITEM as a MissionStep (NED about home); ItemError if bad
-    (the item alone outside the geofence included)."""
+    """A MISSION_ITEM_INT / MISSION_ITEM as a MissionStep (NED about the local origin ``home``,
+    relative altitudes above the FlightManager's home); ItemError if bad (the item alone
+    outside the geofence included)."""
     try:
-        step = mission_item(msg).step(home)
+        step = mission_item(msg).step(home, home[2] - fm.home_ned[2])
     except glmav_mission.ItemError as exc:
         raise ItemError(FIELD_ERRORS.get(exc.field, M.MAV_MISSION_ERROR),
                         f"{exc.field}: {exc.problem}") from None

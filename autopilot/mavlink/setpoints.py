@@ -69,7 +69,7 @@ def _rotate_yaw(vec, yaw: float):
     return (c * n - s * e, s * n + c * e, vec[2])
 
 
-def decode(msg, vehicle_p, vehicle_yaw: float | None, home) -> Decoded:
+def decode(msg, vehicle_p, vehicle_yaw: float | None, home, home_d_m: float = 0.0) -> Decoded:
     """The setpoint of one SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT message.
 
     ``vehicle_p`` (NED m) and ``vehicle_yaw`` (rad): the current measurement, for the offset and
@@ -97,7 +97,7 @@ def decode(msg, vehicle_p, vehicle_yaw: float | None, home) -> Decoded:
     if (relative or body) and (vehicle_p is None or vehicle_yaw is None):
         return Decoded(reason="no vehicle position yet")
     if glob and p is not None:
-        p = _global_to_ned(p, frame, home)
+        p = _global_to_ned(p, frame, home, home_d_m)
         if p is None:
             return Decoded(reason="latitude/longitude out of range")
     if body:
@@ -108,13 +108,14 @@ def decode(msg, vehicle_p, vehicle_yaw: float | None, home) -> Decoded:
     return Decoded(p, v, a, yaw, rate)
 
 
-def _global_to_ned(p, frame: int, home):
-    """(lat degE7, lon degE7, alt m) with NaN where ignored -> NED (NaN kept); None if out of
-    range. Latitude and longitude go together: one ignored ignores both."""
+def _global_to_ned(p, frame: int, home, home_d_m: float = 0.0):
+    """(lat degE7, lon degE7, alt m) with NaN where ignored -> NED about the origin ``home``
+    (NaN kept); None if out of range. A relative altitude is above home, ``home_d_m`` down of
+    the origin (PX4). Latitude and longitude go together: one ignored ignores both."""
     lat, lon, alt = p
     d = math.nan
     if not math.isnan(alt):
-        d = -(alt if frame == M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT else alt - home[2])
+        d = home_d_m - alt if frame == M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT else home[2] - alt
     if math.isnan(lat) or math.isnan(lon):
         return (math.nan, math.nan, d)
     lat_r, lon_r = rad_from_degE7(int(lat)), rad_from_degE7(int(lon))

@@ -126,7 +126,8 @@ class GcsSurface:
             M.MAVLINK_MSG_ID_ATTITUDE: tm.attitude,
             M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: tm.attitude_quaternion,
             M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: tm.local_position,
-            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: lambda x: tm.global_position(x, self.home),
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+                lambda x: tm.global_position(x, self.home, self.fm.home_ned[2]),
         }
         # the state streams framed from their payloads (unsigned: GcsSurface._encode)
         self._payloads: dict[int, tuple[Callable, FrameEncoder]] = {mid: (fn, FrameEncoder(mid))
@@ -135,7 +136,7 @@ class GcsSurface:
             (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, tm.attitude_quaternion_payloads),
             (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, tm.local_position_payloads),
             (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-             lambda x: tm.global_position_payloads(x, self.home)),
+             lambda x: tm.global_position_payloads(x, self.home, self.fm.home_ned[2])),
             (M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, tm.position_target_payloads),
             (M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, tm.actuator_output_payloads),
             (M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT, tm.named_float_payloads),
@@ -296,7 +297,8 @@ class GcsSurface:
         else:
             m = self.fm.meas
             sp = setpoints.decode(msg, None if m is None else m.p_ned_m,
-                                  None if m is None else m.eta_rad[2], self.home)
+                                  None if m is None else m.eta_rad[2], self.home,
+                                  self.fm.home_ned[2])
             reason = sp.reason
             if not reason:
                 res = self.fm.offboard_setpoint(t, sp.p, sp.v, sp.a, sp.yaw, sp.yaw_rate)

@@ -90,13 +90,14 @@ def _local_position_values(s: Snapshot) -> tuple:
     return (boot_ms(s.t_s), *m.p_ned_m, *m.v_ned_m_s)
 
 
-def _global_position_values(s: Snapshot, home) -> tuple:
+def _global_position_values(s: Snapshot, home, home_d_m: float = 0.0) -> tuple:
+    """relative_alt above home (``home_d_m`` down of the origin ``home``), as PX4."""
     m = s.meas
     lat, lon, alt = ned_to_geodetic(m.p_ned_m, home)
     v = m.v_ned_m_s
     hdg = saturate_finite(math.degrees(m.eta_rad[2]) % 360.0 * 100.0, 0, 35999)
     return (boot_ms(s.t_s), degE7(lat), degE7(lon), saturate_finite(alt * 1e3, -2**31, 2**31 - 1),
-            saturate_finite(-m.p_ned_m[2] * 1e3, -2**31, 2**31 - 1),
+            saturate_finite((home_d_m - m.p_ned_m[2]) * 1e3, -2**31, 2**31 - 1),
             *(saturate_finite(c * 100.0, -32768, 32767) for c in v), hdg)
 
 
@@ -138,8 +139,8 @@ def local_position(s: Snapshot):
     return M.MAVLink_local_position_ned_message(*_local_position_values(s))
 
 
-def global_position(s: Snapshot, home):
-    return M.MAVLink_global_position_int_message(*_global_position_values(s, home))
+def global_position(s: Snapshot, home, home_d_m: float = 0.0):
+    return M.MAVLink_global_position_int_message(*_global_position_values(s, home, home_d_m))
 
 
 def position_target(s: Snapshot):
@@ -213,8 +214,8 @@ def local_position_payloads(s: Snapshot) -> list[bytes] | None:
     return None if s.meas is None else [_P_LPOS(*_local_position_values(s))]
 
 
-def global_position_payloads(s: Snapshot, home) -> list[bytes] | None:
-    return None if s.meas is None else [_P_GPOS(*_global_position_values(s, home))]
+def global_position_payloads(s: Snapshot, home, home_d_m: float = 0.0) -> list[bytes] | None:
+    return None if s.meas is None else [_P_GPOS(*_global_position_values(s, home, home_d_m))]
 
 
 def position_target_payloads(s: Snapshot) -> list[bytes] | None:
