@@ -11,7 +11,11 @@ holds it; on UDP the same happens when its ground-station ports are taken.
 
 Sim-link faults: silence for more than ``--link-timeout`` s of wall time, or a dropped TCP link,
 is reported (log line, STATUSTEXT), the flight logic is told (failsafe: safe state), and the
-autopilot reconnects when the simulator returns.
+autopilot reconnects when the simulator returns. A link the simulator closes after its end notice
+(glmav.mav.hil.is_sim_ended) is "simulation ended", not a fault.
+
+The local origin and home come from the simulator's first fix (autopilot.navigation.origin);
+``--home`` is an override checked against it: farther than 5 m is one line and exit 2.
 
     glmav-autopilot --scenario scenario2 --preset robust
     glmav-autopilot --scenario scenario2 --controller leso   # any autopilot.control.registry name

@@ -9,6 +9,11 @@ seconds of wall time, then reported; ``--on-timeout hold`` keeps flying the last
 real-time pace until the autopilot answers again, ``stop`` ends the run (exit 3). Never a silent
 hang. Malformed frames are dropped and counted by the stream parser.
 
+The run ends at ``--duration`` (default: the scenario's ``duration_s``; an interactive world,
+``interactive = true`` as ``ground`` and ``hover``, runs until stopped, as PX4 SITL does). At the
+end the simulator says so on the link before closing it (``SimWire.end_frame``: a HEARTBEAT with
+MAV_STATE_POWEROFF, glmav.mav.hil), so the autopilot reports "simulation ended", not a lost link.
+
 ``--link zenoh:?...`` carries the sim link on ``glmav/<1 + i>/sim/{sensor,actuator}`` with the
 same lockstep (see ``glmav.mav.simlink``); a second simulator with the same sysid on zenoh is
 refused (exit 2).

@@ -1,4 +1,5 @@
-"""The four sim-link messages (PX4 simulator_mavlink contract) and their SI conversions.
+"""The four sim-link messages (PX4 simulator_mavlink contract) and their SI conversions, and the
+simulator's end-of-scenario notice (:func:`encode_sim_ended`, :func:`is_sim_ended`).
 
 This is the ONLY module that knows the MAVLink units of HIL_SENSOR, HIL_GPS, HIL_STATE_QUATERNION
 and HIL_ACTUATOR_CONTROLS. Everything outside speaks SI and the project's frames (NED / FRD /
