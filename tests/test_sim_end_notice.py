@@ -5,6 +5,7 @@ interactive worlds (``interactive = true``) run until stopped unless --duration 
 from __future__ import annotations
 
 import math
+import socket
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
@@ -82,19 +83,32 @@ def test_interactive_worlds_run_until_stopped(name, interactive, duration):
 @pytest.mark.processes
 def test_a_scenario_that_ends_is_reported_as_ended_not_as_a_fault():
     port = free_port()
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # the ground station's end
+    gcs.bind(("127.0.0.1", 0))
+    gcs.settimeout(0.2)
     sim = Proc("sitl.server", "--scenario", "circle", "--duration", "1", "--port", str(port),
                "--speed", "0")
     ap = None
     try:
         assert sim.wait_for("listening", 20), sim.text()
         ap = Proc("autopilot.server", "--scenario", "circle", "--sim-port", str(port),
-                  "--no-gcs", "--once")
+                  "--gcs", f"udp:127.0.0.1:{gcs.getsockname()[1]}", "--once")
         assert ap.wait(60) == 0, ap.text()
         assert sim.wait(20) == 0, sim.text()
         text = ap.text()
         assert "glmav-autopilot: simulation ended" in text, text
         assert "sim link lost" not in text and "safe state" not in text, text
+        parser, texts = mavlink.MAVLink(None), []
+        while True:
+            try:
+                data = gcs.recv(65536)
+            except OSError:
+                break
+            texts += [m.text for m in parser.parse_buffer(data) or []
+                      if m.get_type() == "STATUSTEXT"]
+        assert "Simulation ended" in texts and not any("Failsafe" in t for t in texts), texts
     finally:
+        gcs.close()
         for p in (ap, sim):
             if p is not None:
                 p.terminate()
