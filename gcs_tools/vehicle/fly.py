@@ -16,8 +16,9 @@ disarmed early, or refused a step.
 
 ``--home-from-plan``: the simulator's home is fixed when it starts (as PX4 SITL's
 PX4_HOME_LAT/LON/ALT), and a DO_SET_HOME would move the home but not the vehicle; so this prints
-the plan's home as the ``LAT,LON,ALT_M`` value of ``glmav-sitl --home`` / ``glmav-autopilot
---home`` / ``glmav-stack up --home`` / GLMAV_HOME and exits without connecting, e.g.
+the plan's home as the ``LAT,LON,ALT_M`` value of ``glmav-sitl --home`` (the autopilot takes its
+home from the simulator's first fix) / ``glmav-stack up --home`` / GLMAV_HOME and exits without
+connecting, e.g.
 ``glmav-stack up --home "$(glmav-gcs fly --home-from-plan survey.plan)"``.
 """
 
@@ -71,8 +72,8 @@ def check_home(client: VehicleClient, plan: Plan, timeout: float) -> None:
         raise HomeMismatch(
             f"{plan.file}: drawn at home {home_arg(*plan.home)}, {d:.0f} m from the vehicle's "
             f"home {home_arg(math.degrees(vh[0]), math.degrees(vh[1]), vh[2])}; start the "
-            f"simulator there: glmav-sitl --home {home_arg(*plan.home)} (glmav-autopilot and "
-            "glmav-stack up --home, GLMAV_HOME in compose)")
+            f"simulator there: glmav-sitl --home {home_arg(*plan.home)} (the autopilot takes "
+            "it from the simulator; glmav-stack up --home, GLMAV_HOME in compose)")
 
 
 def _expected(items: list[MissionItem]) -> list[int]:
