@@ -12,7 +12,8 @@ hang. Malformed frames are dropped and counted by the stream parser.
 The run ends at ``--duration`` (default: the scenario's ``duration_s``; an interactive world,
 ``interactive = true`` as ``ground`` and ``hover``, runs until stopped, as PX4 SITL does). At the
 end the simulator says so on the link before closing it (``SimWire.end_frame``: a HEARTBEAT with
-MAV_STATE_POWEROFF, glmav.mav.hil), so the autopilot reports "simulation ended", not a lost link.
+MAV_STATE_POWEROFF, glmav.mav.hil), so the autopilot reports "simulation ended", not a lost link;
+so does a simulator stopped by SIGTERM / SIGINT (Ctrl-C), not one that is killed or crashes.
 
 ``--link zenoh:?...`` carries the sim link on ``glmav/<1 + i>/sim/{sensor,actuator}`` with the
 same lockstep (see ``glmav.mav.simlink``); a second simulator with the same sysid on zenoh is
@@ -73,6 +74,9 @@ class Pacer:
         ahead = (t_sim - self.t0_sim) / s - (time.perf_counter() - self.t0_wall)
         if ahead > 0.0005:
             time.sleep(ahead)
+
+
+STOP_SIGNALS = ("SIGTERM", "SIGINT")  # a Stop from these is the user's: the run ends cleanly
 
 
 class SimServer:
@@ -220,8 +224,19 @@ class SimServer:
                 self.run_connection(stream)
             except LinkClosed as exc:
                 log(f"autopilot link lost at t = {self.core.t_s:.3f} s ({exc}); waiting")
+            except Stop as exc:
+                if str(exc) in STOP_SIGNALS:  # stopped by the user: the simulation ends here
+                    self.say_ended(stream)
+                raise
             finally:
                 stream.close()
+
+    def say_ended(self, stream) -> None:
+        """The end notice on ``stream``, if it still takes it (best effort: we are leaving)."""
+        try:
+            stream.send(self.wire.end_frame())
+        except (LinkClosed, OSError):
+            pass
 
 
 

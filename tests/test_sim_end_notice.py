@@ -5,6 +5,7 @@ interactive worlds (``interactive = true``) run until stopped unless --duration 
 from __future__ import annotations
 
 import math
+import signal
 import socket
 
 import pytest
@@ -109,6 +110,27 @@ def test_a_scenario_that_ends_is_reported_as_ended_not_as_a_fault():
         assert "Simulation ended" in texts and not any("Failsafe" in t for t in texts), texts
     finally:
         gcs.close()
+        for p in (ap, sim):
+            if p is not None:
+                p.terminate()
+
+
+@pytest.mark.processes
+def test_a_simulator_stopped_by_a_signal_says_the_simulation_ended():
+    port = free_port()
+    sim = Proc("sitl.server", "--scenario", "hover", "--port", str(port))  # no --duration
+    ap = None
+    try:
+        assert sim.wait_for("listening", 20), sim.text()
+        ap = Proc("autopilot.server", "--scenario", "hover", "--sim-port", str(port),
+                  "--no-gcs", "--once")
+        assert sim.wait_for("lockstep on", 30), sim.text()
+        sim.p.send_signal(signal.SIGTERM)  # Ctrl-C / glmav-stack's stop
+        assert sim.wait(20) == 0 and ap.wait(60) == 0, sim.text() + ap.text()
+        assert "stopped: SIGTERM" in sim.text(), sim.text()
+        text = ap.text()
+        assert "simulation ended" in text and "sim link lost" not in text, text
+    finally:
         for p in (ap, sim):
             if p is not None:
                 p.terminate()
