@@ -154,3 +154,17 @@ def test_a_link_that_closes_without_the_notice_is_still_lost():
         for p in (ap, sim):
             if p is not None:
                 p.terminate()
+
+
+def test_the_flight_manager_meets_the_flight_logic_contract():
+    import inspect
+
+    from autopilot.commander.modes import FlightManager
+    from autopilot.runtime import FlightLogic
+    names = [n for n, v in vars(FlightLogic).items() if inspect.isfunction(v)
+             and not n.startswith("_")]
+    assert "on_sim_ended" in names
+    for n in names:
+        assert callable(getattr(FlightManager, n, None)), n
+        want = list(inspect.signature(getattr(FlightLogic, n)).parameters)
+        assert list(inspect.signature(getattr(FlightManager, n)).parameters)[:len(want)] == want
