@@ -14,19 +14,23 @@ measurements into actuator commands and keeps the counters that the GCS surface 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, NamedTuple, Protocol
 
 from autopilot.control.attitude import AttitudeLaw
 from autopilot.control.contract import ControlLaw
 from autopilot.control.controller import Controller, ControllerOutput
 from autopilot.control.gains import Gains
+from autopilot.navigation.origin import Origin, resolve_origin
 from glmav.mav import hil
 from glmav.mav.codec import Frame
+from glmav.mav.units import rad_from_degE7
 from glmav.params import VehicleParams
 from glmav.signals import ActuatorCommand, Measurement, Reference
 
 STOPPED = ActuatorCommand(0.0, 0.0, 0.0, 0.0)
 _STATE_ID, _SENSOR_ID = hil.MSG_ID_HIL_STATE_QUATERNION, hil.MSG_ID_HIL_SENSOR
+_HEARTBEAT_ID = hil.MSG_ID_HEARTBEAT  # from the simulator: only its end notice means something
 _sensor_time_usec, _encode_answer = hil.hil_sensor_time_usec, hil.encode_actuator_command
 
 
@@ -64,6 +68,11 @@ class FlightLogic(Protocol):
         """The simulator restarted (its clock started over): a new world, first measurement."""
         ...
 
+    def on_sim_ended(self) -> None:
+        """The simulator said its scenario is over (glmav.mav.hil.is_sim_ended): not a fault,
+        no failsafe follows when it closes the link."""
+        ...
+
 
 class LinkCounters(NamedTuple):
     sensor_msgs: int
@@ -80,11 +89,18 @@ class AutopilotCore:
     ``autopilot.control.registry.build``), or a paper-law preset :class:`Gains`, which builds the
     paper law at ``rate_hz`` (default: the preset's). ``rate_hz`` must be None or the law's rate
     when a ControlLaw is given.
+
+    ``home`` = (lat rad, lon rad, alt m AMSL), the local origin. With ``start_ned_m`` (the
+    flight plan's start point) it is only the configured home: the first HIL_STATE_QUATERNION
+    decides the origin (``autopilot.navigation.origin.resolve_origin``; ``home_given``: it came
+    from ``--home`` and must agree, else HomeMismatch out of :meth:`handle`), then
+    ``on_origin(origin)`` is called. Without it, ``home`` is the origin as given.
     """
 
     def __init__(self, vehicle: VehicleParams, controller: ControlLaw | Gains,
                  flight: FlightLogic, home, *, sysid: int = 1, compid: int = 1,
-                 rate_hz: float | None = None):
+                 rate_hz: float | None = None, start_ned_m=None, home_given: bool = False,
+                 on_origin: Callable[[Origin], None] | None = None):
         self.vehicle = vehicle
         if isinstance(controller, Gains):
             controller = Controller(vehicle, controller, rate_hz)
@@ -113,6 +129,11 @@ class AutopilotCore:
         self.launch = flight.launch
         self._state_wire: tuple | None = None  # its wire values (hil.StateDecoder)
         self._decode_state = hil.StateDecoder(home)
+        # the origin from the first fix: (start point, home given) until it is taken
+        self._origin_rule = None if start_ned_m is None else (tuple(start_ned_m), home_given)
+        self.sim_ended = False  # the simulator's end notice came on this connection
+        self.origin: Origin | None = None
+        self._on_origin = on_origin
 
     @property
     def state_msg(self) -> hil.HilStateQuaternion | None:
@@ -182,6 +203,7 @@ class AutopilotCore:
         """A new sim-link connection: if its clock starts over (a restarted simulator), ours
         continues one period after the last sensor time and the flight logic is told."""
         self._check_epoch = True
+        self.sim_ended = False
 
     def _new_epoch(self, time_usec: int) -> bool:
         self._check_epoch = False
@@ -192,6 +214,18 @@ class AutopilotCore:
         self.cstate = None
         return True
 
+    def _take_origin(self, payload: bytes) -> None:
+        """The first fix: the local origin (HomeMismatch when ``--home`` disagrees)."""
+        msg = hil.decode_hil_state_quaternion(payload)  # HilDecodeError: not a fix
+        start, given = self._origin_rule
+        fix = (rad_from_degE7(msg.lat), rad_from_degE7(msg.lon), msg.alt * 1e-3)
+        origin = resolve_origin(fix, start, self.home, given=given)
+        self._origin_rule = None
+        self.origin = origin
+        self.home = origin.home
+        if self._on_origin is not None:
+            self._on_origin(origin)
+
     # --- sim link ----------------------------------------------------------------------------
     def handle(self, frames: list[Frame]) -> bytes:
         """Process sim-link frames; returns the bytes to send back (possibly empty)."""
@@ -199,6 +233,12 @@ class AutopilotCore:
         for f in frames:
             msgid = f[0]  # Frame.msgid
             if msgid == _STATE_ID:
+                if self._origin_rule is not None:
+                    try:
+                        self._take_origin(f[4])
+                    except hil.HilDecodeError:
+                        self._n["rejected"] += 1
+                        continue
                 decode = self._decode_state
                 if decode.home is not self.home:
                     decode = self._decode_state = hil.StateDecoder(self.home)
@@ -222,6 +262,10 @@ class AutopilotCore:
                     self._n["rejected"] += 1
                     continue
                 out += self.on_sensor(time_usec)
+            elif msgid == _HEARTBEAT_ID and hil.is_sim_ended(f[4]):
+                if not self.sim_ended:
+                    self.sim_ended = True
+                    self.flight.on_sim_ended()
         return out
 
     def on_sensor(self, time_usec: int) -> bytes:

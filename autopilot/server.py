@@ -11,7 +11,11 @@ holds it; on UDP the same happens when its ground-station ports are taken.
 
 Sim-link faults: silence for more than ``--link-timeout`` s of wall time, or a dropped TCP link,
 is reported (log line, STATUSTEXT), the flight logic is told (failsafe: safe state), and the
-autopilot reconnects when the simulator returns.
+autopilot reconnects when the simulator returns. A link the simulator closes after its end notice
+(glmav.mav.hil.is_sim_ended) is "simulation ended", not a fault.
+
+The local origin and home come from the simulator's first fix (autopilot.navigation.origin);
+``--home`` is an override checked against it: farther than 5 m is one line and exit 2.
 
     glmav-autopilot --scenario scenario2 --preset robust
     glmav-autopilot --scenario scenario2 --controller leso   # any autopilot.control.registry name
@@ -37,6 +41,7 @@ from autopilot.mavlink.param_store import ParamStore
 from autopilot.mavlink.params import ParamSet
 from autopilot.mavlink.surface import GcsSurface, SigningConfig, load_signing_key
 from autopilot.navigation.flight_plan import load_flight_plan, plan_trajectory
+from autopilot.navigation.origin import HomeMismatch, Origin, describe_m, geodetic_text
 from autopilot.runtime import AutopilotCore
 from glmav.config import ConfigError
 from glmav.home import with_home
@@ -115,9 +120,12 @@ class SimLinkClient:
             try:
                 self._serve(stream)
             except LinkClosed as exc:
-                log(f"sim link lost ({exc}): safe state, reconnecting")
-                self.core.sim_link_lost()
-                self._lost = True
+                if self.core.sim_ended:  # the simulator said so first: not a fault
+                    log("simulation ended" + ("" if self.once else ": waiting for the next"))
+                else:
+                    log(f"sim link lost ({exc}): safe state, reconnecting")
+                    self.core.sim_link_lost()
+                    self._lost = True
                 if self.gcs is not None:
                     self.gcs.tick_wall(time.monotonic())  # the STATUSTEXT goes out now
             finally:
@@ -175,7 +183,7 @@ class SimLinkClient:
                 frames = []
             if self.gcs is not None and gcs_fds and gcs_ready:
                 self.gcs.poll_wall(now)
-            if not silent and now - last_rx > self.link_timeout_s:
+            if not silent and now - last_rx > self.link_timeout_s and not core.sim_ended:
                 silent = True
                 log(f"sim link silent for {self.link_timeout_s:.1f} s: safe state")
                 core.sim_link_lost()
@@ -327,6 +335,16 @@ def controller_gains(name: str | None, preset: str | None):
     return name, registry.load_preset(name, preset)
 
 
+def log_origin(origin: Origin) -> None:
+    """Where the local origin came from (the simulator's first fix decided it)."""
+    where = geodetic_text(origin.home)
+    if origin.source == "fix":
+        log(f"home {where} from the simulator's first fix ({describe_m(origin.offset_m)} from "
+            "the scenario's)")
+    else:
+        log(f"home {where}: the simulator's first fix agrees ({origin.offset_m:.2f} m)")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -347,7 +365,9 @@ def main(argv: list[str] | None = None) -> int:
             gains, flight_cfg = ParamStore(args.params).load(gains, fm.config)
             fm.set_config(flight_cfg)
         core = AutopilotCore(vehicle, registry.build_with_gains(law_name, vehicle, gains), fm,
-                             plan.home.geodetic_rad(), sysid=1 + args.instance)
+                             plan.home.geodetic_rad(), sysid=1 + args.instance,
+                             start_ned_m=plan.start_ned_m, home_given=args.home is not None,
+                             on_origin=log_origin)
         check_gcs_args(args)
         connector, gcs, _token = open_links(args, core, fm, gains, vehicle)
     except PortInUse as exc:
@@ -388,6 +408,9 @@ def main(argv: list[str] | None = None) -> int:
         client.run()
     except Stop as exc:
         log(f"stopped: {exc}")
+    except HomeMismatch as exc:  # at the first fix: nothing flown yet
+        log(str(exc))
+        return 2
     finally:
         if gcs is not None:
             gcs.close()

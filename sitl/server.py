@@ -9,6 +9,12 @@ seconds of wall time, then reported; ``--on-timeout hold`` keeps flying the last
 real-time pace until the autopilot answers again, ``stop`` ends the run (exit 3). Never a silent
 hang. Malformed frames are dropped and counted by the stream parser.
 
+The run ends at ``--duration`` (default: the scenario's ``duration_s``; an interactive world,
+``interactive = true`` as ``ground`` and ``hover``, runs until stopped, as PX4 SITL does). At the
+end the simulator says so on the link before closing it (``SimWire.end_frame``: a HEARTBEAT with
+MAV_STATE_POWEROFF, glmav.mav.hil), so the autopilot reports "simulation ended", not a lost link;
+so does a simulator stopped by SIGTERM / SIGINT (Ctrl-C), not one that is killed or crashes.
+
 ``--link zenoh:?...`` carries the sim link on ``glmav/<1 + i>/sim/{sensor,actuator}`` with the
 same lockstep (see ``glmav.mav.simlink``); a second simulator with the same sysid on zenoh is
 refused (exit 2).
@@ -68,6 +74,9 @@ class Pacer:
         ahead = (t_sim - self.t0_sim) / s - (time.perf_counter() - self.t0_wall)
         if ahead > 0.0005:
             time.sleep(ahead)
+
+
+STOP_SIGNALS = ("SIGTERM", "SIGINT")  # a Stop from these is the user's: the run ends cleanly
 
 
 class SimServer:
@@ -187,6 +196,7 @@ class SimServer:
             t_sent = time.perf_counter()  # before send: a peer on this CPU may run inside it
             stream.send(frames_out)
         self.record()
+        stream.send(self.wire.end_frame())  # the scenario is over: say so before closing
 
     def lockstep_factor(self) -> float:
         """Simulated time over wall time while in lockstep (waits for a connection and
@@ -214,8 +224,19 @@ class SimServer:
                 self.run_connection(stream)
             except LinkClosed as exc:
                 log(f"autopilot link lost at t = {self.core.t_s:.3f} s ({exc}); waiting")
+            except Stop as exc:
+                if str(exc) in STOP_SIGNALS:  # stopped by the user: the simulation ends here
+                    self.say_ended(stream)
+                raise
             finally:
                 stream.close()
+
+    def say_ended(self, stream) -> None:
+        """The end notice on ``stream``, if it still takes it (best effort: we are leaving)."""
+        try:
+            stream.send(self.wire.end_frame())
+        except (LinkClosed, OSError):
+            pass
 
 
 
@@ -303,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
         log(f"sysid {wire.sysid} already in use: another simulator holds "
             f"glmav/{wire.sysid}/sim/alive on zenoh")
         return 2
-    duration = scenario.duration_s if args.duration is None else args.duration
+    duration = scenario.run_duration_s(args.duration)
     sim = SimServer(core, wire, server, speed=args.speed, duration_s=duration,
                     actuator_timeout_s=args.actuator_timeout, on_timeout=args.on_timeout)
     sim.spin_s = max(0.0, args.spin_us) * 1e-6

@@ -272,6 +272,10 @@ class FlightManager:
     def on_sim_link_restored(self) -> None:
         self.set_link_healthy(True)
 
+    def on_sim_ended(self) -> None:
+        """FlightLogic hook: the simulator ended its scenario (its notice on the sim link)."""
+        self._event(self._now(None), INFO, "Simulation ended")
+
     def on_sim_restarted(self, meas: Measurement) -> None:
         """FlightLogic hook: a new simulated world. The old reference is meaningless: on the
         ground -> disarmed, in the air -> LAND from the new measurement."""
@@ -581,8 +585,9 @@ class FlightManager:
     def set_home(self, t_s: float | None, p_ned=None) -> Result:
         """DO_SET_HOME: home (HOME_POSITION, where RTL returns) to ``p_ned`` (NED about the
         local origin; None: the current position). As PX4 this moves home, not the estimate's
-        origin: positions stay about the origin, and so do relative altitudes, the geofence
-        and the land detector."""
+        origin: positions stay about the origin; the geofence cylinder (and, in the MAVLink
+        surface, relative altitudes) are about the new home; the land detector stays about the
+        ground (the origin's altitude)."""
         t = self._now(t_s)
         if p_ned is None:
             if self.meas is None:
@@ -592,6 +597,7 @@ class FlightManager:
         if len(p) != 3 or not all(math.isfinite(c) for c in p):
             return self._deny(t, "Set home denied: position not finite", bad_param=True)
         self.nav.home_ned = p
+        self.fence = self.fence._replace(home_ned=p)  # the cylinder is about home (PX4)
         self._event(t, INFO, f"Home set: {p[0]:.1f} {p[1]:.1f} {p[2]:.1f} m NED")
         return Result(True)
 
