@@ -3,6 +3,9 @@
 Every source satisfies :class:`LoadSource`: ``force_moment(t) -> (F_ned, M_frd)``, a pure function
 of simulated time ``t`` (s) returning two 3-tuples of plain floats. The simulator calls it once per
 1 ms step, so implementations precompute everything they can and allocate no numpy arrays.
+``sine_terms()`` is the source's batched form: its loads as the terms of Eq. 47 (a constant is a
+sine of zero amplitude, which gives the same numbers), which :class:`BatchLoads` stacks over the
+runs of a campaign (``sitl.batch``) and evaluates for all of them at once.
 
 Loads are deterministic; a source that needs randomness would take a ``numpy.random.Generator`` at
 construction (see ``sitl.wind.KaimalTurbulence``), never draw inside ``force_moment``.
@@ -15,8 +18,11 @@ that Eq. 47 gives the moment in mN m, so its bias 1.5 is 1.5e-3 N m in the file.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
+
+import numpy as np
 
 Vec3 = tuple[float, float, float]
 _ZERO: Vec3 = (0.0, 0.0, 0.0)
@@ -32,6 +38,22 @@ class LoadSource(Protocol):
     def force_moment(self, t: float) -> tuple[Vec3, Vec3]:
         """(F_ext in inertial NED [N], M_ext in body FRD [N m]) at simulated time ``t`` [s]."""
         ...
+
+    def sine_terms(self) -> SineTerms:
+        """The loads as Eq. 47 terms (the batched form: :class:`BatchLoads`); a source that has
+        none raises ``NotImplementedError`` with its reason (the campaign flies it scalar)."""
+        ...
+
+
+class SineTerms(NamedTuple):
+    """Per axis ``bias + amplitude sin(omega t + phase)`` of F_ext and M_ext (Eq. 47)."""
+
+    force_bias_N: Vec3
+    force_amplitude_N: Vec3
+    moment_bias_Nm: Vec3
+    moment_amplitude_Nm: Vec3
+    omega_rad_s: float
+    phase_rad: float
 
 
 def _vec3(v, name: str) -> Vec3:
@@ -68,6 +90,9 @@ class NoLoads:
     def force_moment(self, t: float) -> tuple[Vec3, Vec3]:
         return _ZERO, _ZERO
 
+    def sine_terms(self) -> SineTerms:
+        return SineTerms(_ZERO, _ZERO, _ZERO, _ZERO, 0.0, 0.0)
+
 
 @dataclass(frozen=True)
 class ConstantLoads:
@@ -83,6 +108,9 @@ class ConstantLoads:
 
     def force_moment(self, t: float) -> tuple[Vec3, Vec3]:
         return self.force_ned_N, self.moment_frd_Nm
+
+    def sine_terms(self) -> SineTerms:
+        return SineTerms(self.force_ned_N, _ZERO, self.moment_frd_Nm, _ZERO, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -114,3 +142,29 @@ class SineLoads:
     def force_moment(self, t: float) -> tuple[Vec3, Vec3]:
         return sine_loads_eq47(t, self.force_bias_N, self.force_amplitude_N, self.moment_bias_Nm,
                                self.moment_amplitude_Nm, self.omega_rad_s, self.phase_rad)
+
+    def sine_terms(self) -> SineTerms:
+        return SineTerms(self.force_bias_N, self.force_amplitude_N, self.moment_bias_Nm,
+                         self.moment_amplitude_Nm, self.omega_rad_s, self.phase_rad)
+
+
+class BatchLoads:
+    """The loads of N runs at once, from each source's :meth:`LoadSource.sine_terms`:
+    :func:`sine_loads_eq47` over arrays (the same expressions)."""
+
+    def __init__(self, sources: Sequence[LoadSource]) -> None:
+        terms = [s.sine_terms() for s in sources]
+
+        def col(k: int) -> np.ndarray:
+            return np.array([t[k] for t in terms], dtype=float).T.copy()
+
+        self.fb, self.fa, self.mb, self.ma = col(0), col(1), col(2), col(3)
+        self.w, self.ph = col(4), col(5)
+        #: False when every run's loads are zero (the step then passes none)
+        self.active = bool(np.any(self.fb) or np.any(self.fa) or np.any(self.mb)
+                           or np.any(self.ma))
+
+    def force_moment(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(F_ext NED (3, N), M_ext FRD (3, N)) at time t."""
+        s = np.sin(self.w * t + self.ph)
+        return self.fb + self.fa * s, self.mb + self.ma * s

@@ -15,6 +15,12 @@ Conventions (all sources):
   u -> (cos dir, sin dir, 0), v -> (sin dir, -cos dir, 0), w -> (0, 0, -1), i.e. an updraft
   w > 0 has a negative NED down component.
 
+Batched form: ``batch_parts()`` gives a source as a tuple of parts (constant, sampled series,
+gust; a :class:`SumWind` the parts of its sources in order, still air none), each of which can
+stack itself with the same part of other runs (``WindPart.stack``) into a form that evaluates all
+of them at once over numpy arrays with the same expressions: :class:`BatchWind`, which
+``sitl.batch`` flies campaigns with.
+
 Implementations: :class:`NoWind`, :class:`ConstantWind`, :class:`KaimalTurbulence` (IEC 61400-1
 ed. 3 Kaimal spectra, inverse-FFT synthesis, paper §4.4), :class:`Gust` (discrete "1 - cos"
 gust), :class:`SumWind` (adds sources, e.g. turbulence + gust) and :class:`DrydenTurbulence`
@@ -24,6 +30,7 @@ gust), :class:`SumWind` (adds sources, e.g. turbulence + gust) and :class:`Dryde
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -43,6 +50,121 @@ class WindSource(Protocol):
     def wind_ned(self, t: float, p_ned) -> Vec3:
         """Wind velocity (NED, m/s) at simulated time ``t`` (s) and position ``p_ned`` (m)."""
         ...
+
+    def batch_parts(self) -> tuple[WindPart, ...]:
+        """The source as parts that batch over runs (module doc; :class:`BatchWind`), in the
+        order :meth:`wind_ned` adds them."""
+        ...
+
+
+class WindPart(Protocol):
+    """One additive part of a run's wind, the unit :class:`BatchWind` stacks over runs."""
+
+    #: what must be equal in every run for the part to stack (its kind and table size)
+    signature: tuple
+
+    @classmethod
+    def stack(cls, parts: Sequence[WindPart]):
+        """The part of N runs at once: an object with ``wind_ned(t, p) -> (3, N)`` for the
+        positions p (3, N)."""
+        ...
+
+
+class ConstantPart:
+    """A steady wind vector (NED)."""
+
+    def __init__(self, v: Vec3) -> None:
+        self.v = v
+        self.signature = (ConstantPart,)
+
+    @classmethod
+    def stack(cls, parts):
+        v = np.array([p.v for p in parts], dtype=float).T.copy()
+        return _Stacked(lambda t, p: v)
+
+
+class SeriesPart:
+    """A sampled (N, E, D) series read by linear interpolation, periodic, advected
+    (:meth:`SampledSeries.wind_ned`)."""
+
+    def __init__(self, n: list, e: list, d: list, adv: Vec3, sample_dt_s: float) -> None:
+        self.n, self.e, self.d, self.adv, self.sample_dt_s = n, e, d, adv, sample_dt_s
+        self.signature = (SeriesPart, len(n))
+
+    @classmethod
+    def stack(cls, parts):
+        runs, ns = len(parts), len(parts[0].n)
+        tab = np.empty((3, runs, ns))
+        for i, c in enumerate(parts):
+            tab[0, i], tab[1, i], tab[2, i] = c.n, c.e, c.d
+        tab = tab.reshape(3, runs * ns)
+        adv = np.array([c.adv[:2] for c in parts]).T.copy()
+        dts = np.array([c.sample_dt_s for c in parts])
+        off = np.arange(runs) * ns
+
+        def wind_ned(t, p):
+            x = (t - p[0] * adv[0] - p[1] * adv[1]) / dts
+            fi = np.floor(x)
+            a = x - fi
+            i = fi.astype(np.int64) % ns
+            j = np.where(i + 1 < ns, i + 1, 0)
+            si, sj = tab[:, i + off], tab[:, j + off]
+            return si + a * (sj - si)
+
+        return _Stacked(wind_ned)
+
+
+class GustPart:
+    """A "1 - cos" gust along a unit axis (:class:`Gust`)."""
+
+    def __init__(self, amplitude_m_s: float, start_s: float, duration_s: float,
+                 axis: Vec3) -> None:
+        self.amplitude_m_s, self.start_s, self.duration_s = amplitude_m_s, start_s, duration_s
+        self.axis = axis
+        self.signature = (GustPart,)
+
+    @classmethod
+    def stack(cls, parts):
+        amp = np.array([c.amplitude_m_s for c in parts])
+        start = np.array([c.start_s for c in parts])
+        dur = np.array([c.duration_s for c in parts])
+        axis = np.array([c.axis for c in parts]).T.copy()
+
+        def wind_ned(t, p):  # one_minus_cos_gust over arrays
+            tau = t - start
+            g = np.where((tau <= 0.0) | (tau >= dur), 0.0,
+                         0.5 * amp * (1.0 - np.cos(2.0 * math.pi * tau / dur)))
+            return g * axis
+
+        return _Stacked(wind_ned)
+
+
+class _Stacked:
+    __slots__ = ("wind_ned",)
+
+    def __init__(self, wind_ned) -> None:
+        self.wind_ned = wind_ned
+
+
+class BatchWind:
+    """The wind of N runs at once (module doc): every run's :meth:`WindSource.batch_parts`,
+    which must have the same structure (ValueError otherwise), stacked part by part."""
+
+    def __init__(self, sources: Sequence[WindSource]) -> None:
+        parts = [tuple(s.batch_parts()) for s in sources]
+        sig = [tuple(p.signature for p in ps) for ps in parts]
+        if any(g != sig[0] for g in sig):
+            raise ValueError("wind: runs differ in the structure of their wind sources")
+        self._parts = [type(col[0]).stack(col) for col in zip(*parts, strict=True)]
+        #: False in still air for every run (the step then passes no wind)
+        self.active = bool(self._parts)
+
+    def wind_ned(self, t: float, p: np.ndarray) -> np.ndarray:
+        """(3, N) wind at time t and positions p (3, N): the sum of the parts, in order."""
+        out = np.zeros((3, p.shape[1]))
+        for part in self._parts:
+            out += part.wind_ned(t, p)
+        return out
 
 
 def _finite(value, name: str) -> float:
@@ -67,6 +189,9 @@ class NoWind:
     def wind_ned(self, t: float, p_ned) -> Vec3:
         return _ZERO
 
+    def batch_parts(self) -> tuple:
+        return ()
+
 
 @dataclass(frozen=True)
 class ConstantWind:
@@ -89,6 +214,9 @@ class ConstantWind:
 
     def wind_ned(self, t: float, p_ned) -> Vec3:
         return self._v
+
+    def batch_parts(self) -> tuple:
+        return (ConstantPart(self._v),)
 
 
 # --- Kaimal turbulence (IEC 61400-1 ed. 3) ---------------------------------------------------
@@ -190,6 +318,9 @@ class SampledSeries:
         return (sn[i] + a * (sn[j] - sn[i]), se[i] + a * (se[j] - se[i]),
                 sd[i] + a * (sd[j] - sd[i]))
 
+    def batch_parts(self) -> tuple:
+        return (SeriesPart(self._n, self._e, self._d, self._adv, self.sample_dt_s),)
+
 
 @dataclass(frozen=True, eq=False)
 class KaimalTurbulence(SampledSeries):
@@ -280,6 +411,9 @@ class Gust:
         a = self._axis
         return (g * a[0], g * a[1], g * a[2])
 
+    def batch_parts(self) -> tuple:
+        return (GustPart(self.amplitude_m_s, self.start_s, self.duration_s, self._axis),)
+
 
 @dataclass(frozen=True)
 class SumWind:
@@ -302,6 +436,9 @@ class SumWind:
             e += b
             d += c
         return (n, e, d)
+
+    def batch_parts(self) -> tuple:
+        return tuple(p for src in self.sources for p in src.batch_parts())
 
 
 # --- Dryden turbulence (MIL-HDBK-1797, low altitude) -----------------------------------------
