@@ -142,7 +142,7 @@ def table_stages(batch: int, steps: int) -> None:
         for key, v in zip(t, (b - a, c - b, d - c, e - d, f - e), strict=True):
             t[key] += v
     total = sum(t.values())
-    print(f"\n3. where a step goes ({batch} runs, robust, {steps} steps, RK4 by {world.kernel})")
+    print(f"\n3. where a step goes ({batch} runs, robust, {steps} steps)")
     print(f"{'stage':>12} {'ms/step':>8} {'share':>6}")
     for key, v in t.items():
         print(f"{key:>12} {v / steps * 1e3:>8.3f} {v / total:>6.1%}")

@@ -6,9 +6,9 @@ closed loop on the Eq. 13 test plant (Scenario 2 loads, lateral thrust) and time
 tests. Target: <= 40 us median for every controller (they share the 1 kHz lockstep loop).
 ``min_rate_Hz`` is the paper law's start-up rate check (gains.min_stable_rate_hz); the
 baselines have no such check (-). The paper law's presets are timed twice: ``compiled`` (the
-numba kernel ``Controller.update`` runs by default, autopilot.control.batch_kernels.step) and
-``python`` (``kernel='python'``, the reference implementation; the same numbers, see
-tests/test_controller_kernel.py).
+numba form ``Controller.update`` runs by default, autopilot.control.controller_kernel.update)
+and ``reference`` (``kernel='reference'``, ``Controller.update_reference``; the same numbers,
+see tests/test_controller_kernel.py).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from autopilot.control import batch_kernels, registry  # noqa: E402
+from autopilot.control import registry  # noqa: E402
 from autopilot.control.allocation import forward_exact  # noqa: E402
 from autopilot.control.controller import Controller  # noqa: E402
 from autopilot.control.gains import Gains, min_stable_rate_hz  # noqa: E402
@@ -66,9 +66,7 @@ def main() -> None:
           "  target")
     for name in registry.names():
         paper_law = isinstance(registry.load_preset(name), Gains)
-        for kernel in (("compiled", "python") if paper_law else (None,)):
-            if kernel == "compiled" and not batch_kernels.available():
-                continue
+        for kernel in (("compiled", "reference") if paper_law else (None,)):
             med, p99, rate = bench(name, kernel)
             r = f"{rate:>12.0f}" if rate == rate else f"{'-':>12}"
             print(f"{name:<10} {kernel or '-':<9} {med:>10.1f} {p99:>8.1f} {r}  "

@@ -1,60 +1,134 @@
-"""numba for the project's compiled kernels: one place that decides how they are compiled.
+"""numba for the project's compiled kernels: one place that decides how they are compiled, and
+the one switch between a hot path's reference and its compiled form.
 
-The kernels (``sitl.model_kernel``, ``sitl.batch_kernels``, ``autopilot.control.batch_kernels``,
-``autopilot.navigation.horner_kernel``) are plain Python functions that mirror a reference
-implementation operation for operation; :func:`njit` compiles one without fastmath (no
-reassociation, no fused multiply-add, so the floats are the reference's) and with numba's on-disk
-cache, or in memory with a warning where no cache directory is writable (numba refuses
-``cache=True`` at decoration time then: a read-only package and user cache). Without numba
-(:func:`available` False) :func:`njit` returns the function itself, and each caller keeps using
-its reference.
+The kernels (``sitl.model_kernel``, ``autopilot.control.controller_kernel``,
+``autopilot.navigation.horner_kernel`` and the batched loops of ``sitl.batch`` and
+``autopilot.control.batch``) are plain Python functions that mirror a reference implementation
+operation for operation; :func:`njit` compiles one without fastmath (no reassociation, no fused
+multiply-add, so the floats are the reference's) and with numba's on-disk cache, or in memory
+with a warning where no cache directory is writable (numba refuses ``cache=True`` at decoration
+time then: a read-only package and user cache). docs/architecture.md lists every pair.
+
+The cache is keyed on the kernels' sources. numba invalidates a cached function when ITS file
+changes, but a caller compiled against a callee of another file (``sitl.batch``'s loop calls
+``sitl.model_kernel``'s step) keeps the callee's old code inlined: a developer editing the
+callee would test a stale caller. :func:`njit` therefore names each function's cache entry by a
+hash of its own module's source and of the kernels it calls in other modules (found in its
+globals, transitively: their keys include their own callees), so an edit anywhere below a
+kernel gives it a new entry; the entry of the old sources is left unused.
+
+:func:`choose` is the switch every hot path takes: ``kernel="auto" | "compiled" | "reference"``.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import sys
+import types
 import warnings
 
-try:
-    import numba
-except ImportError:  # pragma: no cover - numba is a dependency; the references stay usable
-    numba = None
+KERNEL_CHOICES = ("auto", "compiled", "reference")
+
+#: a compiled function -> its cache key; module name -> the keys its functions depend on
+_KEYS: dict[int, str] = {}
+_MODULE_DEPS: dict[str, set[str]] = {}
 
 
-def available() -> bool:
-    """True when numba can be imported (the compiled kernels are in use)."""
-    return numba is not None
+@functools.cache
+def _file_hash(path: str) -> str:
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
+
+
+def _module_key(name: str) -> str | None:
+    """The key of a kernel module: its source and every cross-file kernel it calls."""
+    deps = _MODULE_DEPS.get(name)
+    mod = sys.modules.get(name)
+    if deps is None or mod is None or not getattr(mod, "__file__", None):
+        return None
+    h = hashlib.sha256(_file_hash(mod.__file__).encode())
+    for d in sorted(deps):
+        h.update(d.encode())
+    return h.hexdigest()
+
+
+def _names(code: types.CodeType):
+    yield from code.co_names
+    for c in code.co_consts:
+        if isinstance(c, types.CodeType):
+            yield from _names(c)
+
+
+def _dependency_keys(fn) -> set[str]:
+    """The keys of the kernels of OTHER modules that ``fn`` refers to by a global name (a
+    compiled function, or a kernel module whose attribute it reads)."""
+    from numba.core.registry import CPUDispatcher
+
+    keys = set()
+    for name in set(_names(fn.__code__)):
+        obj = fn.__globals__.get(name)
+        if isinstance(obj, CPUDispatcher) and id(obj) in _KEYS \
+                and obj.py_func.__module__ != fn.__module__:
+            keys.add(_KEYS[id(obj)])
+        elif isinstance(obj, types.ModuleType) and obj.__name__ != fn.__module__:
+            k = _module_key(obj.__name__)
+            if k is not None:
+                keys.add(k)
+    return keys
+
+
+def source_key(fn) -> str:
+    """A hash of ``fn``'s module source and of the kernels of other modules it calls."""
+    deps = _dependency_keys(fn)
+    _MODULE_DEPS.setdefault(fn.__module__, set()).update(deps)
+    h = hashlib.sha256(_file_hash(fn.__code__.co_filename).encode())
+    for d in sorted(deps):
+        h.update(d.encode())
+    return h.hexdigest()
+
+
+def _keyed(fn, key: str):
+    """A copy of ``fn`` whose qualified name carries ``key``: numba names the cache entry of a
+    function by its qualified name, so a new key is a new entry."""
+    f = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__,
+                           fn.__closure__)
+    f.__kwdefaults__ = fn.__kwdefaults__
+    f.__module__, f.__doc__ = fn.__module__, fn.__doc__
+    f.__qualname__ = f"{fn.__qualname__}__src{key[:16]}"
+    return f
 
 
 def njit(fn=None, /, *args, **options):
-    """``numba.njit(*args, cache=True, **options)(fn)`` (``args``: an optional signature), in
-    memory when the cache is unavailable; ``fn`` unchanged without numba. Usable as a
-    decorator with or without options."""
+    """``numba.njit(*args, cache=True, **options)(fn)`` (``args``: an optional signature), its
+    cache entry keyed on the kernels' sources (module doc), in memory when the cache is
+    unavailable. Usable as a decorator with or without options."""
     if fn is None:
         return lambda f: njit(f, *args, **options)
-    if numba is None:  # pragma: no cover
-        return fn
+    import numba  # here, not at the top: choose() needs no numba (~0.3 s to import)
+
+    key = source_key(fn)
     try:
-        return numba.njit(*args, cache=True, **options)(fn)
+        out = numba.njit(*args, cache=True, **options)(_keyed(fn, key))
     except RuntimeError as exc:  # "cannot cache function ...: no locator available ..."
         warnings.warn(f"numba cache unavailable ({exc}); compiling {fn.__name__} in memory",
                       stacklevel=2)
-        return numba.njit(*args, **options)(fn)
+        out = numba.njit(*args, **options)(fn)
+    _KEYS[id(out)] = key
+    return out
 
 
-def choose(kernel: str, compiled: str, reference: str, *, available: bool,
-           why_not: str | None = None) -> str:
-    """The path a caller runs, by the names it gives them: ``kernel`` is ``'auto'``,
-    ``compiled`` or ``reference``. ``'auto'`` takes the compiled path when it can run
-    (``available``: its kernels are there; ``why_not``: the caller's reason it does not cover
-    this case, None when it does); asking for the compiled path when it cannot run is a
-    ValueError that says why; anything else is a ValueError too."""
-    if kernel not in ("auto", compiled, reference):
-        raise ValueError(f"kernel: 'auto', '{compiled}' or '{reference}', got {kernel!r}")
-    if kernel == reference:
-        return reference
-    why = "numba is not installed" if not available else why_not
-    if why is None:
-        return compiled
-    if kernel == compiled:
-        raise ValueError(f"kernel '{compiled}': {why}")
-    return reference
+def choose(kernel: str, *, why_not: str | None = None) -> str:
+    """The form a hot path runs, ``'compiled'`` or ``'reference'``: ``kernel`` is ``'auto'``
+    (the compiled form unless ``why_not``, the caller's reason it does not cover this case),
+    ``'compiled'`` (a ValueError saying why when it cannot run) or ``'reference'``; anything
+    else is a ValueError that lists the choices."""
+    if kernel not in KERNEL_CHOICES:
+        raise ValueError(f"kernel: 'auto', 'compiled' or 'reference', got {kernel!r}")
+    if kernel == "reference":
+        return "reference"
+    if why_not is None:
+        return "compiled"
+    if kernel == "compiled":
+        raise ValueError(f"kernel 'compiled': {why_not}")
+    return "reference"

@@ -11,14 +11,15 @@ step from the run's own generator, drawn here in blocks, which is the same strea
 step (``sitl.model`` Eq. 5-11 and RK4, every expression in the scalar code's order so that the
 two paths agree to round-off; ``tests/test_batch_equality.py`` holds them together).
 
-The RK4 step runs in :mod:`sitl.batch_kernels` (numba, one loop over the vehicles, each stepped
-by the scalar simulator's compiled step, so the same bits as SimCore) when numba is installed,
-else in :class:`BatchRK4` (numpy, the same expressions, equal to round-off).
+The RK4 step is :func:`rk4_step`: one compiled loop over the vehicles, each stepped by the scalar
+simulator's compiled step (``sitl.model_kernel``), so the same bits as SimCore
+(``tests/test_batch_world.py``: each vehicle against ``sitl.model.reference_step``). Loads and
+wind come in their sources' batched forms (``sitl.loads.BatchLoads`` of each source's
+``sine_terms``, ``sitl.wind.BatchWind`` of each source's ``batch_parts``).
 
 Layout: the state is one ``(15, N)`` array (rows = ``sitl.model`` state components), vehicle
 constants are ``(N,)`` arrays (the true vehicle may differ per run), the environment is
-evaluated once per step (held over it, as SimCore does). Branches are ``np.where``; the rotor-lag
-branch of the model is taken per run (tau > 0) and skipped when no run has a lag.
+evaluated once per step (held over it, as SimCore does).
 
 What it does not model (:class:`BatchUnsupported` names it, and the campaign then flies those
 runs through the scalar loop): ground starts. Ground contact in flight is a crash: the run is
@@ -32,18 +33,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import NamedTuple
 
 import numpy as np
 
 from glmav import jit
 from glmav.params import VehicleParams
 from glmav.signals import Measurement
-from sitl import batch_kernels
-from sitl.loads import ConstantLoads, NoLoads, SineLoads
+from sitl import model_kernel
+from sitl.loads import BatchLoads
 from sitl.model import STATE_SIZE, ModelConstants, check_step_size, initial_state, model_constants
 from sitl.scenario import Scenario, build_sources
-from sitl.wind import ConstantWind, Gust, NoWind, SampledSeries, SumWind
+from sitl.wind import BatchWind
 
 NOISE_BLOCK_STEPS = 64  # measurement-noise draws per refill (per run: 64 x 12 normals)
 
@@ -87,103 +87,18 @@ class BatchConstants:
 # --- the environment: loads and wind of every run ----------------------------------------------
 
 
-class _Loads:
-    """Every run's loads as Eq. 47 sines (bias + amplitude sin(w t + phase); constant and none
-    are sines of zero amplitude, which gives the same numbers)."""
-
-    def __init__(self, sources: Sequence) -> None:
-        n = len(sources)
-        self.fb, self.fa = np.zeros((3, n)), np.zeros((3, n))
-        self.mb, self.ma = np.zeros((3, n)), np.zeros((3, n))
-        self.w, self.ph = np.zeros(n), np.zeros(n)
-        for i, s in enumerate(sources):
-            if isinstance(s, SineLoads):
-                self.fb[:, i], self.fa[:, i] = s.force_bias_N, s.force_amplitude_N
-                self.mb[:, i], self.ma[:, i] = s.moment_bias_Nm, s.moment_amplitude_Nm
-                self.w[i], self.ph[i] = s.omega_rad_s, s.phase_rad
-            elif isinstance(s, ConstantLoads):
-                self.fb[:, i], self.mb[:, i] = s.force_ned_N, s.moment_frd_Nm
-            elif not isinstance(s, NoLoads):
-                raise BatchUnsupported(f"loads source {type(s).__name__} has no batched form")
-        self.active = bool(np.any(self.fb) or np.any(self.fa) or np.any(self.mb)
-                           or np.any(self.ma))
-
-    def force_moment(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(F_ext NED (3, N), M_ext FRD (3, N)) at time t (``sitl.loads.sine_loads_eq47``)."""
-        s = np.sin(self.w * t + self.ph)
-        return self.fb + self.fa * s, self.mb + self.ma * s
+def _batch_loads(sources: Sequence) -> BatchLoads:
+    try:
+        return BatchLoads(sources)
+    except NotImplementedError as exc:  # a source without Eq. 47 terms (LoadSource.sine_terms)
+        raise BatchUnsupported(f"loads: {exc}") from None
 
 
-def _wind_parts(src) -> tuple:
-    if isinstance(src, SumWind):
-        return tuple(p for s in src.sources for p in _wind_parts(s))
-    if isinstance(src, NoWind):
-        return ()
-    return (src,)
-
-
-def _is_series(src) -> bool:
-    return isinstance(src, SampledSeries)  # Kaimal or Dryden: a sampled (u, v, w) series
-
-
-class _Wind:
-    """Every run's wind: the same structure (a sum of constant, series and gust parts, in the
-    scalar ``SumWind`` order) with per-run values."""
-
-    def __init__(self, sources: Sequence) -> None:
-        parts = [_wind_parts(s) for s in sources]
-        sig = [tuple((type(p).__name__, len(p._n) if _is_series(p) else 0) for p in ps)
-               for ps in parts]
-        if any(s != sig[0] for s in sig):
-            raise BatchUnsupported("wind: runs differ in the structure of their wind sources")
-        self.kinds: list[tuple] = []
-        n = len(sources)
-        for j, (name, _) in enumerate(sig[0] if sig else ()):
-            col = [ps[j] for ps in parts]
-            if isinstance(col[0], ConstantWind):
-                self.kinds.append(("const", np.array([c._v for c in col]).T.copy()))
-            elif _is_series(col[0]):
-                ns = len(col[0]._n)
-                tab = np.empty((3, n, ns))
-                for i, c in enumerate(col):
-                    tab[0, i], tab[1, i], tab[2, i] = c._n, c._e, c._d
-                adv = np.array([c._adv[:2] for c in col]).T.copy()
-                dts = np.array([c.sample_dt_s for c in col])
-                self.kinds.append(("series", tab.reshape(3, n * ns), adv, dts, ns,
-                                   np.arange(n) * ns))
-            elif isinstance(col[0], Gust):
-                self.kinds.append(("gust", np.array([c.amplitude_m_s for c in col]),
-                                   np.array([c.start_s for c in col]),
-                                   np.array([c.duration_s for c in col]),
-                                   np.array([c._axis for c in col]).T.copy()))
-            else:
-                raise BatchUnsupported(f"wind source {name} has no batched form")
-        self.active = bool(self.kinds)
-
-    def wind_ned(self, t: float, p: np.ndarray) -> np.ndarray:
-        """(3, N) wind at time t and positions p (3, N): the sum of the parts, in order."""
-        out = np.zeros((3, p.shape[1]))
-        for part in self.kinds:
-            if part[0] == "const":
-                out += part[1]
-            elif part[0] == "series":  # SampledSeries.wind_ned, vectorised
-                _, tab, adv, dts, ns, off = part
-                x = (t - p[0] * adv[0] - p[1] * adv[1]) / dts
-                fi = np.floor(x)
-                a = x - fi
-                i = fi.astype(np.int64) % ns
-                j = np.where(i + 1 < ns, i + 1, 0)
-                i += off
-                j += off
-                si, sj = tab[:, i], tab[:, j]
-                out += si + a * (sj - si)
-            else:  # gust: sitl.wind.one_minus_cos_gust along the gust axis
-                _, amp, start, dur, axis = part
-                tau = t - start
-                g = np.where((tau <= 0.0) | (tau >= dur), 0.0,
-                             0.5 * amp * (1.0 - np.cos(2.0 * math.pi * tau / dur)))
-                out += g * axis
-        return out
+def _batch_wind(sources: Sequence) -> BatchWind:
+    try:
+        return BatchWind(sources)
+    except (NotImplementedError, ValueError) as exc:  # WindSource.batch_parts, or mismatched
+        raise BatchUnsupported(str(exc)) from None
 
 
 class _Noise:
@@ -250,152 +165,43 @@ def euler_from_quat(q: np.ndarray) -> np.ndarray:
                      np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))])
 
 
-# --- the model, vectorised ---------------------------------------------------------------------
+# --- the RK4 step, compiled ---------------------------------------------------------------------
 
 
-class _Prepared(NamedTuple):
-    """What :func:`sitl.model._prepare` computes once per step, for every run."""
-
-    cmd1: np.ndarray
-    cmd2: np.ndarray
-    w1c: np.ndarray  # clipped command squared
-    w2c: np.ndarray
-    tx2: np.ndarray  # Eq. 5 per unit Omega2^2 (T_x, T_y), T_z's lower-rotor column
-    ty2: np.ndarray
-    tz2: np.ndarray
-    l2: np.ndarray  # Eq. 10 per unit Omega2^2 (L, M)
-    m2: np.ndarray
-    m_ext: np.ndarray | None  # (3, N); None: zero for every run
-    f_ext: np.ndarray | None  # (3, N)
-    wind: np.ndarray | None  # (3, N)
-
-
-def prepare(c: BatchConstants, u: np.ndarray, f_ext: np.ndarray, m_ext: np.ndarray,
-            wind: np.ndarray) -> _Prepared:
-    """Clip the command (``sitl.model.clip_command``) and build the Eq. 5 / Eq. 10 columns."""
-    o1 = np.clip(u[0], c.o1_min, c.o1_max)
-    o2 = np.clip(u[1], c.o2_min, c.o2_max)
-    dx = np.clip(u[2], -c.delta_max, c.delta_max)
-    dy = np.clip(u[3], -c.delta_max, c.delta_max)
-    sx, cx = np.sin(dx), np.cos(dx)
-    sy, cy = np.sin(dy), np.cos(dy)
-    db = c.d * c.beta
-    return _Prepared(o1, o2, o1 * o1, o2 * o2, -c.beta * sy * cx, -c.beta * sx,
-                     c.sigma * c.beta * cx * cy, -db * sx, db * sy * cx, m_ext, f_ext, wind)
+def _rk4(x0, k, u, mext, fext, has_f, wind, has_w, dt, xn):
+    """Every vehicle's ``sitl.model_kernel._step`` into xn (15, N); ``k`` (N, K) the vehicles'
+    ``model_kernel.constants``; a load or wind counts per vehicle when non-zero, as
+    ``sitl.model._prepare`` counts it."""
+    for i in range(x0.shape[1]):
+        x = (x0[0, i], x0[1, i], x0[2, i], x0[3, i], x0[4, i], x0[5, i], x0[6, i], x0[7, i],
+             x0[8, i], x0[9, i], x0[10, i], x0[11, i], x0[12, i], x0[13, i], x0[14, i])
+        f = (fext[0, i], fext[1, i], fext[2, i])
+        w = (wind[0, i], wind[1, i], wind[2, i])
+        hf = has_f and (f[0] != 0.0 or f[1] != 0.0 or f[2] != 0.0)
+        hw = has_w and (w[0] != 0.0 or w[1] != 0.0 or w[2] != 0.0)
+        r = model_kernel._step(x, k[i], u[0, i], u[1, i], u[2, i], u[3, i],
+                               (mext[0, i], mext[1, i], mext[2, i]),
+                               f if hf else (0.0, 0.0, 0.0), hf,
+                               w if hw else (0.0, 0.0, 0.0), hw, dt)
+        for j in range(15):
+            xn[j, i] = r[j]
 
 
-def derivative(x: np.ndarray, c: BatchConstants, pre: _Prepared, out: np.ndarray) -> np.ndarray:
-    """x_dot of every run into ``out`` (15, N): ``sitl.model._stage`` (Eq. 1, 3, 5-11)."""
-    vx, vy, vz = x[3], x[4], x[5]
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    wp, wq, wr = x[10], x[11], x[12]
-    if c.any_lag:
-        o1, o2 = x[13], x[14]
-        w1 = np.where(c.lag, o1 * o1, pre.w1c)
-        w2 = np.where(c.lag, o2 * o2, pre.w2c)
-        out[13] = np.where(c.lag, (pre.cmd1 - o1) * c.inv_tau, 0.0)
-        out[14] = np.where(c.lag, (pre.cmd2 - o2) * c.inv_tau, 0.0)
-    else:
-        w1, w2 = pre.w1c, pre.w2c
-        out[13] = 0.0
-        out[14] = 0.0
-    # Eq. 5 (thrust) and Eq. 10 + Eq. 11 (moments)
-    tx = pre.tx2 * w2
-    ty = pre.ty2 * w2
-    tz = c.sigma_alpha * w1 + pre.tz2 * w2
-    gl = pre.l2 * w2
-    gm = pre.m2 * w2
-    gn = c.gamma1 * w1 + c.gamma2 * w2
-    if pre.m_ext is not None:
-        gl = gl + pre.m_ext[0]
-        gm = gm + pre.m_ext[1]
-        gn = gn + pre.m_ext[2]
-    # Eq. 6: downwash V_r = (0, 0, v_i) and its own drag f_w(V_r)
-    vi = np.sqrt(np.abs(tz) * c.downwash_k)
-    fwr_z = c.kz * vi * np.sqrt(vi * vi)
-    # rotation body -> NED of the (unnormalised) quaternion (glmav.frames.quat_rotation_rows)
-    s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
-    xx, yy, zz = s * qx * qx, s * qy * qy, s * qz * qz
-    xy, xz, yz = s * qx * qy, s * qx * qz, s * qy * qz
-    wx_, wy_, wz_ = s * qw * qx, s * qw * qy, s * qw * qz
-    r00, r01, r02 = 1.0 - yy - zz, xy - wz_, xz + wy_
-    r10, r11, r12 = xy + wz_, 1.0 - xx - zz, yz - wx_
-    r20, r21, r22 = xz - wy_, yz + wx_, 1.0 - xx - yy
-    # Eq. 6-7: air velocity and drag (a zero wind adds exact zeros: skipped)
-    ax = 0.0 - (r00 * vx + r10 * vy + r20 * vz)
-    ay = 0.0 - (r01 * vx + r11 * vy + r21 * vz)
-    az = vi - (r02 * vx + r12 * vy + r22 * vz)
-    if pre.wind is not None:
-        wn, we, wd = pre.wind
-        ax += r00 * wn + r10 * we + r20 * wd
-        ay += r01 * wn + r11 * we + r21 * wd
-        az += r02 * wn + r12 * we + r22 * wd
-    nrm = np.sqrt(ax * ax + ay * ay + az * az)
-    fbx = c.kx * ax * nrm - 0.0
-    fby = c.ky * ay * nrm - 0.0
-    fbz = c.kz * az * nrm - fwr_z
-    if pre.f_ext is not None:  # F_ext rotated into FRD, added term by term (sitl.model order)
-        fn, fe, fd = pre.f_ext
-        fbx = fbx + r00 * fn + r10 * fe + r20 * fd
-        fby = fby + r01 * fn + r11 * fe + r21 * fd
-        fbz = fbz + r02 * fn + r12 * fe + r22 * fd
-    # Eq. 8 (gravity) and Eq. 9 (total force)
-    mg = c.weight
-    sg = 2.0 * mg / (qw * qw + qx * qx + qy * qy + qz * qz)
-    fx = (tx + sg * (qx * qz - qw * qy)) + fbx
-    fy = (ty + sg * (qy * qz + qw * qx)) + fby
-    fz = (tz + (mg - sg * (qx * qx + qy * qy))) + fbz
-    im = c.inv_mass
-    out[0], out[1], out[2] = vx, vy, vz
-    out[3] = (r00 * fx + r01 * fy + r02 * fz) * im
-    out[4] = (r10 * fx + r11 * fy + r12 * fz) * im
-    out[5] = (r20 * fx + r21 * fy + r22 * fz) * im
-    out[6] = 0.5 * (-qx * wp - qy * wq - qz * wr)
-    out[7] = 0.5 * (qw * wp + qy * wr - qz * wq)
-    out[8] = 0.5 * (qw * wq - qx * wr + qz * wp)
-    out[9] = 0.5 * (qw * wr + qx * wq - qy * wp)
-    out[10] = c.ex * wq * wr + gl * c.inv_jxx
-    out[11] = c.ey * wr * wp + gm * c.inv_jyy
-    out[12] = c.ez * wp * wq + gn * c.inv_jzz
-    return out
+_rk4 = jit.njit(_rk4)
 
 
-class BatchRK4:
-    """Classical RK4 of :func:`derivative` (``sitl.model._rk4``) with preallocated stages."""
-
-    def __init__(self, n: int) -> None:
-        self.k = np.empty((4, STATE_SIZE, n))
-        self.tmp = np.empty((STATE_SIZE, n))
-
-    def step(self, x: np.ndarray, c: BatchConstants, pre: _Prepared, dt: float) -> np.ndarray:
-        k1, k2, k3, k4 = self.k
-        tmp = self.tmp
-        h = 0.5 * dt
-        derivative(x, c, pre, k1)
-        np.multiply(k1, h, out=tmp)
-        tmp += x
-        derivative(tmp, c, pre, k2)
-        np.multiply(k2, h, out=tmp)
-        tmp += x
-        derivative(tmp, c, pre, k3)
-        np.multiply(k3, dt, out=tmp)
-        tmp += x
-        derivative(tmp, c, pre, k4)
-        # x + dt/6 (k1 + 2 (k2 + k3) + k4)
-        np.add(k2, k3, out=tmp)
-        tmp *= 2.0
-        tmp += k1
-        tmp += k4
-        tmp *= dt / 6.0
-        xn = x + tmp
-        q = xn[6:10]
-        q *= 1.0 / np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-        if c.any_lag:
-            xn[13] = np.where(c.lag, xn[13], pre.cmd1)
-            xn[14] = np.where(c.lag, xn[14], pre.cmd2)
-        else:
-            xn[13], xn[14] = pre.cmd1, pre.cmd2
-        return xn
+def rk4_step(x: np.ndarray, k: np.ndarray, u: np.ndarray, f_ext: np.ndarray | None,
+             m_ext: np.ndarray | None, wind: np.ndarray | None, dt: float,
+             zero3: np.ndarray) -> np.ndarray:
+    """The next state (15, N) of every vehicle, each by the single vehicle's compiled step:
+    ``k`` the (N, K) kernel constants (:attr:`BatchConstants.kernel`), ``u`` the (4, N)
+    commands, loads and wind (3, N) or None for none, ``zero3`` a (3, N) array of zeros
+    standing for an absent one."""
+    xn = np.empty_like(x)
+    _rk4(x, k, np.ascontiguousarray(u, dtype=float), zero3 if m_ext is None else m_ext,
+         zero3 if f_ext is None else f_ext, f_ext is not None,
+         zero3 if wind is None else wind, wind is not None, dt, xn)
+    return xn
 
 
 # --- the world ---------------------------------------------------------------------------------
@@ -410,7 +216,7 @@ class BatchWorld:
 
     def __init__(self, scenarios: Sequence[Scenario], vehicles: Sequence[VehicleParams], *,
                  dt_s: float = 0.001, ground_z: float = 0.0,
-                 noise_block: int = NOISE_BLOCK_STEPS, kernel: str = "auto") -> None:
+                 noise_block: int = NOISE_BLOCK_STEPS) -> None:
         if len(scenarios) != len(vehicles) or not scenarios:
             raise ValueError("BatchWorld: need one vehicle per scenario, at least one run")
         self.n = n = len(scenarios)
@@ -434,14 +240,12 @@ class BatchWorld:
             rngs.append(rng_meas)
             x0[:, i] = initial_state(ini.position_ned_m, ini.velocity_ned_m_s, ini.euler_rad,
                                      ini.omega_frd_rad_s, self.c.constants[i], hover_rotors=True)
-        self.loads = _Loads(loads)
-        self.wind = _Wind(winds)
+        self.loads = _batch_loads(loads)
+        self.wind = _batch_wind(winds)
         self.noise = _Noise(noises, rngs, noise_block)
         self.x = x0
         self.k = 0
         self.crashed = np.zeros(n, dtype=bool)
-        self.kernel = jit.choose(kernel, "numba", "numpy", available=batch_kernels.available())
-        self._rk4 = BatchRK4(n)
         self._zero3 = np.zeros((3, n))
 
     @property
@@ -462,11 +266,8 @@ class BatchWorld:
 
     def rk4(self, u: np.ndarray, f_ext: np.ndarray | None, m_ext: np.ndarray | None,
             wind: np.ndarray | None) -> np.ndarray:
-        """The RK4 step of every run from the current state (no ground), by the kernel."""
-        if self.kernel == "numba":
-            return batch_kernels.rk4_step(self.x, self.c.kernel, u, f_ext, m_ext, wind,
-                                          self.dt_s, self._zero3)
-        return self._rk4.step(self.x, self.c, prepare(self.c, u, f_ext, m_ext, wind), self.dt_s)
+        """The RK4 step of every run from the current state (no ground): :func:`rk4_step`."""
+        return rk4_step(self.x, self.c.kernel, u, f_ext, m_ext, wind, self.dt_s, self._zero3)
 
     def step(self, u: np.ndarray) -> None:
         """Advance every run one step with the commands ``u`` (4, N) held (``SimCore.step``)."""

@@ -32,8 +32,8 @@ from sitl.model import (
     ModelConstants,
     _prepare,
     _stage,
-    advance,
     check_step_size,
+    forms,
     model_constants,
 )
 
@@ -55,11 +55,12 @@ def resting_state(x: Sequence[float], ground_z: float = 0.0) -> tuple[float, ...
 
 def step(t: float, x: Sequence[float], u: ActuatorCommand,
          params: VehicleParams | ModelConstants, env: Environment = ZERO_ENV,
-         dt: float = DT_S, ground_z: float = 0.0) -> StepResult:
-    """``sitl.model.rk4_step`` followed by ground contact at z = ``ground_z`` (module doc)."""
+         dt: float = DT_S, ground_z: float = 0.0, kernel: str = "auto") -> StepResult:
+    """``sitl.model.rk4_step`` followed by ground contact at z = ``ground_z`` (module doc);
+    ``kernel``: the step's form (``sitl.model.forms``)."""
     c = model_constants(params)
     check_step_size(c, dt)
-    xn = advance(x, c, u, env, dt)
+    xn = forms(kernel).step(x, c, u, env, dt)
     if xn[2] < ground_z:
         return StepResult(xn, False)
     pre = _prepare(u, c, env)

@@ -24,7 +24,8 @@ from sitl.model import Environment, ModelConstants
 class LaunchStep:
     """The launch stepper of one SimCore: its world, phase and constants (module doc)."""
 
-    def __init__(self, params: LaunchParams, vehicle) -> None:
+    def __init__(self, params: LaunchParams, vehicle, kernel: str = "auto") -> None:
+        self.kernel = kernel  # the model step's form once it flies (sitl.model.forms)
         self.world: LaunchWorld = LaunchWorld.build(params, vehicle)
         self.c: ModelConstants = model.model_constants(self.world.vehicle)
         self.mode: LaunchMode = launch.initial_mode()
@@ -40,7 +41,7 @@ class LaunchStep:
              deploy: bool, dt: float, ground_z: float) -> tuple[tuple[float, ...], bool]:
         """(state, on_ground) at t + dt; the phase advances in ``self.mode``."""
         if self.mode.phase is Phase.FLYING:
-            res = ground.step(t, x, u, self.c, env, dt, ground_z)
+            res = ground.step(t, x, u, self.c, env, dt, ground_z, self.kernel)
             return res.x, res.on_ground
         xn, self.mode = launch.step(t, x, self.mode, u, self.world, deploy, env, dt)
         if self.mode.phase is not Phase.TUBE and xn[2] >= ground_z:
@@ -53,5 +54,5 @@ class LaunchStep:
     def specific_force(self, t: float, x: Sequence[float], u: ActuatorCommand,
                        env: Environment, on_ground: bool) -> Vec3:
         if self.mode.phase is Phase.FLYING:
-            return model.specific_force_frd(x, u, self.c, env, on_ground)
+            return model.specific_force_frd(x, u, self.c, env, on_ground, self.kernel)
         return launch.specific_force_frd(t, x, u, self.world, self.mode, env)

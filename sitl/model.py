@@ -40,20 +40,23 @@ speeds and the stages scale those columns. Derived constants live in :class:`Mod
 computed once per :class:`VehicleParams` (:func:`model_constants`); every public function takes
 either.
 
-Compiled twin: with numba installed the simulator steps through :mod:`sitl.model_kernel`
-(:data:`advance`, :func:`specific_force_frd`), the same arithmetic in the same order compiled,
-~2.5 us a step against ~20 us here; the functions of this module stay the reference it is
-tested against, float for float (``tests/test_model_kernel.py``).
+Two forms (docs/architecture.md, "Twins"): this module is the reference
+(:func:`reference_step`, :func:`reference_specific_force`); :mod:`sitl.model_kernel` is the same
+arithmetic in the same order compiled (:func:`compiled_step`, :func:`compiled_specific_force`),
+~2.5 us a step against ~20 us here, held to the reference float for float
+(``tests/test_model_kernel.py``). ``kernel="auto" | "compiled" | "reference"``
+(:func:`glmav.jit.choose`) picks one: :func:`forms`, and the ``kernel`` argument of
+:func:`rk4_step`, :func:`specific_force_frd`, :func:`sitl.ground.step` and SimCore.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-from glmav import frames
+from glmav import frames, jit
 from glmav.params import VehicleParams
 from glmav.rotor import rotor_moments_eq10, rotor_thrust_eq5
 from glmav.signals import ActuatorCommand, Vec3
@@ -358,46 +361,85 @@ def _rk4(x: Sequence[float], c: ModelConstants, pre: tuple, dt: float) -> tuple[
     return tuple(xn)
 
 
-# --- the compiled twin (sitl.model_kernel): the same numbers, a few us a step ------------------
+# --- the two forms of the step: this module's reference, sitl.model_kernel's compiled one ----
 
-def _reference_step(x: Sequence[float], c: ModelConstants, u: ActuatorCommand,
-                    env: Environment, dt: float) -> tuple[float, ...]:
+def reference_step(x: Sequence[float], c: ModelConstants, u: ActuatorCommand,
+                   env: Environment, dt: float) -> tuple[float, ...]:
+    """One RK4 step with ``u`` and ``env`` held (no ground, no step-size check): the
+    reference, this module's functions."""
     return _rk4(x, c, _prepare(u, c, env), dt)
 
 
-def _compiled_step(x: Sequence[float], c: ModelConstants, u: ActuatorCommand,
-                   env: Environment, dt: float) -> tuple[float, ...]:
+def compiled_step(x: Sequence[float], c: ModelConstants, u: ActuatorCommand,
+                  env: Environment, dt: float) -> tuple[float, ...]:
+    """:func:`reference_step` compiled (:func:`sitl.model_kernel.step`): the same floats."""
     return model_kernel.step(x if x.__class__ is tuple else tuple(x), c.kernel, u, env, dt)
 
 
-# What the simulator steps with: the compiled twin when numba is there, else the reference.
-# ``tests/test_model_kernel.py`` holds the two equal float for float.
-COMPILED = model_kernel.available()
-advance = _compiled_step if COMPILED else _reference_step
+def reference_specific_force(x: Sequence[float], u: ActuatorCommand, c: ModelConstants,
+                             env: Environment, on_ground: bool) -> Vec3:
+    """What an ideal accelerometer at G measures (:func:`specific_force_frd`): the reference."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = frames.quat_rotation_rows(x[6], x[7], x[8], x[9])
+    if on_ground:
+        ax = ay = az = 0.0
+    else:
+        xdot = _stage(x, c, _prepare(u, c, env))
+        ax, ay, az = xdot[3], xdot[4], xdot[5]
+    az -= c.g
+    return (r00 * ax + r10 * ay + r20 * az, r01 * ax + r11 * ay + r21 * az,
+            r02 * ax + r12 * ay + r22 * az)
 
 
-def load_kernels(params: VehicleParams | ModelConstants) -> None:
+def compiled_specific_force(x: Sequence[float], u: ActuatorCommand, c: ModelConstants,
+                            env: Environment, on_ground: bool) -> Vec3:
+    """:func:`reference_specific_force` compiled (:func:`sitl.model_kernel.specific_force`)."""
+    return model_kernel.specific_force(x if x.__class__ is tuple else tuple(x), c.kernel, u,
+                                       env, on_ground)
+
+
+class StepForms(NamedTuple):
+    """The step and the accelerometer of one form (``kernel``): what :func:`forms` returns."""
+
+    kernel: str  # 'compiled' or 'reference'
+    step: Callable
+    specific_force: Callable
+
+
+_FORMS = {"compiled": StepForms("compiled", compiled_step, compiled_specific_force),
+          "reference": StepForms("reference", reference_step, reference_specific_force)}
+
+
+def forms(kernel: str = "auto") -> StepForms:
+    """The step the simulator runs: ``kernel`` ``'auto'`` or ``'compiled'`` (the compiled
+    twin, the same floats: tests/test_model_kernel.py) or ``'reference'``
+    (:func:`glmav.jit.choose`)."""
+    return _FORMS[jit.choose(kernel)]
+
+
+def load_kernels(params: VehicleParams | ModelConstants, kernel: str = "auto") -> None:
     """Load the compiled step now (compile it, on a first run: seconds): a lockstep simulator
     calls this before it serves, so that no step waits for numba while the autopilot's link
-    timeout runs. Pure (nothing kept but numba's own cache); nothing to do without numba."""
-    if COMPILED:
+    timeout runs. Pure (nothing kept but numba's own cache); nothing to do for the reference."""
+    f = forms(kernel)
+    if f.kernel == "compiled":
         c = model_constants(params)
         x = initial_state((0.0, 0.0, -1.0), ZERO3, ZERO3, ZERO3, c)
         u = hover_command(c)
-        advance(x, c, u, ZERO_ENV, DT_S)
-        specific_force_frd(x, u, c, ZERO_ENV, False)
+        f.step(x, c, u, ZERO_ENV, DT_S)
+        f.specific_force(x, u, c, ZERO_ENV, False)
 
 
 def rk4_step(t: float, x: Sequence[float], u: ActuatorCommand,
              params: VehicleParams | ModelConstants, env: Environment = ZERO_ENV,
-             dt: float = DT_S) -> tuple[float, ...]:
+             dt: float = DT_S, kernel: str = "auto") -> tuple[float, ...]:
     """One classical RK4 step of :func:`derivative` with ``u`` and ``env`` held; no ground.
 
     The quaternion is renormalised; with no rotor lag the rotor entries become the clipped
-    command. Raises ValueError if dt is too long for the rotor lag (dt > 2.5 tau)."""
+    command. Raises ValueError if dt is too long for the rotor lag (dt > 2.5 tau). ``kernel``:
+    which form (:func:`forms`)."""
     c = model_constants(params)
     check_step_size(c, dt)
-    return advance(x, c, u, env, dt)
+    return _FORMS[jit.choose(kernel)].step(x, c, u, env, dt)
 
 
 def check_step_size(c: ModelConstants, dt: float) -> None:
@@ -408,29 +450,12 @@ def check_step_size(c: ModelConstants, dt: float) -> None:
 
 def specific_force_frd(x: Sequence[float], u: ActuatorCommand,
                        params: VehicleParams | ModelConstants, env: Environment = ZERO_ENV,
-                       on_ground: bool = False) -> Vec3:
+                       on_ground: bool = False, kernel: str = "auto") -> Vec3:
     """What an ideal accelerometer at G measures, FRD (m/s^2): the non-gravitational force / m,
     (T + f_ext) / m = R^T (a - g e3). On the ground the reaction cancels everything: -g R^T e3,
-    [0, 0, -g] when level. (Compiled when numba is there: :func:`_specific_force_reference`
-    is the reference.)"""
-    c = model_constants(params)
-    if COMPILED:
-        return model_kernel.specific_force(x if x.__class__ is tuple else tuple(x),
-                                           c.kernel, u, env, on_ground)
-    return _specific_force_reference(x, u, c, env, on_ground)
-
-
-def _specific_force_reference(x: Sequence[float], u: ActuatorCommand, c: ModelConstants,
-                              env: Environment, on_ground: bool) -> Vec3:
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = frames.quat_rotation_rows(x[6], x[7], x[8], x[9])
-    if on_ground:
-        ax = ay = az = 0.0
-    else:
-        xdot = _stage(x, c, _prepare(u, c, env))
-        ax, ay, az = xdot[3], xdot[4], xdot[5]
-    az -= c.g
-    return (r00 * ax + r10 * ay + r20 * az, r01 * ax + r11 * ay + r21 * az,
-            r02 * ax + r12 * ay + r22 * az)
+    [0, 0, -g] when level. ``kernel``: which form (:func:`forms`)."""
+    return _FORMS[jit.choose(kernel)].specific_force(x, u, model_constants(params), env,
+                                                     on_ground)
 
 
 # --- state helpers ----------------------------------------------------------------------------

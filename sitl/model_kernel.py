@@ -10,11 +10,11 @@ float for float (``repr``), over drawn states, commands, loads and winds, with a
 lag and downwash, on and off the ground, and over whole flights.
 
 :func:`step` (the RK4 step of a command held with an Environment) and :func:`specific_force`
-(the accelerometer's) are the Python entries; the vehicle's constants come as one tuple
+(the accelerometer's) are the Python entries (``sitl.model.compiled_step`` and
+``compiled_specific_force`` call them); the vehicle's constants come as one tuple
 (:func:`constants`), the state as a tuple of 15 floats. The batched world steps each of its
-vehicles with the same compiled step (:mod:`sitl.batch_kernels`). Ground contact
-(:mod:`sitl.ground`) and the launch's ballistic phases stay in Python. ``available()`` is False
-when numba cannot be imported; :mod:`sitl.model` then steps with the reference itself.
+vehicles with the same compiled ``_step`` (``sitl.batch.rk4_step``). Ground contact
+(:mod:`sitl.ground`) and the launch's ballistic phases stay in Python.
 """
 
 from __future__ import annotations
@@ -25,10 +25,6 @@ from glmav import jit
 
 _ZERO3 = (0.0, 0.0, 0.0)
 _ZERO_COLS = (_ZERO3, _ZERO3, _ZERO3, _ZERO3)
-
-
-def available() -> bool:
-    return jit.available()
 
 
 def _rotation(w, x, y, z):

@@ -14,6 +14,9 @@ apart means the controller sees the same measurement noise whether or not HIL se
 What the autopilot measures: HIL_STATE_QUATERNION carries the *measured* state of paper §3.3
 (p, v, eta, omega with the scenario's measurement noise), as PX4 takes HIL_STATE_QUATERNION as
 its state estimate in HIL mode. Ground truth stays in ``SimCore.x`` (and ``truth()``).
+
+``SimCore(..., kernel="auto" | "compiled" | "reference")``: the model step's form
+(``sitl.model.forms``; the compiled twin by default, the same floats).
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from sitl.launch_sim import LaunchStep
 from sitl.model import (
     Environment,
     ModelConstants,
+    forms,
     hover_command,
     initial_state,
     load_kernels,
@@ -75,8 +79,10 @@ class SimCore:
 
     def __init__(self, scenario: Scenario, vehicle: VehicleParams, *, dt_s: float = DEFAULT_DT_S,
                  gps_rate_hz: float = 10.0, sensor_rate_hz: float | None = None,
-                 ground_z: float = 0.0):
+                 ground_z: float = 0.0, kernel: str = "auto"):
         self.scenario = scenario
+        #: the model step's form, 'compiled' or 'reference' (sitl.model.forms)
+        self.kernel = forms(kernel).kernel
         self.vehicle = vehicle
         self.c: ModelConstants = model_constants(vehicle)
         self.dt_s = dt_s
@@ -120,13 +126,13 @@ class SimCore:
         self.deploy = False
         self.launch: LaunchStep | None = None
         if scenario.launch is not None:
-            self.launch = LaunchStep(scenario.launch, vehicle)
+            self.launch = LaunchStep(scenario.launch, vehicle, self.kernel)
             self.c = self.launch.c  # the deployed vehicle with the launch file's rotor lag
             self.x = self.launch.initial_state()
             self.on_ground = False
             self.u = stopped_command()
             self.step = self._launch_step  # type: ignore[method-assign]
-        load_kernels(self.c)  # numba's load or first compile now, not inside a lockstep step
+        load_kernels(self.c, self.kernel)  # numba loads or compiles now, not in a lockstep step
 
     # --- time and truth ------------------------------------------------------------------------
     @property
@@ -175,7 +181,8 @@ class SimCore:
         x, k = self.x, self.k
         t = k * self.dt_s
         meas = self.measurement()
-        f_sp = (specific_force_frd(x, self.u, self.c, env, self.on_ground) if self.launch is None
+        f_sp = (specific_force_frd(x, self.u, self.c, env, self.on_ground, self.kernel)
+                if self.launch is None
                 else self.launch.specific_force(t, x, self.u, env, self.on_ground))
         return _new(SensorStep, (t, meas, f_sp, *self._suite.sample(
             x, f_sp, self.rng_sensors, k % self._gps_every == 0)))
@@ -185,7 +192,8 @@ class SimCore:
         """Advance one step with the held actuator command and environment."""
         k = self.k
         self.x, self.on_ground = ground.step(k * self.dt_s, self.x, self.u, self.c,
-                                             self.environment(), self.dt_s, self.ground_z)
+                                             self.environment(), self.dt_s, self.ground_z,
+                                             self.kernel)
         self.k = k + 1
 
     @property

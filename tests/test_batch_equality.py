@@ -1,14 +1,14 @@
 """One source of truth: the batched engine flies what the scalar closed loop flies.
 
-The batched world (sitl.batch) and controller (autopilot.control.batch) are separate vectorised
-implementations of the model, the noise, the law and the allocation; these tests pin them to the
+The batched world (sitl.batch: the noise, loads and wind over arrays, each vehicle stepped by the
+scalar compiled step) and controller (autopilot.control.batch) fly many runs at once; these tests
+pin them to the
 scalar path the processes use (sitl.runtime.SimCore + autopilot.runtime.AutopilotCore, joined
 directly without wire quantisation: gcs_tools.campaign.engine.scalar_closed_loop):
 
-- the allocation and the controller update on random inputs, saturating and singular ones
-  included, in both forms of the batched update: the numba kernel (the scalar controller's
-  compiled body, autopilot.control.batch_kernels.step) gives the Python update's bits, the
-  numpy arrays agree to relative 1e-12 (numpy's own sin/cos);
+- the controller update on random inputs, saturating and singular ones included: the batched
+  loop (the scalar controller's compiled update, autopilot.control.controller_kernel.update,
+  for each run) gives the reference update's bits;
 - whole flights of several scenarios with model mismatch, rotor lag, loads, noise, Kaimal wind
   and a gust, Dryden wind: the trajectories [p, v, eta, command] agree to relative 1e-9 of each
   column's range (the 10 s flights are marked slow; a 1 s subset runs always);
@@ -22,10 +22,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from autopilot.control import batch_kernels
-from autopilot.control.allocation import Allocator
 from autopilot.control.batch import BatchController
-from autopilot.control.batch_allocation import BatchAllocator
 from autopilot.control.controller import Controller
 from autopilot.control.gains import load_gains
 from autopilot.navigation.flight_plan import load_flight_plan
@@ -104,31 +101,8 @@ def test_flights_agree_10s(name, controller):
     _compare(_variants(name, 3), controller, 10.0)
 
 
-def test_allocation_matches_scalar_including_saturation():
-    vn = load_vehicle(nominal=True)
-    rng = np.random.default_rng(7)
-    n = 400
-    vs = [dataclasses.replace(vn, beta_N_s2_per_rad2=vn.beta_N_s2_per_rad2 * f,
-                              gamma1_Nm_s2_per_rad2=vn.gamma1_Nm_s2_per_rad2 * (2 - f))
-          for f in rng.uniform(0.9, 1.1, n)]
-    tz = -vn.weight_N * rng.uniform(0.0, 3.0, n)
-    tau = rng.normal(0.0, 1.0, (3, n)) * np.array([[0.02], [0.02], [0.01]])
-    out = BatchAllocator(vs).allocate(tz, tau[0], tau[1], tau[2])
-    n_sat = 0
-    for i in range(n):
-        ref = Allocator(vs[i], "exact").allocate(tz[i], tau[0, i], tau[1, i], tau[2, i])
-        np.testing.assert_allclose(out.command[:, i], ref.command, rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(out.achieved[:, i], ref.achieved, rtol=1e-12, atol=1e-15)
-        assert bool(out.saturated[i]) == ref.saturation.any
-        n_sat += ref.saturation.any
-    assert 50 < n_sat < n - 50  # both branches exercised
-
-
-@pytest.mark.parametrize("kernel", ["numpy", "numba"])
 @pytest.mark.parametrize("preset", ["robust", "paper"])
-def test_controller_update_matches_scalar_including_guard(preset, kernel):
-    if kernel == "numba" and not batch_kernels.available():
-        pytest.skip("numba not installed")
+def test_controller_update_matches_scalar_including_guard(preset):
     vn = load_vehicle(nominal=True)
     gains = load_gains(preset)
     rng = np.random.default_rng(11)
@@ -143,7 +117,7 @@ def test_controller_update_matches_scalar_including_guard(preset, kernel):
     ref = Reference(((1.0, -1.0, -101.0), (0.1, 0.0, 0.0), (0.0, 0.2, 0.0), (0.0, 0.0, 0.1),
                      (0.01, 0.0, 0.0)), (0.4, 0.1, 0.0))
     bm = Measurement(0.0, tuple(p), tuple(v), tuple(eta), tuple(w))
-    bc = BatchController(vs, gains, kernel=kernel)
+    bc = BatchController(vs, gains)
     st = bc.initial_state(bm, ref)
     tz = st.t_z_N * rng.uniform(0.5, 1.5, n)
     tz[20:25] = -0.1  # |T_z| below tzmin: singular
@@ -157,18 +131,13 @@ def test_controller_update_matches_scalar_including_guard(preset, kernel):
         s0 = c.initial_state(m, ref)._replace(
             t_z_N=float(tz[i]), t_z_dot_N_s=float(st.t_z_dot_N_s[i]),
             obs_p=tuple(st.obs_p[:, i]), obs_psi=tuple(st.obs_psi[:, i]))
-        s1, o = c.update_python(s0, m, ref)
+        s1, o = c.update_reference(s0, m, ref)
         assert bool(out.singular[i]) == o.singular
         assert bool(out.saturated[i]) == o.saturation.any
-        if kernel == "numba":  # the scalar controller's own compiled body: the same bits
-            np.testing.assert_array_equal(out.command[:, i], o.command)
-            np.testing.assert_array_equal(out.t_z_N[i], o.t_z_N)
-            np.testing.assert_array_equal(nst.t_z_N[i], s1.t_z_N)
-            np.testing.assert_array_equal(nst.t_z_dot_N_s[i], s1.t_z_dot_N_s)
-            np.testing.assert_array_equal(nst.obs_p[:, i], s1.obs_p)
-            np.testing.assert_array_equal(nst.obs_psi[:, i], s1.obs_psi)
-            continue
-        np.testing.assert_allclose(out.command[:, i], o.command, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(nst.t_z_N[i], s1.t_z_N, rtol=1e-12)
-        np.testing.assert_allclose(nst.obs_p[:, i], s1.obs_p, rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(nst.obs_psi[:, i], s1.obs_psi, rtol=1e-10, atol=1e-12)
+        # the scalar controller's own compiled update: the same bits
+        np.testing.assert_array_equal(out.command[:, i], o.command)
+        np.testing.assert_array_equal(out.t_z_N[i], o.t_z_N)
+        np.testing.assert_array_equal(nst.t_z_N[i], s1.t_z_N)
+        np.testing.assert_array_equal(nst.t_z_dot_N_s[i], s1.t_z_dot_N_s)
+        np.testing.assert_array_equal(nst.obs_p[:, i], s1.obs_p)
+        np.testing.assert_array_equal(nst.obs_psi[:, i], s1.obs_psi)

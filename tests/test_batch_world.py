@@ -1,6 +1,5 @@
-"""The batched world's two RK4 forms: the numba kernel steps each vehicle with the scalar
-simulator's compiled step (so ``sitl.model``'s reference bits), the numpy arrays agree to
-round-off.
+"""The batched world's RK4 (sitl.batch.rk4_step, one compiled loop over the vehicles) steps
+each vehicle with the scalar simulator's compiled step: ``sitl.model``'s reference bits.
 
 States, commands, loads and wind are random (rotor lag on half of the vehicles, zero loads and
 wind on some). The engine as a whole is held to the scalar simulator by
@@ -12,14 +11,11 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import pytest
 
 from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand
-from sitl import batch_kernels, model
-from sitl.batch import BatchConstants, BatchRK4, prepare
-
-pytestmark = pytest.mark.skipif(not batch_kernels.available(), reason="numba not installed")
+from sitl import model
+from sitl.batch import BatchConstants, rk4_step
 
 
 def _world(n: int, rng):
@@ -47,27 +43,16 @@ def _cases(f_ext, m_ext, wind):
     return ((f_ext, m_ext, wind), (None, None, None), (None, m_ext, wind), (f_ext, None, None))
 
 
-def test_numba_batch_is_the_scalar_step_bit_for_bit():
+def test_batch_rk4_is_the_scalar_reference_step_bit_for_bit():
     rng = np.random.default_rng(4)
     n = 60
     vs, c, x, u, f_ext, m_ext, wind = _world(n, rng)
     zero3 = np.zeros((3, n))
     for fe, me, w in _cases(f_ext, m_ext, wind):
-        b = batch_kernels.rk4_step(x, c.kernel, u, fe, me, w, 1e-3, zero3)
+        b = rk4_step(x, c.kernel, u, fe, me, w, 1e-3, zero3)
         for i in range(n):
             env = model.Environment(*(model.ZERO3 if a is None else tuple(a[:, i].tolist())
                                       for a in (fe, me, w)))
-            want = model._reference_step(tuple(x[:, i].tolist()), model.model_constants(vs[i]),
+            want = model.reference_step(tuple(x[:, i].tolist()), model.model_constants(vs[i]),
                                          ActuatorCommand(*u[:, i].tolist()), env, 1e-3)
             assert [repr(v) for v in b[:, i].tolist()] == [repr(float(v)) for v in want], i
-
-
-def test_numba_and_numpy_rk4_agree():
-    rng = np.random.default_rng(5)
-    n = 300
-    _, c, x, u, f_ext, m_ext, wind = _world(n, rng)
-    zero3 = np.zeros((3, n))
-    for fe, me, w in _cases(f_ext, m_ext, wind):
-        a = BatchRK4(n).step(x, c, prepare(c, u, fe, me, w), 1e-3)
-        b = batch_kernels.rk4_step(x, c.kernel, u, fe, me, w, 1e-3, zero3)
-        np.testing.assert_allclose(b, a, rtol=1e-13, atol=1e-15)

@@ -1,7 +1,7 @@
 """The compiled controller update is the Python update, bit for bit.
 
-``Controller.update`` runs :func:`autopilot.control.batch_kernels.step` (numba) for the presets
-the kernel covers; :meth:`Controller.update_python` is the reference (the paper's equations, one
+``Controller.update`` runs :func:`autopilot.control.controller_kernel.update` (numba) for the
+presets it covers; :meth:`Controller.update_reference` is the reference (the paper's equations, one
 function each). Issue 16's rule: no change to the controller's numbers, so every comparison here
 is exact: the same type and the same 64 bits for every float of the new state and the output
 (NaN: both NaN), over
@@ -27,7 +27,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from autopilot.control import batch_kernels
+from autopilot.control import controller_kernel
 from autopilot.control.allocation import Allocator
 from autopilot.control.controller import Controller, ControllerOutput, ControllerState
 from autopilot.control.gains import load_gains
@@ -37,8 +37,6 @@ from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand, Measurement, Reference
 from sitl.scenario import load_scenario
 
-pytestmark = pytest.mark.skipif(not batch_kernels.available(), reason="numba not installed")
-
 VN = load_vehicle(nominal=True)
 ROBUST, PAPER = load_gains("robust"), load_gains("paper")
 VARIANTS = {  # every branch of the kernel: extended / paper observer, yaw observer, sgn, bound
@@ -47,7 +45,7 @@ VARIANTS = {  # every branch of the kernel: extended / paper observer, yaw obser
     "robust-sgn-scalar": dataclasses.replace(ROBUST, robust_fn="sgn", theta_p_bound="scalar"),
     "paper-sgn": dataclasses.replace(PAPER, robust_fn="sgn"),
 }
-PAIRS = {k: (Controller(VN, g, kernel="python"), Controller(VN, g, kernel="compiled"))
+PAIRS = {k: (Controller(VN, g, kernel="reference"), Controller(VN, g, kernel="compiled"))
          for k, g in VARIANTS.items()}
 
 
@@ -183,7 +181,7 @@ def test_nan_and_infinite_inputs_behave_as_python():
 
 def test_division_by_zero_in_the_kernel_runs_python():
     """The kernel raises ZeroDivisionError where Python does (numba's Python error model);
-    update() then runs update_python, whose exception (or result) the caller gets."""
+    update() then runs update_reference, whose exception (or result) the caller gets."""
     py = PAIRS["paper"][0]
     comp = Controller(VN, PAPER, kernel="compiled")
     meas = Measurement(0.0, (0.1, -0.2, -100.0), (0.0, 0.1, 0.0), (0.02, -0.01, 0.3),
@@ -207,7 +205,7 @@ def test_kernel_allocation_is_allocator_allocate(tz, el, em, en):
     al = Allocator(VN, "exact")
     veh = PAIRS["robust"][1]._kveh
     ref = al.allocate(tz, el, em, en)
-    cmd, ach, sat = batch_kernels._allocate(tz, el, em, en, veh)
+    cmd, ach, sat = controller_kernel._allocate(tz, el, em, en, veh)
     assert_identical((ActuatorCommand(*cmd), ach, tuple(sat)),
                      (ref.command, tuple(ref.achieved), tuple(ref.saturation)))
 
@@ -236,16 +234,16 @@ class _Recorder:
 def test_closed_loop_flight_is_identical(preset):
     sc, plan = load_scenario("scenario2"), load_flight_plan("scenario2")
     laws, records = {}, {}
-    for kernel in ("python", "compiled"):
+    for kernel in ("reference", "compiled"):
         law = _Recorder(Controller(VN, load_gains(preset), name=preset, kernel=kernel))
         assert law.inner.kernel == kernel
         records[kernel] = run_closed_loop(sc, plan, law, duration_s=3.0)
         laws[kernel] = law
-    a, b = laws["python"].steps, laws["compiled"].steps
+    a, b = laws["reference"].steps, laws["compiled"].steps
     assert len(a) == len(b) >= 2900
     for x, y in zip(a, b, strict=True):
         assert_identical(x, y)
-    ra, rb = records["python"], records["compiled"]
+    ra, rb = records["reference"], records["compiled"]
     for field in ("t", "p", "v", "eta", "command", "saturated", "singular", "t_z"):
         np.testing.assert_array_equal(getattr(rb, field), getattr(ra, field), err_msg=field)
 
@@ -255,19 +253,14 @@ def test_closed_loop_flight_is_identical(preset):
 
 def test_kernel_choice():
     assert Controller(VN, ROBUST).kernel == "compiled"
-    assert Controller(VN, PAPER, kernel="python").kernel == "python"
+    assert Controller(VN, PAPER, kernel="reference").kernel == "reference"
     for other in (dataclasses.replace(PAPER, feedback="state"),
                   dataclasses.replace(PAPER, allocation="small_angle")):
-        assert not batch_kernels.covers(other)
-        assert Controller(VN, other).kernel == "python"
+        assert not controller_kernel.covers(other)
+        assert Controller(VN, other).kernel == "reference"
+        assert Controller(VN, other, kernel="reference").kernel == "reference"
         with pytest.raises(ValueError, match="kernel 'compiled'"):
             Controller(VN, other, kernel="compiled")
-    with pytest.raises(ValueError, match="kernel: 'auto', 'compiled' or 'python'"):
-        Controller(VN, PAPER, kernel="numba")
-
-
-def test_without_numba_auto_is_python(monkeypatch):
-    monkeypatch.setattr(batch_kernels, "available", lambda: False)
-    assert Controller(VN, ROBUST).kernel == "python"
-    with pytest.raises(ValueError, match="numba is not installed"):
-        Controller(VN, ROBUST, kernel="compiled")
+    for old in ("numba", "python"):  # the words of the old switches are refused, by name
+        with pytest.raises(ValueError, match="kernel: 'auto', 'compiled' or 'reference', got"):
+            Controller(VN, PAPER, kernel=old)

@@ -1,4 +1,5 @@
-"""glmav.jit: how the project's kernels are compiled (numba's cache, or in memory, or not)."""
+"""glmav.jit: how the project's kernels are compiled (numba's cache keyed on the kernels'
+sources, or in memory), and the one switch between a hot path's reference and compiled form."""
 
 from __future__ import annotations
 
@@ -14,7 +15,6 @@ from glmav import jit
 
 ROOT = Path(__file__).resolve().parents[1]
 
-pytestmark = pytest.mark.skipif(not jit.available(), reason="numba is not installed")
 
 
 def _hyp(a, b):
@@ -23,7 +23,7 @@ def _hyp(a, b):
 
 def test_compiled_function_gives_the_python_numbers():
     f = jit.njit(_hyp)
-    assert f is not _hyp and f.py_func is _hyp
+    assert f is not _hyp and f.py_func.__code__ is _hyp.__code__
     for a, b in ((3.0, 4.0), (0.1, 0.2), (-1e-300, 1e-300)):
         assert repr(f(a, b)) == repr(_hyp(a, b))
 
@@ -38,13 +38,6 @@ def test_decorator_form_takes_options():
         return inner(a) * 2.0
 
     assert outer(1.5) == 5.0
-
-
-def test_without_numba_the_function_itself(monkeypatch):
-    monkeypatch.setattr(jit, "numba", None)
-    assert not jit.available()
-    assert jit.njit(_hyp) is _hyp
-    assert jit.njit(inline="always")(_hyp) is _hyp
 
 
 def test_read_only_cache_compiles_in_memory(tmp_path):
@@ -79,17 +72,78 @@ def test_read_only_cache_compiles_in_memory(tmp_path):
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stdout + r.stderr
 
 
-def test_choose_names_the_path_and_why_not():
-    def pick(kernel, available=True, why_not=None):
-        return jit.choose(kernel, "numba", "numpy", available=available, why_not=why_not)
+def test_choose_names_the_form_and_why_not():
+    assert jit.choose("auto") == "compiled" and jit.choose("compiled") == "compiled"
+    assert jit.choose("reference") == "reference"
+    assert jit.choose("auto", why_not="not this case") == "reference"
+    assert jit.choose("reference", why_not="x") == "reference"
+    with pytest.raises(ValueError, match="kernel 'compiled': not this case"):
+        jit.choose("compiled", why_not="not this case")
+    for old in ("numba", "numpy", "python", "fast"):  # the words of the old switches too
+        with pytest.raises(ValueError,
+                           match=f"kernel: 'auto', 'compiled' or 'reference', got '{old}'"):
+            jit.choose(old)
 
-    assert pick("auto") == "numba" and pick("numba") == "numba" and pick("numpy") == "numpy"
-    assert pick("auto", available=False) == "numpy"
-    assert pick("auto", why_not="not this case") == "numpy"
-    assert pick("numpy", available=False, why_not="x") == "numpy"
-    with pytest.raises(ValueError, match="kernel 'numba': numba is not installed"):
-        pick("numba", available=False)
-    with pytest.raises(ValueError, match="kernel 'numba': not this case"):
-        pick("numba", why_not="not this case")
-    with pytest.raises(ValueError, match="kernel: 'auto', 'numba' or 'numpy', got 'fast'"):
-        pick("fast")
+
+_CALLEE = """
+from glmav import jit
+
+
+def f(x):
+    return x + {k}
+
+
+f = jit.njit(f)
+"""
+
+_CALLER = """
+from glmav import jit
+import callee
+
+
+def g(x):
+    return callee.f(x) * 2.0
+
+
+g = jit.njit(g)
+"""
+
+_RUN = """
+import sys
+sys.path.insert(0, {d!r})
+import caller
+print(caller.g(1.0), caller.g.stats.cache_hits.get(caller.g.signatures[0], 0))
+"""
+
+
+def _run_caller(d: Path, cache: Path) -> tuple[float, int]:
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), PYTHONPATH=str(ROOT))
+    r = subprocess.run([sys.executable, "-c", _RUN.format(d=str(d))], capture_output=True,
+                       text=True, env=env, timeout=300, cwd=d)
+    assert r.returncode == 0, r.stdout + r.stderr
+    value, hits = r.stdout.split()
+    return float(value), int(hits)
+
+
+def test_a_callee_edited_in_another_file_recompiles_its_caller(tmp_path):
+    """numba's own cache would load the caller compiled against the old callee (it checks only
+    the caller's file): the source key gives the caller a new entry when the callee changes."""
+    d, cache = tmp_path / "kernels", tmp_path / "cache"
+    d.mkdir()
+    (d / "callee.py").write_text(_CALLEE.format(k="1.0"))
+    (d / "caller.py").write_text(_CALLER)
+    assert _run_caller(d, cache) == (4.0, 0)  # compiled and cached
+    assert _run_caller(d, cache) == (4.0, 1)  # loaded from the cache
+    (d / "callee.py").write_text(_CALLEE.format(k="2.5"))  # caller.py untouched
+    assert _run_caller(d, cache) == (7.0, 0)  # recompiled against the new callee
+    assert _run_caller(d, cache) == (7.0, 1)
+    (d / "callee.py").write_text(_CALLEE.format(k="1.0"))  # back: the first entry again
+    assert _run_caller(d, cache) == (4.0, 1)
+
+
+def test_source_key_follows_cross_file_callees():
+    from sitl import batch, model_kernel
+
+    # the batched loop calls model_kernel's step: its key depends on that module's
+    assert jit._module_key(model_kernel.__name__) in jit._MODULE_DEPS[batch.__name__]
+    assert jit._KEYS[id(batch._rk4)] != jit._KEYS[id(model_kernel._step)]

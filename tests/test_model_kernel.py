@@ -15,11 +15,9 @@ from hypothesis import strategies as st
 
 from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand
-from sitl import ground, model, model_kernel
+from sitl import model
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
-
-pytestmark = pytest.mark.skipif(not model_kernel.available(), reason="numba is not installed")
 
 P = load_vehicle()
 VEHICLES = {
@@ -68,10 +66,10 @@ environments = st.builds(model.Environment, absent_or, small3, absent_or)
        dt=st.sampled_from([1e-3, 2e-3, 5e-4]))
 def test_compiled_step_and_specific_force_equal_the_reference(name, x, u, env, dt):
     c = model.model_constants(VEHICLES[name])
-    assert_same(model._compiled_step(x, c, u, env, dt), model._reference_step(x, c, u, env, dt))
+    assert_same(model.compiled_step(x, c, u, env, dt), model.reference_step(x, c, u, env, dt))
     for on_ground in (False, True):
-        assert_same(model.specific_force_frd(x, u, c, env, on_ground),
-                    model._specific_force_reference(x, u, c, env, on_ground), size=3)
+        assert_same(model.compiled_specific_force(x, u, c, env, on_ground),
+                    model.reference_specific_force(x, u, c, env, on_ground), size=3)
 
 
 def test_negative_zeros_and_a_list_state_keep_their_bits():
@@ -80,14 +78,21 @@ def test_negative_zeros_and_a_list_state_keep_their_bits():
     env = model.ZERO_ENV
     for u in (ActuatorCommand(400.0, 410.0, -0.0, 0.0), (400, 410, 0, 0),
               ActuatorCommand(*np.array([400.0, 410.0, -0.0, 0.0]))):  # ints, numpy floats
-        assert_same(model._compiled_step(x, c, u, env, 1e-3),
-                    model._reference_step(x, c, u, env, 1e-3))
-        assert_same(model.specific_force_frd(x, u, c, env),
-                    model._specific_force_reference(x, u, c, env, False), size=3)
+        assert_same(model.compiled_step(x, c, u, env, 1e-3),
+                    model.reference_step(x, c, u, env, 1e-3))
+        assert_same(model.compiled_specific_force(x, u, c, env, False),
+                    model.reference_specific_force(x, u, c, env, False), size=3)
 
 
 def test_the_simulator_steps_with_the_compiled_twin():
-    assert model.COMPILED and model.advance is model._compiled_step
+    assert model.forms() == ("compiled", model.compiled_step, model.compiled_specific_force)
+    assert model.forms("compiled") == model.forms()
+    assert model.forms("reference") == ("reference", model.reference_step,
+                                        model.reference_specific_force)
+    assert SimCore(load_scenario("hover"), P).kernel == "compiled"
+    assert SimCore(load_scenario("hover"), P, kernel="reference").kernel == "reference"
+    with pytest.raises(ValueError, match="kernel: 'auto', 'compiled' or 'reference', got 'numba'"):
+        SimCore(load_scenario("hover"), P, kernel="numba")
     # and the compiled step is a real RK4: hover stays put to rounding
     c = model.model_constants(P)
     x = model.initial_state((0.0, 0.0, -5.0), (0.0,) * 3, (0.0,) * 3, (0.0,) * 3, c)
@@ -96,29 +101,30 @@ def test_the_simulator_steps_with_the_compiled_twin():
 
 
 @pytest.mark.parametrize("scenario", ["scenario2", "scenario4", "ground"])
-def test_a_flight_is_the_same_with_either_step(scenario, monkeypatch):
+def test_a_flight_is_the_same_with_either_step(scenario):
     """A SimCore flight (loads, turbulence, sensors, ground) stepped by the compiled twin and by
-    the reference visits the same states, float for float; the commands vary every step."""
+    the reference visits the same states and its accelerometer reads the same specific force,
+    float for float; the commands vary every step."""
 
-    def fly() -> list[tuple]:
-        sim = SimCore(load_scenario(scenario), P)
+    def fly(kernel: str) -> list[tuple]:
+        sim = SimCore(load_scenario(scenario), P, kernel=kernel)
         rng = np.random.default_rng(7)
         hover = model.hover_command(sim.c)
-        states_seen = []
+        states_seen, forces = [], []
         for k in range(400):
-            sim.sensors()
+            forces.append(sim.sensors().specific_force_frd_m_s2)
             o1, o2, *_ = hover
             sim.u = ActuatorCommand(o1 * (1.0 + 0.02 * math.sin(0.05 * k)),
                                     o2 * (1.0 + 0.01 * rng.standard_normal()),
                                     0.02 * rng.standard_normal(), 0.02 * rng.standard_normal())
             sim.step()
             states_seen.append(sim.x)
-        return states_seen
+        return states_seen, forces
 
-    fast = fly()
-    monkeypatch.setattr(ground, "advance", model._reference_step)
-    monkeypatch.setattr(model, "COMPILED", False)
-    slow = fly()
+    fast, f_fast = fly("compiled")
+    slow, f_slow = fly("reference")
     assert len(fast) == len(slow) == 400
     for a, b in zip(fast, slow, strict=True):
         assert_same(a, b)
+    for a, b in zip(f_fast, f_slow, strict=True):
+        assert_same(a, b, size=3)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -18,8 +19,14 @@ def _same(a, b) -> bool:
 
 
 def test_the_kernel_is_loaded_by_a_trajectory_with_a_move():
-    paper_trajectory()
-    assert horner_kernel.KERNEL is not None
+    traj = paper_trajectory()
+    assert traj.kernel == "compiled" and traj._compiled is horner_kernel.load()
+    ref = PiecewisePolynomial(traj.knots_s, traj.coeffs, kernel="reference")
+    assert ref.kernel == "reference" and ref._compiled is None
+    for t in np.linspace(traj.start_s, traj.start_s + traj.duration_s, 97):
+        assert _same(ref.sample(float(t)), traj.sample(float(t)))
+    with pytest.raises(ValueError, match="kernel: 'auto', 'compiled' or 'reference'"):
+        PiecewisePolynomial(traj.knots_s, traj.coeffs, kernel="python")
 
 
 def test_paper_trajectory_dense_sweep():
@@ -27,7 +34,7 @@ def test_paper_trajectory_dense_sweep():
     for i in range(traj.segment_count):
         a, b = traj.knots_s[i], traj.knots_s[i + 1]
         for t in np.linspace(a, b, 401):
-            assert _same(traj.evaluate(i, float(t)), traj.evaluate_python(i, float(t)))
+            assert _same(traj.evaluate(i, float(t)), traj.evaluate_reference(i, float(t)))
 
 
 COORD = st.floats(-200.0, 200.0)
@@ -45,7 +52,7 @@ def test_random_min_snap_trajectories(points, durations, degree, taus):
         a, b = traj.knots_s[i], traj.knots_s[i + 1]
         for tau in taus:  # inside and outside the segment (one-sided evaluation)
             t = a + tau * (b - a)
-            assert _same(traj.evaluate(i, t), traj.evaluate_python(i, t))
+            assert _same(traj.evaluate(i, t), traj.evaluate_reference(i, t))
 
 
 @settings(max_examples=200, deadline=None)
@@ -59,4 +66,4 @@ def test_mixed_degrees_and_extreme_coefficients(n_coeff, data):
     for t in data.draw(st.lists(st.floats(-10.0, 10.0) | st.sampled_from(
             [math.nan, math.inf, -math.inf, 0.0, 1.5, 4.0]), min_size=1, max_size=10)):
         for i in (0, 1):
-            assert _same(traj.evaluate(i, t), traj.evaluate_python(i, t))
+            assert _same(traj.evaluate(i, t), traj.evaluate_reference(i, t))

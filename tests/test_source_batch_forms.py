@@ -16,8 +16,11 @@ import inspect
 import numpy as np
 import pytest
 
+from glmav.params import load_vehicle
 from sitl import loads, wind
+from sitl.batch import BatchUnsupported, BatchWorld
 from sitl.loads import BatchLoads, LoadSource
+from sitl.scenario import load_scenario
 from sitl.wind import BatchWind, WindSource
 
 TIMES = [0.0, 1e-3, 0.5, 1.0, 1.9, 2.0, 2.7, 39.999, 1234.5]
@@ -115,3 +118,28 @@ def test_runs_of_different_wind_structure_do_not_batch():
                                          series_duration_s=60.0),
                    wind.KaimalTurbulence(20.0, 0.1, 100.0, 0.0, np.random.default_rng(0),
                                          series_duration_s=30.0)])
+
+
+class _NoTerms:
+    """A load source without Eq. 47 terms: the batched world refuses it by the hook's answer."""
+
+    steady = False
+
+    def force_moment(self, t):
+        return (t, 0.0, 0.0), (0.0, 0.0, 0.0)
+
+    def sine_terms(self):
+        raise NotImplementedError("a ramp is not a sine")
+
+
+def test_a_source_without_a_batched_form_is_flown_scalar(monkeypatch):
+    import sitl.batch
+
+    real = sitl.batch.build_sources
+
+    def with_ramp(sc, rng):
+        return real(sc, rng)._replace(loads=_NoTerms())
+
+    monkeypatch.setattr(sitl.batch, "build_sources", with_ramp)
+    with pytest.raises(BatchUnsupported, match="loads: a ramp is not a sine"):
+        BatchWorld([load_scenario("scenario2")], [load_vehicle()])

@@ -1,14 +1,12 @@
 """The paper's controller (Eq. 15-46, ERRATA) for N vehicles at once, over a leading batch axis.
 
-:class:`BatchController` is :class:`autopilot.control.controller.Controller` vectorised: the
-same discrete update (the law Eq. 33 / 45, the singularity guard and safe command, the exact
-allocation Eq. 14 of :mod:`autopilot.control.batch_allocation`, chi Eq. 37, the T_z / T_z'
-integration with anti-windup and the zero-order-hold observers Eq. 38 with the matrices of
-:class:`autopilot.control.observer.ZohObserver`), every expression in the scalar code's order so
-the two agree to round-off (``tests/test_batch_equality.py``; the default numba form runs the
-scalar controller's own compiled body, :func:`autopilot.control.batch_kernels.step`, and gives
-its bits). Each run has its own NOMINAL vehicle (mass, inertia, rotor coefficients as ``(N,)``
-arrays); the gains are shared.
+:class:`BatchController` is :class:`autopilot.control.controller.Controller` over runs: one
+compiled loop that calls, for each run, the scalar controller's own compiled update
+(:func:`autopilot.control.controller_kernel.update`: the law Eq. 33 / 45, the singularity guard
+and safe command, the exact allocation Eq. 14, chi Eq. 37, the T_z / T_z' integration with
+anti-windup and the zero-order-hold observers Eq. 38), so each run gets the bits of
+``Controller.update_reference`` (``tests/test_batch_equality.py``). Each run has its own NOMINAL
+vehicle (mass, inertia, rotor coefficients); the gains are shared.
 
 Measurements are :class:`glmav.signals.Measurement` whose fields hold ``(N,)`` arrays; the
 reference is one :class:`glmav.signals.Reference` of floats shared by every run. The state is a
@@ -24,15 +22,13 @@ the batch's extremes only.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
 
-from autopilot.control import batch_kernels
+from autopilot.control import controller_kernel
 from autopilot.control.allocation import Allocator
-from autopilot.control.batch_allocation import BatchAllocator
 from autopilot.control.controller import det_c_eq35
 from autopilot.control.gains import Gains, check_rate
 from autopilot.control.observer import ZohObserver
@@ -42,8 +38,8 @@ from glmav.signals import Measurement, Reference
 
 
 def supports(gains: Gains) -> bool:
-    """True when :class:`BatchController` implements this preset."""
-    return gains.feedback == "output" and gains.allocation == "exact"
+    """True when :class:`BatchController` implements this preset (the compiled update's)."""
+    return controller_kernel.covers(gains)
 
 
 class BatchState(NamedTuple):
@@ -76,18 +72,52 @@ def rotation_rows(phi, theta, psi) -> tuple:
     return rot, cf, sf, ct, st
 
 
-def wrap_pi(a):
-    """``glmav.frames.wrap_pi`` element-wise."""
-    r = np.fmod(a + math.pi, 2.0 * math.pi)
-    return np.where(r <= 0.0, r + 2.0 * math.pi, r) - math.pi
+def _update(p, v, eta, w, tz_a, tzd_a, obs, obs_psi, refp, refpsi, veh, gk, new_tz, new_tzd,
+            new_obs, new_psi, cmd, ach, sat, sing):
+    """``controller_kernel.update`` for every run (columns of the state and measurement
+    arrays, rows of ``veh``; the reference is shared); writes the new state and outputs."""
+    nr = p.shape[1]
+    n3 = obs.shape[0]
+    for i in range(nr):
+        # the run's column as tuples (values in registers, as the scalar controller passes them)
+        pi, vi = (p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i])
+        ei, wi = (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i])
+        si = (obs_psi[0, i], obs_psi[1, i])
+        if n3 == 12:
+            ob = (obs[0, i], obs[1, i], obs[2, i], obs[3, i], obs[4, i], obs[5, i], obs[6, i],
+                  obs[7, i], obs[8, i], obs[9, i], obs[10, i], obs[11, i])
+            res = controller_kernel.update(pi, vi, ei, wi, tz_a[i], tzd_a[i], ob, si, refp,
+                                           refpsi, veh[i], gk)
+        else:
+            ob9 = (obs[0, i], obs[1, i], obs[2, i], obs[3, i], obs[4, i], obs[5, i], obs[6, i],
+                   obs[7, i], obs[8, i])
+            res = controller_kernel.update(pi, vi, ei, wi, tz_a[i], tzd_a[i], ob9, si, refp,
+                                           refpsi, veh[i], gk)
+        if not res[0]:
+            raise ValueError("math domain error")
+        c, s = res[2], res[5]
+        cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = c[0], c[1], c[2], c[3]
+        ach[0, i] = res[3]
+        ach[1, i], ach[2, i], ach[3, i] = res[4][0], res[4][1], res[4][2]
+        sat[i] = s[0] or s[1] or s[2] or s[3]
+        sing[i] = res[1]
+        new_tz[i] = res[6]
+        new_tzd[i] = res[7]
+        ob = res[8]
+        for k in range(n3):
+            new_obs[k, i] = ob[k]
+        new_psi[0, i] = res[9][0]
+        new_psi[1, i] = res[9][1]
+
+
+_update = jit.njit(_update)
 
 
 class BatchController:
     """N copies of the paper's discrete controller (see module doc)."""
 
     def __init__(self, vehicles: Sequence[VehicleParams], gains: Gains,
-                 rate_hz: float | None = None, rate_checks: int = 8,
-                 kernel: str = "auto") -> None:
+                 rate_hz: float | None = None, rate_checks: int = 8) -> None:
         if not supports(gains):
             raise ValueError("BatchController: output feedback with exact allocation only")
         rate = gains.rate_hz if rate_hz is None else float(rate_hz)
@@ -100,33 +130,20 @@ class BatchController:
 
         self.n_runs = len(vehicles)
         self._m, self._g = arr("mass_kg"), arr("gravity_m_s2")
-        self._jx, self._jy, self._jz = arr("jxx_kg_m2"), arr("jyy_kg_m2"), arr("jzz_kg_m2")
-        self._kp = (g.kp0_per_s3, g.kp1_per_s2, g.kp2_per_s)
-        self._tanh = g.robust_fn == "tanh"
-        self._scalar = g.theta_p_bound == "scalar"
         self._n = 4 if g.extended else 3
         hs = (g.h1_per_s, g.h2_per_s2, g.h3_per_s3) + ((g.h4_per_s4,) if g.extended else ())
         self.observer = ZohObserver(hs, self.dt, chi_row=2)
         self.yaw_observer = (ZohObserver((g.lpsi1_per_s, g.lpsi2_per_s2), self.dt, chi_row=0,
                                          axes=1) if g.yaw_observer else None)
-        self.allocator = BatchAllocator(vehicles)
-        self._tz_lo, self._tz_hi = self.allocator.thrust_range()
-        m, jx, jy, jz = self._m, self._jx, self._jy, self._jz
-        weight = m * self._g
-        self._m3 = np.array([v.mass_kg ** 3 for v in vehicles])
-        self._det_hover = np.abs(-weight * weight * 1.0 / (self._m3 * jx * jy * jz * 1.0))
-        self.kernel = jit.choose(kernel, "numba", "numpy", available=batch_kernels.available())
-        # the kernel's constants: each vehicle's as the scalar Controller has them (one row of
-        # batch_kernels.vehicle_row per run), the gains and observer matrices once
-        rows = [batch_kernels.vehicle_row(
+        # the compiled update's constants: each vehicle's as the scalar Controller has them (one
+        # row of controller_kernel.vehicle_row per run), the gains and observer matrices once
+        rows = [controller_kernel.vehicle_row(
             Allocator(v, "exact"), v.mass_kg, v.gravity_m_s2,
             (v.jxx_kg_m2, v.jyy_kg_m2, v.jzz_kg_m2),
             abs(det_c_eq35(v.weight_N, 0.0, 0.0, v.mass_kg, v.jxx_kg_m2, v.jyy_kg_m2,
                            v.jzz_kg_m2))) for v in vehicles]
-        self._kernel_args = {
-            "veh": np.array(rows),  # (N, 21)
-            "gk": batch_kernels.gains_row(g, self.dt, self.observer, self.yaw_observer),
-        }
+        self._veh = np.array(rows)  # (N, 21)
+        self._gk = controller_kernel.gains_row(g, self.dt, self.observer, self.yaw_observer)
 
     @staticmethod
     def _check_rates(vehicles, gains, rate, limit) -> None:
@@ -181,150 +198,25 @@ class BatchController:
         obs_p, obs_psi = self._model_observer(tz, tzd, meas, ref, rot, cf, sf, ct)
         return BatchState(tz, tzd, obs_p, obs_psi)
 
-    @staticmethod
-    def _zoh(obs: ZohObserver, x: np.ndarray, y, chi) -> np.ndarray:
-        """``ZohObserver.step`` for every axis and run at once: x (axes n, N) axis-major, y and
-        chi one (N,) array per axis; the scalar sums in the scalar order (elementwise, so a
-        run's numbers do not depend on the batch it is in)."""
-        n = obs.n
-        ad, bd = obs.ad.tolist(), obs.bd.tolist()  # the ZOH matrices as floats
-        axes = len(y)
-        xs = x.reshape(axes, n, -1)
-        ys, cs = np.array(y), np.array(chi)
-        out = np.empty_like(xs)
-        for r in range(n):
-            row = ad[r]
-            acc = bd[r][0] * ys + bd[r][1] * cs
-            for c in range(n):
-                acc += row[c] * xs[:, c]
-            out[:, r] = acc
-        return out.reshape(x.shape)
-
     # -- one discrete step -------------------------------------------------------------------
 
     def update(self, state: BatchState, meas: Measurement, ref: Reference
                ) -> tuple[BatchState, BatchOutput]:
         """``Controller.update`` for every run (law, guard, allocation, chi, integration).
         Runs whose guard trips may produce inf/nan in the unused law branch: ignored."""
-        if self.kernel == "numba":
-            st, out = batch_kernels.update(self, state, meas, ref)
-            return BatchState(*st), BatchOutput(*out)
-        with np.errstate(all="ignore"):
-            return self._update(state, meas, ref)
-
-    def _update(self, state: BatchState, meas: Measurement, ref: Reference
-                ) -> tuple[BatchState, BatchOutput]:
-        g = self.gains
-        m, jx, jy, jz = self._m, self._jx, self._jy, self._jz
-        kp0, kp1, kp2 = self._kp
-        n = self._n
-        tz, tzd = state.t_z_N, state.t_z_dot_N_s
-        so = state.obs_p
-        eta, w = meas.eta_rad, meas.omega_frd_rad_s
-        phi, theta = eta[0], eta[1]
-        rot, cf, sf, ct, st = rotation_rows(phi, theta, eta[2])
-        d0, d1, _, _ = self._tracking(meas.p_ned_m, meas.v_ned_m_s, tz, tzd, rot, w, ref.p)
-        d2 = (so[1], so[n + 1], so[2 * n + 1])
-        d3 = (so[2], so[n + 2], so[2 * n + 2])
-        zero = np.zeros(self.n_runs)
-        phi_hat = (so[3], so[7], so[11]) if n == 4 else (zero, zero, zero)
-        r = tuple(kp0 * d0[i] + kp1 * d1[i] + kp2 * d2[i] + d3[i] for i in range(3))
-        dpsi0 = wrap_pi(eta[2] - ref.psi[0])
-        dpsi1 = (sf * w[1] + cf * w[2]) / ct - ref.psi[1]
-        rpsi = g.kpsi0_per_s * dpsi0 + dpsi1
-        det = -tz * tz * cf / (self._m3 * jx * jy * jz * ct)
-        tmax = g.tiltmax_rad
-        sing = ((np.abs(tz) < g.tzmin_N) | (np.abs(phi) > tmax) | (np.abs(theta) > tmax)
-                | (np.abs(det) < g.detmin_ratio * self._det_hover))
-        wx, wy, wz = w
-        # Eq. 20 snap drift
-        gx = (jz - jy) * wy * wz / jx
-        gy = (jx - jz) * wz * wx / jy
-        b0 = (2.0 * tzd * wy + tz * (wz * wx - gy)) / m
-        b1 = (-2.0 * tzd * wx + tz * (wz * wy + gx)) / m
-        b2 = -tz * (wx * wx + wy * wy) / m
-        R = rot
-        drift = (R[0] * b0 + R[1] * b1 + R[2] * b2, R[3] * b0 + R[4] * b1 + R[5] * b2,
-                 R[6] * b0 + R[7] * b1 + R[8] * b2)
-        # Eq. 26 yaw drift
-        phid = wx + (sf * wy + cf * wz) * st / ct
-        thd = cf * wy - sf * wz
-        ict2 = 1.0 / (ct * ct)
-        qd = ((cf * phid * ct + sf * st * thd) * wy
-              + (-sf * phid * ct + cf * st * thd) * wz) * ict2
-        gyy = (jx - jz) * wz * wx / jy
-        gzz = (jy - jx) * wx * wy / jz
-        ydrift = qd - (sf * gyy + cf * gzz) / ct
-        # Theta_p (ERRATA 2)
-        a = np.abs(tz) * g.mbar_Nm
-        f2 = g.f2bar_N_per_s2
-        if self._scalar:
-            s_ = (a / np.minimum(jx, jy) + f2) / m
-            thp = (s_, s_, s_)
-        else:
-            ix, iy = 1.0 / jx, 1.0 / jy
-            thp = ((a * (np.abs(R[1]) * ix + np.abs(R[0]) * iy) + f2) / m,
-                   (a * (np.abs(R[4]) * ix + np.abs(R[3]) * iy) + f2) / m,
-                   (a * (np.abs(R[7]) * ix + np.abs(R[6]) * iy) + f2) / m)
-        eps = g.epsp_m_s3
-        if self._tanh:
-            rob = tuple(np.tanh(r[i] / eps) for i in range(3))
-            rob_psi = np.tanh(rpsi / g.epspsi_rad_s)
-        else:
-            rob = tuple(np.sign(r[i]) for i in range(3))
-            rob_psi = np.sign(rpsi)
-        cp = g.cp_per_s
-        pd4 = ref.p[4]
-        x1 = tuple(-drift[i] - rob[i] * thp[i] - cp * r[i]
-                   - (kp0 * d1[i] + kp1 * d2[i] + kp2 * d3[i]) + pd4[i] - phi_hat[i]
-                   for i in range(3))
-        thpsi = g.mbar_Nm * (np.abs(sf) / jy + np.abs(cf) / jz) / ct
-        phi_psi_hat = state.obs_psi[1] if self.yaw_observer is not None else zero
-        x2 = (-ydrift - rob_psi * thpsi - g.cpsi_per_s * rpsi - g.kpsi0_per_s * dpsi1
-              + ref.psi[2] - phi_psi_hat)
-        # Eq. 33 solved in closed form
-        y0 = m * (R[0] * x1[0] + R[3] * x1[1] + R[6] * x1[2])
-        y1 = m * (R[1] * x1[0] + R[4] * x1[1] + R[7] * x1[2])
-        tzdd = m * (R[2] * x1[0] + R[5] * x1[1] + R[8] * x1[2])
-        uy = y0 / tz
-        ux = -y1 / tz
-        uz = (x2 * ct - sf * uy) / cf
-        tau = (jx * ux, jy * uy, jz * uz)
-        any_sing = bool(np.any(sing))
-        if any_sing:  # safe command for the guarded runs: level attitude, zero rates
-            ka, kr = g.safe_katt_s2, g.safe_krate_s
-            tz_h = -m * self._g
-            safe = (-jx * (ka * phi + kr * w[0]), -jy * (ka * theta + kr * w[1]), -jz * kr * w[2])
-            tz_in = np.where(sing, tz_h, tz)
-            tau = tuple(np.where(sing, safe[i], tau[i]) for i in range(3))
-            tzdd = np.where(sing, 0.0, tzdd)
-        else:
-            tz_in = tz
-        alloc = self.allocator.allocate(tz_in, tau[0], tau[1], tau[2])
-        ach = alloc.achieved
-        tau_a = (ach[1], ach[2], ach[3])
-        dt = self.dt
-        tz1 = tz + dt * tzd + 0.5 * dt * dt * tzdd
-        tzd1 = tzd + dt * tzdd
-        lo, hi = self._tz_lo, self._tz_hi
-        tzd1 = np.where(tz1 < lo, np.maximum(tzd1, 0.0),
-                        np.where(tz1 > hi, np.minimum(tzd1, 0.0), tzd1))
-        tz1 = np.where(tz1 < lo, lo, np.where(tz1 > hi, hi, tz1))
-        cb0 = tz * tau_a[1] / (jy * m)
-        cb1 = -tz * tau_a[0] / (jx * m)
-        cb2 = tzdd / m
-        chi = tuple(R[3 * i] * cb0 + R[3 * i + 1] * cb1 + R[3 * i + 2] * cb2 + drift[i]
-                    - pd4[i] for i in range(3))
-        obs_p = self._zoh(self.observer, so, d1, chi)
-        obs_psi = state.obs_psi
-        if self.yaw_observer is not None:
-            chi_psi = ydrift + (sf * tau_a[1] / jy + cf * tau_a[2] / jz) / ct - ref.psi[2]
-            obs_psi = self._zoh(self.yaw_observer, obs_psi, (dpsi1,), (chi_psi,))
-        if any_sing:
-            ob_s, oy_s = self._model_observer(tz_h, zero, meas, ref, rot, cf, sf, ct)
-            tz1 = np.where(sing, tz_h, tz1)
-            tzd1 = np.where(sing, 0.0, tzd1)
-            obs_p = np.where(sing, ob_s, obs_p)
-            obs_psi = np.where(sing, oy_s, obs_psi)
-        new = BatchState(tz1, tzd1, obs_p, obs_psi)
-        return new, BatchOutput(alloc.command, ach[0], alloc.saturated, sing)
+        nr = self.n_runs
+        obs_p = np.ascontiguousarray(state.obs_p)
+        new_tz, new_tzd = np.empty(nr), np.empty(nr)
+        new_obs, new_psi = np.empty_like(obs_p), np.empty((2, nr))
+        cmd, ach = np.empty((4, nr)), np.empty((4, nr))
+        sat, sing = np.empty(nr, dtype=np.bool_), np.empty(nr, dtype=np.bool_)
+        _update(np.array(meas.p_ned_m, dtype=float), np.array(meas.v_ned_m_s, dtype=float),
+                np.array(meas.eta_rad, dtype=float), np.array(meas.omega_frd_rad_s, dtype=float),
+                np.ascontiguousarray(state.t_z_N, dtype=float),
+                np.ascontiguousarray(state.t_z_dot_N_s, dtype=float), obs_p,
+                np.ascontiguousarray(state.obs_psi),
+                tuple(tuple(float(x) for x in d) for d in ref.p),
+                tuple(float(x) for x in ref.psi), self._veh, self._gk, new_tz, new_tzd, new_obs,
+                new_psi, cmd, ach, sat, sing)
+        return (BatchState(new_tz, new_tzd, new_obs, new_psi),
+                BatchOutput(cmd, ach[0], sat, sing))

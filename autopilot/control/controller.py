@@ -10,11 +10,12 @@ One function per paper equation (plain floats). Frames: NED / FRD / Euler ZYX; R
 row-major. The start-up rate check is :func:`autopilot.control.gains.check_rate` (linearized
 discrete closed loop, see docs/controller.md).
 
-``Controller.update`` runs :func:`autopilot.control.batch_kernels.step`, the same update compiled
-with numba (bit-for-bit the floats of :meth:`Controller.update_python`, which stays the reference;
-tests/test_controller_kernel.py), when numba is installed and the preset is one the kernel covers
-(output feedback, exact allocation): ~3 us a step instead of ~20 us (bench/bench_controller.py).
-``kernel='python'`` or ``'compiled'`` forces the choice (:attr:`Controller.kernel`).
+Two forms of the update (docs/architecture.md, "Twins"): :meth:`Controller.update_reference`
+(this module, the reference) and :func:`autopilot.control.controller_kernel.update`, the same
+update compiled with numba (bit-for-bit the reference's floats; tests/test_controller_kernel.py),
+which ``Controller.update`` runs when the preset is one it covers (output feedback, exact
+allocation): ~3 us a step instead of ~20 us (bench/bench_controller.py). ``kernel="auto" |
+"compiled" | "reference"`` (:func:`glmav.jit.choose`) picks (:attr:`Controller.kernel`).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from autopilot.control.allocation import Allocator, Saturation
 from autopilot.control.bounds import theta_p_errata2, theta_psi_errata3
 from autopilot.control.gains import Gains, UnstableRateError, check_rate
 from autopilot.control.observer import ZohObserver
+from glmav import jit
 from glmav.frames import rotation_rows, wrap_pi
 from glmav.params import VehicleParams
 from glmav.signals import ActuatorCommand, Measurement, Reference, Vec3
@@ -256,11 +258,10 @@ class Controller:
     UnstableRateError when the preset's discrete
     closed loop would be unstable at that rate (autopilot.control.gains.check_rate). ``name``
     is the registry name it reports (autopilot.control.contract.ControlLaw). ``kernel``:
-    ``'auto'`` runs :meth:`update` through the compiled kernel when numba is importable and the
-    preset is one it covers (:func:`autopilot.control.batch_kernels.covers`), else
-    :meth:`update_python`; ``'compiled'`` requires the kernel (ValueError otherwise),
-    ``'python'`` never uses it. :attr:`kernel` is the choice made (``'compiled'`` or
-    ``'python'``).
+    ``'auto'`` runs :meth:`update` through the compiled form when the preset is one it covers
+    (:func:`autopilot.control.controller_kernel.covers`), else :meth:`update_reference`;
+    ``'compiled'`` requires it (ValueError otherwise), ``'reference'`` never uses it.
+    :attr:`kernel` is the choice made (``'compiled'`` or ``'reference'``).
     """
 
     def __init__(self, params: VehicleParams, gains: Gains, rate_hz: float | None = None, *,
@@ -294,25 +295,23 @@ class Controller:
     # -- the compiled update ----------------------------------------------------------------
 
     def _choose_kernel(self, kernel: str) -> str:
-        if kernel == "python":
-            return "python"
-        # numba is imported only when wanted
-        from autopilot.control import batch_kernels
-        from glmav import jit
+        if jit.choose(kernel) == "reference":
+            return "reference"
+        from autopilot.control import controller_kernel  # numba: imported only when wanted
 
-        return jit.choose(kernel, "compiled", "python", available=batch_kernels.available(),
-                          why_not=None if batch_kernels.covers(self.gains) else
-                          "the kernel covers output feedback with the exact allocation only")
+        return jit.choose(kernel, why_not=None if controller_kernel.covers(self.gains) else
+                          "the compiled update covers output feedback with the exact "
+                          "allocation only")
 
     def _setup_kernel(self) -> None:
         """The kernel's constant rows, and one call to load (or compile) it now rather than
         at the first control step."""
-        from autopilot.control import batch_kernels
-        self._kveh = batch_kernels.vehicle_row(self.allocator, self._m, self._g, self._j,
-                                               self._det_hover)
-        self._kgk = batch_kernels.gains_row(self.gains, self.dt, self.observer,
-                                            self.yaw_observer)
-        self._step = batch_kernels.step
+        from autopilot.control import controller_kernel
+        self._kveh = controller_kernel.vehicle_row(self.allocator, self._m, self._g, self._j,
+                                                   self._det_hover)
+        self._kgk = controller_kernel.gains_row(self.gains, self.dt, self.observer,
+                                                self.yaw_observer)
+        self._step = controller_kernel.update
         z3 = (0.0, 0.0, 0.0)
         self._step(z3, z3, z3, z3, -1.0, 0.0, (0.0,) * (3 * self._n), (0.0, 0.0), (z3,) * 5,
                    z3, self._kveh, self._kgk)
@@ -400,12 +399,12 @@ class Controller:
 
     def update(self, state: ControllerState, measurement: Measurement, reference: Reference
                ) -> tuple[ControllerState, ControllerOutput]:
-        """One control period: :meth:`update_python`'s result, computed by the compiled kernel
+        """One control period: :meth:`update_reference`'s result, computed by the compiled kernel
         when :attr:`kernel` is ``'compiled'`` (the same floats; where the Python code raises,
         it is run and raises)."""
         step = self._step
         if step is None:
-            return self.update_python(state, measurement, reference)
+            return self.update_reference(state, measurement, reference)
         m = measurement
         try:
             res = step(m.p_ned_m, m.v_ned_m_s, m.eta_rad, m.omega_frd_rad_s, state.t_z_N,
@@ -414,7 +413,7 @@ class Controller:
         except ZeroDivisionError:
             res = None
         if res is None or not res[0]:
-            return self.update_python(state, measurement, reference)
+            return self.update_reference(state, measurement, reference)
         (_, singular, cmd, tz_a, tau_a, sat, tz1, tzd1, obs_p, obs_psi, tzdd, tau, r, rpsi, d2h,
          d3h, phh, php) = res
         if self._n == 3:
@@ -425,7 +424,7 @@ class Controller:
                                               tau_a, r, rpsi, d2h, d3h, phh, php,
                                               _tuple_new(Saturation, sat), singular)))
 
-    def update_python(self, state: ControllerState, measurement: Measurement,
+    def update_reference(self, state: ControllerState, measurement: Measurement,
                       reference: Reference) -> tuple[ControllerState, ControllerOutput]:
         """The reference update: control first (Eq. 33/45), allocate (Eq. 14), then chi
         (Eq. 37) and integrate the controller states over one period (T_z, T_z' exactly for a

@@ -1,30 +1,29 @@
-"""One minimum-snap segment's Horner evaluation, compiled with numba (issue 16).
+"""One minimum-snap segment's Horner evaluation, compiled with numba: the compiled form of
+:meth:`autopilot.navigation.minsnap.PiecewisePolynomial.evaluate_reference`.
 
 :func:`load` returns ``evaluate(x, pos, yaw)``: the 15 position values (p, p', p'', p''', p''''
 as N, E, D) and the 3 yaw values (psi unwrapped, psi', psi'') of a segment at normalised time
 ``x``, from the segment's :func:`tables`. They are the same bits as the Python loop of
-:meth:`autopilot.navigation.minsnap.PiecewisePolynomial.evaluate_python`: the same operations in
-the same order (``acc = acc * x + c``, highest power first, from ``acc = 0.0``), without
-fastmath (no fused multiply-add). The tables pad the shorter rows (the higher derivatives) with
-leading zeros, which is exact: ``0.0 * x + 0.0`` is ``0.0`` for every finite ``x``, so the first
-real step is the loop's own ``0.0 * x + c``; a NaN or infinite ``x`` gives NaN in both.
+:meth:`autopilot.navigation.minsnap.PiecewisePolynomial.evaluate_reference`: the same
+operations in the same order (``acc = acc * x + c``, highest power first, from ``acc = 0.0``),
+without fastmath (no fused multiply-add). The tables pad the shorter rows (the higher
+derivatives) with leading zeros, which is exact: ``0.0 * x + 0.0`` is ``0.0`` for every finite
+``x``, so the first real step is the loop's own ``0.0 * x + c``; a NaN or infinite ``x`` gives
+NaN in both.
 ``tests/test_reference_minsnap_kernel.py`` holds the two to exact equality.
 
 numba is imported and the kernel compiled by :func:`glmav.jit.njit` (or loaded from numba's
 on-disk cache) at the first :func:`load`, which PiecewisePolynomial calls when it is built with a
-segment to evaluate and MissionExecutor when it is built (so that no control step stalls on a
-compilation). Without numba :func:`load` returns None and the Python loop runs.
+segment to evaluate (``kernel="auto"`` or ``"compiled"``) and MissionExecutor when it is built
+(so that no control step stalls on a compilation).
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import numpy as np
-
-#: the compiled evaluate once :func:`load` has run (None before, and without numba)
-KERNEL: Callable | None = None
-_loaded = False
 
 
 def tables(pos_rows: tuple, yaw_rows: tuple) -> tuple[np.ndarray, np.ndarray]:
@@ -62,21 +61,13 @@ def _evaluate(x, pos, yaw):
             out[10], out[11], out[12], out[13], out[14], out[15], out[16], out[17])
 
 
-def load() -> Callable | None:
-    """The compiled ``evaluate(x, pos, yaw) -> 18 floats`` (also :data:`KERNEL` from now on),
-    or None without numba."""
-    global KERNEL, _loaded
-    if not _loaded:
-        KERNEL, _loaded = _compile(), True
-    return KERNEL
-
-
-def _compile() -> Callable | None:
-    from glmav import jit  # imports numba (~0.3 s): only when a trajectory needs the kernel
-
-    if not jit.available():  # pragma: no cover - numba is a dependency
-        return None
+@functools.cache
+def load() -> Callable:
+    """The compiled ``evaluate(x, pos, yaw) -> 18 floats``, compiled (or loaded from the cache)
+    at the first call."""
     from numba import types
+
+    from glmav import jit
 
     f8 = types.float64
     return jit.njit(_evaluate, types.UniTuple(f8, 18)(f8, f8[:, :, ::1], f8[:, ::1]))

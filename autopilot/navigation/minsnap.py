@@ -18,6 +18,9 @@ way, after unwrapping the waypoint yaws so that every turn takes the short way.
 
 Sampling is plain-float Horner evaluation of precomputed derivative coefficients (time scaling
 folded in) after a bisect for the segment; before the first and after the last knot it holds.
+Two forms of the evaluation: :meth:`PiecewisePolynomial.evaluate_reference` (the Python loop)
+and its compiled twin :mod:`autopilot.navigation.horner_kernel` (the same bits), which
+``evaluate`` runs; ``PiecewisePolynomial(..., kernel="auto" | "compiled" | "reference")``.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 
 from autopilot.navigation import horner_kernel
+from glmav import jit
 from glmav.frames import wrap_pi
 from glmav.signals import Reference, Vec3
 
@@ -213,9 +217,11 @@ class PiecewisePolynomial:
     ``coeffs[i]`` is an array (4, n_i + 1): channels N, E, D (m) and psi (rad), ascending powers
     of tau = (t - knots[i]) / (knots[i+1] - knots[i]); segments may have different degrees.
     The yaw channel is continuous (unwrapped); ``sample`` reports psi wrapped to (-pi, pi].
+    ``kernel``: the evaluation's form (module doc; :func:`glmav.jit.choose`).
     """
 
-    def __init__(self, knots_s: Sequence[float], coeffs: Sequence[np.ndarray]) -> None:
+    def __init__(self, knots_s: Sequence[float], coeffs: Sequence[np.ndarray], *,
+                 kernel: str = "auto") -> None:
         knots = [float(t) for t in knots_s]
         if len(knots) != len(coeffs) + 1 or len(coeffs) < 1:
             raise ValueError("need one more knot than segments, and at least one segment")
@@ -232,14 +238,16 @@ class PiecewisePolynomial:
         self._last = self._hold(self.coeffs[-1].sum(axis=1))
         # a degree-0 segment (a hold) evaluates to the same Reference at every t inside it
         # (0.0 * x + c with x >= 0 does not depend on x), so it is evaluated once, here
-        self._held = tuple(self.evaluate_python(i, a) if c.shape[1] == 1 else None
+        self._held = tuple(self.evaluate_reference(i, a) if c.shape[1] == 1 else None
                            for i, (c, a) in enumerate(zip(self.coeffs, knots, strict=False)))
         # the other segments through the compiled Horner loop (same bits), loaded now rather
         # than at a control step
+        self.kernel = jit.choose(kernel)
         self._tables = tuple(None if h is not None else horner_kernel.tables(*rows)
                              for h, rows in zip(self._held, self._rows, strict=True))
-        if any(tb is not None for tb in self._tables):
-            horner_kernel.load()
+        self._compiled = None
+        if self.kernel == "compiled" and any(tb is not None for tb in self._tables):
+            self._compiled = horner_kernel.load()
 
     @staticmethod
     def _hold(v: np.ndarray) -> Reference:
@@ -259,17 +267,17 @@ class PiecewisePolynomial:
 
     def evaluate(self, segment: int, t: float) -> Reference:
         """Segment ``segment``'s polynomial at time t, without clamping (one-sided limits):
-        :meth:`evaluate_python`, through autopilot.navigation.horner_kernel when compiled."""
-        kernel, tb = horner_kernel.KERNEL, self._tables[segment]
+        :meth:`evaluate_reference`, through autopilot.navigation.horner_kernel when compiled."""
+        kernel, tb = self._compiled, self._tables[segment]
         if kernel is None or tb is None:
-            return self.evaluate_python(segment, t)
+            return self.evaluate_reference(segment, t)
         x = (t - self.knots_s[segment]) * self._inv[segment]
         v = kernel(x, tb[0], tb[1])
         return _new(Reference, (((v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7], v[8]),
                                  (v[9], v[10], v[11]), (v[12], v[13], v[14])),
                                 (wrap_pi(v[15]), v[16], v[17])))
 
-    def evaluate_python(self, segment: int, t: float) -> Reference:
+    def evaluate_reference(self, segment: int, t: float) -> Reference:
         """:meth:`evaluate` in Python: Horner's rule per derivative (the reference)."""
         x = (t - self.knots_s[segment]) * self._inv[segment]
         pos_rows, yaw_rows = self._rows[segment]

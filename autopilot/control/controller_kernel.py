@@ -1,12 +1,14 @@
-"""The paper controller's discrete update compiled with numba: one per-vehicle body, :func:`step`,
-shared by the single-vehicle controller and the batched campaign engine.
+"""``Controller.update`` compiled with numba: the controller update's one compiled form,
+:func:`update`, which the single-vehicle controller runs and the batched controller's loop
+(:mod:`autopilot.control.batch`) calls for each run.
 
-:func:`step` is ``Controller.update`` with ``Allocator.allocate`` (exact mode, output feedback:
-the configurations :func:`covers` accepts) written for one vehicle in registers, expression by
-expression in the order of the Python code (:mod:`autopilot.control.controller`, which stays the
-reference and holds the paper's equations one function each), without fastmath, so that its
-floats are the same bits: ``tests/test_controller_kernel.py`` holds it to the Python update with
-exact equality, ``tests/test_batch_equality.py`` the batched engine to the scalar closed loop.
+:func:`update` is ``Controller.update_reference`` with ``Allocator.allocate`` (exact mode,
+output feedback: the configurations :func:`covers` accepts) written for one vehicle in registers,
+expression by expression in the order of the Python code (:mod:`autopilot.control.controller`,
+which stays the reference and holds the paper's equations one function each), without fastmath,
+so that its floats are the same bits: ``tests/test_controller_kernel.py`` holds it to the
+reference update with exact equality, ``tests/test_batch_equality.py`` the batched controller
+to it run by run.
 Python's ``min``/``max`` are spelt out (:func:`_pymin`, :func:`_pymax`: the same choice on NaN)
 and every division the Python allocation guards with ``except ZeroDivisionError`` is tested
 before it is made.
@@ -16,10 +18,9 @@ kernel returns ``ok = False`` and the caller runs the Python update, which raise
 zero raises ZeroDivisionError in both). Arguments: the measurement's four 3-vectors, T_z, T_z',
 the observer states (a sequence of 3 n values, n = 3 or 4, and of 2), the reference's ``p``
 (5 x 3) and ``psi`` (3), a vehicle row (:func:`vehicle_row`) and a gains row
-(:func:`gains_row`); tuples of floats from both callers (the batched loop :func:`_update` makes
-them from each run's column; ``step`` is inlined there). The tuple returned boxes to Python
-floats and bools, cheaply (the controller's per-call cost is numba's argument dispatch, ~1 us).
-``available()`` is False without numba: the callers use their Python / numpy forms then.
+(:func:`gains_row`); tuples of floats from both callers (the batched loop makes them from each
+run's column; :func:`update` is inlined there). The tuple returned boxes to Python floats and
+bools, cheaply (the controller's per-call cost is numba's argument dispatch, ~1 us).
 """
 
 from __future__ import annotations
@@ -40,12 +41,8 @@ GAIN_FIELDS = ("kp0", "kp1", "kp2", "kpsi0", "cp", "cpsi", "mbar", "f2bar", "eps
 _NG = len(GAIN_FIELDS)
 
 
-def available() -> bool:
-    return jit.available()
-
-
 def covers(gains) -> bool:
-    """True when :func:`step` implements this preset (output feedback, exact allocation)."""
+    """True when :func:`update` implements this preset (output feedback, exact allocation)."""
     return gains.feedback == "output" and gains.allocation == "exact"
 
 
@@ -216,7 +213,7 @@ def _robust(r, eps, use_tanh):
     return 1.0 if r > 0.0 else (-1.0 if r < 0.0 else 0.0)
 
 
-def step(p, v, eta, w, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk):
+def update(p, v, eta, w, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk):
     """One ``Controller.update`` (see the module doc). Returns (ok, singular, command,
     achieved T_z, achieved (L, M, N), saturation flags, new T_z, new T_z', new observer state
     (12 values, the first 3 n used), new yaw observer state, T_z'', tau, r_p, r_psi, and the
@@ -383,68 +380,9 @@ def step(p, v, eta, w, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk):
             obs_psi[1])
 
 
-def _update(p, v, eta, w, tz_a, tzd_a, obs, obs_psi, refp, refpsi, veh, gk, new_tz, new_tzd,
-            new_obs, new_psi, cmd, ach, sat, sing):
-    """:func:`step` for every run (columns of the state and measurement arrays, rows of ``veh``;
-    the reference is shared); writes the new state and outputs."""
-    nr = p.shape[1]
-    n3 = obs.shape[0]
-    for i in range(nr):
-        # the run's column as tuples (values in registers, as the scalar controller passes them)
-        pi, vi = (p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i])
-        ei, wi = (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i])
-        si = (obs_psi[0, i], obs_psi[1, i])
-        if n3 == 12:
-            res = step(pi, vi, ei, wi, tz_a[i], tzd_a[i],
-                       (obs[0, i], obs[1, i], obs[2, i], obs[3, i], obs[4, i], obs[5, i],
-                        obs[6, i], obs[7, i], obs[8, i], obs[9, i], obs[10, i], obs[11, i]),
-                       si, refp, refpsi, veh[i], gk)
-        else:
-            res = step(pi, vi, ei, wi, tz_a[i], tzd_a[i],
-                       (obs[0, i], obs[1, i], obs[2, i], obs[3, i], obs[4, i], obs[5, i],
-                        obs[6, i], obs[7, i], obs[8, i]),
-                       si, refp, refpsi, veh[i], gk)
-        if not res[0]:
-            raise ValueError("math domain error")
-        c, s = res[2], res[5]
-        cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = c[0], c[1], c[2], c[3]
-        ach[0, i] = res[3]
-        ach[1, i], ach[2, i], ach[3, i] = res[4][0], res[4][1], res[4][2]
-        sat[i] = s[0] or s[1] or s[2] or s[3]
-        sing[i] = res[1]
-        new_tz[i] = res[6]
-        new_tzd[i] = res[7]
-        ob = res[8]
-        for k in range(n3):
-            new_obs[k, i] = ob[k]
-        new_psi[0, i] = res[9][0]
-        new_psi[1, i] = res[9][1]
-
-
 _allocate = jit.njit(_allocate)
 _pymax = jit.njit(_pymax)
 _pymin = jit.njit(_pymin)
 _zoh_row = jit.njit(_zoh_row, inline="always")
 _robust = jit.njit(_robust, inline="always")
-step = jit.njit(step, inline="always")
-_update = jit.njit(_update)
-
-
-def update(ctrl, state, meas, ref):
-    """Run the kernel for a BatchController ``ctrl``: (new state arrays, output arrays)."""
-    nr = ctrl.n_runs
-    obs_p = np.ascontiguousarray(state.obs_p)
-    new_tz, new_tzd = np.empty(nr), np.empty(nr)
-    new_obs, new_psi = np.empty_like(obs_p), np.empty((2, nr))
-    cmd, ach = np.empty((4, nr)), np.empty((4, nr))
-    sat, sing = np.empty(nr, dtype=np.bool_), np.empty(nr, dtype=np.bool_)
-    k = ctrl._kernel_args
-    _update(np.array(meas.p_ned_m, dtype=float), np.array(meas.v_ned_m_s, dtype=float),
-            np.array(meas.eta_rad, dtype=float), np.array(meas.omega_frd_rad_s, dtype=float),
-            np.ascontiguousarray(state.t_z_N, dtype=float),
-            np.ascontiguousarray(state.t_z_dot_N_s, dtype=float), obs_p,
-            np.ascontiguousarray(state.obs_psi),
-            tuple(tuple(float(x) for x in d) for d in ref.p), tuple(float(x) for x in ref.psi),
-            k["veh"], k["gk"], new_tz, new_tzd, new_obs,
-            new_psi, cmd, ach, sat, sing)
-    return (new_tz, new_tzd, new_obs, new_psi), (cmd, ach[0], sat, sing)
+update = jit.njit(update, inline="always")
