@@ -20,14 +20,15 @@ from autopilot.control.attitude import AttitudeLaw
 from autopilot.control.contract import ControlLaw
 from autopilot.control.controller import Controller, ControllerOutput
 from autopilot.control.gains import Gains
-from glmav.mav import hil
+from glmav.mav import hil, hil_fast
 from glmav.mav.codec import Frame
 from glmav.params import VehicleParams
 from glmav.signals import ActuatorCommand, Measurement, Reference
 
 STOPPED = ActuatorCommand(0.0, 0.0, 0.0, 0.0)
 _STATE_ID, _SENSOR_ID = hil.MSG_ID_HIL_STATE_QUATERNION, hil.MSG_ID_HIL_SENSOR
-_sensor_time_usec, _encode_answer = hil.hil_sensor_time_usec, hil.encode_actuator_command
+_sensor_time_usec = hil_fast.hil_sensor_time_usec
+_encode_answer = hil_fast.encode_actuator_command
 
 
 class FlightLogic(Protocol):
@@ -111,8 +112,8 @@ class AutopilotCore:
         # drives the actuators until the hand-over; it needs HIL_STATE_QUATERNION's attitude
         # quaternion and accelerations, kept as received
         self.launch = flight.launch
-        self._state_wire: tuple | None = None  # its wire values (hil.StateDecoder)
-        self._decode_state = hil.StateDecoder(home)
+        self._state_wire: tuple | None = None  # its wire values (hil_fast.StateDecoder)
+        self._decode_state = hil_fast.StateDecoder(home)
 
     @property
     def state_msg(self) -> hil.HilStateQuaternion | None:
@@ -201,7 +202,7 @@ class AutopilotCore:
             if msgid == _STATE_ID:
                 decode = self._decode_state
                 if decode.home is not self.home:
-                    decode = self._decode_state = hil.StateDecoder(self.home)
+                    decode = self._decode_state = hil_fast.StateDecoder(self.home)
                 try:
                     meas, wire = decode(f[4])  # Frame.payload
                 except hil.HilDecodeError:

@@ -7,8 +7,8 @@ neighbours' load):
   ``MAVLink.<msg>_encode(...).pack(mav)``.
 * decode: ours ``StreamParser.feed(frame)`` + ``decode_*(payload)``; pymavlink ``parse_char``
   (whole frame at once) and ``parse_buffer``, both returning the message object.
-* the autopilot's per-step paths (hil.StateDecoder, hil_sensor_time_usec,
-  encode_actuator_command) vs the message-tuple functions they stand for.
+* the autopilot's per-step paths (glmav.mav.hil_fast: StateDecoder, hil_sensor_time_usec,
+  encode_actuator_command) vs their references in glmav.mav.hil (the message-tuple functions).
 * GCS telemetry frames: codec.MessagePacker vs pymavlink's ``msg.pack(mav)``.
 * the checksum of one frame as the hot paths compute it, with each implementation of crc16.
 * CRC of 100 bytes: ours (crc.crc16: fastcrc when installed, else crc_hqx over bit-reversed
@@ -26,7 +26,7 @@ import timeit
 from pymavlink.dialects.v20 import common as c
 from pymavlink.generator.mavcrc import x25crc, x25crc_slow
 
-from glmav.mav import codec, crc, hil
+from glmav.mav import codec, crc, hil, hil_fast
 from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand
 
@@ -154,18 +154,17 @@ def _autopilot_step_rows(n: int) -> None:
                                   (0.21, 0.01, 0.42), 1001.3, 0.0, 110.2, 14.6,
                                   hil.FIELDS_ACCEL | hil.FIELDS_GYRO | hil.FIELDS_BARO)[10:-2]
     qp = hil.encode_hil_state_quaternion(state)[10:-2]
-    decode_state = hil.StateDecoder(home)
+    decode_state, decode_ref = hil_fast.StateDecoder(home), hil.StateDecoder(home)
     vehicle = load_vehicle(nominal=True)
     cmd = ActuatorCommand(700.0, 690.0, 0.01, -0.02)
     rows = [
         ("state -> Measurement", lambda: decode_state(qp),
-         lambda: hil.measurement_from_hil_state(hil.decode_hil_state_quaternion(qp), home)),
-        ("HIL_SENSOR time_usec", lambda: hil.hil_sensor_time_usec(sp),
-         lambda: hil.decode_hil_sensor(sp).time_usec),
+         lambda: decode_ref(qp)),
+        ("HIL_SENSOR time_usec", lambda: hil_fast.hil_sensor_time_usec(sp),
+         lambda: hil.hil_sensor_time_usec(sp)),
         ("actuator answer frame",
-         lambda: hil.encode_actuator_command(12345000, cmd, vehicle, True, False, 7, 1, 1),
-         lambda: hil._encode_actuator_command_reference(12345000, cmd, vehicle, True, False, 7,
-                                                        1, 1)),
+         lambda: hil_fast.encode_actuator_command(12345000, cmd, vehicle, True, False, 7, 1, 1),
+         lambda: hil.encode_actuator_command(12345000, cmd, vehicle, True, False, 7, 1, 1)),
     ]
     print(f"{'autopilot per step':<28} {'now':>7} {'route':>7} {'x':>5}   (us per call; route = "
           "the message-tuple functions)")

@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 from glmav.frames import quat_from_euler
-from glmav.mav import hil
+from glmav.mav import hil, hil_fast
 from glmav.mav.codec import Frame
 from glmav.params import VehicleParams
 from glmav.signals import ActuatorCommand
@@ -25,7 +25,7 @@ from sitl.runtime import SensorStep
 SENSOR_FIELDS = hil.FIELDS_ACCEL | hil.FIELDS_GYRO | hil.FIELDS_MAG | hil.FIELDS_BARO
 _MSG_ID_ACTUATORS = hil.MSG_ID_HIL_ACTUATOR_CONTROLS
 _decode_actuators = hil.decode_hil_actuator_controls
-_encode_state, _encode_sensor = hil.encode_hil_state_si, hil.encode_hil_sensor_si
+_encode_state, _encode_sensor = hil_fast.encode_hil_state_si, hil_fast.encode_hil_sensor_si
 _actuators_checked = hil.actuators_from_controls_checked
 
 

@@ -20,7 +20,7 @@ from pymavlink.dialects.v20 import common as M
 from autopilot.mavlink.telemetry import DEFAULT_RATES_HZ, Streams
 from autopilot.navigation.reference import paper_trajectory
 from glmav.frames import euler_from_quat, geodetic_to_ned, geodetic_to_ned_xyz
-from glmav.mav import codec, hil
+from glmav.mav import codec, hil, hil_fast
 from glmav.mav.units import rad_from_degE7
 from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand, Measurement
@@ -140,7 +140,7 @@ HOMES = st.one_of(st.just(HOME), st.tuples(st.floats(-1.5, 1.5), st.floats(-3.1,
        st.integers(-64, 4))
 def test_state_decoder_is_decode_then_measurement(t, q, wx, wy, wz, lat, lon, alt, vx, vy, vz,
                                                   air, acc, home, cut):
-    """hil.StateDecoder (the autopilot's per-step HIL_STATE_QUATERNION path) against
+    """hil_fast.StateDecoder (the autopilot's per-step HIL_STATE_QUATERNION path) against
     decode_hil_state_quaternion + measurement_from_hil_state: the same Measurement (repr, so
     bit for bit and the same types), the same message, the same error and message."""
     payload = hil._S_STATE.pack(t, *q, wx, wy, wz, lat, lon, alt, vx, vy, vz, air, air, acc,
@@ -150,18 +150,23 @@ def test_state_decoder_is_decode_then_measurement(t, q, wx, wy, wz, lat, lon, al
         payload[:cut] or payload[:1] if cut < 0 else payload)
     if cut == 4:
         payload = payload + b"\0"
-    decode = hil.StateDecoder(home)
+    decode = hil_fast.StateDecoder(home)
 
     def reference(p):
         return hil.measurement_from_hil_state(hil.decode_hil_state_quaternion(p), home)
+
+    def named_reference(p):
+        return hil.StateDecoder(home)(p)[0]
 
     def fused(p):
         return decode(p)[0]
 
     assert _outcome(fused, payload) == _outcome(reference, payload)
+    assert _outcome(named_reference, payload) == _outcome(reference, payload)
     if _outcome(reference, payload).startswith("Measurement"):
         assert hil.hil_state_from_wire(decode(payload)[1]) == \
             hil.decode_hil_state_quaternion(payload)
+        assert hil.StateDecoder(home)(payload)[1] == decode(payload)[1]
 
 
 def test_state_decoder_keeps_a_numpy_home_s_number_types():
@@ -169,7 +174,7 @@ def test_state_decoder_keeps_a_numpy_home_s_number_types():
     frame = hil.encode_hil_state_quaternion(hil.HilStateQuaternion(
         5, (0.9, 0.1, -0.2, 0.3), 0.1, 0.2, 0.3, 473977420, 85455940, 490000, 1, 2, 3, 0, 0,
         0, 0, 0))
-    got = hil.StateDecoder(home)(frame[10:-2])[0]
+    got = hil_fast.StateDecoder(home)(frame[10:-2])[0]
     ref = hil.measurement_from_hil_state(hil.decode_hil_state_quaternion(frame[10:-2]), home)
     assert repr(got) == repr(ref)
 
@@ -184,6 +189,7 @@ def test_hil_sensor_time_usec_is_the_decoded_time(t, floats, fields, sid, cut):
     def reference(p):
         return hil.decode_hil_sensor(p).time_usec
 
+    assert _outcome(hil_fast.hil_sensor_time_usec, payload) == _outcome(reference, payload)
     assert _outcome(hil.hil_sensor_time_usec, payload) == _outcome(reference, payload)
 
 
@@ -195,9 +201,9 @@ def test_hil_sensor_time_usec_is_the_decoded_time(t, floats, fields, sid, cut):
 def test_actuator_command_frame_is_the_tuple_route(t, cmd, armed, deploy, seq, sysid, compid):
     vehicle = load_vehicle(nominal=True)
     cmd = ActuatorCommand(*cmd)
-    assert hil.encode_actuator_command(t, cmd, vehicle, armed, deploy, seq, sysid, compid) == \
-        hil._encode_actuator_command_reference(t, cmd, vehicle, armed, deploy, seq, sysid,
-                                               compid)
+    assert hil_fast.encode_actuator_command(t, cmd, vehicle, armed, deploy, seq, sysid,
+                                            compid) == \
+        hil.encode_actuator_command(t, cmd, vehicle, armed, deploy, seq, sysid, compid)
 
 
 @settings(max_examples=300, deadline=None)

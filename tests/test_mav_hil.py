@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as c
 
-from glmav.mav import codec, hil
+from glmav.mav import codec, hil, hil_fast
 
 F32 = st.floats(width=32, allow_nan=False, allow_infinity=True)
 U8, U16, U32 = st.integers(0, 2**8 - 1), st.integers(0, 2**16 - 1), st.integers(0, 2**32 - 1)
@@ -174,8 +174,9 @@ def test_hil_state_with_no_attitude_is_an_error_not_a_crash(q):
     with pytest.raises(hil.HilDecodeError, match="zero norm"):
         hil.decode_hil_state_quaternion(payload)
     for home in ((math.radians(47.397742), math.radians(8.545594), 488.0), (0, 0, 0)):
-        with pytest.raises(hil.HilDecodeError, match="zero norm"):
-            hil.StateDecoder(home)(payload)
+        for decoder in (hil_fast.StateDecoder(home), hil.StateDecoder(home)):
+            with pytest.raises(hil.HilDecodeError, match="zero norm"):
+                decoder(payload)
 
 
 def test_the_autopilot_rejects_a_state_with_no_attitude_and_flies_on():

@@ -1,5 +1,6 @@
-"""The one-call encoders of the hot path give the bytes of the message-tuple route (which
-tests/test_mav_hil.py checks against pymavlink), over random and edge-case inputs."""
+"""The one-call encoders of the hot path (glmav.mav.hil_fast) give the bytes of the
+message-tuple route (which tests/test_mav_hil.py checks against pymavlink), written out here and
+as the named references of glmav.mav.hil, over random and edge-case inputs."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from glmav.mav import hil
+from glmav.mav import hil, hil_fast
 from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand
 
@@ -27,16 +28,17 @@ def test_hil_state_si_is_the_tuple_route(i):
     q = _vec(1.0, 4)
     args = (t, _vec(scale), _vec(scale), q, _vec(scale), _vec(scale), HOME)
     seq, sysid, compid = int(RNG.integers(0, 256)), int(RNG.integers(1, 256)), 1
-    assert hil.encode_hil_state_si(*args, seq, sysid, compid) == \
-        hil.encode_hil_state_quaternion(hil.hil_state_from_truth(*args), seq, sysid, compid)
+    want = hil.encode_hil_state_quaternion(hil.hil_state_from_truth(*args), seq, sysid, compid)
+    assert hil_fast.encode_hil_state_si(*args, seq, sysid, compid) == want
+    assert hil.encode_hil_state_si(*args, seq, sysid, compid) == want
 
 
 def test_hil_state_si_saturates_like_the_tuple_route():
     big = (1e6, -1e6, 327.675)
     args = (0.001, (0.0, 0.0, 0.0), big, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), big, HOME)
-    assert hil.encode_hil_state_si(*args) == hil.encode_hil_state_quaternion(
+    assert hil_fast.encode_hil_state_si(*args) == hil.encode_hil_state_quaternion(
         hil.hil_state_from_truth(*args))
-    msg = hil.decode_hil_state_quaternion(hil.encode_hil_state_si(*args)[10:-2])
+    msg = hil.decode_hil_state_quaternion(hil_fast.encode_hil_state_si(*args)[10:-2])
     assert (msg.vx, msg.vy, msg.vz) == (32767, -32768, 32768 - 1)
 
 
@@ -47,8 +49,9 @@ def test_hil_sensor_si_is_the_tuple_route(i):
             float(RNG.normal(100, 300)), float(RNG.normal(15, 10)),
             hil.FIELDS_ACCEL | hil.FIELDS_GYRO | hil.FIELDS_MAG | hil.FIELDS_BARO)
     seq = int(RNG.integers(0, 256))
-    assert hil.encode_hil_sensor_si(*args, seq, 7, 1) == \
-        hil.encode_hil_sensor(hil.hil_sensor_from_si(*args), seq, 7, 1)
+    want = hil.encode_hil_sensor(hil.hil_sensor_from_si(*args), seq, 7, 1)
+    assert hil_fast.encode_hil_sensor_si(*args, seq, 7, 1) == want
+    assert hil.encode_hil_sensor_si(*args, seq, 7, 1) == want
 
 
 VEHICLE = load_vehicle(nominal=True)
@@ -68,4 +71,5 @@ def test_actuator_command_encoder_is_the_tuple_route(cmd, armed, deploy):
         controls = hil.with_deploy(controls)
     ref = hil.encode_hil_actuator_controls(hil.hil_actuator_controls(usec, controls, armed),
                                            200, 3, 1)
+    assert hil_fast.encode_actuator_command(usec, cmd, VEHICLE, armed, deploy, 200, 3, 1) == ref
     assert hil.encode_actuator_command(usec, cmd, VEHICLE, armed, deploy, 200, 3, 1) == ref
