@@ -15,7 +15,7 @@ changes, but a caller compiled against a callee of another file (``sitl.batch``'
 callee would test a stale caller. :func:`njit` therefore names each function's cache entry by a
 hash of its own module's source and of the kernels it calls in other modules (found in its
 globals, transitively: their keys include their own callees), so an edit anywhere below a
-kernel gives it a new entry; the entry of the old sources is left unused.
+kernel gives it a new entry; the entries of other keys of the same function are removed.
 
 :func:`choose` is the switch every hot path takes: ``kernel="auto" | "compiled" | "reference"``.
 """
@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import os
 import sys
 import types
 import warnings
@@ -115,7 +116,23 @@ def njit(fn=None, /, *args, **options):
                       stacklevel=2)
         out = numba.njit(*args, **options)(fn)
     _KEYS[id(out)] = key
+    _prune(out, fn, key)
     return out
+
+
+def _prune(dispatcher, fn, key: str) -> None:
+    """Remove the cache files of ``fn`` under other source keys (stale: never loaded again)."""
+    path = getattr(getattr(dispatcher, "_cache", None), "_cache_path", None)
+    if not path or not os.path.isdir(path):
+        return
+    stem = os.path.splitext(os.path.basename(fn.__code__.co_filename))[0]
+    prefix = f"{stem}.{fn.__qualname__}__src"
+    try:
+        for name in os.listdir(path):
+            if name.startswith(prefix) and not name.startswith(prefix + key[:16]):
+                os.remove(os.path.join(path, name))
+    except OSError:  # a read-only or shared cache: leave it
+        pass
 
 
 def choose(kernel: str, *, why_not: str | None = None) -> str:

@@ -137,8 +137,11 @@ def test_a_callee_edited_in_another_file_recompiles_its_caller(tmp_path):
     (d / "callee.py").write_text(_CALLEE.format(k="2.5"))  # caller.py untouched
     assert _run_caller(d, cache) == (7.0, 0)  # recompiled against the new callee
     assert _run_caller(d, cache) == (7.0, 1)
-    (d / "callee.py").write_text(_CALLEE.format(k="1.0"))  # back: the first entry again
+    (d / "callee.py").write_text(_CALLEE.format(k="1.0"))  # back: compiled again, the
+    assert _run_caller(d, cache) == (4.0, 0)                # stale entries were removed
     assert _run_caller(d, cache) == (4.0, 1)
+    index = [p.name for p in cache.rglob("*.nbi")]
+    assert sorted(n.split("__src")[0] for n in index) == ["callee.f", "caller.g"], index
 
 
 def test_source_key_follows_cross_file_callees():
