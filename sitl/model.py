@@ -405,15 +405,20 @@ class StepForms(NamedTuple):
     specific_force: Callable
 
 
-_FORMS = {"compiled": StepForms("compiled", compiled_step, compiled_specific_force),
-          "reference": StepForms("reference", reference_step, reference_specific_force)}
+_BY_FORM = {"compiled": StepForms("compiled", compiled_step, compiled_specific_force),
+            "reference": StepForms("reference", reference_step, reference_specific_force)}
+# every word of the switch, decided once (a dict lookup per step, not a choose call)
+_FORMS = {k: _BY_FORM[jit.choose(k)] for k in jit.KERNEL_CHOICES}
 
 
 def forms(kernel: str = "auto") -> StepForms:
     """The step the simulator runs: ``kernel`` ``'auto'`` or ``'compiled'`` (the compiled
     twin, the same floats: tests/test_model_kernel.py) or ``'reference'``
-    (:func:`glmav.jit.choose`)."""
-    return _FORMS[jit.choose(kernel)]
+    (:func:`glmav.jit.choose`; another word is its ValueError)."""
+    f = _FORMS.get(kernel)
+    if f is None:
+        jit.choose(kernel)  # raises, naming the choices
+    return f
 
 
 def load_kernels(params: VehicleParams | ModelConstants, kernel: str = "auto") -> None:
@@ -439,7 +444,7 @@ def rk4_step(t: float, x: Sequence[float], u: ActuatorCommand,
     which form (:func:`forms`)."""
     c = model_constants(params)
     check_step_size(c, dt)
-    return _FORMS[jit.choose(kernel)].step(x, c, u, env, dt)
+    return forms(kernel).step(x, c, u, env, dt)
 
 
 def check_step_size(c: ModelConstants, dt: float) -> None:
@@ -454,8 +459,7 @@ def specific_force_frd(x: Sequence[float], u: ActuatorCommand,
     """What an ideal accelerometer at G measures, FRD (m/s^2): the non-gravitational force / m,
     (T + f_ext) / m = R^T (a - g e3). On the ground the reaction cancels everything: -g R^T e3,
     [0, 0, -g] when level. ``kernel``: which form (:func:`forms`)."""
-    return _FORMS[jit.choose(kernel)].specific_force(x, u, model_constants(params), env,
-                                                     on_ground)
+    return forms(kernel).specific_force(x, u, model_constants(params), env, on_ground)
 
 
 # --- state helpers ----------------------------------------------------------------------------
