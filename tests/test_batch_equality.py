@@ -125,6 +125,8 @@ def test_controller_update_matches_scalar_including_guard(preset):
                      obs_p=st.obs_p + rng.normal(0, 0.1, st.obs_p.shape))
     nst, out = bc.update(st, bm, ref)
     assert out.singular[:25].all() and not out.singular[25:].all()
+    # the allocation's saturating branch and its unsaturated one both run (per-run limits)
+    assert 10 < int(out.saturated[25:].sum()) < n - 35
     for i in range(n):
         c = Controller(vs[i], gains)
         m = Measurement(0.0, tuple(p[:, i]), tuple(v[:, i]), tuple(eta[:, i]), tuple(w[:, i]))
