@@ -17,9 +17,9 @@ simulator's compiled step (``sitl.model_kernel``), so the same bits as SimCore
 wind come in their sources' batched forms (``sitl.loads.BatchLoads`` of each source's
 ``sine_terms``, ``sitl.wind.BatchWind`` of each source's ``batch_parts``).
 
-Layout: the state is one ``(15, N)`` array (rows = ``sitl.model`` state components), vehicle
-constants are ``(N,)`` arrays (the true vehicle may differ per run), the environment is
-evaluated once per step (held over it, as SimCore does).
+Layout: the state is one ``(15, N)`` array (rows = ``sitl.model`` state components), the vehicle
+constants one row per run (the true vehicle may differ per run), the environment is evaluated
+once per step (held over it, as SimCore does).
 
 What it does not model (:class:`BatchUnsupported` names it, and the campaign then flies those
 runs through the scalar loop): ground starts. Ground contact in flight is a crash: the run is
@@ -55,32 +55,13 @@ class BatchUnsupported(ValueError):
 # --- vehicle constants -------------------------------------------------------------------------
 
 
-_CONST_FIELDS = ("kx", "ky", "kz", "downwash_k", "inv_mass", "g", "weight", "ex", "ey", "ez",
-                 "inv_jxx", "inv_jyy", "inv_jzz", "tau_s", "inv_tau", "o1_min", "o1_max",
-                 "o2_min", "o2_max", "delta_max")
-
-
 class BatchConstants:
-    """:class:`sitl.model.ModelConstants` of N vehicles, one ``(N,)`` array per field."""
+    """The :class:`sitl.model.ModelConstants` of N vehicles (``constants``) and, as one (N, K)
+    array, each vehicle's constants of the compiled step (``kernel``: ModelConstants.kernel)."""
 
     def __init__(self, vehicles: Sequence[VehicleParams]) -> None:
         cs: list[ModelConstants] = [model_constants(v) for v in vehicles]
-        for name in _CONST_FIELDS:
-            setattr(self, name, np.array([getattr(c, name) for c in cs], dtype=float))
-
-        def arr(name: str) -> np.ndarray:
-            return np.array([getattr(v, name) for v in vehicles], dtype=float)
-
-        # the rotor coefficients of Eq. 5 / Eq. 10 (glmav.rotor), products as it forms them
-        s = arr("sigma_efficiency")
-        self.sigma_alpha = s * arr("alpha_N_s2_per_rad2")
-        self.sigma = s
-        self.beta, self.d = arr("beta_N_s2_per_rad2"), arr("rotor2_offset_d_m")
-        self.gamma1, self.gamma2 = arr("gamma1_Nm_s2_per_rad2"), arr("gamma2_Nm_s2_per_rad2")
-        self.lag = self.tau_s > 0.0
-        self.any_lag = bool(np.any(self.lag))
         self.constants = cs
-        # (N, K): each vehicle's constants of the compiled step (ModelConstants.kernel)
         self.kernel = np.array([c.kernel for c in cs], dtype=float)
 
 
