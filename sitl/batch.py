@@ -5,11 +5,11 @@ leading batch axis (numpy, structure of arrays).
 ``sitl.runtime.SimCore(scenarios[i], vehicles[i])`` flies: the same initial state
 (``sitl.model.initial_state``), the same random streams (the scenario seed split by
 ``SeedSequence.spawn(3)``: wind field, measurement noise, HIL sensors), the same sources
-(``sitl.scenario.build_sources``: the scalar constructors draw the wind series, this module only
-reads them), the same measurement noise (``sitl.sensors.MeasurementNoise``: 12 standard normals a
-step from the run's own generator, drawn here in blocks, which is the same stream) and the same
-step (``sitl.model`` Eq. 5-11 and RK4, every expression in the scalar code's order so that the
-two paths agree to round-off; ``tests/test_batch_equality.py`` holds them together).
+(``sitl.scenario.build_sources``: the scalar constructors draw the wind series; each source then
+gives its batched form), the same measurement noise (``sitl.sensors.MeasurementNoise``: 12
+standard normals a step from the run's own generator, drawn here in blocks, which is the same
+stream) and the same step (the scalar simulator's own compiled step for each vehicle);
+``tests/test_batch_equality.py`` holds the two paths together.
 
 The RK4 step is :func:`rk4_step`: one compiled loop over the vehicles, each stepped by the scalar
 simulator's compiled step (``sitl.model_kernel``), so the same bits as SimCore
