@@ -38,8 +38,13 @@ _MODULE_DEPS: dict[str, set[str]] = {}
 
 @functools.cache
 def _file_hash(path: str) -> str:
-    with open(path, "rb") as f:
-        return hashlib.sha256(f.read()).hexdigest()
+    """The sha256 of a source file; '' for none (code typed at a prompt: numba cannot cache it
+    either, so :func:`njit` compiles it in memory)."""
+    try:
+        with open(path, "rb") as f:
+            return hashlib.sha256(f.read()).hexdigest()
+    except OSError:
+        return ""
 
 
 def _module_key(name: str) -> str | None:

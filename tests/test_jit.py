@@ -150,3 +150,13 @@ def test_source_key_follows_cross_file_callees():
     # the batched loop calls model_kernel's step: its key depends on that module's
     assert jit._module_key(model_kernel.__name__) in jit._MODULE_DEPS[batch.__name__]
     assert jit._KEYS[id(batch._rk4)] != jit._KEYS[id(model_kernel._step)]
+
+
+def test_code_without_a_source_file_compiles_in_memory():
+    """A function typed at a prompt has no file to key on or to cache beside: njit warns and
+    compiles it in memory, as numba alone would refuse to cache it."""
+    ns: dict = {}
+    exec(compile("def twice(x):\n    return x * 2.0\n", "<prompt>", "exec"), ns)
+    with pytest.warns(UserWarning, match="numba cache unavailable"):
+        f = jit.njit(ns["twice"])
+    assert f(2.5) == 5.0
