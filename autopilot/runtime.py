@@ -22,7 +22,7 @@ from autopilot.control.contract import ControlLaw
 from autopilot.control.controller import Controller, ControllerOutput
 from autopilot.control.gains import Gains
 from autopilot.navigation.origin import Origin, resolve_origin
-from glmav.mav import hil
+from glmav.mav import hil, hil_fast
 from glmav.mav.codec import Frame
 from glmav.mav.units import rad_from_degE7
 from glmav.params import VehicleParams
@@ -31,7 +31,8 @@ from glmav.signals import ActuatorCommand, Measurement, Reference
 STOPPED = ActuatorCommand(0.0, 0.0, 0.0, 0.0)
 _STATE_ID, _SENSOR_ID = hil.MSG_ID_HIL_STATE_QUATERNION, hil.MSG_ID_HIL_SENSOR
 _HEARTBEAT_ID = hil.MSG_ID_HEARTBEAT  # from the simulator: only its end notice means something
-_sensor_time_usec, _encode_answer = hil.hil_sensor_time_usec, hil.encode_actuator_command
+_sensor_time_usec = hil_fast.hil_sensor_time_usec
+_encode_answer = hil_fast.encode_actuator_command
 
 
 class FlightLogic(Protocol):
@@ -127,8 +128,8 @@ class AutopilotCore:
         # drives the actuators until the hand-over; it needs HIL_STATE_QUATERNION's attitude
         # quaternion and accelerations, kept as received
         self.launch = flight.launch
-        self._state_wire: tuple | None = None  # its wire values (hil.StateDecoder)
-        self._decode_state = hil.StateDecoder(home)
+        self._state_wire: tuple | None = None  # its wire values (hil_fast.StateDecoder)
+        self._decode_state = hil_fast.StateDecoder(home)
         # the origin from the first fix: (start point, home given) until it is taken
         self._origin_rule = None if start_ned_m is None else (tuple(start_ned_m), home_given)
         self.sim_ended = False  # the simulator's end notice came on this connection
@@ -241,7 +242,7 @@ class AutopilotCore:
                         continue
                 decode = self._decode_state
                 if decode.home is not self.home:
-                    decode = self._decode_state = hil.StateDecoder(self.home)
+                    decode = self._decode_state = hil_fast.StateDecoder(self.home)
                 try:
                     meas, wire = decode(f[4])  # Frame.payload
                 except hil.HilDecodeError:
