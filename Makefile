@@ -25,7 +25,7 @@ $(STAMP): pyproject.toml
 # A small Monte Carlo campaign (< 1 min on 2 cores): paper vs robust under a wrong model, rotor
 # lag, random loads and noise, on a local Dask cluster -> runs/campaign-quick/report.html.
 campaign: $(STAMP)
-	$(VENV)/bin/glmav-campaign gcs_tools/campaign/specs/quick.toml --out runs/campaign-quick
+	$(VENV)/bin/glmav-campaign experiments/campaign/specs/quick.toml --out runs/campaign-quick
 
 test: $(STAMP)
 	$(PY) -m ruff check --quiet .

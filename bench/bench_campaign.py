@@ -23,10 +23,10 @@ import time
 
 import numpy as np
 
-from gcs_tools.campaign import engine
-from gcs_tools.campaign.runner import Table, close_client, local_client, run_chunk, run_local
-from gcs_tools.campaign.sampling import load_base, run_input
-from gcs_tools.campaign.spec import parse_spec
+from experiments.campaign import engine
+from experiments.campaign.runner import Table, close_client, local_client, run_chunk, run_local
+from experiments.campaign.sampling import load_base, run_input
+from experiments.campaign.spec import parse_spec
 
 SPEC = {
     "campaign": {"controllers": ["robust"], "scenario": "scenario2", "samples": 1, "seed": 1,

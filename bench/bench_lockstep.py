@@ -36,7 +36,7 @@ import numpy as np  # noqa: E402
 
 from autopilot.control.gains import load_gains  # noqa: E402
 from autopilot.navigation.flight_plan import load_flight_plan  # noqa: E402
-from gcs_tools.launch.paper import make_cores, run_closed_loop  # noqa: E402
+from experiments.paper import make_cores, run_closed_loop  # noqa: E402
 from glmav.mav.codec import StreamParser  # noqa: E402
 from glmav.params import load_vehicle  # noqa: E402
 from glmav.process import available_cpus  # noqa: E402

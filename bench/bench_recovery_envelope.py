@@ -1,7 +1,7 @@
 """The recovery envelope measured with the closed loop (issue 15 phase 2, item 5).
 
 Each sample is a deployment state flown by the two cores of the processes joined over real
-MAVLink frames (``gcs_tools.launch.launch_run``): the simulator's launch world (its launch
+MAVLink frames (``experiments.gun_launch``): the simulator's launch world (its launch
 stepper, sensors, the HIL_STATE_QUATERNION estimate quantised on the wire; ``--noise`` adds the
 scenario's relative measurement noise, e.g. the paper's 0.03), the autopilot's launch sequence
 on that estimate (deployment commanded at the first step by the apogee timer fallback, the
@@ -21,7 +21,7 @@ or two, so the 0.2 s window itself is not required of the truth). Each run ends 
 hand-over (at most 6.5 s); whether the selected controller keeps the true state stabilised
 through that half second is reported separately ("held"), with its largest tilt and speed.
 Prints a progress line, then a table; writes ``envelope.png`` and ``envelope.json`` to --out.
-The campaign engine (``gcs_tools.campaign``) flies tracking runs without the wire, so it does not
+The campaign engine (``experiments.campaign``) flies tracking runs without the wire, so it does not
 carry the quaternion, the accelerations and controls[4] the launch sequence needs: this loop
 does, on ``--workers`` processes.
 
@@ -44,7 +44,7 @@ import numpy as np
 from autopilot.commander.launch import LaunchPhase
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
-from gcs_tools.launch.launch_run import fly, make_cores, recovery_metrics, stabilised_mask, tilt
+from experiments.gun_launch import fly, make_cores, recovery_metrics, stabilised_mask, tilt
 from glmav import frames
 from glmav.params import load_vehicle
 from sitl.launch import LaunchMode, Phase

@@ -75,7 +75,7 @@ def ports_free(k: int) -> bool:
 
 
 def start_vehicle(k: int, run_dir: Path, sim_s: float, truth: bool) -> dict[str, subprocess.Popen]:
-    """glmav-stack's udp plan for one vehicle, as instance ``k`` (see gcs_tools.launch.stack)."""
+    """glmav-stack's udp plan for one vehicle, as instance ``k`` (see gcs_tools.stack.stack)."""
     py = sys.executable
     pin = ["--cpu", str(cpu_for_instance(0))]
     sim = [py, "-m", "sitl.server", "--scenario", "hover", "--instance", str(k), "--speed", "0",

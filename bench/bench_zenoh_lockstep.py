@@ -111,7 +111,7 @@ def main() -> int:
     ap.add_argument("--vehicles", default="1,4,16")
     args = ap.parse_args()
     zport = free_port()
-    router = Proc("gcs_tools.launch.router", "--listen", f"tcp/127.0.0.1:{zport}")
+    router = Proc("gcs_tools.stack.router", "--listen", f"tcp/127.0.0.1:{zport}")
     bus = f"zenoh:?mode=client&connect=tcp/127.0.0.1:{zport}"
     try:
         when(router, "listening on")

@@ -30,8 +30,8 @@ SIM_TCP_PORT, GCS_REMOTE_PORT, GCS_LOCAL_PORT, ROUTER_PORT = 4560, 14550, 18570,
 TCP_LISTEN, TCP_ESTABLISHED = "0A", "01"
 ROLES = {"glmav-sitl": "sitl", "sitl.server": "sitl", "glmav-autopilot": "autopilot",
          "autopilot.server": "autopilot", "gcs_tools.logs.logger": "logger",
-         "glmav-router": "router", "gcs_tools.launch.router": "router",
-         "glmav-stack": "fleet", "gcs_tools.launch.stack": "fleet"}
+         "glmav-router": "router", "gcs_tools.stack.router": "router",
+         "glmav-stack": "fleet", "gcs_tools.stack.stack": "fleet"}
 VEHICLE_ROLES = ("sitl", "autopilot", "logger")
 
 

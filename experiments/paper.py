@@ -7,8 +7,8 @@ over TCP in lockstep (quantisation included), so a process run must match it to 
 
 The controller is the paper law with ``--preset`` (paper, robust or a gain file), or any
 registered law by name (``--controller NAME``, autopilot.control.registry; ``--preset FILE`` then
-gives that law's gains). ``scenario5`` flies every controller (gcs_tools.launch.scenario5) and
-``tune NAME`` runs the baselines' fair tuning procedure (gcs_tools.launch.tuning).
+gives that law's gains). ``scenario5`` flies every controller (experiments.scenario5) and
+``tune NAME`` runs the baselines' fair tuning procedure (experiments.tuning).
 
     glmav-paper scenario2 --preset robust --out runs/paper-s2
     glmav-paper scenario2 --controller leso
@@ -171,21 +171,21 @@ def select_controller(name: str | None, preset: str | None, vehicle: VehiclePara
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["scenario5"]:
-        from gcs_tools.launch.scenario5 import main as scenario5_main
+        from experiments.scenario5 import main as scenario5_main
 
         return scenario5_main(argv[1:])
     if argv[:1] == ["launch"]:
-        from gcs_tools.launch.launch_run import main as launch_main
+        from experiments.gun_launch import main as launch_main
 
         return launch_main(argv[1:])
     if argv[:1] == ["tune"]:
-        from gcs_tools.launch.tuning import main as tune_main
+        from experiments.tuning import main as tune_main
 
         return tune_main(argv[1:])
     ap = argparse.ArgumentParser(prog="glmav-paper", description=__doc__.split("\n")[0])
     ap.add_argument("scenario", help="scenario1..scenario4, hover, a scenario TOML file; or "
                                      "scenario5 (every controller), tune NAME or launch (the gun "
-                                     "launch, gcs_tools.launch.launch_run)")
+                                     "launch, experiments.gun_launch)")
     ap.add_argument("--controller", default=None, choices=registry.names(),
                     help="control law by name (default: the paper law with --preset)")
     ap.add_argument("--preset", default=None,

@@ -32,7 +32,7 @@ from matplotlib.figure import Figure
 
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
-from gcs_tools.launch.paper import FlightRecord, record_metrics, run_closed_loop
+from experiments.paper import FlightRecord, record_metrics, run_closed_loop
 from gcs_tools.logs.metrics import write_metrics_json
 from glmav.config import ConfigError
 from glmav.params import VehicleParams, load_vehicle

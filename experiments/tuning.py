@@ -108,7 +108,7 @@ def tune(name: str, target_s: float, fly: Callable[[Any], dict], *,
 
 def fly_scenario1(name: str, gains: Any, vehicle: VehicleParams) -> dict:
     """Scenario 1 flown in one process by controller ``name`` with ``gains``: its metrics."""
-    from gcs_tools.launch.paper import record_metrics, run_closed_loop
+    from experiments.paper import record_metrics, run_closed_loop
 
     law = registry.build_with_gains(name, vehicle, gains)
     rec = run_closed_loop(load_scenario("scenario1"), load_flight_plan("scenario1"), law)

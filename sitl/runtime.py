@@ -4,7 +4,7 @@ Pure world: no sockets, no wall clock, no MAVLink. This class turns a step index
 step's sensor readings in SI units (:meth:`SimCore.sensors`) and an actuator command into the
 next state, deterministically for a given scenario seed. Everything of the wire (encoding the
 sensor frames, decoding HIL_ACTUATOR_CONTROLS) is ``sitl.wire``; the server (``sitl.server``)
-moves the bytes. The in-process closed loop (``gcs_tools.launch.paper``) drives the same classes.
+moves the bytes. The in-process closed loop (``experiments.paper``) drives the same classes.
 
 Random streams: the scenario seed is split with ``numpy.random.SeedSequence.spawn`` into three
 independent generators: the wind field (drawn once at start), the measurement noise of the

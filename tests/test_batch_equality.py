@@ -3,7 +3,7 @@
 The batched world (sitl.batch) and controller (autopilot.control.batch) are separate vectorised
 implementations of the model, the noise, the law and the allocation; these tests pin them to the
 scalar path the processes use (sitl.runtime.SimCore + autopilot.runtime.AutopilotCore, joined
-directly without wire quantisation: gcs_tools.campaign.engine.scalar_closed_loop):
+directly without wire quantisation: experiments.campaign.engine.scalar_closed_loop):
 
 - the allocation and the controller update on random inputs, saturating and singular ones
   included, in both forms of the batched update: the numba kernel (the scalar controller's
@@ -29,7 +29,7 @@ from autopilot.control.batch_allocation import BatchAllocator
 from autopilot.control.controller import Controller
 from autopilot.control.gains import load_gains
 from autopilot.navigation.flight_plan import load_flight_plan
-from gcs_tools.campaign.engine import METRIC_KEYS, RunInput, fly_batch, fly_scalar_one
+from experiments.campaign.engine import METRIC_KEYS, RunInput, fly_batch, fly_scalar_one
 from glmav.params import load_vehicle
 from glmav.signals import Measurement, Reference
 from sitl.scenario import GustConfig, WindConfig, load_scenario

@@ -17,12 +17,12 @@ import time
 import numpy as np
 import pytest
 
-from gcs_tools.campaign import cli, engine, runner
-from gcs_tools.campaign.replay import read_replay
-from gcs_tools.campaign.report import read_table_csv, summarise, wilson_interval
-from gcs_tools.campaign.runner import Table, run_dask, run_local
-from gcs_tools.campaign.sampling import draw, load_base, run_input
-from gcs_tools.campaign.spec import SpecError, load_spec, parse_spec
+from experiments.campaign import cli, engine, runner
+from experiments.campaign.replay import read_replay
+from experiments.campaign.report import read_table_csv, summarise, wilson_interval
+from experiments.campaign.runner import Table, run_dask, run_local
+from experiments.campaign.sampling import draw, load_base, run_input
+from experiments.campaign.spec import SpecError, load_spec, parse_spec
 
 SPEC = {
     "campaign": {"controllers": ["paper", "robust"], "scenario": "scenario2", "samples": 12,
@@ -286,7 +286,7 @@ def test_worst_run_replays_through_glmav_paper(tmp_path):
     """The replay files of a worst run, flown by glmav-paper, give the campaign row's metrics."""
     import json
 
-    from gcs_tools.launch import paper
+    from experiments import paper
 
     p = tmp_path / "spec.toml"
     p.write_text('[campaign]\ncontrollers = ["robust"]\nscenario = "scenario4"\nsamples = 1\n'

@@ -23,7 +23,7 @@ import pytest
 
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
-from gcs_tools.launch.paper import record_metrics, run_closed_loop
+from experiments.paper import record_metrics, run_closed_loop
 from glmav.params import load_vehicle
 from sitl.scenario import load_scenario
 from tests.procs import ROOT, free_instance
@@ -47,7 +47,7 @@ def test_process_flight_reviews_to_the_in_process_metrics(tmp_path, name):
     assert k is not None, "no free vehicle instance in 161..190"
     run = tmp_path / "run"
     cp = subprocess.run(
-        [sys.executable, "-m", "gcs_tools.launch.stack", "up", "--scenario", "scenario2",
+        [sys.executable, "-m", "gcs_tools.stack.stack", "up", "--scenario", "scenario2",
          "--controller", name, "--review", "--run-dir", str(run), "--first-instance", str(k),
          "--duration", str(DURATION_S)],
         cwd=ROOT, capture_output=True, text=True, timeout=600)

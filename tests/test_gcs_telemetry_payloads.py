@@ -122,7 +122,7 @@ def test_closed_loop_telemetry_is_the_message_route():
     from autopilot.mavlink.params import ParamSet
     from autopilot.mavlink.surface import GcsSurface
     from autopilot.navigation.flight_plan import load_flight_plan
-    from gcs_tools.launch.paper import make_cores
+    from experiments.paper import make_cores
     from glmav.params import load_vehicle
     from sitl.scenario import load_scenario
 

@@ -82,7 +82,7 @@ def test_stack_up_launch_logs_the_phases(tmp_path):
 
     k = pick_instance()
     try:
-        cp = subprocess.run([sys.executable, "-m", "gcs_tools.launch.stack", "up", "--scenario",
+        cp = subprocess.run([sys.executable, "-m", "gcs_tools.stack.stack", "up", "--scenario",
                              "launch", "--first-instance", str(k), "--duration", "10",
                              "--run-dir", str(tmp_path), "--truth-log"], cwd=ROOT,
                             capture_output=True, text=True, timeout=180)

@@ -18,7 +18,7 @@ from autopilot.commander.launch import LaunchConfig, LaunchPhase, LaunchSequence
 from autopilot.commander.modes import FlightManager, Mode
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
-from gcs_tools.launch import launch_run as LR
+from experiments import gun_launch as LR
 from glmav.config import ConfigError
 from glmav.params import load_vehicle
 from glmav.scenario_file import scenario_path

@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = ("glmav", "sitl", "autopilot", "gcs_tools")
-LAYER = {"glmav": 0, "sitl": 1, "autopilot": 1, "gcs_tools": 2}
+PACKAGES = ("glmav", "sitl", "autopilot", "gcs_tools", "experiments")
+LAYER = {"glmav": 0, "sitl": 1, "autopilot": 1, "gcs_tools": 2, "experiments": 3}
 AUTOPILOT_RANK = {"control": 0, "navigation": 0, "commander": 1, "runtime": 2, "mavlink": 3,
                   "server": 4}
 

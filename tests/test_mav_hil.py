@@ -181,7 +181,7 @@ def test_hil_state_with_no_attitude_is_an_error_not_a_crash(q):
 def test_the_autopilot_rejects_a_state_with_no_attitude_and_flies_on():
     from autopilot.control.gains import load_gains
     from autopilot.navigation.flight_plan import load_flight_plan
-    from gcs_tools.launch.paper import make_cores
+    from experiments.paper import make_cores
     from glmav.params import load_vehicle
     from sitl.scenario import load_scenario
     from sitl.wire import SimWire

@@ -11,7 +11,7 @@ import subprocess
 import pytest
 from numpy.testing import assert_allclose
 
-from gcs_tools.launch.stack import plan_services
+from gcs_tools.stack.stack import plan_services
 from gcs_tools.vehicle.fly import home_distance_m
 from glmav.frames import EARTH_RADIUS_M
 from glmav.home import home_arg, parse_home, with_home

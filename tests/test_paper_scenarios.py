@@ -15,7 +15,7 @@ import pytest
 
 from autopilot.control.gains import load_gains
 from autopilot.navigation.flight_plan import load_flight_plan
-from gcs_tools.launch.paper import main, record_metrics, run_closed_loop
+from experiments.paper import main, record_metrics, run_closed_loop
 from sitl.scenario import load_scenario
 
 pytestmark = pytest.mark.slow

@@ -6,7 +6,7 @@ from __future__ import annotations
 from autopilot.commander.modes import Mode
 from autopilot.control.gains import load_gains
 from autopilot.navigation.flight_plan import load_flight_plan
-from gcs_tools.launch.paper import make_cores
+from experiments.paper import make_cores
 from glmav.mav import hil
 from glmav.mav.codec import StreamParser
 from glmav.params import load_vehicle

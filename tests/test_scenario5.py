@@ -10,10 +10,10 @@ import pytest
 from numpy.testing import assert_allclose
 
 from autopilot.server import main as autopilot_main
-from gcs_tools.launch.paper import FlightRecord
-from gcs_tools.launch.paper import main as paper_main
-from gcs_tools.launch.scenario5 import effort_metrics, label, markdown_table
-from gcs_tools.launch.scenario5 import main as s5_main
+from experiments.paper import FlightRecord
+from experiments.paper import main as paper_main
+from experiments.scenario5 import effort_metrics, label, markdown_table
+from experiments.scenario5 import main as s5_main
 from glmav.params import load_vehicle
 
 VT = load_vehicle()

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from gcs_tools.launch.stack import limit_violations, main, parse_limits
 from gcs_tools.logs.tlog import read_tlog
+from gcs_tools.stack.stack import limit_violations, main, parse_limits
 from tests.procs import ROOT, free_instance, free_port
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
@@ -64,7 +64,7 @@ def test_limits_parse_and_nan_fails_every_bound():
 
 
 def _plan(transport: str, n: int, tmp_path):
-    from gcs_tools.launch.stack import build_parser, plan_services
+    from gcs_tools.stack.stack import build_parser, plan_services
 
     args = build_parser().parse_args(
         ["up", "--scenario", "hover", "--preset", "paper", "--vehicles", str(n),
@@ -120,7 +120,7 @@ def test_three_vehicles_over_zenoh_one_logger_and_the_bridge(tmp_path):
     t.start()
     run = tmp_path / "run"
     try:
-        cp = subprocess.run([sys.executable, "-m", "gcs_tools.launch.stack", "up",
+        cp = subprocess.run([sys.executable, "-m", "gcs_tools.stack.stack", "up",
                              "--transport", "zenoh",
                              "--vehicles", "3", "--scenario", "hover", "--preset", "paper",
                              "--duration", "3", "--zenoh-port", str(free_port()),

@@ -1,4 +1,4 @@
-"""The fair tuning procedure (gcs_tools.launch.tuning) on a model flight with a known answer.
+"""The fair tuning procedure (experiments.tuning) on a model flight with a known answer.
 
 The model flight: settling time T(w_n) = 4.81 / w_n (a critically damped 2nd-order loop's 5 %
 settling, 4.74/w_n, is of this form), saturation whenever w_i > 11 rad/s, divergence at
@@ -14,7 +14,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from autopilot.control import registry
-from gcs_tools.launch.tuning import scaled_gains, tune
+from experiments.tuning import scaled_gains, tune
 
 
 def _model(name):

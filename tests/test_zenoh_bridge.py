@@ -10,7 +10,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as c
 
-from gcs_tools.launch import bridge as br
+from gcs_tools.stack import bridge as br
 from glmav.mav import codec
 from glmav.mav import zenoh_link as zl
 from glmav.mav.zenoh_config import ZenohOptions
@@ -171,7 +171,7 @@ def test_main_bad_arguments_exit_2_with_one_line(argv, fragment, capsys):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_main_shuts_down_cleanly_on_signals(sig):
     ep = f"tcp/127.0.0.1:{free_port()}"
-    p = Proc("gcs_tools.launch.bridge", "--zenoh", f"zenoh:?listen={ep}", "--udp",
+    p = Proc("gcs_tools.stack.bridge", "--zenoh", f"zenoh:?listen={ep}", "--udp",
              str(free_port(socket.SOCK_DGRAM)))
     try:
         assert p.wait_for("glmav-gcs bridge: zenoh", 10.0) is not None, p.text()

@@ -34,7 +34,7 @@ def _instance() -> int:
 class Router:
     def __init__(self, port: int | None = None):
         self.port = port or free_port()
-        self.proc = Proc("gcs_tools.launch.router", "--listen", f"tcp/127.0.0.1:{self.port}")
+        self.proc = Proc("gcs_tools.stack.router", "--listen", f"tcp/127.0.0.1:{self.port}")
         assert self.proc.wait_for("listening on", TIMEOUT) is not None, self.proc.text()
 
     @property

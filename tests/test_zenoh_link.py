@@ -190,7 +190,7 @@ GARBAGE_CASES = {
 def test_garbage_on_the_keys_is_counted_not_fatal(name):
     """A rogue peer publishes garbage on the out key, then a valid frame: the subscriber keeps
     working, the consumer's parser recovers exactly the valid frame and counts the garbage."""
-    from gcs_tools.launch.bridge import valid_frames
+    from gcs_tools.stack.bridge import valid_frames
 
     a, b = _pair()
     rogue = zenoh.open(build_config(a))

@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from gcs_tools.launch import router
+from gcs_tools.stack import router
 from glmav.mav.zenoh_config import ZenohOptions
 from glmav.mav.zenoh_link import ZenohLink
 from tests.procs import Proc, free_port
@@ -16,7 +16,7 @@ RECOVERY_BOUND = 6.0  # s: zenoh retries a lost connection after 1 s, backing of
 
 
 def _router(port: int) -> Proc:
-    p = Proc("gcs_tools.launch.router", "--listen", f"tcp/127.0.0.1:{port}")
+    p = Proc("gcs_tools.stack.router", "--listen", f"tcp/127.0.0.1:{port}")
     assert p.wait_for("listening on", TIMEOUT) is not None, p.text()
     return p
 
@@ -52,7 +52,7 @@ def test_busy_port_exits_1():
     port = free_port()
     first = _router(port)
     try:
-        second = Proc("gcs_tools.launch.router", "--listen", f"tcp/127.0.0.1:{port}")
+        second = Proc("gcs_tools.stack.router", "--listen", f"tcp/127.0.0.1:{port}")
         assert second.wait(TIMEOUT) == 1
         assert "cannot start" in second.text()
         assert second.text().count("\n") == 0  # one line

@@ -1,4 +1,4 @@
-"""``glmav-campaign``: Monte Carlo robustness campaigns (spec format: gcs_tools.campaign.spec).
+"""``glmav-campaign``: Monte Carlo robustness campaigns (spec format: experiments.campaign.spec).
 
     glmav-campaign SPEC.toml --out DIR               # LocalCluster on this machine's cores
     glmav-campaign SPEC.toml --out DIR --scheduler tcp://HOST:8786   # an existing cluster
@@ -19,14 +19,14 @@ import csv
 import sys
 from pathlib import Path
 
-from gcs_tools.campaign.report import (
+from experiments.campaign.report import (
     sweep_figure,
     wilson_interval,
     write_report,
     write_summary,
     write_table,
 )
-from gcs_tools.campaign.runner import (
+from experiments.campaign.runner import (
     Progress,
     Table,
     close_client,
@@ -35,8 +35,8 @@ from gcs_tools.campaign.runner import (
     run_local,
     variables_at,
 )
-from gcs_tools.campaign.sampling import load_base
-from gcs_tools.campaign.spec import SpecError, load_spec
+from experiments.campaign.sampling import load_base
+from experiments.campaign.spec import SpecError, load_spec
 
 PROG = "glmav-campaign"
 
@@ -61,8 +61,8 @@ def _run(spec, table, args, client, intensity=None, label=""):
 
 
 def _replay(args) -> int:
-    from gcs_tools.campaign.engine import fly_scalar_one
-    from gcs_tools.campaign.replay import read_replay
+    from experiments.campaign.engine import fly_scalar_one
+    from experiments.campaign.replay import read_replay
 
     if not args.controller:
         return _fail("--replay needs --controller NAME")
@@ -111,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.sweep and spec.sweep is None:
             raise SpecError("sweep: --sweep needs a [sweep] table in the spec")
         base = load_base(spec)
-        from gcs_tools.campaign.sampling import run_input
+        from experiments.campaign.sampling import run_input
 
         run_input(spec, base, 0, variables_at(spec, spec.sweep.intensities[-1]
                                               if args.sweep else None))  # checks the keys
@@ -158,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _print_summary(table: Table) -> None:
-    from gcs_tools.campaign.report import summarise
+    from experiments.campaign.report import summarise
 
     for name, s in summarise(table).items():
         print(f"{name:>10}: {s['successes']}/{s['runs']} succeeded = {s['success_rate']:.3f} "
@@ -185,7 +185,7 @@ def _sweep(spec, base, args, client) -> bool:
         lvl = args.out / "levels" / f"{k:02d}"
         lvl.mkdir(parents=True, exist_ok=True)
         write_table(table, lvl / "runs.csv")
-        from gcs_tools.campaign.report import summarise
+        from experiments.campaign.report import summarise
 
         summ = summarise(table)
         write_summary(summ, lvl)

@@ -22,7 +22,7 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-from gcs_tools.campaign.engine import RunInput
+from experiments.campaign.engine import RunInput
 from glmav.config import dump_toml, to_table
 
 
@@ -60,7 +60,7 @@ def write_replay(out_dir: Path, run: RunInput, controller: str, *, title: str = 
                              description=title or run.scenario.description)
     run = dataclasses.replace(run, scenario=sc)
     (out_dir / "scenario.toml").write_text(
-        "# One campaign run, replayable alone (gcs_tools.campaign.replay).\n"
+        "# One campaign run, replayable alone (experiments.campaign.replay).\n"
         + dump_toml(scenario_table(run)))
     (out_dir / "vehicle_true.toml").write_text(
         "# The simulator's TRUE vehicle of this run.\n" + dump_toml(_plain(run.vehicle_true)))

@@ -24,9 +24,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from gcs_tools.campaign.engine import METRIC_KEYS
-from gcs_tools.campaign.replay import write_replay
-from gcs_tools.campaign.runner import Table
+from experiments.campaign.engine import METRIC_KEYS
+from experiments.campaign.replay import write_replay
+from experiments.campaign.runner import Table
 from gcs_tools.logs.metrics import json_safe
 
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
@@ -225,7 +225,7 @@ def worst_runs(table: Table, k: int = 5) -> list[tuple[int, int, float]]:
 def write_report(table: Table, out_dir: Path, base, *, worst: int = 5,
                  sweep_png: Path | None = None, variables=None) -> Path:
     """Every output of the module doc into ``out_dir``; returns report.html."""
-    from gcs_tools.campaign.sampling import run_input
+    from experiments.campaign.sampling import run_input
 
     out_dir.mkdir(parents=True, exist_ok=True)
     fig_dir = out_dir / "figures"

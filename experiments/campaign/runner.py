@@ -1,7 +1,7 @@
 """Run a campaign in chunks: in this process or as Dask tasks, rows back as chunks finish.
 
 A task is :func:`run_chunk` ``(spec, run indices, controller, intensity) -> ChunkResult``: pure
-(the runs are rebuilt from the spec and their indices, :mod:`gcs_tools.campaign.sampling`), so
+(the runs are rebuilt from the spec and their indices, :mod:`experiments.campaign.sampling`), so
 any worker can fly it, and a task whose worker dies is simply flown again by another one (the
 Dask scheduler does this by itself) with the same result. The table is therefore the same for
 any chunk size, any number of workers and any failures along the way.
@@ -27,9 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs_tools.campaign.engine import METRIC_KEYS, fly
-from gcs_tools.campaign.sampling import load_base, run_input
-from gcs_tools.campaign.spec import Spec, Variable
+from experiments.campaign.engine import METRIC_KEYS, fly
+from experiments.campaign.sampling import load_base, run_input
+from experiments.campaign.spec import Spec, Variable
 
 
 @dataclass

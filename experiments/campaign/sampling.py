@@ -6,7 +6,7 @@ streams), then every variable of the spec in the order the spec lists them. So r
 same flight whichever chunk, worker or controller flies it (every controller flies the same
 worlds: common random numbers), and :func:`run_input` rebuilds it from ``(spec, i)`` alone.
 
-The values become a :class:`gcs_tools.campaign.engine.RunInput`: the base scenario's world with
+The values become a :class:`experiments.campaign.engine.RunInput`: the base scenario's world with
 the sampled initial state, loads, wind, noise and seed; the base flight plan; the TRUE vehicle
 (the simulator's file with the sampled vehicle keys); the NOMINAL vehicle (the autopilot's file,
 unchanged). Series wind sources (Kaimal, Dryden) are synthesised over
@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 
 from autopilot.navigation.flight_plan import FlightPlan, load_flight_plan
-from gcs_tools.campaign.engine import RunInput
-from gcs_tools.campaign.spec import Spec, SpecError, Variable
+from experiments.campaign.engine import RunInput
+from experiments.campaign.spec import Spec, SpecError, Variable
 from glmav.config import ConfigError
 from glmav.params import VehicleParams, load_vehicle
 from sitl.model import DT_S, check_step_size, model_constants

@@ -237,7 +237,7 @@ def parse_spec(table: dict[str, Any], source: str = "<spec>",
     crit = table.get("criteria", {})
     if not isinstance(crit, dict):
         raise _err("criteria", "expected a table of metric = upper bound")
-    from gcs_tools.campaign.engine import METRIC_KEYS
+    from experiments.campaign.engine import METRIC_KEYS
 
     criteria = {}
     for k, v in crit.items():

@@ -127,12 +127,12 @@ def plan_services(args, run_dir: Path) -> list[Service]:
                        f"udpin:127.0.0.1:{GCS_REMOTE_PORT + args.first_instance + i}"]
         out.append(Service("logger", lg, run_dir / "logger.log"))
     if zen and not args.no_bridge:
-        br = [py, "-m", "gcs_tools.launch.bridge", "--zenoh", zenoh_bus(args)]
+        br = [py, "-m", "gcs_tools.stack.bridge", "--zenoh", zenoh_bus(args)]
         for port in args.bridge_udp or (GCS_REMOTE_PORT, API_REMOTE_PORT):
             br += ["--udp", str(port)]
         out.append(Service("bridge", br, run_dir / "bridge.log"))
     if zen:
-        rt = [py, "-m", "gcs_tools.launch.router", "--listen", f"tcp/127.0.0.1:{args.zenoh_port}"]
+        rt = [py, "-m", "gcs_tools.stack.router", "--listen", f"tcp/127.0.0.1:{args.zenoh_port}"]
         out.append(Service("router", rt, run_dir / "router.log"))
     return out
 
