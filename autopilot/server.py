@@ -31,7 +31,6 @@ from pathlib import Path
 from autopilot.commander.launch import LaunchSequence
 from autopilot.commander.modes import FlightManager
 from autopilot.control import registry
-from autopilot.control.gains import load_gains
 from autopilot.mavlink.links import GcsLinks, PortInUse, port_for_spec
 from autopilot.mavlink.param_store import ParamStore
 from autopilot.mavlink.params import ParamSet
@@ -314,26 +313,14 @@ def open_links(args, core, fm, gains, vehicle):
     return connector, gcs, token
 
 
-def controller_gains(name: str | None, preset: str | None):
-    """(law name, its gains) from ``--controller`` / ``--preset``: the paper law (``paper``, or
-    ``robust`` for that preset) unless a law is named; ``--preset`` is then a gain file of it."""
-    if name is None:
-        preset = "paper" if preset is None else preset
-        return ("robust" if preset == "robust" else "paper"), load_gains(preset)
-    if preset is None:
-        return name, registry.load_preset(name)
-    if name in ("paper", "robust"):
-        return name, load_gains(preset)
-    return name, registry.load_preset(name, preset)
-
-
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         plan = load_flight_plan(args.scenario)
         if args.home is not None:
             plan = dataclasses.replace(plan, home=with_home(plan.home, args.home))
-        law_name, gains = controller_gains(args.controller, args.preset)
+        selected = registry.select(args.controller, args.preset)
+        gains = selected.gains
         vehicle = load_vehicle(args.vehicle, nominal=True)
         if not 0 <= args.instance <= 254:  # system id 1 + i must fit a byte
             raise ConfigError(f"--instance: must be in [0, 254], got {args.instance}")
@@ -346,7 +333,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.params is not None:
             gains, flight_cfg = ParamStore(args.params).load(gains, fm.config)
             fm.set_config(flight_cfg)
-        core = AutopilotCore(vehicle, registry.build_with_gains(law_name, vehicle, gains), fm,
+        core = AutopilotCore(vehicle, selected.build(vehicle, gains=gains), fm,
                              plan.home.geodetic_rad(), sysid=1 + args.instance)
         check_gcs_args(args)
         connector, gcs, _token = open_links(args, core, fm, gains, vehicle)

@@ -100,3 +100,46 @@ def test_preset_loads_strictly(name, tmp_path):
     gains = registry.load_preset(name)
     law = registry.build_with_gains(name, VEHICLE, gains)
     assert law.name == name and law.rate_hz == gains.rate_hz
+
+
+def test_select_reads_the_controller_and_preset_flags(tmp_path):
+    """registry.select: the one reading of --controller / --preset (glmav-autopilot, glmav-paper,
+    the campaigns): (law name, gains, label) for each form of the flags."""
+    from autopilot.control.gains import load_gains
+
+    mine = tmp_path / "mine.toml"
+    mine.write_text(registry.preset_file("robust").read_text())
+    leso_file = tmp_path / "slow.toml"
+    leso_file.write_text(registry.preset_file("leso").read_text())
+    cases = [
+        ((None, None), "paper", load_gains("paper"), "paper"),
+        ((None, "robust"), "robust", load_gains("robust"), "robust"),
+        ((None, str(mine)), "paper", load_gains("robust"), "mine"),
+        (("leso", None), "leso", registry.load_preset("leso"), "leso"),
+        (("paper", "robust"), "paper", load_gains("robust"), "paper-robust"),
+        (("robust", str(mine)), "robust", load_gains("robust"), "robust-mine"),
+        (("leso", str(leso_file)), "leso", registry.load_preset("leso"), "leso-slow"),
+    ]
+    for (name, preset), law_name, gains, label in cases:
+        sel = registry.select(name, preset)
+        assert (sel.name, sel.gains, sel.label) == (law_name, gains, label), (name, preset)
+        law = sel.build(VEHICLE)
+        assert law.name == law_name and law.rate_hz == gains.rate_hz
+    assert registry.select("paper").gains != registry.select("robust").gains
+    with pytest.raises(ValueError, match="known: paper, robust"):
+        registry.select("nope")
+    with pytest.raises(ValueError, match="bogus_gain_per_s"):
+        bad = tmp_path / "bad.toml"
+        bad.write_text(registry.preset_file("pid").read_text() + "\nbogus_gain_per_s = 1.0\n")
+        registry.select("pid", str(bad))
+
+
+def test_a_selection_builds_with_overriding_gains():
+    """Selection.build(gains=...): the parameter file's gains replace the preset's (what
+    glmav-autopilot does with --params), at the rate asked for."""
+    import dataclasses
+
+    sel = registry.select("pid")
+    g = dataclasses.replace(sel.gains, pos_p_per_s=2.0 * sel.gains.pos_p_per_s)
+    law = sel.build(VEHICLE, rate_hz=2000.0, gains=g)
+    assert law.gains == g and law.rate_hz == 2000.0 and law.name == "pid"

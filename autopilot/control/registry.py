@@ -1,4 +1,5 @@
-"""Every control law by name: ``names()`` and ``build(name, vehicle, rate_hz)``.
+"""Every control law by name: ``names()``, ``build(name, vehicle, rate_hz)``, and :func:`select`,
+the one reading of the ``--controller`` / ``--preset`` flags that every entry point uses.
 
 A name is also the name of its gain preset, ``autopilot/presets/<name>.toml`` (strict TOML, units
 in the key names). ``paper`` and ``robust`` are the paper's law (Eq. 45-46) with the published
@@ -22,8 +23,8 @@ from autopilot.control.leso import load_leso_gains, make_leso
 from autopilot.control.pid import PidLaw, load_pid_gains
 from glmav.params import VehicleParams
 
-__all__ = ["RECONSTRUCTIONS", "build", "build_with_gains", "load_preset", "names",
-           "preset_file"]
+__all__ = ["RECONSTRUCTIONS", "Selection", "build", "build_with_gains", "load_preset", "names",
+           "preset_file", "select"]
 
 
 def _paper(name: str, vehicle: VehicleParams, gains: Gains, rate_hz: float | None) -> ControlLaw:
@@ -82,3 +83,47 @@ def build(name: str, vehicle: VehicleParams, rate_hz: float | None = None) -> Co
     ValueError (e.g. UnstableRateError) when its gains do not suit the rate.
     """
     return build_with_gains(name, vehicle, load_preset(name), rate_hz)
+
+
+#: the paper law's own preset names (a ``--preset`` of the paper law may be one of them)
+PAPER_PRESETS = ("paper", "robust")
+
+
+class Selection(NamedTuple):
+    """A law chosen by :func:`select`: its registry name, its gains (of its preset's type) and a
+    label for file names and reports (the preset's stem, or the name, or ``name-stem``)."""
+
+    name: str
+    gains: Any
+    label: str
+
+    def build(self, vehicle: VehicleParams, rate_hz: float | None = None,
+              gains: Any = None) -> ControlLaw:
+        """The law on the NOMINAL ``vehicle``, with the selected gains (or ``gains``, e.g. those
+        a parameter file overrides), at ``rate_hz`` (default: the gains')."""
+        return build_with_gains(self.name, vehicle, self.gains if gains is None else gains,
+                                rate_hz)
+
+
+def select(name: str | None = None, preset: str | Path | None = None) -> Selection:
+    """The law of the ``--controller NAME`` / ``--preset P`` flags (glmav-autopilot, glmav-stack,
+    glmav-paper, the campaigns):
+
+    - no name: the paper law with preset P, ``paper`` (default), ``robust`` or a gain file of
+      the paper law; named ``robust`` for the robust preset, ``paper`` otherwise;
+    - a name: that law with its packaged preset, or with P as a gain file of it (the paper law
+      also takes ``paper`` or ``robust`` as P).
+
+    Raises ValueError for an unknown name and ConfigError (a ValueError) for a bad gain file.
+    """
+    if name is None:
+        preset = "paper" if preset is None else preset
+        law = "robust" if preset == "robust" else "paper"
+        return Selection(law, load_gains(preset), Path(preset).stem)
+    if preset is None:
+        return Selection(name, load_preset(name), name)
+    if name in PAPER_PRESETS:
+        gains = load_gains(preset)
+    else:
+        gains = load_preset(name, preset)
+    return Selection(name, gains, f"{name}-{Path(preset).stem}")
