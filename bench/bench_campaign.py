@@ -64,7 +64,7 @@ def table_batch(sizes, budget, controller="robust") -> tuple[int, float]:
         t0 = time.perf_counter()
         runs = [run_input(spec, base, i)[0] for i in range(b)]
         t1 = time.perf_counter()
-        res = engine.fly_batch(runs, engine.controller_gains(controller), base.duration_s,
+        res = engine.fly_batch(runs, engine.batch_gains(controller), base.duration_s,
                                after_s=spec.after_s)
         t2 = time.perf_counter()
         assert res.metrics["rms_position_error_m"].shape == (b,)
@@ -108,7 +108,7 @@ def table_stages(batch: int, steps: int) -> None:
     spec = spec_for(batch, (steps - 1) * 1e-3, batch)
     base = load_base(spec)
     runs = [run_input(spec, base, i)[0] for i in range(batch)]
-    gains = engine.controller_gains("robust")
+    gains = engine.batch_gains("robust")
     dt = 1.0 / gains.rate_hz
     world = BatchWorld([r.scenario for r in runs], [r.vehicle_true for r in runs], dt_s=dt)
     ctrl = BatchController([r.vehicle_nominal for r in runs], gains)

@@ -36,7 +36,7 @@ import numpy as np  # noqa: E402
 
 from autopilot.control.gains import load_gains  # noqa: E402
 from autopilot.navigation.flight_plan import load_flight_plan  # noqa: E402
-from experiments.paper import make_cores, run_closed_loop  # noqa: E402
+from experiments.closed_loop import make_cores, run_closed_loop  # noqa: E402
 from glmav.mav.codec import StreamParser  # noqa: E402
 from glmav.params import load_vehicle  # noqa: E402
 from glmav.process import available_cpus  # noqa: E402
@@ -160,7 +160,7 @@ def stage_profile(scenario: str, preset: str, seconds: float) -> tuple[dict, flo
     (time.process_time) of that loop without the timers and of the direct one."""
     sc, plan, gains = load_scenario(scenario), load_flight_plan(scenario), load_gains(preset)
     vt, vn = load_vehicle(), load_vehicle(nominal=True)
-    sim, ap = make_cores(sc, plan, gains, vt, vn, 1e-3)
+    sim, ap = make_cores(sc, plan, gains, vt, vn)
     wire = SimWire(vt, sim.home)
     acc = dict.fromkeys(("control", "flight"), 0)
     ap.controller = _Timed(ap.controller, acc, "control", ("update", "initial_state"))

@@ -44,7 +44,8 @@ import numpy as np
 from autopilot.commander.launch import LaunchPhase
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
-from experiments.gun_launch import fly, make_cores, recovery_metrics, stabilised_mask, tilt
+from experiments.closed_loop import fly, make_cores
+from experiments.gun_launch import recovery_metrics, stabilised_mask, tilt
 from glmav import frames
 from glmav.params import load_vehicle
 from sitl.launch import LaunchMode, Phase
@@ -94,8 +95,8 @@ def run_one(job: tuple[int, int]) -> dict:
     x0, params = sample_state(rng)
     c = _CTX
     sc = dataclasses.replace(c["scenario"], seed=seed * 100003 + index)
-    law = registry.build(c["controller"], c["vn"])
-    sim, ap, fm = make_cores(sc, c["plan"], law, c["vt"], c["vn"], 1.0 / law.rate_hz)
+    law = registry.select(c["controller"]).build(c["vn"])
+    sim, ap = make_cores(sc, c["plan"], law, c["vt"], c["vn"])
     sim.x = x0
     sim.launch.mode = LaunchMode(Phase.BALLISTIC)
     seq = ap.launch
@@ -106,7 +107,7 @@ def run_one(job: tuple[int, int]) -> dict:
         done = not seq.active and s.t_s >= seq.t_recovered_s + AFTER_HANDOVER_S
         return done or s.t_s >= LIMIT_S + AFTER_HANDOVER_S
 
-    rec = fly(sim, ap, fm, LIMIT_S + AFTER_HANDOVER_S, stop=stop)
+    rec = fly(sim, ap, LIMIT_S + AFTER_HANDOVER_S, wire=True, stop=stop)
     m = recovery_metrics(rec, SETTLE_S, c["vt"])
     handed = not seq.active
     post = rec.t > seq.t_recovered_s if handed else np.zeros(len(rec.t), bool)

@@ -4,7 +4,8 @@ The simulator core with the ``launch`` scenario's world (``sitl.runtime.SimCore`
 stepper of ``sitl.launch_sim``) and the autopilot core with its flight plan (the launch sequence
 of ``autopilot.commander.launch`` in the FlightManager) exchange real MAVLink frames, exactly
 as the two processes do (the quaternion, the accelerations and controls[4] only exist on the
-wire). One record row per simulator step.
+wire): the closed loop of :mod:`experiments.closed_loop` with ``wire=True``, one record row per
+simulator step.
 
 Outputs in DIR: ``launch_path.png`` (3-D path coloured by phase), ``launch_time.png`` (altitude,
 speed, tilt and Euler angles, body rates, rotor speeds against time, phases shaded),
@@ -21,98 +22,19 @@ import argparse
 import json
 import math
 import sys
-import time
-from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from autopilot.commander.launch import LaunchSequence
-from autopilot.commander.modes import FlightManager
 from autopilot.control import registry
-from autopilot.control.contract import ControlLaw
-from autopilot.navigation.flight_plan import FlightPlan, load_flight_plan, plan_trajectory
-from autopilot.runtime import AutopilotCore
+from autopilot.navigation.flight_plan import load_flight_plan
+from experiments.closed_loop import FlightRecord, fly, make_cores
 from glmav.config import ConfigError
-from glmav.mav.codec import StreamParser
 from glmav.params import VehicleParams, load_vehicle
-from sitl.runtime import SimCore
-from sitl.scenario import Scenario, load_scenario
-from sitl.wire import SimWire
+from sitl.scenario import load_scenario
 
 PHASES = ("tube", "ballistic", "deploying", "flying")  # sitl.launch.Phase values 0..3
-MODES = ("LAUNCH", "RECOVER", "HOLD", "MISSION")
 TILT_MAX = math.radians(5.0)
-
-
-@dataclass
-class LaunchRecord:
-    """One row per simulator step (see module doc)."""
-
-    t: np.ndarray
-    x: np.ndarray  # (N, 15) true state
-    u: np.ndarray  # (N, 4) command held over the step
-    phase: np.ndarray  # sim phase
-    mode: np.ndarray  # index into MODES (-1: other)
-    t_z: np.ndarray  # commanded (allocated) thrust, N
-    tau: np.ndarray  # (N, 3) moments the allocation achieved, N m
-    saturated: np.ndarray  # bool
-    events: list[tuple[float, str]]
-    t_deploy_s: float
-    t_recovered_s: float
-    wall_s: float
-
-
-def make_cores(scenario: Scenario, plan: FlightPlan, law: ControlLaw, vt: VehicleParams,
-               vn: VehicleParams, dt_s: float) -> tuple[SimCore, AutopilotCore, FlightManager]:
-    sim = SimCore(scenario, vt, dt_s=dt_s)
-    fm = FlightManager(trajectory=plan_trajectory(plan), airborne_start=plan.airborne_start,
-                       launch=LaunchSequence(vn) if plan.launch_start else None)
-    ap = AutopilotCore(vn, law, fm, plan.home.geodetic_rad())
-    return sim, ap, fm
-
-
-def fly(sim: SimCore, ap: AutopilotCore, fm: FlightManager, duration_s: float, *,
-        stop: Callable[[SimCore, AutopilotCore], bool] | None = None,
-        progress: Callable[[float, float], None] | None = None) -> LaunchRecord:
-    """The lockstep loop over the wire until ``duration_s`` (or ``stop`` says so)."""
-    wire = SimWire(sim.vehicle, sim.home)
-    to_ap, to_sim = StreamParser(), StreamParser()
-    seq = ap.launch
-    n = int(round(duration_s / sim.dt_s)) + 1
-    rows, events = [], []
-    every = max(1, n // 20)
-    wall0 = time.perf_counter()
-    mode_index = {m: i for i, m in enumerate(MODES)}
-    for k in range(n):
-        reply = ap.handle(to_ap.feed(wire.sensor_frames(sim.sensors())))
-        cmd = wire.actuator_command(to_sim.feed(reply))
-        if cmd is not None:
-            sim.u, sim.deploy = cmd, wire.deploy
-        out = ap.output  # None while the launch sequence drives (its own output then)
-        lo = seq.output if seq is not None and out is None else None
-        if lo is not None:
-            tz, tau, sat = lo.t_z_N, lo.tau_achieved_Nm, bool(lo.saturation.any)
-        elif out is not None:
-            tz, tau, sat = out.t_z_N, out.tau_achieved_Nm, bool(out.saturation.any)
-        else:
-            tz, tau, sat = 0.0, (0.0, 0.0, 0.0), False
-        rows.append((sim.t_s, *sim.x, *sim.u, sim.phase, mode_index.get(fm.mode.value, -1), tz,
-                     *tau, float(sat)))
-        events.extend((e.t_s, e.text) for e in fm.pop_events())
-        if stop is not None and stop(sim, ap):
-            break
-        if k + 1 < n:
-            sim.step()
-        if progress is not None and (k % every == 0 or k == n - 1):
-            progress(sim.t_s, duration_s)
-    a = np.array(rows)
-    t_dep = seq.t_apogee_s if seq is not None else math.nan
-    t_rec = seq.t_recovered_s if seq is not None else math.nan
-    return LaunchRecord(a[:, 0], a[:, 1:16], a[:, 16:20], a[:, 20].astype(int),
-                        a[:, 21].astype(int), a[:, 22], a[:, 23:26], a[:, 26] > 0.5, events,
-                        t_dep, t_rec, time.perf_counter() - wall0)
 
 
 def tilt(x: np.ndarray) -> np.ndarray:
@@ -146,7 +68,7 @@ def first_hold(ok: np.ndarray, t: np.ndarray, hold_s: float | None) -> int:
     return len(ok)
 
 
-def recovery_metrics(rec: LaunchRecord, hold_s: float | None = None,
+def recovery_metrics(rec: FlightRecord, hold_s: float | None = None,
                      vehicle: VehicleParams | None = None) -> dict:
     """The metrics of the module doc, from the TRUE state after the deployment command;
     stabilised from the first time the criteria hold for ``hold_s`` (None: to the end). With
@@ -197,7 +119,7 @@ def _at_limit(u: np.ndarray, p: VehicleParams) -> np.ndarray:
             | (o1 <= 1.001 * p.omega1_min_rad_s) | (o2 <= 1.001 * p.omega2_min_rad_s))
 
 
-def _shade(ax, rec: LaunchRecord) -> None:
+def _shade(ax, rec: FlightRecord) -> None:
     colors = ("0.85", "#cfe2f3", "#fce5cd", "white")
     ph = rec.phase
     edges = np.flatnonzero(np.diff(ph)) + 1
@@ -211,7 +133,7 @@ def _shade(ax, rec: LaunchRecord) -> None:
             ax.axvline(tv, color="k", ls=style, lw=0.8)
 
 
-def write_figures(rec: LaunchRecord, out: Path) -> list[Path]:
+def write_figures(rec: FlightRecord, out: Path) -> list[Path]:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -241,7 +163,7 @@ def write_figures(rec: LaunchRecord, out: Path) -> list[Path]:
     fig = Figure(figsize=(10, 12))
     FigureCanvasAgg(fig)
     axs = fig.subplots(5, 1, sharex=True)
-    eta = np.degrees(np.array([_euler(q) for q in x[:, 6:10]]))
+    eta = np.degrees(rec.eta)
     axs[0].plot(t, -x[:, 2])
     axs[0].set_ylabel("altitude [m]")
     axs[1].plot(t, np.linalg.norm(x[:, 3:6], axis=1), label="|v|")
@@ -272,12 +194,6 @@ def write_figures(rec: LaunchRecord, out: Path) -> list[Path]:
     return [p1, p2]
 
 
-def _euler(q) -> tuple[float, float, float]:
-    from glmav.frames import euler_from_quat
-
-    return euler_from_quat(q)
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="glmav-paper launch", description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="launch", help="a launch scenario (default launch)")
@@ -294,17 +210,17 @@ def main(argv: list[str] | None = None) -> int:
         if args.duration is not None and not args.duration > 0.0:
             raise ConfigError(f"--duration: must be > 0, got {args.duration}")
         vt, vn = load_vehicle(), load_vehicle(nominal=True)
-        law = registry.build(args.controller, vn)
+        law = registry.select(args.controller).build(vn)
     except (ConfigError, ValueError) as exc:
         print(f"glmav-paper launch: {exc}", file=sys.stderr)
         return 2
-    sim, core, fm = make_cores(scenario, plan, law, vt, vn, 1.0 / law.rate_hz)
+    sim, core = make_cores(scenario, plan, law, vt, vn)
     dur = scenario.duration_s if args.duration is None else args.duration
 
     def progress(t: float, total: float) -> None:
         print(f"\r  simulated {t:6.2f} / {total:.2f} s", end="", file=sys.stderr, flush=True)
 
-    rec = fly(sim, core, fm, dur, progress=progress)
+    rec = fly(sim, core, dur, wire=True, progress=progress)
     print(file=sys.stderr)
     args.out.mkdir(parents=True, exist_ok=True)
     m = recovery_metrics(rec, vehicle=vt)

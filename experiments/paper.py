@@ -1,14 +1,14 @@
 """``glmav-paper``: the paper's scenarios in one process, no I/O, figures and metrics.
 
-The simulator core (``sitl.runtime.SimCore``: the full model Eq. 1-11, loads, wind, noise) and the
-autopilot core (``autopilot.runtime.AutopilotCore``: observer, controller, allocation) are joined
-directly. With ``wire=True`` they exchange the very MAVLink frames the two processes exchange
-over TCP in lockstep (quantisation included), so a process run must match it to round-off.
+The simulator core and the autopilot core are joined in one process by
+:mod:`experiments.closed_loop`; with ``--wire`` they exchange the very MAVLink frames the two
+processes exchange over TCP in lockstep (quantisation included).
 
 The controller is the paper law with ``--preset`` (paper, robust or a gain file), or any
-registered law by name (``--controller NAME``, autopilot.control.registry; ``--preset FILE`` then
-gives that law's gains). ``scenario5`` flies every controller (experiments.scenario5) and
-``tune NAME`` runs the baselines' fair tuning procedure (experiments.tuning).
+registered law by name (``--controller NAME``; ``--preset FILE`` then gives that law's gains):
+``autopilot.control.registry.select``. ``scenario5`` flies every controller
+(experiments.scenario5), ``tune NAME`` runs the baselines' fair tuning procedure
+(experiments.tuning) and ``launch`` the gun launch (experiments.gun_launch).
 
     glmav-paper scenario2 --preset robust --out runs/paper-s2
     glmav-paper scenario2 --controller leso
@@ -19,120 +19,17 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
-from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
-from autopilot.commander.modes import FlightManager
 from autopilot.control import registry
-from autopilot.control.contract import ControlLaw
-from autopilot.control.gains import Gains, load_gains
-from autopilot.navigation.flight_plan import FlightPlan, load_flight_plan, plan_trajectory
-from autopilot.runtime import AutopilotCore
+from autopilot.navigation.flight_plan import load_flight_plan
+from experiments import gun_launch, scenario5, tuning
+from experiments.closed_loop import FlightRecord, record_metrics, run_closed_loop
 from gcs_tools.logs.figures import tracking_figures
-from gcs_tools.logs.metrics import tracking_metrics, write_metrics_json
+from gcs_tools.logs.metrics import write_metrics_json
 from glmav.config import ConfigError
-from glmav.frames import euler_from_quat
-from glmav.mav.codec import StreamParser
 from glmav.params import VehicleParams, load_vehicle
-from sitl.runtime import SimCore
 from sitl.scenario import Scenario, load_scenario
-from sitl.wire import SimWire
-
-
-@dataclass
-class FlightRecord:
-    """Per-step series of one closed-loop run (truth, reference, commands)."""
-
-    t: np.ndarray  # (N,)
-    p: np.ndarray  # (N, 3) true position NED
-    v: np.ndarray  # (N, 3)
-    eta: np.ndarray  # (N, 3) true Euler angles
-    p_d: np.ndarray  # (N, 3)
-    psi_d: np.ndarray  # (N,)
-    command: np.ndarray  # (N, 4) Omega1, Omega2, delta_cx, delta_cy as applied
-    saturated: np.ndarray  # (N,) 0/1
-    singular: np.ndarray  # (N,) 0/1
-    t_z: np.ndarray  # (N,) commanded thrust
-    wall_s: float = 0.0
-
-    @property
-    def psi(self) -> np.ndarray:
-        return self.eta[:, 2]
-
-    def state_matrix(self) -> np.ndarray:
-        """(N, 13) [p, v, eta, command] for exact comparisons between runs."""
-        return np.column_stack([self.p, self.v, self.eta, self.command])
-
-
-def make_cores(scenario: Scenario, plan: FlightPlan, controller: ControlLaw | Gains,
-               vehicle_true: VehicleParams, vehicle_nominal: VehicleParams, dt_s: float
-               ) -> tuple[SimCore, AutopilotCore]:
-    """The two cores of a scenario file (its world and its flight plan), as the two processes
-    build them. ``controller``: a ControlLaw at 1/dt_s, or paper-law Gains (built at 1/dt_s)."""
-    sim = SimCore(scenario, vehicle_true, dt_s=dt_s)
-    flight = FlightManager(trajectory=plan_trajectory(plan), airborne_start=plan.airborne_start)
-    rate = 1.0 / dt_s if isinstance(controller, Gains) else None
-    ap = AutopilotCore(vehicle_nominal, controller, flight, plan.home.geodetic_rad(),
-                       rate_hz=rate)
-    return sim, ap
-
-
-def run_closed_loop(scenario: Scenario, plan: FlightPlan, controller: ControlLaw | Gains, *,
-                    duration_s: float | None = None,
-                    vehicle_true: VehicleParams | None = None,
-                    vehicle_nominal: VehicleParams | None = None, wire: bool = False,
-                    progress: Callable[[float, float], None] | None = None) -> FlightRecord:
-    """Fly ``scenario`` (the world) and ``plan`` (the autopilot's flight plan, usually of the same
-    scenario file) with ``controller`` (a ControlLaw, or paper-law Gains) in one process; one
-    record row per control step."""
-    vt = load_vehicle() if vehicle_true is None else vehicle_true
-    vn = load_vehicle(nominal=True) if vehicle_nominal is None else vehicle_nominal
-    dt = 1.0 / controller.rate_hz
-    sim, ap = make_cores(scenario, plan, controller, vt, vn, dt)
-    sim_wire = SimWire(vt, sim.home)  # the simulator's frames (sitl.server uses the same)
-    dur = scenario.duration_s if duration_s is None else duration_s
-    n = int(round(dur / dt)) + 1
-    rows = []
-    append = rows.append
-    to_ap, to_sim = StreamParser(), StreamParser()
-    report_every = max(1, n // 20)
-    wall0 = time.perf_counter()
-    for k in range(n):
-        if wire:
-            reply = ap.handle(to_ap.feed(sim_wire.sensor_frames(sim.sensors())))
-            cmd = sim_wire.actuator_command(to_sim.feed(reply))
-            if cmd is not None:
-                sim.u = cmd
-        else:
-            sim.u = ap.control(sim.measurement())
-        x, out, ref = sim.x, ap.output, ap.reference
-        pd = ref.p[0] if ref is not None else (x[0], x[1], x[2])
-        append((sim.t_s, x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9],
-                pd[0], pd[1], pd[2], ref.psi[0] if ref is not None else 0.0, *sim.u,
-                float(out is not None and out.saturation.any),
-                float(out is not None and out.singular),
-                out.t_z_N if out is not None else 0.0))
-        if k + 1 < n:
-            sim.step()
-        if progress is not None and (k % report_every == 0 or k == n - 1):
-            progress(sim.t_s, dur)
-    wall = time.perf_counter() - wall0
-    a = np.array(rows)
-    eta = np.array([euler_from_quat(q) for q in a[:, 7:11]])
-    return FlightRecord(a[:, 0], a[:, 1:4], a[:, 4:7], eta, a[:, 11:14], a[:, 14], a[:, 15:19],
-                        a[:, 19], a[:, 20], a[:, 21], wall)
-
-
-def record_metrics(rec: FlightRecord, after_s: float = 10.0) -> dict:
-    """tracking_metrics of a record (the same keys as glmav-gcs review)."""
-    m = tracking_metrics(rec.t, rec.p, rec.p_d, rec.psi, rec.psi_d, rec.eta, rec.saturated,
-                         after_s=after_s)
-    m["singular_fraction"] = float(np.mean(rec.singular))
-    return m
 
 
 def write_outputs(rec: FlightRecord, out_dir: Path, scenario: Scenario, preset: str,
@@ -155,33 +52,11 @@ def format_metrics(m: dict) -> str:
     return "\n".join(f"  {k:<24} {m[k]:.4g}" for k in keys if k in m)
 
 
-def select_controller(name: str | None, preset: str | None, vehicle: VehicleParams
-                      ) -> tuple[ControlLaw | Gains, str]:
-    """(controller, label) from ``--controller`` / ``--preset`` (module doc); ValueError or
-    ConfigError on a bad name or file."""
-    if name is None:
-        preset = "paper" if preset is None else preset
-        return load_gains(preset), Path(preset).stem
-    if preset is None:
-        return registry.build(name, vehicle), name
-    return (registry.build_with_gains(name, vehicle, registry.load_preset(name, preset)),
-            f"{name}-{Path(preset).stem}")
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["scenario5"]:
-        from experiments.scenario5 import main as scenario5_main
-
-        return scenario5_main(argv[1:])
-    if argv[:1] == ["launch"]:
-        from experiments.gun_launch import main as launch_main
-
-        return launch_main(argv[1:])
-    if argv[:1] == ["tune"]:
-        from experiments.tuning import main as tune_main
-
-        return tune_main(argv[1:])
+    subcommands = {"scenario5": scenario5.main, "launch": gun_launch.main, "tune": tuning.main}
+    if argv[:1] and argv[0] in subcommands:
+        return subcommands[argv[0]](argv[1:])
     ap = argparse.ArgumentParser(prog="glmav-paper", description=__doc__.split("\n")[0])
     ap.add_argument("scenario", help="scenario1..scenario4, hover, a scenario TOML file; or "
                                      "scenario5 (every controller), tune NAME or launch (the gun "
@@ -203,7 +78,8 @@ def main(argv: list[str] | None = None) -> int:
         scenario, plan = load_scenario(args.scenario), load_flight_plan(args.scenario)
         vt = load_vehicle(args.vehicle_true)
         vn = load_vehicle(args.vehicle_nominal, nominal=True)
-        controller, label = select_controller(args.controller, args.preset, vn)
+        selected = registry.select(args.controller, args.preset)
+        controller, label = selected.build(vn), selected.label
         if args.duration is not None and not args.duration > 0:
             raise ConfigError(f"--duration: must be > 0, got {args.duration}")
     except (ConfigError, ValueError) as exc:

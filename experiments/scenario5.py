@@ -32,7 +32,7 @@ from matplotlib.figure import Figure
 
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
-from experiments.paper import FlightRecord, record_metrics, run_closed_loop
+from experiments.closed_loop import FlightRecord, record_metrics, run_closed_loop
 from gcs_tools.logs.metrics import write_metrics_json
 from glmav.config import ConfigError
 from glmav.params import VehicleParams, load_vehicle
@@ -187,7 +187,7 @@ def figure_error_norms(path: Path, recs: dict[str, FlightRecord]) -> Path:
 def fly(name: str, scenario: str, vehicle_nominal: VehicleParams, vehicle_true: VehicleParams,
         duration_s: float | None = None) -> FlightRecord:
     """One in-process flight of controller ``name`` (its preset) in ``scenario``."""
-    law = registry.build(name, vehicle_nominal)
+    law = registry.select(name).build(vehicle_nominal)
     return run_closed_loop(load_scenario(scenario), load_flight_plan(scenario), law,
                            duration_s=duration_s, vehicle_true=vehicle_true,
                            vehicle_nominal=vehicle_nominal)

@@ -26,6 +26,7 @@ from typing import Any, NamedTuple
 
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
+from experiments.closed_loop import record_metrics, run_closed_loop
 from glmav.config import dump_toml, to_table
 from glmav.params import VehicleParams, load_vehicle
 from sitl.scenario import load_scenario
@@ -108,8 +109,6 @@ def tune(name: str, target_s: float, fly: Callable[[Any], dict], *,
 
 def fly_scenario1(name: str, gains: Any, vehicle: VehicleParams) -> dict:
     """Scenario 1 flown in one process by controller ``name`` with ``gains``: its metrics."""
-    from experiments.paper import record_metrics, run_closed_loop
-
     law = registry.build_with_gains(name, vehicle, gains)
     rec = run_closed_loop(load_scenario("scenario1"), load_flight_plan("scenario1"), law)
     return record_metrics(rec)

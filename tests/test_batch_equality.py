@@ -3,7 +3,7 @@
 The batched world (sitl.batch) and controller (autopilot.control.batch) are separate vectorised
 implementations of the model, the noise, the law and the allocation; these tests pin them to the
 scalar path the processes use (sitl.runtime.SimCore + autopilot.runtime.AutopilotCore, joined
-directly without wire quantisation: experiments.campaign.engine.scalar_closed_loop):
+directly without wire quantisation: experiments.closed_loop):
 
 - the allocation and the controller update on random inputs, saturating and singular ones
   included, in both forms of the batched update: the numba kernel (the scalar controller's

@@ -2,7 +2,7 @@
 
 The pair in lockstep over TCP (free port) flies the replay's scenario with its true vehicle on the
 simulator side and its nominal vehicle and controller on the autopilot side. Its ground truth
-equals the in-process loop that exchanges the same MAVLink frames (experiments.paper with
+equals the in-process loop that exchanges the same MAVLink frames (experiments.closed_loop with
 ``wire=True``, 1e-9: lockstep is exact), and stays within the wire's quantisation of the
 campaign's own batched flight of that run (positions 5 mm over 3 s; measured 1.2 mm).
 """
@@ -17,7 +17,7 @@ from experiments.campaign.engine import fly_batch
 from experiments.campaign.replay import read_replay, write_replay
 from experiments.campaign.sampling import load_base, run_input
 from experiments.campaign.spec import parse_spec
-from experiments.paper import run_closed_loop
+from experiments.closed_loop import run_closed_loop
 from tests.procs import Proc, free_port
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
@@ -66,6 +66,6 @@ def test_replay_through_the_sitl_processes(tmp_path):
 
 
 def registry_gains(name: str):
-    from experiments.campaign.engine import controller_gains
+    from experiments.campaign.engine import batch_gains
 
-    return controller_gains(name)
+    return batch_gains(name)

@@ -32,7 +32,7 @@ from autopilot.control.allocation import Allocator
 from autopilot.control.controller import Controller, ControllerOutput, ControllerState
 from autopilot.control.gains import load_gains
 from autopilot.navigation.flight_plan import load_flight_plan
-from experiments.paper import run_closed_loop
+from experiments.closed_loop import run_closed_loop
 from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand, Measurement, Reference
 from sitl.scenario import load_scenario

@@ -23,7 +23,7 @@ import pytest
 
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
-from experiments.paper import record_metrics, run_closed_loop
+from experiments.closed_loop import record_metrics, run_closed_loop
 from glmav.params import load_vehicle
 from sitl.scenario import load_scenario
 from tests.procs import ROOT, free_instance

@@ -122,13 +122,13 @@ def test_closed_loop_telemetry_is_the_message_route():
     from autopilot.mavlink.params import ParamSet
     from autopilot.mavlink.surface import GcsSurface
     from autopilot.navigation.flight_plan import load_flight_plan
-    from experiments.paper import make_cores
+    from experiments.closed_loop import make_cores
     from glmav.params import load_vehicle
     from sitl.scenario import load_scenario
 
     sc, plan = load_scenario("scenario2"), load_flight_plan("scenario2")
     sim, ap = make_cores(sc, plan, load_gains("robust"), load_vehicle(),
-                         load_vehicle(nominal=True), 1e-3)
+                         load_vehicle(nominal=True))
     fm = ap.flight
     params = ParamSet(load_gains("robust"), fm.config, load_vehicle(nominal=True))
     fast, slow = (GcsSurface(fm, params, ap.home, sysid=1, compid=1) for _ in range(2))

@@ -19,6 +19,7 @@ from autopilot.commander.modes import FlightManager, Mode
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
 from experiments import gun_launch as LR
+from experiments.closed_loop import fly, make_cores
 from glmav.config import ConfigError
 from glmav.params import load_vehicle
 from glmav.scenario_file import scenario_path
@@ -164,14 +165,14 @@ def test_modes_refused_while_launching():
 @pytest.fixture(scope="module", params=["paper", "robust"])
 def flight(request):
     law = registry.build(request.param, VN)
-    sim, ap, fm = LR.make_cores(load_scenario("launch"), load_flight_plan("launch"), law, VT, VN,
-                                1.0 / law.rate_hz)
+    sim, ap = make_cores(load_scenario("launch"), load_flight_plan("launch"), law, VT, VN)
+    fm = ap.flight
     seq = ap.launch
 
     def stop(s, a) -> bool:
         return not seq.active and s.t_s >= seq.t_recovered_s + 2.0
 
-    rec = LR.fly(sim, ap, fm, 14.0, stop=stop)
+    rec = fly(sim, ap, 14.0, wire=True, stop=stop)
     return request.param, sim, ap, fm, rec
 
 
@@ -213,8 +214,8 @@ def test_mission_uploaded_before_the_launch_is_flown_after_recovery():
     from glmav.mission import MissionStep
 
     law = registry.build("paper", VN)
-    sim, ap, fm = LR.make_cores(load_scenario("launch"), load_flight_plan("launch"), law, VT, VN,
-                                1.0 / law.rate_hz)
+    sim, ap = make_cores(load_scenario("launch"), load_flight_plan("launch"), law, VT, VN)
+    fm = ap.flight
     wp = (90.0, 5.0, -115.0)
     assert fm.set_mission([MissionStep("WAYPOINT", wp)], 0.0).ok
     seen = []
@@ -224,7 +225,7 @@ def test_mission_uploaded_before_the_launch_is_flown_after_recovery():
             seen.append(s.t_s)
         return bool(seen) and fm.mode == Mode.HOLD and s.t_s > seen[-1] + 0.5
 
-    rec = LR.fly(sim, ap, fm, 60.0, stop=stop)
+    rec = fly(sim, ap, 60.0, wire=True, stop=stop)
     texts = [s for _, s in rec.events]
     i_rec = next(i for i, s in enumerate(texts) if s.startswith("Recovered"))
     assert "Mode MISSION" in texts[i_rec + 1:i_rec + 3], texts  # after its first-item note

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from autopilot.control.gains import load_gains
 from autopilot.navigation.flight_plan import load_flight_plan
-from experiments.paper import run_closed_loop
+from experiments.closed_loop import run_closed_loop
 from glmav.mav import hil
 from glmav.mav.codec import StreamParser
 from sitl.scenario import load_scenario

@@ -181,14 +181,14 @@ def test_hil_state_with_no_attitude_is_an_error_not_a_crash(q):
 def test_the_autopilot_rejects_a_state_with_no_attitude_and_flies_on():
     from autopilot.control.gains import load_gains
     from autopilot.navigation.flight_plan import load_flight_plan
-    from experiments.paper import make_cores
+    from experiments.closed_loop import make_cores
     from glmav.params import load_vehicle
     from sitl.scenario import load_scenario
     from sitl.wire import SimWire
 
     sc, plan = load_scenario("hover"), load_flight_plan("hover")
     sim, ap = make_cores(sc, plan, load_gains("robust"), load_vehicle(),
-                         load_vehicle(nominal=True), 1e-3)
+                         load_vehicle(nominal=True))
     wire = SimWire(load_vehicle(), sim.home)
     parser = codec.StreamParser()
     good = parser.feed(wire.sensor_frames(sim.sensors()))

@@ -15,7 +15,8 @@ import pytest
 
 from autopilot.control.gains import load_gains
 from autopilot.navigation.flight_plan import load_flight_plan
-from experiments.paper import main, record_metrics, run_closed_loop
+from experiments.closed_loop import record_metrics, run_closed_loop
+from experiments.paper import main
 from sitl.scenario import load_scenario
 
 pytestmark = pytest.mark.slow

@@ -6,7 +6,7 @@ from __future__ import annotations
 from autopilot.commander.modes import Mode
 from autopilot.control.gains import load_gains
 from autopilot.navigation.flight_plan import load_flight_plan
-from experiments.paper import make_cores
+from experiments.closed_loop import make_cores
 from glmav.mav import hil
 from glmav.mav.codec import StreamParser
 from glmav.params import load_vehicle
@@ -34,7 +34,7 @@ def test_restarted_simulator_keeps_the_autopilot_clock_monotonic():
     scenario = load_scenario("hover")
     gains = load_gains("robust")
     sim, ap = make_cores(scenario, load_flight_plan("hover"), gains, load_vehicle(),
-                         load_vehicle(nominal=True), 0.001)
+                         load_vehicle(nominal=True))
     assert _run(sim, ap, 300) == 300
     t_before = ap.meas.t_s
     fm = ap.flight

@@ -10,7 +10,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from autopilot.server import main as autopilot_main
-from experiments.paper import FlightRecord
+from experiments.closed_loop import FlightRecord
 from experiments.paper import main as paper_main
 from experiments.scenario5 import effort_metrics, label, markdown_table
 from experiments.scenario5 import main as s5_main
@@ -21,9 +21,10 @@ VT = load_vehicle()
 
 def _record(command: np.ndarray, dt: float = 1e-3) -> FlightRecord:
     n = command.shape[0]
-    z3 = np.zeros((n, 3))
-    z1 = np.zeros(n)
-    return FlightRecord(np.arange(n) * dt, z3, z3, z3, z3, z1, command, z1, z1, z1)
+    z3, z1 = np.zeros((n, 3)), np.zeros(n)
+    return FlightRecord(t=np.arange(n) * dt, x=np.zeros((n, 15)), eta=z3, p_d=z3, psi_d=z1,
+                        command=command, t_z=z1, tau=z3, saturated=z1, singular=z1,
+                        phase=np.full(n, 3), mode=np.full(n, -1))
 
 
 def test_effort_is_zero_at_hover_and_analytic_for_a_constant_deflection():

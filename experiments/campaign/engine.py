@@ -8,10 +8,10 @@ one :func:`fly` call shares the controller and the reference trajectory.
 
 - :func:`fly_batch`: one loop over time, every run a column. Used for the laws with a batched
   implementation (``autopilot.control.batch.supports``: the paper law's presets).
-- :func:`fly_scalar_one`: :func:`scalar_closed_loop`, SimCore + AutopilotCore (the two
-  processes' cores) joined directly without wire quantisation, as ``glmav-paper`` joins them,
-  with any law of ``autopilot.control.registry``; metrics by
-  ``gcs_tools.logs.metrics.tracking_metrics`` (the one definition) on the record.
+- :func:`fly_scalar_one`: the in-process closed loop of ``experiments.closed_loop`` (SimCore +
+  AutopilotCore, the two processes' cores, joined directly without wire quantisation), with any
+  law of ``autopilot.control.registry``; metrics by ``experiments.closed_loop.record_metrics``
+  (``gcs_tools.logs.metrics.tracking_metrics``, the one definition) on the record.
 - :func:`fly`: the batched loop when it can, the scalar loop per run otherwise.
 
 :class:`MetricAccumulator` computes ``gcs_tools.logs.metrics.tracking_metrics`` (plus
@@ -30,18 +30,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from autopilot.commander.modes import FlightManager
 from autopilot.control import registry
 from autopilot.control.batch import BatchController, supports
-from autopilot.control.gains import Gains, load_gains
+from autopilot.control.gains import Gains
 from autopilot.navigation.flight_plan import FlightPlan, plan_trajectory
-from autopilot.runtime import AutopilotCore
-from gcs_tools.logs.metrics import SETTLING_BAND, tracking_metrics
-from glmav.frames import euler_from_quat
+from experiments.closed_loop import FlightRecord, make_cores, record_metrics
+from experiments.closed_loop import fly as fly_closed_loop
+from gcs_tools.logs.metrics import SETTLING_BAND
 from glmav.params import VehicleParams
 from glmav.signals import Reference
 from sitl.batch import BatchUnsupported, BatchWorld
-from sitl.runtime import SimCore
 from sitl.scenario import Scenario
 
 METRIC_KEYS = ("settling_time_5pct_s", "rms_position_error_m", "max_position_error_m",
@@ -60,18 +58,11 @@ class RunInput:
     vehicle_nominal: VehicleParams
 
 
-def controller_gains(name: str) -> Gains | None:
-    """The gains of a paper-law controller name (None for a law without gain presets of the
-    paper law's kind)."""
-    if name in ("paper", "robust"):
-        return load_gains(name)
-    return None
-
-
-def batched(name: str) -> bool:
-    """True when controller ``name`` has a batched implementation."""
-    g = controller_gains(name)
-    return g is not None and supports(g)
+def batch_gains(name: str) -> Gains | None:
+    """The gains of controller ``name`` (``autopilot.control.registry.select``) when the
+    batched loop can fly it (the paper law's presets), else None."""
+    g = registry.select(name).gains
+    return g if isinstance(g, Gains) and supports(g) else None
 
 
 # --- metrics, accumulated -------------------------------------------------------------------
@@ -157,7 +148,8 @@ class MetricAccumulator:
 @dataclass
 class FlightResult:
     """Metrics (name -> (N,) array), crash flags, and the trajectories when recorded:
-    ``record`` (steps, 13, N) = [p, v, eta, command] like ``FlightRecord.state_matrix``."""
+    ``record`` (steps, 13, N) = [p, v, eta, command] like
+    ``experiments.closed_loop.FlightRecord.state_matrix``."""
 
     metrics: dict[str, np.ndarray]
     crashed: np.ndarray
@@ -179,7 +171,8 @@ def _same_reference(runs: Sequence[RunInput]) -> None:
 
 
 def n_steps_of(duration_s: float, dt: float) -> int:
-    """Samples of a flight of ``duration_s`` (``run_closed_loop``: one per step, both ends)."""
+    """Samples of a flight of ``duration_s`` (``experiments.closed_loop.fly``: one per step,
+    both ends)."""
     return int(round(duration_s / dt)) + 1
 
 
@@ -220,67 +213,25 @@ def fly_batch(runs: Sequence[RunInput], gains: Gains, duration_s: float, *,
 # --- the scalar loop --------------------------------------------------------------------------
 
 
-def fly_scalar_one(run: RunInput, controller: str, duration_s: float, *, after_s: float = 10.0):
-    """One run through the scalar closed loop; returns (metrics dict, crashed, ScalarRecord)."""
-    rec = scalar_closed_loop(run, controller, duration_s)
-    m = tracking_metrics(rec.t, rec.p, rec.p_d, rec.eta[:, 2], rec.psi_d, rec.eta, rec.saturated,
-                         after_s=after_s)
-    m["singular_fraction"] = float(np.mean(rec.singular))
+def fly_scalar_one(run: RunInput, controller: str, duration_s: float, *, after_s: float = 10.0
+                   ) -> tuple[dict[str, float], bool, FlightRecord]:
+    """One run through the in-process closed loop (``experiments.closed_loop``, no wire) with
+    the registry's law ``controller`` on the run's nominal vehicle: (metrics, crashed, record)."""
+    law = registry.select(controller).build(run.vehicle_nominal)
+    sim, ap = make_cores(run.scenario, run.plan, law, run.vehicle_true, run.vehicle_nominal)
+    rec = fly_closed_loop(sim, ap, duration_s)
+    m = record_metrics(rec, after_s=after_s)
     crashed = bool(np.any(rec.p[:, 2] >= 0.0))
     return {k: float(m[k]) for k in METRIC_KEYS}, crashed, rec
-
-
-@dataclass
-class ScalarRecord:
-    """Per-step series of one scalar run (the rows of ``glmav-paper``'s FlightRecord)."""
-
-    t: np.ndarray
-    p: np.ndarray
-    v: np.ndarray
-    eta: np.ndarray
-    p_d: np.ndarray
-    psi_d: np.ndarray
-    command: np.ndarray
-    saturated: np.ndarray
-    singular: np.ndarray
-
-    def state_matrix(self) -> np.ndarray:
-        """(N, 13) [p, v, eta, command], the layout of ``FlightResult.record``."""
-        return np.column_stack([self.p, self.v, self.eta, self.command])
-
-
-def scalar_closed_loop(run: RunInput, controller: str, duration_s: float) -> ScalarRecord:
-    """SimCore + AutopilotCore (what the two processes run) joined directly, no wire, with the
-    registry's law ``controller`` built on the run's nominal vehicle."""
-    law = registry.build(controller, run.vehicle_nominal)
-    flight = FlightManager(trajectory=plan_trajectory(run.plan),
-                           airborne_start=run.plan.airborne_start)
-    ap = AutopilotCore(run.vehicle_nominal, law, flight, run.plan.home.geodetic_rad())
-    dt = law.dt
-    sim = SimCore(run.scenario, run.vehicle_true, dt_s=dt)
-    n = n_steps_of(duration_s, dt)
-    rows = []
-    for k in range(n):
-        sim.u = ap.control(sim.measurement())
-        x, out, ref = sim.x, ap.output, ap.reference
-        pd = ref.p[0] if ref is not None else (x[0], x[1], x[2])
-        rows.append((sim.t_s, *x[0:10], *pd, ref.psi[0] if ref is not None else 0.0, *sim.u,
-                     float(out is not None and out.saturation.any),
-                     float(out is not None and out.singular)))
-        if k + 1 < n:
-            sim.step()
-    a = np.array(rows)
-    eta = np.array([euler_from_quat(q) for q in a[:, 7:11]])
-    return ScalarRecord(a[:, 0], a[:, 1:4], a[:, 4:7], eta, a[:, 11:14], a[:, 14], a[:, 15:19],
-                        a[:, 19], a[:, 20])
 
 
 def fly(runs: Sequence[RunInput], controller: str, duration_s: float, *,
         after_s: float = 10.0) -> tuple[dict[str, np.ndarray], np.ndarray, str]:
     """Metrics of every run: (metric -> (N,) array, crashed (N,), engine "batch"|"scalar")."""
-    if batched(controller):
+    gains = batch_gains(controller)
+    if gains is not None:
         try:
-            res = fly_batch(runs, controller_gains(controller), duration_s, after_s=after_s)
+            res = fly_batch(runs, gains, duration_s, after_s=after_s)
             return res.metrics, res.crashed, "batch"
         except BatchUnsupported:
             pass
