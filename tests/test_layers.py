@@ -1,10 +1,14 @@
-"""The package layering, read from the import graph (ast): imports only go down.
+"""The package layering, read from the import graph (ast): imports only go down, no circles.
 
 Layers (docs/architecture.md): ``glmav`` (frames, parameters, MAVLink codec and links) at the
 bottom; ``sitl`` (the physical world) and ``autopilot`` (the vehicle's software) above it, never
-importing each other; ``gcs_tools`` (ground tools and process launchers) on top. Inside
+importing each other; ``gcs_tools`` (ground tools and the process launcher) above them;
+``experiments`` (the in-process closed loop, the paper's scenarios, campaigns) on top. Inside
 ``autopilot`` the roles are ranked too: control and navigation (pure math) < commander (modes,
 failsafes) < runtime (the control loop) < mavlink (the ground-station surface) < server.
+
+Every import counts, a function-level (lazy) one too: a circle held together by lazy imports is
+still a circle (:func:`cycles`).
 """
 
 from __future__ import annotations
@@ -76,6 +80,102 @@ def violations(root: Path = ROOT) -> list[str]:
 
 def test_no_import_goes_up_or_sideways():
     assert violations() == []
+
+
+def import_graph(root: Path = ROOT) -> dict[str, set[str]]:
+    """Module -> the project modules it imports (anywhere in its body), each import resolved to
+    the module that defines it (``from pkg.mod import name`` -> ``pkg.mod``)."""
+    paths = {_module_name(p, root): p
+             for pkg in PACKAGES for p in sorted((root / pkg).rglob("*.py"))}
+
+    def resolve(target: str) -> str | None:
+        while target and target not in paths:
+            target = target.rpartition(".")[0]
+        return target or None
+
+    graph = {}
+    for me, path in paths.items():
+        found = {resolve(t) for _, t in _imports(path, root)}
+        graph[me] = {t for t in found if t is not None and t != me}
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The import circles of ``graph``: its strongly connected components of more than one
+    module (a self-import counts as one), each sorted, in sorted order (Tarjan, iterative)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+    for root in sorted(graph):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph[root])))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            v, successors = work[-1]
+            for w in successors:
+                if w not in graph:
+                    continue
+                if w not in index:
+                    index[w] = low[w] = len(index)
+                    stack.append(w)
+                    on_stack.add(w)
+                    work.append((w, iter(sorted(graph[w]))))
+                    break
+                if w in on_stack:
+                    low[v] = min(low[v], index[w])
+            else:
+                work.pop()
+                if work:
+                    low[work[-1][0]] = min(low[work[-1][0]], low[v])
+                if low[v] == index[v]:
+                    component = []
+                    while True:
+                        w = stack.pop()
+                        on_stack.discard(w)
+                        component.append(w)
+                        if w == v:
+                            break
+                    if len(component) > 1 or v in graph[v]:
+                        found.append(sorted(component))
+    return sorted(found)
+
+
+def test_no_import_circle():
+    assert cycles(import_graph()) == []
+
+
+@pytest.mark.parametrize("graph, expected", [
+    ({"a": {"b"}, "b": {"c"}, "c": set()}, []),  # a chain
+    ({"a": {"b", "c"}, "b": {"d"}, "c": {"d"}, "d": set()}, []),  # a diamond is no circle
+    ({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}, [["a", "b", "c"]]),
+    ({"a": {"a"}, "b": set()}, [["a"]]),
+    ({"a": {"b"}, "b": {"a", "c"}, "c": {"d"}, "d": {"c"}, "e": {"a", "c"}},
+     [["a", "b"], ["c", "d"]]),
+    ({"a": {"b"}, "b": {"c"}, "c": {"b", "d"}, "d": {"a"}}, [["a", "b", "c", "d"]]),
+])
+def test_the_cycle_finder_on_known_graphs(graph, expected):
+    assert cycles(graph) == expected
+
+
+def test_the_cycle_check_sees_a_lazy_import(tmp_path):
+    # paper.py <-> scenario5.py, the back edge inside a function (the circle this check caught)
+    for pkg in PACKAGES:
+        (tmp_path / pkg).mkdir()
+    (tmp_path / "experiments" / "paper.py").write_text(
+        "def main():\n    from experiments import scenario5\n\n    return scenario5\n")
+    (tmp_path / "experiments" / "scenario5.py").write_text(
+        "from experiments.paper import main\n")
+    (tmp_path / "experiments" / "tuning.py").write_text("from experiments import paper\n")
+    graph = import_graph(tmp_path)
+    assert graph == {"experiments.paper": {"experiments.scenario5"},
+                     "experiments.scenario5": {"experiments.paper"},
+                     "experiments.tuning": {"experiments.paper"}}
+    assert cycles(graph) == [["experiments.paper", "experiments.scenario5"]]
 
 
 @pytest.mark.parametrize("source, expected", [
