@@ -203,7 +203,7 @@ def test_closed_loop_sequence_and_bumpless_handover(flight):
     assert m["stabilised"] and m["time_to_stabilised_s"] < 6.0 and m["altitude_lost_m"] < 20.0
 
 
-def test_launch_run_cli_bad_input(tmp_path, capsys):
+def test_gun_launch_cli_bad_input(tmp_path, capsys):
     assert LR.main(["--scenario", "hover", "--out", str(tmp_path)]) == 2
     assert "not a launch scenario" in capsys.readouterr().err
 
