@@ -1,7 +1,7 @@
 """The recovery envelope measured with the closed loop (issue 15 phase 2, item 5).
 
 Each sample is a deployment state flown by the two cores of the processes joined over real
-MAVLink frames (``gcs_tools.launch.launch_run``): the simulator's launch world (its launch
+MAVLink frames (``experiments.gun_launch``): the simulator's launch world (its launch
 stepper, sensors, the HIL_STATE_QUATERNION estimate quantised on the wire; ``--noise`` adds the
 scenario's relative measurement noise, e.g. the paper's 0.03), the autopilot's launch sequence
 on that estimate (deployment commanded at the first step by the apogee timer fallback, the
@@ -21,7 +21,7 @@ or two, so the 0.2 s window itself is not required of the truth). Each run ends 
 hand-over (at most 6.5 s); whether the selected controller keeps the true state stabilised
 through that half second is reported separately ("held"), with its largest tilt and speed.
 Prints a progress line, then a table; writes ``envelope.png`` and ``envelope.json`` to --out.
-The campaign engine (``gcs_tools.campaign``) flies tracking runs without the wire, so it does not
+The campaign engine (``experiments.campaign``) flies tracking runs without the wire, so it does not
 carry the quaternion, the accelerations and controls[4] the launch sequence needs: this loop
 does, on ``--workers`` processes.
 
@@ -44,7 +44,8 @@ import numpy as np
 from autopilot.commander.launch import LaunchPhase
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
-from gcs_tools.launch.launch_run import fly, make_cores, recovery_metrics, stabilised_mask, tilt
+from experiments.closed_loop import fly, make_cores
+from experiments.gun_launch import recovery_metrics, stabilised_mask, tilt
 from glmav import frames
 from glmav.params import load_vehicle
 from sitl.launch import LaunchMode, Phase
@@ -94,8 +95,8 @@ def run_one(job: tuple[int, int]) -> dict:
     x0, params = sample_state(rng)
     c = _CTX
     sc = dataclasses.replace(c["scenario"], seed=seed * 100003 + index)
-    law = registry.build(c["controller"], c["vn"])
-    sim, ap, fm = make_cores(sc, c["plan"], law, c["vt"], c["vn"], 1.0 / law.rate_hz)
+    law = registry.select(c["controller"]).build(c["vn"])
+    sim, ap = make_cores(sc, c["plan"], law, c["vt"], c["vn"])
     sim.x = x0
     sim.launch.mode = LaunchMode(Phase.BALLISTIC)
     seq = ap.launch
@@ -106,7 +107,7 @@ def run_one(job: tuple[int, int]) -> dict:
         done = not seq.active and s.t_s >= seq.t_recovered_s + AFTER_HANDOVER_S
         return done or s.t_s >= LIMIT_S + AFTER_HANDOVER_S
 
-    rec = fly(sim, ap, fm, LIMIT_S + AFTER_HANDOVER_S, stop=stop)
+    rec = fly(sim, ap, LIMIT_S + AFTER_HANDOVER_S, wire=True, stop=stop)
     m = recovery_metrics(rec, SETTLE_S, c["vt"])
     handed = not seq.active
     post = rec.t > seq.t_recovered_s if handed else np.zeros(len(rec.t), bool)

@@ -4,7 +4,7 @@ The batched world (sitl.batch: the noise, loads and wind over arrays, each vehic
 scalar compiled step) and controller (autopilot.control.batch) fly many runs at once; these tests
 pin them to the
 scalar path the processes use (sitl.runtime.SimCore + autopilot.runtime.AutopilotCore, joined
-directly without wire quantisation: gcs_tools.campaign.engine.scalar_closed_loop):
+directly without wire quantisation: experiments.closed_loop):
 
 - the controller update on random inputs, saturating and singular ones included: the batched
   loop (the scalar controller's compiled update, autopilot.control.controller_kernel.update,
@@ -26,7 +26,7 @@ from autopilot.control.batch import BatchController
 from autopilot.control.controller import Controller
 from autopilot.control.gains import load_gains
 from autopilot.navigation.flight_plan import load_flight_plan
-from gcs_tools.campaign.engine import METRIC_KEYS, RunInput, fly_batch, fly_scalar_one
+from experiments.campaign.engine import METRIC_KEYS, RunInput, fly_batch, fly_scalar_one
 from glmav.params import load_vehicle
 from glmav.signals import Measurement, Reference
 from sitl.scenario import GustConfig, WindConfig, load_scenario

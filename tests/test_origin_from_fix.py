@@ -20,7 +20,7 @@ from autopilot.navigation.origin import (
     resolve_origin,
 )
 from autopilot.runtime import AutopilotCore
-from gcs_tools.launch.paper import make_cores
+from experiments.closed_loop import make_cores
 from glmav.frames import EARTH_RADIUS_M, geodetic_to_ned_xyz
 from glmav.mav import hil
 from glmav.mav.codec import StreamParser
@@ -98,7 +98,7 @@ def _fly(home_given: bool, steps: int = 400):
         scenario.home, lat_deg=37.3891, lon_deg=-5.9845, alt_m=12.0))
     plan = load_flight_plan("hover")
     sim, ap0 = make_cores(scenario, plan, load_gains("robust"), load_vehicle(),
-                          load_vehicle(nominal=True), 0.001)
+                          load_vehicle(nominal=True))
     seen = []
     ap = AutopilotCore(ap0.vehicle, ap0.controller, ap0.flight, plan.home.geodetic_rad(),
                        start_ned_m=plan.start_ned_m, home_given=home_given,

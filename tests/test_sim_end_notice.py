@@ -14,7 +14,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.commander.modes import Mode
 from autopilot.control.gains import load_gains
 from autopilot.navigation.flight_plan import load_flight_plan
-from gcs_tools.launch.paper import make_cores
+from experiments.closed_loop import make_cores
 from glmav.mav import hil
 from glmav.mav.codec import StreamParser
 from glmav.params import load_vehicle
@@ -52,7 +52,7 @@ def test_a_trimmed_payload_is_still_read():
 
 def test_the_core_reports_the_end_and_takes_no_failsafe():
     sim, ap = make_cores(load_scenario("hover"), load_flight_plan("hover"), load_gains("robust"),
-                         load_vehicle(), load_vehicle(nominal=True), 0.001)
+                         load_vehicle(), load_vehicle(nominal=True))
     wire = SimWire(sim.vehicle, sim.home)
     to_ap = StreamParser()
     for _ in range(50):

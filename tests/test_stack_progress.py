@@ -12,7 +12,7 @@ import sys
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs_tools.launch.stack import ProgressLine, TlogTail, VehicleStatus, format_progress
+from gcs_tools.stack.stack import ProgressLine, TlogTail, VehicleStatus, format_progress
 from gcs_tools.logs.tlog import TlogWriter
 from glmav.px4_modes import custom_mode
 from tests.procs import ROOT, free_instance
@@ -123,7 +123,7 @@ def test_a_terminal_line_is_refreshed_in_place():
 def test_a_run_prints_its_progress(tmp_path):
     k = free_instance(range(161, 181))
     assert k is not None, "no free vehicle instance in 161..180"
-    cp = subprocess.run([sys.executable, "-m", "gcs_tools.launch.stack", "up", "--scenario",
+    cp = subprocess.run([sys.executable, "-m", "gcs_tools.stack.stack", "up", "--scenario",
                          "circle", "--preset", "paper", "--duration", "4", "--first-instance",
                          str(k), "--run-dir", str(tmp_path / "run")],
                         cwd=ROOT, capture_output=True, text=True, timeout=180)
