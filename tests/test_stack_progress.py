@@ -12,8 +12,8 @@ import sys
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs_tools.stack.stack import ProgressLine, TlogTail, VehicleStatus, format_progress
 from gcs_tools.logs.tlog import TlogWriter
+from gcs_tools.stack.stack import ProgressLine, TlogTail, VehicleStatus, format_progress
 from glmav.px4_modes import custom_mode
 from tests.procs import ROOT, free_instance
 
