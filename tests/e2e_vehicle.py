@@ -27,7 +27,7 @@ _lock = threading.Lock()
 def pick_instance() -> int:
     with _lock:
         # 131..140 first: their ports (14540 + K ...) stay clear of the 30..90 instances of
-        # tests/test_gcs_cli_e2e.py, whose vehicles send to 14550 + K (up to 14640)
+        # tests/processes/test_gcs_cli_e2e.py, whose vehicles send to 14550 + K (up to 14640)
         k = free_instance([*range(131, 141), *range(100, 131)], _used)
         if k is None:
             raise RuntimeError("no free instance in 100..140")

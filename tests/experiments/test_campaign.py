@@ -3,7 +3,7 @@ the scalar fallback, replays, the Wilson interval, the CLI and Ctrl-C.
 
 Dask clusters here are LocalClusters with the scheduler on port 0 (a free port) and no
 dashboard; flights are short (0.3 s) so that the tests stay fast; the flights' equality with the
-scalar loop is tests/test_batch_equality.py's job.
+scalar loop is tests/twins/test_batch_equality.py's job.
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ import pytest
 
 from glmav import jit
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]  # tests/glmav/test_jit.py -> the repository
 
 pytestmark = pytest.mark.skipif(not jit.available(), reason="numba is not installed")
 

@@ -1,4 +1,4 @@
-"""Writes the mission-format golden files of tests/test_plan_formats.py (run from the
+"""Writes the mission-format golden files of tests/gcs_tools/plans/test_formats.py (run from the
 repository root: ``python tests/golden/write_mission_golden.py``). Positions are NED offsets
 about each file's home, rounded to 1e-7 deg as QGC and Mission Planner write them."""
 

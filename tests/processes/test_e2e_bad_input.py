@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 
 from autopilot.commander.modes import Mode
 from autopilot.mavlink.commands import HANDLERS, mode_from_custom
+from tests.autopilot.mavlink.test_robust import field_values
 from tests.e2e_vehicle import M, Vehicle
-from tests.test_gcs_robust import field_values
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
 

@@ -1,5 +1,6 @@
-"""MAVSDK Mission and MissionRaw against glmav-sitl + glmav-autopilot (tests/test_mavsdk.Rig: a
-free vehicle instance, waits in vehicle time): upload, start from the ground with a plain
+"""MAVSDK Mission and MissionRaw against glmav-sitl + glmav-autopilot
+(tests/processes/test_mavsdk.Rig: a free vehicle instance, waits in vehicle time): upload,
+start from the ground with a plain
 waypoint first (PX4 climbs first, MIS_TKO_LAND_REQ 0), progress, pause (MAVSDK: DO_SET_MODE
 HOLD) and continue (start_mission again), return to launch after the mission, download; the raw
 plugin with camera items, a geofence (mission type FENCE) and rally points (RALLY)."""
@@ -17,7 +18,7 @@ from mavsdk.plugins.mission_raw import MissionItem as RawItem  # noqa: E402
 from mavsdk.plugins.mission_raw import MissionRaw  # noqa: E402
 from mavsdk.plugins.telemetry import FlightMode  # noqa: E402
 
-from tests.test_mavsdk import Rig  # noqa: E402
+from tests.processes.test_mavsdk import Rig  # noqa: E402
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
 HOME = (47.397742, 8.545594)  # scenarios/ground.toml

@@ -18,9 +18,9 @@ from gcs_tools.plans.files import (
     load_plan_file,
     rally_to_mavlink,
 )
+from tests.gcs_tools.plans.test_formats import fields, same
+from tests.processes.test_gcs_cli_e2e import GOLDEN, _instance, gcs, ok, vehicle_state
 from tests.procs import Proc, free_port
-from tests.test_gcs_cli_e2e import GOLDEN, _instance, gcs, ok, vehicle_state
-from tests.test_plan_formats import fields, same
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
 SURVEY = GOLDEN / "survey_camera.plan"

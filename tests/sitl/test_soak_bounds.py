@@ -196,7 +196,7 @@ def test_autopilot_peers_after_10000_senders_are_bounded_and_signed_only(signed)
     surface's trusted-source set does not keep any of them."""
     from autopilot.mavlink.links import UdpPort
     from autopilot.mavlink.surface import SigningConfig
-    from tests.test_gcs_common import make
+    from tests.gcs_surface import make
 
     key = bytes(range(32))
     surface, _ = make(signing=SigningConfig(key, timestamp0=10**12) if signed else None)

@@ -4,7 +4,7 @@ round-off.
 
 States, commands, loads and wind are random (rotor lag on half of the vehicles, zero loads and
 wind on some). The engine as a whole is held to the scalar simulator by
-tests/test_batch_equality.py.
+tests/twins/test_batch_equality.py.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ is exact: the same type and the same 64 bits for every float of the new state an
 - whole closed-loop flights (scenario 2, robust and paper presets): every update's state and
   output, and the flight record.
 
-Plus the choice of path (``kernel=``); the numba cache fallback is tests/test_jit.py.
+Plus the choice of path (``kernel=``); the numba cache fallback is tests/glmav/test_jit.py.
 """
 
 from __future__ import annotations

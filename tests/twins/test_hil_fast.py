@@ -1,5 +1,5 @@
 """The one-call encoders of the hot path give the bytes of the message-tuple route (which
-tests/test_mav_hil.py checks against pymavlink), over random and edge-case inputs."""
+tests/glmav/mav/test_hil.py checks against pymavlink), over random and edge-case inputs."""
 
 from __future__ import annotations
 

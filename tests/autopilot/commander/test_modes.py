@@ -13,7 +13,7 @@ from autopilot.commander.landed import Landed
 from autopilot.commander.modes import FlightManager, Mode
 from autopilot.navigation.reference import Hover, paper_trajectory
 from glmav.mission import MissionStep
-from tests.test_gcs_common import fly, meas, step
+from tests.gcs_surface import fly, meas, step
 
 
 def grounded(config=None):

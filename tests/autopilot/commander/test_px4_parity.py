@@ -1,5 +1,5 @@
 """PX4 parity of the flight modes (issue 14), on the in-memory perfect-tracking plant of
-tests/test_gcs_common (position = reference): takeoff in the air (PX4 v1.14 navigator
+tests/gcs_surface (position = reference): takeoff in the air (PX4 v1.14 navigator
 takeoff.cpp semantics), return to launch and its phases, the link failsafes' selectable actions,
 DO_CHANGE_SPEED overrides, pause / continue, and the offboard step shaping targets (a 2 m step
 within 10 cm in <= 3 s, a 5 m climb in <= 4 s, overshoot <= 10 cm)."""
@@ -16,7 +16,7 @@ from numpy.testing import assert_allclose
 from autopilot.commander.config import FlightConfig
 from autopilot.commander.landed import Landed
 from autopilot.commander.modes import FlightManager, Mode
-from tests.test_gcs_common import fly, meas, step
+from tests.gcs_surface import fly, meas, step
 
 
 def hovering(alt=10.0, config=None):
@@ -329,7 +329,7 @@ def test_px4_named_parameters_are_aliases_sharing_the_value():
     RTL_RETURN_ALT: each PX4 name is its own entry (own index, in the list) with the value of
     the project's parameter; a set of either changes both, answered under the name asked for."""
     from autopilot.mavlink.params import PX4_ALIASES
-    from tests.test_gcs_common import Link, M, make, of_type
+    from tests.gcs_surface import Link, M, make, of_type
 
     s, fm = make()
     link = Link()
@@ -360,7 +360,7 @@ def test_px4_named_parameters_are_aliases_sharing_the_value():
     assert [(v.param_id, v.param_value) for v in got] == [("NAV_DLL_ACT", 1.0)]
     assert fm.config.gcs_loss_act == 1.0
     # the new takeoff altitude is what a NaN takeoff climbs to
-    from tests.test_gcs_common import fly
+    from tests.gcs_surface import fly
     step(fm, meas(0.0))
     assert fm.arm(0.0).ok and fm.takeoff(0.0, math.nan).ok
     _, p, _, _ = fly(fm, 0.02, 20.0)
@@ -369,7 +369,7 @@ def test_px4_named_parameters_are_aliases_sharing_the_value():
 
 def rally_item(seq, n, e, alt=8.0):
     from glmav.frames import ned_to_geodetic
-    from tests.test_gcs_common import HOME, M
+    from tests.gcs_surface import HOME, M
     lat, lon, _ = ned_to_geodetic((n, e, -alt), HOME)
     return M.MAVLink_mission_item_int_message(
         1, 1, seq, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_RALLY_POINT, 0, 1, 0.0,
@@ -378,7 +378,7 @@ def rally_item(seq, n, e, alt=8.0):
 
 
 def upload_rally(s, points):
-    from tests.test_gcs_common import Link, M, of_type
+    from tests.gcs_surface import Link, M, of_type
     link = Link()
     msgs = link.send(s, M.MAVLink_mission_count_message(1, 1, len(points),
                                                         M.MAV_MISSION_TYPE_RALLY))
@@ -397,7 +397,7 @@ def test_rtl_returns_to_the_nearest_of_home_and_the_rally_points(start, dest, na
     """PX4 v1.14 RTL_TYPE 0: the closest safe point (home or a rally point, horizontally),
     rally points uploaded over MAVLink (mission type RALLY); climbs, flies there, lands there,
     disarms."""
-    from tests.test_gcs_common import make
+    from tests.gcs_surface import make
     s, fm = make(FlightConfig(rtl_return_alt_m=12.0))
     upload_rally(s, [(25.0, 5.0), (-40.0, 0.0)])
     assert_allclose(fm.rally_ned, [(25.0, 5.0, -8.0), (-40.0, 0.0, -8.0)], atol=0.02)
@@ -428,7 +428,7 @@ def test_rtl_without_rally_points_returns_home():
 
 
 def home_position(s, t):
-    from tests.test_gcs_common import Link, M, of_type
+    from tests.gcs_surface import Link, M, of_type
     got = of_type(Link().send(s, M.MAVLink_command_long_message(
         1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0), t),
         "HOME_POSITION")
@@ -451,7 +451,7 @@ def test_do_set_home_command_current_position_and_location_moves_home_and_rtl():
     follows at once and on request; RTL returns to the new home. The local origin stays:
     LOCAL_POSITION_NED keeps its values (PX4 moves home, not the EKF origin)."""
     from glmav.frames import ned_to_geodetic
-    from tests.test_gcs_common import Link, M, command, make, of_type
+    from tests.gcs_surface import Link, M, command, make, of_type
     s, fm = make(FlightConfig(rtl_return_alt_m=8.0))
     link = Link()
     assert_home_at(s, home_position(s, 0.0), (0.0, 0.0, 0.0))
@@ -492,7 +492,7 @@ def test_do_set_home_mission_item_moves_where_rtl_lands():
     returns to where the item was passed, not to the origin; home's altitude (3 m, the
     vehicle's when it was set) is the reference of the return and descent altitudes."""
     from glmav.mission import MissionStep
-    from tests.test_mission_flight_items import run, wp
+    from tests.autopilot.navigation.test_mission_flight_items import run, wp
     steps = [MissionStep("TAKEOFF", (0.0, 0.0, -3.0)), wp(8.0, 0.0, -3.0),
              MissionStep("DO_SET_HOME", (math.nan,) * 3), wp(-6.0, 4.0, -3.0),
              MissionStep("RETURN_TO_LAUNCH", (math.nan,) * 3)]

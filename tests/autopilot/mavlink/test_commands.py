@@ -8,7 +8,7 @@ import math
 import pytest
 
 from autopilot.commander.modes import Mode
-from tests.test_gcs_common import HOME, Link, M, command, fly, make, meas, of_type, step
+from tests.gcs_surface import HOME, Link, M, command, fly, make, meas, of_type, step
 
 ACC, TEMP, DEN, UNS = (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_TEMPORARILY_REJECTED,
                        M.MAV_RESULT_DENIED, M.MAV_RESULT_UNSUPPORTED)

@@ -15,7 +15,7 @@ from autopilot.control import registry
 from autopilot.mavlink.params import LAW_PARAM, ParamSet
 from autopilot.mavlink.surface import GcsSurface
 from glmav.params import load_vehicle
-from tests.test_gcs_common import HOME, Link, M, of_type
+from tests.gcs_surface import HOME, Link, M, of_type
 
 VEHICLE = load_vehicle(nominal=True)
 

@@ -11,7 +11,7 @@ from numpy.testing import assert_allclose
 
 from autopilot.commander.modes import Mode
 from autopilot.mavlink.mission import MAX_RETRIES, RETRY_S
-from tests.test_gcs_common import HOME, Link, M, command, fly, make, meas, of_type, step
+from tests.gcs_surface import HOME, Link, M, command, fly, make, meas, of_type, step
 
 WP, TO, LAND = M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND
 LOCAL, REL = M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT

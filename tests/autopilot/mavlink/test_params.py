@@ -13,7 +13,7 @@ from autopilot.commander.config import FlightConfig
 from autopilot.control.gains import load_gains
 from autopilot.mavlink.param_store import ParamStore
 from glmav.config import ConfigError
-from tests.test_gcs_common import Link, M, make, of_type
+from tests.gcs_surface import Link, M, make, of_type
 
 
 def f32(v):

@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from autopilot.mavlink.surface import SigningConfig, load_signing_key
-from tests.test_gcs_common import Link, M, make, meas, of_type, step
+from tests.gcs_surface import Link, M, make, meas, of_type, step
 
 HANDLED = [M.MAVLink_command_long_message, M.MAVLink_command_int_message,
            M.MAVLink_set_position_target_local_ned_message, M.MAVLink_param_set_message,

@@ -12,7 +12,7 @@ from numpy.testing import assert_allclose
 
 from autopilot.commander.modes import Mode
 from glmav.frames import ned_to_geodetic
-from tests.test_gcs_common import HOME, Link, M, command, fly, make, meas, of_type, step
+from tests.gcs_surface import HOME, Link, M, command, fly, make, meas, of_type, step
 
 ACC, TEMP, DEN, UNS = (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_TEMPORARILY_REJECTED,
                        M.MAV_RESULT_DENIED, M.MAV_RESULT_UNSUPPORTED)

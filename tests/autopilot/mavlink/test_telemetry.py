@@ -13,7 +13,7 @@ from autopilot.mavlink.commands import mode_from_custom, px4_custom_mode
 from autopilot.mavlink.telemetry import DEFAULT_RATES_HZ, Snapshot
 from autopilot.navigation.reference import Hover
 from glmav.signals import ActuatorCommand, Reference
-from tests.test_gcs_common import Link, M, command, fly, make, meas, of_type, step
+from tests.gcs_surface import Link, M, command, fly, make, meas, of_type, step
 
 STOPPED = ActuatorCommand(0.0, 0.0, 0.0, 0.0)
 

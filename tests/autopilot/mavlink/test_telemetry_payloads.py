@@ -15,7 +15,7 @@ from autopilot.control.allocation import Saturation
 from autopilot.control.controller import ControllerOutput
 from autopilot.mavlink.telemetry import Snapshot
 from glmav.signals import ActuatorCommand, Measurement, Reference
-from tests.test_gcs_common import M, make
+from tests.gcs_surface import M, make
 
 STATE_STREAMS = (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
                  M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,

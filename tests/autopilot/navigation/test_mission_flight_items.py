@@ -13,8 +13,8 @@ from autopilot.commander.config import FlightConfig
 from autopilot.commander.modes import FlightManager, Mode
 from autopilot.navigation.mission import LegLimits, MissionExecutor
 from glmav.mission import MissionStep
-from tests.test_gcs_common import fly, meas, step
-from tests.test_mission_items import Host, _at
+from tests.autopilot.navigation.test_mission_items import Host, _at
+from tests.gcs_surface import fly, meas, step
 
 DT = 0.02
 

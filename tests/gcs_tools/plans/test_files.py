@@ -18,7 +18,7 @@ from gcs_tools.plans.files import (
 from glmav.frames import geodetic_to_ned
 from glmav.mission import MAX_ITEMS
 
-GOLDEN = Path(__file__).parent / "golden"
+GOLDEN = Path(__file__).resolve().parents[2] / "golden"  # tests/golden
 SOURCES = ["mission_global.plan", "mission_local.plan", "mission_local.csv", "mission_global.csv"]
 
 

@@ -27,9 +27,9 @@ from gcs_tools.plans.files import (
 from gcs_tools.vehicle.mission import plan_text, waypoints_text
 from glmav.frames import geodetic_to_ned, ned_to_geodetic
 from glmav.params import load_vehicle
-from tests.test_gcs_common import Link, M, of_type
+from tests.gcs_surface import Link, M, of_type
 
-GOLDEN = Path(__file__).parent / "golden"
+GOLDEN = Path(__file__).resolve().parents[2] / "golden"  # tests/golden
 FIELDS = ("seq", "frame", "command", "autocontinue", "param1", "param2", "param3", "param4",
           "x", "y", "z")
 

@@ -16,8 +16,8 @@ from gcs_tools.plans.files import items_to_json, items_to_mavlink, load_plan
 from gcs_tools.vehicle import client as gc
 from gcs_tools.vehicle import messages as mm
 from gcs_tools.vehicle.mission import plan_text
+from tests.gcs_surface import HOME, make
 from tests.procs import ROOT
-from tests.test_gcs_common import HOME, make
 
 M = mavlink
 GOLDEN = ROOT / "tests" / "golden"

@@ -16,8 +16,8 @@ from gcs_tools.vehicle import client as gc
 from gcs_tools.vehicle.fly import fly
 from gcs_tools.vehicle.setpoint import Setpoint, stream
 from glmav.signals import ActuatorCommand
-from tests.test_gcs_client import FakeClock, SurfaceLink
-from tests.test_gcs_common import make, meas, step
+from tests.gcs_surface import make, meas, step
+from tests.gcs_tools.vehicle.test_client import FakeClock, SurfaceLink
 
 DT = 0.02
 
