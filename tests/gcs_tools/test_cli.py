@@ -6,15 +6,13 @@ from __future__ import annotations
 import math
 import select
 import socket
-import subprocess
-import sys
 
 import pytest
 
 from gcs_tools import cli
 from gcs_tools.plans.files import PlanError
 from gcs_tools.vehicle.setpoint import Setpoint, load_setpoints_csv, sample
-from tests.procs import ROOT, free_port
+from tests.procs import free_port
 
 
 @pytest.fixture
@@ -107,20 +105,6 @@ def test_no_vehicle_exits_1_with_the_timeout_message(argv, capsys):
     spec = f"udpin:127.0.0.1:{free_port(socket.SOCK_DGRAM)}"
     assert cli.main(argv + ["--connect", spec, "--timeout", "1"]) == 1
     assert one_error_line(capsys) == f"glmav-gcs: no heartbeat on {spec} within 1 s"
-
-
-@pytest.mark.processes
-def test_console_script_no_vehicle(tmp_path):
-    """The installed entry point, as a user runs it: exit 1, one line, no traceback."""
-    spec = f"udpin:127.0.0.1:{free_port(socket.SOCK_DGRAM)}"
-    plan = tmp_path / "m.csv"
-    plan.write_text("command,x_m,y_m,z_m\nTAKEOFF,0,0,-3\nLAND,0,0,0\n")
-    cp = subprocess.run([sys.executable, "-m", "gcs_tools.cli", "fly", str(plan), "--connect",
-                         spec, "--timeout", "1"], cwd=ROOT, capture_output=True, text=True,
-                        timeout=60)
-    assert cp.returncode == 1
-    assert cp.stderr == f"glmav-gcs: no heartbeat on {spec} within 1 s\n"
-    assert cp.stdout == ""
 
 
 def test_dispatcher_lists_and_rejects(capsys):

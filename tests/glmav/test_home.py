@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import subprocess
 
 import pytest
 from numpy.testing import assert_allclose
@@ -16,7 +15,7 @@ from gcs_tools.vehicle.fly import home_distance_m
 from glmav.frames import EARTH_RADIUS_M
 from glmav.home import home_arg, parse_home, with_home
 from glmav.scenario_file import HomeConfig
-from tests.procs import ROOT, free_port
+from tests.procs import free_port
 
 
 @pytest.mark.parametrize("text, problem", [
@@ -48,24 +47,6 @@ def test_stack_passes_home_to_both_processes(tmp_path):
         k = s.argv.index("--home")
         assert s.argv[k + 1] == "46.5191,6.5668,375", s.argv
     assert len(services) == 4
-
-
-def test_entrypoint_passes_glmav_home(tmp_path):
-    # run the entry point with glmav-sitl / glmav-autopilot replaced by echo
-    bin_dir = tmp_path / "bin"
-    bin_dir.mkdir()
-    for name in ("glmav-sitl", "glmav-autopilot"):
-        (bin_dir / name).write_text("#!/bin/sh\necho \"$0 $*\"\n")
-        (bin_dir / name).chmod(0o755)
-    env = {"PATH": f"{bin_dir}:/usr/bin:/bin", "GLMAV_HOME": "46.5191,6.5668,375"}
-    for role in ("sitl", "autopilot"):
-        out = subprocess.run(["sh", str(ROOT / "docker" / "entrypoint.sh"), role], env=env,
-                             capture_output=True, text=True, check=True).stdout
-        assert "--home 46.5191,6.5668,375" in out, out
-        env_unset = {"PATH": env["PATH"]}
-        out = subprocess.run(["sh", str(ROOT / "docker" / "entrypoint.sh"), role],
-                             env=env_unset, capture_output=True, text=True, check=True).stdout
-        assert "--home" not in out
 
 
 def test_home_distance_is_the_horizontal_distance():

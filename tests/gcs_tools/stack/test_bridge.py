@@ -168,6 +168,7 @@ def test_main_bad_arguments_exit_2_with_one_line(argv, fragment, capsys):
     assert err.count("\n") == 1
 
 
+@pytest.mark.processes
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_main_shuts_down_cleanly_on_signals(sig):
     ep = f"tcp/127.0.0.1:{free_port()}"

@@ -35,6 +35,7 @@ def test_bad_arguments_exit_2_with_one_line(argv, fragment, capsys):
     assert err.count("\n") == 1
 
 
+@pytest.mark.processes
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_runs_until_a_signal_and_exits_0(sig):
     port = free_port()
@@ -48,6 +49,7 @@ def test_runs_until_a_signal_and_exits_0(sig):
         p.kill()
 
 
+@pytest.mark.processes
 def test_busy_port_exits_1():
     port = free_port()
     first = _router(port)
@@ -71,6 +73,7 @@ def _flows(pub: ZenohLink, sub: ZenohLink, timeout: float) -> float | None:
     return None
 
 
+@pytest.mark.processes
 @pytest.mark.parametrize("mode", ["client", "peer"])
 def test_sessions_recover_when_the_router_restarts(mode):
     """Two sessions connected only through a router (subprocess); kill it, restart it on the same
