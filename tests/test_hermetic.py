@@ -1,11 +1,11 @@
-"""The default-port sentinel of tests/conftest.py sees what it must see."""
+"""The default-port sentinel of tests/hermetic.py sees what it must see."""
 
 from __future__ import annotations
 
 import socket
 import time
 
-from tests.conftest import touched_ports
+from tests.hermetic import touched_ports
 
 
 def test_sentinel_counts_datagrams_and_connections():
