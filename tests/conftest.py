@@ -7,6 +7,8 @@ marker. The fixtures below are the set-ups several test files share.
 
 from __future__ import annotations
 
+import pytest
+
 from tests.hermetic import (  # noqa: F401  (pytest takes the hooks from this module)
     pytest_report_header,
     pytest_runtest_makereport,
@@ -15,3 +17,22 @@ from tests.hermetic import (  # noqa: F401  (pytest takes the hooks from this mo
     pytest_sessionstart,
     pytest_terminal_summary,
 )
+
+# --- shared set-ups ----------------------------------------------------------------------------
+
+@pytest.fixture
+def gcs_client():
+    """(client, link, surface, flight manager): a gcs_tools VehicleClient on the autopilot's
+    real GcsSurface in memory (tests/gcs_link.py), heartbeats on a fake clock."""
+    from tests.gcs_link import surface_client
+
+    return surface_client()
+
+
+@pytest.fixture
+def flying_client():
+    """(client, link, flight manager): a VehicleClient whose in-memory vehicle flies (position =
+    reference, clamped at the ground; tests/gcs_link.py), its first heartbeat heard."""
+    from tests.gcs_link import plant_client
+
+    return plant_client()

@@ -16,7 +16,8 @@ from gcs_tools.plans.files import items_to_json, items_to_mavlink, load_plan
 from gcs_tools.vehicle import client as gc
 from gcs_tools.vehicle import messages as mm
 from gcs_tools.vehicle.mission import plan_text
-from tests.gcs_surface import HOME, make
+from tests.gcs_link import surface_client as _client
+from tests.gcs_surface import HOME
 from tests.procs import ROOT
 
 M = mavlink
@@ -98,77 +99,6 @@ def test_statustext_texts_waiting_for_a_last_chunk_are_bounded():
 # --- the protocols against the real GcsSurface -------------------------------------------------
 
 
-class FakeClock:
-    def __init__(self):
-        self.t = 0.0
-
-    def __call__(self):
-        return self.t
-
-
-class SurfaceLink:
-    """The client's link to an in-process GcsSurface. Time advances only in wait(); the
-    surface ticks (heartbeats, mission retries) on that clock. ``drop(pred)`` loses matching
-    messages in either direction, once each."""
-
-    def __init__(self, surface, clock: FakeClock, *, heartbeat=True):
-        self.s, self.clock = surface, clock
-        self.queue: list[bytes] = []
-        self.sent: list = []
-        self.drops: list = []
-        self.heartbeat = heartbeat
-        self._next_hb = 0.0
-        self._parser = M.MAVLink(None)
-        self._out_parser = M.MAVLink(None)
-
-    def drop(self, pred):
-        self.drops.append(pred)
-
-    def _dropped(self, msg) -> bool:
-        for k, pred in enumerate(self.drops):
-            if pred(msg):
-                del self.drops[k]
-                return True
-        return False
-
-    def send(self, data: bytes) -> None:
-        for msg in self._parser.parse_buffer(data) or []:
-            self.sent.append(msg)
-            if self._dropped(msg):
-                continue
-            self._deliver(self.s.handle(msg, self.clock.t, "gcs"))
-
-    def _deliver(self, frames):
-        for f in frames:
-            msgs = self._out_parser.parse_buffer(f) or []
-            if not any(self._dropped(m) for m in msgs):
-                self.queue.append(f)
-
-    def recv(self) -> bytes:
-        out, self.queue = b"".join(self.queue), []
-        return out
-
-    def wait(self, timeout: float) -> bool:
-        if not self.queue:
-            self.clock.t += max(timeout, 1e-3)
-            if self.heartbeat and self.clock.t >= self._next_hb:
-                self._next_hb = self.clock.t + 1.0
-                self._deliver([self.s.pack(self.s.heartbeat())])
-            self._deliver(self.s.mission.tick(self.clock.t))
-        return bool(self.queue)
-
-    def close(self) -> None:
-        pass
-
-
-def _client(heartbeat=True):
-    surface, fm = make()
-    clock = FakeClock()
-    link = SurfaceLink(surface, clock, heartbeat=heartbeat)
-    c = gc.VehicleClient(link, "fake:", clock=clock)
-    return c, link, surface, fm
-
-
 def test_connect_learns_the_target_and_times_out_clearly():
     c, link, surface, _ = _client()
     hb = c.wait_heartbeat(3.0)
@@ -180,8 +110,8 @@ def test_connect_learns_the_target_and_times_out_clearly():
     assert silent.clock() >= 1.5
 
 
-def test_command_is_retried_with_incremented_confirmation():
-    c, link, surface, fm = _client()
+def test_command_is_retried_with_incremented_confirmation(gcs_client):
+    c, link, surface, fm = gcs_client
     c.wait_heartbeat(3.0)
     link.drop(lambda m: m.get_type() == "COMMAND_LONG")  # the first try is lost
     assert c.command(M.MAV_CMD_DO_SET_MODE, mm.set_mode_params("HOLD")) == M.MAV_RESULT_ACCEPTED
@@ -196,8 +126,8 @@ def test_command_is_retried_with_incremented_confirmation():
         c.command(M.MAV_CMD_DO_SET_MODE, mm.set_mode_params("HOLD"), retries=1)
 
 
-def test_refused_command_carries_the_vehicles_reason():
-    c, *_ = _client()
+def test_refused_command_carries_the_vehicles_reason(gcs_client):
+    c, *_ = gcs_client
     c.wait_heartbeat(3.0)
     with pytest.raises(gc.CommandRefused, match=r"mode OFFBOARD refused: TEMPORARILY_REJECTED "
                                                 r"\(OFFBOARD rejected: no setpoint\)"):
@@ -207,8 +137,8 @@ def test_refused_command_carries_the_vehicles_reason():
     assert c.home() == pytest.approx(HOME, abs=1e-9)
 
 
-def test_mission_upload_download_round_trip_with_losses():
-    c, link, surface, fm = _client()
+def test_mission_upload_download_round_trip_with_losses(gcs_client):
+    c, link, surface, fm = gcs_client
     c.wait_heartbeat(3.0)
     items = load_plan(GOLDEN / "mission_local.csv")
     # lose the first item once and the first request once: both sides retry
@@ -251,8 +181,8 @@ def test_downloaded_plan_reads_back_as_the_same_items(tmp_path):
         assert doc["mission"]["plannedHomePosition"] == [47.397742, 8.545594, 488]
 
 
-def test_mission_refusal_is_reported():
-    c, *_ = _client()
+def test_mission_refusal_is_reported(gcs_client):
+    c, *_ = gcs_client
     c.wait_heartbeat(3.0)
     far = items_to_mavlink(load_plan(GOLDEN / "mission_local.csv"), 1, 1)
     far[2].x = int(5000 * 1e4)  # 5 km away: outside the 200 m geofence
@@ -260,8 +190,8 @@ def test_mission_refusal_is_reported():
         c.mission_upload(far)
 
 
-def test_params_collects_everything_despite_losses():
-    c, link, surface, _ = _client()
+def test_params_collects_everything_despite_losses(gcs_client):
+    c, link, surface, _ = gcs_client
     c.wait_heartbeat(3.0)
     for idx in (3, 7, len(surface.params) - 1):
         link.drop(lambda m, i=idx: m.get_type() == "PARAM_VALUE" and m.param_index == i)
@@ -274,8 +204,8 @@ def test_params_collects_everything_despite_losses():
     assert sorted(reads) == [3, 7, len(names) - 1]
 
 
-def test_param_set_accepted_and_refused():
-    c, link, surface, fm = _client()
+def test_param_set_accepted_and_refused(gcs_client):
+    c, link, surface, fm = gcs_client
     c.wait_heartbeat(3.0)
     assert c.param_set("wp_speed_m_s", 1.5) == 1.5
     assert fm.config.wp_speed_m_s == 1.5

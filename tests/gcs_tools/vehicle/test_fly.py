@@ -10,59 +10,11 @@ import math
 import pytest
 
 from autopilot.commander.modes import Mode
-from autopilot.mavlink.telemetry import Snapshot
 from gcs_tools.plans.files import load_plan
 from gcs_tools.vehicle import client as gc
 from gcs_tools.vehicle.fly import fly
 from gcs_tools.vehicle.setpoint import Setpoint, stream
-from glmav.signals import ActuatorCommand
-from tests.gcs_surface import make, meas, step
-from tests.gcs_tools.vehicle.test_client import FakeClock, SurfaceLink
-
-DT = 0.02
-
-
-class PlantLink(SurfaceLink):
-    """SurfaceLink whose vehicle flies: while the client waits, the flight manager is stepped
-    with a measurement equal to its last reference (on the ground: z = 0, at rest)."""
-
-    def __init__(self, surface, fm, clock, hook=None):
-        super().__init__(surface, clock, heartbeat=False)
-        self.fm, self.hook = fm, hook
-        self.p, self.v, self.t_sim = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0
-        self.path: list[tuple[float, tuple]] = []
-
-    def wait(self, timeout: float) -> bool:
-        if self.queue:
-            return True
-        target = self.clock.t + max(timeout, 1e-3)
-        while self.t_sim + DT <= target + 1e-12 and not self.queue:
-            self.t_sim += DT
-            self.clock.t = self.t_sim
-            m = meas(self.t_sim, self.p, self.v)
-            ref = step(self.fm, m)
-            if ref is None:
-                self.v = (0.0, 0.0, 0.0)
-            else:
-                p, v = ref.p[0], ref.p[1]
-                self.p, self.v = ((p[0], p[1], 0.0), (0.0, 0.0, 0.0)) if p[2] >= 0 else (p, v)
-            self.path.append((self.t_sim, self.p))
-            snap = Snapshot(self.t_sim, m, ref, None, ActuatorCommand(0, 0, 0, 0),
-                            self.fm.armed(), self.fm.mode, int(self.fm.landed))
-            self._deliver(self.s.tick(self.t_sim, snap))
-            if self.hook is not None:
-                self.hook(self)
-        self.clock.t = max(self.clock.t, target) if not self.queue else self.clock.t
-        return bool(self.queue)
-
-
-def _vehicle(hook=None):
-    surface, fm = make()
-    clock = FakeClock()
-    link = PlantLink(surface, fm, clock, hook)
-    c = gc.VehicleClient(link, "plant:", clock=clock)
-    c.wait_heartbeat(3.0)
-    return c, link, fm
+from tests.gcs_link import plant_client as _vehicle
 
 
 def _mission(tmp_path, text):
@@ -116,8 +68,8 @@ def test_fly_stops_on_a_refused_mission(tmp_path):
     assert not fm.armed()  # nothing after the refusal
 
 
-def test_setpoint_stream_switches_to_offboard_after_the_lead_and_reaches(tmp_path):
-    c, link, fm = _vehicle()
+def test_setpoint_stream_switches_to_offboard_after_the_lead_and_reaches(tmp_path, flying_client):
+    c, link, fm = flying_client
     c.arm()
     c.takeoff(2.0)
     assert c.wait_message("HEARTBEAT", lambda m: gc.mode_name(m.custom_mode) == "HOLD"
