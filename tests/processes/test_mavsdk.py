@@ -121,13 +121,31 @@ class Rig:
 
 
 @pytest.fixture(scope="module")
-def rig():
+def shared_rig():
     r = Rig()
     try:
         r.until(lambda: r.telemetry.health_all_ok() or r.clock.t > 2.0, 30.0, "telemetry")
         yield r
     finally:
         r.close()
+
+
+# The parameters a test here may change, at the autopilot's defaults (FlightConfig)
+DEFAULTS = {"TAKEOFF_ALT_M": 2.5, "RTL_RETURN_ALT_M": 60.0}
+
+
+@pytest.fixture
+def rig(shared_rig):
+    """The module's vehicle, handed back on the ground, disarmed and with DEFAULTS after each
+    test, so that every test passes alone and in any order (each sets what it needs)."""
+    yield shared_rig
+    r = shared_rig
+    if r.telemetry.armed():
+        r.action.land()
+        r.until(lambda: not r.telemetry.armed(), 60.0, "teardown: landed and disarmed")
+    for name, value in DEFAULTS.items():
+        r.param.set_param_float(name, value)
+        assert r.param.get_param_float(name) == pytest.approx(value), name
 
 
 def near(a, b, tol):
@@ -161,17 +179,19 @@ def test_param_get_set(rig):
 
 
 def test_arm_takeoff_goto_land(rig):
+    rig.action.set_takeoff_altitude(3.0)
+    n0, e0, _ = rig.ned()  # where the vehicle stands (an earlier test may have moved it)
     rig.action.arm()
     rig.until(rig.telemetry.armed, 5.0, "armed")
     rig.action.takeoff()  # NaN altitude: set_takeoff_altitude's 3 m above the ground
     rig.until(rig.telemetry.in_air, 10.0, "in air")
-    rig.until(lambda: near(rig.ned(), (0.0, 0.0, -3.0), 0.1), 15.0, "takeoff altitude")
+    rig.until(lambda: near(rig.ned(), (n0, e0, -3.0), 0.1), 15.0, "takeoff altitude")
     rig.until(lambda: rig.telemetry.flight_mode() == FlightMode.HOLD, 5.0, "hold")
-    home = rig.telemetry.position()
+    here = rig.telemetry.position()
     # 3 m north at 4 m above home: 1 deg latitude = 111.2 km near 47 deg
-    lat = home.latitude_deg + 3.0 / 111_195.0
-    rig.action.goto_location(lat, home.longitude_deg, home.absolute_altitude_m + 1.0, 0.0)
-    rig.until(lambda: near(rig.ned(), (3.0, 0.0, -4.0), 0.1), 15.0, "goto_location")
+    lat = here.latitude_deg + 3.0 / 111_195.0
+    rig.action.goto_location(lat, here.longitude_deg, here.absolute_altitude_m + 1.0, 0.0)
+    rig.until(lambda: near(rig.ned(), (n0 + 3.0, e0, -4.0), 0.1), 15.0, "goto_location")
     rig.action.land()
     rig.until(lambda: rig.telemetry.flight_mode() == FlightMode.LAND, 5.0, "land mode")
     rig.until(lambda: not rig.telemetry.armed(), 30.0, "landed and disarmed")
@@ -179,22 +199,26 @@ def test_arm_takeoff_goto_land(rig):
 
 
 def test_offboard_position_velocity_and_return_to_launch(rig):
+    rig.action.set_takeoff_altitude(3.0)
+    rig.action.set_return_to_launch_altitude(6.0)
+    n0, e0, _ = rig.ned()  # where the vehicle stands (an earlier test may have moved it)
     rig.action.arm()
     rig.action.takeoff()
-    rig.until(lambda: near(rig.ned(), (3.0, 0.0, -3.0), 0.1), 20.0, "takeoff")
-    rig.offboard.set_position_ned(PositionNedYaw(3.0, 0.0, -3.0, 0.0))
+    rig.until(lambda: near(rig.ned(), (n0, e0, -3.0), 0.1), 20.0, "takeoff")
+    rig.offboard.set_position_ned(PositionNedYaw(n0, e0, -3.0, 0.0))
     rig.offboard.start()
     rig.until(lambda: rig.telemetry.flight_mode() == FlightMode.OFFBOARD, 5.0, "offboard")
     # a 2 m step: within 10 cm in 3 s of vehicle time (+0.5 s for telemetry and the stream)
-    rig.offboard.set_position_ned(PositionNedYaw(5.0, 0.0, -3.0, 0.0))
-    rig.until(lambda: near(rig.ned(), (5.0, 0.0, -3.0), 0.1), 3.5, "2 m position step")
+    rig.offboard.set_position_ned(PositionNedYaw(n0 + 2.0, e0, -3.0, 0.0))
+    rig.until(lambda: near(rig.ned(), (n0 + 2.0, e0, -3.0), 0.1), 3.5, "2 m position step")
     rig.offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.5, 0.0, 0.0))
     rig.settle(4.0)
     v = rig.telemetry.position_velocity_ned().velocity
     assert (v.north_m_s, v.east_m_s, v.down_m_s) == pytest.approx((0.0, 0.5, 0.0), abs=0.1)
-    rig.offboard.set_position_velocity_ned(PositionNedYaw(5.0, 4.0, -3.0, 0.0),
+    rig.offboard.set_position_velocity_ned(PositionNedYaw(n0 + 2.0, e0 + 4.0, -3.0, 0.0),
                                            VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
-    rig.until(lambda: near(rig.ned(), (5.0, 4.0, -3.0), 0.1), 8.0, "position + velocity")
+    rig.until(lambda: near(rig.ned(), (n0 + 2.0, e0 + 4.0, -3.0), 0.1), 8.0,
+              "position + velocity")
     # attitude + thrust (SET_ATTITUDE_TARGET): level at PX4's hover thrust holds the altitude
     rig.offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.5))
     rig.settle(2.0)
@@ -205,4 +229,4 @@ def test_offboard_position_velocity_and_return_to_launch(rig):
     rig.until(lambda: rig.ned()[2] < -5.5, 10.0, "RTL climb to set_return_to_launch_altitude's")
     rig.until(lambda: not rig.telemetry.armed(), 60.0, "RTL landed and disarmed")
     n, e, _ = rig.ned()
-    assert math.hypot(n, e) < 0.2
+    assert math.hypot(n, e) < 0.2  # home: the local origin, wherever the flight started
