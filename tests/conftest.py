@@ -36,3 +36,17 @@ def flying_client():
     from tests.gcs_link import plant_client
 
     return plant_client()
+
+
+@pytest.fixture
+def vehicle():
+    """A real vehicle on loopback (tests/e2e_vehicle.Vehicle: glmav-sitl + glmav-autopilot at
+    real time, ground start, a pymavlink script link on a free instance), closed afterwards.
+    Only for tests marked ``processes``."""
+    from tests.e2e_vehicle import Vehicle
+
+    v = Vehicle()
+    try:
+        yield v
+    finally:
+        v.close()

@@ -34,13 +34,6 @@ def north_east_deg(n_m: float, e_m: float) -> tuple[float, float]:
     return lat, lon
 
 
-@pytest.fixture
-def v():
-    vehicle = Vehicle(speed=1.0)
-    yield vehicle
-    vehicle.close()
-
-
 def samples_within(v: Vehicle, target, seconds: float) -> tuple[int, float]:
     """LOCAL_POSITION_NED over ``seconds`` of vehicle time: (count, max distance to target)."""
     got, t0 = [], None
@@ -254,7 +247,8 @@ def jump_then_fly_mission(v: Vehicle) -> None:
     assert not any("Failsafe" in text for _, text in v.texts), v.texts
 
 
-def test_flight_as_a_user_script(v):
+def test_flight_as_a_user_script(vehicle):
+    v = vehicle
     check_heartbeat_params_intervals(v)
     arm_and_take_off(v)
     reposition(v)

@@ -25,15 +25,6 @@ MAVPROXY = Path(sys.executable).with_name("mavproxy.py")
 RTL_MODE = (4 << 16) | (5 << 24)
 
 
-@pytest.fixture
-def v():
-    vehicle = Vehicle()
-    try:
-        yield vehicle
-    finally:
-        vehicle.close()
-
-
 def mavproxy(v: Vehicle, tmp_path: Path, commands: str) -> subprocess.Popen:
     cmd = [sys.executable, str(MAVPROXY), f"--master=udpin:127.0.0.1:{14550 + v.k}",
            "--non-interactive", f"--state-basedir={tmp_path}",
@@ -52,7 +43,8 @@ def read_parm(path: Path) -> dict[str, float]:
 
 
 @pytest.mark.skipif(not MAVPROXY.exists(), reason="MAVProxy not installed (test extra)")
-def test_mavproxy_fetches_parameters_and_switches_to_rtl(v, tmp_path):
+def test_mavproxy_fetches_parameters_and_switches_to_rtl(vehicle, tmp_path):
+    v = vehicle
     assert v.ready() is not None, v.logs()
     ack = v.set_param("RTL_RETURN_ALT_M", 4.0)
     assert ack is not None and ack.param_value == 4.0
