@@ -146,7 +146,7 @@ def main() -> None:
 
 def _autopilot_step_rows(n: int) -> None:
     """The autopilot's per-step sim-link paths against the routes they replaced (the same
-    values and bytes; tests/test_mav_fast_paths.py): HIL_STATE_QUATERNION to the Measurement,
+    values and bytes; tests/twins/test_mav_fast_paths.py): HIL_STATE_QUATERNION to the Measurement,
     HIL_SENSOR's time, the actuator answer."""
     _, _, (_, state, *_), _ = _cases()
     home = (0.8278, 0.1491, 488.0)

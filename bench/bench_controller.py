@@ -8,7 +8,7 @@ tests. Target: <= 40 us median for every controller (they share the 1 kHz lockst
 baselines have no such check (-). The paper law's presets are timed twice: ``compiled`` (the
 numba kernel ``Controller.update`` runs by default, autopilot.control.batch_kernels.step) and
 ``python`` (``kernel='python'``, the reference implementation; the same numbers, see
-tests/test_controller_kernel.py).
+tests/twins/test_controller_kernel.py).
 """
 
 from __future__ import annotations

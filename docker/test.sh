@@ -114,7 +114,7 @@ check "compiled kernels cached in the image" docker run --rm --entrypoint sh "$G
 
 # --- 3. up ------------------------------------------------------------------------------------
 # Indices whose five ports no other test of this repository uses (defaults with up to 16
-# vehicles, tests/e2e_vehicle.py 100..140, tests/test_zenoh_flight.py 150..250), then 200..254.
+# vehicles, tests/e2e_vehicle.py 100..140, tests/processes/test_zenoh_flight.py 150..250), then 200..254.
 INDICES="26 27 28 29 56 57 58 59 $(seq -s ' ' 200 254)"
 pick_index() {  # the first index whose ports are free right now (bound on any address)
   "$py" - $INDICES <<'PY'
