@@ -153,6 +153,7 @@ def test_table_independent_of_chunk_size(reference_table):
 
 
 @pytest.mark.slow
+@pytest.mark.processes  # Dask worker processes
 def test_dask_one_and_two_workers_give_the_same_table(reference_table):
     spec = _spec()
     for n_workers, chunk in ((1, 3), (2, 5)):
@@ -165,6 +166,7 @@ def test_dask_one_and_two_workers_give_the_same_table(reference_table):
 
 
 @pytest.mark.slow
+@pytest.mark.processes  # Dask worker processes
 def test_killed_worker_mid_campaign_table_complete_and_equal(reference_table):
     spec = _spec()
     client = runner.local_client(2)
@@ -320,6 +322,7 @@ def test_laws_without_a_batched_form_fly_the_scalar_loop():
 
 
 @pytest.mark.slow
+@pytest.mark.processes  # Dask worker processes
 def test_cli_on_an_existing_scheduler_gives_the_in_process_table(tmp_path):
     from distributed import LocalCluster
 
