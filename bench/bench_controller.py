@@ -8,7 +8,7 @@ tests. Target: <= 40 us median for every controller (they share the 1 kHz lockst
 baselines have no such check (-). The paper law's presets are timed twice: ``compiled`` (the
 numba form ``Controller.update`` runs by default, autopilot.control.controller_kernel.update)
 and ``reference`` (``kernel='reference'``, ``Controller.update_reference``; the same numbers,
-see tests/test_controller_kernel.py).
+see tests/twins/test_controller_kernel.py).
 """
 
 from __future__ import annotations

@@ -6,8 +6,8 @@
 output feedback: the configurations :func:`covers` accepts) written for one vehicle in registers,
 expression by expression in the order of the Python code (:mod:`autopilot.control.controller`,
 which stays the reference and holds the paper's equations one function each), without fastmath,
-so that its floats are the same bits: ``tests/test_controller_kernel.py`` holds it to the
-reference update with exact equality, ``tests/test_batch_equality.py`` the batched controller
+so that its floats are the same bits: ``tests/twins/test_controller_kernel.py`` holds it to the
+reference update with exact equality, ``tests/twins/test_batch_equality.py`` the batched controller
 to it run by run.
 Python's ``min``/``max`` are spelt out (:func:`_pymin`, :func:`_pymax`: the same choice on NaN)
 and every division the Python allocation guards with ``except ZeroDivisionError`` is tested

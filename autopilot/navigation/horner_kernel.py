@@ -10,7 +10,7 @@ without fastmath (no fused multiply-add). The tables pad the shorter rows (the h
 derivatives) with leading zeros, which is exact: ``0.0 * x + 0.0`` is ``0.0`` for every finite
 ``x``, so the first real step is the loop's own ``0.0 * x + c``; a NaN or infinite ``x`` gives
 NaN in both.
-``tests/test_reference_minsnap_kernel.py`` holds the two to exact equality.
+``tests/twins/test_minsnap_kernel.py`` holds the two to exact equality.
 
 numba is imported and the kernel compiled by :func:`glmav.jit.njit` (or loaded from numba's
 on-disk cache) at the first :func:`load`, which PiecewisePolynomial calls when it is built with a

@@ -1,5 +1,5 @@
 """The parameters the navigator reads (a contract met by autopilot.commander.config.FlightConfig,
-which the commander hands over; tests/test_navigator.py checks it)."""
+which the commander hands over; tests/autopilot/navigator/test_navigator.py checks it)."""
 
 from __future__ import annotations
 

@@ -16,7 +16,7 @@ one :func:`fly` call shares the controller and the reference trajectory.
 
 :class:`MetricAccumulator` computes ``gcs_tools.logs.metrics.tracking_metrics`` (plus
 ``singular_fraction``) from running sums, maxima and the last band exit; it agrees with the
-record-based definition to round-off (``tests/test_batch_equality.py``).
+record-based definition to round-off (``tests/twins/test_batch_equality.py``).
 
 Failure semantics of the batched loop: a run that touches the ground plane is frozen and flagged
 ``crashed``; a run whose guard trips keeps flying the safe command (the scalar flight logic would
