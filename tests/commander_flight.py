@@ -1,5 +1,6 @@
 """A scripted set of flights through the FlightManager, recorded step by step: the fixture that
-holds the commander's behaviour fixed across a refactoring (tests/autopilot/commander/test_commander_golden.py).
+holds the commander's behaviour fixed across a refactoring
+(tests/autopilot/commander/test_commander_golden.py).
 
 Each flight drives a FlightManager as the autopilot's runtime does (``reference`` when armed,
 ``attitude_target``, ``after_control``; the launch sequence's ``control`` while it runs) over a

@@ -5,8 +5,8 @@ compiled loop that calls, for each run, the scalar controller's own compiled upd
 (:func:`autopilot.control.controller_kernel.update`: the law Eq. 33 / 45, the singularity guard
 and safe command, the exact allocation Eq. 14, chi Eq. 37, the T_z / T_z' integration with
 anti-windup and the zero-order-hold observers Eq. 38), so each run gets the bits of
-``Controller.update_reference`` (``tests/twins/test_batch_equality.py``). Each run has its own NOMINAL
-vehicle (mass, inertia, rotor coefficients); the gains are shared.
+``Controller.update_reference`` (``tests/twins/test_batch_equality.py``). Each run has its own
+NOMINAL vehicle (mass, inertia, rotor coefficients); the gains are shared.
 
 Measurements are :class:`glmav.signals.Measurement` whose fields hold ``(N,)`` arrays; the
 reference is one :class:`glmav.signals.Reference` of floats shared by every run. The state is a

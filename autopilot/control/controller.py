@@ -12,7 +12,8 @@ discrete closed loop, see docs/controller.md).
 
 Two forms of the update (docs/architecture.md, "Twins"): :meth:`Controller.update_reference`
 (this module, the reference) and :func:`autopilot.control.controller_kernel.update`, the same
-update compiled with numba (bit-for-bit the reference's floats; tests/twins/test_controller_kernel.py),
+update compiled with numba (bit-for-bit the reference's floats;
+tests/twins/test_controller_kernel.py),
 which ``Controller.update`` runs when the preset is one it covers (output feedback, exact
 allocation): ~3 us a step instead of ~20 us (bench/bench_controller.py). ``kernel="auto" |
 "compiled" | "reference"`` (:func:`glmav.jit.choose`) picks (:attr:`Controller.kernel`).

@@ -16,7 +16,8 @@ Discretisation at the sampling period tau (Livne and Levant's homogeneous form):
 the Taylor term tau^2/2 z2 in z0's update. Plain Euler makes z1 the forward difference, a bias of
 tau y''/2 that grows with y''; with the term the accuracy is the homogeneous one,
 |z0 - y| <= mu0 L tau^3, |z1 - y'| <= mu1 L tau^2, |z2 - y''| <= mu2 L tau (measured
-mu ~ (1.0, 1.7, 2.0) on a cubic, tests/autopilot/control/test_levant.py): the discrete sign function's chattering.
+mu ~ (1.0, 1.7, 2.0) on a cubic, tests/autopilot/control/test_levant.py): the discrete sign
+function's chattering.
 
 Plain floats; one channel per call.
 """

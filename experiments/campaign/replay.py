@@ -13,7 +13,8 @@
   --vehicle-nominal vehicle_nominal.toml``.
 
 Floats are written with ``repr`` (shortest round-trip form), so reading the files back gives the
-very numbers the campaign flew (``tests/experiments/test_campaign.py`` reads them and flies them again).
+very numbers the campaign flew (``tests/experiments/test_campaign.py`` reads them and flies them
+again).
 """
 
 from __future__ import annotations

@@ -8,8 +8,8 @@ one ``struct`` pack or unpack. The autopilot decodes HIL_STATE_QUATERNION with
 :class:`StateDecoder`, reads HIL_SENSOR's time with :func:`hil_sensor_time_usec` and answers
 with :func:`encode_actuator_command` at every lockstep step; the simulator encodes its state and
 sensors with :func:`encode_hil_state_si` and :func:`encode_hil_sensor_si`.
-``tests/twins/test_mav_fast_paths.py`` and ``tests/twins/test_hil_fast.py`` hold each to its reference
-(bytes, floats and errors).
+``tests/twins/test_mav_fast_paths.py`` and ``tests/twins/test_hil_fast.py`` hold each to its
+reference (bytes, floats and errors).
 """
 
 from __future__ import annotations

@@ -8,7 +8,6 @@ import pytest
 from glmav import jit
 
 
-
 def _hyp(a, b):
     return (a * a + b * b) ** 0.5
 

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import pytest
 
+from tests.processes.test_gcs_cli_e2e import GOLDEN, _instance, gcs, ok
 from tests.procs import Proc, free_port
-from tests.test_gcs_cli_e2e import GOLDEN, _instance, gcs, ok
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
 PLAN = GOLDEN / "takeoff_here.waypoints"  # drawn in Sevilla

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import pytest
 
-from glmav import jit
 from tests.procs import ROOT
 
 pytestmark = pytest.mark.processes

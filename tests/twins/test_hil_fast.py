@@ -1,6 +1,6 @@
 """The one-call encoders of the hot path (glmav.mav.hil_fast) give the bytes of the
-message-tuple route (which tests/glmav/mav/test_hil.py checks against pymavlink), written out here and
-as the named references of glmav.mav.hil, over random and edge-case inputs."""
+message-tuple route (which tests/glmav/mav/test_hil.py checks against pymavlink), written out here
+and as the named references of glmav.mav.hil, over random and edge-case inputs."""
 
 from __future__ import annotations
 

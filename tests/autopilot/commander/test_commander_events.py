@@ -4,7 +4,7 @@ no ground-station surface, the only caller of pop_events; the in-process flights
 from __future__ import annotations
 
 from autopilot.commander.modes import EVENTS_KEPT, FlightManager
-from tests.test_gcs_common import meas, step
+from tests.gcs_surface import meas, step
 
 
 def test_undrained_events_keep_the_newest_and_count_the_rest():

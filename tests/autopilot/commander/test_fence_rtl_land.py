@@ -16,8 +16,8 @@ from numpy.testing import assert_allclose
 from autopilot.commander.config import FlightConfig
 from autopilot.commander.modes import Mode
 from glmav.fence import FenceArea
-from tests.test_gcs_common import fly, meas, step
-from tests.test_px4_parity import hovering
+from tests.autopilot.commander.test_px4_parity import hovering
+from tests.gcs_surface import fly, meas, step
 
 CIRCLE = FenceArea("circle", False, center=(10.0, 0.0), radius_m=3.0)
 

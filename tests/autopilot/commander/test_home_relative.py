@@ -16,7 +16,7 @@ from autopilot.commander.geofence import Geofence
 from autopilot.commander.modes import Mode
 from autopilot.mavlink.mission import item_to_step
 from glmav.frames import ned_to_geodetic
-from tests.test_gcs_common import Link, M, command, fly, make, meas, of_type, step
+from tests.gcs_surface import Link, M, command, fly, make, meas, of_type, step
 
 
 @pytest.mark.parametrize("p, problem", [

@@ -11,8 +11,8 @@ from numpy.testing import assert_allclose
 
 from autopilot.commander.config import FlightConfig
 from autopilot.commander.failsafe import Setpoint
-from autopilot.navigator.glide import Glide, hold_state, state_from_reference
 from autopilot.navigation.prefilter import Prefilter
+from autopilot.navigator.glide import Glide, hold_state, state_from_reference
 from glmav.signals import Measurement, Reference
 
 CFG = FlightConfig()

@@ -10,8 +10,8 @@ from numpy.testing import assert_allclose
 
 from autopilot.commander.config import FlightConfig
 from autopilot.mavlink.params import PX4_ALIASES
-from tests.test_gcs_common import Link, M, make, meas, of_type, step
-from tests.test_px4_parity import hovering
+from tests.autopilot.commander.test_px4_parity import hovering
+from tests.gcs_surface import Link, M, make, meas, of_type, step
 
 DT = 0.02
 

@@ -13,10 +13,10 @@ from numpy.testing import assert_allclose
 from autopilot.commander.config import FlightConfig
 from autopilot.navigator.rtl import destination, mission_landing
 from glmav.mission import MissionStep
-from tests.test_fence_rtl_land import fly_logged
-from tests.test_gcs_common import Link, M, fly, make, of_type
-from tests.test_gcs_params import param_set
-from tests.test_px4_parity import hovering
+from tests.autopilot.commander.test_fence_rtl_land import fly_logged
+from tests.autopilot.commander.test_px4_parity import hovering
+from tests.autopilot.mavlink.test_params import param_set
+from tests.gcs_surface import Link, M, fly, make, of_type
 
 NAN = math.nan
 HOME = (0.0, 0.0, 0.0)
