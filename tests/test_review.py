@@ -65,10 +65,11 @@ def test_two_vehicles_figures_and_html(log, tmp_path):
         for p in res.figures[s].values():
             assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
             assert f"src='{p.name}'" in html
-    assert "halfway &lt;there&gt;" in html and "MISSION_ITEM_REACHED seq 3" in html
+    assert "halfway &lt;there&gt;" in html and "Mission item 3 reached" in html
     assert "No bytes skipped" in html
-    events = [e for e in res.events if e[1] == 1 and "STATUSTEXT" in e[2]]
-    assert_allclose(events[0][0], truth["duration_s"] / 2 - 0.02, atol=1e-3)
+    # on the vehicle clock: boot 5 s + half the flight (the last time_boot_ms sent before it)
+    events = [e for e in res.events if e[1] == 1 and "halfway" in e[2]]
+    assert events[0][0] == 5.0 + truth["duration_s"] / 2
 
 
 def test_corrupted_log_reports_skipped_bytes(log, tmp_path):
@@ -97,7 +98,7 @@ def test_bad_inputs(log, tmp_path):
     path, _ = log
     with pytest.raises(ReviewError, match="no such log file"):
         review(tmp_path / "missing.tlog", tmp_path)
-    with pytest.raises(ReviewError, match=r"no LOCAL_POSITION_NED from system 9 \(vehicles"):
+    with pytest.raises(ReviewError, match=r"no vehicle telemetry from system 9 \(vehicles"):
         review(path, tmp_path, sysid=9)
     junk = tmp_path / "junk.tlog"
     junk.write_bytes(bytes(1000))

@@ -1,39 +1,40 @@
-"""Review a flight log: ``.tlog`` -> time series, tracking metrics, figures, one HTML report.
+"""Review a flight log: any vehicle's whole flight -> metrics, an interactive HTML report, figures.
 
-Telemetry contract this relies on (what the autopilot sends, PX4-style, MAVLink 2):
+``glmav-gcs review LOG [--compare LOG2]``: LOG is a MAVLink ``.tlog`` (PX4, ArduPilot or this
+project; rotated segments ``LOG.1``, ... read too) or a PX4 ULog ``.ulg``
+(:mod:`gcs_tools.logs.readers`). Every vehicle (system id) with telemetry is reviewed unless
+``sysid`` picks one. What is reviewed:
 
-=========================== ==================================================================
-LOCAL_POSITION_NED          measured p, v (NED, m, m/s); its ``time_boot_ms`` stamps the series
-POSITION_TARGET_LOCAL_NED   the reference p_d (x, y, z) and psi_d (``yaw``); linearly interpolated
-                            onto the position stamps (yaw unwrapped first)
-ATTITUDE                    phi, theta, psi (roll, pitch, yaw), interpolated likewise
-ACTUATOR_OUTPUT_STATUS      ``active == 4``, ``actuator[0..3]`` = Omega1 (rad/s), Omega2 (rad/s),
-                            delta_cx (rad), delta_cy (rad): **physical units, not PWM**
-NAMED_VALUE_FLOAT           controller internals by name (``TZ``, ``SAT`` = 1.0 when the
-                            allocation saturated in the last period); held (zero-order)
-HEARTBEAT, STATUSTEXT,      listed in the report; timed by the log stamps mapped onto the
-MISSION_ITEM_REACHED        vehicle clock
-=========================== ==================================================================
+- the whole flight, every track on the vehicle's own clock (:mod:`gcs_tools.logs.flightlog`),
+  modes named as the autopilot names them (:mod:`gcs_tools.logs.modes`), events at the vehicle
+  time they happened (:mod:`gcs_tools.logs.mavlog`);
+- tracking metrics (:func:`gcs_tools.logs.metrics.tracking_metrics`) wherever a position
+  reference exists: on the position samples the reference covers (``t_s`` zero at the first
+  one; a reference gap longer than :data:`MAX_REFERENCE_GAP_S` is no reference), for the whole
+  flight (after ``after_s``) and per mode segment; the attitude setpoint and
+  NAV_CONTROLLER_OUTPUT errors add ``rms_roll_error_rad``, ``rms_pitch_error_rad``,
+  ``rms_alt_error_m``, ``rms_xtrack_error_m``. Without a reference the report says so and
+  reviews the rest;
+- ``report.html`` (:mod:`gcs_tools.logs.report_html`: interactive, self-contained, offline),
+  the PNG figures of the referenced stretch (``sys{N}_*.png``, for papers), ``metrics.json``
+  (one vehicle) or ``metrics_sys{N}.json`` with ``write_json``, ``series_sys{N}.csv`` with
+  ``write_csv``.
 
-Time is the vehicle's boot clock (``time_boot_ms``, ``time_usec``), not the log stamps, so
-lockstep SITL running faster or slower than real time reviews correctly; the series' ``t_s`` is
-zero at the first position sample that has a reference on both sides. Every vehicle (system id)
-that sent LOCAL_POSITION_NED is reviewed unless ``sysid`` picks one. A rotated log (``LOG``,
-``LOG.1``, ... as ``glmav-gcs log --rotate-mb/--rotate-s`` writes it) is read whole. Output
-in ``out_dir``: ``report.html`` (PNGs referenced beside it), ``sys{N}_*.png``; with
-``write_json`` ``metrics.json`` (one vehicle) or ``metrics_sys{N}.json`` (several); with
-``write_csv`` ``series_sys{N}.csv``. Payloads are decoded column-wise with pymavlink's message
-layouts.
+``compare``: a second log (a SITL replay, another controller) on the same time axis, shifted so
+that its first referenced sample (else its first position sample) meets the first log's; the
+page tables the metric deltas. Bad input raises ReviewError with one line; every output file is
+written to a staging folder first and moved into ``out_dir`` only when all are done, so a
+failed review leaves nothing half written.
 """
 
 from __future__ import annotations
 
 import argparse
-import html
 import math
-import re
+import os
+import shutil
 import sys
-from collections import defaultdict
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,60 +42,34 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_tools.logs.figures import tracking_figures
-from gcs_tools.logs.metrics import tracking_metrics, write_metrics_json
-from gcs_tools.logs.tlog import TlogReport, read_tlog_set
+from gcs_tools.logs.flightlog import FlightLog
+from gcs_tools.logs.mavlog import LogFormatError, decode_column, message_dtype
+from gcs_tools.logs.metrics import tracking_metrics, wrap_angle, write_metrics_json
+from gcs_tools.logs.modes import Segment, segments
+from gcs_tools.logs.readers import read_log
+from gcs_tools.logs.report_html import Flight, render
+from gcs_tools.logs.tlog import TlogReport
 from glmav.config import ConfigError
 from glmav.params import load_vehicle
 
-ID_LOCAL_POSITION_NED = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
-ID_POSITION_TARGET = mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED
-ID_ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE
-ID_ACTUATOR_OUTPUT_STATUS = mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS
-ID_NAMED_VALUE_FLOAT = mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT
-ID_HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
-ID_STATUSTEXT = mavlink.MAVLINK_MSG_ID_STATUSTEXT
-ID_MISSION_ITEM_REACHED = mavlink.MAVLINK_MSG_ID_MISSION_ITEM_REACHED
-_NP = {"Q": "<u8", "q": "<i8", "I": "<u4", "i": "<i4", "H": "<u2", "h": "<i2", "B": "u1",
-       "b": "i1", "f": "<f4", "d": "<f8", "c": "S1"}
+__all__ = ["SERIES_COLUMNS", "ReviewError", "ReviewResult", "VehicleSeries", "decode_column",
+           "main", "message_dtype", "metric_series", "review", "write_synthetic_log"]
+
+MAX_REFERENCE_GAP_S = 1.0
 SERIES_COLUMNS = ("t_s", "t_boot_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s",
                   "x_d_m", "y_d_m", "z_d_m", "psi_d_rad", "phi_rad", "theta_rad", "psi_rad",
                   "omega1_rad_s", "omega2_rad_s", "delta_cx_rad", "delta_cy_rad", "sat")
+SEGMENT_KEYS = ("rms_position_error_m", "max_position_error_m", "rms_yaw_error_rad",
+                "duration_s", "samples")
 
 
 class ReviewError(ValueError):
-    """The log cannot be reviewed (missing file, no vehicle, no reference ...); one line."""
-
-
-def message_dtype(msgid: int) -> np.dtype:
-    """numpy structured dtype of a message's full (untruncated) wire payload, from pymavlink."""
-    cls = mavlink.mavlink_map[msgid]
-    tokens = re.findall(r"(\d*)([a-zA-Z])", cls.unpacker.format.lstrip("<"))
-    fields = []
-    for name, (count, code) in zip(cls.ordered_fieldnames, tokens, strict=True):
-        if code == "s":
-            fields.append((name, f"S{count}"))
-        elif count and int(count) > 1:
-            fields.append((name, _NP[code], (int(count),)))
-        else:
-            fields.append((name, _NP[code]))
-    dt = np.dtype(fields)
-    if dt.itemsize != cls.unpacker.size:  # pragma: no cover - a pymavlink layout we misread
-        raise ReviewError(f"{cls.msgname}: cannot map wire format {cls.unpacker.format}")
-    return dt
-
-
-def decode_column(payloads: list[bytes], msgid: int) -> np.ndarray:
-    """Decode payloads of one message type into a structured array (zero-extends MAVLink 2)."""
-    dt = message_dtype(msgid)
-    size = dt.itemsize
-    buf = b"".join(pl[:size] + bytes(size - len(pl)) if len(pl) != size else pl
-                   for pl in payloads)
-    return np.frombuffer(buf, dtype=dt)
+    """The log cannot be reviewed (missing, empty, unreadable, no vehicle ...); one line."""
 
 
 @dataclass
 class VehicleSeries:
-    """One vehicle's series on the position stamps (SI, NED); absent sources are None."""
+    """One vehicle's position samples that have a reference (SI, NED); absent sources None."""
 
     sysid: int
     t_s: np.ndarray
@@ -125,19 +100,17 @@ class ReviewResult:
     sysids: list[int]
     metrics: dict[int, dict]
     figures: dict[int, dict[str, Path]]
-    series: dict[int, VehicleSeries]
+    series: dict[int, VehicleSeries | None]
     json: dict[int, Path] = field(default_factory=dict)
     csv: dict[int, Path] = field(default_factory=dict)
-    events: list[tuple[float, int, str]] = field(default_factory=list)
+    events: list[tuple[float, int, str]] = field(default_factory=list)  # vehicle clock
+    logs: dict[int, FlightLog] = field(default_factory=dict)
+    segment_metrics: dict[int, list[tuple[Segment, dict]]] = field(default_factory=dict)
+    compare: ReviewResult | None = None
 
 
 def _interp_angle(t, ts, a):
     return np.angle(np.exp(1j * np.interp(t, ts, np.unwrap(a))))
-
-
-def _sorted(cols: np.ndarray, t: np.ndarray):
-    order = np.argsort(t, kind="stable")
-    return cols[order], t[order]
 
 
 def _hold(t, ts, v):
@@ -145,181 +118,206 @@ def _hold(t, ts, v):
     return v[k]
 
 
-def build_series(sysid: int, groups: dict[int, list[bytes]]) -> VehicleSeries:
-    """Series of one vehicle from its payloads grouped by message id."""
-    if ID_LOCAL_POSITION_NED not in groups:
-        raise ReviewError(f"system {sysid}: no LOCAL_POSITION_NED in the log")
-    if ID_POSITION_TARGET not in groups:
-        raise ReviewError(f"system {sysid}: no POSITION_TARGET_LOCAL_NED (reference) in the log")
-    if ID_ATTITUDE not in groups:
-        raise ReviewError(f"system {sysid}: no ATTITUDE in the log")
-    pos = decode_column(groups[ID_LOCAL_POSITION_NED], ID_LOCAL_POSITION_NED)
-    pos, tp = _sorted(pos, pos["time_boot_ms"] * 1e-3)
-    tgt = decode_column(groups[ID_POSITION_TARGET], ID_POSITION_TARGET)
-    tgt, tt = _sorted(tgt, tgt["time_boot_ms"] * 1e-3)
-    att = decode_column(groups[ID_ATTITUDE], ID_ATTITUDE)
-    att, ta = _sorted(att, att["time_boot_ms"] * 1e-3)
-    keep = (tp >= max(tt[0], ta[0])) & (tp <= min(tt[-1], ta[-1]))
+def _covered(t, ts, max_gap_s: float) -> np.ndarray:
+    """Samples ``t`` inside the span of ``ts`` and not inside a gap longer than ``max_gap_s``."""
+    k = np.searchsorted(ts, t, side="right")
+    inside = (k > 0) & (k < ts.size) | (t == ts[-1])
+    lo = ts[np.clip(k - 1, 0, ts.size - 1)]
+    hi = ts[np.clip(k, 0, ts.size - 1)]
+    return inside & ((hi - lo <= max_gap_s) | (t == lo))
+
+
+def metric_series(log: FlightLog) -> VehicleSeries | None:
+    """The position samples a reference covers, with the reference on them (module doc);
+    None without position or reference, or with fewer than 2 such samples."""
+    if not (log.has("position") and log.has("position_setpoint")):
+        return None
+    pos, sp = log.tracks["position"], log.tracks["position_setpoint"]
+    tp, tt = pos.t, sp.t
+    keep = _covered(tp, tt, MAX_REFERENCE_GAP_S)
+    att = log.tracks.get("attitude") if log.has("attitude") else None
+    if att is not None:
+        keep &= (tp >= att.t[0]) & (tp <= att.t[-1])
     if np.count_nonzero(keep) < 2:
-        raise ReviewError(f"system {sysid}: fewer than 2 position samples overlap the reference")
-    pos, tp = pos[keep], tp[keep]
-    p = np.column_stack([pos["x"], pos["y"], pos["z"]]).astype(float)
-    v = np.column_stack([pos["vx"], pos["vy"], pos["vz"]]).astype(float)
-    p_d = np.column_stack([np.interp(tp, tt, tgt[k].astype(float)) for k in ("x", "y", "z")])
-    psi_d = _interp_angle(tp, tt, tgt["yaw"].astype(float))
-    eta = np.column_stack([np.interp(tp, ta, att["roll"].astype(float)),
-                           np.interp(tp, ta, att["pitch"].astype(float)),
-                           _interp_angle(tp, ta, att["yaw"].astype(float))])
-    actuators = None
-    if ID_ACTUATOR_OUTPUT_STATUS in groups:
-        act = decode_column(groups[ID_ACTUATOR_OUTPUT_STATUS], ID_ACTUATOR_OUTPUT_STATUS)
-        act = act[act["active"] >= 4]
-        if act.size:
-            act, tu = _sorted(act, act["time_usec"] * 1e-6)
-            a4 = act["actuator"][:, :4].astype(float)
-            actuators = np.column_stack([np.interp(tp, tu, a4[:, k]) for k in range(4)])
-    named: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    if ID_NAMED_VALUE_FLOAT in groups:
-        nv = decode_column(groups[ID_NAMED_VALUE_FLOAT], ID_NAMED_VALUE_FLOAT)
-        names = np.char.decode(np.char.rstrip(nv["name"], b"\0"), "ascii", "replace")
-        for name in np.unique(names):
-            sel, tn = _sorted(nv[names == name], nv["time_boot_ms"][names == name] * 1e-3)
-            named[str(name)] = (tn, sel["value"].astype(float))
-    saturated = None
-    if "SAT" in named:
-        saturated = _hold(tp, *named["SAT"])
-    return VehicleSeries(sysid, tp - tp[0], tp, p, v, p_d, psi_d, eta, actuators, saturated,
-                         named)
-
-
-def _events(records, t_shift: dict[int, float]) -> list[tuple[float, int, str]]:
-    """STATUSTEXT, MISSION_ITEM_REACHED and HEARTBEAT changes as (t_s, sysid, text)."""
-    out = []
-    last_hb: dict[int, tuple] = {}
-    for r in records:
-        if r.msgid not in (ID_STATUSTEXT, ID_MISSION_ITEM_REACHED, ID_HEARTBEAT):
-            continue
-        if r.sysid not in t_shift:
-            continue
-        t = r.t_us * 1e-6 - t_shift[r.sysid]
-        row = decode_column([r.payload], r.msgid)[0]
-        if r.msgid == ID_STATUSTEXT:
-            text = row["text"].split(b"\0")[0].decode("utf-8", "replace")
-            out.append((t, r.sysid, f"STATUSTEXT severity {int(row['severity'])}: {text}"))
-        elif r.msgid == ID_MISSION_ITEM_REACHED:
-            out.append((t, r.sysid, f"MISSION_ITEM_REACHED seq {int(row['seq'])}"))
-        else:
-            state = (int(row["base_mode"]), int(row["custom_mode"]), int(row["system_status"]))
-            if last_hb.get(r.sysid) != state:
-                armed = "armed" if state[0] & mavlink.MAV_MODE_FLAG_SAFETY_ARMED else "disarmed"
-                out.append((t, r.sysid, f"HEARTBEAT {armed}, base_mode {state[0]}, "
-                                        f"custom_mode {state[1]}, system_status {state[2]}"))
-                last_hb[r.sysid] = state
-    return out
-
-
-def _clock_offsets(records, series: dict[int, VehicleSeries]) -> dict[int, float]:
-    """Per vehicle: log stamp (s) minus review time t_s, median over position messages."""
-    out = {}
-    for sysid, s in series.items():
-        stamps = np.array([r.t_us * 1e-6 for r in records
-                           if r.sysid == sysid and r.msgid == ID_LOCAL_POSITION_NED])
-        boot = np.array([int.from_bytes(r.payload[:4].ljust(4, b"\0"), "little") * 1e-3
-                         for r in records
-                         if r.sysid == sysid and r.msgid == ID_LOCAL_POSITION_NED])
-        out[sysid] = float(np.median(stamps - boot)) + float(s.t_boot_s[0])
-    return out
-
-
-def _fmt(v) -> str:
-    if isinstance(v, float):
-        return "n/a" if not math.isfinite(v) else f"{v:.4g}"
-    return html.escape(str(v))
-
-
-def write_html(path: Path, log_path: Path, result: ReviewResult) -> Path:
-    """The self-contained report: log health, a metrics table, figures, events."""
-    rep = result.report
-    e = html.escape
-    parts = [
-        "<!DOCTYPE html><html><head><meta charset='utf-8'>",
-        f"<title>Flight review: {e(log_path.name)}</title><style>",
-        "body{font-family:sans-serif;margin:2em}table{border-collapse:collapse}"
-        "td,th{border:1px solid #bbb;padding:2px 8px;text-align:right}"
-        ".bad{color:#b00;font-weight:bold}img{max-width:48%;margin:4px}",
-        f"</style></head><body><h1>Flight review: {e(log_path.name)}</h1>",
-        f"<p>{rep.records} records, {rep.bytes_total} bytes.</p>",
-    ]
-    if rep.bytes_skipped:
-        parts.append(f"<p class='bad'>Corrupted log: skipped {rep.bytes_skipped} bytes in "
-                     f"{rep.skip_events} place(s) (truncated tail {rep.truncated_tail_bytes} "
-                     "bytes).</p>")
+        return None
+    tp = tp[keep]
+    p_d = np.column_stack([np.interp(tp, tt, sp[k]) for k in ("x", "y", "z")])
+    ok = np.all(np.isfinite(p_d), axis=1)
+    if np.count_nonzero(ok) < 2:
+        return None
+    idx = np.flatnonzero(keep)[ok]
+    tp, p_d = tp[ok], p_d[ok]
+    yaw = sp["yaw"]
+    fin = np.isfinite(yaw)
+    psi_d = (_interp_angle(tp, tt[fin], yaw[fin]) if np.count_nonzero(fin) >= 2
+             else np.full(tp.size, np.nan))
+    if att is not None:
+        eta = np.column_stack([np.interp(tp, att.t, att["roll"]),
+                               np.interp(tp, att.t, att["pitch"]),
+                               _interp_angle(tp, att.t, att["yaw"])])
     else:
-        parts.append("<p>No bytes skipped.</p>")
-    for sysid in result.sysids:
-        m = result.metrics[sysid]
-        parts.append(f"<h2>System {sysid}</h2><table><tr><th>metric</th><th>value</th></tr>")
-        parts += [f"<tr><td style='text-align:left'>{e(k)}</td><td>{_fmt(v)}</td></tr>"
-                  for k, v in m.items()]
-        parts.append("</table><p>")
-        parts += [f"<img src='{e(p.name)}' alt='{e(name)}'>"
-                  for name, p in result.figures[sysid].items()]
-        parts.append("</p>")
-    parts.append("<h2>Events</h2><table><tr><th>t [s]</th><th>sysid</th><th>event</th></tr>")
-    parts += [f"<tr><td>{t:.2f}</td><td>{s}</td><td style='text-align:left'>{e(x)}</td></tr>"
-              for t, s, x in result.events]
-    parts.append("</table></body></html>\n")
-    path.write_text("\n".join(parts))
-    return path
+        eta = np.full((tp.size, 3), np.nan)
+    actuators = None
+    if log.has("actuators") and len(log.tracks["actuators"].cols) >= 4:
+        a = log.tracks["actuators"]
+        actuators = np.column_stack([np.interp(tp, a.t, a[k]) for k in list(a.cols)[:4]])
+    named = {k[6:]: (tr.t, tr["value"]) for k, tr in log.tracks.items() if k.startswith("named.")}
+    saturated = _hold(tp, *named["SAT"]) if "SAT" in named else None
+    return VehicleSeries(log.sysid, tp - tp[0], tp, pos.stack("x", "y", "z")[idx],
+                         pos.stack("vx", "vy", "vz")[idx], p_d, psi_d, eta, actuators,
+                         saturated, named)
+
+
+def _rms(x):
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x * x))) if x.size else math.nan
+
+
+def _max_abs(x):
+    x = x[np.isfinite(x)]
+    return float(np.max(np.abs(x))) if x.size else math.nan
+
+
+def extra_metrics(log: FlightLog) -> dict:
+    """Attitude-setpoint and NAV_CONTROLLER_OUTPUT tracking errors (module doc)."""
+    out = {}
+    if log.has("attitude") and log.has("attitude_setpoint"):
+        a, s = log.tracks["attitude"], log.tracks["attitude_setpoint"]
+        inside = _covered(a.t, s.t, MAX_REFERENCE_GAP_S)
+        for k in ("roll", "pitch"):
+            fin = np.isfinite(s[k])
+            if np.count_nonzero(fin) >= 2 and inside.any():
+                err = wrap_angle(a[k][inside] - np.interp(a.t[inside], s.t[fin], s[k][fin]))
+                out[f"rms_{k}_error_rad"] = _rms(err)
+                out[f"max_{k}_error_rad"] = _max_abs(err)
+    if log.has("nav_error"):
+        n = log.tracks["nav_error"]
+        for k in ("alt_error", "xtrack_error"):
+            out[f"rms_{k}_m"] = _rms(n[k])
+            out[f"max_{k}_m"] = _max_abs(n[k])
+    return out
+
+
+def _metrics(log: FlightLog, s: VehicleSeries | None, after_s: float):
+    m: dict = {}
+    seg: list[tuple[Segment, dict]] = []
+    if s is not None:
+        m = tracking_metrics(s.t_s, s.p, s.p_d, s.eta[:, 2], s.psi_d, s.eta, s.saturated, after_s)
+        for sg in segments(log.modes, log.time_span()[1]):
+            sel = (s.t_boot_s >= sg.t0_s) & (s.t_boot_s < sg.t1_s)
+            if np.count_nonzero(sel) >= 2:
+                sm = tracking_metrics(s.t_s[sel], s.p[sel], s.p_d[sel], s.eta[sel, 2],
+                                      s.psi_d[sel], s.eta[sel], None, 0.0)
+                seg.append((sg, {k: sm[k] for k in SEGMENT_KEYS}))
+    m.update(extra_metrics(log))
+    return m, seg
+
+
+def _align_s(log: FlightLog, s: VehicleSeries | None) -> float:
+    if s is not None:
+        return float(s.t_boot_s[0])
+    if log.has("position"):
+        return float(log.tracks["position"].t[0])
+    return log.time_span()[0]
+
+
+def _load(log_path: Path, sysid: int | None) -> tuple[list[FlightLog], TlogReport]:
+    try:
+        logs, report = read_log(log_path)
+    except LogFormatError as exc:
+        raise ReviewError(str(exc)) from None
+    if sysid is not None:
+        have = [g.sysid for g in logs]
+        logs = [g for g in logs if g.sysid == sysid]
+        if not logs:
+            raise ReviewError(f"{log_path}: no vehicle telemetry from system {sysid} "
+                              f"(vehicles in log: {have})")
+    return logs, report
+
+
+def _health(report: TlogReport, kind: str) -> list[str]:
+    out = [f"{report.records} {'samples' if kind == 'ulog' else 'records'}, "
+           f"{report.bytes_total} bytes."]
+    if kind != "ulog":
+        out.append("No bytes skipped." if not report.bytes_skipped else
+                   f"Corrupted log: skipped {report.bytes_skipped} bytes in "
+                   f"{report.skip_events} place(s) (truncated tail "
+                   f"{report.truncated_tail_bytes} bytes).")
+    return out
 
 
 def review(log_path, out_dir, *, sysid: int | None = None, after_s: float = 10.0,
            write_json: bool = False, write_csv: bool = False, limits=None,
-           figures: bool = True) -> ReviewResult:
-    """Review ``log_path`` into ``out_dir`` (see module doc); raises ReviewError on bad input.
+           figures: bool = True, compare=None) -> ReviewResult:
+    """Review ``log_path`` into ``out_dir`` (module doc); raises ReviewError on bad input.
 
-    ``limits``: actuator limits for the input figure (e.g. ``glmav.params.VehicleParams``).
+    ``limits``: actuator limits for the input figure (e.g. ``glmav.params.VehicleParams``);
+    ``compare``: a second log's path (its vehicle ``sysid`` if it has it, else its first).
     """
     log_path = Path(log_path)
-    if not log_path.is_file():
-        raise ReviewError(f"{log_path}: no such log file")
-    records, report = read_tlog_set(log_path)
-    groups: dict[int, dict[int, list[bytes]]] = defaultdict(lambda: defaultdict(list))
-    for r in records:
-        groups[r.sysid][r.msgid].append(r.payload)
-    vehicles = sorted(s for s, g in groups.items() if ID_LOCAL_POSITION_NED in g)
-    if sysid is not None:
-        if sysid not in vehicles:
-            raise ReviewError(f"{log_path}: no LOCAL_POSITION_NED from system {sysid} "
-                              f"(vehicles in log: {vehicles or 'none'})")
-        vehicles = [sysid]
-    if not vehicles:
-        raise ReviewError(f"{log_path}: no vehicle telemetry (LOCAL_POSITION_NED) in "
-                          f"{report.records} records; {report.bytes_skipped} bytes skipped")
+    logs, report = _load(log_path, sysid)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    series = {s: build_series(s, groups[s]) for s in vehicles}
-    result = ReviewResult(out, out / "report.html", report, vehicles, {}, {}, series)
-    for s, vs in series.items():
-        result.metrics[s] = tracking_metrics(vs.t_s, vs.p, vs.p_d, vs.eta[:, 2], vs.psi_d, vs.eta,
-                                             vs.saturated, after_s)
-        figs = {}
-        if figures:
-            inputs = None if vs.actuators is None else tuple(vs.actuators.T)
-            figs = tracking_figures(out, vs.t_s, vs.p, vs.p_d, vs.eta[:, 2], vs.psi_d,
-                                    inputs=inputs, limits=limits, prefix=f"sys{s}_",
-                                    title=f"system {s}")
-        result.figures[s] = figs
-        extra = {"sysid": s, "log": str(log_path), "bytes_skipped": report.bytes_skipped}
-        if write_json:
-            name = "metrics.json" if len(vehicles) == 1 else f"metrics_sys{s}.json"
-            result.json[s] = write_metrics_json(out / name, result.metrics[s], **extra)
-        if write_csv:
-            result.csv[s] = out / f"series_sys{s}.csv"
-            np.savetxt(result.csv[s], vs.table(), delimiter=",", fmt="%.9g",
-                       header=",".join(SERIES_COLUMNS), comments="")
-    result.events = _events(records, _clock_offsets(records, series))
-    write_html(result.html, log_path, result)
+    vehicles = [g.sysid for g in logs]
+    result = ReviewResult(out, out / "report.html", report, vehicles, {}, {}, {})
+    flights: list[Flight] = []
+    for g in logs:
+        s = metric_series(g)
+        m, seg = _metrics(g, s, after_s)
+        result.logs[g.sysid], result.series[g.sysid] = g, s
+        result.metrics[g.sysid], result.segment_metrics[g.sysid] = m, seg
+        name = log_path.name if len(logs) == 1 else f"{log_path.name} system {g.sysid}"
+        flights.append(Flight(name, g, s, m, seg))
+        result.events += [(t, g.sysid, text) for t, text in g.events]
+        result.events += [(t, g.sysid, f"Mode {n}") for t, n in g.modes]
+    result.events.sort(key=lambda e: (e[0], e[1]))
+    compare_note = ""
+    if compare is not None:
+        compare = Path(compare)
+        clogs, crep = _load(compare, None)
+        c = next((g for g in clogs if g.sysid == logs[0].sysid), clogs[0])
+        cs = metric_series(c)
+        cm, cseg = _metrics(c, cs, after_s)
+        shift = _align_s(logs[0], result.series[logs[0].sysid]) - _align_s(c, cs)
+        name = compare.name if compare.name != log_path.name else f"{compare} (compare)"
+        flights = flights[:1] + [Flight(name, c, cs, cm, cseg, shift)]
+        compare_note = (f"Comparing with {compare}: its times shifted by {shift:+.3f} s so that "
+                        "both flights start their reference (or position) together.")
+        result.compare = ReviewResult(out, out / "report.html", crep, [c.sysid], {c.sysid: cm},
+                                      {}, {c.sysid: cs}, logs={c.sysid: c},
+                                      segment_metrics={c.sysid: cseg})
+    out.parent.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    try:
+        pngs: dict[str, str] = {}
+        for g in logs:
+            s, sid = result.series[g.sysid], g.sysid
+            figs: dict[str, Path] = {}
+            if figures and s is not None:
+                inputs = (None if s.actuators is None or g.actuator_labels[:1] != ["Omega1 [rad/s]"]
+                          else tuple(s.actuators.T))
+                figs = tracking_figures(stage, s.t_s, s.p, s.p_d, s.eta[:, 2], s.psi_d,
+                                        inputs=inputs, limits=limits, prefix=f"sys{sid}_",
+                                        title=f"system {sid}")
+            result.figures[sid] = {k: out / p.name for k, p in figs.items()}
+            pngs.update({f"system {sid} {k}": p.name for k, p in figs.items()})
+            extra = {"sysid": sid, "log": str(log_path), "bytes_skipped": report.bytes_skipped}
+            if write_json:
+                name = "metrics.json" if len(logs) == 1 else f"metrics_sys{sid}.json"
+                write_metrics_json(stage / name, result.metrics[sid], **extra)
+                result.json[sid] = out / name
+            if write_csv and s is not None:
+                result.csv[sid] = out / f"series_sys{sid}.csv"
+                np.savetxt(stage / result.csv[sid].name, s.table(), delimiter=",", fmt="%.9g",
+                           header=",".join(SERIES_COLUMNS), comments="")
+        kind = "ulog" if logs[0].source == "ulog" else "tlog"
+        page = render(f"Flight review: {log_path.name}", flights,
+                      health=_health(report, kind), figures=pngs, compare_note=compare_note)
+        (stage / "report.html").write_text(page, encoding="utf-8")
+        out.mkdir(parents=True, exist_ok=True)
+        for f in stage.iterdir():
+            os.replace(f, out / f.name)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
     return result
 
 
@@ -383,16 +381,20 @@ def write_synthetic_log(path, *, duration_s: float = 60.0, rate_hz: float = 50.0
 
 
 def main(argv=None) -> int:
-    """``glmav-gcs review LOG [-o DIR] [--sysid N] [--after S] [--csv] [--json]``."""
+    """``glmav-gcs review LOG [-o DIR] [--sysid N] [--after S] [--csv] [--json]
+    [--compare LOG2] [--no-png]``."""
     ap = argparse.ArgumentParser(prog="glmav-gcs review", description=__doc__.splitlines()[0])
     ap.add_argument("log", type=Path,
-                    help=".tlog file (its rotated segments LOG.1, LOG.2, ... are read too)")
+                    help=".tlog (its rotated segments LOG.1, LOG.2, ... are read too) or .ulg")
     ap.add_argument("-o", "--out", type=Path, default=None,
                     help="output directory (default: LOG without suffix + '_review')")
     ap.add_argument("--sysid", type=int, default=None, help="review only this system id")
     ap.add_argument("--after", type=float, default=10.0, help="metrics window start [s]")
     ap.add_argument("--csv", action="store_true", help="export the series as CSV")
     ap.add_argument("--json", action="store_true", help="write metrics.json")
+    ap.add_argument("--compare", type=Path, default=None, metavar="LOG2",
+                    help="a second flight on the same time axis, with the metric deltas")
+    ap.add_argument("--no-png", action="store_true", help="skip the PNG figures")
     ap.add_argument("--vehicle", type=Path, default=None,
                     help="vehicle TOML for the actuator limits (default: the nominal model)")
     args = ap.parse_args(argv)
@@ -400,17 +402,29 @@ def main(argv=None) -> int:
     try:
         limits = load_vehicle(args.vehicle, nominal=True)
         res = review(args.log, out, sysid=args.sysid, after_s=args.after,
-                     write_json=args.json, write_csv=args.csv, limits=limits)
+                     write_json=args.json, write_csv=args.csv, limits=limits,
+                     figures=not args.no_png, compare=args.compare)
     except (ReviewError, ConfigError, OSError) as exc:
-        print(f"glmav-gcs review: {exc}", file=sys.stderr)
+        print(f"glmav-gcs review: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2
     rep = res.report
     if rep.bytes_skipped:
         print(f"warning: {rep.summary()}", file=sys.stderr)
     for s in res.sysids:
         m = res.metrics[s]
-        print(f"system {s}: rms position error {m['rms_position_error_m']:.4g} m, "
-              f"settling {m['settling_time_5pct_s']:.3g} s, max tilt {m['max_tilt_rad']:.3g} rad")
+        for note in res.logs[s].notes:
+            print(f"note: system {s}: {note}", file=sys.stderr)
+        if "rms_position_error_m" in m:
+            print(f"system {s}: rms position error {m['rms_position_error_m']:.4g} m, "
+                  f"settling {m['settling_time_5pct_s']:.3g} s, "
+                  f"max tilt {m['max_tilt_rad']:.3g} rad")
+        else:
+            print(f"system {s}: no position reference in the log: no tracking metrics")
+    if res.compare is not None:
+        (cs, cm), = res.compare.metrics.items()
+        if "rms_position_error_m" in cm:
+            print(f"compare (system {cs}): rms position error "
+                  f"{cm['rms_position_error_m']:.4g} m")
     print(f"report: {res.html}")
     return 0
 
