@@ -6,8 +6,11 @@ with far more than 10 000 messages/s) and appends them to a standard .tlog, flus
 a kill loses nothing already received. Many vehicles share one log. Rotation by size or time.
 
 ``--connect zenoh:?...`` records every vehicle on zenoh (``glmav/*/mavlink/out``, one frame per
-sample). Two HEARTBEAT sources with one system id (another component, or another UDP sender /
-zenoh session: :class:`HeartbeatSources`) are reported with a warning line.
+sample). When recording ends, a PX4 ULog of each vehicle is written beside the tlog
+(``flight.ulg``, or ``flight_sys{N}.ulg`` for several vehicles: :mod:`gcs_tools.logs.ulog_write`,
+PX4 topic names, read by pyulog and PX4's tools) unless ``--no-ulog``; a killed logger leaves
+the tlog only. Two HEARTBEAT sources with one system id (another component, or another UDP
+sender / zenoh session: :class:`HeartbeatSources`) are reported with a warning line.
 """
 
 from __future__ import annotations
@@ -18,7 +21,9 @@ import sys
 import time
 from pathlib import Path
 
+from gcs_tools.logs.mavlog import LogFormatError
 from gcs_tools.logs.tlog import TlogWriter, split_frames
+from gcs_tools.logs.ulog_write import ulogs_beside
 from glmav.mav import codec
 from glmav.mav.connection import parse_connection
 from glmav.mav.links import GCS_REMOTE_PORT, UdpLink
@@ -178,6 +183,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--idle-exit", type=float, default=None,
                     help="exit after this many seconds without traffic (once traffic began)")
     ap.add_argument("--overwrite", action="store_true")
+    ap.add_argument("--no-ulog", action="store_true",
+                    help="do not write the ULog beside the tlog when recording ends")
     args = ap.parse_args(argv)
     links = []
     try:
@@ -210,6 +217,13 @@ def main(argv: list[str] | None = None) -> int:
             link.close()
     print(f"glmav-gcs log: {n['frames']} frames in {n['datagrams']} datagrams "
           f"({n['skipped_bytes']} bytes not MAVLink) -> {args.out}", file=sys.stderr, flush=True)
+    if not args.no_ulog and n["frames"]:
+        try:
+            for p in ulogs_beside(args.out):
+                print(f"glmav-gcs log: ULog -> {p}", file=sys.stderr, flush=True)
+        except (LogFormatError, OSError) as exc:
+            print(f"glmav-gcs log: no ULog written: {str(exc).splitlines()[0]}", file=sys.stderr,
+                  flush=True)
     return 0
 
 

@@ -270,3 +270,19 @@ def write_ulog(log: FlightLog, path: str | Path) -> Path:
     tmp.write_bytes(ulog_bytes(log))
     os.replace(tmp, p)
     return p
+
+
+def ulog_path_for(tlog: str | Path, sysid: int, n_vehicles: int) -> Path:
+    """``flight.tlog`` -> ``flight.ulg`` (one vehicle) or ``flight_sys{N}.ulg`` (several)."""
+    p = Path(tlog)
+    stem = p.name[:-len(".tlog")] if p.name.endswith(".tlog") else p.name
+    return p.with_name(f"{stem}.ulg" if n_vehicles == 1 else f"{stem}_sys{sysid}.ulg")
+
+
+def ulogs_beside(tlog: str | Path) -> list[Path]:
+    """Write one ULog per vehicle of a (possibly rotated) tlog beside it; returns the paths.
+    Raises :class:`gcs_tools.logs.mavlog.LogFormatError` if it has no vehicle telemetry."""
+    from gcs_tools.logs.mavlog import read_mavlink_log
+
+    logs, _ = read_mavlink_log(tlog)
+    return [write_ulog(g, ulog_path_for(tlog, g.sysid, len(logs))) for g in logs]
