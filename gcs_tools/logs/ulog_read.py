@@ -59,6 +59,25 @@ def _events(ulog, log: FlightLog) -> None:
     log.events.sort(key=lambda e: e[0])
 
 
+_ULOG_TYPES = frozenset(b"BFIMPQADLCORS")  # message types of the ULog format
+
+
+def ulog_damage(data: bytes) -> str | None:
+    """A one-line account of where a ULog's message stream breaks (a message running past the
+    end, an unknown message type), None if it walks cleanly to the end."""
+    n, i = len(data), 16
+    while i + 3 <= n:
+        size, kind = data[i] | (data[i + 1] << 8), data[i + 2]
+        if kind not in _ULOG_TYPES:
+            return f"unknown ULog message type {kind:#04x} at byte {i}"
+        if i + 3 + size > n:
+            return f"truncated: the last message (at byte {i}) runs past the end of the file"
+        i += 3 + size
+    if i != n:
+        return f"truncated: {n - i} bytes of an incomplete message header at the end"
+    return None
+
+
 def read_ulog(path: str | Path) -> list[FlightLog]:
     """One FlightLog from a ULog; LogFormatError (one line) if pyulog cannot read it."""
     from pyulog import ULog
@@ -75,8 +94,10 @@ def read_ulog(path: str | Path) -> list[FlightLog]:
         if key in info:
             log.identity[key] = str(info[key])
     log.params = {k: float(v) for k, v in ulog.initial_parameters.items()}
-    if ulog.file_corruption:
-        log.notes.append("ULog file corrupt or truncated: reviewed what pyulog could read")
+    damage = ulog_damage(Path(path).read_bytes())
+    if ulog.file_corruption or damage:
+        log.notes.append(f"ULog file corrupt or truncated ({damage or 'pyulog found corruption'})"
+                         ": reviewed what pyulog could read")
     d = _topic(ulog, "vehicle_local_position")
     if d is not None:
         log.tracks["position"] = Track(d["timestamp"] * 1e-6, {
