@@ -26,7 +26,6 @@ MISSION_ITEM_REACHED, COMMAND_ACK.
 from __future__ import annotations
 
 import re
-from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +33,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_tools.logs import modes as modes_mod
 from gcs_tools.logs.flightlog import FlightLog, Track
-from gcs_tools.logs.tlog import TlogReport, read_tlog_set
+from gcs_tools.logs.tlog import TlogIndex, TlogReport, scan_tlog_set
 
 M = mavlink
 _NP = {"Q": "<u8", "q": "<i8", "I": "<u4", "i": "<i4", "H": "<u2", "h": "<i2", "B": "u1",
@@ -107,29 +106,50 @@ def euler_from_quat(q: np.ndarray) -> np.ndarray:
     return np.column_stack([roll, pitch, yaw])
 
 
-class _Vehicle:
-    """One system's records: payloads and record indices grouped by message id."""
+def decode_records(idx: TlogIndex, recs: np.ndarray, msgid: int) -> np.ndarray:
+    """Decode records ``recs`` of ``idx`` (all of message ``msgid``) into a structured array,
+    gathered straight from the file's bytes (MAVLink 2 truncated payloads zero-extended)."""
+    dt = message_dtype(msgid)
+    size = dt.itemsize
+    start = idx.payload_start()[recs] if recs.size else np.zeros(0, np.int64)
+    plen = np.minimum(idx.payload_len()[recs], size) if recs.size else np.zeros(0, np.int64)
+    cols = np.arange(size)
+    rows = np.zeros((recs.size, size), dtype=np.uint8)
+    inside = cols < plen[:, None]
+    rows[inside] = idx.buf[(start[:, None] + cols)[inside]]
+    return rows.view(dt).reshape(-1)
 
-    def __init__(self, sysid: int):
+
+class _Vehicle:
+    """One system's records: record numbers (in log order) grouped by message id."""
+
+    def __init__(self, sysid: int, idx: TlogIndex, recs: np.ndarray):
         self.sysid = sysid
-        self.payloads: dict[int, list[bytes]] = defaultdict(list)
-        self.index: dict[int, list[int]] = defaultdict(list)
+        self.idx = idx
+        msg = idx.msgid[recs]
+        order = np.argsort(msg, kind="stable")
+        ids, first = np.unique(msg[order], return_index=True)
+        bounds = [*first[1:], order.size]
+        self.index: dict[int, np.ndarray] = {
+            int(m): recs[order[a:b]] for m, a, b in zip(ids, first, bounds, strict=True)
+            if int(m) in mavlink.mavlink_map}
+        self.payloads = self.index  # the message ids present
         self._cols: dict[int, np.ndarray] = {}
         self.clock_idx = np.zeros(0, dtype=np.int64)
         self.clock_t = np.zeros(0)
 
     def col(self, msgid: int) -> np.ndarray | None:
-        if msgid not in self.payloads:
+        if msgid not in self.index:
             return None
         if msgid not in self._cols:
-            self._cols[msgid] = decode_column(self.payloads[msgid], msgid)
+            self._cols[msgid] = decode_records(self.idx, self.index[msgid], msgid)
         return self._cols[msgid]
 
     def build_clock(self) -> None:
         idx, ts = [], []
         for msgid in self.payloads:
-            if msgid in mavlink.mavlink_map and "time_boot_ms" in message_dtype(msgid).names:
-                idx.append(np.asarray(self.index[msgid], dtype=np.int64))
+            if "time_boot_ms" in message_dtype(msgid).names:
+                idx.append(self.index[msgid])
                 ts.append(self.col(msgid)["time_boot_ms"] * 1e-3)
         if idx:
             i, t = np.concatenate(idx), np.concatenate(ts)
@@ -138,7 +158,7 @@ class _Vehicle:
 
     def times(self, msgid: int) -> np.ndarray:
         """Vehicle time of every record of ``msgid`` by the record-order clock (module doc)."""
-        idx = np.asarray(self.index[msgid], dtype=np.int64)
+        idx = self.index[msgid]
         if self.clock_t.size == 0:
             return np.full(idx.size, np.nan)
         k = np.searchsorted(self.clock_idx, idx, side="left") - 1
@@ -377,19 +397,12 @@ _VEHICLE_MSGS = (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_GLOBAL_PO
                  M.MAVLINK_MSG_ID_ATTITUDE)
 
 
-def flight_logs(records, report: TlogReport, path: str = "") -> list[FlightLog]:
+def flight_logs(idx: TlogIndex, report: TlogReport, path: str = "") -> list[FlightLog]:
     """One FlightLog per system that sent vehicle telemetry (position or attitude)."""
-    vehicles: dict[int, _Vehicle] = {}
-    for i, r in enumerate(records):
-        v = vehicles.get(r.sysid)
-        if v is None:
-            v = vehicles[r.sysid] = _Vehicle(r.sysid)
-        if r.msgid in mavlink.mavlink_map:
-            v.payloads[r.msgid].append(r.payload)
-            v.index[r.msgid].append(i)
     out = []
-    for sysid in sorted(vehicles):
-        v = vehicles[sysid]
+    numbers = np.arange(len(idx))
+    for sysid in np.unique(idx.sysid).tolist():
+        v = _Vehicle(sysid, idx, numbers[idx.sysid == sysid])
         if not any(m in v.payloads for m in _VEHICLE_MSGS):
             continue
         v.build_clock()
@@ -418,8 +431,8 @@ def flight_logs(records, report: TlogReport, path: str = "") -> list[FlightLog]:
 
 def read_mavlink_log(path: str | Path) -> tuple[list[FlightLog], TlogReport]:
     """Read a (possibly rotated) tlog; LogFormatError if no vehicle telemetry is in it."""
-    records, report = read_tlog_set(path)
-    logs = flight_logs(records, report, str(path))
+    idx, report = scan_tlog_set(path)
+    logs = flight_logs(idx, report, str(path))
     if not logs:
         extra = ""
         if report.unknown_msgid_records:

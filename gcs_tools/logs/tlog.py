@@ -23,7 +23,10 @@ message's CRC_EXTRA from pymavlink's ``ardupilotmega`` dialect, a superset of ``
 on anything invalid -- a truncated tail, flipped bits, inserted garbage -- advances one byte at a
 time until a valid record starts again, counting every byte it skips. A record whose message id
 the dialect does not know cannot be CRC-checked; it is accepted when the bytes after it look like
-the start of a record (or end the file), and counted in ``unknown_msgid_records``.
+the start of a record (or end the file), and counted in ``unknown_msgid_records``. Runs of
+well-formed records are checked in batches (:func:`x25_rows`: the CRC of many frames at once,
+column by column in numpy); the byte-wise path takes over at the first record a batch rejects, so
+the result is the same record for record.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
+import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as _dialect
 
 try:  # pymavlink depends on fastcrc; fall back to its own (slow, pure Python) x25 CRC
@@ -294,17 +298,114 @@ def _check_record(data: bytes, i: int, n: int) -> tuple[int, int, int, int, bool
     return end, sysid, compid, msgid, False
 
 
-def read_tlog(path: str | Path) -> tuple[list[TlogRecord], TlogReport]:
-    """Read every valid record of a ``.tlog``, resynchronising past damage (see module doc)."""
+BATCH_RECORDS = 65536
+
+
+def x25_rows(rows: np.ndarray) -> np.ndarray:
+    """MAVLink's X.25 (MCRF4XX) CRC of every row of an (N, L) uint8 array, at once."""
+    crc = np.full(rows.shape[0], 0xFFFF, dtype=np.uint32)
+    for k in range(rows.shape[1]):
+        tmp = (rows[:, k].astype(np.uint32) ^ (crc & 0xFF))
+        tmp = (tmp ^ (tmp << 4)) & 0xFF
+        crc = ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
+    return crc
+
+
+def _walk(data: bytes, i: int, n: int) -> tuple[list[int], list[int]]:
+    """Offsets and frame lengths of up to BATCH_RECORDS consecutive well-formed records from
+    ``i`` (header lengths only), stopping at the first that is not."""
+    starts, lens = [], []
+    while i + TIMESTAMP_LEN < n and len(starts) < BATCH_RECORDS:
+        f = i + TIMESTAMP_LEN
+        m = data[f]
+        if m == MAGIC_V2 and f + 3 <= n:
+            length = HEADER_LEN_V2 + data[f + 1] + 2 + (SIGNATURE_LEN if data[f + 2] & 1 else 0)
+        elif m == MAGIC_V1 and f + 2 <= n:
+            length = HEADER_LEN_V1 + data[f + 1] + 2
+        else:
+            break
+        if f + length > n:
+            break
+        starts.append(i)
+        lens.append(length)
+        i = f + length
+    return starts, lens
+
+
+def _valid_prefix(buf: np.ndarray, starts: list[int], lens: list[int]):
+    """How many of the walked records, from the first, pass the CRC with a known message id;
+    with their (sysid, compid, msgid) arrays."""
+    s = np.asarray(starts, dtype=np.int64)
+    f = s + TIMESTAMP_LEN
+    v2 = buf[f] == MAGIC_V2
+    n = buf.size
+    at = lambda k: buf[np.minimum(f + k, n - 1)].astype(np.int64)  # noqa: E731
+    plen = at(1)
+    msgid = np.where(v2, at(7) | (at(8) << 8) | (at(9) << 16), at(5))
+    sysid = np.where(v2, at(5), at(3))
+    compid = np.where(v2, at(6), at(4))
+    hlen = np.where(v2, HEADER_LEN_V2, HEADER_LEN_V1)
+    uniq, inv = np.unique(msgid, return_inverse=True)
+    extra = np.array([_CRC_EXTRA.get(int(u), -1) for u in uniq], dtype=np.int64)[inv]
+    ok = extra >= 0
+    span = hlen - 1 + plen  # CRC'd header bytes (after the magic) and payload
+    for length in np.unique(span[ok]):
+        sel = np.flatnonzero(ok & (span == length))
+        rows = np.empty((sel.size, int(length) + 1), dtype=np.uint8)
+        rows[:, :length] = buf[f[sel, None] + 1 + np.arange(length)]
+        rows[:, length] = extra[sel]
+        c = f[sel] + 1 + length
+        stored = buf[c].astype(np.uint32) | (buf[c + 1].astype(np.uint32) << 8)
+        ok[sel] = x25_rows(rows) == stored
+    k = int(np.argmin(ok)) if not ok.all() else ok.size
+    return k, sysid, compid, msgid
+
+
+@dataclass
+class TlogIndex:
+    """Every valid record of a tlog as arrays over the file's bytes ``buf``: record offset,
+    frame length, stamp, header fields (one segment, or several concatenated: ``buf`` then holds
+    them all and ``offset`` indexes into it)."""
+
+    buf: np.ndarray
+    offset: np.ndarray
+    length: np.ndarray
+    t_us: np.ndarray
+    sysid: np.ndarray
+    compid: np.ndarray
+    msgid: np.ndarray
+
+    def payload_start(self) -> np.ndarray:
+        f = self.offset + TIMESTAMP_LEN
+        return f + np.where(self.buf[f] == MAGIC_V2, HEADER_LEN_V2, HEADER_LEN_V1)
+
+    def payload_len(self) -> np.ndarray:
+        return self.buf[self.offset + TIMESTAMP_LEN + 1].astype(np.int64)
+
+    def __len__(self) -> int:
+        return int(self.offset.size)
+
+
+def scan_tlog(path: str | Path) -> tuple[TlogIndex, TlogReport]:
+    """Find every valid record of a ``.tlog``, resynchronising past damage (module doc)."""
     p = Path(path)
     data = p.read_bytes()
     n = len(data)
     report = TlogReport(path=str(p), bytes_total=n)
-    records = []
+    parts: list[tuple] = []  # (offsets, lengths, sysid, compid, msgid) arrays
     i = 0
     skipping = False
-    unpack_ts = _TS.unpack_from
+    buf = np.frombuffer(data, dtype=np.uint8)
     while i < n:
+        starts, lens = _walk(data, i, n)
+        if starts:
+            k, sysid, compid, msgid = _valid_prefix(buf, starts, lens)
+            if k:
+                skipping = False
+                parts.append((np.asarray(starts[:k], np.int64), np.asarray(lens[:k], np.int64),
+                              sysid[:k], compid[:k], msgid[:k]))
+                i = starts[k - 1] + TIMESTAMP_LEN + lens[k - 1]
+                continue
         ok = _check_record(data, i, n) if i + TIMESTAMP_LEN < n else None
         if ok is None:
             if not skipping:
@@ -323,14 +424,42 @@ def read_tlog(path: str | Path) -> tuple[list[TlogRecord], TlogReport]:
             continue
         skipping = False
         end, sysid, compid, msgid, unknown = ok
-        records.append(TlogRecord(unpack_ts(data, i)[0], sysid, compid, msgid,
-                                  data[i + TIMESTAMP_LEN:end], i))
+        parts.append((np.array([i]), np.array([end - i - TIMESTAMP_LEN]), np.array([sysid]),
+                      np.array([compid]), np.array([msgid])))
         report.unknown_msgid_records += unknown
         i = end
     if skipping:
         report.truncated_tail_bytes = n - skip_start
-    report.records = len(records)
+    cols = [np.concatenate([pt[k] for pt in parts]).astype(np.int64) if parts
+            else np.zeros(0, np.int64) for k in range(5)]
+    off = cols[0]
+    ts = np.zeros(off.size, dtype=np.uint64)
+    for k in range(TIMESTAMP_LEN):  # big-endian stamps
+        ts = (ts << np.uint64(8)) | buf[off + k].astype(np.uint64)
+    report.records = int(off.size)
+    return TlogIndex(buf, off, cols[1], ts.astype(np.int64), *cols[2:]), report
+
+
+def read_tlog(path: str | Path) -> tuple[list[TlogRecord], TlogReport]:
+    """Read every valid record of a ``.tlog``, resynchronising past damage (see module doc)."""
+    idx, report = scan_tlog(path)
+    data = idx.buf.tobytes()
+    t = TIMESTAMP_LEN
+    records = [TlogRecord(ts, sy, co, mi, data[a + t:a + t + ln], a)
+               for ts, sy, co, mi, a, ln in zip(idx.t_us.tolist(), idx.sysid.tolist(),
+                                                idx.compid.tolist(), idx.msgid.tolist(),
+                                                idx.offset.tolist(), idx.length.tolist(),
+                                                strict=True)]
     return records, report
+
+
+def _sum_reports(path, reports: list[TlogReport], segments: int) -> TlogReport:
+    total = TlogReport(path=f"{path} (+{segments - 1} rotated segments)")
+    for rep in reports:
+        for name in ("bytes_total", "records", "bytes_skipped", "skip_events",
+                     "truncated_tail_bytes", "unknown_msgid_records"):
+            setattr(total, name, getattr(total, name) + getattr(rep, name))
+    return total
 
 
 def read_tlog_set(path: str | Path) -> tuple[list[TlogRecord], TlogReport]:
@@ -341,14 +470,27 @@ def read_tlog_set(path: str | Path) -> tuple[list[TlogRecord], TlogReport]:
     if len(segments) <= 1:
         return read_tlog(path)
     records: list[TlogRecord] = []
-    total = TlogReport(path=f"{path} (+{len(segments) - 1} rotated segments)")
+    reports = []
     for seg in segments:
         recs, rep = read_tlog(seg)
         records.extend(recs)
-        for name in ("bytes_total", "records", "bytes_skipped", "skip_events",
-                     "truncated_tail_bytes", "unknown_msgid_records"):
-            setattr(total, name, getattr(total, name) + getattr(rep, name))
-    return records, total
+        reports.append(rep)
+    return records, _sum_reports(path, reports, len(segments))
+
+
+def scan_tlog_set(path: str | Path) -> tuple[TlogIndex, TlogReport]:
+    """:func:`scan_tlog` over every segment of a rotated log, as one index (``buf`` holds the
+    segments one after the other)."""
+    segments = tlog_segments(path)
+    if len(segments) <= 1:
+        return scan_tlog(path)
+    idxs, reports = zip(*(scan_tlog(s) for s in segments), strict=True)
+    base = np.cumsum([0] + [ix.buf.size for ix in idxs[:-1]])
+    idx = TlogIndex(np.concatenate([ix.buf for ix in idxs]),
+                    np.concatenate([ix.offset + b for ix, b in zip(idxs, base, strict=True)]),
+                    *(np.concatenate([getattr(ix, k) for ix in idxs])
+                      for k in ("length", "t_us", "sysid", "compid", "msgid")))
+    return idx, _sum_reports(path, list(reports), len(segments))
 
 
 def write_records(path: str | Path, records, *, overwrite: bool = False) -> Path:
@@ -363,6 +505,7 @@ def write_records(path: str | Path, records, *, overwrite: bool = False) -> Path
 
 
 __all__ = [
-    "FrameSplitter", "TlogRecord", "TlogReport", "TlogWriter", "frame_length", "now_us",
-    "read_tlog", "read_tlog_set", "split_frames", "tlog_segments", "write_records",
+    "FrameSplitter", "TlogIndex", "TlogRecord", "TlogReport", "TlogWriter", "frame_length",
+    "now_us", "read_tlog", "read_tlog_set", "scan_tlog", "scan_tlog_set", "split_frames",
+    "tlog_segments", "write_records",
 ]
