@@ -1,7 +1,11 @@
-"""Benchmark: review of a 10-minute, 50 Hz synthetic flight log (target <= 5 s).
+"""Benchmark: review of a 1-hour, 50 Hz synthetic flight (tlog, and the same flight as the ULog
+the logger writes beside it); target: the interactive review <= 10 s.
 
-Prints a table: log generation, read_tlog (validate + CRC), series build, metrics, figures,
-and the whole review() call.
+Prints one table: log generation and conversion (not timed against the target), then per format
+the reading (scan + CRC + decode, or pyulog), the metrics, the HTML page, and the whole
+``review()`` call without and with the PNG figures. Wall and CPU (this process) seconds: the
+machine is shared, so the wall time includes waiting for other processes; the target is checked
+on the wall time of the review without PNGs, and the CPU time is printed beside it.
 """
 
 from __future__ import annotations
@@ -9,46 +13,56 @@ from __future__ import annotations
 import sys
 import tempfile
 import time
-from collections import defaultdict
 from pathlib import Path
 
-from gcs_tools.logs.metrics import tracking_metrics
-from gcs_tools.logs.review import build_series, review, write_synthetic_log
-from gcs_tools.logs.tlog import read_tlog
+from gcs_tools.logs.readers import read_log
+from gcs_tools.logs.review import metric_series, review, write_synthetic_log
+from gcs_tools.logs.ulog_write import ulogs_beside
 
-TARGET_S = 5.0
+TARGET_S = 10.0
+DURATION_S = 3600.0
+RATE_HZ = 50.0
+
+
+class Rows:
+    def __init__(self):
+        self.rows: list[tuple[str, float, float]] = []
+
+    def time(self, name: str, fn):
+        w, c = time.perf_counter(), time.process_time()
+        out = fn()
+        self.rows.append((name, time.perf_counter() - w, time.process_time() - c))
+        return out
 
 
 def main() -> int:
+    rows = Rows()
+    ok = True
     with tempfile.TemporaryDirectory() as d:
         log = Path(d) / "flight.tlog"
-        t = time.perf_counter()
-        write_synthetic_log(log, duration_s=600.0, rate_hz=50.0)
-        rows = [("generate 10 min log (pymavlink encode)", time.perf_counter() - t)]
-        t = time.perf_counter()
-        records, rep = read_tlog(log)
-        rows.append(("read_tlog", time.perf_counter() - t))
-        groups = defaultdict(list)
-        for r in records:
-            if r.sysid == 1:
-                groups[r.msgid].append(r.payload)
-        t = time.perf_counter()
-        s = build_series(1, groups)
-        rows.append(("build_series (column decode + interp)", time.perf_counter() - t))
-        t = time.perf_counter()
-        tracking_metrics(s.t_s, s.p, s.p_d, s.eta[:, 2], s.psi_d, s.eta, s.saturated)
-        rows.append(("tracking_metrics", time.perf_counter() - t))
-        t = time.perf_counter()
-        res = review(log, Path(d) / "out", write_json=True, write_csv=True)
-        total = time.perf_counter() - t
-        rows.append(("review() total (incl. figures, csv, json, html)", total))
-    print(f"log: {rep.bytes_total / 1e6:.1f} MB, {rep.records} records, "
-          f"{res.metrics[1]['samples']} position samples")
-    print(f"{'step':<50} {'time [s]':>9}")
-    for name, dt in rows:
-        print(f"{name:<50} {dt:9.3f}")
-    ok = total <= TARGET_S
-    print(f"{'target: review <= 5 s':<50} {'PASS' if ok else 'FAIL':>9}")
+        rows.time("generate 1 h, 50 Hz tlog (pymavlink encode)",
+                  lambda: write_synthetic_log(log, duration_s=DURATION_S, rate_hz=RATE_HZ))
+        (ulg,) = rows.time("tlog -> ULog (what the logger writes)", lambda: ulogs_beside(log))
+        sizes = {"tlog": log.stat().st_size, "ulog": ulg.stat().st_size}
+        for kind, path in (("tlog", log), ("ulog", ulg)):
+            logs, rep = rows.time(f"{kind}: read (all tracks, modes, events)",
+                                  lambda p=path: read_log(p))
+            s = rows.time(f"{kind}: metric series", lambda g=logs[0]: metric_series(g))
+            assert s is not None and s.t_s.size >= DURATION_S * RATE_HZ - 1
+            res = rows.time(f"{kind}: review() HTML only", lambda p=path, k=kind: review(
+                p, Path(d) / f"{k}_html", figures=False, write_json=True))
+            name, wall, _cpu = rows.rows[-1]
+            ok &= wall <= TARGET_S
+            rows.time(f"{kind}: review() with PNG figures", lambda p=path, k=kind: review(
+                p, Path(d) / f"{k}_png", write_json=True))
+            page = res.html.stat().st_size
+            print(f"{kind}: {sizes[kind] / 1e6:.1f} MB, {rep.records} records/samples, "
+                  f"{res.metrics[1]['samples']} position samples, report {page / 1e6:.1f} MB")
+    print(f"{'step':<48} {'wall [s]':>9} {'cpu [s]':>9}")
+    for name, wall, cpu in rows.rows:
+        print(f"{name:<48} {wall:9.3f} {cpu:9.3f}")
+    print(f"{f'target: review() HTML only <= {TARGET_S:g} s (wall)':<48} "
+          f"{'PASS' if ok else 'FAIL':>9}")
     return 0 if ok else 1
 
 

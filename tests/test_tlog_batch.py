@@ -9,7 +9,7 @@ from gcs_tools.logs.review import write_synthetic_log
 
 def _bytewise(path, monkeypatch):
     with monkeypatch.context() as m:
-        m.setattr(tlog, "_walk", lambda data, i, n: ([], []))
+        m.setattr(tlog, "_walk", lambda chain, i: ([], []))
         return tlog.read_tlog(path)
 
 

@@ -111,13 +111,13 @@ def decode_records(idx: TlogIndex, recs: np.ndarray, msgid: int) -> np.ndarray:
     gathered straight from the file's bytes (MAVLink 2 truncated payloads zero-extended)."""
     dt = message_dtype(msgid)
     size = dt.itemsize
-    start = idx.payload_start()[recs] if recs.size else np.zeros(0, np.int64)
-    plen = np.minimum(idx.payload_len()[recs], size) if recs.size else np.zeros(0, np.int64)
+    start = idx.payload_start()[recs]
+    plen = idx.payload_len()[recs]
     cols = np.arange(size)
-    rows = np.zeros((recs.size, size), dtype=np.uint8)
-    inside = cols < plen[:, None]
-    rows[inside] = idx.buf[(start[:, None] + cols)[inside]]
-    return rows.view(dt).reshape(-1)
+    rows = idx.buf[np.minimum(start[:, None] + cols, idx.buf.size - 1)]
+    if recs.size and plen.min() < size:
+        rows[cols >= plen[:, None]] = 0
+    return np.ascontiguousarray(rows).view(dt).reshape(-1)
 
 
 class _Vehicle:

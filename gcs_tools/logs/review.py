@@ -56,6 +56,7 @@ __all__ = ["SERIES_COLUMNS", "ReviewError", "ReviewResult", "VehicleSeries", "de
            "main", "message_dtype", "metric_series", "review", "write_synthetic_log"]
 
 MAX_REFERENCE_GAP_S = 1.0
+PNG_MAX_POINTS = 20000  # samples per PNG curve (every k-th beyond; metrics use them all)
 SERIES_COLUMNS = ("t_s", "t_boot_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s",
                   "x_d_m", "y_d_m", "z_d_m", "psi_d_rad", "phi_rad", "theta_rad", "psi_rad",
                   "omega1_rad_s", "omega2_rad_s", "delta_cx_rad", "delta_cy_rad", "sat")
@@ -295,9 +296,11 @@ def review(log_path, out_dir, *, sysid: int | None = None, after_s: float = 10.0
             if figures and s is not None:
                 inputs = (None if s.actuators is None or g.actuator_labels[:1] != ["Omega1 [rad/s]"]
                           else tuple(s.actuators.T))
-                figs = tracking_figures(stage, s.t_s, s.p, s.p_d, s.eta[:, 2], s.psi_d,
-                                        inputs=inputs, limits=limits, prefix=f"sys{sid}_",
-                                        title=f"system {sid}")
+                d = slice(None, None, max(1, math.ceil(s.t_s.size / PNG_MAX_POINTS)))
+                inputs = None if inputs is None else tuple(a[d] for a in inputs)
+                figs = tracking_figures(stage, s.t_s[d], s.p[d], s.p_d[d], s.eta[d, 2],
+                                        s.psi_d[d], inputs=inputs, limits=limits,
+                                        prefix=f"sys{sid}_", title=f"system {sid}")
             result.figures[sid] = {k: out / p.name for k, p in figs.items()}
             pngs.update({f"system {sid} {k}": p.name for k, p in figs.items()})
             extra = {"sysid": sid, "log": str(log_path), "bytes_skipped": report.bytes_skipped}

@@ -311,25 +311,51 @@ def x25_rows(rows: np.ndarray) -> np.ndarray:
     return crc
 
 
-def _walk(data: bytes, i: int, n: int) -> tuple[list[int], list[int]]:
-    """Offsets and frame lengths of up to BATCH_RECORDS consecutive well-formed records from
-    ``i`` (header lengths only), stopping at the first that is not."""
-    starts, lens = [], []
-    while i + TIMESTAMP_LEN < n and len(starts) < BATCH_RECORDS:
-        f = i + TIMESTAMP_LEN
-        m = data[f]
-        if m == MAGIC_V2 and f + 3 <= n:
-            length = HEADER_LEN_V2 + data[f + 1] + 2 + (SIGNATURE_LEN if data[f + 2] & 1 else 0)
-        elif m == MAGIC_V1 and f + 2 <= n:
-            length = HEADER_LEN_V1 + data[f + 1] + 2
-        else:
-            break
-        if f + length > n:
-            break
-        starts.append(i)
-        lens.append(length)
-        i = f + length
-    return starts, lens
+class _Chain:
+    """Every place a record could start (a magic byte 8 bytes on) with its frame length from
+    the header, and which candidate follows it: the header-length walk of a whole file, in numpy,
+    so that :meth:`walk` only follows pointers."""
+
+    def __init__(self, buf: np.ndarray):
+        n = buf.size
+        r = np.flatnonzero((buf[TIMESTAMP_LEN:] == MAGIC_V2) | (buf[TIMESTAMP_LEN:] == MAGIC_V1))
+        f = r + TIMESTAMP_LEN
+        at = lambda k: buf[np.minimum(f + k, n - 1)].astype(np.int64)  # noqa: E731
+        v2 = buf[f] == MAGIC_V2
+        length = np.where(v2, HEADER_LEN_V2 + at(1) + 2 + np.where(at(2) & IFLAG_SIGNED,
+                                                                   SIGNATURE_LEN, 0),
+                          HEADER_LEN_V1 + at(1) + 2)
+        head_ok = np.where(v2, f + 3 <= n, f + 2 <= n)
+        end = f + length
+        complete = head_ok & (end <= n)
+        k = np.searchsorted(r, end)
+        follows = (k < r.size) & (r[np.minimum(k, r.size - 1)] == end)
+        self.r = r
+        self._r = r.tolist()
+        self._len = length.tolist()
+        self._ok = complete.tolist()
+        self._next = np.where(follows, k, -1).tolist()
+
+    def walk(self, i: int) -> tuple[list[int], list[int]]:
+        """Offsets and frame lengths of up to BATCH_RECORDS consecutive well-formed records
+        from ``i`` (header lengths only), stopping at the first that is not."""
+        k = int(np.searchsorted(self.r, i))
+        starts: list[int] = []
+        lens: list[int] = []
+        if k >= len(self._r) or self._r[k] != i:
+            return starts, lens
+        rr, ln, ok, nxt = self._r, self._len, self._ok, self._next
+        while len(starts) < BATCH_RECORDS and ok[k]:
+            starts.append(rr[k])
+            lens.append(ln[k])
+            k = nxt[k]
+            if k < 0:
+                break
+        return starts, lens
+
+
+def _walk(chain: _Chain, i: int) -> tuple[list[int], list[int]]:
+    return chain.walk(i)
 
 
 def _valid_prefix(buf: np.ndarray, starts: list[int], lens: list[int]):
@@ -376,11 +402,15 @@ class TlogIndex:
     msgid: np.ndarray
 
     def payload_start(self) -> np.ndarray:
-        f = self.offset + TIMESTAMP_LEN
-        return f + np.where(self.buf[f] == MAGIC_V2, HEADER_LEN_V2, HEADER_LEN_V1)
+        if "_pstart" not in self.__dict__:
+            f = self.offset + TIMESTAMP_LEN
+            self._pstart = f + np.where(self.buf[f] == MAGIC_V2, HEADER_LEN_V2, HEADER_LEN_V1)
+        return self._pstart
 
     def payload_len(self) -> np.ndarray:
-        return self.buf[self.offset + TIMESTAMP_LEN + 1].astype(np.int64)
+        if "_plen" not in self.__dict__:
+            self._plen = self.buf[self.offset + TIMESTAMP_LEN + 1].astype(np.int64)
+        return self._plen
 
     def __len__(self) -> int:
         return int(self.offset.size)
@@ -396,8 +426,9 @@ def scan_tlog(path: str | Path) -> tuple[TlogIndex, TlogReport]:
     i = 0
     skipping = False
     buf = np.frombuffer(data, dtype=np.uint8)
+    chain = _Chain(buf)
     while i < n:
-        starts, lens = _walk(data, i, n)
+        starts, lens = _walk(chain, i)
         if starts:
             k, sysid, compid, msgid = _valid_prefix(buf, starts, lens)
             if k:
