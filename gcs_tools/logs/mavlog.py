@@ -70,15 +70,6 @@ def message_dtype(msgid: int) -> np.dtype:
     return dt
 
 
-def decode_column(payloads: list[bytes], msgid: int) -> np.ndarray:
-    """Decode payloads of one message type into a structured array (zero-extends MAVLink 2)."""
-    dt = message_dtype(msgid)
-    size = dt.itemsize
-    buf = b"".join(pl[:size] + bytes(size - len(pl)) if len(pl) != size else pl
-                   for pl in payloads)
-    return np.frombuffer(buf, dtype=dt)
-
-
 def _text(raw: bytes) -> str:
     return raw.split(b"\0")[0].decode("utf-8", "replace")
 

@@ -43,7 +43,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_tools.logs.figures import tracking_figures
 from gcs_tools.logs.flightlog import FlightLog
-from gcs_tools.logs.mavlog import LogFormatError, decode_column, message_dtype
+from gcs_tools.logs.mavlog import LogFormatError
 from gcs_tools.logs.metrics import tracking_metrics, wrap_angle, write_metrics_json
 from gcs_tools.logs.modes import Segment, segments
 from gcs_tools.logs.readers import read_log
@@ -52,8 +52,8 @@ from gcs_tools.logs.tlog import TlogReport
 from glmav.config import ConfigError
 from glmav.params import load_vehicle
 
-__all__ = ["SERIES_COLUMNS", "ReviewError", "ReviewResult", "VehicleSeries", "decode_column",
-           "main", "message_dtype", "metric_series", "review", "write_synthetic_log"]
+__all__ = ["SERIES_COLUMNS", "ReviewError", "ReviewResult", "VehicleSeries", "main",
+           "metric_series", "review", "write_synthetic_log"]
 
 MAX_REFERENCE_GAP_S = 1.0
 PNG_MAX_POINTS = 20000  # samples per PNG curve (every k-th beyond; metrics use them all)
