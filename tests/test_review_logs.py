@@ -183,3 +183,22 @@ def test_cli_compare_and_no_reference(flights, tmp_path, capsys):
     html = (tmp_path / "n" / "report.html").read_text()
     assert "No reference in the log: no tracking metrics." in html
     assert "no position setpoint" in html
+
+
+def test_another_components_heartbeat_does_not_flip_the_modes(flights, tmp_path):
+    """A companion computer (component 191) sending HEARTBEATs with its own custom_mode in the
+    same system: the timeline stays the autopilot's."""
+    from gcs_tools.logs.tlog import read_tlog, write_records
+
+    recs, _ = read_tlog(flights["px4"])
+    comp = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
+    out = []
+    for r in recs:
+        out.append((r.t_us, r.frame))
+        if r.msgid == mavutil.mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            out.append((r.t_us, comp.heartbeat_encode(18, 12, 1, 7 << 16, 4).pack(comp)))
+    two = tmp_path / "two.tlog"
+    write_records(two, out)
+    ref = review(flights["px4"], tmp_path / "a", figures=False).logs[1]
+    got = review(two, tmp_path / "b", figures=False).logs[1]
+    assert got.modes == ref.modes and got.armed == ref.armed

@@ -19,8 +19,8 @@ POSITION_TARGET_GLOBAL_INT (into the local frame through the LOCAL/GLOBAL_POSITI
 NAV_CONTROLLER_OUTPUT (nav_error; nav_roll/pitch/bearing as the attitude setpoint when there is
 no ATTITUDE_TARGET), ACTUATOR_OUTPUT_STATUS (physical units, this project) or SERVO_OUTPUT_RAW
 (PWM), GPS_RAW_INT, SYS_STATUS (battery), NAMED_VALUE_FLOAT, PARAM_VALUE, AUTOPILOT_VERSION,
-HEARTBEAT (modes by :mod:`gcs_tools.logs.modes`, arming), STATUSTEXT (chunks joined),
-MISSION_ITEM_REACHED, COMMAND_ACK.
+HEARTBEAT of the autopilot component (modes by :mod:`gcs_tools.logs.modes`, arming),
+STATUSTEXT (chunks joined), MISSION_ITEM_REACHED, COMMAND_ACK.
 """
 
 from __future__ import annotations
@@ -320,10 +320,16 @@ def _heartbeats(v: _Vehicle, log: FlightLog) -> None:
         log.notes.append("no HEARTBEAT: no mode timeline")
         return
     t = v.times(M.MAVLINK_MSG_ID_HEARTBEAT)
+    comp = v.idx.compid[v.index[M.MAVLINK_MSG_ID_HEARTBEAT]]
     keep = hb["autopilot"] != M.MAV_AUTOPILOT_INVALID
-    hb, t = hb[keep], t[keep]
-    if not hb.size:
+    if not keep.any():
         return
+    # one autopilot's modes: component 1 (MAV_COMP_ID_AUTOPILOT1) if it sent any, else the most
+    # frequent sender (a companion computer's own HEARTBEAT must not flip the timeline)
+    ids, counts = np.unique(comp[keep], return_counts=True)
+    chosen = 1 if 1 in ids else int(ids[np.argmax(counts)])
+    keep &= comp == chosen
+    hb, t = hb[keep], t[keep]
     ap, typ = int(hb["autopilot"][0]), int(hb["type"][0])
     log.autopilot = modes_mod.autopilot_name(ap)
     entry = M.enums["MAV_TYPE"].get(typ)
