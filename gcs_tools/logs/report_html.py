@@ -124,7 +124,12 @@ class _Page:
                     "x": self.t(f, [s.t0_s for s in segs])})
                 r = p.quad(left="left", right="right", bottom=y0, top=y0 + 1.0, color="color",
                            alpha=0.55, source=src, name=f"{f.name} modes")
-                p.text(x="x", y=y0 + 0.35, text="mode", source=src, text_font_size="8pt")
+                span = max(segs[-1].t1_s - segs[0].t0_s, 1e-9)
+                wide = [k for k, s in enumerate(segs) if s.t1_s - s.t0_s >= 0.06 * span]
+                labels = ColumnDataSource({"x": self.t(f, [segs[k].t0_s for k in wide]),
+                                           "mode": [segs[k].name for k in wide]})
+                p.text(x="x", y=y0 + 0.35, text="mode", source=labels, text_font_size="8pt",
+                       x_offset=3)  # narrow segments: the hover names them
                 p.add_tools(HoverTool(renderers=[r], tooltips=[("mode", "@mode"),
                                                                ("from", "@left{0.000} s"),
                                                                ("to", "@right{0.000} s")]))
