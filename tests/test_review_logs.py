@@ -202,3 +202,20 @@ def test_another_components_heartbeat_does_not_flip_the_modes(flights, tmp_path)
     ref = review(flights["px4"], tmp_path / "a", figures=False).logs[1]
     got = review(two, tmp_path / "b", figures=False).logs[1]
     assert got.modes == ref.modes and got.armed == ref.armed
+
+
+def test_a_log_spanning_a_reboot_reviews_the_last_boot(flights, tmp_path):
+    """Two boots of the vehicle in one tlog (time_boot_ms starts again): the last one is
+    reviewed, whole, and the page says so."""
+    from gcs_tools.logs.tlog import read_tlog, write_records
+
+    recs, _ = read_tlog(flights["px4"])
+    early = [(r.t_us - 10**9, r.frame) for r in recs[: len(recs) // 3]]  # a first, short boot
+    both = tmp_path / "both.tlog"
+    write_records(both, early + [(r.t_us, r.frame) for r in recs])
+    ref = review(flights["px4"], tmp_path / "a", figures=False)
+    got = review(both, tmp_path / "b", figures=False)
+    assert got.logs[1].modes == ref.logs[1].modes
+    assert got.metrics[1] == pytest.approx(ref.metrics[1], nan_ok=True)
+    (note,) = [n for n in got.logs[1].notes if "restarted" in n]
+    assert f"from log record {len(early)}" in note

@@ -10,7 +10,8 @@ NAV_CONTROLLER_OUTPUT, SYS_STATUS, GPS_RAW_INT, MISSION_ITEM_REACHED, COMMAND_AC
 the vehicle time of the last ``time_boot_ms`` message the same vehicle sent before them in the
 log (the first one after, at the start): a vehicle sends in its own time order, so this holds
 whatever the log's wall stamps say (lockstep SITL faster than real time, bursts, a paused
-logger), to within one telemetry period.
+logger), to within one telemetry period. A log spanning reboots (``time_boot_ms`` going back
+by more than :data:`REBOOT_JUMP_S`) is reviewed from the last boot on, and says so.
 
 Sources (what becomes which :mod:`gcs_tools.logs.flightlog` track): LOCAL_POSITION_NED
 (position; else GLOBAL_POSITION_INT about its first fix), ATTITUDE, ATTITUDE_TARGET,
@@ -390,6 +391,7 @@ def _messages(v: _Vehicle, log: FlightLog) -> None:
     log.events.sort(key=lambda e: e[0])
 
 
+REBOOT_JUMP_S = 2.0  # time_boot_ms going back further than this, in log order: a new boot
 _VEHICLE_MSGS = (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                  M.MAVLINK_MSG_ID_ATTITUDE)
 
@@ -399,11 +401,22 @@ def flight_logs(idx: TlogIndex, report: TlogReport, path: str = "") -> list[Flig
     out = []
     numbers = np.arange(len(idx))
     for sysid in np.unique(idx.sysid).tolist():
-        v = _Vehicle(sysid, idx, numbers[idx.sysid == sysid])
+        recs = numbers[idx.sysid == sysid]
+        v = _Vehicle(sysid, idx, recs)
         if not any(m in v.payloads for m in _VEHICLE_MSGS):
             continue
         v.build_clock()
+        restarts = np.flatnonzero(np.diff(v.clock_t) < -REBOOT_JUMP_S)
+        note = None
+        if restarts.size:  # the vehicle rebooted: one boot's clock, the last one
+            first = v.clock_idx[restarts[-1] + 1]
+            v = _Vehicle(sysid, idx, recs[recs >= first])
+            v.build_clock()
+            note = (f"the vehicle clock restarted {restarts.size} time(s) (a reboot): reviewing "
+                    f"the last boot, from log record {int(first)}")
         log = FlightLog("tlog", path, sysid)
+        if note:
+            log.notes.append(note)
         _position(v, log)
         att = v.col(M.MAVLINK_MSG_ID_ATTITUDE)
         if att is not None:
