@@ -1,5 +1,6 @@
 """Review of PX4-style and ArduPilot-style tlogs, a PX4 ULog and this project's launch flight,
-against the known flights of tests/review_fixtures.py and recorded logs in tests/gcs_tools/logs/data/."""
+against the known flights of tests/review_fixtures.py and the recorded logs in
+tests/gcs_tools/logs/data/."""
 
 import math
 from pathlib import Path
