@@ -138,6 +138,9 @@ class VehicleClient:
         self.reached = TailLog()  # MISSION_ITEM_REACHED seq
         self.on_statustext: Callable[[int, str], None] | None = None
         self._kept: dict[str, deque] = {}
+        # callbacks that see every message as it is decoded (a burst longer than KEEP_PER_TYPE,
+        # such as a parameter list, is not lost to the per-type window)
+        self._listeners: list[Callable] = []
         self.bad_data = 0
         self._n = 0
         self._periodic: dict[int, list] = {}
@@ -197,6 +200,8 @@ class VehicleClient:
         if q is None:
             q = self._kept[kind] = deque(maxlen=KEEP_PER_TYPE)
         q.append((self._n, msg))
+        for listen in self._listeners:
+            listen(msg)
         if kind == "STATUSTEXT":
             text = self._texts.add(msg)
             if text is not None:
@@ -354,32 +359,47 @@ class VehicleClient:
 
     # --- parameters --------------------------------------------------------------------------
     def params(self, timeout: float = 5.0, retries: int = 3) -> dict[str, float]:
-        """Every parameter, in index order (PARAM_REQUEST_LIST + re-requests of missing ones)."""
+        """Every parameter, in index order (PARAM_REQUEST_LIST + re-requests of missing ones).
+
+        Every PARAM_VALUE is collected as it is decoded, so a list longer than the per-type
+        window (PX4 sends about a thousand) arriving in one burst loses nothing."""
         got: dict[int, tuple[str, float]] = {}
-        count = None
-        mark = self.mark()
-        self.send(M.MAVLink_param_request_list_message(*self.target))
-        end = self.clock() + timeout
-        rounds = 0
-        while count is None or len(got) < count:
-            n, pv = self.wait_for("PARAM_VALUE", timeout=min(0.5, max(end - self.clock(), 0)),
-                                  after=mark)
-            if pv is not None:
-                mark = n
-                count = pv.param_count
-                if 0 <= pv.param_index < pv.param_count:
-                    got[pv.param_index] = (pv.param_id, float(pv.param_value))
-                continue
-            if self.clock() >= end or rounds >= retries:
-                have = "nothing" if count is None else f"{len(got)} of {count}"
-                raise ParamError(f"parameter list incomplete after {timeout:g} s ({have})")
-            rounds += 1
-            if count is None:
-                self.send(M.MAVLink_param_request_list_message(*self.target))
-            else:
-                for idx in range(count):
-                    if idx not in got:
-                        self.send(M.MAVLink_param_request_read_message(*self.target, b"", idx))
+        seen = [None, 0]  # param_count, messages collected since the last round
+
+        def collect(msg) -> None:
+            if msg.get_type() != "PARAM_VALUE":
+                return
+            seen[0] = msg.param_count
+            seen[1] += 1
+            if 0 <= msg.param_index < msg.param_count:
+                got[msg.param_index] = (msg.param_id, float(msg.param_value))
+
+        self._listeners.append(collect)
+        try:
+            self.send(M.MAVLink_param_request_list_message(*self.target))
+            end = self.clock() + timeout
+            rounds = 0
+            while seen[0] is None or len(got) < seen[0]:
+                before = seen[1]  # wait until half a second passes without a PARAM_VALUE
+                quiet_until = self.clock() + min(0.5, max(end - self.clock(), 0.0))
+                while seen[1] == before and self.clock() < quiet_until:
+                    self.pump(quiet_until - self.clock())
+                if seen[1] > before:
+                    continue
+                count = seen[0]
+                if self.clock() >= end or rounds >= retries:
+                    have = "nothing" if count is None else f"{len(got)} of {count}"
+                    raise ParamError(f"parameter list incomplete after {timeout:g} s ({have})")
+                rounds += 1
+                if count is None:
+                    self.send(M.MAVLink_param_request_list_message(*self.target))
+                else:
+                    for idx in range(count):
+                        if idx not in got:
+                            self.send(M.MAVLink_param_request_read_message(*self.target, b"",
+                                                                           idx))
+        finally:
+            self._listeners.remove(collect)
         return {name: value for _, (name, value) in sorted(got.items())}
 
     def param_get(self, name: str, timeout: float = 1.0, retries: int = 3) -> float:

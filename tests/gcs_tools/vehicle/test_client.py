@@ -190,6 +190,19 @@ def test_mission_refusal_is_reported(gcs_client):
         c.mission_upload(far)
 
 
+def test_params_longer_than_the_per_type_window_arrive_whole(gcs_client):
+    """A parameter list longer than the client's per-type window, in one burst: nothing is
+    re-requested (each PARAM_VALUE is collected as it is decoded, not from the window)."""
+    from gcs_tools.vehicle.client import KEEP_PER_TYPE
+
+    c, link, surface, _ = gcs_client
+    assert len(surface.params) > KEEP_PER_TYPE  # the case this test is about
+    c.wait_heartbeat(3.0)
+    got = c.params()
+    assert list(got) == surface.params.names
+    assert [m for m in link.sent if m.get_type() == "PARAM_REQUEST_READ"] == []
+
+
 def test_params_collects_everything_despite_losses(gcs_client):
     c, link, surface, _ = gcs_client
     c.wait_heartbeat(3.0)
