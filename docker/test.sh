@@ -7,8 +7,7 @@
 #  3. docker-compose up -d with scenario ground at speed 1, on a free vehicle index i (ports
 #     4560+i, 14540+i, 14550+i, 14580+i, 18570+i) that no other test uses (see INDICES);
 #  4. waits until sitl, autopilot and logger are healthy;
-#  5. flies docker/mission.csv from the host (glmav-gcs fly, or docker/fly_mission.py while that
-#     subcommand is not installed) on udp 14540+i;
+#  5. flies docker/mission.csv from the host (glmav-gcs fly) on udp 14540+i;
 #  6. checks the logger's .tlog in the volume (docker/check_tlog.py);
 #  7. kills the autopilot's process (a crash, not `docker stop`), sees compose restart it
 #     (RestartCount, healthy again, the simulator reports the link lost and back), arms and
@@ -166,14 +165,9 @@ say "healthy $(secs "$t") s after up"
 # --- 5. fly -----------------------------------------------------------------------------------
 gcs=$(dirname "$py")/glmav-gcs
 link=udpin:127.0.0.1:$((14540 + k))
-if "$gcs" fly --help >/dev/null 2>&1; then
-  fly=("$gcs" fly "$here/mission.csv" --connect "$link")
-else
-  say "glmav-gcs fly not installed: flying with docker/fly_mission.py"
-  fly=("$py" "$here/fly_mission.py" "$here/mission.csv" --connect "$link" --max-time 150)
-fi
 t=$(date +%s.%N)
-check "mission flown from the host" timeout --foreground 200 "${fly[@]}" || exit 1
+check "mission flown from the host" \
+  timeout --foreground 200 "$gcs" fly "$here/mission.csv" --connect "$link" || exit 1
 say "mission flown in $(secs "$t") s"
 
 # --- 6. tlog ----------------------------------------------------------------------------------
@@ -212,7 +206,7 @@ sim_reported() {
 }
 check "simulator reported the link lost and the autopilot back" sim_reported
 check "restarted autopilot arms and disarms" \
-  timeout --foreground 60 "$py" "$here/fly_mission.py" --arm-check --connect "$link"
+  timeout --foreground 60 "$py" "$here/arm_check.py" --connect "$link"
 sleep 1
 check "tlog: telemetry gap at the kill, heartbeats after the restart" tlog_ok --kill-us "$kill_us"
 
@@ -270,10 +264,10 @@ export GLMAV_INSTANCE=$k GLMAV_PORT_GCS=$((18570 + k)) GLMAV_PORT_API=$((14580 +
 check "compose.bridge.yaml up" compose up -d --no-build || exit 1
 check "bridge: sitl, autopilot healthy" wait_healthy 60 sitl autopilot || exit 1
 check "bridge: telemetry to host.docker.internal, arm and disarm" \
-  timeout --foreground 60 "$py" "$here/fly_mission.py" --arm-check \
+  timeout --foreground 60 "$py" "$here/arm_check.py" \
   --connect "udpin:0.0.0.0:$((14540 + k))"
 check "bridge: arm and disarm through the published udp $((14580 + k))" \
-  timeout --foreground 60 "$py" "$here/fly_mission.py" --arm-check \
+  timeout --foreground 60 "$py" "$here/arm_check.py" \
   --connect "udpout:127.0.0.1:$((14580 + k))"
 check "compose.bridge.yaml: torn down (down -v)" down
 project=""

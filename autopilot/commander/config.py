@@ -1,4 +1,4 @@
-"""The flight-mode configuration: limits, failsafe timeouts and the geofence, loaded from TOML.
+"""The flight-mode configuration: limits, failsafe timeouts and the geofence.
 
 Every key is also a MAVLink parameter (autopilot.mavlink.params: ``name.upper()``); the behaviour
 it shapes is described in autopilot.commander.modes.
@@ -9,9 +9,8 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
-from glmav.config import load_dataclass, require_positive
+from glmav.config import require_positive
 
 
 @dataclass(frozen=True)
@@ -103,8 +102,3 @@ OFFBOARD_LOSS_ACTIONS = {0.0: "hold", 3.0: "return", 4.0: "land", 5.0: "hold"}
 # PX4 GF_ACTION codes -> action on a geofence breach in flight
 FENCE_ACTIONS = {0.0: "none", 1.0: "warning", 2.0: "hold", 3.0: "return", 4.0: "terminate",
                  5.0: "land"}
-
-
-def load_flight_config(path: str | Path) -> FlightConfig:
-    """A FlightConfig from a TOML file (strict: unknown keys are errors)."""
-    return load_dataclass(FlightConfig, path)

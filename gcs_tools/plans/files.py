@@ -290,11 +290,6 @@ def parse_qgc_plan_file(path) -> Plan:
     return plan
 
 
-def parse_qgc_plan(path) -> list[MissionItem]:
-    """The mission items of a QGroundControl ``.plan`` file, validated."""
-    return parse_qgc_plan_file(path).items
-
-
 # --- QGC WPL 110 (.waypoints) --------------------------------------------------------------------
 
 

@@ -58,10 +58,6 @@ def crc16_table(data: bytes, crc: int = CRC_INIT) -> int:
     return crc
 
 
-def _rev16(v: int) -> int:
-    return (REV8[v & 0xFF] << 8) | REV8[v >> 8]
-
-
 def _crc16_hqx(data: bytes, crc: int = CRC_INIT) -> int:
     """CRC-16/MCRF4XX through binascii.crc_hqx over bit-reversed bytes (see module doc)."""
     r = crc_hqx(data.translate(REV8), (REV8[crc & 0xFF] << 8) | REV8[crc >> 8])
