@@ -2,7 +2,7 @@
 
     glmav-gcs log --out flight.tlog            record telemetry (gcs_tools.logs.logger)
     glmav-gcs review flight.tlog -o report     figures, metrics, HTML (gcs_tools.logs.review)
-    glmav-gcs plan mission.plan                validate a mission file (gcs_tools.plans.files)
+    glmav-gcs plan mission.plan                validate a mission file (gcs_tools.plans.validate)
     glmav-gcs bridge ...                       zenoh <-> UDP 14550/14540 (gcs_tools.launch.bridge)
     glmav-gcs upload FILE | download FILE | clear     missions (gcs_tools.vehicle.mission)
     glmav-gcs arm | disarm | takeoff ALT | land | mode NAME   (gcs_tools.vehicle.commands)
@@ -26,7 +26,7 @@ import sys
 SUBCOMMANDS = {
     "log": "gcs_tools.logs.logger",
     "review": "gcs_tools.logs.review",
-    "plan": "gcs_tools.plans.files",
+    "plan": "gcs_tools.plans.validate",
     "bridge": "gcs_tools.launch.bridge",
     "upload": "gcs_tools.vehicle.mission:upload_main",
     "download": "gcs_tools.vehicle.mission:download_main",

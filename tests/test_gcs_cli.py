@@ -12,7 +12,7 @@ import sys
 import pytest
 
 from gcs_tools import cli
-from gcs_tools.plans.files import PlanError
+from gcs_tools.plans.table import PlanError
 from gcs_tools.vehicle.setpoint import Setpoint, load_setpoints_csv, sample
 from tests.procs import ROOT, free_port
 

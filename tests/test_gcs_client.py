@@ -12,10 +12,12 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.commander.modes import Mode
 from autopilot.mavlink.commands import PX4_MODES
-from gcs_tools.plans.files import items_to_json, items_to_mavlink, load_plan
+from gcs_tools.plans.load import load_plan
+from gcs_tools.plans.plan import items_to_json
+from gcs_tools.plans.qgc_plan import plan_text
+from gcs_tools.plans.to_mavlink import items_to_mavlink
 from gcs_tools.vehicle import client as gc
 from gcs_tools.vehicle import messages as mm
-from gcs_tools.vehicle.mission import plan_text
 from tests.procs import ROOT
 from tests.test_gcs_common import HOME, make
 

@@ -11,7 +11,7 @@ import pytest
 
 from autopilot.commander.modes import Mode
 from autopilot.mavlink.telemetry import Snapshot
-from gcs_tools.plans.files import load_plan
+from gcs_tools.plans.load import load_plan
 from gcs_tools.vehicle import client as gc
 from gcs_tools.vehicle.fly import fly
 from gcs_tools.vehicle.setpoint import Setpoint, stream

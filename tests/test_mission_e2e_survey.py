@@ -12,12 +12,8 @@ import math
 
 import pytest
 
-from gcs_tools.plans.files import (
-    fence_to_mavlink,
-    items_to_mavlink,
-    load_plan_file,
-    rally_to_mavlink,
-)
+from gcs_tools.plans.load import load_plan_file
+from gcs_tools.plans.to_mavlink import fence_to_mavlink, items_to_mavlink, rally_to_mavlink
 from tests.procs import Proc, free_port
 from tests.test_gcs_cli_e2e import GOLDEN, _instance, gcs, ok, vehicle_state
 from tests.test_plan_formats import fields, same

@@ -8,13 +8,11 @@ import pytest
 from numpy.testing import assert_allclose
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs_tools.plans.files import (
-    PlanError,
-    items_to_json,
-    items_to_mavlink,
-    load_plan,
-    main,
-)
+from gcs_tools.plans.load import load_plan
+from gcs_tools.plans.plan import items_to_json
+from gcs_tools.plans.table import PlanError
+from gcs_tools.plans.to_mavlink import items_to_mavlink
+from gcs_tools.plans.validate import main
 from glmav.frames import geodetic_to_ned
 from glmav.mission import MAX_ITEMS
 

@@ -17,14 +17,11 @@ from autopilot.commander.modes import FlightManager
 from autopilot.control.gains import load_gains
 from autopilot.mavlink.params import ParamSet
 from autopilot.mavlink.surface import GcsSurface
-from gcs_tools.plans.files import (
-    PlanError,
-    fence_to_mavlink,
-    items_to_mavlink,
-    load_plan_file,
-    rally_to_mavlink,
-)
-from gcs_tools.vehicle.mission import plan_text, waypoints_text
+from gcs_tools.plans.load import load_plan_file
+from gcs_tools.plans.qgc_plan import plan_text
+from gcs_tools.plans.table import PlanError
+from gcs_tools.plans.to_mavlink import fence_to_mavlink, items_to_mavlink, rally_to_mavlink
+from gcs_tools.plans.waypoints import waypoints_text
 from glmav.frames import geodetic_to_ned, ned_to_geodetic
 from glmav.params import load_vehicle
 from tests.test_gcs_common import Link, M, of_type

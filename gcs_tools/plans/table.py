@@ -1,8 +1,9 @@
 """Mission items with file positions: :class:`PlanError` (``FILE:LINE: field: problem``), the
-per-item validation of :mod:`glmav.mission` at a file line, the per-mission checks every format
-shares, and the items of a table of text cells - the rows that the CSV reader
-(:mod:`gcs_tools.plans.files`) and the YAML reader (:mod:`gcs_tools.plans.yaml_missions`) produce,
-so that the two formats accept and refuse the same missions.
+per-item validation of :mod:`glmav.mission` at a file line (:func:`make_item` from named values,
+:func:`mavlink_item` from MAVLink numbers), the per-mission checks every format shares, and the
+items of a table of text cells - the rows that the CSV reader (:mod:`gcs_tools.plans.csv_missions`)
+and the YAML reader (:mod:`gcs_tools.plans.yaml_missions`) produce, so that the two formats accept
+and refuse the same missions.
 """
 
 from __future__ import annotations
@@ -30,6 +31,16 @@ def make_item(file, line: int, seq: int, frame: str, command: str, pos, yaw_deg,
     try:
         return mission.make_item(seq, frame, command, pos, yaw_deg, hold_s, acceptance_radius_m,
                                  autocontinue, line)
+    except ItemError as exc:
+        raise PlanError(file, line, exc.field, exc.problem) from None
+
+
+def mavlink_item(file, line: int, seq: int, frame, command, params,
+                 autocontinue) -> MissionItem:
+    """glmav.mission.make_mavlink_item for an item on ``line`` of ``file`` (MAVLink frame and
+    command numbers, 7 params): its ItemError as PlanError."""
+    try:
+        return mission.make_mavlink_item(seq, frame, command, params, autocontinue, line)
     except ItemError as exc:
         raise PlanError(file, line, exc.field, exc.problem) from None
 

@@ -1,4 +1,4 @@
-"""YAML missions: the CSV format of :mod:`gcs_tools.plans.files` written as YAML.
+"""YAML missions: the CSV format of :mod:`gcs_tools.plans.csv_missions` written as YAML.
 
 The document is a list of items, or a mapping whose only key ``items`` holds that list; each item
 is a mapping of the CSV columns (``x_m, y_m, z_m`` or ``lat_deg, lon_deg, alt_m``; ``command``,

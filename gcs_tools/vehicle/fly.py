@@ -1,6 +1,6 @@
 """``glmav-gcs fly FILE``: validate and upload a mission, arm, fly it, land.
 
-Steps, one progress line per event: the file is validated (``gcs_tools.plans.files``; a bad file
+Steps, one progress line per event: the file is validated (``gcs_tools.plans.load``; a bad file
 exits 2 before anything is sent); a plan that says where it was drawn (a ``.plan``
 plannedHomePosition, a ``.waypoints`` line 0) must be flown there: if the vehicle's
 HOME_POSITION is more than ``HOME_TOLERANCE_M`` away, ``fly`` refuses (exit 2) and prints the
@@ -28,7 +28,7 @@ import sys
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs_tools.plans.files import MissionItem, Plan
+from gcs_tools.plans.plan import MissionItem, Plan
 from gcs_tools.vehicle.client import ClientError, VehicleClient
 from gcs_tools.vehicle.commands import (
     UsageError,

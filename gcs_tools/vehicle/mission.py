@@ -1,14 +1,15 @@
 """``glmav-gcs upload FILE | download FILE | clear``: the vehicle's mission, fence and rally points.
 
-``upload`` validates the whole file first (``gcs_tools.plans.files``: a QGroundControl ``.plan``,
+``upload`` validates the whole file first (``gcs_tools.plans.load``: a QGroundControl ``.plan``,
 a ``QGC WPL 110`` ``.waypoints``, a mission CSV or YAML; a bad file exits 2 with
 ``FILE:LINE: field: problem`` and nothing is sent), then runs the mission protocol and reports
 the vehicle's MISSION_ACK. A ``.plan`` carries its fence and rally points too: the vehicle's fence
 is cleared, the mission uploaded, then the plan's fence (mission type FENCE) and rally points
 (RALLY), so that the vehicle checks the mission against the new fence (as QGC, mission first).
 ``download`` writes the vehicle's lists by the file's extension: a ``.plan``
-(:func:`plan_text`: mission, fence, rally points) or a ``.waypoints`` (:func:`waypoints_text`:
-the mission, home on line 0), each of which ``upload`` reads back unchanged: the same items,
+(:func:`gcs_tools.plans.qgc_plan.plan_text`: mission, fence, rally points) or a ``.waypoints``
+(:func:`gcs_tools.plans.waypoints.waypoints_text`: the mission, home on line 0), each of which
+``upload`` reads back unchanged: the same items,
 frames and numbers (REAL32 fields written as their shortest text, local x/y in metres to 1e-4,
 lat/lon in degrees to 1e-7), the home from the vehicle's HOME_POSITION. ``clear`` removes the
 mission.
@@ -16,151 +17,22 @@ mission.
 
 from __future__ import annotations
 
-import json
-import math
 import sys
 from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs_tools.plans.files import (
-    GLOBAL_SCALE,
-    LOCAL_SCALE,
-    WPL_HEADER,
-    Plan,
-    PlanError,
-    fence_to_mavlink,
-    items_to_mavlink,
-    load_plan_file,
-    rally_to_mavlink,
-)
+from gcs_tools.plans.load import load_plan_file
+from gcs_tools.plans.plan import Plan
+from gcs_tools.plans.qgc_plan import plan_text
+from gcs_tools.plans.table import PlanError
+from gcs_tools.plans.to_mavlink import fence_to_mavlink, items_to_mavlink, rally_to_mavlink
+from gcs_tools.plans.waypoints import waypoints_text
 from gcs_tools.vehicle.commands import UsageError, link_parser, run, say
-from gcs_tools.vehicle.messages import f32_text, mission_result_name
-from glmav import fence as glmav_fence
+from gcs_tools.vehicle.messages import mission_result_name
 
 M = mavlink
-PX4_FIRMWARE = M.MAV_AUTOPILOT_PX4
-PLAN_FRAMES = {M.MAV_FRAME_GLOBAL: M.MAV_FRAME_GLOBAL,
-               M.MAV_FRAME_GLOBAL_INT: M.MAV_FRAME_GLOBAL,
-               M.MAV_FRAME_LOCAL_NED: M.MAV_FRAME_LOCAL_NED,
-               M.MAV_FRAME_MISSION: M.MAV_FRAME_MISSION,
-               M.MAV_FRAME_GLOBAL_RELATIVE_ALT: M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-               M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-               M.MAV_FRAME_GLOBAL_TERRAIN_ALT: M.MAV_FRAME_GLOBAL_TERRAIN_ALT,
-               M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: M.MAV_FRAME_GLOBAL_TERRAIN_ALT}
 OUTPUTS = (".plan", ".json", ".waypoints")
-
-
-def _number(v: float):
-    """A REAL32 field as a JSON number (int when integral), NaN as null (as QGC writes it)."""
-    if math.isnan(v):
-        return None
-    x = float(f32_text(v))
-    return int(x) if x.is_integer() and abs(x) < 2**53 else x
-
-
-def _exact(v: float, digits: int):
-    x = round(v, digits)
-    return int(x) if x.is_integer() else x
-
-
-def _xy(msg, frame: int) -> tuple:
-    if frame == M.MAV_FRAME_LOCAL_NED:
-        return _exact(msg.x / LOCAL_SCALE, 4), _exact(msg.y / LOCAL_SCALE, 4)
-    return _exact(msg.x / GLOBAL_SCALE, 7), _exact(msg.y / GLOBAL_SCALE, 7)
-
-
-def _frame(msg) -> int:
-    frame = PLAN_FRAMES.get(msg.frame)
-    if frame is None:
-        raise ValueError(f"item {msg.seq}: frame {msg.frame} has no file form here")
-    return frame
-
-
-def plan_item(msg) -> dict:
-    """One MISSION_ITEM_INT as a QGC ``SimpleItem`` (doJumpId = seq + 1; a DO_JUMP's param1
-    is its target's doJumpId, as QGC writes it)."""
-    frame = _frame(msg)
-    x, y = _xy(msg, frame)
-    p1 = msg.param1 + 1 if msg.command == M.MAV_CMD_DO_JUMP else msg.param1
-    params = [_number(p1), _number(msg.param2), _number(msg.param3),
-              _number(msg.param4), x, y, _number(msg.z)]
-    return {"autoContinue": bool(msg.autocontinue), "command": int(msg.command),
-            "doJumpId": int(msg.seq) + 1, "frame": frame, "params": params,
-            "type": "SimpleItem"}
-
-
-def geofence_document(items: list) -> dict:
-    """A plan's ``geoFence`` from the vehicle's FENCE items (vertices grouped by their count)."""
-    polygons, circles, k = [], [], 0
-    items = sorted(items, key=lambda m: m.seq)
-    while k < len(items):
-        m = items[k]
-        kind = glmav_fence.FENCE_COMMANDS.get(m.command)
-        if kind is None:  # a return point: not part of a QGC geoFence
-            k += 1
-            continue
-        if kind[0] == "circle":
-            circles.append({"circle": {"center": list(_xy(m, M.MAV_FRAME_GLOBAL)),
-                                       "radius": _number(m.param1)},
-                            "inclusion": kind[1], "version": 1})
-            k += 1
-            continue
-        n = max(int(m.param1), 1)
-        polygons.append({"inclusion": kind[1], "polygon": [list(_xy(v, M.MAV_FRAME_GLOBAL))
-                                                           for v in items[k:k + n]],
-                         "version": 1})
-        k += n
-    return {"circles": circles, "polygons": polygons, "version": 2}
-
-
-def plan_document(items: list, home, fence: list = (), rally: list = ()) -> dict:
-    """A QGroundControl plan (JSON object) of MISSION_ITEM_INT messages (mission, fence, rally
-    lists); ``home`` = (lat rad, lon rad, alt m AMSL) becomes plannedHomePosition."""
-    lat, lon, alt = home
-    return {
-        "fileType": "Plan",
-        "geoFence": geofence_document(list(fence)),
-        "groundStation": "glmav-gcs",
-        "mission": {
-            "firmwareType": PX4_FIRMWARE,
-            "items": [plan_item(m) for m in sorted(items, key=lambda m: m.seq)],
-            "plannedHomePosition": [_exact(math.degrees(lat), 7), _exact(math.degrees(lon), 7),
-                                    _exact(alt, 3)],
-            "vehicleType": M.MAV_TYPE_COAXIAL,
-            "version": 2,
-        },
-        "rallyPoints": {"points": [[*_xy(m, M.MAV_FRAME_GLOBAL), _number(m.z)]
-                                   for m in sorted(rally, key=lambda m: m.seq)], "version": 2},
-        "version": 1,
-    }
-
-
-def plan_text(items: list, home, fence: list = (), rally: list = ()) -> str:
-    """:func:`plan_document` as text: 4-space indent, sorted keys, newline at the end."""
-    return json.dumps(plan_document(items, home, fence, rally), indent=4, sort_keys=True,
-                      allow_nan=False) + "\n"
-
-
-def _wpl_number(v: float) -> str:
-    return f32_text(v)
-
-
-def waypoints_text(items: list, home) -> str:
-    """A ``QGC WPL 110`` file of MISSION_ITEM_INT messages: line 0 the home (frame 0, AMSL),
-    then item k as seq k + 1 (a DO_JUMP's param1 a file seq too), tab-separated."""
-    lat, lon, alt = home
-    lines = [WPL_HEADER, "\t".join(["0", "1", "0", "16", "0", "0", "0", "0",
-                                    f"{math.degrees(lat):.7f}", f"{math.degrees(lon):.7f}",
-                                    f"{alt:.3f}", "1"])]
-    for m in sorted(items, key=lambda m: m.seq):
-        frame = _frame(m)
-        x, y = _xy(m, frame)
-        p1 = m.param1 + 1 if m.command == M.MAV_CMD_DO_JUMP else m.param1
-        lines.append("\t".join([str(m.seq + 1), "0", str(frame), str(m.command),
-                                *(_wpl_number(p) for p in (p1, m.param2, m.param3, m.param4)),
-                                str(x), str(y), _wpl_number(m.z), str(int(m.autocontinue))]))
-    return "\n".join(lines) + "\n"
 
 
 def load_mission_file(path: str) -> Plan:

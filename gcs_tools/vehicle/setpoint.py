@@ -22,7 +22,8 @@ import sys
 from pathlib import Path
 from typing import NamedTuple
 
-from gcs_tools.plans.files import PlanError, read_csv_table
+from gcs_tools.plans.csv_missions import read_csv_table
+from gcs_tools.plans.table import PlanError
 from gcs_tools.vehicle.client import ClientError, VehicleClient
 from gcs_tools.vehicle.commands import UsageError, finite, link_parser, positive, run, say
 from gcs_tools.vehicle.messages import setpoint_local_ned
