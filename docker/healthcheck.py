@@ -26,7 +26,8 @@ import sys
 import time
 from pathlib import Path
 
-SIM_TCP_PORT, GCS_REMOTE_PORT, GCS_LOCAL_PORT, ROUTER_PORT = 4560, 14550, 18570, 7447
+from glmav.mav.links import GCS_LOCAL_PORT, GCS_REMOTE_PORT, SIM_TCP_PORT
+
 TCP_LISTEN, TCP_ESTABLISHED = "0A", "01"
 ROLES = {"glmav-sitl": "sitl", "sitl.server": "sitl", "glmav-autopilot": "autopilot",
          "autopilot.server": "autopilot", "gcs_tools.logs.logger": "logger",

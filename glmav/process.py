@@ -32,7 +32,7 @@ import signal
 import socket
 import threading
 
-SIM_TCP_PORT = 4560  # PX4's simulator port (glmav.mav.links.SIM_TCP_PORT), instance 0
+from glmav.mav.links import SIM_TCP_PORT
 
 
 def available_cpus() -> list[int]:
@@ -63,7 +63,7 @@ def pin_to_cpu(cpu: int) -> None:
 
 def pair_cpu(sim_port: int, cpus: list[int] | None = None) -> int:
     """The CPU both ends of the sim link on TCP ``sim_port`` pin themselves to (module doc):
-    that of instance ``sim_port - 4560``, round the CPUs."""
+    that of instance ``sim_port - SIM_TCP_PORT``, round the CPUs."""
     return cpu_for_instance(sim_port - SIM_TCP_PORT, cpus)
 
 

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 from glmav.config import require_positive
+from glmav.mission import MAX_SPEED_M_S
 
 
 @dataclass(frozen=True)
@@ -67,8 +68,9 @@ class FlightConfig:
                          "rtl_land_alt_m")
         for name in ("climb_speed_m_s", "land_speed_m_s", "max_speed_m_s", "wp_speed_m_s",
                      "max_climb_m_s", "max_descent_m_s"):
-            if getattr(self, name) > 20.0:
-                raise ValueError(f"key {name!r}: must be <= 20 m/s, got {getattr(self, name)!r}")
+            if getattr(self, name) > MAX_SPEED_M_S:
+                raise ValueError(f"key {name!r}: must be <= {MAX_SPEED_M_S:g} m/s, got "
+                                 f"{getattr(self, name)!r}")
         if self.takeoff_alt_m > self.fence_max_alt_m:
             raise ValueError("key 'takeoff_alt_m': above fence_max_alt_m")
         if self.gcs_loss_act not in GCS_LOSS_ACTIONS:

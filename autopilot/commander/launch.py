@@ -32,6 +32,9 @@ from dataclasses import dataclass
 
 from autopilot.commander.events import INFO, NOTICE, Event, event
 from autopilot.control.recovery import (
+    STABLE_RATE_MAX_RAD_S,
+    STABLE_SPEED_MAX_M_S,
+    STABLE_TILT_MAX_RAD,
     RecoveryController,
     RecoveryGains,
     RecoveryMeasurement,
@@ -66,9 +69,9 @@ class LaunchConfig:
     min_ballistic_s: float = 0.5  # no apogee before this after the launch
     apogee_timeout_s: float = 8.0  # the timer fallback, after the launch
     settle_s: float = 0.2  # stabilised for this long -> recovered
-    tilt_max_rad: float = math.radians(5.0)
-    speed_max_m_s: float = 0.5
-    rate_max_rad_s: float = 0.5
+    tilt_max_rad: float = STABLE_TILT_MAX_RAD
+    speed_max_m_s: float = STABLE_SPEED_MAX_M_S
+    rate_max_rad_s: float = STABLE_RATE_MAX_RAD_S
 
     def validate(self) -> None:
         require_positive(self, "launch_accel_m_s2", "min_ballistic_s", "apogee_timeout_s",

@@ -74,7 +74,7 @@ from autopilot.commander.rtl import Return
 from autopilot.control.attitude import AttitudeTarget
 from autopilot.navigation.mission import LegLimits, MissionExecutor
 from autopilot.navigation.reference import Trajectory
-from glmav.mission import MissionStep
+from glmav.mission import MAX_SPEED_M_S, MissionStep
 from glmav.signals import Measurement, Reference, Vec3
 
 __all__ = ["FlightManager", "Mode", "Result", "refused"]
@@ -365,8 +365,8 @@ class FlightManager:
         if speed_m_s == -2.0:
             for f in fields[kind]:
                 self.speeds.pop(f, None)
-        elif not (math.isfinite(speed_m_s) and 0.0 < speed_m_s <= 20.0):
-            return self._deny(t, f"Change speed: {speed_m_s:g} m/s out of (0, 20]",
+        elif not (math.isfinite(speed_m_s) and 0.0 < speed_m_s <= MAX_SPEED_M_S):
+            return self._deny(t, f"Change speed: {speed_m_s:g} m/s out of (0, {MAX_SPEED_M_S:g}]",
                               bad_param=True)
         else:
             self.speeds.update({f: float(speed_m_s) for f in fields[kind]})

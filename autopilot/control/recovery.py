@@ -54,8 +54,14 @@ from glmav.signals import ActuatorCommand, Measurement, Vec3
 __all__ = [
     "Authority", "RecoveryController", "RecoveryGains", "RecoveryMeasurement", "RecoveryOutput",
     "RecoveryReference", "RecoveryState", "authority", "measurement_from_euler", "rate_profile",
-    "stabilised", "tilt_error",
+    "stabilised", "tilt_error", "STABLE_TILT_MAX_RAD", "STABLE_SPEED_MAX_M_S",
+    "STABLE_RATE_MAX_RAD_S",
 ]
+
+# "stabilised" (recovered): the shaft within 5 deg of vertical, |v| and |omega| below 0.5
+STABLE_TILT_MAX_RAD = math.radians(5.0)
+STABLE_SPEED_MAX_M_S = 0.5
+STABLE_RATE_MAX_RAD_S = 0.5
 
 
 class RecoveryMeasurement(NamedTuple):
@@ -184,8 +190,9 @@ def rate_profile(angle: float, k: float, alpha: float, rate_max: float) -> float
     return w if w < rate_max else rate_max
 
 
-def stabilised(m: RecoveryMeasurement, tilt_max_rad: float = math.radians(5.0),
-               speed_max_m_s: float = 0.5, rate_max_rad_s: float = 0.5) -> bool:
+def stabilised(m: RecoveryMeasurement, tilt_max_rad: float = STABLE_TILT_MAX_RAD,
+               speed_max_m_s: float = STABLE_SPEED_MAX_M_S,
+               rate_max_rad_s: float = STABLE_RATE_MAX_RAD_S) -> bool:
     """Recovered: shaft within ``tilt_max_rad`` of vertical, speed and body rate below bounds."""
     w, x, y, z = m.q_wxyz
     n2 = w * w + x * x + y * y + z * z

@@ -32,6 +32,11 @@ from autopilot.commander.launch import LaunchSequence
 from autopilot.commander.modes import FlightManager
 from autopilot.control import registry
 from autopilot.control.contract import ControlLaw
+from autopilot.control.recovery import (
+    STABLE_RATE_MAX_RAD_S,
+    STABLE_SPEED_MAX_M_S,
+    STABLE_TILT_MAX_RAD,
+)
 from autopilot.navigation.flight_plan import FlightPlan, load_flight_plan, plan_trajectory
 from autopilot.runtime import AutopilotCore
 from glmav.config import ConfigError
@@ -43,7 +48,6 @@ from sitl.wire import SimWire
 
 PHASES = ("tube", "ballistic", "deploying", "flying")  # sitl.launch.Phase values 0..3
 MODES = ("LAUNCH", "RECOVER", "HOLD", "MISSION")
-TILT_MAX = math.radians(5.0)
 
 
 @dataclass
@@ -123,9 +127,11 @@ def tilt(x: np.ndarray) -> np.ndarray:
 
 
 def stabilised_mask(x: np.ndarray) -> np.ndarray:
-    """Tilt < 5 deg, |v| < 0.5 m/s and |omega| < 0.5 rad/s (true state)."""
-    return ((tilt(x) < TILT_MAX) & (np.linalg.norm(x[:, 3:6], axis=1) < 0.5)
-            & (np.linalg.norm(x[:, 10:13], axis=1) < 0.5))
+    """Tilt < 5 deg, |v| < 0.5 m/s and |omega| < 0.5 rad/s (true state; the bounds of
+    autopilot.control.recovery.stabilised)."""
+    return ((tilt(x) < STABLE_TILT_MAX_RAD)
+            & (np.linalg.norm(x[:, 3:6], axis=1) < STABLE_SPEED_MAX_M_S)
+            & (np.linalg.norm(x[:, 10:13], axis=1) < STABLE_RATE_MAX_RAD_S))
 
 
 def first_hold(ok: np.ndarray, t: np.ndarray, hold_s: float | None) -> int:

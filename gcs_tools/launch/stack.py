@@ -38,6 +38,7 @@ from pathlib import Path
 from autopilot.control import registry
 from glmav.home import parse_home
 from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, SIM_TCP_PORT
+from glmav.mav.zenoh_config import DEFAULT_ZENOH_PORT
 from glmav.process import Stop, cpu_for_instance, stop_on_signals
 
 EXIT_SERVICE_BASE = 10
@@ -238,7 +239,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "default 0")
     up.add_argument("--transport", choices=("udp", "zenoh"), default="udp",
                     help="udp: PX4 ports (default); zenoh: router + zenoh links + UDP bridge")
-    up.add_argument("--zenoh-port", type=int, default=7447, help="glmav-router port (zenoh)")
+    up.add_argument("--zenoh-port", type=int, default=DEFAULT_ZENOH_PORT,
+                    help="glmav-router port (zenoh)")
     up.add_argument("--bridge-udp", type=int, action="append", default=None, metavar="PORT",
                     help="UDP port the bridge sends to (repeatable; default 14550 and 14540)")
     up.add_argument("--no-bridge", action="store_true", help="zenoh: no UDP bridge")
