@@ -38,6 +38,7 @@ from autopilot.mavlink.params import ParamSet
 from autopilot.mavlink.surface import GcsSurface, SigningConfig, load_signing_key
 from autopilot.navigation.flight_plan import load_flight_plan, plan_trajectory
 from autopilot.runtime import AutopilotCore
+from glmav import process_args
 from glmav.config import ConfigError
 from glmav.home import with_home
 from glmav.mav.codec import StreamParser
@@ -200,19 +201,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="glmav-autopilot", description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="scenario1",
                     help="scenario name or TOML file: home, start mode and reference")
-    ap.add_argument("--home", default=None, metavar="LAT,LON,ALT_M",
-                    help="home (deg, deg, m AMSL) instead of the scenario's [home]; give "
-                         "glmav-sitl the same")
-    ap.add_argument("--controller", default=None, choices=registry.names(),
-                    help="control law by name (default: the paper law with --preset); reported "
-                         "as the read-only parameter CTRL_LAW")
-    ap.add_argument("--preset", default=None,
-                    help="gains: paper, robust or a file for the paper law (default paper); "
-                         "with --controller, a gain file of that law")
+    process_args.add_home(ap)
+    process_args.add_law(ap, registry.names())
     ap.add_argument("--vehicle", type=Path, default=None, help="nominal vehicle TOML")
     ap.add_argument("--params", type=Path, default=None,
                     help="persistent parameter file (read at start, written on PARAM_SET)")
-    ap.add_argument("--instance", type=int, default=0, help="vehicle index i (ports + i)")
+    process_args.add_instance(ap)
     ap.add_argument("--sim", default=None, metavar="SPEC",
                     help="sim link: tcp:HOST:PORT (default tcp:127.0.0.1:4560+i) or "
                          "zenoh:?... (sysid 1+i)")
@@ -229,13 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--gcs-remote", default=None,
                     help="where the default UDP links send before anyone talks back")
     ap.add_argument("--no-gcs", action="store_true", help="no ground-station links")
-    ap.add_argument("--spin-us", type=float, default=0.0,
-                    help="poll for the next sim frames this long before blocking")
-    ap.add_argument("--cpu", type=int, default=None,
-                    help="run on this CPU only (the simulator's: glmav.process)")
-    ap.add_argument("--pair", choices=("auto", "off"), default="auto",
-                    help="auto (default): without --cpu and --spin-us, share one CPU with a "
-                         "simulator on this host (the CPU of the sim port, glmav.process)")
+    process_args.add_placement(ap)
     ap.add_argument("--signing-key", type=Path, default=None,
                     help="32-byte MAVLink 2 signing key: unsigned GCS messages are ignored")
     return ap

@@ -29,6 +29,7 @@ import sys
 import time
 from pathlib import Path
 
+from glmav import process_args
 from glmav.config import ConfigError
 from glmav.histogram import LogHistogram
 from glmav.home import with_home
@@ -229,15 +230,13 @@ def claim_sim_sysid(server: ZenohSimEnd, sysid: int) -> None:
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="glmav-sitl", description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="scenario1", help="scenario name or TOML file")
-    ap.add_argument("--home", default=None, metavar="LAT,LON,ALT_M",
-                    help="GPS origin (deg, deg, m AMSL) instead of the scenario's [home]; give "
-                         "glmav-autopilot the same")
+    process_args.add_home(ap)
     ap.add_argument("--vehicle", type=Path, default=None, help="true vehicle TOML")
     ap.add_argument("--speed", type=float, default=0.0,
                     help="0 = as fast as possible (default), 1 = real time")
     ap.add_argument("--duration", type=float, default=None, help="seconds (default: scenario)")
     ap.add_argument("--seed", type=int, default=None, help="override the scenario seed")
-    ap.add_argument("--instance", type=int, default=0, help="vehicle index i: port 4560 + i")
+    process_args.add_instance(ap)
     ap.add_argument("--link", default=None, metavar="SPEC",
                     help="sim link: tcpin:HOST:PORT (default tcpin:127.0.0.1:4560+i) or "
                          "zenoh:?... (sysid 1+i)")
@@ -249,13 +248,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--truth-log", type=Path, default=None, metavar="FILE.npy",
                     help="stream every step's ground truth to this .npy (sitl.truth; "
                          "634 MB per simulated hour at 1 kHz)")
-    ap.add_argument("--spin-us", type=float, default=0.0,
-                    help="poll for the actuator reply this long before blocking (lockstep speed)")
-    ap.add_argument("--cpu", type=int, default=None,
-                    help="run on this CPU only (give the autopilot the same one: glmav.process)")
-    ap.add_argument("--pair", choices=("auto", "off"), default="auto",
-                    help="auto (default): without --cpu and --spin-us, share one CPU with an "
-                         "autopilot on this host (the CPU of the sim port, glmav.process)")
+    process_args.add_placement(ap)
     return ap
 
 

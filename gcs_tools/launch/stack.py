@@ -36,12 +36,14 @@ import time
 from pathlib import Path
 
 from autopilot.control import registry
+from glmav import process_args
 from glmav.home import parse_home
 from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, SIM_TCP_PORT
 from glmav.mav.zenoh_config import DEFAULT_ZENOH_PORT
 from glmav.process import Stop, cpu_for_instance, stop_on_signals
 
 EXIT_SERVICE_BASE = 10
+AUTOPILOT_PRESET = "robust"  # the paper-law gains the stack's autopilots fly without --preset
 
 
 class Service:
@@ -113,7 +115,7 @@ def plan_services(args, run_dir: Path) -> list[Service]:
         if args.controller is not None:
             ap += ["--controller", args.controller]
         if args.preset is not None or args.controller is None:
-            ap += ["--preset", "robust" if args.preset is None else args.preset]
+            ap += ["--preset", AUTOPILOT_PRESET if args.preset is None else args.preset]
         if zen:
             ap += ["--sim", f"zenoh:?connect=tcp/127.0.0.1:{args.sim_ports[i]}",
                    "--gcs", zenoh_bus(args)]
@@ -224,14 +226,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="cmd", required=True)
     up = sub.add_parser("up", help="start the stack")
     up.add_argument("--scenario", default="scenario2")
-    up.add_argument("--home", default=None, metavar="LAT,LON,ALT_M",
-                    help="home of every vehicle (deg, deg, m AMSL) instead of the scenario's "
-                         "(glmav-sitl/glmav-autopilot --home)")
-    up.add_argument("--controller", default=None, choices=registry.names(),
-                    help="control law by name (autopilot.control.registry); default: the paper "
-                         "law with --preset")
-    up.add_argument("--preset", default=None,
-                    help="paper-law gains (default robust), or with --controller a gain file")
+    process_args.add_home(up)
+    process_args.add_law(up, registry.names(), default_preset=AUTOPILOT_PRESET)
     up.add_argument("--speed", type=float, default=0.0, help="0 = as fast as possible")
     up.add_argument("--vehicles", type=int, default=1)
     up.add_argument("--first-instance", type=int, default=0, metavar="K",
