@@ -38,6 +38,7 @@ from autopilot.mavlink.params import ParamSet
 from autopilot.mavlink.surface import GcsSurface, SigningConfig, load_signing_key
 from autopilot.navigation.flight_plan import load_flight_plan, plan_trajectory
 from autopilot.runtime import AutopilotCore
+from autopilot.vehicle import load_nominal_vehicle
 from glmav import process_args
 from glmav.config import ConfigError
 from glmav.home import with_home
@@ -45,7 +46,6 @@ from glmav.mav.codec import StreamParser
 from glmav.mav.connection import SysidInUse
 from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, LinkClosed
 from glmav.mav.simlink import TcpSimStream, ZenohSimEnd, sim_connector, sim_link_spec
-from glmav.params import load_vehicle
 from glmav.process import Stop, pair_on_one_cpu, settle_for_lockstep, stop_on_signals
 
 
@@ -322,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.home is not None:
             plan = dataclasses.replace(plan, home=with_home(plan.home, args.home))
         law_name, gains = controller_gains(args.controller, args.preset)
-        vehicle = load_vehicle(args.vehicle, nominal=True)
+        vehicle = load_nominal_vehicle(args.vehicle)
         if not 0 <= args.instance <= 254:  # system id 1 + i must fit a byte
             raise ConfigError(f"--instance: must be in [0, 254], got {args.instance}")
         if not args.link_timeout > 0:

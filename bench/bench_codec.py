@@ -26,8 +26,8 @@ import timeit
 from pymavlink.dialects.v20 import common as c
 from pymavlink.generator.mavcrc import x25crc, x25crc_slow
 
+from autopilot.vehicle import load_nominal_vehicle
 from glmav.mav import codec, crc, hil
-from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand
 
 
@@ -155,7 +155,7 @@ def _autopilot_step_rows(n: int) -> None:
                                   hil.FIELDS_ACCEL | hil.FIELDS_GYRO | hil.FIELDS_BARO)[10:-2]
     qp = hil.encode_hil_state_quaternion(state)[10:-2]
     decode_state = hil.StateDecoder(home)
-    vehicle = load_vehicle(nominal=True)
+    vehicle = load_nominal_vehicle()
     cmd = ActuatorCommand(700.0, 690.0, 0.01, -0.02)
     rows = [
         ("state -> Measurement", lambda: decode_state(qp),

@@ -25,7 +25,7 @@ from autopilot.control import batch_kernels, registry  # noqa: E402
 from autopilot.control.allocation import forward_exact  # noqa: E402
 from autopilot.control.controller import Controller  # noqa: E402
 from autopilot.control.gains import Gains, min_stable_rate_hz  # noqa: E402
-from glmav.params import load_vehicle  # noqa: E402
+from autopilot.vehicle import load_nominal_vehicle  # noqa: E402
 from glmav.signals import Reference  # noqa: E402
 from tests.plant_eq13 import derivative, hover_state, measure, rk4, scenario2_loads  # noqa: E402
 
@@ -33,7 +33,7 @@ N_STEPS = 5000
 
 
 def bench(name: str, kernel: str | None = None) -> tuple[float, float, float]:
-    vp = load_vehicle(nominal=True)
+    vp = load_nominal_vehicle()
     gains = registry.load_preset(name)
     c = (registry.build_with_gains(name, vp, gains) if kernel is None
          else Controller(vp, gains, name=name, kernel=kernel))

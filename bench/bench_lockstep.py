@@ -36,11 +36,12 @@ import numpy as np  # noqa: E402
 
 from autopilot.control.gains import load_gains  # noqa: E402
 from autopilot.navigation.flight_plan import load_flight_plan  # noqa: E402
+from autopilot.vehicle import load_nominal_vehicle  # noqa: E402
 from gcs_tools.launch.paper import make_cores, run_closed_loop  # noqa: E402
 from glmav.mav.codec import StreamParser  # noqa: E402
-from glmav.params import load_vehicle  # noqa: E402
 from glmav.process import available_cpus  # noqa: E402
 from sitl.scenario import load_scenario  # noqa: E402
+from sitl.vehicle import load_true_vehicle  # noqa: E402
 from sitl.wire import SimWire  # noqa: E402
 
 SPIN = ("--spin-us", "1000")
@@ -159,7 +160,7 @@ def stage_profile(scenario: str, preset: str, seconds: float) -> tuple[dict, flo
     10x the stage's median, i.e. preemptions, left out), and the CPU time per step
     (time.process_time) of that loop without the timers and of the direct one."""
     sc, plan, gains = load_scenario(scenario), load_flight_plan(scenario), load_gains(preset)
-    vt, vn = load_vehicle(), load_vehicle(nominal=True)
+    vt, vn = load_true_vehicle(), load_nominal_vehicle()
     sim, ap = make_cores(sc, plan, gains, vt, vn, 1e-3)
     wire = SimWire(vt, sim.home)
     acc = dict.fromkeys(("control", "flight"), 0)

@@ -15,16 +15,16 @@ import pstats
 import statistics
 import time
 
-from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand
 from sitl import model
 from sitl.ground import step
+from sitl.vehicle import load_true_vehicle
 
 TARGET = 20_000.0
 
 
 def _cases():
-    p = load_vehicle()
+    p = load_true_vehicle()
     w1, w2 = p.hover_omegas()
     hover = model.hover_command(p)
     x_hover = model.initial_state((0, 0, -100.0), (0, 0, 0), (0, 0, 0), (0, 0, 0), p)

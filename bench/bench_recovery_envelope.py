@@ -44,11 +44,12 @@ import numpy as np
 from autopilot.commander.launch import LaunchPhase
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
 from gcs_tools.launch.launch_run import fly, make_cores, recovery_metrics, stabilised_mask, tilt
 from glmav import frames
-from glmav.params import load_vehicle
 from sitl.launch import LaunchMode, Phase
 from sitl.scenario import NoiseConfig, load_scenario
+from sitl.vehicle import load_true_vehicle
 
 LIMIT_S = 6.0
 MAX_LOSS_M = 20.0
@@ -83,8 +84,8 @@ def _init(controller: str, noise: float) -> None:
     sc = load_scenario("launch")
     sc = dataclasses.replace(sc, noise=NoiseConfig(relative_level=noise,
                                                    position_ref_ned_m=(0.0, 0.0, -ALT_M)))
-    _CTX.update(scenario=sc, plan=load_flight_plan("launch"), vt=load_vehicle(),
-                vn=load_vehicle(nominal=True), controller=controller)
+    _CTX.update(scenario=sc, plan=load_flight_plan("launch"), vt=load_true_vehicle(),
+                vn=load_nominal_vehicle(), controller=controller)
 
 
 def run_one(job: tuple[int, int]) -> dict:

@@ -21,8 +21,8 @@ import time
 import numpy as np
 
 from autopilot.control import recovery as R
+from autopilot.vehicle import load_nominal_vehicle
 from glmav import frames
-from glmav.params import load_vehicle
 from sitl import launch as L
 
 DT = 1e-3
@@ -71,7 +71,7 @@ def main() -> None:
     if a.samples < 1:
         ap.error("--samples must be >= 1")
     world = L.load_world()
-    ctl = R.RecoveryController(load_vehicle(nominal=True))
+    ctl = R.RecoveryController(load_nominal_vehicle())
     rng = np.random.default_rng(a.seed)
     t_stab, loss = [], []
     start = time.perf_counter()

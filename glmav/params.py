@@ -1,8 +1,9 @@
 """GLMAV vehicle parameters (paper Table 1) plus the actuator limits Table 1 lacks.
 
-The simulator's *true* vehicle (``sitl/data/vehicle.toml``) and the autopilot's *nominal* model
-(``autopilot/data/vehicle.toml``) are separate files with the same schema, equal by default, so a
-model mismatch is one edited file away. Units are in the key names; SI everywhere.
+The simulator's *true* vehicle and the autopilot's *nominal* model are separate files with this
+schema, equal by default, so a model mismatch is one edited file away; each upper package knows
+where its own file is (``sitl.vehicle``, ``autopilot.vehicle``), this module only loads the file it
+is given. Units are in the key names; SI everywhere.
 
 Sign convention (ERRATA): NED inertial frame, FRD body frame; alpha, beta < 0 so that positive
 squared rotor speeds give T_z < 0, an upward thrust.
@@ -12,7 +13,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Literal
 
@@ -100,22 +100,6 @@ class VehicleParams:
         return math.sqrt(w1), math.sqrt(w2)
 
 
-def _packaged(package: str, name: str) -> Path:
-    return Path(str(resources.files(package).joinpath("data", name)))
-
-
-def true_vehicle_path() -> Path:
-    """The simulator's true vehicle file."""
-    return _packaged("sitl", "vehicle.toml")
-
-
-def nominal_vehicle_path() -> Path:
-    """The autopilot's nominal model file."""
-    return _packaged("autopilot", "vehicle.toml")
-
-
-def load_vehicle(path: str | Path | None = None, *, nominal: bool = False) -> VehicleParams:
-    """Load a vehicle file; by default the simulator's true vehicle (``nominal=False``)."""
-    if path is None:
-        path = nominal_vehicle_path() if nominal else true_vehicle_path()
+def load_vehicle(path: str | Path) -> VehicleParams:
+    """Load and validate the vehicle file ``path`` (strict: unknown keys are errors)."""
     return load_dataclass(VehicleParams, path)

@@ -61,10 +61,11 @@ from typing import Literal, NamedTuple
 
 from glmav import frames
 from glmav.config import load_dataclass, require_nonnegative, require_positive
-from glmav.params import VehicleParams, load_vehicle
+from glmav.params import VehicleParams
 from glmav.signals import ActuatorCommand, Vec3
 from sitl import model
 from sitl.model import DT_S, ZERO3, ZERO_ENV, Environment
+from sitl.vehicle import load_true_vehicle
 
 DEPLOY_CHANNEL = 4  # HIL_ACTUATOR_CONTROLS.controls[4] > 0.5 commands the deployment
 DEPLOY_THRESHOLD = 0.5
@@ -188,7 +189,7 @@ def load_world(launch: str | Path | LaunchParams | None = None,
                vehicle: str | Path | VehicleParams | None = None) -> LaunchWorld:
     """A :class:`LaunchWorld` from files or parameter objects (None: the packaged files)."""
     lp = launch if isinstance(launch, LaunchParams) else load_launch(launch)
-    vp = vehicle if isinstance(vehicle, VehicleParams) else load_vehicle(vehicle)
+    vp = vehicle if isinstance(vehicle, VehicleParams) else load_true_vehicle(vehicle)
     return LaunchWorld.build(lp, vp)
 
 

@@ -37,11 +37,11 @@ from glmav.mav.codec import StreamParser
 from glmav.mav.connection import SysidInUse
 from glmav.mav.links import LinkClosed
 from glmav.mav.simlink import TcpSimStream, ZenohSimEnd, sim_link_spec, sim_listener
-from glmav.params import load_vehicle
 from glmav.process import Stop, pair_on_one_cpu, settle_for_lockstep, stop_on_signals
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
 from sitl.truth import TruthWriter
+from sitl.vehicle import load_true_vehicle
 from sitl.wire import SimWire
 
 FREEWHEEL_GRACE_S = 0.5
@@ -271,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"--duration: must be > 0, got {args.duration}")
         if not 0 <= args.instance <= 254:  # system id 1 + i must fit a byte
             raise ConfigError(f"--instance: must be in [0, 254], got {args.instance}")
-        vehicle = load_vehicle(args.vehicle)
+        vehicle = load_true_vehicle(args.vehicle)
         core = SimCore(scenario, vehicle, dt_s=args.dt)
         wire = SimWire(vehicle, core.home, sysid=1 + args.instance)
         truth = None if args.truth_log is None else TruthWriter(args.truth_log)

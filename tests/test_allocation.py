@@ -14,10 +14,10 @@ from autopilot.control.allocation import (
     inverse_small_angle,
     lateral_thrust,
 )
-from glmav.params import load_vehicle
+from autopilot.vehicle import load_nominal_vehicle
 from glmav.signals import ActuatorCommand
 
-VP = load_vehicle(nominal=True)
+VP = load_nominal_vehicle()
 W = VP.weight_N
 # (T_z, L, M, N) demands inside the actuator box
 FEASIBLE = [

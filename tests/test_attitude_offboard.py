@@ -19,10 +19,11 @@ from autopilot.control.attitude import AttitudeTarget
 from autopilot.control.gains import load_gains
 from autopilot.navigation.flight_plan import load_flight_plan
 from autopilot.runtime import AutopilotCore
+from autopilot.vehicle import load_nominal_vehicle
 from glmav.frames import quat_from_euler
-from glmav.params import load_vehicle
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
+from sitl.vehicle import load_true_vehicle
 
 pytestmark = pytest.mark.slow
 NAN = math.nan
@@ -31,7 +32,7 @@ PITCH = math.radians(-10.0)
 
 class Loop:
     def __init__(self):
-        vt, vn = load_vehicle(), load_vehicle(nominal=True)
+        vt, vn = load_true_vehicle(), load_nominal_vehicle()
         gains = load_gains("robust")
         self.sim = SimCore(load_scenario("ground"), vt, dt_s=1.0 / gains.rate_hz)
         self.fm = FlightManager(FlightConfig())

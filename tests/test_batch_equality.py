@@ -29,10 +29,11 @@ from autopilot.control.batch_allocation import BatchAllocator
 from autopilot.control.controller import Controller
 from autopilot.control.gains import load_gains
 from autopilot.navigation.flight_plan import load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
 from gcs_tools.campaign.engine import METRIC_KEYS, RunInput, fly_batch, fly_scalar_one
-from glmav.params import load_vehicle
 from glmav.signals import Measurement, Reference
 from sitl.scenario import GustConfig, WindConfig, load_scenario
+from sitl.vehicle import load_true_vehicle
 
 RTOL = 1e-9
 
@@ -41,7 +42,7 @@ def _variants(name: str, k: int) -> list[RunInput]:
     """k runs of scenario ``name``: nominal != true (mass, inertia, rotor and drag
     coefficients), rotor lag, initial offsets, seeds, load phases, noise level, a gust."""
     sc0, plan = load_scenario(name), load_flight_plan(name)
-    vt0, vn = load_vehicle(), load_vehicle(nominal=True)
+    vt0, vn = load_true_vehicle(), load_nominal_vehicle()
     runs = []
     for i in range(k):
         f = 1.0 + 0.04 * (i - 1)
@@ -105,7 +106,7 @@ def test_flights_agree_10s(name, controller):
 
 
 def test_allocation_matches_scalar_including_saturation():
-    vn = load_vehicle(nominal=True)
+    vn = load_nominal_vehicle()
     rng = np.random.default_rng(7)
     n = 400
     vs = [dataclasses.replace(vn, beta_N_s2_per_rad2=vn.beta_N_s2_per_rad2 * f,
@@ -129,7 +130,7 @@ def test_allocation_matches_scalar_including_saturation():
 def test_controller_update_matches_scalar_including_guard(preset, kernel):
     if kernel == "numba" and not batch_kernels.available():
         pytest.skip("numba not installed")
-    vn = load_vehicle(nominal=True)
+    vn = load_nominal_vehicle()
     gains = load_gains(preset)
     rng = np.random.default_rng(11)
     n = 200

@@ -14,16 +14,16 @@ import dataclasses
 import numpy as np
 import pytest
 
-from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand
 from sitl import batch_kernels, model
 from sitl.batch import BatchConstants, BatchRK4, prepare
+from sitl.vehicle import load_true_vehicle
 
 pytestmark = pytest.mark.skipif(not batch_kernels.available(), reason="numba not installed")
 
 
 def _world(n: int, rng):
-    vt = load_vehicle()
+    vt = load_true_vehicle()
     vs = [dataclasses.replace(vt, mass_kg=vt.mass_kg * f, cz_drag=vt.cz_drag * f,
                               rotor_time_constant_s=0.01 if k % 2 else 0.0)
           for k, f in enumerate(rng.uniform(0.8, 1.2, n))]

@@ -15,10 +15,10 @@ from numpy.testing import assert_allclose
 
 from autopilot.control import registry
 from autopilot.control.contract import ControlLaw, ControllerOutput
-from glmav.params import load_vehicle
+from autopilot.vehicle import load_nominal_vehicle
 from glmav.signals import Measurement, Reference
 
-VEHICLE = load_vehicle(nominal=True)
+VEHICLE = load_nominal_vehicle()
 NAMES = registry.names()
 
 

@@ -10,12 +10,12 @@ from numpy.testing import assert_allclose
 import autopilot.control.controller as ctl
 from autopilot.control.controller import Controller
 from autopilot.control.gains import UnstableRateError, load_gains, min_stable_rate_hz
+from autopilot.vehicle import load_nominal_vehicle
 from glmav import frames
-from glmav.params import load_vehicle
 from glmav.signals import Measurement, Reference
 from tests.plant_eq13 import derivative, rk4
 
-VP = load_vehicle(nominal=True)
+VP = load_nominal_vehicle()
 M, G = VP.mass_kg, VP.gravity_m_s2
 J = (VP.jxx_kg_m2, VP.jyy_kg_m2, VP.jzz_kg_m2)
 JM = np.diag(J)

@@ -10,7 +10,7 @@ from numpy.testing import assert_allclose
 import autopilot.control.controller as ctl
 from autopilot.control.controller import Controller
 from autopilot.control.gains import load_gains
-from glmav.params import load_vehicle
+from autopilot.vehicle import load_nominal_vehicle
 from glmav.signals import Measurement, Reference
 from tests.plant_eq13 import (
     hover_state,
@@ -20,7 +20,7 @@ from tests.plant_eq13 import (
     simulate_discrete,
 )
 
-VP = load_vehicle(nominal=True)
+VP = load_nominal_vehicle()
 PAPER = load_gains("paper")
 ROBUST = load_gains("robust")
 HOLD = Reference.hold((0.0, 0.0, -100.0), 0.0)

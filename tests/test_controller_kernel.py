@@ -32,14 +32,14 @@ from autopilot.control.allocation import Allocator
 from autopilot.control.controller import Controller, ControllerOutput, ControllerState
 from autopilot.control.gains import load_gains
 from autopilot.navigation.flight_plan import load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
 from gcs_tools.launch.paper import run_closed_loop
-from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand, Measurement, Reference
 from sitl.scenario import load_scenario
 
 pytestmark = pytest.mark.skipif(not batch_kernels.available(), reason="numba not installed")
 
-VN = load_vehicle(nominal=True)
+VN = load_nominal_vehicle()
 ROBUST, PAPER = load_gains("robust"), load_gains("paper")
 VARIANTS = {  # every branch of the kernel: extended / paper observer, yaw observer, sgn, bound
     "robust": ROBUST,

@@ -23,8 +23,8 @@ import pytest
 
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
 from gcs_tools.launch.paper import record_metrics, run_closed_loop
-from glmav.params import load_vehicle
 from sitl.scenario import load_scenario
 from tests.procs import ROOT, free_instance
 
@@ -54,7 +54,7 @@ def test_process_flight_reviews_to_the_in_process_metrics(tmp_path, name):
     assert cp.returncode == 0, cp.stdout + cp.stderr
     logged = json.loads((run / "metrics.json").read_text())
     assert f"controller {name} at 1000 Hz" in (run / "autopilot-0.log").read_text()
-    law = registry.build(name, load_vehicle(nominal=True))
+    law = registry.build(name, load_nominal_vehicle())
     rec = run_closed_loop(load_scenario("scenario2"), load_flight_plan("scenario2"), law,
                           duration_s=DURATION_S, wire=True)
     ref = record_metrics(rec)

@@ -12,8 +12,8 @@ import pytest
 
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
 from gcs_tools.launch.paper import record_metrics, run_closed_loop
-from glmav.params import load_vehicle
 from sitl.scenario import load_scenario
 
 pytestmark = pytest.mark.slow
@@ -22,7 +22,7 @@ ROBUST_SETTLING_S = 3.40  # the tuning target (robust preset, Scenario 1, 40 s f
 
 
 def _fly(name: str) -> dict:
-    law = registry.build(name, load_vehicle(nominal=True))
+    law = registry.build(name, load_nominal_vehicle())
     rec = run_closed_loop(load_scenario("scenario1"), load_flight_plan("scenario1"), law,
                           duration_s=15.0)
     return record_metrics(rec)

@@ -14,10 +14,10 @@ from autopilot.commander.modes import FlightManager
 from autopilot.control import registry
 from autopilot.mavlink.params import LAW_PARAM, ParamSet
 from autopilot.mavlink.surface import GcsSurface
-from glmav.params import load_vehicle
+from autopilot.vehicle import load_nominal_vehicle
 from tests.test_gcs_common import HOME, Link, M, of_type
 
-VEHICLE = load_vehicle(nominal=True)
+VEHICLE = load_nominal_vehicle()
 
 
 def f32(v: float) -> float:

@@ -14,7 +14,7 @@ from autopilot.mavlink.param_store import ParamStore
 from autopilot.mavlink.params import ParamSet
 from autopilot.mavlink.surface import GcsSurface
 from autopilot.mavlink.telemetry import Snapshot
-from glmav.params import load_vehicle
+from autopilot.vehicle import load_nominal_vehicle
 from glmav.signals import ActuatorCommand, Measurement
 
 M = mavlink2
@@ -30,7 +30,7 @@ def make(config=None, store_path=None, signing=None, trajectory=None, airborne=F
          on_change=None):
     fm = FlightManager(config or FlightConfig(), trajectory=trajectory, airborne_start=airborne)
     store = ParamStore(store_path) if store_path is not None else None
-    params = ParamSet(load_gains("robust"), fm.config, load_vehicle(nominal=True), store=store,
+    params = ParamSet(load_gains("robust"), fm.config, load_nominal_vehicle(), store=store,
                       on_change=on_change)
     return GcsSurface(fm, params, HOME, sysid=1, compid=1, signing=signing), fm
 

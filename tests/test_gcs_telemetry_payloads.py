@@ -14,7 +14,9 @@ from hypothesis import strategies as st
 from autopilot.control.allocation import Saturation
 from autopilot.control.controller import ControllerOutput
 from autopilot.mavlink.telemetry import Snapshot
+from autopilot.vehicle import load_nominal_vehicle
 from glmav.signals import ActuatorCommand, Measurement, Reference
+from sitl.vehicle import load_true_vehicle
 from tests.test_gcs_common import M, make
 
 STATE_STREAMS = (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
@@ -123,14 +125,13 @@ def test_closed_loop_telemetry_is_the_message_route():
     from autopilot.mavlink.surface import GcsSurface
     from autopilot.navigation.flight_plan import load_flight_plan
     from gcs_tools.launch.paper import make_cores
-    from glmav.params import load_vehicle
     from sitl.scenario import load_scenario
 
     sc, plan = load_scenario("scenario2"), load_flight_plan("scenario2")
-    sim, ap = make_cores(sc, plan, load_gains("robust"), load_vehicle(),
-                         load_vehicle(nominal=True), 1e-3)
+    sim, ap = make_cores(sc, plan, load_gains("robust"), load_true_vehicle(),
+                         load_nominal_vehicle(), 1e-3)
     fm = ap.flight
-    params = ParamSet(load_gains("robust"), fm.config, load_vehicle(nominal=True))
+    params = ParamSet(load_gains("robust"), fm.config, load_nominal_vehicle())
     fast, slow = (GcsSurface(fm, params, ap.home, sysid=1, compid=1) for _ in range(2))
     slow._payloads = {}  # every stream through _encode_state and self.pack
     n_frames = 0

@@ -18,17 +18,18 @@ from autopilot.commander.launch import LaunchConfig, LaunchPhase, LaunchSequence
 from autopilot.commander.modes import FlightManager, Mode
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
 from gcs_tools.launch import launch_run as LR
 from glmav.config import ConfigError
-from glmav.params import load_vehicle
 from glmav.scenario_file import scenario_path
 from glmav.signals import Measurement
 from sitl.launch import Phase
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
 from sitl.truth import TruthWriter, read_truth
+from sitl.vehicle import load_true_vehicle
 
-VT, VN = load_vehicle(), load_vehicle(nominal=True)
+VT, VN = load_true_vehicle(), load_nominal_vehicle()
 G0 = 9.80665
 
 

@@ -105,3 +105,122 @@ def test_the_check_sees_a_higher_autopilot_role(tmp_path):
     assert violations(tmp_path) == [
         "autopilot/control/law.py:1: autopilot.control.law imports autopilot.mavlink.surface "
         "(a higher autopilot role)"]
+
+
+# --- the bottom layer names no upper package at run time ------------------------------------------
+# An import is not the only way down-to-up knowledge creeps in: glmav once found the vehicle files
+# with importlib.resources.files("sitl") / ("autopilot"), which the import graph cannot see.
+
+UPPER = tuple(pkg for pkg, layer in LAYER.items() if layer > 0)
+# callables that take a package or module name (importlib, importlib.resources, pkgutil)
+LOADERS = {"files", "as_file", "import_module", "__import__", "find_spec", "open_text",
+           "open_binary", "read_text", "read_binary", "is_resource", "contents", "path",
+           "get_data", "iter_modules", "walk_packages", "resource_filename", "resource_string",
+           "resource_stream"}
+
+
+def _callee(call: ast.Call) -> str:
+    f = call.func
+    return f.attr if isinstance(f, ast.Attribute) else f.id if isinstance(f, ast.Name) else ""
+
+
+def _upper(text: str) -> str | None:
+    """The upper package ``text`` names as a package, module path or file path, else None."""
+    head = text.replace("\\", "/").split("/")[0].split(":")[0].split(".")[0]
+    return head if head in UPPER else None
+
+
+def _wrappers(tree) -> dict[str, list[str]]:
+    """Functions of a module that hand one of their parameters to a loader: name -> params."""
+    out: dict[str, list[str]] = {}
+    for fn in ast.walk(tree):
+        if not isinstance(fn, ast.FunctionDef | ast.AsyncFunctionDef):
+            continue
+        params = [a.arg for a in fn.args.args]
+        for node in ast.walk(fn):
+            if isinstance(node, ast.Call) and _callee(node) in LOADERS:
+                for arg in [*node.args, *(k.value for k in node.keywords)]:
+                    if isinstance(arg, ast.Name) and arg.id in params:
+                        out.setdefault(fn.name, params)
+    return out
+
+
+def _docstrings(tree) -> set[int]:
+    ids = set()
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef)
+                and body and isinstance(body[0], ast.Expr)
+                and isinstance(body[0].value, ast.Constant)):
+            ids.add(id(body[0].value))
+    return ids
+
+
+def named_upper_packages(root: Path = ROOT, package: str = "glmav") -> list[str]:
+    """Where ``package`` names an upper package in a string: passed to a loader (or to a
+    function of its module that hands that argument to one), or any literal that is a module
+    path (``sitl.server``, ``autopilot.server:main``) or a file path (``sitl/data/...``) in one.
+    A bare word elsewhere (a zenoh role called "sitl") is not a package name."""
+    bad: list[str] = []
+    for path in sorted((root / package).rglob("*.py")):
+        tree = ast.parse(path.read_text(), filename=str(path))
+        rel = path.relative_to(root)
+        wrappers, docs, seen = _wrappers(tree), _docstrings(tree), set()
+        for node in ast.walk(tree):
+            if not isinstance(node, ast.Call):
+                continue
+            name = _callee(node)
+            if name in LOADERS:
+                args = [*node.args, *(k.value for k in node.keywords)]
+            elif name in wrappers:
+                params = wrappers[name]
+                args = [a for k, a in enumerate(node.args) if k < len(params)]
+                args += [k.value for k in node.keywords if k.arg in params]
+            else:
+                continue
+            for arg in args:
+                if isinstance(arg, ast.Constant) and isinstance(arg.value, str):
+                    seen.add(id(arg))
+                    if _upper(arg.value):
+                        bad.append(f"{rel}:{arg.lineno}: {name}({arg.value!r}) names the upper "
+                                   f"package {_upper(arg.value)}")
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.Constant) and isinstance(node.value, str)
+                    and id(node) not in seen and id(node) not in docs
+                    and any(c in node.value for c in "./:") and " " not in node.value
+                    and _upper(node.value)):
+                bad.append(f"{rel}:{node.lineno}: {node.value!r} names the upper package "
+                           f"{_upper(node.value)}")
+    return bad
+
+
+def test_the_bottom_layer_names_no_upper_package():
+    assert named_upper_packages() == []
+
+
+@pytest.mark.parametrize("source, expected", [
+    ('from importlib import resources\nresources.files("sitl")\n',
+     "glmav/probe.py:2: files('sitl') names the upper package sitl"),
+    ('import importlib\nimportlib.import_module("autopilot.vehicle")\n',
+     "glmav/probe.py:2: import_module('autopilot.vehicle') names the upper package autopilot"),
+    ('from importlib import resources\n\n\ndef packaged(package, name):\n'
+     '    return resources.files(package).joinpath("data", name)\n\n\n'
+     'PATH = packaged("autopilot", "vehicle.toml")\n',
+     "glmav/probe.py:8: packaged('autopilot') names the upper package autopilot"),
+    ('ENTRY = "sitl.server:main"\n',
+     "glmav/probe.py:1: 'sitl.server:main' names the upper package sitl"),
+    ('DATA = "autopilot/data/vehicle.toml"\n',
+     "glmav/probe.py:1: 'autopilot/data/vehicle.toml' names the upper package autopilot"),
+])
+def test_the_name_check_sees_an_upper_package_in_a_string(tmp_path, source, expected):
+    (tmp_path / "glmav").mkdir()
+    (tmp_path / "glmav" / "probe.py").write_text(source)
+    assert named_upper_packages(tmp_path) == [expected]
+
+
+def test_the_name_check_leaves_words_and_docstrings_alone(tmp_path):
+    (tmp_path / "glmav").mkdir()
+    (tmp_path / "glmav" / "probe.py").write_text(
+        '"""Loads what sitl.vehicle gives it."""\nROLES = ("sitl", "autopilot-sim")\n'
+        'HELP = "the simulator (sitl.server) and the autopilot"\n')
+    assert named_upper_packages(tmp_path) == []

@@ -19,10 +19,10 @@ from pymavlink.dialects.v20 import common as M
 
 from autopilot.mavlink.telemetry import DEFAULT_RATES_HZ, Streams
 from autopilot.navigation.reference import paper_trajectory
+from autopilot.vehicle import load_nominal_vehicle
 from glmav.frames import euler_from_quat, geodetic_to_ned, geodetic_to_ned_xyz
 from glmav.mav import codec, hil
 from glmav.mav.units import rad_from_degE7
-from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand, Measurement
 
 HOME = (math.radians(47.397742), math.radians(8.545594), 488.0)
@@ -193,7 +193,7 @@ def test_hil_sensor_time_usec_is_the_decoded_time(t, floats, fields, sid, cut):
     st.booleans(), st.booleans(), st.integers(0, 100_000), st.integers(0, 255),
     st.integers(0, 255))
 def test_actuator_command_frame_is_the_tuple_route(t, cmd, armed, deploy, seq, sysid, compid):
-    vehicle = load_vehicle(nominal=True)
+    vehicle = load_nominal_vehicle()
     cmd = ActuatorCommand(*cmd)
     assert hil.encode_actuator_command(t, cmd, vehicle, armed, deploy, seq, sysid, compid) == \
         hil._encode_actuator_command_reference(t, cmd, vehicle, armed, deploy, seq, sysid,

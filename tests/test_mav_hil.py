@@ -7,7 +7,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as c
 
+from autopilot.vehicle import load_nominal_vehicle
 from glmav.mav import codec, hil
+from sitl.vehicle import load_true_vehicle
 
 F32 = st.floats(width=32, allow_nan=False, allow_infinity=True)
 U8, U16, U32 = st.integers(0, 2**8 - 1), st.integers(0, 2**16 - 1), st.integers(0, 2**32 - 1)
@@ -182,14 +184,13 @@ def test_the_autopilot_rejects_a_state_with_no_attitude_and_flies_on():
     from autopilot.control.gains import load_gains
     from autopilot.navigation.flight_plan import load_flight_plan
     from gcs_tools.launch.paper import make_cores
-    from glmav.params import load_vehicle
     from sitl.scenario import load_scenario
     from sitl.wire import SimWire
 
     sc, plan = load_scenario("hover"), load_flight_plan("hover")
-    sim, ap = make_cores(sc, plan, load_gains("robust"), load_vehicle(),
-                         load_vehicle(nominal=True), 1e-3)
-    wire = SimWire(load_vehicle(), sim.home)
+    sim, ap = make_cores(sc, plan, load_gains("robust"), load_true_vehicle(),
+                         load_nominal_vehicle(), 1e-3)
+    wire = SimWire(load_true_vehicle(), sim.home)
     parser = codec.StreamParser()
     good = parser.feed(wire.sensor_frames(sim.sensors()))
     assert ap.handle(good)  # answered

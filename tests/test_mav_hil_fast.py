@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
+from autopilot.vehicle import load_nominal_vehicle
 from glmav.mav import hil
-from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand
 
 HOME = (math.radians(48.58), math.radians(7.75), 150.0)
@@ -51,7 +51,7 @@ def test_hil_sensor_si_is_the_tuple_route(i):
         hil.encode_hil_sensor(hil.hil_sensor_from_si(*args), seq, 7, 1)
 
 
-VEHICLE = load_vehicle(nominal=True)
+VEHICLE = load_nominal_vehicle()
 EDGES = [ActuatorCommand(0.0, 0.0, 0.0, 0.0), ActuatorCommand(1e9, -5.0, 3.0, -3.0),
          ActuatorCommand(float("nan"), 100.0, float("nan"), 0.01),
          ActuatorCommand(VEHICLE.omega1_max_rad_s, VEHICLE.omega2_max_rad_s,

@@ -9,8 +9,8 @@ from numpy.testing import assert_allclose
 
 from glmav import frames
 from glmav.mav import codec, hil
-from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand
+from sitl.vehicle import load_true_vehicle
 
 DEG = math.pi / 180.0
 # one degE7 step of latitude, in metres, on the sphere frames uses
@@ -149,7 +149,7 @@ def test_gps_yaw_encoding(yaw, wire, back):
 
 # --- actuators ----------------------------------------------------------------------------------
 
-TRUE = load_vehicle()
+TRUE = load_true_vehicle()
 
 
 def test_hover_command_round_trip_same_params():

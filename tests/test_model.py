@@ -11,11 +11,11 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from glmav import frames
-from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand
 from sitl import model as m
+from sitl.vehicle import load_true_vehicle
 
-P = load_vehicle()
+P = load_true_vehicle()
 G = P.gravity_m_s2
 
 

@@ -9,12 +9,12 @@ import pytest
 from numpy.testing import assert_allclose
 
 from glmav import frames
-from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand
 from sitl import model as m
 from sitl.ground import resting_state, step
+from sitl.vehicle import load_true_vehicle
 
-P = load_vehicle()
+P = load_true_vehicle()
 G = P.gravity_m_s2
 NO_DRAG = dataclasses.replace(P, downwash_model="none", cx_drag=0.0, cy_drag=0.0, cz_drag=0.0)
 DT = m.DT_S

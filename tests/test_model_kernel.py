@@ -13,15 +13,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand
 from sitl import ground, model, model_kernel
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
+from sitl.vehicle import load_true_vehicle
 
 pytestmark = pytest.mark.skipif(not model_kernel.available(), reason="numba is not installed")
 
-P = load_vehicle()
+P = load_true_vehicle()
 VEHICLES = {
     "instant": P,
     "lag": dataclasses.replace(P, rotor_time_constant_s=0.02),

@@ -6,11 +6,12 @@ import math
 
 import numpy as np
 
-from glmav.params import load_vehicle
+from autopilot.vehicle import load_nominal_vehicle
 from glmav.signals import ActuatorCommand
 from sitl import model
+from sitl.vehicle import load_true_vehicle
 
-C = model.model_constants(load_vehicle())
+C = model.model_constants(load_true_vehicle())
 ENV = model.Environment((1.0, -0.5, 0.2), (1e-3, 0.0, -2e-3), (0.0, 0.0, 0.0))
 
 
@@ -45,7 +46,7 @@ def test_a_mutable_command_is_never_taken_from_the_memo():
 
 
 def test_another_vehicle_is_never_taken_from_the_memo():
-    other = model.model_constants(load_vehicle(nominal=True))
+    other = model.model_constants(load_nominal_vehicle())
     u = ActuatorCommand(400.0, 410.0, 0.01, -0.02)
     model._prepare(u, C, ENV)
     got = model._prepare(u, other, ENV)

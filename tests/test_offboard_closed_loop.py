@@ -15,9 +15,10 @@ from autopilot.commander.modes import FlightManager, Mode
 from autopilot.control.gains import load_gains
 from autopilot.navigation.flight_plan import load_flight_plan
 from autopilot.runtime import AutopilotCore
-from glmav.params import load_vehicle
+from autopilot.vehicle import load_nominal_vehicle
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
+from sitl.vehicle import load_true_vehicle
 
 pytestmark = pytest.mark.slow
 STEPS = [((0.0, 0.0, -5.0), 7.0), ((2.0, 0.0, -5.0), 4.5), ((0.0, 0.0, -10.0), 5.0)]
@@ -25,7 +26,7 @@ STEPS = [((0.0, 0.0, -5.0), 7.0), ((2.0, 0.0, -5.0), 4.5), ((0.0, 0.0, -10.0), 5
 
 @pytest.fixture(scope="module")
 def flight():
-    vt, vn = load_vehicle(), load_vehicle(nominal=True)
+    vt, vn = load_true_vehicle(), load_nominal_vehicle()
     gains = load_gains("robust")
     sim = SimCore(load_scenario("ground"), vt, dt_s=1.0 / gains.rate_hz)
     fm = FlightManager(FlightConfig())

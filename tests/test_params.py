@@ -4,17 +4,19 @@ import re
 
 import pytest
 
+from autopilot.vehicle import load_nominal_vehicle, nominal_vehicle_path
 from glmav.config import ConfigError, read_toml
-from glmav.params import VehicleParams, load_vehicle, nominal_vehicle_path, true_vehicle_path
+from glmav.params import VehicleParams, load_vehicle
+from sitl.vehicle import load_true_vehicle, true_vehicle_path
 
 
 def test_true_and_nominal_files_are_equal_by_default():
-    assert load_vehicle() == load_vehicle(nominal=True)
+    assert load_true_vehicle() == load_nominal_vehicle()
     assert read_toml(true_vehicle_path()) == read_toml(nominal_vehicle_path())
 
 
 def test_hover_speeds_match_errata():
-    p = load_vehicle()
+    p = load_true_vehicle()
     w1, w2 = p.hover_omegas()
     assert w1 == pytest.approx(225.84, abs=0.01)
     assert w2 == pytest.approx(238.25, abs=0.01)

@@ -17,13 +17,13 @@ from autopilot.commander.modes import FlightManager
 from autopilot.control.gains import load_gains
 from autopilot.mavlink.params import ParamSet
 from autopilot.mavlink.surface import GcsSurface
+from autopilot.vehicle import load_nominal_vehicle
 from gcs_tools.plans.load import load_plan_file
 from gcs_tools.plans.qgc_plan import plan_text
 from gcs_tools.plans.table import PlanError
 from gcs_tools.plans.to_mavlink import fence_to_mavlink, items_to_mavlink, rally_to_mavlink
 from gcs_tools.plans.waypoints import waypoints_text
 from glmav.frames import geodetic_to_ned, ned_to_geodetic
-from glmav.params import load_vehicle
 from tests.test_gcs_common import Link, M, of_type
 
 GOLDEN = Path(__file__).parent / "golden"
@@ -35,7 +35,7 @@ def surface_at(home_deg):
     """A vehicle (FlightManager + GcsSurface) whose home is ``home_deg`` (deg, deg, m)."""
     home = (math.radians(home_deg[0]), math.radians(home_deg[1]), home_deg[2])
     fm = FlightManager(FlightConfig())
-    params = ParamSet(load_gains("robust"), fm.config, load_vehicle(nominal=True))
+    params = ParamSet(load_gains("robust"), fm.config, load_nominal_vehicle())
     return GcsSurface(fm, params, home, sysid=1, compid=1), fm, home
 
 

@@ -11,13 +11,13 @@ from numpy.testing import assert_allclose
 
 from autopilot.control import recovery as R
 from autopilot.control.allocation import Allocator, forward_exact
+from autopilot.vehicle import load_nominal_vehicle
 from glmav import frames
-from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand, Measurement
 from sitl import launch as L
 from sitl import model
 
-NOMINAL = load_vehicle(nominal=True)
+NOMINAL = load_nominal_vehicle()
 WORLD = L.load_world()
 TRUE = WORLD.vehicle  # the true vehicle with the launch file's rotor lag (rotors spin up)
 CTL = R.RecoveryController(NOMINAL)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from autopilot.vehicle import load_nominal_vehicle
 from gcs_tools.logs.review import SERIES_COLUMNS, ReviewError, main, review, write_synthetic_log
 
 
@@ -119,9 +120,9 @@ def test_main(log, tmp_path, capsys):
 
 def test_input_limits_either_form(tmp_path):
     from gcs_tools.logs.figures import limit_pairs, plot_inputs
-    from glmav.params import load_vehicle
 
-    v = load_vehicle(nominal=True)
+
+    v = load_nominal_vehicle()
     as_map = {"omega1": (v.omega1_min_rad_s, v.omega1_max_rad_s),
               "omega2": (v.omega2_min_rad_s, v.omega2_max_rad_s),
               "delta": (-v.delta_max_rad, v.delta_max_rad)}

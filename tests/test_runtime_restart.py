@@ -6,12 +6,13 @@ from __future__ import annotations
 from autopilot.commander.modes import Mode
 from autopilot.control.gains import load_gains
 from autopilot.navigation.flight_plan import load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
 from gcs_tools.launch.paper import make_cores
 from glmav.mav import hil
 from glmav.mav.codec import StreamParser
-from glmav.params import load_vehicle
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
+from sitl.vehicle import load_true_vehicle
 from sitl.wire import SimWire
 
 
@@ -33,15 +34,15 @@ def _run(sim, ap, steps):
 def test_restarted_simulator_keeps_the_autopilot_clock_monotonic():
     scenario = load_scenario("hover")
     gains = load_gains("robust")
-    sim, ap = make_cores(scenario, load_flight_plan("hover"), gains, load_vehicle(),
-                         load_vehicle(nominal=True), 0.001)
+    sim, ap = make_cores(scenario, load_flight_plan("hover"), gains, load_true_vehicle(),
+                         load_nominal_vehicle(), 0.001)
     assert _run(sim, ap, 300) == 300
     t_before = ap.meas.t_s
     fm = ap.flight
     assert fm.mode == Mode.TRAJECTORY and fm.armed()
     fm.pop_events()
     ap.new_connection()
-    sim2 = SimCore(scenario, load_vehicle(), dt_s=0.001)  # a new run: time_usec from 0 again
+    sim2 = SimCore(scenario, load_true_vehicle(), dt_s=0.001)  # a new run: time_usec from 0 again
     assert _run(sim2, ap, 300) == 300
     c = ap.counters()
     assert (c.out_of_order, c.rate_mismatch) == (0, 0)

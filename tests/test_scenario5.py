@@ -14,9 +14,9 @@ from gcs_tools.launch.paper import FlightRecord
 from gcs_tools.launch.paper import main as paper_main
 from gcs_tools.launch.scenario5 import effort_metrics, label, markdown_table
 from gcs_tools.launch.scenario5 import main as s5_main
-from glmav.params import load_vehicle
+from sitl.vehicle import load_true_vehicle
 
-VT = load_vehicle()
+VT = load_true_vehicle()
 
 
 def _record(command: np.ndarray, dt: float = 1e-3) -> FlightRecord:

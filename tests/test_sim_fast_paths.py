@@ -23,12 +23,12 @@ from hypothesis import strategies as st
 from glmav.frames import quat_from_euler, wrap_pi
 from glmav.mav import hil
 from glmav.mav.codec import StreamParser
-from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand, Measurement
 from sitl import sensors
 from sitl.model import Environment, specific_force_frd
 from sitl.runtime import SensorStep, SimCore
 from sitl.scenario import LoadsConfig, NoiseConfig, WindConfig, load_scenario
+from sitl.vehicle import load_true_vehicle
 from sitl.wire import SENSOR_FIELDS, SimWire
 
 
@@ -164,7 +164,7 @@ def _variants():
 @pytest.mark.parametrize("name,scenario", list(_variants()), ids=lambda v: v
                          if isinstance(v, str) else "")
 def test_sim_core_steps_equal_the_reference_composition(name, scenario):
-    vehicle = load_vehicle()
+    vehicle = load_true_vehicle()
     core = SimCore(scenario, vehicle, gps_rate_hz=50.0)
     rng_meas, rng_sensors = _streams(scenario.seed)
     cmd_rng = np.random.default_rng(11)
@@ -187,7 +187,7 @@ def test_sim_core_steps_equal_the_reference_composition(name, scenario):
 
 def test_measurement_draws_what_the_reference_draws():
     """measurement() alone (the direct loop) matches truth -> corrupt and draws 12 normals."""
-    core = SimCore(load_scenario("scenario3"), load_vehicle())
+    core = SimCore(load_scenario("scenario3"), load_true_vehicle())
     rng_meas, _ = _streams(load_scenario("scenario3").seed)
     for _ in range(50):
         tr = core.truth()
@@ -222,7 +222,7 @@ def _reference_frames(s: SensorStep, home, seq: int, sysid: int) -> bytes:
 
 @pytest.mark.parametrize("name", ["scenario3", "scenario4", "launch"])
 def test_sensor_frames_are_the_message_tuple_route_byte_for_byte(name):
-    vehicle = load_vehicle()
+    vehicle = load_true_vehicle()
     core = SimCore(load_scenario(name), vehicle, gps_rate_hz=50.0)
     wire = SimWire(vehicle, core.home, sysid=7)
     seq = 0
@@ -251,7 +251,7 @@ _channel = st.one_of(st.floats(-1.5, 1.5), st.sampled_from(
 @settings(max_examples=400, deadline=None)
 @given(controls=st.tuples(_channel, _channel, _channel, _channel))
 def test_actuators_from_controls_equals_the_clip_of_every_channel(controls):
-    p = load_vehicle()
+    p = load_true_vehicle()
     _exact(hil.actuators_from_controls_checked(controls + (0.0,) * 12, p),
            _actuators_ref(controls, p))
 
@@ -262,7 +262,7 @@ def test_actuators_from_controls_equals_the_clip_of_every_channel(controls):
                                   st.sampled_from([0.0, 0.7])), min_size=0, max_size=4),
        want=st.sampled_from([None, 1000, 3000]))
 def test_actuator_command_is_the_last_matching_reply_decoded_and_clipped(replies, want):
-    vehicle = load_vehicle()
+    vehicle = load_true_vehicle()
     wire = SimWire(vehicle, (0.8, 0.15, 488.0))
     data = b"".join(hil.encode_hil_actuator_controls(hil.hil_actuator_controls(
         t, c + (dep,), True)) for t, c, dep in replies)

@@ -7,9 +7,9 @@ import numpy as np
 
 from glmav.mav import hil
 from glmav.mav.codec import StreamParser
-from glmav.params import load_vehicle
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
+from sitl.vehicle import load_true_vehicle
 from sitl.wire import SENSOR_FIELDS, SimWire
 
 
@@ -18,7 +18,7 @@ def _frames(data: bytes):
 
 
 def test_step_frames_decode_to_the_sensor_step():
-    vehicle = load_vehicle()
+    vehicle = load_true_vehicle()
     core = SimCore(load_scenario("circle"), vehicle)
     wire = SimWire(vehicle, core.home, sysid=7)
     kinds = []
@@ -45,7 +45,7 @@ def test_step_frames_decode_to_the_sensor_step():
 
 
 def test_actuator_command_echoing_the_step_time_last_one_wins_and_is_scaled():
-    vehicle = load_vehicle()
+    vehicle = load_true_vehicle()
     wire = SimWire(vehicle, (0.8, 0.15, 488.0))
 
     def frame(t_us, controls):

@@ -8,10 +8,10 @@ import pytest
 
 from glmav.histogram import LogHistogram
 from glmav.mav.links import PeerTable, UdpLink
-from glmav.params import load_vehicle
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
 from sitl.truth import TRUTH_DTYPE, TruthWriter, read_truth
+from sitl.vehicle import load_true_vehicle
 
 # --- truth stream ------------------------------------------------------------------------------
 
@@ -19,7 +19,7 @@ from sitl.truth import TRUTH_DTYPE, TruthWriter, read_truth
 def _simulate(writer: TruthWriter | None, steps: int) -> np.ndarray:
     """``steps`` steps of the circle scenario with a varying command; the rows kept in memory
     (the reference) and, when given, streamed to ``writer``."""
-    core = SimCore(load_scenario("circle"), load_vehicle())
+    core = SimCore(load_scenario("circle"), load_true_vehicle())
     ref = np.zeros(steps, dtype=TRUTH_DTYPE)
     hover = core.u
     for k in range(steps):

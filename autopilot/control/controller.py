@@ -251,7 +251,7 @@ class Controller:
     """The paper's controller at a fixed rate, with allocation and the singularity guard.
 
     ``Controller(params, gains, rate_hz=None)``: ``params`` is the NOMINAL vehicle
-    (glmav.params.load_vehicle(nominal=True)), ``gains`` a preset
+    (autopilot.vehicle.load_nominal_vehicle()), ``gains`` a preset
     (autopilot.control.gains.load_gains), ``rate_hz`` defaults to the preset's. Raises
     UnstableRateError when the preset's discrete
     closed loop would be unstable at that rate (autopilot.control.gains.check_rate). ``name``

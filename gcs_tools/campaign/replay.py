@@ -90,4 +90,4 @@ def read_replay(replay_dir: Path) -> RunInput:
     d = Path(replay_dir)
     return RunInput(load_scenario(d / "scenario.toml"), load_flight_plan(d / "scenario.toml"),
                     load_vehicle(d / "vehicle_true.toml"),
-                    load_vehicle(d / "vehicle_nominal.toml", nominal=True))
+                    load_vehicle(d / "vehicle_nominal.toml"))

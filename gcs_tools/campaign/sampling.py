@@ -24,12 +24,14 @@ from typing import Any
 import numpy as np
 
 from autopilot.navigation.flight_plan import FlightPlan, load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
 from gcs_tools.campaign.engine import RunInput
 from gcs_tools.campaign.spec import Spec, SpecError, Variable
 from glmav.config import ConfigError
-from glmav.params import VehicleParams, load_vehicle
+from glmav.params import VehicleParams
 from sitl.model import DT_S, check_step_size, model_constants
 from sitl.scenario import Scenario, load_scenario
+from sitl.vehicle import load_true_vehicle
 
 SERIES_MIN_S = 60.0
 
@@ -59,7 +61,7 @@ def load_base(spec: Spec) -> Base:
     ref = scenario_ref(spec)
     try:
         sc, plan = load_scenario(ref), load_flight_plan(ref)
-        vt, vn = load_vehicle(), load_vehicle(nominal=True)
+        vt, vn = load_true_vehicle(), load_nominal_vehicle()
     except (ConfigError, ValueError) as exc:
         raise SpecError(f"campaign.scenario: {exc}") from None
     duration = sc.duration_s if spec.duration_s is None else spec.duration_s

@@ -39,11 +39,13 @@ from autopilot.control.recovery import (
 )
 from autopilot.navigation.flight_plan import FlightPlan, load_flight_plan, plan_trajectory
 from autopilot.runtime import AutopilotCore
+from autopilot.vehicle import load_nominal_vehicle
 from glmav.config import ConfigError
 from glmav.mav.codec import StreamParser
-from glmav.params import VehicleParams, load_vehicle
+from glmav.params import VehicleParams
 from sitl.runtime import SimCore
 from sitl.scenario import Scenario, load_scenario
+from sitl.vehicle import load_true_vehicle
 from sitl.wire import SimWire
 
 PHASES = ("tube", "ballistic", "deploying", "flying")  # sitl.launch.Phase values 0..3
@@ -299,7 +301,7 @@ def main(argv: list[str] | None = None) -> int:
                               "and [start] mode = \"launch\")")
         if args.duration is not None and not args.duration > 0.0:
             raise ConfigError(f"--duration: must be > 0, got {args.duration}")
-        vt, vn = load_vehicle(), load_vehicle(nominal=True)
+        vt, vn = load_true_vehicle(), load_nominal_vehicle()
         law = registry.build(args.controller, vn)
     except (ConfigError, ValueError) as exc:
         print(f"glmav-paper launch: {exc}", file=sys.stderr)

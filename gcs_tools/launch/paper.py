@@ -32,14 +32,16 @@ from autopilot.control.contract import ControlLaw
 from autopilot.control.gains import Gains, load_gains
 from autopilot.navigation.flight_plan import FlightPlan, load_flight_plan, plan_trajectory
 from autopilot.runtime import AutopilotCore
+from autopilot.vehicle import load_nominal_vehicle
 from gcs_tools.logs.figures import tracking_figures
 from gcs_tools.logs.metrics import tracking_metrics, write_metrics_json
 from glmav.config import ConfigError
 from glmav.frames import euler_from_quat
 from glmav.mav.codec import StreamParser
-from glmav.params import VehicleParams, load_vehicle
+from glmav.params import VehicleParams
 from sitl.runtime import SimCore
 from sitl.scenario import Scenario, load_scenario
+from sitl.vehicle import load_true_vehicle
 from sitl.wire import SimWire
 
 
@@ -89,8 +91,8 @@ def run_closed_loop(scenario: Scenario, plan: FlightPlan, controller: ControlLaw
     """Fly ``scenario`` (the world) and ``plan`` (the autopilot's flight plan, usually of the same
     scenario file) with ``controller`` (a ControlLaw, or paper-law Gains) in one process; one
     record row per control step."""
-    vt = load_vehicle() if vehicle_true is None else vehicle_true
-    vn = load_vehicle(nominal=True) if vehicle_nominal is None else vehicle_nominal
+    vt = load_true_vehicle() if vehicle_true is None else vehicle_true
+    vn = load_nominal_vehicle() if vehicle_nominal is None else vehicle_nominal
     dt = 1.0 / controller.rate_hz
     sim, ap = make_cores(scenario, plan, controller, vt, vn, dt)
     sim_wire = SimWire(vt, sim.home)  # the simulator's frames (sitl.server uses the same)
@@ -201,8 +203,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         scenario, plan = load_scenario(args.scenario), load_flight_plan(args.scenario)
-        vt = load_vehicle(args.vehicle_true)
-        vn = load_vehicle(args.vehicle_nominal, nominal=True)
+        vt = load_true_vehicle(args.vehicle_true)
+        vn = load_nominal_vehicle(args.vehicle_nominal)
         controller, label = select_controller(args.controller, args.preset, vn)
         if args.duration is not None and not args.duration > 0:
             raise ConfigError(f"--duration: must be > 0, got {args.duration}")

@@ -32,11 +32,13 @@ from matplotlib.figure import Figure
 
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
 from gcs_tools.launch.paper import FlightRecord, record_metrics, run_closed_loop
 from gcs_tools.logs.metrics import write_metrics_json
 from glmav.config import ConfigError
-from glmav.params import VehicleParams, load_vehicle
+from glmav.params import VehicleParams
 from sitl.scenario import load_scenario
+from sitl.vehicle import load_true_vehicle
 
 SCENARIOS = ("scenario1", "scenario2", "scenario3", "scenario4")
 MAIN_SCENARIO = "scenario2"
@@ -197,7 +199,7 @@ def run(controllers: tuple[str, ...], scenarios: tuple[str, ...], duration_s: fl
         out: Path, progress=None) -> dict:
     """Fly everything, write figures, metrics.json and scenario5.md into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
-    vn, vt = load_vehicle(nominal=True), load_vehicle()
+    vn, vt = load_nominal_vehicle(), load_true_vehicle()
     results: dict[str, dict[str, dict]] = {}
     main_recs: dict[str, FlightRecord] = {}
     order = ((MAIN_SCENARIO,) if MAIN_SCENARIO in scenarios else ()) + tuple(

@@ -36,6 +36,7 @@ import time
 from pathlib import Path
 
 from autopilot.control import registry
+from autopilot.vehicle import load_nominal_vehicle
 from glmav import process_args
 from glmav.home import parse_home
 from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, SIM_TCP_PORT
@@ -200,10 +201,10 @@ def limit_violations(metrics: dict, limits: dict[str, float]) -> list[str]:
 def review_run(run_dir: Path, limits: dict[str, float]):
     """Review the run's log; exit code 1 when a --limit is violated."""
     from gcs_tools.logs.review import review
-    from glmav.params import load_vehicle
+
 
     res = review(run_dir / "flight.tlog", run_dir, write_json=True,
-                 limits=load_vehicle(nominal=True))
+                 limits=load_nominal_vehicle())
     bad = {i: limit_violations(m, limits) for i, m in res.metrics.items()}
     return (0 if not any(bad.values()) else 1), res, bad
 

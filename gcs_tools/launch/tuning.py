@@ -26,8 +26,9 @@ from typing import Any, NamedTuple
 
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
 from glmav.config import dump_toml, to_table
-from glmav.params import VehicleParams, load_vehicle
+from glmav.params import VehicleParams
 from sitl.scenario import load_scenario
 
 INNER_CANDIDATES_RAD_S = (20.0, 16.0, 12.5, 10.0, 8.0)
@@ -122,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--target", type=float, default=None,
                     help="5 %% settling target, s (default: the robust preset's in Scenario 1)")
     args = ap.parse_args(argv)
-    vehicle = load_vehicle(nominal=True)
+    vehicle = load_nominal_vehicle()
     target = args.target
     if target is None:
         target = fly_scenario1("robust", registry.load_preset("robust"), vehicle)[

@@ -40,11 +40,11 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from autopilot.vehicle import load_nominal_vehicle
 from gcs_tools.logs.figures import tracking_figures
 from gcs_tools.logs.metrics import tracking_metrics, write_metrics_json
 from gcs_tools.logs.tlog import TlogReport, read_tlog_set
 from glmav.config import ConfigError
-from glmav.params import load_vehicle
 
 ID_LOCAL_POSITION_NED = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
 ID_POSITION_TARGET = mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED
@@ -398,7 +398,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     out = args.out if args.out is not None else args.log.with_name(args.log.stem + "_review")
     try:
-        limits = load_vehicle(args.vehicle, nominal=True)
+        limits = load_nominal_vehicle(args.vehicle)
         res = review(args.log, out, sysid=args.sysid, after_s=args.after,
                      write_json=args.json, write_csv=args.csv, limits=limits)
     except (ReviewError, ConfigError, OSError) as exc:
