@@ -11,8 +11,8 @@ Prints four tables:
 4. resident memory: the peak RSS of this process flying campaigns of 1 000 and 100 000 very
    short runs in chunks (the run table plus one chunk in flight), and the table's own size.
 
-Target (issue 13): >= 1 000 000 vehicle-steps/s for ``robust`` at the best batch size on a
-2-core machine. ``--quick`` runs smaller versions (a smoke test).
+Target (the campaigns' requirement): >= 1 000 000 vehicle-steps/s for ``robust`` at the best
+batch size on a 2-core machine. ``--quick`` runs smaller versions (a smoke test).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The recovery envelope measured with the closed loop (issue 15 phase 2, item 5).
+"""The recovery envelope measured with the closed loop.
 
 Each sample is a deployment state flown by the two cores of the processes joined over real
 MAVLink frames (``gcs_tools.launch.launch_run``): the simulator's launch world (its launch
@@ -13,10 +13,10 @@ Sampler (seeded): tilt 60-120 deg from the hover attitude about a random horizon
 heading, cross body rates up to 5 rad/s in a random direction plus a shaft spin of 0-12 rad/s,
 horizontal speed 0-30 m/s in a random direction, vertical speed +-2 m/s, at 150 m.
 
-Success (issue 15: stabilised hover within 6 s, at most 20 m lost): the recovered event (the
-hand-over, decided on the estimate: stabilised for 0.2 s) came within 6 s of the deployment
-command, the TRUE state was stabilised (tilt < 5 deg, |v| < 0.5 m/s, |omega| < 0.5 rad/s) at
-the hand-over, and at most 20 m of altitude were lost (the estimate lags the truth by a step
+Success (the launch requirement: stabilised hover within 6 s, at most 20 m lost): the recovered
+event (the hand-over, decided on the estimate: stabilised for 0.2 s) came within 6 s of the
+deployment command, the TRUE state was stabilised (tilt < 5 deg, |v| < 0.5 m/s, |omega| < 0.5 rad/s)
+at the hand-over, and at most 20 m of altitude were lost (the estimate lags the truth by a step
 or two, so the 0.2 s window itself is not required of the truth). Each run ends 0.5 s after the
 hand-over (at most 6.5 s); whether the selected controller keeps the true state stabilised
 through that half second is reported separately ("held"), with its largest tilt and speed.

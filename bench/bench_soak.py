@@ -8,7 +8,7 @@ minutes (60 by default). It reads the simulated time from the tail of the logger
 ``flight.tlog`` (ATTITUDE.time_boot_ms) and, every simulated minute, prints the resident memory
 (VmRSS) of each process. Meanwhile ``--churn`` one-shot clients a second (default 5) each send
 one HEARTBEAT to the vehicle's scripts port (UDP 14580 + K) from a new UDP port, as 1000 runs of a
-pymavlink ``udpout:`` script would (issue 18): they must neither grow the autopilot nor slow the
+pymavlink ``udpout:`` script would: they must neither grow the autopilot nor slow the
 lockstep. At the end: each process's RSS slope after ``--warmup-minutes`` (least squares,
 MB per simulated hour; target <= 1), the lockstep factor the simulator reports, and a figure
 ``soak.png`` in ``--out``.

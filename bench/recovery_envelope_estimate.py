@@ -1,4 +1,4 @@
-"""A first estimate of the recovery envelope (issue 15) in plain Python, one vehicle at a time.
+"""A first estimate of the recovery envelope in plain Python, one vehicle at a time.
 
 Samples deployment states, flies the launch world from the start of the deployment (rotors at
 rest, arms unfolding, sitl.launch.step) with the recovery law (autopilot.control.recovery) at

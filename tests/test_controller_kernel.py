@@ -2,9 +2,9 @@
 
 ``Controller.update`` runs :func:`autopilot.control.batch_kernels.step` (numba) for the presets
 the kernel covers; :meth:`Controller.update_python` is the reference (the paper's equations, one
-function each). Issue 16's rule: no change to the controller's numbers, so every comparison here
-is exact: the same type and the same 64 bits for every float of the new state and the output
-(NaN: both NaN), over
+function each). The rule of the compiled paths: no change to the controller's numbers, so every
+comparison here is exact: the same type and the same 64 bits for every float of the new state and
+the output (NaN: both NaN), over
 
 - hypothesis-drawn measurements, references and controller states, singular (tilt beyond
   tiltmax, |T_z| below tzmin) and saturating ones included, for the covered preset variants;

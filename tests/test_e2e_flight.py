@@ -1,12 +1,12 @@
-"""The issue's flight, as a user's pymavlink script flies it against the real processes.
+"""A whole flight, as a user's pymavlink script flies it against the real processes.
 
-Heartbeat and mode; the whole parameter list, a set in range and a refused one; message
-intervals; arm; take off to 5 m; DO_REPOSITION; OFFBOARD around a 2 m square at 20 Hz (each
-corner within 10 cm in <= 3 s of vehicle time, overshoot <= 10 cm: PX4's default responsiveness,
-issue 14) and a 5 m climb within 10 cm in <= 4 s; a 5-item
-mission uploaded, jumped with MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT,
-downloaded back equal, flown with MISSION_ITEM_REACHED 0..4 ending in NAV_LAND; on the ground,
-disarmed. Real time (--speed 1): the offboard stream and its 0.5 s loss rule are wall-clock.
+Heartbeat and mode; the whole parameter list, a set in range and a refused one; message intervals;
+arm; take off to 5 m; DO_REPOSITION; OFFBOARD around a 2 m square at 20 Hz (each corner within 10 cm
+in <= 3 s of vehicle time, overshoot <= 10 cm: PX4's default responsiveness) and a 5 m climb within
+10 cm in <= 4 s; a 5-item mission uploaded, jumped with MISSION_SET_CURRENT /
+DO_SET_MISSION_CURRENT, downloaded back equal, flown with MISSION_ITEM_REACHED 0..4 ending in
+NAV_LAND; on the ground, disarmed. Real time (--speed 1): the offboard stream and its 0.5 s loss
+rule are wall-clock.
 """
 
 from __future__ import annotations

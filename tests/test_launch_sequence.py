@@ -1,4 +1,4 @@
-"""The launch scenario in the simulator and the autopilot's launch sequence (issue 15 phase 2).
+"""The launch scenario in the simulator and the autopilot's launch sequence.
 
 Known answers: the tube exit time 2 L / v_exit after firing (sitl.launch), the true apogee where
 the recorded vertical velocity changes sign, the drag-only accelerometer k_drag |V|^2 / m in the

@@ -1,4 +1,4 @@
-"""Issue 16's faster autopilot-side paths against the references they replace, exactly.
+"""The faster autopilot-side paths against the references they replace, exactly.
 
 Bytes against pymavlink (frames, the telemetry packer, the stream parser); values bit for
 bit (``==`` on floats, NaN-aware through ``repr``) against the composition of the unchanged
@@ -91,7 +91,7 @@ def test_message_packer_is_pymavlink_pack_for_every_message(msgid):
 
 
 def _measurement_reference(msg, home) -> Measurement:
-    """measurement_from_hil_state as it was written before issue 16 (numpy position)."""
+    """measurement_from_hil_state as it was written before the fast paths (numpy position)."""
     p = geodetic_to_ned(rad_from_degE7(msg.lat), rad_from_degE7(msg.lon), msg.alt * 1e-3, home)
     eta = euler_from_quat(msg.attitude_quaternion)
     return Measurement(msg.time_usec * 1e-6, (float(p[0]), float(p[1]), float(p[2])),
@@ -231,7 +231,7 @@ def test_paper_trajectory_has_hold_segments():
 
 
 def _due_reference(interval_us: dict, nxt: dict, t_s: float) -> list[int]:
-    """Streams.due without the early return (the loop as written before issue 16)."""
+    """Streams.due without the early return (the loop as written before the fast paths)."""
     out = []
     for mid, iv in interval_us.items():
         if iv < 0:

@@ -1,4 +1,4 @@
-"""codec.StreamParser against the parser it replaced (issue 16), kept here as the reference:
+"""codec.StreamParser against the parser it replaced, kept here as the reference:
 the same frames (payloads as bytes), the same counters and the same bytes held back, after every
 feed and after the flush, over streams of valid MAVLink 1 / 2 (signed too) frames mixed with
 garbage, corrupted bytes and cuts at random places."""
@@ -21,7 +21,7 @@ _new = tuple.__new__
 
 
 class ReferenceParser(codec.StreamParser):
-    """StreamParser with the scan as it was written before issue 16's second round."""
+    """StreamParser with the scan as it was written before its faster scan."""
 
     def _scan(self, buf, final):
         n = len(buf)

@@ -1,7 +1,8 @@
-"""The mission items PX4 flies, through the FlightManager with perfect tracking (the measurement
-is the last reference): the climb before a mission started on the ground without a takeoff
-(issue 14.1), DO_JUMP repeat counts, camera items passed over, DO_CHANGE_SPEED, NAV_LOITER_TIME,
-NAV_LOITER_UNLIM, NAV_DELAY, NAV_RETURN_TO_LAUNCH and the executor's pause/continue."""
+"""The mission items PX4 flies, through the FlightManager with perfect tracking (the measurement is
+the last reference): the climb before a mission started on the ground without a takeoff (as PX4:
+MAVSDK's start_mission() from the ground), DO_JUMP repeat counts, camera items passed over,
+DO_CHANGE_SPEED, NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_DELAY, NAV_RETURN_TO_LAUNCH and the
+executor's pause/continue."""
 
 from __future__ import annotations
 

@@ -1,8 +1,8 @@
 """The offboard shaping flown in the closed loop: the full model (sitl.runtime.SimCore, ground
-scenario) and the autopilot core with the robust preset and the default FlightConfig, joined in
-one process, a 20 Hz position stream. Issue 14's targets: a 2 m step within 10 cm in <= 3 s and
-a 5 m climb within 10 cm in <= 4 s of simulated time, overshoot <= 10 cm - with the allocation
-never saturating, the swashplate below half its 15 deg and the rotors below 60 % of their
+scenario) and the autopilot core with the robust preset and the default FlightConfig, joined in one
+process, a 20 Hz position stream. PX4's default responsiveness as the target: a 2 m step within 10
+cm in <= 3 s and a 5 m climb within 10 cm in <= 4 s of simulated time, overshoot <= 10 cm - with the
+allocation never saturating, the swashplate below half its 15 deg and the rotors below 60 % of their
 maximum speed (the margins docs/mavlink.md "Setpoint shaping" states)."""
 
 from __future__ import annotations

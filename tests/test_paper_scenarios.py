@@ -1,7 +1,7 @@
 """Paper §4 reproduced on the full simulator (Eq. 1-11) with the corrected controller.
 
 Known answers: ERRATA's findings (Scenario 1 converges, 5 % settling about 6 s; Scenario 2 with
-the published gains keeps a steady offset of about 2.5 m per horizontal axis) and the issue's
+the published gains keeps a steady offset of about 2.5 m per horizontal axis) and the project's
 targets (robust preset: RMS position error <= 5 cm after 10 s under the Eq. 47 loads).
 """
 

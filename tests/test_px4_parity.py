@@ -1,4 +1,4 @@
-"""PX4 parity of the flight modes (issue 14), on the in-memory perfect-tracking plant of
+"""PX4 parity of the flight modes, on the in-memory perfect-tracking plant of
 tests/test_gcs_common (position = reference): takeoff in the air (PX4 v1.14 navigator
 takeoff.cpp semantics), return to launch and its phases, the link failsafes' selectable actions,
 DO_CHANGE_SPEED overrides, pause / continue, and the offboard step shaping targets (a 2 m step

@@ -1,6 +1,6 @@
 """The simulator's per-step fast paths against the reference they replace, bit for bit.
 
-Oracles (issue 16: no number may change): ``sitl.sensors.SensorSuite.sample`` against the four
+Oracles (no number may change): ``sitl.sensors.SensorSuite.sample`` against the four
 pure sensor functions called in order; ``SimCore.sensors`` / ``environment`` / ``measurement``
 against the composition of the pure parts they were written from (truth -> Measurement ->
 MeasurementNoise.corrupt, the load and wind sources called afresh, the sensor functions);

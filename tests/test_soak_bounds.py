@@ -1,4 +1,4 @@
-"""State that stays bounded over long runs and many clients (issue 18): the streamed truth log,
+"""State that stays bounded over long runs and many clients: the streamed truth log,
 the latency histogram, the UDP telemetry peer table."""
 
 from __future__ import annotations

@@ -41,7 +41,7 @@ class FlightConfig:
     disarm_preflt_s: float = 10.0  # armed idle on the ground -> disarm; 0 = off
     fence_radius_m: float = 200.0
     fence_max_alt_m: float = 150.0
-    # --- PX4 parity (issue 14) ----------------------------------------------------------------
+    # --- PX4 parity (what MAVSDK and PX4-style scripts expect) --------------------------------
     max_climb_m_s: float = 3.0  # HOLD / OFFBOARD upward speed (PX4 MPC_Z_VEL_MAX_UP)
     max_descent_m_s: float = 1.5  # downward speed (PX4 MPC_Z_VEL_MAX_DN)
     rtl_return_alt_m: float = 60.0  # RTL climbs to this above home (PX4 RTL_RETURN_ALT)

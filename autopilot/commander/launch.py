@@ -1,4 +1,4 @@
-"""The launch sequence: from the tube to the hand-over to the selected controller (issue 15).
+"""The launch sequence: from the tube to the hand-over to the selected controller.
 
 A gun-launched vehicle starts armed in the tube with its motors stopped. :class:`LaunchSequence`
 runs from the first control step until the vehicle is recovered, then the FlightManager hands

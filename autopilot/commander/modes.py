@@ -98,7 +98,7 @@ UNFENCED = (Mode.TRAJECTORY, Mode.LAUNCH, Mode.RECOVER)  # not fenced: the paper
 
 # The members that the per-step methods (reference, after_control, attitude_target, _landing)
 # compare with, as module globals: the attribute of an Enum class costs ~0.1 us (the enum
-# metaclass), a global ~10 ns, and one control step made a dozen such comparisons (issue 16).
+# metaclass), a global ~10 ns, and one control step made a dozen such comparisons.
 _HOLD, _TAKEOFF, _LAND, _OFFBOARD = Mode.HOLD, Mode.TAKEOFF, Mode.LAND, Mode.OFFBOARD
 _MISSION, _TRAJECTORY, _RTL = Mode.MISSION, Mode.TRAJECTORY, Mode.RTL
 _ON_GROUND = Landed.ON_GROUND

@@ -1,4 +1,4 @@
-"""One minimum-snap segment's Horner evaluation, compiled with numba (issue 16).
+"""One minimum-snap segment's Horner evaluation, compiled with numba.
 
 :func:`load` returns ``evaluate(x, pos, yaw)``: the 15 position values (p, p', p'', p''', p''''
 as N, E, D) and the 3 yaw values (psi unwrapped, psi', psi'') of a segment at normalised time

@@ -542,7 +542,7 @@ def controls_from_actuators_checked(cmd: ActuatorCommand, params) -> tuple[tuple
     return (c0, c1, c2, c3) + _ZEROS12, k0 | (k1 << 1) | (k2 << 2) | (k3 << 3)
 
 
-DEPLOY_CHANNEL = 4  # controls[4] > 0.5: the gun-launched vehicle's rotor deployment (issue 15)
+DEPLOY_CHANNEL = 4  # controls[4] > 0.5: the gun-launched vehicle's rotor deployment (launch.md)
 
 
 def with_deploy(controls: tuple[float, ...]) -> tuple[float, ...]:
