@@ -70,7 +70,8 @@ services:
   # GLMAV_VEHICLES sitl+autopilot pairs and one logger, supervised by glmav-stack in one
   # container (it stops them all if one dies; compose then restarts the container). No ground
   # truth log (glmav-stack's default): a fleet runs for days at speed 1 and the truth would add
-  # 605 MB per simulated hour per vehicle to the volume; command ["fleet", "--truth-log"] adds it
+  # 634 MB per simulated hour at 1 kHz per vehicle to the volume; command ["fleet",
+  # "--truth-log"] adds it
   fleet:
     <<: *glmav
     command: ["fleet"]

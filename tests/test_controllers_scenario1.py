@@ -1,6 +1,6 @@
 """Every registered controller settles in Scenario 1 (no loads), in one process.
 
-Known answer: the fair tuning procedure (gcs_tools.launch.tuning, docs/controllers.md) set every
+Known answer: the fair tuning procedure (gcs_tools.launch.tuning, docs/baselines.md) set every
 baseline's 5 % settling time to the robust preset's (3.40 s) within its 10 % acceptance band,
 with no actuator saturation; flown here over the first 15 s (settled for good means inside the
 band to the last sample). The paper law's presets settle too, faster or slower.

@@ -9,7 +9,7 @@ pure: ``update(state, measurement, reference) -> (state, ControllerOutput)`` at 
 
 Implementations: the paper law (:class:`autopilot.control.controller.Controller`, presets
 ``paper`` and ``robust``) and the reconstructed baselines of the paper's §4.5 comparison (see
-docs/controllers.md); :mod:`autopilot.control.registry` builds any of them by name.
+docs/baselines.md); :mod:`autopilot.control.registry` builds any of them by name.
 
 Every law fills :class:`ControllerOutput` (defined with the paper law): ``command`` (allocated),
 ``t_z_N`` and ``tau_achieved_Nm`` (what the allocation achieved), ``t_z_ddot_N_s2`` and

@@ -8,7 +8,7 @@ construction).
 
 One function per paper equation (plain floats). Frames: NED / FRD / Euler ZYX; R is a 9-tuple,
 row-major. The start-up rate check is :func:`autopilot.control.gains.check_rate` (linearized
-discrete closed loop, see docs/controller.md).
+discrete closed loop, see docs/paper-law.md).
 
 ``Controller.update`` runs :func:`autopilot.control.batch_kernels.step`, the same update compiled
 with numba (bit-for-bit the floats of :meth:`Controller.update_python`, which stays the reference;

@@ -9,7 +9,7 @@ finite-time observer (:mod:`autopilot.control.levant`), per axis:
 - on the body rate: y = w, known input f = J^-1 (tau - w x J w), z1 -> d_w (|d_w''| <= L_w).
 
 (lambda2, lambda1, lambda0) = (3, 1.5, 1.1); the bounds L are preset values (units in the key
-names). Discretised at the control rate (autopilot.control.levant); see docs/controllers.md for
+names). Discretised at the control rate (autopilot.control.levant); see docs/baselines.md for
 the chattering this brings.
 """
 

@@ -37,7 +37,7 @@ class UnstableRateError(ValueError):
 
 @dataclass(frozen=True)
 class Gains:
-    """One controller preset. See docs/controller.md for every field's role and the design."""
+    """One controller preset. See docs/paper-law.md for every field's role and the design."""
 
     # --- filtered-error gains (Eq. 16, 23, 33) -------------------------------------------------
     cp_per_s: float  # c_p, r_p decay rate

@@ -2,7 +2,7 @@
 
 A reconstruction of the structure of Mokhtari, Braham, Cherki (ISA Trans. 61, 2016; LESO) and
 Mokhtari, Cherki, Braham (ISA Trans. 67, 2017; FTDO), the paper's references [20] and [21]; their
-full texts were not at hand, so these are the standard forms written in docs/controllers.md, not
+full texts were not at hand, so these are the standard forms written in docs/baselines.md, not
 the published laws. Frames: NED / FRD / Euler ZYX. Plain floats and tuples in the update.
 
 Translation, with the thrust T_z (< 0 up) along body z: p'' = (T_z/m) R e3 + g e3 + d_p.

@@ -3,7 +3,7 @@
 The baseline of the paper's §4.5 after its reference [20] (Mokhtari, Braham, Cherki, ISA Trans.
 61, 2016), whose full text was not at hand: the loops of :mod:`autopilot.control.hierarchical`
 with each channel's lumped disturbance from a LESO with bandwidth-parameterised gains (Gao's
-rule: all observer poles at -omega_o). See docs/controllers.md.
+rule: all observer poles at -omega_o). See docs/baselines.md.
 
 Position channel (position measured, three states, per NED axis):
 

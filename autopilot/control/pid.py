@@ -3,7 +3,7 @@
 A reconstruction of the structure (not PX4's code): position P -> velocity PID -> acceleration
 and thrust vector -> attitude P -> body-rate PID, with feed-forward of the reference velocity,
 acceleration and yaw rate, and the integrators as the only disturbance rejection. Frames: NED /
-FRD / Euler ZYX; plain floats in the update. See docs/controllers.md.
+FRD / Euler ZYX; plain floats in the update. See docs/baselines.md.
 
 - position P:  v_sp = p_d' + K_p (p_d - p), |v_sp - p_d'| <= v_max per axis;
 - velocity PID: a_sp = p_d'' + K_vp e_v + K_vi int(e_v) - K_vd a_f, e_v = v_sp - v, with a_f

@@ -3,7 +3,7 @@
 A name is also the name of its gain preset, ``autopilot/presets/<name>.toml`` (strict TOML, units
 in the key names). ``paper`` and ``robust`` are the paper's law (Eq. 45-46) with the published
 and the project's gains; ``leso``, ``ftdo`` and ``pid`` are the reconstructed baselines of the
-paper's §4.5 comparison (:data:`RECONSTRUCTIONS`, docs/controllers.md). ``vehicle`` is the
+paper's §4.5 comparison (:data:`RECONSTRUCTIONS`, docs/baselines.md). ``vehicle`` is the
 NOMINAL model the law is designed on.
 """
 
@@ -43,7 +43,7 @@ _LAWS: dict[str, _Law] = {
     "pid": _Law(load_pid_gains, PidLaw),
 }
 
-#: The reconstructed baselines (docs/controllers.md): to be marked as such wherever shown.
+#: The reconstructed baselines (docs/baselines.md): to be marked as such wherever shown.
 RECONSTRUCTIONS = ("leso", "ftdo", "pid")
 
 

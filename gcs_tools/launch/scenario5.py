@@ -235,7 +235,7 @@ def report_markdown(results: dict[str, dict[str, dict]]) -> str:
     parts = ["<!-- written by glmav-paper scenario5 -->",
              "Baselines marked *(reconstruction)* are this project's reconstructions of the "
              "structures of the paper's references [20] (LESO), [21] (FTDO) and of PX4's cascaded "
-             "PID, not the published laws (docs/controllers.md). Every controller is tuned by "
+             "PID, not the published laws (docs/baselines.md). Every controller is tuned by "
              "the same procedure in Scenario 1 only and flown with those gains everywhere.", ""]
     if MAIN_SCENARIO in results:
         parts += [f"### {MAIN_SCENARIO}: the Eq. 47 loads", "", markdown_table(

@@ -3,7 +3,8 @@
 The same services as ``docker/compose.yaml``, on this machine. Each run gets a directory
 ``runs/<timestamp>/`` with ``flight.tlog``, the processes' logs and (with ``--review``) the
 figures, ``report.html`` and ``metrics.json``; ``--truth-log`` adds each simulator's ground truth
-(``truth-<i>.npy``, streamed: memory stays flat, the file grows 605 MB per simulated hour).
+(``truth-<i>.npy``, streamed: memory stays flat, the file grows 634 MB per simulated hour at
+1 kHz).
 Ctrl-C or the end of the simulated flight shuts everything down cleanly; if a service dies, the
 others are stopped and the exit code says which (10 + index in the order sitl-0, autopilot-0,
 sitl-1, ..., logger[, bridge, router]).
@@ -246,8 +247,8 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--no-log", action="store_true", help="no logger")
     up.add_argument("--truth-log", action="store_true",
                     help="each simulator streams its ground truth to truth-<i>.npy in the run "
-                         "directory (sitl.truth; 605 MB per simulated hour per vehicle, so off "
-                         "by default: the review reads flight.tlog)")
+                         "directory (sitl.truth; 634 MB per simulated hour at 1 kHz per vehicle, "
+                         "so off by default: the review reads flight.tlog)")
     up.add_argument("--no-pin", action="store_true",
                     help="leave CPU placement to the scheduler (default with udp: each "
                          "sitl+autopilot pair on one CPU, pairs round the CPUs)")

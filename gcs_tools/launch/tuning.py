@@ -1,4 +1,4 @@
-"""The fair tuning procedure of the Scenario 5 baselines (docs/controllers.md), as code.
+"""The fair tuning procedure of the Scenario 5 baselines (docs/baselines.md), as code.
 
 Every baseline is tuned to the SAME nominal response as the paper law, in Scenario 1 only, and
 flown with those gains everywhere else:
