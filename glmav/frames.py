@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 
-WGS84_A_M = 6378137.0
 EARTH_RADIUS_M = 6371000.0  # mean radius, as PX4's map projection uses (CONSTANTS_RADIUS_OF_EARTH)
 
 

@@ -26,7 +26,6 @@ from glmav.config import ConfigError, from_table, read_toml
 T = TypeVar("T")
 Vec3 = tuple[float, float, float]
 
-SHARED_KEYS = ("name", "description", "home")
 WORLD_KEYS = ("duration_s", "seed", "initial", "loads", "wind", "noise", "sensors", "launch")
 PLAN_KEYS = ("start", "reference")
 

@@ -57,4 +57,3 @@ def test_chaining_and_arbitrary_init(a, b, init):
 @given(st.binary(min_size=1, max_size=280), st.integers(0, 255))
 def test_mavlink_crc_includes_crc_extra(data, extra):
     assert crc.mavlink_crc(data, extra) == x25crc_slow(data + bytes((extra,))).crc
-    assert crc.crc_accumulate_byte(crc.crc16(data), extra) == crc.mavlink_crc(data, extra)

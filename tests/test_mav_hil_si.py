@@ -208,6 +208,5 @@ def test_actuator_controls_message(armed, mode):
     msg = hil.hil_actuator_controls(987654321, (0.25, 0.5), armed)
     assert (msg.time_usec, msg.flags, msg.mode) == (987654321, 1, mode)
     assert msg.controls == (0.25, 0.5) + (0.0,) * 14
-    assert hil.is_armed(msg) is armed
     with pytest.raises(ValueError):
         hil.hil_actuator_controls(0, (0.0,) * 17, armed)

@@ -17,7 +17,6 @@ from autopilot.navigation.reference import (
     helix,
     min_snap_trajectory,
     paper_trajectory,
-    trajectory_fields,
     waypoint_trajectory,
 )
 from glmav.frames import wrap_pi
@@ -274,13 +273,11 @@ def test_registry_kinds_start_where_documented(kind):
     expected = np.add(P0, PAPER_PLAN[0][2]) if kind == "paper" else P0
     assert_allclose(start.p[0], expected, atol=1e-12)
     assert_allclose(np.array(start.p[1:]), 0.0, atol=1e-12)
-    assert isinstance(trajectory_fields(kind), dict)
 
 
 def test_registry_altitude_field_sets_the_height():
     tr = build_trajectory("circle", P0, 0.0, altitude_m=30.0)
     assert tr.sample(7.0).p[0][2] == -30.0
-    assert trajectory_fields("helix")["climb_rate_m_s"] == 0.5
 
 
 def test_zero_ramp_starts_at_full_speed_as_documented():

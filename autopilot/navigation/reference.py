@@ -21,7 +21,6 @@ Taylor coefficients in its parameter theta are composed with those of theta(t) (
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -455,10 +454,3 @@ def build_trajectory(kind: str, p0_ned: Vec3, psi0: float, **shape_fields: Any) 
     fields = from_table(cls, table, f"trajectory {kind!r}")
     _validate_fields(kind, fields)
     return builder(tuple(float(c) for c in p0_ned), float(psi0), fields)
-
-
-def trajectory_fields(kind: str) -> dict[str, Any]:
-    """The fields of ``kind`` and their defaults (for documentation and scenario tools)."""
-    if kind not in TRAJECTORY_KINDS:
-        raise ValueError(f"unknown trajectory kind {kind!r} (known: {', '.join(TRAJECTORY_KINDS)})")
-    return {f.name: f.default for f in dataclasses.fields(TRAJECTORY_KINDS[kind][0])}

@@ -213,9 +213,6 @@ class UdpSpecLink(UdpLink):
     def recv(self) -> bytes:  # type: ignore[override]
         return b"".join(d for d, _ in super().recv())
 
-    def recv_datagrams(self) -> list[tuple[bytes, tuple[str, int]]]:
-        return UdpLink.recv(self)
-
     def wait(self, timeout: float) -> bool:
         assert self.sock is not None, "open() first"
         r, _, _ = select.select([self.sock], [], [], timeout)

@@ -90,8 +90,3 @@ def mavlink_crc(data: bytes, crc_extra: int) -> int:
     """MAVLink frame checksum: CRC-16/MCRF4XX of ``data`` (frame bytes after the magic, up to the
     end of the payload) followed by the message's ``crc_extra`` byte."""
     return crc16(BYTE[crc_extra], crc16(data))
-
-
-def crc_accumulate_byte(crc: int, byte: int) -> int:
-    """One table step: the CRC after one more byte (used for the crc_extra byte)."""
-    return (crc >> 8) ^ _TABLE[(crc ^ byte) & 0xFF]

@@ -592,11 +592,6 @@ def hil_actuator_controls(time_usec: int, controls, armed: bool,
     return HilActuatorControls(int(time_usec), FLAG_LOCKSTEP, c + (0.0,) * (16 - len(c)), mode)
 
 
-def is_armed(msg: HilActuatorControls) -> bool:
-    """The SAFETY_ARMED bit of a HIL_ACTUATOR_CONTROLS mode."""
-    return bool(msg.mode & MODE_FLAG_SAFETY_ARMED)
-
-
 # --- one-call encoders of the hot path ----------------------------------------------------------
 # Each returns the same bytes as the message-tuple route it names (the tests compare them), with
 # the conversions above written out and no tuple built: the simulator encodes two of these and

@@ -221,9 +221,6 @@ class PeerTable:
         self.expire()
         return list(self._heard)
 
-    def remove(self, addr: tuple[str, int]) -> None:
-        self._heard.pop(addr, None)
-
     def __contains__(self, addr) -> bool:
         self.expire()
         return addr in self._heard
