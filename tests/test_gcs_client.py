@@ -18,6 +18,7 @@ from gcs_tools.plans.qgc_plan import plan_text
 from gcs_tools.plans.to_mavlink import items_to_mavlink
 from gcs_tools.vehicle import client as gc
 from gcs_tools.vehicle import messages as mm
+from glmav.mav.units import f32_text
 from tests.procs import ROOT
 from tests.test_gcs_common import HOME, make
 
@@ -48,8 +49,8 @@ def test_result_names_and_float32():
     assert mm.result_name(250) == "MAV_RESULT 250"
     assert mm.float32(0.1) == pytest.approx(0.1, rel=1e-7) and mm.float32(0.1) != 0.1
     assert mm.float32(1e39) == math.inf
-    assert mm.f32_text(mm.float32(0.1)) == "0.1" and mm.f32_text(4.0) == "4"
-    assert mm.f32_text(mm.float32(1.3962634)) == "1.3962634"
+    assert f32_text(mm.float32(0.1)) == "0.1" and f32_text(4.0) == "4"
+    assert f32_text(mm.float32(1.3962634)) == "1.3962634"
     assert mm.param_id_bytes(" wp_speed_m_s ") == b"WP_SPEED_M_S"
     with pytest.raises(ValueError):
         mm.param_id_bytes("X" * 17)

@@ -11,9 +11,9 @@ import math
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs_tools.vehicle.messages import f32_text
 from glmav import fence as glmav_fence
 from glmav.frames import geodetic_to_ned, ned_to_geodetic
+from glmav.mav.units import f32_text
 from glmav.mission import COMMANDS, FRAMES, GLOBAL_SCALE, LOCAL_SCALE, MissionItem
 
 M = mavlink

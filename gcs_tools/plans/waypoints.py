@@ -20,7 +20,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from gcs_tools.plans.plan import Plan
 from gcs_tools.plans.table import PlanError, mavlink_item, validate_mission
 from gcs_tools.plans.to_mavlink import file_frame, file_xy
-from gcs_tools.vehicle.messages import f32_text
+from glmav.mav.units import f32_text
 
 M = mavlink
 

@@ -42,7 +42,6 @@ from gcs_tools.vehicle.messages import (
     addressed_to_gcs,
     command_long,
     command_name,
-    f32_text,
     float32,
     gcs_heartbeat,
     is_vehicle_heartbeat,
@@ -53,6 +52,7 @@ from gcs_tools.vehicle.messages import (
     set_mode_params,
 )
 from glmav.mav.connection import open_link
+from glmav.mav.units import f32_text
 
 M = mavlink
 DEFAULT_CONNECT = "udpin:127.0.0.1:14540"

@@ -3,8 +3,8 @@
 PX4 mode names <-> HEARTBEAT custom_mode and DO_SET_MODE params (``glmav.px4_modes``, the table
 the autopilot encodes its modes with), the messages the client sends
 (COMMAND_LONG, SET_POSITION_TARGET_LOCAL_NED, GCS HEARTBEAT), names of MAV_RESULT /
-MAV_MISSION_RESULT / MAV_CMD values, REAL32 parameter values and their shortest text, and the
-reassembly of chunked STATUSTEXTs.
+MAV_MISSION_RESULT / MAV_CMD values, REAL32 parameter values (their shortest text:
+``glmav.mav.units.f32_text``), and the reassembly of chunked STATUSTEXTs.
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ import math
 import struct
 from collections.abc import Iterable
 
-import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from glmav import px4_modes
@@ -122,14 +121,6 @@ def addressed_to_gcs(msg) -> bool:
     ts = getattr(msg, "target_system", 0)
     tc = getattr(msg, "target_component", 0)
     return ts in (0, GCS_SYSTEM) and tc in (0, GCS_COMPONENT)
-
-
-def f32_text(v: float) -> str:
-    """The shortest text that reads back as the same REAL32 (0.1, not 0.100000001)."""
-    if not math.isfinite(v):
-        return str(v)
-    text = str(np.float32(v))
-    return text[:-2] if text.endswith(".0") else text
 
 
 class StatusTextAssembler:

@@ -12,7 +12,8 @@ import sys
 from argparse import ArgumentTypeError
 
 from gcs_tools.vehicle.commands import UsageError, finite, link_parser, run, say
-from gcs_tools.vehicle.messages import f32_text, float32, param_id_bytes
+from gcs_tools.vehicle.messages import float32, param_id_bytes
+from glmav.mav.units import f32_text
 
 
 def format_params(params: dict[str, float]) -> list[str]:

@@ -2,11 +2,15 @@
 
 Every encoder and decoder of the project (the hot sim-link codec in ``glmav.mav.hil`` and the
 ground-station telemetry in ``autopilot.mavlink.telemetry``) converts through these functions.
+Also the text of a REAL32 field (:func:`f32_text`), as parameter listings and mission files
+write it.
 """
 
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 
 def usec_from_s(t_s: float) -> int:
@@ -45,3 +49,11 @@ def degE7(angle_rad: float) -> int:
 def rad_from_degE7(v: int) -> float:
     """degrees * 1e7 (lat/lon fields) -> rad."""
     return math.radians(v * 1e-7)
+
+
+def f32_text(v: float) -> str:
+    """The shortest text that reads back as the same REAL32 (0.1, not 0.100000001)."""
+    if not math.isfinite(v):
+        return str(v)
+    text = str(np.float32(v))
+    return text[:-2] if text.endswith(".0") else text
