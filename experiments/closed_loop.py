@@ -33,12 +33,14 @@ from autopilot.control.contract import ControlLaw
 from autopilot.control.gains import Gains
 from autopilot.navigation.flight_plan import FlightPlan, plan_trajectory
 from autopilot.runtime import AutopilotCore
+from autopilot.vehicle import load_nominal_vehicle
 from gcs_tools.logs.metrics import tracking_metrics
 from glmav.frames import euler_from_quat
 from glmav.mav.codec import StreamParser
-from glmav.params import VehicleParams, load_vehicle
+from glmav.params import VehicleParams
 from sitl.runtime import SimCore
 from sitl.scenario import Scenario
+from sitl.vehicle import load_true_vehicle
 from sitl.wire import SimWire
 
 #: the flight modes a record names by index (``FlightRecord.mode``; -1: any other)
@@ -168,8 +170,8 @@ def run_closed_loop(scenario: Scenario, plan: FlightPlan, controller: ControlLaw
     """Fly ``scenario`` (the world) and ``plan`` (the autopilot's flight plan, usually of the same
     scenario file) with ``controller`` for ``duration_s`` (default: the scenario's); the
     vehicles default to the packaged true and nominal ones."""
-    vt = load_vehicle() if vehicle_true is None else vehicle_true
-    vn = load_vehicle(nominal=True) if vehicle_nominal is None else vehicle_nominal
+    vt = load_true_vehicle() if vehicle_true is None else vehicle_true
+    vn = load_nominal_vehicle() if vehicle_nominal is None else vehicle_nominal
     sim, ap = make_cores(scenario, plan, controller, vt, vn)
     dur = scenario.duration_s if duration_s is None else duration_s
     return fly(sim, ap, dur, wire=wire, stop=stop, progress=progress)

@@ -20,21 +20,27 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from autopilot.control import registry
+from autopilot.control.recovery import (
+    STABLE_RATE_MAX_RAD_S,
+    STABLE_SPEED_MAX_M_S,
+    STABLE_TILT_MAX_RAD,
+)
 from autopilot.navigation.flight_plan import load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
 from experiments.closed_loop import FlightRecord, fly, make_cores
 from glmav.config import ConfigError
-from glmav.params import VehicleParams, load_vehicle
+from glmav.params import VehicleParams
 from sitl.scenario import load_scenario
+from sitl.vehicle import load_true_vehicle
 
 PHASES = ("tube", "ballistic", "deploying", "flying")  # sitl.launch.Phase values 0..3
-TILT_MAX = math.radians(5.0)
+MODES = ("LAUNCH", "RECOVER", "HOLD", "MISSION")
 
 
 def tilt(x: np.ndarray) -> np.ndarray:
@@ -45,9 +51,11 @@ def tilt(x: np.ndarray) -> np.ndarray:
 
 
 def stabilised_mask(x: np.ndarray) -> np.ndarray:
-    """Tilt < 5 deg, |v| < 0.5 m/s and |omega| < 0.5 rad/s (true state)."""
-    return ((tilt(x) < TILT_MAX) & (np.linalg.norm(x[:, 3:6], axis=1) < 0.5)
-            & (np.linalg.norm(x[:, 10:13], axis=1) < 0.5))
+    """Tilt < 5 deg, |v| < 0.5 m/s and |omega| < 0.5 rad/s (true state; the bounds of
+    autopilot.control.recovery.stabilised)."""
+    return ((tilt(x) < STABLE_TILT_MAX_RAD)
+            & (np.linalg.norm(x[:, 3:6], axis=1) < STABLE_SPEED_MAX_M_S)
+            & (np.linalg.norm(x[:, 10:13], axis=1) < STABLE_RATE_MAX_RAD_S))
 
 
 def first_hold(ok: np.ndarray, t: np.ndarray, hold_s: float | None) -> int:
@@ -209,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
                               "and [start] mode = \"launch\")")
         if args.duration is not None and not args.duration > 0.0:
             raise ConfigError(f"--duration: must be > 0, got {args.duration}")
-        vt, vn = load_vehicle(), load_vehicle(nominal=True)
+        vt, vn = load_true_vehicle(), load_nominal_vehicle()
         law = registry.select(args.controller).build(vn)
     except (ConfigError, ValueError) as exc:
         print(f"glmav-paper launch: {exc}", file=sys.stderr)

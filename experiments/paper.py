@@ -23,13 +23,15 @@ from pathlib import Path
 
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
 from experiments import gun_launch, scenario5, tuning
 from experiments.closed_loop import FlightRecord, record_metrics, run_closed_loop
 from gcs_tools.logs.figures import tracking_figures
 from gcs_tools.logs.metrics import write_metrics_json
 from glmav.config import ConfigError
-from glmav.params import VehicleParams, load_vehicle
+from glmav.params import VehicleParams
 from sitl.scenario import Scenario, load_scenario
+from sitl.vehicle import load_true_vehicle
 
 
 def write_outputs(rec: FlightRecord, out_dir: Path, scenario: Scenario, preset: str,
@@ -76,8 +78,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         scenario, plan = load_scenario(args.scenario), load_flight_plan(args.scenario)
-        vt = load_vehicle(args.vehicle_true)
-        vn = load_vehicle(args.vehicle_nominal, nominal=True)
+        vt = load_true_vehicle(args.vehicle_true)
+        vn = load_nominal_vehicle(args.vehicle_nominal)
         selected = registry.select(args.controller, args.preset)
         controller, label = selected.build(vn), selected.label
         if args.duration is not None and not args.duration > 0:

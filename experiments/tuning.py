@@ -1,4 +1,4 @@
-"""The fair tuning procedure of the Scenario 5 baselines (docs/controllers.md), as code.
+"""The fair tuning procedure of the Scenario 5 baselines (docs/baselines.md), as code.
 
 Every baseline is tuned to the SAME nominal response as the paper law, in Scenario 1 only, and
 flown with those gains everywhere else:
@@ -26,9 +26,10 @@ from typing import Any, NamedTuple
 
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
 from experiments.closed_loop import record_metrics, run_closed_loop
 from glmav.config import dump_toml, to_table
-from glmav.params import VehicleParams, load_vehicle
+from glmav.params import VehicleParams
 from sitl.scenario import load_scenario
 
 INNER_CANDIDATES_RAD_S = (20.0, 16.0, 12.5, 10.0, 8.0)
@@ -121,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--target", type=float, default=None,
                     help="5 %% settling target, s (default: the robust preset's in Scenario 1)")
     args = ap.parse_args(argv)
-    vehicle = load_vehicle(nominal=True)
+    vehicle = load_nominal_vehicle()
     target = args.target
     if target is None:
         target = fly_scenario1("robust", registry.load_preset("robust"), vehicle)[

@@ -37,9 +37,9 @@ from autopilot.commander.modes import FlightManager, Mode
 from autopilot.control.attitude import AttitudeTarget
 from autopilot.control.controller import ControllerOutput
 from autopilot.navigation.reference import Hover
+from autopilot.vehicle import load_nominal_vehicle
 from glmav.fence import FenceArea
 from glmav.mission import MissionStep
-from glmav.params import load_vehicle
 from glmav.signals import Measurement
 
 GOLDEN = Path(__file__).parent / "golden" / "commander_flight.txt.xz"
@@ -333,7 +333,7 @@ def flight_fence_areas(lines: list[str]) -> None:
 
 def flight_launch(lines: list[str]) -> None:
     """The gun-launched start (the apogee timer), recovery, then the uploaded mission."""
-    seq = LaunchSequence(load_vehicle(nominal=True), LaunchConfig(apogee_timeout_s=1.0))
+    seq = LaunchSequence(load_nominal_vehicle(), LaunchConfig(apogee_timeout_s=1.0))
     fm = FlightManager(FlightConfig(), launch=seq)
     a = Pilot("launch", fm, lines, p0=(0.0, 0.0, -30.0))
     a.call("set_mode", fm.set_mode, Mode.HOLD, a.t)

@@ -1,4 +1,4 @@
-"""The flight-mode configuration: limits, failsafe timeouts and the geofence, loaded from TOML.
+"""The flight-mode configuration: limits, failsafe timeouts and the geofence.
 
 Every key is also a MAVLink parameter (autopilot.mavlink.params: ``name.upper()``); the behaviour
 it shapes is described in autopilot.commander.modes.
@@ -9,9 +9,9 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
-from glmav.config import load_dataclass, require_positive
+from glmav.config import require_positive
+from glmav.mission import MAX_SPEED_M_S
 
 
 @dataclass(frozen=True)
@@ -41,7 +41,7 @@ class FlightConfig:
     disarm_preflt_s: float = 10.0  # armed idle on the ground -> disarm; 0 = off
     fence_radius_m: float = 200.0
     fence_max_alt_m: float = 150.0
-    # --- PX4 parity (issue 14) ----------------------------------------------------------------
+    # --- PX4 parity (what MAVSDK and PX4-style scripts expect) --------------------------------
     max_climb_m_s: float = 3.0  # HOLD / OFFBOARD upward speed (PX4 MPC_Z_VEL_MAX_UP)
     max_descent_m_s: float = 1.5  # downward speed (PX4 MPC_Z_VEL_MAX_DN)
     rtl_return_alt_m: float = 60.0  # RTL climbs to this above home (PX4 RTL_RETURN_ALT)
@@ -72,8 +72,9 @@ class FlightConfig:
                          "rtl_land_alt_m")
         for name in ("climb_speed_m_s", "land_speed_m_s", "max_speed_m_s", "wp_speed_m_s",
                      "max_climb_m_s", "max_descent_m_s"):
-            if getattr(self, name) > 20.0:
-                raise ValueError(f"key {name!r}: must be <= 20 m/s, got {getattr(self, name)!r}")
+            if getattr(self, name) > MAX_SPEED_M_S:
+                raise ValueError(f"key {name!r}: must be <= {MAX_SPEED_M_S:g} m/s, got "
+                                 f"{getattr(self, name)!r}")
         if self.takeoff_alt_m > self.fence_max_alt_m:
             raise ValueError("key 'takeoff_alt_m': above fence_max_alt_m")
         if self.gcs_loss_act not in GCS_LOSS_ACTIONS:
@@ -116,8 +117,3 @@ OFFBOARD_LOSS_ACTIONS = {0.0: "hold", 3.0: "return", 4.0: "land", 5.0: "hold"}
 RTL_TYPES = {0.0: "home or rally point", 1.0: "rally point or mission landing", 3.0: "closest"}
 FENCE_ACTIONS = {0.0: "none", 1.0: "warning", 2.0: "hold", 3.0: "return", 4.0: "terminate",
                  5.0: "land"}
-
-
-def load_flight_config(path: str | Path) -> FlightConfig:
-    """A FlightConfig from a TOML file (strict: unknown keys are errors)."""
-    return load_dataclass(FlightConfig, path)

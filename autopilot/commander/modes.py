@@ -89,7 +89,7 @@ from autopilot.navigation.reference import Trajectory
 from autopilot.navigator.glide import Glide
 from autopilot.navigator.navigator import Navigator
 from autopilot.navigator.rtl import Return
-from glmav.mission import MissionStep
+from glmav.mission import MAX_SPEED_M_S, MissionStep
 from glmav.signals import Measurement, Reference, Vec3
 
 __all__ = ["ENTRIES", "EVENTS_KEPT", "FAILSAFE_ACTIONS", "MODE_REQUESTS", "REFERENCES",
@@ -118,7 +118,7 @@ HOLD_WHEN_DISARMED = (Mode.LAND, Mode.TAKEOFF, Mode.MISSION, Mode.RTL, Mode.TRAJ
 
 # The members that the per-step methods (reference, after_control, attitude_target, _landing)
 # compare with, as module globals: the attribute of an Enum class costs ~0.1 us (the enum
-# metaclass), a global ~10 ns, and one control step made a dozen such comparisons (issue 16).
+# metaclass), a global ~10 ns, and one control step made a dozen such comparisons.
 _HOLD, _TAKEOFF, _LAND, _OFFBOARD = Mode.HOLD, Mode.TAKEOFF, Mode.LAND, Mode.OFFBOARD
 _MISSION, _TRAJECTORY, _RTL = Mode.MISSION, Mode.TRAJECTORY, Mode.RTL
 _ON_GROUND = Landed.ON_GROUND
@@ -430,8 +430,8 @@ class FlightManager:
         if speed_m_s == -2.0:
             for f in fields[kind]:
                 self.speeds.pop(f, None)
-        elif not (math.isfinite(speed_m_s) and 0.0 < speed_m_s <= 20.0):
-            return self._deny(t, f"Change speed: {speed_m_s:g} m/s out of (0, 20]",
+        elif not (math.isfinite(speed_m_s) and 0.0 < speed_m_s <= MAX_SPEED_M_S):
+            return self._deny(t, f"Change speed: {speed_m_s:g} m/s out of (0, {MAX_SPEED_M_S:g}]",
                               bad_param=True)
         else:
             self.speeds.update({f: float(speed_m_s) for f in fields[kind]})

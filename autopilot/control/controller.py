@@ -8,7 +8,7 @@ construction).
 
 One function per paper equation (plain floats). Frames: NED / FRD / Euler ZYX; R is a 9-tuple,
 row-major. The start-up rate check is :func:`autopilot.control.gains.check_rate` (linearized
-discrete closed loop, see docs/controller.md).
+discrete closed loop, see docs/paper-law.md).
 
 Two forms of the update (docs/architecture.md, "Twins"): :meth:`Controller.update_reference`
 (this module, the reference) and :func:`autopilot.control.controller_kernel.update`, the same
@@ -254,7 +254,7 @@ class Controller:
     """The paper's controller at a fixed rate, with allocation and the singularity guard.
 
     ``Controller(params, gains, rate_hz=None)``: ``params`` is the NOMINAL vehicle
-    (glmav.params.load_vehicle(nominal=True)), ``gains`` a preset
+    (autopilot.vehicle.load_nominal_vehicle()), ``gains`` a preset
     (autopilot.control.gains.load_gains), ``rate_hz`` defaults to the preset's. Raises
     UnstableRateError when the preset's discrete
     closed loop would be unstable at that rate (autopilot.control.gains.check_rate). ``name``

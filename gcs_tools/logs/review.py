@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from autopilot.vehicle import load_nominal_vehicle
 from gcs_tools.logs.figures import tracking_figures
 from gcs_tools.logs.flightlog import FlightLog
 from gcs_tools.logs.mavlog import LogFormatError
@@ -50,7 +51,6 @@ from gcs_tools.logs.readers import read_log
 from gcs_tools.logs.report_html import Flight, render
 from gcs_tools.logs.tlog import TlogReport
 from glmav.config import ConfigError
-from glmav.params import load_vehicle
 
 __all__ = ["SERIES_COLUMNS", "ReviewError", "ReviewResult", "VehicleSeries", "main",
            "metric_series", "review", "write_synthetic_log"]
@@ -403,7 +403,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     out = args.out if args.out is not None else args.log.with_name(args.log.stem + "_review")
     try:
-        limits = load_vehicle(args.vehicle, nominal=True)
+        limits = load_nominal_vehicle(args.vehicle)
         res = review(args.log, out, sysid=args.sysid, after_s=args.after,
                      write_json=args.json, write_csv=args.csv, limits=limits,
                      figures=not args.no_png, compare=args.compare)

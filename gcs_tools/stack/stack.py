@@ -3,7 +3,8 @@
 The same services as ``docker/compose.yaml``, on this machine. Each run gets a directory
 ``runs/<timestamp>/`` with ``flight.tlog``, the processes' logs and (with ``--review``) the
 figures, ``report.html`` and ``metrics.json``; ``--truth-log`` adds each simulator's ground truth
-(``truth-<i>.npy``, streamed: memory stays flat, the file grows 605 MB per simulated hour).
+(``truth-<i>.npy``, streamed: memory stays flat, the file grows 634 MB per simulated hour at
+1 kHz).
 While it runs, one progress line (simulated time, real-time factor, mode per vehicle, read from
 the logger's ``flight.tlog`` as it grows: :class:`TlogTail`, :func:`format_progress`) is
 refreshed in place on a terminal, or printed every PROGRESS_PLAIN_S of wall time otherwise (and
@@ -45,14 +46,18 @@ from pathlib import Path
 from typing import NamedTuple
 
 from autopilot.control import registry
+from autopilot.vehicle import load_nominal_vehicle
+from glmav import process_args
 from glmav.home import parse_home
 from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, SIM_TCP_PORT
+from glmav.mav.zenoh_config import DEFAULT_ZENOH_PORT
 from glmav.process import Stop, cpu_for_instance, stop_on_signals
 from glmav.px4_modes import name_of_custom
 
 EXIT_SERVICE_BASE = 10
 PROGRESS_TTY_S = 0.5  # a terminal's progress line is refreshed this often (wall s)
 PROGRESS_PLAIN_S = 10.0  # otherwise a plain line this often (wall s)
+AUTOPILOT_PRESET = "robust"  # the paper-law gains the stack's autopilots fly without --preset
 
 
 class Service:
@@ -124,7 +129,7 @@ def plan_services(args, run_dir: Path) -> list[Service]:
         if args.controller is not None:
             ap += ["--controller", args.controller]
         if args.preset is not None or args.controller is None:
-            ap += ["--preset", "robust" if args.preset is None else args.preset]
+            ap += ["--preset", AUTOPILOT_PRESET if args.preset is None else args.preset]
         if zen:
             ap += ["--sim", f"zenoh:?connect=tcp/127.0.0.1:{args.sim_ports[i]}",
                    "--gcs", zenoh_bus(args)]
@@ -353,10 +358,10 @@ def limit_violations(metrics: dict, limits: dict[str, float]) -> list[str]:
 def review_run(run_dir: Path, limits: dict[str, float]):
     """Review the run's log; exit code 1 when a --limit is violated."""
     from gcs_tools.logs.review import review
-    from glmav.params import load_vehicle
+
 
     res = review(run_dir / "flight.tlog", run_dir, write_json=True,
-                 limits=load_vehicle(nominal=True))
+                 limits=load_nominal_vehicle())
     bad = {i: limit_violations(m, limits) for i, m in res.metrics.items()}
     return (0 if not any(bad.values()) else 1), res, bad
 
@@ -379,14 +384,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="cmd", required=True)
     up = sub.add_parser("up", help="start the stack")
     up.add_argument("--scenario", default="scenario2")
-    up.add_argument("--home", default=None, metavar="LAT,LON,ALT_M",
-                    help="home of every vehicle (deg, deg, m AMSL) instead of the scenario's "
-                         "(glmav-sitl/glmav-autopilot --home)")
-    up.add_argument("--controller", default=None, choices=registry.names(),
-                    help="control law by name (autopilot.control.registry); default: the paper "
-                         "law with --preset")
-    up.add_argument("--preset", default=None,
-                    help="paper-law gains (default robust), or with --controller a gain file")
+    process_args.add_home(up)
+    process_args.add_law(up, registry.names(), default_preset=AUTOPILOT_PRESET)
     up.add_argument("--speed", type=float, default=0.0, help="0 = as fast as possible")
     up.add_argument("--vehicles", type=int, default=1)
     up.add_argument("--first-instance", type=int, default=0, metavar="K",
@@ -394,7 +393,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "default 0")
     up.add_argument("--transport", choices=("udp", "zenoh"), default="udp",
                     help="udp: PX4 ports (default); zenoh: router + zenoh links + UDP bridge")
-    up.add_argument("--zenoh-port", type=int, default=7447, help="glmav-router port (zenoh)")
+    up.add_argument("--zenoh-port", type=int, default=DEFAULT_ZENOH_PORT,
+                    help="glmav-router port (zenoh)")
     up.add_argument("--bridge-udp", type=int, action="append", default=None, metavar="PORT",
                     help="UDP port the bridge sends to (repeatable; default 14550 and 14540)")
     up.add_argument("--no-bridge", action="store_true", help="zenoh: no UDP bridge")
@@ -403,8 +403,8 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--no-log", action="store_true", help="no logger")
     up.add_argument("--truth-log", action="store_true",
                     help="each simulator streams its ground truth to truth-<i>.npy in the run "
-                         "directory (sitl.truth; 605 MB per simulated hour per vehicle, so off "
-                         "by default: the review reads flight.tlog)")
+                         "directory (sitl.truth; 634 MB per simulated hour at 1 kHz per vehicle, "
+                         "so off by default: the review reads flight.tlog)")
     up.add_argument("--no-pin", action="store_true",
                     help="leave CPU placement to the scheduler (default with udp: each "
                          "sitl+autopilot pair on one CPU, pairs round the CPUs)")

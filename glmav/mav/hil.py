@@ -499,7 +499,7 @@ def controls_from_actuators_checked(cmd: ActuatorCommand, params) -> tuple[tuple
     return (c0, c1, c2, c3) + _ZEROS12, k0 | (k1 << 1) | (k2 << 2) | (k3 << 3)
 
 
-DEPLOY_CHANNEL = 4  # controls[4] > 0.5: the gun-launched vehicle's rotor deployment (issue 15)
+DEPLOY_CHANNEL = 4  # controls[4] > 0.5: the gun-launched vehicle's rotor deployment (launch.md)
 
 
 def with_deploy(controls: tuple[float, ...]) -> tuple[float, ...]:
@@ -547,11 +547,6 @@ def hil_actuator_controls(time_usec: int, controls, armed: bool,
     if armed:
         mode |= MODE_FLAG_SAFETY_ARMED
     return HilActuatorControls(int(time_usec), FLAG_LOCKSTEP, c + (0.0,) * (16 - len(c)), mode)
-
-
-def is_armed(msg: HilActuatorControls) -> bool:
-    """The SAFETY_ARMED bit of a HIL_ACTUATOR_CONTROLS mode."""
-    return bool(msg.mode & MODE_FLAG_SAFETY_ARMED)
 
 
 # --- the hot path's compositions (the references of glmav.mav.hil_fast) -------------------------

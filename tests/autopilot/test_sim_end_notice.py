@@ -14,11 +14,12 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.commander.modes import Mode
 from autopilot.control.gains import load_gains
 from autopilot.navigation.flight_plan import load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
 from experiments.closed_loop import make_cores
 from glmav.mav import hil
 from glmav.mav.codec import StreamParser
-from glmav.params import load_vehicle
 from sitl.scenario import load_scenario
+from sitl.vehicle import load_true_vehicle
 from sitl.wire import SimWire
 from tests.procs import Proc, free_port
 
@@ -52,7 +53,7 @@ def test_a_trimmed_payload_is_still_read():
 
 def test_the_core_reports_the_end_and_takes_no_failsafe():
     sim, ap = make_cores(load_scenario("hover"), load_flight_plan("hover"), load_gains("robust"),
-                         load_vehicle(), load_vehicle(nominal=True))
+                         load_true_vehicle(), load_nominal_vehicle())
     wire = SimWire(sim.vehicle, sim.home)
     to_ap = StreamParser()
     for _ in range(50):

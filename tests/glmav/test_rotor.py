@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from glmav.params import load_vehicle
 from glmav.rotor import rotor_moments_eq10, rotor_thrust_eq5
+from sitl.vehicle import load_true_vehicle
 
-P = load_vehicle()
+P = load_true_vehicle()
 
 
 def test_level_swashplate_gives_axial_thrust_and_yaw_only():

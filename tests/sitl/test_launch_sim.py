@@ -8,14 +8,14 @@ import dataclasses
 
 import pytest
 
-from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand
 from sitl import ground, model
 from sitl import launch as L
 from sitl.launch_sim import LaunchStep
 from sitl.model import Environment
+from sitl.vehicle import load_true_vehicle
 
-VEHICLE = load_vehicle()
+VEHICLE = load_true_vehicle()
 LP = dataclasses.replace(L.load_launch(), deploy_trigger="command", exit_speed_m_s=45.0,
                          elevation_deg=45.0)
 U = ActuatorCommand(0.0, 0.0, 0.0, 0.0)

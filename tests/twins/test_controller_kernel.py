@@ -2,9 +2,9 @@
 
 ``Controller.update`` runs :func:`autopilot.control.controller_kernel.update` (numba) for the
 presets it covers; :meth:`Controller.update_reference` is the reference (the paper's equations, one
-function each). Issue 16's rule: no change to the controller's numbers, so every comparison here
-is exact: the same type and the same 64 bits for every float of the new state and the output
-(NaN: both NaN), over
+function each). The rule of the compiled paths: no change to the controller's numbers, so every
+comparison here is exact: the same type and the same 64 bits for every float of the new state and
+the output (NaN: both NaN), over
 
 - hypothesis-drawn measurements, references and controller states, singular (tilt beyond
   tiltmax, |T_z| below tzmin) and saturating ones included, for the covered preset variants;
@@ -32,12 +32,12 @@ from autopilot.control.allocation import Allocator
 from autopilot.control.controller import Controller, ControllerOutput, ControllerState
 from autopilot.control.gains import load_gains
 from autopilot.navigation.flight_plan import load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
 from experiments.closed_loop import run_closed_loop
-from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand, Measurement, Reference
 from sitl.scenario import load_scenario
 
-VN = load_vehicle(nominal=True)
+VN = load_nominal_vehicle()
 ROBUST, PAPER = load_gains("robust"), load_gains("paper")
 VARIANTS = {  # every branch of the kernel: extended / paper observer, yaw observer, sgn, bound
     "robust": ROBUST,

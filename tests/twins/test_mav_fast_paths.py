@@ -1,4 +1,4 @@
-"""Issue 16's faster autopilot-side paths against the references they replace, exactly.
+"""The faster autopilot-side paths against the references they replace, exactly.
 
 Bytes against pymavlink (frames, the telemetry packer, the stream parser); values bit for
 bit (``==`` on floats, NaN-aware through ``repr``) against the composition of the unchanged
@@ -19,10 +19,10 @@ from pymavlink.dialects.v20 import common as M
 
 from autopilot.mavlink.telemetry import DEFAULT_RATES_HZ, Streams
 from autopilot.navigation.reference import paper_trajectory
+from autopilot.vehicle import load_nominal_vehicle
 from glmav.frames import euler_from_quat, geodetic_to_ned, geodetic_to_ned_xyz
 from glmav.mav import codec, hil, hil_fast
 from glmav.mav.units import rad_from_degE7
-from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand, Measurement
 
 HOME = (math.radians(47.397742), math.radians(8.545594), 488.0)
@@ -91,7 +91,7 @@ def test_message_packer_is_pymavlink_pack_for_every_message(msgid):
 
 
 def _measurement_reference(msg, home) -> Measurement:
-    """measurement_from_hil_state as it was written before issue 16 (numpy position)."""
+    """measurement_from_hil_state as it was written before the fast paths (numpy position)."""
     p = geodetic_to_ned(rad_from_degE7(msg.lat), rad_from_degE7(msg.lon), msg.alt * 1e-3, home)
     eta = euler_from_quat(msg.attitude_quaternion)
     return Measurement(msg.time_usec * 1e-6, (float(p[0]), float(p[1]), float(p[2])),
@@ -199,7 +199,7 @@ def test_hil_sensor_time_usec_is_the_decoded_time(t, floats, fields, sid, cut):
     st.booleans(), st.booleans(), st.integers(0, 100_000), st.integers(0, 255),
     st.integers(0, 255))
 def test_actuator_command_frame_is_the_tuple_route(t, cmd, armed, deploy, seq, sysid, compid):
-    vehicle = load_vehicle(nominal=True)
+    vehicle = load_nominal_vehicle()
     cmd = ActuatorCommand(*cmd)
     assert hil_fast.encode_actuator_command(t, cmd, vehicle, armed, deploy, seq, sysid,
                                             compid) == \
@@ -237,7 +237,7 @@ def test_paper_trajectory_has_hold_segments():
 
 
 def _due_reference(interval_us: dict, nxt: dict, t_s: float) -> list[int]:
-    """Streams.due without the early return (the loop as written before issue 16)."""
+    """Streams.due without the early return (the loop as written before the fast paths)."""
     out = []
     for mid, iv in interval_us.items():
         if iv < 0:

@@ -13,13 +13,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand
 from sitl import model
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
+from sitl.vehicle import load_true_vehicle
 
-P = load_vehicle()
+P = load_true_vehicle()
 VEHICLES = {
     "instant": P,
     "lag": dataclasses.replace(P, rotor_time_constant_s=0.02),

@@ -16,11 +16,11 @@ import inspect
 import numpy as np
 import pytest
 
-from glmav.params import load_vehicle
 from sitl import loads, wind
 from sitl.batch import BatchUnsupported, BatchWorld
 from sitl.loads import BatchLoads, LoadSource
 from sitl.scenario import load_scenario
+from sitl.vehicle import load_true_vehicle
 from sitl.wind import BatchWind, WindSource
 
 TIMES = [0.0, 1e-3, 0.5, 1.0, 1.9, 2.0, 2.7, 39.999, 1234.5]
@@ -142,4 +142,4 @@ def test_a_source_without_a_batched_form_is_flown_scalar(monkeypatch):
 
     monkeypatch.setattr(sitl.batch, "build_sources", with_ramp)
     with pytest.raises(BatchUnsupported, match="loads: a ramp is not a sine"):
-        BatchWorld([load_scenario("scenario2")], [load_vehicle()])
+        BatchWorld([load_scenario("scenario2")], [load_true_vehicle()])

@@ -1,4 +1,4 @@
-"""The launch scenario in the simulator and the autopilot's launch sequence (issue 15 phase 2).
+"""The launch scenario in the simulator and the autopilot's launch sequence.
 
 Known answers: the tube exit time 2 L / v_exit after firing (sitl.launch), the true apogee where
 the recorded vertical velocity changes sign, the drag-only accelerometer k_drag |V|^2 / m in the
@@ -18,18 +18,19 @@ from autopilot.commander.launch import LaunchConfig, LaunchPhase, LaunchSequence
 from autopilot.commander.modes import FlightManager, Mode
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
 from experiments import gun_launch as LR
 from experiments.closed_loop import fly, make_cores
 from glmav.config import ConfigError
-from glmav.params import load_vehicle
 from glmav.scenario_file import scenario_path
 from glmav.signals import Measurement
 from sitl.launch import Phase
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
 from sitl.truth import TruthWriter, read_truth
+from sitl.vehicle import load_true_vehicle
 
-VT, VN = load_vehicle(), load_vehicle(nominal=True)
+VT, VN = load_true_vehicle(), load_nominal_vehicle()
 G0 = 9.80665
 
 

@@ -1,8 +1,8 @@
 """The offboard shaping flown in the closed loop: the full model (sitl.runtime.SimCore, ground
-scenario) and the autopilot core with the robust preset and the default FlightConfig, joined in
-one process, a 20 Hz position stream. Issue 14's targets: a 2 m step within 10 cm in <= 3 s and
-a 5 m climb within 10 cm in <= 4 s of simulated time, overshoot <= 10 cm - with the allocation
-never saturating, the swashplate below half its 15 deg and the rotors below 60 % of their
+scenario) and the autopilot core with the robust preset and the default FlightConfig, joined in one
+process, a 20 Hz position stream. PX4's default responsiveness as the target: a 2 m step within 10
+cm in <= 3 s and a 5 m climb within 10 cm in <= 4 s of simulated time, overshoot <= 10 cm - with the
+allocation never saturating, the swashplate below half its 15 deg and the rotors below 60 % of their
 maximum speed (the margins docs/mavlink.md "Setpoint shaping" states)."""
 
 from __future__ import annotations
@@ -15,9 +15,10 @@ from autopilot.commander.modes import FlightManager, Mode
 from autopilot.control.gains import load_gains
 from autopilot.navigation.flight_plan import load_flight_plan
 from autopilot.runtime import AutopilotCore
-from glmav.params import load_vehicle
+from autopilot.vehicle import load_nominal_vehicle
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
+from sitl.vehicle import load_true_vehicle
 
 pytestmark = pytest.mark.slow
 STEPS = [((0.0, 0.0, -5.0), 7.0), ((2.0, 0.0, -5.0), 4.5), ((0.0, 0.0, -10.0), 5.0)]
@@ -25,7 +26,7 @@ STEPS = [((0.0, 0.0, -5.0), 7.0), ((2.0, 0.0, -5.0), 4.5), ((0.0, 0.0, -10.0), 5
 
 @pytest.fixture(scope="module")
 def flight():
-    vt, vn = load_vehicle(), load_vehicle(nominal=True)
+    vt, vn = load_true_vehicle(), load_nominal_vehicle()
     gains = load_gains("robust")
     sim = SimCore(load_scenario("ground"), vt, dt_s=1.0 / gains.rate_hz)
     fm = FlightManager(FlightConfig())

@@ -1,6 +1,6 @@
 """Every registered controller settles in Scenario 1 (no loads), in one process.
 
-Known answer: the fair tuning procedure (experiments.tuning, docs/controllers.md) set every
+Known answer: the fair tuning procedure (experiments.tuning, docs/baselines.md) set every
 baseline's 5 % settling time to the robust preset's (3.40 s) within its 10 % acceptance band,
 with no actuator saturation; flown here over the first 15 s (settled for good means inside the
 band to the last sample). The paper law's presets settle too, faster or slower.
@@ -12,8 +12,8 @@ import pytest
 
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
 from experiments.closed_loop import record_metrics, run_closed_loop
-from glmav.params import load_vehicle
 from sitl.scenario import load_scenario
 
 pytestmark = pytest.mark.slow
@@ -22,7 +22,7 @@ ROBUST_SETTLING_S = 3.40  # the tuning target (robust preset, Scenario 1, 40 s f
 
 
 def _fly(name: str) -> dict:
-    law = registry.build(name, load_vehicle(nominal=True))
+    law = registry.build(name, load_nominal_vehicle())
     rec = run_closed_loop(load_scenario("scenario1"), load_flight_plan("scenario1"), law,
                           duration_s=15.0)
     return record_metrics(rec)

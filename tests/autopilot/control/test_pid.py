@@ -12,12 +12,12 @@ import pytest
 from numpy.testing import assert_allclose
 
 from autopilot.control.pid import PidLaw, PidState, load_pid_gains
-from glmav.params import load_vehicle
+from autopilot.vehicle import load_nominal_vehicle
 from glmav.signals import Measurement, Reference
 
 PRESET = Path(__file__).resolve().parents[3] / "autopilot" / "presets" / "pid.toml"
 GAINS = load_pid_gains(PRESET)
-VEHICLE = load_vehicle(nominal=True)
+VEHICLE = load_nominal_vehicle()
 Z3 = (0.0, 0.0, 0.0)
 
 

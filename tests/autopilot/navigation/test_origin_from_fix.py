@@ -20,13 +20,14 @@ from autopilot.navigation.origin import (
     resolve_origin,
 )
 from autopilot.runtime import AutopilotCore
+from autopilot.vehicle import load_nominal_vehicle
 from experiments.closed_loop import make_cores
 from glmav.frames import EARTH_RADIUS_M, geodetic_to_ned_xyz
 from glmav.mav import hil
 from glmav.mav.codec import StreamParser
 from glmav.mav.units import rad_from_degE7
-from glmav.params import load_vehicle
 from sitl.scenario import load_scenario
+from sitl.vehicle import load_true_vehicle
 from sitl.wire import SimWire
 
 R = math.radians
@@ -97,8 +98,8 @@ def _fly(home_given: bool, steps: int = 400):
     scenario = dataclasses.replace(scenario, home=dataclasses.replace(
         scenario.home, lat_deg=37.3891, lon_deg=-5.9845, alt_m=12.0))
     plan = load_flight_plan("hover")
-    sim, ap0 = make_cores(scenario, plan, load_gains("robust"), load_vehicle(),
-                          load_vehicle(nominal=True))
+    sim, ap0 = make_cores(scenario, plan, load_gains("robust"), load_true_vehicle(),
+                          load_nominal_vehicle())
     seen = []
     ap = AutopilotCore(ap0.vehicle, ap0.controller, ap0.flight, plan.home.geodetic_rad(),
                        start_ned_m=plan.start_ned_m, home_given=home_given,

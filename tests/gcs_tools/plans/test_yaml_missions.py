@@ -9,7 +9,8 @@ import math
 
 import pytest
 
-from gcs_tools.plans.files import items_to_json, load_plan
+from gcs_tools.plans.load import load_plan
+from gcs_tools.plans.plan import items_to_json
 from gcs_tools.plans.table import PlanError
 from gcs_tools.plans.yaml_missions import parse_yaml
 from tests.procs import ROOT

@@ -10,7 +10,7 @@ import math
 import pytest
 
 from autopilot.commander.modes import Mode
-from gcs_tools.plans.files import load_plan
+from gcs_tools.plans.load import load_plan
 from gcs_tools.vehicle import client as gc
 from gcs_tools.vehicle.fly import fly
 from gcs_tools.vehicle.setpoint import Setpoint, stream
