@@ -8,7 +8,8 @@ import pytest
 
 from gcs_tools.vehicle import commands as cm
 from gcs_tools.vehicle import param as gp
-from gcs_tools.vehicle.messages import f32_text, float32
+from gcs_tools.vehicle.messages import float32
+from glmav.mav.units import f32_text
 
 SPEC = "udpin:127.0.0.1:45998"  # never opened: connect is the in-memory vehicle here
 
