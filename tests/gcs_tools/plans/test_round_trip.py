@@ -18,7 +18,7 @@ from gcs_tools.plans.qgc_plan import plan_text
 from gcs_tools.plans.to_mavlink import fence_to_mavlink, items_to_mavlink, rally_to_mavlink
 from gcs_tools.plans.waypoints import waypoints_text
 
-GOLDEN = Path(__file__).parent / "golden"
+GOLDEN = Path(__file__).resolve().parents[2] / "golden"  # tests/golden
 REAL32 = ("param1", "param2", "param3", "param4", "z")
 EXACT = ("seq", "frame", "command", "current", "autocontinue", "x", "y", "mission_type")
 NO_HOME = (math.radians(47.397742), math.radians(8.545594), 488.0)  # for files without one
