@@ -18,6 +18,7 @@ from autopilot.control.contract import ControlLaw
 from autopilot.control.controller import Controller
 from autopilot.control.ftdo import load_ftdo_gains, make_ftdo
 from autopilot.control.gains import Gains, load_gains
+from autopilot.control.indi import load_indi_gains, make_indi
 from autopilot.control.leso import load_leso_gains, make_leso
 from autopilot.control.pid import PidLaw, load_pid_gains
 from glmav.params import VehicleParams
@@ -41,10 +42,11 @@ _LAWS: dict[str, _Law] = {
     "leso": _Law(load_leso_gains, make_leso),
     "ftdo": _Law(load_ftdo_gains, make_ftdo),
     "pid": _Law(load_pid_gains, PidLaw),
+    "indi": _Law(load_indi_gains, make_indi),
 }
 
 #: The reconstructed baselines (docs/controllers.md): to be marked as such wherever shown.
-RECONSTRUCTIONS = ("leso", "ftdo", "pid")
+RECONSTRUCTIONS = ("leso", "ftdo", "pid", "indi")
 
 
 def names() -> tuple[str, ...]:
