@@ -37,7 +37,7 @@ SETTLING_AIM = 0.01  # where the bisection stops
 
 def scaled_gains(name: str, base: Any, wn: float, wi: float) -> Any:
     """``base`` (a preset of controller ``name``) with the loops set by (w_n, w_i), rad/s."""
-    if name in ("leso", "ftdo"):
+    if name in ("leso", "ftdo", "indi"):
         g = dataclasses.replace(base, k1_per_s2=wn * wn, k2_per_s=2.0 * wn,
                                 katt_per_s2=wi * wi, krate_per_s=2.0 * wi,
                                 kyaw_per_s2=0.25 * wi * wi, kyawrate_per_s=wi)
