@@ -203,3 +203,18 @@ def test_constant_force_and_moment_are_rejected_with_zero_offset(lateral):
     if not lateral:
         assert_allclose(outs[-1].phi_p_hat, np.array(f_ext) / VEHICLE.mass_kg, rtol=1e-6)
         assert_allclose(outs[-1].phi_psi_hat, m_ext[2] / VEHICLE.jzz_kg_m2, rtol=1e-6)
+
+
+def test_saturating_step_goes_through_the_shared_allocation_and_recovers():
+    """A 10 m step (north and down) from hover saturates the actuators: the increment leaves the
+    box, the shared allocation's priority rule takes over (saturation reported), nothing blows
+    up (no wind-up: the estimates are of the loads, not integrators) and the vehicle settles on
+    the new point with no offset."""
+    law = registry.build("indi", VEHICLE)
+    start, goal = (0.0, 0.0, -100.0), (10.0, 0.0, -95.0)
+    ref = Reference.hold(goal)
+    res = simulate_discrete(law, hover_state(start), 25.0, lambda t: ref, lateral=True)
+    assert np.any(res["sat"][:2000])
+    assert np.all(np.isfinite(res["x"]))
+    assert_allclose(res["x"][-1, 0:3], goal, atol=1e-4)
+    assert np.max(np.abs(res["x"][:, 6:8])) < 0.7  # the 35 deg tilt limit, plus the transient

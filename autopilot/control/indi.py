@@ -287,6 +287,12 @@ class IndiLaw:
         self._box = (p.omega1_min_rad_s ** 2, p.omega1_max_rad_s ** 2, p.omega2_min_rad_s ** 2,
                      p.omega2_max_rad_s ** 2, p.delta_max_rad)
         self._hover = self.allocator.allocate(-vehicle.weight_N, 0.0, 0.0, 0.0).command
+        sa, ab, bb = p.sigma_efficiency, p.alpha_N_s2_per_rad2, p.beta_N_s2_per_rad2
+        g1, g2 = p.gamma1_Nm_s2_per_rad2, p.gamma2_Nm_s2_per_rad2
+        self._det = sa * (ab * g2 - bb * g1)
+        self._cap = (sa, ab, g1, p.omega2_min_rad_s ** 2, p.omega2_max_rad_s ** 2,
+                     p.rotor2_offset_d_m * abs(bb) * math.sin(p.delta_max_rad)
+                     * math.cos(p.delta_max_rad))
 
     def initial_state(self, measurement: Measurement, reference: Reference) -> IndiState:
         """Filters at rest at the measured v and w, the hover command, estimates F, M at 0."""
@@ -295,6 +301,26 @@ class IndiLaw:
         return IndiState(measurement.v_ned_m_s, _ZERO3, measurement.omega_frd_rad_s, _ZERO3,
                          (0.0, 0.0, -mg), _ZERO3, _ZERO3, _ZERO3, h,
                          (h.omega1_rad_s, h.omega2_rad_s))
+
+    def _limit_roll_pitch(self, tz: float, tau: Vec3) -> tuple[Vec3, bool]:
+        """(L, M) scaled down to the swashplate's authority at the commanded T_z and N, and
+        whether they were (reported as a swashplate saturation).
+
+        The lower rotor's W2 at (T_z, N) (Eq. 14) bounds |(L, M)| by d |b| W2 sin(delta_max)
+        (times cos(delta_max): the exact map's coupling of the two angles). Beyond it the shared
+        allocation would raise W2 and give up yaw for roll/pitch (its priority rule); with the
+        INDI loops still asking, the yaw then runs away (a 10 m step from hover did so, as it
+        does for leso and pid). Limited here, roll/pitch saturate and yaw keeps its authority.
+        """
+        s, a, g1, w2lo, w2hi, db_cap = self._cap
+        w2 = (s * a * tau[2] - g1 * tz) / self._det
+        w2 = w2lo if w2 < w2lo else (w2hi if w2 > w2hi else w2)
+        cap = db_cap * w2
+        lm = math.sqrt(tau[0] * tau[0] + tau[1] * tau[1])
+        if lm <= cap:
+            return tau, False
+        k = cap / lm
+        return (tau[0] * k, tau[1] * k, tau[2]), True
 
     def update(self, state: IndiState, measurement: Measurement, reference: Reference
                ) -> tuple[IndiState, ControllerOutput]:
@@ -339,6 +365,7 @@ class IndiLaw:
               awd[1] - ka * e_r[1] - kr * (w[1] - wd[1]),
               awd[2] - kya * e_r[2] - kyr * (w[2] - wd[2]))
         tau = incremental_moment(k_f, dw_f, nu, w, self._j)
+        tau, limited = self._limit_roll_pitch(tz, tau)
         # actuators: one Newton step from the last command with the Eq. 14 effectiveness
         w1, w2 = u.omega1_rad_s * u.omega1_rad_s, u.omega2_rad_s * u.omega2_rad_s
         tzu, lu, mu, nuz = forward_exact(vp, u)
@@ -354,6 +381,8 @@ class IndiLaw:
         else:
             alloc = self.allocator.allocate(tz, tau[0], tau[1], tau[2])
             cmd, achieved, sat = alloc.command, alloc.achieved, alloc.saturation
+        if limited:
+            sat = sat._replace(delta=True)
         new = IndiState(v_f, a_f, w_f, dw_f, t_f, dt_f, k_f, dk_f, cmd, (o1, o2))
         f_hat = tuple(a_f[i] - t_f[i] / m for i in range(3))  # F-hat/m, gravity aside
         f_hat = (f_hat[0], f_hat[1], f_hat[2] - grav)
