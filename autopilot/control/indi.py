@@ -291,8 +291,7 @@ class IndiLaw:
         g1, g2 = p.gamma1_Nm_s2_per_rad2, p.gamma2_Nm_s2_per_rad2
         self._det = sa * (ab * g2 - bb * g1)
         self._cap = (sa, ab, g1, p.omega2_min_rad_s ** 2, p.omega2_max_rad_s ** 2,
-                     p.rotor2_offset_d_m * abs(bb) * math.sin(p.delta_max_rad)
-                     * math.cos(p.delta_max_rad))
+                     p.rotor2_offset_d_m * abs(bb), math.sin(p.delta_max_rad))
 
     def initial_state(self, measurement: Measurement, reference: Reference) -> IndiState:
         """Filters at rest at the measured v and w, the hover command, estimates F, M at 0."""
@@ -306,21 +305,28 @@ class IndiLaw:
         """(L, M) scaled down to the swashplate's authority at the commanded T_z and N, and
         whether they were (reported as a swashplate saturation).
 
-        The lower rotor's W2 at (T_z, N) (Eq. 14) bounds |(L, M)| by d |b| W2 sin(delta_max)
-        (times cos(delta_max): the exact map's coupling of the two angles). Beyond it the shared
-        allocation would raise W2 and give up yaw for roll/pitch (its priority rule); with the
-        INDI loops still asking, the yaw then runs away (a 10 m step from hover did so, as it
-        does for leso and pid). Limited here, roll/pitch saturate and yaw keeps its authority.
+        At the lower rotor's W2 of (T_z, N) (Eq. 14) the exact map reaches |L| <= d|b| W2
+        sin(delta_max) and then |M| <= d|b| W2 cos(delta_cx) sin(delta_max). Beyond that the
+        shared allocation would raise W2 and give up yaw for roll/pitch (its priority rule);
+        with the INDI loops still asking, the yaw then runs away (a 10 m step from hover did so,
+        as it does for leso and pid). Limited here (direction kept), roll/pitch saturate and yaw
+        keeps its authority.
         """
-        s, a, g1, w2lo, w2hi, db_cap = self._cap
+        s, a, g1, w2lo, w2hi, db, sdmax = self._cap
         w2 = (s * a * tau[2] - g1 * tz) / self._det
         w2 = w2lo if w2 < w2lo else (w2hi if w2 > w2hi else w2)
-        cap = db_cap * w2
-        lm = math.sqrt(tau[0] * tau[0] + tau[1] * tau[1])
-        if lm <= cap:
+        el, em = tau[0], tau[1]
+        cap = db * w2 * sdmax
+        k = 1.0
+        if abs(el) > cap:
+            k = cap / abs(el)
+        sx = k * el / (db * w2) if w2 > 0.0 else 0.0
+        cap_m = cap * math.sqrt(max(0.0, 1.0 - sx * sx))
+        if abs(k * em) > cap_m:
+            k = cap_m / abs(em)
+        if k >= 1.0:
             return tau, False
-        k = cap / lm
-        return (tau[0] * k, tau[1] * k, tau[2]), True
+        return (el * k, em * k, tau[2]), True
 
     def update(self, state: IndiState, measurement: Measurement, reference: Reference
                ) -> tuple[IndiState, ControllerOutput]:
