@@ -9,11 +9,11 @@ leading batch axis (numpy, structure of arrays).
 gives its batched form), the same measurement noise (``sitl.sensors.MeasurementNoise``: 12
 standard normals a step from the run's own generator, drawn here in blocks, which is the same
 stream) and the same step (the scalar simulator's own compiled step for each vehicle);
-``tests/test_batch_equality.py`` holds the two paths together.
+``tests/twins/test_batch_equality.py`` holds the two paths together.
 
 The RK4 step is :func:`rk4_step`: one compiled loop over the vehicles, each stepped by the scalar
 simulator's compiled step (``sitl.model_kernel``), so the same bits as SimCore
-(``tests/test_batch_world.py``: each vehicle against ``sitl.model.reference_step``). Loads and
+(``tests/twins/test_batch_world.py``: each vehicle against ``sitl.model.reference_step``). Loads and
 wind come in their sources' batched forms (``sitl.loads.BatchLoads`` of each source's
 ``sine_terms``, ``sitl.wind.BatchWind`` of each source's ``batch_parts``).
 

@@ -44,7 +44,7 @@ Two forms (docs/architecture.md, "Twins"): this module is the reference
 (:func:`reference_step`, :func:`reference_specific_force`); :mod:`sitl.model_kernel` is the same
 arithmetic in the same order compiled (:func:`compiled_step`, :func:`compiled_specific_force`),
 ~2.5 us a step against ~20 us here, held to the reference float for float
-(``tests/test_model_kernel.py``). ``kernel="auto" | "compiled" | "reference"``
+(``tests/twins/test_model_kernel.py``). ``kernel="auto" | "compiled" | "reference"``
 (:func:`glmav.jit.choose`) picks one: :func:`forms`, and the ``kernel`` argument of
 :func:`rk4_step`, :func:`specific_force_frd`, :func:`sitl.ground.step` and SimCore.
 """
@@ -413,7 +413,7 @@ _FORMS = {k: _BY_FORM[jit.choose(k)] for k in jit.KERNEL_CHOICES}
 
 def forms(kernel: str = "auto") -> StepForms:
     """The step the simulator runs: ``kernel`` ``'auto'`` or ``'compiled'`` (the compiled
-    twin, the same floats: tests/test_model_kernel.py) or ``'reference'``
+    twin, the same floats: tests/twins/test_model_kernel.py) or ``'reference'``
     (:func:`glmav.jit.choose`; another word is its ValueError)."""
     f = _FORMS.get(kernel)
     if f is None:

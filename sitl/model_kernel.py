@@ -5,7 +5,7 @@
 drag; ``_stage``; ``_rk4``; ``specific_force_frd``). This module is the same arithmetic,
 expression by expression in the reference's order (no fastmath, so no reassociation and no fused
 multiply-add; ``math.sin``/``cos``/``sqrt`` are the C library's, as in CPython), compiled: a
-1 kHz step costs ~2.5 us instead of ~20. ``tests/test_model_kernel.py`` holds the two equal
+1 kHz step costs ~2.5 us instead of ~20. ``tests/twins/test_model_kernel.py`` holds the two equal
 float for float (``repr``), over drawn states, commands, loads and winds, with and without rotor
 lag and downwash, on and off the ground, and over whole flights.
 
