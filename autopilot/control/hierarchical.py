@@ -34,6 +34,7 @@ from typing import Literal, Protocol
 
 from autopilot.control.allocation import Allocator
 from autopilot.control.controller import ControllerOutput
+from autopilot.control.flatness import flat_state
 from glmav.config import require_positive
 from glmav.frames import rotation_rows, wrap_pi
 from glmav.params import VehicleParams
@@ -41,7 +42,8 @@ from glmav.signals import Measurement, Reference, Vec3
 
 __all__ = [
     "DisturbanceEstimator", "HierarchicalGains", "HierarchicalLaw", "attitude_from_axis",
-    "body_rates_from_euler_rates", "gyroscopic", "inner_loop_moments", "outer_loop_accel",
+    "body_rates_from_euler_rates", "euler_rate_map_dot", "gyroscopic", "inner_loop_moments",
+    "outer_loop_accel",
     "thrust_vector",
 ]
 
@@ -62,6 +64,9 @@ class HierarchicalGains:
     thrust_min_ratio: float  # -f_z >= this m g
     allocation: Literal["exact", "small_angle"]
     rate_hz: float
+    # "flatness": attitude rates and accelerations fed forward from the reference's jerk and
+    # snap (autopilot.control.flatness); "none": the desired roll/pitch rates taken as zero
+    feedforward: Literal["flatness", "none"]
 
     def validate(self) -> None:
         require_positive(self, "k1_per_s2", "k2_per_s", "katt_per_s2", "krate_per_s",
@@ -131,20 +136,47 @@ def gyroscopic(w: Vec3, jx: float, jy: float, jz: float) -> Vec3:
     return ((jz - jy) * w[1] * w[2], (jx - jz) * w[2] * w[0], (jy - jx) * w[0] * w[1])
 
 
+def euler_rate_map_dot(eta: Vec3, deta: Vec3) -> Vec3:
+    """W'(eta, eta') eta', the term of w' = W eta'' + W' eta' (W of
+    :func:`body_rates_from_euler_rates` differentiated along eta')."""
+    sf, cf = math.sin(eta[0]), math.cos(eta[0])
+    st, ct = math.sin(eta[1]), math.cos(eta[1])
+    dph, dth, dps = deta
+    return (-ct * dth * dps,
+            -sf * dph * dth + (cf * ct * dph - sf * st * dth) * dps,
+            -cf * dph * dth - (sf * ct * dph + cf * st * dth) * dps)
+
+
 def inner_loop_moments(eta: Vec3, w: Vec3, phi_d: float, theta_d: float, psi_ref: tuple,
-                       ka: float, kr: float, kya: float, kyr: float, j: Vec3, d_hat: Vec3
-                       ) -> Vec3:
-    """tau = J (W(eta) eta''_wanted - d_w-hat) + w x J w (module doc), N m (FRD)."""
+                       ka: float, kr: float, kya: float, kyr: float, j: Vec3, d_hat: Vec3,
+                       ff: tuple[Vec3, Vec3] | None = None) -> Vec3:
+    """tau = J (w'_wanted - d_w-hat) + w x J w (module doc), N m (FRD).
+
+    Without ``ff``: eta''_wanted = (0, 0, psi_d'') - K_a e_eta - K_r (eta' - (0, 0, psi_d')) and
+    w'_wanted = W eta''_wanted. With ``ff`` = (eta_d', eta_d'') (the flatness feedforward,
+    :mod:`autopilot.control.flatness`; its yaw entries are psi_d', psi_d''):
+    eta''_wanted = eta_d'' - K_a e_eta - K_r (eta' - eta_d') and w'_wanted = W eta''_wanted
+    + W' eta', the exact inverse of w = W eta' differentiated.
+    """
     phi, theta = eta[0], eta[1]
     sf, cf, ct = math.sin(phi), math.cos(phi), math.cos(theta)
     # eta' = Q w (Eq. 3)
     dphi = w[0] + (sf * w[1] + cf * w[2]) * math.tan(theta)
     dth = cf * w[1] - sf * w[2]
     dpsi = (sf * w[1] + cf * w[2]) / ct
-    dde = (-ka * (phi - phi_d) - kr * dphi,
-           -ka * (theta - theta_d) - kr * dth,
-           psi_ref[2] - kya * wrap_pi(eta[2] - psi_ref[0]) - kyr * (dpsi - psi_ref[1]))
-    a = body_rates_from_euler_rates(eta, dde)
+    if ff is None:
+        dde = (-ka * (phi - phi_d) - kr * dphi,
+               -ka * (theta - theta_d) - kr * dth,
+               psi_ref[2] - kya * wrap_pi(eta[2] - psi_ref[0]) - kyr * (dpsi - psi_ref[1]))
+        a = body_rates_from_euler_rates(eta, dde)
+    else:
+        de_d, dde_d = ff
+        dde = (dde_d[0] - ka * (phi - phi_d) - kr * (dphi - de_d[0]),
+               dde_d[1] - ka * (theta - theta_d) - kr * (dth - de_d[1]),
+               dde_d[2] - kya * wrap_pi(eta[2] - psi_ref[0]) - kyr * (dpsi - de_d[2]))
+        a0 = body_rates_from_euler_rates(eta, dde)
+        a1 = euler_rate_map_dot(eta, (dphi, dth, dpsi))
+        a = (a0[0] + a1[0], a0[1] + a1[1], a0[2] + a1[2])
     jx, jy, jz = j
     gx, gy, gz = gyroscopic(w, jx, jy, jz)
     return (jx * (a[0] - d_hat[0]) + gx, jy * (a[1] - d_hat[1]) + gy,
@@ -195,12 +227,19 @@ class HierarchicalLaw:
         d_p, d_w = self.estimator.estimates(state)
         v = meas.v_ned_m_s
         mu = outer_loop_accel(meas.p_ned_m, v, reference.p, g.k1_per_s2, g.k2_per_s, d_p)
-        tz, b3, _ = thrust_vector(mu, m, self._g, g.tiltmax_rad, self._fz_min)
+        tz, b3, limited = thrust_vector(mu, m, self._g, g.tiltmax_rad, self._fz_min)
         psi_ref = reference.psi
         phi_d, theta_d = attitude_from_axis(b3, psi_ref[0])
         eta, w = meas.eta_rad, meas.omega_frd_rad_s
+        ff = None
+        if g.feedforward == "flatness":
+            if limited:  # the limited thrust vector has no known derivatives: yaw only
+                ff = ((0.0, 0.0, psi_ref[1]), (0.0, 0.0, psi_ref[2]))
+            else:
+                fs = flat_state(mu, reference.p[3], reference.p[4], psi_ref, m, self._g)
+                ff = (fs.eta_dot_rad_s, fs.eta_ddot_rad_s2)
         tau = inner_loop_moments(eta, w, phi_d, theta_d, psi_ref, g.katt_per_s2, g.krate_per_s,
-                                 g.kyaw_per_s2, g.kyawrate_per_s, self._j, d_w)
+                                 g.kyaw_per_s2, g.kyawrate_per_s, self._j, d_w, ff)
         alloc = self.allocator.allocate(tz, tau[0], tau[1], tau[2])
         tz_a, el, em, en = alloc.achieved
         rot = rotation_rows(eta[0], eta[1], eta[2])

@@ -29,6 +29,7 @@ from typing import Literal, NamedTuple
 
 from autopilot.control.allocation import Allocator
 from autopilot.control.controller import ControllerOutput
+from autopilot.control.flatness import flat_state
 from autopilot.control.hierarchical import (
     attitude_from_axis,
     body_rates_from_euler_rates,
@@ -69,6 +70,9 @@ class PidGains:
     thrust_min_ratio: float  # -f_z >= this m g
     allocation: Literal["exact", "small_angle"]
     rate_hz: float
+    # "flatness": reference-derived attitude rate and angular acceleration feed-forward
+    # (autopilot.control.flatness), D terms on the error's derivative; "none": PX4's plain form
+    feedforward: Literal["flatness", "none"]
 
     def validate(self) -> None:
         require_positive(self, "pos_p_per_s", "vel_max_m_s", "vel_p_per_s", "att_p_per_s",
@@ -134,14 +138,22 @@ class PidLaw:
         kp, kvp, kvd, vmax = g.pos_p_per_s, g.vel_p_per_s, g.vel_d, g.vel_max_m_s
         ev = tuple(pd1[i] + _clamp(kp * (pd0[i] - p[i]), vmax) - v[i] for i in range(3))
         vi = state.vel_int
-        a_sp = tuple(pd2[i] + kvp * ev[i] + vi[i] - kvd * acc_f[i] for i in range(3))
+        flat = g.feedforward == "flatness"
+        # D on the measured acceleration; with feed-forward, on its error from p_d''
+        a_ref = pd2 if flat else _ZERO3
+        a_sp = tuple(pd2[i] + kvp * ev[i] + vi[i] - kvd * (acc_f[i] - a_ref[i])
+                     for i in range(3))
         tz, b3, limited = thrust_vector(a_sp, self._m, self._g, g.tiltmax_rad, self._fz_min)
         psi_ref = reference.psi
         phi_d, theta_d = attitude_from_axis(b3, psi_ref[0])
+        deta_d, dw_d = (0.0, 0.0, psi_ref[1]), _ZERO3
+        if flat and not limited:  # the limited thrust vector has no known derivatives
+            fs = flat_state(a_sp, reference.p[3], reference.p[4], psi_ref, self._m, self._g)
+            deta_d, dw_d = fs.eta_dot_rad_s, fs.omega_dot_frd_rad_s2
         ka, ky = g.att_p_per_s, g.yaw_p_per_s
         w_sp = body_rates_from_euler_rates(
-            eta, (ka * (phi_d - eta[0]), ka * (theta_d - eta[1]),
-                  ky * wrap_pi(psi_ref[0] - eta[2]) + psi_ref[1]))
+            eta, (ka * (phi_d - eta[0]) + deta_d[0], ka * (theta_d - eta[1]) + deta_d[1],
+                  ky * wrap_pi(psi_ref[0] - eta[2]) + deta_d[2]))
         rmax, ymax = g.rate_max_rad_s, g.yrate_max_rad_s
         w_sp = (_clamp(w_sp[0], rmax), _clamp(w_sp[1], rmax), _clamp(w_sp[2], ymax))
         wp, dwf = state.w_prev, state.dw_f
@@ -150,9 +162,10 @@ class PidLaw:
         ri = state.rate_int
         jx, jy, jz = self._j
         rp, rd, yp = g.rate_p_per_s, g.rate_d, g.yawrate_p_per_s
-        tau = (jx * (rp * ew[0] + ri[0] - rd * dw_f[0]),
-               jy * (rp * ew[1] + ri[1] - rd * dw_f[1]),
-               jz * (yp * ew[2] + ri[2]))
+        # w'_d: the angular acceleration fed forward (0 without feed-forward)
+        tau = (jx * (rp * ew[0] + ri[0] - rd * (dw_f[0] - dw_d[0]) + dw_d[0]),
+               jy * (rp * ew[1] + ri[1] - rd * (dw_f[1] - dw_d[1]) + dw_d[1]),
+               jz * (yp * ew[2] + ri[2] + dw_d[2]))
         alloc = self.allocator.allocate(tz, tau[0], tau[1], tau[2])
         sat = alloc.saturation
         # integrators (anti-windup: clamp, and freeze while the limits are active)
