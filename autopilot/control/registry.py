@@ -3,8 +3,8 @@
 A name is also the name of its gain preset, ``autopilot/presets/<name>.toml`` (strict TOML, units
 in the key names). ``paper`` and ``robust`` are the paper's law (Eq. 45-46) with the published
 and the project's gains; ``leso``, ``ftdo`` and ``pid`` are the reconstructed baselines of the
-paper's §4.5 comparison (:data:`RECONSTRUCTIONS`, docs/controllers.md). ``vehicle`` is the
-NOMINAL model the law is designed on.
+paper's §4.5 comparison and ``se3`` Lee et al.'s geometric law (:data:`RECONSTRUCTIONS`,
+docs/controllers.md). ``vehicle`` is the NOMINAL model the law is designed on.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from autopilot.control.ftdo import load_ftdo_gains, make_ftdo
 from autopilot.control.gains import Gains, load_gains
 from autopilot.control.leso import load_leso_gains, make_leso
 from autopilot.control.pid import PidLaw, load_pid_gains
+from autopilot.control.se3 import load_se3_gains, make_se3
 from glmav.params import VehicleParams
 
 __all__ = ["RECONSTRUCTIONS", "build", "build_with_gains", "load_preset", "names",
@@ -41,10 +42,11 @@ _LAWS: dict[str, _Law] = {
     "leso": _Law(load_leso_gains, make_leso),
     "ftdo": _Law(load_ftdo_gains, make_ftdo),
     "pid": _Law(load_pid_gains, PidLaw),
+    "se3": _Law(load_se3_gains, make_se3),
 }
 
 #: The reconstructed baselines (docs/controllers.md): to be marked as such wherever shown.
-RECONSTRUCTIONS = ("leso", "ftdo", "pid")
+RECONSTRUCTIONS = ("leso", "ftdo", "pid", "se3")
 
 
 def names() -> tuple[str, ...]:
