@@ -94,10 +94,10 @@ class PidState(NamedTuple):
 
     vel_int: Vec3  # K_vi int(e_v), m/s^2
     rate_int: Vec3  # K_ri int(e_w), rad/s^2
-    v_prev: Vec3  # last measured velocity
-    acc_f: Vec3  # low-passed d v / dt
-    w_prev: Vec3
-    dw_f: Vec3  # low-passed d w / dt
+    v_prev: Vec3  # last measured velocity (with feed-forward: v - p_d')
+    acc_f: Vec3  # low-passed d v_prev / dt
+    w_prev: Vec3  # last measured body rate (with feed-forward: w - w_d)
+    dw_f: Vec3  # low-passed d w_prev / dt
 
 
 def _clamp(x: float, lim: float) -> float:
@@ -121,9 +121,13 @@ class PidLaw:
         self.allocator = Allocator(vehicle, gains.allocation)
 
     def initial_state(self, measurement: Measurement, reference: Reference) -> PidState:
-        """Integrators empty, derivative filters at rest at the measured v, w."""
-        return PidState(_ZERO3, _ZERO3, measurement.v_ned_m_s, _ZERO3,
-                        measurement.omega_frd_rad_s, _ZERO3)
+        """Integrators empty, derivative filters at rest at the measured v (relative to p_d'
+        with feed-forward) and w."""
+        v = measurement.v_ned_m_s
+        if self.gains.feedforward == "flatness":
+            pd1 = reference.p[1]
+            v = (v[0] - pd1[0], v[1] - pd1[1], v[2] - pd1[2])
+        return PidState(_ZERO3, _ZERO3, v, _ZERO3, measurement.omega_frd_rad_s, _ZERO3)
 
     def update(self, state: PidState, measurement: Measurement, reference: Reference
                ) -> tuple[PidState, ControllerOutput]:
@@ -132,17 +136,17 @@ class PidLaw:
         eta, w = measurement.eta_rad, measurement.omega_frd_rad_s
         pd0, pd1, pd2 = reference.p[0], reference.p[1], reference.p[2]
         inv_dt = 1.0 / dt
-        # measured acceleration, low-passed (D term on the measurement, not on the error)
+        flat = g.feedforward == "flatness"
+        # measured acceleration, low-passed (D term on the measurement, not on the error); with
+        # feed-forward that of v - p_d' (the reference is smooth: the same noise, no filter lag
+        # on the reference's own acceleration)
         vp, af = state.v_prev, state.acc_f
-        acc_f = tuple(af[i] + lp * ((v[i] - vp[i]) * inv_dt - af[i]) for i in range(3))
+        vr = (v[0] - pd1[0], v[1] - pd1[1], v[2] - pd1[2]) if flat else v
+        acc_f = tuple(af[i] + lp * ((vr[i] - vp[i]) * inv_dt - af[i]) for i in range(3))
         kp, kvp, kvd, vmax = g.pos_p_per_s, g.vel_p_per_s, g.vel_d, g.vel_max_m_s
         ev = tuple(pd1[i] + _clamp(kp * (pd0[i] - p[i]), vmax) - v[i] for i in range(3))
         vi = state.vel_int
-        flat = g.feedforward == "flatness"
-        # D on the measured acceleration; with feed-forward, on its error from p_d''
-        a_ref = pd2 if flat else _ZERO3
-        a_sp = tuple(pd2[i] + kvp * ev[i] + vi[i] - kvd * (acc_f[i] - a_ref[i])
-                     for i in range(3))
+        a_sp = tuple(pd2[i] + kvp * ev[i] + vi[i] - kvd * acc_f[i] for i in range(3))
         tz, b3, limited = thrust_vector(a_sp, self._m, self._g, g.tiltmax_rad, self._fz_min)
         psi_ref = reference.psi
         phi_d, theta_d = attitude_from_axis(b3, psi_ref[0])
@@ -157,14 +161,16 @@ class PidLaw:
         rmax, ymax = g.rate_max_rad_s, g.yrate_max_rad_s
         w_sp = (_clamp(w_sp[0], rmax), _clamp(w_sp[1], rmax), _clamp(w_sp[2], ymax))
         wp, dwf = state.w_prev, state.dw_f
-        dw_f = tuple(dwf[i] + lp * ((w[i] - wp[i]) * inv_dt - dwf[i]) for i in range(3))
+        w_d = fs.omega_frd_rad_s if flat and not limited else _ZERO3
+        wr = (w[0] - w_d[0], w[1] - w_d[1], w[2] - w_d[2])
+        dw_f = tuple(dwf[i] + lp * ((wr[i] - wp[i]) * inv_dt - dwf[i]) for i in range(3))
         ew = (w_sp[0] - w[0], w_sp[1] - w[1], w_sp[2] - w[2])
         ri = state.rate_int
         jx, jy, jz = self._j
         rp, rd, yp = g.rate_p_per_s, g.rate_d, g.yawrate_p_per_s
         # w'_d: the angular acceleration fed forward (0 without feed-forward)
-        tau = (jx * (rp * ew[0] + ri[0] - rd * (dw_f[0] - dw_d[0]) + dw_d[0]),
-               jy * (rp * ew[1] + ri[1] - rd * (dw_f[1] - dw_d[1]) + dw_d[1]),
+        tau = (jx * (rp * ew[0] + ri[0] - rd * dw_f[0] + dw_d[0]),
+               jy * (rp * ew[1] + ri[1] - rd * dw_f[1] + dw_d[1]),
                jz * (yp * ew[2] + ri[2] + dw_d[2]))
         alloc = self.allocator.allocate(tz, tau[0], tau[1], tau[2])
         sat = alloc.saturation
@@ -181,7 +187,7 @@ class PidLaw:
             rate_int = (_clamp(ri[0] + kri * ew[0] * dt, rlim),
                         _clamp(ri[1] + kri * ew[1] * dt, rlim),
                         _clamp(ri[2] + kyi * ew[2] * dt, rlim))
-        new = PidState(vel_int, rate_int, v, acc_f, w, dw_f)
+        new = PidState(vel_int, rate_int, vr, acc_f, wr, dw_f)
         tz_a, el, em, en = alloc.achieved
         out = ControllerOutput(alloc.command, tz_a, 0.0, tau, (el, em, en), ev, ew[2], _ZERO3,
                                _ZERO3, vel_int, rate_int[2], sat, False)
