@@ -23,6 +23,8 @@ def _model(name):
     def fly(g):
         if name == "pid":
             wn, wi = 2.0 * g.pos_p_per_s, 0.5 * g.rate_p_per_s
+        elif name == "se3":
+            wn, wi = g.kv_per_s / 2.0, g.kw_per_s / 2.0
         else:
             wn, wi = g.k2_per_s / 2.0, g.krate_per_s / 2.0
         seen.append((wn, wi))
@@ -55,6 +57,9 @@ def test_scaled_gains_maps_bandwidths_to_gains():
     p = scaled_gains("pid", registry.load_preset("pid"), 2.0, 10.0)
     assert (p.pos_p_per_s, p.vel_p_per_s, p.vel_i_per_s2) == (1.0, 4.0, 1.0)
     assert (p.att_p_per_s, p.rate_p_per_s, p.rate_i_per_s2) == (5.0, 20.0, 25.0)
+    s = scaled_gains("se3", registry.load_preset("se3"), 2.0, 10.0)
+    assert (s.kx_per_s2, s.kv_per_s, s.kr_per_s2, s.kw_per_s) == (4.0, 4.0, 100.0, 20.0)
+    assert (s.kr_yaw_per_s2, s.kw_yaw_per_s) == (25.0, 10.0)
     with pytest.raises(ValueError, match="not tuned by this procedure"):
         scaled_gains("robust", registry.load_preset("robust"), 1.0, 1.0)
 

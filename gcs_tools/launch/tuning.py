@@ -7,7 +7,7 @@ flown with those gains everywhere else:
 2. each baseline's gains are a function of two bandwidths (:func:`scaled_gains`): the outer
    (position) loop's w_n and the inner (attitude) loop's w_i, all damping ratios 1, observer
    bandwidths tied to them (LESO: w_o = 5 w_n on position, 4 w_i on the rates; FTDO: the bounds
-   L are physical and stay as in the preset);
+   L are physical and stay as in the preset; se3: the hierarchical map per unit mass/inertia);
 3. for w_i from the fastest candidate down, w_n is bisected until the settling time is within
    1 % of the target (acceptance: 10 %); the first w_i whose Scenario 1 flight has NO actuator
    saturation (``saturation_fraction == 0``) is kept (a w_i whose flight diverges is skipped).
@@ -44,6 +44,10 @@ def scaled_gains(name: str, base: Any, wn: float, wi: float) -> Any:
         if name == "leso":
             g = dataclasses.replace(g, wo_pos_rad_s=5.0 * wn, wo_rate_rad_s=4.0 * wi)
         return g
+    if name == "se3":  # the hierarchical map, per unit mass / inertia
+        return dataclasses.replace(base, kx_per_s2=wn * wn, kv_per_s=2.0 * wn,
+                                   kr_per_s2=wi * wi, kw_per_s=2.0 * wi,
+                                   kr_yaw_per_s2=0.25 * wi * wi, kw_yaw_per_s=wi)
     if name == "pid":
         return dataclasses.replace(base, pos_p_per_s=0.5 * wn, vel_p_per_s=2.0 * wn,
                                    vel_i_per_s2=0.25 * wn * wn, att_p_per_s=0.5 * wi,

@@ -1,0 +1,52 @@
+"""Flatness feed-forward in Scenario 1 (no loads): the baselines track the reference to < 1 mm.
+
+Known answer: the paper trajectory is C4 (jerk and snap continuous), so the flatness map
+(autopilot.control.flatness) gives the attitude, rates and angular accelerations that fly it
+exactly on the nominal model; what remains is the settling tail of the initial 1.73 m step and
+the unmodelled drag (estimated by the leso/ftdo observers, fed forward from the nominal model
+by se3). RMS position error over 10-20 s (the first move and its hold; the whole 40 s flight:
+leso 0.54 mm, ftdo 0.22 mm, se3 0.66 mm, docs/controllers.md). The same laws without the
+feed-forward (preset key ``feedforward = "none"``) lag by centimetres, as before it existed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from autopilot.control import registry
+from autopilot.navigation.flight_plan import load_flight_plan
+from gcs_tools.launch.paper import record_metrics, run_closed_loop
+from glmav.params import load_vehicle
+from sitl.scenario import load_scenario
+
+pytestmark = pytest.mark.slow
+
+VN = load_vehicle(nominal=True)
+
+
+def _rms(law) -> float:
+    rec = run_closed_loop(load_scenario("scenario1"), load_flight_plan("scenario1"), law,
+                          duration_s=20.0)
+    m = record_metrics(rec)
+    assert m["saturation_fraction"] == 0.0
+    return m["rms_position_error_m"]
+
+
+@pytest.mark.parametrize("name", ["leso", "ftdo", "se3"])
+def test_flatness_feedforward_tracks_scenario1_within_a_millimetre(name):
+    assert _rms(registry.build(name, VN)) < 1e-3
+
+
+@pytest.mark.parametrize("name", ["leso", "pid"])
+def test_without_the_feedforward_the_lag_returns(name):
+    g = dataclasses.replace(registry.load_preset(name), feedforward="none")
+    assert _rms(registry.build_with_gains(name, VN, g)) > 1e-2
+
+
+def test_pid_tracks_within_its_integrator_tail():
+    """The PID's 4.4 mm (40 s) is the tail of the initial convergence through its velocity
+    integrator's slow pole (-0.149 1/s at the tuned gains), not lag: started on the reference
+    it is at 1.5 mm (docs/controllers.md). Bound: the measured 7.1 mm over 10-20 s + 25 %."""
+    assert _rms(registry.build("pid", VN)) < 9e-3
