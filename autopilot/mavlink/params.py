@@ -17,7 +17,7 @@ and PX4-style scripts write. The value range is this project's (e.g. PX4's NAV_D
 "disabled" is refused: GCS_TIMEOUT_S 0 turns that failsafe off).
 
 ``CTRL_LAW`` (read-only, first) reports the running control law: its index in
-``autopilot.control.registry.names()`` (0 paper, 1 robust, 2 leso, 3 ftdo, 4 pid); the law is
+``autopilot.control.registry.names()`` (0 paper, 1 robust, 2 leso, 3 ftdo, 4 pid, 5 se3); the law is
 chosen at start (``glmav-autopilot --controller NAME``), so setting it is refused. With a baseline
 law the gain parameters are that law's preset fields (same naming rule) instead of ``Gains``'.
 

@@ -1,9 +1,9 @@
 """``glmav-paper scenario5``: the paper's §4.5 comparison with numbers, every controller.
 
 Every registered controller (autopilot.control.registry: the paper law with presets ``paper``
-and ``robust``, and the reconstructed baselines ``leso``, ``ftdo``, ``pid``) flies the Scenario 2
-loads (Eq. 47) with the gains of its preset, then Scenarios 1-4 for a second table. Outputs in
-``--out``: ``fig8_paths3d.png`` (3-D paths, one panel per controller, like Fig. 8),
+and ``robust``, and the reconstructed baselines ``leso``, ``ftdo``, ``pid``, ``se3``) flies the
+Scenario 2 loads (Eq. 47) with the gains of its preset, then Scenarios 1-4 for a second table.
+Outputs in ``--out``: ``fig8_paths3d.png`` (3-D paths, one panel per controller, like Fig. 8),
 ``fig9_topview.png`` (top view, like Fig. 9), ``error_norms.png`` (|p - p_d| over time, all
 controllers), ``metrics.json`` and ``scenario5.md`` (the tables; baselines marked as
 reconstructions).
@@ -232,9 +232,11 @@ def report_markdown(results: dict[str, dict[str, dict]]) -> str:
     """The tables of a run as Markdown."""
     parts = ["<!-- written by glmav-paper scenario5 -->",
              "Baselines marked *(reconstruction)* are this project's reconstructions of the "
-             "structures of the paper's references [20] (LESO), [21] (FTDO) and of PX4's cascaded "
-             "PID, not the published laws (docs/controllers.md). Every controller is tuned by "
-             "the same procedure in Scenario 1 only and flown with those gains everywhere.", ""]
+             "structures of the paper's references [20] (LESO), [21] (FTDO), of PX4's cascaded "
+             "PID and of Lee et al.'s SE(3) law, not the published laws (docs/controllers.md); "
+             "they feed the reference forward through the flatness map. Every controller is "
+             "tuned by the same procedure in Scenario 1 only and flown with those gains "
+             "everywhere.", ""]
     if MAIN_SCENARIO in results:
         parts += [f"### {MAIN_SCENARIO}: the Eq. 47 loads", "", markdown_table(
             results[MAIN_SCENARIO]), ""]
