@@ -68,9 +68,33 @@ def test_rate_error_hand_computed():
 def test_moment_at_rest_on_the_desired_attitude_is_zero_and_restores_otherwise():
     kr, kw = (100.0, 100.0, 25.0), (20.0, 20.0, 10.0)
     z = (0.0, 0.0, 0.0)
-    assert_allclose(attitude_moment(I3, z, I3, z, z, J, kr, kw), z, atol=1e-18)
-    tau = attitude_moment(rotation_rows(0.1, 0.0, 0.0), z, I3, z, z, J, kr, kw)
+    assert_allclose(attitude_moment(I3, z, I3, z, z, J, kr, kw)[0], z, atol=1e-18)
+    tau = attitude_moment(rotation_rows(0.1, 0.0, 0.0), z, I3, z, z, J, kr, kw)[0]
     assert_allclose(tau, (-J[0] * kr[0] * math.sin(0.1), 0.0, 0.0), rtol=1e-12, atol=1e-18)
+
+
+def test_moment_matches_lee_eq16_written_with_matrices():
+    """The unrolled hot-path form against Lee Eq. 16 in numpy (K_R = J diag(kr), K_W likewise),
+    at random attitudes, rates and desired motion."""
+    rng = np.random.default_rng(7)
+    kr, kw = (100.0, 120.0, 25.0), (20.0, 22.0, 10.0)
+    jm = np.diag(J)
+    for _ in range(20):
+        r = _axis_angle(rng.normal(size=3), rng.uniform(0, 2.5))
+        rd = _axis_angle(rng.normal(size=3), rng.uniform(0, 2.5))
+        w, wd, dwd = rng.normal(size=3), rng.normal(size=3), rng.normal(size=3)
+        e = rd.T @ r - r.T @ rd
+        e_r = 0.5 * np.array([e[2, 1], e[0, 2], e[1, 0]])
+        e_w = w - r.T @ rd @ wd
+        hat = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+        tau = (-jm @ np.diag(kr) @ e_r - jm @ np.diag(kw) @ e_w + np.cross(w, jm @ w)
+               - jm @ (hat @ r.T @ rd @ wd - r.T @ rd @ dwd))
+        got, got_ew = attitude_moment(_rows(r), tuple(w), _rows(rd), tuple(wd), tuple(dwd), J,
+                                      kr, kw)
+        assert_allclose(got, tau, rtol=1e-12, atol=1e-16)
+        assert_allclose(got_ew, e_w, rtol=1e-12, atol=1e-15)
+        assert_allclose(attitude_error(_rows(r), _rows(rd)), e_r, atol=1e-15)
+        assert_allclose(rate_error(_rows(r), tuple(w), _rows(rd), tuple(wd)), e_w, atol=1e-14)
 
 
 def _rigid_body_flight(r0: np.ndarray, w0: np.ndarray, rd: tuple, kr, kw, t_end: float,
@@ -80,7 +104,7 @@ def _rigid_body_flight(r0: np.ndarray, w0: np.ndarray, rd: tuple, kr, kw, t_end:
     z = (0.0, 0.0, 0.0)
 
     def f(r, w):
-        tau = np.array(attitude_moment(_rows(r), tuple(w), rd, z, z, J, kr, kw))
+        tau = np.array(attitude_moment(_rows(r), tuple(w), rd, z, z, J, kr, kw)[0])
         wx = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
         return r @ wx, (tau - np.cross(w, jv * w)) / jv
 

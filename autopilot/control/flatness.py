@@ -144,12 +144,13 @@ def flat_state(accel: Vec3, jerk: Vec3, snap: Vec3, psi: tuple[float, float, flo
     dwy = (-_dot(x_b, snap) - 2.0 * dc * wy) / c - wx * wz
     # F7, with the axes' derivatives x_b' = w_z y_b - w_y z_b, y_b' = -w_z x_b + w_x z_b,
     # z_b' = w_y x_b - w_x y_b
-    dxb = tuple(wz * y_b[i] - wy * z_b[i] for i in range(3))
-    dyb = tuple(-wz * x_b[i] + wx * z_b[i] for i in range(3))
-    dzb = tuple(wy * x_b[i] - wx * y_b[i] for i in range(3))
-    dwz = (ddps * xbxc + dps * (_dot(dxb, x_c) + dps * _dot(x_b, y_c)) + dwy * zbyc
-           + wy * (_dot(dzb, y_c) - dps * _dot(z_b, x_c))
-           - wz * (_dot(dyb, y_c) - dps * _dot(y_b, x_c))) / ybyc
+    # (the dot products with x_c, y_c expanded: x_b' . x_c = w_z y_b . x_c - w_y z_b . x_c, ...)
+    xbyc, ybxc, zbxc = _dot(x_b, y_c), _dot(y_b, x_c), _dot(z_b, x_c)
+    dxb_xc = wz * ybxc - wy * zbxc
+    dyb_yc = -wz * xbyc + wx * zbyc
+    dzb_yc = wy * xbyc - wx * ybyc
+    dwz = (ddps * xbxc + dps * (dxb_xc + dps * xbyc) + dwy * zbyc
+           + wy * (dzb_yc - dps * zbxc) - wz * (dyb_yc - dps * ybxc)) / ybyc
     rot = (x_b[0], y_b[0], z_b[0], x_b[1], y_b[1], z_b[1], x_b[2], y_b[2], z_b[2])
     eta = euler_from_rotation(rot)
     w, dw = (wx, wy, wz), (dwx, dwy, dwz)

@@ -93,10 +93,6 @@ def _mv(a: Rot, v: Vec3) -> Vec3:
             a[6] * v[0] + a[7] * v[1] + a[8] * v[2])
 
 
-def _cross(a: Vec3, b: Vec3) -> Vec3:
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
 def attitude_error(r: Rot, r_d: Rot) -> Vec3:
     """e_R = (R_d^T R - R^T R_d)^vee / 2 (Lee Eq. 10); with E = R_d^T R, (E - E^T)^vee / 2."""
     e = _mtm(r_d, r)
@@ -110,19 +106,25 @@ def rate_error(r: Rot, w: Vec3, r_d: Rot, w_d: Vec3) -> Vec3:
 
 
 def attitude_moment(r: Rot, w: Vec3, r_d: Rot, w_d: Vec3, dw_d: Vec3, j: Vec3, kr: Vec3,
-                    kw: Vec3) -> Vec3:
-    """tau = -J (kr e_R + kw e_W) + W x J W - J (W x R^T R_d W_d - R^T R_d W_d') (module doc,
-    Lee Eq. 16 with K_R = J diag(kr), K_W = J diag(kw)), N m (FRD); J = diag(j)."""
-    er = attitude_error(r, r_d)
-    rtrd = _mtm(r, r_d)
-    wd_b = _mv(rtrd, w_d)
-    dwd_b = _mv(rtrd, dw_d)
-    ew = (w[0] - wd_b[0], w[1] - wd_b[1], w[2] - wd_b[2])
-    jw = (j[0] * w[0], j[1] * w[1], j[2] * w[2])
-    gyro = _cross(w, jw)
-    cw = _cross(w, wd_b)
-    return tuple(-j[i] * (kr[i] * er[i] + kw[i] * ew[i]) + gyro[i] - j[i] * (cw[i] - dwd_b[i])
-                 for i in range(3))  # type: ignore[return-value]
+                    kw: Vec3) -> tuple[Vec3, Vec3]:
+    """(tau, e_W): tau = -J (kr e_R + kw e_W) + W x J W - J (W x R^T R_d W_d - R^T R_d W_d')
+    (module doc, Lee Eq. 16 with K_R = J diag(kr), K_W = J diag(kw)), N m (FRD); J = diag(j).
+    e_R, e_W as :func:`attitude_error`, :func:`rate_error`, unrolled (hot path)."""
+    a = _mtm(r, r_d)  # R^T R_d; R_d^T R is its transpose
+    er0, er1, er2 = 0.5 * (a[5] - a[7]), 0.5 * (a[6] - a[2]), 0.5 * (a[1] - a[3])
+    x, y, z = w_d
+    b0, b1, b2 = a[0] * x + a[1] * y + a[2] * z, a[3] * x + a[4] * y + a[5] * z, \
+        a[6] * x + a[7] * y + a[8] * z  # R^T R_d W_d
+    x, y, z = dw_d
+    c0, c1, c2 = a[0] * x + a[1] * y + a[2] * z, a[3] * x + a[4] * y + a[5] * z, \
+        a[6] * x + a[7] * y + a[8] * z  # R^T R_d W_d'
+    p, q, rr = w
+    jx, jy, jz = j
+    ew = (p - b0, q - b1, rr - b2)
+    tau = (-jx * (kr[0] * er0 + kw[0] * ew[0]) + (jz - jy) * q * rr - jx * (q * b2 - rr * b1 - c0),
+           -jy * (kr[1] * er1 + kw[1] * ew[1]) + (jx - jz) * rr * p - jy * (rr * b0 - p * b2 - c1),
+           -jz * (kr[2] * er2 + kw[2] * ew[2]) + (jy - jx) * p * q - jz * (p * b1 - q * b0 - c2))
+    return tau, ew
 
 
 def still_air_drag_ned(r: Rot, v: Vec3, t_z: float, vehicle: VehicleParams) -> Vec3:
@@ -138,11 +140,12 @@ def still_air_drag_ned(r: Rot, v: Vec3, t_z: float, vehicle: VehicleParams) -> V
     if vehicle.downwash_model == "momentum":
         vr = (abs(t_z) / (2.0 * vehicle.air_density_kg_m3 * vehicle.rotor_disc_area_sprop_m2)
               ) ** 0.5
-    vb = _mv(_mtm(r, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)), v)  # R^T v
-    va = (-vb[0], -vb[1], vr - vb[2])
-    n = (va[0] * va[0] + va[1] * va[1] + va[2] * va[2]) ** 0.5
-    f = (k[0] * va[0] * n, k[1] * va[1] * n, k[2] * (va[2] * n - vr * vr))
-    return _mv(r, f)
+    # V = V_r - R^T v
+    ax = -(r[0] * v[0] + r[3] * v[1] + r[6] * v[2])
+    ay = -(r[1] * v[0] + r[4] * v[1] + r[7] * v[2])
+    az = vr - (r[2] * v[0] + r[5] * v[1] + r[8] * v[2])
+    n = (ax * ax + ay * ay + az * az) ** 0.5
+    return _mv(r, (k[0] * ax * n, k[1] * ay * n, k[2] * (az * n - vr * vr)))
 
 
 class Se3Law:
@@ -189,10 +192,9 @@ class Se3Law:
             r_d, w_d, dw_d = fs.rotation, fs.omega_frd_rad_s, fs.omega_dot_frd_rad_s2
         # T_z = F_d . R e3, F_d = T_z,d b3_d
         tz = tz_d * (b3d[0] * r[2] + b3d[1] * r[5] + b3d[2] * r[8])
-        tau = attitude_moment(r, w, r_d, w_d, dw_d, self._j, self._kr, self._kw)
+        tau, ew = attitude_moment(r, w, r_d, w_d, dw_d, self._j, self._kr, self._kw)
         alloc = self.allocator.allocate(tz, tau[0], tau[1], tau[2])
         tz_a, el, em, en = alloc.achieved
-        ew = rate_error(r, w, r_d, w_d)
         out = ControllerOutput(alloc.command, tz_a, 0.0, tau, (el, em, en), ev, ew[2], _ZERO3,
                                _ZERO3, _ZERO3, 0.0, alloc.saturation, False)
         return state, out
