@@ -4,8 +4,8 @@ the one reading of the ``--controller`` / ``--preset`` flags that every entry po
 A name is also the name of its gain preset, ``autopilot/presets/<name>.toml`` (strict TOML, units
 in the key names). ``paper`` and ``robust`` are the paper's law (Eq. 45-46) with the published
 and the project's gains; ``leso``, ``ftdo`` and ``pid`` are the reconstructed baselines of the
-paper's §4.5 comparison (:data:`RECONSTRUCTIONS`, docs/baselines.md). ``vehicle`` is the
-NOMINAL model the law is designed on.
+paper's §4.5 comparison and ``se3`` Lee et al.'s geometric law (:data:`RECONSTRUCTIONS`,
+docs/baselines.md). ``vehicle`` is the NOMINAL model the law is designed on.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from autopilot.control.gains import Gains, load_gains
 from autopilot.control.indi import load_indi_gains, make_indi
 from autopilot.control.leso import load_leso_gains, make_leso
 from autopilot.control.pid import PidLaw, load_pid_gains
+from autopilot.control.se3 import load_se3_gains, make_se3
 from glmav.params import VehicleParams
 
 __all__ = ["RECONSTRUCTIONS", "Selection", "build", "build_with_gains", "load_preset", "names",
@@ -44,10 +45,11 @@ _LAWS: dict[str, _Law] = {
     "ftdo": _Law(load_ftdo_gains, make_ftdo),
     "pid": _Law(load_pid_gains, PidLaw),
     "indi": _Law(load_indi_gains, make_indi),
+    "se3": _Law(load_se3_gains, make_se3),
 }
 
 #: The reconstructed baselines (docs/baselines.md): to be marked as such wherever shown.
-RECONSTRUCTIONS = ("leso", "ftdo", "pid", "indi")
+RECONSTRUCTIONS = ("leso", "ftdo", "pid", "indi", "se3")
 
 
 def names() -> tuple[str, ...]:

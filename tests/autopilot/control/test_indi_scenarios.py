@@ -6,7 +6,7 @@ position error is at most 1 mm (0.15 mm measured), with the fair procedure's set
 (the robust preset's 3.40 s within 10 %) and no actuator saturation. Under the Eq. 47 loads
 (Scenario 2) the error stays bounded: 1.6 cm RMS measured, asserted below 3 cm (the residual is
 the attitude loop's lag behind the tilt that the loads' 0.5 rad/s variation asks for, not an
-offset: the constant part is removed, tests/test_indi.py).
+offset: the constant part is removed, tests/autopilot/control/test_indi.py).
 """
 
 from __future__ import annotations
