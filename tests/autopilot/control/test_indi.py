@@ -32,12 +32,12 @@ from autopilot.control.indi import (
     flat_attitude,
     incremental_moment,
 )
+from autopilot.vehicle import load_nominal_vehicle
 from glmav.frames import rotation_rows
-from glmav.params import load_vehicle
 from glmav.signals import ActuatorCommand, Reference
 from tests.plant_eq13 import hover_state, simulate_discrete
 
-VEHICLE = load_vehicle(nominal=True)
+VEHICLE = load_nominal_vehicle()
 J = np.array([VEHICLE.jxx_kg_m2, VEHICLE.jyy_kg_m2, VEHICLE.jzz_kg_m2])
 # an actuator state away from hover: rotors 5 % apart from it, swashplate tilted
 W_HOVER = VEHICLE.hover_omegas()

@@ -15,15 +15,15 @@ import pytest
 
 from autopilot.control import registry
 from autopilot.navigation.flight_plan import load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
 from experiments.closed_loop import record_metrics, run_closed_loop
-from glmav.params import load_vehicle
 from sitl.scenario import load_scenario
 
 pytestmark = pytest.mark.slow
 
 
 def _fly(scenario: str) -> dict:
-    law = registry.build("indi", load_vehicle(nominal=True))
+    law = registry.build("indi", load_nominal_vehicle())
     rec = run_closed_loop(load_scenario(scenario), load_flight_plan(scenario), law)
     return record_metrics(rec, after_s=10.0)
 
