@@ -92,10 +92,18 @@ def quat_from_euler(eta) -> tuple[float, float, float, float]:
     )
 
 
+class DegenerateQuaternion(ValueError):
+    """A quaternion of zero norm has no attitude (a simulation whose attitude diverged: body
+    rates overflowing the integrator drive q to 0)."""
+
+
 def euler_from_quat(q) -> tuple[float, float, float]:
-    """Euler ZYX angles (phi, theta, psi) of quaternion [w, x, y, z]; psi in (-pi, pi]."""
+    """Euler ZYX angles (phi, theta, psi) of quaternion [w, x, y, z]; psi in (-pi, pi].
+    Raises :class:`DegenerateQuaternion` for a zero quaternion."""
     w, x, y, z = q
     n = math.sqrt(w * w + x * x + y * y + z * z)
+    if n == 0.0:
+        raise DegenerateQuaternion("attitude quaternion of zero norm (the attitude diverged)")
     w, x, y, z = w / n, x / n, y / n, z / n
     sth = 2.0 * (w * y - z * x)
     sth = 1.0 if sth > 1.0 else (-1.0 if sth < -1.0 else sth)

@@ -21,10 +21,21 @@ record-based definition to round-off (``tests/test_batch_equality.py``).
 Failure semantics of the batched loop: a run that touches the ground plane is frozen and flagged
 ``crashed``; a run whose guard trips keeps flying the safe command (the scalar flight logic would
 switch to LAND): ``singular_fraction > 0`` marks both as failed in the campaign's criteria.
+
+A flight that diverges or raises is that run's failure, never the campaign's, on either engine:
+the run is ``crashed`` with a one-line reason (:func:`crash_reason`: "hit the ground at t = ..",
+"diverged at t = ..: ..", "raised at t = ..: ..") and the other runs fly on. The batched loop
+checks every :data:`DIVERGENCE_CHECK_STEPS` steps for a run whose state is no longer finite (or
+whose attitude quaternion collapsed) and freezes it at its last finite state; a batch in which
+some run's step raises is flown again run by run, so that only that run fails. The scalar loop
+stops a run at its first non-finite state and classifies what its flight raised
+(``glmav.frames.DegenerateQuaternion``: the attitude diverged). A law that breaks the contract
+(:class:`autopilot.control.contract.ContractError`) is not a flight failure: it propagates.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -32,11 +43,13 @@ import numpy as np
 
 from autopilot.control import registry
 from autopilot.control.batch import BatchController, supports
+from autopilot.control.contract import ContractError
 from autopilot.control.gains import Gains
 from autopilot.navigation.flight_plan import FlightPlan, plan_trajectory
 from experiments.closed_loop import FlightRecord, make_cores, record_metrics
 from experiments.closed_loop import fly as fly_closed_loop
 from gcs_tools.logs.metrics import SETTLING_BAND
+from glmav.frames import DegenerateQuaternion
 from glmav.params import VehicleParams
 from glmav.signals import Reference
 from sitl.batch import BatchUnsupported, BatchWorld
@@ -60,7 +73,9 @@ class RunInput:
 
 def batch_gains(name: str) -> Gains | None:
     """The gains of controller ``name`` (``autopilot.control.registry.select``) when the
-    batched loop can fly it (the paper law's presets), else None."""
+    batched loop can fly it (the paper law's presets), else None (a user's own law: None)."""
+    if not registry.is_builtin(name):
+        return None
     g = registry.select(name).gains
     return g if isinstance(g, Gains) and supports(g) else None
 
@@ -154,6 +169,36 @@ class FlightResult:
     metrics: dict[str, np.ndarray]
     crashed: np.ndarray
     record: np.ndarray | None = None
+    reasons: list[str] | None = None  # per run: why it crashed ("" if it did not)
+
+
+#: the batched loop looks for diverged runs every this many steps (module doc)
+DIVERGENCE_CHECK_STEPS = 20
+
+
+class FlightRaised(RuntimeError):
+    """A batched flight raised at ``t_s`` (the original exception is ``__cause__``)."""
+
+    def __init__(self, t_s: float, exc: BaseException) -> None:
+        super().__init__(f"at t = {t_s:.3f} s: {type(exc).__name__}: {exc}")
+        self.t_s, self.exc = t_s, exc
+
+
+def crash_reason(exc: BaseException, t_s: float) -> str:
+    """One line: why a flight that raised ``exc`` at ``t_s`` failed (module doc)."""
+    msg = " ".join(str(exc).split()) or type(exc).__name__
+    if isinstance(exc, DegenerateQuaternion):
+        return f"diverged at t = {t_s:.3f} s: {msg}"
+    if isinstance(exc, (FloatingPointError, OverflowError, ZeroDivisionError)):
+        return f"diverged at t = {t_s:.3f} s: {type(exc).__name__}: {msg}"
+    return f"raised at t = {t_s:.3f} s: {type(exc).__name__}: {msg}"
+
+
+def _diverged_columns(x: np.ndarray) -> np.ndarray:
+    """(N,) runs whose state (15, N) is not finite or whose quaternion has collapsed."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        qn = x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9]
+        return ~(np.isfinite(x).all(axis=0) & (qn > 1e-12))
 
 
 def reference_table(plan: FlightPlan, n_steps: int, dt: float) -> list[Reference]:
@@ -190,57 +235,140 @@ def fly_batch(runs: Sequence[RunInput], gains: Gains, duration_s: float, *,
     p0 = np.array([refs[k].p[0] for k in range(n)])
     acc = MetricAccumulator(len(runs), n, dt, p0, after_s)
     rec = np.empty((n, 13, len(runs))) if record else None
+    reasons = [""] * len(runs)
+    good = world.x.copy()  # the last state checked finite
+    n_crashed = 0
     state = None
-    for k in range(n):
-        eta = world.truth_euler()
-        meas = world.measurement(eta)
-        ref = refs[k]
-        if state is None:
-            state = ctrl.initial_state(meas, ref)
-        state, out = ctrl.update(state, meas, ref)
-        x = world.x
-        acc.update(k, x[0:3], ref.p[0], eta[2], ref.psi[0], np.cos(eta[0]) * np.cos(eta[1]),
-                   out.saturated, out.singular)
-        if rec is not None:
-            rec[k, 0:6] = x[0:6]
-            rec[k, 6:9] = eta
-            rec[k, 9:13] = out.command
-        if k + 1 < n:
-            world.step(out.command)
-    return FlightResult(acc.result(), world.crashed.copy(), rec)
+    k = 0
+    try:
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            for k in range(n):
+                eta = world.truth_euler()
+                meas = world.measurement(eta)
+                ref = refs[k]
+                if state is None:
+                    state = ctrl.initial_state(meas, ref)
+                state, out = ctrl.update(state, meas, ref)
+                x = world.x
+                acc.update(k, x[0:3], ref.p[0], eta[2], ref.psi[0],
+                           np.cos(eta[0]) * np.cos(eta[1]), out.saturated, out.singular)
+                if rec is not None:
+                    rec[k, 0:6] = x[0:6]
+                    rec[k, 6:9] = eta
+                    rec[k, 9:13] = out.command
+                if k + 1 < n:
+                    world.step(out.command)
+                if np.count_nonzero(world.crashed) != n_crashed:
+                    for i in np.flatnonzero(world.crashed):
+                        if not reasons[i]:
+                            reasons[i] = f"hit the ground at t = {(k + 1) * dt:.3f} s"
+                    n_crashed = int(np.count_nonzero(world.crashed))
+                if (k + 1) % DIVERGENCE_CHECK_STEPS == 0 or k + 1 == n:
+                    bad = _diverged_columns(world.x) & ~world.crashed
+                    if bad.any():
+                        for i in np.flatnonzero(bad):
+                            reasons[i] = (f"diverged by t = {(k + 1) * dt:.3f} s: non-finite "
+                                          "state or collapsed attitude quaternion")
+                        world.x[:, bad] = good[:, bad]  # frozen at its last finite state
+                        world.crashed |= bad
+                        n_crashed = int(np.count_nonzero(world.crashed))
+                    good = world.x.copy()
+    except Exception as exc:
+        raise FlightRaised(k * dt, exc) from exc
+    return FlightResult(acc.result(), world.crashed.copy(), rec, reasons)
 
 
 # --- the scalar loop --------------------------------------------------------------------------
 
 
+def _nonfinite_state(sim, ap) -> bool:
+    """The scalar loop's stop rule: the true state is no longer finite (diverged)."""
+    return not math.isfinite(sum(sim.x))
+
+
 def fly_scalar_one(run: RunInput, controller: str, duration_s: float, *, after_s: float = 10.0
                    ) -> tuple[dict[str, float], bool, FlightRecord]:
     """One run through the in-process closed loop (``experiments.closed_loop``, no wire) with
-    the registry's law ``controller`` on the run's nominal vehicle: (metrics, crashed, record)."""
+    the registry's law ``controller`` on the run's nominal vehicle: (metrics, crashed, record).
+    A flight that raises raises (:func:`fly_scalar_run` makes it the run's failure)."""
+    m, crashed, rec, _ = _fly_scalar(run, controller, duration_s, after_s)
+    return m, crashed, rec
+
+
+def _fly_scalar(run: RunInput, controller: str, duration_s: float, after_s: float
+                ) -> tuple[dict[str, float], bool, FlightRecord, str]:
     law = registry.select(controller).build(run.vehicle_nominal)
     sim, ap = make_cores(run.scenario, run.plan, law, run.vehicle_true, run.vehicle_nominal)
-    rec = fly_closed_loop(sim, ap, duration_s)
-    m = record_metrics(rec, after_s=after_s)
-    crashed = bool(np.any(rec.p[:, 2] >= 0.0))
-    return {k: float(m[k]) for k in METRIC_KEYS}, crashed, rec
+    try:
+        rec = fly_closed_loop(sim, ap, duration_s, stop=_nonfinite_state)
+    except ContractError:
+        raise
+    except Exception as exc:
+        raise FlightRaised(sim.t_s, exc) from exc
+    with np.errstate(invalid="ignore", over="ignore"):
+        m = record_metrics(rec, after_s=after_s)
+    ground = np.flatnonzero(rec.p[:, 2] >= 0.0)
+    reason = ""
+    if not np.isfinite(rec.x[-1]).all():
+        reason = f"diverged at t = {rec.t[-1]:.3f} s: non-finite state"
+    elif ground.size:
+        reason = f"hit the ground at t = {rec.t[ground[0]]:.3f} s"
+    return {k: float(m[k]) for k in METRIC_KEYS}, bool(reason), rec, reason
+
+
+def fly_scalar_run(run: RunInput, controller: str, duration_s: float, *, after_s: float = 10.0
+                   ) -> tuple[dict[str, float], bool, str]:
+    """:func:`fly_scalar_one` as a campaign flies it: (metrics, crashed, reason); a flight that
+    diverges or raises is crashed with its reason and NaN metrics where none exist."""
+    try:
+        m, crashed, _, reason = _fly_scalar(run, controller, duration_s, after_s)
+    except FlightRaised as exc:
+        return ({k: math.nan for k in METRIC_KEYS}, True,
+                crash_reason(exc.exc, exc.t_s))
+    return m, crashed, reason
+
+
+def _batch_run_by_run(runs: Sequence[RunInput], gains: Gains, duration_s: float,
+                      after_s: float) -> FlightResult:
+    """Every run as a batch of one: a run whose flight raises is crashed with its reason."""
+    ms = {k: np.full(len(runs), np.nan) for k in METRIC_KEYS}
+    crashed = np.zeros(len(runs), dtype=bool)
+    reasons = [""] * len(runs)
+    for i, run in enumerate(runs):
+        try:
+            r = fly_batch([run], gains, duration_s, after_s=after_s)
+        except FlightRaised as exc:
+            crashed[i], reasons[i] = True, crash_reason(exc.exc, exc.t_s)
+            continue
+        for k in METRIC_KEYS:
+            ms[k][i] = r.metrics[k][0]
+        crashed[i], reasons[i] = r.crashed[0], r.reasons[0]
+    return FlightResult(ms, crashed, None, reasons)
 
 
 def fly(runs: Sequence[RunInput], controller: str, duration_s: float, *,
-        after_s: float = 10.0) -> tuple[dict[str, np.ndarray], np.ndarray, str]:
-    """Metrics of every run: (metric -> (N,) array, crashed (N,), engine "batch"|"scalar")."""
+        after_s: float = 10.0) -> tuple[dict[str, np.ndarray], np.ndarray, str, list[str]]:
+    """Metrics of every run: (metric -> (N,) array, crashed (N,), engine "batch"|"scalar",
+    reasons (N,): why each crashed run did, "" for the others)."""
     gains = batch_gains(controller)
     if gains is not None:
         try:
             res = fly_batch(runs, gains, duration_s, after_s=after_s)
-            return res.metrics, res.crashed, "batch"
         except BatchUnsupported:
             pass
+        except FlightRaised as exc:
+            if isinstance(exc.exc, ContractError):
+                raise exc.exc from None
+            res = _batch_run_by_run(runs, gains, duration_s, after_s)
+            return res.metrics, res.crashed, "batch", res.reasons
+        else:
+            return res.metrics, res.crashed, "batch", res.reasons
     ms = {k: np.empty(len(runs)) for k in METRIC_KEYS}
     crashed = np.zeros(len(runs), dtype=bool)
+    reasons = [""] * len(runs)
     for i, run in enumerate(runs):
-        m, c, _ = fly_scalar_one(run, controller, duration_s, after_s=after_s)
+        m, crashed[i], reasons[i] = fly_scalar_run(run, controller, duration_s, after_s=after_s)
         for k in METRIC_KEYS:
             ms[k][i] = m[k]
-        crashed[i] = c
-    return ms, crashed, "scalar"
+    return ms, crashed, "scalar", reasons
 

@@ -3,7 +3,9 @@ runs' replay files and the sweep plot.
 
 - ``runs.csv``: one row per (run, controller): ``run``, ``controller``, ``engine``, ``seed``,
   the drawn values (``section.key`` columns), every metric, ``crashed``, ``success``, ``failed``
-  (the criteria it missed, ``;``-separated). Rows not flown (a Ctrl-C) are left out.
+  (the criteria it missed, ``;``-separated), ``status`` (ok, failed or crashed) and ``reason``
+  (why a crashed run did: ground, divergence, an exception). Rows not flown (a Ctrl-C) are left
+  out.
 - ``summary.json`` / ``summary.csv``: per controller the success rate with its Wilson 95 %
   interval, and p50 / p95 / p99 of each metric (NaN values, e.g. a never-settled run, left out
   of the percentiles and counted in ``nan``).
@@ -36,7 +38,9 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     """Wilson score interval of a binomial proportion (E. B. Wilson, 1927); (nan, nan) if n = 0.
 
     centre = (p + z^2 / 2n) / (1 + z^2 / n), half width = z sqrt(p (1 - p) / n + z^2 / 4n^2)
-    / (1 + z^2 / n), with p = successes / n.
+    / (1 + z^2 / n), with p = successes / n. The bounds are clipped to [0, 1] and to contain p:
+    at p = 0 or 1 the exact bound equals p, and round-off would otherwise put it past p (a
+    negative error bar).
     """
     if n == 0:
         return math.nan, math.nan
@@ -44,7 +48,7 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     den = 1.0 + z * z / n
     centre = (p + z * z / (2 * n)) / den
     half = z * math.sqrt(p * (1.0 - p) / n + z * z / (4.0 * n * n)) / den
-    return max(0.0, centre - half), min(1.0, centre + half)
+    return min(max(0.0, centre - half), p), max(min(1.0, centre + half), p)
 
 
 def summarise(table: Table) -> dict:
@@ -77,7 +81,7 @@ def write_table(table: Table, path: Path) -> Path:
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["run", "controller", "engine", "seed", *table.value_columns, *METRIC_KEYS,
-                    "crashed", "success", "failed"])
+                    "crashed", "success", "failed", "status", "reason"])
         for i in range(table.n):
             for c, name in enumerate(table.controllers):
                 if not table.done[c, i]:
@@ -86,7 +90,8 @@ def write_table(table: Table, path: Path) -> Path:
                             *(repr(float(x)) for x in table.values[c, i]),
                             *(repr(float(x)) for x in table.metrics[c, i]),
                             int(table.crashed[c, i]), int(ok[c, i]),
-                            ";".join(table.failed_criteria(c, i))])
+                            ";".join(table.failed_criteria(c, i)), table.status(c, i),
+                            table.reasons[c, i]])
     return path
 
 
@@ -188,7 +193,8 @@ def sweep_figure(levels: list[float], rates: dict[str, list[tuple[float, float, 
     for name, rs in rates.items():
         x = levels[:len(rs)]
         r = np.array(rs)
-        ax.errorbar(x, r[:, 0], yerr=[r[:, 0] - r[:, 1], r[:, 2] - r[:, 0]], marker="o",
+        yerr = np.clip([r[:, 0] - r[:, 1], r[:, 2] - r[:, 0]], 0.0, None)  # NaN bounds: 0
+        ax.errorbar(x, r[:, 0], yerr=np.nan_to_num(yerr), marker="o",
                     capsize=3, label=name)
     ax.axhline(min_success, color="tab:red", linestyle="--", linewidth=1.0, label="bound")
     ax.set_ylim(-0.05, 1.05)
@@ -219,6 +225,22 @@ def worst_runs(table: Table, k: int = 5) -> list[tuple[int, int, float]]:
         score = np.where(table.crashed[c, idx], np.inf, score)
         order = np.lexsort((-score, ok[c, idx]))
         out += [(c, int(idx[j]), float(score[j])) for j in order[:k]]
+    return out
+
+
+#: crashed runs given a replay directory besides the worst ones, per controller (at most)
+CRASHED_REPLAYS = 50
+
+
+def replay_runs(table: Table, k: int = 5) -> list[tuple[int, int, float]]:
+    """The runs that get a replay directory: :func:`worst_runs`, then every crashed run not
+    among them (up to :data:`CRASHED_REPLAYS` per controller), crashed first."""
+    out = worst_runs(table, k)
+    seen = {(c, i) for c, i, _ in out}
+    for c in range(len(table.controllers)):
+        extra = [int(i) for i in np.flatnonzero(table.done[c] & table.crashed[c])
+                 if (c, int(i)) not in seen]
+        out += [(c, i, math.inf) for i in extra[:CRASHED_REPLAYS]]
     return out
 
 
@@ -277,11 +299,11 @@ def write_report(table: Table, out_dir: Path, base, *, worst: int = 5,
                 for f in old.iterdir():
                     f.unlink()
                 old.rmdir()
-    parts.append("<h2>Worst runs</h2><p>Each directory holds the scenario and vehicle files "
-                 "that replay the run alone (README.txt: the commands).</p><table><tr>"
-                 "<th>controller</th><th>run</th><th>score</th><th>failed</th>"
-                 "<th>rms_position_error_m</th><th>replay</th></tr>")
-    for c, i, score in worst_runs(table, worst):
+    parts.append("<h2>Worst and crashed runs</h2><p>Each directory holds the scenario and "
+                 "vehicle files that replay the run alone (README.txt: the commands).</p><table>"
+                 "<tr><th>controller</th><th>run</th><th>score</th><th>failed</th>"
+                 "<th>rms_position_error_m</th><th>reason</th><th>replay</th></tr>")
+    for c, i, score in replay_runs(table, worst):
         name = table.controllers[c]
         run, _ = run_input(spec, base, i, variables)
         d = write_replay(out_dir / "worst" / f"run{i:06d}-{name}", run, name,
@@ -289,7 +311,8 @@ def write_report(table: Table, out_dir: Path, base, *, worst: int = 5,
         rms = table.metric(c, "rms_position_error_m")[i]
         parts.append(f"<tr><td>{e(name)}</td><td>{i}</td><td>{score:.3g}</td>"
                      f"<td>{e(';'.join(table.failed_criteria(c, i)) or '-')}</td>"
-                     f"<td>{rms:.4g}</td><td><a href='worst/{d.name}/README.txt'>"
+                     f"<td>{rms:.4g}</td><td>{e(table.reasons[c, i]) or '-'}</td>"
+                     f"<td><a href='worst/{d.name}/README.txt'>"
                      f"worst/{e(d.name)}</a></td></tr>")
     parts.append("</table></body></html>\n")
     path = out_dir / "report.html"

@@ -9,7 +9,8 @@ any chunk size, any number of workers and any failures along the way.
 :class:`Table` holds the results as numeric arrays (one row per run and controller: the drawn
 values, the world seed, the metrics, crash and success flags), filled by run index as chunks
 arrive, so memory is a few hundred bytes per row whatever the number of runs, and the rows
-finished so far survive a Ctrl-C.
+finished so far survive a Ctrl-C. A run whose flight diverged or raised is a ``crashed`` row with
+its reason (``experiments.campaign.engine``), never the campaign's end.
 
 Dask: ``dask.distributed``; :func:`run_dask` takes a ``Client``; :func:`local_client` starts a
 ``LocalCluster(n_workers=cores, threads_per_worker=1)`` (scheduler on a free port, no dashboard).
@@ -43,6 +44,7 @@ class ChunkResult:
     metrics: np.ndarray  # (n, len(METRIC_KEYS))
     crashed: np.ndarray  # (n,) bool
     engine: str
+    reasons: tuple[str, ...] = ()  # (n,) why each crashed run did ("" for the others)
 
 
 def variables_at(spec: Spec, intensity: float | None) -> tuple[Variable, ...]:
@@ -72,11 +74,13 @@ def run_chunk(spec: Spec, indices, controller: str, intensity: float | None = No
             x = vals[v.name]
             row += list(x) if isinstance(x, tuple) else [x]
         rows.append(row)
-    metrics, crashed, engine = fly(runs, controller, base.duration_s, after_s=spec.after_s)
+    metrics, crashed, engine, reasons = fly(runs, controller, base.duration_s,
+                                            after_s=spec.after_s)
     m = np.column_stack([metrics[k] for k in METRIC_KEYS])
     return ChunkResult(controller, np.asarray(indices, dtype=np.int64),
                        np.asarray(seeds, dtype=np.int64),
-                       np.asarray(rows, dtype=float).reshape(len(runs), -1), m, crashed, engine)
+                       np.asarray(rows, dtype=float).reshape(len(runs), -1), m, crashed, engine,
+                       tuple(reasons))
 
 
 def chunks(n_runs: int, size: int) -> list[np.ndarray]:
@@ -97,6 +101,7 @@ class Table:
         self.values = np.full((nc, self.n, len(self.value_columns)), np.nan)
         self.metrics = np.full((nc, self.n, len(METRIC_KEYS)), np.nan)
         self.crashed = np.zeros((nc, self.n), dtype=bool)
+        self.reasons = np.full((nc, self.n), "", dtype=object)  # why a crashed run did
         self.engines: dict[str, str] = {}
 
     def add(self, r: ChunkResult) -> int:
@@ -106,6 +111,8 @@ class Table:
         self.values[c, r.indices] = r.values
         self.metrics[c, r.indices] = r.metrics
         self.crashed[c, r.indices] = r.crashed
+        if r.reasons:
+            self.reasons[c, r.indices] = list(r.reasons)
         self.engines[r.controller] = r.engine
         return r.indices.size
 
@@ -127,6 +134,13 @@ class Table:
             if not v <= bound:
                 out.append(key)
         return out
+
+    def status(self, c: int, i: int) -> str:
+        """``crashed`` (a diverging, raising or grounded flight), ``failed`` (a criterion
+        missed) or ``ok``."""
+        if self.crashed[c, i]:
+            return "crashed"
+        return "failed" if self.failed_criteria(c, i) else "ok"
 
     def rows_done(self) -> int:
         return int(self.done.sum())
