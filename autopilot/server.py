@@ -35,6 +35,7 @@ from pathlib import Path
 from autopilot.commander.launch import LaunchSequence
 from autopilot.commander.modes import FlightManager
 from autopilot.control import registry
+from autopilot.control.contract import ContractError
 from autopilot.mavlink.links import GcsLinks, PortInUse, port_for_spec
 from autopilot.mavlink.param_store import ParamStore
 from autopilot.mavlink.params import ParamSet
@@ -210,9 +211,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--home", default=None, metavar="LAT,LON,ALT_M",
                     help="home (deg, deg, m AMSL) instead of the scenario's [home]; give "
                          "glmav-sitl the same")
-    ap.add_argument("--controller", default=None, choices=registry.names(),
-                    help="control law by name (default: the paper law with --preset); reported "
-                         "as the read-only parameter CTRL_LAW")
+    ap.add_argument("--controller", default=None, metavar="NAME",
+                    help=f"control law by name ({', '.join(registry.names())}, or a law of your "
+                         "own as module:Class or an entry point of glmav.controllers; default: "
+                         "the paper law with --preset); reported as the read-only parameter "
+                         "CTRL_LAW")
     ap.add_argument("--preset", default=None,
                     help="gains: paper, robust or a file for the paper law (default paper); "
                          "with --controller, a gain file of that law")
@@ -268,7 +271,7 @@ def build_gcs(args, core: AutopilotCore, fm: FlightManager, gains, vehicle) -> G
 
     params = ParamSet(gains, fm.config, vehicle, store=store, on_change=on_change,
                       base_gains=args.base_gains, base_flight=args.base_flight,
-                      controller=core.controller.name)
+                      controller=core.controller.name, rate_hz=core.controller.rate_hz)
     signing = None
     if args.signing_key is not None:
         signing = SigningConfig(load_signing_key(args.signing_key),
@@ -395,6 +398,9 @@ def main(argv: list[str] | None = None) -> int:
         client.run()
     except Stop as exc:
         log(f"stopped: {exc}")
+    except ContractError as exc:  # a user's law, at its first update
+        log(str(exc))
+        return 2
     except HomeMismatch as exc:  # at the first fix: nothing flown yet
         log(str(exc))
         return 2

@@ -197,7 +197,7 @@ def write_figures(rec: FlightRecord, out: Path) -> list[Path]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="glmav-paper launch", description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="launch", help="a launch scenario (default launch)")
-    ap.add_argument("--controller", default="paper", choices=registry.names(),
+    ap.add_argument("--controller", default="paper", metavar="NAME",
                     help="the law the recovery hands over to (default paper)")
     ap.add_argument("--out", type=Path, default=Path("runs/launch"), help="output directory")
     ap.add_argument("--duration", type=float, default=None, help="seconds (default: scenario)")

@@ -22,6 +22,7 @@ import sys
 from pathlib import Path
 
 from autopilot.control import registry
+from autopilot.control.contract import ContractError
 from autopilot.navigation.flight_plan import load_flight_plan
 from experiments import gun_launch, scenario5, tuning
 from experiments.closed_loop import FlightRecord, record_metrics, run_closed_loop
@@ -61,8 +62,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("scenario", help="scenario1..scenario4, hover, a scenario TOML file; or "
                                      "scenario5 (every controller), tune NAME or launch (the gun "
                                      "launch, experiments.gun_launch)")
-    ap.add_argument("--controller", default=None, choices=registry.names(),
-                    help="control law by name (default: the paper law with --preset)")
+    ap.add_argument("--controller", default=None, metavar="NAME",
+                    help=f"control law by name ({', '.join(registry.names())}, or a law of your "
+                         "own as module:Class or an entry point of glmav.controllers; default: "
+                         "the paper law with --preset)")
     ap.add_argument("--preset", default=None,
                     help="gains: paper, robust or a file for the paper law (default paper); "
                          "with --controller, a gain file of that law")
@@ -90,8 +93,13 @@ def main(argv: list[str] | None = None) -> int:
     def progress(t: float, total: float) -> None:
         print(f"\r  simulated {t:6.1f} / {total:.1f} s", end="", file=sys.stderr, flush=True)
 
-    rec = run_closed_loop(scenario, plan, controller, duration_s=args.duration, wire=args.wire,
-                          vehicle_true=vt, vehicle_nominal=vn, progress=progress)
+    try:
+        rec = run_closed_loop(scenario, plan, controller, duration_s=args.duration,
+                              wire=args.wire, vehicle_true=vt, vehicle_nominal=vn,
+                              progress=progress)
+    except ContractError as exc:  # a user's law, at its first update
+        print(f"\nglmav-paper: {exc}", file=sys.stderr)
+        return 2
     print(file=sys.stderr)
     m = record_metrics(rec)
     files = write_outputs(rec, out, scenario, label, vt, m)

@@ -31,6 +31,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from autopilot.control import registry
+from autopilot.control.contract import ContractError
 from autopilot.navigation.flight_plan import load_flight_plan
 from experiments.closed_loop import FlightRecord, record_metrics, run_closed_loop
 from gcs_tools.logs.metrics import write_metrics_json
@@ -81,6 +82,8 @@ def flight_metrics(rec: FlightRecord, vehicle: VehicleParams, name: str) -> dict
 
 def label(name: str) -> str:
     """The table label: baselines marked as reconstructions."""
+    if not registry.is_builtin(name):
+        return f"{name} (user law)"
     return f"{name} (reconstruction)" if name in registry.RECONSTRUCTIONS else f"{name} (paper law)"
 
 
@@ -252,17 +255,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("runs") / "scenario5")
     ap.add_argument("--controllers", default=",".join(registry.names()),
                     help="comma-separated names (default: all registered)")
+    ap.add_argument("--controller", action="append", default=[], metavar="NAME",
+                    help="add a law to the table, e.g. one of your own as module:Class "
+                         "(repeatable)")
     ap.add_argument("--scenarios", default=",".join(SCENARIOS),
                     help="comma-separated scenarios (default scenario1..scenario4)")
     ap.add_argument("--duration", type=float, default=None, help="seconds (default: scenario)")
     args = ap.parse_args(argv)
     names = tuple(n.strip() for n in args.controllers.split(",") if n.strip())
+    names += tuple(n for n in args.controller if n not in names)
     scens = tuple(s.strip() for s in args.scenarios.split(",") if s.strip())
     try:
-        unknown = [n for n in names if n not in registry.names()]
-        if unknown or not names:
-            raise ValueError(f"--controllers: unknown {unknown} (known: "
+        if not names:
+            raise ValueError(f"--controllers: give at least one (known: "
                              f"{', '.join(registry.names())})")
+        for n in names:
+            registry.select(n).build(load_vehicle(nominal=True))  # unknown or broken: exit 2
         if not scens:
             raise ValueError("--scenarios: give at least one")
         for s in scens:
@@ -280,7 +288,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  [{done[0]:2d}/{total}] {scen:<10} {name:<7} RMS "
               f"{m['rms_position_error_m']:.4f} m ({wall:.1f} s)", file=sys.stderr, flush=True)
 
-    res = run(names, scens, args.duration, args.out, progress)
+    try:
+        res = run(names, scens, args.duration, args.out, progress)
+    except ContractError as exc:  # a user's law, at its first update
+        print(f"glmav-paper scenario5: {exc}", file=sys.stderr)
+        return 2
     print(res["files"]["markdown"].read_text())
     print(f"figures, metrics.json and scenario5.md in {args.out}/")
     return 0

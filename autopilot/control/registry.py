@@ -6,6 +6,11 @@ in the key names). ``paper`` and ``robust`` are the paper's law (Eq. 45-46) with
 and the project's gains; ``leso``, ``ftdo`` and ``pid`` are the reconstructed baselines of the
 paper's §4.5 comparison (:data:`RECONSTRUCTIONS`, docs/controllers.md). ``vehicle`` is the
 NOMINAL model the law is designed on.
+
+A name not in the built-in table is a user's own law (:mod:`autopilot.control.plugins`):
+``module:Class`` or an entry point of the group ``glmav.controllers``; it flies wherever a
+built-in one does. Every law is checked against the contract at build
+(:func:`autopilot.control.contract.check_law`).
 """
 
 from __future__ import annotations
@@ -15,7 +20,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from autopilot.control.contract import ControlLaw
+from autopilot.control import plugins
+from autopilot.control.contract import ControlLaw, check_law
 from autopilot.control.controller import Controller
 from autopilot.control.ftdo import load_ftdo_gains, make_ftdo
 from autopilot.control.gains import Gains, load_gains
@@ -23,8 +29,8 @@ from autopilot.control.leso import load_leso_gains, make_leso
 from autopilot.control.pid import PidLaw, load_pid_gains
 from glmav.params import VehicleParams
 
-__all__ = ["RECONSTRUCTIONS", "Selection", "build", "build_with_gains", "load_preset", "names",
-           "preset_file", "select"]
+__all__ = ["RECONSTRUCTIONS", "Selection", "build", "build_with_gains", "check_name",
+           "is_builtin", "load_preset", "names", "preset_file", "select"]
 
 
 def _paper(name: str, vehicle: VehicleParams, gains: Gains, rate_hz: float | None) -> ControlLaw:
@@ -53,15 +59,38 @@ def names() -> tuple[str, ...]:
     return tuple(_LAWS)
 
 
+def is_builtin(name: str) -> bool:
+    """True for a law of the built-in table (:func:`names`), False for a user's own."""
+    return name in _LAWS
+
+
+def _plugin(name: str) -> plugins.Plugin:
+    try:
+        return plugins.resolve(name)
+    except LookupError:
+        raise ValueError(f"unknown controller {name!r} (known: {', '.join(_LAWS)}; or a law "
+                         f"of your own as module:Class or an entry point of "
+                         f"{plugins.ENTRY_POINT_GROUP})") from None
+
+
 def _law(name: str) -> _Law:
-    if name not in _LAWS:
-        raise ValueError(f"unknown controller {name!r} (known: {', '.join(_LAWS)})")
-    return _LAWS[name]
+    if name in _LAWS:
+        return _LAWS[name]
+    p = _plugin(name)
+    return _Law(p.load, p.make)
+
+
+def check_name(name: str) -> str:
+    """``name`` if it names a law (built-in, ``module:Class`` or entry point), else the
+    ValueError of an unknown one."""
+    _law(name)
+    return name
 
 
 def preset_file(name: str) -> Path:
-    """The packaged gain preset of a controller."""
-    _law(name)
+    """The packaged gain preset of a controller (a user's law: its default preset)."""
+    if name not in _LAWS:
+        return _plugin(name).preset_file()
     return Path(str(resources.files("autopilot").joinpath("presets", f"{name}.toml")))
 
 
@@ -72,8 +101,11 @@ def load_preset(name: str, path: str | Path | None = None) -> Any:
 
 def build_with_gains(name: str, vehicle: VehicleParams, gains: Any,
                      rate_hz: float | None = None) -> ControlLaw:
-    """Controller ``name`` with explicit ``gains`` (of its preset's type)."""
-    return _law(name).make(name, vehicle, gains, rate_hz)
+    """Controller ``name`` with explicit ``gains`` (of its preset's type), checked against the
+    contract (ContractError, a ValueError, naming it)."""
+    law = _law(name).make(name, vehicle, gains, rate_hz)
+    check_law(law, name)
+    return law
 
 
 def build(name: str, vehicle: VehicleParams, rate_hz: float | None = None) -> ControlLaw:
@@ -112,7 +144,8 @@ def select(name: str | None = None, preset: str | Path | None = None) -> Selecti
     - no name: the paper law with preset P, ``paper`` (default), ``robust`` or a gain file of
       the paper law; named ``robust`` for the robust preset, ``paper`` otherwise;
     - a name: that law with its packaged preset, or with P as a gain file of it (the paper law
-      also takes ``paper`` or ``robust`` as P).
+      also takes ``paper`` or ``robust`` as P); a user's own law (``module:Class``, entry point)
+      with its default preset or P.
 
     Raises ValueError for an unknown name and ConfigError (a ValueError) for a bad gain file.
     """
@@ -120,10 +153,11 @@ def select(name: str | None = None, preset: str | Path | None = None) -> Selecti
         preset = "paper" if preset is None else preset
         law = "robust" if preset == "robust" else "paper"
         return Selection(law, load_gains(preset), Path(preset).stem)
+    label = name if name in _LAWS else name.replace(":", "-")  # a file-name part
     if preset is None:
-        return Selection(name, load_preset(name), name)
+        return Selection(name, load_preset(name), label)
     if name in PAPER_PRESETS:
         gains = load_gains(preset)
     else:
         gains = load_preset(name, preset)
-    return Selection(name, gains, f"{name}-{Path(preset).stem}")
+    return Selection(name, gains, f"{label}-{Path(preset).stem}")

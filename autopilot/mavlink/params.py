@@ -17,8 +17,9 @@ and PX4-style scripts write. The value range is this project's (e.g. PX4's NAV_D
 "disabled" is refused: GCS_TIMEOUT_S 0 turns that failsafe off).
 
 ``CTRL_LAW`` (read-only, first) reports the running control law: its index in
-``autopilot.control.registry.names()`` (0 paper, 1 robust, 2 leso, 3 ftdo, 4 pid); the law is
-chosen at start (``glmav-autopilot --controller NAME``), so setting it is refused. With a baseline
+``autopilot.control.registry.names()`` (0 paper, 1 robust, 2 leso, 3 ftdo, 4 pid; -1 a law of
+your own, ``module:Class`` or an entry point); the law is chosen at start (``glmav-autopilot
+--controller NAME``), so setting it is refused. With a baseline
 law the gain parameters are that law's preset fields (same naming rule) instead of ``Gains``'.
 
 A PARAM_SET is accepted only if the new value is finite, fits a REAL32, and the whole set stays
@@ -108,7 +109,8 @@ class ParamSet:
                  on_change: Callable[[str, float, Gains, FlightConfig], None] | None = None,
                  controller: str = "paper") -> None:
         self.controller = controller
-        self.law_index = registry.names().index(controller)
+        self.law_index = registry.names().index(controller) if registry.is_builtin(controller) \
+            else -1
         self.gains, self.flight, self.vehicle = gains, flight, vehicle
         self.rate_hz = gains.rate_hz if rate_hz is None else float(rate_hz)
         self.store = store
@@ -116,7 +118,9 @@ class ParamSet:
         self.base_flight = flight if base_flight is None else base_flight
         self.on_change = on_change
         self._owner: dict[str, tuple[str, str]] = {LAW_PARAM: ("law", "")}
-        for f in _fields(type(gains), GAIN_EXCLUDED):
+        gain_fields = _fields(type(gains), GAIN_EXCLUDED) if dataclasses.is_dataclass(gains) \
+            else []  # a user's law may keep its gains in any form: no gain parameters then
+        for f in gain_fields:
             self._owner[f.upper()] = ("gains", f)
         flight_fields = _fields(FlightConfig)
         for f in flight_fields:

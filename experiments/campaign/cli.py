@@ -19,6 +19,8 @@ import csv
 import sys
 from pathlib import Path
 
+from autopilot.control import registry
+from autopilot.control.contract import ContractError
 from experiments.campaign.report import (
     sweep_figure,
     wilson_interval,
@@ -115,7 +117,9 @@ def main(argv: list[str] | None = None) -> int:
 
         run_input(spec, base, 0, variables_at(spec, spec.sweep.intensities[-1]
                                               if args.sweep else None))  # checks the keys
-    except SpecError as exc:
+        for name in spec.controllers:  # a gain file or a law that breaks the contract: now
+            registry.select(name).build(base.vehicle_nominal)
+    except (SpecError, ValueError) as exc:
         return _fail(str(exc))
     args.out.mkdir(parents=True, exist_ok=True)
     client = None
@@ -146,8 +150,8 @@ def main(argv: list[str] | None = None) -> int:
             path = write_report(table, args.out, base, worst=args.worst)
             _print_summary(table)
             print(f"runs.csv, summary.json and {path.name} in {args.out}/")
-    except SpecError as exc:  # a later run drew an invalid value (a task raised it)
-        return _fail(str(exc))
+    except (SpecError, ContractError) as exc:  # a later run drew an invalid value, or a law
+        return _fail(str(exc))                 # broke the contract at its first update
     finally:
         if client is not None:
             if args.scheduler:

@@ -8,7 +8,7 @@ prints it on one line and exits 2. Units are in the key names, as everywhere.
 
     [campaign]
     name = "robust-vs-paper"        # optional, default: the file's stem
-    controllers = ["paper", "robust"]   # names of autopilot.control.registry.names()
+    controllers = ["paper", "robust"]   # registry names, or your own law: "mypkg.mylaw:MyLaw"
     scenario = "scenario2"          # base scenario: packaged name or a scenario TOML path
     samples = 200                   # runs per controller (each run flies every controller)
     seed = 1
@@ -220,10 +220,11 @@ def parse_spec(table: dict[str, Any], source: str = "<spec>",
         raise _err("campaign.controllers", "expected a non-empty list of controller names")
     from autopilot.control import registry
 
-    for x in ctrl:
-        if x not in registry.names():
-            raise _err("campaign.controllers",
-                       f"unknown controller {x!r} (known: {', '.join(registry.names())})")
+    for x in ctrl:  # a built-in name, or a law of your own (module:Class, entry point)
+        try:
+            registry.check_name(x)
+        except ValueError as exc:
+            raise _err("campaign.controllers", str(exc)) from None
     if len(set(ctrl)) != len(ctrl):
         raise _err("campaign.controllers", "a controller is listed twice")
     if not isinstance(c["scenario"], str):

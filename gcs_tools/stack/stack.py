@@ -382,9 +382,10 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--home", default=None, metavar="LAT,LON,ALT_M",
                     help="home of every vehicle (deg, deg, m AMSL) instead of the scenario's "
                          "(glmav-sitl/glmav-autopilot --home)")
-    up.add_argument("--controller", default=None, choices=registry.names(),
-                    help="control law by name (autopilot.control.registry); default: the paper "
-                         "law with --preset")
+    up.add_argument("--controller", default=None, metavar="NAME",
+                    help=f"control law by name ({', '.join(registry.names())}, or a law of your "
+                         "own as module:Class or an entry point; autopilot.control.registry); "
+                         "default: the paper law with --preset")
     up.add_argument("--preset", default=None,
                     help="paper-law gains (default robust), or with --controller a gain file")
     up.add_argument("--speed", type=float, default=0.0, help="0 = as fast as possible")
@@ -428,6 +429,8 @@ def main(argv: list[str] | None = None) -> int:
             if not 0 < p < 65536:
                 raise ValueError(f"bad port {p} (1-65535)")
         limits = parse_limits(args.limit)
+        if args.controller is not None or args.preset is not None:
+            registry.select(args.controller, args.preset)  # as glmav-autopilot will read them
         if args.home is not None:
             parse_home(args.home)
         from autopilot.navigation.flight_plan import load_flight_plan
