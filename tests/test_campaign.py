@@ -27,7 +27,10 @@ from experiments.campaign.spec import SpecError, load_spec, parse_spec
 SPEC = {
     "campaign": {"controllers": ["paper", "robust"], "scenario": "scenario2", "samples": 12,
                  "seed": 5, "duration_s": 0.3, "after_s": 0.1, "chunk_runs": 4},
-    "criteria": {"rms_position_error_m": 1.3},
+    # the runs start 1.7 m off the reference: over 0.3 s their RMS errors spread over
+    # 1.69-1.74 m, and this bound splits them (paper 8/12 succeed, robust 3/12), so that a
+    # success count that ignores the criterion fails test_reference_criterion_discriminates
+    "criteria": {"rms_position_error_m": 1.705},
     "vary": {
         "vehicle": {"mass_kg": {"dist": "uniform", "low": -0.2, "high": 0.2},
                     "rotor_time_constant_s": {"dist": "uniform", "low": 0.002, "high": 0.02,
@@ -198,6 +201,19 @@ def test_scalar_fallback_same_rows(monkeypatch, reference_table):
 
 
 # --- outputs, replay, CLI -----------------------------------------------------------------------
+
+
+def test_reference_criterion_discriminates(reference_table):
+    ok = reference_table.success()
+    assert not reference_table.crashed.any()
+    for c in range(2):
+        rms = reference_table.metric(c, "rms_position_error_m")
+        np.testing.assert_array_equal(ok[c], rms <= 1.705)
+        assert 0 < ok[c].sum() < 12  # some runs fail, some succeed
+    assert ok.sum(axis=1).tolist() == [8, 3]
+    for c, i in zip(*np.nonzero(~ok), strict=True):
+        assert reference_table.failed_criteria(c, i) == ["rms_position_error_m"]
+        assert reference_table.status(c, i) == "failed"
 
 
 def test_summary_counts(reference_table):
