@@ -286,3 +286,21 @@ def test_glmav_stack_flies_the_user_law(tmp_path):
                           "tests.user_law_example:Nope"], cwd=ROOT, capture_output=True,
                          text=True, timeout=60)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "Nope" in bad.stderr
+
+
+@pytest.mark.processes
+@pytest.mark.slow
+def test_glmav_autopilot_names_a_broken_law_and_exits_2(tmp_path):
+    name = "tests.user_law_example:BrokenNaN"
+    port = free_port()
+    sim = Proc("sitl.server", "--scenario", "hover", "--duration", "1.0", "--port", str(port))
+    assert sim.wait_for("listening", 20) is not None, sim.text()
+    ap = Proc("autopilot.server", "--scenario", "hover", "--controller", name, "--sim-port",
+              str(port), "--once", "--no-gcs")
+    try:
+        assert ap.wait(60) == 2, ap.text()
+    finally:
+        sim.kill()
+        ap.kill()
+    lines = [ln for ln in ap.text().splitlines() if "breaks the ControlLaw contract" in ln]
+    assert len(lines) == 1 and name in lines[0] and "t_z_N = nan" in lines[0], ap.text()
