@@ -66,3 +66,18 @@ def test_the_load_sweep_finds_its_failure_point(tmp_path):
     assert "sweep.png" in (out / "report.html").read_text()
     spec = dataclasses.replace(load_spec(SPECS / "load_sweep.toml"), samples=8)
     assert len(read_table_csv(out / "runs.csv")) == 2 * spec.samples
+
+
+def test_a_run_with_gusts_writes_and_reads_its_replay(tmp_path):
+    """The Dryden sweep's base has [[wind.gusts]]: its worst runs' replays once failed to write
+    (a gust table left as a dataclass), after all six levels had flown."""
+    from experiments.campaign.replay import read_replay, write_replay
+    from experiments.campaign.sampling import load_base, run_input
+
+    spec = load_spec(SPECS / "dryden_sweep.toml")
+    run, _ = run_input(spec, load_base(spec), 3)
+    assert run.scenario.wind.gusts
+    back = read_replay(write_replay(tmp_path / "r", run, "robust"))
+    named = {"name": back.scenario.name, "description": back.scenario.description}
+    assert back.scenario == dataclasses.replace(run.scenario, **named)
+    assert (back.vehicle_true, back.vehicle_nominal) == (run.vehicle_true, run.vehicle_nominal)

@@ -88,10 +88,11 @@ def test_paper_runner_flies_a_named_controller(tmp_path, capsys):
 
 @pytest.mark.parametrize("main", [paper_main, autopilot_main])
 def test_unknown_controller_or_preset_exits_2(main, tmp_path, capsys):
-    with pytest.raises(SystemExit) as e:
-        main(["scenario1", "--controller", "nope"] if main is paper_main
-             else ["--controller", "nope"])
-    assert e.value.code == 2
+    # any name may be a law of one's own (module:Class): an unknown one is the registry's
+    # one-line error, exit 2
+    assert main(["scenario1", "--controller", "nope"] if main is paper_main
+                else ["--controller", "nope"]) == 2
+    assert "unknown controller 'nope'" in capsys.readouterr().err
     bad = tmp_path / "bad.toml"
     bad.write_text("k1_per_s2 = 1.0\n")  # incomplete leso preset
     args = (["scenario1", "--controller", "leso", "--preset", str(bad)] if main is paper_main

@@ -29,6 +29,8 @@ from glmav.config import dump_toml, to_table
 def _plain(v: Any) -> Any:
     if dataclasses.is_dataclass(v):
         return {k: _plain(x) for k, x in to_table(v).items()}
+    if isinstance(v, dict):  # a nested table (to_table leaves its gusts' dataclasses)
+        return {k: _plain(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
         return [_plain(x) for x in v]
     return v
