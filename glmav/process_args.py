@@ -32,12 +32,15 @@ def add_home(ap: argparse.ArgumentParser) -> None:
 
 def add_law(ap: argparse.ArgumentParser, names: Iterable[str], *,
             default_preset: str = "paper") -> None:
-    """``--controller`` (one of ``names``) and ``--preset``. Both default to None: without
+    """``--controller`` (one of ``names``, or a user's own law: the registry checks the name and
+    refuses an unknown one with a one-line error) and ``--preset``. Both default to None: without
     ``--controller`` the paper law flies with ``--preset`` (``default_preset`` when not given:
     the autopilot's is paper, the stack starts its autopilots with robust)."""
-    ap.add_argument("--controller", default=None, choices=list(names),
-                    help="control law by name (autopilot.control.registry; default: the paper "
-                         "law with --preset); reported as the read-only parameter CTRL_LAW")
+    ap.add_argument("--controller", default=None, metavar="NAME",
+                    help=f"control law by name ({', '.join(names)}, or a law of your own as "
+                         "module:Class or an entry point of glmav.controllers; default: the "
+                         "paper law with --preset); reported as the read-only parameter "
+                         "CTRL_LAW")
     ap.add_argument("--preset", default=None,
                     help=f"gains: paper, robust or a file for the paper law (default "
                          f"{default_preset}); with --controller, a gain file of that law")

@@ -428,6 +428,8 @@ def main(argv: list[str] | None = None) -> int:
             if not 0 < p < 65536:
                 raise ValueError(f"bad port {p} (1-65535)")
         limits = parse_limits(args.limit)
+        if args.controller is not None or args.preset is not None:
+            registry.select(args.controller, args.preset)  # as glmav-autopilot will read them
         if args.home is not None:
             parse_home(args.home)
         from autopilot.navigation.flight_plan import load_flight_plan
