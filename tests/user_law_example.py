@@ -2,9 +2,10 @@
 gravity compensation, PD on attitude, the project's allocation (Eq. 14). Its gains are in
 ``user_law_example.toml`` next to this file (the default preset of a plugin law).
 
-Flown by tests/autopilot/control/test_user_law.py as ``--controller tests.user_law_example:PdLaw`` through
-glmav-paper, scenario 5, glmav-autopilot / glmav-stack and a campaign; :class:`BrokenLaw` and
-:class:`Fragile` break the contract or the flight on purpose.
+Flown by tests/autopilot/control/test_user_law.py as ``--controller
+tests.user_law_example:PdLaw`` through glmav-paper, scenario 5, glmav-autopilot / glmav-stack
+and a campaign; :class:`BrokenLaw` and :class:`Fragile` break the contract or the flight on
+purpose.
 """
 
 from __future__ import annotations

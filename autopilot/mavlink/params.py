@@ -18,9 +18,9 @@ and PX4-style scripts write. The value range is this project's (e.g. PX4's NAV_D
 
 ``CTRL_LAW`` (read-only, first) reports the running control law: its index in
 ``autopilot.control.registry.names()`` (0 paper, 1 robust, 2 leso, 3 ftdo, 4 pid, 5 indi,
-6 se3; -1 a law of your own, ``module:Class`` or an entry point); the law is chosen at start (``glmav-autopilot --controller NAME``), so setting it is
-refused. With a baseline law the gain parameters are that law's preset fields (same naming rule)
-instead of ``Gains``'.
+6 se3; -1 a law of your own, ``module:Class`` or an entry point); the law is chosen at start
+(``glmav-autopilot --controller NAME``), so setting it is refused. With a baseline law the gain
+parameters are that law's preset fields (same naming rule) instead of ``Gains``'.
 
 A PARAM_SET is accepted only if the new value is finite, fits a REAL32, and the whole set stays
 valid: ``Gains.validate()`` plus the start-up rate check ``autopilot.control.gains.check_rate`` at
