@@ -101,6 +101,7 @@ class AutopilotCore:
         self.reference: Reference | None = None
         self.command = STOPPED
         self.last_sensor_usec: int | None = None
+        self.sensor_step_us = 0  # between the last two fresh HIL_SENSOR (the simulator's step)
         self._seq = 0
         self._check_epoch = False  # set by new_connection(): does the sim clock start over?
         self._t_offset_us = 0  # added to the sim's time_usec: our clock never goes backwards
@@ -233,8 +234,10 @@ class AutopilotCore:
         local = time_usec + self._t_offset_us
         last = self.last_sensor_usec
         if last is None or local > last:  # fresh
-            if last is not None and local - last != self._period_us:
-                n["rate"] += 1
+            if last is not None:
+                step = self.sensor_step_us = local - last
+                if step != self._period_us:
+                    n["rate"] += 1
             meas = self.meas
             if meas is not None:
                 self.last_sensor_usec = local

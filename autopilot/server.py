@@ -9,9 +9,14 @@ System ids are unique: with a zenoh link the autopilot holds the liveliness toke
 ``glmav/<sysid>/alive`` and refuses to start (exit 2, "sysid N already in use") when another one
 holds it; on UDP the same happens when its ground-station ports are taken.
 
-Sim-link faults: silence for more than ``--link-timeout`` s of wall time, or a dropped TCP link,
-is reported (log line, STATUSTEXT), the flight logic is told (failsafe: safe state), and the
-autopilot reconnects when the simulator returns.
+Sim-link faults. The autopilot's clock is the simulator's, so in lockstep a silent simulator is
+a stall, not a fault: silence for more than ``--link-timeout`` s of wall time is reported (log
+line and STATUSTEXT "Sim link stalled", again with its length "sim link stalled N s" when the
+next step comes, counted in the closing line), HEARTBEAT goes on at 1 Hz of wall time, and the
+flight resumes where it stopped; no failsafe. A simulator that closed the link (it left or
+restarted), or one that ran on without the answers during the silence (not lockstep: its
+``--on-timeout hold``), is a lost link: reported, the flight logic is told (failsafe: safe
+state), and the autopilot reconnects when the simulator returns.
 
     glmav-autopilot --scenario scenario2 --preset robust
     glmav-autopilot --scenario scenario2 --controller leso   # any autopilot.control.registry name
@@ -28,6 +33,7 @@ import sys
 import time
 from pathlib import Path
 
+from autopilot.commander.events import NOTICE, WARNING
 from autopilot.commander.launch import LaunchSequence
 from autopilot.commander.modes import FlightManager
 from autopilot.control import registry
@@ -73,6 +79,8 @@ class SimLinkClient:
         self.spin_s = 0.0
         self.pair = False  # pin to the sim port's CPU when the simulator is on this host
         self._lost = False  # the link dropped: tell the core when frames flow again
+        self.stalls = 0  # silences of more than link_timeout_s that the simulator waited out
+        self.failsafes = 0  # silences it did not wait out (it ran on): link failsafe
         self._next_gcs_poll = 0.0
 
     def _connect(self):
@@ -115,6 +123,7 @@ class SimLinkClient:
             try:
                 self._serve(stream)
             except LinkClosed as exc:
+                self.failsafes += 1
                 log(f"sim link lost ({exc}): safe state, reconnecting")
                 self.core.sim_link_lost()
                 self._lost = True
@@ -137,6 +146,8 @@ class SimLinkClient:
             sim_no = sim_fd if isinstance(sim_fd, int) else sim_fd.fileno()
         last_rx = time.monotonic()
         silent, self._lost = self._lost, False
+        stalled = False  # silent for more than link_timeout_s, connection still up
+        before = None
         frames = []
         while True:
             if self.spin_s > 0.0:  # the next step's frames usually follow within microseconds
@@ -162,9 +173,14 @@ class SimLinkClient:
                 if not frames:
                     frames = stream.recv_frames()
                 if frames:
+                    if stalled:
+                        before = core.last_sensor_usec
                     reply = core.handle(frames)
                     if reply:
                         stream.send(reply)
+                    if stalled:
+                        self._stall_over(before, now - last_rx)
+                        stalled = False
                     last_rx = now
                     if silent:
                         log("sim link back")
@@ -175,12 +191,36 @@ class SimLinkClient:
                 frames = []
             if self.gcs is not None and gcs_fds and gcs_ready:
                 self.gcs.poll_wall(now)
-            if not silent and now - last_rx > self.link_timeout_s:
-                silent = True
-                log(f"sim link silent for {self.link_timeout_s:.1f} s: safe state")
-                core.sim_link_lost()
-            if silent and self.gcs is not None:
+            if not (silent or stalled) and now - last_rx > self.link_timeout_s:
+                stalled = True
+                self.stalls += 1
+                t = core.meas.t_s if core.meas is not None else 0.0
+                log(f"sim link silent for {self.link_timeout_s:.1f} s at t = {t:.3f} s: "
+                    "stalled, waiting for the simulator (lockstep)")
+                if self.gcs is not None:
+                    self.gcs.announce(WARNING, "Sim link stalled: waiting for the simulator")
+            if (silent or stalled) and self.gcs is not None:
                 self.gcs.tick_wall(now)
+
+    def _stall_over(self, before: int | None, waited_s: float) -> None:
+        """Frames after a stall. In lockstep the simulator waited: its next step is the one
+        after the last (the flight resumes where it stopped). A step further on means it ran
+        on without the autopilot's answers (a simulator that is not in lockstep, or lost
+        frames): the vehicle flew open loop, the link failsafe of a lost link follows."""
+        core = self.core
+        after = core.last_sensor_usec
+        t = core.meas.t_s if core.meas is not None else 0.0
+        if before is None or after is None or after - before == core.sensor_step_us:
+            log(f"sim link stalled {waited_s:.2f} s at t = {t:.3f} s; resumed where it stopped")
+            if self.gcs is not None:
+                self.gcs.announce(NOTICE, f"Sim link stalled {waited_s:.1f} s, resumed")
+            return
+        ran_s = (after - before) * 1e-6
+        log(f"sim link silent for {waited_s:.2f} s and the simulator ran {ran_s:.3f} s on "
+            f"without the autopilot (not lockstep): safe state at t = {t:.3f} s")
+        self.failsafes += 1
+        core.sim_link_lost()
+        core.sim_link_restored()
 
 
     def _wait_zenoh(self, stream, gcs_fds: list) -> list:
@@ -218,7 +258,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "zenoh:?... (sysid 1+i)")
     ap.add_argument("--sim-host", default=None, help="default 127.0.0.1")
     ap.add_argument("--sim-port", type=int, default=None, help="default 4560 + i")
-    ap.add_argument("--link-timeout", type=float, default=0.5, help="sim-link silence, wall s")
+    ap.add_argument("--link-timeout", type=float, default=0.5,
+                    help="sim-link silence reported as a stall after this many wall s")
     ap.add_argument("--once", action="store_true",
                     help="exit when the simulator closes the link instead of reconnecting")
     ap.add_argument("--gcs", action="append", default=None, metavar="SPEC",
@@ -395,7 +436,8 @@ def main(argv: list[str] | None = None) -> int:
     c = core.counters()
     log(f"sensor messages {c.sensor_msgs}, rejected {c.rejected}, out of order "
         f"{c.out_of_order}, rate mismatches {c.rate_mismatch}, "
-        f"dropped frames {client.parser.counters.dropped}")
+        f"dropped frames {client.parser.counters.dropped}, sim link stalls {client.stalls}, "
+        f"failsafes {client.failsafes}")
     return 0
 
 

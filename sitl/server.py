@@ -2,12 +2,21 @@
 
 It listens, and for each step sends HIL_STATE_QUATERNION (the measured state), HIL_GPS (10 Hz)
 and HIL_SENSOR; then it waits for the HIL_ACTUATOR_CONTROLS (lockstep flag) that echoes the
-step's time_usec before stepping the physics (``sitl.runtime.SimCore``). Until the first actuator
-message arrives it holds time at 0 for a grace period, then freewheels at real-time pace with the
-initial command, as PX4's simulators do. A missing reply is waited for ``--actuator-timeout``
-seconds of wall time, then reported; ``--on-timeout hold`` keeps flying the last command at
-real-time pace until the autopilot answers again, ``stop`` ends the run (exit 3). Never a silent
-hang. Malformed frames are dropped and counted by the stream parser.
+step's time_usec before stepping the physics (``sitl.runtime.SimCore``).
+
+Lockstep (``--on-timeout wait``, the default) is strict, as in PX4's lockstep simulators: every
+step, the first included, waits for its answer however long that takes, so a busy, swapped or
+paused machine changes how long a flight takes, never the flight. A wait longer than
+``--actuator-timeout`` wall seconds is a stall: logged when it starts and when the answer comes
+("sim link stalled N s"), counted in the closing line; the flight resumes at the step it stopped
+at. An autopilot that leaves (its connection closes) is waited for, as before.
+
+Not lockstep (``--on-timeout hold`` or ``stop``): a wall-clock failsafe. Until the first actuator
+message arrives the simulator holds time at 0 for a grace period, then freewheels at real-time
+pace with the initial command; a missing reply is waited for ``--actuator-timeout`` seconds of
+wall time, then reported; ``hold`` keeps flying the last command at real-time pace until the
+autopilot answers again, ``stop`` ends the run (exit 3). Never a silent hang. Malformed frames are
+dropped and counted by the stream parser.
 
 ``--link zenoh:?...`` carries the sim link on ``glmav/<1 + i>/sim/{sensor,actuator}`` with the
 same lockstep (see ``glmav.mav.simlink``); a second simulator with the same sysid on zenoh is
@@ -91,6 +100,7 @@ class SimServer:
         self._last_lockstep: float | None = None
         self.freewheel_steps = 0
         self.timeouts = 0
+        self.stalls = 0  # lockstep waits longer than timeout_s (--on-timeout wait)
         # sensor batch sent -> its actuator reply applied, s
         self.latency = LogHistogram(*LATENCY_RANGE_S, bins_per_decade=100)
 
@@ -122,6 +132,9 @@ class SimServer:
 
     def run_connection(self, stream) -> None:
         """Serve one autopilot until the run ends (returns) or the link drops (LinkClosed)."""
+        if self.on_timeout == "wait":
+            self.run_lockstep(stream)
+            return
         core = self.core
         self.parser = stream.parser
         self._last_lockstep = None
@@ -188,6 +201,60 @@ class SimServer:
             stream.send(frames_out)
         self.record()
 
+    def run_lockstep(self, stream) -> None:
+        """``--on-timeout wait``: strict lockstep from the first step, as PX4's lockstep
+        simulators. Each step waits for the answer however long it takes; no wall-clock timer
+        changes the flight. A wait longer than ``timeout_s`` is a stall: reported when it
+        starts and when the answer comes ("sim link stalled N s"), counted, and the flight goes
+        on from the step it stopped at. Only a closed link (LinkClosed) ends the connection.
+        The wall clock is read only when a wait times out, besides the latency stamps."""
+        core = self.core
+        self.parser = stream.parser
+        self._last_lockstep = None
+        lockstep = False
+        timeout, spin = self.timeout_s, self.spin_s
+        resend = stream.resend_s  # zenoh may lose the very first samples: repeat them
+        stream.send(self.sensor_frames())
+        t_sent = time.perf_counter()
+        while not self.done():
+            want = core.time_usec
+            stalled = False
+            frames = stream.recv_frames(spin)
+            while not (frames and self._actuator_for(frames, want)):
+                if not stream.wait(resend if resend and not lockstep else timeout or 0.5):
+                    waited = time.perf_counter() - t_sent
+                    if not lockstep and resend:
+                        stream.send(self.sensor_frames())  # answered idempotently
+                    if not stalled and waited >= timeout:
+                        stalled = True
+                        self.stalls += 1
+                        log(f"sim link stalled: no HIL_ACTUATOR_CONTROLS for {waited:.2f} s at "
+                            f"t = {core.t_s:.3f} s; waiting (lockstep)")
+                frames = stream.recv_frames()
+            now = time.perf_counter()
+            if stalled:
+                log(f"sim link stalled {now - t_sent:.2f} s at t = {core.t_s:.3f} s; resumed "
+                    "where it stopped")
+                self.pacer.reset(core.t_s)  # --speed > 0: no catching up on the stall
+                self._last_lockstep = None  # the stall is not lockstep time
+            if lockstep:
+                self.latency.add(now - t_sent)
+                if self._last_lockstep is not None:
+                    self.lockstep_wall_s += now - self._last_lockstep
+                    self.lockstep_timed += 1
+            else:
+                log(f"lockstep on at t = {core.t_s:.3f} s")
+                lockstep = True
+                self.pacer.reset(core.t_s)
+            self._last_lockstep = now
+            self.lockstep_steps += 1
+            self.step()
+            self.pacer.wait(core.t_s)
+            frames_out = self.sensor_frames()
+            t_sent = time.perf_counter()  # before send: a peer on this CPU may run inside it
+            stream.send(frames_out)
+        self.record()
+
     def lockstep_factor(self) -> float:
         """Simulated time over wall time while in lockstep (waits for a connection and
         freewheeling excluded); NaN before two lockstep steps."""
@@ -244,8 +311,13 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--host", default=None, help="TCP bind address (default 127.0.0.1)")
     ap.add_argument("--port", type=int, default=None, help="TCP port (default 4560 + i)")
     ap.add_argument("--dt", type=float, default=0.001, help="physics step, s")
-    ap.add_argument("--actuator-timeout", type=float, default=0.5, help="wall seconds")
-    ap.add_argument("--on-timeout", choices=("hold", "stop"), default="hold")
+    ap.add_argument("--actuator-timeout", type=float, default=0.5,
+                    help="wall seconds without the answer: a stall (reported) with --on-timeout "
+                         "wait, the failsafe's trigger with hold / stop")
+    ap.add_argument("--on-timeout", choices=("wait", "hold", "stop"), default="wait",
+                    help="wait (default): lockstep, wait for the autopilot however long it takes; "
+                         "hold: not lockstep, fly the last command at real-time pace until it "
+                         "answers; stop: end the run (exit 3)")
     ap.add_argument("--truth-log", type=Path, default=None, metavar="FILE.npy",
                     help="stream every step's ground truth to this .npy (sitl.truth; "
                          "634 MB per simulated hour at 1 kHz)")
@@ -332,7 +404,7 @@ def main(argv: list[str] | None = None) -> int:
         wall = time.perf_counter() - wall0
         log(f"t = {core.t_s:.3f} s simulated in {wall:.2f} s wall; lockstep steps "
             f"{sim.lockstep_steps}, freewheel {sim.freewheel_steps}, timeouts {sim.timeouts}, "
-            f"dropped frames {sim.parser.counters.dropped}")
+            f"stalls {sim.stalls}, dropped frames {sim.parser.counters.dropped}")
         lat = sim.latency
         if lat.count:
             log(f"sensor->actuator latency median {lat.quantile(0.5) * 1e6:.0f} us, "

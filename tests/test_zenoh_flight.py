@@ -320,9 +320,9 @@ def test_killed_autopilot_is_detected_by_the_simulator_over_zenoh(tmp_path, rout
 
 @pytest.mark.slow
 def test_silent_then_killed_simulator_over_zenoh_autopilot_recovers(tmp_path, router):
-    """SIGSTOP the simulator: silence > --link-timeout is reported and the link comes back on
-    SIGCONT; SIGKILL it: the autopilot reports the link lost, and a new simulator on the same
-    endpoint is served again without restarting the autopilot."""
+    """SIGSTOP the simulator: silence > --link-timeout is reported as a stall (no failsafe) and
+    the flight resumes on SIGCONT; SIGKILL it: the autopilot reports the link lost, and a new
+    simulator on the same endpoint is served again without restarting the autopilot."""
     i = _instance()
     sim, ap = _pair(router, i, "hover", 600.0, tmp_path / "t.npy", speed=1.0,
                     once=False, ap_extra=("--link-timeout", "0.3"))
@@ -333,7 +333,8 @@ def test_silent_then_killed_simulator_over_zenoh_autopilot_recovers(tmp_path, ro
         os.kill(sim.p.pid, signal.SIGSTOP)
         assert ap.wait_for("sim link silent for 0.3 s", 5) is not None, ap.text()
         os.kill(sim.p.pid, signal.SIGCONT)
-        assert ap.wait_for("sim link back", 5) is not None, ap.text()
+        assert ap.wait_for("resumed where it stopped", 5) is not None, ap.text()
+        assert "safe state" not in ap.text()
         t_kill = time.monotonic()
         os.kill(sim.p.pid, signal.SIGKILL)
         t_seen = ap.wait_for("sim link lost", 5)

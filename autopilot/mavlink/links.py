@@ -209,6 +209,11 @@ class GcsLinks:
             for p in self.ports:
                 p.send(b)
 
+    def announce(self, severity: int, text: str) -> None:
+        """A STATUSTEXT from the server now, not a flight event (the sim link's stall reports:
+        they must not enter the flight logic, whose events follow simulated time)."""
+        self._broadcast([self.surface.statustext(severity, text)])
+
     def poll_wall(self, now: float) -> None:
         """Handle whatever the ground stations sent; answers go back to the sender."""
         for p in self.ports:
