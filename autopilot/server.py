@@ -94,10 +94,13 @@ class SimLinkClient:
                 log(f"connected to the simulator at {where}")
                 if self.pair and isinstance(stream, TcpSimStream):
                     self.pair = False  # once: the process stays where it went
-                    cpu = pair_on_one_cpu(stream.stream.sock, self.connector.port)
+                    cpu, why = pair_on_one_cpu(stream.stream.sock, self.connector.port)
                     if cpu is not None:
                         log(f"paired with the simulator on CPU {cpu} (same host; --pair off "
                             "leaves the placement to the scheduler)")
+                    else:
+                        log(f"not pairing with the simulator: {why}; the scheduler places "
+                            "this process")
                 return stream
             if not announced:
                 log(f"waiting for the simulator at {where}")

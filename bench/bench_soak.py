@@ -16,11 +16,19 @@ MB per simulated hour; target <= 1), the lockstep factor the simulator reports, 
     .venv/bin/python bench/bench_soak.py                    # 1 simulated hour (~12-15 min wall)
     .venv/bin/python bench/bench_soak.py --sim-minutes 15   # shorter
     .venv/bin/python bench/bench_soak.py --truth-log        # with the streamed truth log
+    .venv/bin/python bench/bench_soak.py --load             # every CPU kept busy meanwhile
+
+``--load [N]`` runs N busy processes (default: one per CPU) for the whole soak, as a machine
+that builds or tests while it flies: lockstep must bend the wall clock only, so the summary
+counts the sim-link stalls each process waited out, the link failsafes ("watchdog trips") and
+the landings (EXTENDED_SYS_STATE leaving IN_AIR) in the logger's telemetry: both of the
+latter must stay 0. The load processes end with the bench (each watches its parent).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import socket
 import subprocess
@@ -138,6 +146,41 @@ class Churn:
             self.sent += 1
 
 
+# a busy CPU that stops by itself once its parent (this bench) is gone, however it ended
+BUSY_LOOP = ("import os\np = os.getppid()\nwhile os.getppid() == p:\n"
+             "    for _ in range(200000):\n        pass\n")
+
+
+def start_load(n: int) -> list[subprocess.Popen]:
+    return [subprocess.Popen([sys.executable, "-c", BUSY_LOOP]) for _ in range(n)]
+
+
+def landings(tlog: Path) -> int:
+    """How often the vehicle left the air: EXTENDED_SYS_STATE.landed_state going from IN_AIR to
+    anything else (telemetry follows simulated time, so none comes after the run's end)."""
+    from gcs_tools.logs.tlog import read_tlog_set
+
+    records, _ = read_tlog_set(tlog)
+    count, was_in_air = 0, False
+    for r in records:
+        if r.msgid != M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
+            continue
+        in_air = M.MAVLink_extended_sys_state_message.unpacker.unpack(
+            bytes(r.payload).ljust(2, b"\0")[:2])[1] == M.MAV_LANDED_STATE_IN_AIR
+        count += was_in_air and not in_air
+        was_in_air = in_air
+    return count
+
+
+def watchdog_trips(ap_log: str, sim_ended: bool) -> int:
+    """The autopilot's sim-link failsafes ("safe state"), without the run's own end: the
+    simulator closes the link when its duration is over."""
+    lines = [line for line in ap_log.splitlines() if "safe state" in line]
+    if sim_ended and lines and "sim link lost" in lines[-1]:
+        lines.pop()
+    return len(lines)
+
+
 def slope_mb_per_h(t_min: np.ndarray, rss: np.ndarray, warmup_min: float) -> float:
     """Least-squares slope of RSS over simulated time after the warm-up, MB per hour."""
     keep = (t_min >= warmup_min) & np.isfinite(rss)
@@ -171,6 +214,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="one-shot UDP clients per wall second (0: none)")
     ap.add_argument("--truth-log", action="store_true", help="the simulator streams its truth")
     ap.add_argument("--out", type=Path, default=None, help="figure and run directory")
+    ap.add_argument("--load", type=int, nargs="?", const=os.cpu_count() or 2, default=0,
+                    metavar="N", help="N busy processes during the soak (alone: one per CPU)")
     args = ap.parse_args(argv)
     if not args.sim_minutes > args.warmup_minutes + 1:
         print("bench_soak: --sim-minutes must exceed --warmup-minutes by > 1", file=sys.stderr)
@@ -183,6 +228,7 @@ def main(argv: list[str] | None = None) -> int:
     run_dir = out / "run"
     run_dir.mkdir(parents=True, exist_ok=True)
     clock = SimClock(run_dir / "flight.tlog")
+    load = start_load(max(0, args.load))
     procs = start_vehicle(k, run_dir, args.sim_minutes * 60.0, args.truth_log)
     sim = procs["sitl"]
     churn = Churn(args.churn, API_LOCAL_PORT + k)
@@ -190,7 +236,8 @@ def main(argv: list[str] | None = None) -> int:
     t_rows: list[float] = []
     table: dict[str, list[float]] = {r: [] for r in ROLES}
     print(f"soak: {args.sim_minutes:g} simulated min at full speed (vehicle instance {k}), churn "
-          f"{args.churn:g} clients/s, truth log {'on' if args.truth_log else 'off'}; {run_dir}")
+          f"{args.churn:g} clients/s, truth log {'on' if args.truth_log else 'off'}, "
+          f"{len(load)} busy processes; {run_dir}")
     print(f"{'sim min':>8} {'wall s':>8}" + "".join(f"{r:>11}" for r in ROLES) + "  (RSS MB)")
     wall0 = time.perf_counter()
     next_min = 0.0
@@ -213,6 +260,9 @@ def main(argv: list[str] | None = None) -> int:
         rc_ap = procs["autopilot"].wait(30)  # --once: it leaves with the simulator
         procs["logger"].terminate()
         procs["logger"].wait(10)
+        for p in load:
+            p.kill()
+            p.wait()
     wall = time.perf_counter() - wall0
     sim_text = (run_dir / "sitl.log").read_text()
     m = re.search(r"real-time factor ([\d.]+) in lockstep", sim_text)
@@ -221,15 +271,21 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\nsimulator exit {sim.returncode}, autopilot {rc_ap} after {wall:.0f} s wall; "
           f"{churn.sent} one-shot clients; lockstep {m.group(1) if m else '?'}x real time"
           + (f", latency median {lat.group(1)} us, p99 {lat.group(2)} us" if lat else ""))
-    silences = (run_dir / "autopilot.log").read_text().count("sim link silent")
-    if silences:  # the autopilot's wall-clock watchdog: a loaded machine trips it, and it lands
-        print(f"note: the autopilot saw the sim link silent for 0.5 s wall {silences} time(s) "
-              "(machine load) and went to its failsafe, so the vehicle did not hover throughout")
+    ap_text = (run_dir / "autopilot.log").read_text()
+    trips = watchdog_trips(ap_text, sim.returncode == 0)
+    landed = landings(run_dir / "flight.tlog")
+    sim_stalls = re.search(r"timeouts \d+, stalls (\d+)", sim_text)
+    ap_stalls = re.search(r"sim link stalls (\d+)", ap_text)
+    print(f"\n{'sim-link stalls waited out (sitl / autopilot)':<48}"
+          f"{sim_stalls.group(1) if sim_stalls else '?'} / "
+          f"{ap_stalls.group(1) if ap_stalls else '?'}")
+    print(f"{'watchdog trips (sim-link failsafes)':<48}{trips}  (target 0)")
+    print(f"{'landings before the end':<48}{landed}  (target 0)")
     if sim.returncode != 0:
         print(sim_text[-2000:], file=sys.stderr)
     print(f"\n{'process':<13}{'RSS start':>10}{'RSS end':>10}{'slope MB/h':>12}  "
           f"(after {args.warmup_minutes:g} simulated min; target <= {TARGET_MB_PER_H:g})")
-    ok = sim.returncode == 0 and t.size > 2
+    ok = sim.returncode == 0 and t.size > 2 and trips == 0 and landed == 0
     for r in ROLES:
         a = np.array(table[r])
         s = slope_mb_per_h(t, a, args.warmup_minutes)

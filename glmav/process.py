@@ -13,7 +13,11 @@ Pairing (``--pair auto``, the default of both servers): when neither ``--cpu`` n
 host (loopback, or the same address at both ends), each end pins itself, on its own, to the CPU
 of the sim-link port, :func:`pair_cpu` (``4560 + i`` -> the CPU of instance i, the CPU
 ``glmav-stack`` gives pair i). Both ends know that port, so they agree without a word on the
-wire. ``--pair off`` leaves the placement to the scheduler.
+wire. ``--pair off`` leaves the placement to the scheduler. When a pairing cannot be made (a
+remote peer, a CPU mask without that CPU: ``taskset``, a container's cpuset), the process says
+why in one line and stays where the scheduler puts it. Pinning happens once the link is up,
+after start-up (imports, numba kernels loaded or compiled): a start-up confined to one shared CPU
+under load is what made early paired runs sit silent for tens of seconds.
 
 Also here: :class:`Stop` and :func:`stop_on_signals`, how every long-running process ends on
 SIGTERM / SIGINT.
@@ -80,18 +84,31 @@ def same_host(sock: socket.socket) -> bool:
         return False
 
 
-def pair_on_one_cpu(sock: socket.socket, sim_port: int) -> int | None:
+def pair_on_one_cpu(sock: socket.socket, sim_port: int,
+                    cpus: list[int] | None = None) -> tuple[int | None, str]:
     """Pin this process to :func:`pair_cpu` of ``sim_port`` when ``sock`` (the sim link) joins
-    two processes of this host; the CPU, or None when the peer is remote or the CPU is not in
-    this process's mask (nothing changed)."""
-    if not same_host(sock) or not hasattr(os, "sched_setaffinity"):
-        return None
-    cpu = pair_cpu(sim_port)
+    two processes of this host. ``(cpu, "")`` when pinned; ``(None, why)`` when not, with the
+    placement left as it was (the scheduler's): the peer is remote, the platform has no CPU
+    affinity, the CPU is not in this process's mask ``cpus`` (default: its own), or the kernel
+    refused."""
+    if not hasattr(os, "sched_setaffinity"):
+        return None, "no CPU affinity on this platform"
+    if not same_host(sock):
+        try:
+            peer = sock.getpeername()[0]
+        except (OSError, IndexError):
+            peer = "not an IP peer"
+        return None, f"the other end ({peer}) is not on this host"
+    pool = available_cpus() if cpus is None else cpus
+    cpu = pair_cpu(sim_port, pool)
+    allowed = available_cpus()
+    if cpu not in allowed:
+        return None, f"CPU {cpu} is not one of this process's CPUs {allowed}"
     try:
-        pin_to_cpu(cpu)
-    except (ValueError, OSError):
-        return None
-    return cpu
+        os.sched_setaffinity(0, {cpu})
+    except OSError as exc:
+        return None, f"CPU {cpu}: {exc.strerror or exc}"
+    return cpu, ""
 
 
 def settle_for_lockstep(cpu: int | None) -> None:

@@ -273,10 +273,12 @@ class SimServer:
             log(f"autopilot connected at t = {self.core.t_s:.3f} s")
             if self.pair and isinstance(stream, TcpSimStream):
                 self.pair = False  # once: the process stays where it went
-                cpu = pair_on_one_cpu(stream.stream.sock, self.server.server.port)
+                cpu, why = pair_on_one_cpu(stream.stream.sock, self.server.server.port)
                 if cpu is not None:
                     log(f"paired with the autopilot on CPU {cpu} (same host; --pair off "
                         "leaves the placement to the scheduler)")
+                else:
+                    log(f"not pairing with the autopilot: {why}; the scheduler places this process")
             try:
                 self.run_connection(stream)
             except LinkClosed as exc:

@@ -7,7 +7,7 @@ import socket
 
 import pytest
 
-from glmav.process import available_cpus, pair_cpu, same_host
+from glmav.process import available_cpus, pair_cpu, pair_on_one_cpu, same_host
 from tests.procs import Proc, free_port
 
 
@@ -70,3 +70,28 @@ def test_processes_started_by_hand_share_the_cpu_of_their_port(pair):
     finally:
         ap.kill()
         sim.terminate()
+
+
+def test_a_pairing_that_cannot_be_made_says_why_and_changes_nothing():
+    """No pinning without both ends on this host, nor onto a CPU outside this process's mask:
+    (None, a one-line reason) and the mask as it was."""
+    before = os.sched_getaffinity(0)
+    a, b = socket.socketpair()
+    try:
+        cpu, why = pair_on_one_cpu(a, 4560)
+        assert cpu is None and "is not on this host" in why
+    finally:
+        a.close()
+        b.close()
+    srv = socket.create_server(("127.0.0.1", 0))
+    cli = socket.create_connection(srv.getsockname())
+    conn, _ = srv.accept()
+    try:
+        outside = max(available_cpus()) + 1  # a CPU this process may not run on
+        cpu, why = pair_on_one_cpu(cli, 4560, cpus=[outside])
+        assert cpu is None
+        assert why == f"CPU {outside} is not one of this process's CPUs {available_cpus()}"
+    finally:
+        for s in (cli, conn, srv):
+            s.close()
+    assert os.sched_getaffinity(0) == before
