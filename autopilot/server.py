@@ -150,7 +150,7 @@ class SimLinkClient:
         last_rx = time.monotonic()
         silent, self._lost = self._lost, False
         stalled = False  # silent for more than link_timeout_s, connection still up
-        before = None
+        before = (None, 0)  # (last sensor time, its step) when the stall began
         frames = []
         while True:
             if self.spin_s > 0.0:  # the next step's frames usually follow within microseconds
@@ -177,7 +177,7 @@ class SimLinkClient:
                     frames = stream.recv_frames()
                 if frames:
                     if stalled:
-                        before = core.last_sensor_usec
+                        before = (core.last_sensor_usec, core.sensor_step_us)
                     reply = core.handle(frames)
                     if reply:
                         stream.send(reply)
@@ -205,20 +205,20 @@ class SimLinkClient:
             if (silent or stalled) and self.gcs is not None:
                 self.gcs.tick_wall(now)
 
-    def _stall_over(self, before: int | None, waited_s: float) -> None:
+    def _stall_over(self, before: tuple, waited_s: float) -> None:
         """Frames after a stall. In lockstep the simulator waited: its next step is the one
         after the last (the flight resumes where it stopped). A step further on means it ran
         on without the autopilot's answers (a simulator that is not in lockstep, or lost
         frames): the vehicle flew open loop, the link failsafe of a lost link follows."""
         core = self.core
-        after = core.last_sensor_usec
+        (last, step), after = before, core.last_sensor_usec
         t = core.meas.t_s if core.meas is not None else 0.0
-        if before is None or after is None or after - before == core.sensor_step_us:
+        if last is None or after is None or step == 0 or after - last <= step:
             log(f"sim link stalled {waited_s:.2f} s at t = {t:.3f} s; resumed where it stopped")
             if self.gcs is not None:
                 self.gcs.announce(NOTICE, f"Sim link stalled {waited_s:.1f} s, resumed")
             return
-        ran_s = (after - before) * 1e-6
+        ran_s = (after - last) * 1e-6
         log(f"sim link silent for {waited_s:.2f} s and the simulator ran {ran_s:.3f} s on "
             f"without the autopilot (not lockstep): safe state at t = {t:.3f} s")
         self.failsafes += 1

@@ -29,6 +29,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+# a busy CPU that stops by itself once its parent (this bench) is gone, however it ended
+BUSY_LOOP = ("import os\np = os.getppid()\nwhile os.getppid() == p:\n"
+             "    for _ in range(200000):\n        pass\n")
 
 
 def free_port() -> int:
@@ -122,8 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     out = args.out or Path(tempfile.mkdtemp(prefix="pairing-"))
     out.mkdir(parents=True, exist_ok=True)
-    load = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
-            for _ in range(max(0, args.load))]
+    load = [subprocess.Popen([sys.executable, "-c", BUSY_LOOP]) for _ in range(max(0, args.load))]
     rows, stalls, placements, bad_rc = [], 0, Counter(), 0
     wall0 = time.monotonic()
     try:

@@ -20,7 +20,10 @@
 #  9. the bridge-network variant (compose.bridge.yaml): healthy, telemetry reaches the host via
 #     host.docker.internal, and the published scripts port answers (arm/disarm both ways);
 # 10. the fleet service: GLMAV_VEHICLES=2 in one container (glmav-stack): healthy, a HEARTBEAT
-#     from each sysid, one .tlog holding both.
+#     from each sysid, one .tlog holding both;
+# 11. the gun launch through compose;
+# 12. lockstep: scenario2 flown quietly and with the autopilot's and the simulator's containers
+#     paused (docker pause) mid-flight: the same truth log bit for bit, the pauses reported.
 # Progress lines "docker-test: ..."; a PASS/FAIL summary at the end.
 set -uo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
@@ -363,5 +366,68 @@ check "launch: compose up (GLMAV_SCENARIO=launch)" compose up -d --no-build sitl
 t=$(date +%s.%N)
 check "launch: phases in order (launch, apogee, deploy, recovered), then HOLD" launch_phases
 say "launch to HOLD seen $(secs "$t") s after up"
+
+# --- 12. lockstep through compose: a paused container changes nothing ------------------------
+# scenario2 for 8 simulated s at real-time pace, flown twice: quietly, then with the autopilot's
+# and the simulator's containers each paused (docker pause: the cgroup freezer) for 2 s mid-flight.
+# The ground truth must be the same bit for bit; each pause is waited out and reported as a
+# stall by the other side ("sim link stalled N s"), never a failsafe.
+det_flight() {  # det_flight NAME [pause]: fly, copy the truth out to $work/NAME.npy
+  local name=$1 pause=${2:-} end sim
+  cat >"$work/lockstep.yaml" <<YAML
+services:
+  sitl:
+    command: ["sitl", "--duration", "8", "--truth-log", "/tmp/truth.npy"]
+    restart: "no"
+  autopilot:
+    command: ["autopilot", "--once", "--no-gcs"]
+    restart: "no"
+YAML
+  docker-compose -p "$project" -f "$cfile" -f "$work/lockstep.yaml" up -d --no-build sitl autopilot \
+    || return 1
+  sim=$(cid sitl)
+  end=$(($(date +%s) + 90))
+  until docker logs "$sim" 2>&1 | grep -q "lockstep on"; do
+    (($(date +%s) < end)) || { say "$name: no lockstep"; return 1; }
+    sleep 0.2
+  done
+  if [ -n "$pause" ]; then
+    sleep 1; docker pause "$(cid autopilot)" >/dev/null; sleep 2
+    docker unpause "$(cid autopilot)" >/dev/null
+    sleep 1; docker pause "$sim" >/dev/null; sleep 2; docker unpause "$sim" >/dev/null
+  fi
+  [ "$(timeout 120 docker wait "$sim")" = 0 ] || { say "$name: simulator failed"; return 1; }
+  timeout 30 docker wait "$(cid autopilot)" >/dev/null
+  docker cp "$sim:/tmp/truth.npy" "$work/$name.npy" || return 1
+  docker logs "$sim" >"$work/$name-sitl.log" 2>&1
+  docker logs "$(cid autopilot)" >"$work/$name-autopilot.log" 2>&1
+  compose down -v >/dev/null 2>&1
+}
+same_truth() {
+  "$py" - "$work/quiet.npy" "$work/paused.npy" <<'PY'
+import sys
+import numpy as np
+a, b = np.load(sys.argv[1]), np.load(sys.argv[2])
+bad = [k for k in a.dtype.names if not np.array_equal(a[k], b[k])]
+print(f"{len(a)} and {len(b)} truth rows; fields that differ: {bad or 'none'}")
+sys.exit(1 if bad or len(a) != 8001 else 0)
+PY
+}
+stalls_reported() {
+  grep -q "sim link stalled [0-9.]* s" "$work/paused-sitl.log" \
+    && grep -q "sim link stalled [0-9.]* s" "$work/paused-autopilot.log" \
+    && ! grep -q "not lockstep" "$work/paused-autopilot.log" \
+    && ! grep -q "sim link stalled" "$work/quiet-sitl.log"
+}
+check "launch: torn down (down -v)" down || exit 1
+k=$(pick_index)
+[ -n "$k" ] || die "no free vehicle index"
+project=glmav-test-lockstep-$k
+export GLMAV_SCENARIO=scenario2 GLMAV_SPEED=1 GLMAV_INSTANCE=$k
+check "lockstep: scenario2 flown quietly" det_flight quiet || exit 1
+check "lockstep: flown again, autopilot and simulator containers paused 2 s each" \
+  det_flight paused pause || exit 1
+check "lockstep: the paused flight's truth equals the quiet one's bit for bit" same_truth
+check "lockstep: each pause reported as a stall by the other side, no failsafe" stalls_reported
 say "build $build_s s; up to here $(secs "$T0") s"
 # --- teardown: the EXIT trap (down -v, nothing left, summary) --------------------------------

@@ -122,7 +122,9 @@ class Telemetry:
 
 def _busy(n: int) -> list[subprocess.Popen]:
     """``n`` processes that keep a CPU busy each, until killed."""
-    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+    loop = ("import os\np = os.getppid()\nwhile os.getppid() == p:\n"
+            "    for _ in range(200000):\n        pass\n")  # ends with the test, however
+    return [subprocess.Popen([sys.executable, "-c", loop]) for _ in range(n)]
 
 
 def _fly(tmp_path, name: str, link: str, *, busy: bool, stops: bool) -> dict:

@@ -13,7 +13,7 @@ LinkClosed when the other end is gone), ``send(bytes)``, ``wait(timeout)``, ``fd
   simulator starts serving when its sensor publisher matches that subscriber, so the first
   sensor frames always find their answer's way back. An end whose publisher stops matching (the
   other process ended or was killed, its session closed) reports the link lost, as a closed TCP
-  connection would; a frozen peer is caught by the timeouts, as on TCP.
+  connection would; a frozen peer is a stall, waited out as on TCP (sitl.server, autopilot.server).
 """
 
 from __future__ import annotations
