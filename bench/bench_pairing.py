@@ -11,12 +11,21 @@ was placed (paired on one CPU / why not), wall seconds from the autopilot's star
 
     .venv/bin/python bench/bench_pairing.py --rounds 200
     .venv/bin/python bench/bench_pairing.py --rounds 20 --load 0     # an idle machine
+    .venv/bin/python bench/bench_pairing.py --rounds 10 --cold 3     # 3 with empty numba caches
+
+Why: early paired runs sat silent for tens of seconds after both ends connected, twice in about
+eight, under load. The kernels were then compiled in the first lockstep steps, after each end had
+pinned itself to the one CPU they share with the load, so both compiles queued on one busy CPU
+(the simulator logs nothing until its first step is done). They are loaded or compiled while the
+cores are built, before the link and the pinning (``--cold`` rounds check that nothing compiles
+afterwards: a compile inside a step is a stall both ends report).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -43,10 +52,10 @@ def free_port() -> int:
 class Child:
     """A process whose output lines are read with their arrival times."""
 
-    def __init__(self, argv: list[str]):
+    def __init__(self, argv: list[str], env: dict | None = None):
         self.p = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE,
                                   stderr=subprocess.STDOUT, text=True,
-                                  env=dict(os.environ, PYTHONUNBUFFERED="1"))
+                                  env=dict(os.environ, PYTHONUNBUFFERED="1", **(env or {})))
         self.lines: list[tuple[float, str]] = []
         self.t = threading.Thread(target=self._read, daemon=True)
         self.t.start()
@@ -68,17 +77,17 @@ class Child:
         self.t.join(2)
 
 
-def one_round(sim_s: float, stall_s: float) -> dict:
+def one_round(sim_s: float, stall_s: float, env: dict | None = None) -> dict:
     port = free_port()
     py = sys.executable
     sim = Child([py, "-m", "sitl.server", "--scenario", "hover", "--duration", str(sim_s),
-                 "--port", str(port)])
+                 "--port", str(port)], env)
     t0 = time.monotonic()
     while sim.first("listening") is None and sim.p.poll() is None and time.monotonic() - t0 < 60:
         time.sleep(0.01)
     t_ap = time.monotonic()
     ap = Child([py, "-m", "autopilot.server", "--scenario", "hover", "--sim-port", str(port),
-                "--once", "--no-gcs"])
+                "--once", "--no-gcs"], env)
     out = {"stall": None}
     try:
         while True:
@@ -111,6 +120,9 @@ def one_round(sim_s: float, stall_s: float) -> dict:
                                  if "not pairing" in line), "not paired, no reason given")
     out["logs"] = f"--- sitl\n{sim.text()}\n--- autopilot\n{ap.text()}\n"
     out["rc"] = (sim.p.returncode, ap.p.returncode)
+    m_sim = re.search(r"timeouts \d+, stalls (\d+)", sim.text())
+    m_ap = re.search(r"sim link stalls (\d+)", ap.text())
+    out["stalls"] = (int(m_sim.group(1)) if m_sim else 0) + (int(m_ap.group(1)) if m_ap else 0)
     return out
 
 
@@ -122,15 +134,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sim-seconds", type=float, default=1.0)
     ap.add_argument("--stall-s", type=float, default=20.0)
     ap.add_argument("--out", type=Path, default=None, help="where the logs of stalls go")
+    ap.add_argument("--cold", type=int, default=0, metavar="N",
+                    help="the first N rounds on an empty numba cache each (everything compiles "
+                         "before the link; nothing may compile after it)")
     args = ap.parse_args(argv)
     out = args.out or Path(tempfile.mkdtemp(prefix="pairing-"))
     out.mkdir(parents=True, exist_ok=True)
     load = [subprocess.Popen([sys.executable, "-c", BUSY_LOOP]) for _ in range(max(0, args.load))]
-    rows, stalls, placements, bad_rc = [], 0, Counter(), 0
+    rows, stalls, placements, bad_rc, waits = [], 0, Counter(), 0, 0
     wall0 = time.monotonic()
     try:
         for k in range(args.rounds):
-            r = one_round(args.sim_seconds, args.stall_s)
+            env = ({"NUMBA_CACHE_DIR": tempfile.mkdtemp(prefix="numba-", dir=out)}
+                   if k < args.cold else None)
+            r = one_round(args.sim_seconds, args.stall_s, env)
+            waits += r["stalls"]
             placements[r["placement"]] += 1
             if r["stall"] is not None:
                 stalls += 1
@@ -156,6 +174,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{time.monotonic() - wall0:.0f} s wall; logs of failures in {out}")
     print(f"{'stalls':<28}{stalls}")
     print(f"{'other failures (exit code)':<28}{bad_rc}")
+    print(f"{'lockstep waits > 0.5 s':<28}{waits}  (stalls waited out, sitl + autopilot)")
     for what, count in placements.most_common():
         print(f"{'placement: ' + what:<28}{count}")
     if rows:

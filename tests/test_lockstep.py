@@ -65,13 +65,14 @@ def test_lockstep_run_equals_in_process_wire_run(tmp_path, scenario, duration):
 @pytest.mark.slow
 def test_a_first_run_that_compiles_the_kernels_is_still_exact(tmp_path):
     """A fresh checkout has no numba cache: both processes compile their kernels (seconds)
-    before the link starts, not inside a lockstep step, so the autopilot's link timeout never
-    fires and the flight is the in-process one, bit for bit."""
+    before the link starts, not inside a lockstep step, so neither end waits for the other
+    longer than the stall threshold and the flight is the in-process one, bit for bit."""
     cold = {"NUMBA_CACHE_DIR": str(tmp_path / "numba-cache")}  # empty: everything compiles
     truth, sim, ap = _fly(tmp_path, "circle", 2.0, env=cold)
     assert any((tmp_path / "numba-cache").rglob("*.nbi"))  # it did compile, into that cache
-    assert "freewheel 0, timeouts 0" in sim.text(), sim.text()
-    assert "silent" not in ap.text(), ap.text()
+    # a compile inside a lockstep step would hold it for seconds: a stall both ends report
+    assert "freewheel 0, timeouts 0, stalls 0" in sim.text(), sim.text()
+    assert "stalled" not in ap.text() and "sim link stalls 0" in ap.text(), ap.text()
     rec = run_closed_loop(load_scenario("circle"), load_flight_plan("circle"), load_gains("paper"),
                           duration_s=2.0, wire=True)
     np.testing.assert_array_equal(truth["x"][:, 0:3], rec.p)

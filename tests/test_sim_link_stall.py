@@ -1,5 +1,6 @@
-"""The autopilot's view of a silent simulator: a stall it waits out, or a clock that ran on.
+"""A silent peer on the sim link: a stall that the other side waits out, or a clock that ran on.
 
+The simulator waits for a silent autopilot (a scripted client) and goes on from the same step.
 A scripted simulator on a test socket sends lockstep steps, falls silent for longer than
 ``--link-timeout``, then goes on either with the next step (a lockstep simulator that was
 descheduled or paused: a stall, reported, no failsafe) or with a step half a second later (a
@@ -16,7 +17,7 @@ from pymavlink.dialects.v20 import common as M
 
 from glmav.mav import hil
 from glmav.mav.codec import StreamParser
-from tests.procs import Proc
+from tests.procs import Proc, free_port
 
 pytestmark = pytest.mark.processes
 
@@ -94,3 +95,39 @@ def test_a_silent_simulator_is_a_stall_unless_its_clock_ran_on(resume_us):
         tel.close()
     # counted in the closing line (the test's own pauses after the resume are stalls too)
     assert "sim link stalls 0," not in ap.text() and "sim link stalls " in ap.text(), ap.text()
+
+
+def test_the_simulator_waits_out_a_silent_autopilot_and_goes_on_from_the_same_step():
+    """A client that answers, falls silent for 0.8 s, then answers again: in lockstep (the
+    default) the simulator waits, reports the stall, and flies every step once; no timeout."""
+    srv_port = free_port()
+    sim = Proc("sitl.server", "--scenario", "hover", "--duration", "0.3", "--port", str(srv_port),
+               "--actuator-timeout", "0.3")
+    try:
+        assert sim.wait_for("listening", 60) is not None, sim.text()
+        c = socket.create_connection(("127.0.0.1", srv_port), timeout=10)
+        parser, answered, paused = StreamParser(), 0, False
+        while True:
+            data = c.recv(65536)
+            if not data:
+                break
+            for f in parser.feed(data):
+                if f.msgid != hil.MSG_ID_HIL_SENSOR:
+                    continue
+                if answered == 100 and not paused:
+                    paused = True
+                    time.sleep(0.8)
+                t = hil.decode_hil_sensor(f.payload).time_usec
+                assert t == answered * 1000  # every step once, in order: nothing skipped
+                c.sendall(hil.encode_hil_actuator_controls(
+                    hil.hil_actuator_controls(t, (0.5, 0.5, 0.0, 0.0), True)))
+                answered += 1
+        c.close()
+        assert sim.wait(20) == 0, sim.text()
+    finally:
+        sim.kill()
+    out = sim.text()
+    assert "sim link stalled: no HIL_ACTUATOR_CONTROLS for 0.3" in out, out
+    assert "at t = 0.100 s; waiting (lockstep)" in out, out
+    assert "s at t = 0.100 s; resumed where it stopped" in out, out
+    assert "lockstep steps 300, freewheel 0, timeouts 0, stalls 1," in out, out
