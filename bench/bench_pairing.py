@@ -77,13 +77,15 @@ class Child:
         self.t.join(2)
 
 
-def one_round(sim_s: float, stall_s: float, env: dict | None = None) -> dict:
+def one_round(sim_s: float, stall_s: float, env: dict | None = None,
+              start_s: float = 180.0) -> dict:
     port = free_port()
     py = sys.executable
     sim = Child([py, "-m", "sitl.server", "--scenario", "hover", "--duration", str(sim_s),
                  "--port", str(port)], env)
     t0 = time.monotonic()
-    while sim.first("listening") is None and sim.p.poll() is None and time.monotonic() - t0 < 60:
+    while (sim.first("listening") is None and sim.p.poll() is None
+           and time.monotonic() - t0 < start_s):
         time.sleep(0.01)
     t_ap = time.monotonic()
     ap = Child([py, "-m", "autopilot.server", "--scenario", "hover", "--sim-port", str(port),
@@ -99,8 +101,8 @@ def one_round(sim_s: float, stall_s: float, env: dict | None = None) -> dict:
             if t_conn is not None and t_lock is None and now - t_conn > stall_s:
                 out["stall"] = f"no lockstep {stall_s:g} s after the autopilot connected"
                 break
-            if t_conn is None and now - t_ap > 60:
-                out["stall"] = "the autopilot did not connect within 60 s"
+            if t_conn is None and now - t_ap > start_s:  # start-up (imports, kernels) too slow
+                out["stall"] = f"the autopilot did not connect within {start_s:g} s"
                 break
             if t_lock is not None and now - t_lock > stall_s + sim_s * 10:
                 out["stall"] = "lockstep on, but the run did not end"
@@ -176,7 +178,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'other failures (exit code)':<28}{bad_rc}")
     print(f"{'lockstep waits > 0.5 s':<28}{waits}  (stalls waited out, sitl + autopilot)")
     for what, count in placements.most_common():
-        print(f"{'placement: ' + what:<28}{count}")
+        label = f"placement: {what}"
+        print(f"{label:<28}{count}" if len(label) < 28 else f"{label}: {count}")
     if rows:
         a = np.array(rows, dtype=float)
         for j, name in enumerate(("to lockstep", "to the end")):
