@@ -108,7 +108,10 @@ def test_the_simulator_waits_out_a_silent_autopilot_and_goes_on_from_the_same_st
         c = socket.create_connection(("127.0.0.1", srv_port), timeout=10)
         parser, answered, paused = StreamParser(), 0, False
         while True:
-            data = c.recv(65536)
+            try:
+                data = c.recv(65536)
+            except ConnectionResetError:  # the simulator ended with our last answer unread
+                break
             if not data:
                 break
             for f in parser.feed(data):
