@@ -14,9 +14,10 @@ was placed (paired on one CPU / why not), wall seconds from the autopilot's star
     .venv/bin/python bench/bench_pairing.py --rounds 10 --cold 3     # 3 with empty numba caches
 
 Why: early paired runs sat silent for tens of seconds after both ends connected, twice in about
-eight, under load. The kernels were then compiled in the first lockstep steps, after each end had
-pinned itself to the one CPU they share with the load, so both compiles queued on one busy CPU
-(the simulator logs nothing until its first step is done). They are loaded or compiled while the
+eight, under load. The likely cause, from the history: the numba kernels were then compiled in
+the first lockstep steps, after each end had pinned itself to the one CPU they share with the
+load, so both compiles queued on one busy CPU (the simulator logs nothing until its first step
+is done). They are loaded or compiled while the
 cores are built, before the link and the pinning (``--cold`` rounds check that nothing compiles
 afterwards: a compile inside a step is a stall both ends report).
 """

@@ -16,8 +16,9 @@ of the sim-link port, :func:`pair_cpu` (``4560 + i`` -> the CPU of instance i, t
 wire. ``--pair off`` leaves the placement to the scheduler. When a pairing cannot be made (a
 remote peer, a CPU mask without that CPU: ``taskset``, a container's cpuset), the process says
 why in one line and stays where the scheduler puts it. Pinning happens once the link is up,
-after start-up (imports, numba kernels loaded or compiled): a start-up confined to one shared CPU
-under load is what made early paired runs sit silent for tens of seconds.
+after start-up (imports, numba kernels loaded or compiled): kernels compiled inside the first
+steps, on the one CPU a pinned pair shares with the load, are the likely cause of the early
+paired runs that sat silent for tens of seconds (``bench/bench_pairing.py``).
 
 Also here: :class:`Stop` and :func:`stop_on_signals`, how every long-running process ends on
 SIGTERM / SIGINT.
