@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import signal
 import socket
 import subprocess
 import sys
@@ -129,6 +130,10 @@ def one_round(sim_s: float, stall_s: float, env: dict | None = None,
     return out
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rounds", type=int, default=200)
@@ -141,6 +146,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="the first N rounds on an empty numba cache each (everything compiles "
                          "before the link; nothing may compile after it)")
     args = ap.parse_args(argv)
+    signal.signal(signal.SIGTERM, _interrupt)  # a `timeout` still gets the summary
     out = args.out or Path(tempfile.mkdtemp(prefix="pairing-"))
     out.mkdir(parents=True, exist_ok=True)
     load = [subprocess.Popen([sys.executable, "-c", BUSY_LOOP]) for _ in range(max(0, args.load))]
