@@ -9,10 +9,16 @@ System ids are unique: with a zenoh link the autopilot holds the liveliness toke
 ``glmav/<sysid>/alive`` and refuses to start (exit 2, "sysid N already in use") when another one
 holds it; on UDP the same happens when its ground-station ports are taken.
 
-Sim-link faults: silence for more than ``--link-timeout`` s of wall time, or a dropped TCP link,
-is reported (log line, STATUSTEXT), the flight logic is told (failsafe: safe state), and the
-autopilot reconnects when the simulator returns. A link the simulator closes after its end notice
-(glmav.mav.hil.is_sim_ended) is "simulation ended", not a fault.
+Sim-link faults. The autopilot's clock is the simulator's, so in lockstep a silent simulator is
+a stall, not a fault: silence for more than ``--link-timeout`` s of wall time is reported (log
+line and STATUSTEXT "Sim link stalled", again with its length "sim link stalled N s" when the
+next step comes, counted in the closing line), HEARTBEAT goes on at 1 Hz of wall time, and the
+flight resumes where it stopped; no failsafe. A simulator that closed the link (it left or
+restarted), or one that ran on without the answers during the silence (not lockstep: its
+``--on-timeout hold``), is a lost link: reported, the flight logic is told (failsafe: safe
+state), and the autopilot reconnects when the simulator returns.
+A link the simulator closes after its end notice (glmav.mav.hil.is_sim_ended) is "simulation
+ended", not a fault.
 
 The local origin and home come from the simulator's first fix (autopilot.navigation.origin);
 ``--home`` is an override checked against it: farther than 5 m is one line and exit 2.
@@ -32,6 +38,7 @@ import sys
 import time
 from pathlib import Path
 
+from autopilot.commander.events import NOTICE, WARNING
 from autopilot.commander.launch import LaunchSequence
 from autopilot.commander.modes import FlightManager
 from autopilot.control import registry
@@ -79,6 +86,8 @@ class SimLinkClient:
         self.spin_s = 0.0
         self.pair = False  # pin to the sim port's CPU when the simulator is on this host
         self._lost = False  # the link dropped: tell the core when frames flow again
+        self.stalls = 0  # silences of more than link_timeout_s that the simulator waited out
+        self.failsafes = 0  # silences it did not wait out (it ran on): link failsafe
         self._next_gcs_poll = 0.0
 
     def _connect(self):
@@ -92,10 +101,13 @@ class SimLinkClient:
                 log(f"connected to the simulator at {where}")
                 if self.pair and isinstance(stream, TcpSimStream):
                     self.pair = False  # once: the process stays where it went
-                    cpu = pair_on_one_cpu(stream.stream.sock, self.connector.port)
+                    cpu, why = pair_on_one_cpu(stream.stream.sock, self.connector.port)
                     if cpu is not None:
                         log(f"paired with the simulator on CPU {cpu} (same host; --pair off "
                             "leaves the placement to the scheduler)")
+                    else:
+                        log(f"not pairing with the simulator: {why}; the scheduler places "
+                            "this process")
                 return stream
             if not announced:
                 log(f"waiting for the simulator at {where}")
@@ -124,6 +136,7 @@ class SimLinkClient:
                 if self.core.sim_ended:  # the simulator said so first: not a fault
                     log("simulation ended" + ("" if self.once else ": waiting for the next"))
                 else:
+                    self.failsafes += 1
                     log(f"sim link lost ({exc}): safe state, reconnecting")
                     self.core.sim_link_lost()
                     self._lost = True
@@ -146,6 +159,8 @@ class SimLinkClient:
             sim_no = sim_fd if isinstance(sim_fd, int) else sim_fd.fileno()
         last_rx = time.monotonic()
         silent, self._lost = self._lost, False
+        stalled = False  # silent for more than link_timeout_s, connection still up
+        before = (None, 0)  # (last sensor time, its step) when the stall began
         frames = []
         while True:
             if self.spin_s > 0.0:  # the next step's frames usually follow within microseconds
@@ -171,9 +186,14 @@ class SimLinkClient:
                 if not frames:
                     frames = stream.recv_frames()
                 if frames:
+                    if stalled:
+                        before = (core.last_sensor_usec, core.sensor_step_us)
                     reply = core.handle(frames)
                     if reply:
                         stream.send(reply)
+                    if stalled:
+                        self._stall_over(before, now - last_rx)
+                        stalled = False
                     last_rx = now
                     if silent:
                         log("sim link back")
@@ -184,12 +204,37 @@ class SimLinkClient:
                 frames = []
             if self.gcs is not None and gcs_fds and gcs_ready:
                 self.gcs.poll_wall(now)
-            if not silent and now - last_rx > self.link_timeout_s and not core.sim_ended:
-                silent = True
-                log(f"sim link silent for {self.link_timeout_s:.1f} s: safe state")
-                core.sim_link_lost()
-            if silent and self.gcs is not None:
+            if (not (silent or stalled) and now - last_rx > self.link_timeout_s
+                    and not core.sim_ended):
+                stalled = True
+                self.stalls += 1
+                t = core.meas.t_s if core.meas is not None else 0.0
+                log(f"sim link silent for {self.link_timeout_s:.1f} s at t = {t:.3f} s: "
+                    "stalled, waiting for the simulator (lockstep)")
+                if self.gcs is not None:
+                    self.gcs.announce(WARNING, "Sim link stalled: waiting for the simulator")
+            if (silent or stalled) and self.gcs is not None:
                 self.gcs.tick_wall(now)
+
+    def _stall_over(self, before: tuple, waited_s: float) -> None:
+        """Frames after a stall. In lockstep the simulator waited: its next step is the one
+        after the last (the flight resumes where it stopped). A step further on means it ran
+        on without the autopilot's answers (a simulator that is not in lockstep, or lost
+        frames): the vehicle flew open loop, the link failsafe of a lost link follows."""
+        core = self.core
+        (last, step), after = before, core.last_sensor_usec
+        t = core.meas.t_s if core.meas is not None else 0.0
+        if last is None or after is None or step == 0 or after - last <= step:
+            log(f"sim link stalled {waited_s:.2f} s at t = {t:.3f} s; resumed where it stopped")
+            if self.gcs is not None:
+                self.gcs.announce(NOTICE, f"Sim link stalled {waited_s:.1f} s, resumed")
+            return
+        ran_s = (after - last) * 1e-6
+        log(f"sim link silent for {waited_s:.2f} s and the simulator ran {ran_s:.3f} s on "
+            f"without the autopilot (not lockstep): safe state at t = {t:.3f} s")
+        self.failsafes += 1
+        core.sim_link_lost()
+        core.sim_link_restored()
 
 
     def _wait_zenoh(self, stream, gcs_fds: list) -> list:
@@ -220,7 +265,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "zenoh:?... (sysid 1+i)")
     ap.add_argument("--sim-host", default=None, help="default 127.0.0.1")
     ap.add_argument("--sim-port", type=int, default=None, help="default 4560 + i")
-    ap.add_argument("--link-timeout", type=float, default=0.5, help="sim-link silence, wall s")
+    ap.add_argument("--link-timeout", type=float, default=0.5,
+                    help="sim-link silence reported as a stall after this many wall s")
     ap.add_argument("--once", action="store_true",
                     help="exit when the simulator closes the link instead of reconnecting")
     ap.add_argument("--gcs", action="append", default=None, metavar="SPEC",
@@ -397,7 +443,8 @@ def main(argv: list[str] | None = None) -> int:
     c = core.counters()
     log(f"sensor messages {c.sensor_msgs}, rejected {c.rejected}, out of order "
         f"{c.out_of_order}, rate mismatches {c.rate_mismatch}, "
-        f"dropped frames {client.parser.counters.dropped}")
+        f"dropped frames {client.parser.counters.dropped}, sim link stalls {client.stalls}, "
+        f"failsafes {client.failsafes}")
     return 0
 
 
