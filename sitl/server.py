@@ -141,10 +141,17 @@ class SimServer:
         self.core.step()
 
     def run_connection(self, stream) -> None:
-        """Serve one autopilot until the run ends (returns) or the link drops (LinkClosed)."""
+        """Serve one autopilot until the run ends (returns, after the end notice) or the link
+        drops (LinkClosed)."""
         if self.on_timeout == "wait":
             self.run_lockstep(stream)
-            return
+        else:
+            self.run_failsafe(stream)
+        stream.send(self.wire.end_frame())  # the scenario is over: say so before closing
+
+    def run_failsafe(self, stream) -> None:
+        """The link that is not strict lockstep (``--on-timeout hold|stop``): a grace period,
+        then freewheeling at real-time pace while the autopilot is silent."""
         core = self.core
         self.parser = stream.parser
         self._last_lockstep = None
@@ -210,7 +217,6 @@ class SimServer:
             t_sent = time.perf_counter()  # before send: a peer on this CPU may run inside it
             stream.send(frames_out)
         self.record()
-        stream.send(self.wire.end_frame())  # the scenario is over: say so before closing
 
     def run_lockstep(self, stream) -> None:
         """``--on-timeout wait``: strict lockstep from the first step, as PX4's lockstep
