@@ -78,9 +78,13 @@ def test_the_same_command_line_gives_the_same_values():
         [s[k] for k in ("home", "controller", "preset")] == ["47.1,8.2,400", "pid", "x.toml"]
 
 
-def test_controller_choices_are_the_registry_and_bad_values_exit_2(capsys):
+def test_controller_names_the_registry_and_bad_values_exit_2(capsys):
     for prog in ("glmav-autopilot", "glmav-stack up"):
-        assert list(_action(PARSERS[prog], "--controller").choices) == list(registry.names())
+        action = _action(PARSERS[prog], "--controller")
+        # any name: a user's own law (module:Class, entry point) too; the registry refuses an
+        # unknown one at start with one line (tests/autopilot/control/test_user_law.py)
+        assert action.choices is None
+        assert f"({', '.join(registry.names())}, or a law of your own" in action.help
     for prog in ("glmav-sitl", "glmav-autopilot"):
         with pytest.raises(SystemExit) as exc:
             PARSERS[prog].parse_args(["--pair", "sometimes"])
