@@ -154,6 +154,8 @@ class AutopilotCore:
         launch = self.launch
         if launch is not None and launch.active:
             return self._launch_control(meas)
+        if launch is not None:  # after a gun launch: the hand-over's filtered estimate
+            meas = launch.estimate(meas)
         flight = self.flight
         ref = flight.reference(meas) if flight.armed() else None
         self.reference = ref
@@ -175,22 +177,29 @@ class AutopilotCore:
         controller = self.controller
         cstate = self.cstate
         if cstate is None:
-            self.cstate = cstate = controller.initial_state(meas, ref)
+            start = meas if launch is None else launch.take_start_measurement(meas)
+            self.cstate = cstate = controller.initial_state(start, ref)
         self.cstate, out = controller.update(cstate, meas, ref)
         self.output = out
-        self.command = command = out.command
+        command = out.command
+        if launch is not None and launch.blending(meas.t_s):  # after a gun launch's recovery
+            command = launch.blend(meas, self.state_msg.attitude_quaternion, command)
+        self.command = command
         flight.after_control(meas, out)
         return command
 
     def _launch_control(self, meas: Measurement) -> ActuatorCommand:
         """The launch sequence's command; after its hand-over the selected law starts from
-        the estimate (``initial_state`` at the next step, no state carried over)."""
+        the sequence's filtered measurement (``initial_state`` at the next step, no state
+        carried over) and its command is blended in (``LaunchSequence.blend``)."""
         msg = self.state_msg
         self.command = self.launch.control(meas, msg.attitude_quaternion,
                                            hil.accel_from_hil_state(msg))
         self.cstate = None
         self.output = None
-        self.flight.after_control(meas, None)
+        # at the hand-over the flight logic starts its hold from the filtered measurement
+        self.flight.after_control(meas if self.launch.active else self.launch.estimate(meas),
+                                  None)
         return self.command
 
     def sim_link_lost(self) -> None:

@@ -43,6 +43,7 @@ import numpy as np
 
 from autopilot.commander.launch import LaunchPhase
 from autopilot.control import registry
+from autopilot.control.handover import HandoverConfig
 from autopilot.navigation.flight_plan import load_flight_plan
 from gcs_tools.launch.launch_run import fly, make_cores, recovery_metrics, stabilised_mask, tilt
 from glmav import frames
@@ -52,7 +53,7 @@ from sitl.scenario import NoiseConfig, load_scenario
 
 LIMIT_S = 6.0
 MAX_LOSS_M = 20.0
-AFTER_HANDOVER_S = 0.5
+AFTER_HANDOVER_S = (0.5, 2.0)  # held windows, s after the selected law is alone
 SETTLE_S = 0.2  # autopilot.commander.launch.LaunchConfig.settle_s
 ALT_M = 150.0
 
@@ -78,53 +79,71 @@ def sample_state(rng: np.random.Generator) -> tuple[tuple[float, ...], dict]:
 
 _CTX: dict = {}
 
+#: The hand-over variants: "blend" (the default LaunchSequence: warm-up with the filter, the
+#: command ramp, the filter kept as the law's estimate), "blend-raw" (the same start, then the
+#: law on the raw measurements) and "switch" (the former one: the selected law starts at once
+#: from the last raw measurement, no filter, no ramp).
+HANDOVERS = {"blend": HandoverConfig(),
+             "blend-raw": HandoverConfig(keep_filter=False),
+             "switch": HandoverConfig(warmup_s=0.0, blend_s=0.0, keep_filter=False)}
 
-def _init(controller: str, noise: float) -> None:
-    sc = load_scenario("launch")
-    sc = dataclasses.replace(sc, noise=NoiseConfig(relative_level=noise,
-                                                   position_ref_ned_m=(0.0, 0.0, -ALT_M)))
-    _CTX.update(scenario=sc, plan=load_flight_plan("launch"), vt=load_vehicle(),
-                vn=load_vehicle(nominal=True), controller=controller)
+
+def _init() -> None:
+    _CTX.update(scenario=load_scenario("launch"), plan=load_flight_plan("launch"),
+                vt=load_vehicle(), vn=load_vehicle(nominal=True))
 
 
-def run_one(job: tuple[int, int]) -> dict:
-    """Fly sample ``index`` of seed ``seed`` (its own generator: reproducible one by one)."""
-    index, seed = job
+def run_one(job: tuple[str, float, str, int, int]) -> dict:
+    """Fly sample ``index`` of seed ``seed`` with ``controller``, relative noise ``noise`` and
+    hand-over variant ``mode`` (its own generator: reproducible one by one)."""
+    controller, noise, mode, index, seed = job
     rng = np.random.default_rng([seed, index])
     x0, params = sample_state(rng)
     c = _CTX
-    sc = dataclasses.replace(c["scenario"], seed=seed * 100003 + index)
-    law = registry.build(c["controller"], c["vn"])
+    sc = dataclasses.replace(c["scenario"], seed=seed * 100003 + index,
+                             noise=NoiseConfig(relative_level=noise,
+                                               position_ref_ned_m=(0.0, 0.0, -ALT_M)))
+    law = registry.build(controller, c["vn"])
     sim, ap, fm = make_cores(sc, c["plan"], law, c["vt"], c["vn"], 1.0 / law.rate_hz)
     sim.x = x0
     sim.launch.mode = LaunchMode(Phase.BALLISTIC)
     seq = ap.launch
+    seq.handover = HANDOVERS[mode]
     seq.phase = LaunchPhase.BALLISTIC  # the shot is in flight: the apogee timer fires at once
     seq.t_launch_s = -seq.config.apogee_timeout_s
+    h = seq.handover
+    span = h.warmup_s + h.blend_s  # recovered event -> the selected law alone
+    t_end = LIMIT_S + span + AFTER_HANDOVER_S[-1]
 
     def stop(s, a) -> bool:
-        done = not seq.active and s.t_s >= seq.t_recovered_s + AFTER_HANDOVER_S
-        return done or s.t_s >= LIMIT_S + AFTER_HANDOVER_S
+        done = not seq.active and s.t_s >= seq.t_recovered_s + span + AFTER_HANDOVER_S[-1]
+        return done or s.t_s >= t_end
 
-    rec = fly(sim, ap, fm, LIMIT_S + AFTER_HANDOVER_S, stop=stop)
+    rec = fly(sim, ap, fm, t_end, stop=stop)
     m = recovery_metrics(rec, SETTLE_S, c["vt"])
     handed = not seq.active
-    post = rec.t > seq.t_recovered_s if handed else np.zeros(len(rec.t), bool)
-    at = np.abs(rec.t - seq.t_recovered_s) < 0.5e-3 if handed else np.zeros(len(rec.t), bool)
-    xp = rec.x[post]
-    t_h = seq.t_recovered_s - seq.t_apogee_s if handed else None
+    t_rec = seq.t_recovered_s
+    at = np.abs(rec.t - t_rec) < 0.5e-3 if handed else np.zeros(len(rec.t), bool)
+    t_h = t_rec - seq.t_apogee_s if handed else None
     true_ok = bool(handed and at.any() and stabilised_mask(rec.x[at]).all())
-    held = bool(handed and stabilised_mask(xp).all())
+    row = {"controller": controller, "noise": noise, "handover": mode, "index": index,
+           **params}
+    for after in AFTER_HANDOVER_S:  # from the recovered event to `after` past the blend's end
+        win = (rec.t >= t_rec) & (rec.t <= t_rec + span + after + 1e-9) if handed else None
+        full = handed and rec.t[-1] >= t_rec + span + after - 1e-9
+        row[f"held_{after:g}"] = bool(full and stabilised_mask(rec.x[win]).all())
+    xp = rec.x[rec.t >= t_rec] if handed else rec.x[:0]
     ok = (t_h is not None and t_h <= LIMIT_S and true_ok
           and m["altitude_lost_m"] <= MAX_LOSS_M)
-    return {"index": index, **params, "ok": bool(ok), "time_s": t_h, "true_ok": true_ok,
-            "held": held, "true_time_s": m.get("time_to_stabilised_s"),
-            "loss_m": m["altitude_lost_m"], "peak_rate_rad_s": m["peak_rate_rad_s"],
-            "peak_tilt_deg": m["peak_tilt_deg"], "saturation": m["saturation_fraction"],
-            "post_tilt_deg": float(np.degrees(tilt(xp)).max()) if len(xp) else None,
-            "post_speed_m_s": float(np.linalg.norm(xp[:, 3:6], axis=1).max()) if len(xp)
-            else None,
-            "rotor_at_limit": m["rotor_at_limit_fraction"]}
+    row.update({
+        "ok": bool(ok), "time_s": t_h, "true_ok": true_ok,
+        "true_time_s": m.get("time_to_stabilised_s"),
+        "loss_m": m["altitude_lost_m"], "peak_rate_rad_s": m["peak_rate_rad_s"],
+        "peak_tilt_deg": m["peak_tilt_deg"], "saturation": m["saturation_fraction"],
+        "post_tilt_deg": float(np.degrees(tilt(xp)).max()) if len(xp) else None,
+        "post_speed_m_s": float(np.linalg.norm(xp[:, 3:6], axis=1).max()) if len(xp) else None,
+        "rotor_at_limit": m["rotor_at_limit_fraction"]})
+    return row
 
 
 def figure(rows: list[dict], out: Path, title: str) -> Path:
@@ -159,69 +178,103 @@ def figure(rows: list[dict], out: Path, title: str) -> Path:
     return p
 
 
+def _names(text: str) -> list[str]:
+    out = registry.names() if text == "all" else tuple(x for x in text.split(",") if x)
+    for n in out:
+        if n not in registry.names():
+            raise ValueError(f"unknown controller {n!r} (known: {', '.join(registry.names())})")
+    return list(out)
+
+
+def summary_table(rows: list[dict]) -> list[str]:
+    """One line per (controller, noise, hand-over variant), markdown."""
+    lines = ["| controller | noise | hand-over | stabilised <= 6 s | held 0.5 s after | "
+             "held 2 s after | max tilt after the recovered event [deg] | time median / max [s] "
+             "| loss max [m] |", "|---|---|---|---|---|---|---|---|---|"]
+    keys = sorted({(r["controller"], r["noise"], r["handover"]) for r in rows},
+                  key=lambda k: (registry.names().index(k[0]), k[1], k[2]))
+    for key in keys:
+        rs = [r for r in rows if (r["controller"], r["noise"], r["handover"]) == key]
+        n = len(rs)
+        tt = np.array([r["time_s"] for r in rs if r["time_s"] is not None])
+        pt = [r["post_tilt_deg"] for r in rs if r["post_tilt_deg"] is not None]
+        lines.append(
+            f"| {key[0]} | {100 * key[1]:g} % | {key[2]} | {sum(r['ok'] for r in rs)}/{n} | "
+            f"{sum(r['held_0.5'] for r in rs)}/{n} | {sum(r['held_2'] for r in rs)}/{n} | "
+            f"{max(pt) if pt else math.nan:.1f} | "
+            f"{np.median(tt) if tt.size else math.nan:.2f} / "
+            f"{tt.max() if tt.size else math.nan:.2f} | {max(r['loss_m'] for r in rs):.1f} |")
+    return lines
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--samples", type=int, default=1000)
+    ap.add_argument("--samples", type=int, default=100)
     ap.add_argument("--seed", type=int, default=15)
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--controller", default="paper", choices=registry.names())
-    ap.add_argument("--noise", type=float, default=0.0,
-                    help="relative measurement noise (default 0; the paper's scenarios: 0.03)")
+    ap.add_argument("--controller", default="all",
+                    help="comma-separated registry names, or 'all' (default)")
+    ap.add_argument("--noise", default="0,0.03",
+                    help="comma-separated relative measurement noise levels (default 0 and the "
+                         "paper's 0.03)")
+    ap.add_argument("--handover", default="blend", choices=sorted(HANDOVERS),
+                    help="blend (the sequence's hand-over), blend-raw (its start only) or switch "
+                         "(the former one)")
+    ap.add_argument("--indices", default=None,
+                    help="comma-separated sample indices (default: 0 .. samples-1)")
     ap.add_argument("--out", type=Path, default=Path("runs/recovery_envelope"))
     args = ap.parse_args(argv)
-    if args.samples < 1 or args.workers < 1 or args.noise < 0.0:
+    try:
+        laws = _names(args.controller)
+        noises = [float(x) for x in args.noise.split(",") if x]
+        indices = (list(range(args.samples)) if args.indices is None
+                   else [int(x) for x in args.indices.split(",") if x])
+    except ValueError as e:
+        print(f"bench_recovery_envelope: {e}", file=sys.stderr)
+        return 2
+    if (args.samples < 1 or args.workers < 1 or not noises or not indices
+            or min(noises) < 0.0 or min(indices) < 0):
         print("bench_recovery_envelope: --samples, --workers must be >= 1, --noise >= 0",
               file=sys.stderr)
         return 2
-    jobs = [(i, args.seed) for i in range(args.samples)]
+    jobs = [(law, nz, args.handover, i, args.seed) for law in laws for nz in noises
+            for i in indices]
     rows: list[dict] = []
     t0 = time.perf_counter()
-    with mp.get_context("spawn").Pool(args.workers, _init, (args.controller, args.noise)) as pool:
-        for r in pool.imap_unordered(run_one, jobs, chunksize=4):
+    with mp.get_context("spawn").Pool(args.workers, _init) as pool:
+        for r in pool.imap_unordered(run_one, jobs, chunksize=2):
             rows.append(r)
             n_ok = sum(x["ok"] for x in rows)
             el = time.perf_counter() - t0
-            eta = el / len(rows) * (args.samples - len(rows))
-            print(f"\r  {len(rows)}/{args.samples} flown, {n_ok} ok, {el:.0f} s, "
+            eta = el / len(rows) * (len(jobs) - len(rows))
+            print(f"\r  {len(rows)}/{len(jobs)} flown, {n_ok} ok, {el:.0f} s, "
                   f"~{eta:.0f} s left", end="", file=sys.stderr, flush=True)
     print(file=sys.stderr)
-    rows.sort(key=lambda r: r["index"])
-    ok = [r for r in rows if r["ok"]]
-    tt = np.array([r["time_s"] for r in rows if r["time_s"] is not None])
-    loss = np.array([r["loss_m"] for r in rows])
-    frac = len(ok) / len(rows)
-    post_t = np.array([r["post_tilt_deg"] for r in rows if r["post_tilt_deg"] is not None])
-    post_v = np.array([r["post_speed_m_s"] for r in rows if r["post_speed_m_s"] is not None])
-    if post_t.size:
-        print(f"after the hand-over ({AFTER_HANDOVER_S:g} s): largest tilt median "
-              f"{np.median(post_t):.1f} / max {post_t.max():.1f} deg, largest speed median "
-              f"{np.median(post_v):.2f} / max {post_v.max():.2f} m/s")
-    held = sum(r["held"] for r in rows)
-    print(f"held through {AFTER_HANDOVER_S:g} s after the hand-over (true state stabilised): "
-          f"{held}/{len(rows)}")
-    print(f"| samples | stabilised <= {LIMIT_S:g} s, loss <= {MAX_LOSS_M:g} m | time median / "
-          "p95 / max [s] | loss median / p95 / max [m] | peak rate max [rad/s] |")
-    print("|---|---|---|---|---|")
-    print(f"| {len(rows)} | {len(ok)} ({100 * frac:.1f} %) | {np.median(tt):.2f} / "
-          f"{np.percentile(tt, 95):.2f} / {tt.max():.2f} | {np.median(loss):.1f} / "
-          f"{np.percentile(loss, 95):.1f} / {loss.max():.1f} | "
-          f"{max(r['peak_rate_rad_s'] for r in rows):.1f} |")
+    rows.sort(key=lambda r: (r["controller"], r["noise"], r["index"]))
+    for line in summary_table(rows):
+        print(line)
     for r in rows:
-        if not r["ok"]:
-            print(f"  failed #{r['index']}: tilt {r['tilt_deg']:.0f} deg, v_h {r['v_h_m_s']:.1f}"
-                  f" m/s, cross rate {r['cross_rate_rad_s']:.1f}, spin {r['spin_rad_s']:.1f}, "
-                  f"hand-over {r['time_s']}, true state ok {r['true_ok']}, loss "
+        if not (r["ok"] and r["held_2"]):
+            print(f"  #{r['index']} {r['controller']} noise {r['noise']:g}: ok {r['ok']}, held "
+                  f"0.5/2 s {r['held_0.5']}/{r['held_2']}, tilt {r['tilt_deg']:.0f} deg, v_h "
+                  f"{r['v_h_m_s']:.1f} m/s, hand-over {r['time_s']}, post tilt "
+                  f"{r['post_tilt_deg']}, post speed {r['post_speed_m_s']}, loss "
                   f"{r['loss_m']:.1f} m")
     args.out.mkdir(parents=True, exist_ok=True)
-    title = (f"recovery envelope, closed loop over MAVLink ({args.controller}, noise "
-             f"{100 * args.noise:g} %): {len(ok)}/{len(rows)} within {LIMIT_S:g} s and "
-             f"{MAX_LOSS_M:g} m")
-    fig = figure(rows, args.out, title)
-    summary = {"samples": len(rows), "ok": len(ok), "fraction": frac, "seed": args.seed,
-               "controller": args.controller, "noise": args.noise,
-               "wall_s": time.perf_counter() - t0, "rows": rows}
+    written = []
+    if len(laws) == 1 and len(noises) == 1:
+        ok = sum(r["ok"] for r in rows)
+        title = (f"recovery envelope, closed loop over MAVLink ({laws[0]}, noise "
+                 f"{100 * noises[0]:g} %): {ok}/{len(rows)} within {LIMIT_S:g} s and "
+                 f"{MAX_LOSS_M:g} m")
+        written.append(figure(rows, args.out, title))
+    summary = {"samples": len(indices), "seed": args.seed, "controllers": laws,
+               "noise": noises, "handover": args.handover,
+               "handover_config": dataclasses.asdict(HANDOVERS[args.handover]),
+               "wall_s": time.perf_counter() - t0, "table": summary_table(rows), "rows": rows}
     (args.out / "envelope.json").write_text(json.dumps(summary, indent=1) + "\n")
-    print(f"wrote {fig}, {args.out / 'envelope.json'} ({summary['wall_s']:.0f} s wall)")
+    written.append(args.out / "envelope.json")
+    print(f"wrote {', '.join(map(str, written))} ({summary['wall_s']:.0f} s wall)")
     return 0
 
 

@@ -17,7 +17,16 @@ over to the normal modes (HOLD at the recovery point, or an uploaded mission). P
 - ``RECOVER``: the recovery law (:class:`autopilot.control.recovery.RecoveryController`, valid at
   any attitude, the rotor-speed ramp from the deployment command) brakes the vehicle to rest.
   **Recovered** when :func:`autopilot.control.recovery.stabilised` (tilt < 5 deg, speed
-  < 0.5 m/s, body rate < 0.5 rad/s) has held for ``settle_s``; then ``DONE``: the hand-over.
+  < 0.5 m/s, body rate < 0.5 rad/s) has held for ``settle_s``; then the hand-over
+  (:mod:`autopilot.control.handover`, any law of the ControlLaw contract):
+- ``HANDOVER``: the recovery law keeps flying for ``HandoverConfig.warmup_s`` while a
+  complementary filter converges on the live measurements; then ``DONE``: the point to hold
+  (:attr:`LaunchSequence.recovery_point`) and the selected law's start
+  (:meth:`LaunchSequence.take_start_measurement`) are the filtered ones, and for
+  ``HandoverConfig.blend_s`` the command ramps from the recovery law's to the selected law's
+  (:meth:`LaunchSequence.blend`, called by the autopilot's control step while
+  :meth:`LaunchSequence.blending`); with ``HandoverConfig.keep_filter`` the filter stays the
+  autopilot's position and attitude from then on (:meth:`LaunchSequence.estimate`).
 
 The recovery law needs the attitude as a quaternion: :func:`recovery_measurement` adapts the
 autopilot's measurement and the HIL_STATE_QUATERNION quaternion (body FRD -> NED, w first, no
@@ -31,6 +40,8 @@ import math
 from dataclasses import dataclass
 
 from autopilot.commander.events import INFO, NOTICE, Event, event
+from autopilot.control import handover
+from autopilot.control.handover import HandoverConfig
 from autopilot.control.recovery import (
     RecoveryController,
     RecoveryGains,
@@ -40,7 +51,6 @@ from autopilot.control.recovery import (
     RecoveryState,
     stabilised,
 )
-from glmav import frames
 from glmav.config import require_positive
 from glmav.params import VehicleParams
 from glmav.signals import ActuatorCommand, Measurement, Vec3
@@ -54,6 +64,7 @@ class LaunchPhase(enum.Enum):
     TUBE = "tube"
     BALLISTIC = "ballistic"
     RECOVER = "recover"
+    HANDOVER = "handover"  # the recovery law flies, the measurement filter converges
     DONE = "done"
 
 
@@ -98,9 +109,12 @@ class LaunchSequence:
     drained with :meth:`pop_events`; :attr:`deploy` is the controls[4] flag."""
 
     def __init__(self, vehicle: VehicleParams, config: LaunchConfig | None = None,
-                 gains: RecoveryGains | None = None) -> None:
+                 gains: RecoveryGains | None = None,
+                 handover_config: HandoverConfig | None = None) -> None:
         self.config = LaunchConfig() if config is None else config
         self.config.validate()
+        self.handover = HandoverConfig() if handover_config is None else handover_config
+        self.handover.validate()
         self.recovery = RecoveryController(vehicle, gains)
         self.phase = LaunchPhase.TUBE
         self.deploy = False
@@ -112,6 +126,10 @@ class LaunchSequence:
         self._above = 0
         self._rstate: RecoveryState | None = None
         self._stable_since: float | None = None
+        self._filter: handover.FilterState | None = None
+        self._start: Measurement | None = None  # the selected law's start (filtered)
+        self.t_handover_s = math.nan  # end of the warm-up: the selected law starts
+        self.t_blend0_s = math.nan  # the first blended step
 
     @property
     def active(self) -> bool:
@@ -149,13 +167,62 @@ class LaunchSequence:
             self._rstate = self.recovery.initial_state(recovery_measurement(meas, q_wxyz))
         rm = recovery_measurement(meas, q_wxyz)
         self._rstate, self.output = self.recovery.update(self._rstate, rm, RecoveryReference())
+        if self.phase is LaunchPhase.HANDOVER:
+            self._filter = handover.complementary_step(self._filter, meas,
+                                                       self.handover.filter_tau_s)
+            if t - self.t_recovered_s >= self.handover.warmup_s - 1e-9:
+                self._hand_over(meas)
+            return self.output.command
         if stabilised(rm, c.tilt_max_rad, c.speed_max_m_s, c.rate_max_rad_s):
             if self._stable_since is None:
                 self._stable_since = t
             if t - self._stable_since >= c.settle_s - 1e-9:
-                self.phase, self.t_recovered_s = LaunchPhase.DONE, t
-                self.recovery_point = (meas.p_ned_m, frames.euler_from_quat(rm.q_wxyz)[2])
+                self.phase, self.t_recovered_s = LaunchPhase.HANDOVER, t
+                self._filter = handover.filter_start(meas)
                 self._note(t, f"Recovered {t - self.t_apogee_s:.1f} s after deploy", NOTICE)
+                if self.handover.warmup_s <= 0.0:
+                    self._hand_over(meas)
         else:
             self._stable_since = None
         return self.output.command
+
+    def _hand_over(self, meas: Measurement) -> None:
+        """End of the warm-up: hold the filtered point, start the law from the filtered
+        measurement (module doc)."""
+        start = handover.filtered_measurement(self._filter, meas)
+        self.phase, self.t_handover_s = LaunchPhase.DONE, meas.t_s
+        self._start = start
+        self.recovery_point = (start.p_ned_m, start.eta_rad[2])
+
+    def estimate(self, meas: Measurement) -> Measurement:
+        """After the hand-over with ``HandoverConfig.keep_filter``: the filter stepped on
+        ``meas`` and its p, eta (v, omega as measured); otherwise ``meas``."""
+        if self.phase is not LaunchPhase.DONE or not self.handover.keep_filter:
+            return meas
+        self._filter = handover.complementary_step(self._filter, meas,
+                                                   self.handover.filter_tau_s)
+        return handover.filtered_measurement(self._filter, meas)
+
+    def take_start_measurement(self, meas: Measurement) -> Measurement:
+        """Where the selected law starts: the filtered measurement the first time after the
+        hand-over, ``meas`` afterwards (a later restart of the law is no hand-over)."""
+        start, self._start = self._start, None
+        return meas if start is None else start
+
+    def blending(self, t_s: float) -> bool:
+        """After the hand-over, until the blend is over."""
+        if self.phase is not LaunchPhase.DONE:
+            return False
+        t0 = self.t_blend0_s
+        return math.isnan(t0) or t_s < t0 + self.handover.blend_s
+
+    def blend(self, meas: Measurement, q_wxyz: tuple[float, float, float, float],
+              law_command: ActuatorCommand) -> ActuatorCommand:
+        """One blended step: the recovery law on ``meas``, then (1 - s) u_recovery + s u_law
+        (:func:`autopilot.control.handover.blend_weight`; s = 0 at the first call)."""
+        if math.isnan(self.t_blend0_s):
+            self.t_blend0_s = meas.t_s
+        rm = recovery_measurement(meas, q_wxyz)
+        self._rstate, self.output = self.recovery.update(self._rstate, rm, RecoveryReference())
+        s = handover.blend_weight(meas.t_s, self.t_blend0_s, self.handover.blend_s)
+        return handover.blend_commands(self.output.command, law_command, s)
