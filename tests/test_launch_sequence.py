@@ -169,17 +169,19 @@ def flight(request):
     seq = ap.launch
 
     def stop(s, a) -> bool:
-        return not seq.active and s.t_s >= seq.t_recovered_s + 2.0
+        return not seq.active and s.t_s >= seq.t_handover_s + seq.handover.blend_s + 2.0
 
-    rec = LR.fly(sim, ap, fm, 14.0, stop=stop)
+    rec = LR.fly(sim, ap, fm, 15.0, stop=stop)
     return request.param, sim, ap, fm, rec
 
 
 def test_closed_loop_sequence_and_bumpless_handover(flight):
     """Over the wire: the phases in order, the simulator deploys at the step of the command
-    (controls[4]), then the hand-over: the commanded T_z jumps by at most 0.1 N (2.5 % of the
-    weight) and the moments by at most 2e-3 N m (5 % of the 37.5 mN m roll/pitch authority at
-    hover); 2 s later the vehicle holds the recovery point within 0.3 m, level and still."""
+    (controls[4]), then the hand-over (the recovery law's warm-up, HOLD from the end of it):
+    the selected law's first T_z differs from the recovery law's last by at most 0.1 N (2.5 % of
+    the weight) and its moments by at most 2e-3 N m (5 % of the 37.5 mN m roll/pitch authority
+    at hover), before the blend smooths even that; 2 s after the blend the vehicle holds the
+    recovery point within 0.3 m, level and still."""
     name, sim, ap, fm, rec = flight
     seq = ap.launch
     texts = [s for _, s in rec.events]
@@ -189,7 +191,9 @@ def test_closed_loop_sequence_and_bumpless_handover(flight):
     assert idx == sorted(idx), texts
     assert_allclose(sim.launch.mode.t_deploy_s, seq.t_apogee_s, atol=1e-9)
     assert set(np.unique(rec.phase)) == {0, 1, 2, 3}
-    i = int(np.argmax(rec.t >= seq.t_recovered_s))
+    i = int(np.argmax(rec.t >= seq.t_handover_s))
+    assert seq.t_handover_s - seq.t_recovered_s == pytest.approx(seq.handover.warmup_s,
+                                                                 abs=1.5e-3)
     assert rec.mode[i - 1] == 1 and rec.mode[i + 1] == 2  # RECOVER -> HOLD
     assert abs(rec.t_z[i + 1] - rec.t_z[i]) <= 0.1, (rec.t_z[i - 1:i + 3], name)
     assert np.abs(rec.tau[i + 1] - rec.tau[i]).max() <= 2e-3, (rec.tau[i - 1:i + 3], name)
