@@ -1,31 +1,35 @@
-"""The recovery envelope measured with the closed loop (issue 15 phase 2, item 5).
+"""The recovery envelope measured with the closed loop, per control law and noise level.
 
 Each sample is a deployment state flown by the two cores of the processes joined over real
 MAVLink frames (``gcs_tools.launch.launch_run``): the simulator's launch world (its launch
-stepper, sensors, the HIL_STATE_QUATERNION estimate quantised on the wire; ``--noise`` adds the
-scenario's relative measurement noise, e.g. the paper's 0.03), the autopilot's launch sequence
-on that estimate (deployment commanded at the first step by the apogee timer fallback, the
-recovery law with the rotors spinning up from rest while the arms unfold, the hand-over to
+stepper, sensors, the HIL_STATE_QUATERNION estimate quantised on the wire; ``--noise`` lists
+the scenario's relative measurement noise levels, default 0 and the paper's 0.03, with the
+noise's position reference at the deployment point), the autopilot's launch sequence on that
+estimate (deployment commanded at the first step by the apogee timer fallback, the recovery law
+with the rotors spinning up from rest while the arms unfold, the hand-over to each law of
 ``--controller`` when stabilised, then HOLD). The TRUE vehicle is the simulator's, the law's the
-autopilot's nominal one.
+autopilot's nominal one. ``--handover`` picks the hand-over: ``blend`` (the launch sequence's:
+warm-up with the complementary filter, the command ramp, the filter kept;
+autopilot.control.handover), ``blend-raw`` (the same start, then raw measurements) or
+``switch`` (the former hand-over: the law at once from the last raw measurement).
 
 Sampler (seeded): tilt 60-120 deg from the hover attitude about a random horizontal axis, random
 heading, cross body rates up to 5 rad/s in a random direction plus a shaft spin of 0-12 rad/s,
 horizontal speed 0-30 m/s in a random direction, vertical speed +-2 m/s, at 150 m.
 
-Success (issue 15: stabilised hover within 6 s, at most 20 m lost): the recovered event (the
-hand-over, decided on the estimate: stabilised for 0.2 s) came within 6 s of the deployment
-command, the TRUE state was stabilised (tilt < 5 deg, |v| < 0.5 m/s, |omega| < 0.5 rad/s) at
-the hand-over, and at most 20 m of altitude were lost (the estimate lags the truth by a step
-or two, so the 0.2 s window itself is not required of the truth). Each run ends 0.5 s after the
-hand-over (at most 6.5 s); whether the selected controller keeps the true state stabilised
-through that half second is reported separately ("held"), with its largest tilt and speed.
-Prints a progress line, then a table; writes ``envelope.png`` and ``envelope.json`` to --out.
-The campaign engine (``gcs_tools.campaign``) flies tracking runs without the wire, so it does not
-carry the quaternion, the accelerations and controls[4] the launch sequence needs: this loop
-does, on ``--workers`` processes.
+Success (stabilised hover within 6 s, at most 20 m lost): the recovered event (decided on the
+estimate: stabilised for 0.2 s) came within 6 s of the deployment command, the TRUE state was
+stabilised (tilt < 5 deg, |v| < 0.5 m/s, |omega| < 0.5 rad/s) at it, and at most 20 m of
+altitude were lost. "Held 0.5 s" / "held 2 s": the TRUE state stays stabilised from the
+recovered event through the warm-up, the blend and 0.5 s / 2 s of the selected law alone; the
+largest tilt from the recovered event on is reported with it. Prints a progress line, then one
+table row per (law, noise); writes ``envelope.json`` (and ``envelope.png`` for a single law and
+noise level) to --out. The campaign engine (``gcs_tools.campaign``) flies tracking runs without
+the wire, so it does not carry the quaternion, the accelerations and controls[4] the launch
+sequence needs: this loop does, on ``--workers`` processes.
 
-    .venv/bin/python bench/bench_recovery_envelope.py [--samples 1000] [--seed 15] [--workers 2]
+    .venv/bin/python bench/bench_recovery_envelope.py [--samples 100] [--controller all]
+        [--noise 0,0.03] [--handover blend] [--seed 15] [--workers 2]
 """
 
 from __future__ import annotations
