@@ -13,10 +13,13 @@ hand-over"); nothing here depends on which law it is:
        p_f'   = v + (p - p_f) / tau
        eta_f' = W(eta_f) omega + wrap(eta - eta_f) / tau      (W: the ZYX Euler-rate matrix)
 
-   v and omega pass through. At the end the filtered measurement is where the law starts
-   (``ControlLaw.initial_state(filtered, reference)``) and (p_f, psi_f) is the point to hold:
-   neither is one noisy sample any more (a white noise of std sigma leaves sigma sqrt(dt / 2 tau)
-   after a first-order filter: 7 % of sigma for dt = 1 ms, tau = 0.1 s).
+   v and omega pass through. Discretely p_f <- p_pred + k (p - p_pred) with p_pred the rate
+   propagation over the step and k = max(1 / (n + 1), 1 - exp(-dt / tau)) (:func:`filter_gain`):
+   a running mean of the propagated samples first (sigma / sqrt(n) after n samples: 5 % of
+   sigma after the 400 of the warm-up), then a first-order filter (a white noise of std sigma
+   leaves sigma sqrt(k / (2 - k)), 2.2 % for dt = 1 ms, tau = 1 s). At the end the filtered
+   measurement is where the law starts (``ControlLaw.initial_state(filtered, reference)``) and
+   (p_f, psi_f) is the point to hold: neither is one noisy sample any more.
 2. **Blend** (``blend_s``): both laws run on the live measurements and the actuator command is
 
        u = (1 - s) u_recovery + s u_law,   s = 3 x^2 - 2 x^3,   x = (t - t_0) / blend_s
@@ -46,7 +49,7 @@ from glmav.frames import wrap_pi
 from glmav.signals import ActuatorCommand, Measurement, Vec3
 
 __all__ = ["FilterState", "HandoverConfig", "blend_commands", "blend_step_bound",
-           "blend_weight", "complementary_step", "euler_rates", "filter_start",
+           "blend_weight", "complementary_step", "euler_rates", "filter_gain", "filter_start",
            "filtered_measurement"]
 
 
@@ -54,9 +57,9 @@ __all__ = ["FilterState", "HandoverConfig", "blend_commands", "blend_step_bound"
 class HandoverConfig:
     """Durations of the hand-over (module doc)."""
 
-    warmup_s: float = 0.4  # the recovery law flies while the filter converges (4 tau)
+    warmup_s: float = 0.4  # the recovery law flies while the filter averages (400 samples)
     blend_s: float = 0.4  # the command ramp from the recovery law to the selected one
-    filter_tau_s: float = 0.1  # complementary filter's time constant
+    filter_tau_s: float = 3.0  # complementary filter's time constant (after its running mean)
     keep_filter: bool = True  # the filter stays as the selected law's p, eta after the blend
 
     def validate(self) -> None:
@@ -68,11 +71,13 @@ class HandoverConfig:
 
 
 class FilterState(NamedTuple):
-    """The complementary filter: time of the last sample, filtered p (NED) and eta (ZYX)."""
+    """The complementary filter: time of the last sample, filtered p (NED) and eta (ZYX), and
+    the number of samples taken in (the gain's running-mean start)."""
 
     t_s: float
     p_ned_m: Vec3
     eta_rad: Vec3
+    n: int = 1
 
 
 def euler_rates(eta: Vec3, omega: Vec3) -> Vec3:
@@ -88,16 +93,23 @@ def euler_rates(eta: Vec3, omega: Vec3) -> Vec3:
 
 def filter_start(meas: Measurement) -> FilterState:
     """The filter at one measurement."""
-    return FilterState(meas.t_s, tuple(meas.p_ned_m), tuple(meas.eta_rad))
+    return FilterState(meas.t_s, tuple(meas.p_ned_m), tuple(meas.eta_rad), 1)
+
+
+def filter_gain(n: int, dt_s: float, tau_s: float) -> float:
+    """The correction gain of the (n+1)-th sample: 1 / (n + 1) while that is larger (the filter
+    is then the running mean of the rate-propagated samples: sigma / sqrt(n) after n), then
+    1 - exp(-dt / tau) (exact for a held rate: the correction decays by exp(-dt / tau))."""
+    return max(1.0 / (n + 1), 1.0 - math.exp(-dt_s / tau_s))
 
 
 def complementary_step(state: FilterState, meas: Measurement, tau_s: float) -> FilterState:
-    """One step of the module doc's filter over dt = meas.t_s - state.t_s (exact for a held
-    rate: the correction decays by exp(-dt / tau))."""
+    """One step of the module doc's filter over dt = meas.t_s - state.t_s, with the gain of
+    :func:`filter_gain`."""
     dt = meas.t_s - state.t_s
     if dt <= 0.0:
         return state
-    k = 1.0 - math.exp(-dt / tau_s)
+    k = filter_gain(state.n, dt, tau_s)
     v, p, pf = meas.v_ned_m_s, meas.p_ned_m, state.p_ned_m
     ef, e = state.eta_rad, meas.eta_rad
     de = euler_rates(ef, meas.omega_frd_rad_s)
@@ -106,7 +118,7 @@ def complementary_step(state: FilterState, meas: Measurement, tau_s: float) -> F
     p_new = tuple(p_pred[i] + k * (p[i] - p_pred[i]) for i in range(3))
     e_new = (e_pred[0] + k * (e[0] - e_pred[0]), e_pred[1] + k * (e[1] - e_pred[1]),
              wrap_pi(e_pred[2] + k * wrap_pi(e[2] - e_pred[2])))
-    return FilterState(meas.t_s, p_new, e_new)
+    return FilterState(meas.t_s, p_new, e_new, state.n + 1)
 
 
 def filtered_measurement(state: FilterState, meas: Measurement) -> Measurement:
