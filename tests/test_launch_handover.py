@@ -83,6 +83,25 @@ def test_euler_rates_against_the_frames_matrix():
                         euler_rate_matrix(eta) @ w, rtol=1e-10, atol=1e-12)
 
 
+def test_filter_starts_as_the_running_mean():
+    """A point at rest measured with noise: after n samples the filter is their mean (to
+    rounding), the least-squares estimate of a constant, until 1 / n falls below the
+    first-order gain."""
+    rng = np.random.default_rng(5)
+    z = rng.normal(size=(300, 3))
+    zero = (0.0, 0.0, 0.0)
+    ms = [Measurement(k * 1e-3, tuple(z[k]), zero, (0.01 * z[k, 0], 0.0, 0.0), zero)
+          for k in range(300)]
+    f = H.filter_start(ms[0])
+    for k, m in enumerate(ms[1:], start=2):
+        f = H.complementary_step(f, m, 3.0)
+        assert f.n == k
+        assert_allclose(f.p_ned_m, z[:k].mean(axis=0), atol=1e-12)
+        assert_allclose(f.eta_rad[0], 0.01 * z[:k, 0].mean(), atol=1e-14)
+    assert H.filter_gain(10, 1e-3, 3.0) == 1.0 / 11
+    assert_allclose(H.filter_gain(10_000, 1e-3, 3.0), 1.0 - math.exp(-1e-3 / 3.0), rtol=1e-15)
+
+
 def test_filter_attenuates_white_noise_as_a_first_order_filter():
     """At rest, position noise of std 1 m: the filtered std is sqrt(k / (2 - k)) (3 % on
     100 000 samples); the mean stays at the truth."""
