@@ -32,8 +32,9 @@ TRAJECTORY the paper's airborne scenario: armed from the start, tracking the
            trajectory in simulated time.
 LAUNCH     gun-launched start (autopilot.commander.launch): armed in the tube, motors stopped,
            through the shot until the deployment is commanded at the apogee.
-RECOVER    the recovery law from the deployment until stabilised, then HOLD at the recovery
-           point (or MISSION when one was uploaded). Neither is entered by a mode change.
+RECOVER    the recovery law from the deployment until stabilised and through the hand-over's
+           warm-up, then HOLD at the recovery point (or MISSION when one was uploaded) while the
+           selected law's command is blended in. Neither is entered by a mode change.
 ========== =====================================================================================
 
 As PX4 splits its commander and navigator, the FlightManager is the commander: the ground
