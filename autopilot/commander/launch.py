@@ -20,7 +20,9 @@ over to the normal modes (HOLD at the recovery point, or an uploaded mission). P
   < 0.5 m/s, body rate < 0.5 rad/s) has held for ``settle_s``; then the hand-over
   (:mod:`autopilot.control.handover`, any law of the ControlLaw contract):
 - ``HANDOVER``: the recovery law keeps flying for ``HandoverConfig.warmup_s`` while a
-  complementary filter converges on the live measurements; then ``DONE``: the point to hold
+  complementary filter (started in ``RECOVER`` once the shaft is within
+  ``HandoverConfig.filter_tilt_rad`` of the vertical) converges on the live measurements;
+  then ``DONE``: the point to hold
   (:attr:`LaunchSequence.recovery_point`) and the selected law's start
   (:meth:`LaunchSequence.take_start_measurement`) are the filtered ones, and for
   ``HandoverConfig.blend_s`` the command ramps from the recovery law's to the selected law's
@@ -167,9 +169,8 @@ class LaunchSequence:
             self._rstate = self.recovery.initial_state(recovery_measurement(meas, q_wxyz))
         rm = recovery_measurement(meas, q_wxyz)
         self._rstate, self.output = self.recovery.update(self._rstate, rm, RecoveryReference())
+        self._track(meas, rm)
         if self.phase is LaunchPhase.HANDOVER:
-            self._filter = handover.complementary_step(self._filter, meas,
-                                                       self.handover.filter_tau_s)
             if t - self.t_recovered_s >= self.handover.warmup_s - 1e-9:
                 self._hand_over(meas)
             return self.output.command
@@ -178,13 +179,26 @@ class LaunchSequence:
                 self._stable_since = t
             if t - self._stable_since >= c.settle_s - 1e-9:
                 self.phase, self.t_recovered_s = LaunchPhase.HANDOVER, t
-                self._filter = handover.filter_start(meas)
                 self._note(t, f"Recovered {t - self.t_apogee_s:.1f} s after deploy", NOTICE)
                 if self.handover.warmup_s <= 0.0:
                     self._hand_over(meas)
         else:
             self._stable_since = None
         return self.output.command
+
+    def _track(self, meas: Measurement, rm: RecoveryMeasurement) -> None:
+        """The hand-over's filter through the recovery: started once the shaft is within
+        ``HandoverConfig.filter_tilt_rad`` of the vertical (Euler angles well defined), stepped
+        from then on, dropped if the vehicle tilts past it again (HANDOVER: always stepped)."""
+        q = rm.q_wxyz
+        upright = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2])  # cos of the tilt
+        if self.phase is LaunchPhase.RECOVER and upright < math.cos(self.handover.filter_tilt_rad):
+            self._filter = None
+        elif self._filter is None:
+            self._filter = handover.filter_start(meas)
+        else:
+            self._filter = handover.complementary_step(self._filter, meas,
+                                                       self.handover.filter_tau_s)
 
     def _hand_over(self, meas: Measurement) -> None:
         """End of the warm-up: hold the filtered point, start the law from the filtered

@@ -5,9 +5,10 @@ Any law of the :class:`autopilot.control.contract.ControlLaw` contract takes ove
 hand-over"); nothing here depends on which law it is:
 
 1. **Warm-up** (``warmup_s``, the recovery law keeps flying): a complementary filter runs on the
-   live measurements. Position and attitude are noisy, their rates much less so (the paper's
-   relative noise is 3 % of |p - p_ref| against 3 % of |v| and |omega|, small at rest), so the
-   filter follows the rates at high frequency and the measured values at low frequency, with no
+   live measurements (started during the recovery, once the tilt is below ``filter_tilt_rad``).
+   Position and attitude are noisy, their rates much less so (the paper's relative noise is
+   3 % of |p - p_ref| against 3 % of |v| and |omega|, small at rest), so the filter follows
+   the rates at high frequency and the measured values at low frequency, with no
    lag on a ramp (:func:`complementary_step`):
 
        p_f'   = v + (p - p_f) / tau
@@ -61,9 +62,12 @@ class HandoverConfig:
     blend_s: float = 0.4  # the command ramp from the recovery law to the selected one
     filter_tau_s: float = 3.0  # complementary filter's time constant (after its running mean)
     keep_filter: bool = True  # the filter stays as the selected law's p, eta after the blend
+    filter_tilt_rad: float = math.radians(30.0)  # the filter starts below this tilt
 
     def validate(self) -> None:
         require_positive(self, "filter_tau_s")
+        if not 0.0 < self.filter_tilt_rad < 0.5 * math.pi:
+            raise ValueError(f"filter_tilt_rad must lie in (0, pi/2), got {self.filter_tilt_rad!r}")
         for name in ("warmup_s", "blend_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
