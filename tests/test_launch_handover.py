@@ -102,6 +102,47 @@ def test_filter_starts_as_the_running_mean():
     assert_allclose(H.filter_gain(10_000, 1e-3, 3.0), 1.0 - math.exp(-1e-3 / 3.0), rtol=1e-15)
 
 
+def test_sequence_holds_the_mean_since_the_shaft_came_within_30_deg():
+    """The sequence driven through the shot with synthetic estimates: tilted 40 deg, then level
+    at rest with noisy positions. The filter starts at the first sample within 30 deg, so the
+    point to hold and the law's start are the mean of the level samples up to the hand-over
+    (the running mean: fewer than tau / dt samples), 0.2 s settle + 0.4 s warm-up after them."""
+    from autopilot.commander.launch import LaunchConfig, LaunchSequence
+
+    seq = LaunchSequence(VN, LaunchConfig(apogee_timeout_s=1.0))
+    zero = (0.0, 0.0, 0.0)
+    level, tilted = (1.0, 0.0, 0.0, 0.0), (math.cos(math.radians(20)), math.sin(math.radians(20)),
+                                            0.0, 0.0)
+    rng = np.random.default_rng(11)
+    p0 = np.array([5.0, -3.0, -120.0])
+    seen = []
+    t_level = 1.5
+    for k in range(4000):
+        t = k * 1e-3
+        kick = 0.1 <= t < 0.12
+        if t < t_level:
+            m = Measurement(t, tuple(p0), zero, (math.radians(40), 0.0, 0.0), zero)
+            q = tilted
+        else:
+            p = p0 + rng.normal(scale=0.5, size=3)
+            seen.append(p)
+            m = Measurement(t, tuple(p), zero, zero, zero)
+            q = level
+        seq.control(m, q, (0.0, 0.0, -3000.0 if kick else -9.80665))
+        if not seq.active:
+            break
+    assert not seq.active
+    assert_allclose(seq.t_recovered_s, t_level + seq.config.settle_s, atol=1.5e-3)
+    assert_allclose(seq.t_handover_s, seq.t_recovered_s + seq.handover.warmup_s, atol=1.5e-3)
+    want = np.mean(seen, axis=0)
+    assert_allclose(seq.recovery_point[0], want, atol=1e-9)
+    start = seq.take_start_measurement(m)
+    assert_allclose(start.p_ned_m, want, atol=1e-9)
+    assert seq.take_start_measurement(m) is m  # only the first start after the hand-over
+    # one raw sample is 0.5 m off; the mean of ~600 is within 4 sigma / sqrt(600) = 0.08 m
+    assert np.abs(want - p0).max() < 0.08
+
+
 def test_filter_attenuates_white_noise_as_a_first_order_filter():
     """At rest, position noise of std 1 m: the filtered std is sqrt(k / (2 - k)) (3 % on
     100 000 samples); the mean stays at the truth."""
