@@ -11,7 +11,8 @@ with the rotors spinning up from rest while the arms unfold, the hand-over to ea
 autopilot's nominal one. ``--handover`` picks the hand-over: ``blend`` (the launch sequence's:
 warm-up with the complementary filter, the command ramp, the filter kept;
 autopilot.control.handover), ``blend-raw`` (the same start, then raw measurements) or
-``switch`` (the former hand-over: the law at once from the last raw measurement).
+``switch`` (the law at once, no ramp, raw measurements after; only its start and hold point
+filtered).
 
 Sampler (seeded): tilt 60-120 deg from the hover attitude about a random horizontal axis, random
 heading, cross body rates up to 5 rad/s in a random direction plus a shaft spin of 0-12 rad/s,
@@ -85,8 +86,9 @@ _CTX: dict = {}
 
 #: The hand-over variants: "blend" (the default LaunchSequence: warm-up with the filter, the
 #: command ramp, the filter kept as the law's estimate), "blend-raw" (the same start, then the
-#: law on the raw measurements) and "switch" (the former one: the selected law starts at once
-#: from the last raw measurement, no filter, no ramp).
+#: law on the raw measurements) and "switch" (the selected law at once, no warm-up, no ramp,
+#: raw measurements after; its start and hold point are still the filter's, which runs from the
+#: 30 deg of tilt during the recovery).
 HANDOVERS = {"blend": HandoverConfig(),
              "blend-raw": HandoverConfig(keep_filter=False),
              "switch": HandoverConfig(warmup_s=0.0, blend_s=0.0, keep_filter=False)}
@@ -222,8 +224,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="comma-separated relative measurement noise levels (default 0 and the "
                          "paper's 0.03)")
     ap.add_argument("--handover", default="blend", choices=sorted(HANDOVERS),
-                    help="blend (the sequence's hand-over), blend-raw (its start only) or switch "
-                         "(the former one)")
+                    help="blend (the sequence's hand-over), blend-raw (its start and ramp only) or "
+                         "switch (no warm-up, no ramp, raw measurements after)")
     ap.add_argument("--indices", default=None,
                     help="comma-separated sample indices (default: 0 .. samples-1)")
     ap.add_argument("--out", type=Path, default=Path("runs/recovery_envelope"))
