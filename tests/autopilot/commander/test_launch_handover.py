@@ -37,7 +37,7 @@ VT, VN = load_true_vehicle(), load_nominal_vehicle()
 # the envelope bench's sampler and limits (a script, not a package: loaded from its file)
 _spec = importlib.util.spec_from_file_location(
     "bench_recovery_envelope",
-    Path(__file__).resolve().parents[1] / "bench" / "bench_recovery_envelope.py")
+    Path(__file__).resolve().parents[3] / "bench" / "bench_recovery_envelope.py")
 BENCH = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(BENCH)
 
