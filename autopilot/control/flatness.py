@@ -120,10 +120,13 @@ def flat_state(accel: Vec3, jerk: Vec3, snap: Vec3, psi: tuple[float, float, flo
     """The thrust, attitude, body rates and angular accelerations that fly ``accel`` (NED m/s^2,
     the wanted p''), ``jerk`` and ``snap`` at yaw ``psi`` = (psi_d, psi_d', psi_d'') (F2-F7).
 
-    Raises ValueError at free fall (c = 0) or a roll of 90 deg.
+    Raises ValueError at free fall (c = 0), for a non-finite ``accel`` (a diverged loop, named
+    as such rather than as free fall) or a roll of 90 deg.
     """
     a = (accel[0], accel[1], accel[2] - g)
     c = math.sqrt(_dot(a, a))
+    if not math.isfinite(c):
+        raise ValueError(f"flatness: the wanted acceleration is not finite ({accel!r})")
     if not c > 1e-9:
         raise ValueError("flatness: no thrust direction at free fall (p'' = g e3)")
     z_b = (-a[0] / c, -a[1] / c, -a[2] / c)  # F2

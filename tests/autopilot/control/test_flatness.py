@@ -144,3 +144,6 @@ def test_singular_inputs_raise():
         flat_state((0.0, 0.0, G), z, z, (0.0, 0.0, 0.0), M, G)
     with pytest.raises(ValueError, match="90 deg"):
         attitude_from_thrust_axis((0.0, 1.0, 0.0), 0.0)
+    # a diverged loop's NaN is named as such, not as free fall (a campaign's crash reason)
+    with pytest.raises(ValueError, match="wanted acceleration is not finite"):
+        flat_state((math.nan, 0.0, 0.0), z, z, (0.0, 0.0, 0.0), M, G)
