@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed-stamp
 # The main job: the paper's trajectory under Scenario 2 loads with the robust preset, through the
 # real processes (sitl + autopilot in lockstep + logger), then the log review; fails if the RMS
 # position error after 10 s exceeds 5 cm. `make sim CONTROLLER=NAME` flies another control law
-# (paper, robust, leso, ftdo, pid; docs/scenario5.md), reviewed without the 5 cm limit.
+# (paper, robust, leso, ftdo, pid, indi, se3, or module:Class; docs/scenario5.md), reviewed without the 5 cm limit.
 CONTROLLER ?= robust
 SIM_LIMIT := $(if $(filter robust,$(CONTROLLER)),--limit 'rms_position_error_m<=0.05',)
 SIM_ARGS ?= --scenario scenario2 --controller $(CONTROLLER) --review $(SIM_LIMIT)
