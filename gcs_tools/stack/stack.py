@@ -279,7 +279,8 @@ def format_progress(wall_s: float, vehicles: dict[int, VehicleStatus],
 class ProgressLine:
     """Shows :func:`format_progress` of a :class:`TlogTail` (None: wall time only) on
     ``stream``: refreshed in place on a terminal, a plain line every ``plain_s`` otherwise;
-    the real-time factor over the last refresh."""
+    the real-time factor over the last refresh (the first line's: over the run so far, so that a
+    run shorter than one interval still shows one)."""
 
     def __init__(self, tail: TlogTail | None, stream=None, *, tty: bool | None = None,
                  plain_s: float = PROGRESS_PLAIN_S, clock: Callable[[], float] = time.monotonic):
@@ -300,6 +301,8 @@ class ProgressLine:
             t = min(times)
             if self._last is not None and now > self._last[0]:
                 self._rtf = (t - self._last[1]) / (now - self._last[0])
+            elif self._last is None and now > self.t0:  # the first line: over the run so far
+                self._rtf = t / (now - self.t0)
             self._last = (now, t)
         return format_progress(now - self.t0, vehicles, self._rtf)
 

@@ -100,7 +100,8 @@ def test_plain_lines_every_interval_and_the_real_time_factor():
     p.close()  # the last line, always
     lines = out.getvalue().splitlines()
     assert len(lines) == 3 and "\r" not in out.getvalue()
-    assert "?x real time" in lines[0] and "  5.0x real time" in lines[1], lines
+    # the first line's factor is over the run so far (10 s simulated in 10 s), then per interval
+    assert "  1.0x real time" in lines[0] and "  5.0x real time" in lines[1], lines
     assert lines[2].startswith("glmav-stack:   22.0 s wall, t =    70.0 s simulated,   5.0x")
 
 
