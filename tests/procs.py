@@ -20,6 +20,7 @@ def free_port(kind: int = socket.SOCK_STREAM) -> int:
 
 
 VEHICLE_UDP_BASES = (14540, 14550, 14580, 18570)  # every UDP port vehicle i uses is base + i
+DEFAULT_UDP = frozenset(VEHICLE_UDP_BASES)  # vehicle 0's ports: a user's vehicle, never a test's
 
 
 def udp_port_free(port: int) -> bool:
@@ -39,11 +40,14 @@ def vehicle_ports(k: int) -> set[int]:
 def free_instance(candidates, taken=frozenset()) -> int | None:
     """The first vehicle instance of ``candidates`` whose UDP ports are free and shared with no
     instance of ``taken`` (vehicles alive: a vehicle sends to ports it does not bind, such as
-    14550 + k, which look free to a bind test but are instance k + 10's scripts port)."""
+    14550 + k, which look free to a bind test but are instance k + 10's scripts port).
+
+    An instance one of whose ports is a default port (k = 10: 14540 + 10 = 14550; k = 30, 40:
+    14580) is never taken, nor probed: probing binds the port, which the hermetic guard fails."""
     busy = set().union(*(vehicle_ports(t) for t in taken))
     for k in candidates:
         ports = vehicle_ports(k)
-        if ports.isdisjoint(busy) and all(udp_port_free(p) for p in ports):
+        if ports.isdisjoint(busy) and ports.isdisjoint(DEFAULT_UDP) and all(udp_port_free(p) for p in ports):
             return k
     return None
 

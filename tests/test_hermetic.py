@@ -50,6 +50,17 @@ def test_free_instance_keeps_clear_of_the_ports_live_vehicles_send_to():
     assert free_instance([250, 290], taken={250}) is None  # 290: 14540 + 290 = 14580 + 250
 
 
+@pytest.mark.parametrize("k", [10, 30, 40, 4030])
+def test_free_instance_never_takes_nor_probes_an_instance_on_a_default_port(k):
+    """14540 + 10 = 14550, 14550 + 30 = 14580, 14540 + 40 = 14580, 14540 + 4030 = 18570: such an
+    instance is skipped without a bind (a probe of a default port is itself a hermetic failure)."""
+    from tests.procs import DEFAULT_UDP, free_instance, vehicle_ports
+
+    assert vehicle_ports(k) & DEFAULT_UDP
+    assert free_instance([k]) is None
+    assert free_instance([k, 261]) == 261
+
+
 @pytest.mark.parametrize(("kind", "address", "port"), [
     (socket.SOCK_DGRAM, ("127.0.0.1", 14550), 14550),
     (socket.SOCK_DGRAM, ("10.0.0.2", 14540), 14540),  # any host: a GCS elsewhere on the LAN
