@@ -64,7 +64,7 @@ def table_batch(sizes, budget, controller="robust") -> tuple[int, float]:
         t0 = time.perf_counter()
         runs = [run_input(spec, base, i)[0] for i in range(b)]
         t1 = time.perf_counter()
-        res = engine.fly_batch(runs, engine.batch_gains(controller), base.duration_s,
+        res = engine.fly_batch(runs, controller, base.duration_s,
                                after_s=spec.after_s)
         t2 = time.perf_counter()
         assert res.metrics["rms_position_error_m"].shape == (b,)
@@ -100,18 +100,17 @@ def table_workers(batch: int, workers, tasks_per_worker: int, steps: int) -> Non
               f"{batch * w * tasks_per_worker * steps / wall:>16,.0f}")
 
 
-def table_stages(batch: int, steps: int) -> None:
+def table_stages(batch: int, steps: int, controller: str = "robust") -> None:
     """Time per stage of the batched loop (fly_batch's loop, instrumented)."""
-    from autopilot.control.batch import BatchController
+    from autopilot.control import registry
     from sitl.batch import BatchWorld
 
     spec = spec_for(batch, (steps - 1) * 1e-3, batch)
     base = load_base(spec)
     runs = [run_input(spec, base, i)[0] for i in range(batch)]
-    gains = engine.batch_gains("robust")
-    dt = 1.0 / gains.rate_hz
+    ctrl = registry.select(controller).build_batch([r.vehicle_nominal for r in runs])
+    dt = ctrl.dt
     world = BatchWorld([r.scenario for r in runs], [r.vehicle_true for r in runs], dt_s=dt)
-    ctrl = BatchController([r.vehicle_nominal for r in runs], gains)
     refs = engine.reference_table(runs[0].plan, steps, dt)
     p0 = np.array([r.p[0] for r in refs])
     acc = engine.MetricAccumulator(batch, steps, dt, p0, spec.after_s)

@@ -117,9 +117,11 @@ class BatchController:
     """N copies of the paper's discrete controller (see module doc)."""
 
     def __init__(self, vehicles: Sequence[VehicleParams], gains: Gains,
-                 rate_hz: float | None = None, rate_checks: int = 8) -> None:
+                 rate_hz: float | None = None, rate_checks: int = 8, name: str = "paper"
+                 ) -> None:
         if not supports(gains):
             raise ValueError("BatchController: output feedback with exact allocation only")
+        self.name = name
         rate = gains.rate_hz if rate_hz is None else float(rate_hz)
         self._check_rates(vehicles, gains, rate, rate_checks)
         self.gains, self.rate_hz, self.dt = gains, rate, 1.0 / rate

@@ -15,12 +15,14 @@ built-in one does. Every law is checked against the contract at build
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Any, NamedTuple
 
 from autopilot.control import plugins
+from autopilot.control.batch import BatchController, supports
+from autopilot.control.batch_law import BatchLaw, CompiledLaw, KernelBatchLaw, NoBatchForm
 from autopilot.control.contract import ControlLaw, check_law
 from autopilot.control.controller import Controller
 from autopilot.control.ftdo import load_ftdo_gains, make_ftdo
@@ -31,8 +33,8 @@ from autopilot.control.pid import PidLaw, load_pid_gains
 from autopilot.control.se3 import load_se3_gains, make_se3
 from glmav.params import VehicleParams
 
-__all__ = ["RECONSTRUCTIONS", "Selection", "build", "build_with_gains", "check_name",
-           "is_builtin", "load_preset", "names", "preset_file", "select"]
+__all__ = ["RECONSTRUCTIONS", "Selection", "build", "build_batch", "build_with_gains",
+           "check_name", "is_builtin", "load_preset", "names", "preset_file", "select"]
 
 
 def _paper(name: str, vehicle: VehicleParams, gains: Gains, rate_hz: float | None) -> ControlLaw:
@@ -121,6 +123,37 @@ def build(name: str, vehicle: VehicleParams, rate_hz: float | None = None) -> Co
     return build_with_gains(name, vehicle, load_preset(name), rate_hz)
 
 
+def build_batch(name: str, vehicles: Sequence[VehicleParams], gains: Any,
+                rate_hz: float | None = None) -> BatchLaw:
+    """Controller ``name`` with ``gains`` over N runs, run i on the NOMINAL ``vehicles[i]``
+    (:mod:`autopilot.control.batch_law`): the paper law's :class:`BatchController` for the
+    presets it covers, else :class:`KernelBatchLaw` over the scalar laws when the law is a
+    :class:`CompiledLaw` (every built-in baseline; a user's law that provides a kernel).
+    Raises :class:`NoBatchForm` for a law or preset without a batched form."""
+    if not vehicles:
+        raise ValueError("build_batch: no runs")
+    if isinstance(gains, Gains) and name in _LAWS and _LAWS[name].make is _paper:
+        if not supports(gains):
+            raise NoBatchForm(f"{name}: the batched paper law is output feedback with the "
+                              "exact allocation only")
+        return BatchController(vehicles, gains, rate_hz, name=name)
+    built: dict[Any, ControlLaw] = {}
+    laws = []
+    for v in vehicles:
+        try:
+            hash(v)
+            key: Any = v  # equal nominal vehicles share one law
+        except TypeError:
+            key = id(v)
+        if key not in built:
+            built[key] = build_with_gains(name, v, gains, rate_hz)
+        laws.append(built[key])
+    if not isinstance(laws[0], CompiledLaw):
+        raise NoBatchForm(f"{name}: the law has no compiled per-vehicle update "
+                          "(autopilot.control.batch_law.CompiledLaw)")
+    return KernelBatchLaw(laws)
+
+
 #: the paper law's own preset names (a ``--preset`` of the paper law may be one of them)
 PAPER_PRESETS = ("paper", "robust")
 
@@ -139,6 +172,12 @@ class Selection(NamedTuple):
         a parameter file overrides), at ``rate_hz`` (default: the gains')."""
         return build_with_gains(self.name, vehicle, self.gains if gains is None else gains,
                                 rate_hz)
+
+    def build_batch(self, vehicles: Sequence[VehicleParams], rate_hz: float | None = None
+                    ) -> BatchLaw:
+        """The law over N runs on the NOMINAL ``vehicles`` (:func:`build_batch`; raises
+        :class:`autopilot.control.batch_law.NoBatchForm` when it has no batched form)."""
+        return build_batch(self.name, vehicles, self.gains, rate_hz)
 
 
 def select(name: str | None = None, preset: str | Path | None = None) -> Selection:

@@ -7,7 +7,8 @@ wind, noise), the TRUE vehicle, the NOMINAL vehicle the controller is designed o
 one :func:`fly` call shares the controller and the reference trajectory.
 
 - :func:`fly_batch`: one loop over time, every run a column. Used for the laws with a batched
-  implementation (``autopilot.control.batch.supports``: the paper law's presets).
+  form (``autopilot.control.registry.build_batch``: the paper law's presets and every law whose
+  update is compiled per vehicle, ``autopilot.control.batch_law``: all the built-in ones).
 - :func:`fly_scalar_one`: the in-process closed loop of ``experiments.closed_loop`` (SimCore +
   AutopilotCore, the two processes' cores, joined directly without wire quantisation), with any
   law of ``autopilot.control.registry``; metrics by ``experiments.closed_loop.record_metrics``
@@ -42,9 +43,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from autopilot.control import registry
-from autopilot.control.batch import BatchController, supports
+from autopilot.control.batch_law import NoBatchForm
 from autopilot.control.contract import ContractError
-from autopilot.control.gains import Gains
 from autopilot.navigation.flight_plan import FlightPlan, plan_trajectory
 from experiments.closed_loop import FlightRecord, make_cores, record_metrics
 from experiments.closed_loop import fly as fly_closed_loop
@@ -71,13 +71,16 @@ class RunInput:
     vehicle_nominal: VehicleParams
 
 
-def batch_gains(name: str) -> Gains | None:
-    """The gains of controller ``name`` (``autopilot.control.registry.select``) when the
-    batched loop can fly it (the paper law's presets), else None (a user's own law: None)."""
-    if not registry.is_builtin(name):
+def batch_selection(name: str | registry.Selection, vehicle: VehicleParams
+                    ) -> registry.Selection | None:
+    """The law ``name`` (a registry name or a :class:`autopilot.control.registry.Selection`)
+    when the batched loop can fly it (it has a batched form on ``vehicle``), else None."""
+    sel = registry.select(name) if isinstance(name, str) else name
+    try:
+        sel.build_batch([vehicle])
+    except NoBatchForm:
         return None
-    g = registry.select(name).gains
-    return g if isinstance(g, Gains) and supports(g) else None
+    return sel
 
 
 # --- metrics, accumulated -------------------------------------------------------------------
@@ -221,15 +224,21 @@ def n_steps_of(duration_s: float, dt: float) -> int:
     return int(round(duration_s / dt)) + 1
 
 
-def fly_batch(runs: Sequence[RunInput], gains: Gains, duration_s: float, *,
+def fly_batch(runs: Sequence[RunInput], law: str | registry.Selection, duration_s: float, *,
               after_s: float = 10.0, record: bool = False,
               refs: Sequence[Reference] | None = None) -> FlightResult:
-    """Fly every run in one batched loop (raises BatchUnsupported when it cannot)."""
+    """Fly every run in one batched loop with the law ``law`` (a registry name or a
+    Selection); raises BatchUnsupported when it cannot (NoBatchForm, one of them, for a law
+    without a batched form)."""
     _same_reference(runs)
-    dt = 1.0 / gains.rate_hz
+    sel = registry.select(law) if isinstance(law, str) else law
+    try:
+        ctrl = sel.build_batch([r.vehicle_nominal for r in runs])
+    except NoBatchForm as exc:
+        raise BatchUnsupported(str(exc)) from None
+    dt = ctrl.dt
     n = n_steps_of(duration_s, dt)
     world = BatchWorld([r.scenario for r in runs], [r.vehicle_true for r in runs], dt_s=dt)
-    ctrl = BatchController([r.vehicle_nominal for r in runs], gains)
     if refs is None:
         refs = reference_table(runs[0].plan, n, dt)
     p0 = np.array([refs[k].p[0] for k in range(n)])
@@ -328,7 +337,7 @@ def fly_scalar_run(run: RunInput, controller: str, duration_s: float, *, after_s
     return m, crashed, reason
 
 
-def _batch_run_by_run(runs: Sequence[RunInput], gains: Gains, duration_s: float,
+def _batch_run_by_run(runs: Sequence[RunInput], sel: registry.Selection, duration_s: float,
                       after_s: float) -> FlightResult:
     """Every run as a batch of one: a run whose flight raises is crashed with its reason."""
     ms = {k: np.full(len(runs), np.nan) for k in METRIC_KEYS}
@@ -336,7 +345,7 @@ def _batch_run_by_run(runs: Sequence[RunInput], gains: Gains, duration_s: float,
     reasons = [""] * len(runs)
     for i, run in enumerate(runs):
         try:
-            r = fly_batch([run], gains, duration_s, after_s=after_s)
+            r = fly_batch([run], sel, duration_s, after_s=after_s)
         except FlightRaised as exc:
             crashed[i], reasons[i] = True, crash_reason(exc.exc, exc.t_s)
             continue
@@ -350,16 +359,16 @@ def fly(runs: Sequence[RunInput], controller: str, duration_s: float, *,
         after_s: float = 10.0) -> tuple[dict[str, np.ndarray], np.ndarray, str, list[str]]:
     """Metrics of every run: (metric -> (N,) array, crashed (N,), engine "batch"|"scalar",
     reasons (N,): why each crashed run did, "" for the others)."""
-    gains = batch_gains(controller)
-    if gains is not None:
+    sel = batch_selection(controller, runs[0].vehicle_nominal) if runs else None
+    if sel is not None:
         try:
-            res = fly_batch(runs, gains, duration_s, after_s=after_s)
+            res = fly_batch(runs, sel, duration_s, after_s=after_s)
         except BatchUnsupported:
             pass
         except FlightRaised as exc:
             if isinstance(exc.exc, ContractError):
                 raise exc.exc from None
-            res = _batch_run_by_run(runs, gains, duration_s, after_s)
+            res = _batch_run_by_run(runs, sel, duration_s, after_s)
             return res.metrics, res.crashed, "batch", res.reasons
         else:
             return res.metrics, res.crashed, "batch", res.reasons

@@ -194,7 +194,7 @@ def test_killed_worker_mid_campaign_table_complete_and_equal(reference_table):
 
 def test_scalar_fallback_same_rows(monkeypatch, reference_table):
     spec = _spec(samples=3)
-    monkeypatch.setattr(engine, "batch_gains", lambda name: None)
+    monkeypatch.setattr(engine, "batch_selection", lambda name, vehicle: None)
     table = run_local(spec, Table(spec))
     assert set(table.engines.values()) == {"scalar"}
     np.testing.assert_array_equal(table.values, reference_table.values[:, :3])

@@ -60,12 +60,7 @@ def test_replay_through_the_sitl_processes(tmp_path):
     n = len(wire.t)
     assert t["x"].shape[0] == n
     np.testing.assert_allclose(t["x"][:, 0:3], wire.p, atol=1e-9, rtol=0)
-    batch = fly_batch([run], registry_gains("robust"), 3.0, record=True).record[:, 0:3, 0]
+    batch = fly_batch([run], "robust", 3.0, record=True).record[:, 0:3, 0]
     # the wire's quantisation (MAVLink scaled integers) only: measured 1.2 mm over 3 s
     np.testing.assert_allclose(t["x"][:, 0:3], batch, atol=0.005, rtol=0)
 
-
-def registry_gains(name: str):
-    from experiments.campaign.engine import batch_gains
-
-    return batch_gains(name)

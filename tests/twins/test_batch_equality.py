@@ -65,7 +65,7 @@ def _variants(name: str, k: int) -> list[RunInput]:
 
 
 def _compare(runs, controller: str, duration_s: float) -> None:
-    res = fly_batch(runs, load_gains(controller), duration_s, record=True)
+    res = fly_batch(runs, controller, duration_s, record=True)
     assert not res.crashed.any()
     for i, run in enumerate(runs):
         m, crashed, rec = fly_scalar_one(run, controller, duration_s)
