@@ -47,7 +47,8 @@ def free_instance(candidates, taken=frozenset()) -> int | None:
     busy = set().union(*(vehicle_ports(t) for t in taken))
     for k in candidates:
         ports = vehicle_ports(k)
-        if ports.isdisjoint(busy) and ports.isdisjoint(DEFAULT_UDP) and all(udp_port_free(p) for p in ports):
+        if ports.isdisjoint(busy) and ports.isdisjoint(DEFAULT_UDP) \
+                and all(udp_port_free(p) for p in ports):
             return k
     return None
 

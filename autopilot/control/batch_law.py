@@ -123,7 +123,8 @@ class KernelBatchLaw:
         cmd, tz = np.empty((4, nr)), np.empty(nr)
         sat, sing = np.empty(nr, dtype=np.bool_), np.empty(nr, dtype=np.bool_)
         bad = self.kernel.batch_update(
-            np.array(measurement.p_ned_m, dtype=float), np.array(measurement.v_ned_m_s, dtype=float),
+            np.array(measurement.p_ned_m, dtype=float),
+            np.array(measurement.v_ned_m_s, dtype=float),
             np.array(measurement.eta_rad, dtype=float),
             np.array(measurement.omega_frd_rad_s, dtype=float), state,
             tuple(tuple(float(x) for x in d) for d in reference.p),
