@@ -78,7 +78,7 @@ def column(meas: Measurement, i: int) -> Measurement:
     """Run ``i``'s measurement (floats) of a batched one."""
     def c(v):
         return (float(v[0][i]), float(v[1][i]), float(v[2][i]))
-    return Measurement(c(meas.p_ned_m), c(meas.v_ned_m_s), c(meas.eta_rad),
+    return Measurement(float(meas.t_s), c(meas.p_ned_m), c(meas.v_ned_m_s), c(meas.eta_rad),
                        c(meas.omega_frd_rad_s))
 
 
