@@ -18,6 +18,11 @@ globals, transitively: their keys include their own callees), so an edit anywher
 kernel gives it a new entry; the entries of other keys of the same function are removed.
 
 :func:`choose` is the switch every hot path takes: ``kernel="auto" | "compiled" | "reference"``.
+
+The batched loops (``sitl.batch``, ``autopilot.control.batch``, the laws' ``batch_update``) are
+``parallel=True`` kernels whose ``numba.prange`` iterations each touch one run's column only, so
+their results do not depend on the thread count; :func:`set_threads` sets it for the calling
+thread (a Dask worker runs one: its process is the unit of parallelism there).
 """
 
 from __future__ import annotations
@@ -138,6 +143,19 @@ def _prune(dispatcher, fn, key: str) -> None:
                 os.remove(os.path.join(path, name))
     except OSError:  # a read-only or shared cache: leave it
         pass
+
+
+def set_threads(n: int | None = None) -> int:
+    """Use ``n`` numba threads (None: every CPU numba sees) in the parallel kernels called from
+    this thread; returns the number set. ValueError outside 1 .. that number."""
+    import numba
+
+    most = numba.config.NUMBA_NUM_THREADS
+    n = most if n is None else int(n)
+    if not 1 <= n <= most:
+        raise ValueError(f"threads: between 1 and {most}, got {n}")
+    numba.set_num_threads(n)
+    return n
 
 
 def choose(kernel: str, *, why_not: str | None = None) -> str:

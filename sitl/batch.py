@@ -12,7 +12,9 @@ stream) and the same step (the scalar simulator's own compiled step for each veh
 ``tests/twins/test_batch_equality.py`` holds the two paths together.
 
 The RK4 step is :func:`rk4_step`: one compiled loop over the vehicles, each stepped by the scalar
-simulator's compiled step (``sitl.model_kernel``), so the same bits as SimCore
+simulator's compiled step (``sitl.model_kernel``), spread over the process's numba threads
+(``numba.prange``: each vehicle's iteration reads and writes its own column only, so the bits do
+not depend on the thread count, ``glmav.jit.threads``), so the same bits as SimCore
 (``tests/twins/test_batch_world.py``: each vehicle against ``sitl.model.reference_step``). Loads and
 wind come in their sources' batched forms (``sitl.loads.BatchLoads`` of each source's
 ``sine_terms``, ``sitl.wind.BatchWind`` of each source's ``batch_parts``).
@@ -35,6 +37,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from numba import prange
 
 from glmav import jit
 from glmav.params import VehicleParams
@@ -153,7 +156,7 @@ def _rk4(x0, k, u, mext, fext, has_f, wind, has_w, dt, xn):
     """Every vehicle's ``sitl.model_kernel._step`` into xn (15, N); ``k`` (N, K) the vehicles'
     ``model_kernel.constants``; a load or wind counts per vehicle when non-zero, as
     ``sitl.model._prepare`` counts it."""
-    for i in range(x0.shape[1]):
+    for i in prange(x0.shape[1]):
         x = (x0[0, i], x0[1, i], x0[2, i], x0[3, i], x0[4, i], x0[5, i], x0[6, i], x0[7, i],
              x0[8, i], x0[9, i], x0[10, i], x0[11, i], x0[12, i], x0[13, i], x0[14, i])
         f = (fext[0, i], fext[1, i], fext[2, i])
@@ -168,7 +171,7 @@ def _rk4(x0, k, u, mext, fext, has_f, wind, has_w, dt, xn):
             xn[j, i] = r[j]
 
 
-_rk4 = jit.njit(_rk4)
+_rk4 = jit.njit(_rk4, parallel=True)
 
 
 def rk4_step(x: np.ndarray, k: np.ndarray, u: np.ndarray, f_ext: np.ndarray | None,
@@ -244,6 +247,7 @@ class BatchWorld:
         e = self.truth_euler() if eta is None else eta
         p, v, e, w = self.noise.corrupt(x[0:3], x[3:6], e, x[10:13])
         return Measurement(self.t_s, tuple(p), tuple(v), tuple(e), tuple(w))
+
 
     def rk4(self, u: np.ndarray, f_ext: np.ndarray | None, m_ext: np.ndarray | None,
             wind: np.ndarray | None) -> np.ndarray:

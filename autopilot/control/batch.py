@@ -26,6 +26,7 @@ from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
+from numba import prange
 
 from autopilot.control import controller_kernel
 from autopilot.control.allocation import Allocator
@@ -72,45 +73,61 @@ def rotation_rows(phi, theta, psi) -> tuple:
     return rot, cf, sf, ct, st
 
 
-def _update(p, v, eta, w, tz_a, tzd_a, obs, obs_psi, refp, refpsi, veh, gk, new_tz, new_tzd,
-            new_obs, new_psi, cmd, ach, sat, sing):
+def _update(p, v, eta, w, tz_a, tzd_a, obs, obs_psi, rp, rpsi, veh, gk, new_tz, new_tzd,
+            new_obs, new_psi, cmd, ach, sat, sing, ok):
     """``controller_kernel.update`` for every run (columns of the state and measurement
-    arrays, rows of ``veh``; the reference is shared); writes the new state and outputs."""
-    nr = p.shape[1]
+    arrays, rows of ``veh``; the reference, ``rp`` (5, 3) and ``rpsi`` (3,), is shared); writes
+    the new state and outputs, and ``ok[i]`` False where the kernel cannot take run i's update
+    (the Python one raises). Spread over the numba threads, one :func:`_update_run` call an
+    iteration (each touches its own column only)."""
+    for i in prange(p.shape[1]):
+        _update_run(i, p, v, eta, w, tz_a, tzd_a, obs, obs_psi, rp, rpsi, veh, gk, new_tz,
+                    new_tzd, new_obs, new_psi, cmd, ach, sat, sing, ok)
+
+
+def _update_run(i, p, v, eta, w, tz_a, tzd_a, obs, obs_psi, rp, rpsi, veh, gk, new_tz, new_tzd,
+                new_obs, new_psi, cmd, ach, sat, sing, ok):
+    """Run ``i`` of :func:`_update` (a serial function: numba's parallel loops take arrays, not
+    the tuples the scalar update is written on, and do not analyse its inlined body)."""
     n3 = obs.shape[0]
-    for i in range(nr):
-        # the run's column as tuples (values in registers, as the scalar controller passes them)
-        pi, vi = (p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i])
-        ei, wi = (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i])
-        si = (obs_psi[0, i], obs_psi[1, i])
-        if n3 == 12:
-            ob = (obs[0, i], obs[1, i], obs[2, i], obs[3, i], obs[4, i], obs[5, i], obs[6, i],
-                  obs[7, i], obs[8, i], obs[9, i], obs[10, i], obs[11, i])
-            res = controller_kernel.update(pi, vi, ei, wi, tz_a[i], tzd_a[i], ob, si, refp,
-                                           refpsi, veh[i], gk)
-        else:
-            ob9 = (obs[0, i], obs[1, i], obs[2, i], obs[3, i], obs[4, i], obs[5, i], obs[6, i],
-                   obs[7, i], obs[8, i])
-            res = controller_kernel.update(pi, vi, ei, wi, tz_a[i], tzd_a[i], ob9, si, refp,
-                                           refpsi, veh[i], gk)
-        if not res[0]:
-            raise ValueError("math domain error")
-        c, s = res[2], res[5]
-        cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = c[0], c[1], c[2], c[3]
-        ach[0, i] = res[3]
-        ach[1, i], ach[2, i], ach[3, i] = res[4][0], res[4][1], res[4][2]
-        sat[i] = s[0] or s[1] or s[2] or s[3]
-        sing[i] = res[1]
-        new_tz[i] = res[6]
-        new_tzd[i] = res[7]
-        ob = res[8]
-        for k in range(n3):
-            new_obs[k, i] = ob[k]
-        new_psi[0, i] = res[9][0]
-        new_psi[1, i] = res[9][1]
+    refp = ((rp[0, 0], rp[0, 1], rp[0, 2]), (rp[1, 0], rp[1, 1], rp[1, 2]),
+            (rp[2, 0], rp[2, 1], rp[2, 2]), (rp[3, 0], rp[3, 1], rp[3, 2]),
+            (rp[4, 0], rp[4, 1], rp[4, 2]))
+    refpsi = (rpsi[0], rpsi[1], rpsi[2])
+    # the run's column as tuples (values in registers, as the scalar controller passes them)
+    pi, vi = (p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i])
+    ei, wi = (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i])
+    si = (obs_psi[0, i], obs_psi[1, i])
+    if n3 == 12:
+        ob = (obs[0, i], obs[1, i], obs[2, i], obs[3, i], obs[4, i], obs[5, i], obs[6, i],
+              obs[7, i], obs[8, i], obs[9, i], obs[10, i], obs[11, i])
+        res = controller_kernel.update(pi, vi, ei, wi, tz_a[i], tzd_a[i], ob, si, refp,
+                                       refpsi, veh[i], gk)
+    else:
+        ob9 = (obs[0, i], obs[1, i], obs[2, i], obs[3, i], obs[4, i], obs[5, i], obs[6, i],
+               obs[7, i], obs[8, i])
+        res = controller_kernel.update(pi, vi, ei, wi, tz_a[i], tzd_a[i], ob9, si, refp,
+                                       refpsi, veh[i], gk)
+    ok[i] = res[0]
+    if not res[0]:
+        return
+    c, s = res[2], res[5]
+    cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = c[0], c[1], c[2], c[3]
+    ach[0, i] = res[3]
+    ach[1, i], ach[2, i], ach[3, i] = res[4][0], res[4][1], res[4][2]
+    sat[i] = s[0] or s[1] or s[2] or s[3]
+    sing[i] = res[1]
+    new_tz[i] = res[6]
+    new_tzd[i] = res[7]
+    ob = res[8]
+    for k in range(n3):
+        new_obs[k, i] = ob[k]
+    new_psi[0, i] = res[9][0]
+    new_psi[1, i] = res[9][1]
 
 
-_update = jit.njit(_update)
+_update_run = jit.njit(_update_run)
+_update = jit.njit(_update, parallel=True)
 
 
 class BatchController:
@@ -212,13 +229,16 @@ class BatchController:
         new_obs, new_psi = np.empty_like(obs_p), np.empty((2, nr))
         cmd, ach = np.empty((4, nr)), np.empty((4, nr))
         sat, sing = np.empty(nr, dtype=np.bool_), np.empty(nr, dtype=np.bool_)
+        ok = np.empty(nr, dtype=np.bool_)
         _update(np.array(meas.p_ned_m, dtype=float), np.array(meas.v_ned_m_s, dtype=float),
                 np.array(meas.eta_rad, dtype=float), np.array(meas.omega_frd_rad_s, dtype=float),
                 np.ascontiguousarray(state.t_z_N, dtype=float),
                 np.ascontiguousarray(state.t_z_dot_N_s, dtype=float), obs_p,
                 np.ascontiguousarray(state.obs_psi),
-                tuple(tuple(float(x) for x in d) for d in ref.p),
-                tuple(float(x) for x in ref.psi), self._veh, self._gk, new_tz, new_tzd, new_obs,
-                new_psi, cmd, ach, sat, sing)
+                np.array(ref.p, dtype=np.float64), np.array(ref.psi, dtype=np.float64),
+                self._veh, self._gk, new_tz, new_tzd, new_obs,
+                new_psi, cmd, ach, sat, sing, ok)
+        if not ok.all():
+            raise ValueError(f"math domain error (run {int(np.argmin(ok))})")
         return (BatchState(new_tz, new_tzd, new_obs, new_psi),
                 BatchOutput(cmd, ach[0], sat, sing))

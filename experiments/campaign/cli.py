@@ -89,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=None,
                     help="LocalCluster worker processes (default: the machine's cores)")
     ap.add_argument("--no-dask", action="store_true", help="fly every chunk in this process")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="with --no-dask: threads of the batched kernels (default: every CPU)")
     ap.add_argument("--samples", type=int, default=None, help="override campaign.samples")
     ap.add_argument("--chunk-runs", type=int, default=None, help="override campaign.chunk_runs")
     ap.add_argument("--sweep", action="store_true", help="sweep mode ([sweep] table)")
@@ -100,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
         return _replay(args)
     if args.spec is None or args.out is None:
         return _fail("need SPEC.toml and --out DIR (or --replay DIR --controller NAME)")
-    for name in ("samples", "chunk_runs", "workers", "worst"):
+    for name in ("samples", "chunk_runs", "workers", "worst", "threads"):
         v = getattr(args, name)
         if v is not None and v < (0 if name == "worst" else 1):
             return _fail(f"--{name.replace('_', '-')}: must be >= 1, got {v}")
@@ -121,6 +123,15 @@ def main(argv: list[str] | None = None) -> int:
             registry.select(name).build(base.vehicle_nominal)
     except (SpecError, ValueError) as exc:
         return _fail(str(exc))
+    if args.threads is not None:
+        if not args.no_dask:
+            return _fail("--threads: with --no-dask only (a Dask worker runs one thread)")
+        from glmav import jit
+
+        try:
+            jit.set_threads(args.threads)
+        except ValueError as exc:
+            return _fail(f"--{exc}")
     args.out.mkdir(parents=True, exist_ok=True)
     client = None
     interrupted = False

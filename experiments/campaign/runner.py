@@ -31,6 +31,7 @@ import numpy as np
 from experiments.campaign.engine import METRIC_KEYS, fly
 from experiments.campaign.sampling import load_base, run_input
 from experiments.campaign.spec import Spec, Variable
+from glmav import jit
 
 
 @dataclass
@@ -61,7 +62,10 @@ def value_columns(spec: Spec) -> list[str]:
 
 def run_chunk(spec: Spec, indices, controller: str, intensity: float | None = None
               ) -> ChunkResult:
-    """Fly runs ``indices`` of ``spec`` with ``controller`` (a Dask task; pure)."""
+    """Fly runs ``indices`` of ``spec`` with ``controller`` (a Dask task; pure). In a Dask
+    worker the parallel kernels run on one thread (the workers are the parallelism there)."""
+    if _in_dask_worker():
+        jit.set_threads(1)
     base = load_base(spec)
     vs = variables_at(spec, intensity)
     runs, rows, seeds = [], [], []
@@ -81,6 +85,16 @@ def run_chunk(spec: Spec, indices, controller: str, intensity: float | None = No
                        np.asarray(seeds, dtype=np.int64),
                        np.asarray(rows, dtype=float).reshape(len(runs), -1), m, crashed, engine,
                        tuple(reasons))
+
+
+def _in_dask_worker() -> bool:
+    try:
+        from distributed import get_worker
+
+        get_worker()
+    except (ImportError, ValueError):
+        return False
+    return True
 
 
 def chunks(n_runs: int, size: int) -> list[np.ndarray]:

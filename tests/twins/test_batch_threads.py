@@ -1,0 +1,62 @@
+"""The batched loops give the same bits on one thread as on several (glmav.jit.set_threads).
+
+Their parallel loops (``numba.prange``) hand each run's column to one thread, so no result may
+depend on the thread count: a whole batched flight of every law, with noise, loads and different
+vehicles per run, recorded on 1 and on every thread, is compared bit for bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numba
+import numpy as np
+import pytest
+
+from autopilot.control import registry
+from autopilot.navigation.flight_plan import load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
+from experiments.campaign.engine import RunInput, fly_batch
+from glmav import jit
+from sitl.scenario import load_scenario
+from sitl.vehicle import load_true_vehicle
+
+
+def _runs(k: int) -> list[RunInput]:
+    sc, vt, vn = load_scenario("scenario2"), load_true_vehicle(), load_nominal_vehicle()
+    plan = load_flight_plan("scenario2")
+    runs = []
+    for i in range(k):
+        s = dataclasses.replace(sc, seed=100 + i)
+        t = dataclasses.replace(vt, mass_kg=vt.mass_kg * (1.0 + 0.02 * (i - k / 2)))
+        runs.append(RunInput(s, plan, t, vn))
+    return runs
+
+
+@pytest.fixture
+def restore_threads():
+    n = numba.get_num_threads()
+    yield
+    numba.set_num_threads(n)
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="one CPU: nothing to compare")
+@pytest.mark.parametrize("name", registry.names())
+def test_a_batched_flight_is_the_same_on_one_thread_and_on_all(name, restore_threads):
+    runs = _runs(9)
+    jit.set_threads(1)
+    one = fly_batch(runs, name, 0.3, after_s=0.0, record=True)
+    jit.set_threads(None)
+    assert numba.get_num_threads() >= 2
+    many = fly_batch(runs, name, 0.3, after_s=0.0, record=True)
+    assert one.record.tobytes() == many.record.tobytes()
+    for k in one.metrics:
+        assert one.metrics[k].tobytes() == many.metrics[k].tobytes(), k
+
+
+def test_set_threads_refuses_a_count_outside_the_cpus(restore_threads):
+    with pytest.raises(ValueError, match="threads: between 1 and"):
+        jit.set_threads(0)
+    with pytest.raises(ValueError, match="threads: between 1 and"):
+        jit.set_threads(numba.config.NUMBA_NUM_THREADS + 1)
+    assert jit.set_threads(1) == 1 and numba.get_num_threads() == 1
