@@ -33,27 +33,38 @@ which makes J e_W' = -J (kr e_R + kw e_W) exactly, and e_R' = C e_W with
 C = (tr(R^T R_d) I - R^T R_d) / 2 -> I: near the desired attitude each axis of e_R obeys
 e'' + kw e' + kr e = 0 (:func:`attitude_error`, :func:`rate_error`, :func:`attitude_moment`).
 (T_z, tau) go through the same allocation (Eq. 14 corrected, autopilot.control.allocation).
+
+:meth:`Se3Law.update` runs the compiled form (:mod:`autopilot.control.se3_kernel`, the same
+floats as :meth:`Se3Law.update_reference`, which stays the reference:
+tests/twins/test_se3_kernel.py) for the exact allocation; the law is an
+:class:`autopilot.control.batch_law.CompiledLaw`, so campaigns fly it batched.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 from typing import Literal
 
-from autopilot.control.allocation import Allocator
+import numpy as np
+
+from autopilot.control.allocation import Allocator, Saturation
+from autopilot.control.batch_law import NoBatchForm
 from autopilot.control.controller import ControllerOutput
 from autopilot.control.flatness import attitude_from_thrust_axis, flat_state
 from autopilot.control.hierarchical import thrust_vector
+from glmav import jit
 from glmav.config import load_dataclass, require_positive
 from glmav.frames import rotation_rows
 from glmav.params import VehicleParams
-from glmav.signals import Measurement, Reference, Vec3
+from glmav.signals import ActuatorCommand, Measurement, Reference, Vec3
 
 __all__ = ["Se3Gains", "Se3Law", "attitude_error", "attitude_moment", "load_se3_gains",
            "rate_error", "still_air_drag_ned"]
 
 _ZERO3 = (0.0, 0.0, 0.0)
+_tuple_new = tuple.__new__
 Rot = tuple[float, ...]  # row-major 3 x 3
 
 
@@ -150,10 +161,17 @@ def still_air_drag_ned(r: Rot, v: Vec3, t_z: float, vehicle: VehicleParams) -> V
 
 class Se3Law:
     """The SE(3) geometric law as a :class:`autopilot.control.contract.ControlLaw` (stateless:
-    the state is the empty tuple)."""
+    the state is the empty tuple) and a :class:`autopilot.control.batch_law.CompiledLaw`.
+
+    ``kernel``: ``'auto'`` runs :meth:`update` through the compiled form
+    (:mod:`autopilot.control.se3_kernel`) when the gains ask for the exact allocation, else
+    :meth:`update_reference`; ``'compiled'`` requires it (ValueError otherwise), ``'reference'``
+    never uses it. :attr:`kernel_form` is the choice made (``'compiled'`` or ``'reference'``);
+    :attr:`kernel` is the kernel module (imported, with numba, on first use).
+    """
 
     def __init__(self, name: str, vehicle: VehicleParams, gains: Se3Gains,
-                 rate_hz: float | None = None) -> None:
+                 rate_hz: float | None = None, *, kernel: str = "auto") -> None:
         gains.validate()
         self.name = name
         self.rate_hz = gains.rate_hz if rate_hz is None else float(rate_hz)
@@ -165,6 +183,41 @@ class Se3Law:
         self._kw = (gains.kw_per_s, gains.kw_per_s, gains.kw_yaw_per_s)
         self._fz_min = gains.thrust_min_ratio * vehicle.weight_N
         self.allocator = Allocator(vehicle, gains.allocation)
+        self._exact = gains.allocation == "exact"
+        self.kernel_form = jit.choose(kernel, why_not=None if self._exact else
+                                      "the compiled update covers the exact allocation only")
+        self._step = None
+        self._rows: tuple[np.ndarray, np.ndarray] | None = None
+        if self.kernel_form == "compiled":
+            self._rows = self.kernel_rows()
+            self._step = self.kernel.update
+            z3 = (0.0, 0.0, 0.0)  # load (or compile) it now, not at the first control step
+            self._step(z3, z3, z3, z3, (z3,) * 5, z3, self._rows[0], self._rows[1])
+
+    # -- the compiled form (autopilot.control.batch_law.CompiledLaw) --------------------------
+
+    @property
+    def kernel(self) -> ModuleType:
+        """The kernel module (:mod:`autopilot.control.se3_kernel`, with ``batch_update``)."""
+        from autopilot.control import se3_kernel  # numba: imported only when wanted
+
+        return se3_kernel
+
+    def kernel_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """(vehicle row, gains row) of the kernel; :class:`NoBatchForm` for the small-angle
+        allocation, which it does not cover."""
+        if not self._exact:
+            raise NoBatchForm(f"{self.name}: the compiled update covers the exact allocation "
+                              "only")
+        if self._rows is None:
+            k = self.kernel
+            self._rows = (k.vehicle_row(self.params, self.allocator, self.gains.thrust_min_ratio),
+                          k.gains_row(self.gains))
+        return self._rows
+
+    def state_vector(self, state: tuple[()]) -> tuple[float, ...]:
+        """The empty state as the kernel's state vector (no entries)."""
+        return ()
 
     def initial_state(self, measurement: Measurement, reference: Reference) -> tuple[()]:
         """No state."""
@@ -172,6 +225,29 @@ class Se3Law:
 
     def update(self, state: tuple[()], measurement: Measurement, reference: Reference
                ) -> tuple[tuple[()], ControllerOutput]:
+        """One control period: :meth:`update_reference`'s result, computed by the compiled kernel
+        when :attr:`kernel_form` is ``'compiled'`` (the same floats; where the Python code
+        raises, it is run and raises)."""
+        step = self._step
+        if step is None:
+            return self.update_reference(state, measurement, reference)
+        ms = measurement
+        try:
+            res = step(ms.p_ned_m, ms.v_ned_m_s, ms.eta_rad, ms.omega_frd_rad_s, reference.p,
+                       reference.psi, self._rows[0], self._rows[1])
+        except ZeroDivisionError:
+            res = None
+        if res is None or not res[0]:
+            return self.update_reference(state, measurement, reference)
+        _, cmd, tz_a, tau_a, sat, tau, ev, ew2 = res
+        # tuple.__new__ is what the NamedTuples' __new__ calls (without its Python frame)
+        return state, _tuple_new(ControllerOutput, (
+            _tuple_new(ActuatorCommand, cmd), tz_a, 0.0, tau, tau_a, ev, ew2, _ZERO3, _ZERO3,
+            _ZERO3, 0.0, _tuple_new(Saturation, sat), False))
+
+    def update_reference(self, state: tuple[()], measurement: Measurement,
+                         reference: Reference) -> tuple[tuple[()], ControllerOutput]:
+        """The reference update (module doc), in plain Python."""
         g, m = self.gains, self._m
         p, v = measurement.p_ned_m, measurement.v_ned_m_s
         eta, w = measurement.eta_rad, measurement.omega_frd_rad_s
@@ -205,7 +281,8 @@ def load_se3_gains(path: str | Path) -> Se3Gains:
     return load_dataclass(Se3Gains, path)
 
 
-def make_se3(name: str, vehicle: VehicleParams, g: Se3Gains, rate_hz: float | None = None
-             ) -> Se3Law:
-    """The SE(3) law with gains ``g`` at ``rate_hz`` (default: the preset's)."""
-    return Se3Law(name, vehicle, g, rate_hz)
+def make_se3(name: str, vehicle: VehicleParams, g: Se3Gains, rate_hz: float | None = None, *,
+             kernel: str = "auto") -> Se3Law:
+    """The SE(3) law with gains ``g`` at ``rate_hz`` (default: the preset's); ``kernel`` as
+    :class:`Se3Law`'s."""
+    return Se3Law(name, vehicle, g, rate_hz, kernel=kernel)
