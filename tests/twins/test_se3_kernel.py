@@ -78,6 +78,9 @@ def _both(key, meas, ref):
     py, comp = PAIRS[key]
     a, b = py.update((), meas, ref), comp.update((), meas, ref)
     assert_identical(a, b)
+    # the kernel answered itself (update() did not fall back to the reference)
+    assert comp._step(meas.p_ned_m, meas.v_ned_m_s, meas.eta_rad, meas.omega_frd_rad_s, ref.p,
+                      ref.psi, *comp.kernel_rows())[0] is True
     return a
 
 
