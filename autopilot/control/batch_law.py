@@ -14,11 +14,14 @@ vehicle, so run i gets the bits the scalar law gives it (``tests/twins/test_batc
 
 A kernel module of a :class:`CompiledLaw` provides ``batch_update(p, v, eta, w, x, refp, refpsi,
 veh, gk, new_x, cmd, tz, sat, sing) -> int``: p, v, eta, w (3, N); x and new_x the state
-vectors (S, N); refp the reference's 5 x 3 tuple of floats and refpsi its 3; veh the vehicle
-rows (N, V); gk the gains row (G,); cmd (4, N), tz (N,), sat and sing (N,) bool written; it
-returns -1, or the first run whose update the kernel cannot take (where the scalar law's
-reference raises: the caller raises, and a campaign flies such a batch run by run, which makes
-that run's flight the one that fails).
+vectors (S, N); refp the reference's (5, 3) array and refpsi its (3,); veh the vehicle rows
+(N, V); gk the gains row (G,); cmd (4, N), tz (N,), sat and sing (N,) bool written; it returns
+-1, or the first run whose update the kernel cannot take (where the scalar law's reference
+raises: the caller raises, and a campaign flies such a batch run by run, which makes that run's
+flight the one that fails). It is a numba parallel loop over the runs (``numba.prange``) whose
+iteration, a serial function of the run's index, reads and writes that run's column only (a
+parallel loop takes arrays, not tuples: the iteration makes the reference's tuples), so the
+result does not depend on the thread count (``tests/twins/test_batch_threads.py``).
 """
 
 from __future__ import annotations
@@ -127,8 +130,8 @@ class KernelBatchLaw:
             np.array(measurement.v_ned_m_s, dtype=float),
             np.array(measurement.eta_rad, dtype=float),
             np.array(measurement.omega_frd_rad_s, dtype=float), state,
-            tuple(tuple(float(x) for x in d) for d in reference.p),
-            tuple(float(x) for x in reference.psi), self._veh, self._gk, new, cmd, tz, sat, sing)
+            np.array(reference.p, dtype=np.float64), np.array(reference.psi, dtype=np.float64),
+            self._veh, self._gk, new, cmd, tz, sat, sing)
         if bad >= 0:
             raise ValueError(f"{self.name}: run {bad}: the compiled update cannot take this "
                              "state (its scalar law raises)")

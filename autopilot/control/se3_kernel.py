@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import prange
 
 from autopilot.control import controller_kernel
 from autopilot.control.flatness_kernel import _cross, _dot, flat_state
@@ -192,27 +193,35 @@ def update(p, v, eta, w, refp, refpsi, veh, gk):
 
 def batch_update(p, v, eta, w, x, refp, refpsi, veh, gk, new_x, cmd, tz, sat, sing):
     """:func:`update` for every run (columns of the measurement arrays, rows of ``veh``; the
-    reference and the gains are shared): writes cmd (4, N), tz, sat (any limit active) and
-    sing (never: the law has no guard); ``x``/``new_x`` (0, N), the empty state. Returns -1, or
-    the first run the kernel cannot take (batch_law's contract). Each iteration reads and writes
-    its own column only; the flags are scanned after the loop."""
+    reference, (5, 3) and (3,) arrays, and the gains are shared): writes cmd (4, N), tz, sat (any
+    limit active) and sing (never: the law has no guard); ``x``/``new_x`` (0, N), the empty state.
+    Returns -1, or the first run the kernel cannot take (batch_law's contract). A parallel loop
+    of :func:`_run`; the flags are scanned after it."""
     nr = p.shape[1]
     ok = np.empty(nr, dtype=np.bool_)
-    for i in range(nr):
-        res = update((p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i]),
-                     (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i]),
-                     refp, refpsi, veh[i], gk)
-        ok[i] = res[0]
-        c = res[1]
-        cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = c[0], c[1], c[2], c[3]
-        tz[i] = res[2]
-        s = res[4]
-        sat[i] = s[0] or s[1] or s[2] or s[3]
-        sing[i] = False
+    for i in prange(nr):
+        _run(i, p, v, eta, w, refp, refpsi, veh, gk, cmd, tz, sat, sing, ok)
     for i in range(nr):
         if not ok[i]:
             return i
     return -1
+
+
+def _run(i, p, v, eta, w, rp, rpsi, veh, gk, cmd, tz, sat, sing, ok):
+    """Run ``i`` of :func:`batch_update`: reads and writes its own column only."""
+    refp = ((rp[0, 0], rp[0, 1], rp[0, 2]), (rp[1, 0], rp[1, 1], rp[1, 2]),
+            (rp[2, 0], rp[2, 1], rp[2, 2]), (rp[3, 0], rp[3, 1], rp[3, 2]),
+            (rp[4, 0], rp[4, 1], rp[4, 2]))
+    res = update((p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i]),
+                 (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i]),
+                 refp, (rpsi[0], rpsi[1], rpsi[2]), veh[i], gk)
+    ok[i] = res[0]
+    c = res[1]
+    cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = c[0], c[1], c[2], c[3]
+    tz[i] = res[2]
+    s = res[4]
+    sat[i] = s[0] or s[1] or s[2] or s[3]
+    sing[i] = False
 
 
 _mv = jit.njit(_mv, inline="always")
@@ -221,4 +230,5 @@ thrust_vector = jit.njit(thrust_vector, inline="always")
 attitude_from_thrust_axis = jit.njit(attitude_from_thrust_axis, inline="always")
 attitude_moment = jit.njit(attitude_moment, inline="always")
 update = jit.njit(update, inline="always")
-batch_update = jit.njit(batch_update)
+_run = jit.njit(_run)
+batch_update = jit.njit(batch_update, parallel=True)

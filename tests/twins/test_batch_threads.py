@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 
 import numba
-import numpy as np
 import pytest
 
 from autopilot.control import registry

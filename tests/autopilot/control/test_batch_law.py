@@ -53,7 +53,7 @@ def _toy_batch_update(p, v, eta, w, x, refp, refpsi, veh, gk, new_x, cmd, tz, sa
             bad = i if bad < 0 else bad
             continue
         new_x[0, i] = x[0, i] + gk[0]
-        cmd[:, i] = (p[0, i], refp[0][2], refpsi[0], veh[i, 0])
+        cmd[:, i] = (p[0, i], refp[0, 2], refpsi[0], veh[i, 0])
         tz[i] = -veh[i, 0] * veh[i, 1]
         sat[i], sing[i] = False, False
     return bad
