@@ -1,18 +1,22 @@
 """Campaign throughput: closed-loop vehicle-steps/s of the batched engine.
 
-Prints four tables:
+Prints five tables (each rate the median of three chunks, with [min-max]):
 
-1. against the batch size (1, 64, 1024, 4096, 16384 runs in one process): the ``robust``
-   controller on Scenario 2 with a sampled true vehicle (mass, inertia, rotor lag) and load
-   phase; vehicle-steps/s of the whole chunk (setup included) and of the time loop alone;
+1. against the batch size (1, 64, 1024, 4096, 16384 runs in one process) and the numba threads
+   of the batched loops (1, and every CPU): the ``robust`` controller on Scenario 2 with a
+   sampled true vehicle (mass, inertia, rotor lag) and load phase; vehicle-steps/s of the whole
+   chunk (setup included) and of the time loop alone;
 2. against the number of Dask workers (LocalCluster, one thread each) at one batch size;
 3. where the time of one step goes at that batch size (measurement, controller, metrics, world
    step: loads + wind, RK4);
 4. resident memory: the peak RSS of this process flying campaigns of 1 000 and 100 000 very
-   short runs in chunks (the run table plus one chunk in flight), and the table's own size.
+   short runs in chunks (the run table plus one chunk in flight), and the table's own size;
+5. every registered law batched (``autopilot.control.registry.build_batch``): its best batch
+   size's rate on one thread and on every thread.
 
-Target (the campaigns' requirement): >= 1 000 000 vehicle-steps/s for ``robust`` at the best
-batch size on a 2-core machine. ``--quick`` runs smaller versions (a smoke test).
+Targets: every law >= 1 M vehicle-steps/s at its best batch size on this 2-core machine;
+``robust`` >= 2 M on one core and >= 4 M on two, every law >= 2 M on two (table 3 says where the
+time goes when a figure is not reached). ``--quick`` runs smaller versions (a smoke test).
 """
 
 from __future__ import annotations
@@ -21,12 +25,15 @@ import argparse
 import resource
 import time
 
+import numba
 import numpy as np
 
+from autopilot.control import registry
 from experiments.campaign import engine
 from experiments.campaign.runner import Table, close_client, local_client, run_chunk, run_local
 from experiments.campaign.sampling import load_base, run_input
 from experiments.campaign.spec import parse_spec
+from glmav import jit
 
 SPEC = {
     "campaign": {"controllers": ["robust"], "scenario": "scenario2", "samples": 1, "seed": 1,
@@ -52,30 +59,77 @@ def steps_for(batch: int, budget: float) -> int:
     return int(max(200, min(5000, budget / batch)))
 
 
-def table_batch(sizes, budget, controller="robust") -> tuple[int, float]:
-    print(f"\n1. batch size ({controller}, Scenario 2, sampled vehicle; 1 kHz)")
-    print(f"{'runs':>7} {'steps':>6} {'setup s':>8} {'loop s':>8} {'ms/step':>8} "
-          f"{'vehicle-steps/s':>16} {'loop only':>12}")
+def _fly_rate(b: int, n: int, controller: str) -> tuple[float, float, float, float]:
+    """One chunk of ``b`` runs of ``n`` steps: (setup s, loop s, rate with setup, loop rate)."""
+    spec = spec_for(b, (n - 1) * 1e-3, b, controller)
+    base = load_base(spec)
+    t0 = time.perf_counter()
+    runs = [run_input(spec, base, i)[0] for i in range(b)]
+    t1 = time.perf_counter()
+    res = engine.fly_batch(runs, controller, base.duration_s, after_s=spec.after_s)
+    t2 = time.perf_counter()
+    assert res.metrics["rms_position_error_m"].shape == (b,)
+    vs = b * n
+    # the loop includes BatchWorld / batched-law construction (per-run wind, rate check)
+    return t1 - t0, t2 - t1, vs / (t2 - t0), vs / (t2 - t1)
+
+
+def _spread(xs) -> str:
+    xs = sorted(xs)
+    return f"{xs[len(xs) // 2]:>11,.0f} [{xs[0]:,.0f}-{xs[-1]:,.0f}]"
+
+
+def table_batch(sizes, budget, controller="robust", threads=(1, None), reps=3
+                ) -> tuple[int, float]:
+    """Vehicle-steps/s against the batch size and the number of numba threads (median of
+    ``reps`` chunks, [min-max]); returns the best (batch, rate) on all threads."""
+    print(f"\n1. batch size ({controller}, Scenario 2, sampled vehicle; 1 kHz; median "
+          f"[min-max] of {reps})")
+    print(f"{'runs':>7} {'steps':>6} {'threads':>7} {'setup s':>8} {'loop s':>8} "
+          f"{'vehicle-steps/s':>30} {'loop only':>12}")
     best = (0, 0.0)
+    _fly_rate(2, 50, controller)  # compiled code loaded
     for b in sizes:
         n = steps_for(b, budget)
-        spec = spec_for(b, (n - 1) * 1e-3, b, controller)
-        base = load_base(spec)
-        t0 = time.perf_counter()
-        runs = [run_input(spec, base, i)[0] for i in range(b)]
-        t1 = time.perf_counter()
-        res = engine.fly_batch(runs, controller, base.duration_s,
-                               after_s=spec.after_s)
-        t2 = time.perf_counter()
-        assert res.metrics["rms_position_error_m"].shape == (b,)
-        vs = b * n
-        # the loop includes BatchWorld/BatchController construction (per-run wind, rate check)
-        rate, loop = vs / (t2 - t0), vs / (t2 - t1)
-        print(f"{b:>7} {n:>6} {t1 - t0:>8.2f} {t2 - t1:>8.2f} {(t2 - t1) / n * 1e3:>8.2f} "
-              f"{rate:>16,.0f} {loop:>12,.0f}")
-        if rate > best[1]:
-            best = (b, rate)
+        for th in threads:
+            nt = jit.set_threads(th)
+            rs = [_fly_rate(b, n, controller) for _ in range(reps)]
+            rate = sorted(r[2] for r in rs)[reps // 2]
+            setup, loop = sorted(r[0] for r in rs)[reps // 2], sorted(r[1] for r in rs)[reps // 2]
+            lo = sorted(r[3] for r in rs)[reps // 2]
+            print(f"{b:>7} {n:>6} {nt:>7} {setup:>8.2f} {loop:>8.2f} "
+                  f"{_spread([r[2] for r in rs]):>30} {lo:>12,.0f}")
+            if th is None and rate > best[1]:
+                best = (b, rate)
+    jit.set_threads(None)
     return best
+
+
+def table_laws(sizes, budget, reps=3) -> None:
+    """Every registered law batched: the best batch size's vehicle-steps/s on one thread and on
+    all (median of ``reps``), against the targets."""
+    names = registry.names()
+    print(f"\n5. every law batched (Scenario 2, sampled vehicle; best of batch sizes {sizes}; "
+          f"median [min-max] of {reps})")
+    print(f"{'law':>7} {'batch':>6} {'1 thread':>30} {'batch':>6} {'all threads':>30}")
+    for name in names:
+        _fly_rate(2, 50, name)
+        row = []
+        for th in (1, None):
+            jit.set_threads(th)
+            best = None
+            for b in sizes:
+                n = steps_for(b, budget)
+                rs = [_fly_rate(b, n, name)[2] for _ in range(reps)]
+                med = sorted(rs)[reps // 2]
+                if best is None or med > best[0]:
+                    best = (med, b, rs)
+            row.append(best)
+        print(f"{name:>7} {row[0][1]:>6} {_spread(row[0][2]):>30} {row[1][1]:>6} "
+              f"{_spread(row[1][2]):>30}")
+    jit.set_threads(None)
+    print("targets: every law >= 1 M (best batch); robust >= 2 M on one thread, >= 4 M on two; "
+          "every law >= 2 M on two")
 
 
 def table_workers(batch: int, workers, tasks_per_worker: int, steps: int) -> None:
@@ -141,7 +195,8 @@ def table_stages(batch: int, steps: int, controller: str = "robust") -> None:
         for key, v in zip(t, (b - a, c - b, d - c, e - d, f - e), strict=True):
             t[key] += v
     total = sum(t.values())
-    print(f"\n3. where a step goes ({batch} runs, robust, {steps} steps)")
+    print(f"\n3. where a step goes ({batch} runs, {controller}, {steps} steps, "
+          f"{numba.get_num_threads()} threads)")
     print(f"{'stage':>12} {'ms/step':>8} {'share':>6}")
     for key, v in t.items():
         print(f"{key:>12} {v / steps * 1e3:>8.3f} {v / total:>6.1%}")
@@ -170,18 +225,19 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args()
     if args.quick:
-        best, _ = table_batch((1, 64, 1024), 2e5)
+        best, _ = table_batch((1, 64, 1024), 2e5, reps=1)
         table_workers(256, (1, 2), 1, 201)
         table_stages(256, 101)
         table_memory((1000,), 500)
+        table_laws((256,), 5e4, reps=1)
         return
     best, rate = table_batch((1, 64, 1024, 4096, 16384), 4e6)
-    table_batch((1024, 4096), 4e6, controller="paper")
     table_workers(best, (1, 2), 2, 1001)
     table_stages(best, 501)
     table_memory((1000, 100_000), 4096)
-    print(f"\nbest batch size {best}: {rate:,.0f} vehicle-steps/s on one core "
-          "(table 2 for several workers)")
+    table_laws((1024, 4096), 4e6)
+    print(f"\nbest batch size {best}: {rate:,.0f} vehicle-steps/s on every thread "
+          "(table 2 for Dask workers)")
 
 
 if __name__ == "__main__":

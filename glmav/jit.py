@@ -20,9 +20,13 @@ kernel gives it a new entry; the entries of other keys of the same function are 
 :func:`choose` is the switch every hot path takes: ``kernel="auto" | "compiled" | "reference"``.
 
 The batched loops (``sitl.batch``, ``autopilot.control.batch``, the laws' ``batch_update``) are
-``parallel=True`` kernels whose ``numba.prange`` iterations each touch one run's column only, so
-their results do not depend on the thread count; :func:`set_threads` sets it for the calling
-thread (a Dask worker runs one: its process is the unit of parallelism there).
+:class:`BatchLoop` s: a loop over runs whose ``numba.prange`` iterations each touch one run's
+column only, compiled serial and parallel; a call runs the parallel form for a batch of at least
+:data:`PARALLEL_MIN_RUNS` when more than one thread is set, the serial one otherwise (a parallel
+call hands work to the pool's threads and waits for them each step: worth it for big batches,
+and a stall on a machine whose CPUs are busy elsewhere). Either gives the same bits
+(``tests/twins/test_batch_threads.py``). :func:`set_threads` sets the thread count for the
+calling thread (a Dask worker runs one: its process is the unit of parallelism there).
 """
 
 from __future__ import annotations
@@ -143,6 +147,38 @@ def _prune(dispatcher, fn, key: str) -> None:
                 os.remove(os.path.join(path, name))
     except OSError:  # a read-only or shared cache: leave it
         pass
+
+
+#: the smallest batch a :class:`BatchLoop` spreads over the threads
+PARALLEL_MIN_RUNS = 512
+
+
+class BatchLoop:
+    """A loop over runs (its first argument's last axis), compiled serial and parallel
+    (module doc); call it as the function."""
+
+    def __init__(self, fn, **options) -> None:
+        twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__,
+                                  fn.__closure__)
+        twin.__module__, twin.__doc__ = fn.__module__, fn.__doc__
+        twin.__qualname__ = f"{fn.__qualname__}__parallel"  # its own cache entry
+        self.serial = njit(fn, **options)
+        self.parallel = njit(twin, parallel=True, **options)
+        self.__doc__ = fn.__doc__
+
+    def __call__(self, *args):
+        import numba
+
+        if args[0].shape[-1] >= PARALLEL_MIN_RUNS and numba.get_num_threads() > 1:
+            return self.parallel(*args)
+        return self.serial(*args)
+
+
+def batch_loop(fn=None, /, **options):
+    """:class:`BatchLoop` of ``fn`` (usable as a decorator, with or without options)."""
+    if fn is None:
+        return lambda f: BatchLoop(f, **options)
+    return BatchLoop(fn, **options)
 
 
 def set_threads(n: int | None = None) -> int:

@@ -13,8 +13,8 @@ stream) and the same step (the scalar simulator's own compiled step for each veh
 
 The RK4 step is :func:`rk4_step`: one compiled loop over the vehicles, each stepped by the scalar
 simulator's compiled step (``sitl.model_kernel``), spread over the process's numba threads
-(``numba.prange``: each vehicle's iteration reads and writes its own column only, so the bits do
-not depend on the thread count, ``glmav.jit.threads``), so the same bits as SimCore
+(``glmav.jit.BatchLoop``: each vehicle's iteration reads and writes its own column only, so the
+bits do not depend on the thread count, ``glmav.jit.set_threads``), so the same bits as SimCore
 (``tests/twins/test_batch_world.py``: each vehicle against ``sitl.model.reference_step``). Loads and
 wind come in their sources' batched forms (``sitl.loads.BatchLoads`` of each source's
 ``sine_terms``, ``sitl.wind.BatchWind`` of each source's ``batch_parts``).
@@ -171,7 +171,7 @@ def _rk4(x0, k, u, mext, fext, has_f, wind, has_w, dt, xn):
             xn[j, i] = r[j]
 
 
-_rk4 = jit.njit(_rk4, parallel=True)
+_rk4 = jit.batch_loop(_rk4)
 
 
 def rk4_step(x: np.ndarray, k: np.ndarray, u: np.ndarray, f_ext: np.ndarray | None,

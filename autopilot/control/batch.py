@@ -127,7 +127,7 @@ def _update_run(i, p, v, eta, w, tz_a, tzd_a, obs, obs_psi, rp, rpsi, veh, gk, n
 
 
 _update_run = jit.njit(_update_run)
-_update = jit.njit(_update, parallel=True)
+_update = jit.batch_loop(_update)
 
 
 class BatchController:

@@ -18,9 +18,9 @@ vectors (S, N); refp the reference's (5, 3) array and refpsi its (3,); veh the v
 (N, V); gk the gains row (G,); cmd (4, N), tz (N,), sat and sing (N,) bool written; it returns
 -1, or the first run whose update the kernel cannot take (where the scalar law's reference
 raises: the caller raises, and a campaign flies such a batch run by run, which makes that run's
-flight the one that fails). It is a numba parallel loop over the runs (``numba.prange``) whose
-iteration, a serial function of the run's index, reads and writes that run's column only (a
-parallel loop takes arrays, not tuples: the iteration makes the reference's tuples), so the
+flight the one that fails). It is a ``glmav.jit.BatchLoop`` over the runs (``numba.prange``)
+whose iteration, a serial function of the run's index, reads and writes that run's column only
+(a parallel loop takes arrays, not tuples: the iteration makes the reference's tuples), so the
 result does not depend on the thread count (``tests/twins/test_batch_threads.py``).
 """
 
