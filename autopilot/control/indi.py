@@ -24,7 +24,8 @@ i.e. the nominal inverse plus the filtered unknown part, so that on the nominal 
 see a_c and nu unfiltered and a constant F or M is cancelled exactly (no integrator, no offset).
 a_c is the reference acceleration plus a PD on the position and velocity errors; the thrust
 direction of T_c, psi_d, the reference's jerk and snap give the attitude, body rates and angular
-accelerations by differential flatness (:func:`flat_attitude`); nu is the angular acceleration
+accelerations by differential flatness (:func:`autopilot.control.flatness.flat_state`, the
+flatness map every law shares); nu is the angular acceleration
 of the flat output plus a PD on the SO(3) attitude error. The actuator increment is
 Delta u = B(u0)^-1 (nu_u - F(u0)) with B the Jacobian of the nominal Eq. 14 model in
 (Omega1^2, Omega2^2, delta_cx, delta_cy) at the current actuator state u0
@@ -45,16 +46,17 @@ from scipy.linalg import expm
 
 from autopilot.control.allocation import Allocator, Saturation, forward_exact
 from autopilot.control.controller import ControllerOutput
-from autopilot.control.hierarchical import attitude_from_axis, gyroscopic, thrust_vector
+from autopilot.control.flatness import flat_state
+from autopilot.control.hierarchical import gyroscopic, thrust_vector
 from glmav.config import load_dataclass, require_positive
 from glmav.frames import rotation_rows
 from glmav.params import VehicleParams
 from glmav.signals import ActuatorCommand, Measurement, Reference, Vec3
 
 __all__ = [
-    "FlatAttitude", "IndiGains", "IndiLaw", "IndiState", "SecondOrderFilter", "actuator_increment",
-    "effectiveness_eq14", "flat_attitude", "incremental_moment", "incremental_thrust_vector",
-    "load_indi_gains", "make_indi",
+    "IndiGains", "IndiLaw", "IndiState", "SecondOrderFilter", "actuator_increment",
+    "effectiveness_eq14", "incremental_moment", "incremental_thrust_vector", "load_indi_gains",
+    "make_indi",
 ]
 
 _ZERO3 = (0.0, 0.0, 0.0)
@@ -132,67 +134,6 @@ class SecondOrderFilter:
             z = np.exp(1j * wi * self.dt)
             out[i] = np.linalg.solve(z * np.eye(2) - phi, gam)[0]
         return out
-
-
-# --- differential flatness ----------------------------------------------------------------------
-
-
-class FlatAttitude(NamedTuple):
-    """The flat map: R_d (row-major), Euler (phi, theta), body rates and accelerations."""
-
-    rot: tuple[float, ...]
-    phi: float
-    theta: float
-    omega: Vec3  # rad/s, FRD
-    omega_dot: Vec3  # rad/s^2, FRD
-
-
-def _dot(a: Vec3, b: Vec3) -> float:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def flat_attitude(t: Vec3, j: Vec3, s: Vec3, psi: float, dpsi: float, ddpsi: float
-                  ) -> FlatAttitude:
-    """Attitude, body rates and angular accelerations of the flat outputs (p, psi).
-
-    ``t`` = (T_z/m) R e3 = p'' - g e3 - F/m (NED, the thrust the trajectory needs per unit
-    mass), ``j`` and ``s`` its first two derivatives (the reference's jerk and snap), psi_d and
-    two derivatives. With n = |t|, b3 = R e3 = -t/n:
-
-    - b3' = -(j - (b3.j) b3)/n = w_y b1 - w_x b2, so w_x = -b2.b3', w_y = b1.b3' (b1, b2, b3:
-      the columns of R_d, R_d at (phi, theta) of :func:`attitude_from_axis` and psi_d);
-    - the yaw row of w = W(eta) eta': w_z = -tan(phi) w_y + cos(theta) psi'/cos(phi);
-    - b3'' = -(P' j + P s)/n + P j n'/n^2 (P = I - b3 b3^T, n' = -b3.j) = R (w_y' + w_x w_z,
-      -w_x' + w_y w_z, -(w_x^2 + w_y^2)), which gives w_x', w_y'; w_z' is the derivative of the
-      yaw row, with (phi', theta') = Q(eta) w (Eq. 3).
-
-    The function the coordinator may later replace by the shared flatness module.
-    """
-    n = math.sqrt(_dot(t, t))
-    b3 = (-t[0] / n, -t[1] / n, -t[2] / n)
-    phi, theta = attitude_from_axis(b3, psi)
-    r = rotation_rows(phi, theta, psi)
-    b1, b2 = (r[0], r[3], r[6]), (r[1], r[4], r[7])
-    bj = _dot(b3, j)
-    pj = (j[0] - bj * b3[0], j[1] - bj * b3[1], j[2] - bj * b3[2])
-    db3 = (-pj[0] / n, -pj[1] / n, -pj[2] / n)
-    wx, wy = -_dot(b2, db3), _dot(b1, db3)
-    sf, cf = math.sin(phi), math.cos(phi)
-    st, ct = math.sin(theta), math.cos(theta)
-    wz = -sf / cf * wy + ct * dpsi / cf
-    # b3'' = -(P' j + P s)/n + P j n'/n^2, P' j = -(b3' (b3.j) + b3 (b3'.j))
-    dbj = _dot(db3, j)
-    bs = _dot(b3, s)
-    dn = -bj
-    dd = tuple(-(-(db3[i] * bj + b3[i] * dbj) + (s[i] - bs * b3[i])) / n + pj[i] * dn / (n * n)
-               for i in range(3))
-    dwy = _dot(b1, dd) - wx * wz
-    dwx = -_dot(b2, dd) + wy * wz
-    dphi = wx + (sf * wy + cf * wz) * st / ct
-    dth = cf * wy - sf * wz
-    dwz = (-dphi / (cf * cf) * wy - sf / cf * dwy
-           + (-st * dth * dpsi + ct * ddpsi) / cf + ct * dpsi * sf * dphi / (cf * cf))
-    return FlatAttitude(r, phi, theta, (wx, wy, wz), (dwx, dwy, dwz))
 
 
 # --- the incremental laws -----------------------------------------------------------------------
@@ -358,14 +299,14 @@ class IndiLaw:
                                   g.tiltmax_rad, self._fz_min)
         k = tz / m
         psi_ref = reference.psi
-        fa = flat_attitude((k * b3[0], k * b3[1], k * b3[2]), pd3, pd4, psi_ref[0],
-                           psi_ref[1], psi_ref[2])
+        # the flat map of the thrust per mass k b3 = p'' - g e3 (the acceleration it flies) with
+        # the reference's jerk and snap: R_d, w_d, w_d'
+        fs = flat_state((k * b3[0], k * b3[1], k * b3[2] + grav), pd3, pd4, psi_ref, m, grav)
         # attitude: SO(3) error e_R = vee(R_d^T R - R^T R_d)/2, desired rates in the body frame
-        rd = fa.rot
-        e = _rt_times(rd, rot)  # R_d^T R
+        e = _rt_times(fs.rotation, rot)  # R_d^T R
         e_r = (0.5 * (e[7] - e[5]), 0.5 * (e[2] - e[6]), 0.5 * (e[3] - e[1]))
-        wd = _rt_apply(e, fa.omega)  # R^T R_d w_d
-        awd = _rt_apply(e, fa.omega_dot)
+        wd = _rt_apply(e, fs.omega_frd_rad_s)  # R^T R_d w_d
+        awd = _rt_apply(e, fs.omega_dot_frd_rad_s2)
         ka, kr, kya, kyr = g.katt_per_s2, g.krate_per_s, g.kyaw_per_s2, g.kyawrate_per_s
         nu = (awd[0] - ka * e_r[0] - kr * (w[0] - wd[0]),
               awd[1] - ka * e_r[1] - kr * (w[1] - wd[1]),

@@ -8,8 +8,6 @@
 - the filter H(s) = w^2/(s^2 + 2 zeta w s + w^2): DC gain 1, |H| = 1/sqrt(2) at the cut-off
   (Butterworth), the derivative state is the filtered derivative (a ramp's slope), and the
   stepped filter has the transfer function it reports;
-- the flat map: body rates and angular accelerations are the finite-difference derivatives of the
-  attitude it returns along a smooth trajectory;
 - a constant unknown external force and moment are rejected with zero steady-state offset on the
   nominal model (Eq. 13 plant with the lateral rotor force, no noise), and the law's estimates
   converge to them.
@@ -29,11 +27,9 @@ from autopilot.control.indi import (
     SecondOrderFilter,
     actuator_increment,
     effectiveness_eq14,
-    flat_attitude,
     incremental_moment,
 )
 from autopilot.vehicle import load_nominal_vehicle
-from glmav.frames import rotation_rows
 from glmav.signals import ActuatorCommand, Reference
 from tests.plant_eq13 import hover_state, simulate_discrete
 
@@ -137,42 +133,6 @@ def test_filter_step_ramp_and_sine_through_step():
     t = np.arange(3001, 6001) * 1e-3
     want = abs(h) * np.sin(w * t + np.angle(h))
     assert_allclose(tail, want, atol=1e-9)
-
-
-# --- the flat map --------------------------------------------------------------------------------
-
-
-def _traj(s: float):
-    """A smooth thrust-per-mass trajectory t(s) = p''(s) - g e3 and its two derivatives, yaw."""
-    g = VEHICLE.gravity_m_s2
-    a = (1.2 * math.sin(1.3 * s), -0.8 * math.cos(0.9 * s), 0.5 * math.sin(2.1 * s))
-    j = (1.2 * 1.3 * math.cos(1.3 * s), 0.8 * 0.9 * math.sin(0.9 * s),
-         0.5 * 2.1 * math.cos(2.1 * s))
-    sn = (-1.2 * 1.69 * math.sin(1.3 * s), 0.8 * 0.81 * math.cos(0.9 * s),
-          -0.5 * 4.41 * math.sin(2.1 * s))
-    psi = (0.7 * math.sin(0.6 * s) + 0.3, 0.42 * math.cos(0.6 * s), -0.252 * math.sin(0.6 * s))
-    return (a[0], a[1], a[2] - g), j, sn, psi
-
-
-def _fa(s: float):
-    t, j, sn, psi = _traj(s)
-    return flat_attitude(t, j, sn, *psi)
-
-
-@pytest.mark.parametrize("s", [0.0, 0.7, 2.3, 4.1])
-def test_flat_rates_and_accelerations_are_the_attitudes_derivatives(s):
-    fa = _fa(s)
-    r = np.array(fa.rot).reshape(3, 3)
-    t = np.array(_traj(s)[0])
-    assert_allclose(r[:, 2], -t / np.linalg.norm(t), atol=1e-14)
-    assert_allclose(fa.rot, rotation_rows(fa.phi, fa.theta, _traj(s)[3][0]), atol=0)
-    h = 1e-5
-    rp, rm = (np.array(_fa(s + k).rot).reshape(3, 3) for k in (h, -h))
-    wh = r.T @ (rp - rm) / (2.0 * h)  # R^T R' = hat(w)
-    assert_allclose(wh, -wh.T, atol=1e-8)
-    assert_allclose(fa.omega, (wh[2, 1], wh[0, 2], wh[1, 0]), rtol=1e-7, atol=1e-8)
-    dw = (np.array(_fa(s + h).omega) - np.array(_fa(s - h).omega)) / (2.0 * h)
-    assert_allclose(fa.omega_dot, dw, rtol=1e-6, atol=1e-7)
 
 
 # --- closed loop: constant unknown loads ---------------------------------------------------------
