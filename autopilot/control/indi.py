@@ -39,6 +39,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -48,6 +49,7 @@ from autopilot.control.allocation import Allocator, Saturation, forward_exact
 from autopilot.control.controller import ControllerOutput
 from autopilot.control.flatness import flat_state
 from autopilot.control.hierarchical import gyroscopic, thrust_vector
+from glmav import jit
 from glmav.config import load_dataclass, require_positive
 from glmav.frames import rotation_rows
 from glmav.params import VehicleParams
@@ -61,6 +63,7 @@ __all__ = [
 
 _ZERO3 = (0.0, 0.0, 0.0)
 _NO_SAT = Saturation(False, False, False, False)
+_tuple_new = tuple.__new__
 
 
 @dataclass(frozen=True)
@@ -205,10 +208,19 @@ class IndiState(NamedTuple):
 
 
 class IndiLaw:
-    """Position and attitude INDI with flatness feedforward (module doc), a ControlLaw."""
+    """Position and attitude INDI with flatness feedforward (module doc), a ControlLaw and a
+    CompiledLaw (autopilot.control.batch_law).
+
+    ``kernel``: ``'auto'`` runs :meth:`update` through the compiled form
+    (:mod:`autopilot.control.indi_kernel`) when it covers the gains (the exact fallback
+    allocation), else :meth:`update_reference`; ``'compiled'`` requires it (ValueError
+    otherwise), ``'reference'`` never uses it (:func:`glmav.jit.choose`). :attr:`kernel_choice`
+    is the choice made; :attr:`kernel` is the kernel module (the batched form's, whatever the
+    scalar choice).
+    """
 
     def __init__(self, name: str, vehicle: VehicleParams, gains: IndiGains,
-                 rate_hz: float | None = None) -> None:
+                 rate_hz: float | None = None, *, kernel: str = "auto") -> None:
         gains.validate()
         self.name = name
         self.rate_hz = gains.rate_hz if rate_hz is None else float(rate_hz)
@@ -233,6 +245,56 @@ class IndiLaw:
         self._det = sa * (ab * g2 - bb * g1)
         self._cap = (sa, ab, g1, p.omega2_min_rad_s ** 2, p.omega2_max_rad_s ** 2,
                      p.rotor2_offset_d_m * abs(bb), math.sin(p.delta_max_rad))
+        self.kernel_choice = self._choose_kernel(kernel)
+        self._step = None
+        if self.kernel_choice == "compiled":
+            self._setup_kernel()
+
+    # -- the compiled update ----------------------------------------------------------------
+
+    def _why_not_compiled(self) -> str | None:
+        if self.gains.allocation != "exact":
+            return "the compiled INDI update covers the exact fallback allocation only"
+        return None
+
+    def _choose_kernel(self, kernel: str) -> str:
+        if jit.choose(kernel) == "reference":
+            return "reference"
+        return jit.choose(kernel, why_not=self._why_not_compiled())
+
+    @property
+    def kernel(self) -> ModuleType:
+        """The compiled form's module (:mod:`autopilot.control.indi_kernel`, imported here:
+        numba only when wanted)."""
+        from autopilot.control import indi_kernel
+        return indi_kernel
+
+    def kernel_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """(vehicle row, gains row) of the kernel (``indi_kernel.vehicle_row``, ``gains_row``);
+        NoBatchForm for gains the kernel does not cover."""
+        why = self._why_not_compiled()
+        if why is not None:
+            from autopilot.control.batch_law import NoBatchForm
+            raise NoBatchForm(f"{self.name}: {why}")
+        k = self.kernel
+        return k.vehicle_row(self), k.gains_row(self)
+
+    @staticmethod
+    def state_vector(state: IndiState) -> tuple[float, ...]:
+        """The state as the kernel's 30 floats: the eight filter 3-vectors, the command, the
+        rotor speeds (:class:`IndiState` order)."""
+        return (*state.v_f, *state.a_f, *state.w_f, *state.dw_f, *state.t_f, *state.dt_f,
+                *state.k_f, *state.dk_f, *state.command, *state.rotor)
+
+    def _setup_kernel(self) -> None:
+        """The kernel's rows, and one call to load (or compile) it now rather than at the first
+        control step."""
+        self._kveh, self._kgk = self.kernel_rows()
+        self._step = self.kernel.update
+        z3 = (0.0, 0.0, 0.0)
+        h = self._hover
+        self._step(z3, z3, z3, z3, z3, z3, z3, z3, z3, z3, z3, z3, h, (h[0], h[1]), (z3,) * 5,
+                   z3, self._kveh, self._kgk)
 
     def initial_state(self, measurement: Measurement, reference: Reference) -> IndiState:
         """Filters at rest at the measured v and w, the hover command, estimates F, M at 0."""
@@ -271,6 +333,35 @@ class IndiLaw:
 
     def update(self, state: IndiState, measurement: Measurement, reference: Reference
                ) -> tuple[IndiState, ControllerOutput]:
+        """One control period: :meth:`update_reference`'s result, computed by the compiled kernel
+        when :attr:`kernel_choice` is ``'compiled'`` (the same floats; where the Python code
+        raises, it is run and raises)."""
+        step = self._step
+        if step is None:
+            return self.update_reference(state, measurement, reference)
+        m, s = measurement, state
+        try:
+            res = step(m.p_ned_m, m.v_ned_m_s, m.eta_rad, m.omega_frd_rad_s, s.v_f, s.a_f, s.w_f,
+                       s.dw_f, s.t_f, s.dt_f, s.k_f, s.dk_f, s.command, s.rotor, reference.p,
+                       reference.psi, self._kveh, self._kgk)
+        except ZeroDivisionError:
+            res = None
+        if res is None or not res[0]:
+            return self.update_reference(state, measurement, reference)
+        (_, v_f, a_f, w_f, dw_f, t_f, dt_f, k_f, dk_f, cmd, rotor, ach, tau, sat, f_hat, m_hat_z,
+         ev) = res
+        cmd = _tuple_new(ActuatorCommand, cmd)
+        # tuple.__new__ is what the NamedTuples' __new__ calls (without its Python frame)
+        new = _tuple_new(IndiState, (v_f, a_f, w_f, dw_f, t_f, dt_f, k_f, dk_f, cmd, rotor))
+        out = _tuple_new(ControllerOutput, (
+            cmd, ach[0], 0.0, tau, (ach[1], ach[2], ach[3]), ev,
+            m.omega_frd_rad_s[2] - reference.psi[1], _ZERO3, _ZERO3, f_hat, m_hat_z,
+            _tuple_new(Saturation, sat), False))
+        return new, out
+
+    def update_reference(self, state: IndiState, measurement: Measurement, reference: Reference
+                         ) -> tuple[IndiState, ControllerOutput]:
+        """One control period in plain Python: the reference of the compiled form."""
         g, flt, vp = self.gains, self.filter, self.params
         m, grav = self._m, self._g
         v, eta, w = measurement.v_ned_m_s, measurement.eta_rad, measurement.omega_frd_rad_s
