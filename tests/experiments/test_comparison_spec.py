@@ -53,7 +53,7 @@ def test_every_law_flies_the_same_worlds_on_both_engines():
     assert (table.seeds == table.seeds[0]).all()
     np.testing.assert_array_equal(table.values,
                                   np.broadcast_to(table.values[0], table.values.shape))
-    assert table.engines["robust"] == "batch" and table.engines["indi"] == "scalar"
+    assert table.engines["robust"] == "batch" and table.engines["indi"] == "batch"
     # ... and the batched engine flies the world the scalar loop flies (to 1e-9)
     base = load_base(spec)
     c = spec.controllers.index("robust")
