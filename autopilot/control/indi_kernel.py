@@ -235,6 +235,11 @@ def update(p, v, eta, w, v_f0, a_f0, w_f0, dw_f0, t_f0, dt_f0, k_f0, dk_f0, u, r
             m_hat_z, ev)
 
 
+def _get3(a, r, i):
+    """Rows r, r + 1, r + 2 of column i of ``a`` as a 3-vector."""
+    return (a[r, i], a[r + 1, i], a[r + 2, i])
+
+
 def _put3(a, r, i, vec):
     """Rows r, r + 1, r + 2 of column i of ``a``: the 3-vector ``vec``."""
     a[r, i], a[r + 1, i], a[r + 2, i] = vec[0], vec[1], vec[2]
@@ -248,13 +253,12 @@ def batch_update(p, v, eta, w, x, refp, refpsi, veh, gk, new_x, cmd, tz, sat, si
     nr = p.shape[1]
     ok = np.empty(nr, dtype=np.bool_)
     for i in range(nr):
-        c = x[:, i]
         res = update((p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i]),
                      (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i]),
-                     (c[0], c[1], c[2]), (c[3], c[4], c[5]), (c[6], c[7], c[8]),
-                     (c[9], c[10], c[11]), (c[12], c[13], c[14]), (c[15], c[16], c[17]),
-                     (c[18], c[19], c[20]), (c[21], c[22], c[23]), (c[24], c[25], c[26], c[27]),
-                     (c[28], c[29]), refp, refpsi, veh[i], gk)
+                     _get3(x, 0, i), _get3(x, 3, i), _get3(x, 6, i), _get3(x, 9, i),
+                     _get3(x, 12, i), _get3(x, 15, i), _get3(x, 18, i), _get3(x, 21, i),
+                     (x[24, i], x[25, i], x[26, i], x[27, i]), (x[28, i], x[29, i]), refp,
+                     refpsi, veh[i], gk)
         ok[i] = res[0]
         _put3(new_x, 0, i, res[1])
         _put3(new_x, 3, i, res[2])
@@ -282,6 +286,7 @@ _forward = jit.njit(_forward, inline="always")
 _step3 = jit.njit(_step3, inline="always")
 _rt_times = jit.njit(_rt_times, inline="always")
 _rt_apply = jit.njit(_rt_apply, inline="always")
+_get3 = jit.njit(_get3, inline="always")
 _put3 = jit.njit(_put3, inline="always")
 update = jit.njit(update, inline="always")
 batch_update = jit.njit(batch_update)

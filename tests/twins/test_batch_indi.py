@@ -10,8 +10,9 @@ scalar law's compiled update. Known answers:
 - whole flights with model mismatch, loads, noise and wind through the campaign engine: the
   batched flight equals the scalar closed loop (``fly_scalar_one``, through AutopilotCore) to the
   paper law's rule, relative 1e-9 of each column's range
-  (tests/twins/test_batch_equality.py::_compare; the difference is the batched world's, not the
-  law's, which is bit for bit above);
+  (tests/twins/test_batch_equality.py::_compare: a difference would be the batched world's, not
+  the law's, which is bit for bit above; measured, INDI's flights of Scenarios 1-4 are the same
+  bits on both engines);
 - INDI is a CompiledLaw and the engine reports "batch" for it; gains the kernel does not cover
   have no batched form (NoBatchForm).
 """
