@@ -250,6 +250,26 @@ def test_inputs_where_python_raises_raise_alike():
     assert math.isnan(a[1].tau_Nm[0])
 
 
+def test_division_by_zero_in_the_kernel_runs_python():
+    """A ZeroDivisionError from the kernel (numba's Python error model: a division the kernel
+    does not test first) makes update() run update_reference, whose result the caller gets."""
+    py = PAIRS["preset"][0]
+    comp = IndiLaw("indi", VN, GAINS, kernel="compiled")
+    meas = Measurement(0.0, (0.1, -0.2, -100.0), (0.0, 0.1, 0.0), (0.02, -0.01, 0.3),
+                       (0.0, 0.1, -0.1))
+    ref = Reference.hold((0.0, 0.0, -100.0))
+    state = py.initial_state(meas, ref)
+    calls = []
+
+    def raising(*args):
+        calls.append(args)
+        raise ZeroDivisionError("division by zero")
+
+    comp._step = raising
+    assert_identical(comp.update(state, meas, ref), py.update(state, meas, ref))
+    assert len(calls) == 1
+
+
 # --- a whole flight --------------------------------------------------------------------------
 
 
