@@ -24,7 +24,8 @@ i.e. the nominal inverse plus the filtered unknown part, so that on the nominal 
 see a_c and nu unfiltered and a constant F or M is cancelled exactly (no integrator, no offset).
 a_c is the reference acceleration plus a PD on the position and velocity errors; the thrust
 direction of T_c, psi_d, the reference's jerk and snap give the attitude, body rates and angular
-accelerations by differential flatness (:func:`flat_attitude`); nu is the angular acceleration
+accelerations by differential flatness (:func:`autopilot.control.flatness.flat_state`, the
+flatness map every law shares); nu is the angular acceleration
 of the flat output plus a PD on the SO(3) attitude error. The actuator increment is
 Delta u = B(u0)^-1 (nu_u - F(u0)) with B the Jacobian of the nominal Eq. 14 model in
 (Omega1^2, Omega2^2, delta_cx, delta_cy) at the current actuator state u0
@@ -38,6 +39,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -45,20 +47,23 @@ from scipy.linalg import expm
 
 from autopilot.control.allocation import Allocator, Saturation, forward_exact
 from autopilot.control.controller import ControllerOutput
-from autopilot.control.hierarchical import attitude_from_axis, gyroscopic, thrust_vector
+from autopilot.control.flatness import flat_state
+from autopilot.control.hierarchical import gyroscopic, thrust_vector
+from glmav import jit
 from glmav.config import load_dataclass, require_positive
 from glmav.frames import rotation_rows
 from glmav.params import VehicleParams
 from glmav.signals import ActuatorCommand, Measurement, Reference, Vec3
 
 __all__ = [
-    "FlatAttitude", "IndiGains", "IndiLaw", "IndiState", "SecondOrderFilter", "actuator_increment",
-    "effectiveness_eq14", "flat_attitude", "incremental_moment", "incremental_thrust_vector",
-    "load_indi_gains", "make_indi",
+    "IndiGains", "IndiLaw", "IndiState", "SecondOrderFilter", "actuator_increment",
+    "effectiveness_eq14", "incremental_moment", "incremental_thrust_vector", "load_indi_gains",
+    "make_indi",
 ]
 
 _ZERO3 = (0.0, 0.0, 0.0)
 _NO_SAT = Saturation(False, False, False, False)
+_tuple_new = tuple.__new__
 
 
 @dataclass(frozen=True)
@@ -134,67 +139,6 @@ class SecondOrderFilter:
         return out
 
 
-# --- differential flatness ----------------------------------------------------------------------
-
-
-class FlatAttitude(NamedTuple):
-    """The flat map: R_d (row-major), Euler (phi, theta), body rates and accelerations."""
-
-    rot: tuple[float, ...]
-    phi: float
-    theta: float
-    omega: Vec3  # rad/s, FRD
-    omega_dot: Vec3  # rad/s^2, FRD
-
-
-def _dot(a: Vec3, b: Vec3) -> float:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def flat_attitude(t: Vec3, j: Vec3, s: Vec3, psi: float, dpsi: float, ddpsi: float
-                  ) -> FlatAttitude:
-    """Attitude, body rates and angular accelerations of the flat outputs (p, psi).
-
-    ``t`` = (T_z/m) R e3 = p'' - g e3 - F/m (NED, the thrust the trajectory needs per unit
-    mass), ``j`` and ``s`` its first two derivatives (the reference's jerk and snap), psi_d and
-    two derivatives. With n = |t|, b3 = R e3 = -t/n:
-
-    - b3' = -(j - (b3.j) b3)/n = w_y b1 - w_x b2, so w_x = -b2.b3', w_y = b1.b3' (b1, b2, b3:
-      the columns of R_d, R_d at (phi, theta) of :func:`attitude_from_axis` and psi_d);
-    - the yaw row of w = W(eta) eta': w_z = -tan(phi) w_y + cos(theta) psi'/cos(phi);
-    - b3'' = -(P' j + P s)/n + P j n'/n^2 (P = I - b3 b3^T, n' = -b3.j) = R (w_y' + w_x w_z,
-      -w_x' + w_y w_z, -(w_x^2 + w_y^2)), which gives w_x', w_y'; w_z' is the derivative of the
-      yaw row, with (phi', theta') = Q(eta) w (Eq. 3).
-
-    The function the coordinator may later replace by the shared flatness module.
-    """
-    n = math.sqrt(_dot(t, t))
-    b3 = (-t[0] / n, -t[1] / n, -t[2] / n)
-    phi, theta = attitude_from_axis(b3, psi)
-    r = rotation_rows(phi, theta, psi)
-    b1, b2 = (r[0], r[3], r[6]), (r[1], r[4], r[7])
-    bj = _dot(b3, j)
-    pj = (j[0] - bj * b3[0], j[1] - bj * b3[1], j[2] - bj * b3[2])
-    db3 = (-pj[0] / n, -pj[1] / n, -pj[2] / n)
-    wx, wy = -_dot(b2, db3), _dot(b1, db3)
-    sf, cf = math.sin(phi), math.cos(phi)
-    st, ct = math.sin(theta), math.cos(theta)
-    wz = -sf / cf * wy + ct * dpsi / cf
-    # b3'' = -(P' j + P s)/n + P j n'/n^2, P' j = -(b3' (b3.j) + b3 (b3'.j))
-    dbj = _dot(db3, j)
-    bs = _dot(b3, s)
-    dn = -bj
-    dd = tuple(-(-(db3[i] * bj + b3[i] * dbj) + (s[i] - bs * b3[i])) / n + pj[i] * dn / (n * n)
-               for i in range(3))
-    dwy = _dot(b1, dd) - wx * wz
-    dwx = -_dot(b2, dd) + wy * wz
-    dphi = wx + (sf * wy + cf * wz) * st / ct
-    dth = cf * wy - sf * wz
-    dwz = (-dphi / (cf * cf) * wy - sf / cf * dwy
-           + (-st * dth * dpsi + ct * ddpsi) / cf + ct * dpsi * sf * dphi / (cf * cf))
-    return FlatAttitude(r, phi, theta, (wx, wy, wz), (dwx, dwy, dwz))
-
-
 # --- the incremental laws -----------------------------------------------------------------------
 
 
@@ -264,10 +208,19 @@ class IndiState(NamedTuple):
 
 
 class IndiLaw:
-    """Position and attitude INDI with flatness feedforward (module doc), a ControlLaw."""
+    """Position and attitude INDI with flatness feedforward (module doc), a ControlLaw and a
+    CompiledLaw (autopilot.control.batch_law).
+
+    ``kernel``: ``'auto'`` runs :meth:`update` through the compiled form
+    (:mod:`autopilot.control.indi_kernel`) when it covers the gains (the exact fallback
+    allocation), else :meth:`update_reference`; ``'compiled'`` requires it (ValueError
+    otherwise), ``'reference'`` never uses it (:func:`glmav.jit.choose`). :attr:`kernel_choice`
+    is the choice made; :attr:`kernel` is the kernel module (the batched form's, whatever the
+    scalar choice).
+    """
 
     def __init__(self, name: str, vehicle: VehicleParams, gains: IndiGains,
-                 rate_hz: float | None = None) -> None:
+                 rate_hz: float | None = None, *, kernel: str = "auto") -> None:
         gains.validate()
         self.name = name
         self.rate_hz = gains.rate_hz if rate_hz is None else float(rate_hz)
@@ -292,6 +245,56 @@ class IndiLaw:
         self._det = sa * (ab * g2 - bb * g1)
         self._cap = (sa, ab, g1, p.omega2_min_rad_s ** 2, p.omega2_max_rad_s ** 2,
                      p.rotor2_offset_d_m * abs(bb), math.sin(p.delta_max_rad))
+        self.kernel_choice = self._choose_kernel(kernel)
+        self._step = None
+        if self.kernel_choice == "compiled":
+            self._setup_kernel()
+
+    # -- the compiled update ----------------------------------------------------------------
+
+    def _why_not_compiled(self) -> str | None:
+        if self.gains.allocation != "exact":
+            return "the compiled INDI update covers the exact fallback allocation only"
+        return None
+
+    def _choose_kernel(self, kernel: str) -> str:
+        if jit.choose(kernel) == "reference":
+            return "reference"
+        return jit.choose(kernel, why_not=self._why_not_compiled())
+
+    @property
+    def kernel(self) -> ModuleType:
+        """The compiled form's module (:mod:`autopilot.control.indi_kernel`, imported here:
+        numba only when wanted)."""
+        from autopilot.control import indi_kernel
+        return indi_kernel
+
+    def kernel_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """(vehicle row, gains row) of the kernel (``indi_kernel.vehicle_row``, ``gains_row``);
+        NoBatchForm for gains the kernel does not cover."""
+        why = self._why_not_compiled()
+        if why is not None:
+            from autopilot.control.batch_law import NoBatchForm
+            raise NoBatchForm(f"{self.name}: {why}")
+        k = self.kernel
+        return k.vehicle_row(self), k.gains_row(self)
+
+    @staticmethod
+    def state_vector(state: IndiState) -> tuple[float, ...]:
+        """The state as the kernel's 30 floats: the eight filter 3-vectors, the command, the
+        rotor speeds (:class:`IndiState` order)."""
+        return (*state.v_f, *state.a_f, *state.w_f, *state.dw_f, *state.t_f, *state.dt_f,
+                *state.k_f, *state.dk_f, *state.command, *state.rotor)
+
+    def _setup_kernel(self) -> None:
+        """The kernel's rows, and one call to load (or compile) it now rather than at the first
+        control step."""
+        self._kveh, self._kgk = self.kernel_rows()
+        self._step = self.kernel.update
+        z3 = (0.0, 0.0, 0.0)
+        h = self._hover
+        self._step(z3, z3, z3, z3, z3, z3, z3, z3, z3, z3, z3, z3, h, (h[0], h[1]), (z3,) * 5,
+                   z3, self._kveh, self._kgk)
 
     def initial_state(self, measurement: Measurement, reference: Reference) -> IndiState:
         """Filters at rest at the measured v and w, the hover command, estimates F, M at 0."""
@@ -330,6 +333,35 @@ class IndiLaw:
 
     def update(self, state: IndiState, measurement: Measurement, reference: Reference
                ) -> tuple[IndiState, ControllerOutput]:
+        """One control period: :meth:`update_reference`'s result, computed by the compiled kernel
+        when :attr:`kernel_choice` is ``'compiled'`` (the same floats; where the Python code
+        raises, it is run and raises)."""
+        step = self._step
+        if step is None:
+            return self.update_reference(state, measurement, reference)
+        m, s = measurement, state
+        try:
+            res = step(m.p_ned_m, m.v_ned_m_s, m.eta_rad, m.omega_frd_rad_s, s.v_f, s.a_f, s.w_f,
+                       s.dw_f, s.t_f, s.dt_f, s.k_f, s.dk_f, s.command, s.rotor, reference.p,
+                       reference.psi, self._kveh, self._kgk)
+        except ZeroDivisionError:
+            res = None
+        if res is None or not res[0]:
+            return self.update_reference(state, measurement, reference)
+        (_, v_f, a_f, w_f, dw_f, t_f, dt_f, k_f, dk_f, cmd, rotor, ach, tau, sat, f_hat, m_hat_z,
+         ev) = res
+        cmd = _tuple_new(ActuatorCommand, cmd)
+        # tuple.__new__ is what the NamedTuples' __new__ calls (without its Python frame)
+        new = _tuple_new(IndiState, (v_f, a_f, w_f, dw_f, t_f, dt_f, k_f, dk_f, cmd, rotor))
+        out = _tuple_new(ControllerOutput, (
+            cmd, ach[0], 0.0, tau, (ach[1], ach[2], ach[3]), ev,
+            m.omega_frd_rad_s[2] - reference.psi[1], _ZERO3, _ZERO3, f_hat, m_hat_z,
+            _tuple_new(Saturation, sat), False))
+        return new, out
+
+    def update_reference(self, state: IndiState, measurement: Measurement, reference: Reference
+                         ) -> tuple[IndiState, ControllerOutput]:
+        """One control period in plain Python: the reference of the compiled form."""
         g, flt, vp = self.gains, self.filter, self.params
         m, grav = self._m, self._g
         v, eta, w = measurement.v_ned_m_s, measurement.eta_rad, measurement.omega_frd_rad_s
@@ -358,14 +390,14 @@ class IndiLaw:
                                   g.tiltmax_rad, self._fz_min)
         k = tz / m
         psi_ref = reference.psi
-        fa = flat_attitude((k * b3[0], k * b3[1], k * b3[2]), pd3, pd4, psi_ref[0],
-                           psi_ref[1], psi_ref[2])
+        # the flat map of the thrust per mass k b3 = p'' - g e3 (the acceleration it flies) with
+        # the reference's jerk and snap: R_d, w_d, w_d'
+        fs = flat_state((k * b3[0], k * b3[1], k * b3[2] + grav), pd3, pd4, psi_ref, m, grav)
         # attitude: SO(3) error e_R = vee(R_d^T R - R^T R_d)/2, desired rates in the body frame
-        rd = fa.rot
-        e = _rt_times(rd, rot)  # R_d^T R
+        e = _rt_times(fs.rotation, rot)  # R_d^T R
         e_r = (0.5 * (e[7] - e[5]), 0.5 * (e[2] - e[6]), 0.5 * (e[3] - e[1]))
-        wd = _rt_apply(e, fa.omega)  # R^T R_d w_d
-        awd = _rt_apply(e, fa.omega_dot)
+        wd = _rt_apply(e, fs.omega_frd_rad_s)  # R^T R_d w_d
+        awd = _rt_apply(e, fs.omega_dot_frd_rad_s2)
         ka, kr, kya, kyr = g.katt_per_s2, g.krate_per_s, g.kyaw_per_s2, g.kyawrate_per_s
         nu = (awd[0] - ka * e_r[0] - kr * (w[0] - wd[0]),
               awd[1] - ka * e_r[1] - kr * (w[1] - wd[1]),
