@@ -9,7 +9,11 @@ FRD / Euler ZYX; plain floats in the update. See docs/baselines.md.
 - velocity PID: a_sp = p_d'' + K_vp e_v + K_vi int(e_v) - K_vd a_f, e_v = v_sp - v, with a_f
   the measured acceleration (finite difference of v through a first-order low-pass at f_d), the
   integrator clamped to |int| <= ``velint_max_m_s2`` / K_vi and frozen while the thrust is limited
-  (PX4's anti-windup);
+  (PX4's anti-windup), and held at zero from the start until the vehicle first comes within
+  ``velint_engage_m`` of the reference, for at most ``velint_hold_s`` (PX4 keeps its integrators
+  reset until the take-off is done: the initial convergence does not wind them);
+- drag feed-forward (``drag_feedforward``): a_sp also cancels the nominal still-air body drag at
+  the reference velocity (:func:`autopilot.control.se3.still_air_drag_ned`, Eq. 6-7);
 - thrust vector and attitude setpoint as the hierarchical loops
   (:func:`autopilot.control.hierarchical.thrust_vector`, ``attitude_from_axis``);
 - attitude P:  w_sp = W(eta) (K_att (eta_d - eta) + (0, 0, psi_d')), clamped to w_max;
@@ -25,9 +29,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 from typing import Literal, NamedTuple
 
-from autopilot.control.allocation import Allocator
+import numpy as np
+
+from autopilot.control.allocation import Allocator, Saturation
 from autopilot.control.controller import ControllerOutput
 from autopilot.control.flatness import flat_state
 from autopilot.control.hierarchical import (
@@ -35,14 +42,17 @@ from autopilot.control.hierarchical import (
     body_rates_from_euler_rates,
     thrust_vector,
 )
+from autopilot.control.se3 import still_air_drag_ned
+from glmav import jit
 from glmav.config import load_dataclass, require_nonnegative, require_positive
-from glmav.frames import wrap_pi
+from glmav.frames import rotation_rows, wrap_pi
 from glmav.params import VehicleParams
-from glmav.signals import Measurement, Reference, Vec3
+from glmav.signals import ActuatorCommand, Measurement, Reference, Vec3
 
 __all__ = ["PidGains", "PidLaw", "PidState", "load_pid_gains"]
 
 _ZERO3 = (0.0, 0.0, 0.0)
+_tuple_new = tuple.__new__
 
 
 @dataclass(frozen=True)
@@ -55,6 +65,8 @@ class PidGains:
     vel_i_per_s2: float  # MPC_XY_VEL_I_ACC
     vel_d: float  # MPC_XY_VEL_D_ACC (dimensionless: s^-1 x s)
     velint_max_m_s2: float  # limit of K_vi int(e_v)
+    velint_engage_m: float  # the velocity integrator engages once |p_d - p| <= this ...
+    velint_hold_s: float  # ... or after this long (0: integrate from the start, PX4's plain form)
     att_p_per_s: float  # MC_ROLL_P / MC_PITCH_P
     yaw_p_per_s: float  # MC_YAW_P
     rate_max_rad_s: float  # MC_ROLLRATE_MAX (roll/pitch)
@@ -73,14 +85,17 @@ class PidGains:
     # "flatness": reference-derived attitude rate and angular acceleration feed-forward
     # (autopilot.control.flatness), D terms on the error's derivative; "none": PX4's plain form
     feedforward: Literal["flatness", "none"]
+    # the nominal still-air drag at the reference velocity, cancelled in a_sp (Eq. 6-7)
+    drag_feedforward: bool
 
     def validate(self) -> None:
         require_positive(self, "pos_p_per_s", "vel_max_m_s", "vel_p_per_s", "att_p_per_s",
                          "yaw_p_per_s", "rate_max_rad_s", "yrate_max_rad_s", "rate_p_per_s",
                          "yawrate_p_per_s", "dterm_cutoff_hz", "tiltmax_rad", "thrust_min_ratio",
                          "rate_hz")
-        require_nonnegative(self, "vel_i_per_s2", "vel_d", "velint_max_m_s2", "rate_i_per_s2",
-                            "rate_d", "yawrate_i_per_s2", "rint_max_rad_s2")
+        require_nonnegative(self, "vel_i_per_s2", "vel_d", "velint_max_m_s2", "velint_engage_m",
+                            "velint_hold_s", "rate_i_per_s2", "rate_d", "yawrate_i_per_s2",
+                            "rint_max_rad_s2")
         if not self.tiltmax_rad < 1.5707963267948966:
             raise ValueError("key 'tiltmax_rad': must be < pi/2")
         if not self.thrust_min_ratio < 1.0:
@@ -98,17 +113,24 @@ class PidState(NamedTuple):
     acc_f: Vec3  # low-passed d v_prev / dt
     w_prev: Vec3  # last measured body rate (with feed-forward: w - w_d)
     dw_f: Vec3  # low-passed d w_prev / dt
+    hold_s: float = 0.0  # how much longer the velocity integrator is held (0: engaged for good)
 
 
 def _clamp(x: float, lim: float) -> float:
     return lim if x > lim else (-lim if x < -lim else x)
 
 
+def _engages(p: Vec3, pd: Vec3, g: PidGains) -> bool:
+    """|p_d - p| <= velint_engage_m: the vehicle has reached its reference."""
+    e0, e1, e2 = pd[0] - p[0], pd[1] - p[1], pd[2] - p[2]
+    return e0 * e0 + e1 * e1 + e2 * e2 <= g.velint_engage_m * g.velint_engage_m
+
+
 class PidLaw:
     """The cascaded PID as a :class:`autopilot.control.contract.ControlLaw`."""
 
     def __init__(self, name: str, vehicle: VehicleParams, gains: PidGains,
-                 rate_hz: float | None = None) -> None:
+                 rate_hz: float | None = None, kernel: str = "auto") -> None:
         self.name = name
         self.rate_hz = gains.rate_hz if rate_hz is None else float(rate_hz)
         self.dt = 1.0 / self.rate_hz
@@ -119,18 +141,96 @@ class PidLaw:
         # first-order low-pass, exact for a held input: y+ = y + a (x - y)
         self._lp = 1.0 - math.exp(-2.0 * math.pi * gains.dterm_cutoff_hz * self.dt)
         self.allocator = Allocator(vehicle, gains.allocation)
+        why_not = None if gains.allocation == "exact" else \
+            "the compiled PID has the exact allocation only"
+        #: the form :meth:`update` runs, 'compiled' or 'reference' (glmav.jit.choose)
+        self.kernel_form = jit.choose(kernel, why_not=why_not)
+        self._rows: tuple[np.ndarray, np.ndarray] | None = None
+        self._step = None
+        if self.kernel_form == "compiled":
+            self._step = self.kernel.update
+            self._rows = self.kernel_rows()
+
+    @property
+    def kernel(self) -> ModuleType:
+        """The compiled form's module (autopilot.control.batch_law.CompiledLaw); raises
+        NoBatchForm for a preset it does not cover (the small-angle allocation)."""
+        if self.gains.allocation != "exact":
+            from autopilot.control.batch_law import NoBatchForm
+            raise NoBatchForm(f"{self.name}: the compiled PID has the exact allocation only")
+        from autopilot.control import pid_kernel  # numba: imported only when wanted
+        return pid_kernel
+
+    def kernel_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """(vehicle row, gains row) of :mod:`autopilot.control.pid_kernel`: the floats this
+        law's update uses (the drag constants as ``se3.still_air_drag_ned`` computes them)."""
+        from autopilot.control import controller_kernel
+        k, g, vp = self.kernel, self.gains, self.params
+        hr = 0.5 * vp.air_density_kg_m3
+        vr = 0.0
+        if vp.downwash_model == "momentum":
+            vr = (abs(vp.weight_N) / (2.0 * vp.air_density_kg_m3 * vp.rotor_disc_area_sprop_m2)
+                  ) ** 0.5
+        extra = [self._fz_min, hr * vp.cylinder_area_sc_m2 * vp.cx_drag,
+                 hr * vp.cylinder_area_sc_m2 * vp.cy_drag,
+                 hr * vp.half_sphere_area_ss_m2 * vp.cz_drag, vr]
+        veh = np.concatenate([controller_kernel.vehicle_row(self.allocator, self._m, self._g,
+                                                            self._j, 0.0),
+                              np.array(extra, dtype=np.float64)])
+        gk = np.array([g.pos_p_per_s, g.vel_p_per_s, g.vel_d, g.vel_max_m_s, g.velint_max_m_s2,
+                       g.vel_i_per_s2, g.velint_engage_m, g.att_p_per_s, g.yaw_p_per_s,
+                       g.rate_max_rad_s, g.yrate_max_rad_s, g.rate_p_per_s, g.rate_d,
+                       g.yawrate_p_per_s, g.rint_max_rad_s2, g.rate_i_per_s2,
+                       g.yawrate_i_per_s2, self._lp, self.dt, g.tiltmax_rad,
+                       float(g.feedforward == "flatness"), float(g.drag_feedforward)],
+                      dtype=np.float64)
+        assert veh.shape == (k.NV,) and gk.shape == (len(k.GAIN_FIELDS),)
+        return veh, gk
+
+    def state_vector(self, state: PidState) -> tuple[float, ...]:
+        """``state`` flattened (pid_kernel.STATE_FIELDS)."""
+        return (*state.vel_int, *state.rate_int, *state.v_prev, *state.acc_f, *state.w_prev,
+                *state.dw_f, state.hold_s)
 
     def initial_state(self, measurement: Measurement, reference: Reference) -> PidState:
         """Integrators empty, derivative filters at rest at the measured v (relative to p_d'
-        with feed-forward) and w."""
+        with feed-forward) and w; the velocity integrator held unless the vehicle starts within
+        ``velint_engage_m`` of the reference."""
         v = measurement.v_ned_m_s
         if self.gains.feedforward == "flatness":
             pd1 = reference.p[1]
             v = (v[0] - pd1[0], v[1] - pd1[1], v[2] - pd1[2])
-        return PidState(_ZERO3, _ZERO3, v, _ZERO3, measurement.omega_frd_rad_s, _ZERO3)
+        hold = self.gains.velint_hold_s
+        if hold > 0.0 and _engages(measurement.p_ned_m, reference.p[0], self.gains):
+            hold = 0.0
+        return PidState(_ZERO3, _ZERO3, v, _ZERO3, measurement.omega_frd_rad_s, _ZERO3, hold)
 
     def update(self, state: PidState, measurement: Measurement, reference: Reference
                ) -> tuple[PidState, ControllerOutput]:
+        """One control period: :meth:`update_reference`'s result, computed by the compiled kernel
+        when :attr:`kernel_form` is ``'compiled'`` (the same floats; where the Python code
+        raises, it is run and raises)."""
+        step = self._step
+        if step is None:
+            return self.update_reference(state, measurement, reference)
+        m = measurement
+        veh, gk = self._rows
+        try:
+            res = step(m.p_ned_m, m.v_ned_m_s, m.eta_rad, m.omega_frd_rad_s,
+                       self.state_vector(state), reference.p, reference.psi, veh, gk)
+        except ZeroDivisionError:
+            res = None
+        if res is None or not res[0]:
+            return self.update_reference(state, measurement, reference)
+        _, cmd, ach, sat, tau, ev, ewz, vi, ri, vr, af, wr, dwf, hold = res
+        return (_tuple_new(PidState, (vi, ri, vr, af, wr, dwf, hold)),
+                _tuple_new(ControllerOutput, (
+                    _tuple_new(ActuatorCommand, cmd), ach[0], 0.0, tau, ach[1:], ev, ewz,
+                    _ZERO3, _ZERO3, vi, ri[2], _tuple_new(Saturation, sat), False)))
+
+    def update_reference(self, state: PidState, measurement: Measurement, reference: Reference
+                         ) -> tuple[PidState, ControllerOutput]:
+        """The update in Python (the reference of the compiled kernel)."""
         g, dt, lp = self.gains, self.dt, self._lp
         p, v = measurement.p_ned_m, measurement.v_ned_m_s
         eta, w = measurement.eta_rad, measurement.omega_frd_rad_s
@@ -146,7 +246,14 @@ class PidLaw:
         kp, kvp, kvd, vmax = g.pos_p_per_s, g.vel_p_per_s, g.vel_d, g.vel_max_m_s
         ev = tuple(pd1[i] + _clamp(kp * (pd0[i] - p[i]), vmax) - v[i] for i in range(3))
         vi = state.vel_int
-        a_sp = tuple(pd2[i] + kvp * ev[i] + vi[i] - kvd * acc_f[i] for i in range(3))
+        if g.drag_feedforward:
+            dr = still_air_drag_ned(rotation_rows(eta[0], eta[1], eta[2]), pd1,
+                                    self.params.weight_N, self.params)
+            m = self._m
+            a_sp = tuple(pd2[i] + kvp * ev[i] + vi[i] - kvd * acc_f[i] - dr[i] / m
+                         for i in range(3))
+        else:
+            a_sp = tuple(pd2[i] + kvp * ev[i] + vi[i] - kvd * acc_f[i] for i in range(3))
         tz, b3, limited = thrust_vector(a_sp, self._m, self._g, g.tiltmax_rad, self._fz_min)
         psi_ref = reference.psi
         phi_d, theta_d = attitude_from_axis(b3, psi_ref[0])
@@ -174,8 +281,12 @@ class PidLaw:
                jz * (yp * ew[2] + ri[2] + dw_d[2]))
         alloc = self.allocator.allocate(tz, tau[0], tau[1], tau[2])
         sat = alloc.saturation
-        # integrators (anti-windup: clamp, and freeze while the limits are active)
-        if limited or sat.thrust:
+        # integrators (anti-windup: clamp, and freeze while the limits are active; the velocity
+        # integrator also while held at the start)
+        hold = state.hold_s
+        if hold > 0.0:
+            hold = 0.0 if _engages(p, pd0, g) else hold - dt
+        if limited or sat.thrust or hold > 0.0:
             vel_int = vi
         else:
             vlim, kvi = g.velint_max_m_s2, g.vel_i_per_s2
@@ -187,7 +298,7 @@ class PidLaw:
             rate_int = (_clamp(ri[0] + kri * ew[0] * dt, rlim),
                         _clamp(ri[1] + kri * ew[1] * dt, rlim),
                         _clamp(ri[2] + kyi * ew[2] * dt, rlim))
-        new = PidState(vel_int, rate_int, vr, acc_f, wr, dw_f)
+        new = PidState(vel_int, rate_int, vr, acc_f, wr, dw_f, hold)
         tz_a, el, em, en = alloc.achieved
         out = ControllerOutput(alloc.command, tz_a, 0.0, tau, (el, em, en), ev, ew[2], _ZERO3,
                                _ZERO3, vel_int, rate_int[2], sat, False)

@@ -4,9 +4,11 @@ Known answer: the paper trajectory is C4 (jerk and snap continuous), so the flat
 (autopilot.control.flatness) gives the attitude, rates and angular accelerations that fly it
 exactly on the nominal model; what remains is the settling tail of the initial 1.73 m step and
 the unmodelled drag (estimated by the leso/ftdo observers, fed forward from the nominal model
-by se3). RMS position error over 10-20 s (the first move and its hold; the whole 40 s flight:
-leso 0.54 mm, ftdo 0.22 mm, se3 0.66 mm, docs/baselines.md). The same laws without the
-feed-forward (preset key ``feedforward = "none"``) lag by centimetres, as before it existed.
+by se3; the PID holds its velocity integrator until it first reaches the reference and feeds the
+nominal drag forward). RMS position error over 10-20 s (the first move and its hold; the whole
+40 s flight: leso 0.54 mm, ftdo 0.22 mm, se3 0.66 mm, pid 0.8 mm, docs/baselines.md). The same
+laws without the feed-forward (preset key ``feedforward = "none"``) lag by centimetres, as before
+it existed.
 """
 
 from __future__ import annotations
@@ -45,8 +47,25 @@ def test_without_the_feedforward_the_lag_returns(name):
     assert _rms(registry.build_with_gains(name, VN, g)) > 1e-2
 
 
-def test_pid_tracks_within_its_integrator_tail():
-    """The PID's 4.4 mm (40 s) is the tail of the initial convergence through its velocity
-    integrator's slow pole (-0.149 1/s at the tuned gains), not lag: started on the reference
-    it is at 1.5 mm (docs/baselines.md). Bound: the measured 7.1 mm over 10-20 s + 25 %."""
-    assert _rms(registry.build("pid", VN)) < 9e-3
+def _rms_40s(gains) -> float:
+    """RMS position error after 10 s of the whole 40 s Scenario 1 (the scenario5 table's)."""
+    rec = run_closed_loop(load_scenario("scenario1"), load_flight_plan("scenario1"),
+                          registry.build_with_gains("pid", VN, gains))
+    m = record_metrics(rec)
+    assert m["saturation_fraction"] == 0.0
+    return m["rms_position_error_m"]
+
+
+def test_pid_tracks_scenario1_within_a_millimetre():
+    """The PID with its start-up integrator hold and drag feed-forward (docs/baselines.md):
+    measured 0.8 mm after 10 s."""
+    assert _rms_40s(registry.load_preset("pid")) <= 1e-3
+
+
+@pytest.mark.parametrize("changes, floor", [
+    (dict(velint_hold_s=0.0), 2e-3),  # the initial convergence winds the integrator: 3.4 mm
+    (dict(drag_feedforward=False), 1e-3),  # the integrator removes the drag slowly: 1.3 mm
+])
+def test_pid_needs_both_the_hold_and_the_drag_feedforward(changes, floor):
+    g = dataclasses.replace(registry.load_preset("pid"), **changes)
+    assert _rms_40s(g) > floor

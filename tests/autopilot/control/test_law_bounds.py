@@ -56,8 +56,8 @@ def test_observer_laws_hold_position_under_the_eq47_loads(name):
 
 def test_pid_integrators_pull_back_under_the_eq47_loads():
     """The PID rejects the loads only through its integrators: the error peaks near the
-    proportional offset and is falling by 6 s (measured: 2.38 m peak, 1.62 m at 6 s; without
-    integrators it would stay at |F| / (m K_p K_vp) ~ 2.9 m)."""
+    proportional offset and is falling by 6 s (measured: 1.99 m peak, 1.24 m at 6 s; without
+    integrators it would stay at |F| / (m K_p K_vp) ~ 2.4 m)."""
     f = fly(registry.build("pid", VEHICLE_NOMINAL), scenario_with_loads(), HOLD, 6.0)
     e = error_norm(f)
     assert f.finite and e.max() < 2.6
@@ -91,7 +91,7 @@ def test_observer_laws_leave_no_steady_offset_under_a_constant_load(name):
 
 def test_pid_offset_under_a_constant_load_decays_to_zero():
     """The integrators remove the constant load's offset: at the velocity integrator's slow
-    pole the error falls by more than 10x from its peak in 20 s (measured 0.84 m -> 0.072 m)
+    pole the error falls by more than 10x from its peak in 20 s (measured 0.71 m -> 0.046 m)
     and keeps falling; a P-only loop would hold its offset."""
     f = fly(registry.build("pid", VEHICLE_NOMINAL), scenario_with_loads(CONSTANT), HOLD, 20.0)
     e = error_norm(f)
@@ -104,7 +104,7 @@ TUMBLING = dataclasses.replace(
     scenario_with_loads(base="scenario1").initial, velocity_ned_m_s=(4.0, -3.0, 6.0),
     euler_rad=(0.6, -0.5, 0.3), omega_frd_rad_s=(2.0, -2.0, 1.0))
 STEP = Reference.hold((START_NED[0] + 8.0, START_NED[1] - 8.0, START_NED[2] - 20.0), 1.0)
-# |e| after 12 s, m (measured: paper 0.088, pid 0.136, the others <= 1.2e-4)
+# |e| after 12 s, m (measured: paper 0.088, pid 0.203, the others <= 1.2e-4)
 RECOVERED = {"paper": 0.15, "pid": 0.25}
 
 
@@ -129,9 +129,11 @@ def test_pid_integrators_freeze_while_limited_and_move_otherwise():
     law = registry.build("pid", VEHICLE_NOMINAL)
     ref = HOLD
     # 30 m above and 20 m north of the reference: the thrust vector is tilt-limited, the velocity
-    # integrator must not move; a 0.5 rad roll error saturates the swashplate: nor the rate one
+    # integrator must not move; a 0.5 rad roll error saturates the swashplate: nor the rate one.
+    # Both states past the start-up hold (hold_s = 0: the integrator engaged), so that only the
+    # limits can freeze it
     far = _meas((START_NED[0] + 20.0, START_NED[1], START_NED[2] - 30.0), eta=(0.5, 0.0, 0.0))
-    s = law.initial_state(far, ref)
+    s = law.initial_state(far, ref)._replace(hold_s=0.0)
     for _ in range(200):
         s, out = law.update(s, far, ref)
         assert out.saturation.delta
@@ -139,7 +141,7 @@ def test_pid_integrators_freeze_while_limited_and_move_otherwise():
     assert s.rate_int[:2] == (0.0, 0.0)
     # a small error, no limit: both integrators move
     near = _meas((START_NED[0] + 0.1, START_NED[1], START_NED[2] + 0.1), eta=(0.01, 0.0, 0.0))
-    s = law.initial_state(near, ref)
+    s = law.initial_state(near, ref)._replace(hold_s=0.0)
     for _ in range(200):
         s, out = law.update(s, near, ref)
         assert not out.saturation.any

@@ -1,6 +1,7 @@
 """autopilot.control.pid (the cascaded PID baseline) against known answers: hover holds with the
 hover rotor speeds and no moments, the position loop's velocity limit, the velocity integrator's
-growth and clamp, the D term on a velocity step, and the preset checks' messages."""
+growth and clamp, its start-up hold, the drag feed-forward, the D term on a velocity step, and the
+preset checks' messages."""
 
 from __future__ import annotations
 
@@ -93,3 +94,75 @@ def test_preset_checks_name_the_key(changes, message):
 def test_the_packaged_preset_is_valid():
     GAINS.validate()
     assert GAINS.rate_hz == 1000.0 and GAINS.allocation == "exact"
+
+
+def test_velocity_integrator_is_held_until_the_vehicle_reaches_its_reference():
+    """Start-up hold: 1 m off the reference the integrator stays empty (the hold counts down by
+    dt), it integrates once within velint_engage_m, and keeps integrating (for good) after."""
+    law = _law()
+    ref = Reference.hold((0.0, 0.0, -2.0))
+    far = _meas(p=(1.0, 0.0, -2.0))
+    state = law.initial_state(far, ref)
+    assert state.hold_s == GAINS.velint_hold_s
+    for _ in range(10):
+        state, out = law.update(state, far, ref)
+        assert state.vel_int == Z3 and out.r_p[0] != 0.0  # a velocity error, not integrated
+    assert state.hold_s == pytest.approx(GAINS.velint_hold_s - 10 / GAINS.rate_hz, rel=1e-12)
+    near = _meas(p=(0.5 * GAINS.velint_engage_m, 0.0, -2.0))
+    state, out = law.update(state, near, ref)
+    assert state.hold_s == 0.0
+    ev = out.r_p[0]  # K_p (p_d - p) < 0
+    assert state.vel_int == pytest.approx((GAINS.vel_i_per_s2 * ev / GAINS.rate_hz, 0.0, 0.0),
+                                          rel=1e-12)
+    before = state.vel_int[0]
+    state, _ = law.update(state, far, ref)  # away again: still integrating
+    assert state.vel_int[0] < before < 0.0
+
+
+def test_velocity_integrator_hold_ends_after_velint_hold_s():
+    """A vehicle held off its reference (a load) gets its integrator after velint_hold_s."""
+    law = _law(velint_hold_s=0.005)
+    ref = Reference.hold((0.0, 0.0, -2.0))
+    far = _meas(p=(1.0, 0.0, -2.0))
+    state = law.initial_state(far, ref)
+    held = 0
+    for _ in range(10):
+        state, _ = law.update(state, far, ref)
+        held += state.vel_int == Z3
+    assert held == 4  # 0.005 s at 1 kHz: the 5th update integrates (rounding of the count)
+    assert state.vel_int[0] < 0.0
+
+
+def test_without_a_hold_the_integrator_runs_from_the_start():
+    law = _law(velint_hold_s=0.0)
+    ref = Reference.hold((0.0, 0.0, -2.0))
+    far = _meas(p=(1.0, 0.0, -2.0))
+    state = law.initial_state(far, ref)
+    assert state.hold_s == 0.0
+    state, out = law.update(state, far, ref)
+    assert state.vel_int[0] == GAINS.vel_i_per_s2 * out.r_p[0] / GAINS.rate_hz
+
+
+def test_drag_feedforward_cancels_the_nominal_drag_of_the_reference_velocity():
+    """At the reference (position and velocity, level), a_sp differs from the law without the
+    feed-forward by -F_drag(p_d')/m: the thrust vector tilts into the drag."""
+    from autopilot.control.se3 import still_air_drag_ned
+    from glmav.frames import rotation_rows
+
+    vel = (2.0, 0.0, 0.0)
+    ref = Reference(((0.0, 0.0, -2.0), vel, Z3, Z3, Z3), Z3)
+    meas = _meas(v=vel)
+    outs = []
+    for drag in (True, False):
+        law = _law(drag_feedforward=drag, feedforward="none")
+        _, out = law.update(law.initial_state(meas, ref), meas, ref)
+        outs.append(out)
+    d = still_air_drag_ned(rotation_rows(0.0, 0.0, 0.0), vel, VEHICLE.weight_N, VEHICLE)
+    assert d[0] < 0.0  # drag opposes the motion
+    # without feed-forward a_sp = 0 (hover thrust); with it a_sp = -d/m: T_z = -m |a_sp - g e3|
+    m, g = VEHICLE.mass_kg, VEHICLE.gravity_m_s2
+    a = tuple(-di / m for di in d)
+    assert outs[1].tau_Nm == pytest.approx(Z3, abs=1e-12)
+    assert outs[0].tau_Nm[1] != 0.0  # pitches toward the drag
+    want = -m * math.sqrt(a[0] ** 2 + a[1] ** 2 + (a[2] - g) ** 2)
+    assert outs[0].t_z_N == pytest.approx(want, rel=1e-6)
