@@ -30,6 +30,7 @@ from numba import prange
 
 from autopilot.control import controller_kernel
 from autopilot.control.allocation import Allocator
+from autopilot.control.batch_law import BatchOutput, KernelDeclined
 from autopilot.control.controller import det_c_eq35
 from autopilot.control.gains import Gains, check_rate
 from autopilot.control.observer import ZohObserver
@@ -51,15 +52,6 @@ class BatchState(NamedTuple):
     t_z_dot_N_s: np.ndarray
     obs_p: np.ndarray
     obs_psi: np.ndarray
-
-
-class BatchOutput(NamedTuple):
-    """One update's result for N runs."""
-
-    command: np.ndarray  # (4, N) Omega1, Omega2, delta_cx, delta_cy
-    t_z_N: np.ndarray  # allocated thrust
-    saturated: np.ndarray  # bool (N,): any allocation limit active
-    singular: np.ndarray  # bool (N,): the guard tripped, safe command
 
 
 def rotation_rows(phi, theta, psi) -> tuple:
@@ -239,6 +231,6 @@ class BatchController:
                 self._veh, self._gk, new_tz, new_tzd, new_obs,
                 new_psi, cmd, ach, sat, sing, ok)
         if not ok.all():
-            raise ValueError(f"math domain error (run {int(np.argmin(ok))})")
+            raise KernelDeclined(self.name, int(np.argmin(ok)))
         return (BatchState(new_tz, new_tzd, new_obs, new_psi),
                 BatchOutput(cmd, ach[0], sat, sing))

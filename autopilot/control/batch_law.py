@@ -4,7 +4,7 @@ the one batched form of a law whose update is compiled per vehicle.
 A batched law flies N runs at once over a trailing batch axis: measurements are
 :class:`glmav.signals.Measurement` whose fields hold ``(N,)`` arrays, the reference is one
 :class:`glmav.signals.Reference` of floats shared by every run, the state is the law's own
-(arrays over runs), and ``update`` returns :class:`autopilot.control.batch.BatchOutput`
+(arrays over runs), and ``update`` returns :class:`BatchOutput`
 (command (4, N), the allocated T_z, the saturation and guard flags). Each run has its own
 NOMINAL vehicle; the gains are shared. The paper law's is
 :class:`autopilot.control.batch.BatchController`; every other built-in law is a
@@ -28,18 +28,38 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from types import ModuleType
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-from autopilot.control.batch import BatchOutput
 from glmav.signals import Measurement, Reference
 
-__all__ = ["BatchLaw", "CompiledLaw", "KernelBatchLaw", "NoBatchForm", "column"]
+__all__ = ["BatchLaw", "BatchOutput", "CompiledLaw", "KernelBatchLaw", "KernelDeclined",
+           "NoBatchForm", "column"]
+
+
+class BatchOutput(NamedTuple):
+    """One update's result for N runs."""
+
+    command: np.ndarray  # (4, N) Omega1, Omega2, delta_cx, delta_cy
+    t_z_N: np.ndarray  # allocated thrust
+    saturated: np.ndarray  # bool (N,): any allocation limit active
+    singular: np.ndarray  # bool (N,): the guard tripped, safe command
 
 
 class NoBatchForm(ValueError):
     """A law (or a preset of it) that has no batched form: fly it run by run."""
+
+
+class KernelDeclined(ValueError):
+    """A run's update the compiled kernel cannot take (its scalar law's reference raises
+    there): ``run`` is its index. The campaign flies that run on the scalar loop, whose
+    exception is the run's reason."""
+
+    def __init__(self, law: str, run: int) -> None:
+        super().__init__(f"{law}: run {run}: the compiled update cannot take this state (its "
+                         "scalar law raises)")
+        self.run = run
 
 
 @runtime_checkable
@@ -133,6 +153,5 @@ class KernelBatchLaw:
             np.array(reference.p, dtype=np.float64), np.array(reference.psi, dtype=np.float64),
             self._veh, self._gk, new, cmd, tz, sat, sing)
         if bad >= 0:
-            raise ValueError(f"{self.name}: run {bad}: the compiled update cannot take this "
-                             "state (its scalar law raises)")
+            raise KernelDeclined(self.name, int(bad))
         return new, BatchOutput(cmd, tz, sat, sing)

@@ -44,8 +44,14 @@ from typing import NamedTuple
 
 from glmav.signals import Vec3
 
-__all__ = ["FlatState", "attitude_from_thrust_axis", "euler_from_rotation", "euler_rates",
+__all__ = ["FlatState", "NotFinite", "attitude_from_thrust_axis", "euler_from_rotation", "euler_rates",
            "flat_state", "flat_state_from_reference"]
+
+
+class NotFinite(ValueError, FloatingPointError):
+    """The wanted acceleration is not finite: the loop that asked for it has diverged (a
+    ValueError as the map's other refusals, and a FloatingPointError so that a campaign files
+    the run as diverged)."""
 
 
 class FlatState(NamedTuple):
@@ -126,7 +132,7 @@ def flat_state(accel: Vec3, jerk: Vec3, snap: Vec3, psi: tuple[float, float, flo
     a = (accel[0], accel[1], accel[2] - g)
     c = math.sqrt(_dot(a, a))
     if not math.isfinite(c):
-        raise ValueError(f"flatness: the wanted acceleration is not finite ({accel!r})")
+        raise NotFinite(f"flatness: the wanted acceleration is not finite ({accel!r})")
     if not c > 1e-9:
         raise ValueError("flatness: no thrust direction at free fall (p'' = g e3)")
     z_b = (-a[0] / c, -a[1] / c, -a[2] / c)  # F2

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from autopilot.control import registry
-from autopilot.control.batch_law import NoBatchForm
+from autopilot.control.batch_law import KernelDeclined, NoBatchForm
 from autopilot.control.contract import ContractError
 from autopilot.navigation.flight_plan import FlightPlan, plan_trajectory
 from experiments.closed_loop import FlightRecord, make_cores, record_metrics
@@ -339,7 +339,9 @@ def fly_scalar_run(run: RunInput, controller: str, duration_s: float, *, after_s
 
 def _batch_run_by_run(runs: Sequence[RunInput], sel: registry.Selection, duration_s: float,
                       after_s: float) -> FlightResult:
-    """Every run as a batch of one: a run whose flight raises is crashed with its reason."""
+    """Every run as a batch of one: a run whose flight raises is crashed with its reason (where
+    the compiled kernel declined a step, KernelDeclined, the scalar loop flies the run: its
+    reference raises the reason)."""
     ms = {k: np.full(len(runs), np.nan) for k in METRIC_KEYS}
     crashed = np.zeros(len(runs), dtype=bool)
     reasons = [""] * len(runs)
@@ -347,6 +349,12 @@ def _batch_run_by_run(runs: Sequence[RunInput], sel: registry.Selection, duratio
         try:
             r = fly_batch([run], sel, duration_s, after_s=after_s)
         except FlightRaised as exc:
+            if isinstance(exc.exc, KernelDeclined):
+                m, crashed[i], reasons[i] = fly_scalar_run(run, sel.name, duration_s,
+                                                           after_s=after_s)
+                for k in METRIC_KEYS:
+                    ms[k][i] = m[k]
+                continue
             crashed[i], reasons[i] = True, crash_reason(exc.exc, exc.t_s)
             continue
         for k in METRIC_KEYS:

@@ -327,12 +327,13 @@ def test_worst_run_replays_through_glmav_paper(tmp_path):
 
 
 def test_laws_without_a_batched_form_fly_the_scalar_loop():
-    spec = _spec(controllers=["robust", "pid"], samples=2)
+    user = "tests.user_law_example:PdLaw"  # a user's law without a compiled kernel
+    spec = _spec(controllers=["robust", user], samples=2)
     table = run_local(spec, Table(spec))
-    assert table.engines == {"robust": "batch", "pid": "scalar"}
+    assert table.engines == {"robust": "batch", user: "scalar"}
     base = load_base(spec)
     for i in range(2):
-        m, _, _ = engine.fly_scalar_one(run_input(spec, base, i)[0], "pid", base.duration_s,
+        m, _, _ = engine.fly_scalar_one(run_input(spec, base, i)[0], user, base.duration_s,
                                         after_s=spec.after_s)
         np.testing.assert_array_equal(table.metrics[1, i], [m[k] for k in engine.METRIC_KEYS])
 

@@ -20,6 +20,8 @@ import numpy as np
 import pytest
 
 from autopilot.control.batch import BatchController
+from autopilot.control.flatness import NotFinite
+from autopilot.control.registry import build_batch as registry_build_batch
 from experiments.campaign import cli, engine
 from experiments.campaign.report import read_table_csv, summarise
 from experiments.campaign.runner import Table, run_local
@@ -40,7 +42,10 @@ def _write(tmp_path, table: dict) -> str:
     return str(p)
 
 
-def test_runs_into_the_ground_are_failures_on_both_engines(tmp_path, capsys):
+def test_runs_into_the_ground_are_failures_on_both_engines(tmp_path, capsys, monkeypatch):
+    batched = engine.batch_selection
+    monkeypatch.setattr(engine, "batch_selection",  # pid on the scalar loop
+                        lambda name, v: None if name == "pid" else batched(name, v))
     out = tmp_path / "out"
     assert cli.main([_write(tmp_path, HEAVY), "--out", str(out), "--no-dask", "--worst",
                      "0"]) == 0
@@ -110,7 +115,12 @@ def test_a_breaking_batch_run_fails_alone(monkeypatch, how, reason):
                                                         "high": 1.0}}}}, "t.toml")
     clean = run_local(spec, Table(spec))
     monkeypatch.setattr(_SinkingBreaks, "how", how)
-    monkeypatch.setattr(engine, "BatchController", _SinkingBreaks)
+    def build(name, vehicles, gains, rate_hz=None):
+        law = registry_build_batch(name, vehicles, gains, rate_hz)
+        return _SinkingBreaks(vehicles, gains, rate_hz, name=name) \
+            if isinstance(law, BatchController) else law
+
+    monkeypatch.setattr("autopilot.control.registry.build_batch", build)
     broken = run_local(spec, Table(spec))
     bad = broken.crashed[0]
     assert bad.any() and (~bad).any()
@@ -161,23 +171,29 @@ MISMATCH = {
 
 
 @pytest.mark.slow
-def test_the_known_trigger_a_pid_flight_whose_attitude_collapses(tmp_path):
+def test_the_known_trigger_a_pid_flight_that_diverges(tmp_path):
     """Run 6 of this spec (a joint +-20 % mismatch, 2-40 ms rotor lag, random Eq. 47 loads,
-    0-3 % noise) spins the pid law's vehicle up until its quaternion is zero at 5.84 s."""
+    0-3 % noise) drives the pid law's loop to a non-finite state at 5.84 s: the flatness map
+    refuses its NaN wanted acceleration (NotFinite). On the batched engine the compiled kernel
+    declines that step and the run is flown on the scalar loop, so its row gives the scalar
+    loop's reason, filed as a divergence."""
     spec = parse_spec(MISMATCH, "t.toml")
     base = load_base(spec)
     with pytest.raises(engine.FlightRaised) as exc:
         engine.fly_scalar_one(run_input(spec, base, 6)[0], "pid", 6.0, after_s=2.0)
-    assert isinstance(exc.value.exc, DegenerateQuaternion)
+    assert isinstance(exc.value.exc, NotFinite) and 5.8 < exc.value.t_s < 5.9
+    want = engine.crash_reason(exc.value.exc, exc.value.t_s)
+    assert want.startswith(f"diverged at t = {exc.value.t_s:.3f} s: NotFinite: flatness: the "
+                           "wanted acceleration is not finite")
     out = tmp_path / "out"
     one = {**MISMATCH, "campaign": {**MISMATCH["campaign"], "samples": 7}}
     assert cli.main([_write(tmp_path, one), "--out", str(out), "--no-dask", "--worst",
                      "0"]) == 0
     rows = read_table_csv(out / "runs.csv")
-    assert len(rows) == 7
+    assert len(rows) == 7 and {r["engine"] for r in rows} == {"batch"}
     r6 = rows[6]
     assert (r6["status"], r6["success"]) == ("crashed", "0")
-    assert r6["reason"] == ("diverged at t = 5.840 s: attitude quaternion of zero norm (the "
-                            "attitude diverged)")
+    assert r6["reason"] == want
+    assert all(r["reason"] == "" or r["status"] != "crashed" for r in rows[:6])
     assert (out / "worst" / "run000006-pid" / "scenario.toml").is_file()
     assert (out / "report.html").is_file()
