@@ -40,7 +40,10 @@ class FtdoGains(HierarchicalGains):
 
 
 class FtdoEstimator:
-    """Six Levant observers (3 on v, 3 on w); state = (z0, z1, z2) per axis, v axes first."""
+    """Six Levant observers (3 on v, 3 on w); state = (z0, z1, z2) per axis, v axes first.
+    ``kernel_form`` names its compiled form (:mod:`autopilot.control.hierarchical_kernel`)."""
+
+    kernel_form = "ftdo"
 
     def __init__(self, lp: float, lw: float, dt: float,
                  lambdas: tuple[float, float, float] = LEVANT_LAMBDAS) -> None:
@@ -48,6 +51,10 @@ class FtdoEstimator:
         self.dt = dt
         self._kp = (l2 * lp ** (1.0 / 3.0), l1 * lp ** 0.5, l0 * lp)
         self._kw = (l2 * lw ** (1.0 / 3.0), l1 * lw ** 0.5, l0 * lw)
+
+    def kernel_constants(self) -> tuple[float, ...]:
+        """(k2, k1, k0) on v, on w, and dt: the compiled step's constants."""
+        return self._kp + self._kw + (self.dt,)
 
     def initial(self, meas: Measurement) -> tuple[float, ...]:
         v, w = meas.v_ned_m_s, meas.omega_frd_rad_s
@@ -76,9 +83,10 @@ def load_ftdo_gains(path: str | Path) -> FtdoGains:
     return load_dataclass(FtdoGains, path)
 
 
-def make_ftdo(name: str, vehicle: VehicleParams, g: FtdoGains, rate_hz: float | None = None
-              ) -> HierarchicalLaw:
-    """The FTDO-hierarchical law with gains ``g`` at ``rate_hz`` (default: the preset's)."""
+def make_ftdo(name: str, vehicle: VehicleParams, g: FtdoGains, rate_hz: float | None = None,
+              *, kernel: str = "auto") -> HierarchicalLaw:
+    """The FTDO-hierarchical law with gains ``g`` at ``rate_hz`` (default: the preset's);
+    ``kernel`` as :class:`HierarchicalLaw`'s."""
     rate = g.rate_hz if rate_hz is None else float(rate_hz)
     return HierarchicalLaw(name, vehicle, g, FtdoEstimator(g.lp_m_s4, g.lw_rad_s4, 1.0 / rate),
-                           rate)
+                           rate, kernel=kernel)

@@ -24,21 +24,32 @@ The disturbances d_p (m/s^2, NED) and d_w (rad/s^2, FRD) come from an estimator
 driven after each update by the measured p, v, w and the KNOWN parts of the dynamics evaluated
 with what the allocation achieved: a_known = (T_z/m) R e3 + g e3, alpha_known = J^-1 (tau - w x
 J w). Every command goes through the same allocation (Eq. 14, :mod:`autopilot.control.allocation`).
+
+:meth:`HierarchicalLaw.update` runs the compiled form of
+:meth:`HierarchicalLaw.update_reference` (:mod:`autopilot.control.hierarchical_kernel`, the same
+floats: tests/twins/test_hierarchical_kernel.py) for the LESO and FTDO estimators with the exact
+allocation; ``kernel="auto" | "compiled" | "reference"`` (:func:`glmav.jit.choose`) picks, as
+for the paper law's Controller. The law is a :class:`autopilot.control.batch_law.CompiledLaw`:
+campaigns fly it batched.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import ModuleType
 from typing import Literal, Protocol
 
-from autopilot.control.allocation import Allocator
+import numpy as np
+
+from autopilot.control.allocation import Allocator, Saturation
 from autopilot.control.controller import ControllerOutput
 from autopilot.control.flatness import flat_state
+from glmav import jit
 from glmav.config import require_positive
 from glmav.frames import rotation_rows, wrap_pi
 from glmav.params import VehicleParams
-from glmav.signals import Measurement, Reference, Vec3
+from glmav.signals import ActuatorCommand, Measurement, Reference, Vec3
 
 __all__ = [
     "DisturbanceEstimator", "HierarchicalGains", "HierarchicalLaw", "attitude_from_axis",
@@ -48,6 +59,8 @@ __all__ = [
 ]
 
 _ZERO3 = (0.0, 0.0, 0.0)
+_PAD3 = (0.0, 0.0, 0.0)  # a 15-float (LESO) state to the kernel's 18
+_tuple_new = tuple.__new__
 
 
 @dataclass(frozen=True)
@@ -203,10 +216,21 @@ class DisturbanceEstimator(Protocol):
 
 class HierarchicalLaw:
     """Outer/inner loops with a disturbance estimator (a :class:`ControlLaw`). The state is the
-    estimator's flat tuple."""
+    estimator's flat tuple.
+
+    ``kernel``: ``'auto'`` runs :meth:`update` through the compiled form
+    (:mod:`autopilot.control.hierarchical_kernel`) when it covers the law (the exact allocation,
+    an estimator with a ``kernel_form``: :class:`autopilot.control.leso.LesoEstimator`,
+    :class:`autopilot.control.ftdo.FtdoEstimator`), else :meth:`update_reference`;
+    ``'compiled'`` requires it (ValueError otherwise), ``'reference'`` never uses it.
+    :attr:`kernel_choice` is the choice made (``'compiled'`` or ``'reference'``);
+    :attr:`kernel` is the kernel module (the :class:`autopilot.control.batch_law.CompiledLaw`
+    contract: the batched law runs it whatever the scalar choice).
+    """
 
     def __init__(self, name: str, vehicle: VehicleParams, gains: HierarchicalGains,
-                 estimator: DisturbanceEstimator, rate_hz: float) -> None:
+                 estimator: DisturbanceEstimator, rate_hz: float, *, kernel: str = "auto"
+                 ) -> None:
         self.name = name
         self.rate_hz = float(rate_hz)
         self.dt = 1.0 / self.rate_hz
@@ -215,6 +239,57 @@ class HierarchicalLaw:
         self._j = (vehicle.jxx_kg_m2, vehicle.jyy_kg_m2, vehicle.jzz_kg_m2)
         self._fz_min = gains.thrust_min_ratio * vehicle.weight_N
         self.allocator = Allocator(vehicle, gains.allocation)
+        self._rows: tuple[np.ndarray, np.ndarray] | None = None
+        self._step = None
+        self.kernel_choice = self._choose_kernel(kernel)
+        if self.kernel_choice == "compiled":
+            self._setup_kernel()
+
+    # -- the compiled update ----------------------------------------------------------------
+
+    @property
+    def kernel(self) -> ModuleType:
+        """The kernel module (:mod:`autopilot.control.hierarchical_kernel`)."""
+        from autopilot.control import hierarchical_kernel  # numba: imported only when wanted
+
+        return hierarchical_kernel
+
+    def _why_not(self) -> str | None:
+        return self.kernel.why_not(self.gains, self.estimator)
+
+    def _choose_kernel(self, kernel: str) -> str:
+        if jit.choose(kernel) == "reference":
+            return "reference"
+        return jit.choose(kernel, why_not=self._why_not())
+
+    def kernel_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """(vehicle row, gains row) of the kernel (``hierarchical_kernel.vehicle_row`` and
+        ``gains_row``); :class:`autopilot.control.batch_law.NoBatchForm` when the kernel does
+        not cover this law."""
+        if self._rows is None:
+            why = self._why_not()
+            if why is not None:
+                from autopilot.control.batch_law import NoBatchForm
+
+                raise NoBatchForm(f"{self.name}: {why}")
+            hk = self.kernel
+            self._rows = (hk.vehicle_row(self.allocator, self._m, self._g, self._j,
+                                         self._fz_min),
+                          hk.gains_row(self.gains, self.estimator))
+        return self._rows
+
+    def state_vector(self, state: tuple[float, ...]) -> tuple[float, ...]:
+        """The state as the kernel's vector: the estimator's floats (15 LESO, 18 FTDO)."""
+        return tuple(float(x) for x in state)
+
+    def _setup_kernel(self) -> None:
+        """The kernel's rows, and one call to load (or compile) it now rather than at the first
+        control step."""
+        self._kveh, self._kgk = self.kernel_rows()
+        self._step = self.kernel.update
+        z3 = (0.0, 0.0, 0.0)
+        self._step(z3, (0.0, 0.0, 0.0), z3, z3, (0.0,) * 18, (z3,) * 5, z3, self._kveh,
+                   self._kgk)
 
     def initial_state(self, measurement: Measurement, reference: Reference) -> tuple[float, ...]:
         """The estimator at the measured state with zero disturbance estimates."""
@@ -222,6 +297,32 @@ class HierarchicalLaw:
 
     def update(self, state: tuple[float, ...], measurement: Measurement, reference: Reference
                ) -> tuple[tuple[float, ...], ControllerOutput]:
+        """One control period: :meth:`update_reference`'s result, computed by the compiled
+        kernel when :attr:`kernel_choice` is ``'compiled'`` (the same floats; where the Python
+        code raises, it is run and raises)."""
+        step = self._step
+        if step is None:
+            return self.update_reference(state, measurement, reference)
+        m = measurement
+        ns = len(state)
+        try:
+            res = step(m.p_ned_m, m.v_ned_m_s, m.eta_rad, m.omega_frd_rad_s,
+                       state if ns == 18 else tuple(state) + _PAD3, reference.p, reference.psi,
+                       self._kveh, self._kgk)
+        except ZeroDivisionError:
+            res = None
+        if res is None or not res[0]:
+            return self.update_reference(state, measurement, reference)
+        _, cmd, tz_a, tau, tau_a, ev, rpsi, new, sat = res
+        d_p, d_w = self.estimator.estimates(state)
+        out = _tuple_new(ControllerOutput, (_tuple_new(ActuatorCommand, cmd), tz_a, 0.0, tau,
+                                            tau_a, ev, rpsi, _ZERO3, _ZERO3, d_p, d_w[2],
+                                            _tuple_new(Saturation, sat), False))
+        return (new if ns == 18 else new[:ns]), out
+
+    def update_reference(self, state: tuple[float, ...], measurement: Measurement,
+                         reference: Reference) -> tuple[tuple[float, ...], ControllerOutput]:
+        """The reference update (module doc): the loops, the allocation, one estimator step."""
         g, meas = self.gains, measurement
         m = self._m
         d_p, d_w = self.estimator.estimates(state)

@@ -58,11 +58,19 @@ def leso_gains_rate(wo: float) -> tuple[float, float]:
 
 
 class LesoEstimator:
-    """Position LESO (3 x 3 states) and rate LESO (3 x 2 states); state = their flat concat."""
+    """Position LESO (3 x 3 states) and rate LESO (3 x 2 states); state = their flat concat.
+    ``kernel_form`` names its compiled form (:mod:`autopilot.control.hierarchical_kernel`)."""
+
+    kernel_form = "leso"
 
     def __init__(self, wo_position: float, wo_rate: float, dt: float) -> None:
         self.position = ZohObserver(leso_gains_position(wo_position), dt, chi_row=1, axes=3)
         self.rate = ZohObserver(leso_gains_rate(wo_rate), dt, chi_row=0, axes=3)
+
+    def kernel_constants(self) -> tuple[float, ...]:
+        """The two observers' coefficients, row by row as their steps sum them (position 15,
+        then rate 8): the compiled step's constants."""
+        return self.position._k + self.rate._k
 
     def initial(self, meas: Measurement) -> tuple[float, ...]:
         p, v, w = meas.p_ned_m, meas.v_ned_m_s, meas.omega_frd_rad_s
@@ -83,9 +91,10 @@ def load_leso_gains(path: str | Path) -> LesoGains:
     return load_dataclass(LesoGains, path)
 
 
-def make_leso(name: str, vehicle: VehicleParams, g: LesoGains, rate_hz: float | None = None
-              ) -> HierarchicalLaw:
-    """The LESO-hierarchical law with gains ``g`` at ``rate_hz`` (default: the preset's)."""
+def make_leso(name: str, vehicle: VehicleParams, g: LesoGains, rate_hz: float | None = None,
+              *, kernel: str = "auto") -> HierarchicalLaw:
+    """The LESO-hierarchical law with gains ``g`` at ``rate_hz`` (default: the preset's);
+    ``kernel`` as :class:`HierarchicalLaw`'s."""
     rate = g.rate_hz if rate_hz is None else float(rate_hz)
     est = LesoEstimator(g.wo_pos_rad_s, g.wo_rate_rad_s, 1.0 / rate)
-    return HierarchicalLaw(name, vehicle, g, est, rate)
+    return HierarchicalLaw(name, vehicle, g, est, rate, kernel=kernel)
