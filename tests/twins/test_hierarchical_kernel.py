@@ -13,6 +13,7 @@ of the new state and the output (NaN: both NaN), over
   library's pow, the one CPython's float power calls) and the LESO's observer rows alone, over
   the whole float range;
 - NaN and infinite inputs (ValueError where Python raises it), a division by zero;
+- an estimator of one's own (no compiled form): the reference, and no batched form;
 - whole closed-loop flights (scenario 2) with either kernel: every update and the record.
 
 Plus the choice of path (``kernel=``) and the CompiledLaw contract.
@@ -35,7 +36,7 @@ from autopilot.control import registry
 from autopilot.control.batch_law import CompiledLaw, NoBatchForm
 from autopilot.control.controller import ControllerOutput
 from autopilot.control.ftdo import make_ftdo
-from autopilot.control.hierarchical import outer_loop_accel, thrust_vector
+from autopilot.control.hierarchical import HierarchicalLaw, outer_loop_accel, thrust_vector
 from autopilot.control.leso import make_leso
 from autopilot.control.levant import levant_step
 from autopilot.control.observer import ZohObserver
@@ -346,3 +347,32 @@ def test_kernel_rows_and_state_vector():
         assert gk[8] == math.tan(comp.gains.tiltmax_rad)
         s = comp.initial_state(GOOD, HOLD)
         assert comp.state_vector(s) == s and len(s) == hk.STATE_SIZE[law]
+
+
+class _Wrapped:
+    """A DisturbanceEstimator of one's own (the LESO's numbers, no ``kernel_form``)."""
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+
+    def initial(self, meas):
+        return self.inner.initial(meas)
+
+    def estimates(self, est):
+        return self.inner.estimates(est)
+
+    def step(self, est, meas, accel_known, alpha_known):
+        return self.inner.step(est, meas, accel_known, alpha_known)
+
+
+def test_an_estimator_without_a_compiled_form_runs_the_reference():
+    leso = PAIRS["leso-flatness"][1]
+    own = HierarchicalLaw("own", VN, leso.gains, _Wrapped(leso.estimator), leso.rate_hz)
+    assert own.kernel_choice == "reference"
+    with pytest.raises(ValueError, match="_Wrapped has no compiled form"):
+        HierarchicalLaw("own", VN, leso.gains, _Wrapped(leso.estimator), leso.rate_hz,
+                        kernel="compiled")
+    with pytest.raises(NoBatchForm, match="no compiled form"):
+        own.kernel_rows()
+    state = own.initial_state(GOOD, HOLD)
+    assert_identical(own.update(state, GOOD, HOLD), leso.update(state, GOOD, HOLD))
