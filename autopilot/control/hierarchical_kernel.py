@@ -82,6 +82,14 @@ def gains_row(gains, estimator) -> np.ndarray:
     return np.array(head + list(block), dtype=np.float64)
 
 
+def _flat_rates(mu, jerk, snap, psi, m, g):
+    """(ok, eta_d', eta_d'') of ``flatness_kernel.flat_state``. A called function, not inlined:
+    numba's parallel-loop analysis fails on flat_state's tuples inlined into a ``prange``
+    body (an AssertionError "Dimension mismatch" in array analysis)."""
+    fs = flatness_kernel.flat_state(mu, jerk, snap, psi, m, g)
+    return fs[0], fs[8], fs[9]
+
+
 def _levant(z0, z1, z2, y, u, k2, k1, k0, dt):
     """``levant.levant_step``; the sign of e2 as the float the Python int product gives."""
     e0 = z0 - y
@@ -168,11 +176,10 @@ def update(p, v, eta, w, est, refp, refpsi, veh, gk):
             de_d = (0.0, 0.0, refpsi[1])
             dde_d = (0.0, 0.0, refpsi[2])
         else:
-            fs = flatness_kernel.flat_state(mu, refp[3], refp[4], refpsi, m, g)
-            if not fs[0]:  # Python's flat_state raises ValueError: the caller runs Python
+            fok, de_d, dde_d = _flat_rates(mu, refp[3], refp[4], refpsi, m, g)
+            if not fok:  # Python's flat_state raises ValueError: the caller runs Python
                 return (False, (0.0, 0.0, 0.0, 0.0), 0.0, z3, z3, z3, 0.0, (0.0,) * 18,
                         (False, False, False, False))
-            de_d, dde_d = fs[8], fs[9]
         dd0 = dde_d[0] - ka * (phi - phi_d) - kr * (dphi - de_d[0])
         dd1 = dde_d[1] - ka * (theta - theta_d) - kr * (dth - de_d[1])
         dd2 = dde_d[2] - kya * epsi - kyr * (dpsi - de_d[2])
@@ -233,11 +240,22 @@ def batch_update(p, v, eta, w, x, refp, refpsi, veh, gk, new_x, cmd, tz, sat, si
     """:func:`update` for every run (columns of the measurement and state arrays, rows of
     ``veh``; the reference and the gains shared): writes ``new_x``, ``cmd``, ``tz``, ``sat``
     (any allocation limit) and ``sing`` (False: the law has no guard); returns -1, or the first
-    run the kernel cannot take (its scalar law raises). Each iteration reads and writes its own
-    column only; the flags are scanned after the loop."""
+    run the kernel cannot take (its scalar law raises).
+
+    Written for a ``numba.prange`` over runs: each iteration reads and writes its own column
+    only, the flags are scanned after the loop, the reference is copied into an array before
+    it (a parallel loop takes no tuple from outside: numba's gufunc wrapper refuses it) and
+    :func:`update` is called, not inlined (numba's parallel array analysis fails on its tuples
+    inlined: "Dimension mismatch")."""
     nr = p.shape[1]
     ns = x.shape[0]
     ok = np.empty(nr, dtype=np.bool_)
+    ra = np.empty((6, 3))
+    for r in range(5):
+        for c in range(3):
+            ra[r, c] = refp[r][c]
+    for c in range(3):
+        ra[5, c] = refpsi[c]
     for i in range(nr):
         pi, vi = (p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i])
         ei, wi = (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i])
@@ -249,7 +267,10 @@ def batch_update(p, v, eta, w, x, refp, refpsi, veh, gk, new_x, cmd, tz, sat, si
             est = (x[0, i], x[1, i], x[2, i], x[3, i], x[4, i], x[5, i], x[6, i], x[7, i],
                    x[8, i], x[9, i], x[10, i], x[11, i], x[12, i], x[13, i], x[14, i],
                    0.0, 0.0, 0.0)
-        res = update(pi, vi, ei, wi, est, refp, refpsi, veh[i], gk)
+        rp = ((ra[0, 0], ra[0, 1], ra[0, 2]), (ra[1, 0], ra[1, 1], ra[1, 2]),
+              (ra[2, 0], ra[2, 1], ra[2, 2]), (ra[3, 0], ra[3, 1], ra[3, 2]),
+              (ra[4, 0], ra[4, 1], ra[4, 2]))
+        res = update(pi, vi, ei, wi, est, rp, (ra[5, 0], ra[5, 1], ra[5, 2]), veh[i], gk)
         ok[i] = res[0]
         c, s, new = res[1], res[8], res[7]
         cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = c[0], c[1], c[2], c[3]
@@ -264,8 +285,9 @@ def batch_update(p, v, eta, w, x, refp, refpsi, veh, gk, new_x, cmd, tz, sat, si
     return -1
 
 
+_flat_rates = jit.njit(_flat_rates)
 _levant = jit.njit(_levant, inline="always")
 _zoh3 = jit.njit(_zoh3, inline="always")
 _zoh2 = jit.njit(_zoh2, inline="always")
-update = jit.njit(update, inline="always")
+update = jit.njit(update)
 batch_update = jit.njit(batch_update)
