@@ -82,14 +82,6 @@ def gains_row(gains, estimator) -> np.ndarray:
     return np.array(head + list(block), dtype=np.float64)
 
 
-def _flat_rates(mu, jerk, snap, psi, m, g):
-    """(ok, eta_d', eta_d'') of ``flatness_kernel.flat_state``. A called function, not inlined:
-    numba's parallel-loop analysis fails on flat_state's tuples inlined into a ``prange``
-    body (an AssertionError "Dimension mismatch" in array analysis)."""
-    fs = flatness_kernel.flat_state(mu, jerk, snap, psi, m, g)
-    return fs[0], fs[8], fs[9]
-
-
 def _levant(z0, z1, z2, y, u, k2, k1, k0, dt):
     """``levant.levant_step``; the sign of e2 as the float the Python int product gives."""
     e0 = z0 - y
@@ -176,10 +168,11 @@ def update(p, v, eta, w, est, refp, refpsi, veh, gk):
             de_d = (0.0, 0.0, refpsi[1])
             dde_d = (0.0, 0.0, refpsi[2])
         else:
-            fok, de_d, dde_d = _flat_rates(mu, refp[3], refp[4], refpsi, m, g)
-            if not fok:  # Python's flat_state raises ValueError: the caller runs Python
+            fs = flatness_kernel.flat_state(mu, refp[3], refp[4], refpsi, m, g)
+            if not fs[0]:  # Python's flat_state raises ValueError: the caller runs Python
                 return (False, (0.0, 0.0, 0.0, 0.0), 0.0, z3, z3, z3, 0.0, (0.0,) * 18,
                         (False, False, False, False))
+            de_d, dde_d = fs[8], fs[9]
         dd0 = dde_d[0] - ka * (phi - phi_d) - kr * (dphi - de_d[0])
         dd1 = dde_d[1] - ka * (theta - theta_d) - kr * (dth - de_d[1])
         dd2 = dde_d[2] - kya * epsi - kyr * (dpsi - de_d[2])
@@ -285,7 +278,6 @@ def batch_update(p, v, eta, w, x, refp, refpsi, veh, gk, new_x, cmd, tz, sat, si
     return -1
 
 
-_flat_rates = jit.njit(_flat_rates)
 _levant = jit.njit(_levant, inline="always")
 _zoh3 = jit.njit(_zoh3, inline="always")
 _zoh2 = jit.njit(_zoh2, inline="always")
