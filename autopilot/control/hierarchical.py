@@ -288,7 +288,7 @@ class HierarchicalLaw:
         self._kveh, self._kgk = self.kernel_rows()
         self._step = self.kernel.update
         z3 = (0.0, 0.0, 0.0)
-        self._step(z3, (0.0, 0.0, 0.0), z3, z3, (0.0,) * 18, (z3,) * 5, z3, self._kveh,
+        self._step(z3, z3, z3, z3, (0.0,) * 18, (z3,) * 5, z3, self._kveh,
                    self._kgk)
 
     def initial_state(self, measurement: Measurement, reference: Reference) -> tuple[float, ...]:
