@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import prange
 
 from autopilot.control import controller_kernel, flatness_kernel
 from glmav import jit
@@ -231,55 +232,51 @@ def update(p, v, eta, w, est, refp, refpsi, veh, gk):
 
 def batch_update(p, v, eta, w, x, refp, refpsi, veh, gk, new_x, cmd, tz, sat, sing):
     """:func:`update` for every run (columns of the measurement and state arrays, rows of
-    ``veh``; the reference and the gains shared): writes ``new_x``, ``cmd``, ``tz``, ``sat``
-    (any allocation limit) and ``sing`` (False: the law has no guard); returns -1, or the first
-    run the kernel cannot take (its scalar law raises).
-
-    Written for a ``numba.prange`` over runs: each iteration reads and writes its own column
-    only, the flags are scanned after the loop, the reference is copied into an array before
-    it (a parallel loop takes no tuple from outside: numba's gufunc wrapper refuses it) and
-    :func:`update` is called, not inlined (numba's parallel array analysis fails on its tuples
-    inlined: "Dimension mismatch")."""
+    ``veh``; the reference, (5, 3) and (3,) arrays, and the gains shared): writes ``new_x``,
+    ``cmd``, ``tz``, ``sat`` (any allocation limit) and ``sing`` (False: the law has no guard);
+    returns -1, or the first run the kernel cannot take (its scalar law raises). A parallel loop
+    of :func:`_run` (batch_law's contract); the flags are scanned after it."""
     nr = p.shape[1]
-    ns = x.shape[0]
     ok = np.empty(nr, dtype=np.bool_)
-    ra = np.empty((6, 3))
-    for r in range(5):
-        for c in range(3):
-            ra[r, c] = refp[r][c]
-    for c in range(3):
-        ra[5, c] = refpsi[c]
-    for i in range(nr):
-        pi, vi = (p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i])
-        ei, wi = (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i])
-        if ns == 18:
-            est = (x[0, i], x[1, i], x[2, i], x[3, i], x[4, i], x[5, i], x[6, i], x[7, i],
-                   x[8, i], x[9, i], x[10, i], x[11, i], x[12, i], x[13, i], x[14, i],
-                   x[15, i], x[16, i], x[17, i])
-        else:
-            est = (x[0, i], x[1, i], x[2, i], x[3, i], x[4, i], x[5, i], x[6, i], x[7, i],
-                   x[8, i], x[9, i], x[10, i], x[11, i], x[12, i], x[13, i], x[14, i],
-                   0.0, 0.0, 0.0)
-        rp = ((ra[0, 0], ra[0, 1], ra[0, 2]), (ra[1, 0], ra[1, 1], ra[1, 2]),
-              (ra[2, 0], ra[2, 1], ra[2, 2]), (ra[3, 0], ra[3, 1], ra[3, 2]),
-              (ra[4, 0], ra[4, 1], ra[4, 2]))
-        res = update(pi, vi, ei, wi, est, rp, (ra[5, 0], ra[5, 1], ra[5, 2]), veh[i], gk)
-        ok[i] = res[0]
-        c, s, new = res[1], res[8], res[7]
-        cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = c[0], c[1], c[2], c[3]
-        tz[i] = res[2]
-        sat[i] = s[0] or s[1] or s[2] or s[3]
-        sing[i] = False
-        for k in range(ns):
-            new_x[k, i] = new[k]
+    for i in prange(nr):
+        _run(i, p, v, eta, w, x, refp, refpsi, veh, gk, new_x, cmd, tz, sat, sing, ok)
     for i in range(nr):
         if not ok[i]:
             return i
     return -1
 
 
+def _run(i, p, v, eta, w, x, rp, rpsi, veh, gk, new_x, cmd, tz, sat, sing, ok):
+    """Run ``i`` of :func:`batch_update`: reads and writes its own column only (the reference's
+    tuples made here from its arrays; the LESO's 15 states padded to 18)."""
+    ns = x.shape[0]
+    refp = ((rp[0, 0], rp[0, 1], rp[0, 2]), (rp[1, 0], rp[1, 1], rp[1, 2]),
+            (rp[2, 0], rp[2, 1], rp[2, 2]), (rp[3, 0], rp[3, 1], rp[3, 2]),
+            (rp[4, 0], rp[4, 1], rp[4, 2]))
+    if ns == 18:
+        est = (x[0, i], x[1, i], x[2, i], x[3, i], x[4, i], x[5, i], x[6, i], x[7, i],
+               x[8, i], x[9, i], x[10, i], x[11, i], x[12, i], x[13, i], x[14, i],
+               x[15, i], x[16, i], x[17, i])
+    else:
+        est = (x[0, i], x[1, i], x[2, i], x[3, i], x[4, i], x[5, i], x[6, i], x[7, i],
+               x[8, i], x[9, i], x[10, i], x[11, i], x[12, i], x[13, i], x[14, i],
+               0.0, 0.0, 0.0)
+    res = update((p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i]),
+                 (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i]), est, refp,
+                 (rpsi[0], rpsi[1], rpsi[2]), veh[i], gk)
+    ok[i] = res[0]
+    c, s, new = res[1], res[8], res[7]
+    cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = c[0], c[1], c[2], c[3]
+    tz[i] = res[2]
+    sat[i] = s[0] or s[1] or s[2] or s[3]
+    sing[i] = False
+    for k in range(ns):
+        new_x[k, i] = new[k]
+
+
 _levant = jit.njit(_levant, inline="always")
 _zoh3 = jit.njit(_zoh3, inline="always")
 _zoh2 = jit.njit(_zoh2, inline="always")
-update = jit.njit(update)
-batch_update = jit.njit(batch_update)
+update = jit.njit(update, inline="always")
+_run = jit.njit(_run)
+batch_update = jit.batch_loop(batch_update)
