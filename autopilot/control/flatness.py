@@ -44,8 +44,8 @@ from typing import NamedTuple
 
 from glmav.signals import Vec3
 
-__all__ = ["FlatState", "NotFinite", "attitude_from_thrust_axis", "euler_from_rotation", "euler_rates",
-           "flat_state", "flat_state_from_reference"]
+__all__ = ["FlatState", "NotFinite", "attitude_from_thrust_axis", "euler_from_rotation",
+           "euler_rates", "flat_state", "flat_state_from_reference"]
 
 
 class NotFinite(ValueError, FloatingPointError):

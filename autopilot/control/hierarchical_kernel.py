@@ -108,6 +108,31 @@ def _zoh2(gk, o, x0, x1, y, c):
             gk[o + 4] * y + gk[o + 5] * c + gk[o + 6] * x0 + gk[o + 7] * x1)
 
 
+def thrust_vector(accel, m, g, tan_tiltmax, fz_min):
+    """``hierarchical.thrust_vector`` (T_z, desired body z axis, limited), with
+    ``tan(tiltmax)`` given (the float the reference computes): every compiled law's."""
+    fx, fy, fz = m * accel[0], m * accel[1], m * (accel[2] - g)
+    limited = False
+    if -fz < fz_min:
+        fz, limited = -fz_min, True
+    fh = math.sqrt(fx * fx + fy * fy)
+    hmax = -fz * tan_tiltmax
+    if fh > hmax:
+        s = hmax / fh
+        fx, fy, limited = fx * s, fy * s, True
+    n = math.sqrt(fx * fx + fy * fy + fz * fz)
+    return -n, (-fx / n, -fy / n, -fz / n), limited
+
+
+def attitude_from_axis(b3, psi):
+    """``hierarchical.attitude_from_axis``: (phi, theta) putting body z on ``b3`` at yaw psi."""
+    cp, sp = math.cos(psi), math.sin(psi)
+    a = cp * b3[0] + sp * b3[1]
+    b = -sp * b3[0] + cp * b3[1]
+    return (math.asin(controller_kernel._pymax(-1.0, controller_kernel._pymin(1.0, -b))),
+            math.atan2(a, b3[2]))
+
+
 def update(p, v, eta, w, est, refp, refpsi, veh, gk):
     """One ``HierarchicalLaw.update`` (module doc). ``est``: the estimator state, 18 floats.
     Returns (ok, command, achieved T_z, tau, achieved (L, M, N), v - p_d', w_z - psi_d',
@@ -134,25 +159,9 @@ def update(p, v, eta, w, est, refp, refpsi, veh, gk):
     mu = (pd2[0] - k1 * (p[0] - pd0[0]) - k2 * (v[0] - pd1[0]) - dpx,
           pd2[1] - k1 * (p[1] - pd0[1]) - k2 * (v[1] - pd1[1]) - dpy,
           pd2[2] - k1 * (p[2] - pd0[2]) - k2 * (v[2] - pd1[2]) - dpz)
-    # thrust_vector
-    fx, fy, fz = m * mu[0], m * mu[1], m * (mu[2] - g)
-    limited = False
-    if -fz < fz_min:
-        fz, limited = -fz_min, True
-    fh = math.sqrt(fx * fx + fy * fy)
-    hmax = -fz * tant
-    if fh > hmax:
-        s = hmax / fh
-        fx, fy, limited = fx * s, fy * s, True
-    n = math.sqrt(fx * fx + fy * fy + fz * fz)
-    tz = -n
-    b30, b31, b32 = -fx / n, -fy / n, -fz / n
-    # attitude_from_axis
-    cp, sp = math.cos(psid), math.sin(psid)
-    a = cp * b30 + sp * b31
-    b = -sp * b30 + cp * b31
-    phi_d = math.asin(controller_kernel._pymax(-1.0, controller_kernel._pymin(1.0, -b)))
-    theta_d = math.atan2(a, b32)
+    tz, b3, limited = thrust_vector(mu, m, g, tant, fz_min)
+    b30, b31, b32 = b3
+    phi_d, theta_d = attitude_from_axis(b3, psid)
     # inner_loop_moments (sin / cos of phi, theta shared with the helpers it calls)
     sf, cf, ct = math.sin(phi), math.cos(phi), math.cos(theta)
     st = math.sin(theta)
@@ -275,6 +284,8 @@ def _run(i, p, v, eta, w, x, rp, rpsi, veh, gk, new_x, cmd, tz, sat, sing, ok):
 
 
 _levant = jit.njit(_levant, inline="always")
+thrust_vector = jit.njit(thrust_vector, inline="always")
+attitude_from_axis = jit.njit(attitude_from_axis, inline="always")
 _zoh3 = jit.njit(_zoh3, inline="always")
 _zoh2 = jit.njit(_zoh2, inline="always")
 update = jit.njit(update, inline="always")

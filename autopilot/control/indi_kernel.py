@@ -34,7 +34,7 @@ import math
 import numpy as np
 from numba import prange
 
-from autopilot.control import controller_kernel, flatness_kernel
+from autopilot.control import controller_kernel, flatness_kernel, hierarchical_kernel
 from glmav import jit
 
 #: vehicle_row layout: controller_kernel.vehicle_row's 21 fields (9..20 the allocation's; the
@@ -154,18 +154,8 @@ def update(p, v, eta, w, v_f0, a_f0, w_f0, dw_f0, t_f0, dt_f0, k_f0, dk_f0, u, r
     tc = (t_f[0] + m * (a_c[0] - a_f[0]), t_f[1] + m * (a_c[1] - a_f[1]),
           t_f[2] + m * (a_c[2] - a_f[2]))
     # thrust_vector((tc / m) + g e3, m, g, tiltmax, fz_min)
-    acc = (tc[0] / m, tc[1] / m, tc[2] / m + grav)
-    fx, fy, fz = m * acc[0], m * acc[1], m * (acc[2] - grav)
-    if -fz < fz_min:
-        fz = -fz_min
-    fh = math.sqrt(fx * fx + fy * fy)
-    hmax = -fz * tan_tilt
-    if fh > hmax:
-        sc = hmax / fh
-        fx, fy = fx * sc, fy * sc
-    nrm = math.sqrt(fx * fx + fy * fy + fz * fz)
-    tz = -nrm
-    b3 = (-fx / nrm, -fy / nrm, -fz / nrm)
+    tz, b3, _ = hierarchical_kernel.thrust_vector(
+        (tc[0] / m, tc[1] / m, tc[2] / m + grav), m, grav, tan_tilt, fz_min)
     k = tz / m
     # the flat map of the thrust per mass k b3 (flatness.flat_state)
     fs = flatness_kernel.flat_state((k * b3[0], k * b3[1], k * b3[2] + grav), pd3, pd4, refpsi,

@@ -32,6 +32,7 @@ from numba import prange
 
 from autopilot.control import controller_kernel as ck
 from autopilot.control import flatness_kernel as fk
+from autopilot.control import hierarchical_kernel as hk
 from glmav import jit
 
 #: appended to controller_kernel.vehicle_row: min thrust (N), the drag constants of
@@ -105,25 +106,9 @@ def update(p, v, eta, w, x, refp, refpsi, veh, gk):
         a0 = pd2[0] + kvp * ev0 + vi0 - kvd * af0
         a1 = pd2[1] + kvp * ev1 + vi1 - kvd * af1
         a2 = pd2[2] + kvp * ev2 + vi2 - kvd * af2
-    # thrust_vector
-    fx, fy, fz = m * a0, m * a1, m * (a2 - g)
-    limited = False
-    if -fz < fz_min:
-        fz, limited = -fz_min, True
-    fh = math.sqrt(fx * fx + fy * fy)
-    hmax = -fz * math.tan(tiltmax)
-    if fh > hmax:
-        s = hmax / fh
-        fx, fy, limited = fx * s, fy * s, True
-    n = math.sqrt(fx * fx + fy * fy + fz * fz)
-    tz = -n
-    b30, b31, b32 = -fx / n, -fy / n, -fz / n
-    # attitude_from_axis
-    cp, sp = math.cos(psi_ref0), math.sin(psi_ref0)
-    aa = cp * b30 + sp * b31
-    bb = -sp * b30 + cp * b31
-    phi_d = math.asin(ck._pymax(-1.0, ck._pymin(1.0, -bb)))
-    theta_d = math.atan2(aa, b32)
+    tz, b3, limited = hk.thrust_vector((a0, a1, a2), m, g, math.tan(tiltmax), fz_min)
+    b30, b31, b32 = b3
+    phi_d, theta_d = hk.attitude_from_axis(b3, psi_ref0)
     de0, de1, de2 = 0.0, 0.0, refpsi[1]
     dwd0, dwd1, dwd2 = 0.0, 0.0, 0.0
     wd0, wd1, wd2 = 0.0, 0.0, 0.0

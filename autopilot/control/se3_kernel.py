@@ -36,7 +36,7 @@ import math
 import numpy as np
 from numba import prange
 
-from autopilot.control import controller_kernel
+from autopilot.control import controller_kernel, hierarchical_kernel
 from autopilot.control.flatness_kernel import _cross, _dot, flat_state
 from glmav import jit
 
@@ -93,21 +93,6 @@ def still_air_drag_ned(r, v, t_z, veh, half):
     az = vr - (r[2] * v[0] + r[5] * v[1] + r[8] * v[2])
     n = (ax * ax + ay * ay + az * az) ** half
     return _mv(r, (kx * ax * n, ky * ay * n, kz * (az * n - vr * vr)))
-
-
-def thrust_vector(accel, m, g, tiltmax, fz_min):
-    """``hierarchical.thrust_vector``: (T_z, desired body z axis in NED, limited)."""
-    fx, fy, fz = m * accel[0], m * accel[1], m * (accel[2] - g)
-    limited = False
-    if -fz < fz_min:
-        fz, limited = -fz_min, True
-    fh = math.sqrt(fx * fx + fy * fy)
-    hmax = -fz * math.tan(tiltmax)
-    if fh > hmax:
-        s = hmax / fh
-        fx, fy, limited = fx * s, fy * s, True
-    n = math.sqrt(fx * fx + fy * fy + fz * fz)
-    return -n, (-fx / n, -fy / n, -fz / n), limited
 
 
 def attitude_from_thrust_axis(z_b, psi):
@@ -175,7 +160,8 @@ def update(p, v, eta, w, refp, refpsi, veh, gk):
     acc = (pd2[0] - kx * (p[0] - pd0[0]) - kv * ev[0] - drag[0] / m,
            pd2[1] - kx * (p[1] - pd0[1]) - kv * ev[1] - drag[1] / m,
            pd2[2] - kx * (p[2] - pd0[2]) - kv * ev[2] - drag[2] / m)
-    tz_d, b3d, limited = thrust_vector(acc, m, g, gk[6], veh[_NV0 + 1])
+    tz_d, b3d, limited = hierarchical_kernel.thrust_vector(acc, m, g, math.tan(gk[6]),
+                                                           veh[_NV0 + 1])
     if limited:  # the limited F_d has no known derivatives
         ok, r_d = attitude_from_thrust_axis(b3d, refpsi[0])
         w_d, dw_d = z3, z3
@@ -226,7 +212,6 @@ def _run(i, p, v, eta, w, rp, rpsi, veh, gk, cmd, tz, sat, sing, ok):
 
 _mv = jit.njit(_mv, inline="always")
 still_air_drag_ned = jit.njit(still_air_drag_ned, inline="always")
-thrust_vector = jit.njit(thrust_vector, inline="always")
 attitude_from_thrust_axis = jit.njit(attitude_from_thrust_axis, inline="always")
 attitude_moment = jit.njit(attitude_moment, inline="always")
 update = jit.njit(update, inline="always")

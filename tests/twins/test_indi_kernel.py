@@ -35,6 +35,7 @@ from hypothesis import strategies as st
 from autopilot.control import indi, indi_kernel, registry
 from autopilot.control.allocation import Saturation
 from autopilot.control.controller import ControllerOutput
+from autopilot.control.flatness import NotFinite
 from autopilot.control.indi import IndiLaw, IndiState
 from autopilot.navigation.flight_plan import load_flight_plan
 from autopilot.vehicle import load_nominal_vehicle
@@ -244,7 +245,7 @@ def test_inputs_where_python_raises_raise_alike():
         res = indi_kernel.update(m.p_ned_m, m.v_ned_m_s, m.eta_rad, m.omega_frd_rad_s, *s[:8],
                                  s.command, s.rotor, r.p, r.psi, comp._kveh, comp._kgk)
         assert res[0] is False
-    assert kinds == {ValueError, ZeroDivisionError}
+    assert kinds == {ValueError, NotFinite, ZeroDivisionError}  # NotFinite: the NaN velocity
     # a NaN the flatness map does not see (a rate) flows through both alike
     a = _both("preset", state, good._replace(omega_frd_rad_s=(math.nan, 0.0, 0.0)), ref)
     assert math.isnan(a[1].tau_Nm[0])
