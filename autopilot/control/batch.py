@@ -82,9 +82,7 @@ def _update_run(i, p, v, eta, w, tz_a, tzd_a, obs, obs_psi, rp, rpsi, veh, gk, n
     """Run ``i`` of :func:`_update` (a serial function: numba's parallel loops take arrays, not
     the tuples the scalar update is written on, and do not analyse its inlined body)."""
     n3 = obs.shape[0]
-    refp = ((rp[0, 0], rp[0, 1], rp[0, 2]), (rp[1, 0], rp[1, 1], rp[1, 2]),
-            (rp[2, 0], rp[2, 1], rp[2, 2]), (rp[3, 0], rp[3, 1], rp[3, 2]),
-            (rp[4, 0], rp[4, 1], rp[4, 2]))
+    refp = controller_kernel.reference_tuples(rp)
     refpsi = (rpsi[0], rpsi[1], rpsi[2])
     # the run's column as tuples (values in registers, as the scalar controller passes them)
     pi, vi = (p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i])

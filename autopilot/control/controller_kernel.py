@@ -80,6 +80,14 @@ def _pymin(a, b):
     return b if b < a else a
 
 
+def reference_tuples(rp):
+    """The reference's ``p`` (5 x 3 tuple) from its (5, 3) array: a batched loop's iteration
+    makes it (numba's parallel loops take arrays, the updates are written on tuples)."""
+    return ((rp[0, 0], rp[0, 1], rp[0, 2]), (rp[1, 0], rp[1, 1], rp[1, 2]),
+            (rp[2, 0], rp[2, 1], rp[2, 2]), (rp[3, 0], rp[3, 1], rp[3, 2]),
+            (rp[4, 0], rp[4, 1], rp[4, 2]))
+
+
 def _allocate(tz, el, em, en, veh):
     """``Allocator.allocate`` (exact): ((Omega1, Omega2, delta_cx, delta_cy), achieved
     (T_z, L, M, N), (thrust, yaw, omega, delta) saturation flags)."""
@@ -380,6 +388,7 @@ def update(p, v, eta, w, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk):
             obs_psi[1])
 
 
+reference_tuples = jit.njit(reference_tuples, inline="always")
 _allocate = jit.njit(_allocate)
 _pymax = jit.njit(_pymax)
 _pymin = jit.njit(_pymin)

@@ -259,9 +259,7 @@ def _run(i, p, v, eta, w, x, rp, rpsi, veh, gk, new_x, cmd, tz, sat, sing, ok):
     """Run ``i`` of :func:`batch_update`: reads and writes its own column only (the reference's
     tuples made here from its arrays; the LESO's 15 states padded to 18)."""
     ns = x.shape[0]
-    refp = ((rp[0, 0], rp[0, 1], rp[0, 2]), (rp[1, 0], rp[1, 1], rp[1, 2]),
-            (rp[2, 0], rp[2, 1], rp[2, 2]), (rp[3, 0], rp[3, 1], rp[3, 2]),
-            (rp[4, 0], rp[4, 1], rp[4, 2]))
+    refp = controller_kernel.reference_tuples(rp)
     if ns == 18:
         est = (x[0, i], x[1, i], x[2, i], x[3, i], x[4, i], x[5, i], x[6, i], x[7, i],
                x[8, i], x[9, i], x[10, i], x[11, i], x[12, i], x[13, i], x[14, i],

@@ -254,9 +254,7 @@ def batch_update(p, v, eta, w, x, refp, refpsi, veh, gk, new_x, cmd, tz, sat, si
 
 def _run(i, p, v, eta, w, x, rp, rpsi, veh, gk, new_x, cmd, tz, sat, sing, ok):
     """Run ``i`` of :func:`batch_update`."""
-    refp = ((rp[0, 0], rp[0, 1], rp[0, 2]), (rp[1, 0], rp[1, 1], rp[1, 2]),
-            (rp[2, 0], rp[2, 1], rp[2, 2]), (rp[3, 0], rp[3, 1], rp[3, 2]),
-            (rp[4, 0], rp[4, 1], rp[4, 2]))
+    refp = controller_kernel.reference_tuples(rp)
     refpsi = (rpsi[0], rpsi[1], rpsi[2])
     res = update((p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i]),
                  (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i]),

@@ -182,9 +182,7 @@ def batch_update(p, v, eta, w, x, refp, refpsi, veh, gk, new_x, cmd, tz, sat, si
 def _run(i, p, v, eta, w, x, rp, rpsi, veh, gk, new_x, cmd, tz, sat, sing, okf):
     """Run ``i`` of :func:`batch_update` (its own column only; the reference's tuples made
     here from the (5, 3) and (3,) arrays: a parallel loop takes arrays)."""
-    refp = ((rp[0, 0], rp[0, 1], rp[0, 2]), (rp[1, 0], rp[1, 1], rp[1, 2]),
-            (rp[2, 0], rp[2, 1], rp[2, 2]), (rp[3, 0], rp[3, 1], rp[3, 2]),
-            (rp[4, 0], rp[4, 1], rp[4, 2]))
+    refp = ck.reference_tuples(rp)
     refpsi = (rpsi[0], rpsi[1], rpsi[2])
     xi = (x[0, i], x[1, i], x[2, i], x[3, i], x[4, i], x[5, i], x[6, i], x[7, i], x[8, i],
           x[9, i], x[10, i], x[11, i], x[12, i], x[13, i], x[14, i], x[15, i], x[16, i],

@@ -113,7 +113,7 @@ def test_a_run_the_kernel_cannot_take_is_reported_by_index():
     new = np.full_like(x, -7.0)
     cmd, tz = np.empty((4, 4)), np.empty(4)
     sat, sing = np.empty(4, dtype=np.bool_), np.empty(4, dtype=np.bool_)
-    bad = pid_kernel.batch_update(p, v, z, z, x, tuple(tuple(d) for d in ref.p), tuple(ref.psi),
+    bad = pid_kernel.batch_update(p, v, z, z, x, np.array(ref.p), np.array(ref.psi),
                                   veh, gk, new, cmd, tz, sat, sing)
     assert bad == 2
     assert not (new[:, 3] == -7.0).any()
