@@ -14,6 +14,7 @@ measurements into actuator commands and keeps the counters that the GCS surface 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any, NamedTuple, Protocol
 
@@ -22,13 +23,15 @@ from autopilot.control.contract import ControlLaw
 from autopilot.control.controller import Controller, ControllerOutput
 from autopilot.control.gains import Gains
 from autopilot.navigation.origin import Origin, resolve_origin
+from glmav import jit
 from glmav.mav import hil, hil_fast
-from glmav.mav.codec import Frame
+from glmav.mav.codec import Frame, StreamParser
 from glmav.mav.units import rad_from_degE7
 from glmav.params import VehicleParams
 from glmav.signals import ActuatorCommand, Measurement, Reference
 
 STOPPED = ActuatorCommand(0.0, 0.0, 0.0, 0.0)
+_new = tuple.__new__
 _STATE_ID, _SENSOR_ID = hil.MSG_ID_HIL_STATE_QUATERNION, hil.MSG_ID_HIL_SENSOR
 _HEARTBEAT_ID = hil.MSG_ID_HEARTBEAT  # from the simulator: only its end notice means something
 _sensor_time_usec = hil_fast.hil_sensor_time_usec
@@ -91,6 +94,9 @@ class AutopilotCore:
     paper law at ``rate_hz`` (default: the preset's). ``rate_hz`` must be None or the law's rate
     when a ControlLaw is given.
 
+    ``kernel="auto" | "compiled" | "reference"`` (``glmav.jit.choose``): the form of
+    :meth:`handle_bytes`, the compiled receive or the Python route (the same result).
+
     ``home`` = (lat rad, lon rad, alt m AMSL), the local origin. With ``start_ned_m`` (the
     flight plan's start point) it is only the configured home: the first HIL_STATE_QUATERNION
     decides the origin (``autopilot.navigation.origin.resolve_origin``; ``home_given``: it came
@@ -101,7 +107,7 @@ class AutopilotCore:
     def __init__(self, vehicle: VehicleParams, controller: ControlLaw | Gains,
                  flight: FlightLogic, home, *, sysid: int = 1, compid: int = 1,
                  rate_hz: float | None = None, start_ned_m=None, home_given: bool = False,
-                 on_origin: Callable[[Origin], None] | None = None):
+                 on_origin: Callable[[Origin], None] | None = None, kernel: str = "auto"):
         self.vehicle = vehicle
         if isinstance(controller, Gains):
             controller = Controller(vehicle, controller, rate_hz)
@@ -130,7 +136,18 @@ class AutopilotCore:
         # quaternion and accelerations, kept as received
         self.launch = flight.launch
         self._state_wire: tuple | None = None  # its wire values (hil_fast.StateDecoder)
+        self._state_payload: bytes | None = None  # or its payload, unpacked when asked for
         self._decode_state = hil_fast.StateDecoder(home)
+        # handle_bytes: the compiled receive (glmav.mav.hil_kernel), or None for handle()
+        self._receive = None
+        if jit.choose(kernel) == "compiled":
+            from glmav.mav import hil_kernel
+
+            hil_kernel.load()
+            self._receive = hil_kernel.receive
+            self._rx_vals, self._rx_times = hil_kernel.receive_arrays()
+            self._rx_home = None  # the home of _rx_k
+            self._rx_k = (0.0, 1.0, 0.0, 0.0)
         # the origin from the first fix: (start point, home given) until it is taken
         self._origin_rule = None if start_ned_m is None else (tuple(start_ned_m), home_given)
         self.sim_ended = False  # the simulator's end notice came on this connection
@@ -141,6 +158,8 @@ class AutopilotCore:
     def state_msg(self) -> hil.HilStateQuaternion | None:
         """The last HIL_STATE_QUATERNION, as received (built when asked for)."""
         w = self._state_wire
+        if w is None and self._state_payload is not None:
+            w = self._state_wire = self._decode_state(self._state_payload)[1]
         return None if w is None else hil.hil_state_from_wire(w)
 
     # --- counters ----------------------------------------------------------------------------
@@ -263,7 +282,7 @@ class AutopilotCore:
                 if self._t_offset_us:
                     meas = meas._replace(t_s=(wire[0] + self._t_offset_us) * 1e-6)
                 self.meas = meas
-                self._state_wire = wire
+                self._state_wire, self._state_payload = wire, None
                 if restarted:
                     self.flight.on_sim_restarted(meas)
             elif msgid == _SENSOR_ID:
@@ -278,6 +297,50 @@ class AutopilotCore:
                     self.sim_ended = True
                     self.flight.on_sim_ended()
         return out
+
+    def handle_bytes(self, parser: StreamParser, data: bytes) -> tuple[int, bytes]:
+        """``frames = parser.feed(data)`` and ``handle(frames)``: (the number of frames, the
+        answer), the same state, counters and parser, with the scan and the decoding of
+        HIL_STATE_QUATERNION and HIL_SENSOR in one compiled call
+        (``glmav.mav.hil_kernel.receive``, ``StreamParser.feed_rows``) where it covers the
+        step: not before the origin is taken, across a new connection's clock check or a
+        restart's time offset, for a home that is not plain floats or with kernel
+        'reference' (those feed and handle)."""
+        receive = self._receive
+        home = self.home
+        if (receive is None or self._origin_rule is not None or self._check_epoch
+                or self._t_offset_us or self._decode_state._k is None
+                or self._decode_state.home is not home):
+            frames = parser.feed(data)
+            return len(frames), self.handle(frames)
+        if home is not self._rx_home:
+            lat0, lon0, alt0 = home
+            self._rx_k, self._rx_home = (math.sin(lat0), math.cos(lat0), lon0, float(alt0)), home
+        vals, times = self._rx_vals, self._rx_times
+        rows = parser.feed_rows(data, receive, self._rx_k, vals, times)
+        if rows is None:
+            frames = parser.feed(data)
+            return len(frames), self.handle(frames)
+        out = b""
+        n = self._n
+        for i, (msgid, _, _, _, a, b) in enumerate(rows):
+            if msgid == _STATE_ID:
+                if vals[i, 0] == 1.0:
+                    v = vals[i].tolist()
+                    self.meas = _new(Measurement, (v[1], (v[2], v[3], v[4]), (v[5], v[6], v[7]),
+                                                   (v[8], v[9], v[10]), (v[11], v[12], v[13])))
+                    self._state_wire, self._state_payload = None, data[a:b]
+                    n["state"] += 1
+                else:  # the Python decoder: its result, or its rejection
+                    out += self.handle([_new(Frame, (msgid, 0, 0, 0, data[a:b]))])
+            elif msgid == _SENSOR_ID:
+                if vals[i, 0] == 1.0:
+                    out += self.on_sensor(int(times[i]))
+                else:
+                    out += self.handle([_new(Frame, (msgid, 0, 0, 0, data[a:b]))])
+            elif msgid == _HEARTBEAT_ID:
+                out += self.handle([_new(Frame, (msgid, 0, 0, 0, data[a:b]))])
+        return len(rows), out
 
     def on_sensor(self, time_usec: int) -> bytes:
         """Answer one HIL_SENSOR: exactly one HIL_ACTUATOR_CONTROLS with its time_usec."""

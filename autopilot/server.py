@@ -161,11 +161,15 @@ class SimLinkClient:
         silent, self._lost = self._lost, False
         stalled = False  # silent for more than link_timeout_s, connection still up
         before = (None, 0)  # (last sensor time, its step) when the stall began
-        frames = []
+        got = None  # (frames, answer) of the frames received and handled, not yet acted on
         while True:
+            if stalled:  # what the next frames find (the core changes only in recv_step)
+                before = (core.last_sensor_usec, core.sensor_step_us)
             if self.spin_s > 0.0:  # the next step's frames usually follow within microseconds
-                frames = stream.recv_frames(self.spin_s)
-            if frames:
+                got = stream.recv_step(core, self.spin_s)
+                if not got[0]:
+                    got = None
+            if got is not None:
                 sim_ready, gcs_ready = True, False
             elif poller is None:
                 r = self._wait_zenoh(stream, gcs_fds)
@@ -183,12 +187,10 @@ class SimLinkClient:
             if not sim_ready and not gcs_ready:
                 stream.check()  # zenoh: the simulator left (TCP learns it from recv)
             if sim_ready:
-                if not frames:
-                    frames = stream.recv_frames()
-                if frames:
-                    if stalled:
-                        before = (core.last_sensor_usec, core.sensor_step_us)
-                    reply = core.handle(frames)
+                if got is None:
+                    got = stream.recv_step(core)
+                n_frames, reply = got
+                if n_frames:
                     if reply:
                         stream.send(reply)
                     if stalled:
@@ -201,7 +203,7 @@ class SimLinkClient:
                         silent = False
                     if self.gcs is not None:
                         self.gcs.tick_sim(core)
-                frames = []
+                got = None
             if self.gcs is not None and gcs_fds and gcs_ready:
                 self.gcs.poll_wall(now)
             if (not (silent or stalled) and now - last_rx > self.link_timeout_s

@@ -125,7 +125,7 @@ def fly(sim: SimCore, ap: AutopilotCore, duration_s: float, *, wire: bool = Fals
     wall0 = time.perf_counter()
     for k in range(n):
         if sim_wire is not None:
-            reply = ap.handle(to_ap.feed(sim_wire.sensor_frames(sim.sensors())))
+            reply = ap.handle_bytes(to_ap, sim_wire.step_frames(sim))[1]
             cmd = sim_wire.actuator_command(to_sim.feed(reply))
             if cmd is not None:
                 sim.u, sim.deploy = cmd, sim_wire.deploy

@@ -54,13 +54,22 @@ class NormalStream:
     The stream owns the generator from then on: it has drawn up to a block ahead, so anything
     else drawing from ``rng`` would see numbers out of order."""
 
-    __slots__ = ("rng", "block", "_buf", "_i")
+    __slots__ = ("rng", "block", "_buf", "_arr", "_i")
 
     def __init__(self, rng: np.random.Generator, block: int = 4096):
         if block < 1:
             raise ValueError("block must be >= 1")
         self.rng, self.block = rng, block
         self._buf: list[float] = []
+        self._arr = np.zeros(0)  # the same numbers as an array, for compiled readers (window)
+        self._i = 0
+
+    def _refill(self, k: int) -> None:
+        """Draw the next block behind the numbers not yet handed out."""
+        i, n = self._i, max(self.block, k)
+        new = self.rng.standard_normal(n)
+        self._buf = self._buf[i:] + new.tolist()
+        self._arr = np.concatenate((self._arr[i:], new))
         self._i = 0
 
     def take(self, k: int) -> list[float]:
@@ -68,11 +77,21 @@ class NormalStream:
         i = self._i
         j = i + k
         if j > len(self._buf):
-            n = max(self.block, k)
-            self._buf = self._buf[i:] + self.rng.standard_normal(n).tolist()
+            self._refill(k)
             i, j = 0, k
         self._i = j
         return self._buf[i:j]
+
+    def window(self, k: int) -> tuple[np.ndarray, int]:
+        """``(a, i)``: the next ``k`` normals are ``a[i:i + k]`` (what :meth:`take` would hand
+        out), not yet taken: :meth:`skip` takes them."""
+        if self._i + k > len(self._buf):
+            self._refill(k)
+        return self._arr, self._i
+
+    def skip(self, k: int) -> None:
+        """Take the ``k`` normals of the last :meth:`window` (``k`` at most its size)."""
+        self._i += k
 
 
 def _normals(rng, k: int) -> list[float]:

@@ -134,7 +134,7 @@ class SimServer:
         return True
 
     def sensor_frames(self) -> bytes:
-        return self.wire.sensor_frames(self.core.sensors())
+        return self.wire.step_frames(self.core)
 
     def step(self) -> None:
         self.record()

@@ -14,13 +14,18 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
+import numpy as np
+
+from glmav import jit
 from glmav.frames import quat_from_euler
-from glmav.mav import hil, hil_fast
+from glmav.mav import hil, hil_fast, hil_kernel
 from glmav.mav.codec import Frame
 from glmav.params import VehicleParams
 from glmav.signals import ActuatorCommand
+from sitl import model_kernel, wire_kernel
 from sitl.launch import deploy_requested
-from sitl.runtime import SensorStep
+from sitl.model import model_constants
+from sitl.runtime import SensorStep, SimCore
 
 SENSOR_FIELDS = hil.FIELDS_ACCEL | hil.FIELDS_GYRO | hil.FIELDS_MAG | hil.FIELDS_BARO
 _MSG_ID_ACTUATORS = hil.MSG_ID_HIL_ACTUATOR_CONTROLS
@@ -31,13 +36,25 @@ _actuators_checked = hil.actuators_from_controls_checked
 
 class SimWire:
     """Encoder of one simulator's sensor frames (its sequence numbers, its sysid) and decoder of
-    the actuator replies for ``vehicle`` (the true one). ``home``: (lat rad, lon rad, alt m)."""
+    the actuator replies for ``vehicle`` (the true one). ``home``: (lat rad, lon rad, alt m).
 
-    def __init__(self, vehicle: VehicleParams, home, *, sysid: int = 1):
+    ``kernel="auto" | "compiled" | "reference"`` (``glmav.jit.choose``): the form of
+    :meth:`step_frames`, ``sitl.wire_kernel``'s one compiled call per step or the Python route
+    ``sensor_frames(core.sensors())`` (the same bytes and draws)."""
+
+    def __init__(self, vehicle: VehicleParams, home, *, sysid: int = 1, kernel: str = "auto"):
         self.vehicle = vehicle
         self.home = home
         self.sysid = sysid
+        plain = all(type(c) is float for c in home)
+        self.kernel = jit.choose(kernel, why_not=None if plain else "its home is not plain floats")
         self._seq = 0
+        self._out = np.zeros(2 * hil_kernel.MAX_FRAME, np.uint8)
+        self._core: SimCore | None = None  # the core whose parameters _p holds
+        self._p = np.zeros(0)
+        self._env = self._env_args = None  # the last Environment and its kernel arguments
+        if self.kernel == "compiled":  # numba loads or compiles now, not in a lockstep step
+            wire_kernel.load(model_kernel.constants(model_constants(vehicle)))
         self.actuator_clips = 0  # applied actuator messages with a channel out of range
         self.bad_actuator_frames = 0  # HIL_ACTUATOR_CONTROLS frames that do not decode
         self.deploy = False  # an applied message asked for the deployment (controls[4] > 0.5)
@@ -62,6 +79,39 @@ class SimWire:
                                 temperature_degC, SENSOR_FIELDS, seq, sysid)
         self._seq = (seq + 1) & 0xFF
         return state + gps + sensor
+
+    def step_frames(self, core: SimCore) -> bytes:
+        """The frames of ``core``'s current step: ``sensor_frames(core.sensors())``, in one
+        compiled call (``sitl.wire_kernel``) where it covers the step: not the GPS fix's, not
+        a launch world's (those, and the ``reference`` form, take the Python route)."""
+        if (self.kernel == "reference" or core.kernel == "reference" or core.launch is not None
+                or core.k % core._gps_every == 0 or core.x.__class__ is not tuple):
+            return self.sensor_frames(core.sensors())
+        if core is not self._core:
+            self._p = wire_kernel.params(core.sources.noise, core._suite, self.home,
+                                         SENSOR_FIELDS, core.c.kernel)
+            self._core = core
+        env = core.environment()
+        if env is not self._env:
+            self._env, self._env_args = env, model_kernel._env(env)
+        m_ext, f_ext, has_f, wind, has_w = self._env_args
+        p = self._p
+        n_meas = 12 if p[0] != 0.0 else 0
+        zm, im = core.rng_meas.window(n_meas)
+        zs, iz = core.rng_sensors.window(10)
+        o1, o2, dx, dy = core.u
+        seq = self._seq
+        out = self._out
+        n = wire_kernel.step_frames(core.x, float(o1), float(o2), float(dx),
+                                    float(dy), m_ext, f_ext, has_f, wind, has_w,
+                                    bool(core.on_ground), core.k * core.dt_s, zm, im, zs, iz, p,
+                                    seq, self.sysid, out)
+        if n < 0:  # the reference raises here (or takes its own route): let it
+            return self.sensor_frames(core.sensors())
+        core.rng_meas.skip(n_meas)
+        core.rng_sensors.skip(10)
+        self._seq = (seq + 2) & 0xFF
+        return out[:n].tobytes()
 
     def end_frame(self) -> bytes:
         """The notice that the scenario has ended (glmav.mav.hil.encode_sim_ended), sent just

@@ -36,8 +36,10 @@ import struct
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
 from pymavlink.dialects.v20 import common as _dialect
 
+from glmav import jit
 from glmav.mav.crc import BYTE, crc16, crc16_table
 
 MAGIC_V2 = 0xFD
@@ -321,10 +323,34 @@ _SCAN_TABLE = _scan_table(REGISTRY)
 _HDR_V2_FIELDS = struct.Struct("<xBBxBBBHB")
 
 
-class StreamParser:
-    """Incremental MAVLink 1/2 parser: ``feed(data) -> list[Frame]``; never raises."""
+_DESC_ROWS = 64  # frames per compiled scan call (a longer buffer takes more calls)
+_kernel_scan = _kernel_tables = _codec_kernel = None
 
-    def __init__(self, registry: dict[int, MessageInfo] | None = None):
+
+def _load_kernel() -> None:
+    """Import (and load or compile) the compiled scan once per process: numba is imported only
+    where a compiled parser is built."""
+    global _kernel_scan, _kernel_tables, _codec_kernel
+    if _kernel_scan is None:
+        from glmav.mav import codec_kernel
+
+        _codec_kernel = codec_kernel
+        codec_kernel.load()
+        _kernel_tables = codec_kernel.tables(REGISTRY)
+        _kernel_scan = codec_kernel.scan
+
+
+class StreamParser:
+    """Incremental MAVLink 1/2 parser: ``feed(data) -> list[Frame]``; never raises.
+
+    ``kernel="auto" | "compiled" | "reference"`` (``glmav.jit.choose``): the scan is
+    :mod:`glmav.mav.codec_kernel`'s compiled twin of :meth:`_scan` (the same frames and
+    counters, any registry), or :meth:`_scan_reference` itself; ``auto`` is the reference (for
+    the few frames of a step the compiled call costs more than the scan it saves), and
+    :meth:`feed_rows` the compiled scan fused with a decoder."""
+
+    def __init__(self, registry: dict[int, MessageInfo] | None = None, *, kernel: str = "auto"):
+        self._kernel_asked = kernel
         self.registry = REGISTRY if registry is None else registry
         self.counters = ParserCounters()
         self._buf = bytearray()
@@ -339,6 +365,22 @@ class StreamParser:
         self._registry = registry
         # what the scan reads of it: msgid -> (crc_extra as a byte, min_len, max_len)
         self._table = _SCAN_TABLE if registry is REGISTRY else _scan_table(registry)
+        jit.choose(self._kernel_asked)  # a word of the switch, or its ValueError
+        # 'auto' is the reference: for the few frames of a lockstep step numba's dispatch of a
+        # bytes argument costs more than the scan (measured); feed_rows fuses it with a decoder
+        self.kernel = "compiled" if self._kernel_asked == "compiled" else "reference"
+        self._scan = self._scan_reference
+        self._tables = None
+        if self.kernel == "compiled":
+            self._load_tables()
+            self._scan = self._scan_compiled
+
+    def _load_tables(self) -> None:
+        _load_kernel()
+        reg = self._registry
+        self._tables = _kernel_tables if reg is REGISTRY else _codec_kernel.tables(reg)
+        self._desc = np.zeros((_DESC_ROWS, 6), np.int64)
+        self._cnt = np.zeros(9, np.int64)
 
     @property
     def buffered(self) -> int:
@@ -360,7 +402,76 @@ class StreamParser:
         found behind them. The parser is empty afterwards and can be fed again."""
         return self._scan(self._buf, final=True)
 
-    def _scan(self, buf: bytes | bytearray, final: bool) -> list[Frame]:
+    def feed_rows(self, data: bytes, receive, *args) -> list[list[int]] | None:
+        """``feed(data)`` through a compiled scan-and-decode ``receive(buf, n, table, desc, cnt,
+        *args)`` (``glmav.mav.hil_kernel.receive``: ``codec_kernel.scan`` then its decoding of
+        each frame into ``args``): the same counters and held-back bytes, the frames as rows
+        ``[msgid, sysid, compid, seq, payload start, payload end]`` into ``data`` instead of
+        Frame tuples. None, with nothing done, where it does not apply (bytes held back from the
+        last feed, ``data`` not ``bytes``, more frames than one call takes): the caller feeds."""
+        if self._buf or type(data) is not bytes:
+            return None
+        if self._tables is None:
+            self._load_tables()
+        n = len(data)
+        desc, cnt = self._desc, self._cnt
+        pos, nf, discarded, nbytes = receive(data, n, self._tables, desc, cnt, *args)
+        if nf == _DESC_ROWS and pos < n:
+            return None  # the counters are not applied yet: feed() starts over
+        c = self.counters
+        c.bytes_received += n
+        c.frames_ok += nf
+        c.bytes_ok += nbytes
+        if discarded or cnt[6]:
+            self._add_counts()
+        if pos < n:
+            self._buf = bytearray(data[pos:])
+        return desc[:nf].tolist() if nf else []
+
+    def _add_counts(self) -> None:
+        """The rejection counters of the last compiled scan (``codec_kernel.COUNTERS``)."""
+        c, d = self.counters, self._cnt.tolist()
+        c.truncated += d[0]
+        c.bytes_discarded += d[1]
+        c.bad_flags += d[2]
+        c.unknown_msgid += d[3]
+        c.bad_length += d[4]
+        c.crc_errors += d[5]
+        c.signed_frames += d[6]
+
+    def _scan_compiled(self, buf: bytes | bytearray, final: bool) -> list[Frame]:
+        """:meth:`_scan_reference` through ``codec_kernel.scan``: the same frames, counters and
+        held-back bytes."""
+        n = len(buf)
+        desc, cnt = self._desc, self._cnt
+        copy = type(buf) is not bytes
+        out: list[Frame] = []
+        pos = 0
+        c = self.counters
+        while True:
+            pos, nf, discarded, nbytes = _kernel_scan(buf, pos, n, final, self._tables, desc,
+                                                      cnt)
+            if nf:
+                for msgid, sysid, compid, seq, a, b in desc[:nf].tolist():
+                    out.append(_new(Frame, (msgid, sysid, compid, seq,
+                                            bytes(buf[a:b]) if copy else buf[a:b])))
+                c.frames_ok += nf
+                c.bytes_ok += nbytes
+            if discarded or cnt[6]:  # a rejection or a signed frame (rare)
+                self._add_counts()
+            if nf < _DESC_ROWS or pos >= n:
+                break
+        if pos >= n:
+            if self._buf:
+                self._buf = bytearray()
+        elif buf is self._buf:
+            if pos:
+                del buf[:pos]
+        else:
+            self._buf = bytearray(buf[pos:])
+        return out
+
+    def _scan_reference(self, buf: bytes | bytearray, final: bool) -> list[Frame]:
         # the constants of the module written out (0xFD MAGIC_V2, 0xFE MAGIC_V1, 0xFE the
         # incompat bits other than IFLAG_SIGNED, 10 / 6 the header lengths, 13 the signature)
         n = len(buf)

@@ -40,6 +40,12 @@ class TcpSimStream:
     def recv_frames(self, spin_s: float = 0.0) -> list[Frame]:
         return self.parser.feed(self.stream.recv_spin(spin_s))
 
+    def recv_step(self, core, spin_s: float = 0.0) -> tuple[int, bytes]:
+        """The frames waiting now handed to ``core`` (an ``AutopilotCore``): (how many, its
+        answer), ``core.handle(self.recv_frames(spin_s))`` in one compiled call where it can
+        (``AutopilotCore.handle_bytes``)."""
+        return core.handle_bytes(self.parser, self.stream.recv_spin(spin_s))
+
     def send(self, data: bytes) -> None:
         self.stream.send(data)
 
@@ -81,6 +87,11 @@ class ZenohSimStream:
             out += p.feed(data)
             out += p.flush()
         return out
+
+    def recv_step(self, core, spin_s: float = 0.0) -> tuple[int, bytes]:
+        """``TcpSimStream.recv_step`` over zenoh: the frames of :meth:`recv_frames`."""
+        frames = self.recv_frames(spin_s)
+        return len(frames), core.handle(frames) if frames else b""
 
     def send(self, data: bytes) -> None:
         self.link.send(data)
