@@ -324,20 +324,19 @@ _HDR_V2_FIELDS = struct.Struct("<xBBxBBBHB")
 
 
 _DESC_ROWS = 64  # frames per compiled scan call (a longer buffer takes more calls)
-_kernel_scan = _kernel_tables = _codec_kernel = None
+_kernel_tables = _codec_kernel = None
 
 
-def _load_kernel() -> None:
-    """Import (and load or compile) the compiled scan once per process: numba is imported only
-    where a compiled parser is built."""
-    global _kernel_scan, _kernel_tables, _codec_kernel
-    if _kernel_scan is None:
+def _kernel_module():
+    """glmav.mav.codec_kernel, imported at the first compiled use (numba is imported only
+    where one is built), with the default registry's table."""
+    global _kernel_tables, _codec_kernel
+    if _codec_kernel is None:
         from glmav.mav import codec_kernel
 
-        _codec_kernel = codec_kernel
-        codec_kernel.load()
         _kernel_tables = codec_kernel.tables(REGISTRY)
-        _kernel_scan = codec_kernel.scan
+        _codec_kernel = codec_kernel
+    return _codec_kernel
 
 
 class StreamParser:
@@ -373,10 +372,13 @@ class StreamParser:
         self._tables = None
         if self.kernel == "compiled":
             self._load_tables()
+            _codec_kernel.load()  # loads or compiles now, not at the first feed
             self._scan = self._scan_compiled
 
     def _load_tables(self) -> None:
-        _load_kernel()
+        """The compiled scan's table of the registry (feed_rows: no compile of the parser's own
+        scan, the receive kernel has it inside)."""
+        _kernel_module()
         reg = self._registry
         self._tables = _kernel_tables if reg is REGISTRY else _codec_kernel.tables(reg)
         self._desc = np.zeros((_DESC_ROWS, 6), np.int64)
@@ -449,8 +451,8 @@ class StreamParser:
         pos = 0
         c = self.counters
         while True:
-            pos, nf, discarded, nbytes = _kernel_scan(buf, pos, n, final, self._tables, desc,
-                                                      cnt)
+            pos, nf, discarded, nbytes = _codec_kernel.scan(buf, pos, n, final, self._tables,
+                                                            desc, cnt)
             if nf:
                 for msgid, sysid, compid, seq, a, b in desc[:nf].tolist():
                     out.append(_new(Frame, (msgid, sysid, compid, seq,
