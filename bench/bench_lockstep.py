@@ -121,10 +121,8 @@ def lockstep(scenario: str, seconds: float, preset: str, extra: tuple[str, ...] 
 # --- per-stage profile of one lockstep step (in-process, the frames the processes exchange) ----
 
 STAGES = (
-    ("sim: sensor synthesis (measured state, IMU, baro, mag, GPS)", "sensors"),
-    ("sim: encode the step's frames", "encode"),
-    ("autopilot: parse the frames", "ap_parse"),
-    ("autopilot: decode, convert, encode the answer", "ap_wire"),
+    ("sim: sensor synthesis and the step's frames (one call)", "sim_out"),
+    ("autopilot: parse, decode (one call), encode the answer", "ap_wire"),
     ("autopilot: controller + observer + allocation", "control"),
     ("autopilot: reference and flight logic", "flight"),
     ("sim: parse the answer, apply it", "sim_parse"),
@@ -174,22 +172,18 @@ def stage_profile(scenario: str, preset: str, seconds: float) -> tuple[dict, flo
     for k in range(n):
         acc["control"] = acc["flight"] = 0
         t0 = clock()
-        step = sim.sensors()
+        data = wire.step_frames(sim)
         t1 = clock()
-        data = wire.sensor_frames(step)
+        reply = ap.handle_bytes(to_ap, data)[1]
         t2 = clock()
-        frames = to_ap.feed(data)
-        t3 = clock()
-        reply = ap.handle(frames)
-        t4 = clock()
-        cmd = wire.actuator_command(to_sim.feed(reply))
+        cmd = wire.answer(to_sim, reply)[1]
         if cmd is not None:
             sim.u = cmd
-        t5 = clock()
+        t3 = clock()
         sim.step()
-        t6 = clock()
+        t4 = clock()
         c, f = acc["control"], acc["flight"]
-        rows[k] = (t1 - t0, t2 - t1, t3 - t2, t4 - t3 - c - f, c, f, t5 - t4, t6 - t5)
+        rows[k] = (t1 - t0, t2 - t1 - c - f, c, f, t3 - t2, t4 - t3)
     rows *= 1e-3
     med = np.median(rows, axis=0)
     out = {}

@@ -126,7 +126,7 @@ def fly(sim: SimCore, ap: AutopilotCore, duration_s: float, *, wire: bool = Fals
     for k in range(n):
         if sim_wire is not None:
             reply = ap.handle_bytes(to_ap, sim_wire.step_frames(sim))[1]
-            cmd = sim_wire.actuator_command(to_sim.feed(reply))
+            cmd = sim_wire.answer(to_sim, reply)[1]
             if cmd is not None:
                 sim.u, sim.deploy = cmd, sim_wire.deploy
         else:

@@ -133,6 +133,17 @@ class SimServer:
         self.core.deploy = self.wire.deploy  # the launch world's controls[4] (sitl.launch_sim)
         return True
 
+    def _answer(self, stream, want_usec: int, spin_s: float = 0.0) -> bool:
+        """Receive and apply the newest actuator message that answers ``want_usec``: True if
+        one came (``_actuator_for`` of the frames waiting now, in one compiled call where
+        the stream can: ``recv_answer``)."""
+        cmd = stream.recv_answer(self.wire, want_usec, spin_s)[1]
+        if cmd is None:
+            return False
+        self.core.u = cmd
+        self.core.deploy = self.wire.deploy  # the launch world's controls[4] (sitl.launch_sim)
+        return True
+
     def sensor_frames(self) -> bytes:
         return self.wire.step_frames(self.core)
 
@@ -236,8 +247,8 @@ class SimServer:
         while not self.done():
             want = core.time_usec
             stalled = False
-            frames = stream.recv_frames(spin)
-            while not (frames and self._actuator_for(frames, want)):
+            got = self._answer(stream, want, spin)
+            while not got:
                 if not stream.wait(resend if resend and not lockstep else timeout or 0.5):
                     waited = time.perf_counter() - t_sent
                     if not lockstep and resend:
@@ -247,7 +258,7 @@ class SimServer:
                         self.stalls += 1
                         log(f"sim link stalled: no HIL_ACTUATOR_CONTROLS for {waited:.2f} s at "
                             f"t = {core.t_s:.3f} s; waiting (lockstep)")
-                frames = stream.recv_frames()
+                got = self._answer(stream, want)
             now = time.perf_counter()
             if stalled:
                 log(f"sim link stalled {now - t_sent:.2f} s at t = {core.t_s:.3f} s; resumed "

@@ -19,11 +19,11 @@ import numpy as np
 from glmav import jit
 from glmav.frames import quat_from_euler
 from glmav.mav import hil, hil_fast, hil_kernel
-from glmav.mav.codec import Frame
+from glmav.mav.codec import Frame, StreamParser
 from glmav.params import VehicleParams
 from glmav.signals import ActuatorCommand
 from sitl import model_kernel, wire_kernel
-from sitl.launch import deploy_requested
+from sitl.launch import DEPLOY_THRESHOLD, deploy_requested
 from sitl.model import model_constants
 from sitl.runtime import SensorStep, SimCore
 
@@ -32,6 +32,7 @@ _MSG_ID_ACTUATORS = hil.MSG_ID_HIL_ACTUATOR_CONTROLS
 _decode_actuators = hil.decode_hil_actuator_controls
 _encode_state, _encode_sensor = hil_fast.encode_hil_state_si, hil_fast.encode_hil_sensor_si
 _actuators_checked = hil.actuators_from_controls_checked
+_new = tuple.__new__
 
 
 class SimWire:
@@ -53,8 +54,10 @@ class SimWire:
         self._core: SimCore | None = None  # the core whose parameters _p holds
         self._p = np.zeros(0)
         self._env = self._env_args = None  # the last Environment and its kernel arguments
+        self._limits = (vehicle.omega1_max_rad_s, vehicle.omega2_max_rad_s, vehicle.delta_max_rad)
         if self.kernel == "compiled":  # numba loads or compiles now, not in a lockstep step
             wire_kernel.load(model_kernel.constants(model_constants(vehicle)))
+            self._ans_vals, self._ans_times = hil_kernel.load_answers()
         self.actuator_clips = 0  # applied actuator messages with a channel out of range
         self.bad_actuator_frames = 0  # HIL_ACTUATOR_CONTROLS frames that do not decode
         self.deploy = False  # an applied message asked for the deployment (controls[4] > 0.5)
@@ -118,6 +121,38 @@ class SimWire:
         before the simulator closes the link."""
         seq, self._seq = self._seq, (self._seq + 1) & 0xFF
         return hil.encode_sim_ended(seq, self.sysid)
+
+    def answer(self, parser: StreamParser, data: bytes,
+               want_usec: int | None = None) -> tuple[int, ActuatorCommand | None]:
+        """``frames = parser.feed(data)`` and ``actuator_command(frames, want_usec)``: (the
+        number of frames, the command), the same counters, deployment latch and parser, with
+        the scan and the decoding of HIL_ACTUATOR_CONTROLS in one compiled call
+        (``glmav.mav.hil_kernel.answers``, ``StreamParser.feed_rows``) where it covers them."""
+        rows = None
+        if self.kernel == "compiled":
+            vals, times = self._ans_vals, self._ans_times
+            rows = parser.feed_rows(data, hil_kernel.answers, self._limits, vals, times)
+        if rows is None:
+            frames = parser.feed(data)
+            return len(frames), self.actuator_command(frames, want_usec)
+        cmd = None
+        for i, (msgid, sysid, compid, seq, a, b) in enumerate(rows):
+            if msgid != _MSG_ID_ACTUATORS:
+                continue
+            if vals[i, 0] != 1.0:  # the Python decoder: its command, or its rejection
+                got = self.actuator_command([_new(Frame, (msgid, sysid, compid, seq, data[a:b]))],
+                                            want_usec)
+                if got is not None:
+                    cmd = got
+                continue
+            if want_usec is None or int(times[i]) == want_usec:
+                v = vals[i].tolist()
+                cmd = _new(ActuatorCommand, (v[2], v[3], v[4], v[5]))
+                if v[6]:
+                    self.actuator_clips += 1
+                if not self.deploy:
+                    self.deploy = v[7] > DEPLOY_THRESHOLD
+        return len(rows), cmd
 
     def actuator_command(self, frames: Iterable[Frame],
                          want_usec: int | None = None) -> ActuatorCommand | None:

@@ -36,6 +36,7 @@ EXTRA_STATE = REGISTRY[hil.MSG_ID_HIL_STATE_QUATERNION].crc_extra
 EXTRA_SENSOR = REGISTRY[hil.MSG_ID_HIL_SENSOR].crc_extra
 MSG_STATE = hil.MSG_ID_HIL_STATE_QUATERNION
 MSG_SENSOR = hil.MSG_ID_HIL_SENSOR
+MSG_ACT = hil.MSG_ID_HIL_ACTUATOR_CONTROLS
 _MG_PER_M_S2 = 1000.0 / hil.G0_M_S2  # hil_fast._MG_PER_M_S2
 _RAD_TO_DEG = 180.0 / math.pi  # math.degrees: x * (180 / pi), as CPython's radToDeg
 _DEG_TO_RAD = math.pi / 180.0  # math.radians: x * (pi / 180), as CPython's degToRad
@@ -370,6 +371,54 @@ def _receive(buf, n, table, desc, cnt, k, vals, times):
     return pos, nf, discarded, nbytes
 
 
+def _answers(buf, n, table, desc, cnt, lim, vals, times):
+    """``StreamParser.feed`` then, for each HIL_ACTUATOR_CONTROLS, what ``SimWire`` makes of it
+    (``decode_hil_actuator_controls``, ``actuators_from_controls_checked`` with the limits
+    ``lim`` = omega1_max, omega2_max, delta_max): ``vals[i]`` = 1, 0, the command, the clip
+    mask, controls[4], and ``times[i]`` the time echoed; ``vals[i, 0]`` 0 for any other frame
+    (another message, or one the caller decodes in Python: what it rejects)."""
+    pos, nf, discarded, nbytes = codec_kernel.scan(buf, 0, n, False, table, desc, cnt)
+    s32 = np.empty(1, np.float32)
+    u32 = s32.view(np.uint32)
+    pay = np.empty(96, np.uint8)
+    for i in range(nf):
+        vals[i, 0] = 0.0
+        if desc[i, 0] != MSG_ACT or not _fitted(buf, desc[i, 4], desc[i, 5], 81, pay):
+            continue
+        t = _get_uint(pay, 0, 8)
+        ok = t >= 0
+        for j in range(16):
+            ok &= math.isfinite(_get_f32(pay, 16 + 4 * j, u32, s32))
+        if not ok:
+            continue
+        c0, c1 = _get_f32(pay, 16, u32, s32), _get_f32(pay, 20, u32, s32)
+        c2, c3 = _get_f32(pay, 24, u32, s32), _get_f32(pay, 28, u32, s32)
+        mask = 0
+        if not (0.0 <= c0 <= 1.0 and 0.0 <= c1 <= 1.0 and -1.0 <= c2 <= 1.0
+                and -1.0 <= c3 <= 1.0):  # hil._clip of each channel (no NaN: finite)
+            if c0 < 0.0 or c0 > 1.0:
+                c0 = 0.0 if c0 < 0.0 else 1.0
+                mask |= 1
+            if c1 < 0.0 or c1 > 1.0:
+                c1 = 0.0 if c1 < 0.0 else 1.0
+                mask |= 2
+            if c2 < -1.0 or c2 > 1.0:
+                c2 = -1.0 if c2 < -1.0 else 1.0
+                mask |= 4
+            if c3 < -1.0 or c3 > 1.0:
+                c3 = -1.0 if c3 < -1.0 else 1.0
+                mask |= 8
+        vals[i, 0] = 1.0
+        times[i] = t
+        vals[i, 2] = c0 * lim[0]
+        vals[i, 3] = c1 * lim[1]
+        vals[i, 4] = c2 * lim[2]
+        vals[i, 5] = c3 * lim[2]
+        vals[i, 6] = mask
+        vals[i, 7] = _get_f32(pay, 32, u32, s32)
+    return pos, nf, discarded, nbytes
+
+
 _hypot = jit.njit(_hypot)
 _crc = jit.njit(_crc)
 _put_int = jit.njit(_put_int)
@@ -388,12 +437,21 @@ _fitted = jit.njit(_fitted)
 _state = jit.njit(_state)
 _sensor_time = jit.njit(_sensor_time)
 receive = jit.njit(_receive)
+answers = jit.njit(_answers)
 ROWS = 64  # the rows of ``vals`` and ``times``: codec's _DESC_ROWS
 
 
 def receive_arrays() -> tuple[np.ndarray, np.ndarray]:
     """``(vals, times)`` for :func:`receive`."""
     return np.zeros((ROWS, 14)), np.zeros(ROWS, np.int64)
+
+
+def load_answers() -> tuple[np.ndarray, np.ndarray]:
+    """Load :func:`answers` now (compile it, on a first run); its ``(vals, times)``."""
+    vals, times = np.zeros((ROWS, 8)), np.zeros(ROWS, np.int64)
+    answers(b"\xfd", 1, np.zeros((3, 1), np.int64), np.zeros((ROWS, 6), np.int64),
+            np.zeros(9, np.int64), (1.0, 1.0, 1.0), vals, times)
+    return vals, times
 
 
 def load() -> None:

@@ -46,6 +46,13 @@ class TcpSimStream:
         (``AutopilotCore.handle_bytes``)."""
         return core.handle_bytes(self.parser, self.stream.recv_spin(spin_s))
 
+    def recv_answer(self, wire, want_usec: int | None, spin_s: float = 0.0):
+        """The frames waiting now handed to ``wire`` (a ``SimWire``): (how many, the command
+        of the last answer to ``want_usec`` or None), ``wire.actuator_command(
+        self.recv_frames(spin_s), want_usec)`` in one compiled call where it can
+        (``SimWire.answer``)."""
+        return wire.answer(self.parser, self.stream.recv_spin(spin_s), want_usec)
+
     def send(self, data: bytes) -> None:
         self.stream.send(data)
 
@@ -92,6 +99,11 @@ class ZenohSimStream:
         """``TcpSimStream.recv_step`` over zenoh: the frames of :meth:`recv_frames`."""
         frames = self.recv_frames(spin_s)
         return len(frames), core.handle(frames) if frames else b""
+
+    def recv_answer(self, wire, want_usec: int | None, spin_s: float = 0.0):
+        """``TcpSimStream.recv_answer`` over zenoh: the frames of :meth:`recv_frames`."""
+        frames = self.recv_frames(spin_s)
+        return len(frames), wire.actuator_command(frames, want_usec) if frames else None
 
     def send(self, data: bytes) -> None:
         self.link.send(data)

@@ -2,7 +2,9 @@
 ``SimWire.step_frames`` runs) against the Python route ``sensor_frames(core.sensors())``, bit
 for bit: every step's bytes, the sequence numbers and the draws left in both noise streams,
 over whole flights of drawn commands in every kind of world (sine and constant loads, Kaimal
-wind, on the ground, a launch, no measurement noise, a 50 Hz GPS), and the fallbacks."""
+wind, on the ground, a launch, no measurement noise, a 50 Hz GPS), and the fallbacks; and the
+answer's compiled receive (``SimWire.answer``) against ``actuator_command`` of the fed frames
+(the command, the clip and bad-frame counters, the deployment latch, the parser)."""
 
 from __future__ import annotations
 
@@ -11,8 +13,12 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from glmav.frames import DegenerateQuaternion
+from glmav.mav import hil
+from glmav.mav.codec import StreamParser
 from glmav.signals import ActuatorCommand
 from sitl.runtime import SimCore
 from sitl.scenario import LoadsConfig, NoiseConfig, WindConfig, load_scenario
@@ -81,3 +87,34 @@ def test_the_switch():
         SimWire(vehicle, (0.8, 0.1, 400), kernel="compiled")
     with pytest.raises(ValueError, match="'auto', 'compiled' or 'reference'"):
         SimWire(vehicle, home, kernel="numba")
+
+
+# --- the answer: SimWire.answer against actuator_command(parser.feed(data)) --------------------
+
+_channel = st.one_of(st.floats(-1.5, 1.5, width=32), st.sampled_from(
+    [0.0, -0.0, 1.0, -1.0, math.nan, math.inf, -math.inf, 1.0000001, -1e-30, 0.5, 0.50000006]))
+
+
+@settings(max_examples=300, deadline=None)
+@given(replies=st.lists(st.tuples(st.sampled_from([1000, 2000, 2**63 + 1]),
+                                  st.tuples(_channel, _channel, _channel, _channel, _channel)),
+                        min_size=0, max_size=5),
+       want=st.sampled_from([None, 1000, 3000]), cut=st.integers(0, 400),
+       extra=st.sampled_from([b"", b"\xfd\x01garbage", b"\xfe"]))
+def test_answer_is_actuator_command_of_the_fed_frames(replies, want, cut, extra):
+    vehicle = load_true_vehicle()
+    fast = SimWire(vehicle, (0.8, 0.15, 488.0), kernel="compiled")
+    ref = SimWire(vehicle, (0.8, 0.15, 488.0), kernel="reference")
+    data = b"".join(hil.encode_hil_actuator_controls(hil.hil_actuator_controls(t, c, True))
+                    for t, c in replies) + extra
+    pa, pb = StreamParser(), StreamParser()
+    for chunk in (data[:cut], data[cut:]):
+        n, got = fast.answer(pa, chunk, want)
+        frames = pb.feed(chunk)
+        want_cmd = ref.actuator_command(frames, want)
+        assert n == len(frames)
+        assert got == want_cmd and type(got) is type(want_cmd)
+        assert (fast.actuator_clips, fast.deploy, fast.bad_actuator_frames) == \
+            (ref.actuator_clips, ref.deploy, ref.bad_actuator_frames)
+        assert dataclasses.astuple(pa.counters) == dataclasses.astuple(pb.counters)
+        assert pa.buffered == pb.buffered
