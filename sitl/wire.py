@@ -54,7 +54,8 @@ class SimWire:
         self._core: SimCore | None = None  # the core whose parameters _p holds
         self._p = np.zeros(0)
         self._env = self._env_args = None  # the last Environment and its kernel arguments
-        self._limits = (vehicle.omega1_max_rad_s, vehicle.omega2_max_rad_s, vehicle.delta_max_rad)
+        self._limits = (float(vehicle.omega1_max_rad_s), float(vehicle.omega2_max_rad_s),
+                        float(vehicle.delta_max_rad))  # one compiled specialisation
         if self.kernel == "compiled":  # numba loads or compiles now, not in a lockstep step
             wire_kernel.load(model_kernel.constants(model_constants(vehicle)))
             self._ans_vals, self._ans_times = hil_kernel.load_answers()
