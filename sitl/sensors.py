@@ -28,7 +28,10 @@ generator, with their formulas written out (checked float for float by the tests
 (d) :class:`NormalStream` hands a generator's standard normals out in order from blocks drawn
 ahead, the same numbers as one ``standard_normal(k)`` call per draw (numpy's Generator fills an
 array element by element from its bit generator, so consecutive draws concatenate; checked by
-the tests). Every function here takes either a Generator or a NormalStream as ``rng``.
+the tests). Every function here takes either a Generator or a NormalStream as ``rng``. Its
+:meth:`NormalStream.window` hands the next numbers to compiled code as an array (the same
+numbers, then :meth:`NormalStream.skip`): the simulator's compiled step frames
+(``sitl.wire_kernel``) read them so.
 """
 
 from __future__ import annotations

@@ -118,3 +118,20 @@ def test_answer_is_actuator_command_of_the_fed_frames(replies, want, cut, extra)
             (ref.actuator_clips, ref.deploy, ref.bad_actuator_frames)
         assert dataclasses.astuple(pa.counters) == dataclasses.astuple(pb.counters)
         assert pa.buffered == pb.buffered
+
+
+@pytest.mark.parametrize("block", [1, 5, 13, 4096])
+def test_window_and_skip_hand_out_what_take_hands_out(block):
+    from sitl.sensors import NormalStream
+
+    a = NormalStream(np.random.default_rng(2), block=block)
+    b = NormalStream(np.random.default_rng(2), block=block)
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        k = int(rng.integers(0, 17))
+        arr, i = a.window(k)
+        got = arr[i:i + k].tolist()
+        a.skip(k)
+        assert got == b.take(k)
+        if rng.random() < 0.3:  # the two ways mixed on one stream
+            assert a.take(3) == b.take(3)
