@@ -368,7 +368,7 @@ class StreamParser:
         # 'auto' is the reference: for the few frames of a lockstep step numba's dispatch of a
         # bytes argument costs more than the scan (measured); feed_rows fuses it with a decoder
         self.kernel = "compiled" if self._kernel_asked == "compiled" else "reference"
-        self._scan = self._scan_reference
+        self.__dict__.pop("_scan", None)  # the class's: _scan_reference
         self._tables = None
         if self.kernel == "compiled":
             self._load_tables()
@@ -576,3 +576,5 @@ class StreamParser:
         else:
             self._buf = bytearray(buf[pos:])
         return out
+
+    _scan = _scan_reference  # a compiled parser sets its own (__init__)
