@@ -323,10 +323,11 @@ class AutopilotCore:
             return len(frames), self.handle(frames)
         out = b""
         n = self._n
+        decoded = vals[:len(rows)].tolist()  # one conversion for all rows
         for i, (msgid, _, _, _, a, b) in enumerate(rows):
             if msgid == _STATE_ID:
-                if vals[i, 0] == 1.0:
-                    v = vals[i].tolist()
+                v = decoded[i]
+                if v[0] == 1.0:
                     self.meas = _new(Measurement, (v[1], (v[2], v[3], v[4]), (v[5], v[6], v[7]),
                                                    (v[8], v[9], v[10]), (v[11], v[12], v[13])))
                     self._state_wire, self._state_payload = None, data[a:b]
@@ -334,7 +335,7 @@ class AutopilotCore:
                 else:  # the Python decoder: its result, or its rejection
                     out += self.handle([_new(Frame, (msgid, 0, 0, 0, data[a:b]))])
             elif msgid == _SENSOR_ID:
-                if vals[i, 0] == 1.0:
+                if decoded[i][0] == 1.0:
                     out += self.on_sensor(int(times[i]))
                 else:
                     out += self.handle([_new(Frame, (msgid, 0, 0, 0, data[a:b]))])

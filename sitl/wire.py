@@ -137,17 +137,18 @@ class SimWire:
             frames = parser.feed(data)
             return len(frames), self.actuator_command(frames, want_usec)
         cmd = None
+        decoded = vals[:len(rows)].tolist()  # one conversion for all rows
         for i, (msgid, sysid, compid, seq, a, b) in enumerate(rows):
             if msgid != _MSG_ID_ACTUATORS:
                 continue
-            if vals[i, 0] != 1.0:  # the Python decoder: its command, or its rejection
+            v = decoded[i]
+            if v[0] != 1.0:  # the Python decoder: its command, or its rejection
                 got = self.actuator_command([_new(Frame, (msgid, sysid, compid, seq, data[a:b]))],
                                             want_usec)
                 if got is not None:
                     cmd = got
                 continue
             if want_usec is None or int(times[i]) == want_usec:
-                v = vals[i].tolist()
                 cmd = _new(ActuatorCommand, (v[2], v[3], v[4], v[5]))
                 if v[6]:
                     self.actuator_clips += 1
