@@ -9,7 +9,8 @@ one ``struct`` pack or unpack. The autopilot decodes HIL_STATE_QUATERNION with
 with :func:`encode_actuator_command` at every lockstep step; the simulator encodes its state and
 sensors with :func:`encode_hil_state_si` and :func:`encode_hil_sensor_si`.
 ``tests/twins/test_mav_fast_paths.py`` and ``tests/twins/test_hil_fast.py`` hold each to its
-reference (bytes, floats and errors).
+reference (bytes, floats and errors). The per-step paths run compiled one level further
+(:mod:`glmav.mav.hil_kernel`: the frame writers and the two receives), held to these.
 """
 
 from __future__ import annotations
