@@ -107,26 +107,28 @@ def table_batch(sizes, budget, controller="robust", threads=(1, None), reps=3
 
 def table_laws(sizes, budget, reps=3) -> None:
     """Every registered law batched: the best batch size's vehicle-steps/s on one thread and on
-    all (median of ``reps``), against the targets."""
+    all (median of ``reps`` chunks, [min-max]; the chunk's setup included, and the time loop
+    alone), against the targets."""
     names = registry.names()
-    print(f"\n5. every law batched (Scenario 2, sampled vehicle; best of batch sizes {sizes}; "
-          f"median [min-max] of {reps})")
-    print(f"{'law':>7} {'batch':>6} {'1 thread':>30} {'batch':>6} {'all threads':>30}")
+    print(f"\n5. every law batched (Scenario 2, sampled vehicle; best of batch sizes {sizes}, "
+          f"~{budget:,.0f} vehicle-steps a chunk; median [min-max] of {reps})")
+    print(f"{'law':>7} {'threads':>7} {'batch':>6} {'steps':>6} {'vehicle-steps/s':>30} "
+          f"{'loop only':>12}")
     for name in names:
         _fly_rate(2, 50, name)
-        row = []
         for th in (1, None):
-            jit.set_threads(th)
+            nt = jit.set_threads(th)
             best = None
             for b in sizes:
                 n = steps_for(b, budget)
-                rs = [_fly_rate(b, n, name)[2] for _ in range(reps)]
-                med = sorted(rs)[reps // 2]
+                rs = [_fly_rate(b, n, name) for _ in range(reps)]
+                med = sorted(r[2] for r in rs)[reps // 2]
                 if best is None or med > best[0]:
-                    best = (med, b, rs)
-            row.append(best)
-        print(f"{name:>7} {row[0][1]:>6} {_spread(row[0][2]):>30} {row[1][1]:>6} "
-              f"{_spread(row[1][2]):>30}")
+                    best = (med, b, n, rs)
+            _, b, n, rs = best
+            loop = sorted(r[3] for r in rs)[reps // 2]
+            print(f"{name:>7} {nt:>7} {b:>6} {n:>6} {_spread([r[2] for r in rs]):>30} "
+                  f"{loop:>12,.0f}", flush=True)
     jit.set_threads(None)
     print("targets: every law >= 1 M (best batch); robust >= 2 M on one thread, >= 4 M on two; "
           "every law >= 2 M on two")
@@ -173,8 +175,7 @@ def table_stages(batch: int, steps: int, controller: str = "robust") -> None:
     state = None
     for k in range(steps):
         a = pc()
-        eta = world.truth_euler()
-        meas = world.measurement(eta)
+        eta, meas = world.sense()
         b = pc()
         if state is None:
             state = ctrl.initial_state(meas, refs[k])
@@ -201,7 +202,7 @@ def table_stages(batch: int, steps: int, controller: str = "robust") -> None:
     for key, v in t.items():
         print(f"{key:>12} {v / steps * 1e3:>8.3f} {v / total:>6.1%}")
     print(f"{'total':>12} {total / steps * 1e3:>8.3f}  -> {batch * steps / total:,.0f} "
-          "vehicle-steps/s on one core")
+          "vehicle-steps/s in this process")
 
 
 def table_memory(counts, chunk: int) -> None:
@@ -235,7 +236,7 @@ def main() -> None:
     table_workers(best, (1, 2), 2, 1001)
     table_stages(best, 501)
     table_memory((1000, 100_000), 4096)
-    table_laws((1024, 4096), 4e6)
+    table_laws((1024, 4096), 8e6)
     print(f"\nbest batch size {best}: {rate:,.0f} vehicle-steps/s on every thread "
           "(table 2 for Dask workers)")
 

@@ -130,6 +130,60 @@ class _Noise:
         wn = w + k * mx(np.abs(w), self.fw) * z[9:12]
         return pn, vn, en, wn
 
+    def measure(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(the truth's Euler angles (3, N), the measured (12, N) = p, v, eta, omega): what
+        ``euler_from_quat`` then :meth:`corrupt` give, in one compiled pass (:func:`_measure`)
+        with the same draws."""
+        n = x.shape[1]
+        z = self._draws() if self.active else np.zeros((12, n))
+        eta, out = np.empty((3, n)), np.empty((12, n))
+        _measure(x, z, self.level, self.fp, self.fv, self.fe, self.fw, self.ref, eta, out)
+        return eta, out
+
+
+def _measure(x, z, level, fp, fv, fe, fw, ref, eta, out):
+    """Every run's ``glmav.frames.euler_from_quat`` of the true quaternion into ``eta`` and
+    ``sitl.sensors.MeasurementNoise.corrupt`` (the (12, N) normals ``z``) into ``out``, in the
+    scalar code's operations (a zero quaternion gives NaN angles where the scalar code raises:
+    the batched loop's divergence check takes that run)."""
+    for i in prange(x.shape[1]):
+        w, qx, qy, qz = x[6, i], x[7, i], x[8, i], x[9, i]
+        n = math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
+        w, qx, qy, qz = w / n, qx / n, qy / n, qz / n
+        sth = 2.0 * (w * qy - qz * qx)
+        sth = 1.0 if sth > 1.0 else (-1.0 if sth < -1.0 else sth)
+        e0 = math.atan2(2.0 * (w * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+        e1 = math.asin(sth)
+        e2 = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        eta[0, i], eta[1, i], eta[2, i] = e0, e1, e2
+        k = level[i]
+        if k == 0.0:  # noise-free: the truth itself
+            for j in range(3):
+                out[j, i] = x[j, i]
+                out[3 + j, i] = x[3 + j, i]
+                out[9 + j, i] = x[10 + j, i]
+            out[6, i], out[7, i], out[8, i] = e0, e1, e2
+            continue
+        a, b, c, d = fp[i], fv[i], fe[i], fw[i]
+        for j in range(3):
+            pa = abs(x[j, i] - ref[j, i])
+            out[j, i] = x[j, i] + k * (a if a > pa else pa) * z[j, i]
+            va = abs(x[3 + j, i])
+            out[3 + j, i] = x[3 + j, i] + k * (b if b > va else va) * z[3 + j, i]
+            wa = abs(x[10 + j, i])
+            out[9 + j, i] = x[10 + j, i] + k * (d if d > wa else wa) * z[9 + j, i]
+        ea0, ea1, ea2 = abs(e0), abs(e1), abs(e2)
+        out[6, i] = e0 + k * (c if c > ea0 else ea0) * z[6, i]
+        out[7, i] = e1 + k * (c if c > ea1 else ea1) * z[7, i]
+        y = e2 + k * (c if c > ea2 else ea2) * z[8, i]
+        r = np.fmod(y + math.pi, 2.0 * math.pi)  # glmav.frames.wrap_pi
+        if r <= 0.0:
+            r += 2.0 * math.pi
+        out[8, i] = r - math.pi
+
+
+_measure = jit.batch_loop(_measure, error_model="numpy")
+
 
 def wrap_pi(a: np.ndarray) -> np.ndarray:
     """``glmav.frames.wrap_pi`` element-wise (fmod form, the same numbers)."""
@@ -248,6 +302,13 @@ class BatchWorld:
         p, v, e, w = self.noise.corrupt(x[0:3], x[3:6], e, x[10:13])
         return Measurement(self.t_s, tuple(p), tuple(v), tuple(e), tuple(w))
 
+
+    def sense(self) -> tuple[np.ndarray, Measurement]:
+        """(:meth:`truth_euler`, :meth:`measurement`) in one compiled pass (``_Noise.measure``),
+        the same numbers."""
+        eta, m = self.noise.measure(self.x)
+        return eta, Measurement(self.t_s, (m[0], m[1], m[2]), (m[3], m[4], m[5]),
+                                (m[6], m[7], m[8]), (m[9], m[10], m[11]))
 
     def rk4(self, u: np.ndarray, f_ext: np.ndarray | None, m_ext: np.ndarray | None,
             wind: np.ndarray | None) -> np.ndarray:

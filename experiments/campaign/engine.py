@@ -41,6 +41,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numba import prange
 
 from autopilot.control import registry
 from autopilot.control.batch_law import KernelDeclined, NoBatchForm
@@ -49,6 +50,7 @@ from autopilot.navigation.flight_plan import FlightPlan, plan_trajectory
 from experiments.closed_loop import FlightRecord, make_cores, record_metrics
 from experiments.closed_loop import fly as fly_closed_loop
 from gcs_tools.logs.metrics import SETTLING_BAND
+from glmav import jit
 from glmav.frames import DegenerateQuaternion
 from glmav.params import VehicleParams
 from glmav.signals import Reference
@@ -86,6 +88,50 @@ def batch_selection(name: str | registry.Selection, vehicle: VehicleParams
 # --- metrics, accumulated -------------------------------------------------------------------
 
 
+def _accumulate(p, k, window, p_d, psi, psi_d, cos_tilt, saturated, singular, max_step, band,
+                last_out, e_last, e_next, prev_out, sum_e2, sum_ax2, max_e, max_ax, sum_y2,
+                max_y, min_cc, n_sat, n_sing):
+    """:meth:`MetricAccumulator.update_reference` for every run (column), its numpy
+    operations written per run in their order (np.maximum, np.fmax, np.fmin, np.clip and
+    np.mod spelt out with their NaN rules), so the same bits
+    (tests/experiments/test_campaign_metrics.py)."""
+    for i in prange(p.shape[1]):
+        e0, e1, e2 = p[0, i] - p_d[0], p[1, i] - p_d[1], p[2, i] - p_d[2]
+        en = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        if k == 0:  # SETTLING_BAND * np.maximum(en, max_step): NaN wins
+            band[i] = SETTLING_BAND * (en if (en >= max_step or en != en) else max_step)
+        if prev_out[i]:
+            e_next[i] = en
+        out = not en <= band[i]
+        if out:
+            last_out[i] = k
+            e_last[i] = en
+        prev_out[i] = out
+        if window:
+            sum_e2[i] += en * en
+            sum_ax2[0, i] += e0 * e0
+            sum_ax2[1, i] += e1 * e1
+            sum_ax2[2, i] += e2 * e2
+            max_e[i] = np.fmax(max_e[i], en)
+            max_ax[0, i] = np.fmax(max_ax[0, i], abs(e0))
+            max_ax[1, i] = np.fmax(max_ax[1, i], abs(e1))
+            max_ax[2, i] = np.fmax(max_ax[2, i], abs(e2))
+            ye = np.pi - np.mod(np.pi - (psi[i] - psi_d), 2.0 * np.pi)
+            sum_y2[i] += ye * ye
+            max_y[i] = np.fmax(max_y[i], abs(ye))
+        c = cos_tilt[i]
+        if c < -1.0:  # np.clip: NaN stays NaN
+            c = -1.0
+        elif c > 1.0:
+            c = 1.0
+        min_cc[i] = np.fmin(min_cc[i], c)
+        n_sat[i] += saturated[i]
+        n_sing[i] += singular[i]
+
+
+_accumulate = jit.batch_loop(_accumulate)
+
+
 class MetricAccumulator:
     """``tracking_metrics`` of N runs from one sample per step (module doc)."""
 
@@ -109,7 +155,22 @@ class MetricAccumulator:
     def update(self, k: int, p: np.ndarray, p_d, psi: np.ndarray, psi_d: float,
                cos_tilt: np.ndarray, saturated: np.ndarray, singular: np.ndarray) -> None:
         """Sample k: true position p (3, N), reference p_d (3,), yaw psi (N,) and psi_d,
-        cos(phi) cos(theta) (N,), the allocation's and the guard's flags (N,)."""
+        cos(phi) cos(theta) (N,), the allocation's and the guard's flags (N,). One compiled
+        loop over the runs (:func:`_accumulate`), the numbers of :meth:`update_reference`."""
+        window = k * self.dt >= self.after_s
+        if window:
+            self.n_win += 1
+        _accumulate(np.ascontiguousarray(p), k, window, np.asarray(p_d, dtype=np.float64),
+                    np.ascontiguousarray(psi), float(psi_d), np.ascontiguousarray(cos_tilt),
+                    saturated, singular, self.max_step, self.band, self.last_out,
+                    self.e_last, self.e_next, self.prev_out, self.sum_e2, self.sum_ax2,
+                    self.max_e, self.max_ax, self.sum_y2, self.max_y, self.min_cc, self.n_sat,
+                    self.n_sing)
+
+    def update_reference(self, k: int, p: np.ndarray, p_d, psi: np.ndarray, psi_d: float,
+                         cos_tilt: np.ndarray, saturated: np.ndarray, singular: np.ndarray
+                         ) -> None:
+        """:meth:`update` in numpy over the runs (the reference of its compiled loop)."""
         e = p - np.asarray(p_d, dtype=float)[:, None]
         en = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
         if k == 0:
@@ -252,8 +313,7 @@ def fly_batch(runs: Sequence[RunInput], law: str | registry.Selection, duration_
     try:
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
             for k in range(n):
-                eta = world.truth_euler()
-                meas = world.measurement(eta)
+                eta, meas = world.sense()
                 ref = refs[k]
                 if state is None:
                     state = ctrl.initial_state(meas, ref)

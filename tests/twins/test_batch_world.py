@@ -11,10 +11,11 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 from glmav.signals import ActuatorCommand
 from sitl import model
-from sitl.batch import BatchConstants, rk4_step
+from sitl.batch import BatchConstants, BatchWorld, rk4_step
 from sitl.vehicle import load_true_vehicle
 
 
@@ -56,3 +57,42 @@ def test_batch_rk4_is_the_scalar_reference_step_bit_for_bit():
             want = model.reference_step(tuple(x[:, i].tolist()), model.model_constants(vs[i]),
                                          ActuatorCommand(*u[:, i].tolist()), env, 1e-3)
             assert [repr(v) for v in b[:, i].tolist()] == [repr(float(v)) for v in want], i
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_sense_is_truth_euler_then_measurement_bit_for_bit(parallel, monkeypatch):
+    """BatchWorld.sense (one compiled pass) against truth_euler + measurement (numpy), runs
+    with and without noise (scenario3: 3 %), on drawn states and unnormalised quaternions, on
+    the serial and the parallel form; both worlds draw the same normals."""
+    import numba
+
+    from glmav import jit
+    from sitl.scenario import load_scenario
+
+    if parallel:
+        monkeypatch.setattr(jit, "PARALLEL_MIN_RUNS", 2)
+    n = numba.get_num_threads()
+    v = load_true_vehicle()
+    scs = [dataclasses.replace(load_scenario("scenario3" if i % 2 else "scenario2"), seed=i)
+           for i in range(24)]
+    a, b = BatchWorld(scs, [v] * 24), BatchWorld(scs, [v] * 24)
+    assert a.noise.active and not a.noise.on.all()
+    rng = np.random.default_rng(5)
+    try:
+        if parallel:
+            jit.set_threads(None)
+        for k in range(70):  # past one noise block (64 steps)
+            x = a.x.copy()
+            x[0:6] += rng.normal(size=(6, 24))
+            x[6:10] = rng.normal(size=(4, 24))
+            x[10:13] += rng.normal(size=(3, 24))
+            a.x, b.x = x, x.copy()
+            e1 = a.truth_euler()
+            m1 = a.measurement(e1)
+            e2, m2 = b.sense()
+            assert e1.tobytes() == e2.tobytes(), k
+            assert m1.t_s == m2.t_s
+            for f1, f2 in zip(m1[1:], m2[1:], strict=True):
+                assert np.array(f1).tobytes() == np.array(f2).tobytes(), k
+    finally:
+        numba.set_num_threads(n)
