@@ -407,13 +407,19 @@ class IndiLaw:
         # actuators: one Newton step from the last command with the Eq. 14 effectiveness
         w1, w2 = u.omega1_rad_s * u.omega1_rad_s, u.omega2_rad_s * u.omega2_rad_s
         tzu, lu, mu, nuz = forward_exact(vp, u)
-        d = actuator_increment(vp, w1, w2, u.delta_cx_rad, u.delta_cy_rad,
-                               (tz - tzu, tau[0] - lu, tau[1] - mu, tau[2] - nuz))
-        nw1, nw2 = w1 + d[0], w2 + d[1]
-        dcx, dcy = u.delta_cx_rad + d[2], u.delta_cy_rad + d[3]
         lo1, hi1, lo2, hi2, dmax = self._box
-        if lo1 <= nw1 <= hi1 and lo2 <= nw2 <= hi2 and -dmax <= dcx <= dmax \
-                and -dmax <= dcy <= dmax and w2 > 0.0:
+        # the increment's swashplate rows divide by d beta W2: with the lower rotor stopped
+        # (omega2_min may be 0) there is no swashplate authority to linearise, the allocation
+        # takes over
+        inside = vp.rotor2_offset_d_m * vp.beta_N_s2_per_rad2 * w2 != 0.0
+        if inside:
+            d = actuator_increment(vp, w1, w2, u.delta_cx_rad, u.delta_cy_rad,
+                                   (tz - tzu, tau[0] - lu, tau[1] - mu, tau[2] - nuz))
+            nw1, nw2 = w1 + d[0], w2 + d[1]
+            dcx, dcy = u.delta_cx_rad + d[2], u.delta_cy_rad + d[3]
+            inside = lo1 <= nw1 <= hi1 and lo2 <= nw2 <= hi2 and -dmax <= dcx <= dmax \
+                and -dmax <= dcy <= dmax and w2 > 0.0
+        if inside:
             cmd = ActuatorCommand(math.sqrt(nw1), math.sqrt(nw2), dcx, dcy)
             achieved, sat = forward_exact(vp, cmd), _NO_SAT
         else:

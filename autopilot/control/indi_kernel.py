@@ -203,14 +203,16 @@ def update(p, v, eta, w, v_f0, a_f0, w_f0, dw_f0, t_f0, dt_f0, k_f0, dk_f0, u, r
     dw2 = (s * a * dn - g1 * dtz) / det
     db = d * b
     dbw2 = db * w2
-    if dbw2 == 0.0:
-        return bad  # ZeroDivisionError in Python
-    d2 = -(dl + db * u[2] * dw2) / dbw2
-    d3 = (dm - db * u[3] * dw2) / dbw2
-    nw1, nw2 = w1 + dw1, w2 + dw2
-    dcx, dcy = u[2] + d2, u[3] + d3
-    if lo1 <= nw1 <= hi1 and lo2 <= nw2 <= hi2 and -dmax <= dcx <= dmax \
-            and -dmax <= dcy <= dmax and w2 > 0.0:
+    inside = dbw2 != 0.0  # no swashplate authority to linearise: the allocation
+    nw1 = nw2 = dcx = dcy = 0.0
+    if inside:
+        d2 = -(dl + db * u[2] * dw2) / dbw2
+        d3 = (dm - db * u[3] * dw2) / dbw2
+        nw1, nw2 = w1 + dw1, w2 + dw2
+        dcx, dcy = u[2] + d2, u[3] + d3
+        inside = lo1 <= nw1 <= hi1 and lo2 <= nw2 <= hi2 and -dmax <= dcx <= dmax \
+            and -dmax <= dcy <= dmax and w2 > 0.0
+    if inside:
         cmd = (math.sqrt(nw1), math.sqrt(nw2), dcx, dcy)
         ach = _forward(cmd[0], cmd[1], math.sin(dcx), math.cos(dcx), math.sin(dcy),
                        math.cos(dcy), veh)

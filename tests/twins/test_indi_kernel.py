@@ -33,7 +33,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from autopilot.control import indi, indi_kernel, registry
-from autopilot.control.allocation import Saturation
+from autopilot.control.allocation import Saturation, forward_exact
 from autopilot.control.controller import ControllerOutput
 from autopilot.control.flatness import NotFinite
 from autopilot.control.indi import IndiLaw, IndiState
@@ -233,9 +233,7 @@ def test_inputs_where_python_raises_raise_alike():
              (state, good._replace(p_ned_m=(math.inf, 0.0, -100.0)), ref),
              (state, good, Reference(ref.p, (math.inf, 0.0, 0.0))),  # math.sin(inf)
              (state._replace(command=state.command._replace(delta_cx_rad=-math.inf)), good,
-              ref),
-             (state._replace(command=state.command._replace(omega2_rad_s=0.0)), good, ref),
-             (state._replace(command=state.command._replace(omega2_rad_s=1e-160)), good, ref)]
+              ref)]
     kinds = set()
     for s, m, r in cases:
         exc = _both("preset", s, m, r)
@@ -245,7 +243,17 @@ def test_inputs_where_python_raises_raise_alike():
         res = indi_kernel.update(m.p_ned_m, m.v_ned_m_s, m.eta_rad, m.omega_frd_rad_s, *s[:8],
                                  s.command, s.rotor, r.p, r.psi, comp._kveh, comp._kgk)
         assert res[0] is False
-    assert kinds == {ValueError, NotFinite, ZeroDivisionError}  # NotFinite: the NaN velocity
+    assert kinds == {ValueError, NotFinite}  # NotFinite: the NaN velocity
+    # the lower rotor stopped (omega2_min is 0) or so slow that d beta W2 underflows: no
+    # swashplate authority to linearise, both paths fly the allocation instead of dividing by 0
+    for o2 in (0.0, 1e-160):
+        s0 = state._replace(command=state.command._replace(omega2_rad_s=o2))
+        new, out = _both("preset", s0, good, ref)
+        assert out.command.omega2_rad_s > 0.0  # the allocation spins the lower rotor up
+        assert new.command == out.command
+        ach = forward_exact(py.params, out.command)  # what the command achieves, to rounding
+        np.testing.assert_allclose((out.t_z_N, *out.tau_achieved_Nm), ach, rtol=1e-12,
+                                   atol=1e-15)
     # a NaN the flatness map does not see (a rate) flows through both alike
     a = _both("preset", state, good._replace(omega_frd_rad_s=(math.nan, 0.0, 0.0)), ref)
     assert math.isnan(a[1].tau_Nm[0])
