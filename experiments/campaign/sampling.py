@@ -80,6 +80,22 @@ def run_rng(seed: int, index: int) -> np.random.Generator:
 
 def _draw(v: Variable, rng: np.random.Generator):
     n = v.size
+    if n == 1 and not any(isinstance(x, list) for x in v.params.values()):
+        # a scalar: the same draw as from the (1,) arrays below (one double, or one normal,
+        # from the generator), without building them (~40 us a draw)
+        q = {k: float(x) for k, x in v.params.items()}
+        if v.dist == "uniform":
+            return float(rng.uniform(q["low"], q["high"]))
+        if v.dist == "normal":
+            return float(rng.normal(q["mean"], q["std"]))
+        return q["value"]
+    return _draw_broadcast(v, rng)
+
+
+def _draw_broadcast(v: Variable, rng: np.random.Generator):
+    """:func:`_draw` through (n,) parameter arrays (the vectors' path; for a scalar the same
+    value as the scalar path, tests/experiments/test_campaign_draws.py)."""
+    n = v.size
     p = {k: np.broadcast_to(np.asarray(x, dtype=float), (n,)) for k, x in v.params.items()}
     if v.dist == "uniform":
         d = rng.uniform(p["low"], p["high"])

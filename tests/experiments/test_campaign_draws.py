@@ -136,3 +136,20 @@ def test_the_draws_of_one_run_do_not_depend_on_the_campaign_size():
     a, _, _ = _values(vary, 50)
     b, _, _ = _values(vary, 80)
     np.testing.assert_array_equal(a["vehicle.mass_kg"], b["vehicle.mass_kg"][:50])
+
+
+@pytest.mark.parametrize("dist, params", [("uniform", {"low": -0.2, "high": 0.3}),
+                                          ("normal", {"mean": 0.1, "std": 0.05}),
+                                          ("value", {"value": 0.7})])
+def test_a_scalar_draw_is_the_broadcast_draw_bit_for_bit(dist, params):
+    """The scalar fast path of sampling._draw gives, over 5 000 run generators, the bits of
+    the (1,)-array path it skips, and leaves each generator at the same place."""
+    from experiments.campaign.sampling import _draw, _draw_broadcast, run_rng
+    from experiments.campaign.spec import Variable
+
+    v = Variable("vehicle", "mass_kg", dist, params, "relative")
+    for i in range(5000):
+        r1, r2 = run_rng(11, i), run_rng(11, i)
+        a, b = _draw(v, r1), _draw_broadcast(v, r2)
+        assert type(a) is float and np.float64(a).tobytes() == np.float64(b).tobytes(), i
+        assert r1.random() == r2.random()
