@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import struct
 
 import numpy as np
 import pytest
@@ -36,6 +35,10 @@ from autopilot.vehicle import load_nominal_vehicle
 from experiments.closed_loop import run_closed_loop
 from glmav.signals import ActuatorCommand, Measurement, Reference
 from sitl.scenario import load_scenario
+from tests.twins.bits import assert_identical
+from tests.twins.bits import finite as _f
+from tests.twins.bits import leaves as _leaves
+from tests.twins.bits import vec3 as _vec
 
 VN = load_nominal_vehicle()
 ROBUST, PAPER = load_gains("robust"), load_gains("paper")
@@ -49,31 +52,6 @@ PAIRS = {k: (Controller(VN, g, kernel="reference"), Controller(VN, g, kernel="co
          for k, g in VARIANTS.items()}
 
 
-def _leaves(x):
-    if isinstance(x, tuple):
-        for y in x:
-            yield from _leaves(y)
-    else:
-        yield x
-
-
-def assert_identical(a, b) -> None:
-    """Same nested tuple structure, NamedTuple types, leaf types and float bits."""
-    assert type(a) is type(b)
-    if isinstance(a, tuple):
-        assert len(a) == len(b)
-        for x, y in zip(a, b, strict=True):
-            assert_identical(x, y)
-        return
-    if isinstance(a, float):
-        if math.isnan(a):
-            assert math.isnan(b)
-        else:
-            assert struct.pack("<d", a) == struct.pack("<d", b), (a, b)
-    else:
-        assert a == b
-
-
 def _both(key, state, meas, ref):
     py, comp = PAIRS[key]
     a, b = py.update(state, meas, ref), comp.update(state, meas, ref)
@@ -82,14 +60,6 @@ def _both(key, state, meas, ref):
 
 
 # --- drawn inputs ---------------------------------------------------------------------------
-
-
-def _f(lo, hi):
-    return st.floats(lo, hi, allow_nan=False, allow_infinity=False)
-
-
-def _vec(lo, hi):
-    return st.tuples(_f(lo, hi), _f(lo, hi), _f(lo, hi))
 
 
 @st.composite

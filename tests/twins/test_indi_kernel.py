@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import struct
 
 import numpy as np
 import pytest
@@ -42,6 +41,10 @@ from autopilot.vehicle import load_nominal_vehicle
 from experiments.closed_loop import run_closed_loop
 from glmav.signals import ActuatorCommand, Measurement, Reference
 from sitl.scenario import load_scenario
+from tests.twins.bits import assert_identical
+from tests.twins.bits import finite as _f
+from tests.twins.bits import leaves as _leaves
+from tests.twins.bits import vec3 as _vec
 
 VN = load_nominal_vehicle()
 GAINS = registry.load_preset("indi")
@@ -55,31 +58,6 @@ VARIANTS = {  # (vehicle, gains): lag 1 (the command) and lag < 1, two filters
 PAIRS = {k: (IndiLaw("indi", v, g, kernel="reference"), IndiLaw("indi", v, g, kernel="compiled"))
          for k, (v, g) in VARIANTS.items()}
 W1MAX, W2MAX = VN.omega1_max_rad_s, VN.omega2_max_rad_s
-
-
-def _leaves(x):
-    if isinstance(x, tuple):
-        for y in x:
-            yield from _leaves(y)
-    else:
-        yield x
-
-
-def assert_identical(a, b) -> None:
-    """Same nested tuple structure, NamedTuple types, leaf types and float bits."""
-    assert type(a) is type(b), (type(a), type(b))
-    if isinstance(a, tuple):
-        assert len(a) == len(b)
-        for x, y in zip(a, b, strict=True):
-            assert_identical(x, y)
-        return
-    if isinstance(a, float):
-        if math.isnan(a):
-            assert math.isnan(b)
-        else:
-            assert struct.pack("<d", a) == struct.pack("<d", b), (a, b)
-    else:
-        assert a == b
 
 
 def _run(law, state, meas, ref):
@@ -107,14 +85,6 @@ def _state(v: list[float]) -> IndiState:
 
 
 # --- drawn inputs ---------------------------------------------------------------------------
-
-
-def _f(lo, hi):
-    return st.floats(lo, hi, allow_nan=False, allow_infinity=False)
-
-
-def _vec(lo, hi):
-    return st.tuples(_f(lo, hi), _f(lo, hi), _f(lo, hi))
 
 
 @st.composite

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import struct
 
 import numpy as np
 import pytest
@@ -37,6 +36,10 @@ from experiments.closed_loop import run_closed_loop
 from glmav.frames import rotation_rows
 from glmav.signals import ActuatorCommand, Measurement, Reference
 from sitl.scenario import load_scenario
+from tests.twins.bits import assert_identical
+from tests.twins.bits import finite as _f
+from tests.twins.bits import leaves as _leaves
+from tests.twins.bits import vec3 as _vec
 
 VN = load_nominal_vehicle()
 VN_NONE = dataclasses.replace(VN, downwash_model="none")
@@ -47,31 +50,6 @@ VEHICLES = {"nominal": VN, "no-downwash": VN_NONE, "heavy": VN_HEAVY}
 GAINS = {"preset": G, "low-limits": G_LOW}
 PAIRS = {(kv, kg): (Se3Law("se3", v, g, kernel="reference"), Se3Law("se3", v, g, kernel="compiled"))
          for kv, v in VEHICLES.items() for kg, g in GAINS.items()}
-
-
-def _leaves(x):
-    if isinstance(x, tuple):
-        for y in x:
-            yield from _leaves(y)
-    else:
-        yield x
-
-
-def assert_identical(a, b) -> None:
-    """Same nested tuple structure, NamedTuple types, leaf types and float bits."""
-    assert type(a) is type(b)
-    if isinstance(a, tuple):
-        assert len(a) == len(b)
-        for x, y in zip(a, b, strict=True):
-            assert_identical(x, y)
-        return
-    if isinstance(a, float):
-        if math.isnan(a):
-            assert math.isnan(b)
-        else:
-            assert struct.pack("<d", a) == struct.pack("<d", b), (a, b)
-    else:
-        assert a == b
 
 
 def _both(key, meas, ref):
@@ -85,14 +63,6 @@ def _both(key, meas, ref):
 
 
 # --- drawn inputs ---------------------------------------------------------------------------
-
-
-def _f(lo, hi):
-    return st.floats(lo, hi, allow_nan=False, allow_infinity=False)
-
-
-def _vec(lo, hi):
-    return st.tuples(_f(lo, hi), _f(lo, hi), _f(lo, hi))
 
 
 @st.composite
