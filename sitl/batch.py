@@ -42,7 +42,7 @@ from numba import prange
 from glmav import jit
 from glmav.params import VehicleParams
 from glmav.signals import Measurement
-from sitl import model_kernel
+from sitl import model_kernel, wire_kernel
 from sitl.loads import BatchLoads
 from sitl.model import STATE_SIZE, ModelConstants, check_step_size, initial_state, model_constants
 from sitl.scenario import Scenario, build_sources
@@ -143,18 +143,16 @@ class _Noise:
 
 def _measure(x, z, level, fp, fv, fe, fw, ref, eta, out):
     """Every run's ``glmav.frames.euler_from_quat`` of the true quaternion into ``eta`` and
-    ``sitl.sensors.MeasurementNoise.corrupt`` (the (12, N) normals ``z``) into ``out``, in the
-    scalar code's operations (a zero quaternion gives NaN angles where the scalar code raises:
-    the batched loop's divergence check takes that run)."""
+    ``sitl.sensors.MeasurementNoise.corrupt`` (the (12, N) normals ``z``) into ``out``, with the
+    simulator's compiled step pieces (``sitl.wire_kernel``); a zero quaternion gives NaN angles
+    (what numpy's 0/0 gave) where the scalar code raises: the batched loop's divergence check
+    takes that run."""
     for i in prange(x.shape[1]):
-        w, qx, qy, qz = x[6, i], x[7, i], x[8, i], x[9, i]
-        n = math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
-        w, qx, qy, qz = w / n, qx / n, qy / n, qz / n
-        sth = 2.0 * (w * qy - qz * qx)
-        sth = 1.0 if sth > 1.0 else (-1.0 if sth < -1.0 else sth)
-        e0 = math.atan2(2.0 * (w * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
-        e1 = math.asin(sth)
-        e2 = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        n = wire_kernel.quat_norm(x[6, i], x[7, i], x[8, i], x[9, i])
+        if n == 0.0:
+            e0 = e1 = e2 = math.nan
+        else:
+            e0, e1, e2 = wire_kernel.euler_from_quat(x[6, i], x[7, i], x[8, i], x[9, i], n)
         eta[0, i], eta[1, i], eta[2, i] = e0, e1, e2
         k = level[i]
         if k == 0.0:  # noise-free: the truth itself
@@ -164,25 +162,16 @@ def _measure(x, z, level, fp, fv, fe, fw, ref, eta, out):
                 out[9 + j, i] = x[10 + j, i]
             out[6, i], out[7, i], out[8, i] = e0, e1, e2
             continue
-        a, b, c, d = fp[i], fv[i], fe[i], fw[i]
         for j in range(3):
-            pa = abs(x[j, i] - ref[j, i])
-            out[j, i] = x[j, i] + k * (a if a > pa else pa) * z[j, i]
-            va = abs(x[3 + j, i])
-            out[3 + j, i] = x[3 + j, i] + k * (b if b > va else va) * z[3 + j, i]
-            wa = abs(x[10 + j, i])
-            out[9 + j, i] = x[10 + j, i] + k * (d if d > wa else wa) * z[9 + j, i]
-        ea0, ea1, ea2 = abs(e0), abs(e1), abs(e2)
-        out[6, i] = e0 + k * (c if c > ea0 else ea0) * z[6, i]
-        out[7, i] = e1 + k * (c if c > ea1 else ea1) * z[7, i]
-        y = e2 + k * (c if c > ea2 else ea2) * z[8, i]
-        r = np.fmod(y + math.pi, 2.0 * math.pi)  # glmav.frames.wrap_pi
-        if r <= 0.0:
-            r += 2.0 * math.pi
-        out[8, i] = r - math.pi
+            out[j, i] = wire_kernel._noisy(x[j, i], ref[j, i], fp[i], k, z[j, i])
+            out[3 + j, i] = wire_kernel._noisy(x[3 + j, i], 0.0, fv[i], k, z[3 + j, i])
+            out[9 + j, i] = wire_kernel._noisy(x[10 + j, i], 0.0, fw[i], k, z[9 + j, i])
+        out[6, i] = wire_kernel._noisy(e0, 0.0, fe[i], k, z[6, i])
+        out[7, i] = wire_kernel._noisy(e1, 0.0, fe[i], k, z[7, i])
+        out[8, i] = wire_kernel._wrap_pi(wire_kernel._noisy(e2, 0.0, fe[i], k, z[8, i]))
 
 
-_measure = jit.batch_loop(_measure, error_model="numpy")
+_measure = jit.batch_loop(_measure)
 
 
 def wrap_pi(a: np.ndarray) -> np.ndarray:

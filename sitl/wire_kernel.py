@@ -92,6 +92,22 @@ def _isa_pressure_altitude(pressure_pa):
     return ISA_EARTH_RADIUS_M * h / (ISA_EARTH_RADIUS_M - h)
 
 
+def quat_norm(w, qx, qy, qz):
+    """The norm ``glmav.frames.euler_from_quat`` divides by."""
+    return math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
+
+
+def euler_from_quat(w, qx, qy, qz, n):
+    """``glmav.frames.euler_from_quat`` of a quaternion of norm ``n`` > 0 (the caller tests
+    it: the reference raises at 0)."""
+    w, qx, qy, qz = w / n, qx / n, qy / n, qz / n
+    sth = 2.0 * (w * qy - qz * qx)
+    sth = 1.0 if sth > 1.0 else (-1.0 if sth < -1.0 else sth)
+    return (math.atan2(2.0 * (w * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy)),
+            math.asin(sth),
+            math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz)))
+
+
 def _noisy(v, ref, floor, k, z):
     """One component of ``MeasurementNoise.corrupt``: v + k max(|v - ref|, floor) z."""
     a = abs(v - ref)
@@ -105,16 +121,10 @@ def _step_frames(x, o1, o2, dx, dy, m_ext, f_ext, has_f, wind, has_w, on_ground,
     ``zm[im:im + 12]``: the measurement's normals (unused when ``P[0]``, the level, is 0);
     ``zs[iz:iz + 10]``: the sensors'; ``P``: :func:`params`."""
     # glmav.frames.euler_from_quat of the truth
-    w, qx, qy, qz = x[6], x[7], x[8], x[9]
-    n = math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
+    n = quat_norm(x[6], x[7], x[8], x[9])
     if n == 0.0:
         return -1
-    w, qx, qy, qz = w / n, qx / n, qy / n, qz / n
-    sth = 2.0 * (w * qy - qz * qx)
-    sth = 1.0 if sth > 1.0 else (-1.0 if sth < -1.0 else sth)
-    e0 = math.atan2(2.0 * (w * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
-    e1 = math.asin(sth)
-    e2 = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    e0, e1, e2 = euler_from_quat(x[6], x[7], x[8], x[9], n)
     p0, p1, p2, v0, v1, v2 = x[0], x[1], x[2], x[3], x[4], x[5]
     w0, w1, w2 = x[10], x[11], x[12]
     # MeasurementNoise.corrupt
@@ -176,6 +186,8 @@ _wrap_pi = jit.njit(_wrap_pi)
 _isa_atmosphere = jit.njit(_isa_atmosphere)
 _isa_pressure_altitude = jit.njit(_isa_pressure_altitude)
 _noisy = jit.njit(_noisy)
+quat_norm = jit.njit(quat_norm, inline="always")
+euler_from_quat = jit.njit(euler_from_quat, inline="always")
 step_frames = jit.njit(_step_frames)
 
 
