@@ -103,15 +103,20 @@ def source_key(fn) -> str:
     return h.hexdigest()
 
 
-def _keyed(fn, key: str):
-    """A copy of ``fn`` whose qualified name carries ``key``: numba names the cache entry of a
-    function by its qualified name, so a new key is a new entry."""
+def _renamed(fn, qualname: str):
+    """A copy of ``fn`` under another qualified name (numba names a function's cache entry by
+    it)."""
     f = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__,
                            fn.__closure__)
     f.__kwdefaults__ = fn.__kwdefaults__
     f.__module__, f.__doc__ = fn.__module__, fn.__doc__
-    f.__qualname__ = f"{fn.__qualname__}__src{key[:16]}"
+    f.__qualname__ = qualname
     return f
+
+
+def _keyed(fn, key: str):
+    """A copy of ``fn`` whose qualified name carries ``key``: a new key is a new cache entry."""
+    return _renamed(fn, f"{fn.__qualname__}__src{key[:16]}")
 
 
 def njit(fn=None, /, *args, **options):
@@ -158,12 +163,9 @@ class BatchLoop:
     (module doc); call it as the function."""
 
     def __init__(self, fn, **options) -> None:
-        twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__,
-                                  fn.__closure__)
-        twin.__module__, twin.__doc__ = fn.__module__, fn.__doc__
-        twin.__qualname__ = f"{fn.__qualname__}__parallel"  # its own cache entry
         self.serial = njit(fn, **options)
-        self.parallel = njit(twin, parallel=True, **options)
+        self.parallel = njit(_renamed(fn, f"{fn.__qualname__}__parallel"), parallel=True,
+                             **options)  # its own cache entry
         self.__doc__ = fn.__doc__
 
     def __call__(self, *args):

@@ -10,7 +10,7 @@ NOMINAL vehicle; the gains are shared. The paper law's is
 :class:`autopilot.control.batch.BatchController`; every other built-in law is a
 :class:`CompiledLaw` (its scalar update runs a compiled kernel, ``autopilot/control/*_kernel.py``)
 and :class:`KernelBatchLaw` runs that kernel's batched loop: the scalar law's compiled body per
-vehicle, so run i gets the bits the scalar law gives it (``tests/twins/test_batch_laws.py``).
+vehicle, so run i gets the bits the scalar law gives it (``tests/twins/test_batch_<law>.py``).
 
 A kernel module of a :class:`CompiledLaw` provides ``batch_update(p, v, eta, w, x, refp, refpsi,
 veh, gk, new_x, cmd, tz, sat, sing) -> int``: p, v, eta, w (3, N); x and new_x the state

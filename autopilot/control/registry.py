@@ -137,17 +137,11 @@ def build_batch(name: str, vehicles: Sequence[VehicleParams], gains: Any,
             raise NoBatchForm(f"{name}: the batched paper law is output feedback with the "
                               "exact allocation only")
         return BatchController(vehicles, gains, rate_hz, name=name)
-    built: dict[Any, ControlLaw] = {}
-    laws = []
+    built: dict[VehicleParams, ControlLaw] = {}  # equal nominal vehicles share one law
     for v in vehicles:
-        try:
-            hash(v)
-            key: Any = v  # equal nominal vehicles share one law
-        except TypeError:
-            key = id(v)
-        if key not in built:
-            built[key] = build_with_gains(name, v, gains, rate_hz)
-        laws.append(built[key])
+        if v not in built:
+            built[v] = build_with_gains(name, v, gains, rate_hz)
+    laws = [built[v] for v in vehicles]
     if not isinstance(laws[0], CompiledLaw):
         raise NoBatchForm(f"{name}: the law has no compiled per-vehicle update "
                           "(autopilot.control.batch_law.CompiledLaw)")
