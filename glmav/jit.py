@@ -119,6 +119,25 @@ def _keyed(fn, key: str):
     return _renamed(fn, f"{fn.__qualname__}__src{key[:16]}")
 
 
+#: LLVM's limits on the run-time overlap checks its loop vectoriser may emit (defaults 8 and
+#: 128): a batched loop reads a dozen arrays row by row (each row an address of its own) and
+#: writes one, and must not be left scalar for want of checks that cost once a call
+VECTORISER_OPTIONS = ("-runtime-memory-check-threshold=4096",
+                      "-memory-check-merge-threshold=4096",
+                      "-vectorize-memory-check-threshold=4096")
+
+
+@functools.cache
+def _vectoriser() -> None:
+    """Set :data:`VECTORISER_OPTIONS` in this process's LLVM, once, before anything compiles.
+    Vectorising never reorders a loop's arithmetic without fastmath (each vehicle's lane does
+    the scalar operations), so it changes speed only, not bits."""
+    import llvmlite.binding as llvm
+
+    for opt in VECTORISER_OPTIONS:
+        llvm.set_option("glmav", opt)
+
+
 def njit(fn=None, /, *args, **options):
     """``numba.njit(*args, cache=True, **options)(fn)`` (``args``: an optional signature), its
     cache entry keyed on the kernels' sources (module doc), in memory when the cache is
@@ -127,6 +146,7 @@ def njit(fn=None, /, *args, **options):
         return lambda f: njit(f, *args, **options)
     import numba  # here, not at the top: choose() needs no numba (~0.3 s to import)
 
+    _vectoriser()
     key = source_key(fn)
     try:
         out = numba.njit(*args, cache=True, **options)(_keyed(fn, key))

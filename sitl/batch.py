@@ -59,13 +59,17 @@ class BatchUnsupported(ValueError):
 
 
 class BatchConstants:
-    """The :class:`sitl.model.ModelConstants` of N vehicles (``constants``) and, as one (N, K)
-    array, each vehicle's constants of the compiled step (``kernel``: ModelConstants.kernel)."""
+    """The :class:`sitl.model.ModelConstants` of N vehicles (``constants``) and, as one (K, N)
+    array, each vehicle's constants of the compiled step (``kernel``: ModelConstants.kernel, a
+    column a vehicle); ``lag`` True / False when every vehicle has / has not rotor lag, None
+    when they differ."""
 
     def __init__(self, vehicles: Sequence[VehicleParams]) -> None:
         cs: list[ModelConstants] = [model_constants(v) for v in vehicles]
         self.constants = cs
-        self.kernel = np.array([c.kernel for c in cs], dtype=float)
+        self.kernel = np.ascontiguousarray(np.array([c.kernel for c in cs], dtype=float).T)
+        has_lag = self.kernel[25] > 0.0
+        self.lag = bool(has_lag[0]) if (has_lag == has_lag[0]).all() else None
 
 
 # --- the environment: loads and wind of every run ----------------------------------------------
@@ -195,39 +199,146 @@ def euler_from_quat(q: np.ndarray) -> np.ndarray:
 # --- the RK4 step, compiled ---------------------------------------------------------------------
 
 
-def _rk4(x0, k, u, mext, fext, has_f, wind, has_w, dt, xn):
-    """Every vehicle's ``sitl.model_kernel._step`` into xn (15, N); ``k`` (N, K) the vehicles'
-    ``model_kernel.constants``; a load or wind counts per vehicle when non-zero, as
-    ``sitl.model._prepare`` counts it."""
+def _run_rk4(i, x0, k, u, mext, fext, has_f, wind, has_w, dt, xn):
+    """Vehicle ``i`` of :func:`_rk4_mixed`: ``sitl.model_kernel._step`` into column i of xn."""
+    x = (x0[0, i], x0[1, i], x0[2, i], x0[3, i], x0[4, i], x0[5, i], x0[6, i], x0[7, i],
+         x0[8, i], x0[9, i], x0[10, i], x0[11, i], x0[12, i], x0[13, i], x0[14, i])
+    f = (fext[0, i], fext[1, i], fext[2, i])
+    w = (wind[0, i], wind[1, i], wind[2, i])
+    hf = has_f and (f[0] != 0.0 or f[1] != 0.0 or f[2] != 0.0)
+    hw = has_w and (w[0] != 0.0 or w[1] != 0.0 or w[2] != 0.0)
+    r = model_kernel._step(x, _column26(k, i), u[0, i], u[1, i], u[2, i], u[3, i],
+                           (mext[0, i], mext[1, i], mext[2, i]),
+                           f if hf else (0.0, 0.0, 0.0), hf,
+                           w if hw else (0.0, 0.0, 0.0), hw, dt)
+    _store15(xn, i, r)
+
+
+def _rk4_mixed(x0, k, u, mext, fext, has_f, wind, has_w, dt, xn):
+    """Every vehicle's ``sitl.model_kernel._step`` into xn (15, N), vehicle by vehicle, with
+    or without rotor lag each (``k`` (K, N) the vehicles' ``model_kernel.constants`` as
+    columns); a load or wind counts per vehicle when non-zero, as ``sitl.model._prepare``
+    counts it. The loop of a batch whose vehicles differ in having rotor lag."""
     for i in prange(x0.shape[1]):
-        x = (x0[0, i], x0[1, i], x0[2, i], x0[3, i], x0[4, i], x0[5, i], x0[6, i], x0[7, i],
-             x0[8, i], x0[9, i], x0[10, i], x0[11, i], x0[12, i], x0[13, i], x0[14, i])
-        f = (fext[0, i], fext[1, i], fext[2, i])
-        w = (wind[0, i], wind[1, i], wind[2, i])
-        hf = has_f and (f[0] != 0.0 or f[1] != 0.0 or f[2] != 0.0)
-        hw = has_w and (w[0] != 0.0 or w[1] != 0.0 or w[2] != 0.0)
-        r = model_kernel._step(x, k[i], u[0, i], u[1, i], u[2, i], u[3, i],
-                               (mext[0, i], mext[1, i], mext[2, i]),
-                               f if hf else (0.0, 0.0, 0.0), hf,
-                               w if hw else (0.0, 0.0, 0.0), hw, dt)
-        for j in range(15):
-            xn[j, i] = r[j]
+        _run_rk4(i, x0, k, u, mext, fext, has_f, wind, has_w, dt, xn)
 
 
-_rk4 = jit.batch_loop(_rk4)
+def _column26(k, i):
+    """Column i of the (26, N) kernel constants as the tuple ``model_kernel`` takes."""
+    return (k[0, i], k[1, i], k[2, i], k[3, i], k[4, i], k[5, i], k[6, i], k[7, i], k[8, i],
+            k[9, i], k[10, i], k[11, i], k[12, i], k[13, i], k[14, i], k[15, i], k[16, i],
+            k[17, i], k[18, i], k[19, i], k[20, i], k[21, i], k[22, i], k[23, i], k[24, i],
+            k[25, i])
+
+
+def _store15(xn, i, r):
+    """The 15 state components ``r`` into column i of xn (no inner loop: the loop around it
+    is the one the compiler vectorises)."""
+    xn[0, i], xn[1, i], xn[2, i], xn[3, i], xn[4, i] = r[0], r[1], r[2], r[3], r[4]
+    xn[5, i], xn[6, i], xn[7, i], xn[8, i], xn[9, i] = r[5], r[6], r[7], r[8], r[9]
+    xn[10, i], xn[11, i], xn[12, i], xn[13, i], xn[14, i] = r[10], r[11], r[12], r[13], r[14]
+
+
+def _rk4_span(x0, k, u, mext, fext, has_f, wind, has_w, dt, lag, lo, hi, cu, sc, xn):
+    """Vehicles lo..hi-1 of :func:`_rk4_uniform` in two passes: the clipped command and the
+    swashplate angles' sines and cosines (``math.sin``/``cos``, the scalar step's libm calls)
+    into ``cu`` / ``sc`` (:func:`_rk4_trig`), then the rest of ``model_kernel._step``
+    (:func:`_rk4_vector`)."""
+    _rk4_trig(u, k, lo, hi, cu, sc)
+    _rk4_vector(x0, k, cu, sc, mext, fext, has_f, wind, has_w, dt, lag, lo, hi, xn)
+
+
+def _rk4_trig(u, k, lo, hi, cu, sc):
+    """The first pass of :func:`_rk4_span`: ``model_kernel._clipped`` and the libm calls."""
+    for i in range(lo, hi):
+        o1, o2, dx, dy = model_kernel._clipped(u[0, i], u[1, i], u[2, i], u[3, i],
+                                               _column26(k, i))
+        cu[0, i], cu[1, i] = o1, o2
+        sc[0, i], sc[1, i] = math.sin(dx), math.cos(dx)
+        sc[2, i], sc[3, i] = math.sin(dy), math.cos(dy)
+
+
+def _rk4_vector(x0, k, cu, sc, mext, fext, has_f, wind, has_w, dt, lag, lo, hi, xn):
+    """The second pass of :func:`_rk4_span`: ``model_kernel._prepared_sc`` and ``_rk4``
+    (arithmetic and square roots only, every vehicle's lag the constant ``lag``), a loop the
+    compiler turns into vector instructions (numba's numpy error model, so a division by zero
+    does not branch out of it: its inf / nan is what the divergence check takes; otherwise
+    the same operations in the same order, so the same bits)."""
+    # unsigned indices: numba then leaves out the negative-index wrap, whose select would hide
+    # from the vectoriser that the loop walks each row with unit stride
+    ulo, uhi = np.uint64(lo), np.uint64(hi)
+    if lag:
+        for i in range(ulo, uhi):
+            _vector_step(i, x0, k, cu, sc, mext, fext, has_f, wind, has_w, dt, True, xn)
+    else:
+        for i in range(ulo, uhi):
+            _vector_step(i, x0, k, cu, sc, mext, fext, has_f, wind, has_w, dt, False, xn)
+
+
+def _vector_step(i, x0, k, cu, sc, mext, fext, has_f, wind, has_w, dt, lag, xn):
+    """Vehicle i's ``model_kernel._step`` from its clipped command and angles (inlined into
+    the loops of :func:`_rk4_span`)."""
+    kc = _column26(k, i)
+    x = (x0[0, i], x0[1, i], x0[2, i], x0[3, i], x0[4, i], x0[5, i], x0[6, i], x0[7, i],
+         x0[8, i], x0[9, i], x0[10, i], x0[11, i], x0[12, i], x0[13, i], x0[14, i])
+    me = (mext[0, i], mext[1, i], mext[2, i])
+    f = (fext[0, i], fext[1, i], fext[2, i])
+    w = (wind[0, i], wind[1, i], wind[2, i])
+    hf = has_f and (f[0] != 0.0 or f[1] != 0.0 or f[2] != 0.0)
+    hw = has_w and (w[0] != 0.0 or w[1] != 0.0 or w[2] != 0.0)
+    lg, c1, c2, thrust, gamma, v_r, f_wr, cols = model_kernel._prepared_sc(
+        cu[0, i], cu[1, i], sc[0, i], sc[1, i], sc[2, i], sc[3, i], me, kc, lag)
+    r = model_kernel._rk4(x, kc, lg, c1, c2, thrust, gamma, v_r, f_wr, cols, me,
+                          f if hf else (0.0, 0.0, 0.0), hf, w if hw else (0.0, 0.0, 0.0),
+                          hw, dt)
+    _store15(xn, i, r)
+
+
+#: vehicles a thread's span of :func:`_rk4_uniform` takes at a time
+RK4_SPAN = 256
+
+
+def _rk4_uniform(x0, k, u, mext, fext, has_f, wind, has_w, dt, lag, cu, sc, xn):
+    """:func:`_rk4_mixed` for a batch whose vehicles all have rotor lag (``lag``) or none:
+    spans of :data:`RK4_SPAN` vehicles (:func:`_rk4_span`, vectorised), spread over the
+    threads."""
+    n = x0.shape[1]
+    for c in prange((n + RK4_SPAN - 1) // RK4_SPAN):
+        lo = c * RK4_SPAN
+        _rk4_span(x0, k, u, mext, fext, has_f, wind, has_w, dt, lag, lo, min(n, lo + RK4_SPAN),
+                  cu, sc, xn)
+
+
+_column26 = jit.njit(_column26, inline="always")
+_store15 = jit.njit(_store15, inline="always")
+_run_rk4 = jit.njit(_run_rk4)
+_rk4_mixed = jit.batch_loop(_rk4_mixed)
+_vector_step = jit.njit(_vector_step, inline="always")
+_rk4_trig = jit.njit(_rk4_trig)
+_rk4_vector = jit.njit(_rk4_vector, error_model="numpy")
+_rk4_span = jit.njit(_rk4_span)
+_rk4_uniform = jit.batch_loop(_rk4_uniform)
 
 
 def rk4_step(x: np.ndarray, k: np.ndarray, u: np.ndarray, f_ext: np.ndarray | None,
              m_ext: np.ndarray | None, wind: np.ndarray | None, dt: float,
-             zero3: np.ndarray) -> np.ndarray:
+             zero3: np.ndarray, lag: bool | None = None,
+             scratch: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """The next state (15, N) of every vehicle, each by the single vehicle's compiled step:
-    ``k`` the (N, K) kernel constants (:attr:`BatchConstants.kernel`), ``u`` the (4, N)
+    ``k`` the (K, N) kernel constants (:attr:`BatchConstants.kernel`), ``u`` the (4, N)
     commands, loads and wind (3, N) or None for none, ``zero3`` a (3, N) array of zeros
-    standing for an absent one."""
+    standing for an absent one; ``lag`` True / False when every vehicle has / has not rotor
+    lag (the vectorised loop), None when they differ; ``scratch`` two (4, N) work arrays."""
     xn = np.empty_like(x)
-    _rk4(x, k, np.ascontiguousarray(u, dtype=float), zero3 if m_ext is None else m_ext,
-         zero3 if f_ext is None else f_ext, f_ext is not None,
-         zero3 if wind is None else wind, wind is not None, dt, xn)
+    u = np.ascontiguousarray(u, dtype=float)
+    args = (x, k, u, zero3 if m_ext is None else m_ext, zero3 if f_ext is None else f_ext,
+            f_ext is not None, zero3 if wind is None else wind, wind is not None, dt)
+    if lag is None:
+        _rk4_mixed(*args, xn)
+    else:
+        cu, sc = scratch if scratch is not None else (np.empty((4, x.shape[1])),
+                                                     np.empty((4, x.shape[1])))
+        _rk4_uniform(*args, bool(lag), cu, sc, xn)
     return xn
 
 
@@ -274,6 +385,7 @@ class BatchWorld:
         self.k = 0
         self.crashed = np.zeros(n, dtype=bool)
         self._zero3 = np.zeros((3, n))
+        self._scratch = (np.empty((4, n)), np.empty((4, n)))
 
     @property
     def t_s(self) -> float:
@@ -302,7 +414,8 @@ class BatchWorld:
     def rk4(self, u: np.ndarray, f_ext: np.ndarray | None, m_ext: np.ndarray | None,
             wind: np.ndarray | None) -> np.ndarray:
         """The RK4 step of every run from the current state (no ground): :func:`rk4_step`."""
-        return rk4_step(self.x, self.c.kernel, u, f_ext, m_ext, wind, self.dt_s, self._zero3)
+        return rk4_step(self.x, self.c.kernel, u, f_ext, m_ext, wind, self.dt_s, self._zero3,
+                        self.c.lag, self._scratch)
 
     def step(self, u: np.ndarray) -> None:
         """Advance every run one step with the commands ``u`` (4, N) held (``SimCore.step``)."""

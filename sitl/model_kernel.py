@@ -164,10 +164,14 @@ def _rk4(x, k, lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols, m_ext, f_ext, ha
 def _rotor(o1, o2, dx, dy, k):
     """Rotor thrust (Eq. 5) and moments (Eq. 10) in FRD: ``glmav.rotor.rotor_thrust_eq5`` and
     ``rotor_moments_eq10`` of the vehicle in ``k``."""
+    return _rotor_sc(o1, o2, math.sin(dx), math.cos(dx), math.sin(dy), math.cos(dy), k)
+
+
+def _rotor_sc(o1, o2, sx, cx, sy, cy, k):
+    """:func:`_rotor` of the swashplate angles' sines and cosines (sx, cx of delta_cx, sy, cy
+    of delta_cy): the arithmetic without a libm call (the batched loop takes them beforehand)."""
     s, b, alpha, d, g1, g2 = k[14], k[16], k[15], k[17], k[18], k[19]
     w1, w2 = o1 * o1, o2 * o2
-    sx, cx = math.sin(dx), math.cos(dx)
-    sy, cy = math.sin(dy), math.cos(dy)
     thrust = (-b * sy * cx * w2, -b * sx * w2, s * alpha * w1 + s * b * cx * cy * w2)
     db = d * b
     return thrust, (-db * sx * w2, db * sy * cx * w2, g1 * w1 + g2 * w2)
@@ -179,20 +183,33 @@ def _drag_of(vx, vy, vz, k):
     return (k[0] * vx * n, k[1] * vy * n, k[2] * vz * n)
 
 
-def _prepared(o1, o2, dx, dy, m_ext, k):
-    """``sitl.model._prepare``'s command part (``_prepare_command``: the command clipped to the
-    actuator limits, Eq. 5 / Eq. 10, downwash and its drag) and the total moment (Eq. 11):
-    (lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols)."""
+def _clipped(o1, o2, dx, dy, k):
+    """``sitl.model.clip_command``: the command within the actuator limits of ``k``."""
     lo1, hi1, lo2, hi2, dm = k[20], k[21], k[22], k[23], k[24]
     o1 = lo1 if o1 < lo1 else (hi1 if o1 > hi1 else o1)
     o2 = lo2 if o2 < lo2 else (hi2 if o2 > hi2 else o2)
     dx = -dm if dx < -dm else (dm if dx > dm else dx)
     dy = -dm if dy < -dm else (dm if dy > dm else dy)
-    if k[25] > 0.0:  # rotor lag: Eq. 5 / Eq. 10 on unit squared speeds, scaled in each stage
-        a1, b1 = _rotor(1.0, 0.0, dx, dy, k)
-        a2, b2 = _rotor(0.0, 1.0, dx, dy, k)
+    return o1, o2, dx, dy
+
+
+def _prepared(o1, o2, dx, dy, m_ext, k):
+    """``sitl.model._prepare``'s command part (``_prepare_command``: the command clipped to the
+    actuator limits, Eq. 5 / Eq. 10, downwash and its drag) and the total moment (Eq. 11):
+    (lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols)."""
+    o1, o2, dx, dy = _clipped(o1, o2, dx, dy, k)
+    return _prepared_sc(o1, o2, math.sin(dx), math.cos(dx), math.sin(dy), math.cos(dy), m_ext,
+                        k, k[25] > 0.0)
+
+
+def _prepared_sc(o1, o2, sx, cx, sy, cy, m_ext, k, lag):
+    """:func:`_prepared` of the clipped command with its angles' sines and cosines, ``lag``
+    the vehicle's ``k[25] > 0`` (a batched loop passes it as a constant of the loop)."""
+    if lag:  # rotor lag: Eq. 5 / Eq. 10 on unit squared speeds, scaled in each stage
+        a1, b1 = _rotor_sc(1.0, 0.0, sx, cx, sy, cy, k)
+        a2, b2 = _rotor_sc(0.0, 1.0, sx, cx, sy, cy, k)
         return True, o1, o2, _ZERO3, _ZERO3, _ZERO3, _ZERO3, (a1, a2, b1, b2)
-    thrust, tau = _rotor(o1, o2, dx, dy, k)
+    thrust, tau = _rotor_sc(o1, o2, sx, cx, sy, cy, k)
     vz = math.sqrt(abs(thrust[2]) * k[3]) if k[3] else 0.0
     v_r = (0.0, 0.0, vz)
     gamma = (tau[0] + m_ext[0], tau[1] + m_ext[1], tau[2] + m_ext[2])
@@ -222,14 +239,17 @@ def _specific_force(x, k, o1, o2, dx, dy, m_ext, f_ext, has_f, wind, has_w, on_g
             r02 * ax + r12 * ay + r22 * az)
 
 
-_rotation = jit.njit(_rotation)
-_derivative = jit.njit(_derivative)
-_axpy = jit.njit(_axpy)
-_rk4 = jit.njit(_rk4)
-_rotor = jit.njit(_rotor)
-_drag_of = jit.njit(_drag_of)
-_prepared = jit.njit(_prepared)
-_step = jit.njit(_step)
+_rotation = jit.njit(_rotation, inline="always")
+_derivative = jit.njit(_derivative, inline="always")
+_axpy = jit.njit(_axpy, inline="always")
+_rk4 = jit.njit(_rk4, inline="always")
+_rotor = jit.njit(_rotor, inline="always")
+_drag_of = jit.njit(_drag_of, inline="always")
+_rotor_sc = jit.njit(_rotor_sc, inline="always")
+_clipped = jit.njit(_clipped, inline="always")
+_prepared_sc = jit.njit(_prepared_sc, inline="always")
+_prepared = jit.njit(_prepared, inline="always")
+_step = jit.njit(_step, inline="always")
 _specific_force = jit.njit(_specific_force)
 
 

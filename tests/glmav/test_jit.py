@@ -49,7 +49,8 @@ def test_source_key_follows_cross_file_callees():
 
     # the batched loop calls model_kernel's step: its key depends on that module's
     assert jit._module_key(model_kernel.__name__) in jit._MODULE_DEPS[batch.__name__]
-    for form in (batch._rk4.serial, batch._rk4.parallel):  # a BatchLoop's two forms
+    for form in (batch._rk4_mixed.serial, batch._rk4_mixed.parallel,  # a BatchLoop's two forms
+                 batch._rk4_uniform.serial, batch._rk4_uniform.parallel):
         assert jit._KEYS[id(form)] != jit._KEYS[id(model_kernel._step)]
 
 

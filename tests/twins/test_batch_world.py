@@ -19,10 +19,13 @@ from sitl.batch import BatchConstants, BatchWorld, rk4_step
 from sitl.vehicle import load_true_vehicle
 
 
-def _world(n: int, rng):
+def _world(n: int, rng, tau_s: float | None = None):
+    """n drawn vehicles (rotor lag on every other one, or the time constant ``tau_s`` on all),
+    states, commands, loads and winds."""
     vt = load_true_vehicle()
     vs = [dataclasses.replace(vt, mass_kg=vt.mass_kg * f, cz_drag=vt.cz_drag * f,
-                              rotor_time_constant_s=0.01 if k % 2 else 0.0)
+                              rotor_time_constant_s=(0.01 if k % 2 else 0.0) if tau_s is None
+                              else tau_s)
           for k, f in enumerate(rng.uniform(0.8, 1.2, n))]
     x = np.empty((15, n))
     x[0:3] = rng.normal(0, 5, (3, n))
@@ -44,19 +47,51 @@ def _cases(f_ext, m_ext, wind):
     return ((f_ext, m_ext, wind), (None, None, None), (None, m_ext, wind), (f_ext, None, None))
 
 
-def test_batch_rk4_is_the_scalar_reference_step_bit_for_bit():
+@pytest.mark.parametrize("lag", [None, True, False])
+@pytest.mark.parametrize("parallel", [False, True])
+def test_batch_rk4_is_the_scalar_reference_step_bit_for_bit(lag, parallel, monkeypatch):
+    """Every vehicle of the batched step against the scalar reference step: the loop of a
+    batch with and without rotor lag mixed (lag None) and the vectorised loop of a batch
+    whose vehicles all have it or all have not (states, commands, loads, winds drawn; a span
+    boundary inside the batch), serial and over the threads."""
+    from glmav import jit
+    from sitl import batch
+
+    if parallel:
+        monkeypatch.setattr(jit, "PARALLEL_MIN_RUNS", 2)
     rng = np.random.default_rng(4)
-    n = 60
-    vs, c, x, u, f_ext, m_ext, wind = _world(n, rng)
+    n = batch.RK4_SPAN + 37 if lag is not None else 60
+    vs, c, x, u, f_ext, m_ext, wind = _world(n, rng, None if lag is None else
+                                             (0.01 if lag else 0.0))
+    assert c.lag is lag
     zero3 = np.zeros((3, n))
     for fe, me, w in _cases(f_ext, m_ext, wind):
-        b = rk4_step(x, c.kernel, u, fe, me, w, 1e-3, zero3)
+        b = rk4_step(x, c.kernel, u, fe, me, w, 1e-3, zero3, c.lag)
         for i in range(n):
             env = model.Environment(*(model.ZERO3 if a is None else tuple(a[:, i].tolist())
                                       for a in (fe, me, w)))
             want = model.reference_step(tuple(x[:, i].tolist()), model.model_constants(vs[i]),
                                          ActuatorCommand(*u[:, i].tolist()), env, 1e-3)
             assert [repr(v) for v in b[:, i].tolist()] == [repr(float(v)) for v in want], i
+
+
+def test_vectorised_step_takes_a_division_by_zero_as_ieee_numbers():
+    """A zero quaternion: the scalar step raises ZeroDivisionError (as the Python reference);
+    the vectorised loop (numba's numpy error model) gives non-finite numbers for that vehicle
+    only, which the campaign's divergence check then takes; its neighbours are untouched."""
+    rng = np.random.default_rng(9)
+    n = 8
+    vs, c, x, u, f_ext, m_ext, wind = _world(n, rng, 0.01)
+    x[6:10, 3] = 0.0
+    zero3 = np.zeros((3, n))
+    b = rk4_step(x, c.kernel, u, f_ext, m_ext, wind, 1e-3, zero3, True)
+    assert not np.isfinite(b[:, 3]).all()
+    keep = [i for i in range(n) if i != 3]
+    want = rk4_step(x[:, keep], c.kernel[:, keep], u[:, keep], f_ext[:, keep], m_ext[:, keep],
+                    wind[:, keep], 1e-3, zero3[:, keep], None)
+    np.testing.assert_array_equal(b[:, keep], want)
+    with pytest.raises(ZeroDivisionError):
+        rk4_step(x, c.kernel, u, f_ext, m_ext, wind, 1e-3, zero3, None)
 
 
 @pytest.mark.parametrize("parallel", [False, True])
