@@ -7,11 +7,16 @@ default (linear) ``percentile`` interpolates between, so for samples inside [lo,
 a relative ``rel_tol`` = 10^(1/(2 b)) - 1 of numpy's (b = 100: 1.16 %). Samples below ``lo`` (or
 <= 0) count in the first bin, samples at or above ``hi`` in the last; the exact minimum and
 maximum are kept (quantiles 0 and 1, and the clip of any other), as are the count and the sum.
+
+A hot loop adds its samples a block at a time (:meth:`LogHistogram.add_many`, vectorised: a
+per-step ``add`` costs a lockstep step ~2-3 us, a list append and a block ~0.1 us).
 """
 
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 
 class LogHistogram:
@@ -47,6 +52,27 @@ class LogHistogram:
             self.min = x
         if x > self.max:
             self.max = x
+
+    def add_many(self, values) -> None:
+        """:meth:`add` of each of ``values`` (a sequence of floats) at once: the same bins (a
+        sample within a unit in the last place of a bin's edge may fall on its other side:
+        numpy's log10 is not CPython's), count, minimum and maximum; the sum up to rounding."""
+        x = np.asarray(values, dtype=np.float64).ravel()
+        if not x.size:
+            return
+        pos = x > 0.0  # NaN and <= 0: the first bin, as add()
+        f = np.zeros(x.size)
+        f[pos] = (np.log10(x[pos]) - self._log_lo) * self.bins_per_decade
+        i = np.clip(f, 0.0, self.bins - 1).astype(np.int64)  # int() truncates: so does astype
+        counts = self.counts
+        for b, n in zip(*np.unique(i, return_counts=True), strict=True):
+            counts[b] += int(n)
+        self.count += int(x.size)
+        self.total += float(x.sum())
+        real = x[~np.isnan(x)]  # NaN never becomes the minimum or the maximum
+        if real.size:
+            self.min = min(self.min, float(real.min()))
+            self.max = max(self.max, float(real.max()))
 
     def _centre(self, i: int) -> float:
         return 10.0 ** (self._log_lo + (i + 0.5) / self.bins_per_decade)

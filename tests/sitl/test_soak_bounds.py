@@ -98,6 +98,32 @@ def test_histogram_known_answers_and_range_clipping():
         h.quantile(1.5)
 
 
+def test_histogram_add_many_is_add_of_each():
+    """A block at a time (the simulator's per-step latencies): the same bins, count, minimum
+    and maximum as one add() per sample, the sum to rounding; edge cases as add() takes them
+    (<= 0 and NaN in the first bin, outside the range clipped to the end bins)."""
+    rng = np.random.default_rng(26)
+    x = np.concatenate([rng.lognormal(np.log(100e-6), 1.5, 50_000),
+                        [0.0, -1e-3, np.nan, 1e-9, 10.0, 50.0, 1e-6]])
+    rng.shuffle(x)
+    one, block = LogHistogram(1e-6, 10.0), LogHistogram(1e-6, 10.0)
+    for v in x:
+        one.add(float(v))
+    for chunk in np.array_split(x, 37):
+        block.add_many(chunk.tolist())
+    block.add_many([])
+    assert block.counts == one.counts and block.count == one.count == x.size
+    assert (block.min, block.max) == (one.min, one.max) == (-1e-3, 50.0)
+    assert np.isnan(block.total) and np.isnan(one.total)  # the NaN sample, in both
+    real = x[~np.isnan(x)]
+    a, b = LogHistogram(1e-6, 10.0), LogHistogram(1e-6, 10.0)
+    a.add_many(real)
+    for v in real:
+        b.add(float(v))
+    np.testing.assert_allclose(a.total, b.total, rtol=1e-12)
+    assert a.quantile(0.5) == b.quantile(0.5) and a.quantile(0.99) == b.quantile(0.99)
+
+
 # --- UDP telemetry peers -------------------------------------------------------------------------
 
 
