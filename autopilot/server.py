@@ -69,6 +69,10 @@ _ZENOH_SIM = object()  # stands for the zenoh sim link in the list of ready link
 # what select() counts as readable (the kernel's read set; POLLHUP and POLLERR always come back)
 _READABLE = select.POLLIN | select.POLLRDNORM | select.POLLRDBAND
 GCS_POLL_S = 0.002  # zenoh sim link: how often the ground-station links are looked at
+# TCP sim link, while the steps flow: how long one blocking receive waits for the next step
+# (the ground-station links are looked at between steps, every GCS_POLL_S of wall time; a
+# silence this long goes back to the poll on every link, which wakes on ground-station data)
+FLOW_WAIT_S = 0.002
 
 
 class SimLinkClient:
@@ -151,12 +155,21 @@ class SimLinkClient:
         core = self.core
         gcs_fds = self.gcs.fds() if self.gcs is not None else []
         sim_fd = stream.fd if stream.selectable else _ZENOH_SIM
-        poller = None
+        poller = gcs_poller = None
         if sim_fd is not _ZENOH_SIM:  # the links' sockets, registered once (cheaper than select)
             poller = select.poll()
             for f in (sim_fd, *gcs_fds):
                 poller.register(f, _READABLE)
             sim_no = sim_fd if isinstance(sim_fd, int) else sim_fd.fileno()
+            if gcs_fds:
+                gcs_poller = select.poll()
+                for f in gcs_fds:
+                    gcs_poller.register(f, _READABLE)
+        # TCP without busy-polling: while the steps flow, the next one is awaited by one
+        # blocking receive (one system call instead of poll + recv)
+        flow = poller is not None and self.spin_s == 0.0
+        flowing = False
+        next_gcs = 0.0
         last_rx = time.monotonic()
         silent, self._lost = self._lost, False
         stalled = False  # silent for more than link_timeout_s, connection still up
@@ -169,6 +182,11 @@ class SimLinkClient:
                 got = stream.recv_step(core, self.spin_s)
                 if not got[0]:
                     got = None
+            elif flowing:
+                got = stream.recv_step(core, 0.0, FLOW_WAIT_S)
+                if not got[0]:  # a silence (or part of a frame): the poll on every link
+                    got = None
+                    flowing = False
             if got is not None:
                 sim_ready, gcs_ready = True, False
             elif poller is None:
@@ -184,6 +202,9 @@ class SimLinkClient:
                     sim_ready = any(fd == sim_no for fd, _ in ready)
                     gcs_ready = any(fd != sim_no for fd, _ in ready)
             now = time.monotonic()
+            if flowing and gcs_poller is not None and now >= next_gcs:  # between flowing steps
+                next_gcs = now + GCS_POLL_S
+                gcs_ready = bool(gcs_poller.poll(0))
             if not sim_ready and not gcs_ready:
                 stream.check()  # zenoh: the simulator left (TCP learns it from recv)
             if sim_ready:
@@ -191,6 +212,7 @@ class SimLinkClient:
                     got = stream.recv_step(core)
                 n_frames, reply = got
                 if n_frames:
+                    flowing = flow
                     if reply:
                         stream.send(reply)
                     if stalled:

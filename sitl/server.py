@@ -61,6 +61,7 @@ from sitl.wire import SimWire
 
 FREEWHEEL_GRACE_S = 0.5
 LATENCY_RANGE_S = (1e-6, 10.0)  # the latency histogram's range: 1 us to 10 s, 100 bins a decade
+LATENCY_BLOCK = 1024  # latencies kept before they go into the histogram in one add_many
 
 
 def log(msg: str) -> None:
@@ -112,7 +113,25 @@ class SimServer:
         self.timeouts = 0
         self.stalls = 0  # lockstep waits longer than timeout_s (--on-timeout wait)
         # sensor batch sent -> its actuator reply applied, s
-        self.latency = LogHistogram(*LATENCY_RANGE_S, bins_per_decade=100)
+        self._latency = LogHistogram(*LATENCY_RANGE_S, bins_per_decade=100)
+        self._latencies: list[float] = []  # at most LATENCY_BLOCK, not yet in _latency
+
+    @property
+    def latency(self) -> LogHistogram:
+        """The sensor->actuator latencies so far (s)."""
+        self._fold_latencies()
+        return self._latency
+
+    def _add_latency(self, seconds: float) -> None:
+        lat = self._latencies
+        lat.append(seconds)
+        if len(lat) >= LATENCY_BLOCK:
+            self._fold_latencies()
+
+    def _fold_latencies(self) -> None:
+        if self._latencies:
+            self._latency.add_many(self._latencies)
+            self._latencies.clear()
 
     def record(self) -> None:
         if self.truth is None:
@@ -133,11 +152,11 @@ class SimServer:
         self.core.deploy = self.wire.deploy  # the launch world's controls[4] (sitl.launch_sim)
         return True
 
-    def _answer(self, stream, want_usec: int, spin_s: float = 0.0) -> bool:
+    def _answer(self, stream, want_usec: int, spin_s: float = 0.0, wait_s: float = 0.0) -> bool:
         """Receive and apply the newest actuator message that answers ``want_usec``: True if
-        one came (``_actuator_for`` of the frames waiting now, in one compiled call where
-        the stream can: ``recv_answer``)."""
-        cmd = stream.recv_answer(self.wire, want_usec, spin_s)[1]
+        one came (``_actuator_for`` of the frames waiting now, or of those that come within
+        ``wait_s`` s, in one compiled call where the stream can: ``recv_answer``)."""
+        cmd = stream.recv_answer(self.wire, want_usec, spin_s, wait_s)[1]
         if cmd is None:
             return False
         self.core.u = cmd
@@ -194,7 +213,7 @@ class SimServer:
             if got:
                 now = time.perf_counter()
                 if lockstep:
-                    self.latency.add(now - t_sent)
+                    self._add_latency(now - t_sent)
                     if self._last_lockstep is not None:
                         self.lockstep_wall_s += now - self._last_lockstep
                         self.lockstep_timed += 1
@@ -235,21 +254,27 @@ class SimServer:
         changes the flight. A wait longer than ``timeout_s`` is a stall: reported when it
         starts and when the answer comes ("sim link stalled N s"), counted, and the flight goes
         on from the step it stopped at. Only a closed link (LinkClosed) ends the connection.
-        The wall clock is read only when a wait times out, besides the latency stamps."""
+        The wall clock is read only when a wait times out, besides the latency stamps.
+        Without busy-polling or resends (TCP, the default), the wait for the answer is one
+        blocking receive (``recv_answer``'s ``wait_s``): one system call a step."""
         core = self.core
         self.parser = stream.parser
         self._last_lockstep = None
         lockstep = False
         timeout, spin = self.timeout_s, self.spin_s
         resend = stream.resend_s  # zenoh may lose the very first samples: repeat them
+        # how long one blocking receive waits (0: the stream's own wait between receives)
+        block = 0.0 if spin or resend else timeout or 0.5
+        latencies = self._latencies
         stream.send(self.sensor_frames())
         t_sent = time.perf_counter()
         while not self.done():
             want = core.time_usec
             stalled = False
-            got = self._answer(stream, want, spin)
+            got = self._answer(stream, want, spin, block)
             while not got:
-                if not stream.wait(resend if resend and not lockstep else timeout or 0.5):
+                if block or not stream.wait(resend if resend and not lockstep
+                                            else timeout or 0.5):
                     waited = time.perf_counter() - t_sent
                     if not lockstep and resend:
                         stream.send(self.sensor_frames())  # answered idempotently
@@ -258,7 +283,7 @@ class SimServer:
                         self.stalls += 1
                         log(f"sim link stalled: no HIL_ACTUATOR_CONTROLS for {waited:.2f} s at "
                             f"t = {core.t_s:.3f} s; waiting (lockstep)")
-                got = self._answer(stream, want)
+                got = self._answer(stream, want, 0.0, block)
             now = time.perf_counter()
             if stalled:
                 log(f"sim link stalled {now - t_sent:.2f} s at t = {core.t_s:.3f} s; resumed "
@@ -266,7 +291,9 @@ class SimServer:
                 self.pacer.reset(core.t_s)  # --speed > 0: no catching up on the stall
                 self._last_lockstep = None  # the stall is not lockstep time
             if lockstep:
-                self.latency.add(now - t_sent)
+                latencies.append(now - t_sent)
+                if len(latencies) >= LATENCY_BLOCK:
+                    self._fold_latencies()
                 if self._last_lockstep is not None:
                     self.lockstep_wall_s += now - self._last_lockstep
                     self.lockstep_timed += 1

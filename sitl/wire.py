@@ -129,6 +129,8 @@ class SimWire:
         number of frames, the command), the same counters, deployment latch and parser, with
         the scan and the decoding of HIL_ACTUATOR_CONTROLS in one compiled call
         (``glmav.mav.hil_kernel.answers``, ``StreamParser.feed_rows``) where it covers them."""
+        if not data and not parser.buffered:  # nothing came: no frame, nothing to count
+            return 0, None
         rows = None
         if self.kernel == "compiled":
             vals, times = self._ans_vals, self._ans_times

@@ -18,6 +18,7 @@ from __future__ import annotations
 import errno
 import select
 import socket
+import struct
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterator
@@ -32,6 +33,10 @@ _RECV_SIZE = 65536
 TCP_QUEUE_BYTES = 1 << 20  # a stream's send queue; a peer that stops reading loses what is beyond
 PEER_TIMEOUT_S = 10.0  # a telemetry peer silent this long is forgotten (PX4's COM_DL_LOSS_T)
 MAX_PEERS = 4  # telemetry peers per UDP link; a new one replaces the longest silent
+# one call that does not block on a blocking socket (Linux, the BSDs); 0 where there is none:
+# TcpStream.recv_wait then polls and reads, as recv + wait + recv
+_DONTWAIT = getattr(socket, "MSG_DONTWAIT", 0)
+_TIMEVAL = struct.Struct("@ll")  # struct timeval of SO_RCVTIMEO
 
 
 class LinkClosed(ConnectionError):
@@ -44,7 +49,9 @@ def _tune(sock: socket.socket) -> None:
 
 
 class TcpStream:
-    """A connected, non-blocking TCP socket with a send buffer."""
+    """A connected TCP socket with a send buffer; every call but :meth:`recv_wait` returns at
+    once (the socket is non-blocking, or each call says MSG_DONTWAIT once ``recv_wait`` made
+    the socket blocking: one ``recv`` that waits instead of recv + select + recv)."""
 
     def __init__(self, sock: socket.socket, max_queue_bytes: int = TCP_QUEUE_BYTES):
         _tune(sock)
@@ -52,6 +59,7 @@ class TcpStream:
         self._out = bytearray()
         self.max_queue_bytes = max_queue_bytes
         self.dropped_bytes = 0  # sends refused because the queue was full (whole sends only)
+        self._rcvtimeo = None  # recv_wait's SO_RCVTIMEO, s, once the socket is blocking
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -69,7 +77,7 @@ class TcpStream:
             self.flush()
             return
         try:
-            n = self.sock.send(data)
+            n = self.sock.send(data, _DONTWAIT)
         except BlockingIOError:
             n = 0
         except OSError as exc:
@@ -81,7 +89,7 @@ class TcpStream:
         """Send queued bytes; True when the queue is empty."""
         while self._out:
             try:
-                n = self.sock.send(self._out)
+                n = self.sock.send(self._out, _DONTWAIT)
                 del self._out[:n]
             except BlockingIOError:
                 if timeout <= 0.0:
@@ -96,8 +104,38 @@ class TcpStream:
     def recv(self) -> bytes:
         """Whatever bytes are available now (b"" when none); LinkClosed when the peer is gone."""
         try:
-            data = self.sock.recv(_RECV_SIZE)
+            data = self.sock.recv(_RECV_SIZE, _DONTWAIT)
         except BlockingIOError:
+            return b""
+        except OSError as exc:
+            raise LinkClosed(str(exc)) from None
+        if not data:
+            raise LinkClosed("peer closed the connection")
+        return data
+
+    def recv_wait(self, timeout: float) -> bytes:
+        """The bytes that arrive within ``timeout`` s (b"" when none did; at once when some
+        are waiting); LinkClosed when the peer is gone. One blocking ``recv`` bounded by
+        SO_RCVTIMEO, set when ``timeout`` changes (a lockstep peer answers within
+        microseconds: recv + select + recv were three system calls where one does). Where
+        MSG_DONTWAIT is missing, or ``timeout`` is below SO_RCVTIMEO's microsecond (0 there
+        means no limit): recv, wait, recv."""
+        if not _DONTWAIT or timeout < 1e-6:
+            data = self.recv()
+            if data or timeout <= 0.0 or not self.wait(timeout):
+                return data
+            return self.recv()
+        sock = self.sock
+        if timeout != self._rcvtimeo:
+            if self._rcvtimeo is None:
+                sock.setblocking(True)  # every other call passes MSG_DONTWAIT
+            sec = int(timeout)
+            usec = min(999_999, max(0 if sec else 1, round((timeout - sec) * 1e6)))
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, _TIMEVAL.pack(sec, usec))
+            self._rcvtimeo = timeout
+        try:
+            data = sock.recv(_RECV_SIZE)
+        except BlockingIOError:  # SO_RCVTIMEO ran out
             return b""
         except OSError as exc:
             raise LinkClosed(str(exc)) from None

@@ -40,18 +40,27 @@ class TcpSimStream:
     def recv_frames(self, spin_s: float = 0.0) -> list[Frame]:
         return self.parser.feed(self.stream.recv_spin(spin_s))
 
-    def recv_step(self, core, spin_s: float = 0.0) -> tuple[int, bytes]:
+    def recv_step(self, core, spin_s: float = 0.0, wait_s: float = 0.0) -> tuple[int, bytes]:
         """The frames waiting now handed to ``core`` (an ``AutopilotCore``): (how many, its
         answer), ``core.handle(self.recv_frames(spin_s))`` in one compiled call where it can
-        (``AutopilotCore.handle_bytes``)."""
-        return core.handle_bytes(self.parser, self.stream.recv_spin(spin_s))
+        (``AutopilotCore.handle_bytes``). ``wait_s`` > 0: the bytes that arrive within
+        ``wait_s`` s (one blocking ``recv``) instead; (0, b"") when none did."""
+        stream = self.stream
+        data = stream.recv_wait(wait_s) if wait_s > 0.0 else stream.recv_spin(spin_s)
+        if not data and not self.parser.buffered:
+            return 0, b""
+        return core.handle_bytes(self.parser, data)
 
-    def recv_answer(self, wire, want_usec: int | None, spin_s: float = 0.0):
+    def recv_answer(self, wire, want_usec: int | None, spin_s: float = 0.0,
+                    wait_s: float = 0.0):
         """The frames waiting now handed to ``wire`` (a ``SimWire``): (how many, the command
         of the last answer to ``want_usec`` or None), ``wire.actuator_command(
         self.recv_frames(spin_s), want_usec)`` in one compiled call where it can
-        (``SimWire.answer``)."""
-        return wire.answer(self.parser, self.stream.recv_spin(spin_s), want_usec)
+        (``SimWire.answer``). ``wait_s`` > 0: the bytes that arrive within ``wait_s`` s (one
+        blocking ``recv``: ``TcpStream.recv_wait``) instead of those waiting now."""
+        stream = self.stream
+        data = stream.recv_wait(wait_s) if wait_s > 0.0 else stream.recv_spin(spin_s)
+        return wire.answer(self.parser, data, want_usec)
 
     def send(self, data: bytes) -> None:
         self.stream.send(data)
@@ -95,14 +104,21 @@ class ZenohSimStream:
             out += p.flush()
         return out
 
-    def recv_step(self, core, spin_s: float = 0.0) -> tuple[int, bytes]:
-        """``TcpSimStream.recv_step`` over zenoh: the frames of :meth:`recv_frames`."""
+    def recv_step(self, core, spin_s: float = 0.0, wait_s: float = 0.0) -> tuple[int, bytes]:
+        """``TcpSimStream.recv_step`` over zenoh: the frames of :meth:`recv_frames` (after
+        waiting up to ``wait_s`` s for them, when none are there)."""
         frames = self.recv_frames(spin_s)
+        if not frames and wait_s > 0.0 and self.wait(wait_s):
+            frames = self.recv_frames()
         return len(frames), core.handle(frames) if frames else b""
 
-    def recv_answer(self, wire, want_usec: int | None, spin_s: float = 0.0):
-        """``TcpSimStream.recv_answer`` over zenoh: the frames of :meth:`recv_frames`."""
+    def recv_answer(self, wire, want_usec: int | None, spin_s: float = 0.0,
+                    wait_s: float = 0.0):
+        """``TcpSimStream.recv_answer`` over zenoh: the frames of :meth:`recv_frames` (after
+        waiting up to ``wait_s`` s for them, when none are there)."""
         frames = self.recv_frames(spin_s)
+        if not frames and wait_s > 0.0 and self.wait(wait_s):
+            frames = self.recv_frames()
         return len(frames), wire.actuator_command(frames, want_usec) if frames else None
 
     def send(self, data: bytes) -> None:
