@@ -63,6 +63,14 @@ def step(t: float, x: Sequence[float], u: ActuatorCommand,
     xn = forms(kernel).step(x, c, u, env, dt)
     if xn[2] < ground_z:
         return StepResult(xn, False)
+    return contact(x, xn, u, c, env, ground_z)
+
+
+def contact(x: Sequence[float], xn: tuple[float, ...], u: ActuatorCommand, c: ModelConstants,
+            env: Environment, ground_z: float = 0.0) -> StepResult:
+    """The ground contact of :func:`step` after its RK4 step ``x`` -> ``xn`` (module doc)."""
+    if xn[2] < ground_z:
+        return StepResult(xn, False)
     pre = _prepare(u, c, env)
     # A vehicle already on the plane stays where it was (x, y, yaw): lateral forces and yaw
     # moments must not make it creep across the ground one RK4 step at a time.

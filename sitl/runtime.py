@@ -28,12 +28,13 @@ import numpy as np
 from glmav.frames import euler_from_quat
 from glmav.params import VehicleParams
 from glmav.signals import ActuatorCommand, Measurement
-from sitl import ground, sensors
+from sitl import ground, model_kernel, sensors
 from sitl.launch import Phase
 from sitl.launch_sim import LaunchStep
 from sitl.model import (
     Environment,
     ModelConstants,
+    check_step_size,
     forms,
     hover_command,
     initial_state,
@@ -121,6 +122,7 @@ class SimCore:
                                                                           / sensor_rate_hz))
         self._env_k = -1
         self._env = Environment()
+        self._step_env = self._step_env_args = None  # step(): the Environment, its arguments
         # A [launch] scenario flies sitl.launch's phases through its own stepper, chosen here, so
         # the normal step below stays as it is. ``deploy``: controls[4] > 0.5 (sitl.wire).
         self.deploy = False
@@ -189,11 +191,29 @@ class SimCore:
 
     # --- stepping ------------------------------------------------------------------------------
     def step(self) -> None:
-        """Advance one step with the held actuator command and environment."""
-        k = self.k
-        self.x, self.on_ground = ground.step(k * self.dt_s, self.x, self.u, self.c,
-                                             self.environment(), self.dt_s, self.ground_z,
-                                             self.kernel)
+        """Advance one step with the held actuator command and environment: ``ground.step``,
+        with the compiled model called straight (``sitl.model_kernel._step``: the same call
+        ``sitl.model.compiled_step`` makes, its environment arguments kept while the
+        Environment is the same object) and ``ground.contact`` only at the ground."""
+        k, x = self.k, self.x
+        env = self.environment()
+        if self.kernel != "compiled" or x.__class__ is not tuple:
+            self.x, self.on_ground = ground.step(k * self.dt_s, x, self.u, self.c, env,
+                                                 self.dt_s, self.ground_z, self.kernel)
+            self.k = k + 1
+            return
+        if env is not self._step_env:
+            if self._step_env is None:
+                check_step_size(self.c, self.dt_s)  # what ground.step checks
+            self._step_env, self._step_env_args = env, model_kernel._env(env)
+        u = self.u
+        o1, o2, dx, dy = u
+        xn = model_kernel._step(x, self.c.kernel, float(o1), float(o2), float(dx), float(dy),
+                                *self._step_env_args, self.dt_s)
+        if xn[2] < self.ground_z:
+            self.x, self.on_ground = xn, False
+        else:
+            self.x, self.on_ground = ground.contact(x, xn, u, self.c, env, self.ground_z)
         self.k = k + 1
 
     @property

@@ -307,3 +307,39 @@ def test_quat_from_euler_is_unchanged(eta):
     _exact(quat_from_euler(eta), want)
     _exact(quat_from_euler(list(eta)), want)
     _exact(quat_from_euler(np.array(eta)), _quat_from_euler_ref(np.array(eta)))
+
+
+# --- SimCore.step against ground.step ------------------------------------------------------------
+
+
+def _contact_commands(hover: ActuatorCommand, n: int):
+    """Stopped on the ground, a climb above hover, then a descent that lands (each step's
+    command), with a little swashplate."""
+    for k in range(n):
+        s = 0.0 if k < 100 else (1.15 if k < 400 else 0.85)
+        yield ActuatorCommand(hover[0] * s, hover[1] * s, 0.01 * math.sin(k * 0.05),
+                              -0.01 * math.cos(k * 0.03))
+
+
+@pytest.mark.parametrize("name,scenario", [v for v in _variants() if v[0] != "launch"],
+                         ids=lambda v: v if isinstance(v, str) else "")
+def test_sim_core_step_is_ground_step(name, scenario):
+    """SimCore.step calls the compiled model straight (its environment arguments kept while the
+    Environment is the same object) and ground.contact only at the ground: the state and the
+    contact flag ground.step (the compiled route it shortcuts) gives, exactly, at rest, through
+    lift-off, in flight and at the landing."""
+    from sitl import ground
+    from sitl.model import hover_command
+
+    core = SimCore(scenario, load_true_vehicle())
+    hover = hover_command(core.c)
+    contact = []
+    for u in _contact_commands(hover, 2500 if name == "ground" else 300):
+        core.u = u
+        want = ground.step(core.t_s, core.x, u, core.c, core.environment(), core.dt_s,
+                           core.ground_z, core.kernel)
+        core.step()
+        _exact((core.x, core.on_ground), tuple(want))
+        contact.append(core.on_ground)
+    if name == "ground":  # rested, lifted off and landed again
+        assert contact[0] and not contact[450] and contact[-1]
