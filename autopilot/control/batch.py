@@ -15,6 +15,13 @@ allocation, paper or extended observer, with or without the yaw observer, tanh o
 Theta_p bound; :func:`supports` says whether a preset is one of them (otherwise the caller flies
 the scalar controller).
 
+The update runs in passes over spans of runs (``passes=True``, the default; see "the update in
+passes" below): the scalar update's stages (``controller_kernel``: ``_angles``, ``_errors``,
+``_robusts``, ``_law``, ``_inverse_pre``, ``_inverse_angles``, ``_post``), the libm ones in
+scalar loops and the arithmetic in loops the compiler vectorises, four runs an instruction; a
+run off the common path is flown by the scalar update; ``tests/twins/test_batch_passes.py``
+holds the passes to the loop of one scalar update a run (``passes=False``) byte for byte.
+
 The start-up rate check (:func:`autopilot.control.gains.check_rate`) depends on the nominal mass
 and inertia; it runs once per distinct (mass, inertia) up to ``rate_checks`` vehicles and then on
 the batch's extremes only.
@@ -22,6 +29,7 @@ the batch's extremes only.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -120,12 +128,238 @@ _update_run = jit.njit(_update_run)
 _update = jit.batch_loop(_update)
 
 
+# --- the update in passes over the runs, vectorised ---------------------------------------------
+#
+# controller_kernel.update for every run in seven passes over a span of runs: the libm calls
+# (the attitude's sines and cosines and fmod; tanh; the allocation's asin and cos) in scalar
+# passes, the arithmetic between them in loops the compiler vectorises (each run's lane does
+# the scalar update's operations, in its order: the same bits). A vector pass recomputes the
+# arithmetic before it from the inputs and the libm results stored so far (cheaper than storing
+# it). Each pass handles the update's common path (regular, exact allocation inside the limits,
+# finite); a run off it (declined, singular, saturated, non-finite) is flown again by the
+# scalar update (_update_run) in the last pass, so every run gets controller_kernel.update's
+# answer.
+
+#: rows of the work array of the passes (per run)
+_W_R, _W_RB, _W_V2, _W_AX, _W_EM, _W_CX, _W_CY = 0, 4, 8, 9, 10, 11, 12
+W_ROWS = 13
+
+
+def _col3(a, i):
+    return (a[0, i], a[1, i], a[2, i])
+
+
+def _col21(a, i):
+    """Column i of the (21, N) vehicle rows as the tuple controller_kernel takes."""
+    return (a[0, i], a[1, i], a[2, i], a[3, i], a[4, i], a[5, i], a[6, i], a[7, i], a[8, i],
+            a[9, i], a[10, i], a[11, i], a[12, i], a[13, i], a[14, i], a[15, i], a[16, i],
+            a[17, i], a[18, i], a[19, i], a[20, i])
+
+
+def _obs12(obs, i):
+    return (obs[0, i], obs[1, i], obs[2, i], obs[3, i], obs[4, i], obs[5, i], obs[6, i],
+            obs[7, i], obs[8, i], obs[9, i], obs[10, i], obs[11, i])
+
+
+def _obs9(obs, i):
+    return (obs[0, i], obs[1, i], obs[2, i], obs[3, i], obs[4, i], obs[5, i], obs[6, i],
+            obs[7, i], obs[8, i])
+
+
+#: the gains row's length with the extended observer (controller_kernel.gains_row: the gains,
+#: ad 4 x 4, bd 4 x 2, the yaw observer's ad and bd 2 x 2); the passes take it as a tuple
+GAINS_LEN = controller_kernel._NG + 16 + 8 + 4 + 4
+
+
+def _gains_tuple(gk):
+    """The (zero-padded, :data:`GAINS_LEN`) gains row as a tuple: loop-invariant values the
+    vectorised loops hold in registers (loads from an array they would repeat every run, not
+    knowing the loop's stores leave it alone)."""
+    return (gk[0], gk[1], gk[2], gk[3], gk[4], gk[5], gk[6], gk[7], gk[8], gk[9], gk[10],
+            gk[11], gk[12], gk[13], gk[14], gk[15], gk[16], gk[17], gk[18], gk[19], gk[20],
+            gk[21], gk[22], gk[23], gk[24], gk[25], gk[26], gk[27], gk[28], gk[29], gk[30],
+            gk[31], gk[32], gk[33], gk[34], gk[35], gk[36], gk[37], gk[38], gk[39], gk[40],
+            gk[41], gk[42], gk[43], gk[44], gk[45], gk[46], gk[47], gk[48], gk[49], gk[50])
+
+
+def _tr(trs, i):
+    return (trs[0, i], trs[1, i], trs[2, i], trs[3, i], trs[4, i], trs[5, i], trs[6, i])
+
+
+def _errors_of(i, trs, p, v, eta, w, tz_a, ob, refp, refpsi, vt, gk):
+    return controller_kernel._errors(_tr(trs, i), _col3(p, i), _col3(v, i), _col3(eta, i),
+                                     _col3(w, i), tz_a[i], ob, refp, refpsi, _col21(vt, i), gk)
+
+
+def _law_of(i, e, trs, w, tz_a, tzd_a, obs_psi, wk, refp, refpsi, vt, gk):
+    rb = (wk[_W_RB, i], wk[_W_RB + 1, i], wk[_W_RB + 2, i], wk[_W_RB + 3, i])
+    return controller_kernel._law(_tr(trs, i), e, rb, _col3(w, i), tz_a[i], tzd_a[i],
+                     (obs_psi[0, i], obs_psi[1, i]), refp, refpsi, _col21(vt, i), gk)
+
+
+def _pass_errors(i, trs, p, v, eta, w, tz_a, ob, refp, refpsi, vt, gk, wk, sing):
+    e = _errors_of(i, trs, p, v, eta, w, tz_a, ob, refp, refpsi, vt, gk)
+    sing[i] = e[0]
+    wk[_W_R, i], wk[_W_R + 1, i], wk[_W_R + 2, i] = e[7]
+    wk[_W_R + 3, i] = e[9]
+
+
+def _pass_inverse(i, trs, p, v, eta, w, tz_a, tzd_a, ob, obs_psi, refp, refpsi, vt, gk, wk,
+                  pre):
+    e = _errors_of(i, trs, p, v, eta, w, tz_a, ob, refp, refpsi, vt, gk)
+    tau = _law_of(i, e, trs, w, tz_a, tzd_a, obs_psi, wk, refp, refpsi, vt, gk)[0]
+    r = controller_kernel._inverse_pre(tz_a[i], tau[0], tau[1], tau[2], _col21(vt, i))
+    pre[i] = r[0]
+    wk[_W_V2, i], wk[_W_AX, i], wk[_W_EM, i] = r[2], r[3], tau[1]
+
+
+def _pass_post(i, trs, p, v, eta, w, tz_a, tzd_a, ob, obs_psi, refp, refpsi, vt, gk, wk,
+               good, new_tz, new_tzd, new_obs, new_psi, cmd, ach, sat, sing, ok):
+    veh = _col21(vt, i)
+    e = _errors_of(i, trs, p, v, eta, w, tz_a, ob, refp, refpsi, vt, gk)
+    lw = _law_of(i, e, trs, w, tz_a, tzd_a, obs_psi, wk, refp, refpsi, vt, gk)
+    tau = lw[0]
+    tz = tz_a[i]
+    r = controller_kernel._inverse_pre(tz, tau[0], tau[1], tau[2], veh)
+    w1, w2, dcx, dcy = r[1], r[2], wk[_W_CX, i], wk[_W_CY, i]
+    c = (math.sqrt(w1), math.sqrt(w2), dcx, dcy)
+    res = controller_kernel._post(_tr(trs, i), e, lw, c, (tz, tau[0], tau[1], tau[2]),
+                     (False, False, False, False), tz, tzd_a[i], ob,
+                     (obs_psi[0, i], obs_psi[1, i]), refp, refpsi, veh, gk)
+    cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = c[0], c[1], c[2], c[3]
+    ach[0, i], ach[1, i], ach[2, i], ach[3, i] = tz, tau[0], tau[1], tau[2]
+    sat[i] = False
+    sing[i] = False
+    ok[i] = True
+    new_tz[i], new_tzd[i] = res[6], res[7]
+    o = res[8]
+    new_obs[0, i], new_obs[1, i], new_obs[2, i] = o[0], o[1], o[2]
+    new_obs[3, i], new_obs[4, i], new_obs[5, i] = o[3], o[4], o[5]
+    new_obs[6, i], new_obs[7, i], new_obs[8, i] = o[6], o[7], o[8]
+    if len(ob) == 12:  # the extended observer (a constant of the loop's tuple type)
+        new_obs[9, i], new_obs[10, i], new_obs[11, i] = o[9], o[10], o[11]
+    new_psi[0, i], new_psi[1, i] = res[9][0], res[9][1]
+    fin = (c[0] + c[1] + c[2] + c[3] + res[6] + res[7] + o[0] + o[1] + o[2] + o[3] + o[4]
+           + o[5] + o[6] + o[7] + o[8] + o[9] + o[10] + o[11] + res[9][0] + res[9][1])
+    # off the common path: the exact solution outside the limits, or not finite
+    good[i] = (good[i] and controller_kernel._in_box(w1, w2, dcx, dcy, veh) and math.isfinite(fin))
+
+
+def _staged_vector(trs, p, v, eta, w, tz_a, tzd_a, obs, obs_psi, rp, rpsi, vt, gk, wk, good,
+                   pre, new_tz, new_tzd, new_obs, new_psi, cmd, ach, sat, sing, ok, lo, hi,
+                   stage):
+    """Pass ``stage`` (1: errors, 2: law and the allocation's arithmetic, 3: the rest) over
+    runs lo..hi-1, a vectorised loop (numba's numpy error model: a division by zero gives the
+    IEEE numbers instead of branching out of the loop; such a run is off the common path)."""
+    refp = controller_kernel.reference_tuples(rp)
+    refpsi = (rpsi[0], rpsi[1], rpsi[2])
+    gk = _gains_tuple(gk)
+    ulo, uhi = np.uint64(lo), np.uint64(hi)  # unsigned: no negative-index wrap in the loop
+    if obs.shape[0] == 12:
+        if stage == 1:
+            for i in range(ulo, uhi):
+                _pass_errors(i, trs, p, v, eta, w, tz_a, _obs12(obs, i), refp, refpsi, vt, gk,
+                             wk, sing)
+        elif stage == 2:
+            for i in range(ulo, uhi):
+                _pass_inverse(i, trs, p, v, eta, w, tz_a, tzd_a, _obs12(obs, i), obs_psi, refp,
+                              refpsi, vt, gk, wk, pre)
+        else:
+            for i in range(ulo, uhi):
+                _pass_post(i, trs, p, v, eta, w, tz_a, tzd_a, _obs12(obs, i), obs_psi, refp,
+                           refpsi, vt, gk, wk, good, new_tz, new_tzd, new_obs, new_psi, cmd,
+                           ach, sat, sing, ok)
+    else:
+        if stage == 1:
+            for i in range(ulo, uhi):
+                _pass_errors(i, trs, p, v, eta, w, tz_a, _obs9(obs, i), refp, refpsi, vt, gk,
+                             wk, sing)
+        elif stage == 2:
+            for i in range(ulo, uhi):
+                _pass_inverse(i, trs, p, v, eta, w, tz_a, tzd_a, _obs9(obs, i), obs_psi, refp,
+                              refpsi, vt, gk, wk, pre)
+        else:
+            for i in range(ulo, uhi):
+                _pass_post(i, trs, p, v, eta, w, tz_a, tzd_a, _obs9(obs, i), obs_psi, refp,
+                           refpsi, vt, gk, wk, good, new_tz, new_tzd, new_obs, new_psi, cmd,
+                           ach, sat, sing, ok)
+
+
+def _staged_span(p, v, eta, w, tz_a, tzd_a, obs, obs_psi, rp, rpsi, veh, vt, gk, trs, wk, good,
+                 pre, new_tz, new_tzd, new_obs, new_psi, cmd, ach, sat, sing, ok, lo, hi):
+    """Runs lo..hi-1 of :func:`_update_staged`: the seven passes."""
+    args = (trs, p, v, eta, w, tz_a, tzd_a, obs, obs_psi, rp, rpsi, vt, gk, wk, good, pre,
+            new_tz, new_tzd, new_obs, new_psi, cmd, ach, sat, sing, ok, lo, hi)
+    for i in range(lo, hi):  # libm: the attitude's sines and cosines, fmod
+        a_ok, tr = controller_kernel._angles((eta[0, i], eta[1, i], eta[2, i]), rpsi[0])
+        good[i] = a_ok
+        for j in range(7):
+            trs[j, i] = tr[j]
+    _staged_vector(*args, 1)
+    use_tanh = gk[16] != 0.0
+    eps, epspsi = gk[8], gk[9]
+    for i in range(lo, hi):  # libm: tanh (or sgn)
+        good[i] = good[i] and not sing[i]
+        for j in range(3):
+            wk[_W_RB + j, i] = controller_kernel._robust(wk[_W_R + j, i], eps, use_tanh)
+        wk[_W_RB + 3, i] = controller_kernel._robust(wk[_W_R + 3, i], epspsi, use_tanh)
+    _staged_vector(*args, 2)
+    for i in range(lo, hi):  # libm: the allocation's asin and cos
+        good[i] = good[i] and pre[i]
+        if good[i]:
+            a_ok, cx, cy = controller_kernel._inverse_angles(wk[_W_V2, i], wk[_W_AX, i],
+                                                             wk[_W_EM, i], _col21(vt, i))
+            good[i] = a_ok
+            wk[_W_CX, i], wk[_W_CY, i] = cx, cy
+        else:
+            wk[_W_CX, i], wk[_W_CY, i] = 0.0, 0.0
+    _staged_vector(*args, 3)
+    for i in range(lo, hi):  # the runs off the common path: the scalar update
+        if not good[i]:
+            _update_run(i, p, v, eta, w, tz_a, tzd_a, obs, obs_psi, rp, rpsi, veh, gk, new_tz,
+                        new_tzd, new_obs, new_psi, cmd, ach, sat, sing, ok)
+
+
+#: runs a thread's span of :func:`_update_staged` takes at a time
+SPAN = 256
+
+
+def _update_staged(p, v, eta, w, tz_a, tzd_a, obs, obs_psi, rp, rpsi, veh, vt, gk, trs, wk,
+                   good, pre, new_tz, new_tzd, new_obs, new_psi, cmd, ach, sat, sing, ok):
+    """:func:`_update` in passes (see above), spans of :data:`SPAN` runs over the threads;
+    ``vt`` the vehicle rows as columns (21, N), ``gk`` the gains row zero-padded to
+    :data:`GAINS_LEN`, ``trs`` (7, N), ``wk`` (W_ROWS, N), ``good`` and ``pre`` (N,) work
+    arrays."""
+    n = p.shape[1]
+    for c in prange((n + SPAN - 1) // SPAN):
+        lo = c * SPAN
+        _staged_span(p, v, eta, w, tz_a, tzd_a, obs, obs_psi, rp, rpsi, veh, vt, gk, trs, wk,
+                     good, pre, new_tz, new_tzd, new_obs, new_psi, cmd, ach, sat, sing, ok, lo,
+                     min(n, lo + SPAN))
+
+
+_col3 = jit.njit(_col3, inline="always")
+_col21 = jit.njit(_col21, inline="always")
+_obs12 = jit.njit(_obs12, inline="always")
+_obs9 = jit.njit(_obs9, inline="always")
+_tr = jit.njit(_tr, inline="always")
+_gains_tuple = jit.njit(_gains_tuple, inline="always")
+_errors_of = jit.njit(_errors_of, inline="always")
+_law_of = jit.njit(_law_of, inline="always")
+_pass_errors = jit.njit(_pass_errors, inline="always")
+_pass_inverse = jit.njit(_pass_inverse, inline="always")
+_pass_post = jit.njit(_pass_post, inline="always")
+_staged_vector = jit.njit(_staged_vector, error_model="numpy")
+_staged_span = jit.njit(_staged_span)
+_update_staged = jit.batch_loop(_update_staged)
+
+
 class BatchController:
     """N copies of the paper's discrete controller (see module doc)."""
 
     def __init__(self, vehicles: Sequence[VehicleParams], gains: Gains,
-                 rate_hz: float | None = None, rate_checks: int = 8, name: str = "paper"
-                 ) -> None:
+                 rate_hz: float | None = None, rate_checks: int = 8, name: str = "paper",
+                 passes: bool = True) -> None:
         if not supports(gains):
             raise ValueError("BatchController: output feedback with exact allocation only")
         self.name = name
@@ -152,7 +386,16 @@ class BatchController:
             abs(det_c_eq35(v.weight_N, 0.0, 0.0, v.mass_kg, v.jxx_kg_m2, v.jyy_kg_m2,
                            v.jzz_kg_m2))) for v in vehicles]
         self._veh = np.array(rows)  # (N, 21)
+        # the update in vectorised passes (module doc; False: one scalar update a run), its
+        # vehicle rows as columns and its work arrays
+        self.passes = passes
+        self._veh_t = np.ascontiguousarray(self._veh.T)
+        n = self.n_runs
+        self._work = (np.empty((7, n)), np.empty((W_ROWS, n)), np.empty(n, dtype=np.bool_),
+                      np.empty(n, dtype=np.bool_))
         self._gk = controller_kernel.gains_row(g, self.dt, self.observer, self.yaw_observer)
+        self._gk_pad = np.zeros(max(GAINS_LEN, self._gk.size))
+        self._gk_pad[:self._gk.size] = self._gk
 
     @staticmethod
     def _check_rates(vehicles, gains, rate, limit) -> None:
@@ -220,14 +463,18 @@ class BatchController:
         cmd, ach = np.empty((4, nr)), np.empty((4, nr))
         sat, sing = np.empty(nr, dtype=np.bool_), np.empty(nr, dtype=np.bool_)
         ok = np.empty(nr, dtype=np.bool_)
-        _update(np.array(meas.p_ned_m, dtype=float), np.array(meas.v_ned_m_s, dtype=float),
+        args = (np.array(meas.p_ned_m, dtype=float), np.array(meas.v_ned_m_s, dtype=float),
                 np.array(meas.eta_rad, dtype=float), np.array(meas.omega_frd_rad_s, dtype=float),
                 np.ascontiguousarray(state.t_z_N, dtype=float),
                 np.ascontiguousarray(state.t_z_dot_N_s, dtype=float), obs_p,
                 np.ascontiguousarray(state.obs_psi),
                 np.array(ref.p, dtype=np.float64), np.array(ref.psi, dtype=np.float64),
-                self._veh, self._gk, new_tz, new_tzd, new_obs,
-                new_psi, cmd, ach, sat, sing, ok)
+                self._veh)
+        outs = (new_tz, new_tzd, new_obs, new_psi, cmd, ach, sat, sing, ok)
+        if self.passes:
+            _update_staged(*args, self._veh_t, self._gk_pad, *self._work, *outs)
+        else:
+            _update(*args, self._gk, *outs)
         if not ok.all():
             raise KernelDeclined(self.name, int(np.argmin(ok)))
         return (BatchState(new_tz, new_tzd, new_obs, new_psi),

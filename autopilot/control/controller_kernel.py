@@ -21,6 +21,14 @@ the observer states (a sequence of 3 n values, n = 3 or 4, and of 2), the refere
 (:func:`gains_row`); tuples of floats from both callers (the batched loop makes them from each
 run's column; :func:`update` is inlined there). The tuple returned boxes to Python floats and
 bools, cheaply (the controller's per-call cost is numba's argument dispatch, ~1 us).
+
+:func:`update` is a sequence of stages, each its own inlined function: the libm calls on the
+attitude (:func:`_angles`), the errors and the guard (:func:`_errors`), the robust terms
+(:func:`_robusts`: tanh), the law (:func:`_law`), the allocation (:func:`_allocate`: its
+exact inverse's arithmetic :func:`_inverse_pre`, its libm calls :func:`_inverse_angles`, the
+limits :func:`_in_box`, the saturating search), the integration and observers
+(:func:`_post`). The batched controller runs the same stages as separate passes over the runs,
+the libm ones scalar and the others in vector instructions (:mod:`autopilot.control.batch`).
 """
 
 from __future__ import annotations
@@ -88,55 +96,70 @@ def reference_tuples(rp):
             (rp[4, 0], rp[4, 1], rp[4, 2]))
 
 
+def _inverse_pre(tz, el, em, en, veh):
+    """``inverse_exact`` (ERRATA) up to its first libm call: (ok, Omega1^2, Omega2^2, the sine
+    of delta_cx); ok is False where Python raises (ValueError, ZeroDivisionError) or the
+    solution is not admissible."""
+    s, a, b, g1, g2, d = veh[9], veh[10], veh[11], veh[12], veh[13], veh[14]
+    if d * d == 0.0 or g1 == 0.0 or s == 0.0:
+        return False, -1.0, -1.0, 0.0
+    rho2 = (el * el + em * em) / (d * d)
+    a0 = a * en / g1 - tz / s
+    a1 = -a * g2 / g1
+    aa = b * b - a1 * a1
+    bb = -2.0 * a0 * a1
+    disc = bb * bb + 4.0 * aa * (a0 * a0 + rho2)
+    if disc < 0.0 or 2.0 * aa == 0.0:
+        return False, -1.0, -1.0, 0.0
+    v2 = (-bb + math.sqrt(disc)) / (2.0 * aa)
+    if a0 + a1 * v2 < 0.0 or abs(b) * v2 < math.sqrt(rho2) or v2 <= 0.0:
+        return False, -1.0, -1.0, 0.0
+    v1 = (en - g2 * v2) / g1
+    dbv = d * b * v2
+    if dbv == 0.0:
+        return False, -1.0, -1.0, 0.0
+    ax = -el / dbv
+    if abs(ax) > 1.0:
+        return False, -1.0, -1.0, 0.0
+    return True, v1, v2, ax
+
+
+def _inverse_angles(v2, ax, em, veh):
+    """The rest of ``inverse_exact``, its libm calls: (ok, delta_cx, delta_cy)."""
+    b, d = veh[11], veh[14]
+    vcx = math.asin(ax)
+    dby = d * b * v2 * math.cos(vcx)
+    if dby == 0.0:
+        return False, 0.0, 0.0
+    ay = em / dby
+    if abs(ay) > 1.0:
+        return False, 0.0, 0.0
+    return True, vcx, math.asin(ay)
+
+
+def _in_box(w1, w2, dcx, dcy, veh):
+    """The exact solution within the actuator limits (the allocation keeps it as it is)."""
+    w1lo, w1hi, w2lo, w2hi, dm = veh[15], veh[16], veh[17], veh[18], veh[19]
+    return w1lo <= w1 <= w1hi and w2lo <= w2 <= w2hi and -dm <= dcx <= dm and -dm <= dcy <= dm
+
+
 def _allocate(tz, el, em, en, veh):
     """``Allocator.allocate`` (exact): ((Omega1, Omega2, delta_cx, delta_cy), achieved
     (T_z, L, M, N), (thrust, yaw, omega, delta) saturation flags)."""
     s, a, b, g1, g2, d = veh[9], veh[10], veh[11], veh[12], veh[13], veh[14]
     w1lo, w1hi, w2lo, w2hi, dm, sdm = veh[15], veh[16], veh[17], veh[18], veh[19], veh[20]
-    ok = True
     w1 = -1.0
     w2 = -1.0
     dcx = 0.0
     dcy = 0.0
-    # inverse_exact (ERRATA); where Python raises (ValueError, ZeroDivisionError) ok is False
-    if d * d == 0.0 or g1 == 0.0 or s == 0.0:
-        ok = False
-    else:
-        rho2 = (el * el + em * em) / (d * d)
-        a0 = a * en / g1 - tz / s
-        a1 = -a * g2 / g1
-        aa = b * b - a1 * a1
-        bb = -2.0 * a0 * a1
-        disc = bb * bb + 4.0 * aa * (a0 * a0 + rho2)
-        if disc < 0.0 or 2.0 * aa == 0.0:
-            ok = False
-        else:
-            v2 = (-bb + math.sqrt(disc)) / (2.0 * aa)
-            if a0 + a1 * v2 < 0.0 or abs(b) * v2 < math.sqrt(rho2) or v2 <= 0.0:
-                ok = False
-            else:
-                v1 = (en - g2 * v2) / g1
-                dbv = d * b * v2
-                if dbv == 0.0:
-                    ok = False
-                else:
-                    ax = -el / dbv
-                    if abs(ax) > 1.0:
-                        ok = False
-                    else:
-                        vcx = math.asin(ax)
-                        dby = d * b * v2 * math.cos(vcx)
-                        if dby == 0.0:
-                            ok = False
-                        else:
-                            ay = em / dby
-                            if abs(ay) > 1.0:
-                                ok = False
-                            else:
-                                w1, w2, dcx, dcy = v1, v2, vcx, math.asin(ay)
+    ok, v1, v2, ax = _inverse_pre(tz, el, em, en, veh)
+    if ok:
+        ok, vcx, vcy = _inverse_angles(v2, ax, em, veh)
+        if ok:
+            w1, w2, dcx, dcy = v1, v2, vcx, vcy
     if not ok:
         w1 = -1.0
-    if w1lo <= w1 <= w1hi and w2lo <= w2 <= w2hi and -dm <= dcx <= dm and -dm <= dcy <= dm:
+    if _in_box(w1, w2, dcx, dcy, veh):
         return ((math.sqrt(w1), math.sqrt(w2), dcx, dcy), (tz, el, em, en),
                 (False, False, False, False))
     k = math.cos(dcx) * math.cos(dcy) if w1 >= 0.0 else 1.0
@@ -221,30 +244,40 @@ def _robust(r, eps, use_tanh):
     return 1.0 if r > 0.0 else (-1.0 if r < 0.0 else 0.0)
 
 
-def update(p, v, eta, w, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk):
-    """One ``Controller.update`` (see the module doc). Returns (ok, singular, command,
-    achieved T_z, achieved (L, M, N), saturation flags, new T_z, new T_z', new observer state
-    (12 values, the first 3 n used), new yaw observer state, T_z'', tau, r_p, r_psi, and the
-    output's delta_p2-hat, delta_p3-hat, Phi_p-hat, Phi_psi-hat)."""
-    m, g, jx, jy, jz, m3, deth = veh[0], veh[1], veh[2], veh[3], veh[4], veh[5], veh[6]
-    kp0, kp1, kp2, kpsi0, cp, cpsi = gk[0], gk[1], gk[2], gk[3], gk[4], gk[5]
-    mbar, f2, eps, epspsi, tzmin, tmax = gk[6], gk[7], gk[8], gk[9], gk[10], gk[11]
-    detmin, ka, kr, dt = gk[12], gk[13], gk[14], gk[15]
-    use_tanh, scalar_bound, yaw_obs = gk[16] != 0.0, gk[17] != 0.0, gk[18] != 0.0
-    n = len(obs) // 3
-    phi, theta, psi = eta[0], eta[1], eta[2]
-    wx, wy, wz = w[0], w[1], w[2]
+def _declined():
+    """The update's answer where the kernel cannot take a step (``ok`` False)."""
     z3 = (0.0, 0.0, 0.0)
-    wrap_arg = psi - refpsi[0] + math.pi
+    return (False, False, (0.0, 0.0, 0.0, 0.0), 0.0, z3, (False, False, False, False), 0.0,
+            0.0, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0),
+            0.0, z3, z3, 0.0, z3, z3, z3, 0.0)
+
+
+def _angles(eta, psi_d):
+    """The update's libm calls on the attitude: (ok, (cos phi, sin phi, cos theta, sin theta,
+    cos psi, sin psi, fmod(psi - psi_d + pi, 2 pi))); ok is False where Python's math.cos /
+    math.fmod raise ValueError (an infinite angle): the caller runs Python."""
+    phi, theta, psi = eta[0], eta[1], eta[2]
+    wrap_arg = psi - psi_d + math.pi
     if math.isinf(phi) or math.isinf(theta) or math.isinf(psi) or math.isinf(wrap_arg):
-        # Python's math.cos / math.fmod raise ValueError here: the caller runs Python
-        return (False, False, (0.0, 0.0, 0.0, 0.0), 0.0, z3, (False, False, False, False), 0.0,
-                0.0, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0),
-                0.0, z3, z3, 0.0, z3, z3, z3, 0.0)
-    # rotation_rows
+        return False, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(theta), math.sin(theta)
     cps, sps = math.cos(psi), math.sin(psi)
+    return True, (cf, sf, ct, st, cps, sps, np.fmod(wrap_arg, 2.0 * math.pi))  # as math.fmod
+
+
+def _errors(tr, p, v, eta, w, tz, obs, refp, refpsi, veh, gk):
+    """The tracking errors from the attitude's sines and cosines ``tr`` (:func:`_angles`):
+    (singular, rotation rows (9), d0, d1, d2, d3, Phi_p-hat, r_p (3-tuples), dpsi1, r_psi)."""
+    m3, deth = veh[5], veh[6]
+    jx, jy, jz = veh[2], veh[3], veh[4]
+    kp0, kp1, kp2, kpsi0 = gk[0], gk[1], gk[2], gk[3]
+    tzmin, tmax, detmin = gk[10], gk[11], gk[12]
+    n = len(obs) // 3
+    phi, theta = eta[0], eta[1]
+    wy, wz = w[1], w[2]
+    cf, sf, ct, st, cps, sps, a_ = tr
+    # rotation_rows
     r0, r1, r2 = ct * cps, sf * st * cps - cf * sps, cf * st * cps + sf * sps
     r3, r4, r5 = ct * sps, sf * st * sps + cf * cps, cf * st * sps - sf * cps
     r6, r7, r8 = -st, sf * ct, cf * ct
@@ -262,7 +295,6 @@ def update(p, v, eta, w, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk):
     ry = kp0 * d0y + kp1 * d1y + kp2 * d2y + d3y
     rz = kp0 * d0z + kp1 * d1z + kp2 * d2z + d3z
     # yaw_errors_eq22_25 (wrap_pi), filtered_yaw_error_eq23, det_c_eq35
-    a_ = np.fmod(wrap_arg, 2.0 * math.pi)  # exact, as math.fmod
     if a_ <= 0.0:
         a_ += 2.0 * math.pi
     dpsi0 = a_ - math.pi
@@ -271,23 +303,61 @@ def update(p, v, eta, w, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk):
     det = -tz * tz * cf / (m3 * jx * jy * jz * ct)
     singular = (abs(tz) < tzmin or abs(phi) > tmax or abs(theta) > tmax
                 or abs(det) < detmin * deth)
-    if singular:
-        # safe_moments, allocation at -m g, observers at the model's values
-        tzh = -m * g
-        tau = (-jx * (ka * phi + kr * wx), -jy * (ka * theta + kr * wy), -jz * kr * wz)
-        cmd, ach, sat = _allocate(tzh, tau[0], tau[1], tau[2], veh)
-        k = tzh / m
-        kd = 0.0 / m
-        e2x, e2y, e2z = k * r2 - refp[2][0], k * r5 - refp[2][1], k * r8 + g - refp[2][2]
-        e3x = kd * r2 + k * (r0 * wy - r1 * wx) - refp[3][0]
-        e3y = kd * r5 + k * (r3 * wy - r4 * wx) - refp[3][1]
-        e3z = kd * r8 + k * (r6 * wy - r7 * wx) - refp[3][2]
-        if n == 4:
-            ob = (d1x, e2x, e3x, 0.0, d1y, e2y, e3y, 0.0, d1z, e2z, e3z, 0.0)
-        else:
-            ob = (d1x, e2x, e3x, d1y, e2y, e3y, d1z, e2z, e3z, 0.0, 0.0, 0.0)
-        return (True, True, cmd, ach[0], (ach[1], ach[2], ach[3]), sat, tzh, 0.0, ob,
-                (dpsi1, 0.0), 0.0, tau, (rx, ry, rz), rpsi, z3, z3, z3, 0.0)
+    return (singular, (r0, r1, r2, r3, r4, r5, r6, r7, r8), (d0x, d0y, d0z), (d1x, d1y, d1z),
+            (d2x, d2y, d2z), (d3x, d3y, d3z), (phx, phy, phz), (rx, ry, rz), dpsi1, rpsi)
+
+
+def _singular(e, eta, w, refp, veh, gk, n):
+    """The update where the guard trips (``safe_moments``, allocation at -m g, observers at the
+    model's values); ``e`` = :func:`_errors`, ``n`` the observer's states per axis."""
+    m, g, jx, jy, jz = veh[0], veh[1], veh[2], veh[3], veh[4]
+    ka, kr = gk[13], gk[14]
+    phi, theta = eta[0], eta[1]
+    wx, wy, wz = w[0], w[1], w[2]
+    z3 = (0.0, 0.0, 0.0)
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = e[1]
+    d1x, d1y, d1z = e[3]
+    dpsi1 = e[8]
+    tzh = -m * g
+    tau = (-jx * (ka * phi + kr * wx), -jy * (ka * theta + kr * wy), -jz * kr * wz)
+    cmd, ach, sat = _allocate(tzh, tau[0], tau[1], tau[2], veh)
+    k = tzh / m
+    kd = 0.0 / m
+    e2x, e2y, e2z = k * r2 - refp[2][0], k * r5 - refp[2][1], k * r8 + g - refp[2][2]
+    e3x = kd * r2 + k * (r0 * wy - r1 * wx) - refp[3][0]
+    e3y = kd * r5 + k * (r3 * wy - r4 * wx) - refp[3][1]
+    e3z = kd * r8 + k * (r6 * wy - r7 * wx) - refp[3][2]
+    if n == 4:
+        ob = (d1x, e2x, e3x, 0.0, d1y, e2y, e3y, 0.0, d1z, e2z, e3z, 0.0)
+    else:
+        ob = (d1x, e2x, e3x, d1y, e2y, e3y, d1z, e2z, e3z, 0.0, 0.0, 0.0)
+    return (True, True, cmd, ach[0], (ach[1], ach[2], ach[3]), sat, tzh, 0.0, ob,
+            (dpsi1, 0.0), 0.0, tau, e[7], e[9], z3, z3, z3, 0.0)
+
+
+def _robusts(r, rpsi, gk):
+    """``robust_eq43`` of the three filtered errors and the yaw's (libm's tanh, or sgn)."""
+    eps, epspsi, use_tanh = gk[8], gk[9], gk[16] != 0.0
+    return (_robust(r[0], eps, use_tanh), _robust(r[1], eps, use_tanh),
+            _robust(r[2], eps, use_tanh), _robust(rpsi, epspsi, use_tanh))
+
+
+def _law(tr, e, rb, w, tz, tzd, obs_psi, refp, refpsi, veh, gk):
+    """The law from the errors ``e`` (:func:`_errors`) and the robust terms ``rb``
+    (:func:`_robusts`): (tau (3), T_z'', the snap drift (3), the yaw drift)."""
+    m, jx, jy, jz = veh[0], veh[2], veh[3], veh[4]
+    kp0, kp1, kp2, kpsi0, cp, cpsi = gk[0], gk[1], gk[2], gk[3], gk[4], gk[5]
+    mbar, f2 = gk[6], gk[7]
+    scalar_bound, yaw_obs = gk[17] != 0.0, gk[18] != 0.0
+    wx, wy, wz = w[0], w[1], w[2]
+    cf, sf, ct, st = tr[0], tr[1], tr[2], tr[3]
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = e[1]
+    d1x, d1y, d1z = e[3]
+    d2x, d2y, d2z = e[4]
+    d3x, d3y, d3z = e[5]
+    phx, phy, phz = e[6]
+    rx, ry, rz = e[7]
+    dpsi1, rpsi = e[8], e[9]
     # snap_drift_eq20
     gx = (jz - jy) * wy * wz / jx
     gy = (jx - jz) * wz * wx / jy
@@ -317,9 +387,7 @@ def update(p, v, eta, w, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk):
         thy = (a * (abs(r4) * ix + abs(r3) * iy) + f2) / m
         thz = (a * (abs(r7) * ix + abs(r6) * iy) + f2) / m
     # x1_eq34_46 with robust_eq43
-    robx = _robust(rx, eps, use_tanh)
-    roby = _robust(ry, eps, use_tanh)
-    robz = _robust(rz, eps, use_tanh)
+    robx, roby, robz, robpsi = rb
     pd4 = refp[4]
     x1x = (-drx - robx * thx - cp * rx - (kp0 * d1x + kp1 * d2x + kp2 * d3x) + pd4[0] - phx)
     x1y = (-dry - roby * thy - cp * ry - (kp0 * d1y + kp1 * d2y + kp2 * d3y) + pd4[1] - phy)
@@ -327,8 +395,7 @@ def update(p, v, eta, w, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk):
     # theta_psi_errata3, x2_eq34_46
     thpsi = mbar * (abs(sf) / jy + abs(cf) / jz) / ct
     php = obs_psi[1] if yaw_obs else 0.0
-    x2 = (-ydrift - _robust(rpsi, epspsi, use_tanh) * thpsi - cpsi * rpsi - kpsi0 * dpsi1
-          + refpsi[2] - php)
+    x2 = (-ydrift - robpsi * thpsi - cpsi * rpsi - kpsi0 * dpsi1 + refpsi[2] - php)
     # solve_eq33
     y0 = m * (r0 * x1x + r3 * x1y + r6 * x1z)
     y1 = m * (r1 * x1x + r4 * x1y + r7 * x1z)
@@ -336,8 +403,22 @@ def update(p, v, eta, w, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk):
     uy = y0 / tz
     ux = -y1 / tz
     uz = (x2 * ct - sf * uy) / cf
-    tau = (jx * ux, jy * uy, jz * uz)
-    cmd, ach, sat = _allocate(tz, tau[0], tau[1], tau[2], veh)
+    return (jx * ux, jy * uy, jz * uz), tzdd, (drx, dry, drz), ydrift
+
+
+def _post(tr, e, lw, cmd, ach, sat, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk):
+    """The update after the allocation: T_z, T_z' over one period with anti-windup, chi
+    (Eq. 37) with the achieved moments, the observers (Eq. 38): the update's answer."""
+    m, jx, jy, jz = veh[0], veh[2], veh[3], veh[4]
+    dt, yaw_obs = gk[15], gk[18] != 0.0
+    n = len(obs) // 3
+    cf, sf, ct = tr[0], tr[1], tr[2]
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = e[1]
+    d1x, d1y, d1z = e[3]
+    dpsi1 = e[8]
+    tau, tzdd, dr, ydrift = lw
+    drx, dry, drz = dr
+    pd4 = refp[4]
     ta0, ta1, ta2 = ach[1], ach[2], ach[3]
     # T_z, T_z' over one period, anti-windup
     tz1 = tz + dt * tzd + 0.5 * dt * dt * tzdd
@@ -384,14 +465,42 @@ def update(p, v, eta, w, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk):
     else:
         psi_new = (obs_psi[0], obs_psi[1])
     return (True, False, cmd, ach[0], (ta0, ta1, ta2), sat, tz1, tzd1, ob, psi_new, tzdd,
-            tau, (rx, ry, rz), rpsi, (d2x, d2y, d2z), (d3x, d3y, d3z), (phx, phy, phz),
-            obs_psi[1])
+            tau, e[7], e[9], e[4], e[5], e[6], obs_psi[1])
+
+
+def update(p, v, eta, w, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk):
+    """One ``Controller.update`` (see the module doc). Returns (ok, singular, command,
+    achieved T_z, achieved (L, M, N), saturation flags, new T_z, new T_z', new observer state
+    (12 values, the first 3 n used), new yaw observer state, T_z'', tau, r_p, r_psi, and the
+    output's delta_p2-hat, delta_p3-hat, Phi_p-hat, Phi_psi-hat). Its stages (:func:`_angles`,
+    :func:`_errors`, :func:`_robusts`, :func:`_law`, :func:`_allocate`, :func:`_post`) are
+    the ones the batched controller runs as separate passes over the runs."""
+    ok, tr = _angles(eta, refpsi[0])
+    if not ok:
+        return _declined()
+    e = _errors(tr, p, v, eta, w, tz, obs, refp, refpsi, veh, gk)
+    if e[0]:
+        return _singular(e, eta, w, refp, veh, gk, len(obs) // 3)
+    lw = _law(tr, e, _robusts(e[7], e[9], gk), w, tz, tzd, obs_psi, refp, refpsi, veh, gk)
+    tau = lw[0]
+    cmd, ach, sat = _allocate(tz, tau[0], tau[1], tau[2], veh)
+    return _post(tr, e, lw, cmd, ach, sat, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk)
 
 
 reference_tuples = jit.njit(reference_tuples, inline="always")
+_inverse_pre = jit.njit(_inverse_pre, inline="always")
+_inverse_angles = jit.njit(_inverse_angles, inline="always")
+_in_box = jit.njit(_in_box, inline="always")
 _allocate = jit.njit(_allocate)
-_pymax = jit.njit(_pymax)
-_pymin = jit.njit(_pymin)
+_pymax = jit.njit(_pymax, inline="always")
+_pymin = jit.njit(_pymin, inline="always")
 _zoh_row = jit.njit(_zoh_row, inline="always")
 _robust = jit.njit(_robust, inline="always")
+_declined = jit.njit(_declined, inline="always")
+_angles = jit.njit(_angles, inline="always")
+_errors = jit.njit(_errors, inline="always")
+_singular = jit.njit(_singular, inline="always")
+_robusts = jit.njit(_robusts, inline="always")
+_law = jit.njit(_law, inline="always")
+_post = jit.njit(_post, inline="always")
 update = jit.njit(update, inline="always")
