@@ -108,6 +108,7 @@ class _Noise:
         self.block = block
         self._buf = np.zeros((12, self.idx.size, block))
         self._used = block
+        self._zeros = None
 
     def _draws(self) -> np.ndarray:
         """(12, N) standard normals for this step (zeros for noise-free runs)."""
@@ -139,7 +140,12 @@ class _Noise:
         ``euler_from_quat`` then :meth:`corrupt` give, in one compiled pass (:func:`_measure`)
         with the same draws."""
         n = x.shape[1]
-        z = self._draws() if self.active else np.zeros((12, n))
+        if self.active:
+            z = self._draws()
+        else:  # noise-free runs read no normals: one array of zeros for every step
+            if self._zeros is None:
+                self._zeros = np.zeros((12, n))
+            z = self._zeros
         eta, out = np.empty((3, n)), np.empty((12, n))
         _measure(x, z, self.level, self.fp, self.fv, self.fe, self.fw, self.ref, eta, out)
         return eta, out

@@ -37,9 +37,11 @@ def test_sweep_figure_at_rates_of_exactly_1_and_0(tmp_path):
 
 
 def test_shipped_sweep_specs_parse():
-    for name in ("dryden_sweep.toml", "load_sweep.toml", "quick.toml"):
+    for name in ("dryden_sweep.toml", "load_sweep.toml", "quick.toml", "large.toml"):
         spec = load_spec(SPECS / name)
         assert spec.samples >= 128
+    large = load_spec(SPECS / "large.toml")
+    assert (large.samples, large.duration_s, large.controllers) == (100_000, 10.0, ("robust",))
     s = load_spec(SPECS / "load_sweep.toml")
     assert s.sweep.variable == "loads.force_amplitude_N" and s.sweep.min_success == 0.9
 
