@@ -200,12 +200,15 @@ def stage_profile(scenario: str, preset: str, seconds: float) -> tuple[dict, flo
 
 def round_trip_floors(n: int) -> dict[str, float]:
     """Median round trip (s) of a 200-byte ping-pong between two processes, no physics and no
-    codec (bench/bench_zenoh.py): TCP loopback, the project's ZenohLink, zenoh's own FIFO."""
+    codec (bench/bench_zenoh.py): TCP loopback, the project's ZenohLink (ground-station
+    links) and SimZenohLink (the sim link), zenoh's own FIFO."""
     sys.path.insert(0, str(ROOT / "bench"))
     import bench_zenoh as bz
 
     return {"TCP loopback (TcpStream)": float(np.median(bz.bench_tcp(n, 200))),
             "zenoh link (ZenohLink, peer)": float(np.median(bz.bench_zenoh_link(n, 200))),
+            "zenoh sim link (SimZenohLink, peer)":
+                float(np.median(bz.bench_zenoh_link(n, 200, "simlink"))),
             "zenoh raw (FIFO handler, peer)": float(np.median(bz.bench_zenoh_raw(n, 200)))}
 
 

@@ -4,7 +4,10 @@
 
 Prints round trips per second and the round-trip latency (median, p99) of:
   tcp          glmav.mav.links TcpStream, select-based wait (the sim link today)
-  zenoh link   glmav.mav.zenoh_link.ZenohLink (callback -> drop-oldest queue -> self-pipe wait)
+  zenoh link   glmav.mav.zenoh_link.ZenohLink (callback -> drop-oldest queue -> condition wait),
+               the ground-station links
+  zenoh sim link  glmav.mav.zenoh_link.SimZenohLink (zenoh's RingChannel, blocking recv with
+               the GIL released, a watchdog for the timeout), the sim link
   zenoh raw    zenoh's own FIFO handler with a blocking recv() on both sides (the floor for
                Python zenoh), with the project's low-latency transport and with zenoh's standard one
 The echo process is this script started again with --echo.
@@ -26,7 +29,7 @@ sys.path.insert(0, str(ROOT))
 
 from glmav.mav.links import TcpServer, tcp_connect  # noqa: E402
 from glmav.mav.zenoh_config import ZenohOptions, build_config  # noqa: E402
-from glmav.mav.zenoh_link import ZenohLink  # noqa: E402
+from glmav.mav.zenoh_link import SimZenohLink, ZenohLink  # noqa: E402
 
 PAYLOAD = bytes(range(200))
 PING, PONG = "bench/ping", "bench/pong"
@@ -56,8 +59,8 @@ def echo(kind: str, where: str, n: int) -> None:
         s.flush(5.0)
         time.sleep(0.2)
         s.close()
-    elif kind == "link":
-        link = ZenohLink(ZenohOptions(connect=(where,)), PONG, PING, split_frames=False).open()
+    elif kind in LINKS:
+        link = LINKS[kind](ZenohOptions(connect=(where,)), PONG, PING, split_frames=False).open()
         running = True
         while running and link.wait(10.0):
             for smp in link.recv_samples():
@@ -109,10 +112,13 @@ def bench_tcp(n: int, warmup: int) -> np.ndarray:
     return rtt[warmup:]
 
 
-def bench_zenoh_link(n: int, warmup: int) -> np.ndarray:
-    kind = "link"
+LINKS = {"link": ZenohLink, "simlink": SimZenohLink}
+
+
+def bench_zenoh_link(n: int, warmup: int, kind: str = "link") -> np.ndarray:
+    """Ping-pong through the project's link class ``LINKS[kind]`` on both sides."""
     ep = f"tcp/127.0.0.1:{_free_port()}"
-    link = ZenohLink(ZenohOptions(listen=(ep,)), PING, PONG, split_frames=False).open()
+    link = LINKS[kind](ZenohOptions(listen=(ep,)), PING, PONG, split_frames=False).open()
     child = _spawn(kind, ep, 0)
     # declarations take a moment to propagate: ping every 50 ms until the first pong
     deadline = time.monotonic() + 20.0
@@ -182,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     benches = {
         "tcp loopback": bench_tcp,
         "zenoh link (peer)": bench_zenoh_link,
+        "zenoh sim link (peer)": lambda n, w: bench_zenoh_link(n, w, "simlink"),
         "zenoh raw (peer)": bench_zenoh_raw,
         "zenoh raw, std transport": lambda n, w: bench_zenoh_raw(n, w, lowlatency=False),
     }

@@ -453,6 +453,171 @@ class GcsZenohLink(ZenohLink):
                 self.send_to(t, raw)
 
 
+class SimZenohLink(ZenohLink):
+    """The sim link's :class:`ZenohLink`: samples wait in zenoh's own bounded ring
+    (``zenoh.handlers.RingChannel`` of ``queue_len`` samples, the oldest dropped when full)
+    instead of going through a Python callback, and ``wait`` blocks in zenoh's ``recv`` with
+    the GIL released.
+
+    The callback costs every sample a GIL hand-over between zenoh's thread and the main one
+    (~90 us of CPU per sample on each side, bench/bench_zenoh.py); here zenoh's thread never
+    runs Python. zenoh's ``recv`` has no timeout, so ``wait(timeout)`` gets one from a watchdog
+    thread (started by the first blocking wait, ticking every ``WATCH_TICK_S``) that publishes
+    a wake sample, on this session only, to the link's own key when the wait's deadline has
+    passed, or when the publisher's matching status changes. Wake samples carry
+    ``WAKE_ATTACHMENT`` and the number of the wait they end; they never reach the caller.
+    Not selectable (no ``fileno``); ``stats.dropped_queue`` stays 0 (zenoh's ring does not say
+    what it dropped)."""
+
+    WATCH_TICK_S = 0.01  # the watchdog looks at the armed deadline at least this often
+    WAKE_ATTACHMENT = b"glmav-wake"
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._held: list[zenoh.Sample] = []  # received by wait(), not yet handed out
+        self._wait_no = 0  # number of the current blocking wait
+        self._armed: tuple[int, float] | None = None  # (wait number, monotonic deadline)
+        self._wake_pub = None
+        self._watchdog: threading.Thread | None = None
+        self._stop = threading.Event()
+
+    def declare_subscriber(self) -> None:
+        assert self.session is not None, "open() first"
+        if self._sub is None and self.sub_key is not None:
+            self._wake_pub = self.session.declare_publisher(
+                self.sub_key, allowed_destination=zenoh.Locality.SESSION_LOCAL)
+            self._sub = self.session.declare_subscriber(
+                self.sub_key, zenoh.handlers.RingChannel(self.options.queue_len))
+
+    def close(self) -> None:
+        if self._watchdog is not None:
+            self._stop.set()
+            self._watchdog.join()
+            self._watchdog = None
+        if self._wake_pub is not None:
+            try:
+                self._wake_pub.undeclare()
+            except zenoh.ZError:
+                pass
+            self._wake_pub = None
+        self._held = []
+        super().close()
+
+    # -- the watchdog --
+
+    def _on_matching(self, status) -> None:
+        self.matched = bool(status.matching)
+        armed = self._armed
+        if armed is not None:
+            self._armed = (armed[0], 0.0)  # end the current wait: the caller looks at matched
+
+    def _watch(self) -> None:
+        """Watchdog thread: wake the blocking wait whose deadline has passed (once per wait)."""
+        woken = 0
+        tick = self.WATCH_TICK_S
+        stop = self._stop
+        while not stop.is_set():
+            armed = self._armed
+            sleep_s = tick
+            if armed is not None and armed[0] > woken:
+                left = armed[1] - time.monotonic()
+                if left <= 0.0:
+                    woken = armed[0]
+                    try:
+                        self._wake_pub.put(armed[0].to_bytes(8, "little"),
+                                           attachment=self.WAKE_ATTACHMENT)
+                    except (zenoh.ZError, AttributeError):
+                        return  # closed under us
+                else:
+                    sleep_s = min(tick, left)
+            stop.wait(sleep_s)
+
+    def _is_wake(self, sample: zenoh.Sample) -> bool:
+        att = sample.attachment
+        return att is not None and att.to_bytes() == self.WAKE_ATTACHMENT
+
+    # -- receive --
+
+    def _take(self) -> list[zenoh.Sample]:
+        """Every sample waiting now (held by wait() and in zenoh's ring), wakes left out."""
+        out, self._held = self._held, []
+        sub = self._sub
+        if sub is not None:
+            try_recv = sub.try_recv
+            while (s := try_recv()) is not None:
+                if not self._is_wake(s):
+                    out.append(s)
+        self.stats.samples_received += len(out)
+        return out
+
+    def recv_samples(self) -> list[ZenohSample]:
+        out = []
+        for s in self._take():
+            key = str(s.key_expr)
+            att = s.attachment
+            out.append(ZenohSample(key, sysid_of_key(key), s.payload.to_bytes(),
+                                   None if att is None else att.to_bytes()))
+        return out
+
+    def recv_payloads(self, spin_s: float = 0.0) -> list[bytes]:
+        """The payloads waiting now, oldest first; when none, poll zenoh's ring without
+        sleeping for up to ``spin_s`` s first (lockstep: see TcpStream.recv_spin)."""
+        if spin_s > 0.0 and not self._held and self._sub is not None:
+            try_recv = self._sub.try_recv
+            end = time.perf_counter() + spin_s
+            while time.perf_counter() < end:
+                s = try_recv()
+                if s is not None:
+                    if not self._is_wake(s):
+                        self._held.append(s)
+                        break
+        return [s.payload.to_bytes() for s in self._take()]
+
+    def pending(self) -> int:
+        """Samples held by wait() (zenoh's ring cannot be counted without taking them)."""
+        return len(self._held)
+
+    def fileno(self) -> int:
+        raise TypeError("the zenoh sim link is not selectable: use wait()")
+
+    def wait(self, timeout: float) -> bool:
+        """Block until a sample is waiting or ``timeout`` s pass (give or take the watchdog's
+        tick, or until the publisher's matching status changes); True when one is."""
+        if self._held:
+            return True
+        sub = self._sub
+        if sub is None:
+            time.sleep(max(timeout, 0.0))
+            return False
+        while (s := sub.try_recv()) is not None:
+            if not self._is_wake(s):
+                self._held.append(s)
+                return True
+        if timeout <= 0.0:
+            return False
+        if self._watchdog is None:
+            self._stop.clear()
+            self._watchdog = threading.Thread(target=self._watch, name="zenoh-sim-wait",
+                                              daemon=True)
+            self._watchdog.start()
+        self._wait_no += 1
+        n = self._wait_no
+        self._armed = (n, time.monotonic() + timeout)
+        try:
+            while True:
+                try:
+                    s = sub.recv()  # GIL released until a sample (or a wake) comes
+                except zenoh.ZError:
+                    return False  # the subscriber or the session went away
+                if not self._is_wake(s):
+                    self._held.append(s)
+                    return True
+                if int.from_bytes(s.payload.to_bytes(), "little") == n:
+                    return False  # this wait's own wake: timed out
+        finally:
+            self._armed = None
+
+
 # --- role helpers -------------------------------------------------------------------------------
 
 
@@ -478,8 +643,8 @@ def gcs_link(options: ZenohOptions, sysid: int | None = None) -> GcsZenohLink:
 def sitl_sim_link(options: ZenohOptions, sysid: int | None = None) -> ZenohLink:
     """Simulator side of the sim link: publishes ``.../sim/sensor``, receives ``.../actuator``."""
     s = _vehicle_sysid(options, sysid)
-    return ZenohLink(options, key_sim_sensor(s), key_sim_actuator(s), split_frames=False,
-                     congestion=zenoh.CongestionControl.BLOCK)
+    return SimZenohLink(options, key_sim_sensor(s), key_sim_actuator(s), split_frames=False,
+                        congestion=zenoh.CongestionControl.BLOCK)
 
 
 def autopilot_sim_link(options: ZenohOptions, sysid: int | None = None, *,
@@ -487,5 +652,5 @@ def autopilot_sim_link(options: ZenohOptions, sysid: int | None = None, *,
     """Autopilot side of the sim link: publishes ``.../sim/actuator``, receives ``.../sensor``.
     ``subscribe=False``: call ``declare_subscriber()`` later (once the simulator is there)."""
     s = _vehicle_sysid(options, sysid)
-    return ZenohLink(options, key_sim_actuator(s), key_sim_sensor(s), split_frames=False,
-                     congestion=zenoh.CongestionControl.BLOCK, subscribe=subscribe)
+    return SimZenohLink(options, key_sim_actuator(s), key_sim_sensor(s), split_frames=False,
+                        congestion=zenoh.CongestionControl.BLOCK, subscribe=subscribe)
