@@ -96,14 +96,44 @@ class ZenohSimStream:
         return out
 
     def recv_step(self, core, spin_s: float = 0.0) -> tuple[int, bytes]:
-        """``TcpSimStream.recv_step`` over zenoh: the frames of :meth:`recv_frames`."""
-        frames = self.recv_frames(spin_s)
-        return len(frames), core.handle(frames) if frames else b""
+        """``TcpSimStream.recv_step`` over zenoh: each sample through ``core.handle_bytes``
+        (the compiled scan and decode, as on TCP), then what a cut frame at its end hid
+        (``flush``) through ``core.handle``: the frames and answers of :meth:`recv_frames`."""
+        payloads = self.link.recv_payloads(spin_s)
+        if not payloads:
+            self.check()
+            return 0, b""
+        p = self.parser
+        n, out = 0, b""
+        for data in payloads:
+            k, reply = core.handle_bytes(p, data)
+            rest = p.flush() if p.buffered else []
+            if rest:
+                reply += core.handle(rest)
+            n += k + len(rest)
+            out += reply
+        return n, out
 
     def recv_answer(self, wire, want_usec: int | None, spin_s: float = 0.0):
-        """``TcpSimStream.recv_answer`` over zenoh: the frames of :meth:`recv_frames`."""
-        frames = self.recv_frames(spin_s)
-        return len(frames), wire.actuator_command(frames, want_usec) if frames else None
+        """``TcpSimStream.recv_answer`` over zenoh: each sample through ``wire.answer`` (the
+        compiled scan and decode), then what ``flush`` finds behind a cut frame at its end
+        through ``wire.actuator_command``: the command of :meth:`recv_frames`' frames."""
+        payloads = self.link.recv_payloads(spin_s)
+        if not payloads:
+            self.check()
+            return 0, None
+        p = self.parser
+        n, cmd = 0, None
+        for data in payloads:
+            k, got = wire.answer(p, data, want_usec)
+            rest = p.flush() if p.buffered else []
+            if rest:
+                later = wire.actuator_command(rest, want_usec)
+                got = got if later is None else later
+            n += k + len(rest)
+            if got is not None:
+                cmd = got
+        return n, cmd
 
     def send(self, data: bytes) -> None:
         self.link.send(data)
