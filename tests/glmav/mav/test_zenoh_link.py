@@ -3,6 +3,7 @@ routing by target_system, garbage on the keys, telemetry JSON, the sim link, the
 
 import json
 import time
+from dataclasses import replace as dataclass_replace
 
 import numpy as np
 import pytest
@@ -312,3 +313,100 @@ def test_wait_times_out_without_data(timeout):
         assert v.wait(timeout) is False
         assert_allclose(time.monotonic() - t0, timeout, atol=0.1)
         assert v.recv() == b""
+
+
+# --- the sim link's receive: zenoh's ring, a blocking recv, the watchdog's wake ---------------
+
+
+def _sim_pair(queue_len: int = 4096):
+    """(simulator link, autopilot link) of sysid 4 in two sessions, subscribed, and matched."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    sitl = zl.sitl_sim_link(ZenohOptions(listen=(ep,), session="s", queue_len=queue_len), 4)
+    ap = zl.autopilot_sim_link(ZenohOptions(connect=(ep,), session="p", queue_len=queue_len), 4)
+    sitl.open()
+    ap.open()
+    sitl.watch_matching()
+    ap.watch_matching()
+    end = time.monotonic() + TIMEOUT
+    while not (sitl.matched and ap.matched):
+        assert time.monotonic() < end, "the sim link never matched"
+        time.sleep(0.01)
+    return sitl, ap
+
+
+def test_sim_link_receives_through_zenohs_ring_not_a_callback():
+    sitl, ap = _sim_pair()
+    try:
+        assert isinstance(sitl, zl.SimZenohLink) and isinstance(ap, zl.SimZenohLink)
+        with pytest.raises(TypeError, match="not selectable"):
+            sitl.fileno()
+        steps = [_heartbeat(4, seq=k) for k in range(3)]
+        assert _send_until_received(sitl, steps[0], ap)
+        for s in steps:
+            sitl.send(s)
+        got = []
+        end = time.monotonic() + TIMEOUT
+        while len(got) < 3 and time.monotonic() < end:
+            if ap.wait(0.1):
+                got += ap.recv_payloads()
+        assert got == steps  # in order, each once
+    finally:
+        sitl.close()
+        ap.close()
+
+
+@pytest.mark.parametrize("timeout", [0.0, 0.05, 0.2])
+def test_sim_link_wait_times_out_and_its_wakes_never_surface(timeout):
+    sitl, ap = _sim_pair()
+    try:
+        for _ in range(3):  # each wait times out on its own wake, not on an earlier one
+            t0 = time.monotonic()
+            assert ap.wait(timeout) is False
+            assert_allclose(time.monotonic() - t0, timeout, atol=0.1)
+        time.sleep(0.05)  # a late wake of the last wait lands in the ring
+        assert ap.recv_payloads() == [] and ap.recv() == b""
+        step = _heartbeat(4, seq=9)
+        samples = _send_until_received(sitl, step, ap)
+        assert samples and all(s.payload == step for s in samples)
+    finally:
+        sitl.close()
+        ap.close()
+
+
+@pytest.mark.parametrize("queue_len, n", [(1, 5), (4, 10), (16, 16)])
+def test_sim_link_ring_keeps_the_newest_samples(queue_len, n):
+    sitl, ap = _sim_pair(queue_len)
+    # a callback link in the autopilot's session counts what reached it (and the ring)
+    counter = zl.ZenohLink(dataclass_replace(ap.options, queue_len=64), None, ap.sub_key).open()
+    try:
+        assert _send_until_received(sitl, _heartbeat(4), ap)
+        while counter.recv_samples():
+            pass
+        base = counter.stats.samples_received
+        for k in range(n):
+            sitl.send(_heartbeat(4, seq=k))
+        end = time.monotonic() + TIMEOUT
+        while counter.stats.samples_received < base + n and time.monotonic() < end:
+            time.sleep(0.01)
+        time.sleep(0.05)  # the ring is filled in the same dispatch
+        seqs = [codec.decode_frame(p).seq for p in ap.recv_payloads()]
+        assert seqs == list(range(max(0, n - queue_len), n))
+    finally:
+        counter.close()
+        sitl.close()
+        ap.close()
+
+
+def test_sim_link_wait_ends_when_the_other_end_leaves():
+    sitl, ap = _sim_pair()
+    try:
+        assert _send_until_received(ap, _command_long(4), sitl)
+        ap.close()
+        t0 = time.monotonic()
+        while sitl.matched and time.monotonic() - t0 < TIMEOUT:
+            assert sitl.wait(TIMEOUT) is False  # ended by the matching change, not the timeout
+        assert not sitl.matched
+        assert time.monotonic() - t0 < TIMEOUT / 2
+    finally:
+        sitl.close()
+        ap.close()
