@@ -240,8 +240,8 @@ class SimLinkClient:
 
 
     def _wait_zenoh(self, stream, gcs_fds: list) -> list:
-        """The zenoh sim link wakes a condition variable (faster than select on its self-pipe):
-        wait on it, and look at the ground-station links every GCS_POLL_S."""
+        """The zenoh sim link is not selectable (it waits in zenoh's own recv): wait on it,
+        and look at the ground-station links every GCS_POLL_S."""
         r = [_ZENOH_SIM] if stream.wait(0.02 if gcs_fds else 0.1) else []
         now = time.monotonic()
         if gcs_fds and now >= self._next_gcs_poll:

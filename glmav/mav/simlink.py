@@ -70,7 +70,7 @@ class ZenohSimStream:
     """The zenoh sim link seen as one connection (see the module doc)."""
 
     resend_s = 0.1  # before lockstep: repeat the first sensor frames (answers are idempotent)
-    selectable = False  # prefer wait(): a condition variable wakes faster than the self-pipe
+    selectable = False  # wait() only: the sim link waits in zenoh's recv (SimZenohLink)
 
     def __init__(self, link, describe: str):
         self.link = link

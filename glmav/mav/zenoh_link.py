@@ -6,11 +6,14 @@ declares the publisher and the subscriber; ``close()`` undeclares them and relea
 
 Received samples go through a zenoh callback (a zenoh thread) into a bounded queue that drops the
 oldest sample when full (``stats.dropped_queue``). ``recv()`` never blocks; ``wait(timeout)``
-blocks on a self-pipe, which ``fileno()`` exposes for ``select`` next to sockets. Payloads are not
-parsed here: consumers parse (and count garbage) with :class:`glmav.mav.codec.StreamParser`.
+blocks on a condition variable; ``fileno()`` (a self-pipe) serves ``select`` next to sockets.
+The sim link's :class:`SimZenohLink` has no callback: its samples wait in zenoh's own bounded
+ring and ``wait`` blocks in zenoh with the GIL released (the per-sample cost of the callback is
+measured in bench/bench_zenoh.py). Payloads are not parsed here: consumers parse (and count
+garbage) with :class:`glmav.mav.codec.StreamParser`.
 
 Role helpers: :func:`vehicle_link`, :func:`gcs_link`, :func:`sitl_sim_link`,
-:func:`autopilot_sim_link`. The GCS link routes each frame it sends to
+:func:`autopilot_sim_link` (the last two: :class:`SimZenohLink`). The GCS link routes each frame it sends to
 ``glmav/<target_system>/mavlink/in`` (or to every vehicle seen so far when the message has no
 target or targets 0).
 """
