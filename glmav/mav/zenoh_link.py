@@ -470,7 +470,8 @@ class SimZenohLink(ZenohLink):
     passed, or when the publisher's matching status changes. Wake samples carry
     ``WAKE_ATTACHMENT`` and the number of the wait they end; they never reach the caller.
     Not selectable (no ``fileno``); ``stats.dropped_queue`` stays 0 (zenoh's ring does not say
-    what it dropped)."""
+    what it dropped). A signal (SIGTERM, Ctrl-C) is handled when the wait returns: within its
+    timeout and a tick."""
 
     WATCH_TICK_S = 0.01  # the watchdog looks at the armed deadline at least this often
     WAKE_ATTACHMENT = b"glmav-wake"
