@@ -13,9 +13,9 @@ measured in bench/bench_zenoh.py). Payloads are not parsed here: consumers parse
 garbage) with :class:`glmav.mav.codec.StreamParser`.
 
 Role helpers: :func:`vehicle_link`, :func:`gcs_link`, :func:`sitl_sim_link`,
-:func:`autopilot_sim_link` (the last two: :class:`SimZenohLink`). The GCS link routes each frame it sends to
-``glmav/<target_system>/mavlink/in`` (or to every vehicle seen so far when the message has no
-target or targets 0).
+:func:`autopilot_sim_link` (the last two: :class:`SimZenohLink`). The GCS link routes each
+frame it sends to ``glmav/<target_system>/mavlink/in`` (or to every vehicle seen so far when the
+message has no target or targets 0).
 """
 
 from __future__ import annotations
