@@ -103,8 +103,13 @@ class TcpStream:
 
     def recv(self) -> bytes:
         """Whatever bytes are available now (b"" when none); LinkClosed when the peer is gone."""
+        return self._recv(_DONTWAIT)
+
+    def _recv(self, flags: int) -> bytes:
+        """One ``recv`` with ``flags``: b"" when nothing came (would block, or SO_RCVTIMEO ran
+        out), LinkClosed when the peer is gone."""
         try:
-            data = self.sock.recv(_RECV_SIZE, _DONTWAIT)
+            data = self.sock.recv(_RECV_SIZE, flags)
         except BlockingIOError:
             return b""
         except OSError as exc:
@@ -133,15 +138,7 @@ class TcpStream:
             usec = min(999_999, max(0 if sec else 1, round((timeout - sec) * 1e6)))
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, _TIMEVAL.pack(sec, usec))
             self._rcvtimeo = timeout
-        try:
-            data = sock.recv(_RECV_SIZE)
-        except BlockingIOError:  # SO_RCVTIMEO ran out
-            return b""
-        except OSError as exc:
-            raise LinkClosed(str(exc)) from None
-        if not data:
-            raise LinkClosed("peer closed the connection")
-        return data
+        return self._recv(0)  # blocking, bounded by SO_RCVTIMEO
 
     def wait(self, timeout: float) -> bool:
         """Block until readable or timeout; True when readable."""
