@@ -161,15 +161,11 @@ def _rk4(x, k, lag, cmd1, cmd2, thrust, gamma, v_r, f_wr, cols, m_ext, f_ext, ha
             float(o1), float(o2))
 
 
-def _rotor(o1, o2, dx, dy, k):
-    """Rotor thrust (Eq. 5) and moments (Eq. 10) in FRD: ``glmav.rotor.rotor_thrust_eq5`` and
-    ``rotor_moments_eq10`` of the vehicle in ``k``."""
-    return _rotor_sc(o1, o2, math.sin(dx), math.cos(dx), math.sin(dy), math.cos(dy), k)
-
-
 def _rotor_sc(o1, o2, sx, cx, sy, cy, k):
-    """:func:`_rotor` of the swashplate angles' sines and cosines (sx, cx of delta_cx, sy, cy
-    of delta_cy): the arithmetic without a libm call (the batched loop takes them beforehand)."""
+    """Rotor thrust (Eq. 5) and moments (Eq. 10) in FRD: ``glmav.rotor.rotor_thrust_eq5`` and
+    ``rotor_moments_eq10`` of the vehicle in ``k``, from the swashplate angles' sines and
+    cosines (sx, cx of delta_cx, sy, cy of delta_cy; the callers take them, so that a batched
+    loop can take them in a pass of its own)."""
     s, b, alpha, d, g1, g2 = k[14], k[16], k[15], k[17], k[18], k[19]
     w1, w2 = o1 * o1, o2 * o2
     thrust = (-b * sy * cx * w2, -b * sx * w2, s * alpha * w1 + s * b * cx * cy * w2)
@@ -243,7 +239,6 @@ _rotation = jit.njit(_rotation, inline="always")
 _derivative = jit.njit(_derivative, inline="always")
 _axpy = jit.njit(_axpy, inline="always")
 _rk4 = jit.njit(_rk4, inline="always")
-_rotor = jit.njit(_rotor, inline="always")
 _drag_of = jit.njit(_drag_of, inline="always")
 _rotor_sc = jit.njit(_rotor_sc, inline="always")
 _clipped = jit.njit(_clipped, inline="always")

@@ -157,8 +157,6 @@ def _allocate(tz, el, em, en, veh):
         ok, vcx, vcy = _inverse_angles(v2, ax, em, veh)
         if ok:
             w1, w2, dcx, dcy = v1, v2, vcx, vcy
-    if not ok:
-        w1 = -1.0
     if _in_box(w1, w2, dcx, dcy, veh):
         return ((math.sqrt(w1), math.sqrt(w2), dcx, dcy), (tz, el, em, en),
                 (False, False, False, False))
