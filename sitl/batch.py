@@ -108,7 +108,8 @@ class _Noise:
         self.block = block
         self._buf = np.zeros((12, self.idx.size, block))
         self._used = block
-        self._zeros = None
+        # noise-free runs read no normals: one array of zeros serves every step
+        self._zeros = None if self.active else np.zeros((12, self.level.size))
 
     def _draws(self) -> np.ndarray:
         """(12, N) standard normals for this step (zeros for noise-free runs)."""
@@ -140,12 +141,7 @@ class _Noise:
         ``euler_from_quat`` then :meth:`corrupt` give, in one compiled pass (:func:`_measure`)
         with the same draws."""
         n = x.shape[1]
-        if self.active:
-            z = self._draws()
-        else:  # noise-free runs read no normals: one array of zeros for every step
-            if self._zeros is None:
-                self._zeros = np.zeros((12, n))
-            z = self._zeros
+        z = self._draws() if self.active else self._zeros
         eta, out = np.empty((3, n)), np.empty((12, n))
         _measure(x, z, self.level, self.fp, self.fv, self.fe, self.fw, self.ref, eta, out)
         return eta, out
@@ -205,26 +201,33 @@ def euler_from_quat(q: np.ndarray) -> np.ndarray:
 # --- the RK4 step, compiled ---------------------------------------------------------------------
 
 
-def _run_rk4(i, x0, k, u, mext, fext, has_f, wind, has_w, dt, xn):
-    """Vehicle ``i`` of :func:`_rk4_mixed`: ``sitl.model_kernel._step`` into column i of xn."""
+def _inputs(i, x0, mext, fext, has_f, wind, has_w):
+    """Vehicle i's state (15-tuple), moment, and force and wind with their flags: a load or
+    wind counts per vehicle when non-zero, as ``sitl.model._prepare`` counts it (an absent one
+    is zeros)."""
     x = (x0[0, i], x0[1, i], x0[2, i], x0[3, i], x0[4, i], x0[5, i], x0[6, i], x0[7, i],
          x0[8, i], x0[9, i], x0[10, i], x0[11, i], x0[12, i], x0[13, i], x0[14, i])
     f = (fext[0, i], fext[1, i], fext[2, i])
     w = (wind[0, i], wind[1, i], wind[2, i])
     hf = has_f and (f[0] != 0.0 or f[1] != 0.0 or f[2] != 0.0)
     hw = has_w and (w[0] != 0.0 or w[1] != 0.0 or w[2] != 0.0)
-    r = model_kernel._step(x, _column26(k, i), u[0, i], u[1, i], u[2, i], u[3, i],
-                           (mext[0, i], mext[1, i], mext[2, i]),
-                           f if hf else (0.0, 0.0, 0.0), hf,
-                           w if hw else (0.0, 0.0, 0.0), hw, dt)
+    return (x, (mext[0, i], mext[1, i], mext[2, i]), f if hf else (0.0, 0.0, 0.0), hf,
+            w if hw else (0.0, 0.0, 0.0), hw)
+
+
+def _run_rk4(i, x0, k, u, mext, fext, has_f, wind, has_w, dt, xn):
+    """Vehicle ``i`` of :func:`_rk4_mixed`: ``sitl.model_kernel._step`` into column i of xn."""
+    x, me, f, hf, w, hw = _inputs(i, x0, mext, fext, has_f, wind, has_w)
+    r = model_kernel._step(x, _column26(k, i), u[0, i], u[1, i], u[2, i], u[3, i], me, f, hf,
+                           w, hw, dt)
     _store15(xn, i, r)
 
 
 def _rk4_mixed(x0, k, u, mext, fext, has_f, wind, has_w, dt, xn):
     """Every vehicle's ``sitl.model_kernel._step`` into xn (15, N), vehicle by vehicle, with
     or without rotor lag each (``k`` (K, N) the vehicles' ``model_kernel.constants`` as
-    columns); a load or wind counts per vehicle when non-zero, as ``sitl.model._prepare``
-    counts it. The loop of a batch whose vehicles differ in having rotor lag."""
+    columns; loads and wind as :func:`_inputs` takes them). The loop of a batch whose
+    vehicles differ in having rotor lag."""
     for i in prange(x0.shape[1]):
         _run_rk4(i, x0, k, u, mext, fext, has_f, wind, has_w, dt, xn)
 
@@ -285,18 +288,11 @@ def _vector_step(i, x0, k, cu, sc, mext, fext, has_f, wind, has_w, dt, lag, xn):
     """Vehicle i's ``model_kernel._step`` from its clipped command and angles (inlined into
     the loops of :func:`_rk4_span`)."""
     kc = _column26(k, i)
-    x = (x0[0, i], x0[1, i], x0[2, i], x0[3, i], x0[4, i], x0[5, i], x0[6, i], x0[7, i],
-         x0[8, i], x0[9, i], x0[10, i], x0[11, i], x0[12, i], x0[13, i], x0[14, i])
-    me = (mext[0, i], mext[1, i], mext[2, i])
-    f = (fext[0, i], fext[1, i], fext[2, i])
-    w = (wind[0, i], wind[1, i], wind[2, i])
-    hf = has_f and (f[0] != 0.0 or f[1] != 0.0 or f[2] != 0.0)
-    hw = has_w and (w[0] != 0.0 or w[1] != 0.0 or w[2] != 0.0)
+    x, me, f, hf, w, hw = _inputs(i, x0, mext, fext, has_f, wind, has_w)
     lg, c1, c2, thrust, gamma, v_r, f_wr, cols = model_kernel._prepared_sc(
         cu[0, i], cu[1, i], sc[0, i], sc[1, i], sc[2, i], sc[3, i], me, kc, lag)
-    r = model_kernel._rk4(x, kc, lg, c1, c2, thrust, gamma, v_r, f_wr, cols, me,
-                          f if hf else (0.0, 0.0, 0.0), hf, w if hw else (0.0, 0.0, 0.0),
-                          hw, dt)
+    r = model_kernel._rk4(x, kc, lg, c1, c2, thrust, gamma, v_r, f_wr, cols, me, f, hf, w, hw,
+                          dt)
     _store15(xn, i, r)
 
 
@@ -316,6 +312,7 @@ def _rk4_uniform(x0, k, u, mext, fext, has_f, wind, has_w, dt, lag, cu, sc, xn):
 
 
 _column26 = jit.njit(_column26, inline="always")
+_inputs = jit.njit(_inputs, inline="always")
 _store15 = jit.njit(_store15, inline="always")
 _run_rk4 = jit.njit(_run_rk4)
 _rk4_mixed = jit.batch_loop(_rk4_mixed)
@@ -408,7 +405,6 @@ class BatchWorld:
         e = self.truth_euler() if eta is None else eta
         p, v, e, w = self.noise.corrupt(x[0:3], x[3:6], e, x[10:13])
         return Measurement(self.t_s, tuple(p), tuple(v), tuple(e), tuple(w))
-
 
     def sense(self) -> tuple[np.ndarray, Measurement]:
         """(:meth:`truth_euler`, :meth:`measurement`) in one compiled pass (``_Noise.measure``),
