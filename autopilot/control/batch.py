@@ -194,7 +194,8 @@ def _errors_of(i, trs, p, v, eta, w, tz_a, ob, refp, refpsi, vt, gk):
 def _law_of(i, e, trs, w, tz_a, tzd_a, obs_psi, wk, refp, refpsi, vt, gk):
     rb = (wk[_W_RB, i], wk[_W_RB + 1, i], wk[_W_RB + 2, i], wk[_W_RB + 3, i])
     return controller_kernel._law(_tr(trs, i), e, rb, _col3(w, i), tz_a[i], tzd_a[i],
-                     (obs_psi[0, i], obs_psi[1, i]), refp, refpsi, _col21(vt, i), gk)
+                                  (obs_psi[0, i], obs_psi[1, i]), refp, refpsi, _col21(vt, i),
+                                  gk)
 
 
 def _pass_errors(i, trs, p, v, eta, w, tz_a, ob, refp, refpsi, vt, gk, wk, sing):
@@ -224,8 +225,8 @@ def _pass_post(i, trs, p, v, eta, w, tz_a, tzd_a, ob, obs_psi, refp, refpsi, vt,
     w1, w2, dcx, dcy = r[1], r[2], wk[_W_CX, i], wk[_W_CY, i]
     c = (math.sqrt(w1), math.sqrt(w2), dcx, dcy)
     res = controller_kernel._post(_tr(trs, i), e, lw, c, (tz, tau[0], tau[1], tau[2]),
-                     (False, False, False, False), tz, tzd_a[i], ob,
-                     (obs_psi[0, i], obs_psi[1, i]), refp, refpsi, veh, gk)
+                                  (False, False, False, False), tz, tzd_a[i], ob,
+                                  (obs_psi[0, i], obs_psi[1, i]), refp, refpsi, veh, gk)
     cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = c[0], c[1], c[2], c[3]
     ach[0, i], ach[1, i], ach[2, i], ach[3, i] = tz, tau[0], tau[1], tau[2]
     sat[i] = False
@@ -242,7 +243,7 @@ def _pass_post(i, trs, p, v, eta, w, tz_a, tzd_a, ob, obs_psi, refp, refpsi, vt,
     fin = (c[0] + c[1] + c[2] + c[3] + res[6] + res[7] + o[0] + o[1] + o[2] + o[3] + o[4]
            + o[5] + o[6] + o[7] + o[8] + o[9] + o[10] + o[11] + res[9][0] + res[9][1])
     # off the common path: the exact solution outside the limits, or not finite
-    good[i] = (good[i] and controller_kernel._in_box(w1, w2, dcx, dcy, veh) and math.isfinite(fin))
+    good[i] = good[i] and controller_kernel._in_box(w1, w2, dcx, dcy, veh) and math.isfinite(fin)
 
 
 def _staged_vector(trs, p, v, eta, w, tz_a, tzd_a, obs, obs_psi, rp, rpsi, vt, gk, wk, good,
@@ -386,13 +387,10 @@ class BatchController:
             abs(det_c_eq35(v.weight_N, 0.0, 0.0, v.mass_kg, v.jxx_kg_m2, v.jyy_kg_m2,
                            v.jzz_kg_m2))) for v in vehicles]
         self._veh = np.array(rows)  # (N, 21)
-        # the update in vectorised passes (module doc; False: one scalar update a run), its
-        # vehicle rows as columns and its work arrays
+        # the update in vectorised passes (module doc; False: one scalar update a run) and
+        # its vehicle rows as columns
         self.passes = passes
         self._veh_t = np.ascontiguousarray(self._veh.T)
-        n = self.n_runs
-        self._work = (np.empty((7, n)), np.empty((W_ROWS, n)), np.empty(n, dtype=np.bool_),
-                      np.empty(n, dtype=np.bool_))
         self._gk = controller_kernel.gains_row(g, self.dt, self.observer, self.yaw_observer)
         self._gk_pad = np.zeros(max(GAINS_LEN, self._gk.size))
         self._gk_pad[:self._gk.size] = self._gk
@@ -472,7 +470,9 @@ class BatchController:
                 self._veh)
         outs = (new_tz, new_tzd, new_obs, new_psi, cmd, ach, sat, sing, ok)
         if self.passes:
-            _update_staged(*args, self._veh_t, self._gk_pad, *self._work, *outs)
+            work = (np.empty((7, nr)), np.empty((W_ROWS, nr)), np.empty(nr, dtype=np.bool_),
+                    np.empty(nr, dtype=np.bool_))
+            _update_staged(*args, self._veh_t, self._gk_pad, *work, *outs)
         else:
             _update(*args, self._gk, *outs)
         if not ok.all():
