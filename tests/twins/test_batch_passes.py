@@ -33,13 +33,12 @@ REF = Reference(((1.0, -1.0, -101.0), (0.1, 0.0, 0.0), (0.0, 0.2, 0.0), (0.0, 0.
 
 def _variants():
     robust, paper = load_gains("robust"), load_gains("paper")
-    out = {"robust": robust, "paper": paper,
-           "robust-sgn": dataclasses.replace(robust, robust_fn="sgn"),
-           "paper-scalar-bound": dataclasses.replace(paper, theta_p_bound="scalar")}
-    if robust.yaw_observer:
-        out["robust-no-yaw-observer"] = dataclasses.replace(robust, lpsi1_per_s=0.0,
-                                                            lpsi2_per_s2=0.0)
-    return out
+    assert robust.yaw_observer and robust.extended and not paper.yaw_observer
+    return {"robust": robust, "paper": paper,
+            "robust-sgn": dataclasses.replace(robust, robust_fn="sgn"),
+            "paper-scalar-bound": dataclasses.replace(paper, theta_p_bound="scalar"),
+            "robust-no-yaw-observer": dataclasses.replace(robust, lpsi1_per_s=0.0,
+                                                          lpsi2_per_s2=0.0)}
 
 
 VARIANTS = _variants()
@@ -102,7 +101,6 @@ def test_an_infinite_angle_declines_the_same_run_in_both_forms(passes):
     vs, bm, st = _batch(gains, n, rng, bad=False)
     eta = np.array(bm.eta_rad)
     eta[2, [130, 250]] = np.inf
-    bm = bm._replace(eta_rad=tuple(eta)) if hasattr(bm, "_replace") else dataclasses.replace(
-        bm, eta_rad=tuple(eta))
+    bm = bm._replace(eta_rad=tuple(eta))
     with pytest.raises(KernelDeclined, match="130"):
         BatchController(vs, gains, passes=passes).update(st, bm, REF)
