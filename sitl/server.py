@@ -265,7 +265,6 @@ class SimServer:
         resend = stream.resend_s  # zenoh may lose the very first samples: repeat them
         # how long one blocking receive waits (0: the stream's own wait between receives)
         block = 0.0 if spin or resend else timeout or 0.5
-        latencies = self._latencies
         stream.send(self.sensor_frames())
         t_sent = time.perf_counter()
         while not self.done():
@@ -291,9 +290,7 @@ class SimServer:
                 self.pacer.reset(core.t_s)  # --speed > 0: no catching up on the stall
                 self._last_lockstep = None  # the stall is not lockstep time
             if lockstep:
-                latencies.append(now - t_sent)
-                if len(latencies) >= LATENCY_BLOCK:
-                    self._fold_latencies()
+                self._add_latency(now - t_sent)
                 if self._last_lockstep is not None:
                     self.lockstep_wall_s += now - self._last_lockstep
                     self.lockstep_timed += 1
