@@ -60,10 +60,7 @@ def step(t: float, x: Sequence[float], u: ActuatorCommand,
     ``kernel``: the step's form (``sitl.model.forms``)."""
     c = model_constants(params)
     check_step_size(c, dt)
-    xn = forms(kernel).step(x, c, u, env, dt)
-    if xn[2] < ground_z:
-        return StepResult(xn, False)
-    return contact(x, xn, u, c, env, ground_z)
+    return contact(x, forms(kernel).step(x, c, u, env, dt), u, c, env, ground_z)
 
 
 def contact(x: Sequence[float], xn: tuple[float, ...], u: ActuatorCommand, c: ModelConstants,

@@ -210,10 +210,7 @@ class SimCore:
         o1, o2, dx, dy = u
         xn = model_kernel._step(x, self.c.kernel, float(o1), float(o2), float(dx), float(dy),
                                 *self._step_env_args, self.dt_s)
-        if xn[2] < self.ground_z:
-            self.x, self.on_ground = xn, False
-        else:
-            self.x, self.on_ground = ground.contact(x, xn, u, self.c, env, self.ground_z)
+        self.x, self.on_ground = ground.contact(x, xn, u, self.c, env, self.ground_z)
         self.k = k + 1
 
     @property
