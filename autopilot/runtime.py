@@ -306,6 +306,8 @@ class AutopilotCore:
         step: not before the origin is taken, across a new connection's clock check or a
         restart's time offset, for a home that is not plain floats or with kernel
         'reference' (those feed and handle)."""
+        if not data and not parser.buffered:  # nothing came: no frame, nothing to count
+            return 0, b""
         receive = self._receive
         home = self.home
         if (receive is None or self._origin_rule is not None or self._check_epoch

@@ -47,8 +47,6 @@ class TcpSimStream:
         ``wait_s`` s (one blocking ``recv``) instead; (0, b"") when none did."""
         stream = self.stream
         data = stream.recv_wait(wait_s) if wait_s > 0.0 else stream.recv_spin(spin_s)
-        if not data and not self.parser.buffered:
-            return 0, b""
         return core.handle_bytes(self.parser, data)
 
     def recv_answer(self, wire, want_usec: int | None, spin_s: float = 0.0,
