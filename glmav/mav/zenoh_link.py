@@ -540,17 +540,22 @@ class SimZenohLink(ZenohLink):
         att = sample.attachment
         return att is not None and att.to_bytes() == self.WAKE_ATTACHMENT
 
+    def _try_sample(self) -> zenoh.Sample | None:
+        """The next sample in zenoh's ring that is not a wake, or None (without waiting)."""
+        try_recv = self._sub.try_recv
+        while (s := try_recv()) is not None:
+            if not self._is_wake(s):
+                return s
+        return None
+
     # -- receive --
 
     def _take(self) -> list[zenoh.Sample]:
         """Every sample waiting now (held by wait() and in zenoh's ring), wakes left out."""
         out, self._held = self._held, []
-        sub = self._sub
-        if sub is not None:
-            try_recv = sub.try_recv
-            while (s := try_recv()) is not None:
-                if not self._is_wake(s):
-                    out.append(s)
+        if self._sub is not None:
+            while (s := self._try_sample()) is not None:
+                out.append(s)
         self.stats.samples_received += len(out)
         return out
 
@@ -567,14 +572,12 @@ class SimZenohLink(ZenohLink):
         """The payloads waiting now, oldest first; when none, poll zenoh's ring without
         sleeping for up to ``spin_s`` s first (lockstep: see TcpStream.recv_spin)."""
         if spin_s > 0.0 and not self._held and self._sub is not None:
-            try_recv = self._sub.try_recv
             end = time.perf_counter() + spin_s
             while time.perf_counter() < end:
-                s = try_recv()
+                s = self._try_sample()
                 if s is not None:
-                    if not self._is_wake(s):
-                        self._held.append(s)
-                        break
+                    self._held.append(s)
+                    break
         return [s.payload.to_bytes() for s in self._take()]
 
     def pending(self) -> int:
@@ -593,10 +596,10 @@ class SimZenohLink(ZenohLink):
         if sub is None:
             time.sleep(max(timeout, 0.0))
             return False
-        while (s := sub.try_recv()) is not None:
-            if not self._is_wake(s):
-                self._held.append(s)
-                return True
+        s = self._try_sample()
+        if s is not None:
+            self._held.append(s)
+            return True
         if timeout <= 0.0:
             return False
         if self._watchdog is None:
