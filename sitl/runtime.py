@@ -194,7 +194,7 @@ class SimCore:
         """Advance one step with the held actuator command and environment: ``ground.step``,
         with the compiled model called straight (``sitl.model_kernel._step``: the same call
         ``sitl.model.compiled_step`` makes, its environment arguments kept while the
-        Environment is the same object) and ``ground.contact`` only at the ground."""
+        Environment is the same object), then ``ground.contact``."""
         k, x = self.k, self.x
         env = self.environment()
         if self.kernel != "compiled" or x.__class__ is not tuple:

@@ -325,7 +325,7 @@ def _contact_commands(hover: ActuatorCommand, n: int):
                          ids=lambda v: v if isinstance(v, str) else "")
 def test_sim_core_step_is_ground_step(name, scenario):
     """SimCore.step calls the compiled model straight (its environment arguments kept while the
-    Environment is the same object) and ground.contact only at the ground: the state and the
+    Environment is the same object), then ground.contact: the state and the
     contact flag ground.step (the compiled route it shortcuts) gives, exactly, at rest, through
     lift-off, in flight and at the landing."""
     from sitl import ground
