@@ -176,6 +176,12 @@ def _prune(dispatcher, fn, key: str) -> None:
 
 #: the smallest batch a :class:`BatchLoop` spreads over the threads
 PARALLEL_MIN_RUNS = 512
+#: runs per task of a batched law's parallel loop: the task calls one compiled function that
+#: steps its runs with the per-run body inlined. A call that takes arrays adds to and takes
+#: from each array's reference count (an atomic instruction, a cache line the threads share):
+#: once a run, for a law of ~15 arrays, that was ~10 % of one thread's time and most of what
+#: a second thread lost; once a span it is nothing.
+SPAN_RUNS = 64
 
 
 class BatchLoop:

@@ -45,6 +45,8 @@ _NG = len(GAIN_FIELDS)
 #: 15 + 8), the FTDO's (k2, k1, k0) on v, on w, and dt (7)
 ESTIMATOR_FORMS = ("leso", "ftdo")
 ESTIMATOR_FIELDS = {"leso": 23, "ftdo": 7}
+#: the longest gains row (the LESO's)
+GAINS_LEN = _NG + max(ESTIMATOR_FIELDS.values())
 #: the state vector's length per form
 STATE_SIZE = {"leso": 15, "ftdo": 18}
 
@@ -247,38 +249,59 @@ def batch_update(p, v, eta, w, x, refp, refpsi, veh, gk, new_x, cmd, tz, sat, si
     of :func:`_run` (batch_law's contract); the flags are scanned after it."""
     nr = p.shape[1]
     ok = np.empty(nr, dtype=np.bool_)
-    for i in prange(nr):
-        _run(i, p, v, eta, w, x, refp, refpsi, veh, gk, new_x, cmd, tz, sat, sing, ok)
+    span = jit.SPAN_RUNS
+    for s in prange((nr + span - 1) // span):
+        _run_span(s * span, min(nr, (s + 1) * span), p, v, eta, w, x, refp, refpsi, veh, gk,
+                  new_x, cmd, tz, sat, sing, ok)
     for i in range(nr):
         if not ok[i]:
             return i
     return -1
 
 
-def _run(i, p, v, eta, w, x, rp, rpsi, veh, gk, new_x, cmd, tz, sat, sing, ok):
-    """Run ``i`` of :func:`batch_update`: reads and writes its own column only (the reference's
-    tuples made here from its arrays; the LESO's 15 states padded to 18)."""
+def _gains_tuple(gk):
+    """The gains row as a tuple of :data:`GAINS_LEN` floats, zeros past its end (a tuple the
+    inlined update holds in registers)."""
+    g = np.zeros(GAINS_LEN)
+    g[:gk.shape[0]] = gk
+    return (g[0], g[1], g[2], g[3], g[4], g[5], g[6], g[7], g[8], g[9], g[10], g[11], g[12], g[13],
+            g[14], g[15], g[16], g[17], g[18], g[19], g[20], g[21], g[22], g[23], g[24], g[25],
+            g[26], g[27], g[28], g[29], g[30], g[31])
+
+
+def _run_span(lo, hi, p, v, eta, w, x, rp, rpsi, veh, gk, new_x, cmd, tz, sat, sing, ok):
+    """Runs ``lo`` to ``hi`` - 1 of :func:`batch_update`, each reading and writing its own
+    column only (the LESO's 15 states padded to 18). The shared rows are made tuples once a
+    span and each run's vehicle row a tuple: an array handed to the inlined update would have
+    its reference count raised and dropped (atomic instructions) at every run."""
     ns = x.shape[0]
     refp = controller_kernel.reference_tuples(rp)
-    if ns == 18:
-        est = (x[0, i], x[1, i], x[2, i], x[3, i], x[4, i], x[5, i], x[6, i], x[7, i],
-               x[8, i], x[9, i], x[10, i], x[11, i], x[12, i], x[13, i], x[14, i],
-               x[15, i], x[16, i], x[17, i])
-    else:
-        est = (x[0, i], x[1, i], x[2, i], x[3, i], x[4, i], x[5, i], x[6, i], x[7, i],
-               x[8, i], x[9, i], x[10, i], x[11, i], x[12, i], x[13, i], x[14, i],
-               0.0, 0.0, 0.0)
-    res = update((p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i]),
-                 (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i]), est, refp,
-                 (rpsi[0], rpsi[1], rpsi[2]), veh[i], gk)
-    ok[i] = res[0]
-    c, s, new = res[1], res[8], res[7]
-    cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = c[0], c[1], c[2], c[3]
-    tz[i] = res[2]
-    sat[i] = s[0] or s[1] or s[2] or s[3]
-    sing[i] = False
-    for k in range(ns):
-        new_x[k, i] = new[k]
+    rps = (rpsi[0], rpsi[1], rpsi[2])
+    gt = _gains_tuple(gk)
+    for i in range(lo, hi):
+        if ns == 18:
+            est = (x[0, i], x[1, i], x[2, i], x[3, i], x[4, i], x[5, i], x[6, i], x[7, i],
+                   x[8, i], x[9, i], x[10, i], x[11, i], x[12, i], x[13, i], x[14, i],
+                   x[15, i], x[16, i], x[17, i])
+        else:
+            est = (x[0, i], x[1, i], x[2, i], x[3, i], x[4, i], x[5, i], x[6, i], x[7, i],
+                   x[8, i], x[9, i], x[10, i], x[11, i], x[12, i], x[13, i], x[14, i],
+                   0.0, 0.0, 0.0)
+        vrow = (veh[i, 0], veh[i, 1], veh[i, 2], veh[i, 3], veh[i, 4], veh[i, 5], veh[i, 6],
+                veh[i, 7], veh[i, 8], veh[i, 9], veh[i, 10], veh[i, 11], veh[i, 12], veh[i, 13],
+                veh[i, 14], veh[i, 15], veh[i, 16], veh[i, 17], veh[i, 18], veh[i, 19], veh[i, 20],
+                veh[i, 21])
+        res = update((p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i]),
+                     (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i]), est,
+                     refp, rps, vrow, gt)
+        ok[i] = res[0]
+        c, st, new = res[1], res[8], res[7]
+        cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = c[0], c[1], c[2], c[3]
+        tz[i] = res[2]
+        sat[i] = st[0] or st[1] or st[2] or st[3]
+        sing[i] = False
+        for k in range(ns):
+            new_x[k, i] = new[k]
 
 
 _levant = jit.njit(_levant, inline="always")
@@ -287,5 +310,6 @@ attitude_from_axis = jit.njit(attitude_from_axis, inline="always")
 _zoh3 = jit.njit(_zoh3, inline="always")
 _zoh2 = jit.njit(_zoh2, inline="always")
 update = jit.njit(update, inline="always")
-_run = jit.njit(_run)
+_gains_tuple = jit.njit(_gains_tuple, inline="always")
+_run_span = jit.njit(_run_span)
 batch_update = jit.batch_loop(batch_update)

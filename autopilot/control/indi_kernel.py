@@ -228,16 +228,6 @@ def update(p, v, eta, w, v_f0, a_f0, w_f0, dw_f0, t_f0, dt_f0, k_f0, dk_f0, u, r
             m_hat_z, ev)
 
 
-def _get3(a, r, i):
-    """Rows r, r + 1, r + 2 of column i of ``a`` as a 3-vector."""
-    return (a[r, i], a[r + 1, i], a[r + 2, i])
-
-
-def _put3(a, r, i, vec):
-    """Rows r, r + 1, r + 2 of column i of ``a``: the 3-vector ``vec``."""
-    a[r, i], a[r + 1, i], a[r + 2, i] = vec[0], vec[1], vec[2]
-
-
 def batch_update(p, v, eta, w, x, refp, refpsi, veh, gk, new_x, cmd, tz, sat, sing):
     """:func:`update` for every run (``autopilot.control.batch_law``'s contract): column i of
     the measurement and state arrays, row i of ``veh``; writes column i of ``new_x``, ``cmd``,
@@ -246,49 +236,61 @@ def batch_update(p, v, eta, w, x, refp, refpsi, veh, gk, new_x, cmd, tz, sat, si
     loop; the reference comes as (5, 3) and (3,) arrays."""
     nr = p.shape[1]
     ok = np.empty(nr, dtype=np.bool_)
-    for i in prange(nr):
-        _run(i, p, v, eta, w, x, refp, refpsi, veh, gk, new_x, cmd, tz, sat, sing, ok)
+    span = jit.SPAN_RUNS
+    for s in prange((nr + span - 1) // span):
+        _run_span(s * span, min(nr, (s + 1) * span), p, v, eta, w, x, refp, refpsi, veh, gk,
+                  new_x, cmd, tz, sat, sing, ok)
     for i in range(nr):
         if not ok[i]:
             return i
     return -1
 
 
-def _run(i, p, v, eta, w, x, rp, rpsi, veh, gk, new_x, cmd, tz, sat, sing, ok):
-    """Run ``i`` of :func:`batch_update`."""
+def _run_span(lo, hi, p, v, eta, w, x, rp, rpsi, veh, gk, new_x, cmd, tz, sat, sing, ok):
+    """Runs ``lo`` to ``hi`` - 1 of :func:`batch_update`, each its own column only. The rows
+    the update reads are tuples (the shared ones made once a span): an array handed to the
+    inlined update would have its reference count raised and dropped at every run
+    (``glmav.jit.SPAN_RUNS``)."""
     refp = controller_kernel.reference_tuples(rp)
     refpsi = (rpsi[0], rpsi[1], rpsi[2])
-    res = update((p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i]),
-                 (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i]),
-                 _get3(x, 0, i), _get3(x, 3, i), _get3(x, 6, i), _get3(x, 9, i),
-                 _get3(x, 12, i), _get3(x, 15, i), _get3(x, 18, i), _get3(x, 21, i),
-                 (x[24, i], x[25, i], x[26, i], x[27, i]), (x[28, i], x[29, i]), refp,
-                 refpsi, veh[i], gk)
-    ok[i] = res[0]
-    _put3(new_x, 0, i, res[1])
-    _put3(new_x, 3, i, res[2])
-    _put3(new_x, 6, i, res[3])
-    _put3(new_x, 9, i, res[4])
-    _put3(new_x, 12, i, res[5])
-    _put3(new_x, 15, i, res[6])
-    _put3(new_x, 18, i, res[7])
-    _put3(new_x, 21, i, res[8])
-    cm = res[9]
-    new_x[24, i], new_x[25, i], new_x[26, i], new_x[27, i] = cm[0], cm[1], cm[2], cm[3]
-    new_x[28, i], new_x[29, i] = res[10][0], res[10][1]
-    cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = cm[0], cm[1], cm[2], cm[3]
-    tz[i] = res[11][0]
-    s = res[13]
-    sat[i] = s[0] or s[1] or s[2] or s[3]
-    sing[i] = False
+    gt = (gk[0], gk[1], gk[2], gk[3], gk[4], gk[5], gk[6], gk[7], gk[8], gk[9], gk[10], gk[11],
+          gk[12])
+    for i in range(lo, hi):
+        vrow = (veh[i, 0], veh[i, 1], veh[i, 2], veh[i, 3], veh[i, 4], veh[i, 5], veh[i, 6],
+                veh[i, 7], veh[i, 8], veh[i, 9], veh[i, 10], veh[i, 11], veh[i, 12], veh[i, 13],
+                veh[i, 14], veh[i, 15], veh[i, 16], veh[i, 17], veh[i, 18], veh[i, 19], veh[i, 20],
+                veh[i, 21], veh[i, 22], veh[i, 23], veh[i, 24])
+        res = update((p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i]),
+                     (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i]),
+                     (x[0, i], x[1, i], x[2, i]), (x[3, i], x[4, i], x[5, i]),
+                     (x[6, i], x[7, i], x[8, i]), (x[9, i], x[10, i], x[11, i]),
+                     (x[12, i], x[13, i], x[14, i]), (x[15, i], x[16, i], x[17, i]),
+                     (x[18, i], x[19, i], x[20, i]), (x[21, i], x[22, i], x[23, i]),
+                     (x[24, i], x[25, i], x[26, i], x[27, i]), (x[28, i], x[29, i]), refp,
+                     refpsi, vrow, gt)
+        ok[i] = res[0]
+        new_x[0, i], new_x[1, i], new_x[2, i] = res[1][0], res[1][1], res[1][2]
+        new_x[3, i], new_x[4, i], new_x[5, i] = res[2][0], res[2][1], res[2][2]
+        new_x[6, i], new_x[7, i], new_x[8, i] = res[3][0], res[3][1], res[3][2]
+        new_x[9, i], new_x[10, i], new_x[11, i] = res[4][0], res[4][1], res[4][2]
+        new_x[12, i], new_x[13, i], new_x[14, i] = res[5][0], res[5][1], res[5][2]
+        new_x[15, i], new_x[16, i], new_x[17, i] = res[6][0], res[6][1], res[6][2]
+        new_x[18, i], new_x[19, i], new_x[20, i] = res[7][0], res[7][1], res[7][2]
+        new_x[21, i], new_x[22, i], new_x[23, i] = res[8][0], res[8][1], res[8][2]
+        cm = res[9]
+        new_x[24, i], new_x[25, i], new_x[26, i], new_x[27, i] = cm[0], cm[1], cm[2], cm[3]
+        new_x[28, i], new_x[29, i] = res[10][0], res[10][1]
+        cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = cm[0], cm[1], cm[2], cm[3]
+        tz[i] = res[11][0]
+        st = res[13]
+        sat[i] = st[0] or st[1] or st[2] or st[3]
+        sing[i] = False
 
 
 _forward = jit.njit(_forward, inline="always")
 _step3 = jit.njit(_step3, inline="always")
 _rt_times = jit.njit(_rt_times, inline="always")
 _rt_apply = jit.njit(_rt_apply, inline="always")
-_get3 = jit.njit(_get3, inline="always")
-_put3 = jit.njit(_put3, inline="always")
 update = jit.njit(update, inline="always")
-_run = jit.njit(_run)
+_run_span = jit.njit(_run_span)
 batch_update = jit.batch_loop(batch_update)

@@ -43,6 +43,7 @@ GAIN_FIELDS = ("kp", "kvp", "kvd", "vmax", "vlim", "kvi", "engage", "ka", "ky", 
 STATE_FIELDS = ("vi0", "vi1", "vi2", "ri0", "ri1", "ri2", "vp0", "vp1", "vp2", "af0", "af1",
                 "af2", "wp0", "wp1", "wp2", "dwf0", "dwf1", "dwf2", "hold")
 NV = 21 + len(VEHICLE_EXTRA)
+NG = len(GAIN_FIELDS)
 NS = len(STATE_FIELDS)
 
 
@@ -168,45 +169,57 @@ def update(p, v, eta, w, x, refp, refpsi, veh, gk):
 def batch_update(p, v, eta, w, x, refp, refpsi, veh, gk, new_x, cmd, tz, sat, sing):
     """:func:`update` for each run (column) of a batch (autopilot.control.batch_law): -1, or
     the first run whose update the kernel cannot take. Each iteration reads and writes only
-    its own column; the first bad run is found after the loop."""
+    its own column; a parallel loop over spans of ``glmav.jit.SPAN_RUNS`` runs
+    (:func:`_run_span`); the first bad run is found after the loop."""
     nr = p.shape[1]
     okf = np.empty(nr, dtype=np.bool_)
-    for i in prange(nr):
-        _run(i, p, v, eta, w, x, refp, refpsi, veh, gk, new_x, cmd, tz, sat, sing, okf)
+    span = jit.SPAN_RUNS
+    for s in prange((nr + span - 1) // span):
+        _run_span(s * span, min(nr, (s + 1) * span), p, v, eta, w, x, refp, refpsi, veh, gk,
+                  new_x, cmd, tz, sat, sing, okf)
     for i in range(nr):
         if not okf[i]:
             return i
     return -1
 
 
-def _run(i, p, v, eta, w, x, rp, rpsi, veh, gk, new_x, cmd, tz, sat, sing, okf):
-    """Run ``i`` of :func:`batch_update` (its own column only; the reference's tuples made
-    here from the (5, 3) and (3,) arrays: a parallel loop takes arrays)."""
+def _run_span(lo, hi, p, v, eta, w, x, rp, rpsi, veh, gk, new_x, cmd, tz, sat, sing, okf):
+    """Runs ``lo`` to ``hi`` - 1 of :func:`batch_update`, each its own column only. The rows
+    the update reads are tuples (the shared ones made once a span): an array handed to the
+    inlined update would have its reference count raised and dropped at every run
+    (``glmav.jit.SPAN_RUNS``)."""
     refp = ck.reference_tuples(rp)
     refpsi = (rpsi[0], rpsi[1], rpsi[2])
-    xi = (x[0, i], x[1, i], x[2, i], x[3, i], x[4, i], x[5, i], x[6, i], x[7, i], x[8, i],
-          x[9, i], x[10, i], x[11, i], x[12, i], x[13, i], x[14, i], x[15, i], x[16, i],
-          x[17, i], x[18, i])
-    r = update((p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i]),
-               (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i]), xi, refp,
-               refpsi, veh[i], gk)
-    okf[i] = r[0]
-    c, s = r[1], r[3]
-    cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = c[0], c[1], c[2], c[3]
-    tz[i] = r[2][0]
-    sat[i] = s[0] or s[1] or s[2] or s[3]
-    sing[i] = False
-    for k in range(3):
-        new_x[k, i] = r[7][k]
-        new_x[3 + k, i] = r[8][k]
-        new_x[6 + k, i] = r[9][k]
-        new_x[9 + k, i] = r[10][k]
-        new_x[12 + k, i] = r[11][k]
-        new_x[15 + k, i] = r[12][k]
-    new_x[18, i] = r[13]
+    gt = (gk[0], gk[1], gk[2], gk[3], gk[4], gk[5], gk[6], gk[7], gk[8], gk[9], gk[10], gk[11],
+          gk[12], gk[13], gk[14], gk[15], gk[16], gk[17], gk[18], gk[19], gk[20], gk[21])
+    for i in range(lo, hi):
+        vrow = (veh[i, 0], veh[i, 1], veh[i, 2], veh[i, 3], veh[i, 4], veh[i, 5], veh[i, 6],
+                veh[i, 7], veh[i, 8], veh[i, 9], veh[i, 10], veh[i, 11], veh[i, 12], veh[i, 13],
+                veh[i, 14], veh[i, 15], veh[i, 16], veh[i, 17], veh[i, 18], veh[i, 19], veh[i, 20],
+                veh[i, 21], veh[i, 22], veh[i, 23], veh[i, 24], veh[i, 25])
+        xi = (x[0, i], x[1, i], x[2, i], x[3, i], x[4, i], x[5, i], x[6, i], x[7, i], x[8, i],
+              x[9, i], x[10, i], x[11, i], x[12, i], x[13, i], x[14, i], x[15, i], x[16, i],
+              x[17, i], x[18, i])
+        r = update((p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i]),
+                   (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i]), xi, refp,
+                   refpsi, vrow, gt)
+        okf[i] = r[0]
+        c, s = r[1], r[3]
+        cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = c[0], c[1], c[2], c[3]
+        tz[i] = r[2][0]
+        sat[i] = s[0] or s[1] or s[2] or s[3]
+        sing[i] = False
+        for k in range(3):
+            new_x[k, i] = r[7][k]
+            new_x[3 + k, i] = r[8][k]
+            new_x[6 + k, i] = r[9][k]
+            new_x[9 + k, i] = r[10][k]
+            new_x[12 + k, i] = r[11][k]
+            new_x[15 + k, i] = r[12][k]
+        new_x[18, i] = r[13]
 
 
 _clamp = jit.njit(_clamp, inline="always")
 update = jit.njit(update, inline="always")
-_run = jit.njit(_run)
+_run_span = jit.njit(_run_span)
 batch_update = jit.batch_loop(batch_update)

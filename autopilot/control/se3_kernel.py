@@ -48,6 +48,8 @@ VEHICLE_FIELDS = controller_kernel.VEHICLE_FIELDS + ("weight", "fz_min", "kdx", 
 #: gains_row layout ("half" is 0.5: the exponent of the reference's ``** 0.5``, module doc)
 GAIN_FIELDS = ("kx", "kv", "kr", "kw", "kr_yaw", "kw_yaw", "tiltmax", "half")
 _NV0 = len(controller_kernel.VEHICLE_FIELDS)
+NV = len(VEHICLE_FIELDS)
+NG = len(GAIN_FIELDS)
 
 
 def covers(gains) -> bool:
@@ -185,27 +187,40 @@ def batch_update(p, v, eta, w, x, refp, refpsi, veh, gk, new_x, cmd, tz, sat, si
     of :func:`_run`; the flags are scanned after it."""
     nr = p.shape[1]
     ok = np.empty(nr, dtype=np.bool_)
-    for i in prange(nr):
-        _run(i, p, v, eta, w, refp, refpsi, veh, gk, cmd, tz, sat, sing, ok)
+    span = jit.SPAN_RUNS
+    for s in prange((nr + span - 1) // span):
+        _run_span(s * span, min(nr, (s + 1) * span), p, v, eta, w, refp, refpsi, veh, gk, cmd,
+                  tz, sat, sing, ok)
     for i in range(nr):
         if not ok[i]:
             return i
     return -1
 
 
-def _run(i, p, v, eta, w, rp, rpsi, veh, gk, cmd, tz, sat, sing, ok):
-    """Run ``i`` of :func:`batch_update`: reads and writes its own column only."""
+def _run_span(lo, hi, p, v, eta, w, rp, rpsi, veh, gk, cmd, tz, sat, sing, ok):
+    """Runs ``lo`` to ``hi`` - 1 of :func:`batch_update`, each its own column only. The rows
+    the update reads are tuples (the shared ones made once a span): an array handed to the
+    inlined update would have its reference count raised and dropped at every run
+    (``glmav.jit.SPAN_RUNS``)."""
     refp = controller_kernel.reference_tuples(rp)
-    res = update((p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i]),
-                 (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i]),
-                 refp, (rpsi[0], rpsi[1], rpsi[2]), veh[i], gk)
-    ok[i] = res[0]
-    c = res[1]
-    cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = c[0], c[1], c[2], c[3]
-    tz[i] = res[2]
-    s = res[4]
-    sat[i] = s[0] or s[1] or s[2] or s[3]
-    sing[i] = False
+    refpsi = (rpsi[0], rpsi[1], rpsi[2])
+    gt = (gk[0], gk[1], gk[2], gk[3], gk[4], gk[5], gk[6], gk[7])
+    for i in range(lo, hi):
+        vrow = (veh[i, 0], veh[i, 1], veh[i, 2], veh[i, 3], veh[i, 4], veh[i, 5], veh[i, 6],
+                veh[i, 7], veh[i, 8], veh[i, 9], veh[i, 10], veh[i, 11], veh[i, 12], veh[i, 13],
+                veh[i, 14], veh[i, 15], veh[i, 16], veh[i, 17], veh[i, 18], veh[i, 19], veh[i, 20],
+                veh[i, 21], veh[i, 22], veh[i, 23], veh[i, 24], veh[i, 25], veh[i, 26], veh[i, 27],
+                veh[i, 28])
+        res = update((p[0, i], p[1, i], p[2, i]), (v[0, i], v[1, i], v[2, i]),
+                     (eta[0, i], eta[1, i], eta[2, i]), (w[0, i], w[1, i], w[2, i]),
+                     refp, refpsi, vrow, gt)
+        ok[i] = res[0]
+        c = res[1]
+        cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = c[0], c[1], c[2], c[3]
+        tz[i] = res[2]
+        st = res[4]
+        sat[i] = st[0] or st[1] or st[2] or st[3]
+        sing[i] = False
 
 
 _mv = jit.njit(_mv, inline="always")
@@ -213,5 +228,5 @@ still_air_drag_ned = jit.njit(still_air_drag_ned, inline="always")
 attitude_from_thrust_axis = jit.njit(attitude_from_thrust_axis, inline="always")
 attitude_moment = jit.njit(attitude_moment, inline="always")
 update = jit.njit(update, inline="always")
-_run = jit.njit(_run)
+_run_span = jit.njit(_run_span)
 batch_update = jit.batch_loop(batch_update)

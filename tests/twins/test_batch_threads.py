@@ -23,13 +23,14 @@ from sitl.scenario import load_scenario
 from sitl.vehicle import load_true_vehicle
 
 
-def _runs(k: int) -> list[RunInput]:
+def _runs(k: int, spread: float = 0.02) -> list[RunInput]:
+    """k runs of Scenario 2, each its own seed and a true mass ``spread`` x (i - k / 2) off."""
     sc, vt, vn = load_scenario("scenario2"), load_true_vehicle(), load_nominal_vehicle()
     plan = load_flight_plan("scenario2")
     runs = []
     for i in range(k):
         s = dataclasses.replace(sc, seed=100 + i)
-        t = dataclasses.replace(vt, mass_kg=vt.mass_kg * (1.0 + 0.02 * (i - k / 2)))
+        t = dataclasses.replace(vt, mass_kg=vt.mass_kg * (1.0 + spread * (i - k / 2)))
         runs.append(RunInput(s, plan, t, vn))
     return runs
 
@@ -55,6 +56,23 @@ def test_a_batched_flight_is_the_same_on_one_thread_and_on_all(name, restore_thr
     assert one.record.tobytes() == many.record.tobytes()
     for k in one.metrics:
         assert one.metrics[k].tobytes() == many.metrics[k].tobytes(), k
+
+
+@pytest.mark.parametrize("name", registry.names())
+def test_runs_in_spans_are_each_the_run_flown_alone(name, restore_threads, monkeypatch):
+    """The laws' parallel loops step spans of glmav.jit.SPAN_RUNS runs (the last one short):
+    every run of a batch of two spans and a bit is the same, bit for bit, as that run flown as
+    a batch of one (one span, one run), serial and over every thread."""
+    monkeypatch.setattr(jit, "PARALLEL_MIN_RUNS", 2)  # the parallel form on 2+ threads
+    k = 2 * jit.SPAN_RUNS + 5
+    runs = _runs(k, 0.2 / k)
+    alone = [fly_batch([r], name, 0.05, after_s=0.0, record=True).record[:, :, 0]
+             for r in runs]
+    for threads in (1, None):
+        jit.set_threads(threads)
+        batch = fly_batch(runs, name, 0.05, after_s=0.0, record=True).record
+        for i in range(k):
+            assert batch[:, :, i].tobytes() == alone[i].tobytes(), (threads, i)
 
 
 def test_set_threads_refuses_a_count_outside_the_cpus(restore_threads):
