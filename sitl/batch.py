@@ -45,7 +45,7 @@ from glmav.signals import Measurement
 from sitl import model_kernel, wire_kernel
 from sitl.loads import BatchLoads
 from sitl.model import STATE_SIZE, ModelConstants, check_step_size, initial_state, model_constants
-from sitl.scenario import Scenario, build_sources
+from sitl.scenario import RANDOM_WIND_KINDS, Scenario, build_sources
 from sitl.wind import BatchWind
 
 NOISE_BLOCK_STEPS = 64  # measurement-noise draws per refill (per run: 64 x 12 normals)
@@ -372,8 +372,16 @@ class BatchWorld:
             ini = sc.initial
             if ini.mode != "airborne":
                 raise BatchUnsupported(f"scenario {sc.name!r}: ground starts are not batched")
-            seeds = np.random.SeedSequence(sc.seed).spawn(3)
-            rng_wind, rng_meas = np.random.default_rng(seeds[0]), np.random.default_rng(seeds[1])
+            # the generators only where a stream is drawn from (~50 us a run to make them)
+            random_wind = sc.wind.kind in RANDOM_WIND_KINDS
+            noisy = sc.noise.relative_level > 0.0
+            rng_wind = rng_meas = None
+            if random_wind or noisy:
+                seeds = np.random.SeedSequence(sc.seed).spawn(3)
+                if random_wind:
+                    rng_wind = np.random.default_rng(seeds[0])
+                if noisy:
+                    rng_meas = np.random.default_rng(seeds[1])
             src = build_sources(sc, rng_wind)
             loads.append(src.loads)
             winds.append(src.wind)

@@ -24,6 +24,8 @@ from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
+from glmav import jit
+
 Vec3 = tuple[float, float, float]
 _ZERO: Vec3 = (0.0, 0.0, 0.0)
 
@@ -165,6 +167,27 @@ class BatchLoads:
                            or np.any(self.ma))
 
     def force_moment(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(F_ext NED (3, N), M_ext FRD (3, N)) at time t."""
+        """(F_ext NED (3, N), M_ext FRD (3, N)) at time t: :meth:`force_moment_reference` in
+        one compiled loop over the runs (:func:`_sine_loads`, the same bits)."""
+        n = self.w.shape[0]
+        f, m = np.empty((3, n)), np.empty((3, n))
+        _sine_loads(self.w, self.ph, self.fb, self.fa, self.mb, self.ma, float(t), f, m)
+        return f, m
+
+    def force_moment_reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`force_moment` in numpy over the arrays (its reference)."""
         s = np.sin(self.w * t + self.ph)
         return self.fb + self.fa * s, self.mb + self.ma * s
+
+
+def _sine_loads(w, ph, fb, fa, mb, ma, t, f, m):
+    """Every run's :func:`sine_loads_eq47` (run i: column i of the (3, N) terms, w[i] and
+    ph[i]) into ``f`` and ``m``: one ``math.sin`` a run, as the scalar source."""
+    for i in range(w.shape[0]):
+        s = math.sin(w[i] * t + ph[i])
+        for j in range(3):
+            f[j, i] = fb[j, i] + fa[j, i] * s
+            m[j, i] = mb[j, i] + ma[j, i] * s
+
+
+_sine_loads = jit.njit(_sine_loads)  # serial: a sine a run is less than a parallel region

@@ -239,8 +239,14 @@ def build_loads(cfg: LoadsConfig) -> LoadSource:
                      0.0 if cfg.phase_rad is None else cfg.phase_rad)
 
 
-def build_wind(cfg: WindConfig, rng: np.random.Generator) -> WindSource:
-    """The wind source of a [wind] table; Kaimal draws its series from ``rng`` now."""
+#: the [wind] kinds whose source draws from the generator build_wind is given (the others
+#: take none)
+RANDOM_WIND_KINDS = ("kaimal", "dryden")
+
+
+def build_wind(cfg: WindConfig, rng: np.random.Generator | None) -> WindSource:
+    """The wind source of a [wind] table; Kaimal and Dryden draw their series from ``rng``
+    now (:data:`RANDOM_WIND_KINDS`; the other kinds take None)."""
     parts: list[WindSource] = []
     if cfg.kind == "constant":
         parts.append(ConstantWind(cfg.speed_m_s, cfg.direction_rad,

@@ -18,7 +18,7 @@ import pytest
 
 from sitl import loads, wind
 from sitl.batch import BatchUnsupported, BatchWorld
-from sitl.loads import BatchLoads, LoadSource
+from sitl.loads import BatchLoads, LoadSource, SineLoads
 from sitl.scenario import load_scenario
 from sitl.vehicle import load_true_vehicle
 from sitl.wind import BatchWind, WindSource
@@ -90,6 +90,22 @@ def test_batched_loads_equal_the_scalar_loads(kind):
             # the model counts a zero load as none either way)
             assert f[:, i].tolist() == list(fs), (t, i)
             assert m[:, i].tolist() == list(ms), (t, i)
+
+
+def test_compiled_batched_loads_are_their_numpy_reference():
+    """BatchLoads.force_moment (one compiled loop) gives the bits of force_moment_reference
+    (numpy over the arrays), on drawn sine terms."""
+    rng = np.random.default_rng(11)
+    n = 300
+    runs = [SineLoads(tuple(rng.normal(0, 2, 3)), tuple(rng.normal(0, 1, 3)),
+                      tuple(rng.normal(0, 2e-3, 3)), tuple(rng.normal(0, 1e-3, 3)),
+                      float(rng.uniform(0.1, 5.0)), float(rng.uniform(-3.0, 3.0)))
+            for _ in range(n)]
+    batch = BatchLoads(runs)
+    for t in (*TIMES, 1234.5678):
+        f, m = batch.force_moment(t)
+        fr, mr = batch.force_moment_reference(t)
+        assert f.tobytes() == fr.tobytes() and m.tobytes() == mr.tobytes(), t
 
 
 @pytest.mark.parametrize("kind", sorted(_wind_runs()))
