@@ -416,10 +416,9 @@ class BatchWorld:
 
     def sense(self) -> tuple[np.ndarray, Measurement]:
         """(:meth:`truth_euler`, :meth:`measurement`) in one compiled pass (``_Noise.measure``),
-        the same numbers."""
+        the same numbers; the Measurement's fields are (3, N) views of one array."""
         eta, m = self.noise.measure(self.x)
-        return eta, Measurement(self.t_s, (m[0], m[1], m[2]), (m[3], m[4], m[5]),
-                                (m[6], m[7], m[8]), (m[9], m[10], m[11]))
+        return eta, Measurement(self.t_s, m[0:3], m[3:6], m[6:9], m[9:12])
 
     def rk4(self, u: np.ndarray, f_ext: np.ndarray | None, m_ext: np.ndarray | None,
             wind: np.ndarray | None) -> np.ndarray:

@@ -461,8 +461,9 @@ class BatchController:
         cmd, ach = np.empty((4, nr)), np.empty((4, nr))
         sat, sing = np.empty(nr, dtype=np.bool_), np.empty(nr, dtype=np.bool_)
         ok = np.empty(nr, dtype=np.bool_)
-        args = (np.array(meas.p_ned_m, dtype=float), np.array(meas.v_ned_m_s, dtype=float),
-                np.array(meas.eta_rad, dtype=float), np.array(meas.omega_frd_rad_s, dtype=float),
+        rows = np.ascontiguousarray  # no copy of the (3, N) rows a BatchWorld measures
+        args = (rows(meas.p_ned_m, dtype=np.float64), rows(meas.v_ned_m_s, dtype=np.float64),
+                rows(meas.eta_rad, dtype=np.float64), rows(meas.omega_frd_rad_s, dtype=np.float64),
                 np.ascontiguousarray(state.t_z_N, dtype=float),
                 np.ascontiguousarray(state.t_z_dot_N_s, dtype=float), obs_p,
                 np.ascontiguousarray(state.obs_psi),

@@ -2,7 +2,8 @@
 the one batched form of a law whose update is compiled per vehicle.
 
 A batched law flies N runs at once over a trailing batch axis: measurements are
-:class:`glmav.signals.Measurement` whose fields hold ``(N,)`` arrays, the reference is one
+:class:`glmav.signals.Measurement` whose fields hold three ``(N,)`` rows each (a ``(3, N)``
+array, or a tuple of three arrays), the reference is one
 :class:`glmav.signals.Reference` of floats shared by every run, the state is the law's own
 (arrays over runs), and ``update`` returns :class:`BatchOutput`
 (command (4, N), the allocated T_z, the saturation and guard flags). Each run has its own
@@ -18,10 +19,11 @@ vectors (S, N); refp the reference's (5, 3) array and refpsi its (3,); veh the v
 (N, V); gk the gains row (G,); cmd (4, N), tz (N,), sat and sing (N,) bool written; it returns
 -1, or the first run whose update the kernel cannot take (where the scalar law's reference
 raises: the caller raises, and a campaign flies such a batch run by run, which makes that run's
-flight the one that fails). It is a ``glmav.jit.BatchLoop`` over the runs (``numba.prange``)
-whose iteration, a serial function of the run's index, reads and writes that run's column only
-(a parallel loop takes arrays, not tuples: the iteration makes the reference's tuples), so the
-result does not depend on the thread count (``tests/twins/test_batch_threads.py``).
+flight the one that fails). It is a ``glmav.jit.BatchLoop`` over spans of
+``glmav.jit.SPAN_RUNS`` runs (``numba.prange``), each span a serial function that reads and
+writes its runs' columns only and hands the per-run update tuples, not arrays (an array
+argument costs two atomic reference-count updates a call), so the result does not depend on
+the thread count or on where the spans fall (``tests/twins/test_batch_threads.py``).
 """
 
 from __future__ import annotations
@@ -145,11 +147,12 @@ class KernelBatchLaw:
         new = np.empty_like(state)
         cmd, tz = np.empty((4, nr)), np.empty(nr)
         sat, sing = np.empty(nr, dtype=np.bool_), np.empty(nr, dtype=np.bool_)
+        rows = np.ascontiguousarray  # no copy of the (3, N) rows a BatchWorld measures
         bad = self.kernel.batch_update(
-            np.array(measurement.p_ned_m, dtype=float),
-            np.array(measurement.v_ned_m_s, dtype=float),
-            np.array(measurement.eta_rad, dtype=float),
-            np.array(measurement.omega_frd_rad_s, dtype=float), state,
+            rows(measurement.p_ned_m, dtype=np.float64),
+            rows(measurement.v_ned_m_s, dtype=np.float64),
+            rows(measurement.eta_rad, dtype=np.float64),
+            rows(measurement.omega_frd_rad_s, dtype=np.float64), state,
             np.array(reference.p, dtype=np.float64), np.array(reference.psi, dtype=np.float64),
             self._veh, self._gk, new, cmd, tz, sat, sing)
         if bad >= 0:
