@@ -1,6 +1,6 @@
 """Campaign throughput: closed-loop vehicle-steps/s of the batched engine.
 
-Prints five tables (each rate the median of three chunks, with [min-max]):
+Prints six tables (each rate the median of three chunks, with [min-max]):
 
 1. against the batch size (1, 64, 1024, 4096, 16384 runs in one process) and the numba threads
    of the batched loops (1, and every CPU): the ``robust`` controller on Scenario 2 with a
@@ -12,7 +12,9 @@ Prints five tables (each rate the median of three chunks, with [min-max]):
 4. resident memory: the peak RSS of this process flying campaigns of 1 000 and 100 000 very
    short runs in chunks (the run table plus one chunk in flight), and the table's own size;
 5. every registered law batched (``autopilot.control.registry.build_batch``): its best batch
-   size's rate on one thread and on every thread.
+   size's rate on one thread and on every thread;
+6. where one thread's CPU goes in each law's flight (``perf`` samples: libm, the compiled
+   kernels, the interpreter and numpy between them, the OS), when perf is installed.
 
 Targets: every law >= 1 M vehicle-steps/s at its best batch size on this 2-core machine;
 ``robust`` >= 2 M on one core and >= 4 M on two, every law >= 2 M on two (table 3 says where the
@@ -205,6 +207,64 @@ def table_stages(batch: int, steps: int, controller: str = "robust") -> None:
           "vehicle-steps/s in this process")
 
 
+def _sample_kind(line: str) -> str:
+    """The part of the process a ``perf script`` sample line (ip, sym, dso) falls in."""
+    if "libm.so" in line or "numba_fmod" in line:
+        return "libm"
+    if "libpython" in line or "_multiarray" in line or "libc.so" in line:
+        return "interpreter+numpy"
+    if "kallsyms" in line:
+        return "OS"
+    if "openblas" in line:  # its idle threads spin a while after each call (setup's expm)
+        return "BLAS"
+    if "[unknown]" in line or "JIT" in line:
+        return "compiled"
+    return "other"
+
+
+def table_cpu(names, batch: int, steps: int) -> None:
+    """Where one thread's CPU goes in a batched flight of every law: ``perf`` attached to this
+    process after the warm-up (start-up excluded) samples the flight; shares of the samples in
+    libm (the sines, arctangents ... the bit-equality keeps scalar), in the compiled kernels'
+    own code, in the interpreter and numpy between them, in OpenBLAS's threads (idle, spinning
+    after the setup's calls), in the OS. Skipped without perf."""
+    import os
+    import shutil
+    import signal
+    import subprocess
+    import tempfile
+
+    print(f"\n6. where one thread's CPU goes ({batch} runs, {steps} steps; perf samples)")
+    if shutil.which("perf") is None:
+        print("perf is not installed: skipped")
+        return
+    kinds = ("libm", "compiled", "interpreter+numpy", "BLAS", "OS", "other")
+    print(f"{'law':>7} {'vehicle-steps/s':>16} " + " ".join(f"{k:>17}" for k in kinds))
+    jit.set_threads(1)
+    try:
+        for name in names:
+            _fly_rate(2, 50, name)
+            with tempfile.TemporaryDirectory() as d:
+                data = os.path.join(d, "perf.data")
+                rec = subprocess.Popen(["perf", "record", "-q", "-F", "999", "-p",
+                                        str(os.getpid()), "-o", data],
+                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                time.sleep(0.5)  # perf attached
+                rate = _fly_rate(batch, steps, name)[2]
+                rec.send_signal(signal.SIGINT)
+                rec.wait()
+                out = subprocess.run(["perf", "script", "-i", data, "-F", "ip,sym,dso"],
+                                     capture_output=True, text=True).stdout.splitlines()
+            n = dict.fromkeys(kinds, 0)
+            for line in out:
+                n[_sample_kind(line)] += 1
+            tot = max(1, sum(n.values()))
+            print(f"{name:>7} {rate:>16,.0f} " + " ".join(f"{n[k] / tot:>17.0%}" for k in kinds),
+                  flush=True)
+    finally:
+        jit.set_threads(None)
+
+
 def table_memory(counts, chunk: int) -> None:
     print(f"\n4. resident memory (this process, in-process runner, {chunk} runs per chunk, "
           "0.02 s flights)")
@@ -231,12 +291,14 @@ def main() -> None:
         table_stages(256, 101)
         table_memory((1000,), 500)
         table_laws((256,), 5e4, reps=1)
+        table_cpu(("robust", "leso"), 256, 400)
         return
     best, rate = table_batch((1, 64, 1024, 4096, 16384), 4e6)
     table_workers(best, (1, 2), 2, 1001)
     table_stages(best, 501)
     table_memory((1000, 100_000), 4096)
     table_laws((1024, 4096), 8e6)
+    table_cpu(registry.names(), 1024, 4000)
     print(f"\nbest batch size {best}: {rate:,.0f} vehicle-steps/s on every thread "
           "(table 2 for Dask workers)")
 
