@@ -44,7 +44,7 @@ import sys
 import time
 from pathlib import Path
 
-from glmav import process_args
+from glmav import jit, process_args
 from glmav.config import ConfigError
 from glmav.histogram import LogHistogram
 from glmav.home import with_home
@@ -53,6 +53,7 @@ from glmav.mav.connection import SysidInUse
 from glmav.mav.links import LinkClosed
 from glmav.mav.simlink import TcpSimStream, ZenohSimEnd, sim_link_spec, sim_listener
 from glmav.process import Stop, pair_on_one_cpu, settle_for_lockstep, stop_on_signals
+from sitl.lockstep import FusedStep, fused_why_not
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
 from sitl.truth import TruthWriter
@@ -92,11 +93,19 @@ STOP_SIGNALS = ("SIGTERM", "SIGINT")  # a Stop from these is the user's: the run
 
 class SimServer:
     """The lockstep loop over one sim-link connection at a time (see module doc); ``server`` is
-    a listener of ``glmav.mav.simlink`` (TCP or zenoh), ``wire`` the frames of ``core``."""
+    a listener of ``glmav.mav.simlink`` (TCP or zenoh), ``wire`` the frames of ``core``.
+
+    ``kernel="auto" | "compiled" | "reference"`` (``glmav.jit.choose``): the form of the common
+    lockstep step over TCP, ``sitl.lockstep.FusedStep``'s one compiled call (where the world
+    and the options allow it: ``fused_why_not``, no truth log, no busy-polling) or the Python
+    route ``SimWire.answer`` -> ``SimCore.step`` -> ``SimWire.step_frames`` (the same bytes,
+    states and counters)."""
 
     def __init__(self, core: SimCore, wire: SimWire, server, *, speed: float, duration_s: float,
-                 actuator_timeout_s: float, on_timeout: str):
+                 actuator_timeout_s: float, on_timeout: str, kernel: str = "auto"):
         self.core, self.wire, self.server = core, wire, server
+        self.kernel = jit.choose(kernel, why_not=fused_why_not(core, wire))
+        self.fused = FusedStep(core, wire) if self.kernel == "compiled" else None
         self.pacer = Pacer(speed)
         self.duration_s = duration_s
         self.timeout_s = actuator_timeout_s
@@ -152,11 +161,16 @@ class SimServer:
         self.core.deploy = self.wire.deploy  # the launch world's controls[4] (sitl.launch_sim)
         return True
 
-    def _answer(self, stream, want_usec: int, spin_s: float = 0.0, wait_s: float = 0.0) -> bool:
+    def _answer(self, stream, want_usec: int, spin_s: float = 0.0, wait_s: float = 0.0,
+                data: bytes | None = None) -> bool:
         """Receive and apply the newest actuator message that answers ``want_usec``: True if
         one came (``_actuator_for`` of the frames waiting now, or of those that come within
-        ``wait_s`` s, in one compiled call where the stream can: ``recv_answer``)."""
-        cmd = stream.recv_answer(self.wire, want_usec, spin_s, wait_s)[1]
+        ``wait_s`` s, in one compiled call where the stream can: ``recv_answer``); ``data``:
+        the bytes already received from the stream instead (``SimWire.answer`` of them)."""
+        if data is None:
+            cmd = stream.recv_answer(self.wire, want_usec, spin_s, wait_s)[1]
+        else:
+            cmd = self.wire.answer(stream.parser, data, want_usec)[1]
         if cmd is None:
             return False
         self.core.u = cmd
@@ -256,7 +270,9 @@ class SimServer:
         on from the step it stopped at. Only a closed link (LinkClosed) ends the connection.
         The wall clock is read only when a wait times out, besides the latency stamps.
         Without busy-polling or resends (TCP, the default), the wait for the answer is one
-        blocking receive (``recv_answer``'s ``wait_s``): one system call a step."""
+        blocking receive (``recv_answer``'s ``wait_s``): one system call a step. Once in
+        lockstep, off the ground, the common steps over TCP run in :meth:`_run_fused` (one
+        compiled call a step) until one it does not take, which comes back here."""
         core = self.core
         self.parser = stream.parser
         self._last_lockstep = None
@@ -265,12 +281,20 @@ class SimServer:
         resend = stream.resend_s  # zenoh may lose the very first samples: repeat them
         # how long one blocking receive waits (0: the stream's own wait between receives)
         block = 0.0 if spin or resend else timeout or 0.5
+        fused = self.fused
+        if fused is not None:
+            if block and self.truth is None and isinstance(stream, TcpSimStream):
+                fused.bind(stream.parser)
+            else:
+                fused = None
+        data = None  # bytes _run_fused received and left to this loop
         stream.send(self.sensor_frames())
         t_sent = time.perf_counter()
         while not self.done():
             want = core.time_usec
             stalled = False
-            got = self._answer(stream, want, spin, block)
+            got = self._answer(stream, want, spin, block, data)
+            data = None
             while not got:
                 if block or not stream.wait(resend if resend and not lockstep
                                             else timeout or 0.5):
@@ -305,7 +329,58 @@ class SimServer:
             frames_out = self.sensor_frames()
             t_sent = time.perf_counter()  # before send: a peer on this CPU may run inside it
             stream.send(frames_out)
+            if fused is not None and not core.on_ground:
+                data, t_sent = self._run_fused(stream.stream, fused, t_sent, block)
         self.record()
+
+    def _run_fused(self, tcp, fused: FusedStep, t_sent: float, block: float
+                   ) -> tuple[bytes | None, float]:
+        """The lockstep steps that ``fused`` takes, each one blocking receive on the TCP stream
+        ``tcp``, one compiled call and one send, until the run is done or a step it declines
+        (its bytes, or b"" when none came within ``block`` s, go back to
+        :meth:`run_lockstep` with the time the last frames were sent). The core, the wire,
+        the parser and the server's counters are written back however it ends."""
+        recv, send, advance = tcp.recv_wait, tcp.send, fused.advance
+        clock = time.perf_counter
+        lats = self._latencies
+        add = lats.append
+        pacer = self.pacer
+        paced = pacer.speed > 0.0
+        dt = self.core.dt_s
+        k = self.core.k
+        end = self.duration_s - 1e-12  # done()
+        last = self._last_lockstep
+        wall, timed, steps = 0.0, 0, 0
+        data = None
+        fused.load()
+        try:
+            while k * dt < end:
+                data = recv(block)
+                now = clock()
+                frames = advance(data) if data else None
+                if frames is None:
+                    break
+                data = None
+                add(now - t_sent)
+                if len(lats) >= LATENCY_BLOCK:
+                    self._fold_latencies()
+                if last is not None:
+                    wall += now - last
+                    timed += 1
+                last = now
+                steps += 1
+                k += 1
+                if paced:
+                    pacer.wait(k * dt)
+                t_sent = clock()  # before send: a peer on this CPU may run inside it
+                send(frames)
+        finally:
+            fused.commit()
+            self.lockstep_wall_s += wall
+            self.lockstep_timed += timed
+            self.lockstep_steps += steps
+            self._last_lockstep = last
+        return data, t_sent
 
     def lockstep_factor(self) -> float:
         """Simulated time over wall time while in lockstep (waits for a connection and

@@ -91,15 +91,11 @@ class SimWire:
         if (self.kernel == "reference" or core.kernel == "reference" or core.launch is not None
                 or core.k % core._gps_every == 0 or core.x.__class__ is not tuple):
             return self.sensor_frames(core.sensors())
-        if core is not self._core:
-            self._p = wire_kernel.params(core.sources.noise, core._suite, self.home,
-                                         SENSOR_FIELDS, core.c.kernel)
-            self._core = core
+        p = self.kernel_params(core)
         env = core.environment()
         if env is not self._env:
             self._env, self._env_args = env, model_kernel._env(env)
         m_ext, f_ext, has_f, wind, has_w = self._env_args
-        p = self._p
         n_meas = 12 if p[0] != 0.0 else 0
         zm, im = core.rng_meas.window(n_meas)
         zs, iz = core.rng_sensors.window(10)
@@ -116,6 +112,15 @@ class SimWire:
         core.rng_sensors.skip(10)
         self._seq = (seq + 2) & 0xFF
         return out[:n].tobytes()
+
+    def kernel_params(self, core: SimCore) -> np.ndarray:
+        """``sitl.wire_kernel.params`` of ``core`` (its noise, sensors and model constants)
+        and this wire's home: the compiled step frames' parameter array, built once a core."""
+        if core is not self._core:
+            self._p = wire_kernel.params(core.sources.noise, core._suite, self.home,
+                                         SENSOR_FIELDS, core.c.kernel)
+            self._core = core
+        return self._p
 
     def end_frame(self) -> bytes:
         """The notice that the scenario has ended (glmav.mav.hil.encode_sim_ended), sent just
