@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from glmav.mav.codec import StreamParser
+from glmav.mav.codec import REGISTRY, StreamParser
 from glmav.signals import ActuatorCommand
 from sitl import lockstep_kernel as lk
 from sitl.loads import SineLoads
@@ -54,12 +54,9 @@ class FusedStep:
             raise ValueError(f"FusedStep: {why}")
         self.core, self.wire = core, wire
         self.parser: StreamParser | None = None
-        self.F = np.zeros(lk.F_SIZE)
-        self.I = np.zeros(lk.I_SIZE, np.int64)
+        self._p = wire.kernel_params(core)
+        self.F, self.I = F, I = lk.arrays(self._p)  # noqa: E741
         self.out = np.zeros(2 * lk.hil_kernel.MAX_FRAME, np.uint8)
-        self._desc = np.zeros((2, 6), np.int64)  # one frame is the common step; two: declined
-        self._cnt = np.zeros(9, np.int64)
-        F = self.F
         F[lk.F_LIM:lk.F_LIM + 3] = wire._limits
         F[lk.F_DT] = core.dt_s
         F[lk.F_GROUND] = core.ground_z
@@ -77,20 +74,22 @@ class FusedStep:
             F[lk.F_OMEGA] = loads.omega_rad_s
             F[lk.F_PHASE] = loads.phase_rad
         F[lk.F_WIND:lk.F_WIND + 3] = core._steady_wind
-        I = self.I  # noqa: E741
         I[lk.I_SYSID] = wire.sysid
         I[lk.I_GPS] = core._gps_every
-        self._p = wire.kernel_params(core)
         I[lk.I_NMEAS] = 12 if self._p[0] != 0.0 else 0
         self._im0 = self._iz0 = 0  # the windows' positions at the last load
         self.steps = 0  # the steps this object took, written back
         self._args: tuple = ()
         self._kernel = lk.step
-        lk.load(self._p, StreamParser().scan_table())  # compile now, not in a step
+        lk.load(self._p)  # compile now, not in a step
 
-    def bind(self, parser: StreamParser) -> None:
-        """Serve the connection whose answers ``parser`` reads (its counters, its table)."""
+    def bind(self, parser: StreamParser) -> bool:
+        """Serve the connection whose answers ``parser`` reads (its counters); False, and not
+        bound, for a parser of another registry than the codec's (the kernel scans with it)."""
+        if parser.registry is not REGISTRY:
+            return False
         self.parser = parser
+        return True
 
     def load(self) -> None:
         """The core's, the wire's and the parser's state into the kernel's arrays."""
@@ -103,8 +102,7 @@ class FusedStep:
         zm, im = core.rng_meas.window(int(I[lk.I_NMEAS]))
         zs, iz = core.rng_sensors.window(10)
         I[lk.I_IM], I[lk.I_IZ] = self._im0, self._iz0 = im, iz
-        self._args = (self.parser.scan_table(), self._desc, self._cnt, F, I, zm, zs,
-                      self._p, self.out)
+        self._args = (F, I, zm, zs, self.out)
 
     def commit(self) -> None:
         """What the steps since :meth:`load` did, back into the core, the wire and the parser

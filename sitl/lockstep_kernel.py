@@ -39,7 +39,8 @@ import math
 import numpy as np
 
 from glmav import jit
-from glmav.mav import hil_kernel
+from glmav.mav import codec_kernel, hil_kernel
+from glmav.mav.codec import REGISTRY
 from sitl import model_kernel, wire_kernel
 from sitl.launch import DEPLOY_THRESHOLD
 
@@ -51,13 +52,18 @@ STEPPED = -2  # answer applied and stepped; the next step's frames by the Python
 #: steady wind
 F_X, F_U, F_LIM, F_DT, F_GROUND, F_SINE = 0, 15, 19, 22, 23, 24
 F_FB, F_FA, F_MB, F_MA, F_OMEGA, F_PHASE, F_WIND = 25, 28, 31, 34, 37, 38, 39
-F_SIZE = 42
+F_P = 42  # F[F_P:]: the step frames' parameters (sitl.wire_kernel.params)
 #: the integer array ``I``: the step index, the next sequence number, the sysid, the deployment
 #: latch, the noise windows' positions and the measurement's draws a step, the GPS period; then
 #: what the steps since the last write-back added: clipped answers, the parser's counters, steps
 I_K, I_SEQ, I_SYSID, I_DEPLOY, I_IM, I_IZ, I_NMEAS, I_GPS = 0, 1, 2, 3, 4, 5, 6, 7
 I_CLIPS, I_BYTES, I_FRAMES, I_BYTES_OK, I_STEPS = 8, 9, 10, 11, 12
 I_SIZE = 13
+#: the scan's message table: HIL_ACTUATOR_CONTROLS only. The common step is one such frame and
+#: no other byte, which this table accepts exactly when the parser's whole registry does (any
+#: other frame is then an unknown id, and declined as a second frame is); it is small enough to
+#: be compiled in as a constant instead of an argument.
+TABLE = codec_kernel.tables({hil_kernel.MSG_ACT: REGISTRY[hil_kernel.MSG_ACT]})
 
 
 def _loads(F, t):
@@ -78,16 +84,18 @@ def _loads(F, t):
     return m, (0.0, 0.0, 0.0), False
 
 
-def _step(buf, table, desc, cnt, F, I, zm, zs, P, out):
+def _step(buf, F, I, zm, zs, out):
     """One lockstep step of the simulator (module doc) on the answer's bytes ``buf``: the end
     position of the next step's frames in ``out``, or :data:`DECLINED` / :data:`STEPPED`.
-    ``table``, ``desc``, ``cnt``: the parser's scan table and scratch; ``zm``, ``zs``: the
-    measurement's and the sensors' noise blocks (``NormalStream.window``); ``P``:
-    ``wire_kernel.params``."""
+    ``zm``, ``zs``: the measurement's and the sensors' noise blocks (``NormalStream.window``).
+    Six arguments, all but ``buf`` arrays: numba's dispatch costs ~0.1-0.2 us an argument."""
     n = len(buf)
-    vals = np.empty((desc.shape[0], 8))
-    times = np.empty(desc.shape[0], np.int64)
-    pos, nf, discarded, nbytes = hil_kernel.answers(buf, n, table, desc, cnt,
+    desc = np.empty((2, 6), np.int64)  # one frame is the common step; a second one: declined
+    cnt = np.empty(9, np.int64)
+    vals = np.empty((2, 8))
+    times = np.empty(2, np.int64)
+    P = F[F_P:]
+    pos, nf, discarded, nbytes = hil_kernel.answers(buf, n, TABLE, desc, cnt,
                                                     (F[F_LIM], F[F_LIM + 1], F[F_LIM + 2]),
                                                     vals, times)
     if nf != 1 or pos != n or discarded != 0 or cnt[6] != 0 or vals[0, 0] != 1.0:
@@ -147,11 +155,16 @@ _loads = jit.njit(_loads, inline="always")
 step = jit.njit(_step)
 
 
-def load(P: np.ndarray, table: np.ndarray) -> None:
-    """Load :func:`step` now (compile it, on a first run) for a parameter array ``P`` and the
-    parser's scan table: a lockstep simulator does this before it serves."""
-    F = np.zeros(F_SIZE)
-    I = np.zeros(I_SIZE, np.int64)  # noqa: E741
+def arrays(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(F, I)`` of a step whose frames' parameters are ``P`` (zeros but ``F[F_P:]``)."""
+    F = np.zeros(F_P + len(P))
+    F[F_P:] = P
+    return F, np.zeros(I_SIZE, np.int64)
+
+
+def load(P: np.ndarray) -> None:
+    """Load :func:`step` now (compile it, on a first run) for a parameter array ``P``: a
+    lockstep simulator does this before it serves."""
+    F, I = arrays(P)  # noqa: E741
     I[I_GPS] = 1
-    step(b"\xfd", table, np.zeros((64, 6), np.int64), np.zeros(9, np.int64), F, I, np.zeros(12),
-         np.zeros(10), P, np.zeros(2 * hil_kernel.MAX_FRAME, np.uint8))
+    step(b"\xfd", F, I, np.zeros(12), np.zeros(10), np.zeros(2 * hil_kernel.MAX_FRAME, np.uint8))

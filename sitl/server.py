@@ -283,9 +283,8 @@ class SimServer:
         block = 0.0 if spin or resend else timeout or 0.5
         fused = self.fused
         if fused is not None:
-            if block and self.truth is None and isinstance(stream, TcpSimStream):
-                fused.bind(stream.parser)
-            else:
+            if not (block and self.truth is None and isinstance(stream, TcpSimStream)
+                    and fused.bind(stream.parser)):
                 fused = None
         data = None  # bytes _run_fused received and left to this loop
         stream.send(self.sensor_frames())
@@ -329,7 +328,7 @@ class SimServer:
             frames_out = self.sensor_frames()
             t_sent = time.perf_counter()  # before send: a peer on this CPU may run inside it
             stream.send(frames_out)
-            if fused is not None and not core.on_ground:
+            if fused is not None and not core.on_ground and not stream.parser.buffered:
                 data, t_sent = self._run_fused(stream.stream, fused, t_sent, block)
         self.record()
 

@@ -384,13 +384,6 @@ class StreamParser:
         self._desc = np.zeros((_DESC_ROWS, 6), np.int64)
         self._cnt = np.zeros(9, np.int64)
 
-    def scan_table(self) -> np.ndarray:
-        """The compiled scan's message table of this parser's registry
-        (``codec_kernel.tables``), for a compiled receive that scans for it."""
-        if self._tables is None:
-            self._load_tables()
-        return self._tables
-
     @property
     def buffered(self) -> int:
         """Bytes held back waiting for the rest of a candidate frame."""

@@ -73,6 +73,8 @@ def _damage(i: int, reply: bytes, t: int) -> list[bytes]:
         return [_answer(t, (1.2, -0.1, 1.5, -3.0))]
     if case == 7:  # another message alone, then the answer
         return [hil.encode_sim_ended(3, 1), reply]
+    if case == 8:  # the answer and the start of a frame that never ends (held back, then
+        return [reply + b"\xfd\x21"]  # dropped in front of the next answer)
     return [reply]
 
 
