@@ -341,8 +341,8 @@ class SimServer:
         the parser and the server's counters are written back however it ends."""
         recv, send, advance = tcp.recv_wait, tcp.send, fused.advance
         clock = time.perf_counter
-        lats = self._latencies
-        add = lats.append
+        add = self._latencies.append
+        room = LATENCY_BLOCK - len(self._latencies)  # latencies before the next fold
         pacer = self.pacer
         paced = pacer.speed > 0.0
         dt = self.core.dt_s
@@ -361,8 +361,10 @@ class SimServer:
                     break
                 data = None
                 add(now - t_sent)
-                if len(lats) >= LATENCY_BLOCK:
+                room -= 1
+                if room <= 0:
                     self._fold_latencies()
+                    room = LATENCY_BLOCK
                 if last is not None:
                     wall += now - last
                     timed += 1
