@@ -127,7 +127,7 @@ class FusedStep:
         c.bytes_received += int(I[lk.I_BYTES])
         c.frames_ok += int(I[lk.I_FRAMES])
         c.bytes_ok += int(I[lk.I_BYTES_OK])
-        I[lk.I_CLIPS:] = 0
+        I[lk.I_CLIPS:lk.I_DESC] = 0
 
     def advance(self, data: bytes) -> bytes | None:
         """The answer's bytes ``data`` (for the step the arrays stand at) applied, the step

@@ -52,13 +52,17 @@ STEPPED = -2  # answer applied and stepped; the next step's frames by the Python
 #: steady wind
 F_X, F_U, F_LIM, F_DT, F_GROUND, F_SINE = 0, 15, 19, 22, 23, 24
 F_FB, F_FA, F_MB, F_MA, F_OMEGA, F_PHASE, F_WIND = 25, 28, 31, 34, 37, 38, 39
-F_P = 42  # F[F_P:]: the step frames' parameters (sitl.wire_kernel.params)
+F_VALS = 42  # F[F_VALS:F_P]: the answer's decoding, two rows (hil_kernel.answers' vals)
+F_P = 58  # F[F_P:]: the step frames' parameters (sitl.wire_kernel.params)
 #: the integer array ``I``: the step index, the next sequence number, the sysid, the deployment
 #: latch, the noise windows' positions and the measurement's draws a step, the GPS period; then
 #: what the steps since the last write-back added: clipped answers, the parser's counters, steps
 I_K, I_SEQ, I_SYSID, I_DEPLOY, I_IM, I_IZ, I_NMEAS, I_GPS = 0, 1, 2, 3, 4, 5, 6, 7
 I_CLIPS, I_BYTES, I_FRAMES, I_BYTES_OK, I_STEPS = 8, 9, 10, 11, 12
-I_SIZE = 13
+#: then the scan's scratch: two rows of frames (one is the common step; a second one is
+#: declined), the counters, the two times (hil_kernel.answers' desc, cnt, times)
+I_DESC, I_CNT, I_TIMES = 13, 25, 34
+I_SIZE = 36
 #: the scan's message table: HIL_ACTUATOR_CONTROLS only. The common step is one such frame and
 #: no other byte, which this table accepts exactly when the parser's whole registry does (any
 #: other frame is then an unknown id, and declined as a second frame is); it is small enough to
@@ -90,10 +94,10 @@ def _step(buf, F, I, zm, zs, out):
     ``zm``, ``zs``: the measurement's and the sensors' noise blocks (``NormalStream.window``).
     Six arguments, all but ``buf`` arrays: numba's dispatch costs ~0.1-0.2 us an argument."""
     n = len(buf)
-    desc = np.empty((2, 6), np.int64)  # one frame is the common step; a second one: declined
-    cnt = np.empty(9, np.int64)
-    vals = np.empty((2, 8))
-    times = np.empty(2, np.int64)
+    desc = I[I_DESC:I_CNT].reshape((2, 6))
+    cnt = I[I_CNT:I_TIMES]
+    times = I[I_TIMES:I_SIZE]
+    vals = F[F_VALS:F_P].reshape((2, 8))
     P = F[F_P:]
     pos, nf, discarded, nbytes = hil_kernel.answers(buf, n, TABLE, desc, cnt,
                                                     (F[F_LIM], F[F_LIM + 1], F[F_LIM + 2]),

@@ -260,4 +260,4 @@ def test_advance_declines_what_it_does_not_take_and_leaves_the_core_as_it_was():
     fused.load()
     assert fused.advance(_answer(core.time_usec, (0.0, 0.0, 0.0, 0.0))) is None
     assert core.x == tuple(x) and core.k == before[2]
-    assert np.all(fused.I[lockstep_kernel.I_CLIPS:] == 0)
+    assert np.all(fused.I[lockstep_kernel.I_CLIPS:lockstep_kernel.I_DESC] == 0)
