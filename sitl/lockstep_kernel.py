@@ -61,13 +61,13 @@ I_K, I_SEQ, I_SYSID, I_DEPLOY, I_IM, I_IZ, I_NMEAS, I_GPS = 0, 1, 2, 3, 4, 5, 6,
 I_CLIPS, I_BYTES, I_FRAMES, I_BYTES_OK, I_STEPS = 8, 9, 10, 11, 12
 #: then the scan's scratch: two rows of frames (one is the common step; a second one is
 #: declined), the counters, the two times (hil_kernel.answers' desc, cnt, times)
-I_DESC, I_CNT, I_TIMES = 13, 25, 34
-I_SIZE = 36
-#: the scan's message table: HIL_ACTUATOR_CONTROLS only. The common step is one such frame and
-#: no other byte, which this table accepts exactly when the parser's whole registry does (any
-#: other frame is then an unknown id, and declined as a second frame is); it is small enough to
-#: be compiled in as a constant instead of an argument.
+I_DESC, I_CNT, I_TIMES, I_TABLE = 13, 25, 34, 36
+#: the scan's message table (in ``I[I_TABLE:]``): HIL_ACTUATOR_CONTROLS only. The common step is
+#: one such frame and no other byte, which this table accepts exactly when the parser's whole
+#: registry does (any other frame is then an unknown id, and declined as a second frame is); it
+#: is small enough to ride in the integer array instead of an argument of its own.
 TABLE = codec_kernel.tables({hil_kernel.MSG_ACT: REGISTRY[hil_kernel.MSG_ACT]})
+I_SIZE = I_TABLE + TABLE.size
 
 
 def _loads(F, t):
@@ -88,6 +88,15 @@ def _loads(F, t):
     return m, (0.0, 0.0, 0.0), False
 
 
+def _constants(P, i):
+    """The model's constants ``P[i:i + 26]`` as the tuple ``model_kernel.constants`` is, so
+    that the model step called here is the one ``SimCore.step`` compiled (the same types)."""
+    return (P[i], P[i + 1], P[i + 2], P[i + 3], P[i + 4], P[i + 5], P[i + 6], P[i + 7],
+            P[i + 8], P[i + 9], P[i + 10], P[i + 11], P[i + 12], P[i + 13], P[i + 14],
+            P[i + 15], P[i + 16], P[i + 17], P[i + 18], P[i + 19], P[i + 20], P[i + 21],
+            P[i + 22], P[i + 23], P[i + 24], P[i + 25])
+
+
 def _step(buf, F, I, zm, zs, out):
     """One lockstep step of the simulator (module doc) on the answer's bytes ``buf``: the end
     position of the next step's frames in ``out``, or :data:`DECLINED` / :data:`STEPPED`.
@@ -96,10 +105,11 @@ def _step(buf, F, I, zm, zs, out):
     n = len(buf)
     desc = I[I_DESC:I_CNT].reshape((2, 6))
     cnt = I[I_CNT:I_TIMES]
-    times = I[I_TIMES:I_SIZE]
+    times = I[I_TIMES:I_TABLE]
+    table = I[I_TABLE:I_SIZE].reshape(TABLE.shape)
     vals = F[F_VALS:F_P].reshape((2, 8))
     P = F[F_P:]
-    pos, nf, discarded, nbytes = hil_kernel.answers(buf, n, TABLE, desc, cnt,
+    pos, nf, discarded, nbytes = hil_kernel.answers(buf, n, table, desc, cnt,
                                                     (F[F_LIM], F[F_LIM + 1], F[F_LIM + 2]),
                                                     vals, times)
     if nf != 1 or pos != n or discarded != 0 or cnt[6] != 0 or vals[0, 0] != 1.0:
@@ -113,13 +123,14 @@ def _step(buf, F, I, zm, zs, out):
     o1, o2, dx, dy = vals[0, 2], vals[0, 3], vals[0, 4], vals[0, 5]
     x = (F[0], F[1], F[2], F[3], F[4], F[5], F[6], F[7], F[8], F[9], F[10], F[11], F[12],
          F[13], F[14])
-    kc = P[wire_kernel.K0:]
+    kc = _constants(P, wire_kernel.K0)
     m_ext, f_ext, has_f = _loads(F, k * dt)
     wind = (F[F_WIND], F[F_WIND + 1], F[F_WIND + 2])
     has_w = wind[0] != 0.0 or wind[1] != 0.0 or wind[2] != 0.0
     if not has_w:
         wind = (0.0, 0.0, 0.0)
-    xn = model_kernel._step(x, kc, o1, o2, dx, dy, m_ext, f_ext, has_f, wind, has_w, dt)
+    xn = model_kernel.step_outlined(x, kc, o1, o2, dx, dy, m_ext, f_ext, has_f, wind, has_w,
+                                    dt)
     if not xn[2] < F[F_GROUND]:  # ground.contact: the resting and lift-off cases
         return DECLINED
     for i in range(15):
@@ -145,8 +156,10 @@ def _step(buf, F, I, zm, zs, out):
     t = k * dt
     m_ext, f_ext, has_f = _loads(F, t)
     seq = I[I_SEQ]
-    end = wire_kernel.step_frames(xn, o1, o2, dx, dy, m_ext, f_ext, has_f, wind, has_w, False,
-                                  t, zm, im, zs, iz, P, seq, I[I_SYSID], out)
+    on_ground = xn[2] >= F[F_GROUND]  # False: a bool, not the literal, so that the frames'
+    # compiled form is the one SimWire.step_frames calls (the same argument types)
+    end = wire_kernel.step_frames(xn, o1, o2, dx, dy, m_ext, f_ext, has_f, wind, has_w,
+                                  on_ground, t, zm, im, zs, iz, P, seq, I[I_SYSID], out)
     if end < 0:
         return STEPPED
     I[I_IM] = im + nm
@@ -156,6 +169,7 @@ def _step(buf, F, I, zm, zs, out):
 
 
 _loads = jit.njit(_loads, inline="always")
+_constants = jit.njit(_constants, inline="always")
 step = jit.njit(_step)
 
 
@@ -163,7 +177,9 @@ def arrays(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(F, I)`` of a step whose frames' parameters are ``P`` (zeros but ``F[F_P:]``)."""
     F = np.zeros(F_P + len(P))
     F[F_P:] = P
-    return F, np.zeros(I_SIZE, np.int64)
+    I = np.zeros(I_SIZE, np.int64)  # noqa: E741
+    I[I_TABLE:] = TABLE.ravel()
+    return F, I
 
 
 def load(P: np.ndarray) -> None:

@@ -219,6 +219,14 @@ def _step(x, k, o1, o2, dx, dy, m_ext, f_ext, has_f, wind, has_w, dt):
                 has_w, dt)
 
 
+def _step_outlined(x, k, o1, o2, dx, dy, m_ext, f_ext, has_f, wind, has_w, dt):
+    """:func:`_step` compiled as a function of its own (``_step`` is inlined into its compiled
+    callers): what ``SimCore.step`` calls, and the fused lockstep step
+    (``sitl.lockstep_kernel``) with the same argument types, so that the two share one
+    compile."""
+    return _step(x, k, o1, o2, dx, dy, m_ext, f_ext, has_f, wind, has_w, dt)
+
+
 def _specific_force(x, k, o1, o2, dx, dy, m_ext, f_ext, has_f, wind, has_w, on_ground):
     """``sitl.model.specific_force_frd``'s reference body: R^T (a - g e3), or -g R^T e3 on the
     ground."""
@@ -245,6 +253,7 @@ _clipped = jit.njit(_clipped, inline="always")
 _prepared_sc = jit.njit(_prepared_sc, inline="always")
 _prepared = jit.njit(_prepared, inline="always")
 _step = jit.njit(_step, inline="always")
+step_outlined = jit.njit(_step_outlined)
 _specific_force = jit.njit(_specific_force)
 
 
@@ -268,7 +277,7 @@ def step(x: tuple, k: tuple, u, env, dt: float) -> tuple[float, ...]:
     """``sitl.model._rk4(x, c, _prepare(u, c, env), dt)`` compiled; ``k`` = :func:`constants`
     of ``c``, ``u`` the actuator command, ``env`` the step's Environment."""
     o1, o2, dx, dy = u
-    return _step(x, k, float(o1), float(o2), float(dx), float(dy), *_env(env), dt)
+    return step_outlined(x, k, float(o1), float(o2), float(dx), float(dy), *_env(env), dt)
 
 
 def specific_force(x: tuple, k: tuple, u, env, on_ground: bool) -> tuple[float, float, float]:

@@ -192,7 +192,8 @@ class SimCore:
     # --- stepping ------------------------------------------------------------------------------
     def step(self) -> None:
         """Advance one step with the held actuator command and environment: ``ground.step``,
-        with the compiled model called straight (``sitl.model_kernel._step``: the same call
+        with the compiled model called straight (``sitl.model_kernel.step_outlined``, its
+        ``_step``: the same call
         ``sitl.model.compiled_step`` makes, its environment arguments kept while the
         Environment is the same object), then ``ground.contact``."""
         k, x = self.k, self.x
@@ -208,7 +209,8 @@ class SimCore:
             self._step_env, self._step_env_args = env, model_kernel._env(env)
         u = self.u
         o1, o2, dx, dy = u
-        xn = model_kernel._step(x, self.c.kernel, float(o1), float(o2), float(dx), float(dy),
+        xn = model_kernel.step_outlined(x, self.c.kernel, float(o1), float(o2), float(dx),
+                                        float(dy),
                                 *self._step_env_args, self.dt_s)
         self.x, self.on_ground = ground.contact(x, xn, u, self.c, env, self.ground_z)
         self.k = k + 1
