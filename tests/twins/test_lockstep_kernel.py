@@ -25,6 +25,7 @@ from autopilot.vehicle import load_nominal_vehicle
 from experiments.closed_loop import make_cores
 from glmav.mav import hil
 from glmav.mav.codec import StreamParser
+from glmav.mav.links import LinkClosed
 from glmav.mav.simlink import TcpSimStream
 from sitl import lockstep_kernel
 from sitl.lockstep import FusedStep, fused_why_not
@@ -113,7 +114,11 @@ class _Pipe:
         got = [reply] if self.damage is None else self.damage(len(self.sent), reply, t)
         self.pending.extend(got)
 
+    close_at: int | None = None  # the peer leaves when this many sends were made
+
     def recv_wait(self, timeout: float) -> bytes:
+        if len(self.sent) == self.close_at:
+            raise LinkClosed("peer closed the connection")
         return self.pending.pop(0) if self.pending else b""
 
     recv_spin = recv_wait
@@ -122,14 +127,19 @@ class _Pipe:
         return bool(self.pending)
 
 
-def _serve(core: SimCore, answer, kernel: str, seconds: float, damage=None):
+def _serve(core: SimCore, answer, kernel: str, seconds: float, damage=None,
+           close_at: int | None = None):
     wire = SimWire(core.vehicle, core.home)
     sim = SimServer(core, wire, None, speed=0.0, duration_s=seconds, actuator_timeout_s=0.5,
                     on_timeout="wait", kernel=kernel)
     pipe = _Pipe(core, answer, damage)
-    pipe.fused = sim.fused
+    pipe.fused, pipe.close_at = sim.fused, close_at
     stream = TcpSimStream(pipe, "memory")
-    sim.run_lockstep(stream)
+    if close_at is None:
+        sim.run_lockstep(stream)
+    else:
+        with pytest.raises(LinkClosed):
+            sim.run_lockstep(stream)
     c = stream.parser.counters
     summary = (core.x, tuple(core.u), core.k, core.on_ground, core.deploy, wire._seq,
                wire.actuator_clips, wire.bad_actuator_frames, wire.deploy,
@@ -174,6 +184,15 @@ def test_a_flight_is_the_python_route_bit_for_bit():
 _CONSTANT = {"loads": LoadsConfig("constant", (0.5, -0.2, 0.1), (1e-3, 0.0, -2e-3)),
              "wind": WindConfig("constant", speed_m_s=4.0, direction_rad=0.7, up_m_s=0.3),
              "noise": NoiseConfig(0.05, position_ref_ned_m=(0.0, 0.0, -100.0))}
+
+
+def test_a_link_lost_mid_flight_leaves_the_core_where_the_python_route_does():
+    """The autopilot leaves during the fused steps: the core, the wire and the parser are
+    written back (the server then waits for the next autopilot and flies on from there)."""
+    runs = [_serve(*_autopilot_flight("scenario2"), kernel, 2.0, close_at=1234)
+            for kernel in ("auto", "reference")]
+    _assert_same(*runs)
+    assert runs[0][2][2] == 1233  # the core's step: the last answered one
 
 
 @pytest.mark.parametrize("name,world", [("scenario1", {}), ("scenario3", {}), ("hover", {}),
