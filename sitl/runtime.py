@@ -192,9 +192,8 @@ class SimCore:
     # --- stepping ------------------------------------------------------------------------------
     def step(self) -> None:
         """Advance one step with the held actuator command and environment: ``ground.step``,
-        with the compiled model called straight (``sitl.model_kernel.step_outlined``, its
-        ``_step``: the same call
-        ``sitl.model.compiled_step`` makes, its environment arguments kept while the
+        with the compiled model called straight (``sitl.model_kernel.step_outlined``: the same
+        call ``sitl.model.compiled_step`` makes, its environment arguments kept while the
         Environment is the same object), then ``ground.contact``."""
         k, x = self.k, self.x
         env = self.environment()
@@ -210,8 +209,7 @@ class SimCore:
         u = self.u
         o1, o2, dx, dy = u
         xn = model_kernel.step_outlined(x, self.c.kernel, float(o1), float(o2), float(dx),
-                                        float(dy),
-                                *self._step_env_args, self.dt_s)
+                                        float(dy), *self._step_env_args, self.dt_s)
         self.x, self.on_ground = ground.contact(x, xn, u, self.c, env, self.ground_z)
         self.k = k + 1
 
