@@ -47,6 +47,7 @@ from autopilot.mavlink import telemetry as tm
 from autopilot.mavlink.commands import CommandHandler, normalise, px4_custom_mode
 from autopilot.mavlink.mission import MissionProtocol
 from autopilot.mavlink.params import ParamProtocol, ParamSet
+from glmav import jit
 from glmav.mav.codec import FrameEncoder, MessagePacker
 from glmav.mav.units import boot_ms
 
@@ -90,7 +91,8 @@ class GcsSurface:
     """
 
     def __init__(self, flight_manager: FlightManager, params: ParamSet, home, *, sysid: int = 1,
-                 compid: int = 1, signing: SigningConfig | None = None, uid: int = 1) -> None:
+                 compid: int = 1, signing: SigningConfig | None = None, uid: int = 1,
+                 kernel: str = "auto") -> None:
         self.fm, self.params, self.home = flight_manager, params, tuple(home)
         self.sysid, self.compid, self.uid = sysid, compid, uid
         self.signing = signing
@@ -140,6 +142,17 @@ class GcsSurface:
             (M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, tm.actuator_output_payloads),
             (M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT, tm.named_float_payloads),
         )}
+        # the tick's state streams framed by one compiled call (unsigned links), or None: the
+        # payload route above for each (``kernel``: glmav.jit.choose)
+        self._tk = None
+        if jit.choose(kernel) == "compiled":
+            from autopilot.mavlink import telemetry_kernel as tk
+
+            tk.load()
+            self._tk = tk
+            self._tk_out, self._tk_raw, self._tk_values, self._tk_ends = tk.arrays()
+            self._tk_home: tuple | None = None  # the home of _tk_trig
+            self._tk_trig = (0.0, 1.0)
 
     def set_home(self, home) -> None:
         """The local origin is known (the simulator's first fix: AutopilotCore.origin): global
@@ -422,6 +435,66 @@ class GcsSurface:
             mav.seq = (seq + 1) & 0xFF
         return out
 
+    def _encode_due(self, due: list[int], s: tm.Snapshot, t_s: float) -> list[bytes]:
+        """``[f for mid in due for f in self._encode(mid, s, t_s) or []]``, each run of the
+        state streams in it (``telemetry_kernel.STREAMS``, in their order) framed by one
+        compiled call; a run the compiled call declines takes ``_encode``, which raises where
+        the payload route does."""
+        bit = self._tk.BIT
+        out: list[bytes] = []
+        mask = last = 0
+        run: list[int] = []
+        for mid in due:
+            b = bit.get(mid, 0)
+            if b > last:  # the next state stream of a run
+                mask |= b
+                last = b
+                run.append(mid)
+                continue
+            if mask:
+                out += self._state_run(mask, run, s, t_s)
+                mask = last = 0
+                run = []
+            if b:
+                mask = last = b
+                run.append(mid)
+            else:
+                out.extend(self._encode(mid, s, t_s) or [])
+        if mask:
+            out += self._state_run(mask, run, s, t_s)
+        return out
+
+    def _state_run(self, mask: int, run: list[int], s: tm.Snapshot, t_s: float) -> list[bytes]:
+        """The frames of the state streams ``run`` (``mask`` their bits) with the next sequence
+        numbers: ``telemetry_kernel.state_frames``, or ``_encode`` of each where it declines."""
+        tk = self._tk
+        home = self.home
+        if home is not self._tk_home:
+            self._tk_home, self._tk_trig = home, (math.sin(home[0]), math.cos(home[0]))
+        mav = self.mav
+        sysid, compid = mav.srcSystem, mav.srcComponent
+        n = -1
+        if 0 <= sysid <= 255 and 0 <= compid <= 255:
+            try:
+                flags = tk.fill(self._tk_raw, s, home, *self._tk_trig, self.fm.home_ned[2])
+            except (TypeError, ValueError, OverflowError, IndexError):
+                flags = None
+            if flags is not None:
+                seq = mav.seq
+                n = tk.state_frames(self._tk_out, mask, self._tk_values, *flags, seq, sysid,
+                                    compid, self._tk_ends)
+        if n < 0:
+            out: list[bytes] = []
+            for mid in run:
+                out.extend(self._encode(mid, s, t_s) or [])
+            return out
+        mav.seq = (seq + n) & 0xFF
+        if not n:
+            return []
+        ends = self._tk_ends[:n].tolist()
+        data = self._tk_out[:ends[-1]].tobytes()
+        return [data[a:b] for a, b in zip([0, *ends[:-1]], ends, strict=True)]
+
     def _encode_state(self, mid: int, s: tm.Snapshot | None) -> list | None:
         if s is None:
             return None
@@ -458,8 +531,13 @@ class GcsSurface:
             out = self.mission.tick(t)
             out += self._drain_events(t)
             out += self.mission_current_changed()
-            for mid in self.streams.due(t):
-                out.extend(self._encode(mid, snapshot, t) or [])
+            due = self.streams.due(t)
+            if due:
+                if self._tk is not None and snapshot is not None and self.signing is None:
+                    out += self._encode_due(due, snapshot, t)
+                else:
+                    for mid in due:
+                        out.extend(self._encode(mid, snapshot, t) or [])
             return out
         except Exception as exc:  # noqa: BLE001 - telemetry must never stop the autopilot
             self.counters["internal_errors"] += 1
