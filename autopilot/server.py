@@ -175,7 +175,15 @@ class SimLinkClient:
         stalled = False  # silent for more than link_timeout_s, connection still up
         before = (None, 0)  # (last sensor time, its step) when the stall began
         got = None  # (frames, answer) of the frames received and handled, not yet acted on
+        gcs = self.gcs
         while True:
+            if flowing and not (silent or stalled):
+                # the steps flow: the iterations of this loop that find the next step's frames,
+                # with the branches they take only (the same calls in the same order), until a
+                # receive finds none
+                last_rx, next_gcs = self._flow(stream, core, gcs, gcs_poller, last_rx, next_gcs)
+                flowing = False
+                got = None
             if stalled:  # what the next frames find (the core changes only in recv_step)
                 before = (core.last_sensor_usec, core.sensor_step_us)
             if self.spin_s > 0.0:  # the next step's frames usually follow within microseconds
@@ -239,6 +247,32 @@ class SimLinkClient:
                     self.gcs.announce(WARNING, "Sim link stalled: waiting for the simulator")
             if (silent or stalled) and self.gcs is not None:
                 self.gcs.tick_wall(now)
+
+    @staticmethod
+    def _flow(stream, core, gcs, gcs_poller, last_rx: float, next_gcs: float
+              ) -> tuple[float, float]:
+        """``_serve``'s loop while the steps flow (TCP, no busy-poll; not silent, not stalled):
+        wait for the next step with one blocking receive, answer, tick the telemetry, look at
+        the ground-station links every GCS_POLL_S. Returns (the last receive's time, the next
+        ground-station look) when a receive finds no frames, to the loop that polls every link
+        (LinkClosed passes through)."""
+        recv_step, send, monotonic = stream.recv_step, stream.send, time.monotonic
+        while True:
+            n_frames, reply = recv_step(core, 0.0, FLOW_WAIT_S)
+            if not n_frames:
+                return last_rx, next_gcs
+            now = monotonic()
+            gcs_ready = False
+            if gcs_poller is not None and now >= next_gcs:
+                next_gcs = now + GCS_POLL_S
+                gcs_ready = bool(gcs_poller.poll(0))
+            if reply:
+                send(reply)
+            last_rx = now
+            if gcs is not None:
+                gcs.tick_sim(core)
+                if gcs_ready:
+                    gcs.poll_wall(now)
 
     def _stall_over(self, before: tuple, waited_s: float) -> None:
         """Frames after a stall. In lockstep the simulator waited: its next step is the one
