@@ -142,3 +142,13 @@ class FusedStep:
         frames = self.wire.step_frames(self.core)  # STEPPED: the Python route's frames
         self.load()
         return frames
+
+
+def load_kernel() -> None:
+    """Load the fused step's compiled code now (compile it, on a first run), for a scenario 2
+    core: what the Docker image's build runs so a container's simulator starts without it."""
+    from sitl.scenario import load_scenario
+    from sitl.vehicle import load_true_vehicle
+
+    core = SimCore(load_scenario("scenario2"), load_true_vehicle())
+    FusedStep(core, SimWire(core.vehicle, core.home))

@@ -9,8 +9,8 @@ same answers in both runs; it compares every byte the simulator sent, the state,
 step of the core after every send, and the counters at the end (parser, clips, steps, the
 latencies' count). The flights cover the 10 Hz GPS steps, spans of damaged, split, late,
 doubled and clipped answers, a deployment latched, a landing and a lift-off (ground contact),
-a link lost in the middle of the fused steps, and the worlds the kernel does not take (the launch world, a Kaimal wind), which serve
-through the Python route in both forms."""
+a link lost in the middle of the fused steps, and the worlds the kernel does not take (the
+launch world, a Kaimal wind), which serve through the Python route in both forms."""
 
 from __future__ import annotations
 
