@@ -6,7 +6,9 @@ Prints six tables (each rate the median of three chunks, with [min-max]):
    of the batched loops (1, and every CPU): the ``robust`` controller on Scenario 2 with a
    sampled true vehicle (mass, inertia, rotor lag) and load phase; vehicle-steps/s of the whole
    chunk (setup included) and of the time loop alone;
-2. against the number of Dask workers (LocalCluster, one thread each) at one batch size;
+2. against the number of Dask workers (LocalCluster, one thread each) at one batch size, and
+   the in-process runner's two ways of using every core (one chunk over the numba threads, or
+   a chunk per core at once on threads of the process);
 3. where the time of one step goes at that batch size (measurement, controller, metrics, world
    step: loads + wind, RK4);
 4. resident memory: the peak RSS of this process flying campaigns of 1 000 and 100 000 very
@@ -158,6 +160,30 @@ def table_workers(batch: int, workers, tasks_per_worker: int, steps: int) -> Non
               f"{batch * w * tasks_per_worker * steps / wall:>16,.0f}")
 
 
+def table_jobs(batch: int, chunks: int, steps: int, controller: str = "robust") -> None:
+    """The in-process runner (``run_local``, ``--no-dask``) on every core: one chunk at a time
+    over every numba thread, against ``jobs`` chunks at once (threads of this process, one
+    numba thread each, the kernels without the GIL); setup included."""
+    import os
+
+    n_cpu = os.cpu_count() or 1
+    print(f"\n2b. in-process runner ({controller}, {chunks} chunks of {batch} runs, {steps} "
+          f"steps; setup included)")
+    print(f"{'jobs':>5} {'threads':>7} {'wall s':>8} {'vehicle-steps/s':>16}")
+    spec = spec_for(batch * chunks, (steps - 1) * 1e-3, batch, controller)
+    run_local(spec_for(2, 0.01, 2, controller), Table(spec_for(2, 0.01, 2, controller)),
+              jobs=2)  # compiled code loaded
+    for jobs, threads in ((1, None), (n_cpu, 1)):
+        t0 = time.perf_counter()
+        table = run_local(spec, Table(spec), jobs=jobs, threads=threads)
+        wall = time.perf_counter() - t0
+        assert table.done.all()
+        nt = jit.set_threads(threads) if jobs == 1 else 1
+        print(f"{jobs:>5} {nt:>7} {wall:>8.2f} {batch * chunks * steps / wall:>16,.0f}",
+              flush=True)
+    jit.set_threads(None)
+
+
 def table_stages(batch: int, steps: int, controller: str = "robust") -> None:
     """Time per stage of the batched loop (fly_batch's loop, instrumented)."""
     from autopilot.control import registry
@@ -288,6 +314,7 @@ def main() -> None:
     if args.quick:
         best, _ = table_batch((1, 64, 1024), 2e5, reps=1)
         table_workers(256, (1, 2), 1, 201)
+        table_jobs(256, 4, 101)
         table_stages(256, 101)
         table_memory((1000,), 500)
         table_laws((256,), 5e4, reps=1)
@@ -295,6 +322,8 @@ def main() -> None:
         return
     best, rate = table_batch((1, 64, 1024, 4096, 16384), 4e6)
     table_workers(best, (1, 2), 2, 1001)
+    table_jobs(best, 8, 1001)
+    table_jobs(best, 8, 1001, "leso")
     table_stages(best, 501)
     table_memory((1000, 100_000), 4096)
     table_laws((1024, 4096), 8e6)

@@ -27,6 +27,10 @@ call hands work to the pool's threads and waits for them each step: worth it for
 and a stall on a machine whose CPUs are busy elsewhere). Either gives the same bits
 (``tests/twins/test_batch_threads.py``). :func:`set_threads` sets the thread count for the
 calling thread (a Dask worker runs one: its process is the unit of parallelism there).
+
+Every kernel releases the GIL while it runs (``nogil=True``), so that Python threads each
+flying a batch (``experiments.campaign.runner.run_local`` with ``jobs`` > 1) run their kernels
+at once and only take turns for the Python between them.
 """
 
 from __future__ import annotations
@@ -147,7 +151,10 @@ def njit(fn=None, /, *args, **options):
     import numba  # here, not at the top: choose() needs no numba (~0.3 s to import)
 
     _vectoriser()
-    key = source_key(fn)
+    options.setdefault("nogil", True)  # other Python threads run meanwhile (module doc)
+    # the options are part of the entry's name: numba's cache index does not tell a function
+    # compiled with the GIL from one without, nor serial from parallel
+    key = hashlib.sha256(f"{source_key(fn)} {sorted(options.items())!r}".encode()).hexdigest()
     try:
         out = numba.njit(*args, cache=True, **options)(_keyed(fn, key))
     except RuntimeError as exc:  # "cannot cache function ...: no locator available ..."

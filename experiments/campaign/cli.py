@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
 from pathlib import Path
 
@@ -54,7 +55,8 @@ def _run(spec, table, args, client, intensity=None, label=""):
     try:
         if client is None:
             run_local(spec, table, intensity=intensity, chunk_runs=chunk,
-                      on_chunk=lambda r: progress.update(r.indices.size))
+                      on_chunk=lambda r: progress.update(r.indices.size), jobs=args.jobs,
+                      threads=args.threads)
         else:
             run_dask(spec, table, client, intensity=intensity, chunk_runs=chunk,
                      on_chunk=lambda r: progress.update(r.indices.size))
@@ -89,8 +91,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=None,
                     help="LocalCluster worker processes (default: the machine's cores)")
     ap.add_argument("--no-dask", action="store_true", help="fly every chunk in this process")
+    ap.add_argument("--jobs", type=int, default=None,
+                    help="with --no-dask: chunks flown at once, on threads of this process "
+                         "(default: every CPU, or 1 with --threads)")
     ap.add_argument("--threads", type=int, default=None,
-                    help="with --no-dask: threads of the batched kernels (default: every CPU)")
+                    help="with --no-dask: numba threads of each chunk's batched kernels "
+                         "(default: 1, or every CPU with --jobs 1)")
     ap.add_argument("--samples", type=int, default=None, help="override campaign.samples")
     ap.add_argument("--chunk-runs", type=int, default=None, help="override campaign.chunk_runs")
     ap.add_argument("--sweep", action="store_true", help="sweep mode ([sweep] table)")
@@ -102,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
         return _replay(args)
     if args.spec is None or args.out is None:
         return _fail("need SPEC.toml and --out DIR (or --replay DIR --controller NAME)")
-    for name in ("samples", "chunk_runs", "workers", "worst", "threads"):
+    for name in ("samples", "chunk_runs", "workers", "worst", "threads", "jobs"):
         v = getattr(args, name)
         if v is not None and v < (0 if name == "worst" else 1):
             return _fail(f"--{name.replace('_', '-')}: must be >= 1, got {v}")
@@ -123,13 +129,17 @@ def main(argv: list[str] | None = None) -> int:
             registry.select(name).build(base.vehicle_nominal)
     except (SpecError, ValueError) as exc:
         return _fail(str(exc))
+    for name in ("threads", "jobs"):
+        if getattr(args, name) is not None and not args.no_dask:
+            return _fail(f"--{name}: with --no-dask only (a Dask worker runs one chunk on one "
+                         "thread)")
+    if args.jobs is None:
+        args.jobs = 1 if args.threads is not None else (os.cpu_count() or 1)
     if args.threads is not None:
-        if not args.no_dask:
-            return _fail("--threads: with --no-dask only (a Dask worker runs one thread)")
         from glmav import jit
 
         try:
-            jit.set_threads(args.threads)
+            jit.set_threads(args.threads)  # validated here; each chunk's thread sets it too
         except ValueError as exc:
             return _fail(f"--{exc}")
     args.out.mkdir(parents=True, exist_ok=True)

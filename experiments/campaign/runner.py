@@ -198,14 +198,50 @@ def tasks(spec: Spec, n_runs: int, chunk_runs: int) -> list[tuple[np.ndarray, st
 
 def run_local(spec: Spec, table: Table, *, intensity: float | None = None,
               chunk_runs: int | None = None,
-              on_chunk: Callable[[ChunkResult], None] | None = None) -> Table:
-    """Every task in this process, in order (tests, small campaigns, ``--no-dask``)."""
-    for idx, c in tasks(spec, table.n, chunk_runs or spec.chunk_runs):
-        r = run_chunk(spec, idx, c, intensity)
-        table.add(r)
-        if on_chunk is not None:
-            on_chunk(r)
+              on_chunk: Callable[[ChunkResult], None] | None = None, jobs: int = 1,
+              threads: int | None = None) -> Table:
+    """Every task in this process (tests, small campaigns, ``--no-dask``): in order, or
+    ``jobs`` at once on threads of this process, each chunk's kernels then on ``threads``
+    numba threads (default 1). The kernels release the GIL (``glmav.jit``), so the chunks'
+    kernels run at once and only the Python between them takes turns: on two cores, two chunks
+    at once go faster than one chunk over two numba threads, whose Python between the kernels
+    runs on one core while the other waits. The table is the same either way; on an exception
+    (KeyboardInterrupt included) the chunks not started are cancelled, those in flight finish
+    and their rows are added, and it propagates with every finished row in ``table``."""
+    todo = tasks(spec, table.n, chunk_runs or spec.chunk_runs)
+    if jobs <= 1:
+        for idx, c in todo:
+            _add(table, run_chunk(spec, idx, c, intensity), on_chunk)
+        return table
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    def task(idx, c):
+        jit.set_threads(threads or 1)  # per thread: this pool thread's kernels
+        return run_chunk(spec, idx, c, intensity)
+
+    pool = ThreadPoolExecutor(jobs, thread_name_prefix="campaign-chunk")
+    futs = [pool.submit(task, idx, c) for idx, c in todo]
+    added = set()
+    try:
+        for fut in as_completed(futs):
+            _add(table, fut.result(), on_chunk)
+            added.add(fut)
+    except BaseException:
+        for f in futs:
+            f.cancel()
+        pool.shutdown(wait=True)  # the chunks in flight finish: their rows are kept
+        for f in futs:
+            if f not in added and not f.cancelled() and f.exception() is None:
+                _add(table, f.result(), on_chunk)
+        raise
+    pool.shutdown(wait=True)
     return table
+
+
+def _add(table: Table, r: ChunkResult, on_chunk) -> None:
+    table.add(r)
+    if on_chunk is not None:
+        on_chunk(r)
 
 
 def run_dask(spec: Spec, table: Table, client, *, intensity: float | None = None,

@@ -155,6 +155,42 @@ def test_table_independent_of_chunk_size(reference_table):
         _tables_equal(run_local(spec, Table(spec), chunk_runs=chunk), reference_table)
 
 
+def test_chunks_flown_at_once_give_the_same_table(reference_table):
+    """run_local with jobs > 1 (chunks on threads of the process, kernels without the GIL)
+    fills the table run by run as in order: the same values, metrics and flags."""
+    spec = _spec()
+    for jobs, threads in ((2, 1), (3, None)):
+        seen: list[int] = []
+        table = run_local(spec, Table(spec), chunk_runs=4, jobs=jobs, threads=threads,
+                          on_chunk=lambda r, seen=seen: seen.extend(r.indices.tolist()))
+        _tables_equal(table, reference_table)
+        assert sorted(seen) == sorted(list(range(table.n)) * len(spec.controllers))
+
+
+def test_chunks_flown_at_once_propagate_a_failure_with_the_rows_so_far(monkeypatch):
+    """A chunk that raises ends run_local with its exception; every other chunk that finished
+    (the one in flight beside it included) is in the table, the failed one is not."""
+    spec = _spec()
+    first = spec.controllers[0]
+    assert len(spec.controllers) == 2
+    real = runner.run_chunk
+
+    def chunk(spec_, idx, c, intensity=None):
+        if 0 in idx and c == first:
+            raise RuntimeError("worker lost")
+        return real(spec_, idx, c, intensity)
+
+    monkeypatch.setattr(runner, "run_chunk", chunk)
+    table, seen = Table(spec), []
+    with pytest.raises(RuntimeError, match="worker lost"):
+        run_local(spec, table, chunk_runs=4, jobs=2,
+                  on_chunk=lambda r: seen.append((r.controller, r.indices.tolist())))
+    assert not table.done[0, :4].any()
+    # the other controller's first chunk started with it (two threads): it finished and is kept
+    assert table.done[1, :4].all() and (spec.controllers[1], [0, 1, 2, 3]) in seen
+    assert int(table.done.sum()) == sum(len(i) for _, i in seen)
+
+
 @pytest.mark.slow
 @pytest.mark.processes  # Dask worker processes
 def test_dask_one_and_two_workers_give_the_same_table(reference_table):

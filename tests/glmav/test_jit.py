@@ -31,6 +31,18 @@ def test_decorator_form_takes_options():
     assert outer(1.5) == 5.0
 
 
+def test_kernels_release_the_gil_and_their_options_name_their_cache_entry():
+    """Every kernel is compiled without the GIL (threads fly batches at once), and a function
+    compiled with other options gets another cache entry (numba's index does not tell them
+    apart: a cached entry compiled with the GIL must not be loaded for a nogil one)."""
+    f, g = jit.njit(_hyp), jit.njit(_hyp, nogil=False)
+    assert f.targetoptions["nogil"] is True and g.targetoptions["nogil"] is False
+    assert f.py_func.__qualname__ != g.py_func.__qualname__
+    assert repr(f(3.0, 4.0)) == repr(g(3.0, 4.0)) == "5.0"
+    loop = jit.batch_loop(_hyp)
+    assert loop.serial.targetoptions["nogil"] and loop.parallel.targetoptions["nogil"]
+
+
 def test_choose_names_the_form_and_why_not():
     assert jit.choose("auto") == "compiled" and jit.choose("compiled") == "compiled"
     assert jit.choose("reference") == "reference"
