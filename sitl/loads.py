@@ -181,13 +181,19 @@ class BatchLoads:
 
 
 def _sine_loads(w, ph, fb, fa, mb, ma, t, f, m):
-    """Every run's :func:`sine_loads_eq47` (run i: column i of the (3, N) terms, w[i] and
-    ph[i]) into ``f`` and ``m``: one ``math.sin`` a run, as the scalar source."""
+    """Every run's :func:`sine_loads_eq47` (compiled: :data:`sine_loads_eq47_kernel`; run i:
+    column i of the (3, N) terms, w[i] and ph[i]) into ``f`` and ``m``."""
     for i in range(w.shape[0]):
-        s = math.sin(w[i] * t + ph[i])
+        fi, mi = sine_loads_eq47_kernel(t, (fb[0, i], fb[1, i], fb[2, i]),
+                                        (fa[0, i], fa[1, i], fa[2, i]),
+                                        (mb[0, i], mb[1, i], mb[2, i]),
+                                        (ma[0, i], ma[1, i], ma[2, i]), w[i], ph[i])
         for j in range(3):
-            f[j, i] = fb[j, i] + fa[j, i] * s
-            m[j, i] = mb[j, i] + ma[j, i] * s
+            f[j, i] = fi[j]
+            m[j, i] = mi[j]
 
 
+#: :func:`sine_loads_eq47` compiled, for the compiled steps that evaluate Eq. 47 (the batched
+#: loads here, the simulator's fused lockstep step): the same expressions, the same bits
+sine_loads_eq47_kernel = jit.njit(sine_loads_eq47, inline="always")
 _sine_loads = jit.njit(_sine_loads)  # serial: a sine a run is less than a parallel region

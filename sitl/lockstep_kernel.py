@@ -26,15 +26,14 @@ route from exactly there:
   ``SimWire.step_frames``.
 
 The environment (loads and wind) is computed here from the world's terms: steady loads and wind
-as they are, or the Eq. 47 sine loads of ``sitl.loads.SineLoads`` (``sine_loads_eq47``'s
-expressions); ``sitl.lockstep.fused_why_not`` keeps every other world on the Python route.
+as they are, or the Eq. 47 sine loads of ``sitl.loads.SineLoads`` (``sine_loads_eq47``
+compiled: ``sitl.loads.sine_loads_eq47_kernel``); ``sitl.lockstep.fused_why_not`` keeps every
+other world on the Python route.
 tests/twins/test_lockstep_kernel.py holds the bytes sent, the states and the counters equal to
 the Python route over whole flights.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
@@ -43,6 +42,7 @@ from glmav.mav import codec_kernel, hil_kernel
 from glmav.mav.codec import REGISTRY
 from sitl import model_kernel, wire_kernel
 from sitl.launch import DEPLOY_THRESHOLD
+from sitl.loads import sine_loads_eq47_kernel
 
 DECLINED = -1  # nothing done: the Python route from the answer on
 STEPPED = -2  # answer applied and stepped; the next step's frames by the Python route
@@ -73,13 +73,11 @@ I_SIZE = I_TABLE + TABLE.size
 def _loads(F, t):
     """``SimCore.environment``'s loads at ``t`` as ``model_kernel._env`` passes them:
     (M_ext, F_ext or zeros, F_ext is not all zero)."""
-    if F[F_SINE] != 0.0:  # sitl.loads.sine_loads_eq47
-        s = math.sin(F[F_OMEGA] * t + F[F_PHASE])
-        f0 = F[F_FB] + F[F_FA] * s
-        f1 = F[F_FB + 1] + F[F_FA + 1] * s
-        f2 = F[F_FB + 2] + F[F_FA + 2] * s
-        m = (F[F_MB] + F[F_MA] * s, F[F_MB + 1] + F[F_MA + 1] * s,
-             F[F_MB + 2] + F[F_MA + 2] * s)
+    if F[F_SINE] != 0.0:
+        (f0, f1, f2), m = sine_loads_eq47_kernel(
+            t, (F[F_FB], F[F_FB + 1], F[F_FB + 2]), (F[F_FA], F[F_FA + 1], F[F_FA + 2]),
+            (F[F_MB], F[F_MB + 1], F[F_MB + 2]), (F[F_MA], F[F_MA + 1], F[F_MA + 2]),
+            F[F_OMEGA], F[F_PHASE])
     else:
         f0, f1, f2 = F[F_FB], F[F_FB + 1], F[F_FB + 2]
         m = (F[F_MB], F[F_MB + 1], F[F_MB + 2])
