@@ -29,6 +29,7 @@ import struct
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from autopilot.mavlink import telemetry as tm
 from glmav import jit
 from glmav.frames import EARTH_RADIUS_M
 from glmav.mav.codec import REGISTRY
@@ -50,10 +51,9 @@ FRAME_LOCAL_NED = M.MAV_FRAME_LOCAL_NED
 _RAD_TO_DEG = 180.0 / math.pi  # math.degrees: x * (180 / pi), as CPython's radToDeg
 _R = EARTH_RADIUS_M
 #: the names of the NAMED_VALUE_FLOATs (telemetry._NAMES), NUL-padded to the 10-byte field
-NAMES = np.zeros((13, 10), np.uint8)
-for _i, _n in enumerate(("TZ", "SAT", "RPX", "RPY", "RPZ", "RPSI", "PHX", "PHY", "PHZ", "PHPSI",
-                         "D2X", "D2Y", "D2Z")):
-    NAMES[_i, :len(_n)] = np.frombuffer(_n.encode(), np.uint8)
+NAMES = np.zeros((len(tm._NAMES), 10), np.uint8)
+for _i, _n in enumerate(tm._NAMES):
+    NAMES[_i, :len(_n)] = np.frombuffer(_n, np.uint8)
 
 #: The value array: t_s; the measurement's p, v, eta, omega; the reference's p, v, a, psi,
 #: psi rate; the command; the 13 named values; home (lat, lon, alt), sin and cos of its
@@ -320,13 +320,7 @@ def fill(raw: bytearray, s, home, sl0: float, cl0: float, home_d_m: float) -> tu
     else:
         p0 = p1 = p2 = _Z3
         psi0 = psi1 = 0.0
-    if o is not None:
-        rr, ph, d2 = o.r_p, o.phi_p_hat, o.delta_p2_hat
-        named = (float(o.t_z_N), 1.0 if o.saturation.any else 0.0, float(rr[0]), float(rr[1]),
-                 float(rr[2]), float(o.r_psi), float(ph[0]), float(ph[1]), float(ph[2]),
-                 float(o.phi_psi_hat), float(d2[0]), float(d2[1]), float(d2[2]))
-    else:
-        named = _Z13
+    named = tm._named_float_values(o) if o is not None else _Z13
     _PACK(raw, 0, s.t_s, *p, *vel, *eta, *w, *p0, *p1, *p2, psi0, psi1, c[0], c[1], c[2], c[3],
           *named, home[0], home[1], home[2], sl0, cl0, home_d_m)
     return m is not None, r is not None, o is not None
