@@ -171,17 +171,16 @@ def table_jobs(batch: int, chunks: int, steps: int, controller: str = "robust") 
           f"steps; setup included)")
     print(f"{'jobs':>5} {'threads':>7} {'wall s':>8} {'vehicle-steps/s':>16}")
     spec = spec_for(batch * chunks, (steps - 1) * 1e-3, batch, controller)
-    run_local(spec_for(2, 0.01, 2, controller), Table(spec_for(2, 0.01, 2, controller)),
-              jobs=2)  # compiled code loaded
-    for jobs, threads in ((1, None), (n_cpu, 1)):
+    warm = spec_for(2, 0.01, 2, controller)
+    run_local(warm, Table(warm), jobs=2)  # the serial kernels (table 1 loads the parallel ones)
+    every = jit.set_threads(None)
+    for jobs, threads in ((1, every), (n_cpu, 1)):
         t0 = time.perf_counter()
         table = run_local(spec, Table(spec), jobs=jobs, threads=threads)
         wall = time.perf_counter() - t0
         assert table.done.all()
-        nt = jit.set_threads(threads) if jobs == 1 else 1
-        print(f"{jobs:>5} {nt:>7} {wall:>8.2f} {batch * chunks * steps / wall:>16,.0f}",
+        print(f"{jobs:>5} {threads:>7} {wall:>8.2f} {batch * chunks * steps / wall:>16,.0f}",
               flush=True)
-    jit.set_threads(None)
 
 
 def table_stages(batch: int, steps: int, controller: str = "robust") -> None:
