@@ -87,10 +87,17 @@ class Service:
             self._log = None
 
 
-def free_loopback_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+def free_loopback_ports(n: int) -> list[int]:
+    """``n`` distinct free TCP ports on 127.0.0.1: all bound at once before any is released
+    (one bound and released at a time, the kernel may hand the same port out twice)."""
+    socks = [socket.socket() for _ in range(n)]
+    try:
+        for s in socks:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
 
 
 def zenoh_bus(args) -> str:
@@ -106,7 +113,7 @@ def plan_services(args, run_dir: Path) -> list[Service]:
     out: list[Service] = []
     zen = args.transport == "zenoh"
     if zen:
-        args.sim_ports = [free_loopback_port() for _ in range(args.vehicles)]
+        args.sim_ports = free_loopback_ports(args.vehicles)
     home = ["--home", args.home] if args.home is not None else []  # the same for both sides
     for i in range(args.vehicles):
         # a lockstep pair never runs both at once: one CPU per pair (glmav.process). Not for

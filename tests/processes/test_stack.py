@@ -72,6 +72,19 @@ def _plan(transport: str, n: int, tmp_path):
     return args, plan_services(args, tmp_path)
 
 
+def test_free_loopback_ports_are_distinct_and_bindable():
+    """The zenoh sim-link ports of a stack: all bound at once, so never one port twice (one
+    bound and released at a time, the kernel can return a port it just handed out)."""
+    import socket
+
+    from gcs_tools.stack.stack import free_loopback_ports
+
+    ports = free_loopback_ports(256)
+    assert len(set(ports)) == 256
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", ports[0]))  # released again: free for the sim to listen on
+
+
 @pytest.mark.parametrize("transport", ["udp", "zenoh"])
 def test_vehicles_get_distinct_sysids_by_construction(transport, tmp_path):
     """The stack has no way to give two vehicles one sysid: vehicle i is --instance i (sysid
