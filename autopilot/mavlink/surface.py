@@ -40,7 +40,6 @@ from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.commander.landed import Landed
 from autopilot.commander.modes import FlightManager, Mode
 from autopilot.mavlink import setpoints
 from autopilot.mavlink import telemetry as tm
@@ -121,6 +120,8 @@ class GcsSurface:
         self._sp_warned = False
         self._text_id = 0
         self._last_current: tuple | None = None
+        # the landed state last sent in EXTENDED_SYS_STATE (None: not sent yet)
+        self._last_landed: int | None = None
         self._snapshot: tm.Snapshot | None = None
         # the streams made of the measurement alone, by message id
         self._meas_encoders: dict[int, Callable] = {
@@ -340,6 +341,20 @@ class GcsSurface:
         self._last_current = cur
         return [self.pack(M.MAVLink_mission_current_message(*cur))]
 
+    def landed_changed(self) -> list[bytes]:
+        """EXTENDED_SYS_STATE at once when the landed state changed since it was last sent (a
+        touchdown disarms in the same step, and a client must never see the vehicle disarmed
+        while its last landed state still says in the air); nothing before the stream's first
+        message."""
+        if self._last_landed is None or int(self.fm.landed) == self._last_landed:
+            return []
+        return [self.pack(self._extended_sys_state())]
+
+    def _extended_sys_state(self):
+        landed = int(self.fm.landed)
+        self._last_landed = landed
+        return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, landed)
+
     def _mission_current_state(self) -> tuple[int, int, int, int]:
         fm = self.fm
         n = len(fm.mission)
@@ -403,8 +418,7 @@ class GcsSurface:
         elif mid == M.MAVLINK_MSG_ID_SYS_STATUS:
             msgs = [self.sys_status()]
         elif mid == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
-            landed = self.fm.landed if self.fm.landed != Landed.UNDEFINED else Landed.UNDEFINED
-            msgs = [M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, int(landed))]
+            msgs = [self._extended_sys_state()]
         elif mid == M.MAVLINK_MSG_ID_HOME_POSITION:
             msgs = [tm.home_position(self.home, t_s, self.fm.home_ned)]
         elif mid == M.MAVLINK_MSG_ID_MISSION_CURRENT:
@@ -514,7 +528,8 @@ class GcsSurface:
         event STATUSTEXTs and, if ``heartbeat``, HEARTBEAT + SYS_STATUS; simulated time stands
         still, no stream is scheduled. Never raises."""
         try:
-            out = self._drain_events(self._t) + self.mission_current_changed()
+            out = (self._drain_events(self._t) + self.mission_current_changed()
+                   + self.landed_changed())
             if heartbeat:
                 out += [self.pack(self.heartbeat()), self.pack(self.sys_status())]
             return out
@@ -531,6 +546,7 @@ class GcsSurface:
             out = self.mission.tick(t)
             out += self._drain_events(t)
             out += self.mission_current_changed()
+            out += self.landed_changed()
             due = self.streams.due(t)
             if due:
                 if self._tk is not None and snapshot is not None and self.signing is None:

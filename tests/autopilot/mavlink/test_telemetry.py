@@ -183,6 +183,34 @@ def test_keepalive_sends_events_and_a_heartbeat_without_advancing_time():
     assert s._t == 2.0
 
 
+def test_touchdown_sends_the_landed_state_before_the_disarmed_heartbeat():
+    """A touchdown disarms in the step it is detected; EXTENDED_SYS_STATE must not lag the
+    HEARTBEAT that says disarmed, or a client (MAVSDK's in_air) sees a disarmed vehicle in the
+    air. It goes out in the tick the landed state changes, whatever its stream's rate (here
+    one every 10 s, so that the 1 Hz HEARTBEAT would come first), and only then."""
+    s, fm = make()
+    step(fm, meas(0.0))
+    fm.arm(0.0)
+    fm.takeoff(0.0, 2.0)
+    t, p, _, _ = fly(fm, 0.02, 8.0, surface=s)
+    assert s.streams.set_interval(M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 10e6)
+    assert fm.land(t).ok
+    t, p, _, landing = fly(fm, t + 0.02, t + 12.0, dt=0.001, surface=s)
+    assert not fm.armed()
+    ext = [(i, m.landed_state) for i, m in enumerate(landing)
+           if m.get_type() == "EXTENDED_SYS_STATE"]
+    on_ground = next(i for i, state in ext if state == M.MAV_LANDED_STATE_ON_GROUND)
+    disarmed = next(i for i, m in enumerate(landing) if m.get_type() == "HEARTBEAT"
+                    and not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+    assert on_ground < disarmed
+    # the two changes (IN_AIR -> LANDING at land, LANDING -> ON_GROUND at touchdown) and the
+    # 10 s stream's messages (rescheduled by set_interval: two in 12 s), nothing more
+    states = [state for _, state in ext]
+    changes = [a for k, a in enumerate(states) if k == 0 or a != states[k - 1]]
+    assert changes == [M.MAV_LANDED_STATE_LANDING, M.MAV_LANDED_STATE_ON_GROUND]
+    assert len(states) == 2 + 2
+
+
 @pytest.mark.parametrize("signed", [False, True])
 def test_every_frame_has_the_next_sequence_number(signed):
     """A ground station counts lost packets by the header's sequence number: every frame the
