@@ -38,6 +38,9 @@ from gcs_tools.logs.metrics import tracking_metrics
 from glmav.frames import euler_from_quat
 from glmav.mav.codec import StreamParser
 from glmav.params import VehicleParams
+from sitl import lockstep_kernel as lk
+from sitl.launch import Phase
+from sitl.lockstep import FusedStep, fused_why_not
 from sitl.runtime import SimCore
 from sitl.scenario import Scenario
 from sitl.vehicle import load_true_vehicle
@@ -106,10 +109,18 @@ def make_cores(scenario: Scenario, plan: FlightPlan, controller: ControlLaw | Ga
 
 
 def fly(sim: SimCore, ap: AutopilotCore, duration_s: float, *, wire: bool = False,
-        stop: Callable[[SimCore, AutopilotCore], bool] | None = None,
+        fused: bool = True, stop: Callable[[SimCore, AutopilotCore], bool] | None = None,
         progress: Callable[[float, float], None] | None = None) -> FlightRecord:
     """The lockstep loop (module doc) for ``duration_s`` of simulated time, or until ``stop``
-    says so after a row; ``progress(t, duration_s)`` about 20 times along the way."""
+    says so after a row; ``progress(t, duration_s)`` about 20 times along the way.
+
+    ``fused`` (with ``wire``): the simulator's side of the common step (the answer applied, the
+    step, the next step's frames) in one compiled call, ``sitl.lockstep.FusedStep``, wherever
+    ``sitl.lockstep.fused_why_not`` says it serves the world, the simulator is off the ground
+    and no ``stop`` is given (``stop`` sees the core after every row: those flights, the steps
+    the kernel declines and the last row take the Python route, ``fused=False`` everywhere).
+    The record and the cores after the flight are the Python route's bit for bit
+    (tests/twins/test_fly_fused.py); the core is written back before ``progress`` is called."""
     seq = ap.launch
     if seq is not None and not wire:
         raise ValueError("a gun-launched start flies over the wire (wire=True): the launch "
@@ -117,39 +128,65 @@ def fly(sim: SimCore, ap: AutopilotCore, duration_s: float, *, wire: bool = Fals
     fm = ap.flight
     sim_wire = SimWire(sim.vehicle, sim.home) if wire else None  # the simulator's frames
     to_ap, to_sim = StreamParser(), StreamParser()
+    fs = None  # the fused step, when it serves this flight
+    if (sim_wire is not None and fused and stop is None
+            and fused_why_not(sim, sim_wire) is None):
+        fs = FusedStep(sim, sim_wire)
+        if not fs.bind(to_sim):
+            fs = None
     n = int(round(duration_s / sim.dt_s)) + 1
     rows, events = [], []
     append = rows.append
     mode_index = {m: i for i, m in enumerate(MODES)}
     every = max(1, n // 20)
+    frames = None  # the current step's frames when the fused step wrote them
+    loaded = False  # the fused step's arrays hold the simulator (the core is stale)
     wall0 = time.perf_counter()
-    for k in range(n):
-        if sim_wire is not None:
-            reply = ap.handle_bytes(to_ap, sim_wire.step_frames(sim))[1]
-            cmd = sim_wire.answer(to_sim, reply)[1]
-            if cmd is not None:
-                sim.u, sim.deploy = cmd, sim_wire.deploy
-        else:
-            sim.u = ap.control(sim.measurement())
-        x, out, ref = sim.x, ap.output, ap.reference
-        lo = seq.output if seq is not None and out is None else None  # the launch law drives
-        if lo is not None:
-            tz, tau, sat = lo.t_z_N, lo.tau_achieved_Nm, lo.saturation.any
-        elif out is not None:
-            tz, tau, sat = out.t_z_N, out.tau_achieved_Nm, out.saturation.any
-        else:
-            tz, tau, sat = 0.0, (0.0, 0.0, 0.0), False
-        pd = ref.p[0] if ref is not None else (x[0], x[1], x[2])
-        append((sim.t_s, *x, pd[0], pd[1], pd[2], ref.psi[0] if ref is not None else 0.0,
-                *sim.u, tz, *tau, float(bool(sat)), float(out is not None and out.singular),
-                sim.phase, mode_index.get(fm.mode.value, -1)))
-        events.extend((e.t_s, e.text) for e in fm.pop_events())
-        if stop is not None and stop(sim, ap):
-            break
-        if k + 1 < n:
-            sim.step()
-        if progress is not None and (k % every == 0 or k == n - 1):
-            progress(sim.t_s, duration_s)
+    try:
+        for k in range(n):
+            if sim_wire is not None:
+                if frames is None:
+                    frames = sim_wire.step_frames(sim)
+                reply = ap.handle_bytes(to_ap, frames)[1]
+                frames = None
+                if fs is not None:
+                    if k + 1 < n and (loaded or not (sim.on_ground or to_sim.buffered)):
+                        if not loaded:
+                            fs.load()
+                            ks = sim.k
+                        F = fs.F
+                        x = F[0:15].tolist()  # the state of the row, before the step
+                        frames = fs.advance(reply)
+                        loaded = frames is not None
+                        if loaded:  # stepped: the row from the arrays, the core stale
+                            _row(append, ks * sim.dt_s, x, F[_U:_U4].tolist(), ap, seq,
+                                 FLYING, mode_index)
+                            events.extend((e.t_s, e.text) for e in fm.pop_events())
+                            ks += 1
+                            if progress is not None and k % every == 0:
+                                fs.commit()
+                                loaded = False  # progress may change the core: load again
+                                progress(sim.t_s, duration_s)
+                            continue
+                    elif loaded:  # the last row: the Python route answers it
+                        fs.commit()
+                        loaded = False
+                cmd = sim_wire.answer(to_sim, reply)[1]
+                if cmd is not None:
+                    sim.u, sim.deploy = cmd, sim_wire.deploy
+            else:
+                sim.u = ap.control(sim.measurement())
+            _row(append, sim.t_s, sim.x, sim.u, ap, seq, sim.phase, mode_index)
+            events.extend((e.t_s, e.text) for e in fm.pop_events())
+            if stop is not None and stop(sim, ap):
+                break
+            if k + 1 < n:
+                sim.step()
+            if progress is not None and (k % every == 0 or k == n - 1):
+                progress(sim.t_s, duration_s)
+    finally:
+        if loaded:  # the core as the steps left it, however the flight ends
+            fs.commit()
     wall = time.perf_counter() - wall0
     a = np.array(rows)
     eta = np.array([euler_from_quat(q) for q in a[:, 7:11]])
@@ -159,6 +196,29 @@ def fly(sim: SimCore, ap: AutopilotCore, duration_s: float, *, wire: bool = Fals
         phase=a[:, 30].astype(int), mode=a[:, 31].astype(int), events=events,
         t_deploy_s=seq.t_apogee_s if seq is not None else math.nan,
         t_recovered_s=seq.t_recovered_s if seq is not None else math.nan, wall_s=wall)
+
+
+_U, _U4 = lk.F_U, lk.F_U + 4  # the command held, in FusedStep.F
+FLYING = int(Phase.FLYING)  # SimCore.phase without a launch
+
+
+def _row(append, t: float, x, u, ap: AutopilotCore, seq: LaunchSequence | None, phase: int,
+         mode_index: dict) -> None:
+    """One FlightRecord row (the layout :func:`fly` slices) of the step at ``t``: the state
+    ``x`` before the step, the command ``u`` just applied, the autopilot's output and
+    reference, the launch ``phase`` and the mode."""
+    out, ref = ap.output, ap.reference
+    lo = seq.output if seq is not None and out is None else None  # the launch law drives
+    if lo is not None:
+        tz, tau, sat = lo.t_z_N, lo.tau_achieved_Nm, lo.saturation.any
+    elif out is not None:
+        tz, tau, sat = out.t_z_N, out.tau_achieved_Nm, out.saturation.any
+    else:
+        tz, tau, sat = 0.0, (0.0, 0.0, 0.0), False
+    pd = ref.p[0] if ref is not None else (x[0], x[1], x[2])
+    append((t, *x, pd[0], pd[1], pd[2], ref.psi[0] if ref is not None else 0.0,
+            *u, tz, *tau, float(bool(sat)), float(out is not None and out.singular),
+            phase, mode_index.get(ap.flight.mode.value, -1)))
 
 
 def run_closed_loop(scenario: Scenario, plan: FlightPlan, controller: ControlLaw | Gains, *,
