@@ -150,6 +150,8 @@ def fly(sim: SimCore, ap: AutopilotCore, duration_s: float, *, wire: bool = Fals
                 reply = ap.handle_bytes(to_ap, frames)[1]
                 frames = None
                 if fs is not None:
+                    # resting on the ground the kernel declines every step (a step that ends
+                    # on it); bytes held in the parser are the Python route's to scan
                     if k + 1 < n and (loaded or not (sim.on_ground or to_sim.buffered)):
                         if not loaded:
                             fs.load()

@@ -12,8 +12,9 @@ writes), a constant load and wind, a takeoff from the ground, a hold and a landi
 ``progress`` (the steps the kernel declines: resting, lift-off, touchdown; ``progress`` sees the
 core as the Python route leaves it), a ``stop`` callback ending a flight early, and the worlds the
 kernel does not take (the launch world, scenario 4's Kaimal wind), which fly the Python route
-both ways. A counting FusedStep checks that the fused flights did take fused steps (and declined
-where they must) and that the others built none."""
+both ways, and a flight whose autopilot raises in the middle. A counting FusedStep checks that
+the fused flights did take fused steps (and declined where they must) and that the others built
+none."""
 
 from __future__ import annotations
 
@@ -113,7 +114,7 @@ def _assert_same_flight(a, b) -> None:
                "wind": WindConfig("constant", speed_m_s=4.0, direction_rad=0.7, up_m_s=0.3)}),
 ], ids=["scenario1", "scenario2", "scenario3", "constant loads and wind"])
 def test_a_flight_is_the_python_route_bit_for_bit(counted, name, world):
-    seconds = 4.0
+    seconds = 4.05  # the last step not a GPS step: its frames are the fused step's
     ref = _flight(name, seconds, False, world=world)
     assert counted.built == 0
     got = _flight(name, seconds, True, world=world)
@@ -161,10 +162,40 @@ def test_a_stop_callback_ends_the_flight_where_the_python_route_does(counted):
     assert counted.built == 0
 
 
-@pytest.mark.parametrize("name,seconds", [("launch", 4.0), ("scenario4", 3.0)])
+def test_a_flight_that_raises_leaves_the_cores_where_the_python_route_does(counted):
+    """The autopilot raises in the middle of the fused steps: the core is written back."""
+
+    def flight(fused):
+        sim, ap = _cores("scenario2")
+        handle, calls = ap.handle_bytes, []
+
+        def raising(parser, data):
+            calls.append(None)
+            if len(calls) == 2346:
+                raise RuntimeError("the autopilot failed")
+            return handle(parser, data)
+
+        ap.handle_bytes = raising
+        with pytest.raises(RuntimeError, match="the autopilot failed"):
+            fly(sim, ap, 4.0, wire=True, fused=fused)
+        return sim
+
+    sim_a, sim_b = flight(False), flight(True)
+    assert counted.taken >= 2300
+    assert sim_b.k == 2345
+    assert repr((sim_a.x, tuple(sim_a.u), sim_a.k, sim_a.on_ground)) == repr(
+        (sim_b.x, tuple(sim_b.u), sim_b.k, sim_b.on_ground))
+    assert sim_a.rng_meas.take(5) == sim_b.rng_meas.take(5)
+    assert sim_a.rng_sensors.take(5) == sim_b.rng_sensors.take(5)
+
+
+@pytest.mark.parametrize("name,seconds", [("launch", 7.0), ("scenario4", 3.0)])
 def test_worlds_the_kernel_does_not_take_fly_the_python_route(counted, name, seconds):
-    """The launch world (sitl.launch_sim's phases) and a Kaimal wind (scenario 4)."""
+    """The launch world (sitl.launch_sim's phases: the tube, the climb, the deployment at
+    apogee, flying) and a Kaimal wind (scenario 4)."""
     ref = _flight(name, seconds, False)
     got = _flight(name, seconds, True)
     _assert_same_flight(ref, got)
     assert counted.built == 0
+    if name == "launch":
+        assert set(got[0].phase) == {0, 1, 2, 3} and got[1].deploy
