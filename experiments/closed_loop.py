@@ -24,6 +24,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from itertools import chain
 
 import numpy as np
 
@@ -190,8 +191,11 @@ def fly(sim: SimCore, ap: AutopilotCore, duration_s: float, *, wire: bool = Fals
         if loaded:  # the core as the steps left it, however the flight ends
             fs.commit()
     wall = time.perf_counter() - wall0
-    a = np.array(rows)
-    eta = np.array([euler_from_quat(q) for q in a[:, 7:11]])
+    # the rows as one float array (fromiter over the flattened rows: ~half np.array(rows)'s
+    # cost), the Euler angles from Python floats (numpy scalars cost ~3x as much)
+    a = np.fromiter(chain.from_iterable(rows), float, len(rows) * len(rows[0])).reshape(
+        len(rows), -1)
+    eta = np.array([euler_from_quat(q) for q in a[:, 7:11].tolist()])
     return FlightRecord(
         t=a[:, 0], x=a[:, 1:16], eta=eta, p_d=a[:, 16:19], psi_d=a[:, 19], command=a[:, 20:24],
         t_z=a[:, 24], tau=a[:, 25:28], saturated=a[:, 28], singular=a[:, 29],
@@ -227,16 +231,17 @@ def run_closed_loop(scenario: Scenario, plan: FlightPlan, controller: ControlLaw
                     duration_s: float | None = None,
                     vehicle_true: VehicleParams | None = None,
                     vehicle_nominal: VehicleParams | None = None, wire: bool = False,
+                    fused: bool = True,
                     stop: Callable[[SimCore, AutopilotCore], bool] | None = None,
                     progress: Callable[[float, float], None] | None = None) -> FlightRecord:
     """Fly ``scenario`` (the world) and ``plan`` (the autopilot's flight plan, usually of the same
     scenario file) with ``controller`` for ``duration_s`` (default: the scenario's); the
-    vehicles default to the packaged true and nominal ones."""
+    vehicles default to the packaged true and nominal ones (``fused``: :func:`fly`'s)."""
     vt = load_true_vehicle() if vehicle_true is None else vehicle_true
     vn = load_nominal_vehicle() if vehicle_nominal is None else vehicle_nominal
     sim, ap = make_cores(scenario, plan, controller, vt, vn)
     dur = scenario.duration_s if duration_s is None else duration_s
-    return fly(sim, ap, dur, wire=wire, stop=stop, progress=progress)
+    return fly(sim, ap, dur, wire=wire, fused=fused, stop=stop, progress=progress)
 
 
 def record_metrics(rec: FlightRecord, after_s: float = 10.0) -> dict:
