@@ -156,16 +156,16 @@ def fly(sim: SimCore, ap: AutopilotCore, duration_s: float, *, wire: bool = Fals
                     if k + 1 < n and (loaded or not (sim.on_ground or to_sim.buffered)):
                         if not loaded:
                             fs.load()
-                            ks = sim.k
-                        F = fs.F
-                        x = F[0:15].tolist()  # the state of the row, before the step
+                            ks, x = sim.k, fs.F[0:15].tolist()  # the row's state
                         frames = fs.advance(reply)
                         loaded = frames is not None
                         if loaded:  # stepped: the row from the arrays, the core stale
-                            _row(append, ks * sim.dt_s, x, F[_U:_U4].tolist(), ap, seq,
-                                 FLYING, mode_index)
-                            events.extend((e.t_s, e.text) for e in fm.pop_events())
-                            ks += 1
+                            xu = fs.F[0:_U4].tolist()  # the state after, the command applied
+                            _row(append, ks * sim.dt_s, x, xu[_U:_U4], ap, seq, FLYING,
+                                 mode_index)
+                            if fm.events:
+                                events.extend((e.t_s, e.text) for e in fm.pop_events())
+                            ks, x = ks + 1, xu[0:_U]
                             if progress is not None and k % every == 0:
                                 fs.commit()
                                 loaded = False  # progress may change the core: load again
@@ -180,7 +180,8 @@ def fly(sim: SimCore, ap: AutopilotCore, duration_s: float, *, wire: bool = Fals
             else:
                 sim.u = ap.control(sim.measurement())
             _row(append, sim.t_s, sim.x, sim.u, ap, seq, sim.phase, mode_index)
-            events.extend((e.t_s, e.text) for e in fm.pop_events())
+            if fm.events:  # the flight logic's undrained events (pop_events: ~0.5 us)
+                events.extend((e.t_s, e.text) for e in fm.pop_events())
             if stop is not None and stop(sim, ap):
                 break
             if k + 1 < n:
