@@ -5,7 +5,9 @@ Runs, in this order and on the same machine:
   0. the per-stage profile: the in-process loop with frames, each stage timed per step
      (robust mean, us) and the CPU time per step (time.process_time) of it and of 1.;
   1. in-process closed loop, cores joined directly (no codec),
-  2. in-process closed loop exchanging the real MAVLink frames (--wire),
+  2. in-process closed loop exchanging the real MAVLink frames (--wire), the simulator's side
+     of a step in one compiled call (sitl.lockstep.FusedStep, as fly runs it) and on its
+     Python route (fused=False: the three sim stages of the profile),
   3. the two processes (glmav-sitl + glmav-autopilot, ground-station telemetry on) in lockstep
      over TCP loopback: started by hand with default options, the scheduler's placement
      (pairing off, where the tree has the option), busy-polling, and both pinned to one CPU
@@ -37,9 +39,11 @@ import numpy as np  # noqa: E402
 from autopilot.control.gains import load_gains  # noqa: E402
 from autopilot.navigation.flight_plan import load_flight_plan  # noqa: E402
 from autopilot.vehicle import load_nominal_vehicle  # noqa: E402
+from experiments import closed_loop  # noqa: E402
 from experiments.closed_loop import make_cores, run_closed_loop  # noqa: E402
 from glmav.mav.codec import StreamParser  # noqa: E402
 from glmav.process import available_cpus  # noqa: E402
+from sitl.lockstep import FusedStep  # noqa: E402
 from sitl.scenario import load_scenario  # noqa: E402
 from sitl.vehicle import load_true_vehicle  # noqa: E402
 from sitl.wire import SimWire  # noqa: E402
@@ -153,10 +157,31 @@ class _Timed:
         return getattr(self._inner, name)
 
 
-def stage_profile(scenario: str, preset: str, seconds: float) -> tuple[dict, float, float]:
-    """Per-stage us per step of the in-process loop with frames (robust mean: steps slower than
-    10x the stage's median, i.e. preemptions, left out), and the CPU time per step
-    (time.process_time) of that loop without the timers and of the direct one."""
+class _TimedFused(FusedStep):
+    """FusedStep whose :meth:`advance` calls are timed (ns) into ``times``."""
+
+    times: list[int] = []
+
+    def advance(self, data):
+        t0 = time.perf_counter_ns()
+        r = super().advance(data)
+        self.times.append(time.perf_counter_ns() - t0)
+        return r
+
+
+def _robust_mean_us(col: np.ndarray) -> float:
+    """The mean of ``col`` (ns) in us, steps slower than 10x its median (preemptions) left
+    out."""
+    col = col * 1e-3
+    return float(col[col <= 10.0 * max(float(np.median(col)), 0.05)].mean())
+
+
+def stage_profile(scenario: str, preset: str, seconds: float) -> tuple[dict, dict]:
+    """Per-stage us per step of the in-process loop with frames on the simulator's Python route
+    (robust mean: steps slower than 10x the stage's median, i.e. preemptions, left out), the
+    simulator's fused step as fly runs it (``fused``: FusedStep.advance, which stands for the
+    three sim stages), and the CPU time per step (time.process_time) of that loop as fly runs
+    it without the timers (fused), on the simulator's Python route, and of the direct one."""
     sc, plan, gains = load_scenario(scenario), load_flight_plan(scenario), load_gains(preset)
     vt, vn = load_true_vehicle(), load_nominal_vehicle()
     sim, ap = make_cores(sc, plan, gains, vt, vn)
@@ -190,12 +215,20 @@ def stage_profile(scenario: str, preset: str, seconds: float) -> tuple[dict, flo
     for i, key in enumerate(keys):
         col = rows[:, i]
         out[key] = float(col[col <= 10.0 * max(med[i], 0.05)].mean())
+    _TimedFused.times = []
+    closed_loop.FusedStep = _TimedFused
+    try:
+        run_closed_loop(sc, plan, gains, duration_s=seconds, wire=True)
+    finally:
+        closed_loop.FusedStep = FusedStep
+    out["fused"] = _robust_mean_us(np.array(_TimedFused.times, float))
     cpu = {}
-    for wire_on in (True, False):
+    for form in ("fused", "python", "direct"):
         c0 = time.process_time()
-        run_closed_loop(sc, plan, gains, duration_s=seconds, wire=wire_on)
-        cpu[wire_on] = (time.process_time() - c0) / (n + 1) * 1e6
-    return out, cpu[True], cpu[False]
+        run_closed_loop(sc, plan, gains, duration_s=seconds, wire=form != "direct",
+                        fused=form == "fused")
+        cpu[form] = (time.process_time() - c0) / (n + 1) * 1e6
+    return out, cpu
 
 
 def round_trip_floors(n: int) -> dict[str, float]:
@@ -234,12 +267,15 @@ def main() -> int:
     stage_runs: list[dict] = []
     for rep in range(args.repeat):
         print(f"run {rep + 1}/{args.repeat}", file=sys.stderr, flush=True)
-        st, cpu_wire, cpu_direct = stage_profile(args.scenario, args.preset,
-                                                 min(args.seconds, 5.0))
+        st, cpu = stage_profile(args.scenario, args.preset, min(args.seconds, 5.0))
         stage_runs.append(st)
-        for label, wire, c in (("in-process, direct", False, cpu_direct),
-                               ("in-process, MAVLink frames", True, cpu_wire)):
-            rec = run_closed_loop(sc, plan, gains, duration_s=args.seconds, wire=wire)
+        for label, wire, form in (("in-process, direct", False, "direct"),
+                                  ("in-process, MAVLink frames", True, "fused"),
+                                  ("in-process, MAVLink frames, sim's Python route", True,
+                                   "python")):
+            rec = run_closed_loop(sc, plan, gains, duration_s=args.seconds, wire=wire,
+                                  fused=form == "fused")
+            c = cpu[form]
             res.setdefault(label, []).append((args.seconds / rec.wall_s, np.nan, np.nan, c,
                                               np.nan))
         if args.no_processes:
@@ -266,6 +302,11 @@ def main() -> int:
         total += v
         print(f"  {label:<62} {v:>7.1f}")
     print(f"  {'sum of the stages':<62} {total:>7.1f}")
+    fused = med([s["fused"] for s in stage_runs])
+    sim_keys = ("sim_out", "sim_parse", "rk4")
+    print(f"  {'sim: the three sim stages in one FusedStep.advance (fly)':<62} {fused:>7.1f}")
+    print(f"  {'sum with the sim stages fused (what fly runs)':<62} "
+          f"{total - sum(med([s[k] for s in stage_runs]) for k in sim_keys) + fused:>7.1f}")
     print(f"\n{'loop':<52} {'x real time':>11} {'lat. median us':>14} {'p99 us':>7} "
           f"{'CPU us/step sim':>15} {'autopilot':>9}")
     for label, vals in res.items():
