@@ -10,7 +10,9 @@ processes build them, and flown by :func:`fly`, one :class:`FlightRecord` row pe
 - ``wire=True``: they exchange the very MAVLink frames the two processes exchange over TCP in
   lockstep (quantisation included), so a process run matches it to round-off. A gun-launched
   start needs it (the launch sequence reads the quaternion and the accelerations, and the
-  deployment is controls[4], which only exist on the wire).
+  deployment is controls[4], which only exist on the wire). The simulator's side of the common
+  step (the answer applied, the step, the next frames) is one compiled call there, the lockstep
+  server's ``sitl.lockstep.FusedStep`` (``fused=False``: its Python route, the same record).
 
 :func:`run_closed_loop` is both in one call; :func:`record_metrics` the tracking metrics of a
 record (``gcs_tools.logs.metrics.tracking_metrics``, the keys of ``glmav-gcs review``). Every
