@@ -165,8 +165,9 @@ def fly(sim: SimCore, ap: AutopilotCore, duration_s: float, *, wire: bool = Fals
                             xu = fs.F[0:_U4].tolist()  # the state after, the command applied
                             _row(append, ks * sim.dt_s, x, xu[_U:_U4], ap, seq, FLYING,
                                  mode_index)
-                            if fm.events:
-                                events.extend((e.t_s, e.text) for e in fm.pop_events())
+                            ev = fm.pop_events()
+                            if ev:
+                                events.extend((e.t_s, e.text) for e in ev)
                             ks, x = ks + 1, xu[0:_U]
                             if progress is not None and k % every == 0:
                                 fs.commit()
@@ -182,8 +183,9 @@ def fly(sim: SimCore, ap: AutopilotCore, duration_s: float, *, wire: bool = Fals
             else:
                 sim.u = ap.control(sim.measurement())
             _row(append, sim.t_s, sim.x, sim.u, ap, seq, sim.phase, mode_index)
-            if fm.events:  # the flight logic's undrained events (pop_events: ~0.5 us)
-                events.extend((e.t_s, e.text) for e in fm.pop_events())
+            ev = fm.pop_events()
+            if ev:  # most rows have none: no generator built for them
+                events.extend((e.t_s, e.text) for e in ev)
             if stop is not None and stop(sim, ap):
                 break
             if k + 1 < n:
