@@ -18,6 +18,10 @@ wall time, then reported; ``hold`` keeps flying the last command at real-time pa
 autopilot answers again, ``stop`` ends the run (exit 3). Never a silent hang. Malformed frames are
 dropped and counted by the stream parser.
 
+``--speed S`` paces simulated time to S x wall time (``sitl.pacer``): it may lead the wall
+clock by up to ``--pace-lead-ms`` (4 ms), then the simulator sleeps until it leads by nothing, so
+the steps come in short bursts with one sleep a burst instead of a sleep a step.
+
 The run ends at ``--duration`` (default: the scenario's ``duration_s``; an interactive world,
 ``interactive = true`` as ``ground`` and ``hover``, runs until stopped, as PX4 SITL does). At the
 end the simulator says so on the link before closing it (``SimWire.end_frame``: a HEARTBEAT with
@@ -54,6 +58,7 @@ from glmav.mav.links import LinkClosed
 from glmav.mav.simlink import TcpSimStream, ZenohSimEnd, sim_link_spec, sim_listener
 from glmav.process import Stop, pair_on_one_cpu, settle_for_lockstep, stop_on_signals
 from sitl.lockstep import FusedStep, fused_why_not
+from sitl.pacer import PACE_LEAD_S, Pacer
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
 from sitl.truth import TruthWriter
@@ -67,25 +72,6 @@ LATENCY_BLOCK = 1024  # latencies kept before they go into the histogram in one 
 
 def log(msg: str) -> None:
     print(f"glmav-sitl: {msg}", file=sys.stderr, flush=True)
-
-
-class Pacer:
-    """Paces simulated time to ``speed`` x wall time (speed 0: as fast as possible)."""
-
-    def __init__(self, speed: float):
-        self.speed = speed
-        self.reset(0.0)
-
-    def reset(self, t_sim: float) -> None:
-        self.t0_sim, self.t0_wall = t_sim, time.perf_counter()
-
-    def wait(self, t_sim: float, speed: float | None = None) -> None:
-        s = self.speed if speed is None else speed
-        if s <= 0.0:
-            return
-        ahead = (t_sim - self.t0_sim) / s - (time.perf_counter() - self.t0_wall)
-        if ahead > 0.0005:
-            time.sleep(ahead)
 
 
 STOP_SIGNALS = ("SIGTERM", "SIGINT")  # a Stop from these is the user's: the run ends cleanly
@@ -102,11 +88,12 @@ class SimServer:
     states and counters)."""
 
     def __init__(self, core: SimCore, wire: SimWire, server, *, speed: float, duration_s: float,
-                 actuator_timeout_s: float, on_timeout: str, kernel: str = "auto"):
+                 actuator_timeout_s: float, on_timeout: str, kernel: str = "auto",
+                 pace_lead_s: float = PACE_LEAD_S):
         self.core, self.wire, self.server = core, wire, server
         self.kernel = jit.choose(kernel, why_not=fused_why_not(core, wire))
         self.fused = FusedStep(core, wire) if self.kernel == "compiled" else None
-        self.pacer = Pacer(speed)
+        self.pacer = Pacer(speed, pace_lead_s)
         self.duration_s = duration_s
         self.timeout_s = actuator_timeout_s
         self.on_timeout = on_timeout
@@ -441,6 +428,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--vehicle", type=Path, default=None, help="true vehicle TOML")
     ap.add_argument("--speed", type=float, default=0.0,
                     help="0 = as fast as possible (default), 1 = real time")
+    ap.add_argument("--pace-lead-ms", type=float, default=PACE_LEAD_S * 1e3,
+                    help="with --speed > 0: how far simulated time may lead the wall clock "
+                         "before the simulator sleeps (steps in bursts, one sleep a burst; "
+                         f"default {PACE_LEAD_S * 1e3:g} ms, 0 = sleep before any lead)")
     ap.add_argument("--duration", type=float, default=None, help="seconds (default: scenario)")
     ap.add_argument("--seed", type=int, default=None, help="override the scenario seed")
     process_args.add_instance(ap)
@@ -474,7 +465,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.seed < 0:
                 raise ConfigError(f"--seed: must be >= 0, got {args.seed}")
             scenario = dataclasses.replace(scenario, seed=args.seed)
-        for name in ("speed", "actuator_timeout"):
+        for name in ("speed", "actuator_timeout", "pace_lead_ms"):
             if not getattr(args, name) >= 0.0:
                 raise ConfigError(f"--{name.replace('_', '-')}: must be >= 0")
         if not 0 < args.dt <= 0.01:
@@ -510,7 +501,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     duration = scenario.run_duration_s(args.duration)
     sim = SimServer(core, wire, server, speed=args.speed, duration_s=duration,
-                    actuator_timeout_s=args.actuator_timeout, on_timeout=args.on_timeout)
+                    actuator_timeout_s=args.actuator_timeout, on_timeout=args.on_timeout,
+                    pace_lead_s=args.pace_lead_ms * 1e-3)
     sim.spin_s = max(0.0, args.spin_us) * 1e-6
     sim.pair = args.pair == "auto" and args.cpu is None and sim.spin_s == 0.0
     try:
