@@ -24,6 +24,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numpy as np
+
 from autopilot.control.allocation import Allocator, Saturation
 from autopilot.control.bounds import theta_p_errata2, theta_psi_errata3
 from autopilot.control.gains import Gains, UnstableRateError, check_rate
@@ -312,10 +314,18 @@ class Controller:
                                                    self._det_hover)
         self._kgk = controller_kernel.gains_row(self.gains, self.dt, self.observer,
                                                 self.yaw_observer)
-        self._step = controller_kernel.update
+        self._step = controller_kernel.update_into
+        # the state the last compiled step returned, and its floats in the kernel's array:
+        # while the caller passes that state back (every control step), the kernel reads it
+        # from the array (one argument instead of four tuples to convert, ~0.4 us a call)
+        self._held = np.zeros(4 + 3 * self._n)
+        self._held_state: ControllerState | None = None
+        self._step_held = (controller_kernel.update_held12 if self._n == 4
+                           else controller_kernel.update_held9)
         z3 = (0.0, 0.0, 0.0)
         self._step(z3, z3, z3, z3, -1.0, 0.0, (0.0,) * (3 * self._n), (0.0, 0.0), (z3,) * 5,
-                   z3, self._kveh, self._kgk)
+                   z3, self._kveh, self._kgk, self._held)
+        self._step_held(z3, z3, z3, z3, (z3,) * 5, z3, self._held, self._kveh, self._kgk)
 
     # -- helpers ----------------------------------------------------------------------------
 
@@ -408,22 +418,28 @@ class Controller:
             return self.update_reference(state, measurement, reference)
         m = measurement
         try:
-            res = step(m.p_ned_m, m.v_ned_m_s, m.eta_rad, m.omega_frd_rad_s, state.t_z_N,
-                       state.t_z_dot_N_s, state.obs_p, state.obs_psi, reference.p,
-                       reference.psi, self._kveh, self._kgk)
+            if state is self._held_state:  # its floats are the array's (see _setup_kernel)
+                res = self._step_held(m.p_ned_m, m.v_ned_m_s, m.eta_rad, m.omega_frd_rad_s,
+                                      reference.p, reference.psi, self._held, self._kveh,
+                                      self._kgk)
+            else:
+                res = step(m.p_ned_m, m.v_ned_m_s, m.eta_rad, m.omega_frd_rad_s, state.t_z_N,
+                           state.t_z_dot_N_s, state.obs_p, state.obs_psi, reference.p,
+                           reference.psi, self._kveh, self._kgk, self._held)
         except ZeroDivisionError:
             res = None
         if res is None or not res[0]:
+            self._held_state = None
             return self.update_reference(state, measurement, reference)
         (_, singular, cmd, tz_a, tau_a, sat, tz1, tzd1, obs_p, obs_psi, tzdd, tau, r, rpsi, d2h,
          d3h, phh, php) = res
         if self._n == 3:
             obs_p = obs_p[:9]
         # tuple.__new__ is what the NamedTuples' __new__ calls (without its Python frame)
-        return (_tuple_new(ControllerState, (tz1, tzd1, obs_p, obs_psi)),
-                _tuple_new(ControllerOutput, (_tuple_new(ActuatorCommand, cmd), tz_a, tzdd, tau,
-                                              tau_a, r, rpsi, d2h, d3h, phh, php,
-                                              _tuple_new(Saturation, sat), singular)))
+        new = self._held_state = _tuple_new(ControllerState, (tz1, tzd1, obs_p, obs_psi))
+        return (new, _tuple_new(ControllerOutput, (_tuple_new(ActuatorCommand, cmd), tz_a, tzdd,
+                                                   tau, tau_a, r, rpsi, d2h, d3h, phh, php,
+                                                   _tuple_new(Saturation, sat), singular)))
 
     def update_reference(self, state: ControllerState, measurement: Measurement,
                       reference: Reference) -> tuple[ControllerState, ControllerOutput]:

@@ -485,6 +485,52 @@ def update(p, v, eta, w, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk):
     return _post(tr, e, lw, cmd, ach, sat, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk)
 
 
+def _hold(res, held):
+    """The new state of an update's answer ``res`` (T_z, T_z', the observer's first
+    ``len(held) - 4`` values, the yaw observer's 2) into ``held``, where the next
+    :func:`update_held` takes it from."""
+    no = held.shape[0] - 4
+    held[0] = res[6]
+    held[1] = res[7]
+    ob = res[8]
+    for i in range(no):
+        held[2 + i] = ob[i]
+    held[2 + no] = res[9][0]
+    held[3 + no] = res[9][1]
+
+
+def update_into(p, v, eta, w, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk, held):
+    """:func:`update`, and its new state (when ``ok``) written into ``held`` (float64,
+    2 + len(obs) + 2: T_z, T_z', the observer, the yaw observer) for :func:`update_held`."""
+    res = update(p, v, eta, w, tz, tzd, obs, obs_psi, refp, refpsi, veh, gk)
+    if res[0]:
+        _hold(res, held)
+    return res
+
+
+def update_held9(p, v, eta, w, refp, refpsi, held, veh, gk):
+    """:func:`update_into` from the state in ``held`` (13 values: the observer's 9, n = 3):
+    the single-vehicle controller's step while its state stays the one the last step
+    returned, which then crosses into the kernel as one array instead of four tuples."""
+    obs = (held[2], held[3], held[4], held[5], held[6], held[7], held[8], held[9], held[10])
+    res = update(p, v, eta, w, held[0], held[1], obs, (held[11], held[12]), refp, refpsi, veh,
+                 gk)
+    if res[0]:
+        _hold(res, held)
+    return res
+
+
+def update_held12(p, v, eta, w, refp, refpsi, held, veh, gk):
+    """:func:`update_held9` for the extended observer (16 values: the observer's 12, n = 4)."""
+    obs = (held[2], held[3], held[4], held[5], held[6], held[7], held[8], held[9], held[10],
+           held[11], held[12], held[13])
+    res = update(p, v, eta, w, held[0], held[1], obs, (held[14], held[15]), refp, refpsi, veh,
+                 gk)
+    if res[0]:
+        _hold(res, held)
+    return res
+
+
 reference_tuples = jit.njit(reference_tuples, inline="always")
 _inverse_pre = jit.njit(_inverse_pre, inline="always")
 _inverse_angles = jit.njit(_inverse_angles, inline="always")
@@ -502,3 +548,7 @@ _robusts = jit.njit(_robusts, inline="always")
 _law = jit.njit(_law, inline="always")
 _post = jit.njit(_post, inline="always")
 update = jit.njit(update, inline="always")
+_hold = jit.njit(_hold, inline="always")
+update_into = jit.njit(update_into)
+update_held9 = jit.njit(update_held9)
+update_held12 = jit.njit(update_held12)

@@ -169,6 +169,32 @@ def test_division_by_zero_in_the_kernel_runs_python():
     assert len(calls) == 1
 
 
+@pytest.mark.parametrize("key", ["robust", "paper"])
+def test_held_state_is_only_the_state_the_last_update_returned(key):
+    """A chain of updates (the kernel reads the state it wrote) against the Python update, and
+    states that are not the last one returned: an older one, an equal copy, one after a step
+    the kernel declined (infinite angle: Python raises)."""
+    py = PAIRS[key][0]
+    comp = Controller(VN, VARIANTS[key], kernel="compiled")
+    rng = np.random.default_rng(7)
+    n = 4 if VARIANTS[key].extended else 3
+    state, meas, ref = _random_case(rng, n)
+    chain = [state]
+    for _ in range(50):
+        meas = meas._replace(p_ned_m=tuple(rng.normal(0, 3.0, 3).tolist()))
+        a, b = py.update(chain[-1], meas, ref), comp.update(chain[-1], meas, ref)
+        assert_identical(a, b)
+        chain.append(b[0])
+    assert comp._held_state is chain[-1]
+    for old in (chain[10], ControllerState(*chain[-1]), chain[-2], chain[-1]):
+        assert_identical(py.update(old, meas, ref), comp.update(old, meas, ref))
+    last = comp.update(chain[-1], meas, ref)[0]
+    bad = meas._replace(eta_rad=(0.0, 0.0, math.inf))
+    with pytest.raises(ValueError, match="math domain error"):
+        comp.update(last, bad, ref)
+    assert_identical(py.update(last, meas, ref), comp.update(last, meas, ref))
+
+
 @settings(max_examples=300, deadline=None)
 @given(_f(-4.0 * VN.weight_N, 2.0), _f(-0.3, 0.3), _f(-0.3, 0.3), _f(-0.2, 0.2))
 def test_kernel_allocation_is_allocator_allocate(tz, el, em, en):
