@@ -325,10 +325,10 @@ class AutopilotCore:
             return len(frames), self.handle(frames)
         out = b""
         n = self._n
-        decoded = vals[:len(rows)].tolist()  # one conversion for all rows
+        # only the rows read are converted: a state's 14 values, a sensor's flag and time
         for i, (msgid, _, _, _, a, b) in enumerate(rows):
             if msgid == _STATE_ID:
-                v = decoded[i]
+                v = vals[i].tolist()
                 if v[0] == 1.0:
                     self.meas = _new(Measurement, (v[1], (v[2], v[3], v[4]), (v[5], v[6], v[7]),
                                                    (v[8], v[9], v[10]), (v[11], v[12], v[13])))
@@ -337,8 +337,8 @@ class AutopilotCore:
                 else:  # the Python decoder: its result, or its rejection
                     out += self.handle([_new(Frame, (msgid, 0, 0, 0, data[a:b]))])
             elif msgid == _SENSOR_ID:
-                if decoded[i][0] == 1.0:
-                    out += self.on_sensor(int(times[i]))
+                if vals.item(i, 0) == 1.0:
+                    out += self.on_sensor(times.item(i))
                 else:
                     out += self.handle([_new(Frame, (msgid, 0, 0, 0, data[a:b]))])
             elif msgid == _HEARTBEAT_ID:

@@ -35,11 +35,12 @@ class Arming:
 
     def __init__(self, armed: bool = False) -> None:
         self.armed = armed
-        self._idle_since: float | None = None
+        # since when it idles (None: not idling; idle_expired with idle False leaves it None)
+        self.idle_since: float | None = None
 
     def arm(self, t_s: float) -> None:
         self.armed = True
-        self._idle_since = t_s
+        self.idle_since = t_s
 
     def disarm(self) -> None:
         self.armed = False
@@ -48,9 +49,9 @@ class Arming:
         """Time the idling (``idle``: armed in HOLD on the ground); True once it lasted
         ``timeout_s`` (0 = never)."""
         if not idle:
-            self._idle_since = None
-        elif self._idle_since is None:
-            self._idle_since = t_s
-        elif timeout_s > 0.0 and t_s - self._idle_since >= timeout_s:
+            self.idle_since = None
+        elif self.idle_since is None:
+            self.idle_since = t_s
+        elif timeout_s > 0.0 and t_s - self.idle_since >= timeout_s:
             return True
         return False

@@ -169,6 +169,8 @@ class FlightManager:
         self.speeds: dict[str, float] = {}  # DO_CHANGE_SPEED overrides of FlightConfig fields
         self.paused: Mode | None = None  # the mode DO_PAUSE_CONTINUE paused
         self._mission_host = _MissionHost(self)
+        self._reference_mode: Mode | None = None  # the mode whose REFERENCES entry is
+        self._reference_of = None  # _reference_of (looked up again when the mode changes)
         self.set_config(config)
         # gun-launched start: a autopilot.commander.launch.LaunchSequence flies first
         self.launch = launch
@@ -659,9 +661,12 @@ class FlightManager:
     def reference(self, meas: Measurement) -> Reference | None:
         """The navigator's reference of the mode (:data:`REFERENCES`); None disarmed."""
         self.meas = meas
-        if not self.armed():
+        if not self.arming.armed:
             return None
-        return REFERENCES[self.mode](self, meas)
+        mode = self.mode
+        if mode is not self._reference_mode:  # a dict lookup by a Mode hashes it in Python
+            self._reference_of, self._reference_mode = REFERENCES[mode], mode
+        return self._reference_of(self, meas)
 
     def _hold_reference(self, meas: Measurement) -> Reference | None:
         return self.nav.hold_reference(meas.t_s, meas, self.landed_state.grounded)
@@ -687,6 +692,8 @@ class FlightManager:
             return
         t = meas.t_s
         c = self.config
+        # the checks below call a holder only where it has something to do (a timeout set,
+        # a deadline pending, an idle time running): the same answers, fewer calls a step
         if out is not None and out.singular and not self.singular:
             landing = self._landing() or (self.mode == _MISSION
                                           and self.nav.missions.descending)
@@ -716,18 +723,22 @@ class FlightManager:
             if phase == "land":
                 self.landed = Landed.LANDING
             self._event(t, INFO, f"RTL: {phase}")
-        if not self.landed_state.grounded and self.mode not in UNFENCED:
+        if self.mode not in UNFENCED and not self.landed_state.grounded:
             self._fence_check(t, meas)
         if self.mode == _OFFBOARD and not self._setpoint_fresh(t):
             self._failsafe(t, "offboard lost", c.loss_action("offboard"), c.offboard_land_s)
-        if self.gcs.trips(t, c.gcs_timeout_s, on_ground=self.landed_state.state == _ON_GROUND,
-                          landing=self._landing()):
+        if c.gcs_timeout_s > 0.0 and self.gcs.trips(
+                t, c.gcs_timeout_s, on_ground=self.landed_state.state == _ON_GROUND,
+                landing=self._landing()):
             self._failsafe(t, "GCS link lost", c.loss_action("gcs"), c.gcs_land_after_s)
-        if self.land_timer.due(t) and self.mode != _LAND:
+        if (self.land_timer.deadline_s is not None and self.land_timer.due(t)
+                and self.mode != _LAND):
             self._event(t, CRITICAL, "Failsafe: landing")
             self._enter(_LAND, t)
         idle = self.mode == _HOLD and self.landed_state.state == _ON_GROUND
-        if self.arming.idle_expired(t, idle, c.disarm_preflt_s):
+        arming = self.arming
+        if ((idle or arming.idle_since is not None)
+                and arming.idle_expired(t, idle, c.disarm_preflt_s)):
             self.disarm(t, reason="no takeoff")
 
 
