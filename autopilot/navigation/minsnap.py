@@ -272,10 +272,10 @@ class PiecewisePolynomial:
         if kernel is None or tb is None:
             return self.evaluate_reference(segment, t)
         x = (t - self.knots_s[segment]) * self._inv[segment]
-        v = kernel(x, tb[0], tb[1])
-        return _new(Reference, (((v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7], v[8]),
-                                 (v[9], v[10], v[11]), (v[12], v[13], v[14])),
-                                (wrap_pi(v[15]), v[16], v[17])))
+        ok, p, psi = kernel(x, tb[0], tb[1])
+        if not ok:  # an infinite yaw: wrap_pi raises, as the Python loop's does
+            return self.evaluate_reference(segment, t)
+        return _new(Reference, (p, psi))
 
     def evaluate_reference(self, segment: int, t: float) -> Reference:
         """:meth:`evaluate` in Python: Horner's rule per derivative (the reference)."""

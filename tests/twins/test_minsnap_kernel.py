@@ -67,3 +67,19 @@ def test_mixed_degrees_and_extreme_coefficients(n_coeff, data):
             [math.nan, math.inf, -math.inf, 0.0, 1.5, 4.0]), min_size=1, max_size=10)):
         for i in (0, 1):
             assert _same(traj.evaluate(i, t), traj.evaluate_reference(i, t))
+
+
+def test_an_infinite_yaw_raises_as_the_python_loop():
+    """The compiled wrap declines where math.fmod raises (an infinite psi): evaluate runs the
+    Python loop, so both raise; a finite yaw of the same segment stays the compiled one's."""
+    c = np.array([[0.0, 1.0], [0.0, 2.0], [-5.0, 1.0], [1e308, 1e308]])  # psi(1) = 2e308 = inf
+    end = np.array([[1.0, 0.5], [2.0, 0.5], [-4.0, 0.5], [0.0, 0.5]])  # a finite last hold
+    traj = PiecewisePolynomial([0.0, 2.0, 3.0], [c, end])
+    assert traj.kernel == "compiled"
+    for t in (2.0, 1.9):  # x = 1, 0.95: psi overflows
+        with pytest.raises(ValueError, match="math domain error"):
+            traj.evaluate_reference(0, t)
+        with pytest.raises(ValueError, match="math domain error"):
+            traj.evaluate(0, t)
+    for t in (0.0, 0.1, 1.5, math.nan):  # psi(0.75) = 1.75e308
+        assert _same(traj.evaluate(0, t), traj.evaluate_reference(0, t))
