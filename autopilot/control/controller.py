@@ -322,10 +322,33 @@ class Controller:
         self._held_state: ControllerState | None = None
         self._step_held = (controller_kernel.update_held12 if self._n == 4
                            else controller_kernel.update_held9)
+        # likewise a reference passed again (a held point: the same Reference object at every
+        # step): its floats in two arrays, filled at its second step (_reference_rows)
+        self._ref_p, self._ref_psi = np.zeros((5, 3)), np.zeros(3)
+        self._ref_last: Reference | None = None  # the reference of the last compiled step
+        self._ref_filled: Reference | None = None  # the one whose floats the arrays hold
+        self._ref_arrays = False  # (if they could: all floats, the right shapes)
         z3 = (0.0, 0.0, 0.0)
         self._step(z3, z3, z3, z3, -1.0, 0.0, (0.0,) * (3 * self._n), (0.0, 0.0), (z3,) * 5,
                    z3, self._kveh, self._kgk, self._held)
-        self._step_held(z3, z3, z3, z3, (z3,) * 5, z3, self._held, self._kveh, self._kgk)
+        for refp, refpsi in (((z3,) * 5, z3), (self._ref_p, self._ref_psi)):
+            self._step_held(z3, z3, z3, z3, refp, refpsi, self._held, self._kveh, self._kgk)
+
+    def _reference_rows(self, reference: Reference) -> tuple:
+        """The reference's (p, psi) as the kernel takes them when it is the reference of the
+        last step too: the arrays that hold its floats (filled at the first such step), or its
+        tuples for a reference with other leaves than floats or other shapes."""
+        if reference is not self._ref_filled:
+            self._ref_filled = reference
+            p, psi = reference.p, reference.psi
+            self._ref_arrays = (len(p) == 5 and all(len(r) == 3 and all(type(x) is float
+                                                                        for x in r) for r in p)
+                                and len(psi) == 3 and all(type(x) is float for x in psi))
+            if self._ref_arrays:
+                self._ref_p[:], self._ref_psi[:] = p, psi
+        if self._ref_arrays:
+            return self._ref_p, self._ref_psi
+        return reference.p, reference.psi
 
     # -- helpers ----------------------------------------------------------------------------
 
@@ -419,10 +442,17 @@ class Controller:
         m = measurement
         try:
             if state is self._held_state:  # its floats are the array's (see _setup_kernel)
+                if reference is not self._ref_last:
+                    self._ref_last = reference
+                    refp, refpsi = reference.p, reference.psi
+                elif reference is self._ref_filled and self._ref_arrays:
+                    refp, refpsi = self._ref_p, self._ref_psi
+                else:
+                    refp, refpsi = self._reference_rows(reference)
                 res = self._step_held(m.p_ned_m, m.v_ned_m_s, m.eta_rad, m.omega_frd_rad_s,
-                                      reference.p, reference.psi, self._held, self._kveh,
-                                      self._kgk)
+                                      refp, refpsi, self._held, self._kveh, self._kgk)
             else:
+                self._ref_last = reference
                 res = step(m.p_ned_m, m.v_ned_m_s, m.eta_rad, m.omega_frd_rad_s, state.t_z_N,
                            state.t_z_dot_N_s, state.obs_p, state.obs_psi, reference.p,
                            reference.psi, self._kveh, self._kgk, self._held)

@@ -195,6 +195,33 @@ def test_held_state_is_only_the_state_the_last_update_returned(key):
     assert_identical(py.update(last, meas, ref), comp.update(last, meas, ref))
 
 
+@pytest.mark.parametrize("key", ["robust", "paper"])
+def test_a_reference_passed_again_is_the_python_update(key):
+    """A held point (the same Reference object at every step: the kernel reads its floats from
+    arrays from the second step on), then another one, one whose leaves are not all floats
+    (kept as tuples), and a moving reference, against the Python update."""
+    py = PAIRS[key][0]
+    comp = Controller(VN, VARIANTS[key], kernel="compiled")
+    rng = np.random.default_rng(11)
+    n = 4 if VARIANTS[key].extended else 3
+    state, meas, _ = _random_case(rng, n)
+    held = Reference(tuple(tuple(rng.normal(0, 2, 3).tolist()) for _ in range(5)),
+                     tuple(rng.normal(0, 1, 3).tolist()))
+    other = Reference.hold((1.0, -2.0, -30.0), 0.5)
+    ints = Reference(((1, 2, -30), (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0)), (0, 0, 0))
+    refs = [held] * 20 + [other] * 5 + [held] * 3 + [ints] * 4
+    refs += [_random_case(rng, n)[2] for _ in range(5)]
+    prev = None
+    for ref in refs:
+        meas = meas._replace(p_ned_m=tuple(rng.normal(0, 3.0, 3).tolist()))
+        a, b = py.update(state, meas, ref), comp.update(state, meas, ref)
+        assert_identical(a, b)
+        state = b[0]
+        if ref is prev:  # from the second step on
+            assert comp._ref_filled is ref and comp._ref_arrays == (ref is not ints)
+        prev = ref
+
+
 @settings(max_examples=300, deadline=None)
 @given(_f(-4.0 * VN.weight_N, 2.0), _f(-0.3, 0.3), _f(-0.3, 0.3), _f(-0.2, 0.2))
 def test_kernel_allocation_is_allocator_allocate(tz, el, em, en):
