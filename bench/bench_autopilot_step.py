@@ -2,8 +2,10 @@
 receive of the step's frames and the answer (``AutopilotCore.handle_bytes``) and the
 ground-station telemetry tick (``GcsLinks.tick_sim``, every datagram to a port that keeps it),
 timed at every step of an in-process flight with the simulator's real frames, us per step
-(mean over the steps, and over the steps that did tick telemetry); the telemetry's bytes
-(a digest: two trees that send the same bytes print the same one).
+(mean over the steps, and over the steps that did tick telemetry), and the CPU time of the two
+(this thread's, ``time.thread_time``: what a busy machine's other processes do not inflate as
+much as the wall clock); the telemetry's bytes (a digest: two trees that send the same bytes
+print the same one).
 
 ``--tree PATH`` runs another checkout's packages instead of this one's (an A/B against a tree
 without this script); ``--repeat N`` alternates nothing, it repeats and prints each run and the
@@ -53,15 +55,18 @@ def run(seconds: float, scenario: str) -> dict:
     to_ap, to_sim = StreamParser(), StreamParser()
     n = int(round(seconds * 1000))
     rows = np.zeros((n, 2))
-    clock = time.perf_counter_ns
+    clock, thread_cpu = time.perf_counter_ns, time.thread_time_ns
+    cpu_ap = 0
     cpu0 = time.process_time()
     for k in range(n):
         data = wire.step_frames(sim)
+        c0 = thread_cpu()
         t0 = clock()
         reply = ap.handle_bytes(to_ap, data)[1]
         t1 = clock()
         links.tick_sim(ap)
         t2 = clock()
+        cpu_ap += thread_cpu() - c0
         cmd = wire.answer(to_sim, reply)[1]
         if cmd is not None:
             sim.u = cmd
@@ -74,6 +79,7 @@ def run(seconds: float, scenario: str) -> dict:
     return {"receive + answer": float(rows[keep, 0].mean()),
             "telemetry tick": float(rows[keep, 1].mean()),
             "tick, when it sent": float(rows[ticked, 1].mean()) if ticked.any() else float("nan"),
+            "autopilot CPU (both)": cpu_ap / n * 1e-3,
             "loop CPU": cpu,
             "bytes": hashlib.sha256(b"".join(sent)).hexdigest()[:16]}
 
