@@ -334,6 +334,16 @@ class Controller:
         for refp, refpsi in (((z3,) * 5, z3), (self._ref_p, self._ref_psi)):
             self._step_held(z3, z3, z3, z3, refp, refpsi, self._held, self._kveh, self._kgk)
 
+    def __getstate__(self) -> dict:
+        """A copy (``copy.copy``, pickle) gets kernel arrays of its own and trusts none of
+        them: two controllers sharing the arrays would read each other's state."""
+        state = self.__dict__.copy()
+        if self._step is not None:
+            state.update(_held=np.zeros_like(self._held), _held_state=None,
+                         _ref_p=np.zeros_like(self._ref_p), _ref_psi=np.zeros_like(self._ref_psi),
+                         _ref_last=None, _ref_filled=None, _ref_arrays=False)
+        return state
+
     def _reference_rows(self, reference: Reference) -> tuple:
         """The reference's (p, psi) as the kernel takes them when it is the reference of the
         last step too: the arrays that hold its floats (filled at the first such step), or its

@@ -222,6 +222,30 @@ def test_a_reference_passed_again_is_the_python_update(key):
         prev = ref
 
 
+def test_a_copied_controller_keeps_its_own_state():
+    """copy.copy and pickle of a controller: the copy and the original, stepped in turns each
+    with its own chain of states and a held reference, both stay the Python update."""
+    import copy
+    import pickle
+
+    py = PAIRS["robust"][0]
+    comp = Controller(VN, ROBUST, kernel="compiled")
+    rng = np.random.default_rng(5)
+    s0, meas, ref = _random_case(rng, 4)
+    a = comp.update(s0, meas, ref)[0]
+    a = comp.update(a, meas, ref)[0]  # the original's state and reference are in its arrays
+    for twin in (copy.copy(comp), pickle.loads(pickle.dumps(comp))):
+        states = {id(comp): a, id(twin): s0}
+        for k in range(12):
+            law = comp if k % 2 else twin
+            st_ = states[id(law)]
+            m = meas._replace(p_ned_m=tuple(rng.normal(0, 3.0, 3).tolist()))
+            want, got = py.update(st_, m, ref), law.update(st_, m, ref)
+            assert_identical(want, got)
+            states[id(law)] = got[0]
+        a = states[id(comp)]
+
+
 @settings(max_examples=300, deadline=None)
 @given(_f(-4.0 * VN.weight_N, 2.0), _f(-0.3, 0.3), _f(-0.3, 0.3), _f(-0.2, 0.2))
 def test_kernel_allocation_is_allocator_allocate(tz, el, em, en):
