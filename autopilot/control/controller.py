@@ -24,6 +24,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numpy as np
+
 from autopilot.control.allocation import Allocator, Saturation
 from autopilot.control.bounds import theta_p_errata2, theta_psi_errata3
 from autopilot.control.gains import Gains, UnstableRateError, check_rate
@@ -312,10 +314,51 @@ class Controller:
                                                    self._det_hover)
         self._kgk = controller_kernel.gains_row(self.gains, self.dt, self.observer,
                                                 self.yaw_observer)
-        self._step = controller_kernel.update
+        self._step = controller_kernel.update_into
+        # the state the last compiled step returned, and its floats in the kernel's array:
+        # while the caller passes that state back (every control step), the kernel reads it
+        # from the array (one argument instead of four tuples to convert, ~0.4 us a call)
+        self._held = np.zeros(4 + 3 * self._n)
+        self._held_state: ControllerState | None = None
+        self._step_held = (controller_kernel.update_held12 if self._n == 4
+                           else controller_kernel.update_held9)
+        # likewise a reference passed again (a held point: the same Reference object at every
+        # step): its floats in two arrays, filled at its second step (_reference_rows)
+        self._ref_p, self._ref_psi = np.zeros((5, 3)), np.zeros(3)
+        self._ref_last: Reference | None = None  # the reference of the last compiled step
+        self._ref_filled: Reference | None = None  # the one whose floats the arrays hold
+        self._ref_arrays = False  # (if they could: all floats, the right shapes)
         z3 = (0.0, 0.0, 0.0)
         self._step(z3, z3, z3, z3, -1.0, 0.0, (0.0,) * (3 * self._n), (0.0, 0.0), (z3,) * 5,
-                   z3, self._kveh, self._kgk)
+                   z3, self._kveh, self._kgk, self._held)
+        for refp, refpsi in (((z3,) * 5, z3), (self._ref_p, self._ref_psi)):
+            self._step_held(z3, z3, z3, z3, refp, refpsi, self._held, self._kveh, self._kgk)
+
+    def __getstate__(self) -> dict:
+        """A copy (``copy.copy``, pickle) gets kernel arrays of its own and trusts none of
+        them: two controllers sharing the arrays would read each other's state."""
+        state = self.__dict__.copy()
+        if self._step is not None:
+            state.update(_held=np.zeros_like(self._held), _held_state=None,
+                         _ref_p=np.zeros_like(self._ref_p), _ref_psi=np.zeros_like(self._ref_psi),
+                         _ref_last=None, _ref_filled=None, _ref_arrays=False)
+        return state
+
+    def _reference_rows(self, reference: Reference) -> tuple:
+        """The reference's (p, psi) as the kernel takes them when it is the reference of the
+        last step too: the arrays that hold its floats (filled at the first such step), or its
+        tuples for a reference with other leaves than floats or other shapes."""
+        if reference is not self._ref_filled:
+            self._ref_filled = reference
+            p, psi = reference.p, reference.psi
+            self._ref_arrays = (len(p) == 5 and all(len(r) == 3 and all(type(x) is float
+                                                                        for x in r) for r in p)
+                                and len(psi) == 3 and all(type(x) is float for x in psi))
+            if self._ref_arrays:
+                self._ref_p[:], self._ref_psi[:] = p, psi
+        if self._ref_arrays:
+            return self._ref_p, self._ref_psi
+        return reference.p, reference.psi
 
     # -- helpers ----------------------------------------------------------------------------
 
@@ -408,22 +451,35 @@ class Controller:
             return self.update_reference(state, measurement, reference)
         m = measurement
         try:
-            res = step(m.p_ned_m, m.v_ned_m_s, m.eta_rad, m.omega_frd_rad_s, state.t_z_N,
-                       state.t_z_dot_N_s, state.obs_p, state.obs_psi, reference.p,
-                       reference.psi, self._kveh, self._kgk)
+            if state is self._held_state:  # its floats are the array's (see _setup_kernel)
+                if reference is not self._ref_last:
+                    self._ref_last = reference
+                    refp, refpsi = reference.p, reference.psi
+                elif reference is self._ref_filled and self._ref_arrays:
+                    refp, refpsi = self._ref_p, self._ref_psi
+                else:
+                    refp, refpsi = self._reference_rows(reference)
+                res = self._step_held(m.p_ned_m, m.v_ned_m_s, m.eta_rad, m.omega_frd_rad_s,
+                                      refp, refpsi, self._held, self._kveh, self._kgk)
+            else:
+                self._ref_last = reference
+                res = step(m.p_ned_m, m.v_ned_m_s, m.eta_rad, m.omega_frd_rad_s, state.t_z_N,
+                           state.t_z_dot_N_s, state.obs_p, state.obs_psi, reference.p,
+                           reference.psi, self._kveh, self._kgk, self._held)
         except ZeroDivisionError:
             res = None
         if res is None or not res[0]:
+            self._held_state = None
             return self.update_reference(state, measurement, reference)
         (_, singular, cmd, tz_a, tau_a, sat, tz1, tzd1, obs_p, obs_psi, tzdd, tau, r, rpsi, d2h,
          d3h, phh, php) = res
         if self._n == 3:
             obs_p = obs_p[:9]
         # tuple.__new__ is what the NamedTuples' __new__ calls (without its Python frame)
-        return (_tuple_new(ControllerState, (tz1, tzd1, obs_p, obs_psi)),
-                _tuple_new(ControllerOutput, (_tuple_new(ActuatorCommand, cmd), tz_a, tzdd, tau,
-                                              tau_a, r, rpsi, d2h, d3h, phh, php,
-                                              _tuple_new(Saturation, sat), singular)))
+        new = self._held_state = _tuple_new(ControllerState, (tz1, tzd1, obs_p, obs_psi))
+        return (new, _tuple_new(ControllerOutput, (_tuple_new(ActuatorCommand, cmd), tz_a, tzdd,
+                                                   tau, tau_a, r, rpsi, d2h, d3h, phh, php,
+                                                   _tuple_new(Saturation, sat), singular)))
 
     def update_reference(self, state: ControllerState, measurement: Measurement,
                       reference: Reference) -> tuple[ControllerState, ControllerOutput]:

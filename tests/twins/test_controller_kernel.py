@@ -169,6 +169,83 @@ def test_division_by_zero_in_the_kernel_runs_python():
     assert len(calls) == 1
 
 
+@pytest.mark.parametrize("key", ["robust", "paper"])
+def test_held_state_is_only_the_state_the_last_update_returned(key):
+    """A chain of updates (the kernel reads the state it wrote) against the Python update, and
+    states that are not the last one returned: an older one, an equal copy, one after a step
+    the kernel declined (infinite angle: Python raises)."""
+    py = PAIRS[key][0]
+    comp = Controller(VN, VARIANTS[key], kernel="compiled")
+    rng = np.random.default_rng(7)
+    n = 4 if VARIANTS[key].extended else 3
+    state, meas, ref = _random_case(rng, n)
+    chain = [state]
+    for _ in range(50):
+        meas = meas._replace(p_ned_m=tuple(rng.normal(0, 3.0, 3).tolist()))
+        a, b = py.update(chain[-1], meas, ref), comp.update(chain[-1], meas, ref)
+        assert_identical(a, b)
+        chain.append(b[0])
+    assert comp._held_state is chain[-1]
+    for old in (chain[10], ControllerState(*chain[-1]), chain[-2], chain[-1]):
+        assert_identical(py.update(old, meas, ref), comp.update(old, meas, ref))
+    last = comp.update(chain[-1], meas, ref)[0]
+    bad = meas._replace(eta_rad=(0.0, 0.0, math.inf))
+    with pytest.raises(ValueError, match="math domain error"):
+        comp.update(last, bad, ref)
+    assert_identical(py.update(last, meas, ref), comp.update(last, meas, ref))
+
+
+@pytest.mark.parametrize("key", ["robust", "paper"])
+def test_a_reference_passed_again_is_the_python_update(key):
+    """A held point (the same Reference object at every step: the kernel reads its floats from
+    arrays from the second step on), then another one, one whose leaves are not all floats
+    (kept as tuples), and a moving reference, against the Python update."""
+    py = PAIRS[key][0]
+    comp = Controller(VN, VARIANTS[key], kernel="compiled")
+    rng = np.random.default_rng(11)
+    n = 4 if VARIANTS[key].extended else 3
+    state, meas, _ = _random_case(rng, n)
+    held = Reference(tuple(tuple(rng.normal(0, 2, 3).tolist()) for _ in range(5)),
+                     tuple(rng.normal(0, 1, 3).tolist()))
+    other = Reference.hold((1.0, -2.0, -30.0), 0.5)
+    ints = Reference(((1, 2, -30), (0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0)), (0, 0, 0))
+    refs = [held] * 20 + [other] * 5 + [held] * 3 + [ints] * 4
+    refs += [_random_case(rng, n)[2] for _ in range(5)]
+    prev = None
+    for ref in refs:
+        meas = meas._replace(p_ned_m=tuple(rng.normal(0, 3.0, 3).tolist()))
+        a, b = py.update(state, meas, ref), comp.update(state, meas, ref)
+        assert_identical(a, b)
+        state = b[0]
+        if ref is prev:  # from the second step on
+            assert comp._ref_filled is ref and comp._ref_arrays == (ref is not ints)
+        prev = ref
+
+
+def test_a_copied_controller_keeps_its_own_state():
+    """copy.copy and pickle of a controller: the copy and the original, stepped in turns each
+    with its own chain of states and a held reference, both stay the Python update."""
+    import copy
+    import pickle
+
+    py = PAIRS["robust"][0]
+    comp = Controller(VN, ROBUST, kernel="compiled")
+    rng = np.random.default_rng(5)
+    s0, meas, ref = _random_case(rng, 4)
+    a = comp.update(s0, meas, ref)[0]
+    a = comp.update(a, meas, ref)[0]  # the original's state and reference are in its arrays
+    for twin in (copy.copy(comp), pickle.loads(pickle.dumps(comp))):
+        states = {id(comp): a, id(twin): s0}
+        for k in range(12):
+            law = comp if k % 2 else twin
+            st_ = states[id(law)]
+            m = meas._replace(p_ned_m=tuple(rng.normal(0, 3.0, 3).tolist()))
+            want, got = py.update(st_, m, ref), law.update(st_, m, ref)
+            assert_identical(want, got)
+            states[id(law)] = got[0]
+        a = states[id(comp)]
+
+
 @settings(max_examples=300, deadline=None)
 @given(_f(-4.0 * VN.weight_N, 2.0), _f(-0.3, 0.3), _f(-0.3, 0.3), _f(-0.2, 0.2))
 def test_kernel_allocation_is_allocator_allocate(tz, el, em, en):
