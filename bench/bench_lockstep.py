@@ -308,11 +308,12 @@ def main() -> int:
     print(f"  {'sum with the sim stages fused (what fly runs)':<62} "
           f"{total - sum(med([s[k] for s in stage_runs]) for k in sim_keys) + fused:>7.1f}")
     print(f"\n{'loop':<52} {'x real time':>11} {'lat. median us':>14} {'p99 us':>7} "
-          f"{'CPU us/step sim':>15} {'autopilot':>9}")
+          f"{'CPU us/step sim':>15} {'autopilot':>9}  x real time, each run")
     for label, vals in res.items():
         cols = [med([v[i] for v in vals]) for i in range(5)]
+        each = " ".join(f"{v[0]:.1f}" for v in vals)  # the spread across the runs
         print(f"{label:<52} {cols[0]:>11.2f} {cols[1]:>14.0f} {cols[2]:>7.0f} {cols[3]:>15.1f} "
-              f"{cols[4]:>9.1f}")
+              f"{cols[4]:>9.1f}  {each}")
     print("(floor rows: the x real time a 1 kHz lockstep would reach if a step cost only the "
           "round trip; latency = the median round trip)")
     return 0
