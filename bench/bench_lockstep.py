@@ -209,12 +209,7 @@ def stage_profile(scenario: str, preset: str, seconds: float) -> tuple[dict, dic
         t4 = clock()
         c, f = acc["control"], acc["flight"]
         rows[k] = (t1 - t0, t2 - t1 - c - f, c, f, t3 - t2, t4 - t3)
-    rows *= 1e-3
-    med = np.median(rows, axis=0)
-    out = {}
-    for i, key in enumerate(keys):
-        col = rows[:, i]
-        out[key] = float(col[col <= 10.0 * max(med[i], 0.05)].mean())
+    out = {key: _robust_mean_us(rows[:, i]) for i, key in enumerate(keys)}
     _TimedFused.times = []
     closed_loop.FusedStep = _TimedFused
     try:
