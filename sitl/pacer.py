@@ -55,9 +55,6 @@ class Pacer:
         """Before the step that ends at ``t_sim``: sleep until the wall clock reaches it when it
         leads by more than ``lead_s`` (``speed`` overrides the pacer's own, as the freewheeling
         wait at real time does)."""
-        s = self.speed if speed is None else speed
-        if s <= 0.0:
-            return
-        ahead = self.ahead(t_sim, s)
+        ahead = self.ahead(t_sim, speed)  # -inf unpaced: never sleeps
         if ahead > self.lead_s:
             self._sleep(ahead)
