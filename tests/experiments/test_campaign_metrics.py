@@ -13,7 +13,7 @@ import numba
 import numpy as np
 import pytest
 
-from experiments.campaign.engine import MetricAccumulator
+from experiments.campaign.metrics import MetricAccumulator
 from glmav import jit
 
 
