@@ -1,16 +1,19 @@
 """Campaign throughput: closed-loop vehicle-steps/s of the batched engine.
 
-Prints six tables (each rate the median of three chunks, with [min-max]):
+Prints seven tables (each rate the median of three chunks, with [min-max]):
 
 1. against the batch size (1, 64, 1024, 4096, 16384 runs in one process) and the numba threads
    of the batched loops (1, and every CPU): the ``robust`` controller on Scenario 2 with a
    sampled true vehicle (mass, inertia, rotor lag) and load phase; vehicle-steps/s of the whole
-   chunk (setup included) and of the time loop alone;
+   chunk (setup included) and of the time loop alone (the steps after the first compiled
+   whole, ``experiments.campaign.fused``, as a campaign flies them);
+1b. the flight compiled whole against the per-step loop, alternated in one sitting;
 2. against the number of Dask workers (LocalCluster, one thread each) at one batch size, and
    the in-process runner's two ways of using every core (one chunk over the numba threads, or
    a chunk per core at once on threads of the process);
 3. where the time of one step goes at that batch size (measurement, controller, metrics, world
-   step: loads + wind, RK4);
+   step: loads + wind, RK4), the per-step loop instrumented (the compiled flight runs the same
+   stages without the Python and the waits between them);
 4. resident memory: the peak RSS of this process flying campaigns of 1 000 and 100 000 very
    short runs in chunks (the run table plus one chunk in flight), and the table's own size;
 5. every registered law batched (``autopilot.control.registry.build_batch``): its best batch
@@ -34,6 +37,7 @@ import numpy as np
 
 from autopilot.control import registry
 from experiments.campaign import engine
+from experiments.campaign.metrics import MetricAccumulator
 from experiments.campaign.runner import Table, close_client, local_client, run_chunk, run_local
 from experiments.campaign.sampling import load_base, run_input
 from experiments.campaign.spec import parse_spec
@@ -63,14 +67,17 @@ def steps_for(batch: int, budget: float) -> int:
     return int(max(200, min(5000, budget / batch)))
 
 
-def _fly_rate(b: int, n: int, controller: str) -> tuple[float, float, float, float]:
-    """One chunk of ``b`` runs of ``n`` steps: (setup s, loop s, rate with setup, loop rate)."""
+def _fly_rate(b: int, n: int, controller: str, fused: bool = True
+              ) -> tuple[float, float, float, float]:
+    """One chunk of ``b`` runs of ``n`` steps: (setup s, loop s, rate with setup, loop rate);
+    ``fused`` False: the per-step loop throughout (engine.fly_batch)."""
     spec = spec_for(b, (n - 1) * 1e-3, b, controller)
     base = load_base(spec)
     t0 = time.perf_counter()
     runs = [run_input(spec, base, i)[0] for i in range(b)]
     t1 = time.perf_counter()
-    res = engine.fly_batch(runs, controller, base.duration_s, after_s=spec.after_s)
+    res = engine.fly_batch(runs, controller, base.duration_s, after_s=spec.after_s,
+                           fused=fused)
     t2 = time.perf_counter()
     assert res.metrics["rms_position_error_m"].shape == (b,)
     vs = b * n
@@ -107,6 +114,29 @@ def table_batch(sizes, budget, controller="robust", threads=(1, None), reps=3
                 best = (b, rate)
     jit.set_threads(None)
     return best
+
+
+def table_fused(batch: int, budget: float, names=("robust", "leso"), reps=3) -> None:
+    """The flight compiled whole (experiments.campaign.fused: one call a chunk of runs for all
+    its steps) against the per-step loop (a compiled call a stage a step, Python between),
+    alternated in one sitting; vehicle-steps/s of the time loop (median [min-max])."""
+    n = steps_for(batch, budget)
+    print(f"\n1b. the flight compiled whole against the per-step loop ({batch} runs, {n} "
+          f"steps; time loop only; median [min-max] of {reps}, the two alternated)")
+    print(f"{'law':>7} {'threads':>7} {'compiled whole':>30} {'per-step loop':>30} {'ratio':>6}")
+    for name in names:
+        _fly_rate(2, 50, name)
+        _fly_rate(2, 50, name, fused=False)
+        for th in (1, None):
+            nt = jit.set_threads(th)
+            a, b = [], []
+            for _ in range(reps):
+                a.append(_fly_rate(batch, n, name)[3])
+                b.append(_fly_rate(batch, n, name, fused=False)[3])
+            ratio = sorted(a)[reps // 2] / sorted(b)[reps // 2]
+            print(f"{name:>7} {nt:>7} {_spread(a):>30} {_spread(b):>30} {ratio:>5.2f}x",
+                  flush=True)
+    jit.set_threads(None)
 
 
 def table_laws(sizes, budget, reps=3) -> None:
@@ -196,7 +226,7 @@ def table_stages(batch: int, steps: int, controller: str = "robust") -> None:
     world = BatchWorld([r.scenario for r in runs], [r.vehicle_true for r in runs], dt_s=dt)
     refs = engine.reference_table(runs[0].plan, steps, dt)
     p0 = np.array([r.p[0] for r in refs])
-    acc = engine.MetricAccumulator(batch, steps, dt, p0, spec.after_s)
+    acc = MetricAccumulator(batch, steps, dt, p0, spec.after_s)
     t = dict.fromkeys(("measurement", "controller", "metrics", "loads+wind", "rk4+ground"), 0.0)
     pc = time.perf_counter
     state = None
@@ -312,6 +342,7 @@ def main() -> None:
     args = ap.parse_args()
     if args.quick:
         best, _ = table_batch((1, 64, 1024), 2e5, reps=1)
+        table_fused(256, 1e5, reps=1)
         table_workers(256, (1, 2), 1, 201)
         table_jobs(256, 4, 101)
         table_stages(256, 101)
@@ -320,6 +351,7 @@ def main() -> None:
         table_cpu(("robust", "leso"), 256, 400)
         return
     best, rate = table_batch((1, 64, 1024, 4096, 16384), 4e6)
+    table_fused(best, 4e6)
     table_workers(best, (1, 2), 2, 1001)
     table_jobs(best, 8, 1001)
     table_jobs(best, 8, 1001, "leso")

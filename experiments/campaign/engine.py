@@ -15,9 +15,13 @@ one :func:`fly` call shares the controller and the reference trajectory.
   (``gcs_tools.logs.metrics.tracking_metrics``, the one definition) on the record.
 - :func:`fly`: the batched loop when it can, the scalar loop per run otherwise.
 
-:class:`MetricAccumulator` computes ``gcs_tools.logs.metrics.tracking_metrics`` (plus
-``singular_fraction``) from running sums, maxima and the last band exit; it agrees with the
-record-based definition to round-off (``tests/twins/test_batch_equality.py``).
+:class:`experiments.campaign.metrics.MetricAccumulator` computes the batched loop's metrics
+(``gcs_tools.logs.metrics.tracking_metrics`` plus ``singular_fraction``) as the flight goes.
+
+The batched loop's steps after the first run compiled where they can
+(``experiments.campaign.fused``: the law, the world and the metrics of a chunk of runs in one
+compiled call for the whole flight, the chunks on the numba threads' count of Python threads);
+the same bits as the loop here (``tests/twins/test_fused_campaign.py``).
 
 Failure semantics of the batched loop: a run that touches the ground plane is frozen and flagged
 ``crashed``; a run whose guard trips keeps flying the safe command (the scalar flight logic would
@@ -41,16 +45,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numba import prange
 
 from autopilot.control import registry
 from autopilot.control.batch_law import KernelDeclined, NoBatchForm
 from autopilot.control.contract import ContractError
 from autopilot.navigation.flight_plan import FlightPlan, plan_trajectory
+from experiments.campaign import fused as fused_flight
+from experiments.campaign.metrics import MetricAccumulator
 from experiments.closed_loop import FlightRecord, make_cores, record_metrics
 from experiments.closed_loop import fly as fly_closed_loop
-from gcs_tools.logs.metrics import SETTLING_BAND
-from glmav import jit
 from glmav.frames import DegenerateQuaternion
 from glmav.params import VehicleParams
 from glmav.signals import Reference
@@ -83,142 +86,6 @@ def batch_selection(name: str | registry.Selection, vehicle: VehicleParams
     except NoBatchForm:
         return None
     return sel
-
-
-# --- metrics, accumulated -------------------------------------------------------------------
-
-
-def _accumulate(p, k, window, p_d, psi, psi_d, cos_tilt, saturated, singular, max_step, band,
-                last_out, e_last, e_next, prev_out, sum_e2, sum_ax2, max_e, max_ax, sum_y2,
-                max_y, min_cc, n_sat, n_sing):
-    """:meth:`MetricAccumulator.update_reference` for every run (column), its numpy
-    operations written per run in their order (np.maximum, np.fmax, np.fmin, np.clip and
-    np.mod spelt out with their NaN rules), so the same bits
-    (tests/experiments/test_campaign_metrics.py)."""
-    for i in prange(p.shape[1]):
-        e0, e1, e2 = p[0, i] - p_d[0], p[1, i] - p_d[1], p[2, i] - p_d[2]
-        en = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-        if k == 0:  # SETTLING_BAND * np.maximum(en, max_step): NaN wins
-            band[i] = SETTLING_BAND * (en if (en >= max_step or en != en) else max_step)
-        if prev_out[i]:
-            e_next[i] = en
-        out = not en <= band[i]
-        if out:
-            last_out[i] = k
-            e_last[i] = en
-        prev_out[i] = out
-        if window:
-            sum_e2[i] += en * en
-            sum_ax2[0, i] += e0 * e0
-            sum_ax2[1, i] += e1 * e1
-            sum_ax2[2, i] += e2 * e2
-            max_e[i] = np.fmax(max_e[i], en)
-            max_ax[0, i] = np.fmax(max_ax[0, i], abs(e0))
-            max_ax[1, i] = np.fmax(max_ax[1, i], abs(e1))
-            max_ax[2, i] = np.fmax(max_ax[2, i], abs(e2))
-            ye = np.pi - np.mod(np.pi - (psi[i] - psi_d), 2.0 * np.pi)
-            sum_y2[i] += ye * ye
-            max_y[i] = np.fmax(max_y[i], abs(ye))
-        c = cos_tilt[i]
-        if c < -1.0:  # np.clip: NaN stays NaN
-            c = -1.0
-        elif c > 1.0:
-            c = 1.0
-        min_cc[i] = np.fmin(min_cc[i], c)
-        n_sat[i] += saturated[i]
-        n_sing[i] += singular[i]
-
-
-_accumulate = jit.batch_loop(_accumulate)
-
-
-class MetricAccumulator:
-    """``tracking_metrics`` of N runs from one sample per step (module doc)."""
-
-    def __init__(self, n_runs: int, n_steps: int, dt: float, ref_p0: np.ndarray,
-                 after_s: float = 10.0) -> None:
-        self.n, self.steps, self.dt, self.after_s = n_runs, n_steps, dt, after_s
-        self.max_step = float(np.max(np.linalg.norm(np.diff(ref_p0, axis=0), axis=1))) \
-            if n_steps > 1 else 0.0
-        z = np.zeros
-        self.band = z(n_runs)
-        self.last_out = np.full(n_runs, -1, dtype=np.int64)
-        self.e_last, self.e_next = z(n_runs), z(n_runs)
-        self.prev_out = z(n_runs, dtype=bool)
-        self.sum_e2, self.sum_ax2 = z(n_runs), z((3, n_runs))
-        self.max_e, self.max_ax = np.full(n_runs, -np.inf), z((3, n_runs))
-        self.sum_y2, self.max_y = z(n_runs), z(n_runs)
-        self.min_cc = np.full(n_runs, np.inf)
-        self.n_sat, self.n_sing = z(n_runs), z(n_runs)
-        self.n_win = 0
-
-    def update(self, k: int, p: np.ndarray, p_d, psi: np.ndarray, psi_d: float,
-               cos_tilt: np.ndarray, saturated: np.ndarray, singular: np.ndarray) -> None:
-        """Sample k: true position p (3, N), reference p_d (3,), yaw psi (N,) and psi_d,
-        cos(phi) cos(theta) (N,), the allocation's and the guard's flags (N,). One compiled
-        loop over the runs (:func:`_accumulate`), the numbers of :meth:`update_reference`."""
-        window = k * self.dt >= self.after_s
-        if window:
-            self.n_win += 1
-        _accumulate(np.ascontiguousarray(p), k, window, np.asarray(p_d, dtype=np.float64),
-                    np.ascontiguousarray(psi), float(psi_d), np.ascontiguousarray(cos_tilt),
-                    saturated, singular, self.max_step, self.band, self.last_out,
-                    self.e_last, self.e_next, self.prev_out, self.sum_e2, self.sum_ax2,
-                    self.max_e, self.max_ax, self.sum_y2, self.max_y, self.min_cc, self.n_sat,
-                    self.n_sing)
-
-    def update_reference(self, k: int, p: np.ndarray, p_d, psi: np.ndarray, psi_d: float,
-                         cos_tilt: np.ndarray, saturated: np.ndarray, singular: np.ndarray
-                         ) -> None:
-        """:meth:`update` in numpy over the runs (the reference of its compiled loop)."""
-        e = p - np.asarray(p_d, dtype=float)[:, None]
-        en = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
-        if k == 0:
-            self.band = SETTLING_BAND * np.maximum(en, self.max_step)
-        self.e_next = np.where(self.prev_out, en, self.e_next)
-        out = ~(en <= self.band)
-        self.last_out = np.where(out, k, self.last_out)
-        self.e_last = np.where(out, en, self.e_last)
-        self.prev_out = out
-        if k * self.dt >= self.after_s:
-            self.n_win += 1
-            self.sum_e2 += en * en
-            self.sum_ax2 += e * e
-            np.fmax(self.max_e, en, out=self.max_e)
-            np.fmax(self.max_ax, np.abs(e), out=self.max_ax)
-            ye = np.pi - np.mod(np.pi - (psi - psi_d), 2.0 * np.pi)
-            self.sum_y2 += ye * ye
-            np.fmax(self.max_y, np.abs(ye), out=self.max_y)
-        np.fmin(self.min_cc, np.clip(cos_tilt, -1.0, 1.0), out=self.min_cc)
-        self.n_sat += saturated
-        self.n_sing += singular
-
-    def result(self) -> dict[str, np.ndarray]:
-        """Metric name -> (N,) values (``tracking_metrics`` keys plus ``singular_fraction``)."""
-        n, dt = self.steps, self.dt
-        ts = np.zeros(self.n)
-        k = self.last_out
-        e0, e1 = self.e_last, self.e_next
-        with np.errstate(divide="ignore", invalid="ignore"):
-            frac = np.where(np.isfinite(e0) & (e0 != e1), (e0 - self.band) / (e0 - e1), 1.0)
-        t_k = k * dt
-        ts = np.where(k < 0, 0.0, np.where(k == n - 1, np.nan,
-                                           t_k + frac * ((k + 1) * dt - t_k)))
-        ts = np.where(self.band > 0.0, ts, 0.0)
-        w = self.n_win
-        nan = np.full(self.n, np.nan)
-        out = {"settling_time_5pct_s": ts,
-               "rms_position_error_m": np.sqrt(self.sum_e2 / w) if w else nan,
-               "max_position_error_m": self.max_e if w else nan}
-        for i, ax in enumerate("xyz"):
-            out[f"rms_error_{ax}_m"] = np.sqrt(self.sum_ax2[i] / w) if w else nan
-            out[f"max_error_{ax}_m"] = self.max_ax[i].copy() if w else nan
-        out["rms_yaw_error_rad"] = np.sqrt(self.sum_y2 / w) if w else nan
-        out["max_yaw_error_rad"] = self.max_y.copy() if w else nan
-        out["max_tilt_rad"] = np.arccos(self.min_cc)
-        out["saturation_fraction"] = self.n_sat / n
-        out["singular_fraction"] = self.n_sing / n
-        return out
 
 
 # --- the batched loop -------------------------------------------------------------------------
@@ -287,10 +154,11 @@ def n_steps_of(duration_s: float, dt: float) -> int:
 
 def fly_batch(runs: Sequence[RunInput], law: str | registry.Selection, duration_s: float, *,
               after_s: float = 10.0, record: bool = False,
-              refs: Sequence[Reference] | None = None) -> FlightResult:
+              refs: Sequence[Reference] | None = None, fused: bool = True) -> FlightResult:
     """Fly every run in one batched loop with the law ``law`` (a registry name or a
     Selection); raises BatchUnsupported when it cannot (NoBatchForm, one of them, for a law
-    without a batched form)."""
+    without a batched form). ``fused``: the steps after the first compiled whole where
+    ``experiments.campaign.fused`` can (False: the per-step loop throughout; the same bits)."""
     _same_reference(runs)
     sel = registry.select(law) if isinstance(law, str) else law
     try:
@@ -310,9 +178,11 @@ def fly_batch(runs: Sequence[RunInput], law: str | registry.Selection, duration_
     n_crashed = 0
     state = None
     k = 0
+    # the steps after the first compiled whole where they can be (module doc)
+    compiled = fused and n > 1 and fused_flight.supported(ctrl, world, record)
     try:
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-            for k in range(n):
+            for k in range(1 if compiled else n):
                 eta, meas = world.sense()
                 ref = refs[k]
                 if state is None:
@@ -344,6 +214,12 @@ def fly_batch(runs: Sequence[RunInput], law: str | registry.Selection, duration_
                     good = world.x.copy()
     except Exception as exc:
         raise FlightRaised(k * dt, exc) from exc
+    if compiled and not fused_flight.fly_rest(
+            1, n, DIVERGENCE_CHECK_STEPS, ctrl, state, world, acc,
+            np.array([r.p for r in refs], dtype=np.float64),
+            np.array([r.psi for r in refs], dtype=np.float64), good, reasons):
+        # a run the compiled flight cannot take: the per-step loop says which, and when
+        return fly_batch(runs, sel, duration_s, after_s=after_s, refs=refs, fused=False)
     return FlightResult(acc.result(), world.crashed.copy(), rec, reasons)
 
 

@@ -1,0 +1,159 @@
+"""The batched flight compiled whole (experiments.campaign.fused) against the per-step loop of
+experiments.campaign.engine.fly_batch: the same metrics, crash flags and reasons, bit for bit.
+
+Cases: every law on Scenario 2 with sampled vehicles and loads, over chunks that do not divide
+the batch on two threads and in one chunk on one; runs flown into the ground (hover, true vehicles up to 9x the nominal
+mass); a run whose state is not finite from the first step (the divergence check freezes it);
+what the compiled flight leaves to the per-step loop (noise, a law that overrides the update,
+a recorded flight) and the fallback when a run's update is declined.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numba
+import numpy as np
+import pytest
+
+from autopilot.control import registry
+from autopilot.control.batch import BatchController
+from autopilot.navigation.flight_plan import load_flight_plan
+from autopilot.vehicle import load_nominal_vehicle
+from experiments.campaign import engine, fused
+from experiments.campaign.sampling import load_base, run_input
+from experiments.campaign.spec import parse_spec
+from glmav import jit
+from sitl.batch import BatchWorld
+from sitl.scenario import load_scenario
+from sitl.vehicle import load_true_vehicle
+
+SAMPLED = {"campaign": {"controllers": ["robust"], "scenario": "scenario2", "samples": 21,
+                        "seed": 3, "duration_s": 0.25, "after_s": 0.1},
+           "vary": {"vehicle": {"mass_kg": {"dist": "uniform", "low": -0.1, "high": 0.1},
+                                "jxx_kg_m2": {"dist": "uniform", "low": -0.1, "high": 0.1},
+                                "rotor_time_constant_s": {"dist": "uniform", "low": 0.002,
+                                                          "high": 0.02, "mode": "absolute"}},
+                    "loads": {"phase_rad": {"dist": "uniform", "low": 0.0, "high": 6.28}}}}
+HEAVY = {"campaign": {"controllers": ["robust"], "scenario": "hover", "samples": 10, "seed": 4,
+                      "duration_s": 2.5, "after_s": 0.0},
+         "vary": {"vehicle": {"mass_kg": {"dist": "uniform", "low": -0.2, "high": 8.0}}}}
+
+
+def _runs(table: dict) -> tuple[list[engine.RunInput], float, float]:
+    spec = parse_spec(table, "t.toml")
+    base = load_base(spec)
+    n = spec.samples
+    return [run_input(spec, base, i)[0] for i in range(n)], base.duration_s, spec.after_s
+
+
+def _same(a: engine.FlightResult, b: engine.FlightResult) -> None:
+    assert a.metrics.keys() == b.metrics.keys()
+    for k in a.metrics:
+        assert a.metrics[k].tobytes() == b.metrics[k].tobytes(), k
+    assert a.crashed.tobytes() == b.crashed.tobytes()
+    assert a.reasons == b.reasons
+
+
+@pytest.fixture
+def calls(monkeypatch):
+    """What each compiled flight returned (True: it flew; False: the per-step loop did)."""
+    seen: list[bool] = []
+    real = fused.fly_rest
+
+    def spy(*args, **kw):
+        seen.append(real(*args, **kw))
+        return seen[-1]
+
+    monkeypatch.setattr(fused, "fly_rest", spy)
+    return seen
+
+
+@pytest.fixture
+def restore_threads():
+    n = numba.get_num_threads()
+    yield
+    numba.set_num_threads(n)
+
+
+@pytest.mark.parametrize("chunk, threads", [(8, 2), (256, 1)])
+@pytest.mark.parametrize("name", registry.names())
+def test_sampled_scenario2_the_same_bits(name, chunk, threads, calls, monkeypatch,
+                                         restore_threads):
+    if threads > numba.config.NUMBA_NUM_THREADS:
+        pytest.skip("one CPU")
+    monkeypatch.setattr(fused, "CHUNK_RUNS", chunk)  # 21 runs: chunks of 8, 8 and 5
+    runs, dur, after = _runs(SAMPLED)
+    jit.set_threads(threads)
+    ref = engine.fly_batch(runs, name, dur, after_s=after, fused=False)
+    assert calls == []
+    got = engine.fly_batch(runs, name, dur, after_s=after)
+    assert calls == [True]
+    _same(ref, got)
+    assert np.isfinite(got.metrics["rms_position_error_m"]).all()
+    assert not got.crashed.any()
+
+
+def test_runs_flown_into_the_ground_the_same_bits(calls):
+    runs, dur, after = _runs(HEAVY)
+    ref = engine.fly_batch(runs, "robust", dur, after_s=after, fused=False)
+    got = engine.fly_batch(runs, "robust", dur, after_s=after)
+    assert calls == [True]
+    _same(ref, got)
+    assert got.crashed.any() and (~got.crashed).any()
+    assert all(r.startswith("hit the ground at t = ") for r, c in
+               zip(got.reasons, got.crashed, strict=True) if c)
+
+
+def test_a_run_not_finite_is_frozen_by_the_divergence_check(calls, monkeypatch):
+    class Broken(BatchWorld):  # run 1's true velocity is NaN from the start
+        def __init__(self, *args, **kw):
+            super().__init__(*args, **kw)
+            self.x[3, 1] = np.nan
+
+    monkeypatch.setattr(engine, "BatchWorld", Broken)
+    runs, dur, after = _runs({**SAMPLED, "campaign": {**SAMPLED["campaign"], "samples": 3}})
+    ref = engine.fly_batch(runs, "robust", dur, after_s=after, fused=False)
+    got = engine.fly_batch(runs, "robust", dur, after_s=after)
+    _same(ref, got)
+    assert list(got.crashed) == [False, True, False]
+    assert got.reasons[1].startswith("diverged by t = 0.020 s")
+    assert calls == [True]  # the compiled flight took it (the law flies the NaN run)
+
+
+def test_a_declined_run_is_left_to_the_per_step_loop(calls, monkeypatch):
+    runs, dur, after = _runs({**SAMPLED, "campaign": {**SAMPLED["campaign"], "samples": 3}})
+    ref = engine.fly_batch(runs, "robust", dur, after_s=after, fused=False)
+    real = fused._fly
+
+    def declined(*args):  # the kernel's answer for a run it cannot take at step 5
+        out = real(*args)
+        return (5,) + out[1:]
+
+    monkeypatch.setattr(fused, "_fly", declined)
+    got = engine.fly_batch(runs, "robust", dur, after_s=after)
+    assert calls == [False]
+    _same(ref, got)
+
+
+def test_what_the_compiled_flight_leaves_to_the_per_step_loop(calls):
+    sc, plan = load_scenario("scenario2"), load_flight_plan("scenario2")
+    vt, vn = load_true_vehicle(), load_nominal_vehicle()
+    noisy = dataclasses.replace(sc, noise=dataclasses.replace(sc.noise, relative_level=0.01))
+    runs = [engine.RunInput(noisy, plan, vt, vn)]
+    engine.fly_batch(runs, "robust", 0.05)
+    clean = [engine.RunInput(sc, plan, vt, vn)]
+    engine.fly_batch(clean, "robust", 0.05, record=True)
+    assert calls == []
+    world = BatchWorld([sc], [vt], dt_s=0.001)
+    law = registry.select("robust").build_batch([vn])
+    assert type(law) is BatchController
+    assert fused.supported(law, world, record=False)
+
+    class Other(BatchController):
+        def update(self, state, meas, ref):
+            return super().update(state, meas, ref)
+
+    assert not fused.supported(Other([vn], law.gains), world, record=False)
+    assert not fused.supported(law, world, record=True)
+    assert fused.supported(registry.select("pid").build_batch([vn]), world, record=False)
