@@ -61,7 +61,8 @@ def supported(ctrl, world, record: bool) -> bool:
 
 def _rest(k, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads, x, xn, wc, eta,
           cmd, sat, sing, rp, rpsi, ma, crashed, ground_k, div_k):
-    """Step k after the law: the metrics, ``BatchWorld.step`` (loads at t = k dt, RK4, the
+    """Step k after the law: the metrics (``ma[0]`` holds cos(phi) cos(theta) of the true
+    attitude ``eta``), ``BatchWorld.step`` (loads at t = k dt, RK4, the
     ground) and every ``check_every`` steps the divergence check (``engine._diverged_columns``);
     returns (x, xn) swapped when the world stepped. ``wc`` the world's constants and scratch,
     ``ma`` the accumulator's arrays (:data:`_ACC` and a scratch row first)."""
@@ -69,8 +70,6 @@ def _rest(k, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads, x,
     ct, band, last_out, e_last, e_next, prev_out, sum_e2, sum_ax2, max_e, max_ax, sum_y2, \
         max_y, min_cc, n_sat, n_sing = ma
     c = x.shape[1]
-    for i in range(c):  # np.cos(eta[0]) * np.cos(eta[1])
-        ct[i] = math.cos(eta[0, i]) * math.cos(eta[1, i])
     _accumulate(x[0:3], k, k * dt >= after_s, rp[0], eta[2], rpsi[0], ct, sat, sing, max_step,
                 band, last_out, e_last, e_next, prev_out, sum_e2, sum_ax2, max_e, max_ax, sum_y2,
                 max_y, min_cc, n_sat, n_sing)
@@ -138,6 +137,14 @@ def _fly(k0, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads, x,
         tzd, ntzd = ntzd, tzd
         obs, nobs = nobs, obs
         opsi, npsi = npsi, opsi
+        ct = ma[0]
+        for i in range(c):  # np.cos(eta[0]) * np.cos(eta[1]): the law's own cosines of the
+            # measured attitude, the truth's bits without noise, unless an angle is infinite
+            # (the law's pass left zeros there, np.cos gives NaN)
+            if math.isinf(eta[0, i]) or math.isinf(eta[1, i]):
+                ct[i] = math.cos(eta[0, i]) * math.cos(eta[1, i])
+            else:
+                ct[i] = trs[0, i] * trs[2, i]
         x, xn = _rest(k, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads, x,
                       xn, wc, eta, cmd, sat, sing, rp, rpsi, ma, crashed, ground_k, div_k)
     return -1, x
@@ -157,6 +164,9 @@ def _fly_law_template(k0, n, check_every, dt, ground_z, after_s, max_step, lag, 
                        new, cmd, tz, sat, sing) >= 0:
             return k, x
         state, new = new, state
+        ct = ma[0]
+        for i in range(x.shape[1]):  # np.cos(eta[0]) * np.cos(eta[1])
+            ct[i] = math.cos(eta[0, i]) * math.cos(eta[1, i])
         x, xn = _rest(k, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads, x,
                       xn, wc, eta, cmd, sat, sing, rp, rpsi, ma, crashed, ground_k, div_k)
     return -1, x
