@@ -166,6 +166,11 @@ def njit(fn=None, /, *args, **options):
     return out
 
 
+def cache_key(dispatcher) -> str | None:
+    """The source key :func:`njit` gave ``dispatcher`` (None: not compiled by it)."""
+    return _KEYS.get(id(dispatcher))
+
+
 def _prune(dispatcher, fn, key: str) -> None:
     """Remove the cache files of ``fn`` under other source keys (stale: never loaded again)."""
     path = getattr(getattr(dispatcher, "_cache", None), "_cache_path", None)

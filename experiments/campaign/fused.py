@@ -55,8 +55,17 @@ def supported(ctrl, world, record: bool) -> bool:
     if isinstance(ctrl, BatchController):
         law = type(ctrl).update is BatchController.update and ctrl.passes
     else:
-        law = isinstance(ctrl, KernelBatchLaw) and type(ctrl).update is KernelBatchLaw.update
+        law = (isinstance(ctrl, KernelBatchLaw) and type(ctrl).update is KernelBatchLaw.update
+               and _keyed_serial(ctrl.kernel) is not None)
     return law and not record and not world.wind.active and not world.noise.active
+
+
+def _keyed_serial(kernel):
+    """The serial form of ``kernel.batch_update`` when it is a ``glmav.jit.BatchLoop`` (its
+    cache key follows the kernel's source, so the flight compiled with it does too), else
+    None: the per-step loop flies that law."""
+    fn = getattr(getattr(kernel, "batch_update", None), "serial", None)
+    return fn if jit.cache_key(fn) is not None else None
 
 
 def _rest(k, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads, x, xn, wc, eta,
@@ -186,10 +195,10 @@ def _law_flight(kernel):
     f = _LAW_FLIGHTS.get(kernel.__name__)
     if f is None:
         g = dict(globals())
-        g["_law_update"] = kernel.batch_update.serial
+        g["_law_update"] = _keyed_serial(kernel)
         py = types.FunctionType(_fly_law_template.__code__, g, "_fly_law")
         py.__module__ = __name__
-        py.__qualname__ = "_fly_law_" + kernel.__name__.rsplit(".", 1)[-1]
+        py.__qualname__ = "_fly_law_" + kernel.__name__.replace(".", "_")
         py.__doc__ = _fly_law_template.__doc__
         f = _LAW_FLIGHTS[kernel.__name__] = jit.njit(py)
     return f

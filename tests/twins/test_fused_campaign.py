@@ -2,15 +2,17 @@
 experiments.campaign.engine.fly_batch: the same metrics, crash flags and reasons, bit for bit.
 
 Cases: every law on Scenario 2 with sampled vehicles and loads, over chunks that do not divide
-the batch on two threads and in one chunk on one; runs flown into the ground (hover, true vehicles up to 9x the nominal
-mass); a run whose state is not finite from the first step (the divergence check freezes it);
-what the compiled flight leaves to the per-step loop (noise, a law that overrides the update,
-a recorded flight) and the fallback when a run's update is declined.
+the batch on two threads and in one chunk on one; runs flown into the ground (hover, true
+vehicles up to 9x the nominal mass); a run whose state is not finite from the first step (the
+divergence check freezes it); what the compiled flight leaves to the per-step loop (noise, a law
+that overrides the update, a recorded flight, a kernel not compiled by glmav.jit) and the
+fallback when a run's update is declined.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import types
 
 import numba
 import numpy as np
@@ -156,4 +158,9 @@ def test_what_the_compiled_flight_leaves_to_the_per_step_loop(calls):
 
     assert not fused.supported(Other([vn], law.gains), world, record=False)
     assert not fused.supported(law, world, record=True)
-    assert fused.supported(registry.select("pid").build_batch([vn]), world, record=False)
+    pid = registry.select("pid").build_batch([vn])
+    assert fused.supported(pid, world, record=False)
+    # a kernel whose batch_update is not a glmav.jit.BatchLoop: its source is not in the
+    # flight's cache key, so the per-step loop flies it
+    pid.kernel = types.SimpleNamespace(batch_update=pid.kernel.batch_update.serial)
+    assert not fused.supported(pid, world, record=False)
