@@ -4,9 +4,12 @@ of every step), so no Python runs between the steps and no thread waits for anot
 
 ``experiments.campaign.engine.fly_batch`` flies the first step in Python (the law's initial
 state is built there) and hands the rest to :func:`fly_rest` when :func:`supported` says it can:
-the law is :class:`autopilot.control.batch.BatchController` in its vectorised passes, the world
-has no wind and no measurement noise (their streams are drawn by numpy generators in Python),
-and no trajectory is recorded. The chunks (:data:`CHUNK_RUNS` runs, the state of one chunk stays
+the law is :class:`autopilot.control.batch.BatchController` in its vectorised passes or a
+:class:`autopilot.control.batch_law.KernelBatchLaw` (its kernel's ``batch_update`` bound into a
+copy of the flight, :func:`_law_flight`), the world has no wind (its sources are numpy) and no
+trajectory is recorded. With measurement noise the flight goes a block of the noise's draws at a
+time (:func:`_segments`): the normals are drawn in Python between the calls, from each run's own
+generator in the per-step loop's order (:func:`_draws`). The chunks (:data:`CHUNK_RUNS` runs, the state of one chunk stays
 in a core's L2 cache through a step) are spread over as many Python threads as the calling
 thread has numba threads (``glmav.jit.set_threads``): the compiled call releases the GIL.
 
@@ -57,7 +60,7 @@ def supported(ctrl, world, record: bool) -> bool:
     else:
         law = (isinstance(ctrl, KernelBatchLaw) and type(ctrl).update is KernelBatchLaw.update
                and _keyed_serial(ctrl.kernel) is not None)
-    return law and not record and not world.wind.active and not world.noise.active
+    return law and not record and not world.wind.active
 
 
 def _keyed_serial(kernel):
@@ -122,63 +125,68 @@ def _rest(k, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads, x,
     return x, xn
 
 
-def _fly(k0, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads, x, xn, wc, mc,
-         refp, refpsi, ma, crashed, ground_k, div_k, tz, tzd, obs, opsi, lc):
-    """Steps k0..n-1 of ``engine.fly_batch``'s loop for one chunk, the paper law's passes
-    (``autopilot.control.batch._staged_span``); ``mc`` the measurement's arrays, ``lc`` the
-    law's constants and scratch. Returns -1, or the step at which the law's kernel declined a
-    run (module doc)."""
-    z, level, fp, fv, fe, fw, nref, eta, meas = mc
-    ntz, ntzd, nobs, npsi, veh, vt, gk, trs, wk, lgood, pre, cmd, ach, sat, sing, ok = lc
+def _fly(k0, k1, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads, x, xn, wc,
+         mc, zs, refp, refpsi, ma, crashed, ground_k, div_k, ls, lsn, lc):
+    """Steps k0..k1-1 (of n) of ``engine.fly_batch``'s loop for one chunk, the paper law's
+    passes (``autopilot.control.batch._staged_span``): ``mc`` the measurement's arrays,
+    ``zs`` (k1 - k0, 12, c) the noise's normals of those steps (or (1, 12, c) zeros), ``ls`` /
+    ``lsn`` the law's state (T_z, T_z', observers) and its next one, ``lc`` the law's constants
+    and scratch. Returns (-1, or the step at which the law's kernel declined a run; x, xn, ls,
+    lsn as they now are)."""
+    level, fp, fv, fe, fw, nref, eta, meas = mc
+    veh, vt, gk, trs, wk, lgood, pre, cmd, ach, sat, sing, ok = lc
     c = x.shape[1]
-    for k in range(k0, n):
-        _measure(x, z, level, fp, fv, fe, fw, nref, eta, meas)
+    ct = ma[0]
+    for k in range(k0, k1):
+        _measure(x, zs[k - k0 if zs.shape[0] > 1 else 0], level, fp, fv, fe, fw, nref, eta,
+                 meas)
         rp = refp[k]
         rpsi = refpsi[k]
+        tz, tzd, obs, opsi = ls
+        ntz, ntzd, nobs, npsi = lsn
         for lo in range(0, c, _SPAN):
             _staged_span(meas[0:3], meas[3:6], meas[6:9], meas[9:12], tz, tzd, obs, opsi, rp,
                          rpsi, veh, vt, gk, trs, wk, lgood, pre, ntz, ntzd, nobs, npsi, cmd,
                          ach, sat, sing, ok, lo, min(c, lo + _SPAN))
         for i in range(c):
             if not ok[i]:
-                return k, x
-        tz, ntz = ntz, tz
-        tzd, ntzd = ntzd, tzd
-        obs, nobs = nobs, obs
-        opsi, npsi = npsi, opsi
-        ct = ma[0]
-        for i in range(c):  # np.cos(eta[0]) * np.cos(eta[1]): the law's own cosines of the
-            # measured attitude, the truth's bits without noise, unless an angle is infinite
-            # (the law's pass left zeros there, np.cos gives NaN)
-            if math.isinf(eta[0, i]) or math.isinf(eta[1, i]):
+                return k, x, xn, ls, lsn
+        ls, lsn = lsn, ls
+        for i in range(c):  # np.cos(eta[0]) * np.cos(eta[1]) of the true attitude: without
+            # noise the law's own cosines of the measured one (the same bits), unless an angle
+            # is infinite (the law's pass left zeros there, np.cos gives NaN)
+            if level[i] != 0.0 or math.isinf(eta[0, i]) or math.isinf(eta[1, i]):
                 ct[i] = math.cos(eta[0, i]) * math.cos(eta[1, i])
             else:
                 ct[i] = trs[0, i] * trs[2, i]
         x, xn = _rest(k, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads, x,
                       xn, wc, eta, cmd, sat, sing, rp, rpsi, ma, crashed, ground_k, div_k)
-    return -1, x
+    return -1, x, xn, ls, lsn
 
 
-def _fly_law_template(k0, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads, x,
-                      xn, wc, mc, refp, refpsi, ma, crashed, ground_k, div_k, state, lc):
+def _fly_law_template(k0, k1, n, check_every, dt, ground_z, after_s, max_step, lag,
+                      has_loads, x, xn, wc, mc, zs, refp, refpsi, ma, crashed, ground_k, div_k,
+                      ls, lsn, lc):
     """:func:`_fly` for a law whose kernel's ``batch_update`` (``autopilot.control.batch_law``)
-    is the global ``_law_update`` of the copy :func:`_law_flight` compiles."""
-    z, level, fp, fv, fe, fw, nref, eta, meas = mc
-    new, veh, gk, cmd, tz, sat, sing = lc
-    for k in range(k0, n):
-        _measure(x, z, level, fp, fv, fe, fw, nref, eta, meas)
+    is the global ``_law_update`` of the copy :func:`_law_flight` compiles; ``ls`` / ``lsn``
+    the law's state vectors (S, c) and the next ones."""
+    level, fp, fv, fe, fw, nref, eta, meas = mc
+    veh, gk, cmd, tz, sat, sing = lc
+    ct = ma[0]
+    for k in range(k0, k1):
+        _measure(x, zs[k - k0 if zs.shape[0] > 1 else 0], level, fp, fv, fe, fw, nref, eta,
+                 meas)
         rp = refp[k]
         rpsi = refpsi[k]
-        if _law_update(meas[0:3], meas[3:6], meas[6:9], meas[9:12], state, rp, rpsi, veh, gk,
-                       new, cmd, tz, sat, sing) >= 0:
-            return k, x
-        state, new = new, state
-        ct = ma[0]
+        if _law_update(meas[0:3], meas[3:6], meas[6:9], meas[9:12], ls, rp, rpsi, veh, gk,
+                       lsn, cmd, tz, sat, sing) >= 0:
+            return k, x, xn, ls, lsn
+        ls, lsn = lsn, ls
         for i in range(x.shape[1]):  # np.cos(eta[0]) * np.cos(eta[1])
             ct[i] = math.cos(eta[0, i]) * math.cos(eta[1, i])
         x, xn = _rest(k, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads, x,
                       xn, wc, eta, cmd, sat, sing, rp, rpsi, ma, crashed, ground_k, div_k)
-    return -1, x
+    return -1, x, xn, ls, lsn
 
 
 #: the template's law update: each compiled copy binds its kernel's (:func:`_law_flight`)
@@ -213,80 +221,137 @@ _ACC = ("band", "last_out", "e_last", "e_next", "prev_out", "sum_e2", "sum_ax2",
         "max_ax", "sum_y2", "max_y", "min_cc", "n_sat", "n_sing")
 
 
-def _chunk(k0, n, check_every, ctrl, state, world, acc, refp, refpsi, good, lo, hi):
-    """Runs lo..hi-1 flown compiled; returns (lo, hi, declined step or -1, x, the metric
-    arrays, crashed, ground step, divergence step) for :func:`fly_rest` to store."""
-    c = hi - lo
-    e = np.empty
-    ld, nz = world.loads, world.noise
-    lag = -1 if world.c.lag is None else int(world.c.lag)
-    wc = (_cols(good, lo, hi), _cols(world.c.kernel, lo, hi), e((4, c)), e((4, c)),
-          np.zeros((3, c)), e((3, c)), e((3, c)), _cols(ld.w, lo, hi), _cols(ld.ph, lo, hi),
-          _cols(ld.fb, lo, hi), _cols(ld.fa, lo, hi), _cols(ld.mb, lo, hi),
-          _cols(ld.ma, lo, hi))
-    mc = (np.zeros((12, c)), _cols(nz.level, lo, hi), _cols(nz.fp, lo, hi),
-          _cols(nz.fv, lo, hi), _cols(nz.fe, lo, hi), _cols(nz.fw, lo, hi),
-          _cols(nz.ref, lo, hi), e((3, c)), e((12, c)))
-    accs = tuple(_cols(getattr(acc, k), lo, hi) for k in _ACC)
-    crashed = world.crashed[lo:hi].copy()
-    ground_k, div_k = np.zeros(c, dtype=np.int64), np.zeros(c, dtype=np.int64)
-    head = (k0, n, check_every, world.dt_s, world.ground_z, acc.after_s, acc.max_step, lag,
-            bool(ld.active), _cols(world.x, lo, hi), e((15, c)), wc, mc, refp, refpsi,
-            (e(c),) + accs, crashed, ground_k, div_k)
-    flags = (e(c, dtype=np.bool_), e(c, dtype=np.bool_))  # saturated, singular
-    if isinstance(ctrl, BatchController):
-        n3 = state.obs_p.shape[0]
-        lc = (e(c), e(c), e((n3, c)), e((2, c)), np.ascontiguousarray(ctrl._veh[lo:hi]),
-              _cols(ctrl._veh_t, lo, hi), ctrl._gk_pad, e((7, c)), e((law_batch.W_ROWS, c)),
-              e(c, dtype=np.bool_), e(c, dtype=np.bool_), e((4, c)), e((4, c)), *flags,
-              e(c, dtype=np.bool_))
-        declined, x = _fly(*head, _cols(state.t_z_N, lo, hi),
-                           _cols(state.t_z_dot_N_s, lo, hi), _cols(state.obs_p, lo, hi),
-                           _cols(state.obs_psi, lo, hi), lc)
-    else:
-        st = _cols(state, lo, hi)
-        lc = (np.empty_like(st), np.ascontiguousarray(ctrl._veh[lo:hi]), ctrl._gk, e((4, c)),
-              e(c), *flags)
-        declined, x = _law_flight(ctrl.kernel)(*head, st, lc)
-    return lo, hi, declined, x, accs, crashed, ground_k, div_k
+class _Chunk:
+    """Runs lo..hi-1 flown compiled: their arrays, kept from one segment of steps to the next
+    (:meth:`fly`), and what :func:`fly_rest` stores from them."""
+
+    def __init__(self, ctrl, state, world, acc, good, lo: int, hi: int) -> None:
+        self.lo, self.hi = lo, hi
+        c = hi - lo
+        e = np.empty
+        ld, nz = world.loads, world.noise
+        self.head = (world.dt_s, world.ground_z, acc.after_s, acc.max_step,
+                     -1 if world.c.lag is None else int(world.c.lag), bool(ld.active))
+        self.x, self.xn = _cols(world.x, lo, hi), e((15, c))
+        self.wc = (_cols(good, lo, hi), _cols(world.c.kernel, lo, hi), e((4, c)), e((4, c)),
+                   np.zeros((3, c)), e((3, c)), e((3, c)), _cols(ld.w, lo, hi),
+                   _cols(ld.ph, lo, hi), _cols(ld.fb, lo, hi), _cols(ld.fa, lo, hi),
+                   _cols(ld.mb, lo, hi), _cols(ld.ma, lo, hi))
+        self.mc = (_cols(nz.level, lo, hi), _cols(nz.fp, lo, hi), _cols(nz.fv, lo, hi),
+                   _cols(nz.fe, lo, hi), _cols(nz.fw, lo, hi), _cols(nz.ref, lo, hi),
+                   e((3, c)), e((12, c)))
+        self.zeros = np.zeros((1, 12, c))
+        self.accs = tuple(_cols(getattr(acc, k), lo, hi) for k in _ACC)
+        self.ma = (e(c),) + self.accs  # a scratch row for cos(phi) cos(theta) first
+        self.crashed = world.crashed[lo:hi].copy()
+        self.ground_k, self.div_k = np.zeros(c, dtype=np.int64), np.zeros(c, dtype=np.int64)
+        flags = (e(c, dtype=np.bool_), e(c, dtype=np.bool_))  # saturated, singular
+        veh = np.ascontiguousarray(ctrl._veh[lo:hi])
+        if isinstance(ctrl, BatchController):
+            self.flight = _fly
+            n3 = state.obs_p.shape[0]
+            self.ls = (_cols(state.t_z_N, lo, hi), _cols(state.t_z_dot_N_s, lo, hi),
+                       _cols(state.obs_p, lo, hi), _cols(state.obs_psi, lo, hi))
+            self.lsn = (e(c), e(c), e((n3, c)), e((2, c)))
+            self.lc = (veh, _cols(ctrl._veh_t, lo, hi), ctrl._gk_pad, e((7, c)),
+                       e((law_batch.W_ROWS, c)), e(c, dtype=np.bool_), e(c, dtype=np.bool_),
+                       e((4, c)), e((4, c)), *flags, e(c, dtype=np.bool_))
+        else:
+            self.flight = _law_flight(ctrl.kernel)
+            self.ls = _cols(state, lo, hi)
+            self.lsn = np.empty_like(self.ls)
+            self.lc = (veh, ctrl._gk, e((4, c)), e(c), *flags)
+        self.declined = -1
+
+    def fly(self, k0: int, k1: int, n: int, check_every: int, refp, refpsi, zs) -> None:
+        """Steps k0..k1-1; ``zs`` the noise's normals of those steps (None: no noise)."""
+        out = self.flight(k0, k1, n, check_every, *self.head, self.x, self.xn, self.wc,
+                          self.mc, self.zeros if zs is None else zs, refp, refpsi,
+                          self.ma, self.crashed, self.ground_k, self.div_k, self.ls,
+                          self.lsn, self.lc)
+        self.declined, self.x, self.xn, self.ls, self.lsn = out
+
+
+def _segments(k0: int, n: int, noise) -> list[tuple[int, int]]:
+    """Steps k0..n-1 as the compiled calls take them: one call, or with noise one a block of
+    the noise's draws (the draws are made in Python between them, from each run's generator
+    in the per-step loop's order)."""
+    if not noise.active:
+        return [(k0, n)]
+    out, k, used = [], k0, noise._used
+    while k < n:
+        m = min(n - k, noise.block - used if used < noise.block else noise.block)
+        out.append((k, k + m))
+        k, used = k + m, (used + m if used < noise.block else m)
+    return out
+
+
+def _draws(noise, m: int, chunks) -> list[np.ndarray]:
+    """The next ``m`` steps' normals of every chunk ((m, 12, c) each): what ``m`` calls of
+    ``sitl.batch._Noise._draws`` give, refilling its block as it does."""
+    if noise._used == noise.block:
+        for j, rng in enumerate(noise.rngs):
+            noise._buf[:, j, :] = rng.standard_normal((noise.block, 12)).T
+        noise._used = 0
+    u = noise._used
+    pos = np.full(noise.level.size, -1)
+    pos[noise.idx] = np.arange(noise.idx.size)
+    out = []
+    for ch in chunks:
+        zs = np.zeros((m, 12, ch.hi - ch.lo))
+        p = pos[ch.lo:ch.hi]
+        on = np.flatnonzero(p >= 0)
+        zs[:, :, on] = noise._buf[:, p[on], u:u + m].transpose(2, 0, 1)
+        out.append(zs)
+    noise._used = u + m
+    return out
 
 
 def fly_rest(k0: int, n: int, check_every: int, ctrl: BatchController | KernelBatchLaw,
-             state: BatchState | np.ndarray,
-             world, acc, refp: np.ndarray, refpsi: np.ndarray, good: np.ndarray,
-             reasons: list[str]) -> bool:
+             state: BatchState | np.ndarray, world, acc, refp: np.ndarray, refpsi: np.ndarray,
+             good: np.ndarray, reasons: list[str]) -> bool:
     """Fly steps k0..n-1 of ``engine.fly_batch`` compiled (module doc), updating ``world``,
-    ``acc`` and ``reasons`` as the per-step loop would; False (nothing changed) when a run's
-    update was declined or a call raised: the caller flies the batch by the per-step loop."""
+    ``acc`` and ``reasons`` as the per-step loop would; False when a run's update was declined
+    or a call raised (the world's noise may have drawn ahead): the caller flies the batch again
+    by the per-step loop."""
     nr = world.n
-    bounds = [(lo, min(nr, lo + CHUNK_RUNS)) for lo in range(0, nr, CHUNK_RUNS)]
-    threads = min(numba.get_num_threads(), len(bounds))
-
-    def one(b):
-        return _chunk(k0, n, check_every, ctrl, state, world, acc, refp, refpsi, good, *b)
-
+    chunks = [_Chunk(ctrl, state, world, acc, good, lo, min(nr, lo + CHUNK_RUNS))
+              for lo in range(0, nr, CHUNK_RUNS)]
+    threads = min(numba.get_num_threads(), len(chunks))
+    pool = ThreadPoolExecutor(threads) if threads > 1 else None
     try:
-        if threads > 1:
-            with ThreadPoolExecutor(threads) as pool:
-                results = list(pool.map(one, bounds))
-        else:
-            results = [one(b) for b in bounds]
+        for a, b in _segments(k0, n, world.noise):
+            zs = _draws(world.noise, b - a, chunks) if world.noise.active else [None] * len(chunks)
+            jobs = [(ch, z) for ch, z in zip(chunks, zs, strict=True)]
+
+            def one(job, a=a, b=b):
+                job[0].fly(a, b, n, check_every, refp, refpsi, job[1])
+
+            if pool is None:
+                for job in jobs:
+                    one(job)
+            else:
+                list(pool.map(one, jobs))
+            if any(ch.declined >= 0 for ch in chunks):
+                return False
     except (ArithmeticError, ValueError):
         return False
-    if any(r[2] >= 0 for r in results):
-        return False
+    finally:
+        if pool is not None:
+            pool.shutdown()
     x = np.empty_like(world.x)
     crashed = np.empty_like(world.crashed)
-    for lo, hi, _, xc, accs, ch, ground_k, div_k in results:
-        x[:, lo:hi] = xc
-        crashed[lo:hi] = ch
-        for name, a in zip(_ACC, accs, strict=True):
+    dt = world.dt_s
+    for ch in chunks:
+        lo, hi = ch.lo, ch.hi
+        x[:, lo:hi] = ch.x
+        crashed[lo:hi] = ch.crashed
+        for name, a in zip(_ACC, ch.accs, strict=True):
             getattr(acc, name)[..., lo:hi] = a
-        dt = world.dt_s
-        for j in np.flatnonzero(ground_k):
-            reasons[lo + j] = f"hit the ground at t = {int(ground_k[j]) * dt:.3f} s"
-        for j in np.flatnonzero(div_k):
-            reasons[lo + j] = (f"diverged by t = {int(div_k[j]) * dt:.3f} s: non-finite "
+        for j in np.flatnonzero(ch.ground_k):
+            reasons[lo + j] = f"hit the ground at t = {int(ch.ground_k[j]) * dt:.3f} s"
+        for j in np.flatnonzero(ch.div_k):
+            reasons[lo + j] = (f"diverged by t = {int(ch.div_k[j]) * dt:.3f} s: non-finite "
                                "state or collapsed attitude quaternion")
     world.x, world.crashed = x, crashed
     world.k = n - 1

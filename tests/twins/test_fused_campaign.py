@@ -4,9 +4,10 @@ experiments.campaign.engine.fly_batch: the same metrics, crash flags and reasons
 Cases: every law on Scenario 2 with sampled vehicles and loads, over chunks that do not divide
 the batch on two threads and in one chunk on one; runs flown into the ground (hover, true
 vehicles up to 9x the nominal mass); a run whose state is not finite from the first step (the
-divergence check freezes it); what the compiled flight leaves to the per-step loop (noise, a law
-that overrides the update, a recorded flight, a kernel not compiled by glmav.jit) and the
-fallback when a run's update is declined.
+divergence check freezes it); measurement noise on some runs of a batch, over several blocks of
+its draws; what the compiled flight leaves to the per-step loop (wind, a law that overrides the
+update, a recorded flight, a kernel not compiled by glmav.jit) and the fallback when a run's
+update is declined.
 """
 
 from __future__ import annotations
@@ -138,15 +139,40 @@ def test_a_declined_run_is_left_to_the_per_step_loop(calls, monkeypatch):
     _same(ref, got)
 
 
+@pytest.mark.parametrize("name", ["robust", "leso"])
+def test_measurement_noise_the_same_bits(name, calls, monkeypatch, restore_threads):
+    """Runs with and without noise in one batch, over several of the noise's blocks of draws
+    (the compiled calls take a block at a time), in chunks that split the noisy runs."""
+    monkeypatch.setattr(fused, "CHUNK_RUNS", 4)
+    runs, dur, after = _runs(SAMPLED)
+    runs = [dataclasses.replace(r, scenario=dataclasses.replace(
+        r.scenario, noise=dataclasses.replace(r.scenario.noise, relative_level=0.004 * (i % 3))))
+        for i, r in enumerate(runs[:10])]
+    jit.set_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+    ref = engine.fly_batch(runs, name, dur, after_s=after, fused=False)
+    got = engine.fly_batch(runs, name, dur, after_s=after)
+    assert calls == [True]
+    _same(ref, got)
+    # the noise matters, and a noise-free run of a mixed batch flies as in a clean batch
+    clean = engine.fly_batch([dataclasses.replace(r, scenario=dataclasses.replace(
+        r.scenario, noise=dataclasses.replace(r.scenario.noise, relative_level=0.0)))
+        for r in runs], name, dur, after_s=after)
+    noisy = np.arange(10) % 3 != 0
+    a, b = clean.metrics["rms_position_error_m"], got.metrics["rms_position_error_m"]
+    assert a[~noisy].tobytes() == b[~noisy].tobytes()
+    assert (a[noisy] != b[noisy]).all()
+
+
 def test_what_the_compiled_flight_leaves_to_the_per_step_loop(calls):
     sc, plan = load_scenario("scenario2"), load_flight_plan("scenario2")
     vt, vn = load_true_vehicle(), load_nominal_vehicle()
-    noisy = dataclasses.replace(sc, noise=dataclasses.replace(sc.noise, relative_level=0.01))
-    runs = [engine.RunInput(noisy, plan, vt, vn)]
-    engine.fly_batch(runs, "robust", 0.05)
     clean = [engine.RunInput(sc, plan, vt, vn)]
     engine.fly_batch(clean, "robust", 0.05, record=True)
     assert calls == []
+    gusty = dataclasses.replace(sc, wind=load_scenario(
+        "experiments/campaign/specs/dryden_gust_scenario.toml").wind)
+    assert not fused.supported(registry.select("robust").build_batch([vn]),
+                               BatchWorld([gusty], [vt], dt_s=0.001), record=False)
     world = BatchWorld([sc], [vt], dt_s=0.001)
     law = registry.select("robust").build_batch([vn])
     assert type(law) is BatchController
