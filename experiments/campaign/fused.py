@@ -1,5 +1,5 @@
-"""The batched flight of the paper's law compiled whole: one call flies a chunk of runs from a
-step to the end of the flight (the measurement, the law, the metrics, the loads and the RK4 step
+"""The batched campaign flight compiled whole: one call flies a chunk of runs from a step to the
+end of the flight (the measurement, the law, the metrics, the loads and the RK4 step
 of every step), so no Python runs between the steps and no thread waits for another at each one.
 
 ``experiments.campaign.engine.fly_batch`` flies the first step in Python (the law's initial
@@ -9,9 +9,10 @@ the law is :class:`autopilot.control.batch.BatchController` in its vectorised pa
 copy of the flight, :func:`_law_flight`), the world has no wind (its sources are numpy) and no
 trajectory is recorded. With measurement noise the flight goes a block of the noise's draws at a
 time (:func:`_segments`): the normals are drawn in Python between the calls, from each run's own
-generator in the per-step loop's order (:func:`_draws`). The chunks (:data:`CHUNK_RUNS` runs, the state of one chunk stays
-in a core's L2 cache through a step) are spread over as many Python threads as the calling
-thread has numba threads (``glmav.jit.set_threads``): the compiled call releases the GIL.
+generator in the per-step loop's order (:func:`_draws`). The chunks (:data:`CHUNK_RUNS` runs:
+a chunk's state stays in a core's L2 cache through a step) are spread over as many Python
+threads as the calling thread has numba threads (``glmav.jit.set_threads``): the compiled call
+releases the GIL.
 
 Every piece is the per-step loop's own compiled code, called per chunk in the same order:
 ``sitl.batch``'s measurement and RK4 span, ``sitl.loads``' Eq. 47 loop,
@@ -19,7 +20,7 @@ Every piece is the per-step loop's own compiled code, called per chunk in the sa
 the ground contact and the divergence check are the loop's numpy rules written per run. So each
 run gets the bits the per-step loop gives it, whatever the chunk size or the thread count
 (``tests/twins/test_fused_campaign.py``). A run the law's kernel declines, or a call that raises,
-makes :func:`fly_rest` return None: the caller flies the batch again by the per-step loop, whose
+makes :func:`fly_rest` return False: the caller flies the batch again by the per-step loop, whose
 exception names the step and the run.
 """
 
@@ -74,9 +75,9 @@ def _keyed_serial(kernel):
 def _rest(k, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads, x, xn, wc, eta,
           cmd, sat, sing, rp, rpsi, ma, crashed, ground_k, div_k):
     """Step k after the law: the metrics (``ma[0]`` holds cos(phi) cos(theta) of the true
-    attitude ``eta``), ``BatchWorld.step`` (loads at t = k dt, RK4, the
-    ground) and every ``check_every`` steps the divergence check (``engine._diverged_columns``);
-    returns (x, xn) swapped when the world stepped. ``wc`` the world's constants and scratch,
+    attitude ``eta``), ``BatchWorld.step`` (loads at t = k dt, RK4, the ground) and every
+    ``check_every`` steps the divergence check (``engine._diverged_columns``); returns (x, xn)
+    swapped when the world stepped. ``wc`` the world's constants and scratch,
     ``ma`` the accumulator's arrays (:data:`_ACC` and a scratch row first)."""
     good, kc, cu, sc, zero3, fm, mm, lw, lph, lfb, lfa, lmb, lma = wc
     ct, band, last_out, e_last, e_next, prev_out, sum_e2, sum_ax2, max_e, max_ax, sum_y2, \
