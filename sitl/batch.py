@@ -111,12 +111,30 @@ class _Noise:
         # noise-free runs read no normals: one array of zeros serves every step
         self._zeros = None if self.active else np.zeros((12, self.level.size))
 
-    def _draws(self) -> np.ndarray:
-        """(12, N) standard normals for this step (zeros for noise-free runs)."""
+    def _refill(self) -> None:
+        """A new block of normals from each noisy run's generator, once the last is used."""
         if self._used == self.block:
             for j, rng in enumerate(self.rngs):
                 self._buf[:, j, :] = rng.standard_normal((self.block, 12)).T
             self._used = 0
+
+    def steps_left(self) -> int:
+        """Steps the draws at hand serve before the next refill (a whole block when used)."""
+        return self.block - self._used if self._used < self.block else self.block
+
+    def take(self, m: int) -> np.ndarray:
+        """The normals of the next ``m`` steps (at most :meth:`steps_left`) of the runs
+        ``idx``, (12, len(idx), m): what ``m`` calls of :meth:`_draws` give them."""
+        self._refill()
+        if m > self.block - self._used:
+            raise ValueError(f"take: {m} steps, {self.block - self._used} left in the block")
+        out = self._buf[:, :, self._used:self._used + m]
+        self._used += m
+        return out
+
+    def _draws(self) -> np.ndarray:
+        """(12, N) standard normals for this step (zeros for noise-free runs)."""
+        self._refill()
         z = np.zeros((12, self.level.size))
         z[:, self.idx] = self._buf[:, :, self._used]
         self._used += 1

@@ -279,22 +279,18 @@ def _segments(k0: int, n: int, noise) -> list[tuple[int, int]]:
     in the per-step loop's order)."""
     if not noise.active:
         return [(k0, n)]
-    out, k, used = [], k0, noise._used
+    out, k, left = [], k0, noise.steps_left()
     while k < n:
-        m = min(n - k, noise.block - used if used < noise.block else noise.block)
+        m = min(n - k, left)
         out.append((k, k + m))
-        k, used = k + m, (used + m if used < noise.block else m)
+        k, left = k + m, noise.block
     return out
 
 
 def _draws(noise, m: int, chunks) -> list[np.ndarray]:
-    """The next ``m`` steps' normals of every chunk ((m, 12, c) each): what ``m`` calls of
-    ``sitl.batch._Noise._draws`` give, refilling its block as it does."""
-    if noise._used == noise.block:
-        for j, rng in enumerate(noise.rngs):
-            noise._buf[:, j, :] = rng.standard_normal((noise.block, 12)).T
-        noise._used = 0
-    u = noise._used
+    """The next ``m`` steps' normals of every chunk ((m, 12, c) each, zeros for its runs
+    without noise): what ``m`` calls of ``sitl.batch._Noise._draws`` give."""
+    block = noise.take(m)  # (12, noisy runs, m)
     pos = np.full(noise.level.size, -1)
     pos[noise.idx] = np.arange(noise.idx.size)
     out = []
@@ -302,9 +298,8 @@ def _draws(noise, m: int, chunks) -> list[np.ndarray]:
         zs = np.zeros((m, 12, ch.hi - ch.lo))
         p = pos[ch.lo:ch.hi]
         on = np.flatnonzero(p >= 0)
-        zs[:, :, on] = noise._buf[:, p[on], u:u + m].transpose(2, 0, 1)
+        zs[:, :, on] = block[:, p[on], :].transpose(2, 0, 1)
         out.append(zs)
-    noise._used = u + m
     return out
 
 

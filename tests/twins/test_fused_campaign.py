@@ -190,3 +190,22 @@ def test_what_the_compiled_flight_leaves_to_the_per_step_loop(calls):
     # flight's cache key, so the per-step loop flies it
     pid.kernel = types.SimpleNamespace(batch_update=pid.kernel.batch_update.serial)
     assert not fused.supported(pid, world, record=False)
+
+
+def test_the_noise_taken_a_block_at_a_time_is_what_each_step_draws():
+    sc, vt = load_scenario("scenario2"), load_true_vehicle()
+    scs = [dataclasses.replace(sc, seed=7 + i, noise=dataclasses.replace(
+        sc.noise, relative_level=0.01 * (i % 2))) for i in range(5)]
+    a, b = (BatchWorld(scs, [vt] * 5, dt_s=0.001, noise_block=8).noise for _ in range(2))
+    assert list(a.idx) == [1, 3]
+    steps = [b._draws() for _ in range(20)]
+    taken = []
+    for m in (3, 5, 8, 4):  # 3 + 5 finish the first block; 8 the second; 4 of the third
+        assert a.steps_left() == (8 if m in (8, 4) else 8 - sum(t.shape[2] for t in taken))
+        taken.append(a.take(m).copy())
+    got = np.concatenate(taken, axis=2)
+    want = np.stack([z[:, [1, 3]] for z in steps], axis=2)
+    assert got.tobytes() == want.tobytes()
+    assert all(not z[:, [0, 2, 4]].any() for z in steps)
+    with pytest.raises(ValueError, match="5 steps, 4 left"):
+        a.take(5)
