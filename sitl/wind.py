@@ -79,8 +79,7 @@ class ConstantPart:
 
     @classmethod
     def stack(cls, parts):
-        v = np.array([p.v for p in parts], dtype=float).T.copy()
-        return _Stacked(lambda t, p: v)
+        return StackedConstant(np.array([p.v for p in parts], dtype=float).T.copy())
 
 
 class SeriesPart:
@@ -97,21 +96,8 @@ class SeriesPart:
         tab = np.empty((3, runs, ns))
         for i, c in enumerate(parts):
             tab[0, i], tab[1, i], tab[2, i] = c.n, c.e, c.d
-        tab = tab.reshape(3, runs * ns)
         adv = np.array([c.adv[:2] for c in parts]).T.copy()
-        dts = np.array([c.sample_dt_s for c in parts])
-        off = np.arange(runs) * ns
-
-        def wind_ned(t, p):
-            x = (t - p[0] * adv[0] - p[1] * adv[1]) / dts
-            fi = np.floor(x)
-            a = x - fi
-            i = fi.astype(np.int64) % ns
-            j = np.where(i + 1 < ns, i + 1, 0)
-            si, sj = tab[:, i + off], tab[:, j + off]
-            return si + a * (sj - si)
-
-        return _Stacked(wind_ned)
+        return StackedSeries(tab, adv, np.array([c.sample_dt_s for c in parts]))
 
 
 class GustPart:
@@ -125,25 +111,59 @@ class GustPart:
 
     @classmethod
     def stack(cls, parts):
-        amp = np.array([c.amplitude_m_s for c in parts])
-        start = np.array([c.start_s for c in parts])
-        dur = np.array([c.duration_s for c in parts])
-        axis = np.array([c.axis for c in parts]).T.copy()
-
-        def wind_ned(t, p):  # one_minus_cos_gust over arrays
-            tau = t - start
-            g = np.where((tau <= 0.0) | (tau >= dur), 0.0,
-                         0.5 * amp * (1.0 - np.cos(2.0 * math.pi * tau / dur)))
-            return g * axis
-
-        return _Stacked(wind_ned)
+        return StackedGust(np.array([c.amplitude_m_s for c in parts]),
+                           np.array([c.start_s for c in parts]),
+                           np.array([c.duration_s for c in parts]),
+                           np.array([c.axis for c in parts]).T.copy())
 
 
-class _Stacked:
-    __slots__ = ("wind_ned",)
+# The stacked parts (``WindPart.stack``): each part of N runs as arrays over the runs (what a
+# compiled flight reads, ``experiments.campaign.fused``) and its ``wind_ned(t, p) -> (3, N)``.
 
-    def __init__(self, wind_ned) -> None:
-        self.wind_ned = wind_ned
+
+class StackedConstant:
+    """Constant parts of N runs: ``v`` (3, N)."""
+
+    def __init__(self, v: np.ndarray) -> None:
+        self.v = v
+
+    def wind_ned(self, t: float, p: np.ndarray) -> np.ndarray:
+        return self.v
+
+
+class StackedSeries:
+    """Series parts of N runs: ``tab`` (3, N, samples), ``adv`` (2, N) the advection's
+    north / east slowness, ``dts`` (N,) the sample periods."""
+
+    def __init__(self, tab: np.ndarray, adv: np.ndarray, dts: np.ndarray) -> None:
+        self.tab, self.adv, self.dts = tab, adv, dts
+        runs, self.ns = tab.shape[1], tab.shape[2]
+        self._flat = tab.reshape(3, runs * self.ns)
+        self._off = np.arange(runs) * self.ns
+
+    def wind_ned(self, t: float, p: np.ndarray) -> np.ndarray:
+        adv, ns = self.adv, self.ns
+        x = (t - p[0] * adv[0] - p[1] * adv[1]) / self.dts
+        fi = np.floor(x)
+        a = x - fi
+        i = fi.astype(np.int64) % ns
+        j = np.where(i + 1 < ns, i + 1, 0)
+        si, sj = self._flat[:, i + self._off], self._flat[:, j + self._off]
+        return si + a * (sj - si)
+
+
+class StackedGust:
+    """Gust parts of N runs: amplitude, start, duration (N,) and the unit axis (3, N)."""
+
+    def __init__(self, amp: np.ndarray, start: np.ndarray, dur: np.ndarray,
+                 axis: np.ndarray) -> None:
+        self.amp, self.start, self.dur, self.axis = amp, start, dur, axis
+
+    def wind_ned(self, t: float, p: np.ndarray) -> np.ndarray:  # one_minus_cos_gust, arrays
+        tau = t - self.start
+        g = np.where((tau <= 0.0) | (tau >= self.dur), 0.0,
+                     0.5 * self.amp * (1.0 - np.cos(2.0 * math.pi * tau / self.dur)))
+        return g * self.axis
 
 
 class BatchWind:
@@ -155,14 +175,15 @@ class BatchWind:
         sig = [tuple(p.signature for p in ps) for ps in parts]
         if any(g != sig[0] for g in sig):
             raise ValueError("wind: runs differ in the structure of their wind sources")
-        self._parts = [type(col[0]).stack(col) for col in zip(*parts, strict=True)]
+        #: the stacked parts in the order each run's source adds them
+        self.parts = [type(col[0]).stack(col) for col in zip(*parts, strict=True)]
         #: False in still air for every run (the step then passes no wind)
-        self.active = bool(self._parts)
+        self.active = bool(self.parts)
 
     def wind_ned(self, t: float, p: np.ndarray) -> np.ndarray:
         """(3, N) wind at time t and positions p (3, N): the sum of the parts, in order."""
         out = np.zeros((3, p.shape[1]))
-        for part in self._parts:
+        for part in self.parts:
             out += part.wind_ned(t, p)
         return out
 

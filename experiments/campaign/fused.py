@@ -6,7 +6,8 @@ of every step), so no Python runs between the steps and no thread waits for anot
 state is built there) and hands the rest to :func:`fly_rest` when :func:`supported` says it can:
 the law is :class:`autopilot.control.batch.BatchController` in its vectorised passes or a
 :class:`autopilot.control.batch_law.KernelBatchLaw` (its kernel's ``batch_update`` bound into a
-copy of the flight, :func:`_law_flight`), the world has no wind (its sources are numpy) and no
+copy of the flight, :func:`_law_flight`), the world's wind is made of the stacked parts
+``sitl.wind`` has (constants, gusts, one turbulence series at most: :func:`_wind`) and no
 trajectory is recorded. With measurement noise the flight goes a block of the noise's draws at a
 time (:func:`_segments`): the normals are drawn in Python between the calls, from each run's own
 generator in the per-step loop's order (:func:`_draws`). The chunks (:data:`CHUNK_RUNS` runs:
@@ -40,6 +41,7 @@ from experiments.campaign import metrics
 from glmav import jit
 from sitl import batch as world_batch
 from sitl import loads as world_loads
+from sitl.wind import StackedConstant, StackedGust, StackedSeries
 
 #: runs a compiled call flies together (a multiple of the law's pass span)
 CHUNK_RUNS = 256
@@ -61,7 +63,10 @@ def supported(ctrl, world, record: bool) -> bool:
     else:
         law = (isinstance(ctrl, KernelBatchLaw) and type(ctrl).update is KernelBatchLaw.update
                and _keyed_serial(ctrl.kernel) is not None)
-    return law and not record and not world.wind.active
+    parts = world.wind.parts if world.wind.active else []
+    wind = (all(type(p) in _WIND_KINDS for p in parts)
+            and sum(isinstance(p, StackedSeries) for p in parts) <= 1)
+    return law and wind and not record
 
 
 def _keyed_serial(kernel):
@@ -72,6 +77,45 @@ def _keyed_serial(kernel):
     return fn if jit.cache_key(fn) is not None else None
 
 
+def _wind(t, x, kinds, cv, st, lo, sadv, sdt, ga, gs, gd, gax, out):
+    """``sitl.wind.BatchWind.wind_ned(t, x[0:3])`` for the chunk of runs from ``lo``: its
+    stacked parts in order (``kinds``: 0 constant, 1 the series, 2 gust), the parts' numpy
+    expressions written per run, added to zeros in the same order. The constants' and gusts'
+    arrays have a leading part axis; the one series part is read in the whole batch's table
+    ``st`` (3, N, samples), not copied a chunk."""
+    ns = st.shape[2]
+    for i in range(x.shape[1]):
+        w0 = w1 = w2 = 0.0
+        ic = ig = 0
+        for q in range(kinds.shape[0]):
+            if kinds[q] == 0:  # StackedConstant
+                a0, a1, a2 = cv[ic, 0, i], cv[ic, 1, i], cv[ic, 2, i]
+                ic += 1
+            elif kinds[q] == 1:  # StackedSeries
+                u = (t - x[0, i] * sadv[0, i] - x[1, i] * sadv[1, i]) / sdt[i]
+                fi = np.floor(u)
+                a = u - fi
+                j0 = np.int64(fi) % ns
+                j1 = j0 + 1 if j0 + 1 < ns else 0
+                r = lo + i
+                s0, s1, s2 = st[0, r, j0], st[1, r, j0], st[2, r, j0]
+                a0 = s0 + a * (st[0, r, j1] - s0)
+                a1 = s1 + a * (st[1, r, j1] - s1)
+                a2 = s2 + a * (st[2, r, j1] - s2)
+            else:  # StackedGust
+                tau = t - gs[ig, i]
+                if tau <= 0.0 or tau >= gd[ig, i]:
+                    g = 0.0
+                else:
+                    g = 0.5 * ga[ig, i] * (1.0 - math.cos(2.0 * math.pi * tau / gd[ig, i]))
+                a0, a1, a2 = g * gax[ig, 0, i], g * gax[ig, 1, i], g * gax[ig, 2, i]
+                ig += 1
+            w0 += a0
+            w1 += a1
+            w2 += a2
+        out[0, i], out[1, i], out[2, i] = w0, w1, w2
+
+
 def _rest(k, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads, x, xn, wc, eta,
           cmd, sat, sing, rp, rpsi, ma, crashed, ground_k, div_k):
     """Step k after the law: the metrics (``ma[0]`` holds cos(phi) cos(theta) of the true
@@ -79,7 +123,7 @@ def _rest(k, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads, x,
     ``check_every`` steps the divergence check (``engine._diverged_columns``); returns (x, xn)
     swapped when the world stepped. ``wc`` the world's constants and scratch,
     ``ma`` the accumulator's arrays (:data:`_ACC` and a scratch row first)."""
-    good, kc, cu, sc, zero3, fm, mm, lw, lph, lfb, lfa, lmb, lma = wc
+    good, kc, cu, sc, zero3, fm, mm, lw, lph, lfb, lfa, lmb, lma, wd, wo = wc
     ct, band, last_out, e_last, e_next, prev_out, sum_e2, sum_ax2, max_e, max_ax, sum_y2, \
         max_y, min_cc, n_sat, n_sing = ma
     c = x.shape[1]
@@ -92,12 +136,18 @@ def _rest(k, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads, x,
             f_ext, m_ext = fm, mm
         else:
             f_ext, m_ext = zero3, zero3
+        has_wind = wd[0].shape[0] > 0
+        if has_wind:
+            _wind(k * dt, x, *wd, wo)
+            wind = wo
+        else:
+            wind = zero3
         if lag >= 0:
-            _rk4_span(x, kc, cmd, m_ext, f_ext, has_loads, zero3, False, dt, lag == 1, 0, c, cu,
-                      sc, xn)
+            _rk4_span(x, kc, cmd, m_ext, f_ext, has_loads, wind, has_wind, dt, lag == 1, 0, c,
+                      cu, sc, xn)
         else:
             for i in range(c):
-                _run_rk4(i, x, kc, cmd, m_ext, f_ext, has_loads, zero3, False, dt, xn)
+                _run_rk4(i, x, kc, cmd, m_ext, f_ext, has_loads, wind, has_wind, dt, xn)
         for i in range(c):
             if xn[2, i] >= ground_z or crashed[i]:
                 if not crashed[i]:
@@ -192,6 +242,7 @@ def _fly_law_template(k0, k1, n, check_every, dt, ground_z, after_s, max_step, l
 
 #: the template's law update: each compiled copy binds its kernel's (:func:`_law_flight`)
 _law_update = None
+_wind = jit.njit(_wind)
 _rest = jit.njit(_rest)
 _fly = jit.njit(_fly)
 _LAW_FLIGHTS: dict[str, object] = {}
@@ -237,7 +288,8 @@ class _Chunk:
         self.wc = (_cols(good, lo, hi), _cols(world.c.kernel, lo, hi), e((4, c)), e((4, c)),
                    np.zeros((3, c)), e((3, c)), e((3, c)), _cols(ld.w, lo, hi),
                    _cols(ld.ph, lo, hi), _cols(ld.fb, lo, hi), _cols(ld.fa, lo, hi),
-                   _cols(ld.mb, lo, hi), _cols(ld.ma, lo, hi))
+                   _cols(ld.mb, lo, hi), _cols(ld.ma, lo, hi), _wind_arrays(world.wind, lo, hi),
+                   e((3, c)))
         self.mc = (_cols(nz.level, lo, hi), _cols(nz.fp, lo, hi), _cols(nz.fv, lo, hi),
                    _cols(nz.fe, lo, hi), _cols(nz.fw, lo, hi), _cols(nz.ref, lo, hi),
                    e((3, c)), e((12, c)))
@@ -271,6 +323,32 @@ class _Chunk:
                           self.ma, self.crashed, self.ground_k, self.div_k, self.ls,
                           self.lsn, self.lc)
         self.declined, self.x, self.xn, self.ls, self.lsn = out
+
+
+def _wind_arrays(wind, lo: int, hi: int) -> tuple:
+    """The arguments of :func:`_wind` after ``t`` and ``x`` for runs lo..hi-1 of a
+    ``sitl.wind.BatchWind`` (no parts: still air)."""
+    parts = wind.parts if wind.active else []
+    c = hi - lo
+    kinds = np.array([_WIND_KINDS[type(p)] for p in parts], dtype=np.int64)
+    cs = [p for p in parts if isinstance(p, StackedConstant)]
+    gs = [p for p in parts if isinstance(p, StackedGust)]
+    ser = [p for p in parts if isinstance(p, StackedSeries)]
+
+    def rows(xs, shape):
+        return np.ascontiguousarray(np.array(xs, dtype=float).reshape((len(xs),) + shape))
+
+    if ser:
+        (sp,) = ser  # supported(): one series part at most
+        st, adv, dts = sp.tab, _cols(sp.adv, lo, hi), _cols(sp.dts, lo, hi)
+    else:
+        st, adv, dts = np.zeros((3, 1, 1)), np.zeros((2, c)), np.ones(c)
+    return (kinds, rows([p.v[:, lo:hi] for p in cs], (3, c)), st, lo, adv, dts,
+            rows([p.amp[lo:hi] for p in gs], (c,)), rows([p.start[lo:hi] for p in gs], (c,)),
+            rows([p.dur[lo:hi] for p in gs], (c,)), rows([p.axis[:, lo:hi] for p in gs], (3, c)))
+
+
+_WIND_KINDS = {StackedConstant: 0, StackedSeries: 1, StackedGust: 2}
 
 
 def _segments(k0: int, n: int, noise) -> list[tuple[int, int]]:

@@ -5,9 +5,9 @@ Cases: every law on Scenario 2 with sampled vehicles and loads, over chunks that
 the batch on two threads and in one chunk on one; runs flown into the ground (hover, true
 vehicles up to 9x the nominal mass); a run whose state is not finite from the first step (the
 divergence check freezes it); measurement noise on some runs of a batch, over several blocks of
-its draws; what the compiled flight leaves to the per-step loop (wind, a law that overrides the
-update, a recorded flight, a kernel not compiled by glmav.jit) and the fallback when a run's
-update is declined.
+its draws; wind (Kaimal, Dryden, constant, gusts); what the compiled flight leaves to the
+per-step loop (two turbulence series, a law that overrides the update, a recorded flight, a
+kernel not compiled by glmav.jit) and the fallback when a run's update is declined.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from experiments.campaign.sampling import load_base, run_input
 from experiments.campaign.spec import parse_spec
 from glmav import jit
 from sitl.batch import BatchWorld
-from sitl.scenario import load_scenario
+from sitl.scenario import WindConfig, load_scenario
 from sitl.vehicle import load_true_vehicle
 
 SAMPLED = {"campaign": {"controllers": ["robust"], "scenario": "scenario2", "samples": 21,
@@ -163,16 +163,50 @@ def test_measurement_noise_the_same_bits(name, calls, monkeypatch, restore_threa
     assert (a[noisy] != b[noisy]).all()
 
 
+def _winds():
+    """Wind tables: Kaimal turbulence (Scenario 4's, a short series), Dryden turbulence with a
+    1 - cos gust (the Dryden sweep's base), a constant wind with a gust, gusts alone."""
+    kaimal = dataclasses.replace(load_scenario("scenario4").wind, series_duration_s=4.0)
+    dryden = load_scenario("experiments/campaign/specs/dryden_gust_scenario.toml").wind
+    gust = dryden.gusts[0]
+    const = WindConfig(kind="constant", speed_m_s=3.0, direction_rad=0.7, up_m_s=0.5,
+                       gusts=(dataclasses.replace(gust, start_s=0.05, duration_s=0.1),))
+    gusts = WindConfig(kind="gust", gusts=(dataclasses.replace(gust, start_s=0.02),
+                                           dataclasses.replace(gust, start_s=0.1)))
+    return {"kaimal": kaimal, "dryden+gust": dryden, "constant+gust": const, "gusts": gusts}
+
+
+@pytest.mark.parametrize("wind", list(_winds()))
+@pytest.mark.parametrize("name", ["robust", "pid"])
+def test_wind_the_same_bits(name, wind, calls, monkeypatch, restore_threads):
+    monkeypatch.setattr(fused, "CHUNK_RUNS", 4)
+    runs, dur, after = _runs({**SAMPLED, "campaign": {**SAMPLED["campaign"], "samples": 6}})
+    w = _winds()[wind]
+    runs = [dataclasses.replace(r, scenario=dataclasses.replace(r.scenario, wind=w))
+            for r in runs]
+    jit.set_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+    ref = engine.fly_batch(runs, name, dur, after_s=after, fused=False)
+    got = engine.fly_batch(runs, name, dur, after_s=after)
+    assert calls == [True]
+    _same(ref, got)
+    still = engine.fly_batch([dataclasses.replace(r, scenario=dataclasses.replace(
+        r.scenario, wind=WindConfig(kind="none"))) for r in runs], name, dur, after_s=after)
+    assert (still.metrics["rms_position_error_m"] != got.metrics["rms_position_error_m"]).all()
+
+
 def test_what_the_compiled_flight_leaves_to_the_per_step_loop(calls):
     sc, plan = load_scenario("scenario2"), load_flight_plan("scenario2")
     vt, vn = load_true_vehicle(), load_nominal_vehicle()
     clean = [engine.RunInput(sc, plan, vt, vn)]
     engine.fly_batch(clean, "robust", 0.05, record=True)
     assert calls == []
-    gusty = dataclasses.replace(sc, wind=load_scenario(
-        "experiments/campaign/specs/dryden_gust_scenario.toml").wind)
-    assert not fused.supported(registry.select("robust").build_batch([vn]),
-                               BatchWorld([gusty], [vt], dt_s=0.001), record=False)
+    # two series parts (Kaimal turbulence on Dryden turbulence): the per-step loop
+    w = _winds()
+    two = dataclasses.replace(sc, wind=w["kaimal"])
+    world2 = BatchWorld([two], [vt], dt_s=0.001)
+    world2.wind.parts = world2.wind.parts * 2
+    assert not fused.supported(registry.select("robust").build_batch([vn]), world2,
+                               record=False)
     world = BatchWorld([sc], [vt], dt_s=0.001)
     law = registry.select("robust").build_batch([vn])
     assert type(law) is BatchController

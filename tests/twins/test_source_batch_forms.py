@@ -69,10 +69,12 @@ def _concrete(module, protocol) -> set[str]:
 
 
 def test_every_source_class_is_covered():
-    # the batched forms themselves evaluate arrays (not sources); SampledSeries is the shared
-    # base of the two series sources, not built on its own
+    # the batched forms themselves evaluate arrays (not sources: BatchWind and the stacked
+    # parts it sums); SampledSeries is the shared base of the two series sources, not built on
+    # its own
+    batched = {"BatchWind", "StackedConstant", "StackedSeries", "StackedGust"}
     assert _concrete(loads, LoadSource) - {"BatchLoads"} == set(_load_runs())
-    assert _concrete(wind, WindSource) - {"BatchWind", "SampledSeries"} == set(_wind_runs())
+    assert _concrete(wind, WindSource) - batched - {"SampledSeries"} == set(_wind_runs())
 
 
 @pytest.mark.parametrize("kind", sorted(_load_runs()))
