@@ -453,6 +453,15 @@ def check_step_size(c: ModelConstants, dt: float) -> None:
         raise ValueError(f"dt = {dt} s is too long for rotor_time_constant_s = {c.tau_s} s")
 
 
+def check_vehicle_step_size(p: VehicleParams, dt: float) -> None:
+    """``check_step_size(model_constants(p), dt)`` without building the constants (the same
+    1 / tau as :meth:`ModelConstants.from_params`, the same message)."""
+    tau = p.rotor_time_constant_s
+    inv_tau = 1.0 / tau if tau > 0.0 else 0.0
+    if inv_tau * dt > _MAX_DT_OVER_TAU:
+        raise ValueError(f"dt = {dt} s is too long for rotor_time_constant_s = {tau} s")
+
+
 def specific_force_frd(x: Sequence[float], u: ActuatorCommand,
                        params: VehicleParams | ModelConstants, env: Environment = ZERO_ENV,
                        on_ground: bool = False, kernel: str = "auto") -> Vec3:

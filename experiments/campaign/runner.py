@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from experiments.campaign.engine import METRIC_KEYS, fly
-from experiments.campaign.sampling import load_base, run_input
+from experiments.campaign.sampling import load_base, run_inputs
 from experiments.campaign.spec import Spec, Variable
 from glmav import jit
 
@@ -69,8 +69,7 @@ def run_chunk(spec: Spec, indices, controller: str, intensity: float | None = No
     base = load_base(spec)
     vs = variables_at(spec, intensity)
     runs, rows, seeds = [], [], []
-    for i in indices:
-        run, vals = run_input(spec, base, int(i), vs)
+    for run, vals in run_inputs(spec, base, indices, vs):
         runs.append(run)
         seeds.append(run.scenario.seed)
         row = []
