@@ -39,13 +39,13 @@ from collections.abc import Sequence
 import numpy as np
 from numba import prange
 
-from glmav import jit
+from glmav import frames, jit
 from glmav.params import VehicleParams
 from glmav.signals import Measurement
 from sitl import model_kernel, wire_kernel
 from sitl.loads import BatchLoads
 from sitl.model import STATE_SIZE, ModelConstants, check_step_size, initial_state, model_constants
-from sitl.scenario import RANDOM_WIND_KINDS, Scenario, build_sources
+from sitl.scenario import RANDOM_WIND_KINDS, Scenario, build_loads, build_noise, build_wind
 from sitl.wind import BatchWind
 
 NOISE_BLOCK_STEPS = 64  # measurement-noise draws per refill (per run: 64 x 12 normals)
@@ -65,11 +65,44 @@ class BatchConstants:
     when they differ."""
 
     def __init__(self, vehicles: Sequence[VehicleParams]) -> None:
-        cs: list[ModelConstants] = [model_constants(v) for v in vehicles]
+        cs: list[ModelConstants] = _per_distinct(vehicles, model_constants)
         self.constants = cs
         self.kernel = np.ascontiguousarray(np.array([c.kernel for c in cs], dtype=float).T)
         has_lag = self.kernel[25] > 0.0
         self.lag = bool(has_lag[0]) if (has_lag == has_lag[0]).all() else None
+
+
+def _per_distinct(items: Sequence, make) -> list:
+    """``[make(x) for x in items]`` with ``make`` called once per distinct item (the same
+    object, else an equal one: runs often share the nominal or an identical vehicle or
+    part of the world); ``make`` must be a pure function of its (frozen, hashable) item."""
+    by_id: dict[int, object] = {}
+    by_value: dict[object, object] = {}
+    out = []
+    for x in items:
+        r = by_id.get(id(x))
+        if r is None:
+            r = _once(by_value, x, make, x)
+            by_id[id(x)] = r  # ``items`` holds x: its id is not reused meanwhile
+        out.append(r)
+    return out
+
+
+def _once(made: dict, key, make, *args):
+    """``made[key]``, made by ``make(*args)`` the first time; an unhashable key (a hand-built
+    configuration holding lists) is made every time."""
+    try:
+        r = made.get(key)
+    except TypeError:
+        return make(*args)
+    if r is None:
+        r = made[key] = make(*args)
+    return r
+
+
+def _start_quat(euler_rad) -> tuple:
+    """The start attitude of ``sitl.model.initial_state``."""
+    return frames.quat_from_euler([float(a) for a in euler_rad])
 
 
 # --- the environment: loads and wind of every run ----------------------------------------------
@@ -348,6 +381,30 @@ def rk4_step(x: np.ndarray, k: np.ndarray, u: np.ndarray, f_ext: np.ndarray | No
 # --- the world ---------------------------------------------------------------------------------
 
 
+def _initial_columns(cols: list[tuple], n: int) -> np.ndarray:
+    """The (15, N) start states from each run's ``initial_state`` values (``float`` of each,
+    the length checked as there)."""
+    for vals in cols:
+        if len(vals) != STATE_SIZE:
+            raise ValueError(f"expected 3-vectors for p, v, eta, omega; got {len(vals) - 6} "
+                             "floats")
+    x0 = np.empty((STATE_SIZE, n))
+    x0[:] = np.array([[float(a) for a in vals] for vals in cols], dtype=float).T
+    return x0
+
+
+def initial_states_reference(scenarios: Sequence[Scenario], vehicles: Sequence[VehicleParams]
+                             ) -> np.ndarray:
+    """The (15, N) start states as ``sitl.model.initial_state`` gives them a run (the
+    reference of :class:`BatchWorld`'s)."""
+    x0 = np.empty((STATE_SIZE, len(scenarios)))
+    for i, (sc, v) in enumerate(zip(scenarios, vehicles, strict=True)):
+        ini = sc.initial
+        x0[:, i] = initial_state(ini.position_ned_m, ini.velocity_ned_m_s, ini.euler_rad,
+                                 ini.omega_frd_rad_s, model_constants(v), hover_rotors=True)
+    return x0
+
+
 class BatchWorld:
     """N simulators in lockstep (see module doc). ``x`` is the (15, N) true state, ``k`` the step.
 
@@ -364,10 +421,18 @@ class BatchWorld:
         self.dt_s = dt_s
         self.ground_z = ground_z
         self.c = BatchConstants(vehicles)
-        for cst in self.c.constants:
+        for cst in {id(c): c for c in self.c.constants}.values():  # once a distinct vehicle
             check_step_size(cst, dt_s)
-        x0 = np.empty((STATE_SIZE, n))
         loads, winds, noises, rngs = [], [], [], []
+        # the sources and start attitudes that do not depend on the run's random streams are
+        # made once per distinct configuration (build_loads, build_wind, build_noise and
+        # quat_from_euler are pure): the same objects' numbers as a build_sources a run
+        made_loads: dict = {}
+        made_wind: dict = {}
+        made_noise: dict = {}
+        made_quat: dict = {}
+        made_rotors: dict = {}
+        cols = []
         for i, sc in enumerate(scenarios):
             ini = sc.initial
             if ini.mode != "airborne":
@@ -382,13 +447,21 @@ class BatchWorld:
                     rng_wind = np.random.default_rng(seeds[0])
                 if noisy:
                     rng_meas = np.random.default_rng(seeds[1])
-            src = build_sources(sc, rng_wind)
-            loads.append(src.loads)
-            winds.append(src.wind)
-            noises.append(src.noise)
+            ld = _once(made_loads, sc.loads, build_loads, sc.loads)
+            wd = (build_wind(sc.wind, rng_wind) if random_wind
+                  else _once(made_wind, sc.wind, build_wind, sc.wind, None))
+            nz = _once(made_noise, sc.noise, build_noise, sc)  # of sc.noise alone
+            loads.append(ld)
+            winds.append(wd)
+            noises.append(nz)
             rngs.append(rng_meas)
-            x0[:, i] = initial_state(ini.position_ned_m, ini.velocity_ned_m_s, ini.euler_rad,
-                                     ini.omega_frd_rad_s, self.c.constants[i], hover_rotors=True)
+            # initial_state(..., hover_rotors=True), its parts made once a distinct value
+            c = self.c.constants[i]
+            q = _once(made_quat, ini.euler_rad, _start_quat, ini.euler_rad)
+            rot = _once(made_rotors, id(c), c.params.hover_omegas)
+            cols.append((*ini.position_ned_m, *ini.velocity_ned_m_s, *q, *ini.omega_frd_rad_s,
+                         *rot))
+        x0 = _initial_columns(cols, n)
         self.loads = _batch_loads(loads)
         self.wind = _batch_wind(winds)
         self.noise = _Noise(noises, rngs, noise_block)

@@ -29,6 +29,7 @@ the batch's extremes only.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from typing import NamedTuple
@@ -355,6 +356,58 @@ _staged_span = jit.njit(_staged_span)
 _update_staged = jit.batch_loop(_update_staged)
 
 
+def vehicle_row_of(v: VehicleParams) -> np.ndarray:
+    """The compiled update's constants of nominal vehicle ``v`` (``controller_kernel.vehicle_row``
+    as the scalar Controller has them)."""
+    return controller_kernel.vehicle_row(
+        Allocator(v, "exact"), v.mass_kg, v.gravity_m_s2, (v.jxx_kg_m2, v.jyy_kg_m2, v.jzz_kg_m2),
+        abs(det_c_eq35(v.weight_N, 0.0, 0.0, v.mass_kg, v.jxx_kg_m2, v.jyy_kg_m2, v.jzz_kg_m2)))
+
+
+def _rows_per_distinct(vehicles: Sequence[VehicleParams]) -> list[np.ndarray]:
+    """``[vehicle_row_of(v) for v in vehicles]``, one row made per distinct vehicle (the same
+    object, else an equal one; the rows are read only)."""
+    by_id: dict[int, np.ndarray] = {}
+    by_value: dict[VehicleParams, np.ndarray] = {}
+    out = []
+    for v in vehicles:
+        r = by_id.get(id(v))
+        if r is None:
+            r = by_value.get(v)
+            if r is None:
+                r = by_value[v] = vehicle_row_of(v)
+            by_id[id(v)] = r  # ``vehicles`` holds v: its id is not reused meanwhile
+        out.append(r)
+    return out
+
+
+@functools.lru_cache(maxsize=32)
+def _zoh_observer(gains: tuple, dt: float, chi_row: int, axes: int) -> ZohObserver:
+    """``ZohObserver(gains, dt, chi_row, axes)``, made once per distinct arguments (its matrix
+    exponentials cost ~5 ms; the observer is read only)."""
+    return ZohObserver(gains, dt, chi_row=chi_row, axes=axes)
+
+
+_RATES_CHECKED: set = set()
+
+
+def _rate_checked(v: VehicleParams, gains: Gains, rate: float) -> None:
+    """``check_rate(v, gains, rate)`` (it raises for an unstable rate), skipped for a (mass,
+    gravity, inertia, gains, rate) that passed it before in this process (``check_rate`` is
+    a pure function of them: the linearisation at hover)."""
+    key = (v.mass_kg, v.gravity_m_s2, v.jxx_kg_m2, v.jyy_kg_m2, v.jzz_kg_m2, gains, rate)
+    try:
+        if key in _RATES_CHECKED:
+            return
+    except TypeError:  # unhashable gains (a hand-built preset): checked every time
+        check_rate(v, gains, rate)
+        return
+    check_rate(v, gains, rate)
+    if len(_RATES_CHECKED) >= 256:
+        _RATES_CHECKED.clear()
+    _RATES_CHECKED.add(key)
+
+
 class BatchController:
     """N copies of the paper's discrete controller (see module doc)."""
 
@@ -376,17 +429,13 @@ class BatchController:
         self._m, self._g = arr("mass_kg"), arr("gravity_m_s2")
         self._n = 4 if g.extended else 3
         hs = (g.h1_per_s, g.h2_per_s2, g.h3_per_s3) + ((g.h4_per_s4,) if g.extended else ())
-        self.observer = ZohObserver(hs, self.dt, chi_row=2)
-        self.yaw_observer = (ZohObserver((g.lpsi1_per_s, g.lpsi2_per_s2), self.dt, chi_row=0,
-                                         axes=1) if g.yaw_observer else None)
+        self.observer = _zoh_observer(hs, self.dt, 2, 3)
+        self.yaw_observer = (_zoh_observer((g.lpsi1_per_s, g.lpsi2_per_s2), self.dt, 0, 1)
+                             if g.yaw_observer else None)
         # the compiled update's constants: each vehicle's as the scalar Controller has them (one
-        # row of controller_kernel.vehicle_row per run), the gains and observer matrices once
-        rows = [controller_kernel.vehicle_row(
-            Allocator(v, "exact"), v.mass_kg, v.gravity_m_s2,
-            (v.jxx_kg_m2, v.jyy_kg_m2, v.jzz_kg_m2),
-            abs(det_c_eq35(v.weight_N, 0.0, 0.0, v.mass_kg, v.jxx_kg_m2, v.jyy_kg_m2,
-                           v.jzz_kg_m2))) for v in vehicles]
-        self._veh = np.array(rows)  # (N, 21)
+        # row of controller_kernel.vehicle_row per distinct vehicle, the campaigns' runs share
+        # their nominal one), the gains and observer matrices once
+        self._veh = np.array(_rows_per_distinct(vehicles))  # (N, 21)
         # the update in vectorised passes (module doc; False: one scalar update a run) and
         # its vehicle rows as columns
         self.passes = passes
@@ -397,6 +446,8 @@ class BatchController:
 
     @staticmethod
     def _check_rates(vehicles, gains, rate, limit) -> None:
+        """``check_rate`` of the distinct (mass, inertia) (module doc); a vehicle, gains and
+        rate checked before pass without the linearisation again (:func:`_rate_checked`)."""
         keys = {}
         for v in vehicles:
             keys.setdefault((v.mass_kg, v.jxx_kg_m2, v.jyy_kg_m2, v.jzz_kg_m2), v)
@@ -408,7 +459,7 @@ class BatchController:
                     int(np.argmax(js))}
             vs = [vs[i] for i in sorted(pick)]
         for v in vs:
-            check_rate(v, gains, rate)
+            _rate_checked(v, gains, rate)
 
     # -- helpers -----------------------------------------------------------------------------
 
