@@ -103,8 +103,9 @@ N = 24
 
 def _spec(tmp_path, vary=VARY, seed=5):
     (tmp_path / "world.toml").write_text(SCENARIO)
-    return parse_spec({"campaign": {"controllers": ["robust"], "scenario": str(tmp_path / "world.toml"),
-                                    "samples": N, "seed": seed, "duration_s": 0.05},
+    world = str(tmp_path / "world.toml")
+    return parse_spec({"campaign": {"controllers": ["robust"], "scenario": world, "samples": N,
+                                    "seed": seed, "duration_s": 0.05},
                        "vary": vary}, str(tmp_path / "spec.toml"))
 
 
