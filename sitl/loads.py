@@ -61,8 +61,9 @@ class SineTerms(NamedTuple):
 def _vec3(v, name: str) -> Vec3:
     if len(v) != 3:
         raise ValueError(f"{name}: expected 3 components, got {len(v)}")
-    out = (float(v[0]), float(v[1]), float(v[2]))
-    if not all(math.isfinite(c) for c in out):
+    out = a, b, c = (float(v[0]), float(v[1]), float(v[2]))
+    # the three tests written out: a campaign's setup makes a source a run
+    if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
         raise ValueError(f"{name}: components must be finite, got {out}")
     return out
 
