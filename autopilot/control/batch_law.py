@@ -119,7 +119,8 @@ class KernelBatchLaw:
         self.kernel = first.kernel
         rows: dict[int, np.ndarray] = {}
         gk = None
-        for law in laws:
+        # each distinct law once, in order (a campaign's runs share their nominal vehicle's)
+        for law in {id(law): law for law in laws}.values():
             if law.kernel is not self.kernel or law.rate_hz != self.rate_hz:
                 raise ValueError("KernelBatchLaw: the runs' laws differ in kind or rate")
             if id(law) not in rows:

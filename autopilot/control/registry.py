@@ -138,10 +138,16 @@ def build_batch(name: str, vehicles: Sequence[VehicleParams], gains: Any,
                               "exact allocation only")
         return BatchController(vehicles, gains, rate_hz, name=name)
     built: dict[VehicleParams, ControlLaw] = {}  # equal nominal vehicles share one law
+    by_id: dict[int, ControlLaw] = {}  # the same vehicle object: no hash of its 27 fields
+    laws = []
     for v in vehicles:
-        if v not in built:
-            built[v] = build_with_gains(name, v, gains, rate_hz)
-    laws = [built[v] for v in vehicles]
+        law = by_id.get(id(v))
+        if law is None:
+            law = built.get(v)
+            if law is None:
+                law = built[v] = build_with_gains(name, v, gains, rate_hz)
+            by_id[id(v)] = law  # ``vehicles`` holds v: its id is not reused meanwhile
+        laws.append(law)
     if not isinstance(laws[0], CompiledLaw):
         raise NoBatchForm(f"{name}: the law has no compiled per-vehicle update "
                           "(autopilot.control.batch_law.CompiledLaw)")
