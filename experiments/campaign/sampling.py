@@ -12,6 +12,13 @@ the sampled initial state, loads, wind, noise and seed; the base flight plan; th
 unchanged). Series wind sources (Kaimal, Dryden) are synthesised over
 ``min(base, max(60 s, 2 x duration))`` so that every run's own series stays small (a chunk holds
 one per run); the replay files carry that value, so a replay flies the same wind.
+
+A chunk's runs come from :func:`run_inputs`: what the runs share is made once (:class:`RunPlan`:
+each variable's draw and base value, the base's sine-load table, the validation of the parts a
+run does not change) and each run's generator is one generator put in the run's state
+(:func:`run_states`, every run's SeedSequence and PCG64 seeding computed at once), ~5x cheaper
+than :func:`run_input_reference`, the straightforward construction, whose values it gives bit
+for bit (tests/experiments/test_campaign_setup.py).
 """
 
 from __future__ import annotations
