@@ -76,28 +76,34 @@ def _per_distinct(items: Sequence, make) -> list:
     """``[make(x) for x in items]`` with ``make`` called once per distinct item (the same
     object, else an equal one: runs often share the nominal or an identical vehicle or
     part of the world); ``make`` must be a pure function of its (frozen, hashable) item."""
-    by_id: dict[int, object] = {}
-    by_value: dict[object, object] = {}
-    out = []
-    for x in items:
-        r = by_id.get(id(x))
+    made = _Made()
+    return [made.get(x, make, x) for x in items]
+
+
+class _Made:
+    """What pure functions made of the distinct values seen so far: :meth:`get` ``(key,
+    make, *args)`` is ``make(*args)``, made once per distinct ``key``: the same object
+    (looked up by identity, no hash of its fields), else an equal one; an unhashable key (a
+    hand-built configuration holding lists) is made every time. The keys must stay alive
+    while the table is used (their ids are not reused meanwhile): the caller's runs hold
+    them."""
+
+    def __init__(self) -> None:
+        self.by_id: dict[int, object] = {}
+        self.by_value: dict[object, object] = {}
+
+    def get(self, key, make, *args):
+        r = self.by_id.get(id(key))
+        if r is not None:
+            return r
+        try:
+            r = self.by_value.get(key)
+        except TypeError:
+            return make(*args)
         if r is None:
-            r = _once(by_value, x, make, x)
-            by_id[id(x)] = r  # ``items`` holds x: its id is not reused meanwhile
-        out.append(r)
-    return out
-
-
-def _once(made: dict, key, make, *args):
-    """``made[key]``, made by ``make(*args)`` the first time; an unhashable key (a hand-built
-    configuration holding lists) is made every time."""
-    try:
-        r = made.get(key)
-    except TypeError:
-        return make(*args)
-    if r is None:
-        r = made[key] = make(*args)
-    return r
+            r = self.by_value[key] = make(*args)
+        self.by_id[id(key)] = r
+        return r
 
 
 def _start_quat(euler_rad) -> tuple:
@@ -427,11 +433,8 @@ class BatchWorld:
         # the sources and start attitudes that do not depend on the run's random streams are
         # made once per distinct configuration (build_loads, build_wind, build_noise and
         # quat_from_euler are pure): the same objects' numbers as a build_sources a run
-        made_loads: dict = {}
-        made_wind: dict = {}
-        made_noise: dict = {}
-        made_quat: dict = {}
-        made_rotors: dict = {}
+        made_loads, made_wind, made_noise, made_quat = _Made(), _Made(), _Made(), _Made()
+        made_rotors: dict[int, tuple[float, float]] = {}
         cols = []
         for i, sc in enumerate(scenarios):
             ini = sc.initial
@@ -447,18 +450,20 @@ class BatchWorld:
                     rng_wind = np.random.default_rng(seeds[0])
                 if noisy:
                     rng_meas = np.random.default_rng(seeds[1])
-            ld = _once(made_loads, sc.loads, build_loads, sc.loads)
+            ld = made_loads.get(sc.loads, build_loads, sc.loads)
             wd = (build_wind(sc.wind, rng_wind) if random_wind
-                  else _once(made_wind, sc.wind, build_wind, sc.wind, None))
-            nz = _once(made_noise, sc.noise, build_noise, sc)  # of sc.noise alone
+                  else made_wind.get(sc.wind, build_wind, sc.wind, None))
+            nz = made_noise.get(sc.noise, build_noise, sc)  # of sc.noise alone
             loads.append(ld)
             winds.append(wd)
             noises.append(nz)
             rngs.append(rng_meas)
             # initial_state(..., hover_rotors=True), its parts made once a distinct value
             c = self.c.constants[i]
-            q = _once(made_quat, ini.euler_rad, _start_quat, ini.euler_rad)
-            rot = _once(made_rotors, id(c), c.params.hover_omegas)
+            q = made_quat.get(ini.euler_rad, _start_quat, ini.euler_rad)
+            rot = made_rotors.get(id(c))  # the constants are the vehicles' (self.c holds them)
+            if rot is None:
+                rot = made_rotors[id(c)] = c.params.hover_omegas()
             cols.append((*ini.position_ned_m, *ini.velocity_ned_m_s, *q, *ini.omega_frd_rad_s,
                          *rot))
         x0 = _initial_columns(cols, n)
