@@ -387,13 +387,16 @@ def rk4_step(x: np.ndarray, k: np.ndarray, u: np.ndarray, f_ext: np.ndarray | No
 # --- the world ---------------------------------------------------------------------------------
 
 
+def _start_values(vals: tuple) -> tuple:
+    """One run's ``initial_state`` values, their length checked as there."""
+    if len(vals) != STATE_SIZE:
+        raise ValueError(f"expected 3-vectors for p, v, eta, omega; got {len(vals) - 6} floats")
+    return vals
+
+
 def _initial_columns(cols: list[tuple], n: int) -> np.ndarray:
     """The (15, N) start states from each run's ``initial_state`` values (``float`` of each,
-    the length checked as there)."""
-    for vals in cols:
-        if len(vals) != STATE_SIZE:
-            raise ValueError(f"expected 3-vectors for p, v, eta, omega; got {len(vals) - 6} "
-                             "floats")
+    as there)."""
     x0 = np.empty((STATE_SIZE, n))
     x0[:] = np.array([[float(a) for a in vals] for vals in cols], dtype=float).T
     return x0
@@ -415,7 +418,10 @@ class BatchWorld:
     """N simulators in lockstep (see module doc). ``x`` is the (15, N) true state, ``k`` the step.
 
     ``BatchWorld(scenarios, vehicles, dt_s)``: one scenario (its seed, initial state, loads, wind,
-    noise) and one TRUE vehicle per run.
+    noise) and one TRUE vehicle per run. What runs share is made once per distinct value (the
+    vehicle constants, the loads, the wind of a kind that draws nothing, the noise, the start
+    attitude: pure functions of it); ``tests/experiments/test_campaign_setup.py`` holds the
+    arrays to a construction run by run.
     """
 
     def __init__(self, scenarios: Sequence[Scenario], vehicles: Sequence[VehicleParams], *,
@@ -464,8 +470,8 @@ class BatchWorld:
             rot = made_rotors.get(id(c))  # the constants are the vehicles' (self.c holds them)
             if rot is None:
                 rot = made_rotors[id(c)] = c.params.hover_omegas()
-            cols.append((*ini.position_ned_m, *ini.velocity_ned_m_s, *q, *ini.omega_frd_rad_s,
-                         *rot))
+            cols.append(_start_values((*ini.position_ned_m, *ini.velocity_ned_m_s, *q,
+                                       *ini.omega_frd_rad_s, *rot)))
         x0 = _initial_columns(cols, n)
         self.loads = _batch_loads(loads)
         self.wind = _batch_wind(winds)
