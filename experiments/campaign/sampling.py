@@ -24,6 +24,7 @@ for bit (tests/experiments/test_campaign_setup.py).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -251,7 +252,8 @@ def run_inputs(spec: Spec, base: Base, indices,
     run's generator one generator put in the run's state (:func:`run_states`)."""
     plan = RunPlan(spec, base, spec.variables if variables is None else variables)
     idx = [int(i) for i in indices]
-    states = run_states(spec.seed, idx)
+    # a few runs (a replay, one run_input): their own generators cost less than the arrays
+    states = run_states(spec.seed, idx) if len(idx) >= 16 else None
     if states is None:
         return [plan.run(i, run_rng(spec.seed, i)) for i in idx]
     bitgen = np.random.PCG64(0)
@@ -343,6 +345,7 @@ def _with(obj, changes: dict[str, Any]):
     return new
 
 
+@functools.cache
 def _replacer(cls):
     """:func:`_with` when ``cls`` is a plain field holder, else ``dataclasses.replace``."""
     plain = (dataclasses.is_dataclass(cls) and not hasattr(cls, "__post_init__")
