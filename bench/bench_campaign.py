@@ -39,7 +39,7 @@ from autopilot.control import registry
 from experiments.campaign import engine
 from experiments.campaign.metrics import MetricAccumulator
 from experiments.campaign.runner import Table, close_client, local_client, run_chunk, run_local
-from experiments.campaign.sampling import load_base, run_input
+from experiments.campaign.sampling import load_base, run_inputs
 from experiments.campaign.spec import parse_spec
 from glmav import jit
 
@@ -74,7 +74,7 @@ def _fly_rate(b: int, n: int, controller: str, fused: bool = True
     spec = spec_for(b, (n - 1) * 1e-3, b, controller)
     base = load_base(spec)
     t0 = time.perf_counter()
-    runs = [run_input(spec, base, i)[0] for i in range(b)]
+    runs = [r for r, _ in run_inputs(spec, base, range(b))]  # as run_chunk builds a chunk
     t1 = time.perf_counter()
     res = engine.fly_batch(runs, controller, base.duration_s, after_s=spec.after_s,
                            fused=fused)
@@ -220,7 +220,7 @@ def table_stages(batch: int, steps: int, controller: str = "robust") -> None:
 
     spec = spec_for(batch, (steps - 1) * 1e-3, batch)
     base = load_base(spec)
-    runs = [run_input(spec, base, i)[0] for i in range(batch)]
+    runs = [r for r, _ in run_inputs(spec, base, range(batch))]
     ctrl = registry.select(controller).build_batch([r.vehicle_nominal for r in runs])
     dt = ctrl.dt
     world = BatchWorld([r.scenario for r in runs], [r.vehicle_true for r in runs], dt_s=dt)
