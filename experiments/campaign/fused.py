@@ -43,8 +43,10 @@ from sitl import batch as world_batch
 from sitl import loads as world_loads
 from sitl.wind import StackedConstant, StackedGust, StackedSeries
 
-#: runs a compiled call flies together (a multiple of the law's pass span)
-CHUNK_RUNS = 256
+#: runs a compiled call flies together: their state (~2 kB a run) stays in a core's L2 cache,
+#: and a batch makes enough chunks for the threads to share them evenly when one core is
+#: slowed by other work (measured against 64 and 256: bench_campaign's batch sizes)
+CHUNK_RUNS = 128
 
 _measure = world_batch._measure.serial
 _rk4_span = world_batch._rk4_span
