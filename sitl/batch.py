@@ -40,6 +40,7 @@ import numpy as np
 from numba import prange
 
 from glmav import frames, jit
+from glmav.distinct import Distinct, per_distinct
 from glmav.params import VehicleParams
 from glmav.signals import Measurement
 from sitl import model_kernel, wire_kernel
@@ -65,45 +66,11 @@ class BatchConstants:
     when they differ."""
 
     def __init__(self, vehicles: Sequence[VehicleParams]) -> None:
-        cs: list[ModelConstants] = _per_distinct(vehicles, model_constants)
+        cs: list[ModelConstants] = per_distinct(vehicles, model_constants)
         self.constants = cs
         self.kernel = np.ascontiguousarray(np.array([c.kernel for c in cs], dtype=float).T)
         has_lag = self.kernel[25] > 0.0
         self.lag = bool(has_lag[0]) if (has_lag == has_lag[0]).all() else None
-
-
-def _per_distinct(items: Sequence, make) -> list:
-    """``[make(x) for x in items]`` with ``make`` called once per distinct item (the same
-    object, else an equal one: runs often share the nominal or an identical vehicle or
-    part of the world); ``make`` must be a pure function of its (frozen, hashable) item."""
-    made = _Made()
-    return [made.get(x, make, x) for x in items]
-
-
-class _Made:
-    """What pure functions made of the distinct values seen so far: :meth:`get` ``(key,
-    make, *args)`` is ``make(*args)``, made once per distinct ``key``: the same object
-    (looked up by identity, no hash of its fields), else an equal one; an unhashable key (a
-    hand-built configuration holding lists) is made every time. The keys must stay alive
-    while the table is used (their ids are not reused meanwhile): the caller's runs hold
-    them."""
-
-    def __init__(self) -> None:
-        self.by_id: dict[int, object] = {}
-        self.by_value: dict[object, object] = {}
-
-    def get(self, key, make, *args):
-        r = self.by_id.get(id(key))
-        if r is not None:
-            return r
-        try:
-            r = self.by_value.get(key)
-        except TypeError:
-            return make(*args)
-        if r is None:
-            r = self.by_value[key] = make(*args)
-        self.by_id[id(key)] = r
-        return r
 
 
 def _start_quat(euler_rad) -> tuple:
@@ -457,7 +424,7 @@ class BatchWorld:
         # the sources and start attitudes that do not depend on the run's random streams are
         # made once per distinct configuration (build_loads, build_wind, build_noise and
         # quat_from_euler are pure): the same objects' numbers as a build_sources a run
-        made_loads, made_wind, made_noise, made_quat = _Made(), _Made(), _Made(), _Made()
+        made_loads, made_wind, made_noise, made_quat = (Distinct() for _ in range(4))
         made_rotors: dict[int, tuple[float, float]] = {}
         cols = []
         for i, sc in enumerate(scenarios):

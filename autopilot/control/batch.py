@@ -44,6 +44,7 @@ from autopilot.control.controller import det_c_eq35
 from autopilot.control.gains import Gains, check_rate
 from autopilot.control.observer import ZohObserver
 from glmav import jit
+from glmav.distinct import per_distinct
 from glmav.params import VehicleParams
 from glmav.signals import Measurement, Reference
 
@@ -365,20 +366,9 @@ def vehicle_row_of(v: VehicleParams) -> np.ndarray:
 
 
 def _rows_per_distinct(vehicles: Sequence[VehicleParams]) -> list[np.ndarray]:
-    """``[vehicle_row_of(v) for v in vehicles]``, one row made per distinct vehicle (the same
-    object, else an equal one; the rows are read only)."""
-    by_id: dict[int, np.ndarray] = {}
-    by_value: dict[VehicleParams, np.ndarray] = {}
-    out = []
-    for v in vehicles:
-        r = by_id.get(id(v))
-        if r is None:
-            r = by_value.get(v)
-            if r is None:
-                r = by_value[v] = vehicle_row_of(v)
-            by_id[id(v)] = r  # ``vehicles`` holds v: its id is not reused meanwhile
-        out.append(r)
-    return out
+    """``[vehicle_row_of(v) for v in vehicles]``, one row made per distinct vehicle (the rows
+    are read only)."""
+    return per_distinct(vehicles, vehicle_row_of)
 
 
 @functools.lru_cache(maxsize=32)

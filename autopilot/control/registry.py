@@ -31,6 +31,7 @@ from autopilot.control.indi import load_indi_gains, make_indi
 from autopilot.control.leso import load_leso_gains, make_leso
 from autopilot.control.pid import PidLaw, load_pid_gains
 from autopilot.control.se3 import load_se3_gains, make_se3
+from glmav.distinct import per_distinct
 from glmav.params import VehicleParams
 
 __all__ = ["RECONSTRUCTIONS", "Selection", "build", "build_batch", "build_with_gains",
@@ -137,17 +138,8 @@ def build_batch(name: str, vehicles: Sequence[VehicleParams], gains: Any,
             raise NoBatchForm(f"{name}: the batched paper law is output feedback with the "
                               "exact allocation only")
         return BatchController(vehicles, gains, rate_hz, name=name)
-    built: dict[VehicleParams, ControlLaw] = {}  # equal nominal vehicles share one law
-    by_id: dict[int, ControlLaw] = {}  # the same vehicle object: no hash of its 27 fields
-    laws = []
-    for v in vehicles:
-        law = by_id.get(id(v))
-        if law is None:
-            law = built.get(v)
-            if law is None:
-                law = built[v] = build_with_gains(name, v, gains, rate_hz)
-            by_id[id(v)] = law  # ``vehicles`` holds v: its id is not reused meanwhile
-        laws.append(law)
+    # equal nominal vehicles share one law (the runs of a chunk mostly share one vehicle)
+    laws = per_distinct(vehicles, lambda v: build_with_gains(name, v, gains, rate_hz))
     if not isinstance(laws[0], CompiledLaw):
         raise NoBatchForm(f"{name}: the law has no compiled per-vehicle update "
                           "(autopilot.control.batch_law.CompiledLaw)")

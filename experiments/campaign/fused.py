@@ -178,6 +178,13 @@ def _rest(k, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads, x,
     return x, xn
 
 
+def _sense(j, x, zs, mc):
+    """``BatchWorld.sense`` of a chunk into ``mc``'s arrays: the truth's Euler angles and the
+    measurement, with the normals of the segment's step ``j`` (``zs``, or (1, 12, c) zeros)."""
+    level, fp, fv, fe, fw, nref, eta, meas = mc
+    _measure(x, zs[j if zs.shape[0] > 1 else 0], level, fp, fv, fe, fw, nref, eta, meas)
+
+
 def _fly(k0, k1, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads, x, xn, wc,
          mc, zs, refp, refpsi, ma, crashed, ground_k, div_k, ls, lsn, lc):
     """Steps k0..k1-1 (of n) of ``engine.fly_batch``'s loop for one chunk, the paper law's
@@ -186,15 +193,13 @@ def _fly(k0, k1, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads
     ``lsn`` the law's state (T_z, T_z', observers) and its next one, ``lc`` the law's constants
     and scratch. Returns (-1, or the step at which the law's kernel declined a run; x, xn, ls,
     lsn as they now are)."""
-    level, fp, fv, fe, fw, nref, eta, meas = mc
+    level, eta, meas = mc[0], mc[6], mc[7]
     veh, vt, gk, trs, wk, lgood, pre, cmd, ach, sat, sing, ok = lc
     c = x.shape[1]
     ct = ma[0]
     for k in range(k0, k1):
-        _measure(x, zs[k - k0 if zs.shape[0] > 1 else 0], level, fp, fv, fe, fw, nref, eta,
-                 meas)
-        rp = refp[k]
-        rpsi = refpsi[k]
+        _sense(k - k0, x, zs, mc)
+        rp, rpsi = refp[k], refpsi[k]
         tz, tzd, obs, opsi = ls
         ntz, ntzd, nobs, npsi = lsn
         for lo in range(0, c, _SPAN):
@@ -223,14 +228,12 @@ def _fly_law_template(k0, k1, n, check_every, dt, ground_z, after_s, max_step, l
     """:func:`_fly` for a law whose kernel's ``batch_update`` (``autopilot.control.batch_law``)
     is the global ``_law_update`` of the copy :func:`_law_flight` compiles; ``ls`` / ``lsn``
     the law's state vectors (S, c) and the next ones."""
-    level, fp, fv, fe, fw, nref, eta, meas = mc
+    eta, meas = mc[6], mc[7]
     veh, gk, cmd, tz, sat, sing = lc
     ct = ma[0]
     for k in range(k0, k1):
-        _measure(x, zs[k - k0 if zs.shape[0] > 1 else 0], level, fp, fv, fe, fw, nref, eta,
-                 meas)
-        rp = refp[k]
-        rpsi = refpsi[k]
+        _sense(k - k0, x, zs, mc)
+        rp, rpsi = refp[k], refpsi[k]
         if _law_update(meas[0:3], meas[3:6], meas[6:9], meas[9:12], ls, rp, rpsi, veh, gk,
                        lsn, cmd, tz, sat, sing) >= 0:
             return k, x, xn, ls, lsn
@@ -245,6 +248,7 @@ def _fly_law_template(k0, k1, n, check_every, dt, ground_z, after_s, max_step, l
 #: the template's law update: each compiled copy binds its kernel's (:func:`_law_flight`)
 _law_update = None
 _wind = jit.njit(_wind)
+_sense = jit.njit(_sense, inline="always")
 _rest = jit.njit(_rest)
 _fly = jit.njit(_fly)
 _LAW_FLIGHTS: dict[str, object] = {}

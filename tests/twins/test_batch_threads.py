@@ -35,13 +35,6 @@ def _runs(k: int, spread: float = 0.02) -> list[RunInput]:
     return runs
 
 
-@pytest.fixture
-def restore_threads():
-    n = numba.get_num_threads()
-    yield
-    numba.set_num_threads(n)
-
-
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="one CPU: nothing to compare")
 @pytest.mark.parametrize("name", registry.names())
 def test_a_batched_flight_is_the_same_on_one_thread_and_on_all(name, restore_threads,

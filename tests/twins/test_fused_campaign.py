@@ -58,6 +58,24 @@ def _same(a: engine.FlightResult, b: engine.FlightResult) -> None:
     assert a.reasons == b.reasons
 
 
+def _world(run: engine.RunInput, **parts) -> engine.RunInput:
+    """The run with parts of its scenario replaced (noise=, wind=, ...)."""
+    return dataclasses.replace(run, scenario=dataclasses.replace(run.scenario, **parts))
+
+
+def _noise(run: engine.RunInput, level: float) -> engine.RunInput:
+    return _world(run, noise=dataclasses.replace(run.scenario.noise, relative_level=level))
+
+
+def _both(runs, name, dur, after, calls) -> engine.FlightResult:
+    """The per-step loop's and the compiled flight's results, held equal; the compiled one."""
+    ref = engine.fly_batch(runs, name, dur, after_s=after, fused=False)
+    got = engine.fly_batch(runs, name, dur, after_s=after)
+    assert calls == [True]
+    _same(ref, got)
+    return got
+
+
 @pytest.fixture
 def calls(monkeypatch):
     """What each compiled flight returned (True: it flew; False: the per-step loop did)."""
@@ -72,13 +90,6 @@ def calls(monkeypatch):
     return seen
 
 
-@pytest.fixture
-def restore_threads():
-    n = numba.get_num_threads()
-    yield
-    numba.set_num_threads(n)
-
-
 @pytest.mark.parametrize("chunk, threads", [(8, 2), (256, 1)])
 @pytest.mark.parametrize("name", registry.names())
 def test_sampled_scenario2_the_same_bits(name, chunk, threads, calls, monkeypatch,
@@ -88,21 +99,14 @@ def test_sampled_scenario2_the_same_bits(name, chunk, threads, calls, monkeypatc
     monkeypatch.setattr(fused, "CHUNK_RUNS", chunk)  # 21 runs: chunks of 8, 8 and 5
     runs, dur, after = _runs(SAMPLED)
     jit.set_threads(threads)
-    ref = engine.fly_batch(runs, name, dur, after_s=after, fused=False)
-    assert calls == []
-    got = engine.fly_batch(runs, name, dur, after_s=after)
-    assert calls == [True]
-    _same(ref, got)
+    got = _both(runs, name, dur, after, calls)
     assert np.isfinite(got.metrics["rms_position_error_m"]).all()
     assert not got.crashed.any()
 
 
 def test_runs_flown_into_the_ground_the_same_bits(calls):
     runs, dur, after = _runs(HEAVY)
-    ref = engine.fly_batch(runs, "robust", dur, after_s=after, fused=False)
-    got = engine.fly_batch(runs, "robust", dur, after_s=after)
-    assert calls == [True]
-    _same(ref, got)
+    got = _both(runs, "robust", dur, after, calls)
     assert got.crashed.any() and (~got.crashed).any()
     assert all(r.startswith("hit the ground at t = ") for r, c in
                zip(got.reasons, got.crashed, strict=True) if c)
@@ -116,12 +120,9 @@ def test_a_run_not_finite_is_frozen_by_the_divergence_check(calls, monkeypatch):
 
     monkeypatch.setattr(engine, "BatchWorld", Broken)
     runs, dur, after = _runs({**SAMPLED, "campaign": {**SAMPLED["campaign"], "samples": 3}})
-    ref = engine.fly_batch(runs, "robust", dur, after_s=after, fused=False)
-    got = engine.fly_batch(runs, "robust", dur, after_s=after)
-    _same(ref, got)
+    got = _both(runs, "robust", dur, after, calls)  # the compiled flight took the NaN run
     assert list(got.crashed) == [False, True, False]
     assert got.reasons[1].startswith("diverged by t = 0.020 s")
-    assert calls == [True]  # the compiled flight took it (the law flies the NaN run)
 
 
 def test_a_declined_run_is_left_to_the_per_step_loop(calls, monkeypatch):
@@ -145,18 +146,11 @@ def test_measurement_noise_the_same_bits(name, calls, monkeypatch, restore_threa
     (the compiled calls take a block at a time), in chunks that split the noisy runs."""
     monkeypatch.setattr(fused, "CHUNK_RUNS", 4)
     runs, dur, after = _runs(SAMPLED)
-    runs = [dataclasses.replace(r, scenario=dataclasses.replace(
-        r.scenario, noise=dataclasses.replace(r.scenario.noise, relative_level=0.004 * (i % 3))))
-        for i, r in enumerate(runs[:10])]
+    runs = [_noise(r, 0.004 * (i % 3)) for i, r in enumerate(runs[:10])]
     jit.set_threads(min(2, numba.config.NUMBA_NUM_THREADS))
-    ref = engine.fly_batch(runs, name, dur, after_s=after, fused=False)
-    got = engine.fly_batch(runs, name, dur, after_s=after)
-    assert calls == [True]
-    _same(ref, got)
+    got = _both(runs, name, dur, after, calls)
     # the noise matters, and a noise-free run of a mixed batch flies as in a clean batch
-    clean = engine.fly_batch([dataclasses.replace(r, scenario=dataclasses.replace(
-        r.scenario, noise=dataclasses.replace(r.scenario.noise, relative_level=0.0)))
-        for r in runs], name, dur, after_s=after)
+    clean = engine.fly_batch([_noise(r, 0.0) for r in runs], name, dur, after_s=after)
     noisy = np.arange(10) % 3 != 0
     a, b = clean.metrics["rms_position_error_m"], got.metrics["rms_position_error_m"]
     assert a[~noisy].tobytes() == b[~noisy].tobytes()
@@ -182,15 +176,11 @@ def test_wind_the_same_bits(name, wind, calls, monkeypatch, restore_threads):
     monkeypatch.setattr(fused, "CHUNK_RUNS", 4)
     runs, dur, after = _runs({**SAMPLED, "campaign": {**SAMPLED["campaign"], "samples": 6}})
     w = _winds()[wind]
-    runs = [dataclasses.replace(r, scenario=dataclasses.replace(r.scenario, wind=w))
-            for r in runs]
+    runs = [_world(r, wind=w) for r in runs]
     jit.set_threads(min(2, numba.config.NUMBA_NUM_THREADS))
-    ref = engine.fly_batch(runs, name, dur, after_s=after, fused=False)
-    got = engine.fly_batch(runs, name, dur, after_s=after)
-    assert calls == [True]
-    _same(ref, got)
-    still = engine.fly_batch([dataclasses.replace(r, scenario=dataclasses.replace(
-        r.scenario, wind=WindConfig(kind="none"))) for r in runs], name, dur, after_s=after)
+    got = _both(runs, name, dur, after, calls)
+    still = engine.fly_batch([_world(r, wind=WindConfig(kind="none")) for r in runs], name, dur,
+                             after_s=after)
     assert (still.metrics["rms_position_error_m"] != got.metrics["rms_position_error_m"]).all()
 
 
