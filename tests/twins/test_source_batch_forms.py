@@ -153,11 +153,7 @@ class _NoTerms:
 def test_a_source_without_a_batched_form_is_flown_scalar(monkeypatch):
     import sitl.batch
 
-    real = sitl.batch.build_sources
-
-    def with_ramp(sc, rng):
-        return real(sc, rng)._replace(loads=_NoTerms())
-
-    monkeypatch.setattr(sitl.batch, "build_sources", with_ramp)
+    # BatchWorld builds each run's load source with build_loads (once per distinct table)
+    monkeypatch.setattr(sitl.batch, "build_loads", lambda cfg: _NoTerms())
     with pytest.raises(BatchUnsupported, match="loads: a ramp is not a sine"):
         BatchWorld([load_scenario("scenario2")], [load_true_vehicle()])
