@@ -1,5 +1,5 @@
 """The batched campaign flight compiled whole: one call flies a chunk of runs from a step to the
-end of the flight (the measurement, the law, the metrics, the loads and the RK4 step
+end of the flight (the measurement, the law, the metrics, the loads, the wind and the RK4 step
 of every step), so no Python runs between the steps and no thread waits for another at each one.
 
 ``experiments.campaign.engine.fly_batch`` flies the first step in Python (the law's initial
