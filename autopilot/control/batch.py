@@ -365,12 +365,6 @@ def vehicle_row_of(v: VehicleParams) -> np.ndarray:
         abs(det_c_eq35(v.weight_N, 0.0, 0.0, v.mass_kg, v.jxx_kg_m2, v.jyy_kg_m2, v.jzz_kg_m2)))
 
 
-def _rows_per_distinct(vehicles: Sequence[VehicleParams]) -> list[np.ndarray]:
-    """``[vehicle_row_of(v) for v in vehicles]``, one row made per distinct vehicle (the rows
-    are read only)."""
-    return per_distinct(vehicles, vehicle_row_of)
-
-
 @functools.lru_cache(maxsize=32)
 def _zoh_observer(gains: tuple, dt: float, chi_row: int, axes: int) -> ZohObserver:
     """``ZohObserver(gains, dt, chi_row, axes)``, made once per distinct arguments (its matrix
@@ -425,7 +419,7 @@ class BatchController:
         # the compiled update's constants: each vehicle's as the scalar Controller has them (one
         # row of controller_kernel.vehicle_row per distinct vehicle, the campaigns' runs share
         # their nominal one), the gains and observer matrices once
-        self._veh = np.array(_rows_per_distinct(vehicles))  # (N, 21)
+        self._veh = np.array(per_distinct(vehicles, vehicle_row_of))  # (N, 21)
         # the update in vectorised passes (module doc; False: one scalar update a run) and
         # its vehicle rows as columns
         self.passes = passes

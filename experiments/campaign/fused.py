@@ -124,7 +124,7 @@ def _rest(k, n, check_every, dt, ground_z, after_s, max_step, lag, has_loads, x,
     attitude ``eta``), ``BatchWorld.step`` (loads at t = k dt, RK4, the ground) and every
     ``check_every`` steps the divergence check (``engine._diverged_columns``); returns (x, xn)
     swapped when the world stepped. ``wc`` the world's constants and scratch,
-    ``ma`` the accumulator's arrays (:data:`_ACC` and a scratch row first)."""
+    ``ma`` the accumulator's arrays (``MetricAccumulator.ARRAYS`` after a scratch row)."""
     good, kc, cu, sc, zero3, fm, mm, lw, lph, lfb, lfa, lmb, lma, wd, wo = wc
     ct, band, last_out, e_last, e_next, prev_out, sum_e2, sum_ax2, max_e, max_ax, sum_y2, \
         max_y, min_cc, n_sat, n_sing = ma
@@ -274,9 +274,6 @@ def _cols(a: np.ndarray, lo: int, hi: int) -> np.ndarray:
     return np.ascontiguousarray(a[..., lo:hi])
 
 
-#: the MetricAccumulator arrays the compiled accumulator updates, in its argument order
-_ACC = ("band", "last_out", "e_last", "e_next", "prev_out", "sum_e2", "sum_ax2", "max_e",
-        "max_ax", "sum_y2", "max_y", "min_cc", "n_sat", "n_sing")
 
 
 class _Chunk:
@@ -300,7 +297,7 @@ class _Chunk:
                    _cols(nz.fe, lo, hi), _cols(nz.fw, lo, hi), _cols(nz.ref, lo, hi),
                    e((3, c)), e((12, c)))
         self.zeros = np.zeros((1, 12, c))
-        self.accs = tuple(_cols(getattr(acc, k), lo, hi) for k in _ACC)
+        self.accs = tuple(_cols(getattr(acc, k), lo, hi) for k in metrics.MetricAccumulator.ARRAYS)
         self.ma = (e(c),) + self.accs  # a scratch row for cos(phi) cos(theta) first
         self.crashed = world.crashed[lo:hi].copy()
         self.ground_k, self.div_k = np.zeros(c, dtype=np.int64), np.zeros(c, dtype=np.int64)
@@ -426,7 +423,7 @@ def fly_rest(k0: int, n: int, check_every: int, ctrl: BatchController | KernelBa
         lo, hi = ch.lo, ch.hi
         x[:, lo:hi] = ch.x
         crashed[lo:hi] = ch.crashed
-        for name, a in zip(_ACC, ch.accs, strict=True):
+        for name, a in zip(metrics.MetricAccumulator.ARRAYS, ch.accs, strict=True):
             getattr(acc, name)[..., lo:hi] = a
         for j in np.flatnonzero(ch.ground_k):
             reasons[lo + j] = f"hit the ground at t = {int(ch.ground_k[j]) * dt:.3f} s"

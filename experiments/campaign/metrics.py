@@ -62,6 +62,11 @@ _accumulate = jit.batch_loop(_accumulate)
 class MetricAccumulator:
     """``tracking_metrics`` of N runs from one sample per step (module doc)."""
 
+    #: the running arrays :func:`_accumulate` updates, in its argument order (the compiled
+    #: flight of ``experiments.campaign.fused`` hands a chunk's columns of them)
+    ARRAYS = ("band", "last_out", "e_last", "e_next", "prev_out", "sum_e2", "sum_ax2", "max_e",
+              "max_ax", "sum_y2", "max_y", "min_cc", "n_sat", "n_sing")
+
     def __init__(self, n_runs: int, n_steps: int, dt: float, ref_p0: np.ndarray,
                  after_s: float = 10.0) -> None:
         self.n, self.steps, self.dt, self.after_s = n_runs, n_steps, dt, after_s
@@ -89,10 +94,8 @@ class MetricAccumulator:
             self.n_win += 1
         _accumulate(np.ascontiguousarray(p), k, window, np.asarray(p_d, dtype=np.float64),
                     np.ascontiguousarray(psi), float(psi_d), np.ascontiguousarray(cos_tilt),
-                    saturated, singular, self.max_step, self.band, self.last_out,
-                    self.e_last, self.e_next, self.prev_out, self.sum_e2, self.sum_ax2,
-                    self.max_e, self.max_ax, self.sum_y2, self.max_y, self.min_cc, self.n_sat,
-                    self.n_sing)
+                    saturated, singular, self.max_step,
+                    *[getattr(self, a) for a in self.ARRAYS])
 
     def update_reference(self, k: int, p: np.ndarray, p_d, psi: np.ndarray, psi_d: float,
                          cos_tilt: np.ndarray, saturated: np.ndarray, singular: np.ndarray
