@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from glmav import jit
+from glmav import angle_kernel, jit
 from glmav.mav import hil_kernel
 from sitl import model_kernel
 from sitl.sensors import (
@@ -67,7 +67,7 @@ def params(noise, suite, home, fields: int, k: tuple) -> np.ndarray:
 
 def _wrap_pi(angle):
     """``glmav.frames.wrap_pi`` (C fmod: exact, so any correct one)."""
-    a = np.fmod(angle + _PI, _TWO_PI)
+    a = angle_kernel.fmod_two_pi(angle + _PI)
     if a <= 0.0:
         a += _TWO_PI
     return a - _PI

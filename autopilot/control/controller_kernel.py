@@ -37,7 +37,7 @@ import math
 
 import numpy as np
 
-from glmav import jit
+from glmav import angle_kernel, jit
 
 #: vehicle_row layout (nominal vehicle; the allocation's constants from Allocator)
 VEHICLE_FIELDS = ("m", "g", "jx", "jy", "jz", "m3", "det_hover", "tz_lo", "tz_hi", "s", "a",
@@ -261,7 +261,7 @@ def _angles(eta, psi_d):
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(theta), math.sin(theta)
     cps, sps = math.cos(psi), math.sin(psi)
-    return True, (cf, sf, ct, st, cps, sps, np.fmod(wrap_arg, 2.0 * math.pi))  # as math.fmod
+    return True, (cf, sf, ct, st, cps, sps, angle_kernel.fmod_two_pi(wrap_arg))  # as math.fmod
 
 
 def _errors(tr, p, v, eta, w, tz, obs, refp, refpsi, veh, gk):

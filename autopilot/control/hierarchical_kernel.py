@@ -32,7 +32,7 @@ import numpy as np
 from numba import prange
 
 from autopilot.control import controller_kernel, flatness_kernel
-from glmav import jit
+from glmav import angle_kernel, jit
 
 #: vehicle_row layout: controller_kernel.VEHICLE_FIELDS (the allocation reads 9..20), then the
 #: law's minimum vertical thrust thrust_min_ratio m g (N)
@@ -171,7 +171,7 @@ def update(p, v, eta, w, est, refp, refpsi, veh, gk):
     dphi = wx + (sf * wy + cf * wz) * math.tan(theta)
     dth = cf * wy - sf * wz
     dpsi = (sf * wy + cf * wz) / ct
-    a_ = np.fmod(wrap_arg, 2.0 * math.pi)  # wrap_pi; exact, as math.fmod
+    a_ = angle_kernel.fmod_two_pi(wrap_arg)  # wrap_pi; exact, as math.fmod
     if a_ <= 0.0:
         a_ += 2.0 * math.pi
     epsi = a_ - math.pi

@@ -33,7 +33,7 @@ from numba import prange
 from autopilot.control import controller_kernel as ck
 from autopilot.control import flatness_kernel as fk
 from autopilot.control import hierarchical_kernel as hk
-from glmav import jit
+from glmav import angle_kernel, jit
 
 #: appended to controller_kernel.vehicle_row: min thrust (N), the drag constants of
 #: se3.still_air_drag_ned (rho/2 S C per body axis) and its downwash speed V_r at hover thrust
@@ -121,7 +121,7 @@ def update(p, v, eta, w, x, refp, refpsi, veh, gk):
         dwd0, dwd1, dwd2 = fs[7][0], fs[7][1], fs[7][2]
         wd0, wd1, wd2 = fs[6][0], fs[6][1], fs[6][2]
     # wrap_pi(psi_d - psi)
-    wa = np.fmod(wrap_arg, 2.0 * math.pi)
+    wa = angle_kernel.fmod_two_pi(wrap_arg)
     if wa <= 0.0:
         wa += 2.0 * math.pi
     dpsi = wa - math.pi

@@ -12,15 +12,15 @@ import numpy as np
 from numba import prange
 
 from gcs_tools.logs.metrics import SETTLING_BAND
-from glmav import jit
+from glmav import angle_kernel, jit
 
 
 def _accumulate(p, k, window, p_d, psi, psi_d, cos_tilt, saturated, singular, max_step, band,
                 last_out, e_last, e_next, prev_out, sum_e2, sum_ax2, max_e, max_ax, sum_y2,
                 max_y, min_cc, n_sat, n_sing):
     """:meth:`MetricAccumulator.update_reference` for every run (column), its numpy
-    operations written per run in their order (np.maximum, np.fmax, np.fmin, np.clip and
-    np.mod spelt out with their NaN rules), so the same bits
+    operations written per run in their order (np.maximum, np.fmax, np.fmin and np.clip spelt
+    out with their NaN rules, np.mod as ``glmav.angle_kernel.mod_two_pi``), so the same bits
     (tests/experiments/test_campaign_metrics.py)."""
     for i in prange(p.shape[1]):
         e0, e1, e2 = p[0, i] - p_d[0], p[1, i] - p_d[1], p[2, i] - p_d[2]
@@ -43,7 +43,7 @@ def _accumulate(p, k, window, p_d, psi, psi_d, cos_tilt, saturated, singular, ma
             max_ax[0, i] = np.fmax(max_ax[0, i], abs(e0))
             max_ax[1, i] = np.fmax(max_ax[1, i], abs(e1))
             max_ax[2, i] = np.fmax(max_ax[2, i], abs(e2))
-            ye = np.pi - np.mod(np.pi - (psi[i] - psi_d), 2.0 * np.pi)
+            ye = np.pi - angle_kernel.mod_two_pi(np.pi - (psi[i] - psi_d))  # as np.mod
             sum_y2[i] += ye * ye
             max_y[i] = np.fmax(max_y[i], abs(ye))
         c = cos_tilt[i]
