@@ -11,9 +11,9 @@ copy of the flight, :func:`_law_flight`), the world's wind is made of the stacke
 trajectory is recorded. With measurement noise the flight goes a block of the noise's draws at a
 time (:func:`_segments`): the normals are drawn in Python between the calls, from each run's own
 generator in the per-step loop's order (:func:`_draws`). The chunks (:data:`CHUNK_RUNS` runs:
-a chunk's state stays in a core's L2 cache through a step) are spread over as many Python
-threads as the calling thread has numba threads (``glmav.jit.set_threads``): the compiled call
-releases the GIL.
+a chunk's state stays in a core's L2 cache through a step; smaller ones last, :func:`chunk_bounds`)
+are spread over as many Python threads as the calling thread has numba threads
+(``glmav.jit.set_threads``): the compiled call releases the GIL.
 
 Every piece is the per-step loop's own compiled code, called per chunk in the same order:
 ``sitl.batch``'s measurement and RK4 span, ``sitl.loads``' Eq. 47 loop,
@@ -47,6 +47,11 @@ from sitl.wind import StackedConstant, StackedGust, StackedSeries
 #: and a batch makes enough chunks for the threads to share them evenly when one core is
 #: slowed by other work (measured against 64 and 256: bench_campaign's batch sizes)
 CHUNK_RUNS = 128
+#: runs of each of the chunks a flight on several threads ends with: the chunks' times differ
+#: (another tenant slows one core), and a thread that runs out of chunks waits for the other's
+#: last one, half a chunk on average; half-size chunks at the end halve that wait (64 runs fly
+#: within a few % of 128 a run-step, 32 ~25 % slower)
+TAIL_RUNS = 64
 
 _measure = world_batch._measure.serial
 _rk4_span = world_batch._rk4_span
@@ -270,6 +275,15 @@ def _law_flight(kernel):
     return f
 
 
+def chunk_bounds(runs: int, threads: int) -> list[tuple[int, int]]:
+    """The chunks' run ranges (lo, hi), in the order the threads take them: CHUNK_RUNS runs each,
+    and on several threads the last 2 x threads chunks TAIL_RUNS each (:data:`TAIL_RUNS`)."""
+    tail = min(runs, 2 * threads * TAIL_RUNS) if threads > 1 else 0
+    head = runs - tail
+    return ([(lo, min(head, lo + CHUNK_RUNS)) for lo in range(0, head, CHUNK_RUNS)]
+            + [(lo, min(runs, lo + TAIL_RUNS)) for lo in range(head, runs, TAIL_RUNS)])
+
+
 def _cols(a: np.ndarray, lo: int, hi: int) -> np.ndarray:
     return np.ascontiguousarray(a[..., lo:hi])
 
@@ -391,10 +405,10 @@ def fly_rest(k0: int, n: int, check_every: int, ctrl: BatchController | KernelBa
     ``acc`` and ``reasons`` as the per-step loop would; False when a run's update was declined
     or a call raised (the world's noise may have drawn ahead): the caller flies the batch again
     by the per-step loop."""
-    nr = world.n
-    chunks = [_Chunk(ctrl, state, world, acc, good, lo, min(nr, lo + CHUNK_RUNS))
-              for lo in range(0, nr, CHUNK_RUNS)]
-    threads = min(numba.get_num_threads(), len(chunks))
+    threads = numba.get_num_threads()
+    chunks = [_Chunk(ctrl, state, world, acc, good, lo, hi)
+              for lo, hi in chunk_bounds(world.n, threads)]
+    threads = min(threads, len(chunks))
     pool = ThreadPoolExecutor(threads) if threads > 1 else None
     try:
         for a, b in _segments(k0, n, world.noise):

@@ -96,12 +96,30 @@ def test_sampled_scenario2_the_same_bits(name, chunk, threads, calls, monkeypatc
                                          restore_threads):
     if threads > numba.config.NUMBA_NUM_THREADS:
         pytest.skip("one CPU")
-    monkeypatch.setattr(fused, "CHUNK_RUNS", chunk)  # 21 runs: chunks of 8, 8 and 5
+    # 21 runs: on one thread chunks of 256 (one chunk); on two chunks of 5, then of 4 (the tail)
+    monkeypatch.setattr(fused, "CHUNK_RUNS", chunk)
+    monkeypatch.setattr(fused, "TAIL_RUNS", chunk // 2)
     runs, dur, after = _runs(SAMPLED)
     jit.set_threads(threads)
     got = _both(runs, name, dur, after, calls)
     assert np.isfinite(got.metrics["rms_position_error_m"]).all()
     assert not got.crashed.any()
+
+
+@pytest.mark.parametrize("runs, threads, want", [
+    (1024, 1, [128] * 8),
+    (1024, 2, [128] * 6 + [64] * 4),
+    (1000, 2, [128] * 5 + [104] + [64] * 4),  # the head's last chunk takes the remainder
+    (300, 4, [64] * 4 + [44]),  # fewer runs than the tail: all in tail chunks
+    (100, 1, [100]),
+    (0, 2, []),
+])
+def test_chunk_bounds_cover_every_run_once_smaller_ones_last(runs, threads, want):
+    b = fused.chunk_bounds(runs, threads)
+    assert [hi - lo for lo, hi in b] == want
+    his = [hi for _, hi in b]
+    assert [lo for lo, _ in b] == ([0] + his[:-1] if b else [])  # contiguous, in order
+    assert (his[-1] if b else 0) == runs
 
 
 def test_runs_flown_into_the_ground_the_same_bits(calls):
@@ -145,6 +163,7 @@ def test_measurement_noise_the_same_bits(name, calls, monkeypatch, restore_threa
     """Runs with and without noise in one batch, over several of the noise's blocks of draws
     (the compiled calls take a block at a time), in chunks that split the noisy runs."""
     monkeypatch.setattr(fused, "CHUNK_RUNS", 4)
+    monkeypatch.setattr(fused, "TAIL_RUNS", 2)
     runs, dur, after = _runs(SAMPLED)
     runs = [_noise(r, 0.004 * (i % 3)) for i, r in enumerate(runs[:10])]
     jit.set_threads(min(2, numba.config.NUMBA_NUM_THREADS))
@@ -174,6 +193,7 @@ def _winds():
 @pytest.mark.parametrize("name", ["robust", "pid"])
 def test_wind_the_same_bits(name, wind, calls, monkeypatch, restore_threads):
     monkeypatch.setattr(fused, "CHUNK_RUNS", 4)
+    monkeypatch.setattr(fused, "TAIL_RUNS", 2)
     runs, dur, after = _runs({**SAMPLED, "campaign": {**SAMPLED["campaign"], "samples": 6}})
     w = _winds()[wind]
     runs = [_world(r, wind=w) for r in runs]
