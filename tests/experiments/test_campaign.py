@@ -295,24 +295,50 @@ def test_cli_outputs_and_replay_reproduces_the_row(tmp_path, capsys):
     assert cli.main(["--replay", str(replay), "--controller", "robust"]) == 0
 
 
-def test_ctrl_c_keeps_finished_rows(tmp_path, monkeypatch):
-    p = tmp_path / "spec.toml"
-    p.write_text('[campaign]\ncontrollers = ["robust"]\nscenario = "scenario1"\nsamples = 6\n'
-                 'seed = 2\nduration_s = 0.2\nafter_s = 0.1\nchunk_runs = 2\n')
-    real = runner.run_chunk
-    calls = []
+_CTRL_C_SPEC = ('[campaign]\ncontrollers = ["robust"]\nscenario = "scenario1"\nsamples = 6\n'
+                'seed = 2\nduration_s = 0.2\nafter_s = 0.1\nchunk_runs = 2\n')
 
-    def interrupted(*a, **k):
-        calls.append(1)
-        if len(calls) == 2:
+
+def _interrupt_at_chunk(monkeypatch, first_run: int) -> None:
+    """Ctrl-C while the chunk that starts at ``first_run`` flies: keyed by the chunk, not
+    by the order of calls, which on the pool's threads is the scheduler's."""
+    real = runner.run_chunk
+
+    def interrupted(spec, idx, *a, **k):
+        if int(idx[0]) == first_run:
             raise KeyboardInterrupt
-        return real(*a, **k)
+        return real(spec, idx, *a, **k)
 
     monkeypatch.setattr(runner, "run_chunk", interrupted)
+
+
+def test_ctrl_c_keeps_finished_rows(tmp_path, monkeypatch):
+    p = tmp_path / "spec.toml"
+    p.write_text(_CTRL_C_SPEC)
+    _interrupt_at_chunk(monkeypatch, 2)
     out = tmp_path / "out"
-    assert cli.main([str(p), "--out", str(out), "--no-dask"]) == 130
+    assert cli.main([str(p), "--out", str(out), "--no-dask", "--jobs", "1"]) == 130
     rows = read_table_csv(out / "runs.csv")
     assert [r["run"] for r in rows] == ["0", "1"]
+
+
+def test_ctrl_c_on_threads_keeps_every_finished_chunk(tmp_path, monkeypatch):
+    """Two chunks at once: the pool takes chunks in order, so the first is flying or done when
+    the second is interrupted and its rows are kept; the third may or may not have started, and
+    is kept whole or not at all; the kept rows are the uninterrupted campaign's."""
+    p = tmp_path / "spec.toml"
+    p.write_text(_CTRL_C_SPEC)
+    full = tmp_path / "full"
+    assert cli.main([str(p), "--out", str(full), "--no-dask", "--jobs", "1"]) == 0
+    want = {r["run"]: r for r in read_table_csv(full / "runs.csv")}
+    _interrupt_at_chunk(monkeypatch, 2)
+    out = tmp_path / "out"
+    assert cli.main([str(p), "--out", str(out), "--no-dask", "--jobs", "2"]) == 130
+    rows = read_table_csv(out / "runs.csv")
+    runs = [r["run"] for r in rows]
+    assert runs in (["0", "1"], ["0", "1", "4", "5"])
+    for r in rows:
+        assert r == want[r["run"]]
 
 
 def test_sweep_stops_when_every_controller_fails(tmp_path):
