@@ -17,7 +17,9 @@ Prints seven tables (each rate the median of three chunks, with [min-max]):
 4. resident memory: the peak RSS of this process flying campaigns of 1 000 and 100 000 very
    short runs in chunks (the run table plus one chunk in flight), and the table's own size;
 5. every registered law batched (``autopilot.control.registry.build_batch``): its best batch
-   size's rate on one thread and on every thread;
+   size's rate on one thread and on every thread, with the sitting's two-core scaling before and
+   after (:func:`core_scaling`: two threads of a compiled floating-point loop against one, 2.0
+   on two free cores; on this VM it read 1.7-2.1x, as the host's other tenants allow);
 6. where one thread's CPU goes in each law's flight (``perf`` samples: libm, the compiled
    kernels, the interpreter and numpy between them, the OS), when perf is installed.
 
@@ -31,6 +33,7 @@ from __future__ import annotations
 import argparse
 import resource
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numba
 import numpy as np
@@ -139,13 +142,44 @@ def table_fused(batch: int, budget: float, names=("robust", "leso"), reps=3) -> 
     jit.set_threads(None)
 
 
+def _spin(n: int) -> float:
+    """n steps of eight independent multiply-add chains: the core's floating-point throughput
+    (no memory, no libm), which a second thread on a shared physical core does not double."""
+    a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = 0.5
+    for _ in range(n):
+        a0, a1, a2, a3 = a0 * 0.999999 + 1e-7, a1 * 0.999998 + 1e-7, a2 * 0.999997 + 1e-7, \
+            a3 * 0.999996 + 1e-7
+        a4, a5, a6, a7 = a4 * 0.999995 + 1e-7, a5 * 0.999994 + 1e-7, a6 * 0.999993 + 1e-7, \
+            a7 * 0.999992 + 1e-7
+    return a0 + a1 + a2 + a3 + a4 + a5 + a6 + a7
+
+
+_spin = jit.njit(_spin)
+
+
+def core_scaling(n: int = 100_000_000) -> float:
+    """How much of a second core this process gets right now: two threads' rate of
+    :func:`_spin` over one thread's (2.0 on two free cores; less while the host's other tenants
+    take a core). The campaign's two-thread figures are read against it."""
+    _spin(10)
+    t = time.perf_counter()
+    _spin(n)
+    one = n / (time.perf_counter() - t)
+    with ThreadPoolExecutor(2) as pool:  # the compiled call releases the GIL
+        t = time.perf_counter()
+        list(pool.map(_spin, (n, n)))
+        two = 2 * n / (time.perf_counter() - t)
+    return two / one
+
+
 def table_laws(sizes, budget, reps=3) -> None:
     """Every registered law batched: the best batch size's vehicle-steps/s on one thread and on
     all (median of ``reps`` chunks, [min-max]; the chunk's setup included, and the time loop
     alone), against the targets."""
     names = registry.names()
     print(f"\n5. every law batched (Scenario 2, sampled vehicle; best of batch sizes {sizes}, "
-          f"~{budget:,.0f} vehicle-steps a chunk; median [min-max] of {reps})")
+          f"~{budget:,.0f} vehicle-steps a chunk; median [min-max] of {reps}; the sitting's "
+          f"two cores: {core_scaling():.2f}x one on a compiled floating-point loop)")
     print(f"{'law':>7} {'threads':>7} {'batch':>6} {'steps':>6} {'vehicle-steps/s':>30} "
           f"{'loop only':>12}")
     for name in names:
@@ -164,6 +198,7 @@ def table_laws(sizes, budget, reps=3) -> None:
             print(f"{name:>7} {nt:>7} {b:>6} {n:>6} {_spread([r[2] for r in rs]):>30} "
                   f"{loop:>12,.0f}", flush=True)
     jit.set_threads(None)
+    print(f"the sitting's two cores after: {core_scaling():.2f}x one")
     print("targets: every law >= 1 M (best batch); robust >= 2 M on one thread, >= 4 M on two; "
           "every law >= 2 M on two")
 
