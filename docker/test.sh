@@ -95,6 +95,17 @@ if docker info >/dev/null 2>&1 && command -v docker-compose >/dev/null; then
   done
 fi
 if [ -z "$base" ]; then
+  # A machine restored from a snapshot keeps dockerd's pid file while no dockerd runs; once the
+  # pid is reused (by a kernel thread, say) dockerd refuses to start ("pid file found"). A pid
+  # file whose process is not a dockerd is stale: remove it so that the engine can start.
+  pidf=/var/run/docker.pid
+  if ! docker info >/dev/null 2>&1 && [ -f "$pidf" ]; then
+    old=$(tr -cd '0-9' <"$pidf")
+    if [ -z "$old" ] || [ "$(ps -p "$old" -o comm= 2>/dev/null)" != dockerd ]; then
+      say "removing a stale $pidf (pid ${old:-none} is not a dockerd)"
+      rm -f "$pidf" || die "docker engine (cannot remove the stale $pidf)"
+    fi
+  fi
   engine=${GLMAV_DOCKER_ENGINE:-$root/../shared/ci/docker-engine.sh}
   [ -f "$engine" ] || { say "no Docker engine and no $engine"; die "docker engine"; }
   say "getting an engine and a base image with $engine ..."
