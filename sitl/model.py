@@ -447,19 +447,22 @@ def rk4_step(t: float, x: Sequence[float], u: ActuatorCommand,
     return forms(kernel).step(x, c, u, env, dt)
 
 
+def _check_rotor_step(inv_tau: float, tau: float, dt: float) -> None:
+    """The rule of both checks below: RK4 needs dt <= 2.5 tau (1 / tau = 0: no rotor lag)."""
+    if inv_tau * dt > _MAX_DT_OVER_TAU:
+        raise ValueError(f"dt = {dt} s is too long for rotor_time_constant_s = {tau} s")
+
+
 def check_step_size(c: ModelConstants, dt: float) -> None:
     """Raise ValueError if ``dt`` is too long for the rotor lag (RK4 needs dt <= 2.5 tau)."""
-    if c.inv_tau * dt > _MAX_DT_OVER_TAU:
-        raise ValueError(f"dt = {dt} s is too long for rotor_time_constant_s = {c.tau_s} s")
+    _check_rotor_step(c.inv_tau, c.tau_s, dt)
 
 
 def check_vehicle_step_size(p: VehicleParams, dt: float) -> None:
     """``check_step_size(model_constants(p), dt)`` without building the constants (the same
-    1 / tau as :meth:`ModelConstants.from_params`, the same message)."""
+    1 / tau as :meth:`ModelConstants.from_params`)."""
     tau = p.rotor_time_constant_s
-    inv_tau = 1.0 / tau if tau > 0.0 else 0.0
-    if inv_tau * dt > _MAX_DT_OVER_TAU:
-        raise ValueError(f"dt = {dt} s is too long for rotor_time_constant_s = {tau} s")
+    _check_rotor_step(1.0 / tau if tau > 0.0 else 0.0, tau, dt)
 
 
 def specific_force_frd(x: Sequence[float], u: ActuatorCommand,
