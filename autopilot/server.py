@@ -33,11 +33,13 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime as _dt
+import math
 import select
 import sys
 import time
 from pathlib import Path
 
+from autopilot import lockstep, lockstep_loop
 from autopilot.commander.events import NOTICE, WARNING
 from autopilot.commander.launch import LaunchSequence
 from autopilot.commander.modes import FlightManager
@@ -54,6 +56,7 @@ from autopilot.vehicle import load_nominal_vehicle
 from glmav import process_args
 from glmav.config import ConfigError
 from glmav.home import with_home
+from glmav.mav import socket_kernel
 from glmav.mav.codec import StreamParser
 from glmav.mav.connection import SysidInUse
 from glmav.mav.links import API_REMOTE_PORT, GCS_REMOTE_PORT, LinkClosed
@@ -73,6 +76,11 @@ GCS_POLL_S = 0.002  # zenoh sim link: how often the ground-station links are loo
 # (the ground-station links are looked at between steps, every GCS_POLL_S of wall time; a
 # silence this long goes back to the poll on every link, which wakes on ground-station data)
 FLOW_WAIT_S = 0.002
+# the same for the compiled steps (autopilot.lockstep): a paced simulator's pause between its
+# bursts of steps (its lead, 4 ms by default) passes within one receive instead of a wake-up
+# every 2 ms; the links are still looked at every GCS_POLL_S while steps come, and every
+# STEADY_WAIT_S in a pause shorter than --link-timeout
+STEADY_WAIT_S = 0.02
 
 
 class SimLinkClient:
@@ -93,6 +101,9 @@ class SimLinkClient:
         self.stalls = 0  # silences of more than link_timeout_s that the simulator waited out
         self.failsafes = 0  # silences it did not wait out (it ran on): link failsafe
         self._next_gcs_poll = 0.0
+        # the steady steps served by one compiled call (autopilot.lockstep_loop) where they
+        # can be; False: every step through handle_bytes (the reference)
+        self.compiled_loop = lockstep.AVAILABLE and core._receive is not None
 
     def _connect(self):
         announced = False
@@ -131,6 +142,8 @@ class SimLinkClient:
             time.sleep(seconds)
 
     def run(self) -> None:
+        if self.compiled_loop:
+            lockstep_loop.load()  # before the link is up: no step waits for numba
         while True:
             stream = self._connect()
             self.parser = stream.parser
@@ -168,6 +181,9 @@ class SimLinkClient:
         # TCP without busy-polling: while the steps flow, the next one is awaited by one
         # blocking receive (one system call instead of poll + recv)
         flow = poller is not None and self.spin_s == 0.0
+        steps = (lockstep.SocketSteps(core, self.gcs, stream.stream, stream.parser,
+                                      STEADY_WAIT_S, gcs_fds, GCS_POLL_S)
+                 if flow and self.compiled_loop and isinstance(stream, TcpSimStream) else None)
         flowing = False
         next_gcs = 0.0
         last_rx = time.monotonic()
@@ -181,7 +197,8 @@ class SimLinkClient:
                 # the steps flow: the iterations of this loop that find the next step's frames,
                 # with the branches they take only (the same calls in the same order), until a
                 # receive finds none
-                last_rx, next_gcs = self._flow(stream, core, gcs, gcs_poller, last_rx, next_gcs)
+                last_rx, next_gcs = self._flow(stream, core, gcs, gcs_poller, last_rx, next_gcs,
+                                               steps, self.link_timeout_s)
                 flowing = False
                 got = None
             if stalled:  # what the next frames find (the core changes only in recv_step)
@@ -249,21 +266,59 @@ class SimLinkClient:
                 self.gcs.tick_wall(now)
 
     @staticmethod
-    def _flow(stream, core, gcs, gcs_poller, last_rx: float, next_gcs: float
-              ) -> tuple[float, float]:
+    def _flow(stream, core, gcs, gcs_poller, last_rx: float, next_gcs: float, steps=None,
+              quiet_s: float = 0.0) -> tuple[float, float]:
         """``_serve``'s loop while the steps flow (TCP, no busy-poll; not silent, not stalled):
         wait for the next step with one blocking receive, answer, tick the telemetry, look at
         the ground-station links every GCS_POLL_S. Returns (the last receive's time, the next
         ground-station look) when a receive finds no frames, to the loop that polls every link
-        (LinkClosed passes through)."""
+        (LinkClosed passes through). ``steps``: an ``autopilot.lockstep.SocketSteps`` on the
+        stream, which serves the steps it can in one compiled call (the same receives, answers
+        and objects; the step it stops at comes here with its bytes), or None. With it, a
+        receive that finds nothing within less than ``quiet_s`` of the last step (a paced
+        simulator's pause between its bursts of steps) looks at the ground-station links and
+        waits on, in the compiled call: its next step is not the Python route's first."""
         recv_step, send, monotonic = stream.recv_step, stream.send, time.monotonic
+        ll = lockstep_loop
         while True:
-            n_frames, reply = recv_step(core, 0.0, FLOW_WAIT_S)
-            if not n_frames:
-                return last_rx, next_gcs
-            now = monotonic()
-            gcs_ready = False
-            if gcs_poller is not None and now >= next_gcs:
+            looked = None  # the compiled call's look at the ground-station links, if it made one
+            if steps is not None and steps.ready(next_gcs if gcs_poller is not None
+                                                 else math.inf):
+                code = steps.run()
+                if steps.sync():
+                    last_rx = float(steps.G[ll.G_LAST_RX])
+                if gcs_poller is not None:  # the looks the call made
+                    next_gcs = float(steps.G[ll.G_NEXT_POLL])
+                if code == ll.TICKED:  # the step answered: its telemetry, maybe the links
+                    now, reply = last_rx, b""
+                    looked = bool(steps.I[ll.I_GCS_READY]) and gcs_poller is not None
+                elif code == ll.SENT_PART:  # answered in part: the rest queued, as send does
+                    steps.tcp.keep(steps.unsent())
+                    now, reply = last_rx, b""
+                elif code == ll.HANDOFF:  # the step not taken: the Python route's
+                    n_frames, reply = core.handle_bytes(stream.parser, steps.received())
+                    if not n_frames:
+                        return last_rx, next_gcs
+                    now = float(steps.G[ll.G_NOW])
+                else:
+                    # LinkClosed where the Python route raises it
+                    socket_kernel.check_link(code, int(steps.I[ll.I_ERRNO]))
+                    if code == ll.NO_DATA:
+                        now = monotonic()
+                        if now - last_rx >= quiet_s:
+                            return last_rx, next_gcs
+                        if gcs_poller is not None and now >= next_gcs:
+                            next_gcs = now + GCS_POLL_S
+                            if gcs_poller.poll(0):
+                                gcs.poll_wall(now)
+                    continue  # INTERRUPTED: its handler ran
+            else:
+                n_frames, reply = recv_step(core, 0.0, FLOW_WAIT_S)
+                if not n_frames:
+                    return last_rx, next_gcs
+                now = monotonic()
+            gcs_ready = bool(looked)
+            if looked is None and gcs_poller is not None and now >= next_gcs:
                 next_gcs = now + GCS_POLL_S
                 gcs_ready = bool(gcs_poller.poll(0))
             if reply:

@@ -18,11 +18,16 @@ served flights equal to it.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from glmav.mav.codec import REGISTRY, StreamParser
+from glmav.mav.links import DONTWAIT, RECV_SIZE
+from glmav.mav.socket_kernel import timespec
 from glmav.signals import ActuatorCommand
 from sitl import lockstep_kernel as lk
+from sitl import lockstep_loop
 from sitl.loads import SineLoads
 from sitl.runtime import SimCore
 from sitl.wire import SimWire
@@ -82,6 +87,7 @@ class FusedStep:
         self._args: tuple = ()
         self._kernel = lk.step
         lk.load(self._p)  # compile now, not in a step
+        lockstep_loop.load(F, I, self.out)  # and the loop that serves these steps on a socket
 
     def bind(self, parser: StreamParser) -> bool:
         """Serve the connection whose answers ``parser`` reads (its counters); False, and not
@@ -139,9 +145,56 @@ class FusedStep:
         self.commit()
         if end == lk.DECLINED:
             return None
-        frames = self.wire.step_frames(self.core)  # STEPPED: the Python route's frames
+        return self.stepped_frames()
+
+    def stepped_frames(self) -> bytes:
+        """After a step the kernel took but left its frames to the Python route (STEPPED,
+        committed): those frames, the arrays loaded again."""
+        frames = self.wire.step_frames(self.core)
         self.load()
         return frames
+
+    def socket_steps(self, tcp, room: int) -> SocketSteps | None:
+        """:class:`SocketSteps` on ``tcp`` (a ``glmav.mav.links.TcpStream``) keeping up to
+        ``room`` latencies a call, or None where the compiled loop is not available (not
+        Linux, not a real socket)."""
+        if not lockstep_loop.AVAILABLE or getattr(tcp, "sock", None) is None:
+            return None
+        return SocketSteps(self, tcp, room)
+
+
+class SocketSteps:
+    """:class:`FusedStep`'s steps served on a TCP stream by ``sitl.lockstep_loop.serve`` (its
+    module doc): :meth:`run` takes steps until one the Python loop takes, and says which."""
+
+    def __init__(self, fused: FusedStep, tcp, room: int) -> None:
+        self.fused, self.tcp = fused, tcp
+        self.inbuf = np.empty(RECV_SIZE, np.uint8)
+        self.lat = np.empty(room)  # the latencies of a call's steps
+        self.S = np.zeros(lockstep_loop.S_SIZE)
+        self._ts = timespec()
+        self._pace = np.zeros(4)
+
+    def run(self, room: int, end_t: float, t_sent: float, last: float | None, pacer) -> int:
+        """Steps while the flight is before ``end_t``, at most ``room`` (no more than the
+        room it was made with): the code of what stopped them (``sitl.lockstep_loop``). The
+        stamps go in: ``t_sent`` of the last send, ``last`` of the last lockstep receive
+        (None: none yet); ``pacer``: the server's ``sitl.pacer.Pacer`` (its rule is checked in
+        the loop). The socket is the stream's, blocking with its SO_RCVTIMEO
+        (``TcpStream.arm_wait``)."""
+        p = self._pace
+        p[0], p[1], p[2], p[3] = pacer.speed, pacer.t0_sim, pacer.t0_wall, pacer.lead_s
+        S = self.S
+        S[lockstep_loop.S_SENT_T] = t_sent
+        S[lockstep_loop.S_LAST_T] = math.nan if last is None else last
+        S[lockstep_loop.S_WALL] = S[lockstep_loop.S_TIMED] = 0.0
+        F, I, zm, zs, out = self.fused._args  # noqa: E741
+        return lockstep_loop.serve(self.tcp.fileno(), DONTWAIT, F, I, zm, zs, out, self.inbuf,
+                                   self.lat[:room], S, self._ts, end_t, p)
+
+    def received(self) -> bytes:
+        """The bytes of the receive a DECLINED or STEPPED stop was at."""
+        return self.inbuf[:int(self.S[lockstep_loop.S_BYTES])].tobytes()
 
 
 def load_kernel() -> None:

@@ -39,6 +39,12 @@ class Pacer:
         self._clock, self._sleep = clock, sleep
         self.reset(0.0)
 
+    @property
+    def on_perf_counter(self) -> bool:
+        """The clock is ``time.perf_counter`` (CLOCK_MONOTONIC: what a compiled loop that
+        checks this pacer's rule reads, ``glmav.mav.socket_kernel.now_s``)."""
+        return self._clock is time.perf_counter
+
     def reset(self, t_sim: float) -> None:
         """Take ``t_sim`` as now (after a stall or a wait: no catching up on it)."""
         self.t0_sim, self.t0_wall = t_sim, self._clock()

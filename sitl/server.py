@@ -52,12 +52,15 @@ from glmav import jit, process_args
 from glmav.config import ConfigError
 from glmav.histogram import LogHistogram
 from glmav.home import with_home
+from glmav.mav import socket_kernel
 from glmav.mav.codec import StreamParser
 from glmav.mav.connection import SysidInUse
 from glmav.mav.links import LinkClosed
 from glmav.mav.simlink import TcpSimStream, ZenohSimEnd, sim_link_spec, sim_listener
 from glmav.process import Stop, pair_on_one_cpu, settle_for_lockstep, stop_on_signals
+from sitl import lockstep_loop
 from sitl.lockstep import FusedStep, fused_why_not
+from sitl.lockstep_loop import S_LAST_T, S_SENT_T, S_STEPS, S_TIMED, S_WALL
 from sitl.pacer import PACE_LEAD_S, Pacer
 from sitl.runtime import SimCore
 from sitl.scenario import load_scenario
@@ -93,6 +96,9 @@ class SimServer:
         self.core, self.wire, self.server = core, wire, server
         self.kernel = jit.choose(kernel, why_not=fused_why_not(core, wire))
         self.fused = FusedStep(core, wire) if self.kernel == "compiled" else None
+        # on a real socket: the fused steps many a compiled call (sitl.lockstep_loop), paced
+        # or not; False: one a call, Python between (the same bytes and stamps)
+        self.compiled_loop = self.fused is not None
         self.pacer = Pacer(speed, pace_lead_s)
         self.duration_s = duration_s
         self.timeout_s = actuator_timeout_s
@@ -324,8 +330,12 @@ class SimServer:
         """The lockstep steps that ``fused`` takes, each one blocking receive on the TCP stream
         ``tcp``, one compiled call and one send, until the run is done or a step it declines
         (its bytes, or b"" when none came within ``block`` s, go back to
-        :meth:`run_lockstep` with the time the last frames were sent). The core, the wire,
-        the parser and the server's counters are written back however it ends."""
+        :meth:`run_lockstep` with the time the last frames were sent). On a real socket the
+        steps run in compiled calls of many steps each (``sitl.lockstep_loop``: the same
+        calls, bytes and stamps, the pacer's rule; :meth:`_socket_steps` takes what they stop
+        at; a step that leads the wall clock too far is sent here after the pacer's sleep).
+        The core, the wire, the parser and the server's counters are written back however it
+        ends."""
         recv, send, advance = tcp.recv_wait, tcp.send, fused.advance
         clock = time.perf_counter
         add = self._latencies.append
@@ -338,15 +348,46 @@ class SimServer:
         last = self._last_lockstep
         wall, timed, steps = 0.0, 0, 0
         data = None
+        loop = (fused.socket_steps(tcp, LATENCY_BLOCK) if self.compiled_loop
+                and (not paced or pacer.on_perf_counter) else None)
+        if loop is not None and not tcp.arm_wait(block):
+            loop = None
         fused.load()
         try:
             while k * dt < end:
-                data = recv(block)
-                now = clock()
-                frames = advance(data) if data else None
-                if frames is None:
-                    break
-                data = None
+                if loop is not None and not tcp.queued:
+                    code = loop.run(room, end, t_sent, last, pacer)
+                    S = loop.S
+                    n = int(S[S_STEPS])
+                    if n:
+                        self._latencies.extend(loop.lat[:n].tolist())
+                        room -= n
+                        if room <= 0:
+                            self._fold_latencies()
+                            room = LATENCY_BLOCK
+                        wall += S[S_WALL]
+                        timed += int(S[S_TIMED])
+                        steps += n
+                        k += n
+                        last = S[S_LAST_T]
+                    t_sent = S[S_SENT_T]
+                    if code == lockstep_loop.PACE:  # the step taken: its frames after the sleep
+                        pacer.wait(k * dt)
+                        t_sent = clock()
+                        send(fused.out[:int(S[lockstep_loop.S_END])].tobytes())
+                        continue
+                    frames, data, now = self._socket_steps(code, loop, tcp, fused)
+                    if frames is None:
+                        if data is not None:
+                            break
+                        continue
+                else:
+                    data = recv(block)
+                    now = clock()
+                    frames = advance(data) if data else None
+                    if frames is None:
+                        break
+                    data = None
                 add(now - t_sent)
                 room -= 1
                 if room <= 0:
@@ -369,6 +410,26 @@ class SimServer:
             self.lockstep_steps += steps
             self._last_lockstep = last
         return data, t_sent
+
+    @staticmethod
+    def _socket_steps(code: int, loop, tcp, fused: FusedStep) -> tuple:
+        """What :meth:`_run_fused` does where a compiled call of steps stopped (``code``,
+        ``sitl.lockstep_loop``): (frames of a step to finish here, the bytes to hand back to
+        the Python route (b"" for none came), the receive's stamp); (None, None, 0.0): call
+        again. LinkClosed where the Python loop's receive or send raises it."""
+        S = loop.S
+        if code == lockstep_loop.STEPPED:  # the step taken, its frames by the Python route
+            fused.commit()
+            return fused.stepped_frames(), None, S[lockstep_loop.S_NOW]
+        if code == lockstep_loop.DECLINED:
+            return None, loop.received(), 0.0
+        if code == lockstep_loop.NO_DATA:  # SO_RCVTIMEO ran out: recv_wait's b""
+            return None, b"", 0.0
+        socket_kernel.check_link(code, int(S[lockstep_loop.S_ERRNO]))
+        if code == lockstep_loop.SENT_PART:  # the rest of the frames queued, as send keeps it
+            sent, end = int(S[lockstep_loop.S_SENT]), int(S[lockstep_loop.S_END])
+            tcp.keep(fused.out[sent:end].tobytes())
+        return None, None, 0.0  # DONE, FULL, INTERRUPTED (its handler runs now), SENT_PART
 
     def lockstep_factor(self) -> float:
         """Simulated time over wall time while in lockstep (waits for a connection and

@@ -5,8 +5,8 @@ bottom; ``sitl`` (the physical world) and ``autopilot`` (the vehicle's software)
 importing each other; ``gcs_tools`` (ground tools and the process launcher) above them;
 ``experiments`` (the in-process closed loop, the paper's scenarios, campaigns) on top. Inside
 ``autopilot`` the roles are ranked too: control and navigation (pure math) < navigator (the
-modes' references) < commander (modes, failsafes) < runtime (the control loop) < mavlink (the
-ground-station surface) < server.
+modes' references) < commander (modes, failsafes) < runtime (the control loop, and its steady
+steps compiled: lockstep, lockstep_loop) < mavlink (the ground-station surface) < server.
 
 Every import counts, a function-level (lazy) one too: a circle held together by lazy imports is
 still a circle (:func:`cycles`).
@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("glmav", "sitl", "autopilot", "gcs_tools", "experiments")
 LAYER = {"glmav": 0, "sitl": 1, "autopilot": 1, "gcs_tools": 2, "experiments": 3}
 AUTOPILOT_RANK = {"control": 0, "navigation": 0, "navigator": 1, "commander": 2, "runtime": 3,
-                  "mavlink": 4, "server": 5}
+                  "lockstep": 3, "lockstep_loop": 3, "mavlink": 4, "server": 5}
 
 
 def _module_name(path: Path, root: Path) -> str:

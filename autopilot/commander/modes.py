@@ -122,7 +122,7 @@ HOLD_WHEN_DISARMED = (Mode.LAND, Mode.TAKEOFF, Mode.MISSION, Mode.RTL, Mode.TRAJ
 # metaclass), a global ~10 ns, and one control step made a dozen such comparisons.
 _HOLD, _TAKEOFF, _LAND, _OFFBOARD = Mode.HOLD, Mode.TAKEOFF, Mode.LAND, Mode.OFFBOARD
 _MISSION, _TRAJECTORY, _RTL = Mode.MISSION, Mode.TRAJECTORY, Mode.RTL
-_ON_GROUND = Landed.ON_GROUND
+_ON_GROUND, _IN_AIR = Landed.ON_GROUND, Landed.IN_AIR
 
 
 class Result(NamedTuple):
@@ -135,6 +135,18 @@ class Result(NamedTuple):
 
 def refused(reason: str) -> Result:
     return Result(False, reason)
+
+
+class SteadyGate(NamedTuple):
+    """:meth:`FlightManager.steady_gate`: the trajectory followed and the checks of a step."""
+
+    trajectory: Trajectory
+    land_alt_m: float  # below it (above home) the land detector acts
+    land_deadline_s: float  # the landing timer's (inf: none)
+    gcs_watch: bool  # the GCS heartbeat's loss is watched
+    gcs_last_heartbeat_s: float
+    gcs_timeout_s: float
+    gcs_lost: bool  # lost now: a step where that changes is the flight logic's
 
 
 class FlightManager:
@@ -741,6 +753,37 @@ class FlightManager:
                 and arming.idle_expired(t, idle, c.disarm_preflt_s)):
             self.disarm(t, reason="no takeoff")
 
+
+    # --- steady steps (autopilot.lockstep_loop) -------------------------------------------------
+    def steady_gate(self) -> SteadyGate | None:
+        """When the next steps are ones that :meth:`reference` and :meth:`after_control`
+        answer with the trajectory's sample and nothing else, the checks that decide it at
+        each step (a compiled loop makes them, autopilot.lockstep_loop; the steps that fail
+        one come back here): None when it is not so now. So: armed, no launch, TRAJECTORY
+        (not fenced, no takeoff, mission, return or offboard to watch), in the air, the
+        pre-flight idle timer not running; per step the vehicle above ``land_alt_m`` (the land
+        detector does nothing), before the landing timer's deadline and without a change of the
+        GCS heartbeat's loss (what ``GcsLoss.trips`` would report or keep)."""
+        if (self.launch is not None or not self.arming.armed or self.mode != _TRAJECTORY
+                or self.landed_state.state != _IN_AIR or self.arming.idle_since is not None):
+            return None
+        c, g = self.config, self.gcs
+        deadline = self.land_timer.deadline_s
+        watch = c.gcs_timeout_s > 0.0 and g.last_heartbeat_s is not None
+        return SteadyGate(self.nav.trajectory, c.land_alt_m,
+                          math.inf if deadline is None else deadline, watch,
+                          g.last_heartbeat_s if watch else 0.0, c.gcs_timeout_s, g.lost)
+
+    def steady_steps(self, meas: Measurement, ref: Reference) -> None:
+        """What :meth:`reference` and :meth:`after_control` keep of the steps a compiled loop
+        took under :meth:`steady_gate` (``meas`` and ``ref`` the last one's)."""
+        self.meas = meas
+        mode = self.mode
+        if mode is not self._reference_mode:
+            self._reference_of, self._reference_mode = REFERENCES[mode], mode
+        self.nav.last_reference = ref
+        self.singular = False
+        self.landed_state.update(meas, self.config, armed=True, landing_mode=self._landing())
 
     def _launching(self) -> bool:
         return self.launch is not None and self.launch.active

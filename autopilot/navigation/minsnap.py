@@ -211,6 +211,24 @@ def _horner_rows(coeffs: np.ndarray, duration_s: float) -> tuple[tuple, tuple]:
     return pos, yaw
 
 
+class SampleTables(NamedTuple):
+    """:meth:`PiecewisePolynomial.sample_tables`."""
+
+    knots_s: np.ndarray
+    inv_s: np.ndarray
+    kind: np.ndarray
+    rows: np.ndarray
+    pos: np.ndarray
+    yaw: np.ndarray
+    refs: tuple
+
+
+def reference_row(ref: Reference) -> list[float]:
+    """A Reference's 18 floats: the five position rows (p and its four derivatives, N, E, D
+    each), then psi and its two derivatives."""
+    return [x for r in ref.p for x in r] + list(ref.psi)
+
+
 class PiecewisePolynomial:
     """A Trajectory made of polynomial segments in normalised time (see module doc).
 
@@ -307,6 +325,33 @@ class PiecewisePolynomial:
         i = bisect.bisect_right(knots, t) - 1
         held = self._held[i]
         return self.evaluate(i, t) if held is None else held
+
+    def sample_tables(self) -> SampleTables | None:
+        """:meth:`sample` as arrays, for a compiled loop that samples without Python
+        (``autopilot.lockstep_loop``, whose ``sample`` is held to :meth:`sample` bit for bit):
+        the knots, their inverse spans, per segment 1 for a held one (its Reference in
+        ``rows``) or 0 (evaluated from ``pos`` / ``yaw``: the segments' Horner tables, each
+        padded to the widest with leading zeros, which is exact: the horner_kernel doc), and
+        ``rows`` (segment count + 2, 18): the held segments' floats, then the start's and the
+        end's holds; ``refs`` the Reference objects those rows are (the same objects
+        :meth:`sample` returns). None when the segments are not evaluated compiled."""
+        if self._compiled is None:
+            return None
+        k = len(self.coeffs)
+        width = max(tb[0].shape[1] for tb in self._tables if tb is not None)
+        pos, yaw = np.zeros((k, 5, width, 3)), np.zeros((k, 3, width))
+        kind = np.zeros(k, np.int64)
+        rows = np.zeros((k + 2, 18))
+        for i, (held, tb) in enumerate(zip(self._held, self._tables, strict=True)):
+            if held is not None:
+                kind[i] = 1
+                rows[i] = reference_row(held)
+            else:
+                w = tb[0].shape[1]
+                pos[i, :, width - w:, :], yaw[i, :, width - w:] = tb
+        rows[k], rows[k + 1] = reference_row(self._first), reference_row(self._last)
+        return SampleTables(np.array(self.knots_s), np.array(self._inv), kind, rows, pos, yaw,
+                            (*self._held, self._first, self._last))
 
     def peak_rates(self, n_per_segment: int = 400) -> tuple[float, float, float]:
         """Peak speed (m/s), acceleration norm (m/s^2) and |yaw rate| (rad/s), dense sampling."""

@@ -31,8 +31,10 @@ import numpy as np
 from autopilot.navigation.minsnap import (
     SMOOTHSTEP9_COEFFS,
     PiecewisePolynomial,
+    SampleTables,
     Waypoint,
     min_snap_trajectory,
+    reference_row,
     waypoint_trajectory,
 )
 from glmav.config import from_table
@@ -152,6 +154,15 @@ class Hover:
 
     def sample(self, t: float) -> Reference:
         return self._ref
+
+    def sample_tables(self) -> SampleTables:
+        """:meth:`sample` as ``PiecewisePolynomial.sample_tables`` gives it: no segment, the
+        held reference as the end's hold from minus infinity on (every time samples the same
+        row, as :meth:`sample` returns the same object)."""
+        row = reference_row(self._ref)
+        return SampleTables(np.array([-math.inf]), np.zeros(0), np.zeros(0, np.int64),
+                            np.array([row, row]), np.zeros((0, 5, 1, 3)), np.zeros((0, 3, 1)),
+                            (self._ref, self._ref))
 
 
 Curve = Callable[[Jet], tuple[Jet, Jet]]

@@ -29,14 +29,18 @@ GCS_LOCAL_PORT = 18570
 API_REMOTE_PORT = 14540
 API_LOCAL_PORT = 14580
 
-_RECV_SIZE = 65536
+RECV_SIZE = 65536
 TCP_QUEUE_BYTES = 1 << 20  # a stream's send queue; a peer that stops reading loses what is beyond
 PEER_TIMEOUT_S = 10.0  # a telemetry peer silent this long is forgotten (PX4's COM_DL_LOSS_T)
 MAX_PEERS = 4  # telemetry peers per UDP link; a new one replaces the longest silent
 # one call that does not block on a blocking socket (Linux, the BSDs); 0 where there is none:
 # TcpStream.recv_wait then polls and reads, as recv + wait + recv
-_DONTWAIT = getattr(socket, "MSG_DONTWAIT", 0)
+DONTWAIT = getattr(socket, "MSG_DONTWAIT", 0)
 _TIMEVAL = struct.Struct("@ll")  # struct timeval of SO_RCVTIMEO
+
+
+#: LinkClosed's message when the peer closed a TCP stream
+PEER_CLOSED = "peer closed the connection"
 
 
 class LinkClosed(ConnectionError):
@@ -77,7 +81,7 @@ class TcpStream:
             self.flush()
             return
         try:
-            n = self.sock.send(data, _DONTWAIT)
+            n = self.sock.send(data, DONTWAIT)
         except BlockingIOError:
             n = 0
         except OSError as exc:
@@ -89,7 +93,7 @@ class TcpStream:
         """Send queued bytes; True when the queue is empty."""
         while self._out:
             try:
-                n = self.sock.send(self._out, _DONTWAIT)
+                n = self.sock.send(self._out, DONTWAIT)
                 del self._out[:n]
             except BlockingIOError:
                 if timeout <= 0.0:
@@ -103,19 +107,19 @@ class TcpStream:
 
     def recv(self) -> bytes:
         """Whatever bytes are available now (b"" when none); LinkClosed when the peer is gone."""
-        return self._recv(_DONTWAIT)
+        return self._recv(DONTWAIT)
 
     def _recv(self, flags: int) -> bytes:
         """One ``recv`` with ``flags``: b"" when nothing came (would block, or SO_RCVTIMEO ran
         out), LinkClosed when the peer is gone."""
         try:
-            data = self.sock.recv(_RECV_SIZE, flags)
+            data = self.sock.recv(RECV_SIZE, flags)
         except BlockingIOError:
             return b""
         except OSError as exc:
             raise LinkClosed(str(exc)) from None
         if not data:
-            raise LinkClosed("peer closed the connection")
+            raise LinkClosed(PEER_CLOSED)
         return data
 
     def recv_wait(self, timeout: float) -> bytes:
@@ -125,20 +129,44 @@ class TcpStream:
         microseconds: recv + select + recv were three system calls where one does). Where
         MSG_DONTWAIT is missing, or ``timeout`` is below SO_RCVTIMEO's microsecond (0 there
         means no limit): recv, wait, recv."""
-        if not _DONTWAIT or timeout < 1e-6:
+        if not self.arm_wait(timeout):
             data = self.recv()
             if data or timeout <= 0.0 or not self.wait(timeout):
                 return data
             return self.recv()
-        sock = self.sock
+        return self._recv(0)  # blocking, bounded by SO_RCVTIMEO
+
+    def arm_wait(self, timeout: float) -> bool:
+        """Make a plain ``recv`` on the socket wait up to ``timeout`` s (the socket blocking,
+        SO_RCVTIMEO set when ``timeout`` changes; every other call says MSG_DONTWAIT): what
+        :meth:`recv_wait` receives with, and a compiled loop on :meth:`fileno` too. False
+        where that is not how this stream waits (no MSG_DONTWAIT, or ``timeout`` below
+        SO_RCVTIMEO's microsecond): nothing changed."""
+        if not DONTWAIT or timeout < 1e-6:
+            return False
         if timeout != self._rcvtimeo:
+            sock = self.sock
             if self._rcvtimeo is None:
                 sock.setblocking(True)  # every other call passes MSG_DONTWAIT
             sec = int(timeout)
             usec = min(999_999, max(0 if sec else 1, round((timeout - sec) * 1e6)))
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, _TIMEVAL.pack(sec, usec))
             self._rcvtimeo = timeout
-        return self._recv(0)  # blocking, bounded by SO_RCVTIMEO
+        return True
+
+    @property
+    def queued(self) -> int:
+        """Bytes sent but not yet taken by the kernel (kept for :meth:`flush`)."""
+        return len(self._out)
+
+    def keep(self, data: bytes) -> None:
+        """Queue the part of a send the kernel did not take (a compiled loop's send on
+        :meth:`fileno`): the next :meth:`send` or :meth:`flush` sends it first, as with the
+        rest of a :meth:`send` (within ``max_queue_bytes``, else dropped whole, counted)."""
+        if len(self._out) + len(data) > self.max_queue_bytes:
+            self.dropped_bytes += len(data)
+            return
+        self._out += data
 
     def wait(self, timeout: float) -> bool:
         """Block until readable or timeout; True when readable."""
@@ -301,7 +329,7 @@ class UdpLink:
         assert self.sock is not None
         while True:
             try:
-                data, addr = self.sock.recvfrom(_RECV_SIZE)
+                data, addr = self.sock.recvfrom(RECV_SIZE)
             except (BlockingIOError, InterruptedError):
                 break
             except OSError:  # ICMP port unreachable surfaces here on Linux; harmless

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from autopilot.navigation import horner_kernel
 from autopilot.navigation.minsnap import PiecewisePolynomial, min_snap_trajectory
-from autopilot.navigation.reference import paper_trajectory
+from autopilot.navigation.reference import Hover, paper_trajectory
 
 
 def _same(a, b) -> bool:
@@ -83,3 +83,56 @@ def test_an_infinite_yaw_raises_as_the_python_loop():
             traj.evaluate(0, t)
     for t in (0.0, 0.1, 1.5, math.nan):  # psi(0.75) = 1.75e308
         assert _same(traj.evaluate(0, t), traj.evaluate_reference(0, t))
+
+
+def _loop_sample(tables, t: float):
+    """``autopilot.lockstep_loop.sample`` at ``t``: the Reference it stands for (the row's
+    object, or the floats it wrote) and its answer."""
+    from autopilot import lockstep_loop as ll
+
+    refp, refpsi = np.zeros((5, 3)), np.zeros(3)
+    src = ll.sample(t, tables.knots_s, tables.inv_s, tables.kind, tables.rows, tables.pos,
+                    tables.yaw, refp, refpsi)
+    if src >= 0:
+        return tables.refs[src], src
+    p = tuple(tuple(float(x) for x in r) for r in refp)
+    return (p, tuple(float(x) for x in refpsi)), src
+
+
+def _mixed_trajectory() -> PiecewisePolynomial:
+    """Held segments (degree 0) between moves of different degrees."""
+    rng = np.random.default_rng(5)
+    coeffs = [rng.normal(size=(4, 10)), rng.normal(size=(4, 1)), rng.normal(size=(4, 6)),
+              rng.normal(size=(4, 1)), rng.normal(size=(4, 8))]
+    return PiecewisePolynomial([0.0, 1.5, 2.0, 4.25, 4.5, 7.0], coeffs)
+
+
+@pytest.mark.parametrize("make", [paper_trajectory, _mixed_trajectory,
+                                  lambda: Hover((1.0, -2.0, -10.0), 0.3, start_s=2.0)])
+def test_the_compiled_loops_sample_is_sample(make):
+    """The autopilot's compiled lockstep loop samples a trajectory from its ``sample_tables``
+    (the segments padded to one width): the same floats as ``sample`` everywhere, the same
+    objects where ``sample`` returns a held one (before, after, in a held segment), at the
+    knots and between them."""
+    from autopilot import lockstep_loop as ll
+
+    if not ll.AVAILABLE:
+        pytest.skip("the compiled socket loop needs Linux's C library")
+    traj = make()
+    tables = traj.sample_tables()
+    knots = tables.knots_s
+    finite = knots[np.isfinite(knots)] if np.isfinite(knots).any() else np.zeros(1)
+    ts = np.concatenate([np.linspace(finite[0] - 1.0, finite[-1] + 1.0, 2001), knots,
+                         np.nextafter(knots, np.inf), np.nextafter(knots, -np.inf)])
+    held = evaluated = 0
+    for t in ts.tolist():
+        want = traj.sample(t)
+        got, src = _loop_sample(tables, t)
+        if src >= 0:
+            held += 1
+            assert got is want
+        else:
+            evaluated += 1
+            assert src == -1 and _same(tuple(want), got)
+    assert held > 0 and (evaluated > 1000 or isinstance(traj, Hover))
+    assert _loop_sample(tables, math.nan)[1] == -2  # sample raises there: the loop declines

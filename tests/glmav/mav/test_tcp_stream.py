@@ -24,9 +24,9 @@ def pair():
         srv.close()
 
 
-@pytest.mark.parametrize("dontwait", [links._DONTWAIT, 0], ids=["one-recv", "recv-wait-recv"])
+@pytest.mark.parametrize("dontwait", [links.DONTWAIT, 0], ids=["one-recv", "recv-wait-recv"])
 def test_recv_wait_times_out_empty_then_takes_what_comes(pair, monkeypatch, dontwait):
-    monkeypatch.setattr(links, "_DONTWAIT", dontwait)
+    monkeypatch.setattr(links, "DONTWAIT", dontwait)
     a, b = pair
     t0 = time.perf_counter()
     assert b.recv_wait(0.05) == b""
