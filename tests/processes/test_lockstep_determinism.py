@@ -37,11 +37,13 @@ from tests.procs import Proc, free_port
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
 
 SCENARIO, DURATION_S = "scenario2", 8.0
-# (wall s after "lockstep on", which process, for how long): several 1-3 s stops of each,
-# all within the first simulated seconds of the flight, whatever the machine's speed (the
-# flight is paced at real time, and a stop pauses it)
-STOPS = ((1.0, "sim", 1.2), (1.2, "ap", 1.5), (1.0, "sim", 2.5), (0.8, "ap", 1.0),
-         (0.5, "ap", 3.0))
+# (simulated s at which it stops, which process, for how many wall s): several 1-3 s stops of
+# each, in the first half of the flight. Each waits for the telemetry's boot clock (simulated
+# time) to pass its moment, not for the wall clock: a simulator at --speed 1 catches up at full
+# speed on the time it was stopped, so a wall-clock schedule can outlast the flight on a slow
+# machine
+STOPS = ((0.5, "sim", 1.2), (1.5, "ap", 1.5), (2.5, "sim", 2.5), (3.5, "ap", 1.0),
+         (4.5, "ap", 3.0))
 
 
 class Relay:
@@ -57,7 +59,7 @@ class Relay:
         self.thread.start()
 
     def _run(self) -> None:
-        self.srv.settimeout(120)
+        self.srv.settimeout(600)  # a first start compiles the kernels (minutes)
         ap, _ = self.srv.accept()
         sim = socket.create_connection(("127.0.0.1", self.sim_port))
         for s in (ap, sim):
@@ -91,6 +93,9 @@ class Telemetry:
         self.sock.settimeout(0.2)
         self.port = self.sock.getsockname()[1]
         self.data = bytearray()
+        self.boot_s = -1.0  # the latest ATTITUDE's time_boot_ms, in s: the vehicle's time
+        self._mav = M.MAVLink(None)
+        self._mav.robust_parsing = True
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
@@ -98,11 +103,24 @@ class Telemetry:
     def _run(self) -> None:
         while not self.stop.is_set():
             try:
-                self.data += self.sock.recv(65536)
+                datagram = self.sock.recv(65536)
             except TimeoutError:
                 continue
             except OSError:
                 return
+            self.data += datagram
+            for m in self._mav.parse_buffer(datagram) or []:
+                if m.get_type() == "ATTITUDE":
+                    self.boot_s = max(self.boot_s, m.time_boot_ms / 1000.0)
+
+    def wait_boot(self, t_s: float, timeout_s: float) -> bool:
+        """Wait until the telemetry's boot clock reaches ``t_s``; False after ``timeout_s``."""
+        end = time.monotonic() + timeout_s
+        while self.boot_s < t_s:
+            if time.monotonic() > end:
+                return False
+            time.sleep(0.005)
+        return True
 
     def close(self) -> dict[str, list[bytes]]:
         """The messages by type, in order (payloads, without the frame's sequence number)."""
@@ -152,8 +170,8 @@ def _fly(tmp_path, name: str, link: str, *, busy: bool, stops: bool) -> dict:
     try:
         if stops:
             assert sim.wait_for("lockstep on", 60) is not None, sim.text() + ap.text()
-            for after_s, who, for_s in STOPS:
-                time.sleep(after_s)
+            for at_s, who, for_s in STOPS:
+                assert tel.wait_boot(at_s, 60), f"no telemetry past {at_s} s: {ap.text()}"
                 p = sim if who == "sim" else ap
                 assert p.p.poll() is None, f"the flight ended before the stops: {sim.text()}"
                 os.kill(p.p.pid, signal.SIGSTOP)
