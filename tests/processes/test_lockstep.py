@@ -23,16 +23,17 @@ from tests.procs import Proc, free_port
 pytestmark = pytest.mark.processes
 
 
-def _fly(tmp_path, scenario: str, duration: float, *extra_ap: str, env=None):
+def _fly(tmp_path, scenario: str, duration: float, *extra_ap: str, env=None, start_s=60.0):
+    """``start_s``: how long each process may take to start (a cold numba cache: minutes)."""
     port = free_port()
     truth = tmp_path / "truth.npy"
     sim = Proc("sitl.server", "--scenario", scenario, "--duration", str(duration),
                "--port", str(port), "--truth-log", str(truth), env=env)
-    assert sim.wait_for("listening", 60) is not None, sim.text()
+    assert sim.wait_for("listening", start_s) is not None, sim.text()
     ap = Proc("autopilot.server", "--scenario", scenario, "--sim-port", str(port), "--once",
               "--no-gcs", *extra_ap, env=env)
     try:
-        assert sim.wait(120) == 0, sim.text()
+        assert sim.wait(60 + start_s) == 0, sim.text()
         assert ap.wait(30) == 0, ap.text()
     finally:
         sim.kill()
@@ -68,7 +69,7 @@ def test_a_first_run_that_compiles_the_kernels_is_still_exact(tmp_path):
     before the link starts, not inside a lockstep step, so neither end waits for the other
     longer than the stall threshold and the flight is the in-process one, bit for bit."""
     cold = {"NUMBA_CACHE_DIR": str(tmp_path / "numba-cache")}  # empty: everything compiles
-    truth, sim, ap = _fly(tmp_path, "circle", 2.0, env=cold)
+    truth, sim, ap = _fly(tmp_path, "circle", 2.0, env=cold, start_s=900)
     assert any((tmp_path / "numba-cache").rglob("*.nbi"))  # it did compile, into that cache
     # a compile inside a lockstep step would hold it for seconds: a stall both ends report
     assert "freewheel 0, timeouts 0, stalls 0" in sim.text(), sim.text()
