@@ -86,11 +86,21 @@ def test_sessions_recover_when_the_router_restarts(mode):
     try:
         pub = ZenohLink(ZenohOptions(mode=mode, connect=ep, session="p"), "glmav/1/x", None,
                         split_frames=False).open()
-        # two peers joining a router at the same instant sometimes never match (zenoh 1.10
-        # gossip race, docs/architecture.md; 1 run in ~5 of the CI suite): join one at a time
-        time.sleep(0.5)
-        sub = ZenohLink(ZenohOptions(mode=mode, connect=ep, session="s"), None, "glmav/1/x").open()
-        assert _flows(pub, sub, TIMEOUT) is not None
+        # two peers that join a router close together sometimes never match (zenoh 1.10 gossip
+        # race, docs/architecture.md; seen ~1 run in 5 of the suite at once, and still now and
+        # then 0.5 s apart): join one at a time, and a peer that has not matched joins again.
+        # What this test holds is the recovery after the restart, below. Clients route through
+        # the router: one try.
+        tries = 3 if mode == "peer" else 1
+        for _ in range(tries):
+            time.sleep(0.5)
+            sub = ZenohLink(ZenohOptions(mode=mode, connect=ep, session="s"), None,
+                            "glmav/1/x").open()
+            if _flows(pub, sub, TIMEOUT) is not None:
+                break
+            sub.close()
+            sub = None
+        assert sub is not None, f"no sample in {tries} sessions of {TIMEOUT} s each"
         r.kill()
         if mode == "client":  # clients only talk through the router: nothing flows now
             time.sleep(0.3)
