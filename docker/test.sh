@@ -161,6 +161,9 @@ check "compose up" compose up -d --no-build || exit 1
 # --- 4. healthy -------------------------------------------------------------------------------
 cid() { compose ps -q "$1"; }
 status() { docker inspect -f '{{.State.Status}}/{{.State.Health.Status}}' "$(cid "$1")"; }
+# How long a service may take to report healthy after it starts: a slow or loaded machine
+# takes 40-60 s to start a vehicle's processes (60 s was too short for the fleet once)
+up_s=180
 wait_healthy() {  # wait_healthy SECONDS SERVICE...
   local end=$(($(date +%s) + $1)) s; shift
   while (($(date +%s) < end)); do
@@ -173,7 +176,7 @@ wait_healthy() {  # wait_healthy SECONDS SERVICE...
   return 1
 }
 t=$(date +%s.%N)
-check "sitl, autopilot, logger healthy" wait_healthy 60 sitl autopilot logger || exit 1
+check "sitl, autopilot, logger healthy" wait_healthy "$up_s" sitl autopilot logger || exit 1
 say "healthy $(secs "$t") s after up"
 
 # --- 5. fly -----------------------------------------------------------------------------------
@@ -202,7 +205,7 @@ say "killed glmav-autopilot (host pid $child) in $ap"
 restarted() {
   local end=$(($(date +%s) + 60))
   while (($(date +%s) < end)); do
-    [ "$(docker inspect -f '{{.RestartCount}}' "$ap")" -ge 1 ] && wait_healthy 50 autopilot \
+    [ "$(docker inspect -f '{{.RestartCount}}' "$ap")" -ge 1 ] && wait_healthy "$up_s" autopilot \
       && return 0
     sleep 0.5
   done
@@ -276,7 +279,7 @@ project=glmav-test-bridge-$k
 cfile=$here/compose.bridge.yaml
 export GLMAV_INSTANCE=$k GLMAV_PORT_GCS=$((18570 + k)) GLMAV_PORT_API=$((14580 + k))
 check "compose.bridge.yaml up" compose up -d --no-build || exit 1
-check "bridge: sitl, autopilot healthy" wait_healthy 60 sitl autopilot || exit 1
+check "bridge: sitl, autopilot healthy" wait_healthy "$up_s" sitl autopilot || exit 1
 check "bridge: telemetry to host.docker.internal, arm and disarm" \
   timeout --foreground 60 "$py" "$here/arm_check.py" \
   --connect "udpin:0.0.0.0:$((14540 + k))"
@@ -328,7 +331,7 @@ cfile=$here/compose.yaml
 export COMPOSE_PROFILES=fleet GLMAV_VEHICLES=2 GLMAV_INSTANCE=0
 check "fleet: ports of vehicles 0 and 1 free" fleet_ports_free || exit 1
 check "fleet up (GLMAV_VEHICLES=2, one container)" compose up -d --no-build fleet || exit 1
-check "fleet: healthy (every sitl, autopilot and the logger)" wait_healthy 60 fleet || exit 1
+check "fleet: healthy (every sitl, autopilot and the logger)" wait_healthy "$up_s" fleet || exit 1
 check "fleet: HEARTBEATs from sysids 1 and 2" fleet_heartbeats
 sleep 2
 check "fleet: one .tlog with both sysids in the volume" fleet_tlog
