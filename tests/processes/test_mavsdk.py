@@ -188,10 +188,13 @@ def test_arm_takeoff_goto_land(rig):
     rig.until(lambda: near(rig.ned(), (n0, e0, -3.0), 0.1), 15.0, "takeoff altitude")
     rig.until(lambda: rig.telemetry.flight_mode() == FlightMode.HOLD, 5.0, "hold")
     here = rig.telemetry.position()
-    # 3 m north at 4 m above home: 1 deg latitude = 111.2 km near 47 deg
+    nh, eh, _ = rig.ned()
+    # 3 m north and 1 m above where it holds (within 0.1 m of 3 m, still settling): 1 deg
+    # latitude = 111.2 km near 47 deg
     lat = here.latitude_deg + 3.0 / 111_195.0
     rig.action.goto_location(lat, here.longitude_deg, here.absolute_altitude_m + 1.0, 0.0)
-    rig.until(lambda: near(rig.ned(), (n0 + 3.0, e0, -4.0), 0.1), 15.0, "goto_location")
+    goal = (nh + 3.0, eh, -(here.relative_altitude_m + 1.0))
+    rig.until(lambda: near(rig.ned(), goal, 0.1), 15.0, "goto_location")
     rig.action.land()
     rig.until(lambda: rig.telemetry.flight_mode() == FlightMode.LAND, 5.0, "land mode")
     rig.until(lambda: not rig.telemetry.armed(), 30.0, "landed and disarmed")
