@@ -162,7 +162,7 @@ check "compose up" compose up -d --no-build || exit 1
 cid() { compose ps -q "$1"; }
 status() { docker inspect -f '{{.State.Status}}/{{.State.Health.Status}}' "$(cid "$1")"; }
 # How long a service may take to report healthy after it starts: a slow or loaded machine
-# takes 40-60 s to start a vehicle's processes (60 s was too short for the fleet once)
+# took 40-87 s to start a vehicle's processes here, 133 s beside make test (60 s was too short)
 up_s=180
 wait_healthy() {  # wait_healthy SECONDS SERVICE...
   local end=$(($(date +%s) + $1)) s; shift
