@@ -27,19 +27,13 @@ RUN /opt/glmav/bin/pip install --no-cache-dir --no-index --no-deps /tmp/wheels/p
  && rm -rf /tmp/wheels \
  && glmav-sitl --help >/dev/null && glmav-autopilot --help >/dev/null
 
-COPY entrypoint.sh healthcheck.py /opt/glmav/
+COPY entrypoint.sh healthcheck.py warm.sh /opt/glmav/
 RUN chmod 0755 /opt/glmav/entrypoint.sh && chmod 0644 /opt/glmav/healthcheck.py \
  && useradd --uid 1000 --user-group --create-home --shell /usr/sbin/nologin glmav \
  && mkdir -p /runs && chown glmav:glmav /runs
-# The compiled kernels (numba: model step, controller, trajectory, sim-link codec) are built
-# here by a short in-process flight, the ground-station telemetry's, the simulator's fused
-# lockstep step and the autopilot's lockstep loop by loading them, so a container starts
+# The compiled kernels (numba) are built here (warm.sh says which), so a container starts
 # without compiling them (~5-20 s).
-RUN glmav-paper scenario2 --wire --duration 1 --out /tmp/warm >/dev/null \
- && python3 -c "from autopilot.mavlink import telemetry_kernel as t; t.load()" \
- && python3 -c "from sitl import lockstep; lockstep.load_kernel()" \
- && python3 -c "from autopilot import lockstep_loop; lockstep_loop.load()" \
- && rm -rf /tmp/warm && chown -R glmav:glmav /opt/glmav/numba-cache
+RUN sh /opt/glmav/warm.sh && chown -R glmav:glmav /opt/glmav/numba-cache
 USER glmav
 # /runs: where the logger writes (compose mounts a volume there; no VOLUME here, so the other
 # services get no anonymous volumes)
