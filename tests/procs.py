@@ -92,11 +92,16 @@ class Proc:
         if self.p.poll() is None:
             self.p.kill()
             self.p.wait(5)
+        self._t.join(timeout=2)
 
     def terminate(self) -> None:
+        """SIGTERM, then SIGKILL after 5 s; returns once the process is gone and its last lines
+        are read (the reader thread may still hold them when the process has exited)."""
         if self.p.poll() is None:
             self.p.terminate()
             try:
                 self.p.wait(5)
             except subprocess.TimeoutExpired:
                 self.p.kill()
+                self.p.wait(5)
+        self._t.join(timeout=2)
