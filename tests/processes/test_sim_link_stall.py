@@ -88,10 +88,11 @@ def test_a_silent_simulator_is_a_stall_unless_its_clock_ran_on(resume_us):
             assert "Failsafe: sim link lost" not in texts
         else:
             assert "Failsafe: sim link lost" in texts, texts
+        srv.close()  # the simulator gone: no reconnect to its backlog before the SIGTERM
         c.close()
     finally:
-        ap.terminate()
         srv.close()
+        ap.terminate()
         tel.close()
     # counted in the closing line (the test's own pauses after the resume are stalls too)
     assert "sim link stalls 0," not in ap.text() and "sim link stalls " in ap.text(), ap.text()
