@@ -102,6 +102,5 @@ class Proc:
             try:
                 self.p.wait(5)
             except subprocess.TimeoutExpired:
-                self.p.kill()
-                self.p.wait(5)
-        self._t.join(timeout=2)
+                pass
+        self.kill()
